@@ -1,0 +1,218 @@
+"""Typed values shared by every planner: the vehicle's geometry, its state, a path, a perceived object.
+
+Frames: world frame (x along the crop beds, y across them, heading counter-clockwise from +x).
+The cart's reference point is the rear-axle centre (paper section 3.1). SI units throughout.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+class PlanningError(RuntimeError):
+    """A planner could not produce a result; the message names the reason."""
+
+
+@dataclass(frozen=True)
+class VehicleGeometry:
+    """What the planners know of the cart. Defaults: Table 5 of the paper plus SPEC.md assumptions."""
+
+    length_m: float = 1.20  # Table 5
+    width_m: float = 0.85  # Table 5
+    wheelbase_m: float = 0.79  # Table 5
+    rear_overhang_m: float = 0.205  # assumption: axles centred in the body
+    max_steer_rad: float = math.radians(35.0)  # assumption (turning radius 1.13 m)
+    max_steer_rate_radps: float = math.radians(60.0)  # assumption
+    max_accel_mps2: float = 0.5  # Table 4
+    service_brake_mps2: float = 1.0  # assumption (ours)
+    emergency_brake_mps2: float = 2.5  # assumption
+
+    def __post_init__(self) -> None:
+        for name in ("length_m", "width_m", "wheelbase_m", "max_steer_rad"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"VehicleGeometry.{name} must be > 0, got {getattr(self, name)}")
+        if self.rear_overhang_m < 0 or self.rear_overhang_m + self.wheelbase_m > self.length_m:
+            raise ValueError(
+                "VehicleGeometry: rear_overhang_m + wheelbase_m must fit inside length_m "
+                f"({self.rear_overhang_m} + {self.wheelbase_m} > {self.length_m})"
+            )
+
+    @property
+    def min_turn_radius_m(self) -> float:
+        """Turning radius of the rear-axle centre at full lock."""
+        return self.wheelbase_m / math.tan(self.max_steer_rad)
+
+    @property
+    def max_curvature_per_m(self) -> float:
+        return math.tan(self.max_steer_rad) / self.wheelbase_m
+
+    @property
+    def front_overhang_m(self) -> float:
+        """Distance from the front axle to the front bumper."""
+        return self.length_m - self.rear_overhang_m - self.wheelbase_m
+
+    @property
+    def front_from_rear_axle_m(self) -> float:
+        """Distance from the rear-axle centre (the reference point) to the front bumper."""
+        return self.length_m - self.rear_overhang_m
+
+    @property
+    def half_width_m(self) -> float:
+        return 0.5 * self.width_m
+
+    def footprint_circles(self, n: int = 3) -> tuple[np.ndarray, float]:
+        """Cover the body with ``n`` equal circles along its axis (paper Fig 8).
+
+        Returns the circle centres as offsets along the heading from the rear axle (m) and the
+        common radius (m), chosen so the union of circles covers the whole rectangle.
+        """
+        if n < 1:
+            raise ValueError(f"footprint_circles needs n >= 1, got {n}")
+        seg = self.length_m / n
+        offsets = -self.rear_overhang_m + seg * (np.arange(n) + 0.5)
+        radius = math.hypot(0.5 * seg, 0.5 * self.width_m)
+        return offsets, radius
+
+
+@dataclass(frozen=True)
+class CartState:
+    """The cart's state at its rear-axle centre, world frame."""
+
+    x_m: float
+    y_m: float
+    heading_rad: float
+    speed_mps: float = 0.0
+    steer_rad: float = 0.0  # front-wheel angle
+    accel_mps2: float = 0.0
+
+    def curvature_per_m(self, wheelbase_m: float) -> float:
+        return math.tan(self.steer_rad) / wheelbase_m
+
+    @property
+    def xy(self) -> np.ndarray:
+        return np.array([self.x_m, self.y_m])
+
+
+@dataclass(frozen=True)
+class PerceivedObject:
+    """One tracked object as perception reports it (world frame); never an actor's script.
+
+    ``length_m`` is the extent along ``heading_rad``, ``width_m`` across it; a person is reported
+    as a square of side 2 * radius with ``radius_m`` set.
+    """
+
+    x_m: float
+    y_m: float
+    vx_mps: float = 0.0
+    vy_mps: float = 0.0
+    heading_rad: float = 0.0
+    length_m: float = 0.6
+    width_m: float = 0.6
+    kind: str = "person"  # "person" | "agv" | "clutter" | "unknown"
+    track_id: int = -1
+    radius_m: float | None = None
+
+    @property
+    def bounding_radius_m(self) -> float:
+        if self.radius_m is not None:
+            return self.radius_m
+        return 0.5 * math.hypot(self.length_m, self.width_m)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> PerceivedObject:
+        """Build from one entry of the env's ``info["perception"]`` list (plain data)."""
+        return cls(
+            x_m=float(d["x_m"]),
+            y_m=float(d["y_m"]),
+            vx_mps=float(d.get("vx_mps", 0.0)),
+            vy_mps=float(d.get("vy_mps", 0.0)),
+            heading_rad=float(d.get("heading_rad", 0.0)),
+            length_m=float(d.get("length_m", 0.6)),
+            width_m=float(d.get("width_m", 0.6)),
+            kind=str(d.get("kind", "unknown")),
+            track_id=int(d.get("track_id", -1)),
+            radius_m=None if d.get("radius_m") is None else float(d["radius_m"]),
+        )
+
+
+def _wrap(a: np.ndarray) -> np.ndarray:
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+@dataclass(frozen=True)
+class Path:
+    """A planar path sampled at points: positions, heading, curvature and arc length (world frame).
+
+    All arrays have the same length N >= 2; ``s_m`` starts at 0 and is non-decreasing.
+    """
+
+    x_m: np.ndarray
+    y_m: np.ndarray
+    heading_rad: np.ndarray
+    curvature_per_m: np.ndarray
+    s_m: np.ndarray = field(repr=False)
+
+    def __post_init__(self) -> None:
+        arrays = [self.x_m, self.y_m, self.heading_rad, self.curvature_per_m, self.s_m]
+        n = len(self.x_m)
+        if n < 2 or any(len(a) != n for a in arrays):
+            raise ValueError(f"Path needs >= 2 samples in arrays of equal length, got {[len(a) for a in arrays]}")
+        if not all(np.all(np.isfinite(a)) for a in arrays):
+            raise ValueError("Path contains non-finite values")
+
+    @classmethod
+    def from_xy(cls, xy: np.ndarray) -> Path:
+        """Heading and curvature from finite differences of a polyline (duplicates removed)."""
+        xy = np.asarray(xy, dtype=float)
+        if xy.ndim != 2 or xy.shape[1] != 2:
+            raise ValueError(f"Path.from_xy expects an (N, 2) array, got shape {xy.shape}")
+        keep = np.r_[True, np.hypot(*np.diff(xy, axis=0).T) > 1e-9]
+        xy = xy[keep]
+        if len(xy) < 2:
+            raise ValueError("Path.from_xy needs at least two distinct points")
+        d = np.diff(xy, axis=0)
+        seg = np.hypot(d[:, 0], d[:, 1])
+        s = np.r_[0.0, np.cumsum(seg)]
+        seg_heading = np.arctan2(d[:, 1], d[:, 0])
+        heading = np.r_[seg_heading, seg_heading[-1]]
+        # vertex headings: mean of adjacent segment directions
+        if len(seg_heading) > 1:
+            turn = _wrap(np.diff(seg_heading))
+            heading[1:-1] = seg_heading[:-1] + 0.5 * turn
+            curv_inner = turn / (0.5 * (seg[:-1] + seg[1:]))
+            curvature = np.r_[curv_inner[0], curv_inner, curv_inner[-1]]
+        else:
+            curvature = np.zeros(len(xy))
+        return cls(xy[:, 0].copy(), xy[:, 1].copy(), _wrap(heading), curvature, s)
+
+    @property
+    def xy(self) -> np.ndarray:
+        return np.column_stack([self.x_m, self.y_m])
+
+    @property
+    def length_m(self) -> float:
+        return float(self.s_m[-1])
+
+    def __len__(self) -> int:
+        return len(self.x_m)
+
+    def resample(self, ds_m: float) -> Path:
+        """Linear resampling at (about) ``ds_m`` spacing; heading unwrapped before interpolation."""
+        if ds_m <= 0:
+            raise ValueError(f"resample spacing must be > 0, got {ds_m}")
+        n = max(2, int(math.ceil(self.length_m / ds_m)) + 1)
+        s = np.linspace(0.0, self.length_m, n)
+        return Path(
+            np.interp(s, self.s_m, self.x_m),
+            np.interp(s, self.s_m, self.y_m),
+            _wrap(np.interp(s, self.s_m, np.unwrap(self.heading_rad))),
+            np.interp(s, self.s_m, self.curvature_per_m),
+            s,
+        )
+
+    def total_turning_deg(self) -> float:
+        """Sum of absolute heading changes along the path, in degrees (Table 2's turning angle)."""
+        return float(np.degrees(np.sum(np.abs(_wrap(np.diff(self.heading_rad))))))
