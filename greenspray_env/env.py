@@ -1,0 +1,485 @@
+"""The Gymnasium environment: a spray cart in a greenhouse, among people and AGVs."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field, fields, replace
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from greenspray_env.actors import ActorSpec, make_actors
+from greenspray_env.cart import Cart, CartConfig, action_to_controls
+from greenspray_env.geometry import rect_corners
+from greenspray_env.layout import Layout, LayoutError, build_layout, default_house
+from greenspray_env.route import Route, route_from
+from greenspray_env.safety import SafetyConfig, SafetyMonitor
+from greenspray_env.sensors import Lidar, SensorConfig, perceive
+from greenspray_env.world import World
+
+#: The default task: from the depot through aisle 0, a headland U-turn, into aisle 1's east end.
+DEFAULT_ROUTE = ((2.0, 0.8), (30.0, 0.8), (30.0, 3.4), (26.0, 3.4))
+DEFAULT_CORNER_RADIUS_M = 1.3
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    physics_hz: float = 50.0  # ours
+    control_hz: float = 10.0  # ours
+    terminate_on_contact: bool = True
+    goal_tolerance_m: float = 0.3  # ours: distance to go along the route that counts as arrived
+    goal_max_offset_m: float = 0.5  # ours: and no farther than this from the route's end
+    curvature_lookahead_m: tuple[float, ...] = (1.0, 3.0, 5.0)  # ours: observation features
+    cross_track_scale_m: float = 2.0  # ours: normalisation of the cross-track feature
+
+    def __post_init__(self) -> None:
+        if not (self.physics_hz > 0 and self.control_hz > 0):
+            raise ValueError("SimConfig: physics_hz and control_hz must be > 0")
+        ratio = self.physics_hz / self.control_hz
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise ValueError(
+                f"SimConfig: physics_hz ({self.physics_hz}) must be a whole multiple of control_hz ({self.control_hz})"
+            )
+
+    @property
+    def substeps(self) -> int:
+        return int(round(self.physics_hz / self.control_hz))
+
+    @property
+    def dt_control_s(self) -> float:
+        return 1.0 / self.control_hz
+
+    @property
+    def dt_physics_s(self) -> float:
+        return 1.0 / self.physics_hz
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """Weights of the reward terms (all ours); each term is reported in ``info["reward_terms"]``."""
+
+    progress_per_m: float = 1.0  # + per metre of route progress
+    goal: float = 10.0  # + once, on arrival
+    contact: float = 10.0  # - once, on contact
+    safety_zone: float = 0.5  # - per second moving at full speed inside the 2 m zone (scaled by depth)
+    violation: float = 1.0  # - per second with cost = 1
+    lateral_per_m2: float = 0.5  # - per second per squared metre of cross-track error
+    harsh_accel: float = 0.05  # - per second of (jerk / 1 m/s^3)^2
+    harsh_steer: float = 0.05  # - per second of (steer rate / max steer rate)^2
+    time: float = 0.05  # - per second
+
+
+@dataclass(frozen=True)
+class EpisodeSpec:
+    """Everything one episode is made of (what a scenario draws for each seed)."""
+
+    layout: Layout
+    route: Route
+    start_pose: tuple[float, float, float]  # rear-axle x, y (m), heading (rad)
+    start_speed_mps: float = 0.0
+    actors: tuple[ActorSpec, ...] = ()
+    cruise_speed_mps: float = 4.0 / 3.6
+    name: str = "greenhouse"
+    #: uniform start noise drawn at reset: (along the heading m, across it m, heading rad)
+    start_jitter: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    meta: Mapping[str, Any] = field(default_factory=dict)
+
+
+class EpisodeSource:
+    """What the env asks for an episode each reset; a scenario implements ``sample``."""
+
+    def sample(self, rng: np.random.Generator, scenario_seed: int | None = None) -> EpisodeSpec:  # pragma: no cover
+        raise NotImplementedError
+
+
+def _config(cls, value, name: str):
+    """A config object from an instance, a mapping of overrides, or None (defaults)."""
+    if value is None:
+        return cls()
+    if isinstance(value, cls):
+        return value
+    if isinstance(value, Mapping):
+        valid = {f.name for f in fields(cls)}
+        unknown = sorted(set(value) - valid)
+        if unknown:
+            raise ValueError(f"unknown {name} option(s) {unknown}; valid: {sorted(valid)}")
+        return replace(cls(), **value)
+    raise TypeError(f"{name} must be a {cls.__name__} or a mapping of its fields, got {type(value).__name__}")
+
+
+class GreenhouseEnv(gym.Env):
+    """
+    ## Description
+    An Ackermann-steered spray cart (1.20 m x 0.85 m, wheelbase 0.79 m; Zhou et al., Vehicles 2025)
+    drives the aisles and headlands of a greenhouse among crop beds, pillars, clutter, walking
+    people and AGVs. The world is simulated with pymunk at 50 Hz under a 10 Hz control step. The
+    task is to follow a route (a polyline) to its end without contact and keeping the safety
+    distances of the paper (2.0 m slow-down, >= 1.2 m stop margin, >= 1.0 m following gap).
+
+    ## Observation Space
+    ``Box(float32)`` of ``n_beams + 10`` values, all bounded:
+
+    | index | field | unit | range |
+    | --- | --- | --- | --- |
+    | 0 .. n_beams-1 | lidar range / max range, beam 0 pointing backwards, counter-clockwise | - | [0, 1] |
+    | n_beams + 0 | speed / max speed | - | [0, 1] |
+    | n_beams + 1 | front-wheel angle / max steer | - | [-1, 1] |
+    | n_beams + 2 | realised acceleration / emergency brake | - | [-1, 1] |
+    | n_beams + 3 | cross-track error / 2 m (positive: cart left of the route) | - | [-1, 1] |
+    | n_beams + 4, 5 | sin, cos of heading error (cart heading minus route heading) | - | [-1, 1] |
+    | n_beams + 6 .. 8 | route curvature 1, 3, 5 m ahead x min turning radius | - | [-1, 1] |
+    | n_beams + 9 | distance to go / route length | - | [0, 1] |
+
+    ## Action Space
+    ``Box(-1, 1, (2,), float32)``: ``[u_accel, u_steer]``. ``u_accel >= 0`` asks for
+    ``u_accel * 0.5 m/s^2``, ``u_accel < 0`` for ``u_accel * 2.5 m/s^2`` of braking; ``u_steer``
+    asks for a front-wheel angle of ``u_steer * 35 deg``, reached at <= 60 deg/s. Out-of-range
+    values are clipped; NaN or inf raises ``ValueError``.
+    (:func:`greenspray_env.cart.action_to_controls` and its inverse implement the mapping.)
+
+    ## Transition Dynamics
+    Kinematic bicycle at the rear axle (paper Eq. 8, 10), exact over each 20 ms substep, with
+    acceleration, braking, steering-angle and steering-rate limits from :class:`CartConfig`.
+    Actors follow scripted routes and timed events. Contacts are detected by pymunk every substep.
+
+    ## Reward
+    Sum of the terms of :class:`RewardConfig`, each in ``info["reward_terms"]``: progress along
+    the route, a goal bonus, a contact penalty, penalties for moving inside the 2 m zone, for
+    violations (``cost``), for cross-track error and for harsh acceleration and steering, and a
+    small time penalty.
+
+    ## Starting State
+    The episode's start pose (default: the depot, facing +x); scenarios randomise it and the
+    actors' scripts from the env's generator.
+
+    ## Episode End
+    ``terminated``: contact with anything (``info["contact"]``), or arrival at the route's end
+    (``info["is_success"]``). ``truncated``: the time limit (``max_episode_steps``).
+
+    ## Info
+    ``time_s``, ``cart`` (pose, speed, steer, accel), ``perception`` (tracked objects in range:
+    ``track_id, kind, x_m, y_m, vx_mps, vy_mps, heading_rad, length_m, width_m, radius_m``),
+    ``route`` (``s_m``, ``length_m``, ``cross_track_m``, ``heading_error_rad``, ``progress``),
+    ``safety`` (footprint gaps ``gap_person_m, gap_agv_m, gap_crops_m, gap_static_m`` and
+    longitudinal gaps ``long_gap_m, long_gap_person_m, long_gap_agv_m``), ``cost``,
+    ``contact``, ``reward_terms``, ``is_success``.
+
+    ## Arguments
+    ```python
+    import gymnasium as gym
+    import greenspray_env
+    env = gym.make("GreenSpray/Greenhouse-v0", cart={"max_speed_mps": 1.2},
+                   sensors={"n_beams": 32}, render_mode="rgb_array")
+    ```
+    ``layout`` (a :class:`Layout` or a mapping of :func:`build_layout` arguments), ``route``
+    (waypoints), ``start_pose``, ``actors`` (:class:`ActorSpec` list), ``cart``, ``sensors``,
+    ``safety``, ``reward``, ``sim`` (config objects or mappings of overrides), ``episodes`` (an
+    :class:`EpisodeSource`, e.g. a scenario, drawn from at each reset).
+
+    ## Version History
+    * v0: first release.
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
+
+    def __init__(
+        self,
+        render_mode: str | None = None,
+        layout: Layout | Mapping[str, Any] | None = None,
+        route: Sequence[Sequence[float]] | Route | None = None,
+        start_pose: Sequence[float] | None = None,
+        actors: Sequence[ActorSpec] = (),
+        cart: CartConfig | Mapping[str, Any] | None = None,
+        sensors: SensorConfig | Mapping[str, Any] | None = None,
+        safety: SafetyConfig | Mapping[str, Any] | None = None,
+        reward: RewardConfig | Mapping[str, Any] | None = None,
+        sim: SimConfig | Mapping[str, Any] | None = None,
+        episodes: EpisodeSource | Callable[..., EpisodeSpec] | None = None,
+        corner_radius_m: float = DEFAULT_CORNER_RADIUS_M,
+        start_jitter: Sequence[float] = (0.3, 0.1, math.radians(3.0)),
+    ) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode {render_mode!r} is not one of {self.metadata['render_modes']}")
+        self.render_mode = render_mode
+        self.cart_config: CartConfig = _config(CartConfig, cart, "cart")
+        self.sensor_config: SensorConfig = _config(SensorConfig, sensors, "sensors")
+        self.safety_config: SafetyConfig = _config(SafetyConfig, safety, "safety")
+        self.reward_config: RewardConfig = _config(RewardConfig, reward, "reward")
+        self.sim_config: SimConfig = _config(SimConfig, sim, "sim")
+        self._check_tunnelling()
+        self._episodes = episodes
+        if episodes is None:
+            if isinstance(layout, Mapping):
+                layout = build_layout(**layout)
+            lay = layout if layout is not None else default_house()
+            if not isinstance(lay, Layout):
+                raise TypeError(
+                    f"layout must be a Layout or a mapping of build_layout arguments, got {type(lay).__name__}"
+                )
+            rt = route_from(route if route is not None else DEFAULT_ROUTE, corner_radius_m)
+            if start_pose is None:
+                h = float(rt.heading_rad[0])
+                start_pose = (float(rt.xy[0, 0]), float(rt.xy[0, 1]), h)
+            self._fixed = EpisodeSpec(
+                lay,
+                rt,
+                tuple(float(v) for v in start_pose),
+                0.0,
+                tuple(actors),
+                start_jitter=tuple(float(v) for v in start_jitter),
+            )
+            for corner in (-1.0, 1.0):  # the start is valid wherever the jitter puts it
+                self._check_episode(self._fixed, self._jittered(self._fixed, corner, corner, corner))
+                self._check_episode(self._fixed, self._jittered(self._fixed, corner, -corner, corner))
+        else:
+            self._fixed = None
+        n = self.sensor_config.n_beams
+        self._n_obs = n + 10
+        low = np.concatenate([np.zeros(n), [0.0, -1, -1, -1, -1, -1, -1, -1, -1, 0]]).astype(np.float32)
+        high = np.ones(self._n_obs, dtype=np.float32)
+        self.observation_space = spaces.Box(low, high, dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self._renderer = None
+        self.overlay: dict[str, np.ndarray] = {}
+        self.episode: EpisodeSpec | None = None
+        self.world: World | None = None
+
+    # ------------------------------------------------------------------ checks
+    def _check_tunnelling(self) -> None:
+        step = self.cart_config.max_speed_mps * self.sim_config.dt_physics_s
+        if step > 0.1:  # the thinnest solid thing is a 0.3 m pillar; a person is 0.6 m across
+            raise ValueError(
+                f"the cart could move {step:.3f} m in one physics substep; raise physics_hz so it stays "
+                "below 0.1 m, or contacts could be missed"
+            )
+
+    @staticmethod
+    def _jittered(ep: EpisodeSpec, ua: float, uc: float, uh: float) -> tuple[float, float, float]:
+        x, y, h = ep.start_pose
+        ja, jc, jh = ep.start_jitter
+        c, s = math.cos(h), math.sin(h)
+        return (x + ua * ja * c - uc * jc * s, y + ua * ja * s + uc * jc * c, h + uh * jh)
+
+    def _check_episode(self, ep: EpisodeSpec, pose: tuple[float, float, float] | None = None) -> None:
+        cfg = self.cart_config
+        x, y, h = pose if pose is not None else ep.start_pose
+        corners = rect_corners(x, y, h, cfg.rear_overhang_m, cfg.front_from_rear_axle_m, 0.5 * cfg.width_m)
+        problems = []
+        import shapely  # local: only needed for this one check
+
+        footprint = shapely.Polygon(corners)
+        if not ep.layout.hall_polygon().contains(footprint):
+            problems.append(f"start pose ({x:.2f}, {y:.2f}, {math.degrees(h):.0f} deg) puts the cart outside the hall")
+        for kind, b in ep.layout.obstacles():
+            if b.polygon().intersects(footprint):
+                problems.append(f"start pose ({x:.2f}, {y:.2f}) puts the cart inside {kind} '{b.name}'")
+        for a in ep.actors:
+            p = ep.layout.point_problem(*a.route[0], radius_m=0.0)
+            if p:
+                problems.append(f"actor '{a.name}' starts at an invalid place: {p}")
+        if problems:
+            raise LayoutError(problems, "episode")
+
+    # ------------------------------------------------------------------ read-only views for policies
+    @property
+    def layout(self) -> Layout:
+        return (self.episode or self._fixed or self._require_reset()).layout
+
+    @property
+    def route(self) -> Route:
+        return (self.episode or self._fixed or self._require_reset()).route
+
+    def _require_reset(self):
+        raise RuntimeError("call reset() first: this env draws its layout and route per episode")
+
+    # ------------------------------------------------------------------ gym API
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        options = options or {}
+        if self._episodes is None:
+            ep = self._fixed
+        else:
+            sample = getattr(self._episodes, "sample", self._episodes)
+            ep = sample(self.np_random, options.get("scenario_seed"))
+            self._check_episode(ep)
+        self.episode = ep
+        x, y, h = ep.start_pose
+        if any(ep.start_jitter):
+            x, y, h = self._jittered(ep, *self.np_random.uniform(-1.0, 1.0, 3))
+        self._cart = Cart(self.cart_config, x, y, h, ep.start_speed_mps)
+        self._actors = make_actors(ep.actors)
+        self.world = World(ep.layout, self._cart, self._actors)
+        segs, kinds = self.world.static_segments()
+        self._lidar = Lidar(self.sensor_config, segs)
+        self._monitor = SafetyMonitor(self.safety_config, segs, kinds)
+        self._route = ep.route
+        self._route_idx, self._s, _ = ep.route.project(x, y)
+        self._prev_accel = 0.0
+        self._steps = 0
+        self._contact = None
+        self._last_scan = None
+        self.overlay = {}
+        obs, info = self._observe()
+        info["route_xy"] = ep.route.xy.copy()
+        if self.render_mode == "human":
+            self.render()
+        return obs, info
+
+    def step(self, action):
+        if self.world is None:
+            raise RuntimeError("call reset() before step()")
+        a = np.asarray(action, dtype=np.float64).reshape(-1)
+        if a.shape != (2,):
+            raise ValueError(f"action must have shape (2,), got {np.shape(action)}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action contains NaN or inf: {action!r}")
+        u_a, u_s = float(min(max(a[0], -1.0), 1.0)), float(min(max(a[1], -1.0), 1.0))
+        accel_cmd, steer_target = action_to_controls(u_a, u_s, self.cart_config)
+        sim = self.sim_config
+        dt = sim.dt_physics_s
+        cart = self._cart
+        steer_before = cart.steer
+        n_contacts = len(self.world.contacts)
+        for _ in range(sim.substeps):
+            self.world.step(accel_cmd, steer_target, dt)
+            if len(self.world.contacts) > n_contacts and sim.terminate_on_contact:
+                break
+        self._steps += 1
+        new_contacts = self.world.contacts[n_contacts:]
+        if new_contacts and self._contact is None:
+            c = new_contacts[0]
+            self._contact = {"kind": c.kind, "name": c.name, "time_s": c.time_s}
+        s_before = self._s
+        obs, info = self._observe()
+        dtc = sim.dt_control_s
+        jerk = (cart.accel - self._prev_accel) / dtc
+        self._prev_accel = cart.accel
+        steer_rate = (cart.steer - steer_before) / dtc
+        info["cart"]["steer_rate_radps"] = steer_rate
+        info["cart"]["jerk_mps3"] = jerk
+        success = self._arrived()
+        contact = bool(new_contacts)
+        rc = self.reward_config
+        safety = info["safety"]
+        zone = 0.0
+        ds = self.safety_config.safety_distance_m
+        if safety["long_gap_m"] < ds:
+            zone = (ds - safety["long_gap_m"]) / ds * cart.speed / self.cart_config.max_speed_mps
+        terms = {
+            "progress": rc.progress_per_m * (self._s - s_before),
+            "goal": rc.goal if success else 0.0,
+            "contact": -rc.contact if contact else 0.0,
+            "safety_zone": -rc.safety_zone * zone * dtc,
+            "violation": -rc.violation * info["cost"] * dtc,
+            "lateral": -rc.lateral_per_m2 * info["route"]["cross_track_m"] ** 2 * dtc,
+            "harsh_accel": -rc.harsh_accel * jerk * jerk * dtc,
+            "harsh_steer": -rc.harsh_steer * (steer_rate / self.cart_config.max_steer_rate_radps) ** 2 * dtc,
+            "time": -rc.time * dtc,
+        }
+        reward = float(sum(terms.values()))
+        info["reward_terms"] = terms
+        info["is_success"] = success
+        terminated = success or (contact and sim.terminate_on_contact)
+        if self.render_mode == "human":
+            self.render()
+        return obs, reward, terminated, False, info
+
+    # ------------------------------------------------------------------ observation & info
+    def _arrived(self) -> bool:
+        sim = self.sim_config
+        gx, gy = self._route.goal_xy
+        return (
+            self._route.length_m - self._s <= sim.goal_tolerance_m
+            and math.hypot(self._cart.x - gx, self._cart.y - gy) <= sim.goal_max_offset_m
+        )
+
+    def _observe(self):
+        cart, cfg, sim, route = self._cart, self.cart_config, self.sim_config, self._route
+        x, y, h = cart.x, cart.y, cart.heading
+        self._route_idx, self._s, lateral = route.project(x, y, hint=self._route_idx)
+        i = self._route_idx
+        herr = float((h - route.heading_rad[i] + math.pi) % (2 * math.pi) - math.pi)
+        ranges = self._lidar.scan(x, y, h, self._actors, self.np_random)
+        self._last_scan = ranges
+        _, _, _, k_ahead = route.sample(self._s + np.asarray(sim.curvature_lookahead_m))
+        r_min = cfg.min_turn_radius_m
+        obs = np.empty(self._n_obs, dtype=np.float32)
+        n = len(ranges)
+        obs[:n] = ranges / self.sensor_config.max_range_m
+        obs[n] = cart.speed / cfg.max_speed_mps
+        obs[n + 1] = cart.steer / cfg.max_steer_rad
+        obs[n + 2] = cart.accel / cfg.emergency_brake_mps2
+        obs[n + 3] = lateral / sim.cross_track_scale_m
+        obs[n + 4] = math.sin(herr)
+        obs[n + 5] = math.cos(herr)
+        obs[n + 6 : n + 9] = k_ahead * r_min
+        obs[n + 9] = (route.length_m - self._s) / route.length_m
+        np.clip(obs, self.observation_space.low, self.observation_space.high, out=obs)
+        corners = rect_corners(x, y, h, cfg.rear_overhang_m, cfg.front_from_rear_axle_m, 0.5 * cfg.width_m)
+        safety = self._monitor.figures(
+            corners, (x, y), h, cfg.front_from_rear_axle_m, 0.5 * cfg.width_m, self._actors, route, i, self._s
+        )
+        contact_now = self._contact is not None
+        if contact_now:
+            key = {"person": "gap_person_m", "agv": "gap_agv_m", "bed": "gap_crops_m"}.get(self._contact["kind"])
+            if key:
+                safety[key] = 0.0
+            safety["gap_static_m" if self._contact["kind"] not in ("person", "agv") else key] = 0.0
+        sc = self.safety_config
+        near = min(safety["gap_person_m"], safety["gap_agv_m"])
+        cost = 1.0 if contact_now or (near < sc.cost_gap_m and cart.speed > sc.cost_min_speed_mps) else 0.0
+        mount = self._lidar.mount(x, y, h)
+        info = {
+            "time_s": self.world.time_s,
+            "cart": {
+                "x_m": x,
+                "y_m": y,
+                "heading_rad": (h + math.pi) % (2 * math.pi) - math.pi,
+                "speed_mps": cart.speed,
+                "steer_rad": cart.steer,
+                "accel_mps2": cart.accel,
+                "odometer_m": cart.odometer_m,
+            },
+            "perception": perceive(self.sensor_config, mount, self._actors),
+            "route": {
+                "s_m": self._s,
+                "length_m": route.length_m,
+                "cross_track_m": lateral,
+                "heading_error_rad": herr,
+                "progress": self._s / route.length_m,
+                "index": i,
+            },
+            "safety": safety,
+            "cost": cost,
+            "contact": self._contact,
+        }
+        return obs, info
+
+    # ------------------------------------------------------------------ rendering
+    def set_overlay(self, **paths: np.ndarray) -> None:
+        """Extra polylines (name -> (N, 2) world points) for the renderer, e.g. a planner's plan."""
+        self.overlay = {k: np.asarray(v, float) for k, v in paths.items() if v is not None}
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
+            return None
+        if self._renderer is None:
+            from greenspray_env.render import Renderer
+
+            self._renderer = Renderer(self.render_mode, fps=self.metadata["render_fps"])
+        return self._renderer.draw(self)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    # ------------------------------------------------------------------ pickling
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_renderer"] = None
+        return state

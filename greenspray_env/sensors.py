@@ -1,0 +1,103 @@
+"""Sensing: a 2-D lidar and a perception list of tracked objects in range.
+
+Lidar (defaults ours): ``n_beams`` beams evenly over ``fov_deg`` from a mount on the cart's axis,
+ranges to the first hit among every static edge, wall, person and AGV, capped at ``max_range_m``.
+Computed by vectorised ray casting (one numpy pass over beams x nearby edges) rather than one
+pymunk query per beam; the test suite checks the two agree. Optional Gaussian range noise is drawn
+from the env's generator.
+
+Perception: every actor whose footprint comes within ``perception_range_m`` of the mount, as
+plain dicts (pose, velocity, footprint, class, track id): what a tracker would give, not the
+actors' scripts.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from greenspray_env.actors import Actor
+from greenspray_env.geometry import polygon_segments, ray_cast, rect_corners
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    n_beams: int = 64
+    max_range_m: float = 8.0
+    fov_deg: float = 360.0
+    mount_x_m: float = 0.395  # along the heading from the rear axle: the body centre (ours)
+    range_noise_std_m: float = 0.0
+    perception_range_m: float = 8.0
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.n_beams, int) and self.n_beams >= 1):
+            raise ValueError(f"SensorConfig.n_beams must be a positive int, got {self.n_beams!r}")
+        for name in ("max_range_m", "fov_deg", "perception_range_m"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"SensorConfig.{name} must be > 0, got {getattr(self, name)}")
+        if self.range_noise_std_m < 0:
+            raise ValueError("SensorConfig.range_noise_std_m must be >= 0")
+
+    def beam_angles(self) -> np.ndarray:
+        """Beam angles in the cart frame (rad), counter-clockwise from straight ahead."""
+        fov = math.radians(self.fov_deg)
+        if self.fov_deg >= 360.0:
+            return -math.pi + fov * np.arange(self.n_beams) / self.n_beams
+        if self.n_beams == 1:
+            return np.zeros(1)
+        return np.linspace(-0.5 * fov, 0.5 * fov, self.n_beams)
+
+
+class Lidar:
+    def __init__(self, cfg: SensorConfig, static_segments: np.ndarray) -> None:
+        self.cfg = cfg
+        self._angles = cfg.beam_angles()
+        self._static = static_segments
+        lo = np.minimum(static_segments[:, 0:2], static_segments[:, 2:4])
+        hi = np.maximum(static_segments[:, 0:2], static_segments[:, 2:4])
+        self._lo, self._hi = lo, hi
+
+    def mount(self, x: float, y: float, heading: float) -> tuple[float, float]:
+        m = self.cfg.mount_x_m
+        return x + m * math.cos(heading), y + m * math.sin(heading)
+
+    def scan(
+        self, x: float, y: float, heading: float, actors: list[Actor], rng: np.random.Generator | None = None
+    ) -> np.ndarray:
+        """Ranges (n_beams,) in metres from the mount on a cart at rear-axle pose (x, y, heading)."""
+        ox, oy = self.mount(x, y, heading)
+        r = self.cfg.max_range_m
+        near = np.all((self._hi >= (ox - r, oy - r)) & (self._lo <= (ox + r, oy + r)), axis=1)
+        segs = self._static[near]
+        circles = []
+        boxes = []
+        for a in actors:
+            if a.kind == "person":
+                circles.append((a.x, a.y, a.spec.radius_m))
+            else:
+                s = a.spec
+                boxes.append(
+                    polygon_segments(
+                        rect_corners(a.x, a.y, a.heading, 0.5 * s.length_m, 0.5 * s.length_m, 0.5 * s.width_m)
+                    )
+                )
+        if boxes:
+            segs = np.vstack([segs, *boxes])
+        ang = self._angles + heading
+        dirs = np.column_stack([np.cos(ang), np.sin(ang)])
+        ranges = ray_cast((ox, oy), dirs, r, segs, np.asarray(circles, float).reshape(-1, 3))
+        if self.cfg.range_noise_std_m > 0 and rng is not None:
+            ranges = np.clip(ranges + rng.normal(0.0, self.cfg.range_noise_std_m, ranges.shape), 0.0, r)
+        return ranges
+
+
+def perceive(cfg: SensorConfig, mount_xy: tuple[float, float], actors: list[Actor]) -> list[dict]:
+    """Tracked objects whose footprint is within range of the mount (plain dicts, world frame)."""
+    ox, oy = mount_xy
+    out = []
+    for a in actors:
+        if math.hypot(a.x - ox, a.y - oy) - a.spec.bounding_radius_m <= cfg.perception_range_m:
+            out.append(a.as_perceived())
+    return out

@@ -1,0 +1,96 @@
+"""The pymunk world: static geometry of a layout, the cart, the actors, and contact events.
+
+A fresh ``pymunk.Space`` is built for every episode. The cart is a dynamic body whose velocity the
+kinematic model sets each substep; actors are kinematic bodies moved by their scripts; beds,
+pillars, clutter and walls are static shapes. A contact begin-callback records each new contact
+as a :class:`Contact` (what the cart touched, and when) and disables the collision response, so
+the kinematic model stays the single source of the cart's motion. ``step()`` of the env turns the
+recorded events into termination and reward; the callback itself decides nothing.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pymunk
+
+from greenspray_env.actors import Actor
+from greenspray_env.cart import CART_COLLISION_TYPE, Cart
+from greenspray_env.geometry import polygon_segments
+from greenspray_env.layout import Layout
+
+STATIC_COLLISION_TYPES = {"wall": 1, "bed": 2, "pillar": 3, "clutter": 4}
+
+
+@dataclass(frozen=True)
+class Contact:
+    """One contact of the cart: the class of what it touched, its name, and the sim time."""
+
+    kind: str  # "wall" | "bed" | "pillar" | "clutter" | "person" | "agv"
+    name: str
+    time_s: float
+
+
+class World:
+    """Owns the space and everything in it; advanced by :meth:`step` in fixed substeps."""
+
+    def __init__(self, layout: Layout, cart: Cart, actors: Sequence[Actor]) -> None:
+        self.layout = layout
+        self.space = pymunk.Space()
+        self.space.gravity = (0.0, 0.0)
+        self.cart = cart
+        self.actors = list(actors)
+        self.time_s = 0.0
+        self._substeps = 0
+        self.contacts: list[Contact] = []
+        self._labels: dict[pymunk.Shape, tuple[str, str]] = {}
+        static = self.space.static_body
+        for kind, b in layout.obstacles():
+            shape = pymunk.Poly(static, b.corners())
+            shape.collision_type = STATIC_COLLISION_TYPES[kind]
+            self.space.add(shape)
+            self._labels[shape] = (kind, b.name)
+        for i, (p0, p1) in enumerate(layout.wall_segments()):
+            shape = pymunk.Segment(static, p0, p1, 0.0)
+            shape.collision_type = STATIC_COLLISION_TYPES["wall"]
+            self.space.add(shape)
+            self._labels[shape] = ("wall", f"wall{i}")
+        cart.add_to(self.space)
+        for a in self.actors:
+            a.add_to(self.space)
+            self._labels[a.shape] = (a.kind, a.spec.name or f"{a.kind}{a.track_id}")
+        self.space.on_collision(CART_COLLISION_TYPE, None, begin=self._on_begin)
+
+    def _on_begin(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data) -> None:
+        a, b = arbiter.shapes
+        other = b if a is self.cart.shape else a
+        kind, name = self._labels.get(other, ("unknown", "?"))
+        self.contacts.append(Contact(kind, name, self._t_end))
+        arbiter.process_collision = False
+
+    def step(self, accel_cmd: float, steer_target: float, dt: float) -> None:
+        """One physics substep: actuators and scripts advance, pymunk integrates and collides."""
+        t = self.time_s
+        for a in self.actors:
+            a.advance(t, dt)
+        self.cart.apply(accel_cmd, steer_target, dt)
+        self._t_end = (self._substeps + 1) * dt  # contacts found in this step are stamped with its end
+        self.space.step(dt)
+        self.cart.sync()
+        self._substeps += 1
+        self.time_s = self._substeps * dt
+
+    # ------------------------------------------------------------------ static data
+    def static_segments(self) -> tuple[np.ndarray, list[str]]:
+        """Edges (S, 4) of every static obstacle and wall, with the class of each edge."""
+        segs, kinds = [], []
+        for kind, b in self.layout.obstacles():
+            e = polygon_segments(np.asarray(b.corners()))
+            segs.append(e)
+            kinds += [kind] * len(e)
+        for p0, p1 in self.layout.wall_segments():
+            segs.append(np.array([[*p0, *p1]], dtype=float))
+            kinds.append("wall")
+        return np.vstack(segs), kinds
