@@ -1,0 +1,371 @@
+"""Grid A*: the paper's traditional baseline (Eq. 1) and its improved A* (Table 1, Eq. 2).
+
+Both search the occupancy grid inflated by the cart's half-width (a cell is free when its
+clearance is at least the half-width), so the path point stands for a disc as wide as the cart.
+
+Traditional A* (paper section 2.1, Eq. 1): ``f = g + h``, 8-connected, octile step costs and
+octile heuristic, no corner cutting (a diagonal step needs both orthogonal neighbours free).
+
+Improved A* (paper section 2.2, optimisation (1)):
+
+* Five search directions (Fig 1, Table 1). With the paper's numbering ``n1 n2 n3 / n4 . n5 /
+  n6 n7 n8`` we put ``n2`` at +y (world north) and ``n5`` at +x, so alpha, the direction from
+  the current node to the goal, is a bearing measured from +y towards +x. Each node expands the
+  neighbour direction at the centre of alpha's sector plus those at +/-45 and +/-90 degrees; the
+  three behind are dropped. ``sectors="nearest"`` (the default, SPEC.md's "natural reading"):
+  the centre is the neighbour direction nearest alpha, eight 45-degree sectors.
+  ``sectors="table1"``: the literal table, six 60-degree sectors with centres n2, n3, n8, n7, n6,
+  n1 (no sector is centred on n5 or n4).
+* Completeness fallback (ours): when pruning empties the open list (a route that must lead away
+  from the goal: serpentines, dead-end aisles), the dropped neighbours of every node expanded so
+  far are admitted; the search then continues with five directions. Those re-expansions are
+  counted in ``fallback_expansions``, apart from ``expanded_nodes``.
+* Dynamic heuristic weight (Eq. 2), read as ``f(k) = g(k) + [1 + D(k) / (1 + beta d(k))] h(k)``:
+  ``D(k)`` the Euclidean distance from k to the goal, ``d(k)`` the channel width at k, taken as
+  twice the clearance at k, ``beta`` a weight (the paper gives no value; 1 per metre is ours).
+  ``weight_mode="metres"``: D in metres, as printed. ``weight_mode="normalised"`` (ours): D
+  divided by the start-goal distance D0, so the weight stays within [1, 2]. ``h`` is the octile
+  distance. The weighted search does not reopen closed nodes (ordinary weighted A*).
+* Centre-line clearance penalty on the step cost (ours, off by default and off for Table 2):
+  each step costs ``length * (1 + w * max(0, 1 - c / c_ref))``, c the clearance at the new cell.
+
+Ties on f are broken towards the smaller h (ours; it only changes which of equal-cost paths wins
+and how many nodes are expanded).
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import time
+from array import array
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from planners.grid import OccupancyGrid
+from planners.types import PlanningError, VehicleGeometry
+
+SQRT2 = math.sqrt(2.0)
+_VEHICLE = VehicleGeometry()  # the default cart (a frozen value, not a tunable)
+
+# Neighbour directions in the paper's numbering n1..n8 (index 0..7): (dx, dy) in cells.
+# n1 n2 n3 / n4 . n5 / n6 n7 n8 with n2 = +y (north), n5 = +x (east).
+_DIRS: tuple[tuple[int, int], ...] = (
+    (-1, 1), (0, 1), (1, 1),
+    (-1, 0), (1, 0),
+    (-1, -1), (0, -1), (1, -1),
+)
+# Bearing of each direction (degrees from +y towards +x): n1=315, n2=0, n3=45, n4=270, n5=90,
+# n6=225, n7=180, n8=135.
+_BEARING_DEG = tuple(math.degrees(math.atan2(dx, dy)) % 360.0 for dx, dy in _DIRS)
+
+
+def _five_around(centre_bearing_deg: float) -> tuple[int, ...]:
+    """Directions within 90 degrees of a centre bearing (the centre, +/-45, +/-90)."""
+    keep = []
+    for k, b in enumerate(_BEARING_DEG):
+        diff = abs((b - centre_bearing_deg + 180.0) % 360.0 - 180.0)
+        if diff <= 90.0 + 1e-9:
+            keep.append(k)
+    return tuple(keep)
+
+
+#: sectors="nearest": 8 sectors of 45 degrees centred on each neighbour direction.
+_NEAREST_SECTORS: tuple[tuple[int, ...], ...] = tuple(_five_around(45.0 * i) for i in range(8))
+#: sectors="table1": Table 1 as printed, six sectors of 60 degrees starting at [330, 30).
+_TABLE1_SECTORS: tuple[tuple[int, ...], ...] = (
+    (0, 1, 2, 3, 4),  # [330, 30): n1 n2 n3 n4 n5
+    (0, 1, 2, 4, 7),  # [30, 90): n1 n2 n3 n5 n8
+    (2, 4, 5, 6, 7),  # [90, 150): n3 n5 n6 n7 n8
+    (3, 4, 5, 6, 7),  # [150, 210): n4 n5 n6 n7 n8
+    (0, 3, 5, 6, 7),  # [210, 270): n1 n4 n6 n7 n8
+    (0, 1, 2, 3, 5),  # [270, 330): n1 n2 n3 n4 n6
+)
+
+
+# ---------------------------------------------------------------------------- errors
+class StartOccupiedError(PlanningError):
+    """The start lies in an occupied (or inflated) cell."""
+
+
+class GoalOccupiedError(PlanningError):
+    """The goal lies in an occupied (or inflated) cell."""
+
+
+class OffMapError(PlanningError):
+    """The start or the goal lies outside the grid."""
+
+
+class NoPathError(PlanningError):
+    """The goal cannot be reached from the start on the inflated grid."""
+
+
+# ---------------------------------------------------------------------------- config / result
+@dataclass(frozen=True)
+class AStarConfig:
+    """Settings of one A* search. Defaults: the improved A* as Table 2 is reproduced."""
+
+    method: Literal["improved", "traditional"] = "improved"
+    #: inflation radius of the grid (m); None: the vehicle's half-width.
+    inflation_m: float | None = None
+    #: improved only: "nearest" (8 sectors, default) or "table1" (Table 1's six sectors as printed).
+    sectors: Literal["nearest", "table1"] = "nearest"
+    #: improved only: admit dropped directions when the open list empties (ours).
+    completeness_fallback: bool = True
+    #: improved only: Eq. 2's dynamic heuristic weight.
+    dynamic_weight: bool = True
+    #: "metres" (D as printed) or "normalised" (D / D0, ours).
+    weight_mode: Literal["metres", "normalised"] = "metres"
+    #: Eq. 2's beta (per metre of channel width; ours: the paper gives no value).
+    beta_per_m: float = 1.0
+    #: centre-line clearance penalty weight on the step cost (ours); 0 switches it off.
+    clearance_penalty_weight: float = 0.0
+    #: clearance (m) from which the penalty is zero (ours).
+    clearance_penalty_ref_m: float = 0.8
+
+    def __post_init__(self) -> None:
+        if self.method not in ("improved", "traditional"):
+            raise ValueError(f"AStarConfig.method must be 'improved' or 'traditional', got {self.method!r}")
+        if self.sectors not in ("nearest", "table1"):
+            raise ValueError(f"AStarConfig.sectors must be 'nearest' or 'table1', got {self.sectors!r}")
+        if self.weight_mode not in ("metres", "normalised"):
+            raise ValueError(f"AStarConfig.weight_mode must be 'metres' or 'normalised', got {self.weight_mode!r}")
+        if self.beta_per_m < 0 or self.clearance_penalty_weight < 0:
+            raise ValueError("AStarConfig.beta_per_m and clearance_penalty_weight must be >= 0")
+        if self.clearance_penalty_ref_m <= 0:
+            raise ValueError("AStarConfig.clearance_penalty_ref_m must be > 0")
+        if self.inflation_m is not None and self.inflation_m < 0:
+            raise ValueError(f"AStarConfig.inflation_m must be >= 0, got {self.inflation_m}")
+
+
+@dataclass(frozen=True, eq=False)
+class AStarResult:
+    """A found path (world frame, metres) and what the search cost."""
+
+    xy_m: np.ndarray  # (N, 2): the exact start, the cell centres between, the exact goal
+    cells: np.ndarray  # (N, 2) int: (ix, iy) of each cell on the path
+    expanded_nodes: int  # nodes popped and expanded (in the paper's sense)
+    fallback_expansions: int  # closed nodes re-expanded for their dropped directions (ours)
+    time_s: float  # wall time of the search, including the grid preparation
+    cost: float  # g of the goal (m, plus the clearance penalty if any)
+    method: str
+
+    @property
+    def length_m(self) -> float:
+        return float(np.sum(np.hypot(*np.diff(self.xy_m, axis=0).T)))
+
+
+# ---------------------------------------------------------------------------- search space
+@dataclass(frozen=True, eq=False)
+class SearchSpace:
+    """A grid prepared for the search loop: padded flat byte mask and clearance (ours).
+
+    Build it once per grid and inflation with :func:`prepare` to take its cost out of repeated
+    searches; :func:`astar` builds one itself when none is given.
+    """
+
+    grid: OccupancyGrid
+    inflation_m: float
+    free: bytes  # padded (ny + 2) x (nx + 2), row-major: 1 = free after inflation
+    clearance: array  # same layout, metres (0 on the border)
+    width: int  # nx + 2
+
+    def index(self, ix: int, iy: int) -> int:
+        return (iy + 1) * self.width + (ix + 1)
+
+
+def prepare(grid: OccupancyGrid, inflation_m: float) -> SearchSpace:
+    """Pad the inflated grid with a blocked border so the loop needs no bounds checks."""
+    free = np.pad(~grid.inflated(inflation_m), 1, constant_values=False)
+    clear = np.pad(grid.clearance_m, 1, constant_values=0.0)
+    c = array("d")
+    c.frombytes(np.ascontiguousarray(clear, dtype=np.float64).tobytes())
+    return SearchSpace(grid, float(inflation_m), free.astype(np.uint8).tobytes(), c, free.shape[1])
+
+
+def _cell_of(grid: OccupancyGrid, xy: np.ndarray | tuple[float, float], what: str) -> tuple[int, int]:
+    p = np.asarray(xy, dtype=float).reshape(-1)
+    if p.shape != (2,) or not np.all(np.isfinite(p)):
+        raise OffMapError(f"{what} must be a finite (x, y) point in metres, got {xy!r}")
+    ix, iy = grid.world_to_cell(p)
+    if not bool(grid.in_bounds(ix, iy)):
+        raise OffMapError(f"{what} ({p[0]:.3f}, {p[1]:.3f}) m lies outside the grid {grid.bounds_m}")
+    return int(ix), int(iy)
+
+
+# ---------------------------------------------------------------------------- search
+def astar(
+    grid: OccupancyGrid,
+    start: np.ndarray | tuple[float, float],
+    goal: np.ndarray | tuple[float, float],
+    config: AStarConfig = AStarConfig(),
+    vehicle: VehicleGeometry = _VEHICLE,
+    space: SearchSpace | None = None,
+) -> AStarResult:
+    """Plan from ``start`` to ``goal`` (world frame, metres) on the inflated grid.
+
+    Raises :class:`OffMapError`, :class:`StartOccupiedError`, :class:`GoalOccupiedError` or
+    :class:`NoPathError` (all :class:`~planners.types.PlanningError`) instead of returning a
+    path that is not one.
+    """
+    t0 = time.perf_counter()
+    inflation = vehicle.half_width_m if config.inflation_m is None else config.inflation_m
+    if space is None or space.grid is not grid or space.inflation_m != inflation:
+        space = prepare(grid, inflation)
+    sx, sy = _cell_of(grid, start, "start")
+    gx, gy = _cell_of(grid, goal, "goal")
+    s_idx, g_idx = space.index(sx, sy), space.index(gx, gy)
+    if not space.free[s_idx]:
+        raise StartOccupiedError(
+            f"start ({sx}, {sy}) is occupied or within {inflation:.3f} m of an obstacle "
+            f"(clearance {grid.clearance_m[sy, sx]:.3f} m)"
+        )
+    if not space.free[g_idx]:
+        raise GoalOccupiedError(
+            f"goal ({gx}, {gy}) is occupied or within {inflation:.3f} m of an obstacle "
+            f"(clearance {grid.clearance_m[gy, gx]:.3f} m)"
+        )
+    path_idx, expanded, fallback, cost = _search(space, s_idx, g_idx, config)
+    W = space.width
+    cells = np.array([(i % W - 1, i // W - 1) for i in path_idx], dtype=np.intp)
+    xy = grid.cell_to_world(cells[:, 0], cells[:, 1])
+    xy[0] = np.asarray(start, dtype=float).reshape(2)
+    xy[-1] = np.asarray(goal, dtype=float).reshape(2)
+    if len(xy) == 1:  # start and goal in one cell
+        xy = np.vstack([xy, np.asarray(goal, dtype=float).reshape(1, 2)])
+        cells = np.vstack([cells, cells])
+    return AStarResult(
+        xy_m=xy,
+        cells=cells,
+        expanded_nodes=expanded,
+        fallback_expansions=fallback,
+        time_s=time.perf_counter() - t0,
+        cost=cost,
+        method=config.method,
+    )
+
+
+def _search(  # noqa: C901 - one tight loop, kept in one piece for speed
+    space: SearchSpace, s_idx: int, g_idx: int, config: AStarConfig
+) -> tuple[list[int], int, int, float]:
+    """The loop itself over flat padded indices. Returns (path, expanded, fallback, cost)."""
+    W = space.width
+    n_cells = len(space.free)
+    res = space.grid.resolution_m
+    free = space.free
+    clear = space.clearance
+    # per direction: (offset, step length, orthogonal offsets for the corner-cutting test or 0)
+    moves = [
+        (dx + dy * W, res * (SQRT2 if dx and dy else 1.0), dx if dy else 0, dy * W if dx else 0)
+        for dx, dy in _DIRS
+    ]
+    improved = config.method == "improved"
+    if improved:
+        sectors = _NEAREST_SECTORS if config.sectors == "nearest" else _TABLE1_SECTORS
+        sec_width = 360.0 / len(sectors)
+        sec_shift = 0.5 * sec_width if config.sectors == "nearest" else 30.0
+        kept = [tuple(moves[k] for k in s) for s in sectors]
+        dropped = [tuple(moves[k] for k in range(8) if k not in s) for s in sectors]
+    else:
+        kept, dropped, sec_width, sec_shift = [tuple(moves)], [()], 360.0, 0.0
+    n_sec = len(kept)
+    all_moves = tuple(moves)
+    dyn = improved and config.dynamic_weight
+    beta2 = 2.0 * config.beta_per_m
+    pen_w = config.clearance_penalty_weight
+    pen_ref = config.clearance_penalty_ref_m
+    gx, gy = g_idx % W, g_idx // W
+    d0 = res * math.hypot(s_idx % W - gx, s_idx // W - gy)
+    d_scale = res / d0 if (config.weight_mode == "normalised" and d0 > 0) else res
+    k_oct = SQRT2 - 2.0
+    atan2, hypot, degrees, inf = math.atan2, math.hypot, math.degrees, math.inf
+    push, pop = heapq.heappush, heapq.heappop
+
+    g = [inf] * n_cells
+    parent = [-1] * n_cells
+    closed = bytearray(n_cells)
+    pruned: list[int] = []  # expanded with some directions dropped, not yet re-expanded
+    g[s_idx] = 0.0
+    heap: list[tuple[float, float, int]] = [(0.0, 0.0, s_idx)]
+    expanded = 0
+    fallback = 0
+    found = False
+
+    def relax(cur: int, gc: float, dirs: tuple[tuple[int, float, int, int], ...]) -> None:
+        for off, c, ox, oy in dirs:
+            nb = cur + off
+            if not free[nb] or closed[nb]:
+                continue
+            if ox and not (free[cur + ox] and free[cur + oy]):
+                continue
+            if pen_w:
+                c *= 1.0 + pen_w * max(0.0, 1.0 - clear[nb] / pen_ref)
+            ng = gc + c
+            if ng < g[nb]:
+                g[nb] = ng
+                parent[nb] = cur
+                dx = abs(nb % W - gx)
+                dy = abs(nb // W - gy)
+                h = res * (dx + dy + k_oct * (dx if dx < dy else dy))
+                if dyn:
+                    push(heap, (ng + (1.0 + d_scale * hypot(dx, dy) / (1.0 + beta2 * clear[nb])) * h, h, nb))
+                else:
+                    push(heap, (ng + h, h, nb))
+
+    while True:
+        if not heap:
+            if not (improved and config.completeness_fallback and pruned):
+                break
+            # completeness fallback (ours): admit the dropped neighbours of pruned nodes
+            batch, pruned = pruned, []
+            for cur in batch:
+                fallback += 1
+                a = degrees(atan2(gx - cur % W, gy - cur // W)) % 360.0
+                relax(cur, g[cur], dropped[int(((a + sec_shift) % 360.0) // sec_width) % n_sec])
+            continue
+        _, _, cur = pop(heap)
+        if closed[cur]:
+            continue
+        closed[cur] = 1
+        expanded += 1
+        if cur == g_idx:
+            found = True
+            break
+        if improved:
+            a = degrees(atan2(gx - cur % W, gy - cur // W)) % 360.0
+            dirs = kept[int(((a + sec_shift) % 360.0) // sec_width) % n_sec]
+            pruned.append(cur)
+        else:
+            dirs = all_moves
+        gc = g[cur]
+        for off, c, ox, oy in dirs:  # relax(), inlined for speed
+            nb = cur + off
+            if not free[nb] or closed[nb]:
+                continue
+            if ox and not (free[cur + ox] and free[cur + oy]):
+                continue
+            if pen_w:
+                c *= 1.0 + pen_w * max(0.0, 1.0 - clear[nb] / pen_ref)
+            ng = gc + c
+            if ng < g[nb]:
+                g[nb] = ng
+                parent[nb] = cur
+                dx = abs(nb % W - gx)
+                dy = abs(nb // W - gy)
+                h = res * (dx + dy + k_oct * (dx if dx < dy else dy))
+                if dyn:
+                    push(heap, (ng + (1.0 + d_scale * hypot(dx, dy) / (1.0 + beta2 * clear[nb])) * h, h, nb))
+                else:
+                    push(heap, (ng + h, h, nb))
+    if not found:
+        raise NoPathError(
+            f"no path on the grid inflated by {space.inflation_m:.3f} m "
+            f"({expanded} nodes expanded, {fallback} fallback re-expansions)"
+        )
+    path = [g_idx]
+    while parent[path[-1]] != -1:
+        path.append(parent[path[-1]])
+    path.reverse()
+    return path, expanded, fallback, g[g_idx]

@@ -1,0 +1,487 @@
+"""Redundant turning-point removal and adaptive cubic Bézier corners (paper section 2.2, (2)-(3)).
+
+Turning-point removal (Fig 2, 3): turning points are the raw grid path's vertices where the
+discrete second difference of the cell sequence is non-zero. From the start, link to each
+turning point in turn; while the straight link is free, the path between is dropped; at the
+first blocked link the last reachable point becomes the new anchor; on to the goal.
+"Free" is footprint-aware (ours, as SPEC.md asks): the link is sampled on the clearance map and
+every sample must keep ``half_width + safety_margin + corner_allowance`` from obstacles, so
+driving straight along it keeps the cart's whole width plus a margin clear, and the corner
+curves that follow have room to cut inside the corner. Where the free space is narrower than
+that (a tight passage), the required clearance is lowered step by step for that anchor only,
+never below the half-width (ours). If even the next turning point cannot be linked, it is
+taken as it is (the raw path is straight between consecutive turning points).
+
+Smoothing (Eq. 3-7, Fig 4): at each remaining corner B with incoming direction u1 and
+outgoing u2, a cubic Bézier ``q(tau) = (1-tau)^3 P0 + 3 tau (1-tau)^2 P1 + 3 tau^2 (1-tau) P2
++ tau^3 P3`` (Eq. 3) with ``P0 = B - d u1``, ``P1 = B - (1-lam) d u1``, ``P2 = B + (1-lam) d u2``,
+``P3 = B + d u2``: the ends lie on the adjacent segments and the end tangents along them (Eq. 4,
+5), so the path is tangent-continuous by construction. With ``lam = 1`` (P1 = P2 = B) the end
+curvature is zero and the path is also curvature-continuous (ours: we try several ``lam``).
+Curvature along the curve is Eq. 6, ``k = (x' y'' - y' x'') / (x'^2 + y'^2)^(3/2)``; Eq. 7
+as printed has 3/4, we use the cubic's end curvature
+``k(0) = (2/3) |(P1 - P0) x (P2 - P1)| / |P1 - P0|^3`` (SPEC.md), which here is
+``(2/3) (1-lam) sin(theta) / (lam^2 d)``. "Adaptive" (ours in detail): the spread ``d`` starts
+at the most the adjacent segments allow (half of a segment shared by two corners, all of one
+that ends at the start or goal) and shrinks geometrically; of the candidates whose peak
+curvature (sampled Eq. 6) is within the cart's limit and whose footprint stays clear, the one
+with the smallest peak curvature is kept. A corner with no such candidate keeps the best
+collision-free one and is counted in ``infeasible_corners`` (never silently).
+
+Collision checks use the footprint as circles along the cart's axis (paper Fig 8,
+``VehicleGeometry.footprint_circles``) at the sampled pose, plus the reference-point clearance
+``half_width + safety_margin`` (relaxed to the adjacent links' own clearance in narrow spaces).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from planners.grid import OccupancyGrid
+from planners.types import Path, PlanningError, VehicleGeometry
+
+_VEHICLE = VehicleGeometry()  # the default cart (a frozen value, not a tunable)
+
+
+class SmoothingError(PlanningError):
+    """The input polyline cannot be smoothed (too few distinct points, off the map)."""
+
+
+@dataclass(frozen=True)
+class SmoothingConfig:
+    """Turning-point removal and Bézier corner settings (all ours where the paper is silent)."""
+
+    #: clearance beyond the half-width the smoothed path keeps where space allows (m);
+    #: 0.1 m matches the "dangerous points" threshold of Table 2's reproduction.
+    safety_margin_m: float = 0.1
+    #: extra clearance the straight links keep, so corner curves have room to cut inside (m).
+    corner_allowance_m: float = 0.15
+    #: relaxation steps of the link clearance in narrow spaces (fractions of the margin kept).
+    relax_fractions: tuple[float, ...] = (1.0, 0.5, 0.0)
+    #: sampling step along links and curves for collision checks (m); None: half a grid cell.
+    check_step_m: float | None = None
+    #: number of footprint circles along the axis for pose checks.
+    footprint_circles: int = 7
+    #: curvature limit (1/m); None: the vehicle's steering limit.
+    max_curvature_per_m: float | None = None
+    #: number of candidate spreads per corner and their geometric ratio.
+    n_spreads: int = 14
+    spread_ratio: float = 0.85
+    #: handle ratios lam tried at each corner (1.0: curvature-continuous ends).
+    handle_ratios: tuple[float, ...] = (1.0, 0.8, 0.65, 0.55)
+    #: tau samples per candidate curve for curvature and collision.
+    curve_samples: int = 24
+    #: output sample spacing (m).
+    sample_spacing_m: float = 0.05
+
+    def __post_init__(self) -> None:
+        if self.safety_margin_m < 0 or self.corner_allowance_m < 0:
+            raise ValueError("SmoothingConfig margins must be >= 0")
+        if self.footprint_circles < 1 or self.n_spreads < 1 or self.curve_samples < 4:
+            raise ValueError("SmoothingConfig: footprint_circles, n_spreads >= 1, curve_samples >= 4")
+        if not 0 < self.spread_ratio < 1:
+            raise ValueError(f"SmoothingConfig.spread_ratio must be in (0, 1), got {self.spread_ratio}")
+        if not self.handle_ratios or not all(0 < lam <= 1 for lam in self.handle_ratios):
+            raise ValueError("SmoothingConfig.handle_ratios must be non-empty, each in (0, 1]")
+        if self.sample_spacing_m <= 0 or (self.check_step_m is not None and self.check_step_m <= 0):
+            raise ValueError("SmoothingConfig spacings must be > 0")
+
+
+@dataclass(frozen=True, eq=False)
+class SmoothingResult:
+    """The smoothed path and what the two stages did."""
+
+    path: Path
+    anchors_xy: np.ndarray  # (K, 2) polyline after turning-point removal
+    n_turning_points: int  # in the raw path (second difference non-zero)
+    n_corners: int  # corners smoothed
+    infeasible_corners: int  # corners where no candidate met both curvature and clearance
+    peak_curvature_per_m: float
+    time_s: float
+
+
+# ---------------------------------------------------------------------------- footprint
+def footprint_margin(
+    grid: OccupancyGrid,
+    xy: np.ndarray,
+    heading_rad: np.ndarray,
+    vehicle: VehicleGeometry,
+    n_circles: int = 7,
+    s_m: np.ndarray | None = None,
+) -> np.ndarray:
+    """Per pose, the least ``clearance - radius`` over the footprint circles (m); >= 0 is clear.
+
+    With ``s_m`` (the poses' arc lengths along a route), circles that would lie before the
+    route's start or beyond its end are left out: the body over the route is checked, the space
+    past the goal is the caller's choice of goal.
+    """
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    h = np.asarray(heading_rad, dtype=float).reshape(-1)
+    offsets, radius = vehicle.footprint_circles(n_circles)
+    c = np.cos(h)[:, None]
+    s = np.sin(h)[:, None]
+    cx = xy[:, 0:1] + offsets[None, :] * c
+    cy = xy[:, 1:2] + offsets[None, :] * s
+    m = grid.clearance_at(np.stack([cx, cy], axis=-1)) - radius
+    if s_m is not None:
+        pos = np.asarray(s_m, dtype=float)[:, None] + offsets[None, :]
+        m = np.where((pos < -1e-9) | (pos > float(s_m[-1]) + 1e-9), np.inf, m)
+    return m.min(axis=1)
+
+
+def path_footprint_margin(
+    grid: OccupancyGrid, path: Path, vehicle: VehicleGeometry, n_circles: int = 7
+) -> np.ndarray:
+    """:func:`footprint_margin` along a :class:`Path` (body over the route only)."""
+    return footprint_margin(grid, path.xy, path.heading_rad, vehicle, n_circles, path.s_m)
+
+
+# ---------------------------------------------------------------------------- turning points
+def turning_point_indices(xy: np.ndarray) -> np.ndarray:
+    """Indices of the vertices where the discrete second difference is non-zero (Fig 2).
+
+    For a grid path the step vectors are compared exactly after rounding to 1e-9 m.
+    """
+    xy = np.asarray(xy, dtype=float)
+    if len(xy) < 3:
+        return np.zeros(0, dtype=np.intp)
+    d = np.diff(xy, axis=0)
+    n = np.hypot(d[:, 0], d[:, 1])[:, None]
+    u = np.divide(d, n, out=np.zeros_like(d), where=n > 0)
+    second = np.abs(np.diff(u, axis=0)).sum(axis=1)
+    return np.flatnonzero(second > 1e-9) + 1
+
+
+class _Clearance:
+    """Bilinear clearance lookups without the generality of ``clearance_at`` (ours, for speed).
+
+    Points off the map read the border cells' clearance (about half a cell: blocked for any
+    threshold a planner uses).
+    """
+
+    def __init__(self, grid: OccupancyGrid) -> None:
+        self.ny, self.nx = grid.clearance_m.shape
+        if self.nx < 2 or self.ny < 2:
+            raise SmoothingError("the grid needs at least 2 x 2 cells")
+        self.flat = grid.clearance_m.reshape(-1)
+        self.ox, self.oy = grid.origin_m
+        self.inv = 1.0 / grid.resolution_m
+
+    def __call__(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        fx = np.clip((x - self.ox) * self.inv - 0.5, 0.0, self.nx - 1.000001)
+        fy = np.clip((y - self.oy) * self.inv - 0.5, 0.0, self.ny - 1.000001)
+        x0 = fx.astype(np.intp)
+        y0 = fy.astype(np.intp)
+        tx = fx - x0
+        ty = fy - y0
+        i = y0 * self.nx + x0
+        c = self.flat
+        lo = c[i] + (c[i + 1] - c[i]) * tx
+        hi = c[i + self.nx] + (c[i + self.nx + 1] - c[i + self.nx]) * tx
+        return lo + (hi - lo) * ty
+
+    def links_min(self, a: np.ndarray, b: np.ndarray, step_m: float) -> np.ndarray:
+        """Least clearance along each straight link ``a[k] -> b[k]`` ((K, 2) each), sampled."""
+        a, b = np.broadcast_arrays(np.atleast_2d(a), np.atleast_2d(b))
+        d = b - a
+        n = max(2, int(math.ceil(float(np.hypot(d[:, 0], d[:, 1]).max()) / step_m)) + 1)
+        t = np.linspace(0.0, 1.0, n)
+        x = a[:, 0, None] + d[:, 0, None] * t
+        y = a[:, 1, None] + d[:, 1, None] * t
+        return self(x, y).min(axis=1)
+
+
+def remove_redundant_turning_points(
+    grid: OccupancyGrid,
+    xy: np.ndarray,
+    vehicle: VehicleGeometry = _VEHICLE,
+    config: SmoothingConfig = SmoothingConfig(),
+) -> np.ndarray:
+    """The paper's optimisation (2): the raw polyline reduced to anchor points (K, 2).
+
+    After the paper's greedy pass, a second pass (ours) drops any anchor whose two neighbours
+    see each other with at least the clearance of the two links it replaces (or the middle
+    relaxation level): it removes the short zig-zags a greedy pass leaves near corners.
+    """
+    xy = np.asarray(xy, dtype=float)
+    if len(xy) < 3:
+        return xy.copy()
+    clear = _Clearance(grid)
+    step = config.check_step_m or 0.5 * grid.resolution_m
+    hw = vehicle.half_width_m
+    extra = config.safety_margin_m + config.corner_allowance_m
+    levels = [hw + f * extra for f in config.relax_fractions]
+    cand = np.r_[turning_point_indices(xy), len(xy) - 1]
+    anchors = [0]
+    i = 0  # position in cand of the next candidate
+    chunk = 8
+    while i < len(cand):
+        a = xy[anchors[-1]]
+        best = i  # if nothing links, the raw path is straight up to the next turning point
+        for level in levels:
+            j = i
+            while j < len(cand):
+                block = cand[j : j + chunk]
+                ok = clear.links_min(a, xy[block], step) >= level
+                if ok.all():
+                    j += len(block)
+                    continue
+                j += int(np.argmin(ok))
+                break
+            if j > i:
+                best = j - 1
+                break
+        anchors.append(int(cand[best]))
+        i = best + 1
+    pts = xy[np.array(anchors)]
+    # second pass (ours): drop anchors whose neighbours see each other at least as safely
+    target = levels[len(levels) // 2]
+    changed = True
+    while changed and len(pts) > 2:
+        changed = False
+        link = clear.links_min(pts[:-1], pts[1:], step)
+        k = 1
+        while k < len(pts) - 1:
+            need = min(target, link[k - 1], link[k])
+            if clear.links_min(pts[k - 1], pts[k + 1], step)[0] >= need:
+                pts = np.delete(pts, k, axis=0)
+                link = clear.links_min(pts[:-1], pts[1:], step)
+                changed = True
+            else:
+                k += 1
+    return pts
+
+
+# ---------------------------------------------------------------------------- Bézier corners
+def _bezier(ctrl: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Points, first and second derivatives of cubic Béziers.
+
+    ``ctrl`` (C, 4, 2), ``tau`` (M,) -> arrays (C, M, 2).
+    """
+    t = tau[None, :, None]
+    p0, p1, p2, p3 = (ctrl[:, k, None, :] for k in range(4))
+    u = 1.0 - t
+    q = u**3 * p0 + 3 * t * u**2 * p1 + 3 * t**2 * u * p2 + t**3 * p3  # Eq. 3
+    d1 = 3 * u**2 * (p1 - p0) + 6 * u * t * (p2 - p1) + 3 * t**2 * (p3 - p2)
+    d2 = 6 * u * (p2 - 2 * p1 + p0) + 6 * t * (p3 - 2 * p2 + p1)
+    return q, d1, d2
+
+
+def _curvature(d1: np.ndarray, d2: np.ndarray) -> np.ndarray:
+    """Eq. 6: signed curvature from first and second derivatives."""
+    num = d1[..., 0] * d2[..., 1] - d1[..., 1] * d2[..., 0]
+    den = np.maximum(np.hypot(d1[..., 0], d1[..., 1]), 1e-12) ** 3
+    return num / den
+
+
+def end_curvature(ctrl: np.ndarray) -> float:
+    """Eq. 7 in SPEC.md's reading: k(0) = (2/3) |(P1 - P0) x (P2 - P1)| / |P1 - P0|^3."""
+    a = ctrl[1] - ctrl[0]
+    b = ctrl[2] - ctrl[1]
+    return float(2.0 / 3.0 * abs(a[0] * b[1] - a[1] * b[0]) / max(np.hypot(*a), 1e-12) ** 3)
+
+
+@dataclass(frozen=True)
+class _Corner:
+    ctrl: np.ndarray  # (4, 2)
+    peak_k: float
+    feasible: bool
+
+
+def _corner_candidates(b: np.ndarray, u1: np.ndarray, u2: np.ndarray, d_max: float,
+                       config: SmoothingConfig) -> tuple[np.ndarray, np.ndarray]:
+    d = d_max * config.spread_ratio ** np.arange(config.n_spreads)
+    lam = np.asarray(config.handle_ratios)
+    dd, ll = (a.reshape(-1) for a in np.meshgrid(d, lam, indexing="ij"))
+    ctrl = np.empty((len(dd), 4, 2))
+    ctrl[:, 0] = b - dd[:, None] * u1
+    ctrl[:, 1] = b - ((1.0 - ll) * dd)[:, None] * u1
+    ctrl[:, 2] = b + ((1.0 - ll) * dd)[:, None] * u2
+    ctrl[:, 3] = b + dd[:, None] * u2
+    return ctrl, dd
+
+
+def _choose_corner(
+    clear: _Clearance,
+    b: np.ndarray,
+    u1: np.ndarray,
+    u2: np.ndarray,
+    d_max: float,
+    ref_clearance_m: float,
+    k_max: float,
+    vehicle: VehicleGeometry,
+    config: SmoothingConfig,
+) -> _Corner:
+    """The candidate with the least peak curvature among those within the curvature limit and
+    collision-free; candidates are checked for collision in order of peak curvature, a few at a
+    time, so the usual corner costs one small batch."""
+    ctrl, _ = _corner_candidates(b, u1, u2, d_max, config)
+    tau = np.linspace(0.0, 1.0, config.curve_samples)
+    q, d1, d2 = _bezier(ctrl, tau)
+    peak = np.abs(_curvature(d1, d2)).max(axis=1)
+    heading = np.arctan2(d1[..., 1], d1[..., 0])
+    offsets, radius = vehicle.footprint_circles(config.footprint_circles)
+    order = np.argsort(peak, kind="stable")
+    batch = 8
+    best_margin, best_k = -np.inf, int(order[0])
+    best_clear_k = -1
+    for lo in range(0, len(order), batch):
+        ks = order[lo : lo + batch]
+        h = heading[ks]
+        cx = q[ks, :, 0, None] + offsets * np.cos(h)[..., None]
+        cy = q[ks, :, 1, None] + offsets * np.sin(h)[..., None]
+        fp = (clear(cx, cy) - radius).min(axis=(1, 2))
+        ref = clear(q[ks, :, 0], q[ks, :, 1]).min(axis=1) - ref_clearance_m + 1e-9
+        margin = np.minimum(fp, ref)
+        ok = margin >= 0.0
+        if ok.any():
+            first = int(ks[int(np.argmax(ok))])
+            if peak[first] <= k_max:
+                return _Corner(ctrl[first], float(peak[first]), True)
+            if best_clear_k < 0:
+                best_clear_k = first
+        m = int(np.argmax(margin))
+        if margin[m] > best_margin:
+            best_margin, best_k = float(margin[m]), int(ks[m])
+        if best_clear_k >= 0 and peak[ks[-1]] > k_max:
+            break  # every later candidate is even more curved
+    k = best_clear_k if best_clear_k >= 0 else best_k
+    return _Corner(ctrl[k], float(peak[k]), False)
+
+
+def smooth_corners(
+    grid: OccupancyGrid,
+    anchors: np.ndarray,
+    vehicle: VehicleGeometry = _VEHICLE,
+    config: SmoothingConfig = SmoothingConfig(),
+    max_spread_m: np.ndarray | None = None,
+) -> tuple[Path, int, int, float]:
+    """Bézier corners on a polyline of anchors (K, 2).
+
+    ``max_spread_m`` (K,) optionally caps the spread at each vertex (the coverage route keeps
+    aisle runs straight this way). Returns (path, corners, infeasible corners, peak curvature).
+    """
+    pts = np.asarray(anchors, dtype=float)
+    keep = np.r_[True, np.hypot(*np.diff(pts, axis=0).T) > 1e-9]
+    pts = pts[keep]
+    caps = None if max_spread_m is None else np.asarray(max_spread_m, dtype=float)[keep]
+    if len(pts) < 2:
+        raise SmoothingError("smoothing needs at least two distinct points")
+    # drop collinear vertices
+    if len(pts) > 2:
+        d = np.diff(pts, axis=0)
+        u = d / np.hypot(d[:, 0], d[:, 1])[:, None]
+        cross = u[:-1, 0] * u[1:, 1] - u[:-1, 1] * u[1:, 0]
+        dot = np.sum(u[:-1] * u[1:], axis=1)
+        straight = np.r_[False, (np.abs(cross) < 1e-9) & (dot > 0), False]
+        pts = pts[~straight]
+        if caps is not None:
+            caps = caps[~straight]
+    k_max = config.max_curvature_per_m or vehicle.max_curvature_per_m
+    step = config.check_step_m or 0.5 * grid.resolution_m
+    target = vehicle.half_width_m + config.safety_margin_m
+    seg = np.diff(pts, axis=0)
+    seg_len = np.hypot(seg[:, 0], seg[:, 1])
+    u = seg / seg_len[:, None]
+    n_v = len(pts)
+    clear = _Clearance(grid)
+    link_clear = clear.links_min(pts[:-1], pts[1:], step)
+    corners: list[_Corner | None] = [None] * n_v
+    # spread each corner needs for the curvature limit (scale-free peak curvature / k_max), and
+    # shares of each segment allotted in proportion to the needs of the corners at its ends (ours)
+    need = np.zeros(n_v)
+    if n_v > 2:
+        lam = np.asarray(config.handle_ratios)
+        u1 = np.repeat(u[:-1], len(lam), axis=0)
+        u2 = np.repeat(u[1:], len(lam), axis=0)
+        ll = np.tile(lam, n_v - 2)[:, None]
+        ctrl = np.stack([-u1, -(1.0 - ll) * u1, (1.0 - ll) * u2, u2], axis=1)
+        _, d1, d2 = _bezier(ctrl, np.linspace(0.0, 1.0, config.curve_samples))
+        peak_unit = np.abs(_curvature(d1, d2)).max(axis=1).reshape(n_v - 2, len(lam))
+        need[1:-1] = peak_unit.min(axis=1) / k_max
+    n_bad = 0
+    for i in range(1, n_v - 1):
+        d_max = min(_share(seg_len[i - 1], need[i], need[i - 1], i - 1 == 0),
+                    _share(seg_len[i], need[i], need[i + 1], i + 1 == n_v - 1)) * (1.0 - 1e-6)
+        if caps is not None and np.isfinite(caps[i]):
+            d_max = min(d_max, float(caps[i]))
+        ref = min(target, link_clear[i - 1], link_clear[i])
+        c = _choose_corner(clear, pts[i], u[i - 1], u[i], d_max, ref, k_max, vehicle, config)
+        corners[i] = c
+        n_bad += not c.feasible
+    path = _sample(pts, corners, config.sample_spacing_m)
+    peak = max((c.peak_k for c in corners if c is not None), default=0.0)
+    return path, n_v - 2, n_bad, peak
+
+
+def _share(length: float, mine: float, other: float, other_is_end: bool) -> float:
+    """How much of a segment a corner may use: all of it if the other end is the path's start
+    or goal, else a part in proportion to the two corners' needs (half if both need nothing)."""
+    if other_is_end:
+        return length
+    total = mine + other
+    return length * (0.5 if total <= 0 else mine / total)
+
+
+def _sample(pts: np.ndarray, corners: list[_Corner | None], ds: float) -> Path:
+    """Straight runs and corner curves sampled at about ``ds``, with analytic heading/curvature."""
+    xs: list[np.ndarray] = []
+    hs: list[np.ndarray] = []
+    ks: list[np.ndarray] = []
+    cur = pts[0]
+    n_v = len(pts)
+    for i in range(1, n_v):
+        c = corners[i] if i < n_v - 1 else None
+        end = c.ctrl[0] if c is not None else pts[i]
+        seg = end - cur
+        length = math.hypot(seg[0], seg[1])
+        if length > 1e-9:
+            n = max(1, int(math.ceil(length / ds)))
+            t = np.arange(n) / n  # excludes the end (the next piece starts there)
+            xs.append(cur[None, :] + t[:, None] * seg[None, :])
+            hs.append(np.full(n, math.atan2(seg[1], seg[0])))
+            ks.append(np.zeros(n))
+        if c is not None:
+            approx = float(np.sum(np.hypot(*np.diff(c.ctrl, axis=0).T)))
+            n = max(4, int(math.ceil(approx / ds)))
+            tau = np.arange(n) / n
+            q, d1, d2 = _bezier(c.ctrl[None], tau)
+            xs.append(q[0])
+            hs.append(np.arctan2(d1[0, :, 1], d1[0, :, 0]))
+            ks.append(_curvature(d1, d2)[0])
+            cur = c.ctrl[3]
+        else:
+            cur = pts[i]
+    last_dir = xs[-1][-1] if xs else pts[0]
+    d = pts[-1] - last_dir
+    xs.append(pts[-1][None, :])
+    hs.append(np.array([math.atan2(d[1], d[0]) if math.hypot(*d) > 1e-12 else hs[-1][-1]]))
+    ks.append(np.zeros(1))
+    xy = np.vstack(xs)
+    heading = np.concatenate(hs)
+    curv = np.concatenate(ks)
+    keep = np.r_[True, np.hypot(*np.diff(xy, axis=0).T) > 1e-12]
+    xy, heading, curv = xy[keep], heading[keep], curv[keep]
+    s = np.r_[0.0, np.cumsum(np.hypot(*np.diff(xy, axis=0).T))]
+    return Path(xy[:, 0].copy(), xy[:, 1].copy(), heading, curv, s)
+
+
+def smooth(
+    grid: OccupancyGrid,
+    raw_xy: np.ndarray,
+    vehicle: VehicleGeometry = _VEHICLE,
+    config: SmoothingConfig = SmoothingConfig(),
+) -> SmoothingResult:
+    """Turning-point removal, then Bézier corners: the paper's optimisations (2) and (3)."""
+    t0 = time.perf_counter()
+    raw_xy = np.asarray(raw_xy, dtype=float)
+    if raw_xy.ndim != 2 or raw_xy.shape[1] != 2 or len(raw_xy) < 2:
+        raise SmoothingError(f"smooth needs an (N >= 2, 2) polyline, got shape {raw_xy.shape}")
+    n_tp = len(turning_point_indices(raw_xy))
+    anchors = remove_redundant_turning_points(grid, raw_xy, vehicle, config)
+    path, n_corners, n_bad, peak = smooth_corners(grid, anchors, vehicle, config)
+    return SmoothingResult(path, anchors, n_tp, n_corners, n_bad, peak, time.perf_counter() - t0)
