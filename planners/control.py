@@ -392,6 +392,8 @@ class PurePursuit:
         dx = xs[i] - x
         dy = ys[i] - y
         if dx * dx + dy * dy >= ld2:
+            if i == last:
+                return self._beyond_end(x, y, ld)
             return self._along(i, ld)
         j = self._j
         if j <= i:
@@ -415,7 +417,7 @@ class PurePursuit:
                     break
             else:
                 self._j = last
-                return self._beyond_end(x, y, ld2)  # the path ends inside the circle
+                return self._beyond_end(x, y, ld)  # the path ends inside the circle
         self._j = j
         # segment (j-1, j) crosses the circle: |p + t d| = ld, p inside, so one root in [0, 1]
         px = xs[j - 1] - x
@@ -429,8 +431,12 @@ class PurePursuit:
         t = (-b + math.sqrt(disc if disc > 0.0 else 0.0)) / a if a > 0.0 else 1.0
         return xs[j - 1] + t * sx, ys[j - 1] + t * sy
 
-    def _beyond_end(self, x: float, y: float, ld2: float) -> tuple[float, float]:
-        """Where the circle meets the ray from the path's end along its final heading."""
+    def _beyond_end(self, x: float, y: float, ld: float) -> tuple[float, float]:
+        """Where the circle meets the ray from the path's end along its final heading.
+
+        If the circle misses the ray (the cart is farther than ``ld`` from it), the point ``ld``
+        along the ray beyond the cart's projection on it.
+        """
         cur = self._cursor
         last = cur.n - 1
         ex = cur.x[last]
@@ -440,9 +446,14 @@ class PurePursuit:
         uy = math.sin(h)
         px = ex - x
         py = ey - y
-        b = px * ux + py * uy
-        c = px * px + py * py - ld2  # < 0: the end lies inside the circle
-        t = -b + math.sqrt(b * b - c)
+        b = px * ux + py * uy  # minus the cart's position along the ray
+        disc = b * b - (px * px + py * py - ld * ld)
+        if disc >= 0.0:
+            t = -b + math.sqrt(disc)
+        else:
+            t = -b + ld
+        if t < 0.0:
+            t = 0.0
         return ex + t * ux, ey + t * uy
 
     def _along(self, i: int, ld: float) -> tuple[float, float]:
@@ -790,7 +801,7 @@ class MPC:
         q[ik:] = -2.0 * c.curvature_weight_m2 * k_ref
         q[ik] -= 2.0 * c.curvature_change_weight_m2 * k_now
         self._solver.update(q=q, l=l, u=u)
-        res = self._solver.solve()
+        res = self._solver.solve(raise_error=False)
         status = res.info.status_val
         diag = MPCDiagnostics(status=str(res.info.status), iterations=int(res.info.iter))
         if status == 1 or status == 2:  # solved / solved inaccurate

@@ -108,6 +108,10 @@ def lateral_error_m(path_xy: np.ndarray, x: float, y: float) -> tuple[float, flo
     cross = d[k, 0] * off[k, 1] - d[k, 1] * off[k, 0]
     seg = np.sqrt(l2)
     s = float(np.sum(seg[:k]) + t[k] * seg[k])
+    if (k == len(d) - 1 and t[k] >= 1.0) or (k == 0 and t[k] <= 0.0):
+        # before the start or past the end: the offset across the path's extension
+        s += float(np.dot(rel[k] - t[k] * d[k], d[k]) / seg[k])
+        return float(d[k, 0] * rel[k, 1] - d[k, 1] * rel[k, 0]) / seg[k], s
     return math.copysign(math.sqrt(dist2[k]), cross) if cross != 0 else 0.0, s
 
 
@@ -180,8 +184,22 @@ def simulate(
 # --------------------------------------------------------------------------- test paths
 
 
+def _from_knots(x0: float, y0: float, h0: float, knots_s: list[float], knots_k: list[float],
+                s: np.ndarray) -> Path:
+    """A path whose curvature is piecewise linear between knots, sampled at arc lengths ``s``.
+
+    Integrated on a fine grid holding every knot, then sampled, so it is exact to ~1e-6 m.
+    """
+    fine = np.union1d(np.linspace(s[0], s[-1], 20 * len(s)), np.clip(knots_s, s[0], s[-1]))
+    f = _from_curvature(x0, y0, h0, fine, np.interp(fine, knots_s, knots_k), wrap=False)
+    heading = np.interp(s, fine, f.heading_rad)
+    return Path(np.interp(s, fine, f.x_m), np.interp(s, fine, f.y_m),
+                (heading + np.pi) % (2.0 * np.pi) - np.pi, np.interp(s, knots_s, knots_k),
+                s - s[0])
+
+
 def _from_curvature(
-    x0: float, y0: float, h0: float, s: np.ndarray, kappa: np.ndarray
+    x0: float, y0: float, h0: float, s: np.ndarray, kappa: np.ndarray, wrap: bool = True
 ) -> Path:
     """Integrate heading and position from a curvature profile sampled at arc lengths ``s``."""
     ds = np.diff(s)
@@ -191,8 +209,9 @@ def _from_curvature(
     chord = ds * np.sinc(np.diff(heading) / (2.0 * np.pi))
     x = x0 + np.r_[0.0, np.cumsum(chord * np.cos(mid))]
     y = y0 + np.r_[0.0, np.cumsum(chord * np.sin(mid))]
-    wrapped = (heading + np.pi) % (2.0 * np.pi) - np.pi
-    return Path(x, y, wrapped, kappa.astype(float), s - s[0])
+    if wrap:
+        heading = (heading + np.pi) % (2.0 * np.pi) - np.pi
+    return Path(x, y, heading, kappa.astype(float), s - s[0])
 
 
 def straight_path(length_m: float = 20.0, ds_m: float = 0.1, heading_rad: float = 0.0,
@@ -206,8 +225,11 @@ def arc_path(radius_m: float, angle_rad: float, ds_m: float = 0.1, lead_in_m: fl
     """A constant-radius arc from the origin heading +x, after an optional straight lead-in."""
     length = lead_in_m + radius_m * angle_rad
     s = np.linspace(0.0, length, max(2, int(round(length / ds_m)) + 1))
-    k = np.where(s < lead_in_m, 0.0, (1.0 if left else -1.0) / radius_m)
-    return _from_curvature(0.0, 0.0, 0.0, s, k)
+    kr = (1.0 if left else -1.0) / radius_m
+    if lead_in_m <= 0.0:
+        return _from_knots(0.0, 0.0, 0.0, [0.0, length], [kr, kr], s)
+    knots = [0.0, lead_in_m, lead_in_m + 1e-9, length]
+    return _from_knots(0.0, 0.0, 0.0, knots, [0.0, 0.0, kr, kr], s)
 
 
 def lane_change_path(offset_m: float = 1.0, change_length_m: float = 4.0, lead_in_m: float = 3.0,
@@ -234,9 +256,9 @@ def _u_turn_profile(spacing_m: float, ramp_m: float) -> float:
 
     def lateral(kp: float) -> float:
         hold = math.pi / kp - ramp_m
-        s = np.linspace(0.0, 2 * ramp_m + hold, 4001)
-        k = np.interp(s, [0.0, ramp_m, ramp_m + hold, 2 * ramp_m + hold], [0.0, kp, kp, 0.0])
-        return float(_from_curvature(0.0, 0.0, 0.0, s, k).y_m[-1])
+        s = np.linspace(0.0, 2 * ramp_m + hold, 200)
+        knots = [0.0, ramp_m, ramp_m + hold, 2 * ramp_m + hold]
+        return float(_from_knots(0.0, 0.0, 0.0, knots, [0.0, kp, kp, 0.0], s).y_m[-1])
 
     lo, hi = 1e-3, math.pi / ramp_m  # hold >= 0 needs kp <= pi / ramp
     for _ in range(60):
@@ -261,9 +283,8 @@ def u_turn_path(spacing_m: float = 2.6, ramp_m: float = 0.8, lead_in_m: float = 
     total = lead_in_m + 2 * ramp_m + hold + lead_out_m
     s = np.linspace(0.0, total, max(2, int(round(total / ds_m)) + 1))
     a = lead_in_m
-    k = np.interp(s, [0.0, a, a + ramp_m, a + ramp_m + hold, a + 2 * ramp_m + hold, total],
-                  [0.0, 0.0, kp, kp, 0.0, 0.0])
-    return _from_curvature(x_turn_m - lead_in_m, y0_m, 0.0, s, k)
+    knots = [0.0, a, a + ramp_m, a + ramp_m + hold, a + 2 * ramp_m + hold, total]
+    return _from_knots(x_turn_m - lead_in_m, y0_m, 0.0, knots, [0.0, 0.0, kp, kp, 0.0, 0.0], s)
 
 
 def aisle_route_path(aisle_length_m: float = 24.0, spacing_m: float = 2.6, ramp_m: float = 0.8,
