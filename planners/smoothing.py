@@ -9,7 +9,7 @@ every sample must keep ``half_width + safety_margin + corner_allowance`` from ob
 driving straight along it keeps the cart's whole width plus a margin clear, and the corner
 curves that follow have room to cut inside the corner. Where the free space is narrower than
 that (a tight passage), the required clearance is lowered step by step for that anchor only,
-never below the half-width (ours). If even the next turning point cannot be linked, it is
+never below the footprint circles' radius (ours). If even the next turning point cannot be linked, it is
 taken as it is (the raw path is straight between consecutive turning points).
 
 Smoothing (Eq. 3-7, Fig 4): at each remaining corner B with incoming direction u1 and
@@ -214,7 +214,8 @@ def remove_redundant_turning_points(
     step = config.check_step_m or 0.5 * grid.resolution_m
     hw = vehicle.half_width_m
     extra = config.safety_margin_m + config.corner_allowance_m
-    levels = [hw + f * extra for f in config.relax_fractions]
+    _, r_fp = vehicle.footprint_circles(config.footprint_circles)
+    levels = [max(hw + f * extra, r_fp) for f in config.relax_fractions]
     cand = np.r_[turning_point_indices(xy), len(xy) - 1]
     anchors = [0]
     i = 0  # position in cand of the next candidate

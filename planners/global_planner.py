@@ -1,0 +1,162 @@
+"""The global planning pipeline of the paper's section 2 and the metrics of its Table 2.
+
+``plan(grid, start, goal, method)`` runs A* (:mod:`planners.astar`: traditional Eq. 1, or
+improved with Table 1's five directions and Eq. 2's dynamic weight), then turning-point removal
+and Bézier corners (:mod:`planners.smoothing`, Eq. 3-7), and returns both the raw and the
+smoothed :class:`~planners.types.Path` with the figures Table 2 reports.
+
+Table 2's reading (ours, as SPEC.md puts it): the paper's "traditional A*" row is the raw grid
+path; its "improved A*" row is the full pipeline (search, turning-point removal, smoothing).
+Both raw and smoothed metrics are kept for both methods, so a fairer comparison (traditional
+search plus the same smoothing) is also at hand. "Number of collisions" becomes "dangerous
+points" (ours): samples, 0.1 m apart along the path, whose clearance is below half the cart's
+width plus 0.1 m. Turning angle: the sum of absolute heading changes along the path's samples.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+from typing import Literal
+
+import numpy as np
+
+from planners.astar import AStarConfig, AStarResult, SearchSpace, astar
+from planners.grid import OccupancyGrid
+from planners.smoothing import SmoothingConfig, SmoothingResult, path_footprint_margin, smooth
+from planners.types import Path, VehicleGeometry
+
+_VEHICLE = VehicleGeometry()  # the default cart (a frozen value, not a tunable)
+
+
+@dataclass(frozen=True)
+class MetricsConfig:
+    """How Table 2's figures are measured (ours)."""
+
+    #: a sample is "dangerous" below half the width plus this clearance (m).
+    danger_margin_m: float = 0.1
+    #: sample spacing for dangerous points (m).
+    sample_spacing_m: float = 0.1
+    #: footprint circles for the collision figure.
+    footprint_circles: int = 7
+
+
+@dataclass(frozen=True)
+class GlobalPlannerConfig:
+    """One config for the pipeline: the search, the smoothing and the metrics."""
+
+    astar: AStarConfig = field(default_factory=AStarConfig)
+    smoothing: SmoothingConfig = field(default_factory=SmoothingConfig)
+    metrics: MetricsConfig = field(default_factory=MetricsConfig)
+    #: smooth the path (turning-point removal and Bézier corners) for either method.
+    smooth: bool = True
+
+
+@dataclass(frozen=True)
+class PathMetrics:
+    """Table 2's figures for one path."""
+
+    length_m: float
+    turning_deg: float
+    dangerous_points: int
+    min_clearance_m: float  # reference point, at the metric samples
+    min_footprint_margin_m: float  # footprint circles over the route (>= 0: clear)
+    peak_curvature_per_m: float
+
+
+@dataclass(frozen=True, eq=False)
+class PlanResult:
+    """Raw and smoothed paths with their metrics and the costs of computing them."""
+
+    method: str
+    raw: Path
+    smoothed: Path | None
+    search: AStarResult
+    smoothing: SmoothingResult | None
+    raw_metrics: PathMetrics
+    smoothed_metrics: PathMetrics | None
+    search_time_s: float
+    total_time_s: float
+
+    @property
+    def expanded_nodes(self) -> int:
+        return self.search.expanded_nodes
+
+    @property
+    def fallback_expansions(self) -> int:
+        return self.search.fallback_expansions
+
+    @property
+    def path(self) -> Path:
+        """The path to drive: smoothed when smoothing ran, else raw."""
+        return self.smoothed if self.smoothed is not None else self.raw
+
+    def table2_row(self) -> dict[str, float]:
+        """The paper's row: traditional = raw search path, improved = the full pipeline."""
+        m = self.raw_metrics if self.method == "traditional" or self.smoothed_metrics is None \
+            else self.smoothed_metrics
+        t = self.search_time_s if self.method == "traditional" else self.total_time_s
+        return {
+            "length_m": m.length_m,
+            "turning_deg": m.turning_deg,
+            "dangerous_points": float(m.dangerous_points),
+            "expanded_nodes": float(self.expanded_nodes),
+            "time_s": t,
+        }
+
+
+def path_metrics(
+    grid: OccupancyGrid,
+    path: Path,
+    vehicle: VehicleGeometry = _VEHICLE,
+    config: MetricsConfig = MetricsConfig(),
+) -> PathMetrics:
+    """Length, turning angle, dangerous points, clearance and peak curvature of a path."""
+    samples = path.resample(config.sample_spacing_m)
+    clearance = grid.clearance_at(samples.xy)
+    fp = path_footprint_margin(grid, path, vehicle, config.footprint_circles)
+    return PathMetrics(
+        length_m=path.length_m,
+        turning_deg=path.total_turning_deg(),
+        dangerous_points=int(np.sum(clearance < vehicle.half_width_m + config.danger_margin_m)),
+        min_clearance_m=float(clearance.min()),
+        min_footprint_margin_m=float(fp.min()),
+        peak_curvature_per_m=float(np.abs(path.curvature_per_m).max()),
+    )
+
+
+def plan(
+    grid: OccupancyGrid,
+    start: np.ndarray | tuple[float, float],
+    goal: np.ndarray | tuple[float, float],
+    method: Literal["improved", "traditional"] = "improved",
+    config: GlobalPlannerConfig = GlobalPlannerConfig(),
+    vehicle: VehicleGeometry = _VEHICLE,
+    space: SearchSpace | None = None,
+) -> PlanResult:
+    """Plan a global path from ``start`` to ``goal`` (world frame, metres).
+
+    ``method`` overrides ``config.astar.method``. ``space`` (from :func:`planners.astar.prepare`)
+    reuses a prepared grid across calls. Raises the :class:`~planners.types.PlanningError`
+    subclasses of :mod:`planners.astar` when there is no path.
+    """
+    t0 = time.perf_counter()
+    a_cfg = config.astar if config.astar.method == method else replace(config.astar, method=method)
+    search = astar(grid, start, goal, a_cfg, vehicle, space)
+    t_search = time.perf_counter() - t0
+    raw = Path.from_xy(search.xy_m)
+    sm: SmoothingResult | None = None
+    if config.smooth:
+        sm = smooth(grid, search.xy_m, vehicle, config.smoothing)
+    total = time.perf_counter() - t0
+    return PlanResult(
+        method=method,
+        raw=raw,
+        smoothed=None if sm is None else sm.path,
+        search=search,
+        smoothing=sm,
+        raw_metrics=path_metrics(grid, raw, vehicle, config.metrics),
+        smoothed_metrics=None if sm is None else path_metrics(grid, sm.path, vehicle, config.metrics),
+        search_time_s=t_search,
+        total_time_s=total,
+    )
