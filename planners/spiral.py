@@ -1,0 +1,465 @@
+"""Cubic curvature polynomials ("cubic spirals") between a start state and many end states.
+
+Paper section 3.2.1, Eq. 10-12: the candidate trajectories of the local planner are curves whose
+curvature is a cubic in arc length,
+
+    k(s) = a + b s + c s^2 + d s^3,                                    (Eq. 11)
+    phi(s) = a s + b s^2/2 + c s^3/3 + d s^4/4,
+    x(s) = int_0^s cos phi,   y(s) = int_0^s sin phi,                  (Eq. 10, 12)
+
+with ``a = k(0)`` the cart's current curvature and ``p = (b, c, d, s_f)`` solved so that the end pose
+and end curvature are met. Eq. 12 prints the curvature bound ``k(s_f) <= k_max`` at the end point; as
+SPEC.md reads it the bound holds along the whole candidate, so each result carries its peak
+``max |k(s)|`` over ``[0, s_f]`` (computed exactly from the roots of k'(s)) and the caller decides.
+
+Readings and choices (ours):
+
+- Unknowns. The four boundary conditions (x, y, phi, k at s_f) fix (b, c, d, s_f). We solve in the
+  equivalent "knot" form of Kelly & Nagy / McNaughton: curvatures p0 = a, p1 = k(s_f/3),
+  p2 = k(2 s_f/3), p3 = k(s_f) = k_f. The end curvature is then met exactly and Newton runs on the
+  three remaining unknowns (p1, p2, s_f) against (x, y, phi) at s_f, which is better conditioned.
+  (b, c, d) follow linearly from the knots and are returned.
+- Quadrature. Positions are Gauss-Legendre sums on [0, s_f] in the normalised arc u = s / s_f
+  (``SpiralConfig.quadrature_nodes`` nodes); the Jacobian is analytic, from the same sums.
+  Newton steps are damped (s_f kept within a factor of 2 per step, backtracking while the
+  residual grows) and vectorised over all end states: there is no Python loop per candidate.
+- Warm starts. A table of solutions for unit chord length and zero end curvatures over (bearing
+  of the end point, end heading) is built once per solver; the guess is scaled by the chord length
+  (spirals are scale invariant: curvature scales with 1/length). A caller may add its own guess per
+  end state (the previous cycle's solution); it is used where it already lands close to its target
+  (``warm_start_radius_m`` per metre of chord, ``warm_start_heading_rad``), the table elsewhere.
+  End states that fail from the best guess are retried once from a plain circular-arc guess.
+- Acceptance. A candidate is ``converged`` only if Newton met ``newton_position_tol_m`` and
+  ``newton_heading_tol_rad`` *and* the returned samples (integrated separately, by composite
+  Gauss-Legendre per sample interval) end within ``accept_position_tol_m`` and
+  ``accept_heading_tol_rad`` of the target, with ``0 < s_f <= max_length_ratio * chord``
+  (longer curves are loops, not candidates). Non-converged candidates have NaN samples and
+  :meth:`SpiralSet.path` refuses them, so none is ever returned as if it had converged.
+
+Frames: start state and end states in the world frame; the solve happens in the start frame.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from planners.types import Path, PlanningError
+
+# Knot form: (b s_f, c s_f^2, d s_f^3) = COEF @ (p0, p1, p2, p3); exact algebra, not tunables.
+_B = np.array([-11.0, 18.0, -9.0, 2.0]) / 2.0
+_C = np.array([18.0, -45.0, 36.0, -9.0]) / 2.0
+_D = np.array([-9.0, 27.0, -27.0, 9.0]) / 2.0
+
+
+def _phi_basis(u: np.ndarray) -> np.ndarray:
+    """phi(u s_f) / s_f = basis(u) @ p for knot curvatures p = (p0..p3); shape (len(u), 4)."""
+    u = np.asarray(u, dtype=float)[:, None]
+    e0 = np.array([1.0, 0.0, 0.0, 0.0])
+    return e0 * u + _B * u**2 / 2.0 + _C * u**3 / 3.0 + _D * u**4 / 4.0
+
+
+def _k_basis(u: np.ndarray) -> np.ndarray:
+    """k(u s_f) = basis(u) @ p; shape (len(u), 4)."""
+    u = np.asarray(u, dtype=float)[:, None]
+    e0 = np.array([1.0, 0.0, 0.0, 0.0])
+    return e0 + _B * u + _C * u**2 + _D * u**3
+
+
+def _wrap(a: np.ndarray) -> np.ndarray:
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+@dataclass(frozen=True)
+class SpiralConfig:
+    """Numerics of the cubic-spiral solver. Every value here is ours (the paper gives none)."""
+
+    quadrature_nodes: int = 16  # Gauss-Legendre nodes on [0, s_f] for Newton (ours)
+    samples: int = 31  # samples returned per candidate, s_f/(samples-1) apart (ours)
+    sample_quadrature_nodes: int = 4  # Gauss-Legendre nodes per sample interval (ours)
+    max_iterations: int = 25  # Newton iterations (ours)
+    backtracking_steps: int = 4  # step halvings while the residual grows (ours)
+    newton_position_tol_m: float = 1e-4  # (ours)
+    newton_heading_tol_rad: float = 1e-4  # (ours)
+    accept_position_tol_m: float = 5e-3  # sampled end point vs target (ours; the tests ask < 1 cm)
+    accept_heading_tol_rad: float = math.radians(0.25)  # (ours; the tests ask < 0.5 deg)
+    max_length_ratio: float = 3.0  # s_f / chord above this is a loop, rejected (ours)
+    table_bearings: int = 41  # warm-start table: end-point bearings over +/- table_max_bearing
+    table_headings: int = 49  # warm-start table: end headings over +/- table_max_heading
+    table_max_bearing_rad: float = math.radians(100.0)
+    table_max_heading_rad: float = math.radians(180.0)
+    warm_start_radius_m: float = 0.05  # a caller's guess is used when its end point is this close,
+    warm_start_heading_rad: float = 0.05  # per metre of chord, and its heading this close (ours)
+
+    def __post_init__(self) -> None:
+        if self.quadrature_nodes < 4 or self.sample_quadrature_nodes < 1:
+            raise ValueError("SpiralConfig: quadrature_nodes >= 4 and sample_quadrature_nodes >= 1")
+        if self.samples < 2:
+            raise ValueError(f"SpiralConfig.samples must be >= 2, got {self.samples}")
+        if self.max_iterations < 1 or self.backtracking_steps < 0:
+            raise ValueError("SpiralConfig: max_iterations >= 1 and backtracking_steps >= 0")
+        for name in ("newton_position_tol_m", "newton_heading_tol_rad", "accept_position_tol_m",
+                     "accept_heading_tol_rad", "max_length_ratio"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"SpiralConfig.{name} must be > 0")
+        if self.table_bearings < 3 or self.table_headings < 3:
+            raise ValueError("SpiralConfig: the warm-start table needs >= 3 bearings and headings")
+
+
+@dataclass(frozen=True, eq=False)
+class SpiralSet:
+    """Cubic spirals from one start state to N end states (world frame).
+
+    Coefficients ``a, b, c, d`` (Eq. 11) and ``s_f_m`` have shape (N,); the knot curvatures
+    ``knots_per_m`` (N, 4) = (k(0), k(s_f/3), k(2 s_f/3), k(s_f)). Sampled arrays have shape
+    (N, samples): rows of non-converged candidates are NaN. ``end_error_m`` and
+    ``heading_error_rad`` compare each sampled end point with its target (NaN if not converged);
+    ``max_abs_curvature_per_m`` is the exact peak of |k(s)| on [0, s_f].
+    """
+
+    a: np.ndarray
+    b: np.ndarray
+    c: np.ndarray
+    d: np.ndarray
+    s_f_m: np.ndarray
+    knots_per_m: np.ndarray
+    converged: np.ndarray
+    iterations: np.ndarray
+    x_m: np.ndarray
+    y_m: np.ndarray
+    heading_rad: np.ndarray
+    curvature_per_m: np.ndarray
+    s_m: np.ndarray
+    end_error_m: np.ndarray
+    heading_error_rad: np.ndarray
+    max_abs_curvature_per_m: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.converged)
+
+    @property
+    def guess(self) -> np.ndarray:
+        """(N, 3) warm start for a later solve: (p1, p2, s_f), NaN where not converged."""
+        g = np.column_stack([self.knots_per_m[:, 1], self.knots_per_m[:, 2], self.s_f_m])
+        g[~self.converged] = np.nan
+        return g
+
+    def path(self, i: int) -> Path:
+        """Candidate ``i`` as a :class:`Path`; raises :class:`PlanningError` if it did not converge."""
+        if not self.converged[i]:
+            raise PlanningError(f"spiral candidate {i} did not converge")
+        return Path(
+            self.x_m[i].copy(),
+            self.y_m[i].copy(),
+            self.heading_rad[i].copy(),
+            self.curvature_per_m[i].copy(),
+            self.s_m[i].copy(),
+        )
+
+
+class SpiralSolver:
+    """Vectorised Newton solver for cubic spirals, with its warm-start table built once."""
+
+    def __init__(self, config: SpiralConfig | None = None) -> None:
+        self.config = config or SpiralConfig()
+        cfg = self.config
+        nodes, weights = np.polynomial.legendre.leggauss(cfg.quadrature_nodes)
+        self._u = 0.5 * (nodes + 1.0)
+        self._w = 0.5 * weights
+        self._phi_b = _phi_basis(self._u)  # (Q, 4)
+        self._phi_end = _phi_basis(np.array([1.0]))[0]  # (4,) = (1, 3, 3, 1) / 8
+        # Samples: u_j = j/(M-1); positions by composite Gauss-Legendre on each interval.
+        m = cfg.samples
+        self._us = np.linspace(0.0, 1.0, m)
+        gn, gw = np.polynomial.legendre.leggauss(cfg.sample_quadrature_nodes)
+        h = 1.0 / (m - 1)
+        sub_u = (self._us[:-1, None] + 0.5 * h * (gn[None, :] + 1.0)).ravel()
+        self._sub_phi_b = _phi_basis(sub_u)  # ((M-1) G, 4)
+        self._sub_w = np.tile(0.5 * h * gw, m - 1)
+        self._sub_shape = (m - 1, cfg.sample_quadrature_nodes)
+        self._samp_phi_b = _phi_basis(self._us)  # (M, 4)
+        self._samp_k_b = _k_basis(self._us)  # (M, 4)
+        self._build_table()
+
+    # ------------------------------------------------------------------ core numerics
+    def _eval(self, p: np.ndarray, sf: np.ndarray, jacobian: bool):
+        """End state (x, y, phi) in the start frame for knots p (N, 4) and lengths sf (N,)."""
+        th_unit = p @ self._phi_b.T  # (N, Q): phi / s_f at the nodes
+        th = sf[:, None] * th_unit
+        cos_t = np.cos(th)
+        sin_t = np.sin(th)
+        ic = cos_t @ self._w
+        is_ = sin_t @ self._w
+        x = sf * ic
+        y = sf * is_
+        phi = sf * (p @ self._phi_end)
+        if not jacobian:
+            return x, y, phi, None
+        wc = cos_t * self._w
+        ws = sin_t * self._w
+        sf2 = sf * sf
+        jac = np.empty((len(sf), 3, 3))
+        # d/d p1, d/d p2
+        jac[:, 0, 0:2] = -sf2[:, None] * (ws @ self._phi_b[:, 1:3])
+        jac[:, 1, 0:2] = sf2[:, None] * (wc @ self._phi_b[:, 1:3])
+        jac[:, 2, 0:2] = sf[:, None] * self._phi_end[1:3]
+        # d/d s_f
+        jac[:, 0, 2] = ic - np.einsum("nq,nq->n", ws, th)
+        jac[:, 1, 2] = is_ + np.einsum("nq,nq->n", wc, th)
+        jac[:, 2, 2] = p @ self._phi_end
+        return x, y, phi, jac
+
+    @staticmethod
+    def _residual(x, y, phi, target):
+        return np.column_stack([x - target[:, 0], y - target[:, 1], phi - target[:, 2]])
+
+    def _newton(self, k0: np.ndarray, target: np.ndarray, q: np.ndarray):
+        """Damped Newton on (p1, p2, s_f). target (N, 4) = (x, y, phi, k_f) in the start frame."""
+        cfg = self.config
+        n = len(target)
+        q = q.copy()
+        p = np.column_stack([k0, q[:, 0], q[:, 1], target[:, 3]])
+        sf = q[:, 2].copy()
+        iters = np.zeros(n, dtype=int)
+        done = np.zeros(n, dtype=bool)
+        x, y, phi, jac = self._eval(p, sf, True)
+        r = self._residual(x, y, phi, target)
+        for _ in range(cfg.max_iterations):
+            pos_err = np.hypot(r[:, 0], r[:, 1])
+            done = (pos_err < cfg.newton_position_tol_m) & (np.abs(r[:, 2]) < cfg.newton_heading_tol_rad)
+            done &= np.isfinite(pos_err)
+            active = ~done & np.isfinite(sf)
+            if not active.any():
+                break
+            iters[active] += 1
+            with np.errstate(all="ignore"):
+                det = np.linalg.det(jac)
+                ok = active & np.isfinite(det) & (np.abs(det) > 1e-14)
+            step = np.zeros((n, 3))
+            if ok.any():
+                step[ok] = np.linalg.solve(jac[ok], -r[ok][:, :, None])[:, :, 0]
+            # keep s_f positive and within a factor of two per step
+            sf_new = np.clip(sf + step[:, 2], 0.5 * sf, 2.0 * sf)
+            step[:, 2] = sf_new - sf
+            norm0 = np.einsum("ij,ij->i", r, r)
+            alpha = np.ones(n)
+            trial_p = p.copy()
+            for _bt in range(cfg.backtracking_steps + 1):
+                trial_p[:, 1:3] = p[:, 1:3] + alpha[:, None] * step[:, 0:2]
+                trial_sf = sf + alpha * step[:, 2]
+                tx, ty, tphi, _ = self._eval(trial_p, trial_sf, False)
+                tr = self._residual(tx, ty, tphi, target)
+                worse = ok & ~(np.einsum("ij,ij->i", tr, tr) < norm0)
+                if not worse.any() or _bt == cfg.backtracking_steps:
+                    break
+                alpha = np.where(worse, 0.5 * alpha, alpha)
+            accept = ok & np.isfinite(trial_sf) & (trial_sf > 0)
+            p[accept, 1:3] = trial_p[accept, 1:3]
+            sf[accept] = trial_sf[accept]
+            x, y, phi, jac = self._eval(p, sf, True)
+            r = self._residual(x, y, phi, target)
+        pos_err = np.hypot(r[:, 0], r[:, 1])
+        done = (pos_err < cfg.newton_position_tol_m) & (np.abs(r[:, 2]) < cfg.newton_heading_tol_rad)
+        return p, sf, done, iters, r
+
+    # ------------------------------------------------------------------ warm starts
+    @staticmethod
+    def _arc_guess(target: np.ndarray) -> np.ndarray:
+        """Plain guess (p1, p2, s_f): constant curvature meeting the end heading."""
+        chord = np.hypot(target[:, 0], target[:, 1])
+        dphi = target[:, 2]
+        sf = chord * (1.0 + dphi**2 / 5.0)
+        sf = np.maximum(sf, 1e-3)
+        k = dphi / sf
+        return np.column_stack([k, k, sf])
+
+    def _build_table(self) -> None:
+        """Unit-chord solutions over (bearing, end heading) with zero end curvatures."""
+        cfg = self.config
+        bearings = np.linspace(-cfg.table_max_bearing_rad, cfg.table_max_bearing_rad, cfg.table_bearings)
+        headings = np.linspace(-cfg.table_max_heading_rad, cfg.table_max_heading_rad, cfg.table_headings)
+        bb, hh = np.meshgrid(bearings, headings, indexing="ij")
+        target = np.column_stack([np.cos(bb).ravel(), np.sin(bb).ravel(), hh.ravel(), np.zeros(bb.size)])
+        k0 = np.zeros(len(target))
+        q0 = self._arc_guess(target)
+        p, sf, ok, _, _ = self._newton(k0, target, q0)
+        sol = np.column_stack([p[:, 1], p[:, 2], sf])
+        ok &= (sf > 0) & (sf <= cfg.max_length_ratio)
+        sol[~ok] = np.nan
+        sol = sol.reshape(cfg.table_bearings, cfg.table_headings, 3)
+        # continuation: retry failed cells from a solved neighbour's solution, a few sweeps
+        for _sweep in range(6):
+            bad = np.isnan(sol[..., 2])
+            if not bad.any():
+                break
+            guess = np.full_like(sol, np.nan)
+            for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+                shifted = np.roll(sol, (di, dj), axis=(0, 1))
+                if di == 1:
+                    shifted[0] = np.nan
+                elif di == -1:
+                    shifted[-1] = np.nan
+                if dj == 1:
+                    shifted[:, 0] = np.nan
+                elif dj == -1:
+                    shifted[:, -1] = np.nan
+                take = np.isnan(guess[..., 2]) & ~np.isnan(shifted[..., 2])
+                guess[take] = shifted[take]
+            retry = bad & ~np.isnan(guess[..., 2])
+            if not retry.any():
+                break
+            idx = np.flatnonzero(retry.ravel())
+            p, sf, ok, _, _ = self._newton(k0[idx], target[idx], guess.reshape(-1, 3)[idx])
+            ok &= (sf > 0) & (sf <= cfg.max_length_ratio)
+            flat = sol.reshape(-1, 3)
+            flat[idx[ok]] = np.column_stack([p[ok, 1], p[ok, 2], sf[ok]])
+        self._table = sol
+        self._table_bearings = bearings
+        self._table_headings = headings
+
+    def _table_guess(self, k0: np.ndarray, target: np.ndarray) -> np.ndarray:
+        """Nearest table entry, scaled by chord length, shifted for non-zero end curvatures."""
+        cfg = self.config
+        chord = np.maximum(np.hypot(target[:, 0], target[:, 1]), 1e-6)
+        bearing = np.arctan2(target[:, 1], target[:, 0])
+        nb = cfg.table_bearings - 1
+        nh = cfg.table_headings - 1
+        ib = np.rint((bearing + cfg.table_max_bearing_rad) / (2 * cfg.table_max_bearing_rad) * nb)
+        ih = np.rint((target[:, 2] + cfg.table_max_heading_rad) / (2 * cfg.table_max_heading_rad) * nh)
+        ib = np.clip(ib, 0, nb).astype(np.intp)
+        ih = np.clip(ih, 0, nh).astype(np.intp)
+        unit = self._table[ib, ih]  # (N, 3): (p1 D, p2 D, s_f / D)
+        guess = np.column_stack([unit[:, 0] / chord, unit[:, 1] / chord, unit[:, 2] * chord])
+        # end curvatures: keep the heading integral (Simpson 3/8 of the knots) unchanged
+        shift = (k0 + target[:, 3]) / 6.0
+        guess[:, 0] -= shift
+        guess[:, 1] -= shift
+        return guess
+
+    # ------------------------------------------------------------------ public API
+    def solve(
+        self,
+        start: tuple[float, float, float, float] | np.ndarray,
+        goals: np.ndarray,
+        guess: np.ndarray | None = None,
+    ) -> SpiralSet:
+        """Spirals from ``start = (x, y, heading, curvature)`` to ``goals`` (N, 4), world frame.
+
+        ``guess`` (N, 3) is an optional warm start per goal, (p1, p2, s_f) as in
+        :attr:`SpiralSet.guess`, NaN rows meaning "none": the previous cycle's solution.
+        """
+        start = np.asarray(start, dtype=float).reshape(-1)
+        goals = np.atleast_2d(np.asarray(goals, dtype=float))
+        if start.shape != (4,) or not np.all(np.isfinite(start)):
+            raise ValueError(f"spiral start must be four finite numbers (x, y, heading, k), got {start}")
+        if goals.ndim != 2 or goals.shape[1] != 4 or len(goals) == 0:
+            raise ValueError(f"spiral goals must be a non-empty (N, 4) array, got shape {goals.shape}")
+        if not np.all(np.isfinite(goals)):
+            raise ValueError("spiral goals contain non-finite values")
+        cfg = self.config
+        n = len(goals)
+        x0, y0, h0, k_start = start
+        ch, sh = math.cos(h0), math.sin(h0)
+        dx = goals[:, 0] - x0
+        dy = goals[:, 1] - y0
+        target = np.column_stack(
+            [ch * dx + sh * dy, -sh * dx + ch * dy, _wrap(goals[:, 2] - h0), goals[:, 3]]
+        )
+        chord = np.hypot(target[:, 0], target[:, 1])
+        k0 = np.full(n, k_start)
+
+        q = np.full((n, 3), np.nan)
+        need_table = np.ones(n, dtype=bool)
+        if guess is not None:
+            guess = np.asarray(guess, dtype=float)
+            if guess.shape != (n, 3):
+                raise ValueError(f"spiral guess must have shape ({n}, 3), got {guess.shape}")
+            usable = np.all(np.isfinite(guess), axis=1) & (guess[:, 2] > 0)
+            if usable.any():
+                # a warm start close enough to its target is kept; the others get the table's
+                pp = np.column_stack([k0, guess[:, 0], guess[:, 1], target[:, 3]])
+                x, y, phi, _ = self._eval(pp, np.where(usable, guess[:, 2], 1.0), False)
+                res = self._residual(x, y, phi, target)
+                close = usable & (np.hypot(res[:, 0], res[:, 1]) < cfg.warm_start_radius_m * np.maximum(chord, 1.0))
+                close &= np.abs(res[:, 2]) < cfg.warm_start_heading_rad
+                q[close] = guess[close]
+                need_table = ~close
+        if need_table.any():
+            idx = np.flatnonzero(need_table)
+            qt = self._table_guess(k0[idx], target[idx])
+            table_ok = np.all(np.isfinite(qt), axis=1)
+            qt[~table_ok] = self._arc_guess(target[idx[~table_ok]])
+            q[idx] = qt
+
+        p, sf, done, iters, _ = self._newton(k0, target, q)
+        fail = ~done | ~(sf > 0) | (sf > cfg.max_length_ratio * chord)
+        if fail.any():
+            idx = np.flatnonzero(fail)
+            p2, sf2, done2, it2, _ = self._newton(k0[idx], target[idx], self._arc_guess(target[idx]))
+            good = done2 & (sf2 > 0) & (sf2 <= cfg.max_length_ratio * chord[idx])
+            p[idx[good]] = p2[good]
+            sf[idx[good]] = sf2[good]
+            done[idx[good]] = True
+            iters[idx] += it2
+        return self._finish(start, goals, target, chord, p, sf, done, iters)
+
+    def _finish(self, start, goals, target, chord, p, sf, done, iters) -> SpiralSet:
+        cfg = self.config
+        n = len(goals)
+        x0, y0, h0, _ = start
+        ok = done & (sf > 0) & (sf <= cfg.max_length_ratio * chord)
+        sf_safe = np.where(ok, sf, 1.0)
+        # samples in the start frame: composite Gauss-Legendre between sample points, as e^{i phi}
+        th_sub = sf_safe[:, None] * (p @ self._sub_phi_b.T)  # (N, (M-1) G)
+        dz = (np.exp(1j * th_sub) * self._sub_w).reshape(n, *self._sub_shape).sum(axis=2)
+        z = np.zeros((n, cfg.samples), dtype=complex)
+        np.cumsum(dz, axis=1, out=z[:, 1:])
+        z *= sf_safe[:, None]
+        ths = sf_safe[:, None] * (p @ self._samp_phi_b.T)
+        ks = p @ self._samp_k_b.T
+        ss = sf_safe[:, None] * self._us
+        end_err = np.abs(z[:, -1] - (target[:, 0] + 1j * target[:, 1]))
+        head_err = np.abs(_wrap(ths[:, -1] - target[:, 2]))
+        ok &= (end_err < cfg.accept_position_tol_m) & (head_err < cfg.accept_heading_tol_rad)
+        # to the world frame
+        w = (x0 + 1j * y0) + complex(math.cos(h0), math.sin(h0)) * z
+        wx, wy = w.real.copy(), w.imag.copy()
+        wh = _wrap(ths + h0)
+        # (b, c, d) from the knots
+        b = (p @ _B) / sf_safe
+        c = (p @ _C) / sf_safe**2
+        d = (p @ _D) / sf_safe**3
+        peak = _peak_abs_curvature(p[:, 0], b, c, d, sf_safe)
+        bad = ~ok
+        if bad.any():
+            for arr in (wx, wy, wh, ks, ss):
+                arr[bad] = np.nan
+            for arr in (b, c, d, end_err, head_err, peak):
+                arr[bad] = np.nan
+        sf_out = np.where(bad, np.nan, sf)
+        return SpiralSet(
+            a=p[:, 0].copy(), b=b, c=c, d=d, s_f_m=sf_out, knots_per_m=p, converged=ok,
+            iterations=iters, x_m=wx, y_m=wy, heading_rad=wh, curvature_per_m=ks, s_m=ss,
+            end_error_m=end_err, heading_error_rad=head_err, max_abs_curvature_per_m=peak,
+        )
+
+
+def _peak_abs_curvature(a, b, c, d, sf) -> np.ndarray:
+    """Exact max |a + b s + c s^2 + d s^3| on [0, s_f]: end points and roots of k'(s)."""
+    cand = [np.abs(a), np.abs(a + b * sf + c * sf**2 + d * sf**3)]
+    # k'(s) = b + 2 c s + 3 d s^2
+    qa, qb, qc = 3.0 * d, 2.0 * c, b
+    with np.errstate(all="ignore"):
+        disc = qb * qb - 4.0 * qa * qc
+        sq = np.sqrt(np.maximum(disc, 0.0))
+        quad = np.abs(qa) > 1e-12
+        r1 = np.where(quad, (-qb + sq) / (2.0 * qa), -qc / qb)
+        r2 = np.where(quad, (-qb - sq) / (2.0 * qa), -qc / qb)
+    for r in (r1, r2):
+        valid = np.isfinite(r) & (r > 0) & (r < sf) & (~quad | (disc >= 0))
+        rv = np.where(valid, r, 0.0)
+        kv = np.abs(a + b * rv + c * rv**2 + d * rv**3)
+        cand.append(np.where(valid, kv, 0.0))
+    return np.max(np.stack(cand), axis=0)
