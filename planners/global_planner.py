@@ -24,7 +24,7 @@ import numpy as np
 from planners.astar import AStarConfig, AStarResult, SearchSpace, astar
 from planners.grid import OccupancyGrid
 from planners.smoothing import SmoothingConfig, SmoothingResult, path_footprint_margin, smooth
-from planners.types import Path, VehicleGeometry
+from planners.types import Path, PlanningError, VehicleGeometry
 
 _VEHICLE = VehicleGeometry()  # the default cart (a frozen value, not a tunable)
 
@@ -141,6 +141,8 @@ def plan(
     subclasses of :mod:`planners.astar` when there is no path.
     """
     t0 = time.perf_counter()
+    if np.allclose(np.asarray(start, dtype=float), np.asarray(goal, dtype=float), atol=1e-9):
+        raise PlanningError(f"start and goal coincide at {tuple(np.asarray(start).tolist())}")
     a_cfg = config.astar if config.astar.method == method else replace(config.astar, method=method)
     search = astar(grid, start, goal, a_cfg, vehicle, space)
     t_search = time.perf_counter() - t0

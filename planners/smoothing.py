@@ -325,6 +325,18 @@ def _choose_corner(
     q, d1, d2 = _bezier(ctrl, tau)
     peak = np.abs(_curvature(d1, d2)).max(axis=1)
     heading = np.arctan2(d1[..., 1], d1[..., 0])
+    # the straight approach to P0 and departure from P3 too: there the body sticks out over the
+    # corner (front on the way in, rear on the way out); they move with the spread (ours)
+    t_in = np.linspace(0.0, vehicle.front_from_rear_axle_m, 6)[::-1]
+    t_out = np.linspace(0.0, vehicle.rear_overhang_m, 3)
+    q_in = ctrl[:, None, 0, :] - t_in[None, :, None] * u1
+    q_out = ctrl[:, None, 3, :] + t_out[None, :, None] * u2
+    q = np.concatenate([q_in, q, q_out], axis=1)
+    heading = np.concatenate([
+        np.full((len(ctrl), len(t_in)), math.atan2(u1[1], u1[0])),
+        heading,
+        np.full((len(ctrl), len(t_out)), math.atan2(u2[1], u2[0])),
+    ], axis=1)
     offsets, radius = vehicle.footprint_circles(config.footprint_circles)
     order = np.argsort(peak, kind="stable")
     batch = 8

@@ -1,0 +1,38 @@
+"""Greenhouse-like layouts as shapely polygons for the planner tests (planners never see the env)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from shapely.geometry import box
+
+
+@dataclass(frozen=True)
+class House:
+    polygons: list
+    bounds_m: tuple[float, float, float, float]
+    aisles: list  # ((x0, y), (x1, y)) per aisle, by y
+
+    def obstacle_polygons(self) -> list:
+        return self.polygons
+
+
+def house(n_beds: int = 5, bed_length_m: float = 24.0, bed_width_m: float = 1.0,
+          aisle_width_m: float = 1.6, headland_m: float = 4.0, pillars: bool = True,
+          clutter: tuple = ()) -> House:
+    """The default house's geometry (SPEC.md): beds along x, aisles between and beside them."""
+    x0, x1 = headland_m, headland_m + bed_length_m
+    polys, aisles = [], []
+    for i in range(n_beds + 1):
+        aisles.append(((x0, aisle_width_m * (i + 0.5) + bed_width_m * i),
+                       (x1, aisle_width_m * (i + 0.5) + bed_width_m * i)))
+    for i in range(n_beds):
+        y0 = aisle_width_m * (i + 1) + bed_width_m * i
+        polys.append(box(x0, y0, x1, y0 + bed_width_m))
+        if pillars:
+            yc = y0 + 0.5 * bed_width_m
+            for px in (x0 - 1.0, x1 + 1.0):
+                polys.append(box(px - 0.15, yc - 0.15, px + 0.15, yc + 0.15))
+    polys.extend(box(*c) for c in clutter)
+    width = n_beds * bed_width_m + (n_beds + 1) * aisle_width_m
+    return House(polys, (0.0, 0.0, x1 + headland_m, width), aisles)

@@ -1,0 +1,172 @@
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from shapely.geometry import box
+
+from planners.astar import (
+    _NEAREST_SECTORS,
+    _TABLE1_SECTORS,
+    AStarConfig,
+    GoalOccupiedError,
+    NoPathError,
+    OffMapError,
+    StartOccupiedError,
+    astar,
+)
+from planners.grid import OccupancyGrid
+from planners.types import PlanningError, VehicleGeometry
+
+from .house_layouts import house
+
+V = VehicleGeometry()
+TRAD = AStarConfig(method="traditional")
+IMPR = AStarConfig()
+
+
+def _open(w=10.0, h=6.0, polys=()):
+    return OccupancyGrid.from_polygons(list(polys), (0, 0, w, h), 0.1)
+
+
+def _check_raw(grid, res, vehicle=V):
+    cells = res.cells
+    if len(cells) == 2 and (cells[0] == cells[1]).all():  # start and goal in one cell
+        return
+    steps = np.diff(cells, axis=0)
+    assert np.all(np.abs(steps).max(axis=1) == 1), "8-connected unit steps"
+    free = ~grid.inflated(vehicle.half_width_m)
+    assert free[cells[:, 1], cells[:, 0]].all(), "every cell free on the inflated grid"
+    for (ix, iy), (dx, dy) in zip(cells[:-1], steps, strict=True):
+        if dx and dy:  # no corner cutting
+            assert free[iy, ix + dx] and free[iy + dy, ix]
+
+
+def test_traditional_is_optimal_octile_in_open_space():
+    g = _open()
+    r = astar(g, (1.05, 1.05), (8.05, 4.05), TRAD)
+    assert r.length_m == pytest.approx(4.0 + 3.0 * math.sqrt(2), abs=1e-9)
+    assert r.cost == pytest.approx(r.length_m)
+    assert r.fallback_expansions == 0
+    _check_raw(g, r)
+
+
+def test_no_corner_cutting_between_diagonal_blocks():
+    # two blocks touching at a corner leave only a diagonal gap: no path through it
+    polys = [box(0, 0, 5, 3), box(5, 3, 10, 6)]
+    g = OccupancyGrid.from_polygons(polys, (0, 0, 10, 6), 0.1)
+    with pytest.raises(NoPathError):
+        astar(g, (7.5, 1.5), (2.5, 4.5), TRAD, VehicleGeometry(width_m=0.05, length_m=0.3,
+                                                              wheelbase_m=0.2, rear_overhang_m=0.05))
+
+
+@pytest.mark.parametrize("cfg", [TRAD, IMPR])
+def test_failures_name_the_reason(cfg):
+    g = _open(polys=[box(4, 0, 4.5, 6)])  # a wall across the map
+    with pytest.raises(StartOccupiedError, match="start"):
+        astar(g, (4.2, 3.0), (8.0, 3.0), cfg)
+    with pytest.raises(GoalOccupiedError, match="goal"):
+        astar(g, (1.0, 3.0), (0.1, 3.0), cfg)  # within the half-width of the border
+    with pytest.raises(OffMapError):
+        astar(g, (-1.0, 3.0), (8.0, 3.0), cfg)
+    with pytest.raises(OffMapError):
+        astar(g, (1.0, 3.0), (float("nan"), 3.0), cfg)
+    with pytest.raises(NoPathError, match="no path"):
+        astar(g, (1.0, 3.0), (8.0, 3.0), cfg)
+    assert issubclass(NoPathError, PlanningError)
+
+
+def test_sector_tables():
+    # Table 1 as printed (n1..n8 -> 0..7)
+    assert _TABLE1_SECTORS[0] == (0, 1, 2, 3, 4)
+    assert _TABLE1_SECTORS[2] == (2, 4, 5, 6, 7)
+    for s in _NEAREST_SECTORS + _TABLE1_SECTORS:
+        assert len(s) == 5
+    # nearest: goal due east (bearing 90 -> n5 at the centre) keeps n2 n3 n5 n8 n7
+    assert set(_NEAREST_SECTORS[2]) == {1, 2, 4, 7, 6}
+    # the six literal sectors agree with the nearest rule where the centre is a diagonal/axis
+    assert _TABLE1_SECTORS[1] == _NEAREST_SECTORS[1]  # centre n3
+
+
+def test_dead_end_needs_the_fallback():
+    # a U-shaped trap open to the west; the goal lies east, behind its back wall
+    polys = [box(3, 1, 7, 1.3), box(3, 4.7, 7, 5), box(6.7, 1, 7, 5)]
+    g = _open(12, 6, polys)
+    start, goal = (6.0, 3.0), (9.5, 3.0)
+    trad = astar(g, start, goal, TRAD)
+    with pytest.raises(NoPathError):
+        astar(g, start, goal, AStarConfig(completeness_fallback=False))
+    r = astar(g, start, goal, IMPR)
+    assert r.fallback_expansions > 0
+    _check_raw(g, r)
+    assert r.cost >= trad.cost - 1e-9
+
+
+def test_improved_expands_fewer_nodes_on_the_house():
+    h = house()
+    g = OccupancyGrid.from_layout(h)
+    start, goal = (2.0, 0.8), (27.0, 13.8)
+    t = astar(g, start, goal, TRAD)
+    for cfg in (IMPR, AStarConfig(sectors="table1"), AStarConfig(weight_mode="normalised")):
+        r = astar(g, start, goal, cfg)
+        _check_raw(g, r)
+        assert r.expanded_nodes < t.expanded_nodes
+        assert r.cost >= t.cost - 1e-9  # traditional A* is optimal
+    # without Eq. 2, five directions alone still find the optimum here
+    r = astar(g, start, goal, AStarConfig(dynamic_weight=False))
+    assert r.cost == pytest.approx(t.cost)
+
+
+def test_clearance_penalty_keeps_away_from_obstacles():
+    h = house(n_beds=2, aisle_width_m=2.4)
+    g = OccupancyGrid.from_layout(h)
+    start, goal = (2.0, 1.2), (20.0, 4.6)
+    plain = astar(g, start, goal, AStarConfig(dynamic_weight=False))
+    pen = astar(g, start, goal, AStarConfig(dynamic_weight=False, clearance_penalty_weight=2.0,
+                                            clearance_penalty_ref_m=1.2))
+    c0 = g.clearance_at(plain.xy_m).mean()
+    c1 = g.clearance_at(pen.xy_m).mean()
+    assert c1 > c0
+
+
+def test_config_validation():
+    with pytest.raises(ValueError):
+        AStarConfig(method="dijkstra")
+    with pytest.raises(ValueError):
+        AStarConfig(beta_per_m=-1)
+
+
+@st.composite
+def random_world(draw):
+    n = draw(st.integers(0, 7))
+    boxes = []
+    for _ in range(n):
+        x = draw(st.floats(0.5, 9.0))
+        y = draw(st.floats(0.5, 5.0))
+        w = draw(st.floats(0.2, 4.0))
+        hgt = draw(st.floats(0.2, 4.0))
+        boxes.append(box(x, y, min(x + w, 10), min(y + hgt, 6)))
+    pts = draw(st.lists(st.tuples(st.floats(0.5, 9.5), st.floats(0.5, 5.5)), min_size=2, max_size=2))
+    return boxes, pts[0], pts[1]
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(random_world())
+def test_improved_finds_a_path_whenever_traditional_does(world):
+    boxes, start, goal = world
+    g = _open(10, 6, boxes)
+    try:
+        t = astar(g, start, goal, TRAD)
+    except (StartOccupiedError, GoalOccupiedError):
+        return
+    except NoPathError:
+        with pytest.raises(NoPathError):
+            astar(g, start, goal, IMPR)
+        return
+    _check_raw(g, t)
+    for cfg in (IMPR, AStarConfig(sectors="table1")):
+        r = astar(g, start, goal, cfg)
+        _check_raw(g, r)
+        assert np.allclose(r.xy_m[0], start) and np.allclose(r.xy_m[-1], goal)
+        assert r.cost >= t.cost - 1e-9  # traditional A* is optimal

@@ -1,0 +1,121 @@
+import dataclasses
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from shapely.geometry import box
+
+from planners.astar import NoPathError
+from planners.global_planner import GlobalPlannerConfig, plan
+from planners.grid import OccupancyGrid
+from planners.smoothing import path_footprint_margin
+from planners.types import PlanningError, VehicleGeometry
+
+from .house_layouts import house
+
+V = VehicleGeometry()
+
+
+@pytest.fixture(scope="module")
+def default_grid():
+    return OccupancyGrid.from_layout(house())
+
+
+def test_table2_shape_on_the_default_house(default_grid):
+    g = default_grid
+    start, goal = (2.0, 0.8), (27.0, 13.8)
+    t = plan(g, start, goal, "traditional")
+    i = plan(g, start, goal, "improved")
+    rt, ri = t.table2_row(), i.table2_row()
+    assert ri["turning_deg"] < 0.5 * rt["turning_deg"]
+    assert ri["dangerous_points"] == 0 < rt["dangerous_points"]
+    assert ri["expanded_nodes"] < rt["expanded_nodes"]
+    assert ri["length_m"] < rt["length_m"] * 1.02
+    sm = i.smoothed_metrics
+    assert sm.peak_curvature_per_m <= V.max_curvature_per_m + 1e-9
+    assert sm.min_footprint_margin_m >= 0.0
+    assert i.smoothing.infeasible_corners == 0
+    assert i.path is i.smoothed
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        i.method = "x"
+
+
+def test_unreachable_goal_raises(default_grid):
+    # aisle 2 (y in [5.2, 6.8]) closed at x = 10 and x = 20: its middle is unreachable
+    walls = [box(10, 5.2, 10.3, 6.8), box(20, 5.2, 20.3, 6.8)]
+    h = house()
+    g = OccupancyGrid.from_polygons(h.polygons + walls, h.bounds_m, 0.1)
+    with pytest.raises(NoPathError):
+        plan(g, (2.0, 0.8), (15.0, 6.0), "improved")
+    with pytest.raises(NoPathError):
+        plan(g, (2.0, 0.8), (15.0, 6.0), "traditional")
+    with pytest.raises(PlanningError, match="coincide"):
+        plan(g, (2.0, 0.8), (2.0, 0.8))
+
+
+def test_method_overrides_config(default_grid):
+    cfg = GlobalPlannerConfig(smooth=False)
+    r = plan(default_grid, (2.0, 0.8), (16.0, 8.6), "traditional", cfg)
+    assert r.method == "traditional" and r.smoothed is None and r.path is r.raw
+    assert r.table2_row()["length_m"] == pytest.approx(r.raw.length_m)
+
+
+@st.composite
+def random_house(draw):
+    n_beds = draw(st.integers(1, 4))
+    aisle = draw(st.floats(1.4, 2.4))
+    bed_len = draw(st.floats(8.0, 16.0))
+    head = draw(st.floats(3.0, 4.5))
+    pillars = draw(st.booleans())
+    h = house(n_beds=n_beds, bed_length_m=bed_len, aisle_width_m=aisle, headland_m=head,
+              pillars=pillars)
+    xmax, ymax = h.bounds_m[2], h.bounds_m[3]
+    clutter = []
+    for _ in range(draw(st.integers(0, 2))):
+        x = draw(st.floats(0.5, xmax - 1.0))
+        y = draw(st.floats(0.5, ymax - 1.0))
+        clutter.append((x, y, x + draw(st.floats(0.2, 0.8)), y + draw(st.floats(0.2, 0.8))))
+    # a dead end (ours): sometimes close an aisle's east end with a wall
+    if draw(st.booleans()) and n_beds >= 2:
+        k = draw(st.integers(1, n_beds - 1))
+        y0, y1 = h.aisles[k][0][1] - 0.5 * aisle, h.aisles[k][0][1] + 0.5 * aisle
+        xe = h.aisles[k][1][0]
+        clutter.append((xe - 0.3, y0, xe, y1))
+    h = house(n_beds=n_beds, bed_length_m=bed_len, aisle_width_m=aisle, headland_m=head,
+              pillars=pillars, clutter=tuple(clutter))
+    # start and goal on aisle centre lines or in the headlands
+    def point():
+        if draw(st.booleans()):
+            a = h.aisles[draw(st.integers(0, len(h.aisles) - 1))]
+            return (draw(st.floats(a[0][0] + 0.5, a[1][0] - 0.5)), a[0][1])
+        return (draw(st.sampled_from([1.5, xmax - 1.5])), draw(st.floats(1.0, ymax - 1.0)))
+    return h, point(), point()
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(random_house())
+def test_random_houses(world):
+    h, start, goal = world
+    g = OccupancyGrid.from_layout(h)
+    try:
+        t = plan(g, start, goal, "traditional", GlobalPlannerConfig(smooth=False))
+    except NoPathError:
+        with pytest.raises(NoPathError):
+            plan(g, start, goal, "improved")
+        return
+    except PlanningError:  # start or goal inside clutter or a pillar's inflation
+        return
+    if np.hypot(goal[0] - start[0], goal[1] - start[1]) < 0.2:
+        return
+    r = plan(g, start, goal, "improved")  # must find one whenever traditional did
+    assert r.raw_metrics.min_clearance_m >= V.half_width_m - 0.05
+    assert t.raw_metrics.min_clearance_m >= V.half_width_m - 0.05
+    p = r.smoothed
+    assert g.clearance_at(p.xy).min() >= V.half_width_m - 0.05, "the cart's width stays clear"
+    if r.smoothing.infeasible_corners == 0:
+        assert path_footprint_margin(g, p, V).min() >= -1e-6, "collision-free for the footprint"
+        assert np.abs(p.curvature_per_m).max() <= V.max_curvature_per_m + 1e-9
+    else:  # a corner with no room for the turning radius is reported, never hidden
+        assert r.smoothing.peak_curvature_per_m > V.max_curvature_per_m or \
+            path_footprint_margin(g, p, V).min() < 0
