@@ -1,0 +1,220 @@
+"""Table 2 of the paper (section 2), reproduced on the default house and on varied layouts.
+
+For each layout and a few routes (depot to far aisle ends, aisle to aisle around a bed end),
+traditional A* (raw grid path, the paper's baseline row) against improved A* (five directions,
+Eq. 2, turning-point removal, Bézier corners): path length, total turning angle, dangerous
+points (samples 0.1 m apart closer than half the width + 0.1 m to an obstacle), expanded nodes,
+time, and the ratios, next to the paper's bars. Also: the normalised Eq. 2 variant, traditional
+plus the same smoothing (a fairer comparison, ours), scikit-image's ``route_through_array`` and
+pyastar2d on the same inflated grid as reference points, and the grid-build time.
+
+Run: ``.venv/bin/python benchmarks/global_planning.py`` (``--repeat N`` for timing repeats).
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from dataclasses import replace
+
+import numpy as np
+
+from planners.astar import PlanningError, prepare
+from planners.global_planner import GlobalPlannerConfig, plan
+from planners.grid import OccupancyGrid
+from planners.types import VehicleGeometry
+
+PAPER = {"length": -6.3, "turning": -65.3, "danger": -100.0, "expanded": -16.9, "time": -38.7}
+
+
+def make_layout(**kw):
+    """A layout from the env's ``build_layout`` when it exists, else the same geometry here."""
+    try:
+        from greenspray_env.layout import Box, build_layout
+    except ImportError:  # pragma: no cover - before the env's layout module exists
+        return _shapely_layout(**kw)
+    clutter = [Box(x, y, lx, wy, name=f"clutter{i}") for i, (x, y, lx, wy) in enumerate(kw.pop("clutter", ()))]
+    return build_layout(clutter=clutter, **kw)
+
+
+def _shapely_layout(n_beds=5, bed_length_m=24.0, bed_width_m=1.0, aisle_width_m=1.6,
+                    headland_width_m=4.0, pillars=True, clutter=()):
+    from types import SimpleNamespace
+
+    from shapely.geometry import box
+
+    x0, x1 = headland_width_m, headland_width_m + bed_length_m
+    polys, aisles = [], []
+    for i in range(n_beds + 1):
+        y = aisle_width_m * (i + 0.5) + bed_width_m * i
+        aisles.append(((x0, y), (x1, y)))
+    for i in range(n_beds):
+        y0 = aisle_width_m * (i + 1) + bed_width_m * i
+        polys.append(box(x0, y0, x1, y0 + bed_width_m))
+        if pillars:
+            for px in (x0 - 1.0, x1 + 1.0):
+                polys.append(box(px - 0.15, y0 + 0.35, px + 0.15, y0 + 0.65))
+    for x, y, lx, wy in clutter:
+        polys.append(box(x - lx / 2, y - wy / 2, x + lx / 2, y + wy / 2))
+    width = n_beds * bed_width_m + (n_beds + 1) * aisle_width_m
+    return SimpleNamespace(bounds_m=(0.0, 0.0, x1 + headland_width_m, width),
+                           obstacle_polygons=lambda: polys, aisle_centrelines=lambda: aisles)
+
+
+LAYOUTS = {
+    "default house": {},
+    "3 beds": {"n_beds": 3},
+    "8 beds": {"n_beds": 8},
+    "narrow aisles 1.3 m": {"aisle_width_m": 1.3},
+    "wide aisles 2.2 m": {"aisle_width_m": 2.2},
+    "no pillars": {"pillars": False},
+    "short beds 12 m": {"bed_length_m": 12.0},
+    "narrow headlands 3 m": {"headland_width_m": 3.0},
+    "wide beds 1.6 m": {"bed_width_m": 1.6},
+    "clutter in headlands": {"clutter": ((2.0, 5.0, 0.8, 0.6), (30.0, 9.0, 0.6, 0.6), (1.5, 10.5, 0.6, 0.8))},
+    "clutter in aisles": {"clutter": ((14.0, 6.0, 0.4, 0.3), (20.0, 3.4, 0.4, 0.3))},
+    "2 beds, 2.0 m aisles": {"n_beds": 2, "aisle_width_m": 2.0},
+}
+
+
+def routes(layout) -> list[tuple[tuple[float, float], tuple[float, float]]]:
+    """Depot to far aisle ends, and aisle to aisle around a bed end (ours)."""
+    a = layout.aisle_centrelines()
+    (x0, _), (x1, _) = a[0]
+    depot = (2.0, a[0][0][1])
+    out = [
+        (depot, (x1 - 1.0, a[-1][0][1])),  # depot -> far end of the last aisle
+        (depot, (x1 - 1.0, a[len(a) // 2][0][1])),  # depot -> far end of a middle aisle
+        ((x0 + 0.5 * (x1 - x0), a[1][0][1]), (x0 + 0.5 * (x1 - x0), a[2][0][1])),  # around a bed end
+    ]
+    return out
+
+
+def _ratio(new: float, old: float) -> float:
+    return 100.0 * (new - old) / old if old else (0.0 if new == old else float("inf"))
+
+
+def _reference_solvers(grid: OccupancyGrid, start, goal, inflation: float, repeat: int) -> dict[str, str]:
+    free = ~grid.inflated(inflation)
+    s = tuple(int(v) for v in grid.world_to_cell(np.array(start))[::-1])
+    g = tuple(int(v) for v in grid.world_to_cell(np.array(goal))[::-1])
+    out = {}
+    try:
+        from skimage.graph import route_through_array
+    except ImportError:
+        out["skimage route_through_array"] = "not installed (pip install -e '.[bench]')"
+    else:
+        cost = np.where(free, 1.0, np.inf)
+        ts = []
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            route_through_array(cost, s, g, fully_connected=True, geometric=True)
+            ts.append(time.perf_counter() - t0)
+        out["skimage route_through_array"] = f"{1e3 * statistics.median(ts):.2f} ms"
+    try:
+        import pyastar2d
+    except ImportError:
+        out["pyastar2d"] = "not installed (pip install -e '.[bench]')"
+    else:
+        w = np.where(free, 1.0, np.inf).astype(np.float32)
+        ts = []
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            pyastar2d.astar_path(w, s, g, allow_diagonal=True)
+            ts.append(time.perf_counter() - t0)
+        out["pyastar2d"] = f"{1e3 * statistics.median(ts):.2f} ms"
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--repeat", type=int, default=15, help="timing repeats per route (median)")
+    args = ap.parse_args()
+    vehicle = VehicleGeometry()
+    cfg = GlobalPlannerConfig()
+    cfg_norm = replace(cfg, astar=replace(cfg.astar, weight_mode="normalised"))
+    rows = []
+    print(f"{'layout':24s} {'route':>5s} | {'len T':>6s} {'len I':>6s} {'turn T':>6s} {'turn I':>6s} "
+          f"{'dng T':>5s} {'dng I':>5s} {'exp T':>6s} {'exp I':>5s} {'fb':>4s} {'ms T':>6s} {'ms I':>5s} "
+          f"| {'T+sm len':>8s} {'turn':>5s} {'dng':>4s} | norm: {'exp':>5s} {'len':>6s} {'dng':>4s}")
+    default_timings = []
+    grid_times = {}
+    for name, kw in LAYOUTS.items():
+        layout = make_layout(**kw)
+        t0 = time.perf_counter()
+        grid = OccupancyGrid.from_layout(layout)
+        grid_times[name] = time.perf_counter() - t0
+        space = prepare(grid, vehicle.half_width_m)
+        for k, (start, goal) in enumerate(routes(layout)):
+            try:
+                trad = plan(grid, start, goal, "traditional", cfg, vehicle, space)
+                imp = plan(grid, start, goal, "improved", cfg, vehicle, space)
+                nrm = plan(grid, start, goal, "improved", cfg_norm, vehicle, space)
+            except PlanningError as e:
+                print(f"{name:24s} {k:5d} | no path: {e}")
+                continue
+            t_ms = [trad.search_time_s]
+            i_ms = [imp.total_time_s]
+            for _ in range(args.repeat - 1):
+                t_ms.append(plan(grid, start, goal, "traditional", cfg, vehicle, space).search_time_s)
+                i_ms.append(plan(grid, start, goal, "improved", cfg, vehicle, space).total_time_s)
+            tt, ti = statistics.median(t_ms), statistics.median(i_ms)
+            if name == "default house":
+                default_timings.extend(i_ms)
+            rt, ri = trad.table2_row(), imp.table2_row()
+            ts = trad.smoothed_metrics
+            print(f"{name:24s} {k:5d} | {rt['length_m']:6.2f} {ri['length_m']:6.2f} {rt['turning_deg']:6.0f} "
+                  f"{ri['turning_deg']:6.0f} {rt['dangerous_points']:5.0f} {ri['dangerous_points']:5.0f} "
+                  f"{rt['expanded_nodes']:6.0f} {ri['expanded_nodes']:5.0f} {imp.fallback_expansions:4d} "
+                  f"{1e3 * tt:6.2f} {1e3 * ti:5.2f} | {ts.length_m:8.2f} {ts.turning_deg:5.0f} "
+                  f"{ts.dangerous_points:4d} | norm: {nrm.expanded_nodes:5d} {nrm.smoothed_metrics.length_m:6.2f} "
+                  f"{nrm.smoothed_metrics.dangerous_points:4d}"
+                  + (f"  [infeasible corners: {imp.smoothing.infeasible_corners}]"
+                     if imp.smoothing.infeasible_corners else ""))
+            rows.append({
+                "length": _ratio(ri["length_m"], rt["length_m"]),
+                "turning": _ratio(ri["turning_deg"], rt["turning_deg"]),
+                "danger": _ratio(ri["dangerous_points"], rt["dangerous_points"]),
+                "danger_zero": ri["dangerous_points"] == 0,
+                "expanded": _ratio(ri["expanded_nodes"], rt["expanded_nodes"]),
+                "expanded_norm": _ratio(nrm.expanded_nodes, rt["expanded_nodes"]),
+                "time": _ratio(ti, tt),
+                "length_vs_tsm": _ratio(ri["length_m"], ts.length_m),
+            })
+    print()
+    print(f"Ratios improved vs traditional, mean over {len(rows)} routes on {len(LAYOUTS)} layouts (paper's bar):")
+    for key, label in (("length", "path length"), ("turning", "turning angle"),
+                       ("expanded", "expanded nodes"), ("time", "time (improved incl. smoothing)")):
+        vals = [r[key] for r in rows]
+        print(f"  {label:34s} {statistics.mean(vals):+7.1f}%  (median {statistics.median(vals):+7.1f}%, "
+              f"paper {PAPER[key]:+.1f}%)")
+    finite = [r["danger"] for r in rows if np.isfinite(r["danger"])]
+    print(f"  {'dangerous points':34s} {statistics.mean(finite):+7.1f}%  "
+          f"(improved at 0 on {sum(r['danger_zero'] for r in rows)}/{len(rows)} routes; paper: to 0)")
+    print(f"  {'expanded nodes, normalised Eq. 2':34s} {statistics.mean(r['expanded_norm'] for r in rows):+7.1f}%")
+    print(f"  {'length vs traditional + smoothing':34s} {statistics.mean(r['length_vs_tsm'] for r in rows):+7.1f}%")
+    print()
+    print("Grid build (from_layout, 0.1 m): " + ", ".join(
+        f"{k}: {1e3 * v:.1f} ms" for k, v in list(grid_times.items())[:3]) + ", ...")
+    layout = make_layout()
+    grid = OccupancyGrid.from_layout(layout)
+    start, goal = routes(layout)[0]
+    t0 = time.perf_counter()
+    for _ in range(args.repeat):
+        plan(grid, start, goal, "improved", cfg, vehicle)
+    cold = (time.perf_counter() - t0) / args.repeat
+    med = statistics.median(default_timings)
+    print(f"Default house, improved A* + smoothing: median {1e3 * med:.2f} ms over its routes with a "
+          f"prepared grid (target 5 ms: {'met' if med < 0.005 else 'NOT met'}); "
+          f"route 0 with grid preparation inside plan(): {1e3 * cold:.2f} ms")
+    print(f"Reference solvers on the default house's inflated grid, route 0 (grid {grid.shape[1]} x {grid.shape[0]}):")
+    for k, v in _reference_solvers(grid, start, goal, vehicle.half_width_m, args.repeat).items():
+        print(f"  {k:28s} {v}")
+    trad = plan(grid, start, goal, "traditional", cfg, vehicle)
+    print(f"  {'ours, traditional A* search':28s} {1e3 * trad.search_time_s:.2f} ms "
+          f"(expanded {trad.expanded_nodes})")
+
+
+if __name__ == "__main__":
+    main()
