@@ -148,7 +148,8 @@ class Actor:
                 self.speed = 0.0
 
     def advance(self, t: float, dt: float) -> None:
-        """Move the script from time t to t + dt."""
+        """Move the script from time t to t + dt (the world calls it once per control step and
+        lets pymunk move the body at the resulting constant velocity through the substeps)."""
         while self._ev < len(self._events) and self._events[self._ev].time_s <= t + 1e-9:
             self._apply_event(self._events[self._ev])
             self._ev += 1
@@ -174,9 +175,6 @@ class Actor:
             if self._next >= len(self._route):
                 self.speed = 0.0
         self.vx, self.vy = (self.x - x0) / dt, (self.y - y0) / dt
-        self.body.position = (self.x, self.y)
-        if self.spec.kind == "agv":
-            self.body.angle = self.heading
 
     def as_perceived(self) -> dict:
         """The perception entry for this actor (plain data, world frame)."""

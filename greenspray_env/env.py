@@ -242,6 +242,9 @@ class GreenhouseEnv(gym.Env):
         high = np.ones(self._n_obs, dtype=np.float32)
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self._k_lookahead = np.asarray(self.sim_config.curvature_lookahead_m, dtype=float)
+        if self._k_lookahead.shape != (3,):
+            raise ValueError("SimConfig.curvature_lookahead_m must hold exactly three distances")
         self._renderer = None
         self.overlay: dict[str, np.ndarray] = {}
         self.episode: EpisodeSpec | None = None
@@ -343,10 +346,7 @@ class GreenhouseEnv(gym.Env):
         cart = self._cart
         steer_before = cart.steer
         n_contacts = len(self.world.contacts)
-        for _ in range(sim.substeps):
-            self.world.step(accel_cmd, steer_target, dt)
-            if len(self.world.contacts) > n_contacts and sim.terminate_on_contact:
-                break
+        self.world.step(accel_cmd, steer_target, dt, sim.substeps, sim.terminate_on_contact)
         self._steps += 1
         new_contacts = self.world.contacts[n_contacts:]
         if new_contacts and self._contact is None:
@@ -404,7 +404,7 @@ class GreenhouseEnv(gym.Env):
         herr = float((h - route.heading_rad[i] + math.pi) % (2 * math.pi) - math.pi)
         ranges = self._lidar.scan(x, y, h, self._actors, self.np_random)
         self._last_scan = ranges
-        _, _, _, k_ahead = route.sample(self._s + np.asarray(sim.curvature_lookahead_m))
+        k_ahead = route.curvature_at(self._s + self._k_lookahead)
         r_min = cfg.min_turn_radius_m
         obs = np.empty(self._n_obs, dtype=np.float32)
         n = len(ranges)

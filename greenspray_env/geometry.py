@@ -1,9 +1,12 @@
-"""Small vectorised 2-D geometry for the simulator: segments, ray casts, footprint distances.
+"""Small 2-D geometry kernels for the simulator: ray casts and footprint distances.
 
 Pymunk does the contact detection; these routines answer the questions asked every control step
-(lidar ranges, free-space gaps between footprints) in a few numpy operations instead of one
-Python-level pymunk query per beam. ``tests/env/test_sensors.py`` checks the ray caster against
-pymunk's own ``segment_query_first`` on the same world.
+(lidar ranges, free-space gaps between footprints, the nearest route sample) and are compiled
+with numba: they loop over beams x edges, which compiled takes microseconds where numpy's
+temporaries cost a hundred. ``tests/env/test_world.py`` checks the ray caster against pymunk's
+own ``segment_query_first`` on the same world, and the gaps against shapely.
+
+Conventions: segments are rows ``x0, y0, x1, y1``; polygons are counter-clockwise corner arrays.
 """
 
 from __future__ import annotations
@@ -11,113 +14,189 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
+
+INF = np.inf
 
 
-def rect_corners(x: float, y: float, heading: float, back: float, front: float, half_w: float) -> np.ndarray:
+@njit(cache=True)
+def rect_corners(x, y, heading, back, front, half_w):  # pragma: no cover - compiled
     """Corners (4, 2), counter-clockwise, of a rectangle spanning ``[-back, front]`` along
     ``heading`` and ``[-half_w, half_w]`` across it, about the point (x, y)."""
     c, s = math.cos(heading), math.sin(heading)
-    lx = np.array([-back, front, front, -back])
-    ly = np.array([-half_w, -half_w, half_w, half_w])
-    return np.column_stack([x + c * lx - s * ly, y + s * lx + c * ly])
+    out = np.empty((4, 2))
+    out[0, 0], out[0, 1] = x - c * back + s * half_w, y - s * back - c * half_w
+    out[1, 0], out[1, 1] = x + c * front + s * half_w, y + s * front - c * half_w
+    out[2, 0], out[2, 1] = x + c * front - s * half_w, y + s * front + c * half_w
+    out[3, 0], out[3, 1] = x - c * back - s * half_w, y - s * back + c * half_w
+    return out
 
 
 def polygon_segments(corners: np.ndarray) -> np.ndarray:
     """Closed polygon (N, 2) -> its edges as (N, 4) rows ``x0, y0, x1, y1``."""
-    return np.hstack([corners, np.roll(corners, -1, axis=0)])
+    n = len(corners)
+    out = np.empty((n, 4))
+    out[:, :2] = corners
+    out[:-1, 2:] = corners[1:]
+    out[-1, 2:] = corners[0]
+    return out
 
 
-def ray_cast(
-    origin: tuple[float, float],
-    directions: np.ndarray,
-    max_range: float,
-    segments: np.ndarray,
-    circles: np.ndarray,
-) -> np.ndarray:
-    """Range along each unit ``direction`` (B, 2) to the first hit, capped at ``max_range``.
+@njit(cache=True, fastmath=False)
+def ray_cast(ox, oy, angles, max_range, segments, circles):  # pragma: no cover - compiled
+    """Range along each beam angle (world frame) to the first hit, capped at ``max_range``.
 
-    ``segments`` (S, 4) as ``x0, y0, x1, y1``; ``circles`` (C, 3) as ``x, y, r``.
+    ``segments`` (S, 4); ``circles`` (C, 3) as ``x, y, r``. Segments whose bounding box lies
+    beyond ``max_range`` of the origin are skipped.
     """
-    ox, oy = origin
-    ranges = np.full(len(directions), float(max_range))
-    dx = directions[:, 0:1]
-    dy = directions[:, 1:2]
-    if len(segments):
-        px = segments[:, 0] - ox
-        py = segments[:, 1] - oy
-        ex = segments[:, 2] - segments[:, 0]
-        ey = segments[:, 3] - segments[:, 1]
-        denom = dx * ey - dy * ex  # (B, S)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = (px * ey - py * ex) / denom
-            u = (px * dy - py * dx) / denom
-        hit = (np.abs(denom) > 1e-12) & (t >= 0.0) & (u >= 0.0) & (u <= 1.0)
-        t = np.where(hit, t, np.inf)
-        ranges = np.minimum(ranges, t.min(axis=1))
-    if len(circles):
-        cx = circles[:, 0] - ox
-        cy = circles[:, 1] - oy
-        r = circles[:, 2]
-        b = dx * cx + dy * cy  # projection of centre on the ray (B, C)
-        disc = b * b - (cx * cx + cy * cy - r * r)
-        with np.errstate(invalid="ignore"):
-            sq = np.sqrt(disc)
-        t0 = b - sq
-        t1 = b + sq
-        # the first non-negative root; the origin inside a circle gives t1
-        t = np.where(t0 >= 0.0, t0, t1)
-        t = np.where((disc >= 0.0) & (t >= 0.0), t, np.inf)
-        ranges = np.minimum(ranges, t.min(axis=1))
-    return ranges
+    nb = angles.shape[0]
+    out = np.full(nb, max_range)
+    ns = segments.shape[0]
+    keep = np.empty(ns, dtype=np.bool_)
+    for j in range(ns):
+        x0, y0, x1, y1 = segments[j, 0], segments[j, 1], segments[j, 2], segments[j, 3]
+        keep[j] = not (
+            min(x0, x1) > ox + max_range
+            or max(x0, x1) < ox - max_range
+            or min(y0, y1) > oy + max_range
+            or max(y0, y1) < oy - max_range
+        )
+    for i in range(nb):
+        dx = math.cos(angles[i])
+        dy = math.sin(angles[i])
+        best = max_range
+        for j in range(ns):
+            if not keep[j]:
+                continue
+            px = segments[j, 0] - ox
+            py = segments[j, 1] - oy
+            ex = segments[j, 2] - segments[j, 0]
+            ey = segments[j, 3] - segments[j, 1]
+            den = dx * ey - dy * ex
+            if abs(den) < 1e-12:
+                continue
+            t = (px * ey - py * ex) / den
+            if t < 0.0 or t >= best:
+                continue
+            u = (px * dy - py * dx) / den
+            if 0.0 <= u <= 1.0:
+                best = t
+        for j in range(circles.shape[0]):
+            cx = circles[j, 0] - ox
+            cy = circles[j, 1] - oy
+            r = circles[j, 2]
+            b = dx * cx + dy * cy
+            disc = b * b - (cx * cx + cy * cy - r * r)
+            if disc < 0.0:
+                continue
+            sq = math.sqrt(disc)
+            t = b - sq
+            if t < 0.0:
+                t = b + sq  # the origin is inside the circle
+            if 0.0 <= t < best:
+                best = t
+        out[i] = best
+    return out
 
 
-def point_segment_distance(points: np.ndarray, segments: np.ndarray) -> np.ndarray:
-    """Distances (P, S) from points (P, 2) to segments (S, 4)."""
-    ax = segments[:, 0]
-    ay = segments[:, 1]
-    ex = segments[:, 2] - ax
-    ey = segments[:, 3] - ay
+@njit(cache=True)
+def _point_seg(px, py, x0, y0, x1, y1):  # pragma: no cover - compiled
+    ex = x1 - x0
+    ey = y1 - y0
     ll = ex * ex + ey * ey
-    qx = points[:, 0:1] - ax
-    qy = points[:, 1:2] - ay
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = np.clip(np.where(ll > 0, (qx * ex + qy * ey) / ll, 0.0), 0.0, 1.0)
-    return np.hypot(qx - t * ex, qy - t * ey)
+    t = 0.0
+    if ll > 0.0:
+        t = ((px - x0) * ex + (py - y0) * ey) / ll
+        t = min(max(t, 0.0), 1.0)
+    return math.hypot(px - x0 - t * ex, py - y0 - t * ey)
 
 
-def points_in_convex(points: np.ndarray, corners: np.ndarray) -> np.ndarray:
-    """Which points (P, 2) lie inside the counter-clockwise convex polygon ``corners`` (N, 2)."""
-    e = np.roll(corners, -1, axis=0) - corners
-    rel = points[:, None, :] - corners[None, :, :]
-    cross = e[None, :, 0] * rel[..., 1] - e[None, :, 1] * rel[..., 0]
-    return np.all(cross >= -1e-12, axis=1)
+@njit(cache=True)
+def _inside_convex(px, py, poly):  # pragma: no cover - compiled
+    n = poly.shape[0]
+    for k in range(n):
+        ax, ay = poly[k, 0], poly[k, 1]
+        bx, by = poly[(k + 1) % n, 0], poly[(k + 1) % n, 1]
+        if (bx - ax) * (py - ay) - (by - ay) * (px - ax) < -1e-12:
+            return False
+    return True
 
 
-def convex_gap(a: np.ndarray, b: np.ndarray) -> float:
+@njit(cache=True)
+def convex_gap(a, b):  # pragma: no cover - compiled
     """Free-space distance between two convex counter-clockwise polygons (0 when they overlap)."""
-    if points_in_convex(a, b).any() or points_in_convex(b, a).any():
-        return 0.0
-    d1 = point_segment_distance(a, polygon_segments(b)).min()
-    d2 = point_segment_distance(b, polygon_segments(a)).min()
-    return float(min(d1, d2))
+    for k in range(a.shape[0]):
+        if _inside_convex(a[k, 0], a[k, 1], b):
+            return 0.0
+    for k in range(b.shape[0]):
+        if _inside_convex(b[k, 0], b[k, 1], a):
+            return 0.0
+    best = INF
+    for p, q in ((a, b), (b, a)):
+        n = q.shape[0]
+        for i in range(p.shape[0]):
+            for k in range(n):
+                d = _point_seg(p[i, 0], p[i, 1], q[k, 0], q[k, 1], q[(k + 1) % n, 0], q[(k + 1) % n, 1])
+                if d < best:
+                    best = d
+    return best
 
 
-def convex_circle_gap(corners: np.ndarray, cx: float, cy: float, r: float) -> float:
+@njit(cache=True)
+def convex_circle_gap(poly, cx, cy, r):  # pragma: no cover - compiled
     """Free-space distance between a convex polygon and a disc (0 when they overlap)."""
-    p = np.array([[cx, cy]])
-    if points_in_convex(p, corners)[0]:
+    if _inside_convex(cx, cy, poly):
         return 0.0
-    d = point_segment_distance(p, polygon_segments(corners)).min()
-    return float(max(d - r, 0.0))
+    n = poly.shape[0]
+    best = INF
+    for k in range(n):
+        d = _point_seg(cx, cy, poly[k, 0], poly[k, 1], poly[(k + 1) % n, 0], poly[(k + 1) % n, 1])
+        if d < best:
+            best = d
+    return max(best - r, 0.0)
 
 
-def convex_segments_gap(corners: np.ndarray, segments: np.ndarray) -> np.ndarray:
-    """Per-segment free-space distance from a convex polygon to segments (S, 4), without the
-    overlap test (callers know the polygon is not inside an obstacle: pymunk reports that)."""
-    if len(segments) == 0:
-        return np.empty(0)
-    d1 = point_segment_distance(corners, segments).min(axis=0)
-    ends = np.vstack([segments[:, 0:2], segments[:, 2:4]])
-    d2 = point_segment_distance(ends, polygon_segments(corners)).min(axis=1)
-    n = len(segments)
-    return np.minimum(d1, np.minimum(d2[:n], d2[n:]))
+@njit(cache=True)
+def polygon_segments_gap(poly, segments, groups, n_groups, search_m):  # pragma: no cover - compiled
+    """Minimum free-space distance from a convex polygon to the segments of each group.
+
+    ``groups[j]`` names segment j's group; segments whose midpoint is farther than ``search_m``
+    (plus half their length) from the polygon's first corner are skipped (their group keeps inf).
+    The overlap case is not tested here: pymunk reports contacts.
+    """
+    out = np.full(n_groups, INF)
+    n = poly.shape[0]
+    rx, ry = poly[0, 0], poly[0, 1]
+    for j in range(segments.shape[0]):
+        x0, y0, x1, y1 = segments[j, 0], segments[j, 1], segments[j, 2], segments[j, 3]
+        half = 0.5 * math.hypot(x1 - x0, y1 - y0)
+        if math.hypot(0.5 * (x0 + x1) - rx, 0.5 * (y0 + y1) - ry) - half > search_m:
+            continue
+        best = INF
+        for i in range(n):
+            d = _point_seg(poly[i, 0], poly[i, 1], x0, y0, x1, y1)
+            if d < best:
+                best = d
+        for k in range(n):
+            ax, ay = poly[k, 0], poly[k, 1]
+            bx, by = poly[(k + 1) % n, 0], poly[(k + 1) % n, 1]
+            d = min(_point_seg(x0, y0, ax, ay, bx, by), _point_seg(x1, y1, ax, ay, bx, by))
+            if d < best:
+                best = d
+        g = groups[j]
+        if best < out[g]:
+            out[g] = best
+    return out
+
+
+@njit(cache=True)
+def nearest_index(xy, px, py, lo, hi):  # pragma: no cover - compiled
+    """Index of the row of ``xy`` in ``[lo, hi)`` nearest to (px, py)."""
+    best = INF
+    arg = lo
+    for i in range(lo, hi):
+        d = (xy[i, 0] - px) ** 2 + (xy[i, 1] - py) ** 2
+        if d < best:
+            best = d
+            arg = i
+    return arg

@@ -15,6 +15,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from greenspray_env.geometry import nearest_index
+
 
 def _wrap(a):
     return (a + np.pi) % (2.0 * np.pi) - np.pi
@@ -57,6 +59,7 @@ class Route:
         idx = np.arange(n)
         lo, hi = np.clip(idx - w, 0, n - 1), np.clip(idx + w, 0, n - 1)
         curv = (uw[hi] - uw[lo]) / np.maximum(s[hi] - s[lo], 1e-9)
+        object.__setattr__(self, "_heading_unwrapped", uw)
         for name, val in (("waypoints", wp), ("xy", xy), ("s_m", s), ("heading_rad", head), ("curvature_per_m", curv)):
             val.setflags(write=False)
             object.__setattr__(self, name, val)
@@ -79,15 +82,13 @@ class Route:
             lo, hi = 0, len(self.s_m)
         else:
             lo, hi = max(0, hint - window), min(len(self.s_m), hint + window + 1)
-        seg = self.xy[lo:hi]
-        d2 = (seg[:, 0] - x) ** 2 + (seg[:, 1] - y) ** 2
-        i = lo + int(np.argmin(d2))
-        h = self.heading_rad[i]
+        i = int(nearest_index(self.xy, float(x), float(y), lo, hi))
+        h = float(self.heading_rad[i])
         c, s = math.cos(h), math.sin(h)
         dx, dy = x - self.xy[i, 0], y - self.xy[i, 1]
         along = c * dx + s * dy
         lateral = -s * dx + c * dy
-        s_here = float(np.clip(self.s_m[i] + along, 0.0, self.length_m))
+        s_here = min(max(float(self.s_m[i]) + along, 0.0), self.length_m)
         return i, s_here, float(lateral)
 
     def project_many(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -102,12 +103,16 @@ class Route:
         lateral = -s * dx + c * dy
         return i, np.clip(self.s_m[i] + along, 0.0, self.length_m), lateral
 
+    def curvature_at(self, s_m: np.ndarray) -> np.ndarray:
+        """Curvature (1/m) at arc lengths, clamped to the route."""
+        return np.interp(s_m, self.s_m, self.curvature_per_m)
+
     def sample(self, s_m: float | np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Position, heading and curvature at arc length(s), clamped to the route."""
         s_m = np.clip(s_m, 0.0, self.length_m)
         x = np.interp(s_m, self.s_m, self.xy[:, 0])
         y = np.interp(s_m, self.s_m, self.xy[:, 1])
-        h = _wrap(np.interp(s_m, self.s_m, np.unwrap(self.heading_rad)))
+        h = _wrap(np.interp(s_m, self.s_m, self._heading_unwrapped))
         k = np.interp(s_m, self.s_m, self.curvature_per_m)
         return x, y, h, k
 

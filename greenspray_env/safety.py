@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from greenspray_env.actors import Actor
-from greenspray_env.geometry import convex_circle_gap, convex_gap, convex_segments_gap, rect_corners
+from greenspray_env.geometry import convex_circle_gap, convex_gap, polygon_segments_gap, rect_corners
 from greenspray_env.route import Route
 
 INF = float("inf")
@@ -72,14 +72,8 @@ class SafetyMonitor:
 
     def __init__(self, cfg: SafetyConfig, static_segments: np.ndarray, static_kinds: list[str]) -> None:
         self.cfg = cfg
-        self._segs = static_segments
-        kinds = np.asarray(static_kinds)
-        self._is_bed = kinds == "bed"
-        mid = 0.5 * (static_segments[:, 0:2] + static_segments[:, 2:4])
-        half = 0.5 * np.hypot(
-            static_segments[:, 2] - static_segments[:, 0], static_segments[:, 3] - static_segments[:, 1]
-        )
-        self._mid, self._half = mid, half
+        self._segs = np.ascontiguousarray(static_segments, dtype=float)
+        self._groups = np.array([0 if k == "bed" else 1 for k in static_kinds], dtype=np.int64)
 
     def figures(
         self,
@@ -94,25 +88,17 @@ class SafetyMonitor:
         s_cart: float,
     ) -> dict:
         cfg = self.cfg
+        bed, other = polygon_segments_gap(cart_corners, self._segs, self._groups, 2, cfg.static_search_m)
         out = {
             "gap_person_m": INF,
             "gap_agv_m": INF,
-            "gap_crops_m": INF,
-            "gap_static_m": INF,
+            "gap_crops_m": float(bed),
+            "gap_static_m": float(min(bed, other)),
             "long_gap_m": INF,
             "long_gap_person_m": INF,
             "long_gap_agv_m": INF,
             "nearest_track_id": -1,
         }
-        cx, cy = cart_xy
-        # static gaps, only against edges near the cart
-        near = np.hypot(self._mid[:, 0] - cx, self._mid[:, 1] - cy) - self._half < cfg.static_search_m
-        if near.any():
-            d = convex_segments_gap(cart_corners, self._segs[near])
-            out["gap_static_m"] = float(d.min())
-            bed = self._is_bed[near]
-            if bed.any():
-                out["gap_crops_m"] = float(d[bed].min())
         s_front = s_cart + front_m
         best = INF
         for a in actors:

@@ -54,10 +54,8 @@ class Lidar:
     def __init__(self, cfg: SensorConfig, static_segments: np.ndarray) -> None:
         self.cfg = cfg
         self._angles = cfg.beam_angles()
-        self._static = static_segments
-        lo = np.minimum(static_segments[:, 0:2], static_segments[:, 2:4])
-        hi = np.maximum(static_segments[:, 0:2], static_segments[:, 2:4])
-        self._lo, self._hi = lo, hi
+        self._static = np.ascontiguousarray(static_segments, dtype=float)
+        self._no_circles = np.zeros((0, 3))
 
     def mount(self, x: float, y: float, heading: float) -> tuple[float, float]:
         m = self.cfg.mount_x_m
@@ -69,8 +67,7 @@ class Lidar:
         """Ranges (n_beams,) in metres from the mount on a cart at rear-axle pose (x, y, heading)."""
         ox, oy = self.mount(x, y, heading)
         r = self.cfg.max_range_m
-        near = np.all((self._hi >= (ox - r, oy - r)) & (self._lo <= (ox + r, oy + r)), axis=1)
-        segs = self._static[near]
+        segs = self._static
         circles = []
         boxes = []
         for a in actors:
@@ -85,9 +82,8 @@ class Lidar:
                 )
         if boxes:
             segs = np.vstack([segs, *boxes])
-        ang = self._angles + heading
-        dirs = np.column_stack([np.cos(ang), np.sin(ang)])
-        ranges = ray_cast((ox, oy), dirs, r, segs, np.asarray(circles, float).reshape(-1, 3))
+        circ = np.array(circles, dtype=float) if circles else self._no_circles
+        ranges = ray_cast(ox, oy, self._angles + heading, r, segs, circ)
         if self.cfg.range_noise_std_m > 0 and rng is not None:
             ranges = np.clip(ranges + rng.normal(0.0, self.cfg.range_noise_std_m, ranges.shape), 0.0, r)
         return ranges

@@ -70,17 +70,40 @@ class World:
         self.contacts.append(Contact(kind, name, self._t_end))
         arbiter.process_collision = False
 
-    def step(self, accel_cmd: float, steer_target: float, dt: float) -> None:
-        """One physics substep: actuators and scripts advance, pymunk integrates and collides."""
-        t = self.time_s
+    def step(self, accel_cmd: float, steer_target: float, dt: float, substeps: int = 1,
+             stop_on_contact: bool = False) -> None:
+        """One control step of ``substeps`` physics substeps of ``dt`` each.
+
+        Actors' scripts advance once per control step; their bodies then move at the resulting
+        constant velocity through the substeps, so they sit exactly where the script puts them at
+        each control step. The cart's actuators and kinematics advance every substep. With
+        ``stop_on_contact`` the step ends at the substep where a new contact begins.
+        """
+        t0 = self.time_s
+        span = substeps * dt
         for a in self.actors:
-            a.advance(t, dt)
-        self.cart.apply(accel_cmd, steer_target, dt)
-        self._t_end = (self._substeps + 1) * dt  # contacts found in this step are stamped with its end
-        self.space.step(dt)
-        self.cart.sync()
-        self._substeps += 1
+            x0, y0 = a.x, a.y
+            a.advance(t0, span)
+            body = a.body
+            body.position = (x0, y0)
+            body.velocity = (a.vx, a.vy)
+            if a.kind == "agv":
+                body.angle = a.heading
+        n_contacts = len(self.contacts)
+        cart, space = self.cart, self.space
+        for _ in range(substeps):
+            cart.apply(accel_cmd, steer_target, dt)
+            self._t_end = (self._substeps + 1) * dt  # contacts found in this step are stamped with its end
+            space.step(dt)
+            cart.sync()
+            self._substeps += 1
+            if stop_on_contact and len(self.contacts) > n_contacts:
+                break
         self.time_s = self._substeps * dt
+        if self.time_s < t0 + span - 1e-9:  # stopped early: actors are where their bodies are
+            for a in self.actors:
+                p = a.body.position
+                a.x, a.y = p.x, p.y
 
     # ------------------------------------------------------------------ static data
     def static_segments(self) -> tuple[np.ndarray, list[str]]:
