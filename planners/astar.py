@@ -230,12 +230,11 @@ def astar(
     path_idx, expanded, fallback, cost = _search(space, s_idx, g_idx, config)
     W = space.width
     cells = np.array([(i % W - 1, i // W - 1) for i in path_idx], dtype=np.intp)
+    if len(cells) == 1:  # start and goal in one cell
+        cells = np.vstack([cells, cells])
     xy = grid.cell_to_world(cells[:, 0], cells[:, 1])
     xy[0] = np.asarray(start, dtype=float).reshape(2)
     xy[-1] = np.asarray(goal, dtype=float).reshape(2)
-    if len(xy) == 1:  # start and goal in one cell
-        xy = np.vstack([xy, np.asarray(goal, dtype=float).reshape(1, 2)])
-        cells = np.vstack([cells, cells])
     return AStarResult(
         xy_m=xy,
         cells=cells,
