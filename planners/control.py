@@ -53,6 +53,7 @@ Equations and the readings chosen (the paper's flattening drops minus signs, roo
 from __future__ import annotations
 
 import math
+from bisect import bisect_left
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
@@ -119,16 +120,16 @@ class PathTracker(Protocol):
 class _PathCursor:
     """Windowed nearest-point search on one path, kept as plain Python lists for speed.
 
-    ``front_offset_m`` > 0 searches the path's image at the front axle, ``p(s) + L t(s)``, whose
-    heading is ``theta(s) + atan(L kappa(s))`` (used by Stanley).
+    ``full=False`` keeps positions and arc length only (pure pursuit needs no more), which makes
+    adopting a new path cheaper.
     """
 
     __slots__ = ("path", "x", "y", "heading", "curvature", "s", "s_arr", "k_arr", "n", "i",
-                 "window", "front_offset_m")
+                 "window", "full")
 
-    def __init__(self, window: int, front_offset_m: float = 0.0) -> None:
+    def __init__(self, window: int, full: bool = True) -> None:
         self.window = window
-        self.front_offset_m = front_offset_m
+        self.full = full
         self.path: Path | None = None
         self.x: list[float] = []
         self.y: list[float] = []
@@ -144,34 +145,38 @@ class _PathCursor:
         self.path = None
 
     def bind(self, path: Path, qx: float, qy: float) -> None:
-        """Adopt a new path and seed the search with one full scan from the query point."""
-        x = np.asarray(path.x_m, dtype=float)
-        y = np.asarray(path.y_m, dtype=float)
-        h = np.asarray(path.heading_rad, dtype=float)
-        k = np.asarray(path.curvature_per_m, dtype=float)
-        s = np.asarray(path.s_m, dtype=float)
+        """Adopt a new path and seed the search with one full scan from the query point.
+
+        A :class:`Path` checked its own arrays (>= 2 finite samples of equal length) when it was
+        built, so only other path-like objects have them checked again here.
+        """
+        x = path.x_m
+        y = path.y_m
+        h = path.heading_rad
+        k = path.curvature_per_m
+        s = path.s_m
         n = len(x)
-        if n < 2 or not (len(y) == len(h) == len(k) == len(s) == n):
+        if n < 2:
             raise ValueError(f"path tracking needs a path of >= 2 points, got {n}")
-        if not (np.isfinite(x).all() and np.isfinite(y).all() and np.isfinite(h).all()
-                and np.isfinite(k).all() and np.isfinite(s).all()):
-            raise ValueError("path tracking got a path with non-finite values")
-        if not s[-1] > 0.0:
-            raise ValueError("path tracking got a path of zero length")
-        if self.front_offset_m:
-            off = self.front_offset_m
-            x = x + off * np.cos(h)
-            y = y + off * np.sin(h)
-            h = h + np.arctan(off * k)
+        if type(path) is not Path:
+            x, y, h, k, s = (np.asarray(a, dtype=float) for a in (x, y, h, k, s))
+            if not (len(y) == len(h) == len(k) == len(s) == n):
+                raise ValueError("path tracking needs path arrays of equal length")
+            if not all(np.isfinite(a).all() for a in (x, y, h, k, s)):
+                raise ValueError("path tracking got a path with non-finite values")
         self.x = x.tolist()
         self.y = y.tolist()
-        self.heading = h.tolist()
-        self.curvature = k.tolist()
-        self.s = s.tolist()
+        if self.full:
+            self.heading = h.tolist()
+            self.curvature = k.tolist()
+        sl = s.tolist()
+        if not sl[-1] > sl[0]:
+            raise ValueError("path tracking got a path of zero length")
+        self.s = sl
         self.s_arr = s
         self.k_arr = k
         self.n = n
-        self.i = int(np.argmin((x - qx) ** 2 + (y - qy) ** 2))
+        self.i = int(np.hypot(x - qx, y - qy).argmin())
         self.path = path
 
     def nearest(self, qx: float, qy: float) -> int:
@@ -229,8 +234,11 @@ class _PathCursor:
         px = xs[j] + t * (xs[j + 1] - xs[j])
         py = ys[j] + t * (ys[j + 1] - ys[j])
         h0 = self.heading[j]
-        hp = h0 + t * _wrap(self.heading[j + 1] - h0)
-        kp = self.curvature[j] + t * (self.curvature[j + 1] - self.curvature[j])
+        h1 = self.heading[j + 1]
+        k0 = self.curvature[j]
+        k1 = self.curvature[j + 1]
+        hp = h0 + t * _wrap(h1 - h0)
+        kp = k0 + t * (k1 - k0)
         sp_ = self.s[j] + t * (self.s[j + 1] - self.s[j])
         e = -math.sin(hp) * (qx - px) + math.cos(hp) * (qy - py)
         return sp_, e, hp, kp
@@ -324,7 +332,7 @@ class PurePursuit:
     ) -> None:
         self.config = config or PurePursuitConfig()
         self.geometry = geometry or VehicleGeometry()
-        self._cursor = _PathCursor(self.config.search_window)
+        self._cursor = _PathCursor(self.config.search_window, full=False)
         self._j = 0
         c = self.config
         self._v1 = c.speed_low_mps
@@ -397,7 +405,11 @@ class PurePursuit:
             return self._along(i, ld)
         j = self._j
         if j <= i:
-            j = i + 1 if i < last else last
+            # a fresh path (or a look-ahead index left behind): start where the arc length
+            # from the nearest sample reaches l_d, which the circle crossing lies at or before
+            j = bisect_left(cur.s, cur.s[i] + ld, i + 1)
+            if j > last:
+                j = last
         dx = xs[j] - x
         dy = ys[j] - y
         if dx * dx + dy * dy >= ld2:
@@ -441,7 +453,7 @@ class PurePursuit:
         last = cur.n - 1
         ex = cur.x[last]
         ey = cur.y[last]
-        h = cur.heading[last]
+        h = float(cur.path.heading_rad[last])
         ux = math.cos(h)
         uy = math.sin(h)
         px = ex - x
@@ -466,7 +478,7 @@ class PurePursuit:
         while j < last and s[j + 1] < goal:
             j += 1
         if j >= last:
-            h = cur.heading[last]
+            h = float(cur.path.heading_rad[last])
             rest = goal - s[last]
             return cur.x[last] + rest * math.cos(h), cur.y[last] + rest * math.sin(h)
         seg = s[j + 1] - s[j]
@@ -494,7 +506,13 @@ class StanleyConfig:
 
 
 class Stanley:
-    """Stanley steering on the front-axle image of the rear-axle reference path."""
+    """Stanley steering on the front-axle image of the rear-axle reference path.
+
+    The image ``p(s) + L t(s)`` is evaluated lazily at the few samples the search visits: the
+    rear axle's nearest sample on the path seeds a descent on the image for the front axle (the
+    image of the sample under the rear axle is where the front axle would be), so adopting a new
+    path costs no more than for the other controllers.
+    """
 
     def __init__(
         self, config: StanleyConfig | None = None, geometry: VehicleGeometry | None = None
@@ -502,7 +520,7 @@ class Stanley:
         self.config = config or StanleyConfig()
         self.geometry = geometry or VehicleGeometry()
         self._L = self.geometry.wheelbase_m
-        self._cursor = _PathCursor(self.config.search_window, front_offset_m=self._L)
+        self._cursor = _PathCursor(self.config.search_window)
         self._k = self.config.cross_track_gain_per_s
         self._soft = self.config.softening_mps
         self._dmax = self.geometry.max_steer_rad
@@ -510,16 +528,67 @@ class Stanley:
     def reset(self) -> None:
         self._cursor.clear()
 
+    def _image_d2(self, k: int, fx: float, fy: float) -> float:
+        cur = self._cursor
+        h = cur.heading[k]
+        dx = cur.x[k] + self._L * math.cos(h) - fx
+        dy = cur.y[k] + self._L * math.sin(h) - fy
+        return dx * dx + dy * dy
+
+    def _image_nearest(self, i: int, fx: float, fy: float) -> int:
+        last = self._cursor.n - 1
+        lim = self.config.search_window
+        d_i = self._image_d2(i, fx, fy)
+        for step in (1, -1):
+            moved = 0
+            while 0 <= i + step <= last and moved < lim:
+                d = self._image_d2(i + step, fx, fy)
+                if d >= d_i:
+                    break
+                i += step
+                d_i = d
+                moved += 1
+            if moved:
+                break
+        return i
+
+    def _image_project(self, i: int, fx: float, fy: float) -> tuple[float, float]:
+        """(signed offset of the front axle from the image, left positive; image heading)."""
+        cur = self._cursor
+        L = self._L
+        last = cur.n - 1
+        j = i if i < last else i - 1
+        for _ in range(2):
+            h0 = cur.heading[j]
+            h1 = cur.heading[j + 1]
+            x0 = cur.x[j] + L * math.cos(h0)
+            y0 = cur.y[j] + L * math.sin(h0)
+            sx = cur.x[j + 1] + L * math.cos(h1) - x0
+            sy = cur.y[j + 1] + L * math.sin(h1) - y0
+            l2 = sx * sx + sy * sy
+            t = ((fx - x0) * sx + (fy - y0) * sy) / l2 if l2 > 1e-18 else 0.0
+            if t >= 0.0 or j == 0:
+                break
+            j -= 1
+        if t < 0.0:
+            t = 0.0
+        elif t > 1.0:
+            t = 1.0
+        a0 = h0 + math.atan(L * cur.curvature[j])  # the image's tangent turns by atan(L kappa)
+        a1 = h1 + math.atan(L * cur.curvature[j + 1])
+        hp = a0 + t * _wrap(a1 - a0)
+        e = -math.sin(hp) * (fx - x0 - t * sx) + math.cos(hp) * (fy - y0 - t * sy)
+        return e, hp
+
     def steer(self, state: CartState, path: Path) -> float:
         x, y, h, v, _ = _check_state(state)
-        ch = math.cos(h)
-        shh = math.sin(h)
-        fx = x + self._L * ch
-        fy = y + self._L * shh
+        fx = x + self._L * math.cos(h)
+        fy = y + self._L * math.sin(h)
         cur = self._cursor
         if path is not cur.path:
-            cur.bind(path, fx, fy)
-        _, e, hp, _ = cur.project(fx, fy)
+            cur.bind(path, x, y)
+        i = self._image_nearest(cur.nearest(x, y), fx, fy)
+        e, hp = self._image_project(i, fx, fy)
         delta = _wrap(hp - h) - math.atan(self._k * e / (self._soft + abs(v)))
         dmax = self._dmax
         if delta > dmax:

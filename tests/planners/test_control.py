@@ -366,6 +366,26 @@ def test_degenerate_paths_are_a_clear_error(name):
         make_tracker(name).steer(state, zero)
 
 
+class _PathLike:
+    """Not a Path, so the trackers check its arrays themselves."""
+
+    def __init__(self, x):
+        n = len(x)
+        self.x_m = np.asarray(x, dtype=float)
+        self.y_m = np.zeros(n)
+        self.heading_rad = np.zeros(n)
+        self.curvature_per_m = np.zeros(n)
+        self.s_m = np.abs(self.x_m - self.x_m[0])
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_path_like_objects_are_checked_for_non_finite_values(name):
+    state = CartState(0.0, 0.0, 0.0, 1.0)
+    with pytest.raises(ValueError, match="non-finite"):
+        make_tracker(name).steer(state, _PathLike([0.0, 1.0, math.nan, 3.0]))
+    assert math.isfinite(make_tracker(name).steer(state, _PathLike([0.0, 1.0, 2.0, 3.0])))
+
+
 def test_make_tracker_gives_the_interface_and_rejects_unknown_names():
     for name in NAMES:
         assert isinstance(make_tracker(name), PathTracker)
