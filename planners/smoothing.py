@@ -25,8 +25,9 @@ as printed has 3/4, we use the cubic's end curvature
 at the most the adjacent segments allow (half of a segment shared by two corners, all of one
 that ends at the start or goal) and shrinks geometrically; of the candidates whose peak
 curvature (sampled Eq. 6) is within the cart's limit and whose footprint stays clear, the one
-with the smallest peak curvature is kept. A corner with no such candidate keeps the best
-collision-free one and is counted in ``infeasible_corners`` (never silently).
+with the smallest peak curvature is kept. A corner with no such candidate keeps the least
+curved collision-free one, or, if none is collision-free, the sharp vertex itself (peak
+curvature reported as infinite), and is counted in ``infeasible_corners`` (never silently).
 
 Collision checks use the footprint as circles along the cart's axis (paper Fig 8,
 ``VehicleGeometry.footprint_circles``) at the sampled pose, plus the reference-point clearance
@@ -340,7 +341,6 @@ def _choose_corner(
     offsets, radius = vehicle.footprint_circles(config.footprint_circles)
     order = np.argsort(peak, kind="stable")
     batch = 8
-    best_margin, best_k = -np.inf, int(order[0])
     best_clear_k = -1
     for lo in range(0, len(order), batch):
         ks = order[lo : lo + batch]
@@ -357,13 +357,12 @@ def _choose_corner(
                 return _Corner(ctrl[first], float(peak[first]), True)
             if best_clear_k < 0:
                 best_clear_k = first
-        m = int(np.argmax(margin))
-        if margin[m] > best_margin:
-            best_margin, best_k = float(margin[m]), int(ks[m])
         if best_clear_k >= 0 and peak[ks[-1]] > k_max:
             break  # every later candidate is even more curved
-    k = best_clear_k if best_clear_k >= 0 else best_k
-    return _Corner(ctrl[k], float(peak[k]), False)
+    if best_clear_k >= 0:
+        return _Corner(ctrl[best_clear_k], float(peak[best_clear_k]), False)
+    # nothing is collision-free: keep the sharp vertex (the links themselves are clear)
+    return _Corner(np.repeat(b[None, :], 4, axis=0), math.inf, False)
 
 
 def smooth_corners(
