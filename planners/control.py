@@ -6,8 +6,12 @@ reference :class:`Path` for the rear axle into a front-wheel angle in radians, i
 ``steer(state, path) -> float`` and ``reset()``; each has a frozen config. The path may be a new
 object each call (the local planner's trajectory, replaced each cycle) or the same object (the
 smoothed global route): the windowed nearest-point search re-seeds with one full scan when the
-path object changes and otherwise walks from the last index. Where the path ends, targets and
-references clamp to its end. Driving is forward; the speed's magnitude sets the gains.
+path object changes and otherwise walks from the last index (a :class:`Path` checked its arrays
+when it was built; other path-like objects are checked when adopted). Past the path's end every
+controller holds the line of its final heading: pure pursuit aims along that extension, the
+others measure their errors across it and keep the last curvature as reference. A non-finite
+state or a path of fewer than two points or zero length raises ``ValueError``. Driving is
+forward; the speed's magnitude sets the gains.
 
 Equations and the readings chosen (the paper's flattening drops minus signs, roots and norms):
 
@@ -47,7 +51,8 @@ Equations and the readings chosen (the paper's flattening drops minus signs, roo
   bound over one control period; later stages bound ``|kappa_k - kappa_{k-1}| <= r (ds / v) / L``,
   a conservative image of the rate bound (``|d delta / d kappa| <= L``). Cost: lateral and
   heading error, curvature away from the reference's, and curvature change. The returned angle is
-  clamped into both bounds (it already satisfies them up to the solver's tolerance).
+  clamped into both bounds (it already satisfies them up to the solver's tolerance); if OSQP
+  reports no solution, the previous plan shifted by one stage is used (``MPC.diagnostics``).
 """
 
 from __future__ import annotations
@@ -71,12 +76,14 @@ __all__ = [
     "MPC",
     "LQRConfig",
     "MPCConfig",
+    "MPCDiagnostics",
     "PathTracker",
     "PurePursuit",
     "PurePursuitConfig",
     "Stanley",
     "StanleyConfig",
     "adaptive_lookahead_m",
+    "lqr_gain",
     "make_tracker",
 ]
 
@@ -702,6 +709,8 @@ class MPCConfig:
     eps_abs: float = 1e-5  # OSQP tolerances (ours)
     eps_rel: float = 1e-5
     max_iter: int = 400
+    check_termination_iters: int = 5  # OSQP checks convergence this often (ours; warm starts
+    # usually converge within the first check)
     search_window: int = 50  # (ours)
 
     def __post_init__(self) -> None:
@@ -714,8 +723,10 @@ class MPCConfig:
         if min(self.heading_weight_per_rad2, self.terminal_weight_factor,
                self.curvature_change_weight_m2) < 0.0:
             raise ValueError("MPCConfig weights must be >= 0")
-        if self.max_iter < 1 or self.search_window < 1:
-            raise ValueError("MPCConfig.max_iter and search_window must be >= 1")
+        if min(self.max_iter, self.search_window, self.check_termination_iters) < 1:
+            raise ValueError(
+                "MPCConfig.max_iter, search_window and check_termination_iters must be >= 1"
+            )
 
 
 @dataclass
@@ -822,6 +833,7 @@ class MPC:
             p_mat, self._q, a_mat, self._l, self._u,
             verbose=False, warm_starting=True, polishing=False,
             eps_abs=c.eps_abs, eps_rel=c.eps_rel, max_iter=c.max_iter,
+            check_termination=c.check_termination_iters,
         )
         self._nz = nz
         self._m = m
