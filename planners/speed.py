@@ -358,7 +358,7 @@ class SpeedLimiter:
             reason_s = SpeedReason.STOP if v_s <= 0 else SpeedReason.BRAKE
             terms.append((v_s, reason_s, f"{reason_s.value}: contact ahead at {g:.2f} m", g, None))
         if math.isfinite(distance_to_end_m):
-            v_e = float(braking_speed(max(distance_to_end_m, 0.0), 0.0, b, 0.0))
+            v_e = float(braking_speed(distance_to_end_m, 0.0, b, cfg.reaction_time_s))
             terms.append((v_e, SpeedReason.END, f"end of reference in {distance_to_end_m:.2f} m",
                           gaps.nearest_gap_m, gaps.nearest))
         return terms

@@ -1,0 +1,552 @@
+"""State-lattice local planner: Algorithm 1 sampling, cubic-spiral candidates, Eq. 15-18 cost.
+
+Paper section 3.2 as SPEC.md ("Local planning") reads it. Each control cycle
+``LatticePlanner(config).plan(cart_state, reference_path, perceived_objects, grid)``:
+
+1. Projects the cart onto the reference (the smoothed global path, resampled at ~0.1 m).
+2. Samples end states (Algorithm 1): a centre state on the reference ``d_horizon`` ahead, with
+   ``d_horizon = clip(v T_h, d_min, d_max)`` (ours; the paper says only "related to the current
+   vehicle speed") and optionally more horizons, multiples of it (ours); lateral offsets
+   ``delta_j = -(L_width - V_width)/2 + (L_width - V_width) j / (n_l - 1)`` (SPEC.md reads the
+   printed ``i/(n_vl - 1)`` as ``j``); end pose = centre shifted by delta along
+   (-sin phi, cos phi); end heading = the reference's; end curvature ``k_c / (1 - k_c delta)``
+   (line 9). ``L_width``, the lane width (ours): twice the largest clearance of the reference over
+   the span the candidate covers (the channel width of SPEC.md's Eq. 2 reading), clipped to
+   [V_width, max_lane_width_m]; or a fixed ``lane_width_m``.
+3. Solves a cubic spiral to every end state at once (:mod:`planners.spiral`, Eq. 11-12), warm-
+   started from the previous cycle; drops those that do not converge and those whose peak
+   curvature breaks the bound: ``k_max`` (Table 4, 1/8 m^-1) on straight reference, ``|k_ref| + k_max``
+   where the reference turns (peak |k_ref| over the span), never above the steering limit (SPEC.md);
+   a candidate may keep the curvature the cart already has (ours).
+4. Extends each candidate along the offset reference by ``extension_m`` (ours), so that the cart
+   does not head into something just beyond the candidate's end.
+5. Collision check (Fig 8): the footprint as ``footprint_circles`` circles along the axis, against the
+   clearance map (one lookup per circle and sample) and against perceived objects predicted at
+   constant velocity over the candidate's time ``t = s / max(v, v_min)`` (ours), with a margin to
+   people and vehicles (ours); a moving object is checked only up to the prediction horizon
+   (3 s, ours), a standing one along the whole candidate. Contact (a circle overlapping) always
+   counts; inside a margin, a candidate counts as colliding only where it goes deeper into it
+   than the cart's deepest circle already is (ours): a cart that finds itself inside a margin may drive out of it
+   instead of being blocked for good.
+6. Cost (Eq. 15-18): ``J = 0.3 Cs + 0.3 Cr + 0.4 Ce``; ``Cs(i) = sum_k fd_k g(i - k)``,
+   ``g(j) = exp(-j^2 / (2 sigma^2)) / (sqrt(2 pi) sigma)`` with sigma = 2.5 *candidates* (SPEC.md's
+   reading of drho), summed over the candidates of the same horizon (ours); ``Cr = int k^2 ds``
+   (optionally plus a weight times ``int (dk/ds)^2 ds``, ours); ``Ce = int e^2 ds`` with ``e`` the
+   lateral offset from the reference. Readings (ours): all candidates are compared over the same
+   stretch, the longest horizon: a shorter candidate's Cr and Ce include its continuation along its
+   offset lane (``k_end^2`` and ``delta^2`` times the rest). Each term is normalised across the set
+   (ours), by default (``cost_normalisation="scale"``) by its natural scale on this set: Cs by the
+   largest possible Gaussian sum, Cr by ``k_max^2`` times the longest horizon, Ce by the widest
+   offset squared times the longest horizon. Dividing each term by its largest value in the set
+   (``"set_max"``) is offered too, but it blows tiny curvature differences up to the full [0, 1]
+   range, so after passing an obstacle the cart kept its offset instead of returning to the
+   reference. The collision-free candidate of least J is chosen.
+7. Speed limit (Table 3, Eq. 14, :mod:`planners.speed`) along the chosen trajectory. When every
+   candidate collides (ours) the one whose first contact is farthest (ties: least J) is returned as
+   a fallback with ``feasible = False`` and the limit brings the cart to a stop before the contact
+   (an emergency stop when service braking cannot).
+
+Frames: world frame; candidates start at the cart's rear-axle centre.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from planners.grid import OccupancyGrid
+from planners.speed import SpeedConfig, SpeedLimit, SpeedLimiter, SpeedReason, object_circles
+from planners.spiral import SpiralConfig, SpiralSet, SpiralSolver
+from planners.types import CartState, Path, PerceivedObject, PlanningError, VehicleGeometry
+
+
+@dataclass(frozen=True)
+class LatticeConfig:
+    """Parameters of the lattice planner. Paper values (Table 3/4, Eq. 15-16) or marked (ours)."""
+
+    geometry: VehicleGeometry = field(default_factory=VehicleGeometry)
+    spiral: SpiralConfig = field(default_factory=SpiralConfig)
+    speed: SpeedConfig = field(default_factory=SpeedConfig)
+    n_offsets: int = 7  # n_l, lateral samples per horizon (ours)
+    horizon_time_s: float = 4.0  # T_h in d_horizon = clip(v T_h, d_min, d_max) (ours)
+    min_horizon_m: float = 4.0  # d_min (ours)
+    max_horizon_m: float = 10.0  # d_max (ours)
+    horizon_factors: tuple[float, ...] = (1.0, 1.5, 2.0)  # several horizons (ours)
+    max_lattice_curvature_per_m: float = 1.0 / 8.0  # Table 4 k_max
+    lane_width_m: float | None = None  # fixed L_width; None: measured from the clearance map (ours)
+    default_lane_width_m: float = 1.6  # L_width without a grid: the default aisle (ours)
+    max_lane_width_m: float = 4.0  # (ours) the default headland
+    footprint_circles: int = 4  # circles along the cart's axis (Fig 8; the count is ours)
+    static_margin_m: float = 0.05  # (ours) clearance kept to static obstacles beyond the circles
+    object_margin_m: float = 0.25  # (ours) clearance kept to perceived objects beyond the circles
+    margin_tolerance_m: float = 0.03  # (ours) a candidate may stay as deep in a margin as the cart is
+    extension_m: float = 2.0  # (ours) candidates continue this far along the offset reference
+    extension_samples: int = 6  # (ours)
+    min_prediction_speed_mps: float = 0.3  # (ours) v_min of the candidate's time
+    min_plan_length_m: float = 0.3  # (ours) less reference than this left: "end of reference";
+    # the speed limit stops the cart there
+    projection_window_m: tuple[float, float] = (1.0, 4.0)  # (ours) search behind/ahead of last s
+    weight_safety: float = 0.3  # Eq. 15 k_s
+    weight_smoothness: float = 0.3  # Eq. 15 k_r
+    weight_offset: float = 0.4  # Eq. 15 k_e
+    safety_sigma_candidates: float = 2.5  # Eq. 16 sigma_s, in candidate steps (SPEC.md)
+    curvature_rate_weight: float = 0.0  # (ours) optional int (dk/ds)^2 in Cr
+    cost_normalisation: str = "scale"  # (ours) "scale" or "set_max", see the module docstring
+
+    def __post_init__(self) -> None:
+        if self.n_offsets < 1:
+            raise ValueError(f"LatticeConfig.n_offsets must be >= 1, got {self.n_offsets}")
+        if not self.horizon_factors or any(not f > 0 for f in self.horizon_factors):
+            raise ValueError("LatticeConfig.horizon_factors must be positive numbers")
+        if not 0 < self.min_horizon_m <= self.max_horizon_m:
+            raise ValueError("LatticeConfig: need 0 < min_horizon_m <= max_horizon_m")
+        for name in ("horizon_time_s", "max_lattice_curvature_per_m", "max_lane_width_m",
+                     "default_lane_width_m", "safety_sigma_candidates", "min_plan_length_m"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"LatticeConfig.{name} must be > 0, got {getattr(self, name)}")
+        for name in ("static_margin_m", "object_margin_m", "extension_m", "min_prediction_speed_mps",
+                     "weight_safety", "weight_smoothness", "weight_offset", "curvature_rate_weight"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"LatticeConfig.{name} must be >= 0, got {getattr(self, name)}")
+        if self.cost_normalisation not in ("scale", "set_max"):
+            raise ValueError(f"LatticeConfig.cost_normalisation must be 'scale' or 'set_max', "
+                             f"got {self.cost_normalisation!r}")
+        if self.footprint_circles < 1 or self.extension_samples < 2:
+            raise ValueError("LatticeConfig: footprint_circles >= 1 and extension_samples >= 2")
+
+
+@dataclass(frozen=True, eq=False)
+class Candidates:
+    """Every candidate of one cycle, for plotting and inspection. Shapes (N,) or (N, P).
+
+    Row ``i = h * n_offsets + j`` is horizon ``h``, offset ``j``. Sampled rows (spiral then its
+    extension) are NaN for candidates that did not converge. ``cost`` is inf where infeasible.
+    """
+
+    offsets_m: np.ndarray
+    horizons_m: np.ndarray
+    end_states: np.ndarray  # (N, 4): x, y, heading, curvature
+    converged: np.ndarray
+    within_bound: np.ndarray
+    collides_static: np.ndarray
+    collides_objects: np.ndarray
+    first_contact_s_m: np.ndarray  # arc length of the first colliding sample (inf: none)
+    first_static_contact_s_m: np.ndarray
+    cost_safety: np.ndarray  # Cs, normalised
+    cost_smoothness: np.ndarray  # Cr, normalised
+    cost_offset: np.ndarray  # Ce, normalised
+    cost: np.ndarray  # J
+    x_m: np.ndarray
+    y_m: np.ndarray
+    heading_rad: np.ndarray
+    curvature_per_m: np.ndarray
+    s_m: np.ndarray
+    spirals: SpiralSet | None
+
+    @property
+    def collides(self) -> np.ndarray:
+        return self.collides_static | self.collides_objects
+
+    @property
+    def valid(self) -> np.ndarray:
+        return self.converged & self.within_bound
+
+    @property
+    def feasible(self) -> np.ndarray:
+        return self.valid & ~self.collides
+
+    def __len__(self) -> int:
+        return len(self.offsets_m)
+
+    @classmethod
+    def empty(cls) -> Candidates:
+        z = np.zeros(0)
+        zb = np.zeros(0, dtype=bool)
+        z2 = np.zeros((0, 2))
+        return cls(z, z, np.zeros((0, 4)), zb, zb, zb, zb, z, z, z, z, z, z, z2, z2, z2, z2, z2, None)
+
+
+@dataclass(frozen=True, eq=False)
+class LocalPlan:
+    """The planner's answer for one cycle (world frame)."""
+
+    trajectory: Path | None  # the chosen candidate (spiral + extension); None at the end of the reference
+    chosen_index: int | None  # row in ``candidates``
+    speed: SpeedLimit
+    candidates: Candidates
+    feasible: bool  # a collision-free candidate was found
+    infeasible_reason: str | None
+    lateral_offset_m: float  # the chosen candidate's end offset from the reference (0 if none)
+    reference_s_m: float  # the cart's projection on the reference
+    horizon_m: float  # d_horizon of this cycle
+
+    @property
+    def speed_limit_mps(self) -> float:
+        return self.speed.limit_mps
+
+
+def _wrap(a):
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+class LatticePlanner:
+    """The local planner of section 3; holds only warm starts and the last projection."""
+
+    def __init__(self, config: LatticeConfig | None = None) -> None:
+        self.config = config or LatticeConfig()
+        self.solver = SpiralSolver(self.config.spiral)
+        self.speed_limiter = SpeedLimiter(self.config.speed, self.config.geometry)
+        cfg = self.config
+        offsets_foot, self._foot_r = cfg.geometry.footprint_circles(cfg.footprint_circles)
+        self._foot_off = offsets_foot
+        j = np.arange(cfg.n_offsets)
+        sig = cfg.safety_sigma_candidates
+        self._gauss = np.exp(-((j[:, None] - j[None, :]) ** 2) / (2 * sig * sig)) / (math.sqrt(2 * math.pi) * sig)
+        self._unit_offsets = (
+            np.zeros(1) if cfg.n_offsets == 1 else -0.5 + j / (cfg.n_offsets - 1)
+        )  # times (L_width - V_width)
+        self._ext_u = np.linspace(0.0, 1.0, cfg.extension_samples)[1:]
+        self._span_u = np.linspace(0.0, 1.0, 12)[None, :]
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget warm starts and the last projection (a new episode or a new reference)."""
+        self._guess: np.ndarray | None = None
+        self._last_s: float | None = None
+        self._ref: Path | None = None
+        self._ref_heading: np.ndarray | None = None
+        self._grid: OccupancyGrid | None = None
+
+    # ------------------------------------------------------------------ reference helpers
+    def _use_reference(self, ref: Path) -> np.ndarray:
+        if ref is not self._ref:
+            self._ref = ref
+            self._ref_heading = np.unwrap(ref.heading_rad)
+            self._ref_s = ref.s_m
+            self._ref_table = np.column_stack([ref.x_m, ref.y_m, self._ref_heading, ref.curvature_per_m])
+            self._last_s = None
+            self._guess = None
+        assert self._ref_heading is not None
+        return self._ref_heading
+
+    def _project(self, ref: Path, heading_u: np.ndarray, state: CartState) -> tuple[float, float]:
+        """Arc length of the cart's projection on the reference and its signed lateral offset."""
+        cfg = self.config
+        s = ref.s_m
+        lo, hi = 0, len(s)
+        if self._last_s is not None:
+            lo = int(np.searchsorted(s, self._last_s - cfg.projection_window_m[0]))
+            hi = int(np.searchsorted(s, self._last_s + cfg.projection_window_m[1] + state.speed_mps)) + 1
+            lo, hi = max(lo, 0), min(max(hi, lo + 2), len(s))
+        for attempt in range(2):
+            dx = state.x_m - ref.x_m[lo:hi]
+            dy = state.y_m - ref.y_m[lo:hi]
+            dh = np.abs(_wrap(state.heading_rad - ref.heading_rad[lo:hi]))
+            # prefer the stretch heading the cart's way (a U-turn brings the reference back nearby)
+            score = dx * dx + dy * dy + np.where(dh > 0.5 * np.pi, 4.0, 0.0)
+            i = lo + int(np.argmin(score))
+            d2 = score[i - lo]
+            if d2 < 1.0 or attempt == 1:
+                break
+            lo, hi = 0, len(s)
+        h = ref.heading_rad[i]
+        ex, ey = state.x_m - ref.x_m[i], state.y_m - ref.y_m[i]
+        along = ex * math.cos(h) + ey * math.sin(h)
+        lat = -ex * math.sin(h) + ey * math.cos(h)
+        s_proj = float(np.clip(s[i] + along, 0.0, s[-1]))
+        return s_proj, float(lat)
+
+    def _interp(self, sq: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Reference x, y, unwrapped heading and curvature at arc lengths ``sq`` (linear, clamped)."""
+        s = self._ref_s
+        idx = np.clip(np.searchsorted(s, sq, side="right"), 1, len(s) - 1)
+        s_lo = s[idx - 1]
+        ds = s[idx] - s_lo
+        t = np.clip((sq - s_lo) / np.where(ds > 0, ds, 1.0), 0.0, 1.0)[..., None]
+        lo = self._ref_table[idx - 1]
+        v = lo + (self._ref_table[idx] - lo) * t
+        return v[..., 0], v[..., 1], v[..., 2], v[..., 3]
+
+    # ------------------------------------------------------------------ the cycle
+    def plan(
+        self,
+        cart_state: CartState,
+        reference_path: Path,
+        perceived_objects: Sequence[PerceivedObject | dict] = (),
+        grid: OccupancyGrid | None = None,
+    ) -> LocalPlan:
+        """One planning cycle: the chosen trajectory, all candidates and the speed limit."""
+        cfg = self.config
+        geo = cfg.geometry
+        state, ref, objects = self._check_inputs(cart_state, reference_path, perceived_objects)
+        heading_u = self._use_reference(ref)
+        s0, lat0 = self._project(ref, heading_u, state)
+        self._last_s = s0
+        remaining = float(ref.s_m[-1] - s0)
+        v = max(state.speed_mps, 0.0)
+        d_h = float(np.clip(v * cfg.horizon_time_s, cfg.min_horizon_m, cfg.max_horizon_m))
+        if remaining < cfg.min_plan_length_m:
+            speed = SpeedLimit(0.0, SpeedReason.END, f"end of reference in {remaining:.2f} m", math.inf,
+                               geo.service_brake_mps2)
+            return LocalPlan(None, None, speed, Candidates.empty(), False, "end of reference reached",
+                             0.0, s0, d_h)
+
+        horizons = np.minimum(d_h * np.asarray(cfg.horizon_factors, dtype=float), remaining)
+        n_h, n_l = len(horizons), cfg.n_offsets
+        s_c = s0 + horizons
+        # one lookup for the centres (H, 1), the spans (H, 12) and the extensions (H, E)
+        s_span = s0 + self._span_u * horizons[:, None]
+        se = s_c[:, None] + cfg.extension_m * self._ext_u[None, :]
+        qx, qy, qh, qk = self._interp(np.concatenate([s_c[:, None], s_span, se], axis=1))
+        n_sp = self._span_u.shape[1]
+        cx, cy, ch, ck = qx[:, 0], qy[:, 0], qh[:, 0], qk[:, 0]
+        rx, ry, rk = qx[:, 1:1 + n_sp], qy[:, 1:1 + n_sp], qk[:, 1:1 + n_sp]
+        sx, sy, sh, sk = (a[:, 1 + n_sp:] for a in (qx, qy, qh, qk))
+
+        # lane width per horizon (ours): twice the largest clearance of the reference over the span
+        if cfg.lane_width_m is not None:
+            lane = np.full(n_h, cfg.lane_width_m)
+        elif grid is not None:
+            lane = 2.0 * self._clearance(grid, rx, ry).max(axis=1)
+        else:
+            lane = np.full(n_h, cfg.default_lane_width_m)
+        lane = np.clip(lane, geo.width_m, cfg.max_lane_width_m)
+        offsets = (lane - geo.width_m)[:, None] * self._unit_offsets[None, :]  # (H, L)
+
+        # end states (Algorithm 1, lines 6-9)
+        sin_c, cos_c = np.sin(ch)[:, None], np.cos(ch)[:, None]
+        ex = cx[:, None] - offsets * sin_c
+        ey = cy[:, None] + offsets * cos_c
+        eh = np.broadcast_to(ch[:, None], offsets.shape)
+        denom = 1.0 - ck[:, None] * offsets
+        curv_ok = denom > 0.2  # the offset stays well inside the reference's centre of curvature
+        ek = ck[:, None] / np.where(curv_ok, denom, 1.0)
+        goals = np.column_stack([ex.ravel(), ey.ravel(), _wrap(eh.ravel()), ek.ravel()])
+
+        k_steer = geo.max_curvature_per_m
+        k_start = float(np.clip(state.curvature_per_m(geo.wheelbase_m), -k_steer, k_steer))
+        guess = self._guess if self._guess is not None and len(self._guess) == len(goals) else None
+        spirals = self.solver.solve((state.x_m, state.y_m, state.heading_rad, k_start), goals, guess)
+        self._guess = spirals.guess
+
+        bound_h = np.minimum(np.abs(rk).max(axis=1) + cfg.max_lattice_curvature_per_m, k_steer)
+        bound = np.maximum(np.repeat(bound_h, n_l), abs(k_start)) + 1e-6
+        with np.errstate(invalid="ignore"):
+            within = curv_ok.ravel() & (spirals.max_abs_curvature_per_m <= bound)
+        conv = spirals.converged
+
+        # candidates: spiral samples then the extension along the offset reference
+        off3 = offsets[:, :, None]
+        ext_x = (sx[:, None, :] - off3 * np.sin(sh)[:, None, :]).reshape(n_h * n_l, -1)
+        ext_y = (sy[:, None, :] + off3 * np.cos(sh)[:, None, :]).reshape(n_h * n_l, -1)
+        ext_h = np.broadcast_to(sh[:, None, :], (n_h, n_l, sh.shape[1])).reshape(n_h * n_l, -1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ext_k = (sk[:, None, :] / (1.0 - sk[:, None, :] * off3)).reshape(n_h * n_l, -1)
+        ext_len = np.maximum(se - s_c[:, None], 0.0)
+        ext_s_off = np.broadcast_to(ext_len[:, None, :], (n_h, n_l, ext_len.shape[1])).reshape(n_h * n_l, -1)
+        X = np.concatenate([spirals.x_m, ext_x], axis=1)
+        Y = np.concatenate([spirals.y_m, ext_y], axis=1)
+        Hd = np.concatenate([spirals.heading_rad, _wrap(ext_h)], axis=1)
+        K = np.concatenate([spirals.curvature_per_m, np.where(np.isfinite(ext_k), ext_k, 0.0)], axis=1)
+        S = np.concatenate([spirals.s_m, spirals.s_f_m[:, None] + ext_s_off], axis=1)
+        bad = ~conv
+        X[bad] = Y[bad] = Hd[bad] = K[bad] = S[bad] = np.nan
+
+        # collision check (Fig 8)
+        col_static, first_static, col_obj, first_obj = self._collisions(X, Y, Hd, S, conv, v, objects, grid)
+
+        valid = conv & within
+        collides = col_static | col_obj
+        feasible = valid & ~collides
+        first_contact = np.minimum(first_static, first_obj)
+
+        # cost (Eq. 15-18)
+        cs, cr, ce = self._costs(spirals, collides, valid, offsets.ravel(), goals[:, 3], s0, horizons, n_h, n_l)
+        cost = cfg.weight_safety * cs + cfg.weight_smoothness * cr + cfg.weight_offset * ce
+        cost = np.where(feasible, cost, np.inf)
+
+        infeasible_reason = None
+        if feasible.any():
+            chosen = int(np.argmin(cost))
+        elif valid.any():
+            # every candidate collides: the one whose contact is farthest, ties by cost
+            far = np.where(valid, np.round(first_contact, 1), -np.inf)
+            j_cost = cfg.weight_safety * cs + cfg.weight_smoothness * cr + cfg.weight_offset * ce
+            best = np.flatnonzero(far == far.max())
+            chosen = int(best[np.argmin(j_cost[best])])
+            infeasible_reason = f"every candidate collides (first contact {first_contact[chosen]:.2f} m ahead)"
+        else:
+            chosen = None
+            infeasible_reason = "no candidate converged within the curvature bound"
+
+        candidates = Candidates(
+            offsets_m=offsets.ravel(), horizons_m=np.repeat(horizons, n_l), end_states=goals,
+            converged=conv, within_bound=within, collides_static=col_static, collides_objects=col_obj,
+            first_contact_s_m=first_contact, first_static_contact_s_m=first_static,
+            cost_safety=cs, cost_smoothness=cr, cost_offset=ce, cost=cost,
+            x_m=X, y_m=Y, heading_rad=Hd, curvature_per_m=K, s_m=S, spirals=spirals,
+        )
+
+        if chosen is not None:
+            traj = Path(X[chosen].copy(), Y[chosen].copy(), Hd[chosen].copy(), K[chosen].copy(), S[chosen].copy())
+            offset = float(offsets.ravel()[chosen])
+            contact_s = float(first_contact[chosen])
+        else:
+            traj = self._reference_tail(ref, heading_u, s0, float(horizons.max()))
+            offset = 0.0
+            contact_s = math.inf
+        k_ahead = float(np.max(np.abs(np.interp(
+            s0 + np.linspace(0.0, cfg.speed.turn_lookahead_m, 9), ref.s_m, ref.curvature_per_m))))
+        speed = self.speed_limiter.limit(
+            state, traj, objects, contact_s_m=contact_s, blocked=not feasible.any(),
+            lateral_offset_m=offset if abs(offset) >= abs(lat0) else lat0,
+            distance_to_end_m=remaining - cfg.min_plan_length_m, curvature_ahead_per_m=k_ahead,
+        )
+        return LocalPlan(traj, chosen, speed, candidates, bool(feasible.any()), infeasible_reason,
+                         offset, s0, d_h)
+
+    # ------------------------------------------------------------------ pieces
+    def _clearance(self, grid: OccupancyGrid, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Bilinear clearance like :meth:`OccupancyGrid.clearance_at` (0 off the map), with fewer
+        array operations: the map is padded once per grid with a ring of zeros (cached)."""
+        if self._grid is not grid:
+            self._grid = grid
+            self._padded = np.pad(grid.clearance_m, 1, constant_values=0.0).ravel()
+            self._pad_shape = (grid.shape[0] + 2, grid.shape[1] + 2)
+        ny2, nx2 = self._pad_shape
+        res = grid.resolution_m
+        fx = np.clip((x - grid.origin_m[0]) / res + 0.5, 0.0, nx2 - 1.000001)
+        fy = np.clip((y - grid.origin_m[1]) / res + 0.5, 0.0, ny2 - 1.000001)
+        ix = fx.astype(np.intp)
+        iy = fy.astype(np.intp)
+        tx = fx - ix
+        ty = fy - iy
+        i00 = iy * nx2 + ix
+        c = self._padded
+        top = c[i00] * (1.0 - tx) + c[i00 + 1] * tx
+        bot = c[i00 + nx2] * (1.0 - tx) + c[i00 + nx2 + 1] * tx
+        return top * (1.0 - ty) + bot * ty
+
+    def _check_inputs(self, state, ref, objects):
+        if not isinstance(state, CartState):
+            raise TypeError(f"cart_state must be a CartState, got {type(state).__name__}")
+        vals = (state.x_m, state.y_m, state.heading_rad, state.speed_mps, state.steer_rad)
+        if not all(math.isfinite(float(v)) for v in vals):
+            raise ValueError(f"cart_state has non-finite fields: {state}")
+        if ref is None:
+            raise ValueError("reference_path is empty (None)")
+        if not isinstance(ref, Path):
+            raise TypeError(f"reference_path must be a Path, got {type(ref).__name__}")
+        if ref.length_m <= 0:
+            raise ValueError("reference_path has zero length")
+        objs = []
+        for o in objects or ():
+            objs.append(PerceivedObject.from_dict(o) if isinstance(o, dict) else o)
+        for i, o in enumerate(objs):
+            if not isinstance(o, PerceivedObject):
+                raise TypeError(f"perceived object {i} must be a PerceivedObject or dict, got {type(o).__name__}")
+        return state, ref, objs
+
+    def _collisions(self, X, Y, Hd, S, conv, v, objects, grid):
+        cfg = self.config
+        n, p = X.shape
+        off = self._foot_off
+        r = self._foot_r
+        safe_x = np.where(conv[:, None], X, 0.0)
+        safe_y = np.where(conv[:, None], Y, 0.0)
+        cos_h = np.cos(np.where(conv[:, None], Hd, 0.0))
+        sin_h = np.sin(np.where(conv[:, None], Hd, 0.0))
+        fx = safe_x[:, :, None] + off * cos_h[:, :, None]  # (N, P, C)
+        fy = safe_y[:, :, None] + off * sin_h[:, :, None]
+        s_safe = np.where(conv[:, None], S, np.inf)
+        inf = np.full(n, np.inf)
+        if grid is not None:
+            clear = self._clearance(grid, fx, fy)
+            # into the margin: only deeper than where the cart already is (ours); contact always
+            depth = (r + cfg.static_margin_m) - clear  # (N, P, C)
+            allowed = np.maximum(depth[:, :1, :].max(axis=2, keepdims=True), 0.0) + cfg.margin_tolerance_m
+            hit = ((clear < r) | (depth > allowed)).any(axis=2) & conv[:, None]
+            col_static = hit.any(axis=1)
+            first_static = np.where(hit, s_safe, np.inf).min(axis=1)
+        else:
+            col_static = np.zeros(n, dtype=bool)
+            first_static = inf.copy()
+        if objects:
+            centres, vel, radii, _ = object_circles(objects)
+            v_pred = max(v, cfg.min_prediction_speed_mps)
+            t_raw = np.where(conv[:, None], S, 0.0) / v_pred  # (N, P)
+            t = np.minimum(t_raw, cfg.speed.prediction_horizon_s)
+            qx = centres[:, 0] + vel[:, 0] * t[:, :, None]  # (N, P, K)
+            qy = centres[:, 1] + vel[:, 1] * t[:, :, None]
+            dx = fx[:, :, :, None] - qx[:, :, None, :]  # (N, P, C, K)
+            dy = fy[:, :, :, None] - qy[:, :, None, :]
+            dist = np.sqrt(dx * dx + dy * dy)  # (N, P, C, K)
+            depth = (r + radii + cfg.object_margin_m) - dist
+            allowed = np.maximum(depth[:, :1].max(axis=2, keepdims=True), 0.0) + cfg.margin_tolerance_m
+            close = (dist < r + radii) | (depth > allowed)
+            # a moving object's prediction ends at the horizon: later samples are not checked against it
+            moving = np.hypot(vel[:, 0], vel[:, 1]) > 0.05
+            known = ~moving | (t_raw < cfg.speed.prediction_horizon_s)[:, :, None]  # (N, P, K)
+            hit = (close.any(axis=2) & known).any(axis=2) & conv[:, None]
+            col_obj = hit.any(axis=1)
+            first_obj = np.where(hit, s_safe, np.inf).min(axis=1)
+        else:
+            col_obj = np.zeros(n, dtype=bool)
+            first_obj = inf.copy()
+        return col_static, first_static, col_obj, first_obj
+
+    def _costs(self, spirals, collides, valid, offsets, end_k, s0, horizons, n_h, n_l):
+        """Cs, Cr, Ce of Eq. 16-18, each normalised (see the module docstring)."""
+        cfg = self.config
+        # Cs: Gaussian-smoothed collision flags over the candidates of each horizon
+        fd = collides.reshape(n_h, n_l).astype(float)
+        cs = (fd @ self._gauss.T).ravel()
+        # Cr: int k^2 ds (+ optional int (dk/ds)^2 ds), trapezoid on the spiral samples
+        k = np.where(valid[:, None], spirals.curvature_per_m, 0.0)
+        s = np.where(valid[:, None], spirals.s_m, 0.0)
+        ds = np.diff(s, axis=1)
+        cr = (0.5 * (k[:, 1:] ** 2 + k[:, :-1] ** 2) * ds).sum(axis=1)
+        if cfg.curvature_rate_weight > 0:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                dk = np.where(ds > 0, np.diff(k, axis=1) / ds, 0.0)
+            cr = cr + cfg.curvature_rate_weight * (dk * dk * ds).sum(axis=1)
+        # Ce: int e^2 ds, e the lateral offset from the reference (one Newton step of projection)
+        x = np.where(valid[:, None], spirals.x_m, 0.0)
+        y = np.where(valid[:, None], spirals.y_m, 0.0)
+        h_of = np.repeat(horizons, n_l)
+        u = spirals.s_m / np.where(np.isfinite(spirals.s_f_m), spirals.s_f_m, 1.0)[:, None]
+        sq = s0 + np.where(valid[:, None], u, 0.0) * h_of[:, None]
+        rx, ry, rh, _rk = self._interp(sq)
+        along = (x - rx) * np.cos(rh) + (y - ry) * np.sin(rh)
+        rx, ry, rh, _rk = self._interp(sq + along)
+        e = -(x - rx) * np.sin(rh) + (y - ry) * np.cos(rh)
+        ce = (0.5 * (e[:, 1:] ** 2 + e[:, :-1] ** 2) * ds).sum(axis=1)
+        # the same stretch for all (ours): shorter candidates continue along their offset lane
+        rest = horizons.max() - h_of
+        cr = cr + end_k * end_k * rest
+        ce = ce + offsets * offsets * rest
+        terms = [np.where(valid, t, 0.0) for t in (cs, cr, ce)]
+        if cfg.cost_normalisation == "set_max":
+            tops = [t.max() if t.size else 0.0 for t in terms]
+        else:  # "scale": each term over its natural scale on this set's stretch and lane
+            h_max = float(horizons.max())
+            half_range = max(float(np.abs(offsets).max()), 0.1)
+            tops = [float(self._gauss.sum(axis=1).max()),
+                    cfg.max_lattice_curvature_per_m**2 * h_max,
+                    half_range**2 * h_max]
+        return tuple(t / top if top > 0 else t for t, top in zip(terms, tops, strict=True))
+
+    @staticmethod
+    def _reference_tail(ref: Path, heading_u: np.ndarray, s0: float, length: float) -> Path:
+        n = max(2, int(math.ceil(length / 0.1)) + 1)
+        sq = np.linspace(s0, min(s0 + length, ref.s_m[-1]), n)
+        if sq[-1] - sq[0] < 1e-6:
+            raise PlanningError("reference has no length left ahead of the cart")
+        return Path(
+            np.interp(sq, ref.s_m, ref.x_m), np.interp(sq, ref.s_m, ref.y_m),
+            _wrap(np.interp(sq, ref.s_m, heading_u)), np.interp(sq, ref.s_m, ref.curvature_per_m),
+            sq - sq[0],
+        )

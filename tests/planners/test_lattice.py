@@ -1,0 +1,230 @@
+"""Lattice planner (Algorithm 1, Eq. 15-18): sampling, collision check, cost, closed-loop behaviour.
+
+Closed-loop runs move the cart along the chosen trajectory each 10 Hz cycle (perfect tracking) at a
+speed that follows the planner's limit (point mass, service/emergency deceleration, 0.5 m/s^2 up),
+and check the true footprint (a shapely rectangle) against the true obstacles.
+"""
+
+import math
+
+import numpy as np
+import pytest
+from shapely.affinity import rotate, translate
+from shapely.geometry import Point, box
+
+from planners.grid import OccupancyGrid
+from planners.lattice import LatticeConfig, LatticePlanner
+from planners.speed import SpeedReason, longitudinal_gaps
+from planners.types import CartState, Path, PerceivedObject, VehicleGeometry
+
+GEO = VehicleGeometry()
+CRUISE = 4.0 / 3.6
+DT = 0.1
+
+
+def footprint(x, y, h):
+    body = box(-GEO.rear_overhang_m, -GEO.half_width_m, GEO.front_from_rear_axle_m, GEO.half_width_m)
+    return translate(rotate(body, h, origin=(0, 0), use_radians=True), x, y)
+
+
+def straight_ref(y, x0=0.0, x1=40.0):
+    n = int(round((x1 - x0) / 0.1)) + 1
+    return Path.from_xy(np.column_stack([np.linspace(x0, x1, n), np.full(n, y)]))
+
+
+def headland():
+    """A 4 m wide headland along x: walls at y < 0 and y > 4 (ours: the default house's)."""
+    walls = [box(-1, -1, 41, 0), box(-1, 4, 41, 5)]
+    return walls, (-1.0, -1.0, 41.0, 5.0)
+
+
+def aisle():
+    """A 1.6 m aisle between two beds 1.0 m wide, along x (the default house's cross-section)."""
+    beds = [box(0, -1.0, 40, 0.0), box(0, 1.6, 40, 2.6)]
+    return beds, (0.0, -1.0, 40.0, 2.6)
+
+
+def drive(planner, ref, grid, objects_at, state, t_end):
+    """Closed loop at 10 Hz; returns the per-cycle records."""
+    rec = []
+    t = 0.0
+    while t < t_end - 1e-9:
+        objs = objects_at(t)
+        plan = planner.plan(state, ref, objs, grid)
+        lim = plan.speed
+        v = state.speed_mps
+        v_new = float(np.clip(lim.limit_mps, v - lim.decel_mps2 * DT, v + GEO.max_accel_mps2 * DT))
+        rec.append({"t": t, "state": state, "plan": plan, "objs": objs, "v_new": v_new})
+        traj = plan.trajectory
+        if traj is None:
+            break
+        d = 0.5 * (v + v_new) * DT
+        s = min(d, traj.length_m)
+        x = float(np.interp(s, traj.s_m, traj.x_m))
+        y = float(np.interp(s, traj.s_m, traj.y_m))
+        h = float(np.interp(s, traj.s_m, np.unwrap(traj.heading_rad)))
+        k = float(np.interp(s, traj.s_m, traj.curvature_per_m))
+        state = CartState(x, y, h, max(v_new, 0.0), math.atan(k * GEO.wheelbase_m))
+        t += DT
+    return rec
+
+
+@pytest.mark.parametrize("as_perceived", [False, True], ids=["in-grid", "perceived"])
+def test_static_obstacle_in_a_wide_headland_is_passed_with_the_footprint_clear(as_perceived):
+    walls, bounds = headland()
+    tray = box(11.75, 1.75, 12.25, 2.25)  # 0.5 m tray on the reference
+    grid = OccupancyGrid.from_polygons(walls + ([] if as_perceived else [tray]), bounds, 0.1)
+    objs = [PerceivedObject(x_m=12.0, y_m=2.0, length_m=0.5, width_m=0.5, kind="clutter")] if as_perceived else []
+    ref = straight_ref(2.0, 0.0, 30.0)
+    planner = LatticePlanner()
+    rec = drive(planner, ref, grid, lambda t: objs, CartState(2.0, 2.0, 0.0, CRUISE), 45.0)
+    states = [r["state"] for r in rec]
+    assert states[-1].x_m > 25.0  # it got past
+    for st in states:
+        fp = footprint(st.x_m, st.y_m, st.heading_rad)
+        assert not fp.intersects(tray)
+        assert all(not fp.intersects(w) for w in walls)
+    min_dist = min(footprint(s.x_m, s.y_m, s.heading_rad).distance(tray) for s in states)
+    assert min_dist > 0.05
+    assert abs(states[-1].y_m - 2.0) < 0.15  # back on the reference
+    assert all(r["plan"].feasible for r in rec if r["plan"].trajectory is not None)
+    assert rec[-1]["plan"].speed.reason is SpeedReason.END and rec[-1]["state"].speed_mps < 0.1
+    assert any(r["plan"].speed.reason is SpeedReason.AVOIDING for r in rec)
+    # the candidates passed on to plotting: 7 offsets x 3 horizons, costs finite only where feasible
+    cands = rec[0]["plan"].candidates
+    assert len(cands) == 21
+    assert np.all(np.isfinite(cands.cost) == cands.feasible)
+
+
+@pytest.mark.parametrize("person_y", [0.8, 0.35], ids=["centre", "near-bed"])
+def test_blocked_aisle_stops_rather_than_squeezing_past(person_y):
+    beds, bounds = aisle()
+    grid = OccupancyGrid.from_polygons(beds, bounds, 0.1)
+    ref = straight_ref(0.8)
+    who = PerceivedObject(x_m=10.0, y_m=person_y, length_m=0.6, width_m=0.6, radius_m=0.3)
+    planner = LatticePlanner()
+    rec = drive(planner, ref, grid, lambda t: [who], CartState(2.0, 0.8, 0.0, CRUISE), 15.0)
+    last = rec[-1]
+    assert last["state"].speed_mps == 0.0
+    assert not last["plan"].feasible and "collides" in last["plan"].infeasible_reason
+    disc = Point(who.x_m, who.y_m).buffer(0.3)
+    for r in rec:
+        st = r["state"]
+        fp = footprint(st.x_m, st.y_m, st.heading_rad)
+        assert all(not fp.intersects(b) for b in beds)
+        assert fp.distance(disc) >= 1.2 - 1e-6 or st.speed_mps == 0.0
+    gap = longitudinal_gaps(Path.from_xy(np.array([[last["state"].x_m, 0.8], [last["state"].x_m + 10, 0.8]])),
+                            [who], GEO).gap_m[0]
+    assert gap >= 1.2
+    assert abs(last["state"].y_m - 0.8) < 0.1  # it did not edge toward the gap
+    assert last["plan"].speed.reason in (SpeedReason.STOP, SpeedReason.EMERGENCY)
+
+
+def test_sampling_follows_algorithm_1():
+    cfg = LatticeConfig(lane_width_m=1.6)
+    planner = LatticePlanner(cfg)
+    ref = straight_ref(0.8)
+    plan = planner.plan(CartState(2.0, 0.8, 0.0, CRUISE), ref, [], None)
+    c = plan.candidates
+    d_h = min(max(CRUISE * cfg.horizon_time_s, cfg.min_horizon_m), cfg.max_horizon_m)
+    assert plan.horizon_m == pytest.approx(d_h)
+    np.testing.assert_allclose(np.unique(np.round(c.horizons_m, 9)), d_h * np.array(cfg.horizon_factors))
+    j = np.arange(7)
+    delta = -(1.6 - 0.85) / 2 + (1.6 - 0.85) * j / 6
+    np.testing.assert_allclose(c.offsets_m[:7], delta)
+    # end poses: centre shifted by delta along (-sin phi, cos phi), heading and curvature of the reference
+    np.testing.assert_allclose(c.end_states[:7, 1], 0.8 + delta)
+    np.testing.assert_allclose(c.end_states[:7, 0], 2.0 + d_h)
+    np.testing.assert_allclose(c.end_states[:, 2], 0.0, atol=1e-12)
+    assert c.converged.all()
+    # on a clear straight road the reference itself is chosen, at cruise
+    assert plan.feasible and plan.lateral_offset_m == 0.0
+    assert plan.speed.reason is SpeedReason.CRUISE and plan.speed_limit_mps == pytest.approx(CRUISE)
+    traj = plan.trajectory
+    assert (traj.x_m[0], traj.y_m[0]) == pytest.approx((2.0, 0.8))
+    assert np.abs(traj.y_m - 0.8).max() < 1e-6
+
+
+def test_end_curvature_on_a_curved_reference_and_the_bound():
+    r0 = 6.0
+    th = np.linspace(0, np.pi / 2, 400)
+    ref = Path.from_xy(np.column_stack([r0 * np.sin(th), r0 * (1 - np.cos(th))]))
+    planner = LatticePlanner(LatticeConfig(lane_width_m=2.0))
+    plan = planner.plan(CartState(0.0, 0.0, 0.0, CRUISE, math.atan(GEO.wheelbase_m / r0)), ref, [], None)
+    c = plan.candidates
+    delta = c.offsets_m
+    np.testing.assert_allclose(c.end_states[:, 3], (1 / r0) / (1 - delta / r0), rtol=2e-2)
+    ok = c.valid
+    assert ok.sum() >= 7
+    bound = min(1 / r0 + 1 / 8, GEO.max_curvature_per_m)
+    assert np.all(c.spirals.max_abs_curvature_per_m[ok] <= bound + 1e-3)
+    assert plan.speed.reason is SpeedReason.CRUISE  # a 6 m radius is gentle (threshold 5 m, ours)
+
+
+def test_safety_cost_is_gaussian_over_candidate_index_and_prediction_is_used():
+    walls, bounds = headland()
+    grid = OccupancyGrid.from_polygons(walls, bounds, 0.1)
+    ref = straight_ref(2.0)
+    planner = LatticePlanner()
+    st = CartState(2.0, 2.0, 0.0, CRUISE)
+    # a person beside the path, walking into it: only the prediction makes the centre collide
+    walker = PerceivedObject(x_m=5.2, y_m=0.6, vy_mps=0.6, length_m=0.6, width_m=0.6, radius_m=0.3)
+    standing = PerceivedObject(x_m=5.2, y_m=0.6, length_m=0.6, width_m=0.6, radius_m=0.3)
+    p_walk = planner.plan(st, ref, [walker], grid)
+    planner.reset()
+    p_stand = planner.plan(st, ref, [standing], grid)
+    centre = 3  # offset 0 of the first horizon
+    assert p_walk.candidates.collides_objects[centre]
+    assert not p_stand.candidates.collides_objects[centre]
+    c = p_walk.candidates
+    fd = c.collides[:7].astype(float)
+    sig = 2.5
+    j = np.arange(7)
+    g = np.exp(-((j[:, None] - j[None, :]) ** 2) / (2 * sig**2)) / (math.sqrt(2 * math.pi) * sig)
+    raw = g @ fd
+    v = c.valid[:7]
+    np.testing.assert_allclose(c.cost_safety[:7][v], raw[v] / g.sum(axis=1).max(), atol=1e-12)
+    assert np.all(c.cost_safety[:7][~v] == 0.0)
+    w = LatticeConfig()
+    f = c.feasible
+    np.testing.assert_allclose(
+        c.cost[f], w.weight_safety * c.cost_safety[f] + w.weight_smoothness * c.cost_smoothness[f]
+        + w.weight_offset * c.cost_offset[f])
+
+
+def test_warm_start_state_and_reset():
+    ref = straight_ref(2.0)
+    walls, bounds = headland()
+    grid = OccupancyGrid.from_polygons(walls, bounds, 0.1)
+    planner = LatticePlanner()
+    st = CartState(2.0, 2.1, 0.05, CRUISE)
+    p1 = planner.plan(st, ref, [], grid)
+    p2 = planner.plan(st, ref, [], grid)  # warm
+    iters_cold = p1.candidates.spirals.iterations.sum()
+    iters_warm = p2.candidates.spirals.iterations.sum()
+    assert iters_warm < iters_cold
+    np.testing.assert_allclose(p1.trajectory.x_m, p2.trajectory.x_m, atol=1e-3)
+    planner.reset()
+    p3 = planner.plan(st, ref, [], grid)
+    assert p3.candidates.spirals.iterations.sum() == iters_cold
+
+
+def test_end_of_reference_and_bad_input():
+    ref = straight_ref(0.8, 0.0, 5.0)
+    planner = LatticePlanner()
+    near_end = planner.plan(CartState(3.0, 0.8, 0.0, 0.5), ref, [], None)
+    assert near_end.feasible
+    assert near_end.speed.limit_mps <= math.sqrt(2 * 1.0 * 2.0) + 1e-9
+    done = planner.plan(CartState(4.8, 0.8, 0.0, 0.0), ref, [], None)
+    assert done.trajectory is None and done.speed.reason is SpeedReason.END and done.speed.limit_mps == 0.0
+    with pytest.raises(ValueError, match="non-finite"):
+        planner.plan(CartState(float("nan"), 0.8, 0.0, 0.5), ref, [], None)
+    with pytest.raises(ValueError, match="empty"):
+        planner.plan(CartState(1.0, 0.8, 0.0, 0.5), None, [], None)
+    with pytest.raises(TypeError):
+        planner.plan(CartState(1.0, 0.8, 0.0, 0.5), np.zeros((3, 2)), [], None)
+    with pytest.raises(ValueError):
+        LatticeConfig(n_offsets=0)
+    # perception dicts as the env gives them are accepted
+    p = planner.plan(CartState(1.0, 0.8, 0.0, 0.5), ref, [{"x_m": 3.0, "y_m": 0.8, "radius_m": 0.3}], None)
+    assert not p.feasible
