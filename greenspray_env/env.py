@@ -20,8 +20,8 @@ from greenspray_env.safety import SafetyConfig, SafetyMonitor
 from greenspray_env.sensors import Lidar, SensorConfig, perceive
 from greenspray_env.world import World
 
-#: The default task: from the depot through aisle 0, a headland U-turn, into aisle 1's east end.
-DEFAULT_ROUTE = ((2.0, 0.8), (30.0, 0.8), (30.0, 3.4), (26.0, 3.4))
+#: The default task: from the depot along aisle 0 to its far (east) end.
+DEFAULT_ROUTE = ((2.0, 0.8), (27.5, 0.8))
 DEFAULT_CORNER_RADIUS_M = 1.3
 
 
@@ -165,7 +165,8 @@ class GreenhouseEnv(gym.Env):
     ``route`` (``s_m``, ``length_m``, ``cross_track_m``, ``heading_error_rad``, ``progress``),
     ``safety`` (footprint gaps ``gap_person_m, gap_agv_m, gap_crops_m, gap_static_m`` and
     longitudinal gaps ``long_gap_m, long_gap_person_m, long_gap_agv_m``), ``cost``,
-    ``contact``, ``reward_terms``, ``is_success``.
+    ``contact``, ``reward_terms``, ``is_success``. At reset also the static map a real cart would
+    be given: ``route_xy``, ``layout``, ``cart_config``, ``cruise_speed_mps``, ``task``.
 
     ## Arguments
     ```python
@@ -326,7 +327,14 @@ class GreenhouseEnv(gym.Env):
         self._last_scan = None
         self.overlay = {}
         obs, info = self._observe()
+        # the static map a real cart would be given (read-only data; policies plan on it)
         info["route_xy"] = ep.route.xy.copy()
+        info["route_waypoints"] = ep.route.waypoints.copy()
+        info["layout"] = ep.layout
+        info["cart_config"] = self.cart_config
+        info["cruise_speed_mps"] = ep.cruise_speed_mps
+        info["episode_name"] = ep.name
+        info["task"] = dict(ep.meta).get("task", "goal")
         if self.render_mode == "human":
             self.render()
         return obs, info

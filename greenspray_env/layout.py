@@ -6,8 +6,8 @@ A layout is plain, frozen data; :func:`build_layout` makes one from parameters a
 a pillar row in each headland; 32 m x 14.6 m). Every layout is validated on construction and a
 bad one raises :class:`LayoutError` listing every problem found.
 
-Pillar placement (ours): one pillar per bed in each headland, on the bed's centre line, 1.0 m
-beyond the bed end, where it blocks no aisle and sits inside the circle a headland U-turn sweeps.
+Pillar placement (ours): one pillar per bed in each headland, on the bed's centre line, 0.5 m
+from the end wall, where it blocks no aisle and stays outside what a headland U-turn sweeps.
 """
 
 from __future__ import annotations
@@ -185,7 +185,7 @@ def build_layout(
     headland_width_m: float = 4.0,
     pillars: bool = True,
     pillar_size_m: float = 0.3,
-    pillar_offset_m: float = 1.0,
+    pillar_offset_m: float | None = None,
     clutter: Iterable[Box] = (),
     depot: Box | None = None,
     min_aisle_width_m: float = 0.85 + DEFAULT_MIN_AISLE_MARGIN_M,
@@ -193,6 +193,8 @@ def build_layout(
     """A regular greenhouse: ``n_beds`` beds along x with an aisle between and beside them.
 
     Aisles are numbered 0..n_beds from y = 0 up; bed i lies between aisles i and i+1.
+    ``pillar_offset_m``: distance from a bed's end to its headland pillar (default: the pillar
+    stands 0.5 m from the end wall).
     """
     problems = []
     if n_beds < 1:
@@ -210,6 +212,8 @@ def build_layout(
     hall_length = round(bed_length_m + 2 * headland_width_m, 9)
     hall_width = round(n_beds * bed_width_m + (n_beds + 1) * aisle_width_m, 9)
     x0, x1 = headland_width_m, headland_width_m + bed_length_m
+    if pillar_offset_m is None:
+        pillar_offset_m = headland_width_m - 0.5
     beds, aisles, pil = [], [], []
     for i in range(n_beds + 1):
         aisles.append(Aisle(round(aisle_width_m * (i + 0.5) + bed_width_m * i, 9), x0, x1, aisle_width_m))

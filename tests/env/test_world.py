@@ -102,9 +102,11 @@ def test_driving_into_a_bed_terminates_at_the_step_it_happens():
 def test_contact_at_top_speed_is_not_missed():
     """No tunnelling: full speed head-on into a pillar, and into a standing person."""
     lay = build_layout()
-    pillar = next(p for p in lay.pillars if p.name == "pillar_w1")
+    pillar = next(p for p in lay.pillars if p.name == "pillar_e1")
     env = GreenhouseEnv(
-        route=[(0.6, pillar.y_m), (pillar.x_m + 0.5, pillar.y_m)], start_jitter=(0, 0, 0), cart={"max_speed_mps": 2.0}
+        route=[(pillar.x_m - 2.5, pillar.y_m), (pillar.x_m + 0.3, pillar.y_m)],
+        start_jitter=(0, 0, 0),
+        cart={"max_speed_mps": 2.0},
     )
     env.reset(seed=0)
     env._cart.speed = 2.0
@@ -112,7 +114,7 @@ def test_contact_at_top_speed_is_not_missed():
         *_, term, _, info = env.step(np.array([1.0, 0.0]))
         if term:
             break
-    assert info["contact"] == {"kind": "pillar", "name": "pillar_w1", "time_s": pytest.approx(info["time_s"])}
+    assert info["contact"] == {"kind": "pillar", "name": "pillar_e1", "time_s": pytest.approx(info["time_s"])}
     person = ActorSpec("person", ((14.0, 0.8),), 0.0, name="bob")
     env = GreenhouseEnv(route=[(6.0, 0.8), (20.0, 0.8)], actors=[person], start_jitter=(0, 0, 0))
     env.reset(seed=0)

@@ -1,0 +1,87 @@
+"""Evaluate policies on the greenhouse scenarios: records, an aggregate table and figures.
+
+    python evaluate.py                                   # the README's main job (stack + blind, all scenarios)
+    python evaluate.py --policy stack --scenario all --seeds 0:20 --out results/
+    python evaluate.py --policy stack:mpc,blind --scenario oncoming,route --seeds 0:5
+    python evaluate.py --policy ppo:baselines/models/ppo_mix.zip --scenario all
+
+Re-running with the same --out skips the episodes already recorded (an interrupted sweep resumes).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from dataclasses import dataclass
+
+
+@dataclass
+class Args:
+    policy: str = "stack,blind"
+    scenario: str = "all"
+    seeds: str = "0:3"
+    out: str = "results"
+    workers: int = 0
+    trace: str = "first"
+    no_figures: bool = False
+    quiet: bool = False
+
+
+def parse_args(argv: list[str] | None = None) -> Args:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument(
+        "--policy",
+        default=Args.policy,
+        help="comma-separated policies: stack[:pure_pursuit|stanley|lqr|mpc], blind, ppo:MODEL.zip, sac:MODEL.zip",
+    )
+    ap.add_argument(
+        "--scenario", default=Args.scenario, help="'all', or comma-separated scenario names or paths to scenario files"
+    )
+    ap.add_argument("--seeds", default=Args.seeds, help="seed range 'a:b' (b excluded) or list '1,2,3'")
+    ap.add_argument("--out", default=Args.out, help="output folder (records.jsonl, summary.md/csv, figures/)")
+    ap.add_argument("--workers", type=int, default=Args.workers, help="worker processes (0: one per core)")
+    ap.add_argument(
+        "--trace",
+        default=Args.trace,
+        choices=["none", "first", "all"],
+        help="keep per-step traces for no, the first, or every seed",
+    )
+    ap.add_argument("--no-figures", action="store_true", help="write records and tables only")
+    ap.add_argument("--quiet", action="store_true", help="no progress bar")
+    return Args(**vars(ap.parse_args(argv)))
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    from harness.report import write_figures, write_tables
+    from harness.runner import run_sweep
+
+    t0 = time.perf_counter()
+    try:
+        records = run_sweep(
+            [p.strip() for p in args.policy.split(",") if p.strip()],
+            args.scenario,
+            args.seeds,
+            args.out,
+            workers=args.workers or None,
+            trace=args.trace,
+            progress=not args.quiet,
+        )
+    except ValueError as e:
+        print(f"evaluate.py: error: {e}", file=sys.stderr)
+        return 2
+    wall = time.perf_counter() - t0
+    rows = write_tables(records, args.out)
+    if not args.no_figures:
+        write_figures(records, args.out)
+    errors = [r for r in records if "error" in r]
+    print(open(f"{args.out}/summary.md").read())
+    print(f"{len(records)} episodes ({len(errors)} errors) in {wall:.1f} s; records in {args.out}/records.jsonl")
+    for r in errors[:5]:
+        print(f"  error: {r['policy']} {r['scenario']} seed {r['seed']}: {r['error']}", file=sys.stderr)
+    return 1 if errors or not rows else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

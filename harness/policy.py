@@ -1,0 +1,69 @@
+"""The one interface every policy offers the harness, and the registry of policy names.
+
+A policy is anything with ``reset(obs, info)`` and ``act(obs, info) -> action`` (the env's
+normalised action). ``info`` at reset carries the static map a real cart would be given
+(``layout``, ``route_xy``, ``cart_config``, ``cruise_speed_mps``); at each step the perception
+list, the cart's own state and the route-relative figures. Policies see nothing else.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+
+@runtime_checkable
+class Policy(Protocol):
+    def reset(self, obs: np.ndarray, info: dict[str, Any]) -> None: ...
+
+    def act(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray: ...
+
+
+def _stack(arg: str | None, **kw: Any) -> Policy:
+    from planners.stack import PaperStack, StackConfig
+
+    return PaperStack(StackConfig(tracker=arg or "pure_pursuit"))
+
+
+def _blind(arg: str | None, **kw: Any) -> Policy:
+    from baselines.blind import BlindCruise
+
+    return BlindCruise()
+
+
+def _sb3(algo: str) -> Callable[..., Policy]:
+    def make(arg: str | None, **kw: Any) -> Policy:
+        from baselines.sb3_policy import SB3Policy
+
+        if not arg:
+            raise ValueError(f"policy '{algo}' needs a model path: '{algo}:path/to/model.zip'")
+        return SB3Policy.load(algo, arg)
+
+    return make
+
+
+#: name -> factory(argument after the colon). "stack:stanley" picks the stack's tracker.
+POLICIES: dict[str, Callable[..., Policy]] = {
+    "stack": _stack,
+    "blind": _blind,
+    "ppo": _sb3("ppo"),
+    "sac": _sb3("sac"),
+    "td3": _sb3("td3"),
+}
+
+
+def parse_policy(spec: str) -> tuple[str, str | None]:
+    name, _, arg = spec.partition(":")
+    if name not in POLICIES:
+        raise ValueError(
+            f"unknown policy {spec!r}; valid: {', '.join(sorted(POLICIES))} (e.g. stack, blind, ppo:model.zip)"
+        )
+    return name, (arg or None)
+
+
+def make_policy(spec: str) -> Policy:
+    """A policy from its name, e.g. ``"stack"``, ``"stack:mpc"``, ``"blind"``, ``"ppo:runs/x/best.zip"``."""
+    name, arg = parse_policy(spec)
+    return POLICIES[name](arg)

@@ -1,0 +1,191 @@
+"""The paper's whole stack as a policy: improved A* + Bézier smoothing once per episode, then each
+control step the state lattice, the speed limit of Table 3 and a path tracker (section 4).
+
+:class:`PaperStack` offers the harness's policy interface (``reset(obs, info)``,
+``act(obs, info) -> action``). It reads only what a real cart would have: at reset the static map
+it is given (``info["layout"]``: anything with ``bounds_m`` and ``obstacle_polygons()``; the
+route's end as its goal; the cart's geometry and limits in ``info["cart_config"]``), and at each
+step its own state (``info["cart"]``) and the perception list (``info["perception"]``). It never
+sees the actors' scripts, and this module never imports the environment.
+
+Action convention (the env's, documented in ``greenspray_env.cart``): ``u_accel = a / a_max`` for
+``a >= 0`` and ``a / a_emergency`` for braking; ``u_steer = delta / delta_max``.
+
+Speed tracking (ours): the commanded acceleration reaches the planner's speed limit within one
+control period where the actuator allows, ``a = clip((v_lim - v) / dt, -b, a_max)`` with ``b`` the
+deceleration the speed limiter asks for (service or emergency); when the lattice reports the end
+of the reference the cart creeps to the goal along the global path.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from planners.astar import astar, prepare
+from planners.control import make_tracker
+from planners.coverage import coverage_route
+from planners.global_planner import GlobalPlannerConfig
+from planners.grid import OccupancyGrid
+from planners.lattice import LatticeConfig, LatticePlanner, LocalPlan
+from planners.smoothing import smooth
+from planners.types import CartState, Path, PerceivedObject, PlanningError, VehicleGeometry
+
+
+@dataclass(frozen=True)
+class StackConfig:
+    tracker: str = "pure_pursuit"  # the paper's choice; "stanley", "lqr", "mpc" for Fig 10's others
+    global_method: str = "improved"  # or "traditional"
+    grid_resolution_m: float = 0.1
+    reference_spacing_m: float = 0.1
+    control_period_s: float = 0.1  # the env's control step (10 Hz)
+    speed_gain_per_s: float = 1.0 / 0.1  # (ours) reach the limit in one period where possible
+    creep_speed_mps: float = 0.25  # (ours) approach to the goal past the lattice's end of reference
+    lead_in_m: float = 1.0  # (ours) the plan starts this far ahead along the cart's heading, where free
+    global_planner: GlobalPlannerConfig = field(default_factory=GlobalPlannerConfig)
+    lattice: LatticeConfig | None = None  # None: defaults with the cart's geometry and cruise speed
+
+
+def vehicle_from_config(cfg: Any) -> VehicleGeometry:
+    """The planners' view of the env's cart config (duck-typed: length_m, width_m, ...)."""
+    return VehicleGeometry(
+        length_m=cfg.length_m,
+        width_m=cfg.width_m,
+        wheelbase_m=cfg.wheelbase_m,
+        rear_overhang_m=cfg.rear_overhang_m,
+        max_steer_rad=math.radians(cfg.max_steer_deg),
+        max_steer_rate_radps=math.radians(cfg.max_steer_rate_degps),
+        max_accel_mps2=cfg.max_accel_mps2,
+        service_brake_mps2=cfg.service_brake_mps2,
+        emergency_brake_mps2=cfg.emergency_brake_mps2,
+    )
+
+
+def to_action(accel_mps2: float, steer_rad: float, vehicle: VehicleGeometry) -> np.ndarray:
+    """(acceleration, front-wheel angle) -> the env's normalised action in [-1, 1]^2."""
+    ua = accel_mps2 / (vehicle.max_accel_mps2 if accel_mps2 >= 0 else vehicle.emergency_brake_mps2)
+    us = steer_rad / vehicle.max_steer_rad
+    return np.clip(np.array([ua, us], dtype=np.float32), -1.0, 1.0)
+
+
+def cart_state(info: dict[str, Any]) -> CartState:
+    c = info["cart"]
+    return CartState(c["x_m"], c["y_m"], c["heading_rad"], c["speed_mps"], c["steer_rad"], c["accel_mps2"])
+
+
+class PaperStack:
+    """Hierarchical planner-in-the-loop policy (global plan, local lattice, speed limit, tracker)."""
+
+    def __init__(self, config: StackConfig | None = None) -> None:
+        self.config = config or StackConfig()
+        self.global_path: Path | None = None
+        self.last_plan: LocalPlan | None = None
+        self.last_timing: dict[str, Any] = {}
+
+    # ------------------------------------------------------------------ episode start
+    def reset(self, obs: np.ndarray, info: dict[str, Any]) -> None:
+        cfg = self.config
+        t0 = time.perf_counter()
+        self.vehicle = vehicle_from_config(info["cart_config"])
+        self.grid = OccupancyGrid.from_layout(info["layout"], cfg.grid_resolution_m)
+        start = cart_state(info)
+        goal = np.asarray(info["route_xy"][-1], dtype=float)
+        if info.get("task") == "coverage":
+            aisles = info["layout"].aisle_centrelines()
+            route = coverage_route(self.grid, start.xy, aisles, vehicle=self.vehicle)
+            self.global_path = route.path
+        else:
+            via = np.asarray(info.get("route_waypoints", info["route_xy"][[0, -1]]), dtype=float)[1:]
+            self.global_path = self.plan_global(start, via)
+        self.reference = self.global_path.resample(cfg.reference_spacing_m)
+        self.goal = goal
+        lat = cfg.lattice or LatticeConfig(geometry=self.vehicle)
+        lat = replace(
+            lat,
+            geometry=self.vehicle,
+            speed=replace(lat.speed, cruise_speed_mps=float(info.get("cruise_speed_mps", lat.speed.cruise_speed_mps))),
+        )
+        self.lattice = LatticePlanner(lat)
+        self.tracker = make_tracker(cfg.tracker, self.vehicle)
+        self.global_plan_ms = (time.perf_counter() - t0) * 1e3
+        self.last_plan = None
+
+    def plan_global(self, start: CartState, via: np.ndarray) -> Path:
+        """Improved A* through the task's via points (the route's waypoints after its start), one
+        search per leg on one prepared grid, then turning-point removal and Bézier corners over
+        the whole (section 2). The first leg starts ``lead_in_m`` ahead along the cart's heading
+        (ours): grid A* knows no heading, and the cart cannot turn on the spot."""
+        cfg = self.config
+        a_cfg = replace(cfg.global_planner.astar, method=cfg.global_method)
+        inflation = self.vehicle.half_width_m if a_cfg.inflation_m is None else a_cfg.inflation_m
+        space = prepare(self.grid, inflation)
+        p0 = start.xy
+        lead = p0 + cfg.lead_in_m * np.array([math.cos(start.heading_rad), math.sin(start.heading_rad)])
+        pts = [p0]
+        if cfg.lead_in_m > 0 and self.grid.is_free(lead[None], inflation)[0]:
+            pts.append(lead)
+        raw = [np.asarray(pts)]
+        prev = pts[-1]
+        for goal in via:
+            if math.hypot(goal[0] - prev[0], goal[1] - prev[1]) < 1e-6:
+                continue
+            leg = astar(self.grid, prev, goal, a_cfg, self.vehicle, space).xy_m
+            raw.append(leg[1:])
+            prev = goal
+        xy = np.vstack(raw)
+        if not cfg.global_planner.smooth:
+            return Path.from_xy(xy)
+        return smooth(self.grid, xy, self.vehicle, cfg.global_planner.smoothing).path
+
+    # ------------------------------------------------------------------ each control step
+    def act(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
+        if self.global_path is None:
+            raise RuntimeError("PaperStack.act() before reset()")
+        cfg, veh = self.config, self.vehicle
+        state = cart_state(info)
+        objects = [PerceivedObject.from_dict(d) for d in info.get("perception", ())]
+        t0 = time.perf_counter()
+        local = self.lattice.plan(state, self.reference, objects, self.grid)
+        t1 = time.perf_counter()
+        self.last_plan = local
+        if local.trajectory is not None:
+            path = local.trajectory
+            v_lim, decel = local.speed.limit_mps, local.speed.decel_mps2
+        else:  # end of the reference: creep onto the goal along the global path
+            path = self.reference
+            to_go = math.hypot(self.goal[0] - state.x_m, self.goal[1] - state.y_m)
+            v_lim = min(cfg.creep_speed_mps, math.sqrt(2 * veh.service_brake_mps2 * max(to_go, 0.0)))
+            decel = veh.service_brake_mps2
+            if not local.feasible and local.infeasible_reason != "end of reference reached":
+                v_lim = 0.0
+        steer = self.tracker.steer(state, path)
+        t2 = time.perf_counter()
+        v = state.speed_mps
+        accel = cfg.speed_gain_per_s * (v_lim - v)
+        accel = min(max(accel, -decel), veh.max_accel_mps2)
+        if v_lim <= 1e-6:
+            accel = -decel  # hold at a standstill
+        self.last_timing = {
+            "plan_ms": (t1 - t0) * 1e3,
+            "control_ms": (t2 - t1) * 1e3,
+            "speed_limit_mps": v_lim,
+            "speed_reason": local.speed.reason.value,
+        }
+        return to_action(accel, steer, veh)
+
+    # ------------------------------------------------------------------ for the renderer
+    def overlay(self) -> dict[str, np.ndarray]:
+        """What it planned, as world-frame polylines: the global path and the chosen trajectory."""
+        out: dict[str, np.ndarray] = {}
+        if self.global_path is not None:
+            out["global"] = self.global_path.xy
+        if self.last_plan is not None and self.last_plan.trajectory is not None:
+            out["local"] = self.last_plan.trajectory.xy
+        return out
+
+
+__all__ = ["PaperStack", "PlanningError", "StackConfig", "cart_state", "to_action", "vehicle_from_config"]
