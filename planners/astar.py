@@ -31,6 +31,11 @@ Improved A* (paper section 2.2, optimisation (1)):
 
 Ties on f are broken towards the smaller h (ours; it only changes which of equal-cost paths wins
 and how many nodes are expanded).
+
+Implementation (ours): the loop runs as a numba kernel (:func:`_kernel`, ``heapq`` on
+``(f, h, index)`` tuples over preallocated arrays of the padded grid), about ten times faster
+than Python; :func:`_search_reference` is the same loop in plain Python, kept as the readable
+statement of the algorithm, and the tests check that both give the same path, counts and cost.
 """
 
 from __future__ import annotations
@@ -43,6 +48,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
+from numba import njit
 
 from planners.grid import OccupancyGrid
 from planners.types import PlanningError, VehicleGeometry
@@ -171,6 +177,8 @@ class SearchSpace:
     free: bytes  # padded (ny + 2) x (nx + 2), row-major: 1 = free after inflation
     clearance: array  # same layout, metres (0 on the border)
     width: int  # nx + 2
+    free_u8: np.ndarray  # ``free`` as a uint8 array (for the compiled kernel)
+    clearance_f8: np.ndarray  # ``clearance`` as a float64 array (for the compiled kernel)
 
     def index(self, ix: int, iy: int) -> int:
         return (iy + 1) * self.width + (ix + 1)
@@ -180,9 +188,13 @@ def prepare(grid: OccupancyGrid, inflation_m: float) -> SearchSpace:
     """Pad the inflated grid with a blocked border so the loop needs no bounds checks."""
     free = np.pad(~grid.inflated(inflation_m), 1, constant_values=False)
     clear = np.pad(grid.clearance_m, 1, constant_values=0.0)
+    free_u8 = np.ascontiguousarray(free, dtype=np.uint8).reshape(-1)
+    clear_f8 = np.ascontiguousarray(clear, dtype=np.float64).reshape(-1)
     c = array("d")
-    c.frombytes(np.ascontiguousarray(clear, dtype=np.float64).tobytes())
-    return SearchSpace(grid, float(inflation_m), free.astype(np.uint8).tobytes(), c, free.shape[1])
+    c.frombytes(clear_f8.tobytes())
+    free_u8.setflags(write=False)
+    clear_f8.setflags(write=False)
+    return SearchSpace(grid, float(inflation_m), free_u8.tobytes(), c, free.shape[1], free_u8, clear_f8)
 
 
 def _cell_of(grid: OccupancyGrid, xy: np.ndarray | tuple[float, float], what: str) -> tuple[int, int]:
@@ -246,10 +258,163 @@ def astar(
     )
 
 
-def _search(  # noqa: C901 - one tight loop, kept in one piece for speed
+def _search(
     space: SearchSpace, s_idx: int, g_idx: int, config: AStarConfig
 ) -> tuple[list[int], int, int, float]:
-    """The loop itself over flat padded indices. Returns (path, expanded, fallback, cost)."""
+    """The search, compiled: :func:`_kernel` with the settings unpacked into arrays.
+
+    Same algorithm, same heap entries ``(f, h, index)`` and so the same tie-breaking, the same
+    path, counts and cost as :func:`_search_reference` (numba, ours: about 10x faster).
+    """
+    W = space.width
+    res = space.grid.resolution_m
+    improved = config.method == "improved"
+    if improved:
+        sectors = _NEAREST_SECTORS if config.sectors == "nearest" else _TABLE1_SECTORS
+        sec_width = 360.0 / len(sectors)
+        sec_shift = 0.5 * sec_width if config.sectors == "nearest" else 30.0
+        kept = np.array(sectors, dtype=np.int64)
+        dropped = np.array([[k for k in range(8) if k not in sec] for sec in sectors], dtype=np.int64)
+    else:
+        kept, dropped = np.arange(8, dtype=np.int64)[None, :], np.zeros((1, 0), dtype=np.int64)
+        sec_width, sec_shift = 360.0, 0.0
+    gx, gy = g_idx % W, g_idx // W
+    d0 = res * math.hypot(s_idx % W - gx, s_idx // W - gy)
+    d_scale = res / d0 if (config.weight_mode == "normalised" and d0 > 0) else res
+    path, expanded, fallback, cost, found = _kernel(
+        space.free_u8, space.clearance_f8, W, s_idx, g_idx, res, _MOVE_DX, _MOVE_DY, kept, dropped,
+        sec_width, sec_shift, improved, improved and config.completeness_fallback,
+        improved and config.dynamic_weight, d_scale, 2.0 * config.beta_per_m,
+        config.clearance_penalty_weight, config.clearance_penalty_ref_m,
+    )
+    if not found:
+        raise NoPathError(
+            f"no path on the grid inflated by {space.inflation_m:.3f} m "
+            f"({expanded} nodes expanded, {fallback} fallback re-expansions)"
+        )
+    return path.tolist(), int(expanded), int(fallback), float(cost)
+
+
+_MOVE_DX = np.array([d[0] for d in _DIRS], dtype=np.int64)
+_MOVE_DY = np.array([d[1] for d in _DIRS], dtype=np.int64)
+
+
+@njit(cache=True)
+def _relax(cur, gc, dirs, free, clear, closed, g, parent, heap, offs, step, ox, oy, W, gx, gy, res,
+           dyn, d_scale, beta2, pen_w, pen_ref):  # pragma: no cover - compiled
+    """Relax the moves ``dirs`` (indices into the eight) out of ``cur``; pushes onto ``heap``."""
+    k_oct = SQRT2 - 2.0
+    for k in dirs:
+        nb = cur + offs[k]
+        if free[nb] == 0 or closed[nb]:
+            continue
+        if ox[k] != 0 and not (free[cur + ox[k]] and free[cur + oy[k]]):
+            continue
+        c = step[k]
+        if pen_w != 0.0:
+            c *= 1.0 + pen_w * max(0.0, 1.0 - clear[nb] / pen_ref)
+        ng = gc + c
+        if ng < g[nb]:
+            g[nb] = ng
+            parent[nb] = cur
+            dx = abs(nb % W - gx)
+            dy = abs(nb // W - gy)
+            h = res * (dx + dy + k_oct * (dx if dx < dy else dy))
+            if dyn:
+                f = ng + (1.0 + d_scale * math.hypot(dx, dy) / (1.0 + beta2 * clear[nb])) * h
+            else:
+                f = ng + h
+            heapq.heappush(heap, (f, h, nb))
+
+
+@njit(cache=True)
+def _sector(cur, W, gx, gy, sec_width, sec_shift, n_sec):  # pragma: no cover - compiled
+    a = math.degrees(math.atan2(gx - cur % W, gy - cur // W)) % 360.0
+    return int(((a + sec_shift) % 360.0) // sec_width) % n_sec
+
+
+@njit(cache=True)
+def _kernel(free, clear, W, s_idx, g_idx, res, mdx, mdy, kept, dropped, sec_width, sec_shift,
+            improved, fallback_on, dyn, d_scale, beta2, pen_w, pen_ref):  # pragma: no cover - compiled
+    """:func:`_search_reference` in numba over preallocated arrays; ``heapq`` on tuples.
+
+    Returns (path indices, expanded, fallback, cost, found).
+    """
+    n_cells = free.shape[0]
+    offs = mdx + mdy * W
+    step = np.empty(8)
+    ox = np.zeros(8, dtype=np.int64)
+    oy = np.zeros(8, dtype=np.int64)
+    for k in range(8):
+        diag = mdx[k] != 0 and mdy[k] != 0
+        step[k] = res * (SQRT2 if diag else 1.0)
+        if diag:
+            ox[k] = mdx[k]
+            oy[k] = mdy[k] * W
+    gx, gy = g_idx % W, g_idx // W
+    n_sec = kept.shape[0]
+    g = np.full(n_cells, np.inf)
+    parent = np.full(n_cells, -1, dtype=np.int64)
+    closed = np.zeros(n_cells, dtype=np.bool_)
+    pruned = np.empty(n_cells, dtype=np.int64)  # expanded with some directions dropped
+    p_lo = 0
+    p_hi = 0
+    g[s_idx] = 0.0
+    heap = [(0.0, 0.0, s_idx)]
+    expanded = 0
+    fallback = 0
+    found = False
+    while True:
+        if len(heap) == 0:
+            if not (fallback_on and p_hi > p_lo):
+                break
+            # completeness fallback (ours): admit the dropped neighbours of pruned nodes
+            lo, hi = p_lo, p_hi
+            p_lo = p_hi
+            for j in range(lo, hi):
+                cur = pruned[j]
+                fallback += 1
+                sec = _sector(cur, W, gx, gy, sec_width, sec_shift, n_sec)
+                _relax(cur, g[cur], dropped[sec], free, clear, closed, g, parent, heap, offs, step, ox, oy,
+                       W, gx, gy, res, dyn, d_scale, beta2, pen_w, pen_ref)
+            continue
+        item = heapq.heappop(heap)
+        cur = item[2]
+        if closed[cur]:
+            continue
+        closed[cur] = True
+        expanded += 1
+        if cur == g_idx:
+            found = True
+            break
+        if improved:
+            dirs = kept[_sector(cur, W, gx, gy, sec_width, sec_shift, n_sec)]
+            pruned[p_hi] = cur
+            p_hi += 1
+        else:
+            dirs = kept[0]
+        _relax(cur, g[cur], dirs, free, clear, closed, g, parent, heap, offs, step, ox, oy,
+               W, gx, gy, res, dyn, d_scale, beta2, pen_w, pen_ref)
+    n = 0
+    if found:
+        k = g_idx
+        while k != -1:
+            n += 1
+            k = parent[k]
+    path = np.empty(n, dtype=np.int64)
+    k = g_idx
+    for j in range(n - 1, -1, -1):
+        path[j] = k
+        k = parent[k]
+    return path, expanded, fallback, g[g_idx], found
+
+
+def _search_reference(  # noqa: C901 - one loop, kept in one piece to read as the algorithm
+    space: SearchSpace, s_idx: int, g_idx: int, config: AStarConfig
+) -> tuple[list[int], int, int, float]:
+    """The search in plain Python over flat padded indices: the readable reference of
+    :func:`_kernel` (the tests check that both return the same path, counts and cost).
+    Returns (path, expanded, fallback, cost)."""
     W = space.width
     n_cells = len(space.free)
     res = space.grid.resolution_m

@@ -14,7 +14,10 @@ from planners.astar import (
     NoPathError,
     OffMapError,
     StartOccupiedError,
+    _search,
+    _search_reference,
     astar,
+    prepare,
 )
 from planners.grid import OccupancyGrid
 from planners.types import PlanningError, VehicleGeometry
@@ -170,3 +173,37 @@ def test_improved_finds_a_path_whenever_traditional_does(world):
         _check_raw(g, r)
         assert np.allclose(r.xy_m[0], start) and np.allclose(r.xy_m[-1], goal)
         assert r.cost >= t.cost - 1e-9  # traditional A* is optimal
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(random_world(), st.sampled_from([
+    TRAD, IMPR, AStarConfig(sectors="table1"), AStarConfig(weight_mode="normalised"),
+    AStarConfig(dynamic_weight=False), AStarConfig(completeness_fallback=False),
+    AStarConfig(clearance_penalty_weight=2.0, beta_per_m=0.5),
+]))
+def test_compiled_kernel_matches_the_python_reference(world, cfg):
+    """The numba kernel is the Python loop compiled: same path, counts, cost and failures."""
+    boxes, start, goal = world
+    g = _open(10, 6, boxes)
+    space = prepare(g, V.half_width_m)
+    s_idx = space.index(*(int(v) for v in g.world_to_cell(np.array(start))))
+    g_idx = space.index(*(int(v) for v in g.world_to_cell(np.array(goal))))
+    if not (space.free[s_idx] and space.free[g_idx]):
+        return
+    try:
+        ref = _search_reference(space, s_idx, g_idx, cfg)
+    except NoPathError:
+        with pytest.raises(NoPathError):
+            _search(space, s_idx, g_idx, cfg)
+        return
+    assert _search(space, s_idx, g_idx, cfg) == ref
+
+
+def test_compiled_kernel_matches_on_the_house():
+    g = OccupancyGrid.from_layout(house())
+    space = prepare(g, V.half_width_m)
+    for (sx, sy), (gx, gy) in (((2.0, 0.8), (27.0, 13.8)), ((16.0, 3.4), (16.0, 6.0))):
+        s_idx = space.index(*(int(v) for v in g.world_to_cell(np.array((sx, sy)))))
+        g_idx = space.index(*(int(v) for v in g.world_to_cell(np.array((gx, gy)))))
+        for cfg in (TRAD, IMPR, AStarConfig(sectors="table1"), AStarConfig(weight_mode="normalised")):
+            assert _search(space, s_idx, g_idx, cfg) == _search_reference(space, s_idx, g_idx, cfg)
