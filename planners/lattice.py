@@ -12,7 +12,10 @@ Paper section 3.2 as SPEC.md ("Local planning") reads it. Each control cycle
    (-sin phi, cos phi); end heading = the reference's; end curvature ``k_c / (1 - k_c delta)``
    (line 9). ``L_width``, the lane width (ours): twice the largest clearance of the reference over
    the span the candidate covers (the channel width of SPEC.md's Eq. 2 reading), clipped to
-   [V_width, max_lane_width_m]; or a fixed ``lane_width_m``.
+   [V_width, max_lane_width_m]; or a fixed ``lane_width_m``. ``V_width`` (ours): the width the
+   collision check gives the cart, 2 (circle radius + static margin) = 1.04 m by default, so the
+   outermost offsets keep the circles clear of the lane's edges instead of being sure collisions;
+   ``offset_vehicle_width_m = 0.85`` gives the literal reading.
 3. Solves a cubic spiral to every end state at once (:mod:`planners.spiral`, Eq. 11-12), warm-
    started from the previous cycle; drops those that do not converge and those whose peak
    curvature breaks the bound: ``k_max`` (Table 4, 1/8 m^-1) on straight reference, ``|k_ref| + k_max``
@@ -77,9 +80,11 @@ class LatticeConfig:
     horizon_factors: tuple[float, ...] = (1.0, 1.5, 2.0)  # several horizons (ours)
     max_lattice_curvature_per_m: float = 1.0 / 8.0  # Table 4 k_max
     lane_width_m: float | None = None  # fixed L_width; None: measured from the clearance map (ours)
+    offset_vehicle_width_m: float | None = None  # V_width of Algorithm 1; None: the collision check's
+    # width, 2 (circle radius + static margin) (ours); geometry.width_m is the literal reading
     default_lane_width_m: float = 1.6  # L_width without a grid: the default aisle (ours)
     max_lane_width_m: float = 4.0  # (ours) the default headland
-    footprint_circles: int = 4  # circles along the cart's axis (Fig 8; the count is ours)
+    footprint_circles: int = 3  # circles along the cart's axis (Fig 8; the count is ours)
     static_margin_m: float = 0.05  # (ours) clearance kept to static obstacles beyond the circles
     object_margin_m: float = 0.25  # (ours) clearance kept to perceived objects beyond the circles
     margin_tolerance_m: float = 0.03  # (ours) a candidate may stay as deep in a margin as the cart is
@@ -202,6 +207,8 @@ class LatticePlanner:
         cfg = self.config
         offsets_foot, self._foot_r = cfg.geometry.footprint_circles(cfg.footprint_circles)
         self._foot_off = offsets_foot
+        self._offset_width = (cfg.offset_vehicle_width_m if cfg.offset_vehicle_width_m is not None
+                              else 2.0 * (self._foot_r + cfg.static_margin_m))
         j = np.arange(cfg.n_offsets)
         sig = cfg.safety_sigma_candidates
         self._gauss = np.exp(-((j[:, None] - j[None, :]) ** 2) / (2 * sig * sig)) / (math.sqrt(2 * math.pi) * sig)
@@ -313,8 +320,9 @@ class LatticePlanner:
             lane = 2.0 * self._clearance(grid, rx, ry).max(axis=1)
         else:
             lane = np.full(n_h, cfg.default_lane_width_m)
-        lane = np.clip(lane, geo.width_m, cfg.max_lane_width_m)
-        offsets = (lane - geo.width_m)[:, None] * self._unit_offsets[None, :]  # (H, L)
+        v_width = self._offset_width
+        lane = np.clip(lane, v_width, cfg.max_lane_width_m)
+        offsets = (lane - v_width)[:, None] * self._unit_offsets[None, :]  # (H, L)
 
         # end states (Algorithm 1, lines 6-9)
         sin_c, cos_c = np.sin(ch)[:, None], np.cos(ch)[:, None]
@@ -356,7 +364,8 @@ class LatticePlanner:
         X[bad] = Y[bad] = Hd[bad] = K[bad] = S[bad] = np.nan
 
         # collision check (Fig 8)
-        col_static, first_static, col_obj, first_obj = self._collisions(X, Y, Hd, S, conv, v, objects, grid)
+        col_static, first_static, col_obj, first_obj, first_standing = self._collisions(
+            X, Y, Hd, S, conv, v, objects, grid, (state.x_m, state.y_m))
 
         valid = conv & within
         collides = col_static | col_obj
@@ -393,7 +402,9 @@ class LatticePlanner:
         if chosen is not None:
             traj = Path(X[chosen].copy(), Y[chosen].copy(), Hd[chosen].copy(), K[chosen].copy(), S[chosen].copy())
             offset = float(offsets.ravel()[chosen])
-            contact_s = float(first_contact[chosen])
+            # where the footprint meets something that stays put; moving objects are left to the
+            # corridor gap, which brakes with their predicted motion
+            contact_s = float(min(first_static[chosen], first_standing[chosen]))
         else:
             traj = self._reference_tail(ref, heading_u, s0, float(horizons.max()))
             offset = 0.0
@@ -450,7 +461,7 @@ class LatticePlanner:
                 raise TypeError(f"perceived object {i} must be a PerceivedObject or dict, got {type(o).__name__}")
         return state, ref, objs
 
-    def _collisions(self, X, Y, Hd, S, conv, v, objects, grid):
+    def _collisions(self, X, Y, Hd, S, conv, v, objects, grid, start_xy):
         cfg = self.config
         n, p = X.shape
         off = self._foot_off
@@ -476,6 +487,12 @@ class LatticePlanner:
             first_static = inf.copy()
         if objects:
             centres, vel, radii, _ = object_circles(objects)
+            # only objects that can come within reach of a candidate over the prediction (ours)
+            reach = float(np.max(np.where(conv[:, None], S, 0.0))) + float(np.max(off)) + r
+            reach += cfg.object_margin_m + radii + np.hypot(vel[:, 0], vel[:, 1]) * cfg.speed.prediction_horizon_s
+            near = np.hypot(centres[:, 0] - start_xy[0], centres[:, 1] - start_xy[1]) < reach
+            centres, vel, radii = centres[near], vel[near], radii[near]
+        if objects and len(radii):
             v_pred = max(v, cfg.min_prediction_speed_mps)
             t_raw = np.where(conv[:, None], S, 0.0) / v_pred  # (N, P)
             t = np.minimum(t_raw, cfg.speed.prediction_horizon_s)
@@ -490,13 +507,17 @@ class LatticePlanner:
             # a moving object's prediction ends at the horizon: later samples are not checked against it
             moving = np.hypot(vel[:, 0], vel[:, 1]) > 0.05
             known = ~moving | (t_raw < cfg.speed.prediction_horizon_s)[:, :, None]  # (N, P, K)
-            hit = (close.any(axis=2) & known).any(axis=2) & conv[:, None]
+            hit_k = close.any(axis=2) & known & conv[:, None, None]  # (N, P, K)
+            hit = hit_k.any(axis=2)
             col_obj = hit.any(axis=1)
             first_obj = np.where(hit, s_safe, np.inf).min(axis=1)
+            hit_standing = hit_k[:, :, ~moving].any(axis=2)
+            first_standing = np.where(hit_standing, s_safe, np.inf).min(axis=1)
         else:
             col_obj = np.zeros(n, dtype=bool)
             first_obj = inf.copy()
-        return col_static, first_static, col_obj, first_obj
+            first_standing = inf.copy()
+        return col_static, first_static, col_obj, first_obj, first_standing
 
     def _costs(self, spirals, collides, valid, offsets, end_k, s0, horizons, n_h, n_l):
         """Cs, Cr, Ce of Eq. 16-18, each normalised (see the module docstring)."""
@@ -504,12 +525,12 @@ class LatticePlanner:
         # Cs: Gaussian-smoothed collision flags over the candidates of each horizon
         fd = collides.reshape(n_h, n_l).astype(float)
         cs = (fd @ self._gauss.T).ravel()
-        # Cr: int k^2 ds (+ optional int (dk/ds)^2 ds), trapezoid on the spiral samples
-        k = np.where(valid[:, None], spirals.curvature_per_m, 0.0)
+        # Cr: int k^2 ds, exact from the polynomial (+ optional int (dk/ds)^2 ds on the samples)
+        cr = np.where(valid, spirals.curvature_integral, 0.0)
         s = np.where(valid[:, None], spirals.s_m, 0.0)
         ds = np.diff(s, axis=1)
-        cr = (0.5 * (k[:, 1:] ** 2 + k[:, :-1] ** 2) * ds).sum(axis=1)
         if cfg.curvature_rate_weight > 0:
+            k = np.where(valid[:, None], spirals.curvature_per_m, 0.0)
             with np.errstate(divide="ignore", invalid="ignore"):
                 dk = np.where(ds > 0, np.diff(k, axis=1) / ds, 0.0)
             cr = cr + cfg.curvature_rate_weight * (dk * dk * ds).sum(axis=1)

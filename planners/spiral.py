@@ -10,7 +10,7 @@ curvature is a cubic in arc length,
 with ``a = k(0)`` the cart's current curvature and ``p = (b, c, d, s_f)`` solved so that the end pose
 and end curvature are met. Eq. 12 prints the curvature bound ``k(s_f) <= k_max`` at the end point; as
 SPEC.md reads it the bound holds along the whole candidate, so each result carries its peak
-``max |k(s)|`` over ``[0, s_f]`` (computed exactly from the roots of k'(s)) and the caller decides.
+``max |k(s)|`` over ``[0, s_f]`` (densely sampled) and the caller decides.
 
 Readings and choices (ours):
 
@@ -78,7 +78,7 @@ class SpiralConfig:
 
     quadrature_nodes: int = 16  # Gauss-Legendre nodes on [0, s_f] for Newton (ours)
     samples: int = 31  # samples returned per candidate, s_f/(samples-1) apart (ours)
-    sample_quadrature_nodes: int = 4  # Gauss-Legendre nodes per sample interval (ours)
+    sample_quadrature_nodes: int = 2  # Gauss-Legendre nodes per sample interval (ours)
     max_iterations: int = 25  # Newton iterations (ours)
     backtracking_steps: int = 4  # step halvings while the residual grows (ours)
     newton_position_tol_m: float = 1e-4  # (ours)
@@ -86,6 +86,7 @@ class SpiralConfig:
     accept_position_tol_m: float = 5e-3  # sampled end point vs target (ours; the tests ask < 1 cm)
     accept_heading_tol_rad: float = math.radians(0.25)  # (ours; the tests ask < 0.5 deg)
     max_length_ratio: float = 3.0  # s_f / chord above this is a loop, rejected (ours)
+    peak_samples: int = 129  # |k| sampled this densely for the peak curvature (ours)
     table_bearings: int = 41  # warm-start table: end-point bearings over +/- table_max_bearing
     table_headings: int = 49  # warm-start table: end headings over +/- table_max_heading
     table_max_bearing_rad: float = math.radians(100.0)
@@ -116,7 +117,9 @@ class SpiralSet:
     ``knots_per_m`` (N, 4) = (k(0), k(s_f/3), k(2 s_f/3), k(s_f)). Sampled arrays have shape
     (N, samples): rows of non-converged candidates are NaN. ``end_error_m`` and
     ``heading_error_rad`` compare each sampled end point with its target (NaN if not converged);
-    ``max_abs_curvature_per_m`` is the exact peak of |k(s)| on [0, s_f].
+    ``max_abs_curvature_per_m`` is the peak of |k(s)| on [0, s_f], sampled at ``peak_samples``
+    points (at 129 points it is below the true peak by less than |k''| s_f^2 / 131072);
+    ``curvature_integral`` is ``int_0^{s_f} k^2 ds``, exact (Eq. 17's Cr before normalisation).
     """
 
     a: np.ndarray
@@ -135,6 +138,7 @@ class SpiralSet:
     end_error_m: np.ndarray
     heading_error_rad: np.ndarray
     max_abs_curvature_per_m: np.ndarray
+    curvature_integral: np.ndarray
 
     def __len__(self) -> int:
         return len(self.converged)
@@ -181,6 +185,11 @@ class SpiralSolver:
         self._sub_shape = (m - 1, cfg.sample_quadrature_nodes)
         self._samp_phi_b = _phi_basis(self._us)  # (M, 4)
         self._samp_k_b = _k_basis(self._us)  # (M, 4)
+        self._peak_k_b = _k_basis(np.linspace(0.0, 1.0, cfg.peak_samples))  # (Kp, 4)
+        # int_0^1 k(u)^2 du = p @ _k2 @ p (Gauss-Legendre with 4 nodes is exact for a degree-6 integrand)
+        gn4, gw4 = np.polynomial.legendre.leggauss(4)
+        kb4 = _k_basis(0.5 * (gn4 + 1.0))
+        self._k2 = (kb4.T * (0.5 * gw4)) @ kb4  # (4, 4)
         self._build_table()
 
     # ------------------------------------------------------------------ core numerics
@@ -431,7 +440,7 @@ class SpiralSolver:
         b = (p @ _B) / sf_safe
         c = (p @ _C) / sf_safe**2
         d = (p @ _D) / sf_safe**3
-        peak = _peak_abs_curvature(p[:, 0], b, c, d, sf_safe)
+        peak = np.abs(p @ self._peak_k_b.T).max(axis=1)
         bad = ~ok
         if bad.any():
             for arr in (wx, wy, wh, ks, ss):
@@ -443,23 +452,5 @@ class SpiralSolver:
             a=p[:, 0].copy(), b=b, c=c, d=d, s_f_m=sf_out, knots_per_m=p, converged=ok,
             iterations=iters, x_m=wx, y_m=wy, heading_rad=wh, curvature_per_m=ks, s_m=ss,
             end_error_m=end_err, heading_error_rad=head_err, max_abs_curvature_per_m=peak,
+            curvature_integral=np.where(bad, np.nan, sf_safe * np.einsum("ni,ij,nj->n", p, self._k2, p)),
         )
-
-
-def _peak_abs_curvature(a, b, c, d, sf) -> np.ndarray:
-    """Exact max |a + b s + c s^2 + d s^3| on [0, s_f]: end points and roots of k'(s)."""
-    cand = [np.abs(a), np.abs(a + b * sf + c * sf**2 + d * sf**3)]
-    # k'(s) = b + 2 c s + 3 d s^2
-    qa, qb, qc = 3.0 * d, 2.0 * c, b
-    with np.errstate(all="ignore"):
-        disc = qb * qb - 4.0 * qa * qc
-        sq = np.sqrt(np.maximum(disc, 0.0))
-        quad = np.abs(qa) > 1e-12
-        r1 = np.where(quad, (-qb + sq) / (2.0 * qa), -qc / qb)
-        r2 = np.where(quad, (-qb - sq) / (2.0 * qa), -qc / qb)
-    for r in (r1, r2):
-        valid = np.isfinite(r) & (r > 0) & (r < sf) & (~quad | (disc >= 0))
-        rv = np.where(valid, r, 0.0)
-        kv = np.abs(a + b * rv + c * rv**2 + d * rv**3)
-        cand.append(np.where(valid, kv, 0.0))
-    return np.max(np.stack(cand), axis=0)

@@ -121,7 +121,7 @@ def test_blocked_aisle_stops_rather_than_squeezing_past(person_y):
 
 
 def test_sampling_follows_algorithm_1():
-    cfg = LatticeConfig(lane_width_m=1.6)
+    cfg = LatticeConfig(lane_width_m=1.6, offset_vehicle_width_m=0.85)  # the literal reading
     planner = LatticePlanner(cfg)
     ref = straight_ref(0.8)
     plan = planner.plan(CartState(2.0, 0.8, 0.0, CRUISE), ref, [], None)

@@ -91,7 +91,7 @@ def test_converged_candidates_meet_their_end_states(sweep):
         k_poly = res.a[i] + res.b[i] * s + res.c[i] * s**2 + res.d[i] * s**3
         np.testing.assert_allclose(res.curvature_per_m[i], k_poly, atol=1e-9)
         assert res.max_abs_curvature_per_m[i] == pytest.approx(
-            peak_curvature(res.a[i], res.b[i], res.c[i], res.d[i], res.s_f_m[i]), abs=1e-4)
+            peak_curvature(res.a[i], res.b[i], res.c[i], res.d[i], res.s_f_m[i]), rel=1e-3, abs=1e-6)
 
 
 @pytest.mark.parametrize("bound", [K_STEER, K_MAX], ids=["steering-limit", "k_max"])
