@@ -228,49 +228,58 @@ class SpiralSolver:
         """Damped Newton on (p1, p2, s_f). target (N, 4) = (x, y, phi, k_f) in the start frame."""
         cfg = self.config
         n = len(target)
-        q = q.copy()
         p = np.column_stack([k0, q[:, 0], q[:, 1], target[:, 3]])
         sf = q[:, 2].copy()
         iters = np.zeros(n, dtype=int)
-        done = np.zeros(n, dtype=bool)
         x, y, phi, jac = self._eval(p, sf, True)
         r = self._residual(x, y, phi, target)
+        tol_p2 = cfg.newton_position_tol_m**2
         for _ in range(cfg.max_iterations):
-            pos_err = np.hypot(r[:, 0], r[:, 1])
-            done = (pos_err < cfg.newton_position_tol_m) & (np.abs(r[:, 2]) < cfg.newton_heading_tol_rad)
-            done &= np.isfinite(pos_err)
+            done = (r[:, 0] ** 2 + r[:, 1] ** 2 < tol_p2) & (np.abs(r[:, 2]) < cfg.newton_heading_tol_rad)
             active = ~done & np.isfinite(sf)
             if not active.any():
                 break
-            iters[active] += 1
+            iters += active
             with np.errstate(all="ignore"):
                 det = np.linalg.det(jac)
-                ok = active & np.isfinite(det) & (np.abs(det) > 1e-14)
+            ok = active & np.isfinite(det) & (np.abs(det) > 1e-14)
+            if not ok.any():
+                break
             step = np.zeros((n, 3))
-            if ok.any():
-                step[ok] = np.linalg.solve(jac[ok], -r[ok][:, :, None])[:, :, 0]
+            step[ok] = np.linalg.solve(jac[ok], -r[ok][:, :, None])[:, :, 0]
             # keep s_f positive and within a factor of two per step
-            sf_new = np.clip(sf + step[:, 2], 0.5 * sf, 2.0 * sf)
-            step[:, 2] = sf_new - sf
+            step[:, 2] = np.clip(sf + step[:, 2], 0.5 * sf, 2.0 * sf) - sf
             norm0 = np.einsum("ij,ij->i", r, r)
-            alpha = np.ones(n)
             trial_p = p.copy()
-            for _bt in range(cfg.backtracking_steps + 1):
-                trial_p[:, 1:3] = p[:, 1:3] + alpha[:, None] * step[:, 0:2]
-                trial_sf = sf + alpha * step[:, 2]
-                tx, ty, tphi, _ = self._eval(trial_p, trial_sf, False)
-                tr = self._residual(tx, ty, tphi, target)
-                worse = ok & ~(np.einsum("ij,ij->i", tr, tr) < norm0)
-                if not worse.any() or _bt == cfg.backtracking_steps:
-                    break
-                alpha = np.where(worse, 0.5 * alpha, alpha)
-            accept = ok & np.isfinite(trial_sf) & (trial_sf > 0)
-            p[accept, 1:3] = trial_p[accept, 1:3]
-            sf[accept] = trial_sf[accept]
-            x, y, phi, jac = self._eval(p, sf, True)
-            r = self._residual(x, y, phi, target)
-        pos_err = np.hypot(r[:, 0], r[:, 1])
-        done = (pos_err < cfg.newton_position_tol_m) & (np.abs(r[:, 2]) < cfg.newton_heading_tol_rad)
+            trial_p[:, 1:3] += step[:, 0:2]
+            trial_sf = sf + step[:, 2]
+            tx, ty, tphi, tjac = self._eval(trial_p, trial_sf, True)
+            tr = self._residual(tx, ty, tphi, target)
+            worse = ok & ~(np.einsum("ij,ij->i", tr, tr) < norm0)
+            if worse.any():
+                # backtracking on the rows whose residual grew
+                alpha = np.ones(n)
+                for _bt in range(cfg.backtracking_steps):
+                    alpha = np.where(worse, 0.5 * alpha, alpha)
+                    trial_p[:, 1:3] = p[:, 1:3] + alpha[:, None] * step[:, 0:2]
+                    trial_sf = sf + alpha * step[:, 2]
+                    tx, ty, tphi, _ = self._eval(trial_p, trial_sf, False)
+                    tr = self._residual(tx, ty, tphi, target)
+                    worse = ok & ~(np.einsum("ij,ij->i", tr, tr) < norm0)
+                    if not worse.any():
+                        break
+                accept = ok & np.isfinite(trial_sf) & (trial_sf > 0)
+                p[accept, 1:3] = trial_p[accept, 1:3]
+                sf[accept] = trial_sf[accept]
+                x, y, phi, jac = self._eval(p, sf, True)
+                r = self._residual(x, y, phi, target)
+            else:
+                accept = ok & np.isfinite(trial_sf) & (trial_sf > 0)
+                p[accept, 1:3] = trial_p[accept, 1:3]
+                sf[accept] = trial_sf[accept]
+                r[accept] = tr[accept]
+                jac[accept] = tjac[accept]
+        done = (r[:, 0] ** 2 + r[:, 1] ** 2 < tol_p2) & (np.abs(r[:, 2]) < cfg.newton_heading_tol_rad)
         return p, sf, done, iters, r
 
     # ------------------------------------------------------------------ warm starts

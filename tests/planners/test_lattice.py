@@ -228,3 +228,22 @@ def test_end_of_reference_and_bad_input():
     # perception dicts as the env gives them are accepted
     p = planner.plan(CartState(1.0, 0.8, 0.0, 0.5), ref, [{"x_m": 3.0, "y_m": 0.8, "radius_m": 0.3}], None)
     assert not p.feasible
+
+
+def test_oncoming_person_in_an_aisle_cart_stands_before_the_gap_falls_below_1_2m():
+    beds, bounds = aisle()
+    grid = OccupancyGrid.from_polygons(beds, bounds, 0.1)
+    ref = straight_ref(0.8)
+
+    def walker(t):
+        return [PerceivedObject(x_m=16.0 - 1.0 * t, y_m=0.8, vx_mps=-1.0, length_m=0.6, width_m=0.6, radius_m=0.3)]
+
+    rec = drive(LatticePlanner(), ref, grid, walker, CartState(2.0, 0.8, 0.0, CRUISE), 9.0)
+    gaps = np.array([r["objs"][0].x_m - 0.3 - (r["state"].x_m + GEO.front_from_rear_axle_m) for r in rec])
+    below = np.flatnonzero(gaps < 1.2)
+    assert len(below) > 0  # the person does come that close: it is their doing
+    assert rec[below[0]]["state"].speed_mps == 0.0
+    assert gaps[:below[0]].min() >= 1.2
+    # braking began well before the 2 m threshold: the closing speed is in the limit
+    onset = next(i for i, r in enumerate(rec) if r["v_new"] < r["state"].speed_mps - 1e-9)
+    assert gaps[onset] > 2.0
