@@ -29,9 +29,18 @@ with the smallest peak curvature is kept. A corner with no such candidate keeps 
 curved collision-free one, or, if none is collision-free, the sharp vertex itself (peak
 curvature reported as infinite), and is counted in ``infeasible_corners`` (never silently).
 
+Corner repair (ours): where A* bent round an obstacle (the U-turn round a bed end), the anchors
+lie a few decimetres apart and their corners have no room for the turning radius. Such a run of
+anchors is replaced by one vertex where the lines into and out of it meet (one curve with longer
+legs), or, for a turn of more than 100 degrees, by a rectangular U-turn whose two corners share
+the cross leg; the shortest replacement whose corners are all feasible and whose links keep
+their clearance wins (:func:`_repair`). Only what still fails is counted infeasible.
+
 Collision checks use the footprint as circles along the cart's axis (paper Fig 8,
 ``VehicleGeometry.footprint_circles``) at the sampled pose, plus the reference-point clearance
 ``half_width + safety_margin`` (relaxed to the adjacent links' own clearance in narrow spaces).
+The clearance lookups along links and the candidate evaluation of a corner run as numba kernels
+(ours, for speed: the same bilinear lookup and the same choice as the numpy formulation).
 """
 
 from __future__ import annotations
@@ -41,6 +50,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from planners.grid import OccupancyGrid
 from planners.types import Path, PlanningError, VehicleGeometry
@@ -78,6 +88,13 @@ class SmoothingConfig:
     curve_samples: int = 24
     #: output sample spacing (m).
     sample_spacing_m: float = 0.05
+    #: repair infeasible corners by merging them with their neighbours (ours, see ``_repair``).
+    repair_corners: bool = True
+    #: most consecutive anchors one repair replaces.
+    repair_max_window: int = 4
+    #: U-turn templates: step (m) and reach beyond the replaced anchors (m) of the turn's far side.
+    uturn_step_m: float = 0.2
+    uturn_reach_m: float = 2.0
 
     def __post_init__(self) -> None:
         if self.safety_margin_m < 0 or self.corner_allowance_m < 0:
@@ -186,14 +203,43 @@ class _Clearance:
         return lo + (hi - lo) * ty
 
     def links_min(self, a: np.ndarray, b: np.ndarray, step_m: float) -> np.ndarray:
-        """Least clearance along each straight link ``a[k] -> b[k]`` ((K, 2) each), sampled."""
-        a, b = np.broadcast_arrays(np.atleast_2d(a), np.atleast_2d(b))
-        d = b - a
-        n = max(2, int(math.ceil(float(np.hypot(d[:, 0], d[:, 1]).max()) / step_m)) + 1)
-        t = np.linspace(0.0, 1.0, n)
-        x = a[:, 0, None] + d[:, 0, None] * t
-        y = a[:, 1, None] + d[:, 1, None] * t
-        return self(x, y).min(axis=1)
+        """Least clearance along each straight link ``a[k] -> b[k]`` ((K, 2) each), sampled at
+        most ``step_m`` apart (compiled, ours)."""
+        a, b = np.broadcast_arrays(np.atleast_2d(np.asarray(a, dtype=float)), np.atleast_2d(np.asarray(b, dtype=float)))
+        return _links_min(self.flat, self.nx, self.ny, self.ox, self.oy, self.inv,
+                          np.ascontiguousarray(a), np.ascontiguousarray(b), float(step_m))
+
+
+@njit(cache=True)
+def _bilinear(c, nx, ny, ox, oy, inv, x, y):  # pragma: no cover - compiled
+    """:class:`_Clearance` at one point (the same clipping and interpolation)."""
+    fx = min(max((x - ox) * inv - 0.5, 0.0), nx - 1.000001)
+    fy = min(max((y - oy) * inv - 0.5, 0.0), ny - 1.000001)
+    x0 = int(fx)
+    y0 = int(fy)
+    tx = fx - x0
+    ty = fy - y0
+    i = y0 * nx + x0
+    lo = c[i] + (c[i + 1] - c[i]) * tx
+    hi = c[i + nx] + (c[i + nx + 1] - c[i + nx]) * tx
+    return lo + (hi - lo) * ty
+
+
+@njit(cache=True)
+def _links_min(c, nx, ny, ox, oy, inv, a, b, step):  # pragma: no cover - compiled
+    out = np.empty(a.shape[0])
+    for k in range(a.shape[0]):
+        dx = b[k, 0] - a[k, 0]
+        dy = b[k, 1] - a[k, 1]
+        n = max(2, int(math.ceil(math.hypot(dx, dy) / step)) + 1)
+        m = np.inf
+        for j in range(n):
+            t = j / (n - 1)
+            v = _bilinear(c, nx, ny, ox, oy, inv, a[k, 0] + dx * t, a[k, 1] + dy * t)
+            if v < m:
+                m = v
+        out[k] = m
+    return out
 
 
 def remove_redundant_turning_points(
@@ -295,8 +341,14 @@ class _Corner:
 
 
 def _corner_candidates(b: np.ndarray, u1: np.ndarray, u2: np.ndarray, d_max: float,
-                       config: SmoothingConfig) -> tuple[np.ndarray, np.ndarray]:
-    d = d_max * config.spread_ratio ** np.arange(config.n_spreads)
+                       config: SmoothingConfig, need: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Candidate control polygons: spreads ``d_max r^k``, ``n_spreads`` of them or as many more as
+    it takes to come below the spread the curvature limit needs (ours: a long segment must not
+    leave the feasible spreads untried), times the handle ratios."""
+    n = config.n_spreads
+    if d_max > 0 and need > 0 and 0.7 * need < d_max:
+        n = max(n, min(60, int(math.ceil(math.log(0.7 * need / d_max) / math.log(config.spread_ratio))) + 1))
+    d = d_max * config.spread_ratio ** np.arange(n)
     lam = np.asarray(config.handle_ratios)
     dd, ll = (a.reshape(-1) for a in np.meshgrid(d, lam, indexing="ij"))
     ctrl = np.empty((len(dd), 4, 2))
@@ -317,52 +369,97 @@ def _choose_corner(
     k_max: float,
     vehicle: VehicleGeometry,
     config: SmoothingConfig,
+    need: float = 0.0,
 ) -> _Corner:
     """The candidate with the least peak curvature among those within the curvature limit and
-    collision-free; candidates are checked for collision in order of peak curvature, a few at a
-    time, so the usual corner costs one small batch."""
-    ctrl, _ = _corner_candidates(b, u1, u2, d_max, config)
+    collision-free. Candidates are checked for collision in order of peak curvature; the first
+    collision-free one decides: feasible if within the limit, else the least curved
+    collision-free curve, reported infeasible. Checked along each candidate: the footprint
+    circles at the sampled poses, the reference point's clearance, and the straight approach to
+    P0 and departure from P3, where the body sticks out over the corner (front on the way in,
+    rear on the way out); they move with the spread (ours). Compiled (:func:`_corner_kernel`)."""
+    ctrl, _ = _corner_candidates(b, u1, u2, d_max, config, need)
     tau = np.linspace(0.0, 1.0, config.curve_samples)
-    q, d1, d2 = _bezier(ctrl, tau)
-    peak = np.abs(_curvature(d1, d2)).max(axis=1)
-    heading = np.arctan2(d1[..., 1], d1[..., 0])
-    # the straight approach to P0 and departure from P3 too: there the body sticks out over the
-    # corner (front on the way in, rear on the way out); they move with the spread (ours)
-    t_in = np.linspace(0.0, vehicle.front_from_rear_axle_m, 6)[::-1]
-    t_out = np.linspace(0.0, vehicle.rear_overhang_m, 3)
-    q_in = ctrl[:, None, 0, :] - t_in[None, :, None] * u1
-    q_out = ctrl[:, None, 3, :] + t_out[None, :, None] * u2
-    q = np.concatenate([q_in, q, q_out], axis=1)
-    heading = np.concatenate([
-        np.full((len(ctrl), len(t_in)), math.atan2(u1[1], u1[0])),
-        heading,
-        np.full((len(ctrl), len(t_out)), math.atan2(u2[1], u2[0])),
-    ], axis=1)
     offsets, radius = vehicle.footprint_circles(config.footprint_circles)
-    order = np.argsort(peak, kind="stable")
-    batch = 8
-    best_clear_k = -1
-    for lo in range(0, len(order), batch):
-        ks = order[lo : lo + batch]
-        h = heading[ks]
-        cx = q[ks, :, 0, None] + offsets * np.cos(h)[..., None]
-        cy = q[ks, :, 1, None] + offsets * np.sin(h)[..., None]
-        fp = (clear(cx, cy) - radius).min(axis=(1, 2))
-        ref = clear(q[ks, :, 0], q[ks, :, 1]).min(axis=1) - ref_clearance_m + 1e-9
-        margin = np.minimum(fp, ref)
-        ok = margin >= 0.0
-        if ok.any():
-            first = int(ks[int(np.argmax(ok))])
-            if peak[first] <= k_max:
-                return _Corner(ctrl[first], float(peak[first]), True)
-            if best_clear_k < 0:
-                best_clear_k = first
-        if best_clear_k >= 0 and peak[ks[-1]] > k_max:
-            break  # every later candidate is even more curved
-    if best_clear_k >= 0:
-        return _Corner(ctrl[best_clear_k], float(peak[best_clear_k]), False)
+    peak = np.empty(len(ctrl))
+    best = _corner_kernel(clear.flat, clear.nx, clear.ny, clear.ox, clear.oy, clear.inv, ctrl, tau,
+                          np.linspace(0.0, vehicle.front_from_rear_axle_m, 6)[::-1].copy(),
+                          np.linspace(0.0, vehicle.rear_overhang_m, 3), u1, u2,
+                          offsets, radius, ref_clearance_m, peak)
+    if best >= 0:
+        return _Corner(ctrl[best], float(peak[best]), bool(peak[best] <= k_max))
     # nothing is collision-free: keep the sharp vertex (the links themselves are clear)
     return _Corner(np.repeat(b[None, :], 4, axis=0), math.inf, False)
+
+
+@njit(cache=True)
+def _corner_margin(c, nx, ny, ox, oy, inv, x, y, h, offsets, radius, ref):  # pragma: no cover - compiled
+    """Least of (footprint circles' clearance - radius) and (reference clearance - ref) at a pose."""
+    ch = math.cos(h)
+    sh = math.sin(h)
+    m = _bilinear(c, nx, ny, ox, oy, inv, x, y) - ref + 1e-9
+    for o in offsets:
+        v = _bilinear(c, nx, ny, ox, oy, inv, x + o * ch, y + o * sh) - radius
+        if v < m:
+            m = v
+    return m
+
+
+@njit(cache=True)
+def _corner_kernel(c, nx, ny, ox, oy, inv, ctrl, tau, t_in, t_out, u1, u2, offsets, radius, ref,
+                   peak):  # pragma: no cover - compiled
+    """Fill ``peak`` (sampled Eq. 6) per candidate; return the index of the least curved
+    collision-free candidate (stable order), or -1."""
+    n_c = ctrl.shape[0]
+    for k in range(n_c):
+        pk = 0.0
+        for t in tau:
+            u = 1.0 - t
+            d1x = 3 * u**2 * (ctrl[k, 1, 0] - ctrl[k, 0, 0]) + 6 * u * t * (ctrl[k, 2, 0] - ctrl[k, 1, 0]) \
+                + 3 * t**2 * (ctrl[k, 3, 0] - ctrl[k, 2, 0])
+            d1y = 3 * u**2 * (ctrl[k, 1, 1] - ctrl[k, 0, 1]) + 6 * u * t * (ctrl[k, 2, 1] - ctrl[k, 1, 1]) \
+                + 3 * t**2 * (ctrl[k, 3, 1] - ctrl[k, 2, 1])
+            d2x = 6 * u * (ctrl[k, 2, 0] - 2 * ctrl[k, 1, 0] + ctrl[k, 0, 0]) \
+                + 6 * t * (ctrl[k, 3, 0] - 2 * ctrl[k, 2, 0] + ctrl[k, 1, 0])
+            d2y = 6 * u * (ctrl[k, 2, 1] - 2 * ctrl[k, 1, 1] + ctrl[k, 0, 1]) \
+                + 6 * t * (ctrl[k, 3, 1] - 2 * ctrl[k, 2, 1] + ctrl[k, 1, 1])
+            kk = abs(d1x * d2y - d1y * d2x) / max(math.hypot(d1x, d1y), 1e-12) ** 3
+            if kk > pk:
+                pk = kk
+        peak[k] = pk
+    order = np.argsort(peak, kind="mergesort")
+    h_in = math.atan2(u1[1], u1[0])
+    h_out = math.atan2(u2[1], u2[0])
+    for k in order:
+        ok = True
+        for t in t_in:
+            if _corner_margin(c, nx, ny, ox, oy, inv, ctrl[k, 0, 0] - t * u1[0], ctrl[k, 0, 1] - t * u1[1],
+                              h_in, offsets, radius, ref) < 0.0:
+                ok = False
+                break
+        if ok:
+            for t in tau:
+                u = 1.0 - t
+                x = u**3 * ctrl[k, 0, 0] + 3 * t * u**2 * ctrl[k, 1, 0] + 3 * t**2 * u * ctrl[k, 2, 0] \
+                    + t**3 * ctrl[k, 3, 0]
+                y = u**3 * ctrl[k, 0, 1] + 3 * t * u**2 * ctrl[k, 1, 1] + 3 * t**2 * u * ctrl[k, 2, 1] \
+                    + t**3 * ctrl[k, 3, 1]
+                d1x = 3 * u**2 * (ctrl[k, 1, 0] - ctrl[k, 0, 0]) + 6 * u * t * (ctrl[k, 2, 0] - ctrl[k, 1, 0]) \
+                    + 3 * t**2 * (ctrl[k, 3, 0] - ctrl[k, 2, 0])
+                d1y = 3 * u**2 * (ctrl[k, 1, 1] - ctrl[k, 0, 1]) + 6 * u * t * (ctrl[k, 2, 1] - ctrl[k, 1, 1]) \
+                    + 3 * t**2 * (ctrl[k, 3, 1] - ctrl[k, 2, 1])
+                if _corner_margin(c, nx, ny, ox, oy, inv, x, y, math.atan2(d1y, d1x), offsets, radius, ref) < 0.0:
+                    ok = False
+                    break
+        if ok:
+            for t in t_out:
+                if _corner_margin(c, nx, ny, ox, oy, inv, ctrl[k, 3, 0] + t * u2[0], ctrl[k, 3, 1] + t * u2[1],
+                                  h_out, offsets, radius, ref) < 0.0:
+                    ok = False
+                    break
+        if ok:
+            return k
+    return -1
 
 
 def smooth_corners(
@@ -375,59 +472,189 @@ def smooth_corners(
     """Bézier corners on a polyline of anchors (K, 2).
 
     ``max_spread_m`` (K,) optionally caps the spread at each vertex (the coverage route keeps
-    aisle runs straight this way). Returns (path, corners, infeasible corners, peak curvature).
+    aisle runs straight this way). Corners that come out infeasible are repaired where
+    ``config.repair_corners`` allows (:func:`_repair`). Returns (path, corners, infeasible
+    corners, peak curvature).
     """
     pts = np.asarray(anchors, dtype=float)
     keep = np.r_[True, np.hypot(*np.diff(pts, axis=0).T) > 1e-9]
     pts = pts[keep]
-    caps = None if max_spread_m is None else np.asarray(max_spread_m, dtype=float)[keep]
+    caps = np.full(len(pts), np.inf) if max_spread_m is None else np.asarray(max_spread_m, dtype=float)[keep]
     if len(pts) < 2:
         raise SmoothingError("smoothing needs at least two distinct points")
-    # drop collinear vertices
-    if len(pts) > 2:
-        d = np.diff(pts, axis=0)
-        u = d / np.hypot(d[:, 0], d[:, 1])[:, None]
-        cross = u[:-1, 0] * u[1:, 1] - u[:-1, 1] * u[1:, 0]
-        dot = np.sum(u[:-1] * u[1:], axis=1)
-        straight = np.r_[False, (np.abs(cross) < 1e-9) & (dot > 0), False]
-        pts = pts[~straight]
-        if caps is not None:
-            caps = caps[~straight]
-    k_max = config.max_curvature_per_m or vehicle.max_curvature_per_m
-    step = config.check_step_m or 0.5 * grid.resolution_m
-    target = vehicle.half_width_m + config.safety_margin_m
+    pts, caps = _drop_collinear(pts, caps)
+    ctx = _Ctx(grid, vehicle, config)
+    corners = ctx.corners(pts, caps, range(1, len(pts) - 1))
+    if config.repair_corners:
+        pts, caps, corners = _repair(ctx, pts, caps, corners)
+    n_v = len(pts)
+    path = _sample(pts, [corners.get(i) for i in range(n_v)], config.sample_spacing_m)
+    peak = max((c.peak_k for c in corners.values()), default=0.0)
+    return path, n_v - 2, sum(not c.feasible for c in corners.values()), peak
+
+
+def _drop_collinear(pts: np.ndarray, caps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    if len(pts) <= 2:
+        return pts, caps
+    d = np.diff(pts, axis=0)
+    u = d / np.hypot(d[:, 0], d[:, 1])[:, None]
+    cross = u[:-1, 0] * u[1:, 1] - u[:-1, 1] * u[1:, 0]
+    dot = np.sum(u[:-1] * u[1:], axis=1)
+    straight = np.r_[False, (np.abs(cross) < 1e-9) & (dot > 0), False]
+    return pts[~straight], caps[~straight]
+
+
+class _Ctx:
+    """What every corner of one smoothing call shares: the clearance lookups and the limits."""
+
+    def __init__(self, grid: OccupancyGrid, vehicle: VehicleGeometry, config: SmoothingConfig) -> None:
+        self.clear = _Clearance(grid)
+        self.vehicle = vehicle
+        self.config = config
+        self.k_max = config.max_curvature_per_m or vehicle.max_curvature_per_m
+        self.step = config.check_step_m or 0.5 * grid.resolution_m
+        self.target = vehicle.half_width_m + config.safety_margin_m
+        self.r_fp = vehicle.footprint_circles(config.footprint_circles)[1]
+        self._lam = np.asarray(config.handle_ratios)
+
+    def needs(self, u: np.ndarray) -> np.ndarray:
+        """Spread each interior vertex needs for the curvature limit (scale-free peak curvature
+        / k_max), zero at the ends; ``u`` (K - 1, 2) the unit segment directions."""
+        n_v = len(u) + 1
+        need = np.zeros(n_v)
+        if n_v > 2:
+            lam = self._lam
+            u1 = np.repeat(u[:-1], len(lam), axis=0)
+            u2 = np.repeat(u[1:], len(lam), axis=0)
+            ll = np.tile(lam, n_v - 2)[:, None]
+            ctrl = np.stack([-u1, -(1.0 - ll) * u1, (1.0 - ll) * u2, u2], axis=1)
+            _, d1, d2 = _bezier(ctrl, np.linspace(0.0, 1.0, self.config.curve_samples))
+            peak_unit = np.abs(_curvature(d1, d2)).max(axis=1).reshape(n_v - 2, len(lam))
+            need[1:-1] = peak_unit.min(axis=1) / self.k_max
+        return need
+
+    def geometry(self, pts: np.ndarray, caps: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Unit directions, the largest spread at each vertex, and the needs (ours: shares of a
+        segment in proportion to the needs of the corners at its two ends)."""
+        seg = np.diff(pts, axis=0)
+        seg_len = np.hypot(seg[:, 0], seg[:, 1])
+        u = seg / seg_len[:, None]
+        need = self.needs(u)
+        n_v = len(pts)
+        d_max = np.zeros(n_v)
+        for i in range(1, n_v - 1):
+            d_max[i] = min(_share(seg_len[i - 1], need[i], need[i - 1], i - 1 == 0),
+                           _share(seg_len[i], need[i], need[i + 1], i + 1 == n_v - 1), caps[i]) * (1.0 - 1e-6)
+        return u, d_max, need
+
+    def corners(self, pts: np.ndarray, caps: np.ndarray, which, stop_at_bad: bool = False) -> dict[int, _Corner]:
+        u, d_max, need = self.geometry(pts, caps)
+        link_clear = self.clear.links_min(pts[:-1], pts[1:], self.step)
+        out: dict[int, _Corner] = {}
+        for i in which:
+            ref = min(self.target, link_clear[i - 1], link_clear[i])
+            c = _choose_corner(self.clear, pts[i], u[i - 1], u[i], d_max[i], ref, self.k_max, self.vehicle,
+                               self.config, need[i])
+            out[i] = c
+            if stop_at_bad and not c.feasible:
+                break
+        return out
+
+
+def _repair(
+    ctx: _Ctx, pts: np.ndarray, caps: np.ndarray, corners: dict[int, _Corner]
+) -> tuple[np.ndarray, np.ndarray, dict[int, _Corner]]:
+    """Replace runs of anchors around infeasible corners by simpler corners (ours).
+
+    Turning-point removal leaves the anchors where A* bent round an obstacle; close together,
+    their corners have too little room for the turning radius (typically the U-turn round a bed
+    end: four or five anchors a few decimetres apart). For the first infeasible corner, every
+    window of up to ``repair_max_window`` consecutive anchors holding it is tried with
+    (a) one vertex where the lines into and out of the window meet (merging the corners into
+    one curve with longer legs), and, when the window turns by more than 100 degrees, (b) a
+    rectangular U-turn: two vertices at the same depth ``c`` along the turn's axis (across the
+    line from the window's entry to its exit) for depths from just past the entry out to
+    ``uturn_reach_m`` beyond the window's farthest anchor. Candidates are tried shortest
+    polyline first; one is taken when its new links keep the clearance of the links it replaces
+    (at most half-width + margin, at least the footprint circles' radius) and every corner it
+    touches is feasible (curvature and footprint, as always). Repeats until no infeasible
+    corner can be repaired; what is left is reported as before.
+    """
+    tried: set[tuple[float, float]] = set()
+    while True:
+        bad = [i for i in sorted(corners) if not corners[i].feasible and tuple(pts[i]) not in tried]
+        if not bad:
+            return pts, caps, corners
+        i = bad[0]
+        tried.add(tuple(pts[i]))
+        best = None
+        for _, new_pts, new_caps, lo, hi in _repair_candidates(ctx, pts, caps, i):
+            link = ctx.clear.links_min(new_pts[lo:hi], new_pts[lo + 1 : hi + 1], ctx.step)
+            old_lo, old_hi = lo, lo + (len(pts) - len(new_pts)) + (hi - lo)
+            old = ctx.clear.links_min(pts[old_lo:old_hi], pts[old_lo + 1 : old_hi + 1], ctx.step).min()
+            if link.min() < max(ctx.r_fp, min(ctx.target, old)):
+                continue
+            which = list(range(max(1, lo - 1), min(hi + 2, len(new_pts) - 1)))  # shares reach one further
+            got = ctx.corners(new_pts, new_caps, which, stop_at_bad=True)
+            if len(got) == len(which) and all(c.feasible for c in got.values()):
+                best = (new_pts, new_caps)
+                break
+        if best is not None:
+            pts, caps = best
+            corners = ctx.corners(pts, caps, range(1, len(pts) - 1))
+            tried = {t for t in tried if any(np.allclose(t, p) for p in pts)}
+
+
+def _repair_candidates(ctx: _Ctx, pts: np.ndarray, caps: np.ndarray, i: int):
+    """(polyline length, points, caps, lo, hi) of each repair of vertex ``i``, shortest first;
+    the new links are ``lo .. hi`` (indices into the new points)."""
+    cfg = ctx.config
+    n_v = len(pts)
     seg = np.diff(pts, axis=0)
     seg_len = np.hypot(seg[:, 0], seg[:, 1])
     u = seg / seg_len[:, None]
-    n_v = len(pts)
-    clear = _Clearance(grid)
-    link_clear = clear.links_min(pts[:-1], pts[1:], step)
-    corners: list[_Corner | None] = [None] * n_v
-    # spread each corner needs for the curvature limit (scale-free peak curvature / k_max), and
-    # shares of each segment allotted in proportion to the needs of the corners at its ends (ours)
-    need = np.zeros(n_v)
-    if n_v > 2:
-        lam = np.asarray(config.handle_ratios)
-        u1 = np.repeat(u[:-1], len(lam), axis=0)
-        u2 = np.repeat(u[1:], len(lam), axis=0)
-        ll = np.tile(lam, n_v - 2)[:, None]
-        ctrl = np.stack([-u1, -(1.0 - ll) * u1, (1.0 - ll) * u2, u2], axis=1)
-        _, d1, d2 = _bezier(ctrl, np.linspace(0.0, 1.0, config.curve_samples))
-        peak_unit = np.abs(_curvature(d1, d2)).max(axis=1).reshape(n_v - 2, len(lam))
-        need[1:-1] = peak_unit.min(axis=1) / k_max
-    n_bad = 0
-    for i in range(1, n_v - 1):
-        d_max = min(_share(seg_len[i - 1], need[i], need[i - 1], i - 1 == 0),
-                    _share(seg_len[i], need[i], need[i + 1], i + 1 == n_v - 1)) * (1.0 - 1e-6)
-        if caps is not None and np.isfinite(caps[i]):
-            d_max = min(d_max, float(caps[i]))
-        ref = min(target, link_clear[i - 1], link_clear[i])
-        c = _choose_corner(clear, pts[i], u[i - 1], u[i], d_max, ref, k_max, vehicle, config)
-        corners[i] = c
-        n_bad += not c.feasible
-    path = _sample(pts, corners, config.sample_spacing_m)
-    peak = max((c.peak_k for c in corners if c is not None), default=0.0)
-    return path, n_v - 2, n_bad, peak
+    turn = np.arctan2(u[:-1, 0] * u[1:, 1] - u[:-1, 1] * u[1:, 0], np.sum(u[:-1] * u[1:], axis=1))
+    total = float(seg_len.sum())
+    out = []
+    for a in range(max(1, i - cfg.repair_max_window + 1), i + 1):
+        for b in range(i, min(n_v - 2, a + cfg.repair_max_window - 1) + 1):
+            if np.isfinite(caps[a : b + 1]).any():
+                continue  # a capped vertex (a coverage run's end) stays where it is
+            p_in, p_out = pts[a - 1], pts[b + 1]
+            u_in, u_out = u[a - 1], u[b]
+            old_len = float(seg_len[a - 1 : b + 1].sum())
+            swept = float(turn[a - 1 : b].sum())  # signed turn over the window's vertices
+            options: list[list[np.ndarray]] = []
+            if a < b and abs(swept) < math.radians(150.0):
+                den = u_in[0] * u_out[1] - u_in[1] * u_out[0]
+                if abs(den) > 1e-9:
+                    w = p_out - p_in
+                    t = (w[0] * u_out[1] - w[1] * u_out[0]) / den
+                    s_ = (w[0] * u_in[1] - w[1] * u_in[0]) / den
+                    if t > 1e-3 and s_ > 1e-3:
+                        options.append([p_in + t * u_in])
+            if abs(swept) > math.radians(100.0):
+                v = p_out - p_in
+                axes = []
+                if np.hypot(*v) > 1e-9:
+                    ax = np.array([v[1], -v[0]]) / np.hypot(*v)
+                    axes.append(ax if ax @ u_in > 0 else -ax)
+                bis = u_in - u_out
+                if np.hypot(*bis) > 1e-9:
+                    axes.append(bis / np.hypot(*bis))
+                for ax in axes:
+                    c_lo = max(p_in @ ax, p_out @ ax) + cfg.uturn_step_m
+                    c_hi = float((pts[a : b + 1] @ ax).max()) + cfg.uturn_reach_m
+                    for c in np.arange(c_lo, c_hi + 1e-9, cfg.uturn_step_m):
+                        options.append([p_in + (c - p_in @ ax) * ax, p_out + (c - p_out @ ax) * ax])
+            for mid in options:
+                poly = np.vstack([p_in, *mid, p_out])
+                new_len = float(np.hypot(*np.diff(poly, axis=0).T).sum())
+                new_pts = np.vstack([pts[:a], np.array(mid), pts[b + 1 :]])
+                new_caps = np.r_[caps[:a], np.full(len(mid), np.inf), caps[b + 1 :]]
+                out.append((total - old_len + new_len, new_pts, new_caps, a - 1, a + len(mid)))
+    out.sort(key=lambda r: r[0])
+    return out
 
 
 def _share(length: float, mine: float, other: float, other_is_end: bool) -> float:

@@ -19,8 +19,9 @@ class House:
 
 def house(n_beds: int = 5, bed_length_m: float = 24.0, bed_width_m: float = 1.0,
           aisle_width_m: float = 1.6, headland_m: float = 4.0, pillars: bool = True,
-          clutter: tuple = ()) -> House:
-    """The default house's geometry (SPEC.md): beds along x, aisles between and beside them."""
+          clutter: tuple = (), pillar_offset_m: float = 1.0) -> House:
+    """The default house's geometry (SPEC.md): beds along x, aisles between and beside them;
+    0.3 m pillars on the bed centre lines ``pillar_offset_m`` beyond each bed end."""
     x0, x1 = headland_m, headland_m + bed_length_m
     polys, aisles = [], []
     for i in range(n_beds + 1):
@@ -31,8 +32,15 @@ def house(n_beds: int = 5, bed_length_m: float = 24.0, bed_width_m: float = 1.0,
         polys.append(box(x0, y0, x1, y0 + bed_width_m))
         if pillars:
             yc = y0 + 0.5 * bed_width_m
-            for px in (x0 - 1.0, x1 + 1.0):
+            for px in (x0 - pillar_offset_m, x1 + pillar_offset_m):
                 polys.append(box(px - 0.15, yc - 0.15, px + 0.15, yc + 0.15))
     polys.extend(box(*c) for c in clutter)
     width = n_beds * bed_width_m + (n_beds + 1) * aisle_width_m
     return House(polys, (0.0, 0.0, x1 + headland_m, width), aisles)
+
+
+def default_house(pillar_offset_m: float = 3.5) -> House:
+    """``greenspray_env.layout.default_house()`` rebuilt here: 5 beds x 4..28 m, 1.6 m aisles at
+    y = 0.8 + 2.6 i, 4 m headlands, pillars on the bed centre lines 0.5 m from the end walls
+    (the env's placement; ``pillar_offset_m=1.0`` gives the earlier one at x = 3 and x = 29)."""
+    return house(pillar_offset_m=pillar_offset_m)

@@ -12,7 +12,7 @@ from planners.grid import OccupancyGrid
 from planners.smoothing import path_footprint_margin
 from planners.types import PlanningError, VehicleGeometry
 
-from .house_layouts import house
+from .house_layouts import default_house, house
 
 V = VehicleGeometry()
 
@@ -119,3 +119,30 @@ def test_random_houses(world):
     else:  # a corner with no room for the turning radius is reported, never hidden
         assert r.smoothing.peak_curvature_per_m > V.max_curvature_per_m or \
             path_footprint_margin(g, p, V).min() < 0
+
+
+def _drivable(g, r):
+    p = r.smoothed
+    assert r.smoothing.infeasible_corners == 0
+    assert np.abs(p.curvature_per_m).max() <= V.max_curvature_per_m + 1e-9, "within the turning radius"
+    assert path_footprint_margin(g, p, V).min() >= 0.0, "footprint clear"
+    dh = np.abs((np.diff(p.heading_rad) + np.pi) % (2 * np.pi) - np.pi)
+    assert dh.max() < 0.1, "tangent-continuous"
+    assert r.smoothed_metrics.dangerous_points == 0
+
+
+@pytest.mark.parametrize("pillar_offset_m", [3.5, 1.0], ids=["pillars-by-walls", "pillars-x3-x29"])
+def test_default_house_routes_are_drivable(pillar_offset_m):
+    """The routes the scripted stack drives: depot to the far end of each aisle, and each aisle's
+    end to the adjacent aisle through a headland (U-turn round the bed end), both headlands."""
+    h = default_house(pillar_offset_m)
+    g = OccupancyGrid.from_layout(h)
+    ys = [a[0][1] for a in h.aisles]
+    depot = (2.0, ys[0])
+    for y in ys:
+        _drivable(g, plan(g, depot, (27.0, y)))
+    for y0, y1 in zip(ys[:-1], ys[1:], strict=True):
+        for x in (27.0, 5.0):  # east and west headlands
+            _drivable(g, plan(g, (x, y0), (x, y1)))
+            _drivable(g, plan(g, (x, y1), (x, y0)))
+    _drivable(g, plan(g, (16.0, ys[1]), (16.0, ys[2])))  # the benchmark's route 2

@@ -1,0 +1,34 @@
+"""``make_env``: the entry point the scenario ids are registered with.
+
+``gymnasium.make("GreenSpray/Oncoming-v0")`` calls ``make_env(scenario="oncoming")``; a user's file
+goes through ``gymnasium.make("GreenSpray/Scenario-v0", scenario="path/to/my.toml")``, which is
+registered with ``time_limit=True`` so the episode length comes from the file (a bundled id has
+its limit as ``max_episode_steps`` in its registration instead).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+
+from greenspray_env.env import GreenhouseEnv
+from scenarios.loader import Scenario, load
+
+
+def make_env(scenario: str | Path | Scenario | None = None, time_limit: bool = False, **env_kwargs: Any) -> gym.Env:
+    """A :class:`GreenhouseEnv` that draws its episodes from ``scenario`` (a bundled name, a file
+    path or a loaded :class:`Scenario`); other keyword arguments go to the env (``cart``,
+    ``sensors``, ``safety``, ``reward``, ``sim``, ``render_mode``). With ``time_limit`` the env is
+    wrapped in a ``TimeLimit`` of the scenario's episode length."""
+    if scenario is None:
+        raise TypeError("make_env needs scenario=<bundled name or path to a .toml file>")
+    for key in ("episodes", "layout", "route", "start_pose", "actors"):
+        if key in env_kwargs:
+            raise TypeError(f"{key!r} comes from the scenario file; edit the file (or a copy) instead")
+    sc = load(scenario)
+    env: gym.Env = GreenhouseEnv(episodes=sc, **env_kwargs)
+    if time_limit:
+        env = gym.wrappers.TimeLimit(env, max_episode_steps=sc.max_episode_steps)
+    return env
