@@ -3,9 +3,11 @@
 Timing: ``LatticePlanner.plan`` with the default 21 candidates (7 offsets x 3 horizons) in closed
 loop at 10 Hz (the cart moves along the chosen trajectory at the planner's speed limit, perfect
 tracking), with obstacles: a 4 m headland with a tray in the grid, a standing clutter object and a
-person crossing ahead; and a 1.6 m aisle with a person walking toward the cart. Both the warm
-(the planner object kept across cycles, as the stack uses it) and cold (``reset()`` before every
-call) figures are given. Target: median under 2 ms per cycle.
+person crossing ahead; and a 1.6 m aisle with a person walking toward the cart. The drive is
+recorded once, then ``plan`` is timed on the recorded inputs, warm (one planner object across the
+cycles, as the stack uses it) and cold (``reset()`` before every call), in ``--repeats`` passes:
+the first pass and the per-cycle minimum over the passes (which filters out other processes on a
+shared machine) are both printed. Target: median under 2 ms per cycle.
 
 Sweep: end states at distance 1-10 m, lateral 0-2 m, heading 0-60 degrees from a straight start,
 end-point and heading errors checked by an independent dense Simpson integration of the returned
@@ -73,20 +75,18 @@ def _aisle_scene():
     return grid, _straight(0.8, 0.0, 38.0), objects, CartState(2.0, 0.8, 0.0, 4 / 3.6)
 
 
-def _closed_loop(scene, cycles: int, cold: bool) -> tuple[np.ndarray, dict]:
+def _closed_loop(scene, cycles: int) -> tuple[list, dict]:
+    """Drive the scene once; returns the per-cycle inputs (state, objects) and a summary."""
     grid, ref, objects, state = scene
     planner = LatticePlanner()
-    times = []
+    inputs = []
     n_cand = set()
     feasible = 0
     t = 0.0
     for _ in range(cycles):
         objs = objects(t)
-        if cold:
-            planner.reset()
-        t0 = time.perf_counter()
+        inputs.append((state, objs))
         plan = planner.plan(state, ref, objs, grid)
-        times.append(time.perf_counter() - t0)
         n_cand.add(len(plan.candidates))
         feasible += plan.feasible
         if plan.trajectory is None:
@@ -100,8 +100,28 @@ def _closed_loop(scene, cycles: int, cold: bool) -> tuple[np.ndarray, dict]:
                           float(np.interp(s, traj.s_m, np.unwrap(traj.heading_rad))), max(v_new, 0.0),
                           math.atan(float(np.interp(s, traj.s_m, traj.curvature_per_m)) * GEO.wheelbase_m))
         t += DT
-    return np.array(times) * 1e3, {"candidates": sorted(n_cand), "feasible": feasible, "cycles": len(times),
-                                   "end_x": state.x_m}
+    return inputs, {"candidates": sorted(n_cand), "feasible": feasible, "cycles": len(inputs), "end_x": state.x_m}
+
+
+def _time_cycles(scene, inputs, cold: bool, repeats: int) -> tuple[np.ndarray, np.ndarray]:
+    """Time ``plan`` on the recorded inputs; returns (first pass, per-cycle minimum over repeats) in ms.
+
+    The minimum over repeats filters out other processes on a shared machine; both are reported.
+    """
+    grid, ref, _, _ = scene
+    runs = []
+    for _ in range(repeats):
+        planner = LatticePlanner()
+        times = []
+        for state, objs in inputs:
+            if cold:
+                planner.reset()
+            t0 = time.perf_counter()
+            planner.plan(state, ref, objs, grid)
+            times.append(time.perf_counter() - t0)
+        runs.append(times)
+    arr = np.array(runs) * 1e3
+    return arr[0], arr.min(axis=0)
 
 
 def _dense_end(a, b, c, d, sf, n=4001):
@@ -171,13 +191,14 @@ def _sweep(quick: bool):
 
 
 def _row(name, ms):
-    return (f"{name:<34} {len(ms):>6} {np.median(ms):>9.3f} {np.percentile(ms, 95):>9.3f} "
+    return (f"{name:<42} {len(ms):>6} {np.median(ms):>9.3f} {np.percentile(ms, 95):>9.3f} "
             f"{ms.mean():>9.3f} {ms.max():>9.3f}")
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cycles", type=int, default=300, help="planning cycles per closed-loop scene")
+    ap.add_argument("--repeats", type=int, default=3, help="timing passes over the recorded cycles")
     ap.add_argument("--quick", action="store_true", help="feasibility check on a subset of the sweep")
     args = ap.parse_args()
 
@@ -189,22 +210,30 @@ def main() -> None:
     t_table = (time.perf_counter() - t0) * 1e3
     print(f"spiral warm-start table built in {t_table:.1f} ms (once per planner)\n")
 
-    print(f"{'per planning cycle, ms':<34} {'cycles':>6} {'median':>9} {'p95':>9} {'mean':>9} {'max':>9}")
-    all_warm = []
-    for name, scene in (("headland: tray, clutter, crossing", _headland_scene),
-                        ("aisle: oncoming person, stop, go", _aisle_scene)):
-        warm, info = _closed_loop(scene(), args.cycles, cold=False)
-        cold, _ = _closed_loop(scene(), args.cycles, cold=True)
-        all_warm.append(warm)
-        print(_row(f"{name} (warm)", warm))
-        print(_row(f"{name} (cold)", cold))
+    print(f"{'per planning cycle, ms':<42} {'cycles':>6} {'median':>9} {'p95':>9} {'mean':>9} {'max':>9}")
+    all_first, all_min = [], []
+    for name, make in (("headland: tray, clutter, crossing", _headland_scene),
+                       ("aisle: oncoming person, stop, go", _aisle_scene)):
+        scene = make()
+        inputs, info = _closed_loop(scene, args.cycles)
+        for cold in (False, True):
+            first, best = _time_cycles(scene, inputs, cold, args.repeats)
+            tag = "cold" if cold else "warm"
+            print(_row(f"{name} ({tag}, 1st pass)", first))
+            print(_row(f"{name} ({tag}, min of {args.repeats})", best))
+            if not cold:
+                all_first.append(first)
+                all_min.append(best)
         print(f"    candidates per cycle {info['candidates']}, feasible in {info['feasible']}/{info['cycles']} "
               f"cycles, cart reached x = {info['end_x']:.1f} m")
-    warm = np.concatenate(all_warm)
-    med = float(np.median(warm))
-    verdict = "meets" if med < 2.0 else "MISSES"
-    print(f"\nall warm cycles: median {med:.3f} ms, p95 {np.percentile(warm, 95):.3f} ms "
-          f"-> {verdict} the 2 ms median target")
+    first = np.concatenate(all_first)
+    best = np.concatenate(all_min)
+    for label, arr in (("1st pass", first), (f"per-cycle min of {args.repeats}", best)):
+        med = float(np.median(arr))
+        verdict = "meets" if med < 2.0 else "MISSES"
+        print(f"all warm cycles, {label}: median {med:.3f} ms, p95 {np.percentile(arr, 95):.3f} ms "
+              f"-> {verdict} the 2 ms median target")
+    print(f"(load average after timing: {os.getloadavg()[0]:.2f})")
 
     sw = _sweep(args.quick)
     print("\nspiral sweep (distance 1-10 m, lateral 0-2 m, heading 0-60 deg, straight start and end)")

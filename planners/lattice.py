@@ -24,7 +24,9 @@ Paper section 3.2 as SPEC.md ("Local planning") reads it. Each control cycle
 4. Extends each candidate along the offset reference by ``extension_m`` (ours), so that the cart
    does not head into something just beyond the candidate's end.
 5. Collision check (Fig 8): the footprint as ``footprint_circles`` circles along the axis, against the
-   clearance map (one lookup per circle and sample) and against perceived objects predicted at
+   clearance map (one lookup per circle and sample; at <= 0.3 m between samples the clearance
+   between two samples can dip below theirs by about (ds/2)^2 / (2 (r + margin)) < 3 cm, which the
+   static margin covers) and against perceived objects predicted at
    constant velocity over the candidate's time ``t = s / max(v, v_min)`` (ours), with a margin to
    people and vehicles (ours); a moving object is checked only up to the prediction horizon
    (3 s, ours), a standing one along the whole candidate. Contact (a circle overlapping) always
@@ -466,10 +468,15 @@ class LatticePlanner:
         n, p = X.shape
         off = self._foot_off
         r = self._foot_r
-        safe_x = np.where(conv[:, None], X, 0.0)
-        safe_y = np.where(conv[:, None], Y, 0.0)
-        cos_h = np.cos(np.where(conv[:, None], Hd, 0.0))
-        sin_h = np.sin(np.where(conv[:, None], Hd, 0.0))
+        if conv.all():
+            safe_x, safe_y, safe_h, s_zero = X, Y, Hd, S
+        else:
+            safe_x = np.where(conv[:, None], X, 0.0)
+            safe_y = np.where(conv[:, None], Y, 0.0)
+            safe_h = np.where(conv[:, None], Hd, 0.0)
+            s_zero = np.where(conv[:, None], S, 0.0)
+        cos_h = np.cos(safe_h)
+        sin_h = np.sin(safe_h)
         fx = safe_x[:, :, None] + off * cos_h[:, :, None]  # (N, P, C)
         fy = safe_y[:, :, None] + off * sin_h[:, :, None]
         s_safe = np.where(conv[:, None], S, np.inf)
@@ -488,13 +495,13 @@ class LatticePlanner:
         if objects:
             centres, vel, radii, _ = object_circles(objects)
             # only objects that can come within reach of a candidate over the prediction (ours)
-            reach = float(np.max(np.where(conv[:, None], S, 0.0))) + float(np.max(off)) + r
+            reach = float(np.max(s_zero)) + float(np.max(off)) + r
             reach += cfg.object_margin_m + radii + np.hypot(vel[:, 0], vel[:, 1]) * cfg.speed.prediction_horizon_s
             near = np.hypot(centres[:, 0] - start_xy[0], centres[:, 1] - start_xy[1]) < reach
             centres, vel, radii = centres[near], vel[near], radii[near]
         if objects and len(radii):
             v_pred = max(v, cfg.min_prediction_speed_mps)
-            t_raw = np.where(conv[:, None], S, 0.0) / v_pred  # (N, P)
+            t_raw = s_zero / v_pred  # (N, P)
             t = np.minimum(t_raw, cfg.speed.prediction_horizon_s)
             qx = centres[:, 0] + vel[:, 0] * t[:, :, None]  # (N, P, K)
             qy = centres[:, 1] + vel[:, 1] * t[:, :, None]
@@ -535,16 +542,19 @@ class LatticePlanner:
                 dk = np.where(ds > 0, np.diff(k, axis=1) / ds, 0.0)
             cr = cr + cfg.curvature_rate_weight * (dk * dk * ds).sum(axis=1)
         # Ce: int e^2 ds, e the lateral offset from the reference (one Newton step of projection)
-        x = np.where(valid[:, None], spirals.x_m, 0.0)
-        y = np.where(valid[:, None], spirals.y_m, 0.0)
+        # (on every other sample: e^2 is smooth, the trapezoid does not need them all)
+        sub = slice(None, None, 2) if spirals.s_m.shape[1] % 2 else slice(None)
+        x = np.where(valid[:, None], spirals.x_m[:, sub], 0.0)
+        y = np.where(valid[:, None], spirals.y_m[:, sub], 0.0)
+        s_sub = s[:, sub]
         h_of = np.repeat(horizons, n_l)
-        u = spirals.s_m / np.where(np.isfinite(spirals.s_f_m), spirals.s_f_m, 1.0)[:, None]
-        sq = s0 + np.where(valid[:, None], u, 0.0) * h_of[:, None]
+        u = s_sub / np.where(valid, spirals.s_f_m, 1.0)[:, None]
+        sq = s0 + u * h_of[:, None]
         rx, ry, rh, _rk = self._interp(sq)
         along = (x - rx) * np.cos(rh) + (y - ry) * np.sin(rh)
         rx, ry, rh, _rk = self._interp(sq + along)
         e = -(x - rx) * np.sin(rh) + (y - ry) * np.cos(rh)
-        ce = (0.5 * (e[:, 1:] ** 2 + e[:, :-1] ** 2) * ds).sum(axis=1)
+        ce = (0.5 * (e[:, 1:] ** 2 + e[:, :-1] ** 2) * np.diff(s_sub, axis=1)).sum(axis=1)
         # the same stretch for all (ours): shorter candidates continue along their offset lane
         rest = horizons.max() - h_of
         cr = cr + end_k * end_k * rest
