@@ -31,8 +31,8 @@ Paper section 3.2 as SPEC.md ("Local planning") reads it. Each control cycle
    people and vehicles (ours); a moving object is checked only up to the prediction horizon
    (3 s, ours), a standing one along the whole candidate. Contact (a circle overlapping) always
    counts; inside a margin, a candidate counts as colliding only where it goes deeper into it
-   than the cart's deepest circle already is (ours): a cart that finds itself inside a margin may drive out of it
-   instead of being blocked for good.
+   than the cart's deepest circle already is (plus ``margin_tolerance_m``, ours): a cart that
+   finds itself inside a margin may drive out of it instead of being blocked for good.
 6. Cost (Eq. 15-18): ``J = 0.3 Cs + 0.3 Cr + 0.4 Ce``; ``Cs(i) = sum_k fd_k g(i - k)``,
    ``g(j) = exp(-j^2 / (2 sigma^2)) / (sqrt(2 pi) sigma)`` with sigma = 2.5 *candidates* (SPEC.md's
    reading of drho), summed over the candidates of the same horizon (ours); ``Cr = int k^2 ds``
@@ -48,8 +48,11 @@ Paper section 3.2 as SPEC.md ("Local planning") reads it. Each control cycle
    reference. The collision-free candidate of least J is chosen.
 7. Speed limit (Table 3, Eq. 14, :mod:`planners.speed`) along the chosen trajectory. When every
    candidate collides (ours) the one whose first contact is farthest (ties: least J) is returned as
-   a fallback with ``feasible = False`` and the limit brings the cart to a stop before the contact
-   (an emergency stop when service braking cannot).
+   a fallback with ``feasible = False`` and the limit brings the cart to a stop, with the stop
+   margin, before its first contact with the grid or a standing object (an emergency stop when
+   service braking cannot); moving objects are left to the corridor gap of :mod:`planners.speed`,
+   which brakes with their predicted motion. The reference's end is a stop point
+   ``min_plan_length_m`` short of it (ours).
 
 Frames: world frame; candidates start at the cart's rear-axle centre.
 """
