@@ -378,7 +378,9 @@ class LatticePlanner:
         first_contact = np.minimum(first_static, first_obj)
 
         # cost (Eq. 15-18)
-        cs, cr, ce = self._costs(spirals, collides, valid, offsets.ravel(), goals[:, 3], s0, horizons, n_h, n_l)
+        straight = bool(np.abs(rk).max() < 1e-4 and np.abs(qh - ch[0]).max() < 1e-4)
+        cs, cr, ce = self._costs(spirals, collides, valid, offsets.ravel(), goals[:, 3], s0, horizons, n_h, n_l,
+                                 straight)
         cost = cfg.weight_safety * cs + cfg.weight_smoothness * cr + cfg.weight_offset * ce
         cost = np.where(feasible, cost, np.inf)
 
@@ -529,7 +531,7 @@ class LatticePlanner:
             first_standing = inf.copy()
         return col_static, first_static, col_obj, first_obj, first_standing
 
-    def _costs(self, spirals, collides, valid, offsets, end_k, s0, horizons, n_h, n_l):
+    def _costs(self, spirals, collides, valid, offsets, end_k, s0, horizons, n_h, n_l, straight_ref):
         """Cs, Cr, Ce of Eq. 16-18, each normalised (see the module docstring)."""
         cfg = self.config
         # Cs: Gaussian-smoothed collision flags over the candidates of each horizon
@@ -553,10 +555,14 @@ class LatticePlanner:
         h_of = np.repeat(horizons, n_l)
         u = s_sub / np.where(valid, spirals.s_f_m, 1.0)[:, None]
         sq = s0 + u * h_of[:, None]
-        rx, ry, rh, _rk = self._interp(sq)
-        along = (x - rx) * np.cos(rh) + (y - ry) * np.sin(rh)
-        rx, ry, rh, _rk = self._interp(sq + along)
-        e = -(x - rx) * np.sin(rh) + (y - ry) * np.cos(rh)
+        if straight_ref:  # exact for a straight reference: offsets in its frame at the cart
+            rx, ry, rh, _rk = self._interp(np.array([s0]))
+            e = -(x - rx[0]) * math.sin(rh[0]) + (y - ry[0]) * math.cos(rh[0])
+        else:
+            rx, ry, rh, _rk = self._interp(sq)
+            along = (x - rx) * np.cos(rh) + (y - ry) * np.sin(rh)
+            rx, ry, rh, _rk = self._interp(sq + along)
+            e = -(x - rx) * np.sin(rh) + (y - ry) * np.cos(rh)
         ce = (0.5 * (e[:, 1:] ** 2 + e[:, :-1] ** 2) * np.diff(s_sub, axis=1)).sum(axis=1)
         # the same stretch for all (ours): shorter candidates continue along their offset lane
         rest = horizons.max() - h_of

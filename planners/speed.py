@@ -194,6 +194,13 @@ def longitudinal_gaps(
         return ObjectGaps(inf, inf.copy(), np.zeros(0), np.zeros(0))
     centres, vel, radii, owner = object_circles(objects)
     px, py, s = path.x_m, path.y_m, path.s_m
+    # objects that cannot reach the path within the prediction are left out (ours: cheaper)
+    reach = s[-1] + radii + geometry.half_width_m + config.corridor_margin_m
+    reach = reach + np.hypot(vel[:, 0], vel[:, 1]) * config.prediction_horizon_s
+    near = np.hypot(centres[:, 0] - px[0], centres[:, 1] - py[0]) <= reach
+    if not near.any():
+        return ObjectGaps(inf, inf.copy(), np.zeros(k), np.zeros(k))
+    centres, vel, radii, owner = centres[near], vel[near], radii[near], owner[near]
     tx = np.cos(path.heading_rad)
     ty = np.sin(path.heading_rad)
     seg = np.diff(s)
