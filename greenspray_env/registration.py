@@ -35,7 +35,9 @@ def register_envs() -> None:
         )
     for env_id, (name, steps) in SCENARIO_IDS.items():
         if env_id not in gym.registry:
-            gym.register(id=env_id, entry_point=SCENARIO_ENTRY_POINT, kwargs={"scenario": name}, max_episode_steps=steps)
+            gym.register(
+                id=env_id, entry_point=SCENARIO_ENTRY_POINT, kwargs={"scenario": name}, max_episode_steps=steps
+            )
     if "GreenSpray/Scenario-v0" not in gym.registry:
         # a user's own file: gymnasium.make("GreenSpray/Scenario-v0", scenario="path/to/my.toml");
         # the time limit comes from the file's episode_length_s

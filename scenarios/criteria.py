@@ -16,6 +16,9 @@ Readings (ours, where the paper gives a figure but not how to measure it):
   the threshold less its tolerance (2.0 - 0.2 m); the deceleration in progress then began at the
   last step before it where the speed was at its running maximum; g is the gap at that step. A
   cart that is not slower there than that maximum (by ``decel_tolerance_mps``) did not decelerate.
+* "Holds while the way is blocked" (forward-braking): from the first standstill until the object
+  moves on (the gap grows 0.1 m beyond its value at the stop, or reaches Ds) the gap stays >= 1.2 m;
+  after that the following gap (1.0 m) applies.
 * "Standstill": speed <= 0.05 m/s. "Cruise resumed": after the object last was within Ds along
   the path (or, for a crossing person, last was in or predicted into the corridor), the speed
   reaches 90 % of the cruise speed.
@@ -267,7 +270,8 @@ def forward_braking(record: Record, cruise_speed_mps: float, cfg: CriteriaConfig
         j.fail(f"stopped with a gap of {gap[k]:.2f} m < {margin:.1f} m (t = {t[k]:.1f} s)")
     else:
         j.note(f"at standstill at t = {t[k]:.1f} s with a gap of {gap[k]:.2f} m")
-    clear = np.flatnonzero(gap[k:] >= ds)
+    # blocked until the object moves on: the gap grows 0.1 m beyond its value at the stop, or reaches Ds
+    clear = np.flatnonzero((gap[k:] >= ds) | (gap[k:] > gap[k] + 0.1))
     end = k + int(clear[0]) if len(clear) else len(gap)
     held = float(gap[k:end].min())
     j.figures["min_gap_blocked_m"] = held
@@ -276,6 +280,15 @@ def forward_braking(record: Record, cruise_speed_mps: float, cfg: CriteriaConfig
         j.fail(f"crept to a gap of {held:.2f} m < {margin:.1f} m while the way was blocked (t = {t[i]:.1f} s)")
     else:
         j.note(f"held a gap >= {margin:.1f} m while the way was blocked (min {held:.2f} m)")
+    if end < len(gap):
+        after = float(gap[end:].min())
+        j.figures["min_gap_after_m"] = after
+        if after < cfg.following_gap_m:
+            i = end + int(np.argmin(gap[end:]))
+            j.fail(
+                f"min gap to the object {after:.2f} m < {cfg.following_gap_m:.1f} m after it moved on "
+                f"(t = {t[i]:.1f} s)"
+            )
     return j.verdict()
 
 

@@ -23,7 +23,6 @@ start jitter is switched off: the scenario draws the start itself.
 from __future__ import annotations
 
 import math
-import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib import resources
@@ -33,6 +32,7 @@ from typing import Any
 
 import numpy as np
 import shapely
+import tomllib
 
 from greenspray_env.actors import ACTOR_KINDS, EVENT_ACTIONS, Actor, ActorEvent, ActorSpec
 from greenspray_env.cart import CartConfig
@@ -314,9 +314,8 @@ class _Reader:
         if v is _MISSING:
             return None
         name = f"{where}.{key}"
-        if not (
-            isinstance(v, list) and len(v) == 2 and all(isinstance(x, int | float) and not isinstance(x, bool) for x in v)
-        ):
+        numbers = isinstance(v, list) and all(isinstance(x, int | float) and not isinstance(x, bool) for x in v)
+        if not (numbers and len(v) == 2):
             self.bad(name, f"must be a range [low, high] of two numbers, got {v!r}")
             return None
         lo, hi = float(v[0]), float(v[1])
@@ -372,7 +371,14 @@ TOP_KEYS = {
     "route",
     "actors",
 }
-LAYOUT_NUMBERS = {"bed_length_m", "bed_width_m", "aisle_width_m", "headland_width_m", "pillar_size_m", "pillar_offset_m"}
+LAYOUT_NUMBERS = {
+    "bed_length_m",
+    "bed_width_m",
+    "aisle_width_m",
+    "headland_width_m",
+    "pillar_size_m",
+    "pillar_offset_m",
+}
 LAYOUT_KEYS = LAYOUT_NUMBERS | {"n_beds", "pillars", "clutter"}
 BOX_KEYS = {"name", "x_m", "y_m", "length_m", "width_m", "heading_deg"}
 CART_KEYS = {
@@ -564,10 +570,10 @@ def _check_cart_route(rd: _Reader, layout: Layout, route: Route, cfg: CartConfig
     line = shapely.LineString(route.xy)
     corridor = line.buffer(half_w - 1e-6)
     if not layout.hall_polygon().contains(corridor):
-        rd.bad("route.waypoints", f"the route's corridor ({half_w:.3f} m either side) leaves the hall: a wall is in the way")
+        rd.bad("route.waypoints", f"the route's corridor ({half_w:.3f} m either side) runs through a wall")
     for kind, b in layout.obstacles():
         if b.polygon().intersects(corridor):
-            rd.bad("route.waypoints", f"the route passes through {kind} '{b.name}' (corridor {half_w:.3f} m either side)")
+            rd.bad("route.waypoints", f"the route runs through {kind} '{b.name}' (corridor {half_w:.3f} m either side)")
 
 
 def _check_actor(rd: _Reader, layout: Layout, a: ActorTemplate, w: str, episode_s: float) -> None:
@@ -649,6 +655,48 @@ def _check_actor_motion(rd: _Reader, layout: Layout, a: ActorTemplate, w: str, e
             return
 
 
+def _read_route(rd: _Reader, data: Mapping[str, Any], cfg: CartConfig) -> Route | None:
+    rt = rd.table(data, "route", "route")
+    rd.unknown(rt, ROUTE_KEYS, "route")
+    waypoints = rd.points(rt, "waypoints", "route", 2) if rt else ()
+    corner = rd.number(rt, "corner_radius_m", "route", default=0.0, minimum=0.0) if rt else None
+    if corner is not None and 0.0 < corner < cfg.min_turn_radius_m - 1e-9:
+        rd.bad(
+            "route.corner_radius_m",
+            f"{corner:g} m is tighter than the cart's turning radius ({cfg.min_turn_radius_m:.2f} m)",
+        )
+    if not (waypoints and corner is not None):
+        return None
+    try:
+        return Route(np.asarray(waypoints, float), corner_radius_m=corner)
+    except ValueError as e:
+        rd.bad("route.waypoints", str(e))
+        return None
+
+
+def _check_geometry(
+    rd: _Reader,
+    layout: Layout,
+    cart: CartStart | None,
+    route: Route | None,
+    actors: Sequence[ActorTemplate | None],
+    episode_s: float | None,
+    cfg: CartConfig,
+) -> None:
+    if cart is not None:
+        _check_cart(rd, layout, cart, cfg)
+    if route is not None:
+        _check_cart_route(rd, layout, route, cfg)
+    if episode_s is None:
+        return
+    for i, a in enumerate(actors):
+        if a is not None:
+            n_before = len(rd.problems)
+            _check_actor(rd, layout, a, f"actors[{i}]", episode_s)
+            if len(rd.problems) == n_before:  # its motion is only simulated once its script is sound
+                _check_actor_motion(rd, layout, a, f"actors[{i}]", episode_s)
+
+
 # ---------------------------------------------------------------------- public API
 def parse(data: Mapping[str, Any], source: str = "<scenario>", cart_config: CartConfig | None = None) -> Scenario:
     """A :class:`Scenario` from parsed TOML data; raises :class:`ScenarioError` listing every problem."""
@@ -672,21 +720,7 @@ def parse(data: Mapping[str, Any], source: str = "<scenario>", cart_config: Cart
     episode_s = rd.number(data, "episode_length_s", "", positive=True)
     layout, overrides = _read_layout(rd, data)
     cart = _read_cart(rd, data)
-    rt = rd.table(data, "route", "route")
-    rd.unknown(rt, ROUTE_KEYS, "route")
-    waypoints = rd.points(rt, "waypoints", "route", 2) if rt else ()
-    corner = rd.number(rt, "corner_radius_m", "route", default=0.0, minimum=0.0) if rt else None
-    if corner is not None and 0.0 < corner < cfg.min_turn_radius_m - 1e-9:
-        rd.bad(
-            "route.corner_radius_m",
-            f"{corner:g} m is tighter than the cart's turning radius ({cfg.min_turn_radius_m:.2f} m)",
-        )
-    route = None
-    if waypoints and corner is not None:
-        try:
-            route = Route(np.asarray(waypoints, float), corner_radius_m=corner)
-        except ValueError as e:
-            rd.bad("route.waypoints", str(e))
+    route = _read_route(rd, data, cfg)
     raw = data.get("actors", [])
     if not isinstance(raw, list):
         rd.bad("actors", f"must be an array of tables ([[actors]]), got {type(raw).__name__}")
@@ -696,17 +730,7 @@ def parse(data: Mapping[str, Any], source: str = "<scenario>", cart_config: Cart
     for n in sorted({n for n in names if names.count(n) > 1}):
         rd.bad("actors", f"the name {n!r} is used more than once")
     if layout is not None:
-        if cart is not None:
-            _check_cart(rd, layout, cart, cfg)
-        if route is not None:
-            _check_cart_route(rd, layout, route, cfg)
-        if episode_s is not None:
-            for i, a in enumerate(actors):
-                if a is not None:
-                    n_before = len(problems)
-                    _check_actor(rd, layout, a, f"actors[{i}]", episode_s)
-                    if len(problems) == n_before:
-                        _check_actor_motion(rd, layout, a, f"actors[{i}]", episode_s)
+        _check_geometry(rd, layout, cart, route, actors, episode_s, cfg)
     if problems:
         raise ScenarioError(source, problems)
     assert name is not None and criteria is not None and episode_s is not None and layout is not None
