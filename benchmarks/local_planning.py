@@ -195,6 +195,19 @@ def _row(name, ms):
             f"{ms.mean():>9.3f} {ms.max():>9.3f}")
 
 
+def _calibration_us() -> float:
+    """Cost of one small numpy operation here (an add on a 21 x 51 array), min of 5 x 2000: a
+    yardstick for how busy the machine was (about 1 us on an idle core of this machine)."""
+    a = np.random.default_rng(0).random((21, 51))
+    best = math.inf
+    for _ in range(5):
+        t0 = time.perf_counter()
+        for _ in range(2000):
+            a + a  # noqa: B018
+        best = min(best, (time.perf_counter() - t0) / 2000)
+    return best * 1e6
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cycles", type=int, default=300, help="planning cycles per closed-loop scene")
@@ -203,7 +216,8 @@ def main() -> None:
     args = ap.parse_args()
 
     print(f"local planning benchmark  ({platform.processor() or platform.machine()}, "
-          f"{os.cpu_count()} cpus, numpy {np.__version__}, load {os.getloadavg()[0]:.2f})")
+          f"{os.cpu_count()} cpus, numpy {np.__version__}, load {os.getloadavg()[0]:.2f}, "
+          f"one small numpy op {_calibration_us():.2f} us)")
     LatticePlanner()  # build the warm-start table once before timing (also timed below)
     t0 = time.perf_counter()
     SpiralSolver()
@@ -233,7 +247,8 @@ def main() -> None:
         verdict = "meets" if med < 2.0 else "MISSES"
         print(f"all warm cycles, {label}: median {med:.3f} ms, p95 {np.percentile(arr, 95):.3f} ms "
               f"-> {verdict} the 2 ms median target")
-    print(f"(load average after timing: {os.getloadavg()[0]:.2f})")
+    print(f"(load average after timing: {os.getloadavg()[0]:.2f}; one small numpy op "
+          f"{_calibration_us():.2f} us)")
 
     sw = _sweep(args.quick)
     print("\nspiral sweep (distance 1-10 m, lateral 0-2 m, heading 0-60 deg, straight start and end)")
