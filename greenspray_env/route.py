@@ -72,11 +72,15 @@ class Route:
     def goal_xy(self) -> tuple[float, float]:
         return float(self.xy[-1, 0]), float(self.xy[-1, 1])
 
-    def project(self, x: float, y: float, hint: int | None = None, window: int = 60) -> tuple[int, float, float]:
+    def project(
+        self, x: float, y: float, hint: int | None = None, window: int = 60, clamp: bool = True
+    ) -> tuple[int, float, float]:
         """Nearest route sample to (x, y): ``(index, s_m, signed lateral offset)``.
 
         The offset is positive to the left of the route. With ``hint`` (the previous index) only
-        a window around it is searched, so tracking costs O(window) per step.
+        a window around it is searched, so tracking costs O(window) per step. With ``clamp=False``
+        a point before the start or past the end gets an arc length outside ``[0, length]``
+        (measured along the first or last heading).
         """
         if hint is None:
             lo, hi = 0, len(self.s_m)
@@ -88,7 +92,9 @@ class Route:
         dx, dy = x - self.xy[i, 0], y - self.xy[i, 1]
         along = c * dx + s * dy
         lateral = -s * dx + c * dy
-        s_here = min(max(float(self.s_m[i]) + along, 0.0), self.length_m)
+        s_here = float(self.s_m[i]) + along
+        if clamp:
+            s_here = min(max(s_here, 0.0), self.length_m)
         return i, s_here, float(lateral)
 
     def project_many(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

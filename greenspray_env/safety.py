@@ -50,7 +50,9 @@ def longitudinal_gap(
     hint: int,
 ) -> float:
     """Gap along the route from the front bumper (at arc length ``s_front``) to an object."""
-    i, s_o, lat = route.project(obj_x, obj_y, hint=hint, window=120)
+    i, s_o, lat = route.project(obj_x, obj_y, hint=hint, window=120, clamp=False)
+    if s_o - half_along > route.length_m:
+        return INF  # wholly beyond the route's end: not in the cart's path
     h = route.heading_rad[i]
     c, s = math.cos(h), math.sin(h)
     v_s = c * vx + s * vy

@@ -98,9 +98,12 @@ def summarise(trace: Sequence[dict], route_length_m: float, dt_s: float) -> dict
                 stop_margin = float(g_long[k]) if np.isfinite(g_long[k]) else None
                 break
     # time to collision (ours): gap over its closing rate, where it closes
-    closing = -np.diff(g_long) / dt_s
-    with np.errstate(invalid="ignore", divide="ignore"):
-        ttc = np.where((closing > 1e-3) & np.isfinite(g_long[1:]), g_long[1:] / closing, np.inf)
+    both = np.isfinite(g_long[1:]) & np.isfinite(g_long[:-1])
+    closing = np.zeros(len(g_long) - 1)
+    closing[both] = (g_long[:-1][both] - g_long[1:][both]) / dt_s
+    ttc = np.full(len(closing), np.inf)
+    hit = both & (closing > 1e-3)
+    ttc[hit] = g_long[1:][hit] / closing[hit]
     near = g_foot < NEAR_MISS_M
     near_misses = int(np.sum(near[1:] & ~near[:-1]) + (1 if near[0] else 0))
     progress = float(last.get("progress", 0.0))

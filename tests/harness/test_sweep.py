@@ -1,0 +1,92 @@
+"""The evaluate library on a tiny sweep: records, tables, figures, resume, clear errors."""
+
+import json
+
+import pytest
+
+import evaluate
+from harness.report import aggregate, mean_ci
+from harness.runner import Job, load_records, parse_seeds, run_episode, run_sweep
+
+SCENARIOS = ["oncoming", "lateral-crossing"]
+
+
+@pytest.fixture(scope="module")
+def sweep(tmp_path_factory):
+    out = tmp_path_factory.mktemp("sweep")
+    records = run_sweep(["stack", "blind"], SCENARIOS, "0:2", out, workers=2, progress=False)
+    return out, records
+
+
+def test_tiny_sweep_writes_records_tables_and_figures(sweep):
+    out, records = sweep
+    assert len(records) == 2 * 2 * 2
+    assert not [r for r in records if "error" in r], [r.get("traceback") for r in records if "error" in r]
+    lines = (out / "records.jsonl").read_text().splitlines()
+    assert len(lines) == 8
+    rec = json.loads(lines[0])
+    for key in ("passed", "reasons", "success", "collision", "min_gap_person_m", "decel_gap_m", "xte_max_m",
+                "act_ms_median", "safety_cost", "near_misses", "time_in_2m_zone_s"):
+        assert key in rec
+    evaluate.main(["--policy", "stack,blind", "--scenario", ",".join(SCENARIOS), "--seeds", "0:2",
+                   "--out", str(out), "--quiet"])
+    assert (out / "summary.md").read_text().count("| oncoming |") == 2
+    assert (out / "summary.csv").exists()
+    figs = sorted(p.name for p in (out / "figures").glob("*.png"))
+    assert "oncoming_gap_speed.png" in figs and "lateral-crossing_topdown.png" in figs
+    assert any(n.endswith("_strip.png") for n in figs)
+
+
+def test_blind_fails_the_obstacle_scenarios_the_stack_passes(sweep):
+    _, records = sweep
+    by = {(r["policy"], r["scenario"], r["seed"]): r for r in records}
+    for scen in SCENARIOS:
+        for seed in (0, 1):
+            assert not by[("blind", scen, seed)]["passed"], f"blind passes {scen} seed {seed}: it tests nothing"
+            stack = by[("stack", scen, seed)]
+            assert stack["passed"], f"stack fails {scen} seed {seed}: {stack['reasons']}"
+
+
+def test_killed_sweep_resumes_without_redoing_or_losing(tmp_path, sweep):
+    out, records = sweep
+    # a sweep killed after three episodes, with a half-written fourth line
+    lines = (out / "records.jsonl").read_text().splitlines()
+    (tmp_path / "records.jsonl").write_text("\n".join(lines[:3]) + "\n" + lines[3][:20])
+    done_before = {(r["policy"], r["scenario"], r["seed"]) for r in load_records(tmp_path)}
+    assert len(done_before) == 3
+    seen = []
+    records2 = run_sweep(["stack", "blind"], SCENARIOS, "0:2", tmp_path, workers=1, progress=False,
+                         trace="none", on_record=seen.append)
+    assert len(seen) == 5  # only the missing episodes ran
+    assert not {(r["policy"], r["scenario"], r["seed"]) for r in seen} & done_before
+    assert {(r["policy"], r["scenario"], r["seed"]) for r in records2} == {
+        (r["policy"], r["scenario"], r["seed"]) for r in records}
+
+
+def test_same_seed_same_record():
+    a, ta = run_episode(Job("stack", "oncoming", 3))
+    b, tb = run_episode(Job("stack", "oncoming", 3))
+    drop = {"wall_s", "act_ms_median", "act_ms_p95", "plan_ms_median", "plan_ms_p95", "control_ms_median",
+            "control_ms_p95"}
+    assert {k: v for k, v in a.items() if k not in drop} == {k: v for k, v in b.items() if k not in drop}
+    assert [r["x_m"] for r in ta] == [r["x_m"] for r in tb]
+
+
+def test_unknown_scenario_and_policy_list_the_valid_names(tmp_path, capsys):
+    with pytest.raises(ValueError, match="valid: .*oncoming"):
+        run_sweep(["stack"], "oncomming", "0:1", tmp_path, progress=False)
+    with pytest.raises(ValueError, match="valid: .*blind.*stack"):
+        run_sweep(["stak"], "oncoming", "0:1", tmp_path, progress=False)
+    assert evaluate.main(["--policy", "stak", "--out", str(tmp_path)]) == 2
+    assert "valid" in capsys.readouterr().err
+
+
+def test_seed_parsing_and_intervals():
+    assert parse_seeds("0:3") == [0, 1, 2] and parse_seeds("4,7") == [4, 7] and parse_seeds(2) == [0, 1]
+    with pytest.raises(ValueError):
+        parse_seeds("5:5")
+    m, h, n = mean_ci([1.0, 2.0, 3.0, None])
+    assert m == 2.0 and n == 3 and h == pytest.approx(2.484, abs=1e-3)
+    rows = aggregate([{"policy": "p", "scenario": "s", "seed": 0, "passed": True, "success": True,
+                       "collision": False, "reasons": []}])
+    assert rows[0]["pass_rate"] == 1.0
