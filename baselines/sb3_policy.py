@@ -1,0 +1,101 @@
+"""A saved stable-baselines3 model behind the harness's policy interface (``reset``, ``act``).
+
+``SB3Policy.load("ppo", "baselines/models/ppo_mix_seed0.zip")`` loads the model on the CPU and,
+when one lies beside it, the observation normalisation it was trained with:
+
+- ``X.obs_norm.json`` (what ``train.py`` writes beside ``best_model.zip``, ``final_model.zip`` and
+  the shipped models: mean, variance, clip and epsilon of the VecNormalize statistics), or
+- a VecNormalize pickle: ``X_vecnormalize.pkl``, the checkpoint's ``{algo}_vecnormalize_{n}_steps.pkl``,
+  or ``vecnormalize.pkl`` in the same folder.
+
+It acts deterministically (the mean action, clipped to the action space): the same observation
+gives the same action, every time.
+"""
+
+from __future__ import annotations
+
+import json
+import pickle
+import re
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+class ObsNorm:
+    """VecNormalize's observation transform: ``clip((obs - mean) / sqrt(var + eps), -clip, clip)``."""
+
+    def __init__(self, mean: np.ndarray, var: np.ndarray, clip_obs: float, epsilon: float) -> None:
+        self.mean = np.asarray(mean, dtype=np.float64)
+        self.var = np.asarray(var, dtype=np.float64)
+        self.clip_obs = float(clip_obs)
+        self.epsilon = float(epsilon)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        z = (np.asarray(obs, dtype=np.float64) - self.mean) / np.sqrt(self.var + self.epsilon)
+        return np.clip(z, -self.clip_obs, self.clip_obs).astype(np.float32)
+
+    @classmethod
+    def from_json(cls, path: Path) -> ObsNorm | None:
+        d = json.loads(Path(path).read_text())
+        if not d.get("norm_obs", True):
+            return None
+        return cls(np.asarray(d["mean"]), np.asarray(d["var"]), d["clip_obs"], d["epsilon"])
+
+    @classmethod
+    def from_vecnormalize_pickle(cls, path: Path) -> ObsNorm | None:
+        with open(path, "rb") as f:
+            vn = pickle.load(f)  # noqa: S301  (a file train.py wrote; load only your own)
+        if not vn.norm_obs:
+            return None
+        return cls(vn.obs_rms.mean, vn.obs_rms.var, vn.clip_obs, vn.epsilon)
+
+
+def find_obs_norm(model_path: Path) -> ObsNorm | None:
+    """The normalisation saved beside ``model_path``, or None if the model was trained without one."""
+    p = Path(model_path)
+    stem = p.with_suffix("")
+    candidates = [stem.with_name(stem.name + ".obs_norm.json")]
+    m = re.match(r"^(?P<algo>[a-z0-9]+)_(?P<steps>\d+)_steps$", stem.name)
+    if m:
+        candidates.append(p.with_name(f"{m['algo']}_vecnormalize_{m['steps']}_steps.pkl"))
+    candidates += [stem.with_name(stem.name + "_vecnormalize.pkl"), p.with_name("vecnormalize.pkl")]
+    for c in candidates:
+        if c.is_file():
+            return ObsNorm.from_json(c) if c.suffix == ".json" else ObsNorm.from_vecnormalize_pickle(c)
+    return None
+
+
+class SB3Policy:
+    """A deterministic policy from a saved SB3 model; ``info`` is not used (the model sees only ``obs``)."""
+
+    def __init__(self, model: Any, obs_norm: ObsNorm | None = None, name: str = "sb3") -> None:
+        self.model = model
+        self.obs_norm = obs_norm
+        self.name = name
+        self.low = model.action_space.low.astype(np.float32)
+        self.high = model.action_space.high.astype(np.float32)
+        self.last_timing: dict[str, Any] = {}
+
+    @classmethod
+    def load(cls, algo: str, path: str | Path) -> SB3Policy:
+        from baselines.training import algo_class
+
+        p = Path(path)
+        if not p.is_file() and p.with_suffix(".zip").is_file():
+            p = p.with_suffix(".zip")
+        if not p.is_file():
+            raise FileNotFoundError(f"no saved model at {path}")
+        model = algo_class(algo).load(p, device="cpu")
+        return cls(model, find_obs_norm(p), name=f"{algo}:{p}")
+
+    def reset(self, obs: np.ndarray, info: dict[str, Any]) -> None:
+        """Nothing to reset: the policies are feed-forward."""
+
+    def act(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> np.ndarray:
+        x = np.asarray(obs, dtype=np.float32)
+        if self.obs_norm is not None:
+            x = self.obs_norm(x)
+        action, _ = self.model.predict(x, deterministic=True)
+        return np.clip(np.asarray(action, dtype=np.float32).reshape(-1), self.low, self.high)

@@ -1,0 +1,394 @@
+"""Train a stable-baselines3 policy on a GreenSpray env or the scenario mix; the library side of ``train.py``.
+
+One run lives in ``runs/{env}__{algo}__{seed}__{time}/``:
+
+- ``tb/``: TensorBoard logs (``tensorboard --logdir runs``);
+- ``monitor/``: the training episodes (reward, length, ``is_success``), one CSV per env;
+- ``checkpoints/``: ``{algo}_{steps}_steps.zip`` every ``checkpoint_every`` steps and on Ctrl-C,
+  with the VecNormalize statistics (and, off-policy, the replay buffer) of the same step;
+- ``best_model.zip`` (+ ``best_model.obs_norm.json``): the best policy by the periodic evaluation
+  on held-out episodes; ``eval/evaluations.npz``: every evaluation (SB3's format, with successes);
+- ``final_model.zip`` (+ ``.obs_norm.json``), ``config.json`` (arguments and hyperparameters) and
+  ``train_record.json`` (command, steps, wall time, final and best evaluation).
+
+Seeds: training envs start from ``TRAIN_SEED_BASE + 1000 * seed + rank`` and evaluation episodes
+use ``EVAL_SEED_BASE + k``; both lie far from the small seeds ``evaluate.py`` sweeps, so no
+evaluation or comparison episode was seen in training.
+"""
+
+from __future__ import annotations
+
+import json
+import random
+import re
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from baselines.wrappers import EpisodeList, env_slug, eval_episodes, make_env
+
+ALGOS = ("ppo", "sac", "td3")
+OFF_POLICY = ("sac", "td3")
+HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
+TRAIN_SEED_BASE = 100_000
+EVAL_SEED_BASE = 900_000
+_META_KEYS = ("n_timesteps", "n_envs", "policy", "normalize")
+
+
+@dataclass
+class TrainArgs:
+    """Everything a run depends on (``train.py --help`` documents each field)."""
+
+    algo: str = "ppo"
+    env: str = "mix"
+    seed: int = 0
+    n_timesteps: int | None = None  # None: the hyperparameter file's
+    n_envs: int | None = None  # None: the hyperparameter file's
+    runs_dir: str = "runs"
+    run_name: str | None = None  # None: {env}__{algo}__{seed}__{unix time}
+    resume: str | None = None  # a run folder, or "latest" (newest run of this env, algo and seed)
+    hyperparams: str | None = None  # None: baselines/hyperparams/{algo}.yaml
+    eval_every: int = 20_000  # env steps between evaluations
+    n_eval_episodes: int = 16
+    checkpoint_every: int = 50_000  # env steps between checkpoints
+    vec_env: str = "auto"  # auto (subproc when n_envs > 1), dummy, subproc
+    torch_threads: int = 1
+    progress_bar: bool = True
+    verbose: int = 1
+    extra: dict[str, Any] = field(default_factory=dict)  # hyperparameter overrides (tests, sweeps)
+
+
+# ---------------------------------------------------------------------------------------- hyperparameters
+def load_hyperparams(algo: str, env_id: str, path: str | Path | None = None) -> dict[str, Any]:
+    """The entry for ``env_id`` (or ``default``) of ``{algo}.yaml``, as a plain dict."""
+    import yaml
+
+    p = Path(path) if path else HYPERPARAMS_DIR / f"{algo}.yaml"
+    if not p.is_file():
+        raise FileNotFoundError(f"no hyperparameter file {p}; add one keyed by env id (see ppo.yaml)")
+    table = yaml.safe_load(p.read_text()) or {}
+    key = env_id if env_id in table else "default"
+    if key not in table:
+        raise KeyError(f"{p} has no entry for {env_id!r} and no 'default'; keys: {sorted(table)}")
+    hp = dict(table[key])
+    for k in ("n_timesteps", "n_envs"):
+        if k not in hp:
+            raise KeyError(f"{p}[{key}] lacks {k!r}")
+    return hp
+
+
+def _policy_kwargs(pk: dict[str, Any] | None) -> dict[str, Any]:
+    import torch.nn
+
+    pk = dict(pk or {})
+    if isinstance(pk.get("activation_fn"), str):
+        pk["activation_fn"] = getattr(torch.nn, pk["activation_fn"])
+    return pk
+
+
+def algo_class(algo: str):
+    import stable_baselines3 as sb3
+
+    if algo not in ALGOS:
+        raise ValueError(f"unknown algo {algo!r}; valid: {', '.join(ALGOS)}")
+    return {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3}[algo]
+
+
+# ---------------------------------------------------------------------------------------- seeding & envs
+def seed_everything(seed: int, torch_threads: int = 1) -> None:
+    """Python, numpy and torch, in one place (the envs get their own seeds at their first reset)."""
+    import torch
+
+    random.seed(seed)
+    np.random.seed(seed)
+    torch.manual_seed(seed)
+    torch.set_num_threads(max(1, torch_threads))
+
+
+def _env_fn(env_id: str, monitor_file: str | None, episodes=None):
+    def init():
+        from stable_baselines3.common.monitor import Monitor
+
+        env = make_env(env_id)
+        if episodes is not None:
+            env = EpisodeList(env, episodes)
+        return Monitor(env, filename=monitor_file, info_keywords=("is_success",))
+
+    return init
+
+
+def make_vec_env(env_id: str, n_envs: int, kind: str = "auto", monitor_dir: Path | None = None, episodes=None):
+    """``n_envs`` Monitor-wrapped envs, in subprocesses (``subproc``) or in this one (``dummy``)."""
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    if kind not in ("auto", "dummy", "subproc"):
+        raise ValueError(f"vec_env must be auto, dummy or subproc, got {kind!r}")
+    if monitor_dir is not None:
+        monitor_dir.mkdir(parents=True, exist_ok=True)
+    fns = [_env_fn(env_id, str(monitor_dir / str(i)) if monitor_dir else None, episodes) for i in range(n_envs)]
+    if kind == "subproc" or (kind == "auto" and n_envs > 1):
+        return SubprocVecEnv(fns)
+    return DummyVecEnv(fns)
+
+
+# ---------------------------------------------------------------------------------------- saving
+def save_obs_norm(vec_normalize, path: str | Path) -> None:
+    """The observation statistics of a VecNormalize as JSON (what :class:`SB3Policy` reads)."""
+    rms = vec_normalize.obs_rms
+    Path(path).write_text(
+        json.dumps(
+            {
+                "mean": np.asarray(rms.mean, float).tolist(),
+                "var": np.asarray(rms.var, float).tolist(),
+                "count": float(rms.count),
+                "clip_obs": float(vec_normalize.clip_obs),
+                "epsilon": float(vec_normalize.epsilon),
+                "norm_obs": bool(vec_normalize.norm_obs),
+            }
+        )
+    )
+
+
+def save_with_stats(model, path_zip: Path) -> None:
+    """``X.zip`` and, where the model's env normalises, ``X.obs_norm.json`` beside it."""
+    model.save(path_zip)
+    vn = model.get_vec_normalize_env()
+    if vn is not None:
+        save_obs_norm(vn, path_zip.with_suffix(".obs_norm.json"))
+
+
+_CKPT = re.compile(r"^(?P<algo>[a-z0-9]+)_(?P<steps>\d+)_steps\.zip$")
+
+
+def latest_checkpoint(run_dir: Path) -> tuple[Path, int] | None:
+    best: tuple[Path, int] | None = None
+    for p in (run_dir / "checkpoints").glob("*_steps.zip"):
+        m = _CKPT.match(p.name)
+        if m and (best is None or int(m["steps"]) > best[1]):
+            best = (p, int(m["steps"]))
+    return best
+
+
+def _checkpoint_side(ckpt: Path, what: str, ext: str) -> Path:
+    """SB3 CheckpointCallback naming: ``ppo_500_steps.zip`` -> ``ppo_vecnormalize_500_steps.pkl``."""
+    m = _CKPT.match(ckpt.name)
+    assert m is not None
+    return ckpt.with_name(f"{m['algo']}_{what}_{m['steps']}_steps.{ext}")
+
+
+def save_checkpoint(model, run_dir: Path, algo: str) -> Path:
+    """A checkpoint in CheckpointCallback's naming (so ``--resume`` finds it), e.g. on Ctrl-C."""
+    d = run_dir / "checkpoints"
+    d.mkdir(parents=True, exist_ok=True)
+    p = d / f"{algo}_{model.num_timesteps}_steps.zip"
+    model.save(p)
+    vn = model.get_vec_normalize_env()
+    if vn is not None:
+        vn.save(_checkpoint_side(p, "vecnormalize", "pkl"))
+    if algo in OFF_POLICY:
+        model.save_replay_buffer(_checkpoint_side(p, "replay_buffer", "pkl"))
+    return p
+
+
+def find_run(runs_dir: Path, env_id: str, algo: str, seed: int) -> Path:
+    """The newest run folder of this env, algo and seed."""
+    prefix = f"{env_slug(env_id)}__{algo}__{seed}__"
+    runs = sorted((p for p in runs_dir.glob(prefix + "*") if p.is_dir()), key=lambda p: p.stat().st_mtime)
+    if not runs:
+        raise FileNotFoundError(f"no run to resume: nothing matches {runs_dir / (prefix + '*')}")
+    return runs[-1]
+
+
+# ---------------------------------------------------------------------------------------- callbacks
+def _callbacks(args: TrainArgs, run_dir: Path, eval_env, n_envs: int, resuming: bool):
+    from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback
+
+    class SaveObsNorm(BaseCallback):
+        """On a new best evaluation: the observation statistics beside ``best_model.zip``."""
+
+        def _on_step(self) -> bool:
+            vn = self.model.get_vec_normalize_env()
+            if vn is not None:
+                save_obs_norm(vn, run_dir / "best_model.obs_norm.json")
+            return True
+
+    class HeldOutEval(EvalCallback):
+        """EvalCallback on the same held-out episodes every time; keeps earlier evaluations on resume."""
+
+        def __init__(self, *a, **kw):
+            super().__init__(*a, **kw)
+            npz = run_dir / "eval" / "evaluations.npz"
+            if resuming and npz.exists():
+                old = np.load(npz)
+                self.evaluations_timesteps = list(old["timesteps"])
+                self.evaluations_results = [list(r) for r in old["results"]]
+                self.evaluations_length = [list(r) for r in old["ep_lengths"]]
+                if "successes" in old:
+                    self.evaluations_successes = [list(r) for r in old["successes"]]
+                self.best_mean_reward = float(max(np.mean(r) for r in self.evaluations_results))
+
+        def _on_step(self) -> bool:
+            if self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
+                self.eval_env.env_method("rewind")
+            return super()._on_step()
+
+    every = lambda steps: max(1, steps // n_envs)  # noqa: E731  (callbacks count vectorised steps)
+    ckpt = CheckpointCallback(
+        save_freq=every(args.checkpoint_every),
+        save_path=str(run_dir / "checkpoints"),
+        name_prefix=args.algo,
+        save_replay_buffer=args.algo in OFF_POLICY,
+        save_vecnormalize=True,
+    )
+    ev = HeldOutEval(
+        eval_env,
+        callback_on_new_best=SaveObsNorm(),
+        n_eval_episodes=args.n_eval_episodes,
+        eval_freq=every(args.eval_every),
+        log_path=str(run_dir / "eval"),
+        best_model_save_path=str(run_dir),
+        deterministic=True,
+        verbose=args.verbose,
+    )
+    return [ckpt, ev], ev
+
+
+# ---------------------------------------------------------------------------------------- the run
+def _normalize(venv, norm: dict[str, Any] | bool | None, gamma: float, training: bool):
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    if not norm:
+        return venv
+    kw = {"norm_obs": True, "norm_reward": False, "clip_obs": 10.0} | (norm if isinstance(norm, dict) else {})
+    if not training:
+        kw["norm_reward"] = False
+    return VecNormalize(venv, training=training, gamma=gamma, **kw)
+
+
+def _eval_summary(ev) -> dict[str, Any]:
+    if not ev.evaluations_timesteps:
+        return {}
+
+    def one(i: int) -> dict[str, Any]:
+        r = {"timesteps": int(ev.evaluations_timesteps[i]), "mean_reward": float(np.mean(ev.evaluations_results[i]))}
+        r["std_reward"] = float(np.std(ev.evaluations_results[i]))
+        if ev.evaluations_successes:
+            r["success_rate"] = float(np.mean(ev.evaluations_successes[i]))
+        return r
+
+    best = int(np.argmax([np.mean(r) for r in ev.evaluations_results]))
+    n = len(ev.evaluations_timesteps)
+    return {"final": one(n - 1), "best": one(best), "n_evaluations": n}
+
+
+def train(args: TrainArgs, extra_callbacks: list | None = None) -> Path:
+    """Run (or resume) one training; returns the run folder. Ctrl-C saves a checkpoint and the final model."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    if args.algo not in ALGOS:
+        raise ValueError(f"unknown algo {args.algo!r}; valid: {', '.join(ALGOS)}")
+    hp = load_hyperparams(args.algo, args.env, args.hyperparams) | dict(args.extra)
+    n_timesteps = int(args.n_timesteps or hp["n_timesteps"])
+    n_envs = int(args.n_envs or hp["n_envs"])
+    runs_dir = Path(args.runs_dir)
+    if args.resume:
+        run_dir = find_run(runs_dir, args.env, args.algo, args.seed) if args.resume == "latest" else Path(args.resume)
+        found = latest_checkpoint(run_dir)
+        if found is None:
+            raise FileNotFoundError(f"no checkpoint in {run_dir / 'checkpoints'} to resume from")
+    else:
+        name = args.run_name or f"{env_slug(args.env)}__{args.algo}__{args.seed}__{int(time.time())}"
+        run_dir = runs_dir / name
+        if run_dir.exists():
+            raise FileExistsError(f"{run_dir} exists; pass --resume {run_dir} to continue it")
+        found = None
+    run_dir.mkdir(parents=True, exist_ok=True)
+
+    seed_everything(args.seed, args.torch_threads)
+    gamma = float(hp.get("gamma", 0.99))
+    venv = make_vec_env(args.env, n_envs, args.vec_env, run_dir / "monitor" / f"from_{found[1] if found else 0}")
+    venv.seed(TRAIN_SEED_BASE + 1000 * args.seed)
+    venv.action_space.seed(args.seed)
+    episodes = eval_episodes(args.env, args.n_eval_episodes, EVAL_SEED_BASE)
+    eval_env = _normalize(make_vec_env(args.env, 1, "dummy", None, episodes), hp.get("normalize"), gamma, False)
+    cls = algo_class(args.algo)
+    if found:
+        ckpt, steps = found
+        stats = _checkpoint_side(ckpt, "vecnormalize", "pkl")
+        if stats.exists():
+            venv = VecNormalize.load(str(stats), venv)
+        model = cls.load(ckpt, env=venv, device="cpu", tensorboard_log=str(run_dir / "tb"))
+        buf = _checkpoint_side(ckpt, "replay_buffer", "pkl")
+        if args.algo in OFF_POLICY and buf.exists():
+            model.load_replay_buffer(buf)
+        if args.verbose:
+            print(f"resuming {run_dir} from {ckpt.name} ({model.num_timesteps} steps)")
+    else:
+        venv = _normalize(venv, hp.get("normalize"), gamma, True)
+        kwargs = {k: v for k, v in hp.items() if k not in _META_KEYS}
+        kwargs["policy_kwargs"] = _policy_kwargs(kwargs.get("policy_kwargs"))
+        model = cls(
+            hp.get("policy", "MlpPolicy"),
+            venv,
+            tensorboard_log=str(run_dir / "tb"),
+            device="cpu",
+            verbose=max(0, args.verbose - 1),
+            **kwargs,
+        )
+    (run_dir / "config.json").write_text(
+        json.dumps({"args": asdict(args), "hyperparams": hp, "n_timesteps": n_timesteps, "n_envs": n_envs}, indent=2)
+    )
+    callbacks, ev = _callbacks(args, run_dir, eval_env, n_envs, resuming=found is not None)
+    start_steps = model.num_timesteps
+    remaining = max(0, n_timesteps - model.num_timesteps)
+    t0 = time.perf_counter()
+    interrupted = False
+    try:
+        model.learn(
+            total_timesteps=remaining,
+            callback=callbacks + list(extra_callbacks or []),
+            tb_log_name=args.algo,
+            reset_num_timesteps=False,
+            progress_bar=args.progress_bar,
+        )
+    except KeyboardInterrupt:
+        interrupted = True
+        p = save_checkpoint(model, run_dir, args.algo)
+        print(f"\ninterrupted at {model.num_timesteps} steps: saved {p}; continue with --resume {run_dir}")
+    wall_s = time.perf_counter() - t0
+    save_with_stats(model, run_dir / "final_model.zip")
+    record = {
+        "command": " ".join(["python", "train.py", *sys.argv[1:]]) if sys.argv[0].endswith("train.py") else None,
+        "algo": args.algo,
+        "env": args.env,
+        "seed": args.seed,
+        "n_envs": n_envs,
+        "target_timesteps": n_timesteps,
+        "timesteps": int(model.num_timesteps),
+        "timesteps_this_session": int(model.num_timesteps - start_steps),
+        "wall_s_this_session": round(wall_s, 1),
+        "steps_per_s": round((model.num_timesteps - start_steps) / max(wall_s, 1e-9), 1),
+        "interrupted": interrupted,
+        "eval": _eval_summary(ev),
+        "eval_seeds": f"{EVAL_SEED_BASE}..{EVAL_SEED_BASE + args.n_eval_episodes - 1}",
+    }
+    prev = run_dir / "train_record.json"
+    if found and prev.exists():  # a resumed run adds its session to the earlier ones
+        old = json.loads(prev.read_text())
+        record["sessions"] = old.get("sessions", [old]) + [
+            {k: record[k] for k in ("command", "timesteps", "wall_s_this_session")}
+        ]
+        record["wall_s_total"] = round(sum(s["wall_s_this_session"] for s in record["sessions"]), 1)
+    else:
+        record["wall_s_total"] = record["wall_s_this_session"]
+    prev.write_text(json.dumps(record, indent=2))
+    for e in (venv, eval_env):
+        try:
+            e.close()
+        except (EOFError, BrokenPipeError, ConnectionResetError):  # workers already gone after Ctrl-C
+            pass
+    return run_dir

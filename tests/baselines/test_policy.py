@@ -1,0 +1,62 @@
+"""The RL policy wrapper in the harness: the scenario mix, and episodes through run_episode and a tiny sweep."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from baselines.wrappers import SCENARIO_IDS, EpisodeList, ScenarioMixEnv, registered_scenario_ids
+from harness.runner import Job, run_episode, run_sweep
+
+MODELS = Path(__file__).resolve().parents[2] / "baselines" / "models"
+needs_scenarios = pytest.mark.skipif(
+    len(registered_scenario_ids()) < len(SCENARIO_IDS), reason="the scenario ids are not all registered yet"
+)
+
+
+@needs_scenarios
+def test_mix_draws_scenarios_from_its_seed():
+    env = ScenarioMixEnv()
+    drawn = [env.reset(seed=s)[1]["scenario_id"] for s in range(40)]
+    assert set(drawn) == set(SCENARIO_IDS)
+    again = ScenarioMixEnv()
+    for s in (3, 17):
+        o1, i1 = env.reset(seed=s)
+        o2, i2 = again.reset(seed=s)
+        assert i1["scenario_id"] == i2["scenario_id"]
+        np.testing.assert_array_equal(o1, o2)
+    _, info = env.reset(seed=0, options={"scenario_index": 3})
+    assert info["scenario_id"] == SCENARIO_IDS[3]
+
+
+@needs_scenarios
+def test_episode_list_replays_the_same_episodes_after_rewind():
+    env = EpisodeList(ScenarioMixEnv(), [(900_000, {"scenario_index": 0}), (900_001, {"scenario_index": 1})])
+    first = [env.reset(seed=123)[0] for _ in range(3)]
+    env.rewind()
+    np.testing.assert_array_equal(env.reset()[0], first[0])
+    np.testing.assert_array_equal(first[2], first[0])  # it cycles
+
+
+def _shipped() -> list[tuple[str, Path]]:
+    return [(p.name.split("_")[0], p) for p in sorted(MODELS.glob("*.zip"))]
+
+
+@needs_scenarios
+@pytest.mark.parametrize("algo,path", _shipped() or [pytest.param(None, None, marks=pytest.mark.skip("no model"))])
+def test_shipped_model_runs_an_episode_through_the_harness(algo, path):
+    record, trace = run_episode(Job(f"{algo}:{path}", "lateral-crossing", 0))
+    assert "error" not in record and len(trace) > 0
+    assert record["policy"] == f"{algo}:{path}" and isinstance(record["passed"], bool)
+
+
+@needs_scenarios
+def test_rl_policy_passes_the_tiny_sweep(tmp_path):
+    models = _shipped()
+    if not models:
+        pytest.skip("no shipped model under baselines/models yet")
+    spec = f"{models[0][0]}:{models[0][1]}"
+    records = run_sweep([spec], ["oncoming", "lateral-crossing"], "0:2", tmp_path, workers=1, progress=False)
+    assert len(records) == 4
+    assert not [r for r in records if "error" in r], [r.get("traceback") for r in records if "error" in r]
+    assert {r["scenario"] for r in records} == {"oncoming", "lateral-crossing"}

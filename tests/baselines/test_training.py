@@ -1,0 +1,146 @@
+"""train.py end to end on a few thousand steps: the run folder, --resume, Ctrl-C, reloading a model."""
+
+import json
+
+import numpy as np
+import pytest
+from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+import train
+from baselines.sb3_policy import SB3Policy, find_obs_norm
+from baselines.training import TrainArgs, latest_checkpoint, load_hyperparams
+from baselines.wrappers import make_env
+
+ENV = "GreenSpray/LateralCrossing-v0"  # short episodes (16 s): cheap evaluations
+TINY_PPO = ["--set", "n_steps=256", "--set", "batch_size=128", "--set", "n_epochs=2"]
+
+
+def _cli(runs_dir, *extra):
+    return [
+        "--algo", "ppo", "--env", ENV, "--seed", "3", "--runs-dir", str(runs_dir), "--no-progress-bar",
+        "--eval-every", "1024", "--n-eval-episodes", "2", "--checkpoint-every", "1024", "--verbose", "0",
+        *TINY_PPO, *extra,
+    ]  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def ppo_run(tmp_path_factory):
+    runs = tmp_path_factory.mktemp("runs")
+    train.main(_cli(runs, "--n-timesteps", "2048", "--n-envs", "2", "--vec-env", "subproc"))
+    (run_dir,) = list(runs.iterdir())
+    return run_dir
+
+
+def test_train_writes_the_run_folder(ppo_run):
+    assert ppo_run.name.startswith("GreenSpray_LateralCrossing-v0__ppo__3__")
+    for p in (
+        "best_model.zip",
+        "best_model.obs_norm.json",
+        "final_model.zip",
+        "final_model.obs_norm.json",
+        "config.json",
+        "train_record.json",
+        "eval/evaluations.npz",
+    ):
+        assert (ppo_run / p).is_file(), p
+    assert list((ppo_run / "tb").rglob("events.out.tfevents.*"))
+    assert sorted(p.name for p in (ppo_run / "monitor" / "from_0").glob("*.monitor.csv")) == [
+        "0.monitor.csv", "1.monitor.csv"
+    ]  # fmt: skip
+    assert latest_checkpoint(ppo_run)[1] == 2048
+    assert (ppo_run / "checkpoints" / "ppo_vecnormalize_2048_steps.pkl").is_file()
+    rec = json.loads((ppo_run / "train_record.json").read_text())
+    assert rec["timesteps"] == 2048 and rec["n_envs"] == 2 and not rec["interrupted"]
+    assert rec["eval"]["n_evaluations"] == 2 and 0.0 <= rec["eval"]["final"]["success_rate"] <= 1.0
+    evals = np.load(ppo_run / "eval" / "evaluations.npz")
+    assert list(evals["timesteps"]) == [1024, 2048] and evals["successes"].shape == (2, 2)
+    cfg = json.loads((ppo_run / "config.json").read_text())
+    assert cfg["hyperparams"]["n_steps"] == 256  # --set reached the algorithm
+
+
+def test_resume_carries_the_step_counter_on(ppo_run):
+    run_dir = train.train(
+        TrainArgs(**{**vars(train.parse_args(_cli(ppo_run.parent, "--n-timesteps", "3072", "--n-envs", "2"))),
+                     "resume": str(ppo_run), "vec_env": "dummy"})
+    )  # fmt: skip
+    assert run_dir == ppo_run
+    assert latest_checkpoint(ppo_run)[1] == 3072
+    rec = json.loads((ppo_run / "train_record.json").read_text())
+    assert rec["timesteps"] == 3072 and rec["timesteps_this_session"] == 1024 and len(rec["sessions"]) == 2
+    assert list(np.load(ppo_run / "eval" / "evaluations.npz")["timesteps"]) == [1024, 2048, 3072]
+    assert PPO.load(ppo_run / "final_model.zip", device="cpu").num_timesteps == 3072
+    assert (ppo_run / "monitor" / "from_2048").is_dir()
+
+
+def test_saved_model_reloads_and_acts_identically(ppo_run):
+    env = make_env(ENV)
+    obs, info = env.reset(seed=11)
+    for _ in range(5):
+        obs, *_ = env.step(np.array([0.5, 0.1], dtype=np.float32))
+    ckpt, steps = latest_checkpoint(ppo_run)
+    a = SB3Policy.load("ppo", ckpt).act(obs, info)
+    b = SB3Policy.load("ppo", ckpt).act(obs, info)
+    assert a.dtype == np.float32 and a.shape == (2,) and np.all(np.abs(a) <= 1.0)
+    np.testing.assert_array_equal(a, b)
+    # the same action as SB3's own VecNormalize path, i.e. the statistics came along with the model
+    vn = VecNormalize.load(str(ppo_run / "checkpoints" / f"ppo_vecnormalize_{steps}_steps.pkl"),
+                           DummyVecEnv([lambda: make_env(ENV)]))  # fmt: skip
+    ref, _ = PPO.load(ckpt, device="cpu").predict(vn.normalize_obs(obs), deterministic=True)
+    np.testing.assert_allclose(a, ref, atol=1e-6)
+    # the JSON statistics beside the final model equal the pickled ones of the last checkpoint
+    norm = find_obs_norm(ppo_run / "final_model.zip")
+    np.testing.assert_allclose(norm.mean, vn.obs_rms.mean)
+    assert not np.array_equal(norm(obs), obs)
+
+
+class _Interrupt(BaseCallback):
+    def __init__(self, at_steps: int):
+        super().__init__()
+        self.at_steps = at_steps
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps >= self.at_steps:
+            raise KeyboardInterrupt
+        return True
+
+
+def test_ctrl_c_saves_and_sac_resumes_with_its_replay_buffer(tmp_path):
+    args = TrainArgs(algo="sac", env=ENV, seed=1, n_timesteps=600, n_envs=1, runs_dir=str(tmp_path),
+                     eval_every=10_000, n_eval_episodes=1, checkpoint_every=10_000, progress_bar=False, verbose=0,
+                     extra={"learning_starts": 100, "batch_size": 64})  # fmt: skip
+    run_dir = train.train(args, extra_callbacks=[_Interrupt(300)])
+    rec = json.loads((run_dir / "train_record.json").read_text())
+    assert rec["interrupted"] and rec["timesteps"] == 300
+    assert (run_dir / "final_model.zip").is_file()
+    assert (run_dir / "checkpoints" / "sac_replay_buffer_300_steps.pkl").is_file()
+    assert (run_dir / "checkpoints" / "sac_vecnormalize_300_steps.pkl").is_file()
+    train.train(TrainArgs(**{**vars(args), "resume": "latest"}))
+    rec = json.loads((run_dir / "train_record.json").read_text())
+    assert rec["timesteps"] == 600 and not rec["interrupted"]
+
+
+def test_hyperparams_are_keyed_by_env_id_with_a_default():
+    for algo in ("ppo", "sac"):
+        mix = load_hyperparams(algo, "mix")
+        assert mix["n_timesteps"] > 0 and mix["n_envs"] >= 1 and "policy_kwargs" in mix and "normalize" in mix
+        assert load_hyperparams(algo, "GreenSpray/Oncoming-v0") == load_hyperparams(algo, "default")
+
+
+def test_help_documents_every_option(capsys):
+    with pytest.raises(SystemExit):
+        train.parse_args(["--help"])
+    out = capsys.readouterr().out
+    for opt in ("--algo", "--env", "--seed", "--n-timesteps", "--n-envs", "--resume", "--eval-every",
+                "--checkpoint-every", "--vec-env", "--progress-bar", "--set"):  # fmt: skip
+        assert opt in out
+
+
+def test_trained_model_runs_an_episode_through_the_harness(ppo_run):
+    from harness.runner import Job, run_episode
+
+    spec = f"ppo:{ppo_run / 'best_model.zip'}"
+    record, trace = run_episode(Job(spec, "lateral-crossing", 0))
+    assert record["policy"] == spec and len(trace) == record.get("steps", len(trace)) and len(trace) > 0
+    assert isinstance(record["passed"], bool) and isinstance(record["collision"], bool)
