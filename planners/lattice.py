@@ -47,12 +47,13 @@ Paper section 3.2 as SPEC.md ("Local planning") reads it. Each control cycle
    range, so after passing an obstacle the cart kept its offset instead of returning to the
    reference. The collision-free candidate of least J is chosen.
 7. Speed limit (Table 3, Eq. 14, :mod:`planners.speed`) along the chosen trajectory. When every
-   candidate collides (ours) the one whose first contact is farthest (ties: least J) is returned as
+   candidate collides (ours) the one of least J among those whose first contact is within
+   ``fallback_contact_slack_m`` of the farthest is returned as
    a fallback with ``feasible = False`` and the limit brings the cart to a stop, with the stop
-   margin, before its first contact with the grid or a standing object (an emergency stop when
-   service braking cannot); moving objects are left to the corridor gap of :mod:`planners.speed`,
-   which brakes with their predicted motion. The reference's end is a stop point
-   ``min_plan_length_m`` short of it (ours).
+   margin, before its first contact with the grid or with a standing object outside the corridor
+   (an emergency stop when service braking cannot); objects in the corridor are left to the
+   corridor gap of :mod:`planners.speed`, exact in geometry and braking with predicted motion.
+   The reference's end is a stop point ``min_plan_length_m`` short of it (ours).
 
 Frames: world frame; candidates start at the cart's rear-axle centre.
 """
@@ -66,7 +67,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from planners.grid import OccupancyGrid
-from planners.speed import SpeedConfig, SpeedLimit, SpeedLimiter, SpeedReason, object_circles
+from planners.speed import (
+    SpeedConfig,
+    SpeedLimit,
+    SpeedLimiter,
+    SpeedReason,
+    longitudinal_gaps,
+    object_circles,
+)
 from planners.spiral import SpiralConfig, SpiralSet, SpiralSolver
 from planners.types import CartState, Path, PerceivedObject, PlanningError, VehicleGeometry
 
@@ -96,6 +104,8 @@ class LatticeConfig:
     extension_m: float = 2.0  # (ours) candidates continue this far along the offset reference
     extension_samples: int = 6  # (ours)
     min_prediction_speed_mps: float = 0.3  # (ours) v_min of the candidate's time
+    fallback_contact_slack_m: float = 0.5  # (ours) blocked: least J among those with contact this
+    # close to the farthest
     min_plan_length_m: float = 0.3  # (ours) less reference than this left: "end of reference";
     # the speed limit stops the cart there
     projection_window_m: tuple[float, float] = (1.0, 4.0)  # (ours) search behind/ahead of last s
@@ -389,9 +399,9 @@ class LatticePlanner:
             chosen = int(np.argmin(cost))
         elif valid.any():
             # every candidate collides: the one whose contact is farthest, ties by cost
-            far = np.where(valid, np.round(first_contact, 1), -np.inf)
+            far = np.where(valid, first_contact, -np.inf)
             j_cost = cfg.weight_safety * cs + cfg.weight_smoothness * cr + cfg.weight_offset * ce
-            best = np.flatnonzero(far == far.max())
+            best = np.flatnonzero(far >= far.max() - cfg.fallback_contact_slack_m)
             chosen = int(best[np.argmin(j_cost[best])])
             infeasible_reason = f"every candidate collides (first contact {first_contact[chosen]:.2f} m ahead)"
         else:
@@ -409,17 +419,23 @@ class LatticePlanner:
         if chosen is not None:
             traj = Path(X[chosen].copy(), Y[chosen].copy(), Hd[chosen].copy(), K[chosen].copy(), S[chosen].copy())
             offset = float(offsets.ravel()[chosen])
-            # where the footprint meets something that stays put; moving objects are left to the
-            # corridor gap, which brakes with their predicted motion
-            contact_s = float(min(first_static[chosen], first_standing[chosen]))
+            gaps = longitudinal_gaps(traj, objects, geo, cfg.speed)
+            # where the footprint meets the grid, or a standing object that the corridor test does
+            # not see (beside the corridor, inside the margin); the corridor gap, which has the exact
+            # geometry and brakes with predicted motion, handles every object in the corridor
+            first_k, owner_k = first_standing
+            unseen = ~np.isfinite(gaps.gap_m[owner_k]) if len(owner_k) else np.zeros(0, dtype=bool)
+            contact_obj = float(first_k[chosen, unseen].min()) if unseen.any() else math.inf
+            contact_s = float(min(first_static[chosen], contact_obj))
         else:
             traj = self._reference_tail(ref, heading_u, s0, float(horizons.max()))
             offset = 0.0
             contact_s = math.inf
+            gaps = longitudinal_gaps(traj, objects, geo, cfg.speed)
         k_ahead = float(np.max(np.abs(np.interp(
             s0 + np.linspace(0.0, cfg.speed.turn_lookahead_m, 9), ref.s_m, ref.curvature_per_m))))
         speed = self.speed_limiter.limit(
-            state, traj, objects, contact_s_m=contact_s, blocked=not feasible.any(),
+            state, traj, objects, gaps=gaps, contact_s_m=contact_s, blocked=not feasible.any(),
             lateral_offset_m=offset if abs(offset) >= abs(lat0) else lat0,
             distance_to_end_m=remaining - cfg.min_plan_length_m, curvature_ahead_per_m=k_ahead,
         )
@@ -498,12 +514,12 @@ class LatticePlanner:
             col_static = np.zeros(n, dtype=bool)
             first_static = inf.copy()
         if objects:
-            centres, vel, radii, _ = object_circles(objects)
+            centres, vel, radii, owner = object_circles(objects)
             # only objects that can come within reach of a candidate over the prediction (ours)
             reach = float(np.max(s_zero)) + float(np.max(off)) + r
             reach += cfg.object_margin_m + radii + np.hypot(vel[:, 0], vel[:, 1]) * cfg.speed.prediction_horizon_s
             near = np.hypot(centres[:, 0] - start_xy[0], centres[:, 1] - start_xy[1]) < reach
-            centres, vel, radii = centres[near], vel[near], radii[near]
+            centres, vel, radii, owner = centres[near], vel[near], radii[near], owner[near]
         if objects and len(radii):
             v_pred = max(v, cfg.min_prediction_speed_mps)
             t_raw = s_zero / v_pred  # (N, P)
@@ -523,13 +539,15 @@ class LatticePlanner:
             hit = hit_k.any(axis=2)
             col_obj = hit.any(axis=1)
             first_obj = np.where(hit, s_safe, np.inf).min(axis=1)
-            hit_standing = hit_k[:, :, ~moving].any(axis=2)
-            first_standing = np.where(hit_standing, s_safe, np.inf).min(axis=1)
+            # first contact with each standing object's circles, (N, K'), and their owners
+            first_standing = np.where(hit_k[:, :, ~moving], s_safe[:, :, None], np.inf).min(axis=1)
+            standing_owner = owner[~moving]
         else:
             col_obj = np.zeros(n, dtype=bool)
             first_obj = inf.copy()
-            first_standing = inf.copy()
-        return col_static, first_static, col_obj, first_obj, first_standing
+            first_standing = np.zeros((n, 0))
+            standing_owner = np.zeros(0, dtype=np.intp)
+        return col_static, first_static, col_obj, first_obj, (first_standing, standing_owner)
 
     def _costs(self, spirals, collides, valid, offsets, end_k, s0, horizons, n_h, n_l, straight_ref):
         """Cs, Cr, Ce of Eq. 16-18, each normalised (see the module docstring)."""

@@ -115,8 +115,13 @@ def test_blocked_aisle_stops_rather_than_squeezing_past(person_y):
         assert fp.distance(disc) >= 1.2 - 1e-6 or st.speed_mps == 0.0
     gap = longitudinal_gaps(Path.from_xy(np.array([[last["state"].x_m, 0.8], [last["state"].x_m + 10, 0.8]])),
                             [who], GEO).gap_m[0]
-    assert gap >= 1.2
+    assert 1.2 <= gap <= 1.6
     assert abs(last["state"].y_m - 0.8) < 0.1  # it did not edge toward the gap
+    # with the way blocked it slows from the 2 m threshold, not before
+    onset = next(r for r in rec if r["v_new"] < r["state"].speed_mps - 1e-9)
+    x = onset["state"].x_m
+    onset_gap = longitudinal_gaps(Path.from_xy(np.array([[x, 0.8], [x + 10, 0.8]])), [who], GEO).gap_m[0]
+    assert onset_gap == pytest.approx(2.0, abs=0.2)
     assert last["plan"].speed.reason in (SpeedReason.STOP, SpeedReason.EMERGENCY)
 
 
