@@ -95,6 +95,8 @@ class SmoothingConfig:
     #: U-turn templates: step (m) and reach beyond the replaced anchors (m) of the turn's far side.
     uturn_step_m: float = 0.2
     uturn_reach_m: float = 2.0
+    #: most candidate repairs whose curves are evaluated per infeasible corner.
+    repair_max_evaluations: int = 40
 
     def __post_init__(self) -> None:
         if self.safety_margin_m < 0 or self.corner_allowance_m < 0:
@@ -379,17 +381,28 @@ def _choose_corner(
     P0 and departure from P3, where the body sticks out over the corner (front on the way in,
     rear on the way out); they move with the spread (ours). Compiled (:func:`_corner_kernel`)."""
     ctrl, _ = _corner_candidates(b, u1, u2, d_max, config, need)
-    tau = np.linspace(0.0, 1.0, config.curve_samples)
-    offsets, radius = vehicle.footprint_circles(config.footprint_circles)
+    tau, t_in, t_out, offsets, radius = _corner_samples(vehicle, config)
     peak = np.empty(len(ctrl))
-    best = _corner_kernel(clear.flat, clear.nx, clear.ny, clear.ox, clear.oy, clear.inv, ctrl, tau,
-                          np.linspace(0.0, vehicle.front_from_rear_axle_m, 6)[::-1].copy(),
-                          np.linspace(0.0, vehicle.rear_overhang_m, 3), u1, u2,
-                          offsets, radius, ref_clearance_m, peak)
+    best = _corner_kernel(clear.flat, clear.nx, clear.ny, clear.ox, clear.oy, clear.inv, ctrl, tau, t_in, t_out,
+                          u1, u2, offsets, radius, ref_clearance_m, peak)
     if best >= 0:
         return _Corner(ctrl[best], float(peak[best]), bool(peak[best] <= k_max))
     # nothing is collision-free: keep the sharp vertex (the links themselves are clear)
     return _Corner(np.repeat(b[None, :], 4, axis=0), math.inf, False)
+
+
+_SAMPLES: dict[tuple[VehicleGeometry, int, int], tuple] = {}
+
+
+def _corner_samples(vehicle: VehicleGeometry, config: SmoothingConfig) -> tuple:
+    """tau samples, approach and departure offsets, footprint circle offsets and radius (cached)."""
+    key = (vehicle, config.curve_samples, config.footprint_circles)
+    if key not in _SAMPLES:
+        offsets, radius = vehicle.footprint_circles(config.footprint_circles)
+        _SAMPLES[key] = (np.linspace(0.0, 1.0, config.curve_samples),
+                         np.linspace(0.0, vehicle.front_from_rear_axle_m, 6)[::-1].copy(),
+                         np.linspace(0.0, vehicle.rear_overhang_m, 3), offsets, float(radius))
+    return _SAMPLES[key]
 
 
 @njit(cache=True)
@@ -504,6 +517,27 @@ def _drop_collinear(pts: np.ndarray, caps: np.ndarray) -> tuple[np.ndarray, np.n
     return pts[~straight], caps[~straight]
 
 
+_PEAK_TABLES: dict[tuple[tuple[float, ...], int], tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _unit_peak_table(handle_ratios: tuple[float, ...], samples: int) -> tuple[np.ndarray, np.ndarray]:
+    """Least sampled peak curvature over the handle ratios of a unit-spread corner, against the
+    turning angle (0 .. pi, 0.05 degree steps)."""
+    key = (handle_ratios, samples)
+    if key not in _PEAK_TABLES:
+        ang = np.radians(np.arange(0.0, 180.0 + 1e-9, 0.05))
+        lam = np.asarray(handle_ratios)
+        u1 = np.array([1.0, 0.0])
+        u2 = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+        ll = np.repeat(lam, len(ang))[:, None]
+        u2r = np.tile(u2, (len(lam), 1))
+        ctrl = np.stack([np.broadcast_to(-u1, u2r.shape), -(1.0 - ll) * u1, (1.0 - ll) * u2r, u2r], axis=1)
+        _, d1, d2 = _bezier(ctrl, np.linspace(0.0, 1.0, samples))
+        peak = np.abs(_curvature(d1, d2)).max(axis=1).reshape(len(lam), len(ang)).min(axis=0)
+        _PEAK_TABLES[key] = (ang, peak)
+    return _PEAK_TABLES[key]
+
+
 class _Ctx:
     """What every corner of one smoothing call shares: the clearance lookups and the limits."""
 
@@ -519,19 +553,38 @@ class _Ctx:
 
     def needs(self, u: np.ndarray) -> np.ndarray:
         """Spread each interior vertex needs for the curvature limit (scale-free peak curvature
-        / k_max), zero at the ends; ``u`` (K - 1, 2) the unit segment directions."""
-        n_v = len(u) + 1
-        need = np.zeros(n_v)
-        if n_v > 2:
-            lam = self._lam
-            u1 = np.repeat(u[:-1], len(lam), axis=0)
-            u2 = np.repeat(u[1:], len(lam), axis=0)
-            ll = np.tile(lam, n_v - 2)[:, None]
-            ctrl = np.stack([-u1, -(1.0 - ll) * u1, (1.0 - ll) * u2, u2], axis=1)
-            _, d1, d2 = _bezier(ctrl, np.linspace(0.0, 1.0, self.config.curve_samples))
-            peak_unit = np.abs(_curvature(d1, d2)).max(axis=1).reshape(n_v - 2, len(lam))
-            need[1:-1] = peak_unit.min(axis=1) / self.k_max
+        / k_max), zero at the ends; ``u`` (K - 1, 2) the unit segment directions. The scale-free
+        peak depends on the turning angle only: it is tabulated once per handle-ratio set."""
+        need = np.zeros(len(u) + 1)
+        if len(u) > 1:
+            cross = u[:-1, 0] * u[1:, 1] - u[:-1, 1] * u[1:, 0]
+            ang = np.abs(np.arctan2(cross, np.sum(u[:-1] * u[1:], axis=1)))
+            grid_a, peak = _unit_peak_table(tuple(self.config.handle_ratios), self.config.curve_samples)
+            need[1:-1] = np.interp(ang, grid_a, peak) / self.k_max
         return need
+
+    def room_ok(self, pts: np.ndarray, caps: np.ndarray, which) -> bool:
+        """Whether each vertex in ``which`` has at least the spread its curvature needs: the same
+        shares as :meth:`geometry`, in plain Python for the few points of a neighbourhood."""
+        grid_a, peak = _unit_peak_table(tuple(self.config.handle_ratios), self.config.curve_samples)
+        xy = pts.tolist()
+        n = len(xy)
+        seg = [math.hypot(xy[k + 1][0] - xy[k][0], xy[k + 1][1] - xy[k][1]) for k in range(n - 1)]
+        need = [0.0] * n
+        lo, hi = max(1, min(which) - 1), min(n - 2, max(which) + 1)
+        da = float(grid_a[1] - grid_a[0])
+        for k in range(lo, hi + 1):
+            ax, ay = xy[k][0] - xy[k - 1][0], xy[k][1] - xy[k - 1][1]
+            bx, by = xy[k + 1][0] - xy[k][0], xy[k + 1][1] - xy[k][1]
+            f = abs(math.atan2(ax * by - ay * bx, ax * bx + ay * by)) / da
+            j = min(int(f), len(peak) - 2)
+            need[k] = (peak[j] + (peak[j + 1] - peak[j]) * (f - j)) / self.k_max
+        for k in which:
+            room = min(_share(seg[k - 1], need[k], need[k - 1], k - 1 == 0),
+                       _share(seg[k], need[k], need[k + 1], k + 1 == n - 1), caps[k]) * (1.0 - 1e-6)
+            if room < need[k]:
+                return False
+        return True
 
     def geometry(self, pts: np.ndarray, caps: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Unit directions, the largest spread at each vertex, and the needs (ours: shares of a
@@ -568,93 +621,131 @@ def _repair(
 
     Turning-point removal leaves the anchors where A* bent round an obstacle; close together,
     their corners have too little room for the turning radius (typically the U-turn round a bed
-    end: four or five anchors a few decimetres apart). For the first infeasible corner, every
-    window of up to ``repair_max_window`` consecutive anchors holding it is tried with
-    (a) one vertex where the lines into and out of the window meet (merging the corners into
-    one curve with longer legs), and, when the window turns by more than 100 degrees, (b) a
-    rectangular U-turn: two vertices at the same depth ``c`` along the turn's axis (across the
-    line from the window's entry to its exit) for depths from just past the entry out to
-    ``uturn_reach_m`` beyond the window's farthest anchor. Candidates are tried shortest
-    polyline first; one is taken when its new links keep the clearance of the links it replaces
-    (at most half-width + margin, at least the footprint circles' radius) and every corner it
-    touches is feasible (curvature and footprint, as always). Repeats until no infeasible
-    corner can be repaired; what is left is reported as before.
+    end: four or five anchors a few decimetres apart), or a corner sits where its curve cannot
+    clear the obstacle. For the first infeasible corner, every window of up to
+    ``repair_max_window`` consecutive anchors holding it is replaced by
+    (a) one vertex where the lines into and out of the window meet (the corners merged into one
+    curve with longer legs), or one vertex slid along either of those lines;
+    (b) when the window turns by more than 100 degrees, a rectangular U-turn: two vertices at
+    the same depth along the turn's axis, sharing the cross leg, for depths from just past the
+    window's entry and exit out to ``uturn_reach_m`` beyond its farthest anchor.
+    Candidates are tried shortest polyline first. One is taken when its new links keep the
+    clearance of the links it replaces (at most half-width + margin, at least the footprint
+    circles' radius), the corners of the window and its two ends have the spread the curvature
+    limit needs and feasible curves (curvature and footprint, as always), and the corners one
+    further, whose shares change, are no worse than before. Vertices with a
+    spread cap (the coverage route's run ends) are never replaced. Repeats while corners get
+    repaired; what is left is reported as before.
     """
-    tried: set[tuple[float, float]] = set()
-    while True:
-        bad = [i for i in sorted(corners) if not corners[i].feasible and tuple(pts[i]) not in tried]
-        if not bad:
-            return pts, caps, corners
-        i = bad[0]
-        tried.add(tuple(pts[i]))
-        best = None
-        for _, new_pts, new_caps, lo, hi in _repair_candidates(ctx, pts, caps, i):
-            link = ctx.clear.links_min(new_pts[lo:hi], new_pts[lo + 1 : hi + 1], ctx.step)
-            old_lo, old_hi = lo, lo + (len(pts) - len(new_pts)) + (hi - lo)
-            old = ctx.clear.links_min(pts[old_lo:old_hi], pts[old_lo + 1 : old_hi + 1], ctx.step).min()
+    skip = 0
+    for _ in range(4 * len(pts)):
+        bad = [i for i in sorted(corners) if not corners[i].feasible]
+        if len(bad) <= skip:
+            break
+        i = bad[skip]
+        found = None
+        n_eval = 0
+        for _, a, b, mid in _repair_candidates(ctx, pts, caps, i):
+            lo, hi = a - 1, a + len(mid)  # the new links are lo .. hi (new indices)
+            k0 = max(0, a - 3)
+            local = np.vstack([pts[k0:a], mid, pts[b + 1 : b + 4]])
+            local_caps = np.concatenate([caps[k0:a], np.full(len(mid), np.inf), caps[b + 1 : b + 4]])
+            n_new = len(pts) - (b - a + 1) + len(mid)
+            which = list(range(max(1, lo - 1), min(hi + 2, n_new - 1)))  # shares reach one further
+            # quick necessary test on the neighbourhood (its cut ends count as ends: lenient)
+            strict = range(max(1, lo), min(hi + 1, n_new - 1))
+            if not ctx.room_ok(local, local_caps, [k - k0 for k in strict]):
+                continue
+            link = ctx.clear.links_min(local[lo - k0 : hi - k0], local[lo - k0 + 1 : hi - k0 + 1], ctx.step)
+            old = ctx.clear.links_min(pts[lo : b + 1], pts[lo + 1 : b + 2], ctx.step).min()
             if link.min() < max(ctx.r_fp, min(ctx.target, old)):
                 continue
-            which = list(range(max(1, lo - 1), min(hi + 2, len(new_pts) - 1)))  # shares reach one further
-            got = ctx.corners(new_pts, new_caps, which, stop_at_bad=True)
-            if len(got) == len(which) and all(c.feasible for c in got.values()):
-                best = (new_pts, new_caps)
+            new_pts = np.vstack([pts[:a], mid, pts[b + 1 :]])
+            new_caps = np.concatenate([caps[:a], np.full(len(mid), np.inf), caps[b + 1 :]])
+            # the window's own corners and its two ends must come out feasible; the corners one
+            # further (their shares change) must not get worse
+            was_bad = {lo - 1: lo - 1 in corners and not corners[lo - 1].feasible,
+                       hi + 1: b + 2 in corners and not corners[b + 2].feasible}
+            got = ctx.corners(new_pts, new_caps, which)
+            if all(c.feasible or was_bad.get(k, False) for k, c in got.items()):
+                found = (new_pts, new_caps)
                 break
-        if best is not None:
-            pts, caps = best
-            corners = ctx.corners(pts, caps, range(1, len(pts) - 1))
-            tried = {t for t in tried if any(np.allclose(t, p) for p in pts)}
+            n_eval += 1
+            if n_eval >= ctx.config.repair_max_evaluations:
+                break
+        if found is None:
+            skip += 1  # leave this one, try the next
+            continue
+        pts, caps = found
+        corners = ctx.corners(pts, caps, range(1, len(pts) - 1))
+    return pts, caps, corners
 
 
-def _repair_candidates(ctx: _Ctx, pts: np.ndarray, caps: np.ndarray, i: int):
-    """(polyline length, points, caps, lo, hi) of each repair of vertex ``i``, shortest first;
-    the new links are ``lo .. hi`` (indices into the new points)."""
+def _repair_candidates(ctx: _Ctx, pts: np.ndarray, caps: np.ndarray, i: int) -> list:
+    """(polyline length, a, b, new vertices) of each repair of vertex ``i`` that replaces the
+    vertices ``a .. b``, shortest first."""
     cfg = ctx.config
     n_v = len(pts)
     seg = np.diff(pts, axis=0)
     seg_len = np.hypot(seg[:, 0], seg[:, 1])
     u = seg / seg_len[:, None]
     turn = np.arctan2(u[:-1, 0] * u[1:, 1] - u[:-1, 1] * u[1:, 0], np.sum(u[:-1] * u[1:], axis=1))
-    total = float(seg_len.sum())
     out = []
     for a in range(max(1, i - cfg.repair_max_window + 1), i + 1):
         for b in range(i, min(n_v - 2, a + cfg.repair_max_window - 1) + 1):
             if np.isfinite(caps[a : b + 1]).any():
                 continue  # a capped vertex (a coverage run's end) stays where it is
-            p_in, p_out = pts[a - 1], pts[b + 1]
-            u_in, u_out = u[a - 1], u[b]
-            old_len = float(seg_len[a - 1 : b + 1].sum())
             swept = float(turn[a - 1 : b].sum())  # signed turn over the window's vertices
-            options: list[list[np.ndarray]] = []
-            if a < b and abs(swept) < math.radians(150.0):
-                den = u_in[0] * u_out[1] - u_in[1] * u_out[0]
-                if abs(den) > 1e-9:
-                    w = p_out - p_in
-                    t = (w[0] * u_out[1] - w[1] * u_out[0]) / den
-                    s_ = (w[0] * u_in[1] - w[1] * u_in[0]) / den
-                    if t > 1e-3 and s_ > 1e-3:
-                        options.append([p_in + t * u_in])
-            if abs(swept) > math.radians(100.0):
-                v = p_out - p_in
-                axes = []
-                if np.hypot(*v) > 1e-9:
-                    ax = np.array([v[1], -v[0]]) / np.hypot(*v)
-                    axes.append(ax if ax @ u_in > 0 else -ax)
-                bis = u_in - u_out
-                if np.hypot(*bis) > 1e-9:
-                    axes.append(bis / np.hypot(*bis))
-                for ax in axes:
-                    c_lo = max(p_in @ ax, p_out @ ax) + cfg.uturn_step_m
-                    c_hi = float((pts[a : b + 1] @ ax).max()) + cfg.uturn_reach_m
-                    for c in np.arange(c_lo, c_hi + 1e-9, cfg.uturn_step_m):
-                        options.append([p_in + (c - p_in @ ax) * ax, p_out + (c - p_out @ ax) * ax])
-            for mid in options:
-                poly = np.vstack([p_in, *mid, p_out])
-                new_len = float(np.hypot(*np.diff(poly, axis=0).T).sum())
-                new_pts = np.vstack([pts[:a], np.array(mid), pts[b + 1 :]])
-                new_caps = np.r_[caps[:a], np.full(len(mid), np.inf), caps[b + 1 :]]
-                out.append((total - old_len + new_len, new_pts, new_caps, a - 1, a + len(mid)))
+            mids = _window_options(pts, u, seg_len, a, b, swept, cfg)
+            if not mids:
+                continue
+            p_in, p_out = pts[a - 1], pts[b + 1]
+            base = float(seg_len.sum() - seg_len[a - 1 : b + 1].sum())
+            for mid in mids:
+                poly = np.vstack([p_in, mid, p_out])
+                out.append((base + float(np.hypot(*np.diff(poly, axis=0).T).sum()), a, b, mid))
     out.sort(key=lambda r: r[0])
     return out
+
+
+def _window_options(pts: np.ndarray, u: np.ndarray, seg_len: np.ndarray, a: int, b: int, swept: float,
+                    cfg: SmoothingConfig) -> list[np.ndarray]:
+    """New vertices ((1, 2) or (2, 2) arrays) for the window ``a .. b`` (see :func:`_repair`)."""
+    p_in, p_out = pts[a - 1], pts[b + 1]
+    u_in, u_out = u[a - 1], u[b]
+    step, reach = cfg.uturn_step_m, cfg.uturn_reach_m
+    options: list[np.ndarray] = []
+    if abs(swept) < math.radians(150.0):
+        # (a) where the lines into and out of the window meet, and slides along either line
+        den = u_in[0] * u_out[1] - u_in[1] * u_out[0]
+        if abs(den) > 1e-9 and a < b:
+            w = p_out - p_in
+            t = (w[0] * u_out[1] - w[1] * u_out[0]) / den
+            s_ = (w[0] * u_in[1] - w[1] * u_in[0]) / den
+            if t > 1e-3 and s_ > 1e-3:
+                options.append((p_in + t * u_in)[None])
+        for d in np.arange(max(step, seg_len[b] - reach), seg_len[b] + reach + 1e-9, step):
+            options.append((p_out - d * u_out)[None])
+        for d in np.arange(max(step, seg_len[a - 1] - reach), seg_len[a - 1] + reach + 1e-9, step):
+            options.append((p_in + d * u_in)[None])
+    if abs(swept) > math.radians(100.0):
+        # (b) rectangular U-turns about an axis: across the entry-exit line, or the bisector
+        v = p_out - p_in
+        axes = []
+        if np.hypot(*v) > 1e-9:
+            ax = np.array([v[1], -v[0]]) / np.hypot(*v)
+            ax = ax if ax @ u_in > 0 else -ax
+            if ax @ u_in > 0.7:
+                axes.append(ax)
+        bis = u_in - u_out
+        if np.hypot(*bis) > 1e-9:
+            axes.append(bis / np.hypot(*bis))
+        for ax in axes:
+            far = float((pts[a : b + 1] @ ax).max())
+            c_lo = max(p_in @ ax + step, p_out @ ax + step, far - reach)
+            for c in np.arange(c_lo, far + reach + 1e-9, step):
+                options.append(np.array([p_in + (c - p_in @ ax) * ax, p_out + (c - p_out @ ax) * ax]))
+    return options
 
 
 def _share(length: float, mine: float, other: float, other_is_end: bool) -> float:
