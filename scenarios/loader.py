@@ -412,6 +412,7 @@ EVENT_KEYS = {"time_s", "action", "value", "distance_m", "speed_mps", "time_rang
 
 
 def _read_layout(rd: _Reader, data: Mapping[str, Any]) -> tuple[Layout | None, dict[str, Any]]:
+    n_before = len(rd.problems)
     t = rd.table(data, "layout", "layout", required=False)
     rd.unknown(t, LAYOUT_KEYS, "layout")
     kwargs: dict[str, Any] = {}
@@ -452,7 +453,7 @@ def _read_layout(rd: _Reader, data: Mapping[str, Any]) -> tuple[Layout | None, d
     overrides = dict(kwargs)
     if clutter:
         overrides["clutter"] = tuple(clutter)
-    if len(rd.problems):
+    if len(rd.problems) > n_before:  # a broken override: no layout to check the rest against
         return None, overrides
     try:
         return build_layout(**overrides), overrides

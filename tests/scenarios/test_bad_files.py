@@ -1,0 +1,168 @@
+"""Broken scenario files are refused at load time, naming the file, the field and the problem,
+all problems in one message."""
+
+from pathlib import Path
+
+import pytest
+
+import scenarios
+from scenarios import ScenarioError
+
+GOOD = (Path(scenarios.loader.__file__).parent / "data" / "operator-following.toml").read_text()
+
+
+def _write(tmp_path, text, name="broken.toml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def _refused(tmp_path, text):
+    p = _write(tmp_path, text)
+    with pytest.raises(ScenarioError) as e:
+        scenarios.load(p)
+    assert str(p) in str(e.value)
+    return e.value
+
+
+def test_the_template_itself_loads(tmp_path):
+    assert scenarios.load(_write(tmp_path, GOOD)).name == "operator-following"
+
+
+def test_missing_field(tmp_path):
+    err = _refused(tmp_path, GOOD.replace("speed_mps = 0.6\n", ""))
+    assert any(p.startswith("actors[0].speed_mps: missing field") for p in err.problems), err.problems
+
+
+def test_missing_table(tmp_path):
+    text = GOOD.replace("[route]\n", "[unused]\n")
+    err = _refused(tmp_path, text)
+    assert any(p.startswith("route: missing table") for p in err.problems)
+    assert any(p.startswith("unused: unknown key") for p in err.problems)
+
+
+def test_wrong_type(tmp_path):
+    err = _refused(tmp_path, GOOD.replace("episode_length_s = 16.0", 'episode_length_s = "sixteen"'))
+    assert any(p.startswith("episode_length_s: must be a number, got str") for p in err.problems)
+
+
+def test_unknown_key(tmp_path):
+    err = _refused(tmp_path, GOOD.replace("radius_m = 0.3\n", "radius_m = 0.3\nraduis = 0.4\n"))
+    assert any(p.startswith("actors[0].raduis: unknown key") for p in err.problems), err.problems
+
+
+def test_negative_speed(tmp_path):
+    err = _refused(
+        tmp_path,
+        GOOD.replace("speed_mps = 0.6\nspeed_range_mps = [0.55, 0.65]", "speed_mps = -0.6"),
+    )
+    assert any(p.startswith("actors[0].speed_mps: negative speeds are not allowed") for p in err.problems)
+
+
+def test_negative_speed_in_a_range(tmp_path):
+    err = _refused(tmp_path, GOOD.replace("speed_range_mps = [0.55, 0.65]", "speed_range_mps = [-0.1, 0.65]"))
+    assert any(p.startswith("actors[0].speed_range_mps: negative speeds") for p in err.problems), err.problems
+
+
+def test_range_must_contain_the_nominal_value(tmp_path):
+    err = _refused(tmp_path, GOOD.replace("speed_range_mps = [0.55, 0.65]", "speed_range_mps = [0.7, 0.8]"))
+    assert any("does not contain the nominal value 0.6" in p for p in err.problems)
+
+
+def test_actor_starting_inside_a_bed(tmp_path):
+    text = GOOD.replace("route = [[2.2, 5.405], [2.2, 13.5]]", "route = [[6.0, 4.7], [6.0, 13.5]]")
+    err = _refused(tmp_path, text)
+    assert any(p.startswith("actors[0].route[0]: the actor starts") and "bed 'bed1'" in p for p in err.problems)
+
+
+def test_actor_starting_inside_a_bed_at_the_end_of_its_offset_range(tmp_path):
+    # nominal start in aisle 2 (y = 6.0); an offset of up to 0.6 m puts the disc in bed 1 or 2
+    text = GOOD.replace("route = [[2.2, 5.405], [2.2, 13.5]]", "route = [[6.0, 6.0], [2.2, 6.0]]")
+    text = text.replace("offset_y_range_m = [-0.1, 0.1]", "offset_y_range_m = [-0.6, 0.6]")
+    err = _refused(tmp_path, text)
+    assert any(p.startswith("actors[0].route[0]") and "inside bed" in p for p in err.problems), err.problems
+
+
+def test_actor_route_through_a_bed(tmp_path):
+    text = GOOD.replace("route = [[2.2, 5.405], [2.2, 13.5]]", "route = [[2.2, 5.405], [8.0, 8.6], [2.2, 13.5]]")
+    err = _refused(tmp_path, text)
+    assert any(p.startswith("actors[0].route[1]") and "runs through bed" in p for p in err.problems), err.problems
+
+
+def test_actor_route_through_a_wall(tmp_path):
+    text = GOOD.replace("route = [[2.2, 5.405], [2.2, 13.5]]", "route = [[2.2, 5.405], [2.2, 16.0]]")
+    err = _refused(tmp_path, text)
+    assert any(p.startswith("actors[0].route[1]") and "through a wall" in p for p in err.problems), err.problems
+
+
+def test_cart_route_through_a_bed(tmp_path):
+    text = GOOD.replace("waypoints = [[2.2, 1.0], [2.2, 12.5]]", "waypoints = [[2.2, 1.0], [2.2, 6.0], [20.0, 7.3]]")
+    err = _refused(tmp_path, text)
+    assert any(p.startswith("route.waypoints: the route runs through bed") for p in err.problems), err.problems
+
+
+def test_cart_route_through_a_wall(tmp_path):
+    text = GOOD.replace("waypoints = [[2.2, 1.0], [2.2, 12.5]]", "waypoints = [[2.2, 1.0], [2.2, 15.0]]")
+    err = _refused(tmp_path, text)
+    assert any(p.startswith("route.waypoints") and "through a wall" in p for p in err.problems), err.problems
+
+
+def test_cart_starting_inside_a_bed(tmp_path):
+    text = GOOD.replace("start_x_m = 2.2\n", "start_x_m = 6.0\n").replace("start_y_m = 1.6 ", "start_y_m = 2.1 ")
+    err = _refused(tmp_path, text)
+    assert any(p.startswith("cart.start_x_m/start_y_m") and "bed 'bed0'" in p for p in err.problems), err.problems
+
+
+def test_event_time_past_the_episode_end(tmp_path):
+    err = _refused(tmp_path, GOOD.replace("time_range_s = [4.2, 4.8]", "time_range_s = [4.2, 17.0]"))
+    expected = "actors[0].events[0].time_s: the event at 17 s is past the episode end"
+    assert any(p.startswith(expected) for p in err.problems), err.problems
+
+
+def test_step_out_into_a_bed_is_caught_by_simulating_the_script(tmp_path):
+    # a 3 m step to the right from the headland path runs into the bed ends at x = 4
+    err = _refused(tmp_path, GOOD.replace("value = -1.2 ", "value = -3.0 "))
+    assert any(p.startswith("actors[0].events: its scripted motion reaches an invalid place") for p in err.problems)
+
+
+def test_unknown_event_action_and_kind(tmp_path):
+    text = GOOD.replace('action = "step_out"', 'action = "dance"').replace('kind = "person"', 'kind = "cow"')
+    err = _refused(tmp_path, text)
+    assert any(p.startswith("actors[0].events[0].action: unknown action 'dance'") for p in err.problems)
+    assert any(p.startswith("actors[0].kind: must be one of person, agv") for p in err.problems)
+
+
+def test_corner_radius_tighter_than_the_cart_can_turn(tmp_path):
+    err = _refused(tmp_path, GOOD.replace("corner_radius_m = 0.0", "corner_radius_m = 0.5"))
+    assert any(p.startswith("route.corner_radius_m: 0.5 m is tighter") for p in err.problems)
+
+
+def test_every_problem_in_one_message(tmp_path):
+    text = (
+        GOOD.replace("speed_mps = 0.6\nspeed_range_mps = [0.55, 0.65]", "speed_mps = -0.6")
+        .replace("radius_m = 0.3\n", "radius_m = 0.3\nraduis = 0.4\n")
+        .replace("episode_length_s = 16.0", 'episode_length_s = "sixteen"')
+        .replace('criteria = "operator-following"', 'criteria = "vibes"')
+        .replace("waypoints = [[2.2, 1.0], [2.2, 12.5]]", "waypoints = [[2.2, 1.0], [2.2, 15.0]]")
+    )
+    err = _refused(tmp_path, text)
+    fields = [p.split(":")[0] for p in err.problems]
+    for f in ("actors[0].speed_mps", "actors[0].raduis", "episode_length_s", "criteria", "route.waypoints"):
+        assert f in fields, (f, err.problems)
+    msg = str(err)
+    assert msg.startswith(f"invalid scenario file {tmp_path / 'broken.toml'}:")
+    assert msg.count("\n  - ") == len(err.problems) >= 5
+
+
+def test_not_toml_at_all(tmp_path):
+    err = _refused(tmp_path, "name = \n[[[")
+    assert err.problems[0].startswith("not valid TOML")
+
+
+def test_layout_override_errors_are_reported_under_layout(tmp_path):
+    text = GOOD.replace("[cart]\n", "[layout]\naisle_width_m = 0.9\nn_beds = 0\n\n[cart]\n", 1)
+    err = _refused(tmp_path, text)
+    assert any(p.startswith("layout.n_beds: must be a whole number") for p in err.problems), err.problems
+    text = GOOD.replace("[cart]\n", "[layout]\naisle_width_m = 0.9\n\n[cart]\n", 1)
+    err = _refused(tmp_path, text)
+    assert any(p.startswith("layout: aisle at y=") for p in err.problems), err.problems
