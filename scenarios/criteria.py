@@ -190,11 +190,16 @@ def _onset(j: _Judge, gap: np.ndarray, v: np.ndarray, t: np.ndarray, cfg: Criter
     peak = float(np.max(v[: k + 1]))
     onset = int(np.flatnonzero(v[: k + 1] >= peak - 1e-12)[-1])
     if v[k] > peak - cfg.decel_tolerance_mps:
-        j.fail(
-            f"no deceleration before the gap to {what} fell to {gap[k]:.2f} m "
-            f"(speed {v[k]:.2f} m/s at t = {t[k]:.1f} s), after the {ds:.1f} m threshold"
-        )
-        return
+        running = np.maximum.accumulate(v)
+        later = np.flatnonzero(v[k:] < running[k:] - cfg.decel_tolerance_mps)
+        if len(later) == 0:
+            j.fail(
+                f"no deceleration before the gap to {what} fell to {gap[k]:.2f} m "
+                f"(speed {v[k]:.2f} m/s at t = {t[k]:.1f} s), nor after it"
+            )
+            return
+        first = k + int(later[0])
+        onset = int(np.flatnonzero(v[: first + 1] >= running[first] - 1e-12)[-1])
     g = float(gap[onset])
     j.figures["decel_onset_gap_m"] = g
     j.figures["decel_onset_time_s"] = float(t[onset])
@@ -461,14 +466,17 @@ def judge(
     ``context``: the episode's ``EpisodeSpec`` when at hand (its layout's aisles for coverage and its
     cruise speed); anything else (e.g. a harness summary) is ignored.
     """
-    from scenarios.loader import Scenario, load
+    from pathlib import Path
 
+    from scenarios.loader import Scenario, available, load
+
+    if isinstance(scenario, str) and scenario not in CRITERIA and scenario not in available():
+        if not Path(scenario).is_file():
+            raise KeyError(f"unknown criteria or scenario {scenario!r}; valid: {', '.join(sorted(CRITERIA))}")
     episode = context if hasattr(context, "layout") and hasattr(context, "cruise_speed_mps") else None
     if isinstance(scenario, Scenario):
         sc = scenario
     elif isinstance(scenario, str) and scenario in CRITERIA and not scenario.endswith(".toml"):
-        from scenarios.loader import available
-
         sc = load(scenario) if scenario in available() else None
     else:
         sc = load(scenario)
