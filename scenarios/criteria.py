@@ -191,11 +191,12 @@ def _onset(j: _Judge, gap: np.ndarray, v: np.ndarray, t: np.ndarray, cfg: Criter
     onset = int(np.flatnonzero(v[: k + 1] >= peak - 1e-12)[-1])
     if v[k] > peak - cfg.decel_tolerance_mps:
         running = np.maximum.accumulate(v)
-        later = np.flatnonzero(v[k:] < running[k:] - cfg.decel_tolerance_mps)
+        end = int(np.flatnonzero(np.isfinite(gap))[-1]) + 1  # while the object is (predicted) in the path
+        later = np.flatnonzero(v[k:end] < running[k:end] - cfg.decel_tolerance_mps)
         if len(later) == 0:
             j.fail(
                 f"no deceleration before the gap to {what} fell to {gap[k]:.2f} m "
-                f"(speed {v[k]:.2f} m/s at t = {t[k]:.1f} s), nor after it"
+                f"(speed {v[k]:.2f} m/s at t = {t[k]:.1f} s), nor while it was in the path"
             )
             return
         first = k + int(later[0])
