@@ -8,7 +8,12 @@ time, and the ratios, next to the paper's bars. Also: the normalised Eq. 2 varia
 plus the same smoothing (a fairer comparison, ours), scikit-image's ``route_through_array`` and
 pyastar2d on the same inflated grid as reference points, and the grid-build time.
 
-Run: ``.venv/bin/python benchmarks/global_planning.py`` (``--repeat N`` for timing repeats).
+Eq. 2 readings (``--variants``, on by default): the same routes with D in metres as printed or
+normalised by the start-goal distance D0, for several beta (d(k) = twice the clearance, so
+"d = the clearance" is beta / 2), and without Eq. 2; each against traditional A*'s raw path.
+
+Run: ``.venv/bin/python benchmarks/global_planning.py`` (``--repeat N`` for timing repeats,
+``--no-variants`` to skip the Eq. 2 comparison).
 """
 
 from __future__ import annotations
@@ -20,12 +25,26 @@ from dataclasses import replace
 
 import numpy as np
 
-from planners.astar import PlanningError, prepare
+from planners.astar import AStarConfig, PlanningError, prepare
 from planners.global_planner import GlobalPlannerConfig, plan
 from planners.grid import OccupancyGrid
 from planners.types import VehicleGeometry
 
 PAPER = {"length": -6.3, "turning": -65.3, "danger": -100.0, "expanded": -16.9, "time": -38.7}
+
+#: Eq. 2 readings compared by ``eq2_variants`` (the first is the default).
+EQ2_VARIANTS = {
+    "metres, beta 1 (default)": AStarConfig(),
+    "metres, beta 0.25": AStarConfig(beta_per_m=0.25),
+    "metres, beta 0.5 (= d as clearance)": AStarConfig(beta_per_m=0.5),
+    "metres, beta 2": AStarConfig(beta_per_m=2.0),
+    "metres, beta 5": AStarConfig(beta_per_m=5.0),
+    "normalised D/D0, beta 0": AStarConfig(weight_mode="normalised", beta_per_m=0.0),
+    "normalised D/D0, beta 1": AStarConfig(weight_mode="normalised"),
+    "normalised D/D0, beta 2": AStarConfig(weight_mode="normalised", beta_per_m=2.0),
+    "table1 sectors, metres, beta 1": AStarConfig(sectors="table1"),
+    "no Eq. 2 (weight 1)": AStarConfig(dynamic_weight=False),
+}
 
 
 def make_layout(**kw):
@@ -127,9 +146,45 @@ def _reference_solvers(grid: OccupancyGrid, start, goal, inflation: float, repea
     return out
 
 
+def eq2_variants(vehicle: VehicleGeometry) -> None:
+    """Each Eq. 2 reading against traditional A* (raw path) on every layout and route."""
+    print("Eq. 2 readings, improved (full pipeline) vs traditional raw path, over all routes:")
+    print(f"  {'variant':36s} {'length':>7s} {'median':>7s} {'longer':>6s} {'turning':>8s} {'dng=0':>6s} "
+          f"{'expanded':>8s} {'infeas':>6s} {'vs T+sm':>7s}")
+    cases = []
+    for kw in LAYOUTS.values():
+        layout = make_layout(**kw)
+        grid = OccupancyGrid.from_layout(layout)
+        space = prepare(grid, vehicle.half_width_m)
+        for start, goal in routes(layout):
+            try:
+                trad = plan(grid, start, goal, "traditional", GlobalPlannerConfig(), vehicle, space)
+            except PlanningError:
+                continue
+            cases.append((grid, space, start, goal, trad))
+    for name, a_cfg in EQ2_VARIANTS.items():
+        cfg = GlobalPlannerConfig(astar=a_cfg)
+        r_len, r_turn, r_exp, r_tsm, zero, bad = [], [], [], [], 0, 0
+        for grid, space, start, goal, trad in cases:
+            imp = plan(grid, start, goal, "improved", cfg, vehicle, space)
+            m, t = imp.smoothed_metrics, trad.raw_metrics
+            r_len.append(_ratio(m.length_m, t.length_m))
+            r_turn.append(_ratio(m.turning_deg, t.turning_deg))
+            r_exp.append(_ratio(imp.expanded_nodes, trad.expanded_nodes))
+            r_tsm.append(_ratio(m.length_m, trad.smoothed_metrics.length_m))
+            zero += m.dangerous_points == 0
+            bad += imp.smoothing.infeasible_corners
+        print(f"  {name:36s} {statistics.mean(r_len):+6.1f}% {statistics.median(r_len):+6.1f}% "
+              f"{sum(r > 0.5 for r in r_len):3d}/{len(cases):<2d} {statistics.mean(r_turn):+7.1f}% "
+              f"{zero:3d}/{len(cases):<2d} {statistics.mean(r_exp):+7.1f}% {bad:6d} {statistics.mean(r_tsm):+6.1f}%")
+    print("  (length/turning/expanded: mean ratio; median: of length; longer: routes > 0.5% longer than "
+          "traditional; infeas: corners left infeasible; vs T+sm: length vs traditional + the same smoothing)")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--repeat", type=int, default=15, help="timing repeats per route (median)")
+    ap.add_argument("--no-variants", action="store_true", help="skip the Eq. 2 readings")
     args = ap.parse_args()
     vehicle = VehicleGeometry()
     cfg = GlobalPlannerConfig()
@@ -139,6 +194,7 @@ def main() -> None:
           f"{'dng T':>5s} {'dng I':>5s} {'exp T':>6s} {'exp I':>5s} {'fb':>4s} {'ms T':>6s} {'ms I':>5s} "
           f"| {'T+sm len':>8s} {'turn':>5s} {'dng':>4s} | norm: {'exp':>5s} {'len':>6s} {'dng':>4s}")
     default_timings = []
+    default_split = []
     grid_times = {}
     for name, kw in LAYOUTS.items():
         layout = make_layout(**kw)
@@ -156,12 +212,16 @@ def main() -> None:
                 continue
             t_ms = [trad.search_time_s]
             i_ms = [imp.total_time_s]
+            i_search = [imp.search_time_s]
             for _ in range(args.repeat - 1):
                 t_ms.append(plan(grid, start, goal, "traditional", cfg, vehicle, space).search_time_s)
-                i_ms.append(plan(grid, start, goal, "improved", cfg, vehicle, space).total_time_s)
+                r = plan(grid, start, goal, "improved", cfg, vehicle, space)
+                i_ms.append(r.total_time_s)
+                i_search.append(r.search_time_s)
             tt, ti = statistics.median(t_ms), statistics.median(i_ms)
             if name == "default house":
                 default_timings.extend(i_ms)
+                default_split.append((k, statistics.median(i_search), ti))
             rt, ri = trad.table2_row(), imp.table2_row()
             ts = trad.smoothed_metrics
             print(f"{name:24s} {k:5d} | {rt['length_m']:6.2f} {ri['length_m']:6.2f} {rt['turning_deg']:6.0f} "
@@ -208,12 +268,18 @@ def main() -> None:
     print(f"Default house, improved A* + smoothing: median {1e3 * med:.2f} ms over its routes with a "
           f"prepared grid (target 5 ms: {'met' if med < 0.005 else 'NOT met'}); "
           f"route 0 with grid preparation inside plan(): {1e3 * cold:.2f} ms")
+    print("  per route (median): " + "; ".join(
+        f"route {k}: {1e3 * t_tot:.2f} ms (A* {1e3 * t_s:.2f} + smoothing {1e3 * (t_tot - t_s):.2f})"
+        for k, t_s, t_tot in default_split))
     print(f"Reference solvers on the default house's inflated grid, route 0 (grid {grid.shape[1]} x {grid.shape[0]}):")
     for k, v in _reference_solvers(grid, start, goal, vehicle.half_width_m, args.repeat).items():
         print(f"  {k:28s} {v}")
     trad = plan(grid, start, goal, "traditional", cfg, vehicle)
     print(f"  {'ours, traditional A* search':28s} {1e3 * trad.search_time_s:.2f} ms "
           f"(expanded {trad.expanded_nodes})")
+    if not args.no_variants:
+        print()
+        eq2_variants(vehicle)
 
 
 if __name__ == "__main__":

@@ -50,6 +50,8 @@ class GlobalPlannerConfig:
     metrics: MetricsConfig = field(default_factory=MetricsConfig)
     #: smooth the path (turning-point removal and Bézier corners) for either method.
     smooth: bool = True
+    #: with a start heading: the search starts this far ahead of the start along it (m, ours).
+    lead_in_m: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -125,6 +127,21 @@ def path_metrics(
     )
 
 
+def _lead_in(grid: OccupancyGrid, p0: np.ndarray, heading: float, lead_m: float, a_cfg: AStarConfig,
+             vehicle: VehicleGeometry) -> np.ndarray:
+    """The point ``lead_m`` (or half of it) ahead of ``p0`` along ``heading`` with a free link."""
+    inflation = vehicle.half_width_m if a_cfg.inflation_m is None else a_cfg.inflation_m
+    u = np.array([np.cos(heading), np.sin(heading)])
+    for d in (lead_m, 0.5 * lead_m):
+        if d <= 0:
+            continue
+        link = p0 + np.linspace(0.0, d, max(2, int(np.ceil(d / (0.5 * grid.resolution_m))) + 1))[:, None] * u
+        if bool(np.all(grid.is_free(link, inflation))):
+            return p0 + d * u
+    raise PlanningError(f"no free lead-in of {lead_m:.2f} m ahead of the start {tuple(p0.round(3).tolist())} "
+                        f"along heading {heading:.3f} rad")
+
+
 def plan(
     grid: OccupancyGrid,
     start: np.ndarray | tuple[float, float],
@@ -133,23 +150,33 @@ def plan(
     config: GlobalPlannerConfig = GlobalPlannerConfig(),
     vehicle: VehicleGeometry = _VEHICLE,
     space: SearchSpace | None = None,
+    start_heading_rad: float | None = None,
 ) -> PlanResult:
     """Plan a global path from ``start`` to ``goal`` (world frame, metres).
 
     ``method`` overrides ``config.astar.method``. ``space`` (from :func:`planners.astar.prepare`)
-    reuses a prepared grid across calls. Raises the :class:`~planners.types.PlanningError`
-    subclasses of :mod:`planners.astar` when there is no path.
+    reuses a prepared grid across calls. ``start_heading_rad`` (ours; grid A* knows no heading
+    and the cart cannot turn on the spot): the search starts ``config.lead_in_m`` ahead along
+    the heading (half that if the first is blocked) and the smoothed path leaves the start along
+    it. Raises the :class:`~planners.types.PlanningError` subclasses of :mod:`planners.astar`
+    when there is no path, and :class:`~planners.types.PlanningError` when there is no room
+    ahead of the start along its heading.
     """
     t0 = time.perf_counter()
     if np.allclose(np.asarray(start, dtype=float), np.asarray(goal, dtype=float), atol=1e-9):
         raise PlanningError(f"start and goal coincide at {tuple(np.asarray(start).tolist())}")
     a_cfg = config.astar if config.astar.method == method else replace(config.astar, method=method)
-    search = astar(grid, start, goal, a_cfg, vehicle, space)
+    p0 = np.asarray(start, dtype=float).reshape(2)
+    origin = p0
+    if start_heading_rad is not None:
+        origin = _lead_in(grid, p0, float(start_heading_rad), config.lead_in_m, a_cfg, vehicle)
+    search = astar(grid, origin, goal, a_cfg, vehicle, space)
+    raw_xy = search.xy_m if origin is p0 else np.vstack([p0[None], search.xy_m])
     t_search = time.perf_counter() - t0
-    raw = Path.from_xy(search.xy_m)
+    raw = Path.from_xy(raw_xy)
     sm: SmoothingResult | None = None
     if config.smooth:
-        sm = smooth(grid, search.xy_m, vehicle, config.smoothing)
+        sm = smooth(grid, raw_xy, vehicle, config.smoothing, keep_start_heading=origin is not p0)
     total = time.perf_counter() - t0
     return PlanResult(
         method=method,

@@ -481,11 +481,13 @@ def smooth_corners(
     vehicle: VehicleGeometry = _VEHICLE,
     config: SmoothingConfig = SmoothingConfig(),
     max_spread_m: np.ndarray | None = None,
+    keep_start_heading: bool = False,
 ) -> tuple[Path, int, int, float]:
     """Bézier corners on a polyline of anchors (K, 2).
 
     ``max_spread_m`` (K,) optionally caps the spread at each vertex (the coverage route keeps
-    aisle runs straight this way). Corners that come out infeasible are repaired where
+    aisle runs straight this way). ``keep_start_heading``: a repair keeps the direction of the
+    first segment (the cart's heading at the start). Corners that come out infeasible are repaired where
     ``config.repair_corners`` allows (:func:`_repair`). Returns (path, corners, infeasible
     corners, peak curvature).
     """
@@ -497,6 +499,7 @@ def smooth_corners(
         raise SmoothingError("smoothing needs at least two distinct points")
     pts, caps = _drop_collinear(pts, caps)
     ctx = _Ctx(grid, vehicle, config)
+    ctx.keep_start_heading = keep_start_heading
     corners = ctx.corners(pts, caps, range(1, len(pts) - 1))
     if config.repair_corners:
         pts, caps, corners = _repair(ctx, pts, caps, corners)
@@ -549,6 +552,7 @@ class _Ctx:
         self.step = config.check_step_m or 0.5 * grid.resolution_m
         self.target = vehicle.half_width_m + config.safety_margin_m
         self.r_fp = vehicle.footprint_circles(config.footprint_circles)[1]
+        self.keep_start_heading = False
         self._lam = np.asarray(config.handle_ratios)
 
     def needs(self, u: np.ndarray) -> np.ndarray:
@@ -627,8 +631,13 @@ def _repair(
     (a) one vertex where the lines into and out of the window meet (the corners merged into one
     curve with longer legs), or one vertex slid along either of those lines;
     (b) when the window turns by more than 100 degrees, a rectangular U-turn: two vertices at
-    the same depth along the turn's axis, sharing the cross leg, for depths from just past the
-    window's entry and exit out to ``uturn_reach_m`` beyond its farthest anchor.
+    the same depth along the turn's axis (across the entry-exit line, the bisector of the
+    entry and exit directions, or the straight run before or after the window), sharing the
+    cross leg, at depths within ``uturn_reach_m`` of the window's farthest anchor;
+    (c) when the lines into and out of the window are (nearly) parallel, a jog: two vertices at
+    the same depth along either line, at depths within ``uturn_reach_m`` of the window's
+    anchors. With a kept start heading, a window that starts at the lead-in point only gets
+    options on the heading's line.
     Candidates are tried shortest polyline first. One is taken when its new links keep the
     clearance of the links it replaces (at most half-width + margin, at least the footprint
     circles' radius), the corners of the window and its two ends have the spread the curvature
@@ -696,55 +705,103 @@ def _repair_candidates(ctx: _Ctx, pts: np.ndarray, caps: np.ndarray, i: int) -> 
             if np.isfinite(caps[a : b + 1]).any():
                 continue  # a capped vertex (a coverage run's end) stays where it is
             swept = float(turn[a - 1 : b].sum())  # signed turn over the window's vertices
-            mids = _window_options(pts, u, seg_len, a, b, swept, cfg)
+            mids = _window_options(pts, u, seg_len, a, b, swept, cfg, ctx.keep_start_heading and a == 1)
             if not mids:
                 continue
-            p_in, p_out = pts[a - 1], pts[b + 1]
+            (xi, yi), (xo, yo) = pts[a - 1].tolist(), pts[b + 1].tolist()
             base = float(seg_len.sum() - seg_len[a - 1 : b + 1].sum())
             for mid in mids:
-                poly = np.vstack([p_in, mid, p_out])
-                out.append((base + float(np.hypot(*np.diff(poly, axis=0).T).sum()), a, b, mid))
+                q = mid.tolist()
+                length = math.hypot(q[0][0] - xi, q[0][1] - yi) + math.hypot(xo - q[-1][0], yo - q[-1][1])
+                if len(q) == 2:
+                    length += math.hypot(q[1][0] - q[0][0], q[1][1] - q[0][1])
+                out.append((base + length, a, b, mid))
     out.sort(key=lambda r: r[0])
     return out
 
 
 def _window_options(pts: np.ndarray, u: np.ndarray, seg_len: np.ndarray, a: int, b: int, swept: float,
-                    cfg: SmoothingConfig) -> list[np.ndarray]:
-    """New vertices ((1, 2) or (2, 2) arrays) for the window ``a .. b`` (see :func:`_repair`)."""
+                    cfg: SmoothingConfig, on_entry_line: bool = False) -> list[np.ndarray]:
+    """New vertices ((1, 2) or (2, 2) arrays) for the window ``a .. b`` (see :func:`_repair`);
+    ``on_entry_line``: only single vertices on the line into the window (a kept start heading)."""
+    options: list[np.ndarray] = []
+    if abs(swept) < math.radians(150.0) or on_entry_line:
+        options += _vertex_options(pts, u, seg_len, a, b, cfg, on_entry_line)
+    if abs(swept) > math.radians(100.0) and not on_entry_line:
+        options += _uturn_options(pts, u, a, b, cfg)
+    if abs(swept) < math.radians(30.0) and a < b:
+        options += _jog_options(pts, u, a, b, cfg, on_entry_line)
+    return options
+
+
+def _jog_options(pts: np.ndarray, u: np.ndarray, a: int, b: int, cfg: SmoothingConfig,
+                 on_entry_line: bool) -> list[np.ndarray]:
+    """(c): a jog between (nearly) parallel lines in and out: two vertices at the same depth
+    along the line in (or out), sharing the cross leg, at depths around the window's anchors."""
+    p_in, p_out = pts[a - 1], pts[b + 1]
+    step, reach = cfg.uturn_step_m, cfg.uturn_reach_m
+    options: list[np.ndarray] = []
+    for ax in ((u[a - 1],) if on_entry_line else (u[a - 1], u[b])):
+        if p_out @ ax - p_in @ ax < 2 * step:
+            continue
+        lo, hi = float((pts[a : b + 1] @ ax).min()), float((pts[a : b + 1] @ ax).max())
+        c_lo, c_hi = max(p_in @ ax + step, lo - reach), min(p_out @ ax - step, hi + reach)
+        for c in np.arange(c_lo, c_hi + 1e-9, step):
+            options.append(np.array([p_in + (c - p_in @ ax) * ax, p_out + (c - p_out @ ax) * ax]))
+    return options
+
+
+def _vertex_options(pts: np.ndarray, u: np.ndarray, seg_len: np.ndarray, a: int, b: int,
+                    cfg: SmoothingConfig, on_entry_line: bool) -> list[np.ndarray]:
+    """(a): where the lines into and out of the window meet, and slides along either line."""
     p_in, p_out = pts[a - 1], pts[b + 1]
     u_in, u_out = u[a - 1], u[b]
     step, reach = cfg.uturn_step_m, cfg.uturn_reach_m
     options: list[np.ndarray] = []
-    if abs(swept) < math.radians(150.0):
-        # (a) where the lines into and out of the window meet, and slides along either line
-        den = u_in[0] * u_out[1] - u_in[1] * u_out[0]
-        if abs(den) > 1e-9 and a < b:
-            w = p_out - p_in
-            t = (w[0] * u_out[1] - w[1] * u_out[0]) / den
-            s_ = (w[0] * u_in[1] - w[1] * u_in[0]) / den
-            if t > 1e-3 and s_ > 1e-3:
-                options.append((p_in + t * u_in)[None])
+    den = u_in[0] * u_out[1] - u_in[1] * u_out[0]
+    if abs(den) > 1e-9 and a < b:
+        w = p_out - p_in
+        t = (w[0] * u_out[1] - w[1] * u_out[0]) / den
+        s_ = (w[0] * u_in[1] - w[1] * u_in[0]) / den
+        if t > 1e-3 and s_ > 1e-3:
+            options.append((p_in + t * u_in)[None])
+    if not on_entry_line:
         for d in np.arange(max(step, seg_len[b] - reach), seg_len[b] + reach + 1e-9, step):
             options.append((p_out - d * u_out)[None])
-        for d in np.arange(max(step, seg_len[a - 1] - reach), seg_len[a - 1] + reach + 1e-9, step):
-            options.append((p_in + d * u_in)[None])
-    if abs(swept) > math.radians(100.0):
-        # (b) rectangular U-turns about an axis: across the entry-exit line, or the bisector
-        v = p_out - p_in
-        axes = []
-        if np.hypot(*v) > 1e-9:
-            ax = np.array([v[1], -v[0]]) / np.hypot(*v)
-            ax = ax if ax @ u_in > 0 else -ax
-            if ax @ u_in > 0.7:
-                axes.append(ax)
-        bis = u_in - u_out
-        if np.hypot(*bis) > 1e-9:
-            axes.append(bis / np.hypot(*bis))
-        for ax in axes:
-            far = float((pts[a : b + 1] @ ax).max())
-            c_lo = max(p_in @ ax + step, p_out @ ax + step, far - reach)
-            for c in np.arange(c_lo, far + reach + 1e-9, step):
-                options.append(np.array([p_in + (c - p_in @ ax) * ax, p_out + (c - p_out @ ax) * ax]))
+    lo = step if on_entry_line else max(step, seg_len[a - 1] - reach)
+    for d in np.arange(lo, seg_len[a - 1] + reach + 1e-9, step):
+        options.append((p_in + d * u_in)[None])
+    return options
+
+
+def _uturn_options(pts: np.ndarray, u: np.ndarray, a: int, b: int, cfg: SmoothingConfig) -> list[np.ndarray]:
+    """(b): rectangular U-turns about an axis: across the entry-exit line, the bisector of the
+    entry and exit directions, or the straight run before or after the window."""
+    p_in, p_out = pts[a - 1], pts[b + 1]
+    u_in, u_out = u[a - 1], u[b]
+    step, reach = cfg.uturn_step_m, cfg.uturn_reach_m
+    axes = []
+    v = p_out - p_in
+    if np.hypot(*v) > 1e-9:
+        ax = np.array([v[1], -v[0]]) / np.hypot(*v)
+        ax = ax if ax @ u_in > 0 else -ax
+        if ax @ u_in > 0.7:
+            axes.append(ax)
+    bis = u_in - u_out
+    if np.hypot(*bis) > 1e-9:
+        axes.append(bis / np.hypot(*bis))
+    if a >= 2:
+        axes.append(u[a - 2])
+    if b + 1 < len(u):
+        axes.append(-u[b + 1])
+    options: list[np.ndarray] = []
+    for ax in axes:
+        if ax @ u_in <= 0.0 or ax @ u_out >= 0.0:
+            continue
+        far = float((pts[a : b + 1] @ ax).max())
+        c_lo = max(p_in @ ax + step, p_out @ ax + step, far - reach)
+        for c in np.arange(c_lo, far + reach + 1e-9, step):
+            options.append(np.array([p_in + (c - p_in @ ax) * ax, p_out + (c - p_out @ ax) * ax]))
     return options
 
 
@@ -766,6 +823,8 @@ def _sample(pts: np.ndarray, corners: list[_Corner | None], ds: float) -> Path:
     n_v = len(pts)
     for i in range(1, n_v):
         c = corners[i] if i < n_v - 1 else None
+        if c is not None and math.hypot(*(c.ctrl[3] - c.ctrl[0])) < 1e-9:
+            c = None  # a zero-spread corner (a straight vertex, or a kept sharp one): no curve
         end = c.ctrl[0] if c is not None else pts[i]
         seg = end - cur
         length = math.hypot(seg[0], seg[1])
@@ -805,13 +864,23 @@ def smooth(
     raw_xy: np.ndarray,
     vehicle: VehicleGeometry = _VEHICLE,
     config: SmoothingConfig = SmoothingConfig(),
+    keep_start_heading: bool = False,
 ) -> SmoothingResult:
-    """Turning-point removal, then Bézier corners: the paper's optimisations (2) and (3)."""
+    """Turning-point removal, then Bézier corners: the paper's optimisations (2) and (3).
+
+    ``keep_start_heading`` (ours): the first raw segment is the cart's heading at the start (a
+    lead-in point ahead of it); the path then leaves the start along it: turning-point removal
+    starts from the second point, and a corner repair moves that point only along the heading.
+    """
     t0 = time.perf_counter()
     raw_xy = np.asarray(raw_xy, dtype=float)
     if raw_xy.ndim != 2 or raw_xy.shape[1] != 2 or len(raw_xy) < 2:
         raise SmoothingError(f"smooth needs an (N >= 2, 2) polyline, got shape {raw_xy.shape}")
     n_tp = len(turning_point_indices(raw_xy))
-    anchors = remove_redundant_turning_points(grid, raw_xy, vehicle, config)
-    path, n_corners, n_bad, peak = smooth_corners(grid, anchors, vehicle, config)
+    if keep_start_heading and len(raw_xy) > 2:
+        anchors = np.vstack([raw_xy[:1], remove_redundant_turning_points(grid, raw_xy[1:], vehicle, config)])
+    else:
+        anchors = remove_redundant_turning_points(grid, raw_xy, vehicle, config)
+    path, n_corners, n_bad, peak = smooth_corners(grid, anchors, vehicle, config,
+                                                  keep_start_heading=keep_start_heading)
     return SmoothingResult(path, anchors, n_tp, n_corners, n_bad, peak, time.perf_counter() - t0)

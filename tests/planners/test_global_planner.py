@@ -146,3 +146,25 @@ def test_default_house_routes_are_drivable(pillar_offset_m):
             _drivable(g, plan(g, (x, y0), (x, y1)))
             _drivable(g, plan(g, (x, y1), (x, y0)))
     _drivable(g, plan(g, (16.0, ys[1]), (16.0, ys[2])))  # the benchmark's route 2
+
+
+@pytest.mark.parametrize("pillar_offset_m", [3.5, 1.0], ids=["pillars-by-walls", "pillars-x3-x29"])
+def test_default_house_routes_with_a_start_heading(pillar_offset_m):
+    """The same routes from a cart with a heading (the depot facing +x, an aisle's end facing
+    out of the aisle): the smoothed path leaves the start along the heading and is drivable."""
+    h = default_house(pillar_offset_m)
+    g = OccupancyGrid.from_layout(h)
+    ys = [a[0][1] for a in h.aisles]
+    cases = [((2.0, ys[0]), 0.0, (27.0, y)) for y in ys]
+    cases += [((27.0, y0), 0.0, (27.0, y1)) for y0, y1 in zip(ys[:-1], ys[1:], strict=True)]
+    cases += [((5.0, y1), np.pi, (5.0, y0)) for y0, y1 in zip(ys[:-1], ys[1:], strict=True)]
+    for start, heading, goal in cases:
+        r = plan(g, start, goal, start_heading_rad=heading)
+        _drivable(g, r)
+        assert abs((r.smoothed.heading_rad[0] - heading + np.pi) % (2 * np.pi) - np.pi) < 1e-9
+        assert np.allclose(r.smoothed.xy[0], start) and np.allclose(r.smoothed.xy[-1], goal)
+
+
+def test_no_room_ahead_of_the_start_is_reported(default_grid):
+    with pytest.raises(PlanningError, match="lead-in"):
+        plan(default_grid, (2.0, 0.8), (27.0, 0.8), start_heading_rad=-np.pi / 2)  # facing the wall
