@@ -4,7 +4,8 @@ A record is a sequence of per-step mappings, one per control step, with at least
 ``speed_mps``, the safety gaps (``long_gap_m``, ``long_gap_person_m``, ``long_gap_agv_m``,
 ``gap_person_m``, ``gap_agv_m``, ``gap_crops_m``, ``gap_static_m``), ``cost``, ``contact`` (None or
 a description of the first contact), ``is_success`` and ``cross_track_m``; ``x_m`` and ``y_m`` for
-coverage. :func:`step_record` flattens the env's ``info`` into such a step; a step may also carry
+coverage. An infinite gap (nothing in the path) may be ``inf`` or, in a record read back from
+JSON, ``None``. :func:`step_record` flattens the env's ``info`` into such a step; a step may also carry
 the env's nested ``safety`` / ``cart`` / ``route`` dicts as they are.
 
 Each criterion returns a :class:`Verdict`: ``passed``, the ``reasons`` it failed (empty when it
@@ -109,7 +110,11 @@ class _Rec:
 
     def col(self, key: str, default: float | None = None) -> np.ndarray:
         vals = []
+        is_gap = "gap" in key
         for i, s in enumerate(self.steps):
+            if is_gap and key in s and s[key] is None:
+                vals.append(INF)  # a record written to JSON keeps an infinite gap as null
+                continue
             v = s.get(key, default)
             if v is None:
                 raise ValueError(f"record step {i} has no {key!r}")
