@@ -351,14 +351,26 @@ def _corner_candidates(b: np.ndarray, u1: np.ndarray, u2: np.ndarray, d_max: flo
     if d_max > 0 and need > 0 and 0.7 * need < d_max:
         n = max(n, min(60, int(math.ceil(math.log(0.7 * need / d_max) / math.log(config.spread_ratio))) + 1))
     d = d_max * config.spread_ratio ** np.arange(n)
-    lam = np.asarray(config.handle_ratios)
-    dd, ll = (a.reshape(-1) for a in np.meshgrid(d, lam, indexing="ij"))
-    ctrl = np.empty((len(dd), 4, 2))
-    ctrl[:, 0] = b - dd[:, None] * u1
-    ctrl[:, 1] = b - ((1.0 - ll) * dd)[:, None] * u1
-    ctrl[:, 2] = b + ((1.0 - ll) * dd)[:, None] * u2
-    ctrl[:, 3] = b + dd[:, None] * u2
-    return ctrl, dd
+    lam = np.asarray(config.handle_ratios, dtype=float)
+    ctrl = np.empty((n * len(lam), 4, 2))
+    _fill_ctrl(ctrl, np.asarray(b, dtype=float), np.asarray(u1, dtype=float), np.asarray(u2, dtype=float), d, lam)
+    return ctrl, np.repeat(d, len(lam))
+
+
+@njit(cache=True)
+def _fill_ctrl(ctrl, b, u1, u2, d, lam):  # pragma: no cover - compiled
+    """Control polygons for every (spread, handle ratio), spread-major: P0 = B - d u1,
+    P1 = B - (1 - lam) d u1, P2 = B + (1 - lam) d u2, P3 = B + d u2."""
+    k = 0
+    for dd in d:
+        for ll in lam:
+            h = (1.0 - ll) * dd
+            for j in range(2):
+                ctrl[k, 0, j] = b[j] - dd * u1[j]
+                ctrl[k, 1, j] = b[j] - h * u1[j]
+                ctrl[k, 2, j] = b[j] + h * u2[j]
+                ctrl[k, 3, j] = b[j] + dd * u2[j]
+            k += 1
 
 
 def _choose_corner(
@@ -654,6 +666,7 @@ def _repair(
         i = bad[skip]
         found = None
         n_eval = 0
+        old_links: dict[tuple[int, int], float] = {}
         for _, a, b, mid in _repair_candidates(ctx, pts, caps, i):
             lo, hi = a - 1, a + len(mid)  # the new links are lo .. hi (new indices)
             k0 = max(0, a - 3)
@@ -665,9 +678,11 @@ def _repair(
             strict = range(max(1, lo), min(hi + 1, n_new - 1))
             if not ctx.room_ok(local, local_caps, [k - k0 for k in strict]):
                 continue
+            if (lo, b) not in old_links:
+                old_links[lo, b] = float(ctx.clear.links_min(pts[lo : b + 1], pts[lo + 1 : b + 2], ctx.step).min())
+            need_clear = max(ctx.r_fp, min(ctx.target, old_links[lo, b]))
             link = ctx.clear.links_min(local[lo - k0 : hi - k0], local[lo - k0 + 1 : hi - k0 + 1], ctx.step)
-            old = ctx.clear.links_min(pts[lo : b + 1], pts[lo + 1 : b + 2], ctx.step).min()
-            if link.min() < max(ctx.r_fp, min(ctx.target, old)):
+            if link.min() < need_clear:
                 continue
             new_pts = np.vstack([pts[:a], mid, pts[b + 1 :]])
             new_caps = np.concatenate([caps[:a], np.full(len(mid), np.inf), caps[b + 1 :]])
