@@ -240,6 +240,7 @@ def main() -> None:
                 "expanded": _ratio(ri["expanded_nodes"], rt["expanded_nodes"]),
                 "expanded_norm": _ratio(nrm.expanded_nodes, rt["expanded_nodes"]),
                 "time": _ratio(ti, tt),
+                "time_search": _ratio(statistics.median(i_search), tt),
                 "length_vs_tsm": _ratio(ri["length_m"], ts.length_m),
             })
     print()
@@ -252,6 +253,8 @@ def main() -> None:
     finite = [r["danger"] for r in rows if np.isfinite(r["danger"])]
     print(f"  {'dangerous points':34s} {statistics.mean(finite):+7.1f}%  "
           f"(improved at 0 on {sum(r['danger_zero'] for r in rows)}/{len(rows)} routes; paper: to 0)")
+    print(f"  {'time, improved search alone':34s} {statistics.mean(r['time_search'] for r in rows):+7.1f}%  "
+          f"(median {statistics.median(r['time_search'] for r in rows):+7.1f}%)")
     print(f"  {'expanded nodes, normalised Eq. 2':34s} {statistics.mean(r['expanded_norm'] for r in rows):+7.1f}%")
     print(f"  {'length vs traditional + smoothing':34s} {statistics.mean(r['length_vs_tsm'] for r in rows):+7.1f}%")
     print()
