@@ -56,9 +56,12 @@ class ActorSpec:
     length_m: float = 1.0
     width_m: float = 0.7
     accel_mps2: float = 1.0  # ours: how fast an actor changes speed
+    initial_speed_mps: float = 0.0  # already moving at t = 0 (or at its start time), m/s
 
     def __post_init__(self) -> None:
         problems = []
+        if not (math.isfinite(self.initial_speed_mps) and self.initial_speed_mps >= 0):
+            problems.append(f"initial_speed_mps must be >= 0, got {self.initial_speed_mps}")
         if self.kind not in ACTOR_KINDS:
             problems.append(f"kind {self.kind!r} is not one of {ACTOR_KINDS}")
         if len(self.route) < 1:
@@ -104,6 +107,7 @@ class Actor:
         else:
             self.heading = 0.0
         self._target = s.speed_mps
+        self.speed = s.initial_speed_mps
         self._events = list(s.events)
         self._ev = 0
         self.body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)

@@ -217,3 +217,14 @@ def test_bad_layouts_are_refused_with_every_reason():
 def test_start_inside_a_bed_is_refused():
     with pytest.raises(LayoutError, match="inside bed 'bed0'"):
         GreenhouseEnv(route=[(10.0, 2.0), (20.0, 2.0)])
+
+
+def test_actor_can_start_already_moving():
+    walking = Actor(ActorSpec("person", ((0.0, 0.0), (10.0, 0.0)), 1.2, initial_speed_mps=1.2), 0)
+    standing = Actor(ActorSpec("person", ((0.0, 0.0), (10.0, 0.0)), 1.2), 1)
+    walking.advance(0.0, 0.1)
+    standing.advance(0.0, 0.1)
+    assert walking.x == pytest.approx(0.12) and walking.vx == pytest.approx(1.2)
+    assert standing.x < walking.x
+    with pytest.raises(ValueError, match="initial_speed_mps"):
+        ActorSpec("person", ((0.0, 0.0),), 1.0, initial_speed_mps=-1.0)
