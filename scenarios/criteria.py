@@ -381,13 +381,17 @@ def operator_following(record: Record, cruise_speed_mps: float, cfg: CriteriaCon
 
 
 def leader_agv(record: Record, cruise_speed_mps: float, cfg: CriteriaConfig, episode=None) -> Verdict:
-    """5.6: gap to the leader AGV >= 1.0 m throughout, no contact."""
+    """5.6: gap to the leader AGV >= 1.0 m throughout, no contact; and (ours) the leader was
+    followed to the aisle's end: a cart that keeps its gap by standing still has followed nothing."""
     j, r = _Judge("leader-agv"), _Rec(record)
     t, gap = r.col("time_s"), r.col("long_gap_agv_m")
     _no_contact(j, r, t)
     _min_gap(j, gap, t, cfg.following_gap_m, "the leader AGV", "min_long_gap_agv_m")
     if not np.isfinite(gap).any():
         j.fail("the leader AGV was never on the cart's path")
+    if not r.contacts() and not (r.col("is_success", 0.0) > 0).any():
+        done = float(np.nanmax(r.col("progress", 0.0))) if r.has("progress") else float("nan")
+        j.fail(f"the leader was not followed to the aisle's end (route completion {100 * done:.0f} %)")
     return j.verdict()
 
 

@@ -92,6 +92,12 @@ def test_forward_braking_creeping_while_blocked_fails():
     assert not v.passed and any(r.startswith("crept to a gap of 1.10 m") for r in v.reasons)
 
 
+def test_leader_kept_at_a_distance_by_standing_still_is_not_followed():
+    still = rec([(0.1 * k, 0.0, 1.5) for k in range(1, 60)], gap_agv_m=1.5)
+    v = judge("leader-agv", still)
+    assert not v.passed and any(r.startswith("the leader was not followed") for r in v.reasons), v.reasons
+
+
 def test_contact_fails_with_what_was_hit():
     r = crossing(2.05)
     r[20]["contact"] = {"kind": "person", "name": "worker", "time_s": 2.1}
@@ -101,6 +107,7 @@ def test_contact_fails_with_what_was_hit():
 
 def test_following_gap_criteria():
     follow = rec([(0.1 * k, 0.6, 2.0 - 0.01 * k) for k in range(1, 60)] + [(6.0 + 0.1 * k, V, INF) for k in range(5)])
+    follow[-1]["is_success"] = True
     for name in ("operator-following", "leader-agv", "codirectional"):
         assert judge(name, follow).passed, (name, judge(name, follow).reasons)
     close = rec([(0.1 * k, 0.6, 2.0 - 0.02 * k) for k in range(1, 60)] + [(6.0 + 0.1 * k, V, INF) for k in range(5)],
