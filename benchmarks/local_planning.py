@@ -6,8 +6,9 @@ tracking), with obstacles: a 4 m headland with a tray in the grid, a standing cl
 person crossing ahead; and a 1.6 m aisle with a person walking toward the cart. The drive is
 recorded once, then ``plan`` is timed on the recorded inputs, warm (one planner object across the
 cycles, as the stack uses it) and cold (``reset()`` before every call), in ``--repeats`` passes:
-the first pass and the per-cycle minimum over the passes (which filters out other processes on a
-shared machine) are both printed. Target: median under 2 ms per cycle.
+the wall time of the first pass, the per-cycle minimum wall time over the passes, and the
+per-cycle minimum CPU time of the planning thread (which other processes on a shared machine do
+not inflate) are printed. Target: median under 2 ms per cycle.
 
 Sweep: end states at distance 1-10 m, lateral 0-2 m, heading 0-60 degrees from a straight start,
 end-point and heading errors checked by an independent dense Simpson integration of the returned
@@ -103,25 +104,31 @@ def _closed_loop(scene, cycles: int) -> tuple[list, dict]:
     return inputs, {"candidates": sorted(n_cand), "feasible": feasible, "cycles": len(inputs), "end_x": state.x_m}
 
 
-def _time_cycles(scene, inputs, cold: bool, repeats: int) -> tuple[np.ndarray, np.ndarray]:
-    """Time ``plan`` on the recorded inputs; returns (first pass, per-cycle minimum over repeats) in ms.
+def _time_cycles(scene, inputs, cold: bool, repeats: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Time ``plan`` on the recorded inputs, in ms: wall time of the first pass, per-cycle minimum
+    wall time over the repeats, and per-cycle minimum CPU time of this thread over the repeats.
 
-    The minimum over repeats filters out other processes on a shared machine; both are reported.
+    On a shared machine the wall time includes waiting for a core; the thread's CPU time does not
+    (``time.thread_time``), so it is the figure that says what the planner costs. All are printed.
     """
     grid, ref, _, _ = scene
-    runs = []
+    walls, cpus = [], []
     for _ in range(repeats):
         planner = LatticePlanner()
-        times = []
+        wall, cpu = [], []
         for state, objs in inputs:
             if cold:
                 planner.reset()
+            c0 = time.thread_time()
             t0 = time.perf_counter()
             planner.plan(state, ref, objs, grid)
-            times.append(time.perf_counter() - t0)
-        runs.append(times)
-    arr = np.array(runs) * 1e3
-    return arr[0], arr.min(axis=0)
+            wall.append(time.perf_counter() - t0)
+            cpu.append(time.thread_time() - c0)
+        walls.append(wall)
+        cpus.append(cpu)
+    w = np.array(walls) * 1e3
+    c = np.array(cpus) * 1e3
+    return w[0], w.min(axis=0), c.min(axis=0)
 
 
 def _dense_end(a, b, c, d, sf, n=4001):
@@ -191,7 +198,7 @@ def _sweep(quick: bool):
 
 
 def _row(name, ms):
-    return (f"{name:<42} {len(ms):>6} {np.median(ms):>9.3f} {np.percentile(ms, 95):>9.3f} "
+    return (f"{name:<50} {len(ms):>6} {np.median(ms):>9.3f} {np.percentile(ms, 95):>9.3f} "
             f"{ms.mean():>9.3f} {ms.max():>9.3f}")
 
 
@@ -224,28 +231,31 @@ def main() -> None:
     t_table = (time.perf_counter() - t0) * 1e3
     print(f"spiral warm-start table built in {t_table:.1f} ms (once per planner)\n")
 
-    print(f"{'per planning cycle, ms':<42} {'cycles':>6} {'median':>9} {'p95':>9} {'mean':>9} {'max':>9}")
-    all_first, all_min = [], []
+    print(f"{'per planning cycle, ms':<50} {'cycles':>6} {'median':>9} {'p95':>9} {'mean':>9} {'max':>9}")
+    all_first, all_min, all_cpu = [], [], []
     for name, make in (("headland: tray, clutter, crossing", _headland_scene),
                        ("aisle: oncoming person, stop, go", _aisle_scene)):
         scene = make()
         inputs, info = _closed_loop(scene, args.cycles)
         for cold in (False, True):
-            first, best = _time_cycles(scene, inputs, cold, args.repeats)
+            first, best, cpu = _time_cycles(scene, inputs, cold, args.repeats)
             tag = "cold" if cold else "warm"
-            print(_row(f"{name} ({tag}, 1st pass)", first))
-            print(_row(f"{name} ({tag}, min of {args.repeats})", best))
+            print(_row(f"{name} ({tag}, wall, 1st pass)", first))
+            print(_row(f"{name} ({tag}, wall, min of {args.repeats})", best))
+            print(_row(f"{name} ({tag}, CPU, min of {args.repeats})", cpu))
             if not cold:
                 all_first.append(first)
                 all_min.append(best)
+                all_cpu.append(cpu)
         print(f"    candidates per cycle {info['candidates']}, feasible in {info['feasible']}/{info['cycles']} "
               f"cycles, cart reached x = {info['end_x']:.1f} m")
-    first = np.concatenate(all_first)
-    best = np.concatenate(all_min)
-    for label, arr in (("1st pass", first), (f"per-cycle min of {args.repeats}", best)):
+    print()
+    for label, arrs in (("wall, 1st pass", all_first), (f"wall, per-cycle min of {args.repeats}", all_min),
+                        (f"CPU, per-cycle min of {args.repeats}", all_cpu)):
+        arr = np.concatenate(arrs)
         med = float(np.median(arr))
         verdict = "meets" if med < 2.0 else "MISSES"
-        print(f"all warm cycles, {label}: median {med:.3f} ms, p95 {np.percentile(arr, 95):.3f} ms "
+        print(f"all warm cycles, {label:<28} median {med:7.3f} ms, p95 {np.percentile(arr, 95):7.3f} ms "
               f"-> {verdict} the 2 ms median target")
     print(f"(load average after timing: {os.getloadavg()[0]:.2f}; one small numpy op "
           f"{_calibration_us():.2f} us)")

@@ -143,7 +143,8 @@ class Candidates:
     """Every candidate of one cycle, for plotting and inspection. Shapes (N,) or (N, P).
 
     Row ``i = h * n_offsets + j`` is horizon ``h``, offset ``j``. Sampled rows (spiral then its
-    extension) are NaN for candidates that did not converge. ``cost`` is inf where infeasible.
+    extension) are NaN for candidates that did not converge. Collision flags are computed for the
+    valid candidates (converged, within the curvature bound) only; ``cost`` is inf where infeasible.
     """
 
     offsets_m: np.ndarray
@@ -378,11 +379,24 @@ class LatticePlanner:
         bad = ~conv
         X[bad] = Y[bad] = Hd[bad] = K[bad] = S[bad] = np.nan
 
-        # collision check (Fig 8)
-        col_static, first_static, col_obj, first_obj, first_standing = self._collisions(
-            X, Y, Hd, S, conv, v, objects, grid, (state.x_m, state.y_m))
-
+        # collision check (Fig 8), on the valid candidates only: the others are not candidates
         valid = conv & within
+        n_all = len(goals)
+        col_static = np.zeros(n_all, dtype=bool)
+        col_obj = np.zeros(n_all, dtype=bool)
+        first_static = np.full(n_all, np.inf)
+        first_obj = np.full(n_all, np.inf)
+        first_standing = (np.zeros((n_all, 0)), np.zeros(0, dtype=np.intp))
+        idx = np.flatnonzero(valid)
+        if len(idx):
+            sub = slice(None) if len(idx) == n_all else idx
+            cst, fst, cob, fob, (fsk, owner_k) = self._collisions(
+                X[sub], Y[sub], Hd[sub], S[sub], np.ones(len(idx), dtype=bool), v, objects, grid,
+                (state.x_m, state.y_m))
+            col_static[idx], first_static[idx], col_obj[idx], first_obj[idx] = cst, fst, cob, fob
+            fs_all = np.full((n_all, fsk.shape[1]), np.inf)
+            fs_all[idx] = fsk
+            first_standing = (fs_all, owner_k)
         collides = col_static | col_obj
         feasible = valid & ~collides
         first_contact = np.minimum(first_static, first_obj)
