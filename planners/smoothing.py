@@ -95,8 +95,11 @@ class SmoothingConfig:
     #: U-turn templates: step (m) and reach beyond the replaced anchors (m) of the turn's far side.
     uturn_step_m: float = 0.2
     uturn_reach_m: float = 2.0
-    #: most candidate repairs whose curves are evaluated per infeasible corner.
+    #: most candidate repairs whose curves are evaluated per infeasible corner, and per call.
     repair_max_evaluations: int = 40
+    repair_max_total_evaluations: int = 120
+    #: most candidate repairs given the quick room test per call (bounds the time).
+    repair_max_checks: int = 1500
 
     def __post_init__(self) -> None:
         if self.safety_margin_m < 0 or self.corner_allowance_m < 0:
@@ -392,6 +395,10 @@ def _choose_corner(
     circles at the sampled poses, the reference point's clearance, and the straight approach to
     P0 and departure from P3, where the body sticks out over the corner (front on the way in,
     rear on the way out); they move with the spread (ours). Compiled (:func:`_corner_kernel`)."""
+    if float(u1 @ u2) < math.cos(math.radians(170.0)):
+        # (nearly) a reversal: the candidates fold back into a cusp (a spread of tens of metres
+        # would be needed for the curvature limit); a U-turn needs two corners (see _repair)
+        return _Corner(np.repeat(b[None, :], 4, axis=0), math.inf, False)
     ctrl, _ = _corner_candidates(b, u1, u2, d_max, config, need)
     tau, t_in, t_out, offsets, radius = _corner_samples(vehicle, config)
     peak = np.empty(len(ctrl))
@@ -411,7 +418,8 @@ def _corner_samples(vehicle: VehicleGeometry, config: SmoothingConfig) -> tuple:
     key = (vehicle, config.curve_samples, config.footprint_circles)
     if key not in _SAMPLES:
         offsets, radius = vehicle.footprint_circles(config.footprint_circles)
-        _SAMPLES[key] = (np.linspace(0.0, 1.0, config.curve_samples),
+        # tau = 1/2 too: a symmetric corner is most curved in its middle or at its ends
+        _SAMPLES[key] = (np.unique(np.r_[np.linspace(0.0, 1.0, config.curve_samples), 0.5]),
                          np.linspace(0.0, vehicle.front_from_rear_axle_m, 6)[::-1].copy(),
                          np.linspace(0.0, vehicle.rear_overhang_m, 3), offsets, float(radius))
     return _SAMPLES[key]
@@ -656,10 +664,15 @@ def _repair(
     limit needs and feasible curves (curvature and footprint, as always), and the corners one
     further, whose shares change, are no worse than before. Vertices with a
     spread cap (the coverage route's run ends) are never replaced. Repeats while corners get
-    repaired; what is left is reported as before.
+    repaired, within a budget of candidates (``repair_max_checks``, ``repair_max_evaluations``
+    per corner, ``repair_max_total_evaluations``); what is left is reported as before.
     """
+    cfg = ctx.config
     skip = 0
+    checks = evals = 0
     for _ in range(4 * len(pts)):
+        if checks >= cfg.repair_max_checks or evals >= cfg.repair_max_total_evaluations:
+            break  # the time budget is spent: what is left stays reported
         bad = [i for i in sorted(corners) if not corners[i].feasible]
         if len(bad) <= skip:
             break
@@ -668,6 +681,9 @@ def _repair(
         n_eval = 0
         old_links: dict[tuple[int, int], float] = {}
         for _, a, b, mid in _repair_candidates(ctx, pts, caps, i):
+            checks += 1
+            if checks > cfg.repair_max_checks:
+                break
             lo, hi = a - 1, a + len(mid)  # the new links are lo .. hi (new indices)
             k0 = max(0, a - 3)
             local = np.vstack([pts[k0:a], mid, pts[b + 1 : b + 4]])
@@ -695,7 +711,8 @@ def _repair(
                 found = (new_pts, new_caps)
                 break
             n_eval += 1
-            if n_eval >= ctx.config.repair_max_evaluations:
+            evals += 1
+            if n_eval >= cfg.repair_max_evaluations or evals >= cfg.repair_max_total_evaluations:
                 break
         if found is None:
             skip += 1  # leave this one, try the next
@@ -726,6 +743,9 @@ def _repair_candidates(ctx: _Ctx, pts: np.ndarray, caps: np.ndarray, i: int) -> 
             (xi, yi), (xo, yo) = pts[a - 1].tolist(), pts[b + 1].tolist()
             base = float(seg_len.sum() - seg_len[a - 1 : b + 1].sum())
             for mid in mids:
+                chain = np.vstack([pts[a - 1], mid, pts[b + 1]])
+                if np.hypot(*np.diff(chain, axis=0).T).min() < 1e-6:
+                    continue  # a degenerate option (two vertices in one place)
                 q = mid.tolist()
                 length = math.hypot(q[0][0] - xi, q[0][1] - yi) + math.hypot(xo - q[-1][0], yo - q[-1][1])
                 if len(q) == 2:
@@ -742,8 +762,8 @@ def _window_options(pts: np.ndarray, u: np.ndarray, seg_len: np.ndarray, a: int,
     options: list[np.ndarray] = []
     if abs(swept) < math.radians(150.0) or on_entry_line:
         options += _vertex_options(pts, u, seg_len, a, b, cfg, on_entry_line)
-    if abs(swept) > math.radians(100.0) and not on_entry_line:
-        options += _uturn_options(pts, u, a, b, cfg)
+    if abs(swept) > math.radians(100.0):
+        options += _uturn_options(pts, u, a, b, cfg, on_entry_line)
     if abs(swept) < math.radians(30.0) and a < b:
         options += _jog_options(pts, u, a, b, cfg, on_entry_line)
     return options
@@ -789,12 +809,16 @@ def _vertex_options(pts: np.ndarray, u: np.ndarray, seg_len: np.ndarray, a: int,
     return options
 
 
-def _uturn_options(pts: np.ndarray, u: np.ndarray, a: int, b: int, cfg: SmoothingConfig) -> list[np.ndarray]:
+def _uturn_options(pts: np.ndarray, u: np.ndarray, a: int, b: int, cfg: SmoothingConfig,
+                   on_entry_line: bool = False) -> list[np.ndarray]:
     """(b): rectangular U-turns about an axis: across the entry-exit line, the bisector of the
-    entry and exit directions, or the straight run before or after the window."""
+    entry and exit directions, or the straight run before or after the window (only the line
+    into the window with ``on_entry_line``)."""
     p_in, p_out = pts[a - 1], pts[b + 1]
     u_in, u_out = u[a - 1], u[b]
     step, reach = cfg.uturn_step_m, cfg.uturn_reach_m
+    if on_entry_line:
+        return _depths(pts, u_in, a, b, p_in, p_out, step, reach)
     axes = []
     v = p_out - p_in
     if np.hypot(*v) > 1e-9:
@@ -813,11 +837,17 @@ def _uturn_options(pts: np.ndarray, u: np.ndarray, a: int, b: int, cfg: Smoothin
     for ax in axes:
         if ax @ u_in <= 0.0 or ax @ u_out >= 0.0:
             continue
-        far = float((pts[a : b + 1] @ ax).max())
-        c_lo = max(p_in @ ax + step, p_out @ ax + step, far - reach)
-        for c in np.arange(c_lo, far + reach + 1e-9, step):
-            options.append(np.array([p_in + (c - p_in @ ax) * ax, p_out + (c - p_out @ ax) * ax]))
+        options += _depths(pts, ax, a, b, p_in, p_out, step, reach)
     return options
+
+
+def _depths(pts: np.ndarray, ax: np.ndarray, a: int, b: int, p_in: np.ndarray, p_out: np.ndarray, step: float,
+            reach: float) -> list[np.ndarray]:
+    """Vertex pairs at each depth along ``ax`` within ``reach`` of the window's farthest anchor."""
+    far = float((pts[a : b + 1] @ ax).max())
+    c_lo = max(p_in @ ax + step, p_out @ ax + step, far - reach)
+    return [np.array([p_in + (c - p_in @ ax) * ax, p_out + (c - p_out @ ax) * ax])
+            for c in np.arange(c_lo, far + reach + 1e-9, step)]
 
 
 def _share(length: float, mine: float, other: float, other_is_end: bool) -> float:
