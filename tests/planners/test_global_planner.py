@@ -168,3 +168,11 @@ def test_default_house_routes_with_a_start_heading(pillar_offset_m):
 def test_no_room_ahead_of_the_start_is_reported(default_grid):
     with pytest.raises(PlanningError, match="lead-in"):
         plan(default_grid, (2.0, 0.8), (27.0, 0.8), start_heading_rad=-np.pi / 2)  # facing the wall
+
+
+def test_a_reversal_in_an_aisle_is_reported(default_grid):
+    """Facing away from the goal in a 1.6 m aisle: no forward path turns round there; the cusp
+    is reported as an infeasible corner, never passed off as a smooth path."""
+    r = plan(default_grid, (10.0, 3.4), (20.0, 3.4), start_heading_rad=np.pi)
+    assert r.smoothing.infeasible_corners >= 1
+    assert r.smoothing.peak_curvature_per_m > V.max_curvature_per_m
