@@ -625,9 +625,14 @@ class _Ctx:
         return u, d_max, need
 
     def corners(self, pts: np.ndarray, caps: np.ndarray, which, stop_at_bad: bool = False) -> dict[int, _Corner]:
-        u, d_max, need = self.geometry(pts, caps)
-        link_clear = self.clear.links_min(pts[:-1], pts[1:], self.step)
+        which = list(which)
         out: dict[int, _Corner] = {}
+        if not which:
+            return out
+        u, d_max, need = self.geometry(pts, caps)
+        lo, hi = min(which) - 1, max(which) + 1  # only the links these corners touch
+        link_clear = np.full(len(pts) - 1, np.inf)
+        link_clear[lo:hi] = self.clear.links_min(pts[lo:hi], pts[lo + 1 : hi + 1], self.step)
         for i in which:
             ref = min(self.target, link_clear[i - 1], link_clear[i])
             c = _choose_corner(self.clear, pts[i], u[i - 1], u[i], d_max[i], ref, self.k_max, self.vehicle,
@@ -743,14 +748,13 @@ def _repair_candidates(ctx: _Ctx, pts: np.ndarray, caps: np.ndarray, i: int) -> 
             (xi, yi), (xo, yo) = pts[a - 1].tolist(), pts[b + 1].tolist()
             base = float(seg_len.sum() - seg_len[a - 1 : b + 1].sum())
             for mid in mids:
-                chain = np.vstack([pts[a - 1], mid, pts[b + 1]])
-                if np.hypot(*np.diff(chain, axis=0).T).min() < 1e-6:
-                    continue  # a degenerate option (two vertices in one place)
                 q = mid.tolist()
-                length = math.hypot(q[0][0] - xi, q[0][1] - yi) + math.hypot(xo - q[-1][0], yo - q[-1][1])
+                legs = [math.hypot(q[0][0] - xi, q[0][1] - yi), math.hypot(xo - q[-1][0], yo - q[-1][1])]
                 if len(q) == 2:
-                    length += math.hypot(q[1][0] - q[0][0], q[1][1] - q[0][1])
-                out.append((base + length, a, b, mid))
+                    legs.append(math.hypot(q[1][0] - q[0][0], q[1][1] - q[0][1]))
+                if min(legs) < 1e-6:
+                    continue  # a degenerate option (two vertices in one place)
+                out.append((base + sum(legs), a, b, mid))
     out.sort(key=lambda r: r[0])
     return out
 
