@@ -25,9 +25,10 @@ from dataclasses import replace
 
 import numpy as np
 
-from planners.astar import AStarConfig, PlanningError, prepare
+from planners.astar import AStarConfig, PlanningError, astar, prepare
 from planners.global_planner import GlobalPlannerConfig, plan
 from planners.grid import OccupancyGrid
+from planners.smoothing import smooth
 from planners.types import VehicleGeometry
 
 PAPER = {"length": -6.3, "turning": -65.3, "danger": -100.0, "expanded": -16.9, "time": -38.7}
@@ -262,16 +263,29 @@ def main() -> None:
         f"{k}: {1e3 * v:.1f} ms" for k, v in list(grid_times.items())[:3]) + ", ...")
     layout = make_layout()
     grid = OccupancyGrid.from_layout(layout)
+    space0 = prepare(grid, vehicle.half_width_m)
     start, goal = routes(layout)[0]
     t0 = time.perf_counter()
     for _ in range(args.repeat):
         plan(grid, start, goal, "improved", cfg, vehicle)
     cold = (time.perf_counter() - t0) / args.repeat
     med = statistics.median(default_timings)
-    print(f"Default house, improved A* + smoothing: median {1e3 * med:.2f} ms over its routes with a "
+    print(f"Default house, improved A* + smoothing: median wall {1e3 * med:.2f} ms over its routes with a "
           f"prepared grid (target 5 ms: {'met' if med < 0.005 else 'NOT met'}); "
           f"route 0 with grid preparation inside plan(): {1e3 * cold:.2f} ms")
-    print("  per route (median): " + "; ".join(
+    cpu = []
+    for start_k, goal_k in routes(layout):  # thread CPU time: robust to other load on the machine
+        ts = []
+        for _ in range(args.repeat):
+            c0 = time.thread_time()
+            res = astar(grid, start_k, goal_k, cfg.astar, vehicle, space0)
+            smooth(grid, res.xy_m, vehicle, cfg.smoothing)
+            ts.append(time.thread_time() - c0)
+        cpu.append(statistics.median(ts))
+    print(f"  thread CPU time, improved A* + smoothing: median {1e3 * statistics.median(cpu):.2f} ms over the routes "
+          f"({', '.join(f'{1e3 * c:.2f}' for c in cpu)} ms; target 5 ms: "
+          f"{'met' if statistics.median(cpu) < 0.005 else 'NOT met'})")
+    print("  per route (median wall): " + "; ".join(
         f"route {k}: {1e3 * t_tot:.2f} ms (A* {1e3 * t_s:.2f} + smoothing {1e3 * (t_tot - t_s):.2f})"
         for k, t_s, t_tot in default_split))
     print(f"Reference solvers on the default house's inflated grid, route 0 (grid {grid.shape[1]} x {grid.shape[0]}):")
