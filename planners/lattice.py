@@ -6,7 +6,12 @@ Paper section 3.2 as SPEC.md ("Local planning") reads it. Each control cycle
 1. Projects the cart onto the reference (the smoothed global path, resampled at ~0.1 m).
 2. Samples end states (Algorithm 1): a centre state on the reference ``d_horizon`` ahead, with
    ``d_horizon = clip(v T_h, d_min, d_max)`` (ours; the paper says only "related to the current
-   vehicle speed") and optionally more horizons, multiples of it (ours); lateral offsets
+   vehicle speed") and optionally more horizons, multiples of it (ours). Where the reference turns
+   tighter than the turning curvature of :mod:`planners.speed` (a 5 m radius), the longest horizon
+   spans at most ``max_horizon_turn_rad`` (15 deg) of the reference's turn, never less than
+   ``min_turn_horizon_m`` (ours): a spiral to an end state far round a headland U-turn spreads the
+   turn over its length and so cuts inside it, and in a 90-degree corner into an aisle it
+   straightens early and enters the aisle at an angle, nose toward the far bed. Lateral offsets
    ``delta_j = -(L_width - V_width)/2 + (L_width - V_width) j / (n_l - 1)`` (SPEC.md reads the
    printed ``i/(n_vl - 1)`` as ``j``); end pose = centre shifted by delta along
    (-sin phi, cos phi); end heading = the reference's; end curvature ``k_c / (1 - k_c delta)``
@@ -32,7 +37,9 @@ Paper section 3.2 as SPEC.md ("Local planning") reads it. Each control cycle
    (3 s, ours), a standing one along the whole candidate. Contact (a circle overlapping) always
    counts; inside a margin, a candidate counts as colliding only where it goes deeper into it
    than the cart's deepest circle already is (plus ``margin_tolerance_m``, ours): a cart that
-   finds itself inside a margin may drive out of it instead of being blocked for good.
+   finds itself inside a margin may drive out of it instead of being blocked for good. Against
+   the map, whose clearance errs on the safe side by up to half a cell and whose circles
+   circumscribe the body, the same holds for a cart whose circles already overlap it (ours).
 6. Cost (Eq. 15-18): ``J = 0.3 Cs + 0.3 Cr + 0.4 Ce``; ``Cs(i) = sum_k fd_k g(i - k)``,
    ``g(j) = exp(-j^2 / (2 sigma^2)) / (sqrt(2 pi) sigma)`` with sigma = 2.5 *candidates* (SPEC.md's
    reading of drho), summed over the candidates of the same horizon (ours); ``Cr = int k^2 ds``
@@ -91,6 +98,9 @@ class LatticeConfig:
     min_horizon_m: float = 4.0  # d_min (ours)
     max_horizon_m: float = 10.0  # d_max (ours)
     horizon_factors: tuple[float, ...] = (1.0, 1.5, 2.0)  # several horizons (ours)
+    max_horizon_turn_rad: float | None = math.radians(15.0)  # (ours) the reference turns at most this much
+    # within the longest horizon; None: no bound (see the module docstring, step 2)
+    min_turn_horizon_m: float = 1.0  # (ours) no horizon shorter than this, however sharp the turn
     max_lattice_curvature_per_m: float = 1.0 / 8.0  # Table 4 k_max
     lane_width_m: float | None = None  # fixed L_width; None: measured from the clearance map (ours)
     offset_vehicle_width_m: float | None = None  # V_width of Algorithm 1; None: the collision check's
@@ -134,6 +144,10 @@ class LatticeConfig:
         if self.cost_normalisation not in ("scale", "set_max"):
             raise ValueError(f"LatticeConfig.cost_normalisation must be 'scale' or 'set_max', "
                              f"got {self.cost_normalisation!r}")
+        if self.max_horizon_turn_rad is not None and not self.max_horizon_turn_rad > 0:
+            raise ValueError(f"LatticeConfig.max_horizon_turn_rad must be > 0 or None, got {self.max_horizon_turn_rad}")
+        if not 0 < self.min_turn_horizon_m <= self.min_horizon_m:
+            raise ValueError("LatticeConfig: need 0 < min_turn_horizon_m <= min_horizon_m")
         if self.footprint_circles < 1 or self.extension_samples < 2:
             raise ValueError("LatticeConfig: footprint_circles >= 1 and extension_samples >= 2")
 
@@ -293,6 +307,25 @@ class LatticePlanner:
         v = lo + (self._ref_table[idx] - lo) * t
         return v[..., 0], v[..., 1], v[..., 2], v[..., 3]
 
+    def _turn_horizon(self, s0: float, d_max: float) -> float:
+        """The longest d <= d_max over which the reference's heading stays within
+        ``max_horizon_turn_rad`` of its heading at ``s0``, where the reference turns tighter than
+        the speed limiter's turning curvature (ours; d_max otherwise or when unbounded)."""
+        lim = self.config.max_horizon_turn_rad
+        if lim is None:
+            return d_max
+        sq = s0 + np.linspace(0.0, d_max, 41)
+        _x, _y, h, k = self._interp(sq)
+        if np.abs(k).max() <= self.config.speed.turning_curvature_per_m:
+            return d_max  # a gentle curve (radius >= 5 m): the spirals follow it closely
+        over = np.flatnonzero(np.abs(h - h[0]) > lim)
+        if not len(over):
+            return d_max
+        i = int(over[0])  # interpolate the crossing between samples i - 1 and i
+        h0, h1 = abs(h[i - 1] - h[0]), abs(h[i] - h[0])
+        u = (lim - h0) / (h1 - h0) if h1 > h0 else 0.0
+        return float(sq[i - 1] + u * (sq[i] - sq[i - 1]) - s0)
+
     # ------------------------------------------------------------------ the cycle
     def plan(
         self,
@@ -317,7 +350,11 @@ class LatticePlanner:
             return LocalPlan(None, None, speed, Candidates.empty(), False, "end of reference reached",
                              0.0, s0, d_h)
 
-        horizons = np.minimum(d_h * np.asarray(cfg.horizon_factors, dtype=float), remaining)
+        factors = np.asarray(cfg.horizon_factors, dtype=float)
+        d_turn = self._turn_horizon(s0, float(d_h * factors.max()))
+        if d_turn < d_h * factors.max():  # the reference turns: shrink every horizon alike (ours)
+            d_h = max(d_turn / factors.max(), cfg.min_turn_horizon_m)
+        horizons = np.minimum(np.minimum(d_h * factors, max(d_turn, cfg.min_turn_horizon_m)), remaining)
         n_h, n_l = len(horizons), cfg.n_offsets
         s_c = s0 + horizons
         # one lookup for the centres (H, 1), the spans (H, 12) and the extensions (H, E)
@@ -520,8 +557,12 @@ class LatticePlanner:
             clear = self._clearance(grid, fx, fy)
             # into the margin: only deeper than where the cart already is (ours); contact always
             depth = (r + cfg.static_margin_m) - clear  # (N, P, C)
-            allowed = np.maximum(depth[:, :1, :].max(axis=2, keepdims=True), 0.0) + cfg.margin_tolerance_m
-            hit = ((clear < r) | (depth > allowed)).any(axis=2) & conv[:, None]
+            start_depth = depth[:, :1, :].max(axis=2, keepdims=True)
+            allowed = np.maximum(start_depth, 0.0) + cfg.margin_tolerance_m
+            # a cart whose circles already overlap the (conservative) map may drive out of it,
+            # never deeper (ours); otherwise contact always counts
+            contact = (clear < r) & (start_depth <= cfg.static_margin_m)
+            hit = (contact | (depth > allowed)).any(axis=2) & conv[:, None]
             col_static = hit.any(axis=1)
             first_static = np.where(hit, s_safe, np.inf).min(axis=1)
         else:

@@ -4,7 +4,10 @@ Eq. 14: ``v_max = min(v_maxl, v_motor, v_length)`` with (Table 3, as SPEC.md rea
 
 - ``v_maxl``, the task cap: the cruise speed (4 km/h, section 5), or 2 km/h (Table 4's v_max,
   section 3.2.1) while turning, avoiding, or with an object within Ds = 2.0 m (Table 4) along the
-  path ("slow", or "follow" when that object moves ahead of the cart in the same direction);
+  path ("slow", or "follow" when that object moves ahead of the cart in the same direction). The
+  trigger (ours) tests the gap one reaction time ahead, ``gap - (v_c + c) t_r <= Ds`` (``c`` the
+  object's closing speed): the command acts over the next control period, so a test on the gap
+  now would begin the deceleration up to one period (0.11 m at cruise) after the 2.0 m mark;
 - ``v_motor``, the motor's dynamic window ``[v_c - v_b dt, v_c + v_a dt]``: the limit never asks
   for more than ``v_c + v_a dt``; when it asks for less than ``v_c - v_b dt`` (service braking
   cannot do it) the reason is "emergency" and the deceleration to use is the emergency brake's;
@@ -25,8 +28,11 @@ The longitudinal gap (SPEC.md "Distances"): along the cart's path, from its fron
 nearest point of an object that is in, or is predicted (at constant velocity, ours) to enter, the
 corridor the footprint sweeps (half the cart's width plus a margin either side of the path). A
 crossing person's gap is the distance along the path to where their footprint first meets the
-corridor. Objects are covered by circles (a person: one; a box: a row of circles of half its width
-along its length, ends exact, ours).
+corridor: a circle moving deeper into the corridor sweeps it over ``[s - r, s + r]`` along the path
+(``s`` its projection), so its gap is to ``s - r`` (the env's reading, a crossing person's near
+edge); a circle that stands or moves out meets the corridor only where it overlaps it (ours).
+Objects are covered by circles (a person: one; a box: a row of circles of half its width along its
+length, ends exact, ours).
 
 Frames: world frame; paths start at the cart's rear-axle centre (the reference point).
 """
@@ -225,7 +231,12 @@ def longitudinal_gaps(
     r = radii[:, None]
     excess = np.maximum(np.abs(lat) - half_w, 0.0)
     inside = (excess < r) & ~before_start & ~past_end
-    entry_s = s_proj - np.sqrt(np.maximum(r * r - excess * excess, 0.0))
+    # where the footprint meets the corridor: a circle moving deeper into it (crossing) sweeps the
+    # corridor over [s - r, s + r], so its near edge s - r (the env's reading); a circle that stays
+    # put or moves out meets it only where it overlaps the corridor (ours)
+    v_lat = -vel[:, None, 0] * ti_y + vel[:, None, 1] * ti_x  # (C, T)
+    crossing = lat * v_lat < 0.0
+    entry_s = s_proj - np.where(crossing, r, np.sqrt(np.maximum(r * r - excess * excess, 0.0)))
     front = geometry.front_from_rear_axle_m
     # an object's circle entirely behind the bumper (beside or behind the cart) is not ahead
     inside &= s_proj + r > front
@@ -303,7 +314,7 @@ class SpeedLimiter:
         if path is not None:
             near = path.s_m <= cfg.turn_lookahead_m
             k_ahead = max(k_ahead, float(np.max(np.abs(path.curvature_per_m[near]))))
-        terms = [self._task_cap(gaps, k_ahead, lateral_offset_m)]
+        terms = [self._task_cap(gaps, k_ahead, lateral_offset_m, v_c)]
         if k_ahead > 1e-9:  # the yaw-rate cap (ours)
             terms.append((cfg.max_yaw_rate_radps / k_ahead, SpeedReason.TURNING, "turning: yaw-rate cap",
                           gaps.nearest_gap_m, gaps.nearest))
@@ -324,7 +335,7 @@ class SpeedLimiter:
             detail = f"{detail}; every candidate collides"
         return SpeedLimit(float(v), reason, detail, float(gap), decel, obj)
 
-    def _task_cap(self, gaps: ObjectGaps, k_ahead: float, lateral_offset_m: float) -> _Term:
+    def _task_cap(self, gaps: ObjectGaps, k_ahead: float, lateral_offset_m: float, v_c: float) -> _Term:
         """v_maxl: cruise, or the cautious cap while turning, avoiding, slowing or following."""
         cfg = self.config
         v_task, reason, detail = cfg.cruise_speed_mps, SpeedReason.CRUISE, "cruise"
@@ -334,7 +345,12 @@ class SpeedLimiter:
             v_task, reason = cfg.cautious_speed_mps, SpeedReason.AVOIDING
             detail = f"avoiding: offset {lateral_offset_m:+.2f} m"
         near_i, near_gap = gaps.nearest, gaps.nearest_gap_m
-        if near_i is not None and near_gap <= cfg.slow_down_distance_m:
+        # the trigger looks one reaction time ahead (ours): the command acts during the next
+        # control period, in which the gap closes by the cart's speed plus the object's closing speed
+        if near_i is not None:
+            closing = v_c + float(gaps.closing_speed_mps[near_i])
+            predicted = near_gap - closing * cfg.reaction_time_s
+        if near_i is not None and predicted <= cfg.slow_down_distance_m:
             v_task = cfg.cautious_speed_mps
             if gaps.along_speed_mps[near_i] > cfg.leader_speed_mps and gaps.entry_time_s[near_i] == 0:
                 reason, detail = SpeedReason.FOLLOW, f"follow: leader at {near_gap:.2f} m"
