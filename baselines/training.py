@@ -285,6 +285,30 @@ def _eval_summary(ev) -> dict[str, Any]:
     return {"final": one(n - 1), "best": one(best), "n_evaluations": n}
 
 
+def _interrupt_signals():
+    """Ctrl-C (SIGINT) and SIGTERM both raise KeyboardInterrupt during learning, so either saves the run.
+
+    A shell starts background jobs with SIGINT ignored (``python train.py ... &``), which would make
+    ``kill -INT`` do nothing; this re-enables it. Returns the function that restores the old handlers.
+    """
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
+
+    def stop(signum, frame):
+        raise KeyboardInterrupt
+
+    old = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+
+    def restore() -> None:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+
+    return restore
+
+
 def train(args: TrainArgs, extra_callbacks: list | None = None) -> Path:
     """Run (or resume) one training; returns the run folder. Ctrl-C saves a checkpoint and the final model."""
     from stable_baselines3.common.vec_env import VecNormalize
@@ -347,6 +371,7 @@ def train(args: TrainArgs, extra_callbacks: list | None = None) -> Path:
     remaining = max(0, n_timesteps - model.num_timesteps)
     t0 = time.perf_counter()
     interrupted = False
+    restore = _interrupt_signals()
     try:
         model.learn(
             total_timesteps=remaining,
@@ -359,6 +384,8 @@ def train(args: TrainArgs, extra_callbacks: list | None = None) -> Path:
         interrupted = True
         p = save_checkpoint(model, run_dir, args.algo)
         print(f"\ninterrupted at {model.num_timesteps} steps: saved {p}; continue with --resume {run_dir}")
+    finally:
+        restore()
     wall_s = time.perf_counter() - t0
     save_with_stats(model, run_dir / "final_model.zip")
     record = {

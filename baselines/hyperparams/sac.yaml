@@ -6,7 +6,7 @@
 # hundred KB and the gradient steps affordable on a 2-core CPU.
 
 mix:
-  n_timesteps: 100000
+  n_timesteps: 60000
   n_envs: 1
   policy: MlpPolicy
   normalize: {norm_obs: true, norm_reward: false, clip_obs: 10.0}
@@ -16,10 +16,11 @@ mix:
   batch_size: 256
   tau: 0.01
   gamma: 0.99
-  train_freq: 1
-  gradient_steps: 1
+  train_freq: 16         # 16 steps per noise draw (gSDE) and 16 gradient steps after them
+  gradient_steps: 16
   ent_coef: auto
-  policy_kwargs: {net_arch: [64, 64]}
+  use_sde: true          # smooth state-dependent exploration (see ppo.yaml on the jerk terms)
+  policy_kwargs: {net_arch: [64, 64], log_std_init: -3.0}
 
 GreenSpray/Greenhouse-v0:
   n_timesteps: 50000
@@ -32,10 +33,11 @@ GreenSpray/Greenhouse-v0:
   batch_size: 256
   tau: 0.01
   gamma: 0.99
-  train_freq: 1
-  gradient_steps: 1
+  train_freq: 16         # 16 steps per noise draw (gSDE) and 16 gradient steps after them
+  gradient_steps: 16
   ent_coef: auto
-  policy_kwargs: {net_arch: [64, 64]}
+  use_sde: true          # smooth state-dependent exploration (see ppo.yaml on the jerk terms)
+  policy_kwargs: {net_arch: [64, 64], log_std_init: -3.0}
 
 default:
   n_timesteps: 100000
@@ -48,7 +50,8 @@ default:
   batch_size: 256
   tau: 0.01
   gamma: 0.99
-  train_freq: 1
-  gradient_steps: 1
+  train_freq: 16         # 16 steps per noise draw (gSDE) and 16 gradient steps after them
+  gradient_steps: 16
   ent_coef: auto
-  policy_kwargs: {net_arch: [64, 64]}
+  use_sde: true          # smooth state-dependent exploration (see ppo.yaml on the jerk terms)
+  policy_kwargs: {net_arch: [64, 64], log_std_init: -3.0}

@@ -1,6 +1,8 @@
 """train.py end to end on a few thousand steps: the run folder, --resume, Ctrl-C, reloading a model."""
 
 import json
+import os
+import signal
 
 import numpy as np
 import pytest
@@ -96,21 +98,23 @@ def test_saved_model_reloads_and_acts_identically(ppo_run):
 
 
 class _Interrupt(BaseCallback):
-    def __init__(self, at_steps: int):
+    """Signals this process at a given step, as Ctrl-C (SIGINT) or a scheduler's SIGTERM would."""
+
+    def __init__(self, at_steps: int, sig: int):
         super().__init__()
-        self.at_steps = at_steps
+        self.at_steps, self.sig = at_steps, sig
 
     def _on_step(self) -> bool:
-        if self.num_timesteps >= self.at_steps:
-            raise KeyboardInterrupt
+        if self.num_timesteps == self.at_steps:
+            os.kill(os.getpid(), self.sig)
         return True
 
 
-def test_ctrl_c_saves_and_sac_resumes_with_its_replay_buffer(tmp_path):
+def test_interrupt_saves_and_sac_resumes_with_its_replay_buffer(tmp_path):
     args = TrainArgs(algo="sac", env=ENV, seed=1, n_timesteps=600, n_envs=1, runs_dir=str(tmp_path),
                      eval_every=10_000, n_eval_episodes=1, checkpoint_every=10_000, progress_bar=False, verbose=0,
                      extra={"learning_starts": 100, "batch_size": 64})  # fmt: skip
-    run_dir = train.train(args, extra_callbacks=[_Interrupt(300)])
+    run_dir = train.train(args, extra_callbacks=[_Interrupt(300, signal.SIGTERM)])
     rec = json.loads((run_dir / "train_record.json").read_text())
     assert rec["interrupted"] and rec["timesteps"] == 300
     assert (run_dir / "final_model.zip").is_file()
@@ -118,7 +122,8 @@ def test_ctrl_c_saves_and_sac_resumes_with_its_replay_buffer(tmp_path):
     assert (run_dir / "checkpoints" / "sac_vecnormalize_300_steps.pkl").is_file()
     train.train(TrainArgs(**{**vars(args), "resume": "latest"}))
     rec = json.loads((run_dir / "train_record.json").read_text())
-    assert rec["timesteps"] == 600 and not rec["interrupted"]
+    assert rec["timesteps"] >= 600 and not rec["interrupted"]  # SAC collects train_freq (16) steps at a time
+    assert rec["timesteps_this_session"] == rec["timesteps"] - 300
 
 
 def test_hyperparams_are_keyed_by_env_id_with_a_default():

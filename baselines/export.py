@@ -1,0 +1,112 @@
+"""Ship a trained run into ``baselines/models/``, and draw the learning curves of runs.
+
+    python -m baselines.export runs/mix__ppo__0__1797217393 --name ppo_mix_seed0
+    python -m baselines.export --curves runs/mix__ppo__0__* runs/mix__sac__0__*
+
+A shipped model is ``NAME.zip`` (the run's best model by the held-out evaluation), its observation
+statistics ``NAME.obs_norm.json`` and its training record ``NAME.json`` (the exact command, steps,
+wall time, seed, hyperparameters, every evaluation), so ``evaluate.py --policy ppo:NAME.zip``
+needs no training.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+MODELS_DIR = Path(__file__).resolve().parent / "models"
+
+
+def evaluations(run_dir: Path) -> dict[str, np.ndarray]:
+    """The run's held-out evaluations: timesteps, mean reward, success rate (per evaluation)."""
+    d = np.load(Path(run_dir) / "eval" / "evaluations.npz")
+    out = {"timesteps": d["timesteps"], "mean_reward": d["results"].mean(axis=1)}
+    out["std_reward"] = d["results"].std(axis=1)
+    if "successes" in d:
+        out["success_rate"] = d["successes"].mean(axis=1)
+    return out
+
+
+def export_run(run_dir: str | Path, name: str, dest: str | Path = MODELS_DIR, which: str = "best") -> Path:
+    """Copy ``{which}_model.zip`` (+ statistics) to ``dest/NAME.zip`` with ``NAME.json``; returns the zip."""
+    run_dir, dest = Path(run_dir), Path(dest)
+    dest.mkdir(parents=True, exist_ok=True)
+    src = run_dir / f"{which}_model.zip"
+    if not src.is_file():
+        raise FileNotFoundError(f"{src} does not exist")
+    out = dest / f"{name}.zip"
+    shutil.copyfile(src, out)
+    norm = src.with_suffix(".obs_norm.json")
+    if norm.is_file():
+        shutil.copyfile(norm, out.with_suffix(".obs_norm.json"))
+    record: dict[str, Any] = json.loads((run_dir / "train_record.json").read_text())
+    config = json.loads((run_dir / "config.json").read_text())
+    ev = evaluations(run_dir)
+    record.update(
+        {
+            "shipped": f"{which}_model.zip of run {run_dir.name}",
+            "hyperparams": config["hyperparams"],
+            "evaluations": {k: np.round(v, 4).tolist() for k, v in ev.items()},
+            "zip_bytes": out.stat().st_size,
+        }
+    )
+    if which == "best":
+        i = int(np.argmax(ev["mean_reward"]))
+        record["shipped_eval"] = {k: float(v[i]) for k, v in ev.items()}
+    out.with_suffix(".json").write_text(json.dumps(record, indent=2))
+    return out
+
+
+def plot_curves(run_dirs: list[str | Path], out_png: str | Path, labels: list[str] | None = None) -> Path:
+    """Held-out mean reward and success rate over training steps, one line per run."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax_r, ax_s) = plt.subplots(1, 2, figsize=(11, 4))
+    for k, rd in enumerate(run_dirs):
+        ev = evaluations(Path(rd))
+        label = labels[k] if labels else Path(rd).name.split("__")[1] + f" seed {Path(rd).name.split('__')[2]}"
+        t = ev["timesteps"] / 1e3
+        (line,) = ax_r.plot(t, ev["mean_reward"], marker="o", label=label)
+        ax_r.fill_between(t, ev["mean_reward"] - ev["std_reward"], ev["mean_reward"] + ev["std_reward"],
+                          color=line.get_color(), alpha=0.15)  # fmt: skip
+        if "success_rate" in ev:
+            ax_s.plot(t, ev["success_rate"], marker="o", color=line.get_color(), label=label)
+    ax_r.set(xlabel="training steps (thousands)", ylabel="episode reward (held-out, mean +/- sd)")
+    ax_s.set(xlabel="training steps (thousands)", ylabel="success rate (held-out)", ylim=(-0.05, 1.05))
+    for ax in (ax_r, ax_s):
+        ax.grid(alpha=0.3)
+        ax.legend()
+    fig.suptitle("Scenario mix: evaluation on held-out seeds (EvalCallback)")
+    fig.tight_layout()
+    fig.savefig(out_png, dpi=110)
+    plt.close(fig)
+    return Path(out_png)
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("runs", nargs="+", help="run folders")
+    ap.add_argument("--name", help="shipped model name (one run): NAME.zip, NAME.json")
+    ap.add_argument("--which", choices=("best", "final"), default="best", help="the model of the run to ship")
+    ap.add_argument("--dest", default=str(MODELS_DIR), help="where shipped models go")
+    ap.add_argument("--curves", action="store_true", help="plot the runs' learning curves instead of exporting")
+    ap.add_argument("--out", default=str(MODELS_DIR / "learning_curves.png"), help="the curves' PNG")
+    args = ap.parse_args(argv)
+    if args.curves:
+        print(plot_curves(args.runs, args.out))
+        return
+    if len(args.runs) != 1 or not args.name:
+        ap.error("export takes one run folder and --name")
+    print(export_run(args.runs[0], args.name, args.dest, args.which))
+
+
+if __name__ == "__main__":
+    main()
