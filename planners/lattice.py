@@ -8,10 +8,11 @@ Paper section 3.2 as SPEC.md ("Local planning") reads it. Each control cycle
    ``d_horizon = clip(v T_h, d_min, d_max)`` (ours; the paper says only "related to the current
    vehicle speed") and optionally more horizons, multiples of it (ours). Where the reference turns
    tighter than the turning curvature of :mod:`planners.speed` (a 5 m radius), the longest horizon
-   spans at most ``max_horizon_turn_rad`` (15 deg) of the reference's turn, never less than
-   ``min_turn_horizon_m`` (ours): a spiral to an end state far round a headland U-turn spreads the
-   turn over its length and so cuts inside it, and in a 90-degree corner into an aisle it
-   straightens early and enters the aisle at an angle, nose toward the far bed. Lateral offsets
+   spans at most ``max_horizon_turn_rad`` (15 deg) of the reference's turn and ends at most
+   ``min_turn_horizon_m`` past the turn's end, never shorter than that (ours): a spiral to an end
+   state far round a headland U-turn spreads the turn over its length and so cuts inside it, and
+   in a 90-degree corner into an aisle it straightens early and enters the aisle at an angle, nose
+   toward the far bed. Lateral offsets
    ``delta_j = -(L_width - V_width)/2 + (L_width - V_width) j / (n_l - 1)`` (SPEC.md reads the
    printed ``i/(n_vl - 1)`` as ``j``); end pose = centre shifted by delta along
    (-sin phi, cos phi); end heading = the reference's; end curvature ``k_c / (1 - k_c delta)``
@@ -310,21 +311,26 @@ class LatticePlanner:
     def _turn_horizon(self, s0: float, d_max: float) -> float:
         """The longest d <= d_max over which the reference's heading stays within
         ``max_horizon_turn_rad`` of its heading at ``s0``, where the reference turns tighter than
-        the speed limiter's turning curvature (ours; d_max otherwise or when unbounded)."""
+        the speed limiter's turning curvature, and no more than ``min_turn_horizon_m`` beyond the end
+        of such a turn (ours; d_max otherwise or when unbounded)."""
         lim = self.config.max_horizon_turn_rad
         if lim is None:
             return d_max
         sq = s0 + np.linspace(0.0, d_max, 41)
         _x, _y, h, k = self._interp(sq)
-        if np.abs(k).max() <= self.config.speed.turning_curvature_per_m:
+        tight = np.flatnonzero(np.abs(k) > self.config.speed.turning_curvature_per_m)
+        if not len(tight):
             return d_max  # a gentle curve (radius >= 5 m): the spirals follow it closely
+        # leaving a turn: no further than min_turn_horizon_m past its end, so that the last few
+        # degrees of it are not spread over a long spiral (the cart would straighten early)
+        d_exit = float(sq[tight[-1]] - s0) + self.config.min_turn_horizon_m
         over = np.flatnonzero(np.abs(h - h[0]) > lim)
         if not len(over):
-            return d_max
+            return min(d_max, d_exit)
         i = int(over[0])  # interpolate the crossing between samples i - 1 and i
         h0, h1 = abs(h[i - 1] - h[0]), abs(h[i] - h[0])
         u = (lim - h0) / (h1 - h0) if h1 > h0 else 0.0
-        return float(sq[i - 1] + u * (sq[i] - sq[i - 1]) - s0)
+        return min(float(sq[i - 1] + u * (sq[i] - sq[i - 1]) - s0), d_exit)
 
     # ------------------------------------------------------------------ the cycle
     def plan(

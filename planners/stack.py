@@ -32,7 +32,7 @@ from planners.coverage import coverage_route
 from planners.global_planner import GlobalPlannerConfig
 from planners.grid import OccupancyGrid
 from planners.lattice import LatticeConfig, LatticePlanner, LocalPlan
-from planners.smoothing import smooth
+from planners.smoothing import remove_redundant_turning_points, smooth, smooth_corners
 from planners.types import CartState, Path, PerceivedObject, PlanningError, VehicleGeometry
 
 
@@ -46,6 +46,10 @@ class StackConfig:
     speed_gain_per_s: float = 1.0 / 0.1  # (ours) reach the limit in one period where possible
     creep_speed_mps: float = 0.25  # (ours) approach to the goal past the lattice's end of reference
     lead_in_m: float = 1.0  # (ours) the plan starts this far ahead along the cart's heading, where free
+    check_drivable: bool = True  # (ours) check the smoothed path, fall back to the task's route where it fails
+    curvature_tolerance: float = 0.02  # (ours) relative slack on the steering limit in that check
+    keep_via_points: bool = True  # (ours) turning-point removal per leg: the path keeps the route's
+    # waypoints as corners (False: removal over the whole path, which may drop them)
     global_planner: GlobalPlannerConfig = field(default_factory=GlobalPlannerConfig)
     lattice: LatticeConfig | None = None  # None: defaults with the cart's geometry and cruise speed
 
@@ -101,6 +105,14 @@ class PaperStack:
         else:
             via = np.asarray(info.get("route_waypoints", info["route_xy"][[0, -1]]), dtype=float)[1:]
             self.global_path = self.plan_global(start, via)
+        self.global_report = {"source": "planned", **self.drivability(self.global_path)}
+        if cfg.check_drivable and not self.global_report["drivable"] and info.get("route_xy") is not None:
+            alt = Path.from_xy(np.asarray(info["route_xy"], dtype=float))
+            alt_report = self.drivability(alt)
+            if alt_report["drivable"]:
+                self.global_report = {"source": "task route (the planned path is not drivable)",
+                                      "planned": self.global_report, **alt_report}
+                self.global_path = alt
         self.reference = self.global_path.resample(cfg.reference_spacing_m)
         self.goal = goal
         lat = cfg.lattice or LatticeConfig(geometry=self.vehicle)
@@ -129,17 +141,46 @@ class PaperStack:
         if cfg.lead_in_m > 0 and self.grid.is_free(lead[None], inflation)[0]:
             pts.append(lead)
         raw = [np.asarray(pts)]
+        legs = []
         prev = pts[-1]
         for goal in via:
             if math.hypot(goal[0] - prev[0], goal[1] - prev[1]) < 1e-6:
                 continue
             leg = astar(self.grid, prev, goal, a_cfg, self.vehicle, space).xy_m
             raw.append(leg[1:])
+            legs.append(leg)
             prev = goal
         xy = np.vstack(raw)
         if not cfg.global_planner.smooth:
             return Path.from_xy(xy)
-        return smooth(self.grid, xy, self.vehicle, cfg.global_planner.smoothing).path
+        sm_cfg = cfg.global_planner.smoothing
+        if not cfg.keep_via_points or not legs:
+            return smooth(self.grid, xy, self.vehicle, sm_cfg).path
+        anchors = [np.asarray(pts)]
+        for leg in legs:
+            anchors.append(remove_redundant_turning_points(self.grid, leg, self.vehicle, sm_cfg)[1:])
+        anchors_xy = np.vstack(anchors)
+        keep = np.r_[True, np.hypot(*np.diff(anchors_xy, axis=0).T) > 1e-6]
+        return smooth_corners(self.grid, anchors_xy[keep], self.vehicle, sm_cfg,
+                              keep_start_heading=len(pts) > 1)[0]
+
+    def drivability(self, path: Path) -> dict[str, Any]:
+        """Can the cart drive ``path``: peak curvature within the steering limit and the local
+        planner's footprint circles clear of the map along it (ours; the lattice then finds
+        collision-free candidates near it). Returns the figures and the verdict."""
+        p = path.resample(self.config.reference_spacing_m)
+        off, r = self.vehicle.footprint_circles(3)
+        fx = p.x_m[:, None] + off * np.cos(p.heading_rad)[:, None]
+        fy = p.y_m[:, None] + off * np.sin(p.heading_rad)[:, None]
+        clear = self.grid.clearance_at(np.column_stack([fx.ravel(), fy.ravel()])).reshape(fx.shape).min(axis=1) - r
+        k = np.abs(p.curvature_per_m)
+        k_lim = self.vehicle.max_curvature_per_m * (1.0 + self.config.curvature_tolerance)
+        i_k, i_c = int(np.argmax(k)), int(np.argmin(clear))
+        return {
+            "drivable": bool(k[i_k] <= k_lim and clear[i_c] >= 0.0),
+            "peak_curvature_per_m": float(k[i_k]), "peak_curvature_xy": (float(p.x_m[i_k]), float(p.y_m[i_k])),
+            "min_circle_clearance_m": float(clear[i_c]), "min_clearance_xy": (float(p.x_m[i_c]), float(p.y_m[i_c])),
+        }
 
     # ------------------------------------------------------------------ each control step
     def act(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
