@@ -2,7 +2,7 @@
 
 Setting: the env train.py trains on (default: the scenario mix), random actions, no rendering.
 For n envs in (1, 2): DummyVecEnv (all in this process) and SubprocVecEnv (one process per env);
-then PPO (the mix's hyperparameters, n_envs 2, SubprocVecEnv) and SAC (n_envs 1) learning for a
+then PPO (the mix's hyperparameters, n_envs 2, SubprocVecEnv and DummyVecEnv) and SAC (n_envs 1) learning for a
 few thousand steps, which adds the policy's forward passes and the gradient updates. The numbers
 depend on what else runs on the cores; the script prints the load average beside them.
 
@@ -36,12 +36,12 @@ def vec_env_rate(env_id: str, kind: str, n_envs: int, steps: int) -> float:
     return (len(actions) - 20) * n_envs / dt
 
 
-def learn_rate(env_id: str, algo: str, learn_steps: int) -> tuple[float, int]:
+def learn_rate(env_id: str, algo: str, learn_steps: int, kind: str = "auto") -> tuple[float, int]:
     from baselines.training import _normalize, _policy_kwargs, algo_class, load_hyperparams, make_vec_env
 
     hp = load_hyperparams(algo, env_id)
     n_envs = int(hp["n_envs"])
-    venv = _normalize(make_vec_env(env_id, n_envs, "auto"), hp.get("normalize"), hp.get("gamma", 0.99), True)
+    venv = _normalize(make_vec_env(env_id, n_envs, kind), hp.get("normalize"), hp.get("gamma", 0.99), True)
     kw = {k: v for k, v in hp.items() if k not in ("n_timesteps", "n_envs", "policy", "normalize")}
     kw["policy_kwargs"] = _policy_kwargs(kw.get("policy_kwargs"))
     if algo != "ppo":
@@ -74,11 +74,12 @@ def main() -> None:
             print(f"| {kind} | {n} | {vec_env_rate(args.env, kind, n, args.steps):,.0f} |", flush=True)
     algos = [a for a in args.algos.split(",") if a]
     if algos:
-        print(f"\n| algo | n envs | training steps/s ({args.learn_steps} steps) |")
-        print("| --- | --- | --- |")
+        print(f"\n| algo | n envs | vec env | training steps/s ({args.learn_steps} steps) |")
+        print("| --- | --- | --- | --- |")
         for algo in algos:
-            rate, n = learn_rate(args.env, algo, args.learn_steps)
-            print(f"| {algo} | {n} | {rate:,.0f} |", flush=True)
+            for kind in ("subproc", "dummy") if algo == "ppo" else ("dummy",):
+                rate, n = learn_rate(args.env, algo, args.learn_steps, kind)
+                print(f"| {algo} | {n} | {kind} | {rate:,.0f} |", flush=True)
     print(f"\nload average after: {os.getloadavg()[0]:.2f}")
 
 
