@@ -1,9 +1,9 @@
 """Evaluate policies on the greenhouse scenarios: records, an aggregate table and figures.
 
-    python evaluate.py                                   # the README's main job (stack + blind, all scenarios)
+    python evaluate.py                                   # the README's main job (see DEFAULT_POLICIES)
     python evaluate.py --policy stack --scenario all --seeds 0:20 --out results/
     python evaluate.py --policy stack:mpc,blind --scenario oncoming,route --seeds 0:5
-    python evaluate.py --policy ppo:baselines/models/ppo_mix.zip --scenario all
+    python evaluate.py --policy ppo:baselines/models/ppo_mix_seed0.zip --scenario all
 
 Re-running with the same --out skips the episodes already recorded (an interrupted sweep resumes).
 """
@@ -15,10 +15,13 @@ import sys
 import time
 from dataclasses import dataclass
 
+#: the paper's stack, the blind baseline and the shipped RL policies, on the same scenarios and seeds
+DEFAULT_POLICIES = "stack,blind,ppo:shipped,sac:shipped"
+
 
 @dataclass
 class Args:
-    policy: str = "stack,blind"
+    policy: str = DEFAULT_POLICIES
     scenario: str = "all"
     seeds: str = "0:3"
     out: str = "results"
@@ -33,7 +36,8 @@ def parse_args(argv: list[str] | None = None) -> Args:
     ap.add_argument(
         "--policy",
         default=Args.policy,
-        help="comma-separated policies: stack[:pure_pursuit|stanley|lqr|mpc], blind, ppo:MODEL.zip, sac:MODEL.zip",
+        help="comma-separated policies: stack[:pure_pursuit|stanley|lqr|mpc], blind, ppo:MODEL.zip, sac:MODEL.zip "
+        "(ppo:shipped, sac:shipped: the models shipped in baselines/models)",
     )
     ap.add_argument(
         "--scenario", default=Args.scenario, help="'all', or comma-separated scenario names or paths to scenario files"

@@ -9,6 +9,7 @@ list, the cart's own state and the route-relative figures. Policies see nothing 
 from __future__ import annotations
 
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -38,10 +39,22 @@ def _sb3(algo: str) -> Callable[..., Policy]:
         from baselines.sb3_policy import SB3Policy
 
         if not arg:
-            raise ValueError(f"policy '{algo}' needs a model path: '{algo}:path/to/model.zip'")
+            raise ValueError(f"policy '{algo}' needs a model path: '{algo}:path/to/model.zip' (or '{algo}:shipped')")
+        if arg == "shipped":
+            arg = str(shipped_model(algo))
         return SB3Policy.load(algo, arg)
 
     return make
+
+
+def shipped_model(algo: str) -> Path:
+    """The model of ``algo`` shipped in ``baselines/models`` (trained on the scenario mix)."""
+    import baselines
+
+    path = Path(baselines.__file__).resolve().parent / "models" / f"{algo}_mix_seed0.zip"
+    if not path.exists():
+        raise ValueError(f"no shipped {algo} model at {path}; train one with train.py --algo {algo} --env mix")
+    return path
 
 
 #: name -> factory(argument after the colon). "stack:stanley" picks the stack's tracker.

@@ -184,9 +184,9 @@ def write_figures(records: Sequence[dict[str, Any]], out: str | Path, strip: boo
         written.append(p)
         written.append(_topdown(plt, scen, pols, traces, fig_dir))
     if strip and traces:
-        scen, pol = sorted(traces)[0]
-        if any(s == "lateral-crossing" for s, _ in traces):
-            scen, pol = next((s, p) for s, p in sorted(traces) if s == "lateral-crossing")
+        # one episode of the paper's stack where something happens (lateral-crossing if swept)
+        keys = sorted(traces, key=lambda k: (k[1] != "stack", k[0] != "lateral-crossing", k))
+        scen, pol = keys[0]
         written.append(frame_strip(scen, pol, traces[(scen, pol)][0], fig_dir / f"{scen}_{pol}_strip.png"))
     return written
 
