@@ -78,6 +78,18 @@ def main() -> None:
     reset_s = (time.perf_counter() - t0) / args.resets
     gc.collect()
     rss_end = rss_mb()
+    # growth or plateau? the allocator's high-water mark rises over the first thousand or so
+    # resets and then stays; a leak keeps rising. Four more blocks of resets and steps tell.
+    blocks = []
+    for _ in range(4):
+        for i in range(args.resets):
+            env.reset(seed=i)
+        for i in range(args.steps // 10):
+            _, _, term, trunc, _ = env.step(actions[i % 4096])
+            if term or trunc:
+                env.reset()
+        gc.collect()
+        blocks.append(rss_mb())
     sps = args.steps / dt
     print(f"control steps/s      : {sps:10.0f}   (target >= 5000: {'PASS' if sps >= 5000 else 'FAIL'}, ratio {sps / 5000:.2f})")
     print(f"time per step        : {dt / args.steps * 1e6:10.1f} us  ({episodes} episodes ended inside the run)")
@@ -87,6 +99,8 @@ def main() -> None:
     print(f"RSS one env added    : {after_make - base:10.1f} MB   (target <= 30 MB)")
     print(f"RSS {args.steps} steps   : {rss_start:7.1f} -> {rss_steps:7.1f} MB  (growth {rss_steps - rss_start:+.1f} MB)")
     print(f"RSS {args.resets} resets     : {rss_steps:7.1f} -> {rss_end:7.1f} MB  (growth {rss_end - rss_steps:+.1f} MB)")
+    print(f"RSS after 4 more blocks of {args.resets} resets + {args.steps // 10} steps: "
+          + " -> ".join(f"{b:.1f}" for b in blocks) + f" MB (first to last block: {blocks[-1] - blocks[0]:+.1f} MB)")
 
 
 if __name__ == "__main__":
