@@ -5,6 +5,7 @@ import json
 import pytest
 
 import evaluate
+from harness.metrics import TRACE_FIELDS
 from harness.report import aggregate, mean_ci
 from harness.runner import Job, load_records, parse_seeds, run_episode, run_sweep
 
@@ -70,6 +71,7 @@ def test_same_seed_same_record():
             "control_ms_p95"}
     assert {k: v for k, v in a.items() if k not in drop} == {k: v for k, v in b.items() if k not in drop}
     assert [r["x_m"] for r in ta] == [r["x_m"] for r in tb]
+    assert set(ta[0]) == set(TRACE_FIELDS)  # the trace format is the documented one
 
 
 def test_unknown_scenario_and_policy_list_the_valid_names(tmp_path, capsys):
