@@ -238,6 +238,11 @@ def run_sweep(
     workers = max(1, min(workers or os.cpu_count() or 1, len(todo) or 1))
     bar = _progress(len(jobs), len(jobs) - len(todo), progress)
     rec_path = out_dir / "records.jsonl"
+    if rec_path.exists() and rec_path.stat().st_size:
+        with open(rec_path, "rb+") as f:  # a line cut by a kill stays a line of its own
+            f.seek(-1, os.SEEK_END)
+            if f.read(1) != b"\n":
+                f.write(b"\n")
     with open(rec_path, "a") as f:
 
         def write(rec: dict) -> None:
