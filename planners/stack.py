@@ -106,12 +106,20 @@ class PaperStack:
             via = np.asarray(info.get("route_waypoints", info["route_xy"][[0, -1]]), dtype=float)[1:]
             self.global_path = self.plan_global(start, via)
         self.global_report = {"source": "planned", **self.drivability(self.global_path)}
-        if cfg.check_drivable and not self.global_report["drivable"] and info.get("route_xy") is not None:
+        if cfg.check_drivable and info.get("route_xy") is not None:
+            # (ours) the drivability check is a necessary condition only: a path that passes it
+            # may still have a corner the lattice cannot follow (issue 7, route seed 15: two
+            # corners with a straight between them at the mouth of aisle 4, peak 0.85 /m). Of the
+            # planned path and the task's route, follow the more drivable: a drivable one first,
+            # then the lower peak curvature (more margin to the steering limit)
             alt = Path.from_xy(np.asarray(info["route_xy"], dtype=float))
             alt_report = self.drivability(alt)
-            if alt_report["drivable"]:
-                self.global_report = {"source": "task route (the planned path is not drivable)",
-                                      "planned": self.global_report, **alt_report}
+            planned = self.global_report
+            if alt_report["drivable"] and (not planned["drivable"]
+                                           or alt_report["peak_curvature_per_m"] < planned["peak_curvature_per_m"]):
+                why = ("the planned path is not drivable" if not planned["drivable"]
+                       else "it turns less sharply than the planned path")
+                self.global_report = {"source": f"task route ({why})", "planned": planned, **alt_report}
                 self.global_path = alt
         self.reference = self.global_path.resample(cfg.reference_spacing_m)
         self.goal = goal

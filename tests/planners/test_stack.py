@@ -66,3 +66,21 @@ def test_drivability_flags_curvature_above_the_steering_limit_and_contact():
     edge = Path.from_xy(np.column_stack([np.linspace(1.0, 19.0, 50), np.full(50, 0.2)]))
     hug = st.drivability(edge)
     assert not hug["drivable"] and hug["min_circle_clearance_m"] < 0.0
+
+
+def test_route_seed_15_follows_the_more_drivable_path():
+    """Issue 7: seed 15's planned path passed the drivability check (0.85 /m) but its corner into
+    aisle 4, two corners with a straight between them, left the cart stopped at the aisle's mouth;
+    the task's route turns less sharply (0.79 /m) and is followed instead."""
+    from harness.runner import make_env
+
+    env = make_env("route")
+    obs, info = env.reset(seed=15)
+    stack = PaperStack()
+    stack.reset(obs, info)
+    report = stack.global_report
+    assert report["drivable"] and report["source"].startswith("task route")
+    assert report["peak_curvature_per_m"] < report["planned"]["peak_curvature_per_m"]
+    rec, _ = run_episode(Job("stack", "route", 15))
+    assert rec["passed"], rec["reasons"]
+    assert not rec["collision"]
