@@ -5,8 +5,9 @@ reference :class:`Path` for the rear axle into a front-wheel angle in radians, i
 ``[-max_steer_rad, max_steer_rad]``. They share one interface (:class:`PathTracker`):
 ``steer(state, path) -> float`` and ``reset()``; each has a frozen config. The path may be a new
 object each call (the local planner's trajectory, replaced each cycle) or the same object (the
-smoothed global route): the windowed nearest-point search re-seeds with one full scan when the
-path object changes and otherwise walks from the last index (a :class:`Path` checked its arrays
+smoothed global route): the windowed nearest-point search re-seeds at the nearest sample when the
+path object changes (what one full scan gives; a :class:`Path` starting near the cart is usually
+seeded without one) and otherwise walks from the last index (a :class:`Path` checked its arrays
 when it was built; other path-like objects are checked when adopted). Past the path's end every
 controller holds the line of its final heading: pure pursuit aims along that extension, the
 others measure their errors across it and keep the last curvature as reference. A non-finite
@@ -58,7 +59,7 @@ Equations and the readings chosen (the paper's flattening drops minus signs, roo
 from __future__ import annotations
 
 import math
-from bisect import bisect_left
+from bisect import bisect_left, bisect_right
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
@@ -151,8 +152,12 @@ class _PathCursor:
     def clear(self) -> None:
         self.path = None
 
-    def bind(self, path: Path, qx: float, qy: float) -> None:
-        """Adopt a new path and seed the search with one full scan from the query point.
+    def bind(self, path: Path, qx: float, qy: float) -> bool:
+        """Adopt a new path and seed the search with the sample nearest the query point.
+
+        The seed is what one full scan (``np.hypot(...).argmin()``) gives; for a :class:`Path` it
+        is usually found without one (:meth:`_seed_by_descent`). Returns True when the seed was
+        proved the nearest sample by a margin, so :meth:`nearest` would not move from it.
 
         A :class:`Path` checked its own arrays (>= 2 finite samples of equal length) when it was
         built, so only other path-like objects have them checked again here.
@@ -183,8 +188,58 @@ class _PathCursor:
         self.s_arr = s
         self.k_arr = k
         self.n = n
-        self.i = int(np.hypot(x - qx, y - qy).argmin())
+        i = self._seed_by_descent(qx, qy) if type(path) is Path else -1
+        self.i = i if i >= 0 else int(np.hypot(x - qx, y - qy).argmin())
         self.path = path
+        return i >= 0
+
+    def _seed_by_descent(self, qx: float, qy: float) -> int:
+        """The full scan's answer without the full scan, when it can be proved; else -1.
+
+        The local planner's trajectory starts near the cart, so descending from sample 0 to the
+        first local minimum of the distance usually finds the nearest sample in a few steps. That
+        it is the *global* nearest (so the same index ``np.hypot(...).argmin()`` gives) is then
+        proved from the arc length, which a :class:`Path` documents as ``s_m`` (non-decreasing
+        and never shorter than the chord; the look-ahead search already relies on this): a sample
+        at distance ``D`` from the query bounds every sample within ``D - r`` of arc length of it
+        to be farther than ``r``, so the samples past the minimum are covered in jumps that grow
+        with the distance (a handful of steps on a window of the path ahead). Samples before the
+        minimum are farther by the descent itself. Every comparison keeps a margin ``tol`` above
+        rounding, so near-ties (and any sample the bound cannot clear, e.g. a path that comes back
+        close to the query) return -1 and the caller does the full scan.
+        """
+        xs = self.x
+        ys = self.y
+        s = self.s
+        n = self.n
+        dx = xs[0] - qx
+        dy = ys[0] - qy
+        d2 = dx * dx + dy * dy
+        prev = math.inf  # squared distance of the sample before i
+        i = 0
+        while i + 1 < n:
+            dx = xs[i + 1] - qx
+            dy = ys[i + 1] - qy
+            d = dx * dx + dy * dy
+            if d >= d2:
+                break
+            prev = d2
+            d2 = d
+            i += 1
+        r = math.sqrt(d2)
+        tol = 1e-9 * (1.0 + abs(qx) + abs(qy) + abs(s[0]) + abs(s[-1]))
+        if i > 0 and not math.sqrt(prev) > r + tol:
+            return -1  # the samples before i fall strictly in distance, down to prev's
+        k = n - 1
+        while k > i:
+            dx = xs[k] - qx
+            dy = ys[k] - qy
+            gap = math.sqrt(dx * dx + dy * dy) - r - tol
+            if gap <= 0.0:
+                return -1
+            # every sample i < j < k with s[j] > s[k] - gap is farther than r + tol
+            k = bisect_right(s, s[k] - gap, i + 1, k) - 1
+        return i
 
     def nearest(self, qx: float, qy: float) -> int:
         """Index of the nearest sample, by descent from the last one (at most ``window`` moves)."""
@@ -367,10 +422,12 @@ class PurePursuit:
     def steer(self, state: CartState, path: Path) -> float:
         x, y, h, v, _ = _check_state(state)
         cur = self._cursor
-        if path is not cur.path:
-            cur.bind(path, x, y)
+        if path is cur.path:
+            i = cur.nearest(x, y)
+        else:
             self._j = 0
-        i = cur.nearest(x, y)
+            # a seed proved nearest by a margin is where nearest() would stay
+            i = cur.i if cur.bind(path, x, y) else cur.nearest(x, y)
         # Eq. 26, inlined
         v = abs(v)
         if v < self._v1:

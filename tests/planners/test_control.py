@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -18,6 +19,7 @@ from planners.control import (
     PurePursuitConfig,
     Stanley,
     StanleyConfig,
+    _PathCursor,
     adaptive_lookahead_m,
     lqr_gain,
     make_tracker,
@@ -431,3 +433,53 @@ def test_u_turn_links_adjacent_aisles_inside_the_headland():
     assert np.max(np.abs(path.curvature_per_m)) < GEOM.max_curvature_per_m
     excursion = path.x_m.max()  # the turn starts at x = 0, the aisle's end
     assert excursion + GEOM.front_from_rear_axle_m < 4.0  # the 4 m headland
+
+
+def _full_scan(path: Path, qx: float, qy: float) -> int:
+    return int(np.hypot(path.x_m - qx, path.y_m - qy).argmin())
+
+
+def test_seed_by_descent_gives_the_full_scan_index_or_declines():
+    """The shortcut that seeds a new path's search agrees with the full scan whenever it answers."""
+    rng = np.random.default_rng(6)
+    answered = declined = 0
+    for _ in range(400):
+        n = int(rng.integers(2, 60))
+        turn = rng.normal(0.0, rng.choice([0.05, 0.5, 2.0]), n)  # from straight to tangled
+        heading = np.cumsum(turn)
+        step = rng.uniform(0.0, 0.2, n - 1)
+        step[rng.random(n - 1) < 0.05] = 0.0  # some repeated samples: exact ties
+        x = np.r_[0.0, np.cumsum(step * np.cos(heading[1:]))]
+        y = np.r_[0.0, np.cumsum(step * np.sin(heading[1:]))]
+        seg = np.hypot(np.diff(x), np.diff(y))
+        path = Path(x, y, heading, np.zeros(n), np.r_[0.0, np.cumsum(seg)])
+        if not path.s_m[-1] > 0.0:
+            continue
+        near = int(rng.integers(0, n))
+        for qx, qy in [(x[near], y[near]), (x[near] + rng.normal(0, 0.3), y[near] + rng.normal(0, 0.3)),
+                       tuple(rng.normal(0.0, 2.0, 2))]:
+            cur = _PathCursor(50, full=False)
+            proved = cur.bind(path, float(qx), float(qy))
+            assert cur.i == _full_scan(path, qx, qy)
+            i = cur._seed_by_descent(float(qx), float(qy))
+            assert proved == (i >= 0)
+            if proved:
+                answered += 1
+                assert cur.nearest(float(qx), float(qy)) == i  # the seed is where nearest() stays
+            else:
+                declined += 1
+    assert answered > 100 and declined > 20  # both code paths are exercised
+
+
+def test_seed_by_descent_declines_when_the_path_comes_back_near_the_query():
+    # the nearest sample is on the way back of a U-turn, past a local minimum at the start
+    turn = u_turn_path(spacing_m=0.6, ramp_m=0.2, lead_in_m=2.0, lead_out_m=2.0)
+    qx, qy = float(turn.x_m[0]), float(turn.y_m[0]) + 0.45
+    cur = _PathCursor(50, full=False)
+    assert not cur.bind(turn, qx, qy)
+    assert cur.i == _full_scan(turn, qx, qy) > len(turn) // 2
+    # a Path copied into another path-like type always gets the full scan
+    assert not cur.bind(SimpleNamespace(**{f: getattr(turn, f) for f in
+                                           ("x_m", "y_m", "heading_rad", "curvature_per_m", "s_m")}),
+                        float(turn.x_m[3]), float(turn.y_m[3]))
+    assert cur.i == 3
