@@ -16,7 +16,7 @@ peak commanded steering rate (change between control steps over the period), and
 one ``steer()`` call: the run's inputs are replayed through a fresh controller ``--repeat`` times
 (default 5) and the best replay's median over steps is reported (as ``timeit`` takes the best),
 which keeps other load on the machine out of the figure. With a new path object each step (the
-window row) that time includes adopting the path: one full nearest-point scan and list copies.
+window row) that time includes adopting the path: finding the nearest sample (a forward walk from the start proven against the rest by arc length, or a full scan where that proof fails) and list copies.
 
 Targets (issue 6): per step pure pursuit < 10 us, Stanley < 20 us, LQR < 50 us, MPC < 2 ms; pure
 pursuit's lateral error <= 0.15 m (section 6) on the greenhouse route at cruise speed.
