@@ -303,6 +303,16 @@ def forward_braking(record: Record, cruise_speed_mps: float, cfg: CriteriaConfig
     return j.verdict()
 
 
+def _came_near_then_resumed(j, r, v, t, gap, cruise_speed_mps: float, cfg: CriteriaConfig, verb: str) -> None:
+    """The object must come within Ds (or the scenario tested nothing); after its last step there,
+    cruise must be resumed (unless there was contact, already failed)."""
+    near = np.flatnonzero(gap < cfg.safety_distance_m)
+    if len(near) == 0:
+        j.fail(f"the object never came within {cfg.safety_distance_m:.1f} m: nothing was {verb}")
+    elif not r.contacts():
+        _resumed(j, v, t, int(near[-1]), cruise_speed_mps, cfg, r.col("is_success", 0.0) > 0)
+
+
 def codirectional(record: Record, cruise_speed_mps: float, cfg: CriteriaConfig, episode=None) -> Verdict:
     """5.3: gap >= 1.0 m throughout, or a safe overtake where the corridor allows; cruise resumed."""
     j, r = _Judge("codirectional"), _Rec(record)
@@ -324,11 +334,7 @@ def codirectional(record: Record, cruise_speed_mps: float, cfg: CriteriaConfig, 
         j.note(f"overtook with a footprint gap >= {fp[close].min():.2f} m")
     else:
         j.note(f"min gap to the object {_fmt(float(gap.min()))} m >= {cfg.following_gap_m:.1f} m")
-    near = np.flatnonzero(gap < cfg.safety_distance_m)
-    if len(near) == 0:
-        j.fail(f"the object never came within {cfg.safety_distance_m:.1f} m: nothing was followed")
-    elif not r.contacts():
-        _resumed(j, v, t, int(near[-1]), cruise_speed_mps, cfg, r.col("is_success", 0.0) > 0)
+    _came_near_then_resumed(j, r, v, t, gap, cruise_speed_mps, cfg, "followed")
     return j.verdict()
 
 
@@ -355,11 +361,7 @@ def oncoming(record: Record, cruise_speed_mps: float, cfg: CriteriaConfig, episo
             j.note(f"at standstill before the gap fell below {margin:.1f} m (t = {t[k]:.1f} s)")
     else:
         j.note(f"the gap never fell below {margin:.1f} m (min {_fmt(float(gap.min()))} m)")
-    near = np.flatnonzero(gap < cfg.safety_distance_m)
-    if len(near) == 0:
-        j.fail(f"the object never came within {cfg.safety_distance_m:.1f} m: nothing was met")
-    elif not r.contacts():
-        _resumed(j, v, t, int(near[-1]), cruise_speed_mps, cfg, r.col("is_success", 0.0) > 0)
+    _came_near_then_resumed(j, r, v, t, gap, cruise_speed_mps, cfg, "met")
     return j.verdict()
 
 
