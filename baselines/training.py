@@ -3,7 +3,8 @@
 One run lives in ``runs/{env}__{algo}__{seed}__{time}/``:
 
 - ``tb/``: TensorBoard logs (``tensorboard --logdir runs``);
-- ``monitor/``: the training episodes (reward, length, ``is_success``), one CSV per env;
+- ``monitor/``: the training episodes (reward, length, ``is_success``; on the mix also
+  ``scenario_id``), one CSV per env;
 - ``checkpoints/``: ``{algo}_{steps}_steps.zip`` every ``checkpoint_every`` steps and on Ctrl-C,
   with the VecNormalize statistics (and, off-policy, the replay buffer) of the same step;
 - ``best_model.zip`` (+ ``best_model.obs_norm.json``): the best policy by the periodic evaluation
@@ -29,14 +30,14 @@ from typing import Any
 
 import numpy as np
 
-from baselines.wrappers import EpisodeList, env_slug, eval_episodes, make_env
+from baselines.wrappers import MIX_NAME, EpisodeList, env_slug, eval_episodes, make_env
 
 ALGOS = ("ppo", "sac", "td3")
 OFF_POLICY = ("sac", "td3")
 HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
 TRAIN_SEED_BASE = 100_000
 EVAL_SEED_BASE = 900_000
-_META_KEYS = ("n_timesteps", "n_envs", "policy", "normalize")
+_META_KEYS = ("n_timesteps", "n_envs", "policy", "normalize", "env_kwargs")
 
 
 @dataclass
@@ -109,27 +110,41 @@ def seed_everything(seed: int, torch_threads: int = 1) -> None:
     torch.set_num_threads(max(1, torch_threads))
 
 
-def _env_fn(env_id: str, monitor_file: str | None, episodes=None):
+def _env_fn(env_id: str, monitor_file: str | None, episodes=None, env_kwargs: dict[str, Any] | None = None):
     def init():
         from stable_baselines3.common.monitor import Monitor
 
-        env = make_env(env_id)
+        env = make_env(env_id, **dict(env_kwargs or {}))
         if episodes is not None:
             env = EpisodeList(env, episodes)
-        return Monitor(env, filename=monitor_file, info_keywords=("is_success",))
+        keys = ("is_success", "scenario_id") if env_id == MIX_NAME else ("is_success",)
+        return Monitor(env, filename=monitor_file, info_keywords=keys)
 
     return init
 
 
-def make_vec_env(env_id: str, n_envs: int, kind: str = "auto", monitor_dir: Path | None = None, episodes=None):
-    """``n_envs`` Monitor-wrapped envs, in subprocesses (``subproc``) or in this one (``dummy``)."""
+def make_vec_env(
+    env_id: str,
+    n_envs: int,
+    kind: str = "auto",
+    monitor_dir: Path | None = None,
+    episodes=None,
+    env_kwargs: dict[str, Any] | None = None,
+):
+    """``n_envs`` Monitor-wrapped envs, in subprocesses (``subproc``) or in this one (``dummy``).
+
+    ``env_kwargs`` go to every env's constructor (rl-zoo's ``env_kwargs``), e.g. ``{"reward":
+    {"harsh_accel": 0.005}}`` for other reward weights, or ``{"weights": [...]}`` for the mix.
+    """
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     if kind not in ("auto", "dummy", "subproc"):
         raise ValueError(f"vec_env must be auto, dummy or subproc, got {kind!r}")
     if monitor_dir is not None:
         monitor_dir.mkdir(parents=True, exist_ok=True)
-    fns = [_env_fn(env_id, str(monitor_dir / str(i)) if monitor_dir else None, episodes) for i in range(n_envs)]
+    fns = [
+        _env_fn(env_id, str(monitor_dir / str(i)) if monitor_dir else None, episodes, env_kwargs) for i in range(n_envs)
+    ]
     if kind == "subproc" or (kind == "auto" and n_envs > 1):
         return SubprocVecEnv(fns)
     return DummyVecEnv(fns)
@@ -334,11 +349,18 @@ def train(args: TrainArgs, extra_callbacks: list | None = None) -> Path:
 
     seed_everything(args.seed, args.torch_threads)
     gamma = float(hp.get("gamma", 0.99))
-    venv = make_vec_env(args.env, n_envs, args.vec_env, run_dir / "monitor" / f"from_{found[1] if found else 0}")
+    env_kwargs = dict(hp.get("env_kwargs") or {})
+    make_env(args.env, **env_kwargs).close()  # a wrong env_kwargs key fails here, not in a subprocess
+    venv = make_vec_env(
+        args.env, n_envs, args.vec_env, run_dir / "monitor" / f"from_{found[1] if found else 0}", env_kwargs=env_kwargs
+    )
     venv.seed(TRAIN_SEED_BASE + 1000 * args.seed)
     venv.action_space.seed(args.seed)
     episodes = eval_episodes(args.env, args.n_eval_episodes, EVAL_SEED_BASE)
-    eval_env = _normalize(make_vec_env(args.env, 1, "dummy", None, episodes), hp.get("normalize"), gamma, False)
+    # the evaluation uses the training env_kwargs too: the best model is picked by the reward it trained on
+    eval_env = _normalize(
+        make_vec_env(args.env, 1, "dummy", None, episodes, env_kwargs), hp.get("normalize"), gamma, False
+    )
     cls = algo_class(args.algo)
     if found:
         ckpt, steps = found

@@ -149,3 +149,56 @@ def test_trained_model_runs_an_episode_through_the_harness(ppo_run):
     record, trace = run_episode(Job(spec, "lateral-crossing", 0))
     assert record["policy"] == spec and len(trace) == record.get("steps", len(trace)) and len(trace) > 0
     assert isinstance(record["passed"], bool) and isinstance(record["collision"], bool)
+
+
+def test_env_kwargs_reach_every_env_of_the_mix():
+    from baselines.training import make_vec_env
+
+    venv = make_vec_env("mix", 1, "dummy", env_kwargs={"reward": {"harsh_accel": 0.005, "goal": 25.0}})
+    mix = venv.envs[0].unwrapped
+    assert len(mix.envs) >= 1
+    for e in mix.envs:
+        assert e.unwrapped.reward_config.harsh_accel == 0.005 and e.unwrapped.reward_config.goal == 25.0
+    plain = make_vec_env(ENV, 1, "dummy").envs[0].unwrapped
+    assert plain.reward_config.harsh_accel == 0.05  # the env's own default is untouched
+    venv.reset()
+    _, _, _, infos = venv.step(np.array([[1.0, 0.0]], dtype=np.float32))
+    assert "harsh_accel" in infos[0]["reward_terms"]
+
+
+def test_unknown_env_kwargs_fail_before_training(tmp_path):
+    bad = {"env_kwargs": {"reward": {"no_such_term": 1.0}}}
+    args = TrainArgs(algo="ppo", env=ENV, seed=0, n_timesteps=256, n_envs=1, runs_dir=str(tmp_path),
+                     progress_bar=False, verbose=0, extra=bad)  # fmt: skip
+    with pytest.raises(ValueError, match="no_such_term"):
+        train.train(args)
+
+
+def test_shipped_recipes_env_kwargs_are_valid():
+    for algo in ("ppo", "sac"):
+        kw = load_hyperparams(algo, "mix").get("env_kwargs") or {}
+        env = make_env(ENV, **kw)  # raises on a key the env does not know
+        for term, weight in (kw.get("reward") or {}).items():
+            assert getattr(env.unwrapped.reward_config, term) == weight
+        env.close()
+
+
+def test_mix_monitor_names_each_episodes_scenario(tmp_path):
+    import csv
+
+    from baselines.training import make_vec_env
+    from baselines.wrappers import SCENARIO_IDS
+
+    only_first = [1.0] + [0.0] * (len(SCENARIO_IDS) - 1)  # the mix's weights, through env_kwargs
+    venv = make_vec_env("mix", 1, "dummy", monitor_dir=tmp_path, env_kwargs={"weights": only_first})
+    venv.seed(5)
+    venv.reset()
+    done = False
+    while not done:
+        _, _, dones, _ = venv.step(np.array([[0.0, 0.0]], dtype=np.float32))
+        done = bool(dones[0])
+    venv.close()
+    lines = (tmp_path / "0.monitor.csv").read_text().splitlines()
+    rows = list(csv.DictReader(lines[1:]))  # line 0 is Monitor's JSON header
+    assert len(rows) == 1 and rows[0]["scenario_id"] == SCENARIO_IDS[0]
+    assert rows[0]["is_success"] in ("True", "False")
