@@ -15,10 +15,13 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
+import numpy as np
 import pymunk
 
 PERSON_COLLISION_TYPE = 11
 AGV_COLLISION_TYPE = 12
+#: Columns of :func:`actor_table`: kind (0 person, 1 AGV), pose, velocity, footprint.
+A_KIND, A_X, A_Y, A_HEADING, A_VX, A_VY, A_RADIUS, A_LENGTH, A_WIDTH = range(9)
 EVENT_ACTIONS = ("speed", "stop", "go", "step_out", "turn_away")
 ACTOR_KINDS = ("person", "agv")
 
@@ -200,3 +203,20 @@ class Actor:
 
 def make_actors(specs: Sequence[ActorSpec]) -> list[Actor]:
     return [Actor(spec, track_id=i) for i, spec in enumerate(specs)]
+
+
+def actor_table(actors: Sequence[Actor]) -> np.ndarray:
+    """The actors as an (A, 9) float table (columns ``A_*``), the form the compiled sensing and
+    safety kernels take. :func:`update_actor_table` refreshes the moving columns in place."""
+    tab = np.zeros((len(actors), 9))
+    for i, a in enumerate(actors):
+        s = a.spec
+        tab[i, A_KIND] = 0.0 if s.kind == "person" else 1.0
+        tab[i, A_RADIUS], tab[i, A_LENGTH], tab[i, A_WIDTH] = s.radius_m, s.length_m, s.width_m
+    update_actor_table(tab, actors)
+    return tab
+
+
+def update_actor_table(tab: np.ndarray, actors: Sequence[Actor]) -> None:
+    for i, a in enumerate(actors):
+        tab[i, A_X:A_VY + 1] = (a.x, a.y, a.heading, a.vx, a.vy)

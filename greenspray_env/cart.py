@@ -17,9 +17,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
 import pymunk
+from numba import njit
 
 CART_COLLISION_TYPE = 10
+
+#: Columns of the table :func:`bicycle_substeps` returns, one row per physics substep.
+SUB_VX, SUB_VY, SUB_OMEGA, SUB_SPEED, SUB_STEER, SUB_ACCEL, SUB_ODOMETER = range(7)
 
 
 @dataclass(frozen=True)
@@ -125,31 +130,33 @@ class Cart:
     def add_to(self, space: pymunk.Space) -> None:
         space.add(self.body, self.shape)
 
-    def apply(self, accel_cmd: float, steer_target: float, dt: float) -> None:
-        """Advance the actuators one substep and set the body's velocity for pymunk to integrate."""
+    def substeps(self, accel_cmd: float, steer_target: float, dt: float, n: int) -> list[list[float]]:
+        """The next ``n`` substeps of length ``dt`` under constant commands, one row each (columns
+        ``SUB_*``): the body velocity and angular velocity for pymunk to integrate, and the state
+        after the substep. Nothing changes until :meth:`commit`."""
         cfg = self.cfg
-        # steering: rate-limited toward the target, within the angle limit
-        target = min(max(steer_target, -self._steer_max), self._steer_max)
-        step = self._rate_max * dt
-        d_old = self.steer
-        d_new = d_old + min(max(target - d_old, -step), step)
-        # speed: acceleration within limits, clamped to [0, max_speed]
-        a = min(max(accel_cmd, -cfg.emergency_brake_mps2), cfg.max_accel_mps2)
-        v_old = self.speed
-        v_new = min(max(v_old + a * dt, 0.0), cfg.max_speed_mps)
-        if v_new == 0.0 and v_old > 0.0 and a < 0.0:
-            dist = v_old * v_old / (-2.0 * a)  # stops inside the substep
-        else:
-            dist = 0.5 * (v_old + v_new) * dt
-        theta = dist * math.tan(0.5 * (d_old + d_new)) / self._L
-        chord = dist * (math.sin(0.5 * theta) / (0.5 * theta) if abs(theta) > 1e-9 else 1.0)
-        direction = self.heading + 0.5 * theta
-        self.body.velocity = (chord * math.cos(direction) / dt, chord * math.sin(direction) / dt)
-        self.body.angular_velocity = theta / dt
-        self.accel = (v_new - v_old) / dt
-        self.speed = v_new
-        self.steer = d_new
-        self.odometer_m += dist
+        table = bicycle_substeps(
+            self.speed, self.steer, self.heading, self.odometer_m, accel_cmd, steer_target, dt, n,
+            self._L, self._steer_max, self._rate_max, cfg.max_accel_mps2, cfg.emergency_brake_mps2, cfg.max_speed_mps,
+        )
+        return table.tolist()
+
+    def commit(self, row: list[float]) -> None:
+        """Take the state after a substep of :meth:`substeps` and read the pose back from pymunk."""
+        self.speed = row[SUB_SPEED]
+        self.steer = row[SUB_STEER]
+        self.accel = row[SUB_ACCEL]
+        self.odometer_m = row[SUB_ODOMETER]
+        self.sync()
+
+    def apply(self, accel_cmd: float, steer_target: float, dt: float) -> None:
+        """Advance the actuators one substep and set the body's velocity for pymunk to integrate
+        (the caller steps the space, then calls :meth:`sync`)."""
+        row = self.substeps(accel_cmd, steer_target, dt, 1)[0]
+        self.body.velocity = (row[SUB_VX], row[SUB_VY])
+        self.body.angular_velocity = row[SUB_OMEGA]
+        self.speed, self.steer, self.accel = row[SUB_SPEED], row[SUB_STEER], row[SUB_ACCEL]
+        self.odometer_m = row[SUB_ODOMETER]
 
     def sync(self) -> None:
         """Read the pose back from pymunk after a step."""
@@ -159,3 +166,43 @@ class Cart:
     @property
     def yaw_rate(self) -> float:
         return self.speed * math.tan(self.steer) / self._L
+
+
+@njit(cache=True)
+def bicycle_substeps(
+    speed, steer, heading, odometer, accel_cmd, steer_target, dt, n,
+    wheelbase, steer_max, rate_max, accel_max, brake_max, speed_max,
+):  # pragma: no cover - compiled
+    """``n`` substeps of the kinematic bicycle under constant commands: an (n, 7) table (``SUB_*``).
+
+    Per substep the steering angle moves toward the target at most ``rate_max * dt`` within
+    ``+-steer_max``; the speed changes by the commanded acceleration (clamped to
+    ``[-brake_max, accel_max]``) within ``[0, speed_max]``, stopping inside the substep when it
+    reaches zero; the pose moves along the exact arc of the mean steering angle, expressed as the
+    chord velocity and yaw rate that carry the body there in ``dt``.
+    """
+    out = np.empty((n, 7))
+    target = min(max(steer_target, -steer_max), steer_max)
+    a = min(max(accel_cmd, -brake_max), accel_max)
+    step = rate_max * dt
+    for k in range(n):
+        d_new = steer + min(max(target - steer, -step), step)
+        v_new = min(max(speed + a * dt, 0.0), speed_max)
+        if v_new == 0.0 and speed > 0.0 and a < 0.0:
+            dist = speed * speed / (-2.0 * a)  # stops inside the substep
+        else:
+            dist = 0.5 * (speed + v_new) * dt
+        theta = dist * math.tan(0.5 * (steer + d_new)) / wheelbase
+        chord = dist * (math.sin(0.5 * theta) / (0.5 * theta) if abs(theta) > 1e-9 else 1.0)
+        direction = heading + 0.5 * theta
+        out[k, 0] = chord * math.cos(direction) / dt
+        out[k, 1] = chord * math.sin(direction) / dt
+        out[k, 2] = theta / dt
+        out[k, 5] = (v_new - speed) / dt
+        heading += theta
+        speed, steer = v_new, d_new
+        odometer += dist
+        out[k, 3] = speed
+        out[k, 4] = steer
+        out[k, 6] = odometer
+    return out

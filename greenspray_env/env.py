@@ -243,8 +243,8 @@ class GreenhouseEnv(gym.Env):
         high = np.ones(self._n_obs, dtype=np.float32)
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
-        self._k_lookahead = np.asarray(self.sim_config.curvature_lookahead_m, dtype=float)
-        if self._k_lookahead.shape != (3,):
+        self._k_lookahead = [float(d) for d in self.sim_config.curvature_lookahead_m]
+        if len(self._k_lookahead) != 3:
             raise ValueError("SimConfig.curvature_lookahead_m must hold exactly three distances")
         self._renderer = None
         self.overlay: dict[str, np.ndarray] = {}
@@ -318,7 +318,9 @@ class GreenhouseEnv(gym.Env):
         self.world = World(ep.layout, self._cart, self._actors)
         segs, kinds = self.world.static_segments()
         self._lidar = Lidar(self.sensor_config, segs)
-        self._monitor = SafetyMonitor(self.safety_config, segs, kinds)
+        self._monitor = SafetyMonitor(
+            self.safety_config, segs, kinds, [a.kind for a in self._actors], [a.track_id for a in self._actors]
+        )
         self._route = ep.route
         self._route_idx, self._s, _ = ep.route.project(x, y)
         self._prev_accel = 0.0
@@ -342,12 +344,16 @@ class GreenhouseEnv(gym.Env):
     def step(self, action):
         if self.world is None:
             raise RuntimeError("call reset() before step()")
-        a = np.asarray(action, dtype=np.float64).reshape(-1)
-        if a.shape != (2,):
-            raise ValueError(f"action must have shape (2,), got {np.shape(action)}")
-        if not np.all(np.isfinite(a)):
+        if isinstance(action, np.ndarray) and action.shape == (2,):  # the common case, checked cheaply
+            u_a, u_s = float(action[0]), float(action[1])
+        else:
+            a = np.asarray(action, dtype=np.float64).reshape(-1)
+            if a.shape != (2,):
+                raise ValueError(f"action must have shape (2,), got {np.shape(action)}")
+            u_a, u_s = float(a[0]), float(a[1])
+        if not (math.isfinite(u_a) and math.isfinite(u_s)):
             raise ValueError(f"action contains NaN or inf: {action!r}")
-        u_a, u_s = float(min(max(a[0], -1.0), 1.0)), float(min(max(a[1], -1.0), 1.0))
+        u_a, u_s = min(max(u_a, -1.0), 1.0), min(max(u_s, -1.0), 1.0)
         accel_cmd, steer_target = action_to_controls(u_a, u_s, self.cart_config)
         sim = self.sim_config
         dt = sim.dt_physics_s
@@ -410,25 +416,27 @@ class GreenhouseEnv(gym.Env):
         self._route_idx, self._s, lateral = route.project(x, y, hint=self._route_idx)
         i = self._route_idx
         herr = float((h - route.heading_rad[i] + math.pi) % (2 * math.pi) - math.pi)
-        ranges = self._lidar.scan(x, y, h, self._actors, self.np_random)
+        actors = self.world.actor_table
+        ranges = self._lidar.scan(x, y, h, actors, self.np_random)
         self._last_scan = ranges
-        k_ahead = route.curvature_at(self._s + self._k_lookahead)
         r_min = cfg.min_turn_radius_m
+        k_ahead = [min(max(route.curvature_at_scalar(self._s + d) * r_min, -1.0), 1.0) for d in self._k_lookahead]
         obs = np.empty(self._n_obs, dtype=np.float32)
         n = len(ranges)
+        # every feature is bounded by construction except the clipped ones (clipping the whole
+        # vector with numpy costs more than all the rest of its assembly)
         obs[:n] = ranges / self.sensor_config.max_range_m
         obs[n] = cart.speed / cfg.max_speed_mps
         obs[n + 1] = cart.steer / cfg.max_steer_rad
-        obs[n + 2] = cart.accel / cfg.emergency_brake_mps2
-        obs[n + 3] = lateral / sim.cross_track_scale_m
+        obs[n + 2] = min(max(cart.accel / cfg.emergency_brake_mps2, -1.0), 1.0)
+        obs[n + 3] = min(max(lateral / sim.cross_track_scale_m, -1.0), 1.0)
         obs[n + 4] = math.sin(herr)
         obs[n + 5] = math.cos(herr)
-        obs[n + 6 : n + 9] = k_ahead * r_min
+        obs[n + 6 : n + 9] = k_ahead
         obs[n + 9] = (route.length_m - self._s) / route.length_m
-        np.clip(obs, self.observation_space.low, self.observation_space.high, out=obs)
         corners = rect_corners(x, y, h, cfg.rear_overhang_m, cfg.front_from_rear_axle_m, 0.5 * cfg.width_m)
         safety = self._monitor.figures(
-            corners, (x, y), h, cfg.front_from_rear_axle_m, 0.5 * cfg.width_m, self._actors, route, i, self._s
+            corners, cfg.front_from_rear_axle_m, 0.5 * cfg.width_m, actors, route, i, self._s
         )
         contact_now = self._contact is not None
         if contact_now:

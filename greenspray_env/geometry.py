@@ -100,6 +100,35 @@ def ray_cast(ox, oy, angles, max_range, segments, circles):  # pragma: no cover 
 
 
 @njit(cache=True)
+def scene_cast(ox, oy, angles, max_range, segments, actors):  # pragma: no cover - compiled
+    """:func:`ray_cast` against static ``segments`` and the actors of an actor table
+    (``greenspray_env.actors.actor_table``: people as discs, AGVs as boxes)."""
+    n_box = 0
+    for k in range(actors.shape[0]):
+        if actors[k, 0] != 0.0:
+            n_box += 1
+    ns = segments.shape[0]
+    segs = np.empty((ns + 4 * n_box, 4))
+    segs[:ns] = segments
+    circles = np.empty((actors.shape[0] - n_box, 3))
+    j = ns
+    c = 0
+    for k in range(actors.shape[0]):
+        x, y = actors[k, 1], actors[k, 2]
+        if actors[k, 0] == 0.0:
+            circles[c, 0], circles[c, 1], circles[c, 2] = x, y, actors[k, 6]
+            c += 1
+        else:
+            half_l = 0.5 * actors[k, 7]
+            box = rect_corners(x, y, actors[k, 3], half_l, half_l, 0.5 * actors[k, 8])
+            for e in range(4):
+                segs[j, 0], segs[j, 1] = box[e, 0], box[e, 1]
+                segs[j, 2], segs[j, 3] = box[(e + 1) % 4, 0], box[(e + 1) % 4, 1]
+                j += 1
+    return ray_cast(ox, oy, angles, max_range, segs, circles)
+
+
+@njit(cache=True)
 def _point_seg(px, py, x0, y0, x1, y1):  # pragma: no cover - compiled
     ex = x1 - x0
     ey = y1 - y0
@@ -200,3 +229,65 @@ def nearest_index(xy, px, py, lo, hi):  # pragma: no cover - compiled
             best = d
             arg = i
     return arg
+
+
+@njit(cache=True)
+def actor_gaps(
+    cart, actors, route_xy, route_heading, route_s, hint, window, s_front, corridor_half_w, horizon_s
+):  # pragma: no cover - compiled
+    """Footprint and longitudinal gaps from the cart (corners (4, 2)) to every actor of an actor table.
+
+    Returns ``(A, 2)``: the free-space gap, and the gap along the route from the front bumper (at
+    arc length ``s_front``) to where the actor's footprint is or, crossing at constant velocity,
+    meets the corridor of half-width ``corridor_half_w`` within ``horizon_s``; inf when it is not
+    in the cart's path. The route is given by its samples; the actor is projected on it within
+    ``window`` samples of ``hint`` (the cart's own sample), without clamping to the ends.
+    ``greenspray_env.safety.longitudinal_gap`` is the readable reference of the second column.
+    """
+    n_r = route_xy.shape[0]
+    length = route_s[n_r - 1]
+    lo, hi = max(0, hint - window), min(n_r, hint + window + 1)
+    out = np.empty((actors.shape[0], 2))
+    for k in range(actors.shape[0]):
+        x, y, head, vx, vy = actors[k, 1], actors[k, 2], actors[k, 3], actors[k, 4], actors[k, 5]
+        if actors[k, 0] == 0.0:
+            r = actors[k, 6]
+            out[k, 0] = convex_circle_gap(cart, x, y, r)
+            h_along = h_across = r
+        else:
+            ln, wd = actors[k, 7], actors[k, 8]
+            out[k, 0] = convex_gap(cart, rect_corners(x, y, head, 0.5 * ln, 0.5 * ln, 0.5 * wd))
+            rel = head - route_heading[hint]
+            cr, sr = abs(math.cos(rel)), abs(math.sin(rel))
+            h_along = 0.5 * (ln * cr + wd * sr)
+            h_across = 0.5 * (ln * sr + wd * cr)
+        i = nearest_index(route_xy, x, y, lo, hi)
+        h = route_heading[i]
+        c, s = math.cos(h), math.sin(h)
+        dx, dy = x - route_xy[i, 0], y - route_xy[i, 1]
+        lat = -s * dx + c * dy
+        s_o = route_s[i] + c * dx + s * dy
+        gap = INF
+        if s_o - h_along <= length:
+            v_s = c * vx + s * vy
+            v_lat = -s * vx + c * vy
+            outside = abs(lat) - h_across - corridor_half_w
+            s_hit = INF
+            if outside <= 0.0:
+                s_hit = s_o
+            elif lat * v_lat < 0.0 and outside < abs(v_lat) * horizon_s:
+                s_hit = s_o + v_s * outside / abs(v_lat)
+            if s_hit < INF and s_hit + h_along >= s_front:
+                gap = max(0.0, s_hit - h_along - s_front)
+        out[k, 1] = gap
+    return out
+
+
+@njit(cache=True)
+def project_on_polyline(xy, heading, s_m, px, py, lo, hi):  # pragma: no cover - compiled
+    """Nearest sample ``i`` in ``[lo, hi)`` of a sampled path to (px, py), the arc length there
+    plus the offset along its heading (unclamped), and the signed offset to the left of it."""
+    i = nearest_index(xy, px, py, lo, hi)
+    c, s = math.cos(heading[i]), math.sin(heading[i])
+    dx, dy = px - xy[i, 0], py - xy[i, 1]
+    return i, s_m[i] + c * dx + s * dy, -s * dx + c * dy

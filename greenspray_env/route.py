@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from greenspray_env.geometry import nearest_index
+from greenspray_env.geometry import project_on_polyline
 
 
 def _wrap(a):
@@ -60,6 +60,8 @@ class Route:
         lo, hi = np.clip(idx - w, 0, n - 1), np.clip(idx + w, 0, n - 1)
         curv = (uw[hi] - uw[lo]) / np.maximum(s[hi] - s[lo], 1e-9)
         object.__setattr__(self, "_heading_unwrapped", uw)
+        object.__setattr__(self, "_curvature_list", curv.tolist())
+        object.__setattr__(self, "_ds", float(s[1] - s[0]))
         for name, val in (("waypoints", wp), ("xy", xy), ("s_m", s), ("heading_rad", head), ("curvature_per_m", curv)):
             val.setflags(write=False)
             object.__setattr__(self, name, val)
@@ -82,20 +84,15 @@ class Route:
         a point before the start or past the end gets an arc length outside ``[0, length]``
         (measured along the first or last heading).
         """
+        n = len(self.s_m)
         if hint is None:
-            lo, hi = 0, len(self.s_m)
+            lo, hi = 0, n
         else:
-            lo, hi = max(0, hint - window), min(len(self.s_m), hint + window + 1)
-        i = int(nearest_index(self.xy, float(x), float(y), lo, hi))
-        h = float(self.heading_rad[i])
-        c, s = math.cos(h), math.sin(h)
-        dx, dy = x - self.xy[i, 0], y - self.xy[i, 1]
-        along = c * dx + s * dy
-        lateral = -s * dx + c * dy
-        s_here = float(self.s_m[i]) + along
+            lo, hi = max(0, hint - window), min(n, hint + window + 1)
+        i, s_here, lateral = project_on_polyline(self.xy, self.heading_rad, self.s_m, float(x), float(y), lo, hi)
         if clamp:
             s_here = min(max(s_here, 0.0), self.length_m)
-        return i, s_here, float(lateral)
+        return i, s_here, lateral
 
     def project_many(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Vectorised :meth:`project` over points (P, 2), full search: (index, s, lateral)."""
@@ -112,6 +109,19 @@ class Route:
     def curvature_at(self, s_m: np.ndarray) -> np.ndarray:
         """Curvature (1/m) at arc lengths, clamped to the route."""
         return np.interp(s_m, self.s_m, self.curvature_per_m)
+
+    def curvature_at_scalar(self, s_m: float) -> float:
+        """:meth:`curvature_at` for one arc length, without numpy's per-call overhead (the samples
+        are evenly spaced, so the interval is found by division)."""
+        k = self._curvature_list
+        f = s_m / self._ds
+        if f <= 0.0:
+            return k[0]
+        i = int(f)
+        if i >= len(k) - 1:
+            return k[-1]
+        w = f - i
+        return k[i] * (1.0 - w) + k[i + 1] * w
 
     def sample(self, s_m: float | np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Position, heading and curvature at arc length(s), clamped to the route."""

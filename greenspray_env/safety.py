@@ -12,15 +12,16 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from greenspray_env.actors import Actor
-from greenspray_env.geometry import convex_circle_gap, convex_gap, polygon_segments_gap, rect_corners
+from greenspray_env.geometry import actor_gaps, polygon_segments_gap
 from greenspray_env.route import Route
 
 INF = float("inf")
+LONG_GAP_WINDOW = 120  # route samples either side of the cart's own searched for an actor's projection
 
 
 @dataclass(frozen=True)
@@ -49,8 +50,11 @@ def longitudinal_gap(
     horizon_s: float,
     hint: int,
 ) -> float:
-    """Gap along the route from the front bumper (at arc length ``s_front``) to an object."""
-    i, s_o, lat = route.project(obj_x, obj_y, hint=hint, window=120, clamp=False)
+    """Gap along the route from the front bumper (at arc length ``s_front``) to an object.
+
+    The readable form of what :func:`greenspray_env.geometry.actor_gaps` computes for every actor
+    at once each step; the test suite checks that the two agree."""
+    i, s_o, lat = route.project(obj_x, obj_y, hint=hint, window=LONG_GAP_WINDOW, clamp=False)
     if s_o - half_along > route.length_m:
         return INF  # wholly beyond the route's end: not in the cart's path
     h = route.heading_rad[i]
@@ -72,57 +76,55 @@ def longitudinal_gap(
 class SafetyMonitor:
     """Computes the safety figures each control step (cached static geometry)."""
 
-    def __init__(self, cfg: SafetyConfig, static_segments: np.ndarray, static_kinds: list[str]) -> None:
+    def __init__(
+        self,
+        cfg: SafetyConfig,
+        static_segments: np.ndarray,
+        static_kinds: list[str],
+        actor_kinds: Sequence[str] = (),
+        track_ids: Sequence[int] = (),
+    ) -> None:
         self.cfg = cfg
         self._segs = np.ascontiguousarray(static_segments, dtype=float)
         self._groups = np.array([0 if k == "bed" else 1 for k in static_kinds], dtype=np.int64)
+        self._is_agv = [k == "agv" for k in actor_kinds]
+        self._track_ids = list(track_ids) if track_ids else list(range(len(actor_kinds)))
 
     def figures(
         self,
         cart_corners: np.ndarray,
-        cart_xy: tuple[float, float],
-        heading: float,
         front_m: float,
         half_w: float,
-        actors: list[Actor],
+        actors: np.ndarray,
         route: Route,
         route_index: int,
         s_cart: float,
     ) -> dict:
+        """The figures of one step; ``actors`` is the world's actor table (``actors.A_*``), in the
+        order of the ``actor_kinds`` the monitor was built with."""
         cfg = self.cfg
         bed, other = polygon_segments_gap(cart_corners, self._segs, self._groups, 2, cfg.static_search_m)
-        out = {
-            "gap_person_m": INF,
-            "gap_agv_m": INF,
+        gap_p = gap_a = long_p = long_a = best = INF
+        nearest = -1
+        if self._is_agv:
+            gaps = actor_gaps(
+                cart_corners, actors, route.xy, route.heading_rad, route.s_m, route_index, LONG_GAP_WINDOW,
+                s_cart + front_m, half_w, cfg.prediction_horizon_s,
+            ).tolist()
+            for (gap, lg), is_agv, track in zip(gaps, self._is_agv, self._track_ids, strict=True):
+                if is_agv:
+                    gap_a, long_a = min(gap_a, gap), min(long_a, lg)
+                else:
+                    gap_p, long_p = min(gap_p, gap), min(long_p, lg)
+                if lg < best:
+                    best, nearest = lg, track
+        return {
+            "gap_person_m": gap_p,
+            "gap_agv_m": gap_a,
             "gap_crops_m": float(bed),
             "gap_static_m": float(min(bed, other)),
-            "long_gap_m": INF,
-            "long_gap_person_m": INF,
-            "long_gap_agv_m": INF,
-            "nearest_track_id": -1,
+            "long_gap_m": best,
+            "long_gap_person_m": long_p,
+            "long_gap_agv_m": long_a,
+            "nearest_track_id": nearest,
         }
-        s_front = s_cart + front_m
-        best = INF
-        for a in actors:
-            sp = a.spec
-            if a.kind == "person":
-                gap = convex_circle_gap(cart_corners, a.x, a.y, sp.radius_m)
-                h_along = h_across = sp.radius_m
-            else:
-                box = rect_corners(a.x, a.y, a.heading, 0.5 * sp.length_m, 0.5 * sp.length_m, 0.5 * sp.width_m)
-                gap = convex_gap(cart_corners, box)
-                rel = a.heading - route.heading_rad[route_index]
-                cr, sr = abs(math.cos(rel)), abs(math.sin(rel))
-                h_along = 0.5 * (sp.length_m * cr + sp.width_m * sr)
-                h_across = 0.5 * (sp.length_m * sr + sp.width_m * cr)
-            key = "person" if a.kind == "person" else "agv"
-            out[f"gap_{key}_m"] = min(out[f"gap_{key}_m"], gap)
-            lg = longitudinal_gap(
-                route, s_front, a.x, a.y, a.vx, a.vy, h_along, h_across, half_w, cfg.prediction_horizon_s, route_index
-            )
-            out[f"long_gap_{key}_m"] = min(out[f"long_gap_{key}_m"], lg)
-            if lg < best:
-                best = lg
-                out["nearest_track_id"] = a.track_id
-        out["long_gap_m"] = best
-        return out

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from greenspray_env.actors import Actor
-from greenspray_env.geometry import polygon_segments, ray_cast, rect_corners
+from greenspray_env.geometry import scene_cast
 
 
 @dataclass(frozen=True)
@@ -55,35 +55,19 @@ class Lidar:
         self.cfg = cfg
         self._angles = cfg.beam_angles()
         self._static = np.ascontiguousarray(static_segments, dtype=float)
-        self._no_circles = np.zeros((0, 3))
 
     def mount(self, x: float, y: float, heading: float) -> tuple[float, float]:
         m = self.cfg.mount_x_m
         return x + m * math.cos(heading), y + m * math.sin(heading)
 
     def scan(
-        self, x: float, y: float, heading: float, actors: list[Actor], rng: np.random.Generator | None = None
+        self, x: float, y: float, heading: float, actors: np.ndarray, rng: np.random.Generator | None = None
     ) -> np.ndarray:
-        """Ranges (n_beams,) in metres from the mount on a cart at rear-axle pose (x, y, heading)."""
+        """Ranges (n_beams,) in metres from the mount on a cart at rear-axle pose (x, y, heading);
+        ``actors`` is the world's actor table (``greenspray_env.actors.actor_table``)."""
         ox, oy = self.mount(x, y, heading)
         r = self.cfg.max_range_m
-        segs = self._static
-        circles = []
-        boxes = []
-        for a in actors:
-            if a.kind == "person":
-                circles.append((a.x, a.y, a.spec.radius_m))
-            else:
-                s = a.spec
-                boxes.append(
-                    polygon_segments(
-                        rect_corners(a.x, a.y, a.heading, 0.5 * s.length_m, 0.5 * s.length_m, 0.5 * s.width_m)
-                    )
-                )
-        if boxes:
-            segs = np.vstack([segs, *boxes])
-        circ = np.array(circles, dtype=float) if circles else self._no_circles
-        ranges = ray_cast(ox, oy, self._angles + heading, r, segs, circ)
+        ranges = scene_cast(ox, oy, self._angles + heading, r, self._static, actors)
         if self.cfg.range_noise_std_m > 0 and rng is not None:
             ranges = np.clip(ranges + rng.normal(0.0, self.cfg.range_noise_std_m, ranges.shape), 0.0, r)
         return ranges

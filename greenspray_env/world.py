@@ -16,12 +16,19 @@ from dataclasses import dataclass
 import numpy as np
 import pymunk
 
-from greenspray_env.actors import Actor
-from greenspray_env.cart import CART_COLLISION_TYPE, Cart
+from greenspray_env.actors import Actor, actor_table, update_actor_table
+from greenspray_env.cart import CART_COLLISION_TYPE, SUB_OMEGA, SUB_VX, SUB_VY, Cart
 from greenspray_env.geometry import polygon_segments
 from greenspray_env.layout import Layout
 
 STATIC_COLLISION_TYPES = {"wall": 1, "bed": 2, "pillar": 3, "clutter": 4}
+
+# pymunk.Body's property setters, called directly: ``body.velocity = v`` goes through pymunk's
+# typing ``__setattr__`` shim first, which costs a microsecond per call at ~20 calls per step
+_set_position = pymunk.Body.position.fset
+_set_velocity = pymunk.Body.velocity.fset
+_set_angle = pymunk.Body.angle.fset
+_set_angular_velocity = pymunk.Body.angular_velocity.fset
 
 
 @dataclass(frozen=True)
@@ -62,6 +69,9 @@ class World:
             a.add_to(self.space)
             self._labels[a.shape] = (a.kind, a.spec.name or f"{a.kind}{a.track_id}")
         self.space.on_collision(CART_COLLISION_TYPE, None, begin=self._on_begin)
+        #: the actors' poses, velocities and footprints as one float table (``actors.A_*``), for
+        #: the compiled sensing and safety kernels; refreshed by every step
+        self.actor_table = actor_table(self.actors)
 
     def _on_begin(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data) -> None:
         a, b = arbiter.shapes
@@ -85,25 +95,29 @@ class World:
             x0, y0 = a.x, a.y
             a.advance(t0, span)
             body = a.body
-            body.position = (x0, y0)
-            body.velocity = (a.vx, a.vy)
+            _set_position(body, (x0, y0))
+            _set_velocity(body, (a.vx, a.vy))
             if a.kind == "agv":
-                body.angle = a.heading
+                _set_angle(body, a.heading)
         n_contacts = len(self.contacts)
-        cart, space = self.cart, self.space
-        for _ in range(substeps):
-            cart.apply(accel_cmd, steer_target, dt)
+        cart, space, body = self.cart, self.space, self.cart.body
+        rows = cart.substeps(accel_cmd, steer_target, dt, substeps)
+        row = rows[0]
+        for row in rows:
+            _set_velocity(body, (row[SUB_VX], row[SUB_VY]))
+            _set_angular_velocity(body, row[SUB_OMEGA])
             self._t_end = (self._substeps + 1) * dt  # contacts found in this step are stamped with its end
             space.step(dt)
-            cart.sync()
             self._substeps += 1
             if stop_on_contact and len(self.contacts) > n_contacts:
                 break
+        cart.commit(row)
         self.time_s = self._substeps * dt
         if self.time_s < t0 + span - 1e-9:  # stopped early: actors are where their bodies are
             for a in self.actors:
                 p = a.body.position
                 a.x, a.y = p.x, p.y
+        update_actor_table(self.actor_table, self.actors)
 
     # ------------------------------------------------------------------ static data
     def static_segments(self) -> tuple[np.ndarray, list[str]]:

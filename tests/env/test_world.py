@@ -138,7 +138,7 @@ def test_lidar_agrees_with_pymunk_ray_queries():
     env = GreenhouseEnv(actors=actors, start_jitter=(0, 0, 0))
     env.reset(seed=0)
     cart = env._cart
-    ranges = env._lidar.scan(cart.x, cart.y, cart.heading, env._actors)
+    ranges = env._lidar.scan(cart.x, cart.y, cart.heading, env.world.actor_table)
     ox, oy = env._lidar.mount(cart.x, cart.y, cart.heading)
     r = env.sensor_config.max_range_m
     filt = pymunk.ShapeFilter(mask=pymunk.ShapeFilter.ALL_MASKS() ^ 0b1)
@@ -175,6 +175,57 @@ def test_crossing_person_counts_once_predicted_to_enter_the_corridor():
     *_, info = env.step(np.zeros(2))
     lg = info["safety"]["long_gap_person_m"]
     assert lg == pytest.approx(12.0 - 0.3 - (6.0 + 0.995), abs=0.05)
+
+
+def test_compiled_actor_gaps_agree_with_the_readable_reference():
+    """geometry.actor_gaps (one compiled pass over the actor table) against safety.longitudinal_gap
+    and shapely's polygon distance, for random people and AGVs around a route with a bend."""
+    from greenspray_env.actors import actor_table
+    from greenspray_env.geometry import actor_gaps
+    from greenspray_env.route import route_from
+    from greenspray_env.safety import LONG_GAP_WINDOW, longitudinal_gap
+
+    route = route_from([(2.0, 0.8), (14.0, 0.8), (14.0, 9.0)], corner_radius_m=1.3)
+    rng = np.random.default_rng(7)
+    cfg = CartConfig()
+    front, half_w = cfg.front_from_rear_axle_m, 0.5 * cfg.width_m
+    checked = 0
+    for _ in range(60):
+        s_cart = rng.uniform(0.0, 10.0)
+        hint, _, _ = route.project(*route.sample(s_cart)[:2])
+        x, y, h, _ = route.sample(s_cart)
+        corners = rect_corners(float(x), float(y), float(h), cfg.rear_overhang_m, front, half_w)
+        specs = []
+        for _ in range(4):
+            kind = "person" if rng.random() < 0.5 else "agv"
+            px, py = rng.uniform(4.0, 17.0), rng.uniform(-1.0, 7.0)
+            ang = rng.uniform(-math.pi, math.pi)
+            specs.append(ActorSpec(kind, ((px, py), (px + math.cos(ang), py + math.sin(ang))), 1.0,
+                                   length_m=rng.uniform(0.8, 1.6), width_m=rng.uniform(0.5, 1.0)))
+        actors = [Actor(sp, track_id=k) for k, sp in enumerate(specs)]
+        for a in actors:
+            a.advance(0.0, 0.5)  # moving: velocities set
+        tab = actor_table(actors)
+        got = actor_gaps(corners, tab, route.xy, route.heading_rad, route.s_m, hint, LONG_GAP_WINDOW,
+                         s_cart + front, half_w, 3.0)
+        cart_poly = shapely.Polygon(corners)
+        for k, a in enumerate(actors):
+            sp = a.spec
+            if a.kind == "person":
+                foot = shapely.Point(a.x, a.y).buffer(sp.radius_m, quad_segs=64)
+                h_along = h_across = sp.radius_m
+            else:
+                half_l = sp.length_m / 2
+                foot = shapely.Polygon(rect_corners(a.x, a.y, a.heading, half_l, half_l, sp.width_m / 2))
+                rel = a.heading - route.heading_rad[hint]
+                cr, sr = abs(math.cos(rel)), abs(math.sin(rel))
+                h_along = 0.5 * (sp.length_m * cr + sp.width_m * sr)
+                h_across = 0.5 * (sp.length_m * sr + sp.width_m * cr)
+            assert got[k, 0] == pytest.approx(cart_poly.distance(foot), abs=2e-3)
+            want = longitudinal_gap(route, s_cart + front, a.x, a.y, a.vx, a.vy, h_along, h_across, half_w, 3.0, hint)
+            assert got[k, 1] == pytest.approx(want, abs=1e-9) or (math.isinf(want) and math.isinf(got[k, 1]))
+            checked += math.isfinite(want)
+    assert checked > 20  # the sample puts plenty of actors in the cart's path
 
 
 def test_actor_script_events():
