@@ -79,6 +79,15 @@ class PlanResult:
     smoothed_metrics: PathMetrics | None
     search_time_s: float
     total_time_s: float
+    #: what is wrong with the path to drive, in words; empty when its footprint stays clear on the
+    #: map (smoothing's infeasible corners and a body that cannot fit at the start or the goal are
+    #: reported here, never silently)
+    problems: tuple[str, ...] = ()
+
+    @property
+    def collision_free(self) -> bool:
+        """The footprint of the path to drive stays clear of everything on the clearance map."""
+        return not self.problems
 
     @property
     def expanded_nodes(self) -> int:
@@ -178,6 +187,7 @@ def plan(
     if config.smooth:
         sm = smooth(grid, raw_xy, vehicle, config.smoothing, keep_start_heading=origin is not p0)
     total = time.perf_counter() - t0
+    path = raw if sm is None else sm.path
     return PlanResult(
         method=method,
         raw=raw,
@@ -188,4 +198,28 @@ def plan(
         smoothed_metrics=None if sm is None else path_metrics(grid, sm.path, vehicle, config.metrics),
         search_time_s=t_search,
         total_time_s=total,
+        problems=_footprint_problems(grid, path, vehicle, config, sm),
     )
+
+
+def _footprint_problems(grid: OccupancyGrid, path: Path, vehicle: VehicleGeometry, config: GlobalPlannerConfig,
+                        sm: SmoothingResult | None) -> tuple[str, ...]:
+    """Where the footprint of ``path`` comes into obstacles on the map, attributed to a cause."""
+    fp = path_footprint_margin(grid, path, vehicle, config.metrics.footprint_circles)
+    bad = fp < -1e-6
+    if not bad.any():
+        return ()
+    out = []
+    if sm is not None and sm.infeasible_corners:
+        out.append(f"{sm.infeasible_corners} corner(s) with no room for the turning radius and the footprint")
+    body = vehicle.length_m
+    for name, near in (("start", path.s_m <= body), ("goal", path.s_m >= path.s_m[-1] - body)):
+        if (bad & near).any():
+            i = int(np.argmin(np.where(near, fp, np.inf)))
+            xy = path.xy[0] if name == "start" else path.xy[-1]
+            out.append(f"the cart's footprint near the {name} ({xy[0]:.3f}, {xy[1]:.3f}) comes {-fp[i]:.3f} m into an "
+                       f"obstacle on the clearance map (at s = {path.s_m[i]:.2f} m): move the {name} farther from it")
+    if not out:
+        i = int(np.argmin(fp))
+        out.append(f"the footprint comes {-fp[i]:.3f} m into an obstacle at ({path.xy[i, 0]:.2f}, {path.xy[i, 1]:.2f})")
+    return tuple(out)

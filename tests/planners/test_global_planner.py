@@ -113,12 +113,30 @@ def test_random_houses(world):
     assert t.raw_metrics.min_clearance_m >= V.half_width_m - 0.05
     p = r.smoothed
     assert g.clearance_at(p.xy).min() >= V.half_width_m - 0.05, "the cart's width stays clear"
+    # the footprint is clear, or the result says why not (never silently)
+    assert r.collision_free == (path_footprint_margin(g, p, V).min() >= -1e-6), r.problems
     if r.smoothing.infeasible_corners == 0:
-        assert path_footprint_margin(g, p, V).min() >= -1e-6, "collision-free for the footprint"
         assert np.abs(p.curvature_per_m).max() <= V.max_curvature_per_m + 1e-9
+        # with every corner feasible, only a start or goal too tight for the body can collide
+        assert all("near the start" in m or "near the goal" in m for m in r.problems), r.problems
     else:  # a corner with no room for the turning radius is reported, never hidden
         assert r.smoothing.peak_curvature_per_m > V.max_curvature_per_m or \
             path_footprint_margin(g, p, V).min() < 0
+
+
+def test_goal_too_tight_for_the_body_is_reported():
+    """A goal whose reference point clears an obstacle by the cart's half-width on the map but
+    whose body, arriving, does not (found by the random-house search): the plan says so."""
+    h = house(n_beds=1, bed_length_m=8.0, aisle_width_m=2.0, headland_m=4.09375, pillars=False,
+              clutter=((15.125, 1.0, 15.625, 1.5),))
+    g = OccupancyGrid.from_layout(h)
+    r = plan(g, (1.5, 1.0), (14.6875, 1.0), "improved")
+    assert r.smoothing.infeasible_corners == 0
+    assert path_footprint_margin(g, r.smoothed, V).min() < 0
+    assert not r.collision_free
+    assert len(r.problems) == 1 and "near the goal (14.688, 1.000)" in r.problems[0]
+    clear = plan(g, (1.5, 1.0), (14.0, 1.0), "improved")
+    assert clear.collision_free and clear.problems == ()
 
 
 def _drivable(g, r):
