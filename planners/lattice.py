@@ -73,7 +73,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
+from planners.collision import candidate_collisions
 from planners.grid import OccupancyGrid
 from planners.speed import (
     SpeedConfig,
@@ -228,6 +230,9 @@ def _wrap(a):
     return (a + np.pi) % (2.0 * np.pi) - np.pi
 
 
+_NO_CIRCLES = (np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), np.zeros(0, dtype=np.intp))
+
+
 class LatticePlanner:
     """The local planner of section 3; holds only warm starts and the last projection."""
 
@@ -264,7 +269,8 @@ class LatticePlanner:
             self._ref = ref
             self._ref_heading = np.unwrap(ref.heading_rad)
             self._ref_s = ref.s_m
-            self._ref_table = np.column_stack([ref.x_m, ref.y_m, self._ref_heading, ref.curvature_per_m])
+            self._ref_table = np.ascontiguousarray(
+                np.column_stack([ref.x_m, ref.y_m, self._ref_heading, ref.curvature_per_m]))
             self._last_s = None
             self._guess = None
         assert self._ref_heading is not None
@@ -299,6 +305,13 @@ class LatticePlanner:
 
     def _interp(self, sq: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Reference x, y, unwrapped heading and curvature at arc lengths ``sq`` (linear, clamped)."""
+        sq = np.asarray(sq, dtype=float)
+        v = _interp_table(self._ref_s, self._ref_table, sq.ravel())
+        shape = sq.shape
+        return v[:, 0].reshape(shape), v[:, 1].reshape(shape), v[:, 2].reshape(shape), v[:, 3].reshape(shape)
+
+    def _interp_reference(self, sq: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`_interp` in numpy (the readable form)."""
         s = self._ref_s
         idx = np.clip(np.searchsorted(s, sq, side="right"), 1, len(s) - 1)
         s_lo = s[idx - 1]
@@ -542,6 +555,36 @@ class LatticePlanner:
         return state, ref, objs
 
     def _collisions(self, X, Y, Hd, S, conv, v, objects, grid, start_xy):
+        """Static and object collisions of the candidates (rows of X, Y, Hd, S), compiled
+        (:func:`planners.collision.candidate_collisions`); :meth:`_collisions_reference` is the
+        array form, kept as the readable definition and checked equal in the tests."""
+        if not conv.all():
+            return self._collisions_reference(X, Y, Hd, S, conv, v, objects, grid, start_xy)
+        cfg = self.config
+        off, r = self._foot_off, self._foot_r
+        if grid is not None:
+            if self._grid is not grid:
+                self._clearance(grid, np.zeros(1), np.zeros(1))  # builds the padded map for this grid
+            ny2, nx2 = self._pad_shape
+            clear, res, ox, oy = self._padded, grid.resolution_m, grid.origin_m[0], grid.origin_m[1]
+        else:
+            clear, nx2, ny2, res, ox, oy = np.zeros(4), 2, 2, 1.0, 0.0, 0.0
+        centres, vel, radii, owner = _NO_CIRCLES
+        if objects:
+            centres, vel, radii, owner = object_circles(objects)
+            reach = float(np.max(S)) + float(np.max(off)) + r
+            reach += cfg.object_margin_m + radii + np.hypot(vel[:, 0], vel[:, 1]) * cfg.speed.prediction_horizon_s
+            near = np.hypot(centres[:, 0] - start_xy[0], centres[:, 1] - start_xy[1]) < reach
+            centres, vel, radii, owner = centres[near], vel[near], radii[near], owner[near]
+        moving = np.hypot(vel[:, 0], vel[:, 1]) > 0.05
+        col_static, first_static, col_obj, first_obj, first_k = candidate_collisions(
+            X, Y, Hd, S, off, r, clear, nx2, ny2, res, ox, oy, grid is not None, cfg.static_margin_m,
+            cfg.margin_tolerance_m, np.ascontiguousarray(centres), np.ascontiguousarray(vel), radii, moving,
+            cfg.object_margin_m, max(v, cfg.min_prediction_speed_mps), cfg.speed.prediction_horizon_s,
+        )
+        return col_static, first_static, col_obj, first_obj, (first_k[:, ~moving], owner[~moving])
+
+    def _collisions_reference(self, X, Y, Hd, S, conv, v, objects, grid, start_xy):
         cfg = self.config
         n, p = X.shape
         off = self._foot_off
@@ -669,3 +712,22 @@ class LatticePlanner:
             _wrap(np.interp(sq, ref.s_m, heading_u)), np.interp(sq, ref.s_m, ref.curvature_per_m),
             sq - sq[0],
         )
+
+
+@njit(cache=True)
+def _interp_table(s_ref, table, sq):  # pragma: no cover - compiled
+    """Rows of ``table`` (one per reference sample at arc lengths ``s_ref``) linearly interpolated at
+    ``sq``, clamped to the ends: as ``LatticePlanner._interp_reference``."""
+    n = s_ref.shape[0]
+    out = np.empty((sq.shape[0], table.shape[1]))
+    for i in range(sq.shape[0]):
+        q = sq[i]
+        k = np.searchsorted(s_ref, q, side="right")
+        k = min(max(k, 1), n - 1)
+        s_lo = s_ref[k - 1]
+        ds = s_ref[k] - s_lo
+        t = (q - s_lo) / (ds if ds > 0 else 1.0)
+        t = min(max(t, 0.0), 1.0)
+        for c in range(table.shape[1]):
+            out[i, c] = table[k - 1, c] + (table[k, c] - table[k - 1, c]) * t
+    return out

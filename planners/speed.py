@@ -45,6 +45,7 @@ from dataclasses import dataclass
 from enum import Enum
 
 import numpy as np
+from numba import njit
 
 from planners.types import CartState, Path, PerceivedObject, VehicleGeometry
 
@@ -179,6 +180,85 @@ def object_circles(objects: Sequence[PerceivedObject]) -> tuple[np.ndarray, np.n
 
 
 def longitudinal_gaps(
+    path: Path,
+    objects: Sequence[PerceivedObject],
+    geometry: VehicleGeometry | None = None,
+    config: SpeedConfig | None = None,
+) -> ObjectGaps:
+    """The corridor test of SPEC.md "Distances" for each object along ``path`` (compiled; the
+    definition is :func:`longitudinal_gaps_reference`, and the tests check the two agree)."""
+    geometry = geometry or VehicleGeometry()
+    config = config or SpeedConfig()
+    k = len(objects)
+    if k == 0:
+        return ObjectGaps(np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0))
+    centres, vel, radii, owner = object_circles(objects)
+    times = np.arange(0.0, config.prediction_horizon_s + 1e-9, config.prediction_step_s)
+    gap, t_first, along_v = _corridor_kernel(
+        np.ascontiguousarray(path.x_m), np.ascontiguousarray(path.y_m), np.ascontiguousarray(path.heading_rad),
+        np.ascontiguousarray(path.s_m), centres, vel, radii, owner, k, times,
+        geometry.half_width_m + config.corridor_margin_m, geometry.front_from_rear_axle_m,
+        config.prediction_horizon_s,
+    )
+    return ObjectGaps(gap, t_first, np.maximum(-along_v, 0.0), along_v)
+
+
+@njit(cache=True)
+def _corridor_kernel(px, py, ph, s, centres, vel, radii, owner, k, times, half_w, front, horizon_s):  # pragma: no cover
+    """Per object: gap, first time inside the corridor, and its velocity along the path there."""
+    n = px.shape[0]
+    gap = np.full(k, np.inf)
+    t_first = np.full(k, np.inf)
+    along_v = np.zeros(k)
+    seen = np.zeros(k, dtype=np.bool_)
+    for c in range(radii.shape[0]):
+        cx, cy, vx, vy, r = centres[c, 0], centres[c, 1], vel[c, 0], vel[c, 1], radii[c]
+        reach = s[n - 1] + r + half_w + math.hypot(vx, vy) * horizon_s
+        if math.hypot(cx - px[0], cy - py[0]) > reach:
+            continue  # cannot reach the path within the prediction
+        gap_c = np.inf
+        t_c = np.inf
+        ie = -1
+        for ti in range(times.shape[0]):
+            qx = cx + vx * times[ti]
+            qy = cy + vy * times[ti]
+            best = np.inf
+            i = 0
+            for j in range(n):
+                d = (qx - px[j]) ** 2 + (qy - py[j]) ** 2
+                if d < best:
+                    best = d
+                    i = j
+            if ie < 0:
+                ie = i  # the nearest vertex at t = 0, should the circle never enter
+            tx, ty = math.cos(ph[i]), math.sin(ph[i])
+            ddx, ddy = qx - px[i], qy - py[i]
+            along = ddx * tx + ddy * ty
+            lat = -ddx * ty + ddy * tx
+            if (i == 0 and along < 0.0) or (i == n - 1 and along > 0.0):
+                continue  # before the start or past the end
+            seg_fwd = s[i + 1] - s[i] if i < n - 1 else 0.0
+            seg_back = s[i] - s[i - 1] if i > 0 else 0.0
+            s_proj = s[i] + min(max(along, -seg_back), seg_fwd)
+            excess = max(abs(lat) - half_w, 0.0)
+            if not (excess < r and s_proj + r > front):
+                continue
+            crossing = lat * (-vx * ty + vy * tx) < 0.0
+            entry = s_proj - (r if crossing else math.sqrt(max(r * r - excess * excess, 0.0)))
+            gap_c = max(entry - front, 0.0)
+            t_c = times[ti]
+            ie = i
+            break
+        o = owner[c]
+        if not seen[o] or gap_c < gap[o]:
+            seen[o] = True
+            gap[o] = gap_c
+            t_first[o] = t_c
+            along_v[o] = vx * math.cos(ph[ie]) + vy * math.sin(ph[ie])
+    return gap, t_first, along_v
+
+
+def longitudinal_gaps_reference(
     path: Path,
     objects: Sequence[PerceivedObject],
     geometry: VehicleGeometry | None = None,

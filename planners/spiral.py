@@ -22,7 +22,9 @@ Readings and choices (ours):
 - Quadrature. Positions are Gauss-Legendre sums on [0, s_f] in the normalised arc u = s / s_f
   (``SpiralConfig.quadrature_nodes`` nodes); the Jacobian is analytic, from the same sums.
   Newton steps are damped (s_f kept within a factor of 2 per step, backtracking while the
-  residual grows) and vectorised over all end states: there is no Python loop per candidate.
+  residual grows). Each end state is solved on its own in one compiled loop (numba; a 3x3 step by
+  Cramer's rule); :meth:`SpiralSolver._newton_reference` is the same iteration vectorised in numpy
+  over all end states, kept as the readable form and checked against the compiled one in the tests.
 - Warm starts. A table of solutions for unit chord length and zero end curvatures over (bearing
   of the end point, end heading) is built once per solver; the guess is scaled by the chord length
   (spirals are scale invariant: curvature scales with 1/length). A caller may add its own guess per
@@ -45,6 +47,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from planners.types import Path, PlanningError
 
@@ -225,7 +228,18 @@ class SpiralSolver:
         return np.column_stack([x - target[:, 0], y - target[:, 1], phi - target[:, 2]])
 
     def _newton(self, k0: np.ndarray, target: np.ndarray, q: np.ndarray):
-        """Damped Newton on (p1, p2, s_f). target (N, 4) = (x, y, phi, k_f) in the start frame."""
+        """Damped Newton on (p1, p2, s_f). target (N, 4) = (x, y, phi, k_f) in the start frame.
+
+        Returns the knots (N, 4), s_f, whether each met the tolerances, iterations and residuals."""
+        cfg = self.config
+        return _newton_kernel(
+            np.ascontiguousarray(k0, dtype=float), np.ascontiguousarray(target, dtype=float),
+            np.ascontiguousarray(q, dtype=float), self._phi_b, self._w, self._phi_end,
+            cfg.max_iterations, cfg.backtracking_steps, cfg.newton_position_tol_m**2, cfg.newton_heading_tol_rad,
+        )
+
+    def _newton_reference(self, k0: np.ndarray, target: np.ndarray, q: np.ndarray):
+        """:meth:`_newton` vectorised in numpy over all end states (the readable form)."""
         cfg = self.config
         n = len(target)
         p = np.column_stack([k0, q[:, 0], q[:, 1], target[:, 3]])
@@ -425,31 +439,23 @@ class SpiralSolver:
 
     def _finish(self, start, goals, target, chord, p, sf, done, iters) -> SpiralSet:
         cfg = self.config
-        n = len(goals)
         x0, y0, h0, _ = start
         ok = done & (sf > 0) & (sf <= cfg.max_length_ratio * chord)
         sf_safe = np.where(ok, sf, 1.0)
-        # samples in the start frame: composite Gauss-Legendre between sample points, as e^{i phi}
-        th_sub = sf_safe[:, None] * (p @ self._sub_phi_b.T)  # (N, (M-1) G)
-        dz = (np.exp(1j * th_sub) * self._sub_w).reshape(n, *self._sub_shape).sum(axis=2)
-        z = np.zeros((n, cfg.samples), dtype=complex)
-        np.cumsum(dz, axis=1, out=z[:, 1:])
-        z *= sf_safe[:, None]
-        ths = sf_safe[:, None] * (p @ self._samp_phi_b.T)
-        ks = p @ self._samp_k_b.T
-        ss = sf_safe[:, None] * self._us
-        end_err = np.abs(z[:, -1] - (target[:, 0] + 1j * target[:, 1]))
+        # samples (composite Gauss-Legendre between sample points), in the world frame; start-frame
+        # end point and heading for the acceptance test
+        wx, wy, ths, ks, ss, end_xy, peak = _sample_kernel(
+            np.ascontiguousarray(p), sf_safe, self._sub_phi_b, self._sub_w, self._sub_shape[1], self._samp_phi_b,
+            self._samp_k_b, self._us, self._peak_k_b, float(x0), float(y0), float(h0),
+        )
+        end_err = np.hypot(end_xy[:, 0] - target[:, 0], end_xy[:, 1] - target[:, 1])
         head_err = np.abs(_wrap(ths[:, -1] - target[:, 2]))
         ok &= (end_err < cfg.accept_position_tol_m) & (head_err < cfg.accept_heading_tol_rad)
-        # to the world frame
-        w = (x0 + 1j * y0) + complex(math.cos(h0), math.sin(h0)) * z
-        wx, wy = w.real.copy(), w.imag.copy()
         wh = _wrap(ths + h0)
         # (b, c, d) from the knots
         b = (p @ _B) / sf_safe
         c = (p @ _C) / sf_safe**2
         d = (p @ _D) / sf_safe**3
-        peak = np.abs(p @ self._peak_k_b.T).max(axis=1)
         bad = ~ok
         if bad.any():
             for arr in (wx, wy, wh, ks, ss):
@@ -463,3 +469,143 @@ class SpiralSolver:
             end_error_m=end_err, heading_error_rad=head_err, max_abs_curvature_per_m=peak,
             curvature_integral=np.where(bad, np.nan, sf_safe * np.einsum("ni,ij,nj->n", p, self._k2, p)),
         )
+
+
+# ---------------------------------------------------------------------------- compiled Newton
+@njit(cache=True)
+def _eval_row(p0, p1, p2, p3, sf, phi_b, w, phi_end, jac, want_jac):  # pragma: no cover - compiled
+    """End state (x, y, phi) of one spiral in its start frame; its Jacobian in ``jac`` if asked."""
+    ic = 0.0
+    is_ = 0.0
+    s1 = s2 = c1 = c2 = st = ct = 0.0
+    for q in range(w.shape[0]):
+        th = sf * (p0 * phi_b[q, 0] + p1 * phi_b[q, 1] + p2 * phi_b[q, 2] + p3 * phi_b[q, 3])
+        wc = math.cos(th) * w[q]
+        ws = math.sin(th) * w[q]
+        ic += wc
+        is_ += ws
+        if want_jac:
+            s1 += ws * phi_b[q, 1]
+            s2 += ws * phi_b[q, 2]
+            c1 += wc * phi_b[q, 1]
+            c2 += wc * phi_b[q, 2]
+            st += ws * th
+            ct += wc * th
+    pe = p0 * phi_end[0] + p1 * phi_end[1] + p2 * phi_end[2] + p3 * phi_end[3]
+    if want_jac:
+        sf2 = sf * sf
+        jac[0, 0], jac[0, 1], jac[0, 2] = -sf2 * s1, -sf2 * s2, ic - st
+        jac[1, 0], jac[1, 1], jac[1, 2] = sf2 * c1, sf2 * c2, is_ + ct
+        jac[2, 0], jac[2, 1], jac[2, 2] = sf * phi_end[1], sf * phi_end[2], pe
+    return sf * ic, sf * is_, sf * pe
+
+
+@njit(cache=True)
+def _det3(m):  # pragma: no cover - compiled
+    return (m[0, 0] * (m[1, 1] * m[2, 2] - m[1, 2] * m[2, 1])
+            - m[0, 1] * (m[1, 0] * m[2, 2] - m[1, 2] * m[2, 0])
+            + m[0, 2] * (m[1, 0] * m[2, 1] - m[1, 1] * m[2, 0]))
+
+
+@njit(cache=True)
+def _newton_kernel(k0, target, q, phi_b, w, phi_end, max_iter, bt_steps, tol_p2, tol_h):  # pragma: no cover
+    n = target.shape[0]
+    knots = np.empty((n, 4))
+    sf_out = np.empty(n)
+    done = np.zeros(n, dtype=np.bool_)
+    iters = np.zeros(n, dtype=np.int64)
+    res = np.empty((n, 3))
+    jac = np.empty((3, 3))
+    tjac = np.empty((3, 3))
+    m = np.empty((3, 3))
+    step = np.empty(3)
+    for i in range(n):
+        p0, p1, p2, p3, sf = k0[i], q[i, 0], q[i, 1], target[i, 3], q[i, 2]
+        gx, gy, gh = target[i, 0], target[i, 1], target[i, 2]
+        x, y, phi = _eval_row(p0, p1, p2, p3, sf, phi_b, w, phi_end, jac, True)
+        r0, r1, r2 = x - gx, y - gy, phi - gh
+        for _ in range(max_iter):
+            if r0 * r0 + r1 * r1 < tol_p2 and abs(r2) < tol_h:
+                break
+            if not math.isfinite(sf):
+                break
+            iters[i] += 1
+            det = _det3(jac)
+            if not (math.isfinite(det) and abs(det) > 1e-14):
+                break
+            for col in range(3):  # Cramer's rule for jac @ step = -r
+                m[:, :] = jac
+                m[0, col], m[1, col], m[2, col] = -r0, -r1, -r2
+                step[col] = _det3(m) / det
+            step[2] = min(max(sf + step[2], 0.5 * sf), 2.0 * sf) - sf
+            norm0 = r0 * r0 + r1 * r1 + r2 * r2
+            tp1, tp2, tsf = p1 + step[0], p2 + step[1], sf + step[2]
+            x, y, phi = _eval_row(p0, tp1, tp2, p3, tsf, phi_b, w, phi_end, tjac, True)
+            t0, t1, t2 = x - gx, y - gy, phi - gh
+            if t0 * t0 + t1 * t1 + t2 * t2 < norm0:
+                if math.isfinite(tsf) and tsf > 0:
+                    p1, p2, sf = tp1, tp2, tsf
+                    r0, r1, r2 = t0, t1, t2
+                    jac[:, :] = tjac
+            else:  # backtracking while the residual grew
+                alpha = 1.0
+                for _bt in range(bt_steps):
+                    alpha *= 0.5
+                    tp1, tp2, tsf = p1 + alpha * step[0], p2 + alpha * step[1], sf + alpha * step[2]
+                    x, y, phi = _eval_row(p0, tp1, tp2, p3, tsf, phi_b, w, phi_end, tjac, False)
+                    t0, t1, t2 = x - gx, y - gy, phi - gh
+                    if t0 * t0 + t1 * t1 + t2 * t2 < norm0:
+                        break
+                if math.isfinite(tsf) and tsf > 0:
+                    p1, p2, sf = tp1, tp2, tsf
+                    x, y, phi = _eval_row(p0, p1, p2, p3, sf, phi_b, w, phi_end, jac, True)
+                    r0, r1, r2 = x - gx, y - gy, phi - gh
+        knots[i, 0], knots[i, 1], knots[i, 2], knots[i, 3] = p0, p1, p2, p3
+        sf_out[i] = sf
+        res[i, 0], res[i, 1], res[i, 2] = r0, r1, r2
+        done[i] = r0 * r0 + r1 * r1 < tol_p2 and abs(r2) < tol_h
+    return knots, sf_out, done, iters, res
+
+
+@njit(cache=True)
+def _sample_kernel(p, sf, sub_phi_b, sub_w, n_sub, samp_phi_b, samp_k_b, us, peak_k_b, x0, y0, h0):  # pragma: no cover
+    """Samples of each spiral: world x, y; start-frame heading; curvature; arc length; the
+    start-frame end point (N, 2); and the peak |k| over ``peak_k_b``'s points."""
+    n = p.shape[0]
+    m = us.shape[0]
+    wx = np.empty((n, m))
+    wy = np.empty((n, m))
+    ths = np.empty((n, m))
+    ks = np.empty((n, m))
+    ss = np.empty((n, m))
+    end_xy = np.empty((n, 2))
+    peak = np.empty(n)
+    ch, sh = math.cos(h0), math.sin(h0)
+    for i in range(n):
+        p0, p1, p2, p3, f = p[i, 0], p[i, 1], p[i, 2], p[i, 3], sf[i]
+        zx = 0.0
+        zy = 0.0
+        for j in range(m):
+            if j > 0:
+                dx = 0.0
+                dy = 0.0
+                for g in range((j - 1) * n_sub, j * n_sub):
+                    th = f * (p0 * sub_phi_b[g, 0] + p1 * sub_phi_b[g, 1] + p2 * sub_phi_b[g, 2] + p3 * sub_phi_b[g, 3])
+                    dx += math.cos(th) * sub_w[g]
+                    dy += math.sin(th) * sub_w[g]
+                zx += dx * f
+                zy += dy * f
+            wx[i, j] = x0 + ch * zx - sh * zy
+            wy[i, j] = y0 + sh * zx + ch * zy
+            ths[i, j] = f * (p0 * samp_phi_b[j, 0] + p1 * samp_phi_b[j, 1] + p2 * samp_phi_b[j, 2]
+                             + p3 * samp_phi_b[j, 3])
+            ks[i, j] = p0 * samp_k_b[j, 0] + p1 * samp_k_b[j, 1] + p2 * samp_k_b[j, 2] + p3 * samp_k_b[j, 3]
+            ss[i, j] = f * us[j]
+        end_xy[i, 0], end_xy[i, 1] = zx, zy
+        top = 0.0
+        for j in range(peak_k_b.shape[0]):
+            k = abs(p0 * peak_k_b[j, 0] + p1 * peak_k_b[j, 1] + p2 * peak_k_b[j, 2] + p3 * peak_k_b[j, 3])
+            if k > top:
+                top = k
+        peak[i] = top
+    return wx, wy, ths, ks, ss, end_xy, peak

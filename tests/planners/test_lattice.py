@@ -252,3 +252,48 @@ def test_oncoming_person_in_an_aisle_cart_stands_before_the_gap_falls_below_1_2m
     # braking began well before the 2 m threshold: the closing speed is in the limit
     onset = next(i for i, r in enumerate(rec) if r["v_new"] < r["state"].speed_mps - 1e-9)
     assert gaps[onset] > 2.0
+
+
+def test_compiled_collision_check_equals_the_array_reference():
+    """planners.collision.candidate_collisions against LatticePlanner._collisions_reference (the
+    numpy form it replaced), cycle by cycle through a closed-loop drive past a tray, a standing
+    box and a crossing person, with the cart sometimes already inside a margin."""
+    walls, bounds = headland()
+    grid = OccupancyGrid.from_polygons(walls + [box(11.75, 1.75, 12.25, 2.25)], bounds, 0.1)
+    ref = straight_ref(2.0)
+
+    def objects_at(t):
+        return [PerceivedObject(x_m=20.0, y_m=1.2, length_m=1.0, width_m=0.5, heading_rad=0.3, kind="clutter"),
+                PerceivedObject(x_m=26.0, y_m=-0.5 + 0.8 * t, vy_mps=0.8, radius_m=0.3, length_m=0.6, width_m=0.6)]
+
+    planner = LatticePlanner()
+    compared = hits = 0
+    for r in drive(planner, ref, grid, objects_at, CartState(2.0, 1.4, 0.1, CRUISE), 25.0):
+        c = r["plan"].candidates
+        ok = c.converged & c.within_bound
+        if not ok.any():
+            continue
+        args = (c.x_m[ok], c.y_m[ok], c.heading_rad[ok], c.s_m[ok], np.ones(int(ok.sum()), dtype=bool),
+                r["state"].speed_mps, r["objs"], grid, (r["state"].x_m, r["state"].y_m))
+        got, want = planner._collisions(*args), planner._collisions_reference(*args)
+        for g, w in zip(got[:4], want[:4], strict=True):
+            np.testing.assert_array_equal(g, w)
+        np.testing.assert_array_equal(got[4][0], want[4][0])
+        np.testing.assert_array_equal(got[4][1], want[4][1])
+        compared += 1
+        hits += int(got[0].any() or got[2].any())
+    assert compared > 100 and hits > 10  # the drive checks plenty of cycles, colliding candidates among them
+
+
+def test_compiled_reference_lookup_equals_numpy():
+    """LatticePlanner._interp (compiled) against _interp_reference on a curved reference with a
+    repeated sample, at arc lengths before, along and past it."""
+    t = np.linspace(0.0, 1.5 * np.pi, 200)
+    xy = np.column_stack([5 * np.cos(t), 5 * np.sin(t)])
+    ref = Path.from_xy(xy)
+    planner = LatticePlanner()
+    planner._use_reference(ref)
+    sq = np.random.default_rng(0).uniform(-2.0, ref.length_m + 2.0, (7, 13))
+    for got, want in zip(planner._interp(sq), planner._interp_reference(sq), strict=True):
+        assert got.shape == sq.shape
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)

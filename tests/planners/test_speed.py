@@ -186,3 +186,31 @@ def test_task_caps_turning_avoiding_and_emergency():
         lim.limit(CartState(0.0, 0.0, 0.0, float("nan")), straight(0.0), [])
     with pytest.raises(ValueError):
         SpeedConfig(cautious_speed_mps=2.0)
+
+
+def test_compiled_corridor_test_equals_the_numpy_reference():
+    """longitudinal_gaps (compiled) against longitudinal_gaps_reference (numpy) on a bent path with
+    people and boxes standing, crossing, walking along and leaving, some beyond reach."""
+    from planners.speed import longitudinal_gaps_reference
+
+    t = np.linspace(0.0, 0.5 * np.pi, 60)
+    path = Path.from_xy(np.r_[np.column_stack([np.linspace(0, 6, 61)[:-1], np.zeros(60)]),
+                              np.column_stack([6 + 4 * np.sin(t), 4 - 4 * np.cos(t)])])
+    rng = np.random.default_rng(11)
+    finite = 0
+    for _ in range(200):
+        objs = []
+        for _ in range(rng.integers(1, 5)):
+            x, y = rng.uniform(-2, 12), rng.uniform(-3, 7)
+            vx, vy = rng.uniform(-1.2, 1.2, 2) * (rng.random() < 0.7)
+            if rng.random() < 0.5:
+                objs.append(PerceivedObject(x_m=x, y_m=y, vx_mps=vx, vy_mps=vy, radius_m=0.3,
+                                            length_m=0.6, width_m=0.6))
+            else:
+                objs.append(PerceivedObject(x_m=x, y_m=y, vx_mps=vx, vy_mps=vy, heading_rad=rng.uniform(-3, 3),
+                                            length_m=rng.uniform(0.6, 1.8), width_m=rng.uniform(0.4, 0.9)))
+        got, want = longitudinal_gaps(path, objs, GEO), longitudinal_gaps_reference(path, objs, GEO)
+        for name in ("gap_m", "entry_time_s", "closing_speed_mps", "along_speed_mps"):
+            np.testing.assert_allclose(getattr(got, name), getattr(want, name), rtol=0, atol=1e-12, err_msg=name)
+        finite += int(np.isfinite(got.gap_m).sum())
+    assert finite > 50  # plenty of objects are in the corridor

@@ -158,3 +158,22 @@ def test_bad_input_raises(solver):
         solver.solve((0, 0, 0, 0), np.zeros((0, 4)))
     with pytest.raises(ValueError):
         SpiralConfig(samples=1)
+
+
+def test_compiled_newton_agrees_with_the_vectorised_reference(solver):
+    """SpiralSolver._newton (compiled, per end state) against _newton_reference (numpy, all at once)
+    on the sweep with start curvature, end curvature and rough table guesses: same convergence,
+    same solutions to solver precision."""
+    rng = np.random.default_rng(3)
+    n = 400
+    target = np.column_stack([rng.uniform(1, 10, n), rng.uniform(-2, 2, n), rng.uniform(-1.0, 1.0, n),
+                              rng.uniform(-0.3, 0.3, n)])
+    k0 = rng.uniform(-0.5, 0.5, n)
+    q = solver._table_guess(k0, target) * rng.uniform(0.8, 1.25, (n, 3))  # a perturbed warm start
+    q[~np.all(np.isfinite(q), axis=1)] = solver._arc_guess(target[~np.all(np.isfinite(q), axis=1)])
+    p, sf, done, _, res = solver._newton(k0, target, q)
+    p_ref, sf_ref, done_ref, _, res_ref = solver._newton_reference(k0, target, q)
+    assert done.mean() > 0.9
+    np.testing.assert_array_equal(done, done_ref)
+    np.testing.assert_allclose(sf[done], sf_ref[done], rtol=0, atol=1e-6)
+    np.testing.assert_allclose(p[done], p_ref[done], rtol=0, atol=1e-5)
