@@ -32,6 +32,37 @@ def evaluations(run_dir: Path) -> dict[str, np.ndarray]:
     return out
 
 
+def training_episodes(run_dir: Path) -> dict[str, np.ndarray]:
+    """The run's training episodes (Monitor CSVs, every env and session) in the order they ended.
+
+    ``steps``: env steps of the run when the episode ended (a resumed session starts at the step of
+    its checkpoint, ``monitor/from_{steps}``); ``reward``, ``success``, and ``scenario`` (the mix).
+    """
+    import csv
+
+    rows: list[tuple[int, float, float, float, str]] = []  # (session start, t, length, reward, ...)
+    for session in sorted(Path(run_dir, "monitor").glob("from_*")):
+        start = int(session.name.split("_", 1)[1])
+        for f in session.glob("*.monitor.csv"):
+            lines = f.read_text().splitlines()[1:]  # line 0: Monitor's JSON header
+            for r in csv.DictReader(lines):
+                rows.append((start, float(r["t"]), int(r["l"]), float(r["r"]), r.get("is_success", ""),
+                             r.get("scenario_id", "")))  # fmt: skip
+    rows.sort(key=lambda r: (r[0], r[1]))
+    steps, done, start_prev = [], 0, None
+    for start, _, length, *_ in rows:
+        if start != start_prev:
+            done, start_prev = start, start
+        done += length
+        steps.append(done)
+    return {
+        "steps": np.asarray(steps, dtype=np.int64),
+        "reward": np.asarray([r[3] for r in rows], dtype=float),
+        "success": np.asarray([r[4] == "True" for r in rows], dtype=float),
+        "scenario": np.asarray([r[5] for r in rows]),
+    }
+
+
 def export_run(run_dir: str | Path, name: str, dest: str | Path = MODELS_DIR, which: str = "best") -> Path:
     """Copy ``{which}_model.zip`` (+ statistics) to ``dest/NAME.zip`` with ``NAME.json``; returns the zip."""
     run_dir, dest = Path(run_dir), Path(dest)
@@ -62,31 +93,45 @@ def export_run(run_dir: str | Path, name: str, dest: str | Path = MODELS_DIR, wh
     return out
 
 
-def plot_curves(run_dirs: list[str | Path], out_png: str | Path, labels: list[str] | None = None) -> Path:
-    """Held-out mean reward and success rate over training steps, one line per run."""
+def _rolling(x: np.ndarray, n: int) -> np.ndarray:
+    c = np.cumsum(np.insert(x, 0, 0.0))
+    k = np.minimum(np.arange(1, len(x) + 1), n)
+    return (c[1:] - c[np.arange(1, len(x) + 1) - k]) / k
+
+
+def plot_curves(
+    run_dirs: list[str | Path], out_png: str | Path, labels: list[str] | None = None, title: str | None = None
+) -> Path:
+    """Held-out mean reward and success rate over training steps, one line per run; and the training
+    episodes' success rate (rolling mean over 200 episodes, every scenario of the mix)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, (ax_r, ax_s) = plt.subplots(1, 2, figsize=(11, 4))
+    fig, (ax_r, ax_s, ax_t) = plt.subplots(1, 3, figsize=(16, 4.3))
     for k, rd in enumerate(run_dirs):
         ev = evaluations(Path(rd))
         label = labels[k] if labels else Path(rd).name.split("__")[1] + f" seed {Path(rd).name.split('__')[2]}"
         t = ev["timesteps"] / 1e3
-        (line,) = ax_r.plot(t, ev["mean_reward"], marker="o", label=label)
+        (line,) = ax_r.plot(t, ev["mean_reward"], marker="o", ms=3, label=label)
         ax_r.fill_between(t, ev["mean_reward"] - ev["std_reward"], ev["mean_reward"] + ev["std_reward"],
-                          color=line.get_color(), alpha=0.15)  # fmt: skip
+                          color=line.get_color(), alpha=0.1)  # fmt: skip
         if "success_rate" in ev:
-            ax_s.plot(t, ev["success_rate"], marker="o", color=line.get_color(), label=label)
+            ax_s.plot(t, ev["success_rate"], marker="o", ms=3, color=line.get_color(), label=label)
+        tr = training_episodes(Path(rd))
+        if len(tr["steps"]):
+            ax_t.plot(tr["steps"] / 1e3, _rolling(tr["success"], 200), color=line.get_color(), label=label)
     ax_r.set(xlabel="training steps (thousands)", ylabel="episode reward (held-out, mean +/- sd)")
-    ax_s.set(xlabel="training steps (thousands)", ylabel="success rate (held-out)", ylim=(-0.05, 1.05))
-    for ax in (ax_r, ax_s):
+    ax_s.set(xlabel="training steps (thousands)", ylabel="success rate (16 held-out episodes)", ylim=(-0.05, 1.05))
+    ax_t.set(xlabel="training steps (thousands)", ylabel="success rate (training episodes, last 200)",
+             ylim=(-0.05, 1.05))  # fmt: skip
+    for ax in (ax_r, ax_s, ax_t):
         ax.grid(alpha=0.3)
-        ax.legend()
-    fig.suptitle("Scenario mix: evaluation on held-out seeds (EvalCallback)")
+    ax_s.legend(fontsize=8)
+    fig.suptitle(title or "Scenario mix: held-out evaluation (EvalCallback, deterministic) and training episodes")
     fig.tight_layout()
-    fig.savefig(out_png, dpi=110)
+    fig.savefig(out_png, dpi=100)
     plt.close(fig)
     return Path(out_png)
 
@@ -99,9 +144,13 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--dest", default=str(MODELS_DIR), help="where shipped models go")
     ap.add_argument("--curves", action="store_true", help="plot the runs' learning curves instead of exporting")
     ap.add_argument("--out", default=str(MODELS_DIR / "learning_curves.png"), help="the curves' PNG")
+    ap.add_argument("--labels", help="comma-separated legend labels, one per run (default: algo and seed)")
     args = ap.parse_args(argv)
     if args.curves:
-        print(plot_curves(args.runs, args.out))
+        labels = args.labels.split(",") if args.labels else None
+        if labels is not None and len(labels) != len(args.runs):
+            ap.error(f"--labels names {len(labels)} runs, {len(args.runs)} given")
+        print(plot_curves(args.runs, args.out, labels))
         return
     if len(args.runs) != 1 or not args.name:
         ap.error("export takes one run folder and --name")
