@@ -48,6 +48,11 @@ class StackConfig:
     lead_in_m: float = 1.0  # (ours) the plan starts this far ahead along the cart's heading, where free
     check_drivable: bool = True  # (ours) check the smoothed path, fall back to the task's route where it fails
     curvature_tolerance: float = 0.02  # (ours) relative slack on the steering limit in that check
+    #: (ours) the planned path is driven when it is drivable with its peak curvature within this
+    #: fraction of the steering limit; else the task's route where that is drivable. A drivable
+    #: corner close to the limit leaves the lattice no room for its offsets (issue 7, route seed 15:
+    #: two corners at the mouth of aisle 4, peak 0.85 /m against the limit's 0.89 /m)
+    planned_curvature_fraction: float = 0.9
     keep_via_points: bool = True  # (ours) turning-point removal per leg: the path keeps the route's
     # waypoints as corners (False: removal over the whole path, which may drop them)
     global_planner: GlobalPlannerConfig = field(default_factory=GlobalPlannerConfig)
@@ -108,19 +113,19 @@ class PaperStack:
         self.global_report = {"source": "planned", **self.drivability(self.global_path)}
         if cfg.check_drivable and info.get("route_xy") is not None:
             # (ours) the drivability check is a necessary condition only: a path that passes it
-            # may still have a corner the lattice cannot follow (issue 7, route seed 15: two
-            # corners with a straight between them at the mouth of aisle 4, peak 0.85 /m). Of the
-            # planned path and the task's route, follow the more drivable: a drivable one first,
-            # then the lower peak curvature (more margin to the steering limit)
-            alt = Path.from_xy(np.asarray(info["route_xy"], dtype=float))
-            alt_report = self.drivability(alt)
+            # may still have a corner the lattice cannot follow, so a planned path turning close to
+            # the steering limit gives way to the task's route where that is drivable
             planned = self.global_report
-            if alt_report["drivable"] and (not planned["drivable"]
-                                           or alt_report["peak_curvature_per_m"] < planned["peak_curvature_per_m"]):
-                why = ("the planned path is not drivable" if not planned["drivable"]
-                       else "it turns less sharply than the planned path")
-                self.global_report = {"source": f"task route ({why})", "planned": planned, **alt_report}
-                self.global_path = alt
+            k_ok = cfg.planned_curvature_fraction * self.vehicle.max_curvature_per_m
+            if not (planned["drivable"] and planned["peak_curvature_per_m"] <= k_ok):
+                alt = Path.from_xy(np.asarray(info["route_xy"], dtype=float))
+                alt_report = self.drivability(alt)
+                if alt_report["drivable"]:
+                    why = ("the planned path is not drivable" if not planned["drivable"] else
+                           f"the planned path turns at {planned['peak_curvature_per_m']:.2f} /m, above "
+                           f"{cfg.planned_curvature_fraction:.0%} of the steering limit")
+                    self.global_report = {"source": f"task route ({why})", "planned": planned, **alt_report}
+                    self.global_path = alt
         self.reference = self.global_path.resample(cfg.reference_spacing_m)
         self.goal = goal
         lat = cfg.lattice or LatticeConfig(geometry=self.vehicle)

@@ -71,7 +71,7 @@ def test_drivability_flags_curvature_above_the_steering_limit_and_contact():
 def test_route_seed_15_follows_the_more_drivable_path():
     """Issue 7: seed 15's planned path passed the drivability check (0.85 /m) but its corner into
     aisle 4, two corners with a straight between them, left the cart stopped at the aisle's mouth;
-    the task's route turns less sharply (0.79 /m) and is followed instead."""
+    it turns above 90% of the steering limit, so the task's route (0.79 /m) is followed instead."""
     from harness.runner import make_env
 
     env = make_env("route")
@@ -84,3 +84,16 @@ def test_route_seed_15_follows_the_more_drivable_path():
     rec, _ = run_episode(Job("stack", "route", 15))
     assert rec["passed"], rec["reasons"]
     assert not rec["collision"]
+
+
+def test_the_planned_path_is_driven_where_it_keeps_a_curvature_margin():
+    """Issue 7: the paper's global planner is in the loop: in a scenario whose route runs down one
+    aisle the improved A* + smoothing path (peak a few 1e-2 /m of grid jitter) is the one driven."""
+    from harness.runner import make_env
+
+    env = make_env("forward-braking")
+    obs, info = env.reset(seed=0)
+    stack = PaperStack()
+    stack.reset(obs, info)
+    assert stack.global_report["source"] == "planned"
+    assert stack.global_report["peak_curvature_per_m"] < 0.1
