@@ -2,8 +2,9 @@
 
 Lidar (defaults ours): ``n_beams`` beams evenly over ``fov_deg`` from a mount on the cart's axis,
 ranges to the first hit among every static edge, wall, person and AGV, capped at ``max_range_m``.
-Computed by vectorised ray casting (one numpy pass over beams x nearby edges) rather than one
-pymunk query per beam; the test suite checks the two agree. Optional Gaussian range noise is drawn
+Computed by one compiled ray cast over beams x (nearby static edges, people's discs, AGVs' boxes),
+``geometry.scene_cast`` on the world's actor table, rather than one pymunk query per beam; the
+test suite checks the two agree. Optional Gaussian range noise is drawn
 from the env's generator.
 
 Perception: every actor whose footprint comes within ``perception_range_m`` of the mount, as
