@@ -62,7 +62,9 @@ class Route:
         object.__setattr__(self, "_heading_unwrapped", uw)
         object.__setattr__(self, "_curvature_list", curv.tolist())
         object.__setattr__(self, "_ds", float(s[1] - s[0]))
-        for name, val in (("waypoints", wp), ("xy", xy), ("s_m", s), ("heading_rad", head), ("curvature_per_m", curv)):
+        given = np.array(self.waypoints, dtype=float)  # the corners as given, not the fillets' samples
+        arrays = (("waypoints", given), ("xy", xy), ("s_m", s), ("heading_rad", head), ("curvature_per_m", curv))
+        for name, val in arrays:
             val.setflags(write=False)
             object.__setattr__(self, name, val)
 

@@ -26,6 +26,7 @@ TRACE_FIELDS = (
     "steer_rate_radps",
     "odometer_m",
     "cross_track_m",
+    "tracking_error_m",
     "s_m",
     "progress",
     "gap_person_m",
@@ -50,6 +51,24 @@ DECEL_ACCEL_MPS2 = -0.15  # ours: an acceleration below this counts as braking
 STANDSTILL_MPS = 0.05  # ours
 NEAR_MISS_M = 0.5  # navigation-benchmark convention (footprint gap)
 ZONE_M = 2.0  # the paper's safety distance Ds
+
+
+class PolylineDistance:
+    """Distance from points to a polyline (N, 2), to its nearest segment: the tracking error of a
+    cart against the path its policy follows."""
+
+    def __init__(self, xy: np.ndarray) -> None:
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        if len(xy) < 2 or not np.all(np.isfinite(xy)):
+            raise ValueError(f"a reference path needs at least two finite points, got shape {xy.shape}")
+        self._a = xy[:-1]
+        self._d = np.diff(xy, axis=0)
+        self._len2 = np.maximum((self._d**2).sum(axis=1), 1e-18)
+
+    def __call__(self, x: float, y: float) -> float:
+        px, py = x - self._a[:, 0], y - self._a[:, 1]
+        t = np.clip((px * self._d[:, 0] + py * self._d[:, 1]) / self._len2, 0.0, 1.0)
+        return float(np.sqrt(np.min((px - t * self._d[:, 0]) ** 2 + (py - t * self._d[:, 1]) ** 2)))
 
 
 def _arr(trace: Sequence[dict], key: str) -> np.ndarray:
@@ -90,6 +109,7 @@ def summarise(trace: Sequence[dict], route_length_m: float, dt_s: float) -> dict
     contact = next((r["contact"] for r in trace if r.get("contact")), None)
     success = bool(last.get("is_success"))
     xte = np.abs(_arr(trace, "cross_track_m"))
+    track = _arr(trace, "tracking_error_m") if "tracking_error_m" in trace[0] else xte
     odo = _arr(trace, "odometer_m") if "odometer_m" in trace[0] else None
     path_len = float(odo[-1]) if odo is not None else float(np.nansum(v) * dt_s)
     onset = deceleration_onset(trace)
@@ -128,6 +148,9 @@ def summarise(trace: Sequence[dict], route_length_m: float, dt_s: float) -> dict
         "stop_margin_m": stop_margin,
         "xte_mean_m": float(np.nanmean(xte)),
         "xte_max_m": float(np.nanmax(xte)),
+        # ours: against the path the policy follows (its own plan where it has one, else the route)
+        "tracking_error_mean_m": float(np.nanmean(track)),
+        "tracking_error_max_m": float(np.nanmax(track)),
         "peak_jerk_mps3": float(np.nanmax(np.abs(_arr(trace, "jerk_mps3")))),
         "peak_steer_rate_degps": math.degrees(float(np.nanmax(np.abs(_arr(trace, "steer_rate_radps"))))),
         "act_ms_median": _pct(_arr(trace, "act_ms"), 50),

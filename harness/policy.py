@@ -4,6 +4,10 @@ A policy is anything with ``reset(obs, info)`` and ``act(obs, info) -> action`` 
 normalised action). ``info`` at reset carries the static map a real cart would be given
 (``layout``, ``route_xy``, ``cart_config``, ``cruise_speed_mps``); at each step the perception
 list, the cart's own state and the route-relative figures. Policies see nothing else.
+
+Optional: a policy that plans its own path exposes it after ``reset`` as ``reference_xy`` ((N, 2),
+world frame); the harness then measures its tracking error against that path (the task's route
+otherwise). The cross-track error against the task's route is recorded for every policy.
 """
 
 from __future__ import annotations

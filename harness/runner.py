@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from harness.metrics import summarise
+from harness.metrics import PolylineDistance, summarise
 from harness.policy import make_policy, parse_policy
 
 
@@ -107,6 +107,9 @@ def run_episode(job: Job, max_steps: int | None = None) -> tuple[dict[str, Any],
     obs, info = env.reset(seed=job.seed)
     policy.reset(obs, info)
     u = env.unwrapped
+    # the path the policy follows: its own plan where it says so (PaperStack.reference_xy), else the task's route
+    own = getattr(policy, "reference_xy", None)
+    tracking = PolylineDistance(u.route.xy if own is None else own)
     dt = u.sim_config.dt_control_s
     trace: list[dict[str, Any]] = []
     terminated = truncated = False
@@ -130,6 +133,7 @@ def run_episode(job: Job, max_steps: int | None = None) -> tuple[dict[str, Any],
                 "steer_rate_radps": c["steer_rate_radps"],
                 "odometer_m": c["odometer_m"],
                 "cross_track_m": r["cross_track_m"],
+                "tracking_error_m": tracking(c["x_m"], c["y_m"]),
                 "s_m": r["s_m"],
                 "progress": r["progress"],
                 **{

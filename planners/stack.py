@@ -231,6 +231,12 @@ class PaperStack:
         }
         return to_action(accel, steer, veh)
 
+    @property
+    def reference_xy(self) -> np.ndarray | None:
+        """The path this policy follows (world frame, (N, 2)): the harness measures the tracking
+        error against it. None before :meth:`reset`."""
+        return None if self.global_path is None else self.global_path.xy
+
     # ------------------------------------------------------------------ for the renderer
     def overlay(self) -> dict[str, np.ndarray]:
         """What it planned, as world-frame polylines: the global path and the chosen trajectory."""

@@ -3,8 +3,9 @@
 A record is a sequence of per-step mappings, one per control step, with at least ``time_s``,
 ``speed_mps``, the safety gaps (``long_gap_m``, ``long_gap_person_m``, ``long_gap_agv_m``,
 ``gap_person_m``, ``gap_agv_m``, ``gap_crops_m``, ``gap_static_m``), ``cost``, ``contact`` (None or
-a description of the first contact), ``is_success`` and ``cross_track_m``; ``x_m`` and ``y_m`` for
-coverage. An infinite gap (nothing in the path) may be ``inf`` or, in a record read back from
+a description of the first contact), ``is_success`` and ``cross_track_m`` (to the task's route);
+optionally ``tracking_error_m`` (to the path the policy follows, which ``route`` then judges); ``x_m``
+and ``y_m`` for coverage. An infinite gap (nothing in the path) may be ``inf`` or, in a record read back from
 JSON, ``None``. :func:`step_record` flattens the env's ``info`` into such a step; a step may also carry
 the env's nested ``safety`` / ``cart`` / ``route`` dicts as they are.
 
@@ -407,14 +408,18 @@ def route(record: Record, cruise_speed_mps: float, cfg: CriteriaConfig, episode=
         j.note(f"goal reached at t = {t[int(np.argmax(succ))]:.1f} s")
     else:
         j.fail("goal not reached")
-    xte = np.abs(r.col("cross_track_m"))
+    # tracking error: against the path the policy follows where the record has it (its own plan),
+    # else against the task's route
+    own = r.has("tracking_error_m")
+    xte = np.abs(r.col("tracking_error_m" if own else "cross_track_m"))
+    against = "its own path" if own else "the route"
     k = int(np.argmax(xte))
     j.figures["max_cross_track_m"] = float(xte[k])
     j.figures["mean_cross_track_m"] = float(xte.mean())
     if xte[k] > cfg.tracking_error_m:
-        j.fail(f"tracking error {xte[k]:.2f} m > {cfg.tracking_error_m:.2f} m (t = {t[k]:.1f} s)")
+        j.fail(f"tracking error {xte[k]:.2f} m > {cfg.tracking_error_m:.2f} m against {against} (t = {t[k]:.1f} s)")
     else:
-        j.note(f"max tracking error {xte[k]:.3f} m")
+        j.note(f"max tracking error {xte[k]:.3f} m against {against}")
     return j.verdict()
 
 

@@ -279,3 +279,13 @@ def test_actor_can_start_already_moving():
     assert standing.x < walking.x
     with pytest.raises(ValueError, match="initial_speed_mps"):
         ActorSpec("person", ((0.0, 0.0),), 1.0, initial_speed_mps=-1.0)
+
+
+def test_route_keeps_its_waypoints_as_given_and_rounds_only_the_samples():
+    from greenspray_env.route import Route
+
+    wp = np.array([[2.0, 1.0], [2.0, 8.0], [20.0, 8.0]])
+    r = Route(wp, corner_radius_m=1.3)
+    np.testing.assert_array_equal(r.waypoints, wp)  # the corners a planner plans through
+    assert np.abs(r.curvature_per_m).max() == pytest.approx(1 / 1.3, rel=0.05)  # the samples are filleted
+    assert np.hypot(*(r.xy - wp[1]).T).min() > 0.3  # and cut the corner

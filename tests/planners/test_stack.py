@@ -68,22 +68,28 @@ def test_drivability_flags_curvature_above_the_steering_limit_and_contact():
     assert not hug["drivable"] and hug["min_circle_clearance_m"] < 0.0
 
 
-def test_route_seed_15_follows_the_more_drivable_path():
-    """Issue 7: seed 15's planned path passed the drivability check (0.85 /m) but its corner into
-    aisle 4, two corners with a straight between them, left the cart stopped at the aisle's mouth;
-    it turns above 90% of the steering limit, so the task's route (0.79 /m) is followed instead."""
+@pytest.mark.parametrize("seed", [0, 15])
+def test_route_drives_the_planned_path_through_the_task_corners(seed):
+    """Issue 7: the stack plans through the task's corners (the route's waypoints as given, not the
+    samples of its fillets: A* through dozens of via points 0.1 m apart made 59 corners, 4 of them
+    infeasible), and drives that path: its corner into aisle 4 is wider than the task's 1.3 m fillet
+    (peak below 0.6 /m), so it leaves the task's polyline there by more than 0.15 m while the
+    tracking error against its own path stays within 0.15 m. Seed 15's earlier plan trapped the
+    lattice at the aisle's mouth."""
     from harness.runner import make_env
 
     env = make_env("route")
-    obs, info = env.reset(seed=15)
+    obs, info = env.reset(seed=seed)
+    assert len(info["route_waypoints"]) == 7  # the scenario file's corners
     stack = PaperStack()
     stack.reset(obs, info)
     report = stack.global_report
-    assert report["drivable"] and report["source"].startswith("task route")
-    assert report["peak_curvature_per_m"] < report["planned"]["peak_curvature_per_m"]
-    rec, _ = run_episode(Job("stack", "route", 15))
+    assert report["source"] == "planned" and report["drivable"]
+    assert report["peak_curvature_per_m"] < 0.6
+    rec, _ = run_episode(Job("stack", "route", seed))
     assert rec["passed"], rec["reasons"]
     assert not rec["collision"]
+    assert rec["tracking_error_max_m"] <= 0.15 < rec["xte_max_m"]
 
 
 def test_the_planned_path_is_driven_where_it_keeps_a_curvature_margin():

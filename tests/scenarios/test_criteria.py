@@ -140,7 +140,13 @@ def test_route_criteria():
     assert judge("route", r).passed
     r[10]["cross_track_m"] = -0.2
     v = judge("route", r)
-    assert not v.passed and "tracking error 0.20 m > 0.15 m (t = 1.1 s)" in v.reasons
+    assert not v.passed and "tracking error 0.20 m > 0.15 m against the route (t = 1.1 s)" in v.reasons
+    # with the tracking error against the policy's own path in the record, that is what is judged
+    # (a planned path may leave the task's polyline on purpose, e.g. a wider corner)
+    own = [dict(s, tracking_error_m=0.03) for s in r]
+    assert judge("route", own).passed, judge("route", own).reasons
+    own[12]["tracking_error_m"] = 0.18
+    assert "tracking error 0.18 m > 0.15 m against its own path (t = 1.3 s)" in judge("route", own).reasons
     r[-1]["is_success"] = False
     assert "goal not reached" in judge("route", r).reasons
 
