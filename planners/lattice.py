@@ -101,7 +101,7 @@ class LatticeConfig:
     min_horizon_m: float = 4.0  # d_min (ours)
     max_horizon_m: float = 10.0  # d_max (ours)
     horizon_factors: tuple[float, ...] = (1.0, 1.5, 2.0)  # several horizons (ours)
-    max_horizon_turn_rad: float | None = math.radians(15.0)  # (ours) the reference turns at most this much
+    max_horizon_turn_rad: float | None = math.radians(10.0)  # (ours) the reference turns at most this much
     # within the longest horizon; None: no bound (see the module docstring, step 2)
     min_turn_horizon_m: float = 1.0  # (ours) no horizon shorter than this, however sharp the turn
     max_lattice_curvature_per_m: float = 1.0 / 8.0  # Table 4 k_max
