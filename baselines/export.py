@@ -2,6 +2,7 @@
 
     python -m baselines.export runs/mix__ppo__0__1797217393 --name ppo_mix_seed0
     python -m baselines.export --curves runs/mix__ppo__0__* runs/mix__sac__0__*
+    python -m baselines.export --harness results/records.jsonl   # per-scenario results into NAME.json
 
 A shipped model is ``NAME.zip`` (the run's best model by the held-out evaluation), its observation
 statistics ``NAME.obs_norm.json`` and its training record ``NAME.json`` (the exact command, steps,
@@ -89,8 +90,48 @@ def export_run(run_dir: str | Path, name: str, dest: str | Path = MODELS_DIR, wh
     if which == "best":
         i = int(np.argmax(ev["mean_reward"]))
         record["shipped_eval"] = {k: float(v[i]) for k, v in ev.items()}
+    record["machine"] = machine()
     out.with_suffix(".json").write_text(json.dumps(record, indent=2))
     return out
+
+
+def machine() -> str:
+    import os
+    import platform
+
+    import torch
+
+    cpu = f"{os.cpu_count()} CPU cores ({platform.machine()}, {platform.system()}), no GPU"
+    return f"{cpu}, torch {torch.__version__} on 1 thread; the cores shared with other jobs"
+
+
+def add_harness_eval(records_jsonl: str | Path, dest: str | Path = MODELS_DIR) -> list[Path]:
+    """Per-scenario harness results of every shipped model in ``records_jsonl`` into its ``NAME.json``."""
+    dest = Path(dest).resolve()
+    by_model: dict[Path, list[dict[str, Any]]] = {}
+    for line in Path(records_jsonl).read_text().splitlines():
+        r = json.loads(line)
+        _, _, arg = r["policy"].partition(":")
+        if arg and Path(arg).resolve().parent == dest:
+            by_model.setdefault(Path(arg).resolve(), []).append(r)
+    done = []
+    for model, recs in sorted(by_model.items()):
+        table: dict[str, dict[str, Any]] = {}
+        for sc in sorted({r["scenario"] for r in recs}):
+            rs = [r for r in recs if r["scenario"] == sc]
+            table[sc] = {
+                "seeds": sorted(int(r["seed"]) for r in rs),
+                "passed": sum(bool(r["passed"]) for r in rs),
+                "goal_reached": sum(bool(r["success"]) for r in rs),
+                "contact": sum(bool(r["collision"]) for r in rs),
+                "route_completion_mean": round(float(np.mean([r["route_completion"] for r in rs])), 3),
+            }
+        note = model.with_suffix(".json")
+        record = json.loads(note.read_text())
+        record["harness_eval"] = {"records": str(records_jsonl), "per_scenario": table}
+        note.write_text(json.dumps(record, indent=2))
+        done.append(note)
+    return done
 
 
 def _rolling(x: np.ndarray, n: int) -> np.ndarray:
@@ -138,14 +179,19 @@ def plot_curves(
 
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("runs", nargs="+", help="run folders")
+    ap.add_argument("runs", nargs="*", help="run folders")
     ap.add_argument("--name", help="shipped model name (one run): NAME.zip, NAME.json")
     ap.add_argument("--which", choices=("best", "final"), default="best", help="the model of the run to ship")
     ap.add_argument("--dest", default=str(MODELS_DIR), help="where shipped models go")
     ap.add_argument("--curves", action="store_true", help="plot the runs' learning curves instead of exporting")
+    ap.add_argument("--harness", metavar="RECORDS", help="add a harness sweep's per-scenario results to NAME.json")
     ap.add_argument("--out", default=str(MODELS_DIR / "learning_curves.png"), help="the curves' PNG")
     ap.add_argument("--labels", help="comma-separated legend labels, one per run (default: algo and seed)")
     args = ap.parse_args(argv)
+    if args.harness:
+        for p in add_harness_eval(args.harness, args.dest):
+            print(p)
+        return
     if args.curves:
         labels = args.labels.split(",") if args.labels else None
         if labels is not None and len(labels) != len(args.runs):

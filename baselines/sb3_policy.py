@@ -10,6 +10,10 @@ when one lies beside it, the observation normalisation it was trained with:
 
 It acts deterministically (the mean action, clipped to the action space): the same observation
 gives the same action, every time.
+
+:func:`shipped_models` lists the models shipped in ``baselines/models`` (every training seed, from
+``baselines/models/shipped.json``) and :func:`shipped_model` the one that ``ppo:shipped`` /
+``sac:shipped`` should mean: the best seed by the held-out harness evaluation recorded there.
 """
 
 from __future__ import annotations
@@ -21,6 +25,30 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+MODELS_DIR = Path(__file__).resolve().parent / "models"
+
+
+def _shipped_index() -> dict[str, Any]:
+    p = MODELS_DIR / "shipped.json"
+    return json.loads(p.read_text()) if p.is_file() else {}
+
+
+def shipped_models(algo: str) -> list[Path]:
+    """Every shipped model of ``algo`` (one per training seed), best first; [] if none."""
+    entry = _shipped_index().get(algo)
+    if entry:
+        return [MODELS_DIR / name for name in entry["models"]]
+    return sorted(MODELS_DIR.glob(f"{algo}_mix_seed*.zip"))
+
+
+def shipped_model(algo: str) -> Path:
+    """The shipped model ``{algo}:shipped`` stands for: ``shipped.json``'s best seed (else seed 0)."""
+    entry = _shipped_index().get(algo)
+    path = MODELS_DIR / (entry["best"] if entry else f"{algo}_mix_seed0.zip")
+    if not path.is_file():
+        raise FileNotFoundError(f"no shipped {algo} model at {path}; train one with train.py --algo {algo} --env mix")
+    return path
 
 
 class ObsNorm:

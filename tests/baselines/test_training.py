@@ -202,3 +202,35 @@ def test_mix_monitor_names_each_episodes_scenario(tmp_path):
     rows = list(csv.DictReader(lines[1:]))  # line 0 is Monitor's JSON header
     assert len(rows) == 1 and rows[0]["scenario_id"] == SCENARIO_IDS[0]
     assert rows[0]["is_success"] in ("True", "False")
+
+
+def test_training_episodes_and_curves_from_a_run(ppo_run, tmp_path):
+    from baselines.export import plot_curves, training_episodes
+
+    tr = training_episodes(ppo_run)
+    n_rows = sum(len(p.read_text().splitlines()) - 2 for p in (ppo_run / "monitor").rglob("*.monitor.csv"))
+    assert len(tr["steps"]) == n_rows > 0
+    assert np.all(np.diff(tr["steps"]) > 0)  # episodes in the order they ended, sessions carried on
+    assert tr["steps"][-1] <= json.loads((ppo_run / "train_record.json").read_text())["timesteps"]
+    assert set(np.unique(tr["success"])) <= {0.0, 1.0}
+    png = plot_curves([ppo_run], tmp_path / "curves.png", labels=["ppo seed 3"])
+    assert png.stat().st_size > 10_000
+
+
+def test_harness_results_go_into_the_model_note(tmp_path):
+    from baselines.export import add_harness_eval
+
+    (tmp_path / "ppo_mix_seed7.json").write_text(json.dumps({"command": "python train.py"}))
+    rows = [
+        {"policy": f"ppo:{tmp_path}/ppo_mix_seed7.zip", "scenario": "route", "seed": s, "passed": s == 0,
+         "success": s < 2, "collision": s == 2, "route_completion": c}
+        for s, c in ((0, 1.0), (1, 0.5), (2, 0.0))
+    ] + [{"policy": "stack", "scenario": "route", "seed": 0, "passed": True, "success": True, "collision": False,
+          "route_completion": 1.0}]  # fmt: skip
+    records = tmp_path / "records.jsonl"
+    records.write_text("\n".join(json.dumps(r) for r in rows))
+    (note,) = add_harness_eval(records, tmp_path)
+    got = json.loads(note.read_text())
+    assert got["command"] == "python train.py"
+    route = got["harness_eval"]["per_scenario"]["route"]
+    assert route == {"seeds": [0, 1, 2], "passed": 1, "goal_reached": 2, "contact": 1, "route_completion_mean": 0.5}
