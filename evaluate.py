@@ -62,6 +62,7 @@ def main(argv: list[str] | None = None) -> int:
     from harness.runner import run_sweep
 
     t0 = time.perf_counter()
+    ran: list[dict] = []
     try:
         records = run_sweep(
             [p.strip() for p in args.policy.split(",") if p.strip()],
@@ -71,6 +72,7 @@ def main(argv: list[str] | None = None) -> int:
             workers=args.workers or None,
             trace=args.trace,
             progress=not args.quiet,
+            on_record=ran.append,
         )
     except ValueError as e:
         print(f"evaluate.py: error: {e}", file=sys.stderr)
@@ -81,7 +83,9 @@ def main(argv: list[str] | None = None) -> int:
         write_figures(records, args.out)
     errors = [r for r in records if "error" in r]
     print(open(f"{args.out}/summary.md").read())
-    print(f"{len(records)} episodes ({len(errors)} errors) in {wall:.1f} s; records in {args.out}/records.jsonl")
+    earlier = f", {len(records) - len(ran)} already recorded in {args.out}" if len(records) > len(ran) else ""
+    print(f"{len(records)} episodes ({len(errors)} errors): {len(ran)} run in {wall:.1f} s{earlier}; "
+          f"records in {args.out}/records.jsonl")
     for r in errors[:5]:
         print(f"  error: {r['policy']} {r['scenario']} seed {r['seed']}: {r['error']}", file=sys.stderr)
     return 1 if errors or not rows else 0

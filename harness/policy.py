@@ -27,9 +27,15 @@ class Policy(Protocol):
 
 
 def _stack(arg: str | None, **kw: Any) -> Policy:
+    from planners.control import make_tracker
     from planners.stack import PaperStack, StackConfig
 
-    return PaperStack(StackConfig(tracker=arg or "pure_pursuit"))
+    tracker = arg or "pure_pursuit"
+    try:
+        make_tracker(tracker)
+    except ValueError as e:
+        raise ValueError(f"policy 'stack:{tracker}': {e}") from None
+    return PaperStack(StackConfig(tracker=tracker))
 
 
 def _blind(arg: str | None, **kw: Any) -> Policy:
@@ -46,6 +52,8 @@ def _sb3(algo: str) -> Callable[..., Policy]:
             raise ValueError(f"policy '{algo}' needs a model path: '{algo}:path/to/model.zip' (or '{algo}:shipped')")
         if arg == "shipped":
             arg = str(shipped_model(algo))
+        elif not Path(arg).is_file():
+            raise ValueError(f"policy '{algo}:{arg}': no model file at {arg!r}")
         return SB3Policy.load(algo, arg)
 
     return make

@@ -26,6 +26,7 @@ TABLE_COLUMNS = (
     ("stop_margin_m", "stop margin (m)", "{:.2f}"),
     ("tracking_error_max_m", "max tracking error (m)", "{:.3f}"),
     ("xte_max_m", "max XTE to route (m)", "{:.3f}"),
+    ("route_completion", "completion", "{:.2f}"),
     ("time_to_goal_s", "time to goal (s)", "{:.1f}"),
     ("safety_cost", "safety cost", "{:.1f}"),
     ("act_ms_median", "policy ms/step", "{:.2f}"),

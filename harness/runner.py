@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from harness.metrics import PolylineDistance, summarise
-from harness.policy import make_policy, parse_policy
+from harness.policy import make_policy
 
 
 @dataclass(frozen=True)
@@ -50,11 +50,19 @@ def scenario_names() -> list[str]:
 
 def resolve_scenarios(spec: str | Sequence[str]) -> list[str]:
     """``"all"``, a comma-separated list, or a list; bundled names or paths to scenario files."""
+    from scenarios import load
+
     names = scenario_names()
     items = names if spec == "all" else ([s.strip() for s in spec.split(",")] if isinstance(spec, str) else list(spec))
+    missing = [s for s in items if s not in names and (s.endswith(".toml") or os.sep in s) and not os.path.isfile(s)]
+    if missing:
+        raise ValueError(f"scenario file(s) not found: {', '.join(missing)}")
     bad = [s for s in items if s not in names and not os.path.isfile(s)]
     if bad:
         raise ValueError(f"unknown scenario(s) {bad}; valid: {', '.join(names)}, or a path to a scenario file")
+    for s in items:
+        if s not in names:
+            load(s)  # a broken file is refused now, with every problem listed, not once per episode
     return items
 
 
@@ -64,13 +72,18 @@ def parse_seeds(spec: str | int | Sequence[int]) -> list[int]:
         return list(range(spec))
     if not isinstance(spec, str):
         return [int(s) for s in spec]
-    if ":" in spec:
-        a, b = spec.split(":")
-        seeds = list(range(int(a), int(b)))
-    else:
-        seeds = [int(s) for s in spec.split(",") if s.strip()]
+    try:
+        if ":" in spec:
+            a, b = spec.split(":")
+            seeds = list(range(int(a), int(b)))
+        else:
+            seeds = [int(s) for s in spec.split(",") if s.strip()]
+    except ValueError:
+        raise ValueError(f"seeds {spec!r}: expected a range 'a:b' (b excluded) or a list '1,2,3'") from None
     if not seeds:
-        raise ValueError(f"seed spec {spec!r} selects no seed")
+        raise ValueError(f"seeds {spec!r} select no seed")
+    if min(seeds) < 0:
+        raise ValueError(f"seeds {spec!r}: seeds must be >= 0")
     return seeds
 
 
@@ -184,7 +197,7 @@ def _worker(job: Job, out_dir: str | None) -> dict[str, Any]:
             "policy": job.policy,
             "scenario": job.scenario,
             "seed": job.seed,
-            "error": repr(e),
+            "error": f"{type(e).__name__}: {e}",
             "traceback": traceback.format_exc(limit=8),
         }
     if job.keep_trace and out_dir is not None:
@@ -224,7 +237,7 @@ def run_sweep(
     figures) or ``"all"``.
     """
     for p in policies:
-        parse_policy(p)  # fail fast, naming the valid policies
+        make_policy(p)  # fail fast: an unknown name, tracker or model file is refused before any episode
     names = resolve_scenarios(scenarios)
     seed_list = parse_seeds(seeds)
     if trace not in ("none", "first", "all"):
@@ -268,8 +281,18 @@ def run_sweep(
                     for fut in finished:
                         write(fut.result())
     bar.close()
-    wanted = {j.key for j in jobs}
-    return [r for r in load_records(out_dir) if (r["policy"], r["scenario"], r["seed"]) in wanted]
+    return _latest(load_records(out_dir), [j.key for j in jobs])
+
+
+def _latest(records: list[dict[str, Any]], keys: Sequence[tuple[str, str, int]]) -> list[dict[str, Any]]:
+    """One record per wanted episode, in the order of ``keys``: the last completed one, else the last
+    error (an episode that failed once and ran later is reported by its later run)."""
+    best: dict[tuple[str, str, int], dict[str, Any]] = {}
+    for r in records:
+        k = (r["policy"], r["scenario"], r["seed"])
+        if "error" not in r or k not in best or "error" in best[k]:
+            best[k] = r
+    return [best[k] for k in keys if k in best]
 
 
 class _NoBar:

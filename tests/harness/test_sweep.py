@@ -92,3 +92,39 @@ def test_seed_parsing_and_intervals():
     rows = aggregate([{"policy": "p", "scenario": "s", "seed": 0, "passed": True, "success": True,
                        "collision": False, "reasons": []}])
     assert rows[0]["pass_rate"] == 1.0
+
+
+def test_bad_inputs_are_refused_before_any_episode_runs(tmp_path):
+    """A tracker typo, a missing model file, a missing or broken scenario file and bad seeds are
+    refused up front with a message naming them; nothing is written."""
+    out = tmp_path / "out"
+    cases = [
+        (["stack:foo"], "oncoming", "0:1", "stack:foo.*unknown tracker 'foo'"),
+        (["ppo:nope.zip"], "oncoming", "0:1", "no model file at 'nope.zip'"),
+        (["stack"], str(tmp_path / "nope.toml"), "0:1", "scenario file\\(s\\) not found"),
+        (["stack"], "oncoming", "abc", "expected a range 'a:b'"),
+        (["stack"], "oncoming", "-1,2", "seeds must be >= 0"),
+    ]
+    for policies, scen, seeds, msg in cases:
+        with pytest.raises(ValueError, match=msg):
+            run_sweep(policies, scen, seeds, out, progress=False)
+    broken = tmp_path / "broken.toml"
+    broken.write_text('name = "broken"\n')
+    with pytest.raises(ValueError, match="broken.toml"):
+        run_sweep(["stack"], str(broken), "0:1", out, progress=False)
+    assert not (out / "records.jsonl").exists()
+
+
+def test_an_episode_that_errored_once_is_reported_by_its_later_run(tmp_path):
+    """The stale error record of an episode that later ran stays in records.jsonl (append only) but
+    is not returned, counted or tabled."""
+    from harness.runner import _latest
+
+    key = ("blind", "oncoming", 0)
+    err = {"policy": "blind", "scenario": "oncoming", "seed": 0, "error": "RuntimeError: boom"}
+    with open(tmp_path / "records.jsonl", "w") as f:
+        f.write(json.dumps(err) + "\n")
+    records = run_sweep(["blind"], "oncoming", "0:1", tmp_path, workers=1, progress=False)
+    assert len(records) == 1 and "error" not in records[0]
+    assert len(load_records(tmp_path)) == 2
+    assert _latest([err], [key]) == [err]  # an episode that only ever failed is still reported
