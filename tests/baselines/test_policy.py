@@ -60,3 +60,20 @@ def test_rl_policy_passes_the_tiny_sweep(tmp_path):
     assert len(records) == 4
     assert not [r for r in records if "error" in r], [r.get("traceback") for r in records if "error" in r]
     assert {r["scenario"] for r in records} == {"oncoming", "lateral-crossing"}
+
+
+def test_shipped_index_names_existing_small_models_with_their_notes():
+    import json
+
+    from baselines.sb3_policy import shipped_model, shipped_models
+
+    index = json.loads((MODELS / "shipped.json").read_text())
+    for algo in ("ppo", "sac"):
+        models = shipped_models(algo)
+        assert len(models) >= 2, f"{algo}: at least two training seeds shipped"
+        assert shipped_model(algo) == models[0] == MODELS / index[algo]["best"]
+        for m in models:
+            assert m.is_file() and m.stat().st_size < 600_000, m  # a few hundred KB
+            note = json.loads(m.with_suffix(".json").read_text())
+            assert note["command"].startswith("python train.py") and note["timesteps"] > 0 and note["wall_s_total"] > 0
+            assert m.with_suffix(".obs_norm.json").is_file()
