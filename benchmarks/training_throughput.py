@@ -37,12 +37,13 @@ def vec_env_rate(env_id: str, kind: str, n_envs: int, steps: int) -> float:
 
 
 def learn_rate(env_id: str, algo: str, learn_steps: int, kind: str = "auto") -> tuple[float, int]:
-    from baselines.training import _normalize, _policy_kwargs, algo_class, load_hyperparams, make_vec_env
+    from baselines.training import _META_KEYS, _normalize, _policy_kwargs, algo_class, load_hyperparams, make_vec_env
 
     hp = load_hyperparams(algo, env_id)
     n_envs = int(hp["n_envs"])
-    venv = _normalize(make_vec_env(env_id, n_envs, kind), hp.get("normalize"), hp.get("gamma", 0.99), True)
-    kw = {k: v for k, v in hp.items() if k not in ("n_timesteps", "n_envs", "policy", "normalize")}
+    venv = make_vec_env(env_id, n_envs, kind, env_kwargs=hp.get("env_kwargs"))
+    venv = _normalize(venv, hp.get("normalize"), hp.get("gamma", 0.99), True)
+    kw = {k: v for k, v in hp.items() if k not in _META_KEYS}
     kw["policy_kwargs"] = _policy_kwargs(kw.get("policy_kwargs"))
     if algo != "ppo":
         kw["learning_starts"] = min(int(kw.get("learning_starts", 100)), learn_steps // 4)
