@@ -3,6 +3,11 @@
     python train.py --algo ppo --env GreenSpray/LateralCrossing-v0 --seed 0
     python train.py --algo sac --env mix --seed 1 --n-timesteps 100000
     python train.py --algo ppo --env mix --seed 0 --resume latest
+    python train.py --algo ppo --env mix --set 'env_kwargs={"reward": {"harsh_accel": 0.005}}'
+
+Hyperparameters come from baselines/hyperparams/{algo}.yaml (rl-zoo style, keyed by env id); its
+`env_kwargs` (e.g. reward weights, or the mix's scenario `weights`) go to every training and
+evaluation env, without changing the env's defaults.
 
 The run folder is runs/{env}__{algo}__{seed}__{time}/ (TensorBoard logs, checkpoints, the best
 model by evaluation on held-out seeds, the final model, train_record.json); see
