@@ -12,6 +12,11 @@ One run lives in ``runs/{env}__{algo}__{seed}__{time}/``:
 - ``final_model.zip`` (+ ``.obs_norm.json``), ``config.json`` (arguments and hyperparameters) and
   ``train_record.json`` (command, steps, wall time, final and best evaluation).
 
+Hyperparameters: the ``{algo}.yaml`` entry of the env id (or ``default``), rl-zoo style; keys other
+than ``n_timesteps``, ``n_envs``, ``policy``, ``normalize`` and ``env_kwargs`` go to the algorithm.
+``env_kwargs`` go to every training and evaluation env's constructor (``reward`` weights,
+``sensors``, ..., and for the mix its scenario ``weights``); the env's own defaults stay as they are.
+
 Seeds: training envs start from ``TRAIN_SEED_BASE + 1000 * seed + rank`` and evaluation episodes
 use ``EVAL_SEED_BASE + k``; both lie far from the small seeds ``evaluate.py`` sweeps, so no
 evaluation or comparison episode was seen in training.
