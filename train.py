@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 
 from baselines.training import ALGOS, TrainArgs, train
 from baselines.wrappers import MIX_NAME
@@ -76,10 +77,16 @@ def parse_args(argv: list[str] | None = None) -> TrainArgs:
     return TrainArgs(**vars(ns))
 
 
-def main(argv: list[str] | None = None) -> None:
-    run_dir = train(parse_args(argv))
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    try:
+        run_dir = train(args)
+    except (ValueError, FileNotFoundError, FileExistsError) as e:  # bad input: one line, no traceback
+        print(f"train.py: error: {e}", file=sys.stderr)
+        return 2
     print(f"run folder: {run_dir}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -414,6 +414,8 @@ def train(args: TrainArgs, extra_callbacks: list | None = None) -> Path:
     finally:
         restore()
     wall_s = time.perf_counter() - t0
+    if not interrupted:  # (Ctrl-C saved one already) so that --resume with more steps continues a finished run
+        save_checkpoint(model, run_dir, args.algo)
     save_with_stats(model, run_dir / "final_model.zip")
     record = {
         "command": " ".join(["python", "train.py", *sys.argv[1:]]) if sys.argv[0].endswith("train.py") else None,

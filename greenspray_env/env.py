@@ -67,7 +67,10 @@ class RewardConfig:
     safety_zone: float = 0.5  # - per second moving at full speed inside the 2 m zone (scaled by depth)
     violation: float = 1.0  # - per second with cost = 1
     lateral_per_m2: float = 0.5  # - per second per squared metre of cross-track error
-    harsh_accel: float = 0.05  # - per second of (jerk / 1 m/s^3)^2
+    # - per second of (jerk / 1 m/s^3)^2. One step of braking is a jerk of 5-25 m/s^3; at 0.05 the
+    # paper's stack driving leader-agv correctly scored -26.3 (-56.2 of it jerk) against -7.9 for
+    # cruising into the AGV, so 0.005: the stack scores above creeping and crashing in every scenario
+    harsh_accel: float = 0.005
     harsh_steer: float = 0.05  # - per second of (steer rate / max steer rate)^2
     time: float = 0.05  # - per second
 

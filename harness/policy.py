@@ -60,13 +60,13 @@ def _sb3(algo: str) -> Callable[..., Policy]:
 
 
 def shipped_model(algo: str) -> Path:
-    """The model of ``algo`` shipped in ``baselines/models`` (trained on the scenario mix)."""
-    import baselines
+    """The model ``{algo}:shipped`` stands for (``baselines/models/shipped.json``'s best seed)."""
+    from baselines.sb3_policy import shipped_model as best
 
-    path = Path(baselines.__file__).resolve().parent / "models" / f"{algo}_mix_seed0.zip"
-    if not path.exists():
-        raise ValueError(f"no shipped {algo} model at {path}; train one with train.py --algo {algo} --env mix")
-    return path
+    try:
+        return best(algo)
+    except FileNotFoundError as e:
+        raise ValueError(str(e)) from None
 
 
 #: name -> factory(argument after the colon). "stack:stanley" picks the stack's tracker.

@@ -9,7 +9,8 @@
 #
 # Second session (the `mix` entry): the first recipe never reached a goal; diagnosis in
 # baselines/models/README.md. Two changes, both measured:
-# - env_kwargs.reward.harsh_accel 0.05 -> 0.005 (the env's default is untouched; `env_kwargs` go to
+# - env_kwargs.reward.harsh_accel 0.05 -> 0.005 (the env's default was 0.05 when these ran and is
+#   0.005 since; kept here so the recipe reads the same at either default; `env_kwargs` go to
 #   every training and evaluation env, rl-zoo style). With 0.05 the stack's own drive scores
 #   -26 on leader-agv (-56 from the jerk term alone) against +6 for creeping at 0.2 m/s and -8 for
 #   a collision, so braking for an actor and resuming was the worst thing a policy could learn.

@@ -154,13 +154,13 @@ def test_trained_model_runs_an_episode_through_the_harness(ppo_run):
 def test_env_kwargs_reach_every_env_of_the_mix():
     from baselines.training import make_vec_env
 
-    venv = make_vec_env("mix", 1, "dummy", env_kwargs={"reward": {"harsh_accel": 0.005, "goal": 25.0}})
+    venv = make_vec_env("mix", 1, "dummy", env_kwargs={"reward": {"harsh_accel": 0.002, "goal": 25.0}})
     mix = venv.envs[0].unwrapped
     assert len(mix.envs) >= 1
     for e in mix.envs:
-        assert e.unwrapped.reward_config.harsh_accel == 0.005 and e.unwrapped.reward_config.goal == 25.0
+        assert e.unwrapped.reward_config.harsh_accel == 0.002 and e.unwrapped.reward_config.goal == 25.0
     plain = make_vec_env(ENV, 1, "dummy").envs[0].unwrapped
-    assert plain.reward_config.harsh_accel == 0.05  # the env's own default is untouched
+    assert plain.reward_config.harsh_accel == 0.005  # the env's own default is untouched
     venv.reset()
     _, _, _, infos = venv.step(np.array([[1.0, 0.0]], dtype=np.float32))
     assert "harsh_accel" in infos[0]["reward_terms"]
@@ -234,3 +234,20 @@ def test_harness_results_go_into_the_model_note(tmp_path):
     assert got["command"] == "python train.py"
     route = got["harness_eval"]["per_scenario"]["route"]
     assert route == {"seeds": [0, 1, 2], "passed": 1, "goal_reached": 2, "contact": 1, "route_completion_mean": 0.5}
+
+
+def test_a_finished_run_resumes_and_bad_input_is_one_line(tmp_path, capsys):
+    """A run shorter than --checkpoint-every still ends with a checkpoint, so --resume with more steps
+    continues it; a resume of a folder with nothing to resume from is a one-line error (exit 2)."""
+    runs = tmp_path / "runs"
+    cli = [a if a != "1024" else "100000" for a in _cli(runs)]  # no periodic checkpoint, no periodic eval
+    assert train.main([*cli, "--n-timesteps", "512", "--n-envs", "1", "--vec-env", "dummy"]) == 0
+    (run_dir,) = list(runs.iterdir())
+    assert latest_checkpoint(run_dir)[1] == 512
+    assert train.main([*cli, "--n-timesteps", "1024", "--n-envs", "1", "--vec-env", "dummy",
+                       "--resume", str(run_dir)]) == 0
+    assert latest_checkpoint(run_dir)[1] == 1024
+    capsys.readouterr()
+    assert train.main([*cli, "--resume", str(tmp_path / "nothing")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("train.py: error: no checkpoint in") and "Traceback" not in err
