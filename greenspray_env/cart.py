@@ -149,15 +149,6 @@ class Cart:
         self.odometer_m = row[SUB_ODOMETER]
         self.sync()
 
-    def apply(self, accel_cmd: float, steer_target: float, dt: float) -> None:
-        """Advance the actuators one substep and set the body's velocity for pymunk to integrate
-        (the caller steps the space, then calls :meth:`sync`)."""
-        row = self.substeps(accel_cmd, steer_target, dt, 1)[0]
-        self.body.velocity = (row[SUB_VX], row[SUB_VY])
-        self.body.angular_velocity = row[SUB_OMEGA]
-        self.speed, self.steer, self.accel = row[SUB_SPEED], row[SUB_STEER], row[SUB_ACCEL]
-        self.odometer_m = row[SUB_ODOMETER]
-
     def sync(self) -> None:
         """Read the pose back from pymunk after a step."""
         p = self.body.position

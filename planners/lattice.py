@@ -513,13 +513,27 @@ class LatticePlanner:
                          offset, s0, d_h)
 
     # ------------------------------------------------------------------ pieces
-    def _clearance(self, grid: OccupancyGrid, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """Bilinear clearance like :meth:`OccupancyGrid.clearance_at` (0 off the map), with fewer
-        array operations: the map is padded once per grid with a ring of zeros (cached)."""
+    def _use_grid(self, grid: OccupancyGrid) -> None:
+        """The clearance map padded with a ring of zeros, flattened (cached per grid)."""
         if self._grid is not grid:
             self._grid = grid
             self._padded = np.pad(grid.clearance_m, 1, constant_values=0.0).ravel()
             self._pad_shape = (grid.shape[0] + 2, grid.shape[1] + 2)
+
+    def _near_circles(self, objects, s_max: float, start_xy) -> tuple[np.ndarray, ...]:
+        """The objects' circles (centres, velocities, radii, owners) that can come within reach of a
+        candidate of arc length up to ``s_max`` over the prediction (ours: fewer to check)."""
+        cfg = self.config
+        centres, vel, radii, owner = object_circles(objects)
+        reach = s_max + float(np.max(self._foot_off)) + self._foot_r
+        reach += cfg.object_margin_m + radii + np.hypot(vel[:, 0], vel[:, 1]) * cfg.speed.prediction_horizon_s
+        near = np.hypot(centres[:, 0] - start_xy[0], centres[:, 1] - start_xy[1]) < reach
+        return centres[near], vel[near], radii[near], owner[near]
+
+    def _clearance(self, grid: OccupancyGrid, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Bilinear clearance like :meth:`OccupancyGrid.clearance_at` (0 off the map), with fewer
+        array operations: the map is padded once per grid with a ring of zeros (cached)."""
+        self._use_grid(grid)
         ny2, nx2 = self._pad_shape
         res = grid.resolution_m
         fx = np.clip((x - grid.origin_m[0]) / res + 0.5, 0.0, nx2 - 1.000001)
@@ -563,19 +577,12 @@ class LatticePlanner:
         cfg = self.config
         off, r = self._foot_off, self._foot_r
         if grid is not None:
-            if self._grid is not grid:
-                self._clearance(grid, np.zeros(1), np.zeros(1))  # builds the padded map for this grid
+            self._use_grid(grid)
             ny2, nx2 = self._pad_shape
             clear, res, ox, oy = self._padded, grid.resolution_m, grid.origin_m[0], grid.origin_m[1]
         else:
             clear, nx2, ny2, res, ox, oy = np.zeros(4), 2, 2, 1.0, 0.0, 0.0
-        centres, vel, radii, owner = _NO_CIRCLES
-        if objects:
-            centres, vel, radii, owner = object_circles(objects)
-            reach = float(np.max(S)) + float(np.max(off)) + r
-            reach += cfg.object_margin_m + radii + np.hypot(vel[:, 0], vel[:, 1]) * cfg.speed.prediction_horizon_s
-            near = np.hypot(centres[:, 0] - start_xy[0], centres[:, 1] - start_xy[1]) < reach
-            centres, vel, radii, owner = centres[near], vel[near], radii[near], owner[near]
+        centres, vel, radii, owner = self._near_circles(objects, float(np.max(S)), start_xy) if objects else _NO_CIRCLES
         moving = np.hypot(vel[:, 0], vel[:, 1]) > 0.05
         col_static, first_static, col_obj, first_obj, first_k = candidate_collisions(
             X, Y, Hd, S, off, r, clear, nx2, ny2, res, ox, oy, grid is not None, cfg.static_margin_m,
@@ -618,12 +625,7 @@ class LatticePlanner:
             col_static = np.zeros(n, dtype=bool)
             first_static = inf.copy()
         if objects:
-            centres, vel, radii, owner = object_circles(objects)
-            # only objects that can come within reach of a candidate over the prediction (ours)
-            reach = float(np.max(s_zero)) + float(np.max(off)) + r
-            reach += cfg.object_margin_m + radii + np.hypot(vel[:, 0], vel[:, 1]) * cfg.speed.prediction_horizon_s
-            near = np.hypot(centres[:, 0] - start_xy[0], centres[:, 1] - start_xy[1]) < reach
-            centres, vel, radii, owner = centres[near], vel[near], radii[near], owner[near]
+            centres, vel, radii, owner = self._near_circles(objects, float(np.max(s_zero)), start_xy)
         if objects and len(radii):
             v_pred = max(v, cfg.min_prediction_speed_mps)
             t_raw = s_zero / v_pred  # (N, P)
