@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from planners.astar import astar, prepare
-from planners.control import make_tracker
+from planners.control import TrackerConfig, make_tracker
 from planners.coverage import coverage_route
 from planners.global_planner import GlobalPlannerConfig
 from planners.grid import OccupancyGrid
@@ -39,6 +39,7 @@ from planners.types import CartState, Path, PerceivedObject, PlanningError, Vehi
 @dataclass(frozen=True)
 class StackConfig:
     tracker: str = "pure_pursuit"  # the paper's choice; "stanley", "lqr", "mpc" for Fig 10's others
+    tracker_config: TrackerConfig | None = None  # the tracker's own config (None: its defaults)
     global_method: str = "improved"  # or "traditional"
     grid_resolution_m: float = 0.1
     reference_spacing_m: float = 0.1
@@ -135,7 +136,7 @@ class PaperStack:
             speed=replace(lat.speed, cruise_speed_mps=float(info.get("cruise_speed_mps", lat.speed.cruise_speed_mps))),
         )
         self.lattice = LatticePlanner(lat)
-        self.tracker = make_tracker(cfg.tracker, self.vehicle)
+        self.tracker = make_tracker(cfg.tracker, self.vehicle, cfg.tracker_config)
         self.global_plan_ms = (time.perf_counter() - t0) * 1e3
         self.last_plan = None
 

@@ -19,11 +19,11 @@ from planners.control import (
     PurePursuitConfig,
     Stanley,
     StanleyConfig,
-    _PathCursor,
     adaptive_lookahead_m,
     lqr_gain,
     make_tracker,
 )
+from planners.control.cursor import PathCursor
 from planners.tracking_sim import (
     SimConfig,
     arc_path,
@@ -458,7 +458,7 @@ def test_seed_by_descent_gives_the_full_scan_index_or_declines():
         near = int(rng.integers(0, n))
         for qx, qy in [(x[near], y[near]), (x[near] + rng.normal(0, 0.3), y[near] + rng.normal(0, 0.3)),
                        tuple(rng.normal(0.0, 2.0, 2))]:
-            cur = _PathCursor(50, full=False)
+            cur = PathCursor(50, full=False)
             proved = cur.bind(path, float(qx), float(qy))
             assert cur.i == _full_scan(path, qx, qy)
             i = cur._seed_by_descent(float(qx), float(qy))
@@ -475,7 +475,7 @@ def test_seed_by_descent_declines_when_the_path_comes_back_near_the_query():
     # the nearest sample is on the way back of a U-turn, past a local minimum at the start
     turn = u_turn_path(spacing_m=0.6, ramp_m=0.2, lead_in_m=2.0, lead_out_m=2.0)
     qx, qy = float(turn.x_m[0]), float(turn.y_m[0]) + 0.45
-    cur = _PathCursor(50, full=False)
+    cur = PathCursor(50, full=False)
     assert not cur.bind(turn, qx, qy)
     assert cur.i == _full_scan(turn, qx, qy) > len(turn) // 2
     # a Path copied into another path-like type always gets the full scan
@@ -483,3 +483,13 @@ def test_seed_by_descent_declines_when_the_path_comes_back_near_the_query():
                                            ("x_m", "y_m", "heading_rad", "curvature_per_m", "s_m")}),
                         float(turn.x_m[3]), float(turn.y_m[3]))
     assert cur.i == 3
+
+
+def test_make_tracker_takes_the_trackers_config_and_rejects_another_trackers():
+    cfg = PurePursuitConfig.continuous(0.8, 1.5, 0.3, 1.5)
+    pp = make_tracker("pure_pursuit", GEOM, cfg)
+    assert isinstance(pp, PurePursuit) and pp.config is cfg and pp.geometry is GEOM
+    lqr = make_tracker("lqr", config=LQRConfig(lateral_weight_per_m2=3.0))
+    assert isinstance(lqr, LQR) and lqr.config.lateral_weight_per_m2 == 3.0
+    with pytest.raises(ValueError, match="'stanley' takes a StanleyConfig, got a LQRConfig"):
+        make_tracker("stanley", config=LQRConfig())
