@@ -11,14 +11,21 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from greenspray_env.actions import check_action_mode, speed_to_accel_action
 from greenspray_env.actors import ActorSpec, make_actors
 from greenspray_env.cart import Cart, CartConfig, action_to_controls
 from greenspray_env.geometry import rect_corners
 from greenspray_env.layout import Layout, LayoutError, build_layout, default_house
+from greenspray_env.observation import ObservationBlocks, observation_config
+from greenspray_env.reward import REWARD_MODES, CriteriaReward, criteria_config
 from greenspray_env.route import Route, route_from
 from greenspray_env.safety import SafetyConfig, SafetyMonitor
 from greenspray_env.sensors import Lidar, SensorConfig, perceive
 from greenspray_env.world import World
+
+#: ``info_level``: "full" (default) or "minimal", the step info for training (no copies of big dicts).
+INFO_LEVELS = ("full", "minimal")
+MINIMAL_INFO_KEYS = ("time_s", "is_success", "cost", "contact", "reward_terms")
 
 #: The default task: from the depot along aisle 0 to its far (east) end.
 DEFAULT_ROUTE = ((2.0, 0.8), (27.5, 0.8))
@@ -136,12 +143,20 @@ class GreenhouseEnv(gym.Env):
     | n_beams + 6 .. 8 | route curvature 1, 3, 5 m ahead x min turning radius | - | [-1, 1] |
     | n_beams + 9 | distance to go / route length | - | [0, 1] |
 
+    Optional blocks follow (``observation={"blocks": [...]}``, default none; the RL recipes use
+    all of :data:`greenspray_env.observation.RECOMMENDED_BLOCKS`): ``lookahead`` (route points
+    0.5-8 m ahead in the cart's frame, with headings), ``objects`` (the 4 nearest perceived
+    objects in the cart's frame: position, relative velocity, size, kind; padded), ``prev_action``,
+    ``cruise``. Layout and scales: :mod:`greenspray_env.observation`.
+
     ## Action Space
     ``Box(-1, 1, (2,), float32)``: ``[u_accel, u_steer]``. ``u_accel >= 0`` asks for
     ``u_accel * 0.5 m/s^2``, ``u_accel < 0`` for ``u_accel * 2.5 m/s^2`` of braking; ``u_steer``
     asks for a front-wheel angle of ``u_steer * 35 deg``, reached at <= 60 deg/s. Out-of-range
     values are clipped; NaN or inf raises ``ValueError``.
     (:func:`greenspray_env.cart.action_to_controls` and its inverse implement the mapping.)
+    ``action_mode="speed"``: ``u_accel`` is instead a speed setpoint ``(u + 1) / 2 * max speed``,
+    tracked within the acceleration and braking limits (:mod:`greenspray_env.actions`).
 
     ## Transition Dynamics
     Kinematic bicycle at the rear axle (paper Eq. 8, 10), exact over each 20 ms substep, with
@@ -152,11 +167,17 @@ class GreenhouseEnv(gym.Env):
     Sum of the terms of :class:`RewardConfig`, each in ``info["reward_terms"]``: progress along
     the route, a goal bonus, a contact penalty, penalties for moving inside the 2 m zone, for
     violations (``cost``), for cross-track error and for harsh acceleration and steering, and a
-    small time penalty.
+    small time penalty. ``reward_mode="criteria"`` (``reward`` then sets
+    :class:`greenspray_env.reward.CriteriaRewardConfig`): progress counted up to the cruise speed,
+    a bounded tracking bonus, a penalty for speed above the gap-dependent limit (0 at a predicted
+    longitudinal gap of 1.2 m, cruise at >= 2 m), contact -50, and an optional truncation after
+    ``stall_truncate_s`` standing with the way clear (``info["stalled"]``).
 
     ## Starting State
     The episode's start pose (default: the depot, facing +x); scenarios randomise it and the
-    actors' scripts from the env's generator.
+    actors' scripts from the env's generator. Reset option ``route_start`` (a fraction of the
+    route in [0, 1), or ``"random"``): start on the route there instead, for training on
+    ``route`` and ``coverage``.
 
     ## Episode End
     ``terminated``: contact with anything (``info["contact"]``), or arrival at the route's end
@@ -170,6 +191,8 @@ class GreenhouseEnv(gym.Env):
     longitudinal gaps ``long_gap_m, long_gap_person_m, long_gap_agv_m``), ``cost``,
     ``contact``, ``reward_terms``, ``is_success``. At reset also the static map a real cart would
     be given: ``route_xy``, ``layout``, ``cart_config``, ``cruise_speed_mps``, ``task``.
+    ``info_level="minimal"`` (for training): the step info holds only ``time_s``, ``is_success``,
+    ``cost``, ``contact`` and ``reward_terms`` (vectorised envs copy the info every step).
 
     ## Arguments
     ```python
@@ -181,7 +204,9 @@ class GreenhouseEnv(gym.Env):
     ``layout`` (a :class:`Layout` or a mapping of :func:`build_layout` arguments), ``route``
     (waypoints), ``start_pose``, ``actors`` (:class:`ActorSpec` list), ``cart``, ``sensors``,
     ``safety``, ``reward``, ``sim`` (config objects or mappings of overrides), ``episodes`` (an
-    :class:`EpisodeSource`, e.g. a scenario, drawn from at each reset).
+    :class:`EpisodeSource`, e.g. a scenario, drawn from at each reset), ``action_mode``
+    (``"accel"`` | ``"speed"``), ``observation`` (blocks), ``reward_mode`` (``"shaped"`` |
+    ``"criteria"``), ``info_level`` (``"full"`` | ``"minimal"``); the defaults are v0's.
 
     ## Version History
     * v0: first release.
@@ -204,6 +229,10 @@ class GreenhouseEnv(gym.Env):
         episodes: EpisodeSource | Callable[..., EpisodeSpec] | None = None,
         corner_radius_m: float = DEFAULT_CORNER_RADIUS_M,
         start_jitter: Sequence[float] = (0.3, 0.1, math.radians(3.0)),
+        action_mode: str = "accel",
+        observation: Any = None,
+        reward_mode: str = "shaped",
+        info_level: str = "full",
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode {render_mode!r} is not one of {self.metadata['render_modes']}")
@@ -211,7 +240,16 @@ class GreenhouseEnv(gym.Env):
         self.cart_config: CartConfig = _config(CartConfig, cart, "cart")
         self.sensor_config: SensorConfig = _config(SensorConfig, sensors, "sensors")
         self.safety_config: SafetyConfig = _config(SafetyConfig, safety, "safety")
-        self.reward_config: RewardConfig = _config(RewardConfig, reward, "reward")
+        if reward_mode not in REWARD_MODES:
+            raise ValueError(f"reward_mode must be one of {list(REWARD_MODES)}, got {reward_mode!r}")
+        if info_level not in INFO_LEVELS:
+            raise ValueError(f"info_level must be one of {list(INFO_LEVELS)}, got {info_level!r}")
+        self.action_mode = check_action_mode(action_mode)
+        self.reward_mode, self.info_level = reward_mode, info_level
+        self.obs_config = observation_config(observation)
+        self.reward_config = (
+            criteria_config(reward) if reward_mode == "criteria" else _config(RewardConfig, reward, "reward")
+        )
         self.sim_config: SimConfig = _config(SimConfig, sim, "sim")
         self._check_tunnelling()
         self._episodes = episodes
@@ -241,9 +279,12 @@ class GreenhouseEnv(gym.Env):
         else:
             self._fixed = None
         n = self.sensor_config.n_beams
-        self._n_obs = n + 10
-        low = np.concatenate([np.zeros(n), [0.0, -1, -1, -1, -1, -1, -1, -1, -1, 0]]).astype(np.float32)
-        high = np.ones(self._n_obs, dtype=np.float32)
+        self._blocks = ObservationBlocks(self.obs_config, self.cart_config.max_speed_mps)  # (observation.py)
+        self._n_base = n + 10
+        self._n_obs = self._n_base + self._blocks.size
+        low = np.concatenate([np.zeros(n), [0.0, -1, -1, -1, -1, -1, -1, -1, -1, 0], self._blocks.low])
+        low = low.astype(np.float32)
+        high = np.concatenate([np.ones(self._n_base, dtype=np.float32), self._blocks.high])
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self._k_lookahead = [float(d) for d in self.sim_config.curvature_lookahead_m]
@@ -290,6 +331,34 @@ class GreenhouseEnv(gym.Env):
         if problems:
             raise LayoutError(problems, "episode")
 
+    def _route_start_pose(self, ep: EpisodeSpec, where: Any) -> tuple[float, float, float]:
+        """Reset option ``route_start``: start on the route at a fraction of its length (a number in
+        [0, 1)) or at a uniformly drawn one (``"random"``, in [0, 0.9)), facing along it, with the
+        episode's start jitter; a drawn place whose footprint is not free is drawn again (up to 20
+        times, then the episode's own start). For training: actors keep their scripts, so use it on
+        tasks without timed encounters (``route``, ``coverage``)."""
+        if where == "random":
+            tries = 20
+        elif isinstance(where, int | float) and not isinstance(where, bool) and 0.0 <= where < 1.0:
+            tries = 1
+        else:
+            raise ValueError(f"reset option route_start must be a fraction in [0, 1) or 'random', got {where!r}")
+        for _ in range(tries):
+            frac = float(self.np_random.uniform(0.0, 0.9)) if where == "random" else float(where)
+            px, py, ph, _ = ep.route.sample(frac * ep.route.length_m)
+            on_route = replace(ep, start_pose=(float(px), float(py), float(ph)))
+            pose = self._jittered(on_route, *self.np_random.uniform(-1.0, 1.0, 3))
+            try:
+                self._check_episode(ep, pose)
+            except LayoutError:
+                continue
+            if all(math.hypot(a.route[0][0] - pose[0], a.route[0][1] - pose[1]) > 2.5 for a in ep.actors):
+                return pose
+        if tries == 1:
+            raise ValueError(f"reset option route_start={where}: the cart does not fit on the route there")
+        x, y, h = ep.start_pose
+        return x, y, h
+
     # ------------------------------------------------------------------ read-only views for policies
     @property
     def layout(self) -> Layout:
@@ -316,6 +385,8 @@ class GreenhouseEnv(gym.Env):
         x, y, h = ep.start_pose
         if any(ep.start_jitter):
             x, y, h = self._jittered(ep, *self.np_random.uniform(-1.0, 1.0, 3))
+        if options.get("route_start") is not None:
+            x, y, h = self._route_start_pose(ep, options["route_start"])
         self._cart = Cart(self.cart_config, x, y, h, ep.start_speed_mps)
         self._actors = make_actors(ep.actors)
         self.world = World(ep.layout, self._cart, self._actors)
@@ -327,6 +398,14 @@ class GreenhouseEnv(gym.Env):
         self._route = ep.route
         self._route_idx, self._s, _ = ep.route.project(x, y)
         self._prev_accel = 0.0
+        self._prev_action = (0.0, 0.0)
+        self._criteria = None
+        if self.reward_mode == "criteria":
+            self._criteria = CriteriaReward(
+                self.reward_config, self.cart_config.max_steer_rate_radps, self.sim_config.dt_control_s
+            )
+        if self._blocks.size:
+            self._blocks.reset(ep.route.xy, ep.cruise_speed_mps)
         self._steps = 0
         self._contact = None
         self._last_scan = None
@@ -357,6 +436,9 @@ class GreenhouseEnv(gym.Env):
         if not (math.isfinite(u_a) and math.isfinite(u_s)):
             raise ValueError(f"action contains NaN or inf: {action!r}")
         u_a, u_s = min(max(u_a, -1.0), 1.0), min(max(u_s, -1.0), 1.0)
+        self._prev_action = (u_a, u_s)
+        if self.action_mode == "speed":  # (actions.py) the setpoint as the accel action that tracks it
+            u_a = speed_to_accel_action(u_a, self._cart.speed, self.cart_config, self.sim_config.dt_control_s)
         accel_cmd, steer_target = action_to_controls(u_a, u_s, self.cart_config)
         sim = self.sim_config
         dt = sim.dt_physics_s
@@ -379,6 +461,8 @@ class GreenhouseEnv(gym.Env):
         info["cart"]["jerk_mps3"] = jerk
         success = self._arrived()
         contact = bool(new_contacts)
+        if self._criteria is not None:  # (reward.py)
+            return self._step_criteria(obs, info, s_before, jerk, steer_rate, success, contact)
         rc = self.reward_config
         safety = info["safety"]
         zone = 0.0
@@ -402,7 +486,28 @@ class GreenhouseEnv(gym.Env):
         terminated = success or (contact and sim.terminate_on_contact)
         if self.render_mode == "human":
             self.render()
+        if self.info_level == "minimal":
+            info = {k: info[k] for k in MINIMAL_INFO_KEYS}
         return obs, reward, terminated, False, info
+
+    def _step_criteria(self, obs, info, s_before, jerk, steer_rate, success, contact):
+        """The end of :meth:`step` under ``reward_mode="criteria"`` (greenspray_env/reward.py)."""
+        cart, gap = self._cart, info["safety"]["long_gap_m"]
+        terms = self._criteria.terms(
+            self._s - s_before, cart.speed, self.episode.cruise_speed_mps, info["route"]["cross_track_m"], gap,
+            info["cost"], jerk, steer_rate, success, contact,
+        )  # fmt: skip
+        info["reward_terms"] = terms
+        info["is_success"] = success
+        terminated = success or (contact and self.sim_config.terminate_on_contact)
+        truncated = not terminated and self._criteria.stalled(cart.speed, gap)
+        if truncated:
+            info["stalled"] = True
+        if self.render_mode == "human":
+            self.render()
+        if self.info_level == "minimal":
+            info = {k: info[k] for k in MINIMAL_INFO_KEYS if k in info} | ({"stalled": True} if truncated else {})
+        return obs, float(sum(terms.values())), terminated, truncated, info
 
     # ------------------------------------------------------------------ observation & info
     def _arrived(self) -> bool:
@@ -475,6 +580,8 @@ class GreenhouseEnv(gym.Env):
             "cost": cost,
             "contact": self._contact,
         }
+        if self._blocks.size:  # (observation.py) from the same info a policy is given
+            self._blocks.fill(obs[self._n_base :], info["cart"], self._s, info["perception"], self._prev_action)
         return obs, info
 
     # ------------------------------------------------------------------ rendering
