@@ -11,6 +11,12 @@ when one lies beside it, the observation normalisation it was trained with:
 It acts deterministically (the mean action, clipped to the action space): the same observation
 gives the same action, every time.
 
+A model trained with observation blocks or ``action_mode="speed"`` (the issue-16 recipes) carries
+those env options in ``X.env.json`` (or its run's ``config.json``); the policy then rebuilds its
+observation from the default env's observation and ``info`` and turns its action into the default
+env's (:class:`greenspray_env.observation.ObservationAdapter`), so the harness drives it on the
+same env as every other policy and it sees and does what it did in training.
+
 :func:`shipped_models` lists the models shipped in ``baselines/models`` (every training seed, from
 ``baselines/models/shipped.json``) and :func:`shipped_model` the one that ``ppo:shipped`` /
 ``sac:shipped`` should mean: the best seed by the held-out harness evaluation recorded there.
@@ -80,6 +86,19 @@ class ObsNorm:
         return cls(vn.obs_rms.mean, vn.obs_rms.var, vn.clip_obs, vn.epsilon)
 
 
+def find_policy_env(model_path: Path) -> dict[str, Any]:
+    """The env options (``observation``, ``action_mode``) the model was trained with; {} for v0's."""
+    p = Path(model_path)
+    side = p.with_suffix("").with_name(p.with_suffix("").name + ".env.json")
+    if side.is_file():
+        return json.loads(side.read_text())
+    for cfg in (p.parent / "config.json", p.parent.parent / "config.json"):  # run folder, or its checkpoints/
+        if cfg.is_file():
+            kw = json.loads(cfg.read_text()).get("hyperparams", {}).get("env_kwargs") or {}
+            return {k: kw[k] for k in ("observation", "action_mode") if k in kw}
+    return {}
+
+
 def find_obs_norm(model_path: Path) -> ObsNorm | None:
     """The normalisation saved beside ``model_path``, or None if the model was trained without one."""
     p = Path(model_path)
@@ -98,10 +117,14 @@ def find_obs_norm(model_path: Path) -> ObsNorm | None:
 class SB3Policy:
     """A deterministic policy from a saved SB3 model; ``info`` is not used (the model sees only ``obs``)."""
 
-    def __init__(self, model: Any, obs_norm: ObsNorm | None = None, name: str = "sb3") -> None:
+    def __init__(
+        self, model: Any, obs_norm: ObsNorm | None = None, name: str = "sb3", env_options: dict | None = None
+    ) -> None:
         self.model = model
         self.obs_norm = obs_norm
         self.name = name
+        self.env_options = dict(env_options or {})
+        self.adapter = None
         self.low = model.action_space.low.astype(np.float32)
         self.high = model.action_space.high.astype(np.float32)
         self.last_timing: dict[str, Any] = {}
@@ -116,14 +139,36 @@ class SB3Policy:
         if not p.is_file():
             raise FileNotFoundError(f"no saved model at {path}")
         model = algo_class(algo).load(p, device="cpu")
-        return cls(model, find_obs_norm(p), name=f"{algo}:{p}")
+        return cls(model, find_obs_norm(p), name=f"{algo}:{p}", env_options=find_policy_env(p))
 
     def reset(self, obs: np.ndarray, info: dict[str, Any]) -> None:
-        """Nothing to reset: the policies are feed-forward."""
+        """The policies are feed-forward; with env options, the adapter starts the episode."""
+        if not self.env_options:
+            return
+        from greenspray_env.observation import ObservationAdapter, observation_config
+
+        self.adapter = ObservationAdapter(
+            observation_config(self.env_options.get("observation")),
+            self.env_options.get("action_mode", "accel"),
+            info["cart_config"],
+        )
+        self.adapter.reset(info)
+        n_model = self.model.observation_space.shape[0]
+        n_here = len(obs) + self.adapter.blocks.size
+        if n_model != n_here:
+            raise ValueError(
+                f"{self.name}: the model observes {n_model} values, this env gives {len(obs)} + "
+                f"{self.adapter.blocks.size} from its options {self.env_options}; was it trained with other sensors?"
+            )
 
     def act(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> np.ndarray:
         x = np.asarray(obs, dtype=np.float32)
+        if self.adapter is not None:
+            x = self.adapter.observe(x, info)
         if self.obs_norm is not None:
             x = self.obs_norm(x)
         action, _ = self.model.predict(x, deterministic=True)
-        return np.clip(np.asarray(action, dtype=np.float32).reshape(-1), self.low, self.high)
+        action = np.clip(np.asarray(action, dtype=np.float32).reshape(-1), self.low, self.high)
+        if self.adapter is not None:
+            return self.adapter.to_env_action(action, info)
+        return action

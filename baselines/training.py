@@ -25,6 +25,7 @@ evaluation or comparison episode was seen in training.
 from __future__ import annotations
 
 import json
+import os
 import random
 import re
 import sys
@@ -43,6 +44,10 @@ HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
 TRAIN_SEED_BASE = 100_000
 EVAL_SEED_BASE = 900_000
 _META_KEYS = ("n_timesteps", "n_envs", "policy", "normalize", "env_kwargs")
+#: env_kwargs that shape the training episodes only; the held-out evaluation runs without them
+TRAIN_ONLY_ENV_KWARGS = ("balance", "random_start")
+#: env_kwargs a policy needs to see and act as in training (written beside every saved model)
+POLICY_ENV_KWARGS = ("observation", "action_mode")
 
 
 @dataclass
@@ -61,7 +66,7 @@ class TrainArgs:
     eval_every: int = 20_000  # env steps between evaluations
     n_eval_episodes: int = 16
     checkpoint_every: int = 50_000  # env steps between checkpoints
-    vec_env: str = "auto"  # auto (subproc when n_envs > 1), dummy, subproc
+    vec_env: str = "auto"  # auto (subproc only where the cores allow, see make_vec_env), dummy, subproc
     torch_threads: int = 1
     progress_bar: bool = True
     verbose: int = 1
@@ -138,6 +143,11 @@ def make_vec_env(
 ):
     """``n_envs`` Monitor-wrapped envs, in subprocesses (``subproc``) or in this one (``dummy``).
 
+    ``auto``: subprocesses only where the machine has a core for every env and one for the learner
+    (``os.cpu_count() > n_envs``); else all in this process. On 2 cores 8 envs in one process ran
+    3.5x the env steps of 2 subprocesses (issue 16): the workers compete with the learner for the
+    cores and every step's observation and info cross a pipe.
+
     ``env_kwargs`` go to every env's constructor (rl-zoo's ``env_kwargs``), e.g. ``{"reward":
     {"harsh_accel": 0.005}}`` for other reward weights, or ``{"weights": [...]}`` for the mix.
     """
@@ -150,9 +160,15 @@ def make_vec_env(
     fns = [
         _env_fn(env_id, str(monitor_dir / str(i)) if monitor_dir else None, episodes, env_kwargs) for i in range(n_envs)
     ]
-    if kind == "subproc" or (kind == "auto" and n_envs > 1):
-        return SubprocVecEnv(fns)
-    return DummyVecEnv(fns)
+    return SubprocVecEnv(fns) if vec_env_kind(kind, n_envs) == "subproc" else DummyVecEnv(fns)
+
+
+def vec_env_kind(kind: str, n_envs: int, cores: int | None = None) -> str:
+    """``dummy`` or ``subproc`` for ``kind`` (``auto``: subprocesses only with a core per env and one more)."""
+    if kind != "auto":
+        return kind
+    cores = cores if cores is not None else (os.cpu_count() or 1)
+    return "subproc" if 1 < n_envs < cores else "dummy"
 
 
 # ---------------------------------------------------------------------------------------- saving
@@ -173,12 +189,21 @@ def save_obs_norm(vec_normalize, path: str | Path) -> None:
     )
 
 
-def save_with_stats(model, path_zip: Path) -> None:
-    """``X.zip`` and, where the model's env normalises, ``X.obs_norm.json`` beside it."""
+def save_with_stats(model, path_zip: Path, env_kwargs: dict[str, Any] | None = None) -> None:
+    """``X.zip`` and, where the model's env normalises, ``X.obs_norm.json`` beside it; with
+    observation blocks or another action mode also ``X.env.json`` (what :class:`SB3Policy` reads)."""
     model.save(path_zip)
     vn = model.get_vec_normalize_env()
     if vn is not None:
         save_obs_norm(vn, path_zip.with_suffix(".obs_norm.json"))
+    save_policy_env(env_kwargs, path_zip.with_suffix(".env.json"))
+
+
+def save_policy_env(env_kwargs: dict[str, Any] | None, path: Path) -> None:
+    """The env options a policy was trained with that change what it sees or does (none: no file)."""
+    keep = {k: v for k, v in (env_kwargs or {}).items() if k in POLICY_ENV_KWARGS}
+    if keep:
+        Path(path).write_text(json.dumps(keep, indent=2))
 
 
 _CKPT = re.compile(r"^(?P<algo>[a-z0-9]+)_(?P<steps>\d+)_steps\.zip$")
@@ -363,8 +388,9 @@ def train(args: TrainArgs, extra_callbacks: list | None = None) -> Path:
     venv.action_space.seed(args.seed)
     episodes = eval_episodes(args.env, args.n_eval_episodes, EVAL_SEED_BASE)
     # the evaluation uses the training env_kwargs too: the best model is picked by the reward it trained on
+    eval_kwargs = {k: v for k, v in env_kwargs.items() if k not in TRAIN_ONLY_ENV_KWARGS}
     eval_env = _normalize(
-        make_vec_env(args.env, 1, "dummy", None, episodes, env_kwargs), hp.get("normalize"), gamma, False
+        make_vec_env(args.env, 1, "dummy", None, episodes, eval_kwargs), hp.get("normalize"), gamma, False
     )
     cls = algo_class(args.algo)
     if found:
@@ -393,6 +419,7 @@ def train(args: TrainArgs, extra_callbacks: list | None = None) -> Path:
     (run_dir / "config.json").write_text(
         json.dumps({"args": asdict(args), "hyperparams": hp, "n_timesteps": n_timesteps, "n_envs": n_envs}, indent=2)
     )
+    save_policy_env(env_kwargs, run_dir / "best_model.env.json")  # (the checkpoints read config.json)
     callbacks, ev = _callbacks(args, run_dir, eval_env, n_envs, resuming=found is not None)
     start_steps = model.num_timesteps
     remaining = max(0, n_timesteps - model.num_timesteps)
@@ -416,7 +443,7 @@ def train(args: TrainArgs, extra_callbacks: list | None = None) -> Path:
     wall_s = time.perf_counter() - t0
     if not interrupted:  # (Ctrl-C saved one already) so that --resume with more steps continues a finished run
         save_checkpoint(model, run_dir, args.algo)
-    save_with_stats(model, run_dir / "final_model.zip")
+    save_with_stats(model, run_dir / "final_model.zip", env_kwargs)
     record = {
         "command": " ".join(["python", "train.py", *sys.argv[1:]]) if sys.argv[0].endswith("train.py") else None,
         "algo": args.algo,

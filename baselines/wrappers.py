@@ -9,7 +9,7 @@ resets (the evaluation episodes), from the start again after :meth:`EpisodeList.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -49,11 +49,29 @@ class ScenarioMixEnv(gym.Env):
     ``reset(options={"scenario_index": k})`` picks scenario ``k`` instead of drawing it (the
     evaluation uses this to cover every scenario equally). ``info["scenario_id"]`` names the
     scenario of the running episode. All the ids must share one observation and action space.
+
+    - ``weights``: one non-negative number per id (in ``env_ids`` order), or a mapping from id (or
+      bundled scenario name, e.g. ``"route"``) to weight; ids left out weigh 1.
+    - ``balance``: ``"episodes"`` (default): each episode's scenario is drawn with probability
+      proportional to its weight; ``"steps"``: the scenario whose share of the env steps run so far
+      lies furthest below its weight's share is next (ties drawn), so a scenario with long episodes
+      (``coverage``: up to 3,000 steps) gets its weight's share of the steps, not of the episodes.
+    - ``random_start``: a mapping from id (or name) to the probability that its episode starts at a
+      random point along the route (the env's reset option ``route_start="random"``), for
+      ``route`` and ``coverage``, whose turns come late in the episode otherwise. Drawn episodes
+      only: an explicit ``scenario_index`` (the evaluation) starts where the scenario does.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
-    def __init__(self, env_ids: Sequence[str] | None = None, weights: Sequence[float] | None = None, **kwargs: Any):
+    def __init__(
+        self,
+        env_ids: Sequence[str] | None = None,
+        weights: Sequence[float] | Mapping[str, float] | None = None,
+        balance: str = "episodes",
+        random_start: Mapping[str, float] | None = None,
+        **kwargs: Any,
+    ):
         ids = list(env_ids) if env_ids is not None else registered_scenario_ids()
         if not ids:
             raise ValueError(
@@ -67,6 +85,19 @@ class ScenarioMixEnv(gym.Env):
         for i, e in zip(self.env_ids, self.envs, strict=True):
             if e.observation_space != self.observation_space or e.action_space != self.action_space:
                 raise ValueError(f"{i} has other spaces than {self.env_ids[0]}; a mix needs one observation space")
+        if balance not in ("episodes", "steps"):
+            raise ValueError(f"balance must be 'episodes' or 'steps', got {balance!r}")
+        self.balance = balance
+        self.start_p = np.zeros(len(ids))
+        for key, p in (random_start or {}).items():
+            if not (isinstance(p, int | float) and 0.0 <= p <= 1.0):
+                raise ValueError(f"random_start[{key!r}] must be a probability in [0, 1], got {p!r}")
+            self.start_p[self._index(key, "random_start")] = float(p)
+        if isinstance(weights, Mapping):
+            w = np.ones(len(ids))
+            for key, v in weights.items():
+                w[self._index(key, "weights")] = v
+            weights = list(w)
         if weights is None:
             self.p = np.full(len(ids), 1.0 / len(ids))
         else:
@@ -75,6 +106,24 @@ class ScenarioMixEnv(gym.Env):
                 raise ValueError(f"weights must be {len(ids)} non-negative numbers, not all zero; got {weights!r}")
             self.p = w / w.sum()
         self.current = 0
+        self.steps_run = np.zeros(len(ids), dtype=np.int64)
+
+    def _index(self, key: str, what: str) -> int:
+        """The position of an id, or of a bundled scenario name (``"route"``), in ``env_ids``."""
+        from greenspray_env.registration import SCENARIO_IDS as NAMES
+
+        for k, i in enumerate(self.env_ids):
+            if key == i or key == NAMES.get(i, (None,))[0]:
+                return k
+        raise ValueError(f"{what}: {key!r} is not in the mix; valid: {', '.join(self.env_ids)}")
+
+    def _draw(self) -> int:
+        if self.balance == "episodes":
+            return int(self.np_random.choice(len(self.envs), p=self.p))
+        live = self.p > 0
+        deficit = np.where(live, self.steps_run / max(1, self.steps_run.sum()) - self.p, np.inf)
+        best = np.flatnonzero(deficit <= deficit.min() + 1e-12)
+        return int(best[self.np_random.integers(len(best))]) if len(best) > 1 else int(best[0])
 
     @property
     def active(self) -> gym.Env:
@@ -84,14 +133,17 @@ class ScenarioMixEnv(gym.Env):
         super().reset(seed=seed)
         options = dict(options or {})
         k = options.pop("scenario_index", None)
-        self.current = int(self.np_random.choice(len(self.envs), p=self.p)) if k is None else int(k) % len(self.envs)
+        self.current = self._draw() if k is None else int(k) % len(self.envs)
         sub_seed = int(self.np_random.integers(2**31 - 1))
+        if k is None and self.start_p[self.current] > 0 and self.np_random.random() < self.start_p[self.current]:
+            options.setdefault("route_start", "random")
         obs, info = self.active.reset(seed=sub_seed, options=options or None)
         info["scenario_id"] = self.env_ids[self.current]
         return obs, info
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.active.step(action)
+        self.steps_run[self.current] += 1
         info["scenario_id"] = self.env_ids[self.current]
         return obs, reward, terminated, truncated, info
 

@@ -7,42 +7,47 @@
 # the mix learned to stand still (0/16 held-out successes at every evaluation); gSDE (Raffin et
 # al. 2021) explores with noise that stays smooth over time.
 #
-# Second session (the `mix` entry): the first recipe never reached a goal; diagnosis in
-# baselines/models/README.md. Two changes, both measured:
-# - env_kwargs.reward.harsh_accel 0.05 -> 0.005 (the env's default was 0.05 when these ran and is
-#   0.005 since; kept here so the recipe reads the same at either default; `env_kwargs` go to
-#   every training and evaluation env, rl-zoo style). With 0.05 the stack's own drive scores
-#   -26 on leader-agv (-56 from the jerk term alone) against +6 for creeping at 0.2 m/s and -8 for
-#   a collision, so braking for an actor and resuming was the worst thing a policy could learn.
-# - updates 10x smaller: the first run's approx_kl was 0.05-0.57 per update (clip fraction
-#   0.35-0.52) and its evaluation collapsed to a contact in every scenario at 125k steps;
-#   learning_rate 1e-4 and target_kl 0.02 (early stop of the epochs) keep each update near the
-#   clip range. gamma 0.995 (a 20 s horizon): the goal lies 10-40 s ahead in the actor scenarios.
-# - squash_output (tanh on the gSDE action, as SAC does): without it a 300k-step run learned an
-#   accelerator mean of 1.5-1.8 (clipped to 1) on forward-braking and leader-agv; every sample of
-#   the exploration noise was then clipped to the same full throttle, so the rollouts could not show
-#   that braking pays, and the cart hit the AGV at 1.5 m/s in every evaluation.
+# The `mix` entry is the issue-16 recipe (third session); the recipe the shipped models were trained
+# with (second session) is baselines/hyperparams/legacy/ppo.yaml, whose comments give the reasons for
+# the choices kept here (normalisation, small updates with target_kl). What changed and why
+# (baselines/models/README.md has the measurements behind each):
+# - action_mode speed: action 0 is a speed setpoint, so zero-mean exploration noise dithers around
+#   0.75 m/s instead of braking on average (in accel mode uniform random actions averaged 0.03 m/s);
+#   plain Gaussian noise (no gSDE, no squash): the setpoint and the steering actuator's rate limit
+#   smooth it, and the harsh terms are small;
+# - observation blocks: route look-ahead points in the cart's frame, the 4 nearest perceived objects
+#   with relative velocity, the previous action, the cruise speed (what the stack is given);
+# - reward_mode criteria: progress up to cruise only, the gap-dependent speed limit, a bounded
+#   tracking bonus, contact -50, and truncation after 10 s standing with the way clear;
+# - the mix balanced by steps, route and coverage episodes starting at a random point of the
+#   route half of the time (their headland turns come late otherwise);
+# - 8 envs in one process (DummyVecEnv; `auto` picks subprocesses only where the cores allow),
+#   minimal step info: 3.5x the env steps per second of 2 subprocesses on 2 cores.
 
-mix:  # every registered scenario, one drawn per episode (baselines.wrappers.ScenarioMixEnv)
-  n_timesteps: 250000
-  n_envs: 2
+mix:  # every registered scenario (baselines.wrappers.ScenarioMixEnv)
+  n_timesteps: 2000000
+  n_envs: 8
   policy: MlpPolicy
   normalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0}
-  env_kwargs: {reward: {harsh_accel: 0.005}}
-  n_steps: 1024          # per env: 2048 steps per update
+  env_kwargs:
+    action_mode: speed
+    observation: {blocks: [lookahead, objects, prev_action, cruise]}
+    reward_mode: criteria
+    reward: {stall_truncate_s: 10.0}
+    info_level: minimal
+    balance: steps
+    random_start: {route: 0.5, coverage: 0.5}
+  n_steps: 256           # per env: 2048 steps per update
   batch_size: 256
   n_epochs: 10
-  learning_rate: 1.0e-4
-  target_kl: 0.02
-  gamma: 0.995
+  learning_rate: 2.0e-4
+  target_kl: 0.03
+  gamma: 0.99
   gae_lambda: 0.95
   clip_range: 0.2
   ent_coef: 0.0
   max_grad_norm: 0.5
-  use_sde: true          # state-dependent exploration: smooth, so the jerk and steer-rate terms do
-  sde_sample_freq: 16    # not punish the noise itself (1.6 s per noise draw)
-  policy_kwargs: {net_arch: {pi: [64, 64], vf: [64, 64]}, activation_fn: Tanh, log_std_init: -2.0, ortho_init: false,
-                  squash_output: true}
+  policy_kwargs: {net_arch: {pi: [128, 128], vf: [128, 128]}, activation_fn: Tanh, log_std_init: -1.0}
 
 GreenSpray/Greenhouse-v0:  # the plain task: the default route, no actors
   n_timesteps: 200000

@@ -5,28 +5,35 @@
 # Small networks keep the shipped zip (actor, two critics, their targets and optimisers) a few
 # hundred KB and the gradient steps affordable on a 2-core CPU.
 #
-# Second session (the `mix` entry): the reward weights of ppo.yaml's mix (env_kwargs: the jerk term
-# at 0.005, see the reasons there) and plain SAC exploration (no gSDE: the first run's gSDE with
-# log_std_init -3 barely moved the cart in 60k steps; with the jerk weight cut, i.i.d. noise of
-# std 0.6 costs about 0.006 per step against 0.11 of progress at cruise). Half a gradient step per
-# env step (train_freq 16, gradient_steps 8) buys twice the env steps on 2 cores.
+# The `mix` entry is the issue-16 recipe (third session): the env options of ppo.yaml's mix (see
+# the reasons there); the second session's recipe (the shipped models) is
+# baselines/hyperparams/legacy/sac.yaml. 8 envs in one process; one gradient step per 4 env steps
+# (train_freq 2 vectorised steps = 16 env steps, then 4 gradient steps) keeps the learner's share
+# of 2 cores near the envs'.
 
 mix:
-  n_timesteps: 100000
-  n_envs: 1
+  n_timesteps: 500000
+  n_envs: 8
   policy: MlpPolicy
   normalize: {norm_obs: true, norm_reward: false, clip_obs: 10.0}
-  env_kwargs: {reward: {harsh_accel: 0.005}}
+  env_kwargs:
+    action_mode: speed
+    observation: {blocks: [lookahead, objects, prev_action, cruise]}
+    reward_mode: criteria
+    reward: {stall_truncate_s: 10.0}
+    info_level: minimal
+    balance: steps
+    random_start: {route: 0.5, coverage: 0.5}
   learning_rate: 3.0e-4
-  buffer_size: 100000
-  learning_starts: 5000
+  buffer_size: 500000
+  learning_starts: 10000
   batch_size: 256
   tau: 0.01
   gamma: 0.99
-  train_freq: 16
-  gradient_steps: 8
+  train_freq: 2
+  gradient_steps: 4
   ent_coef: auto
-  policy_kwargs: {net_arch: [64, 64]}
+  policy_kwargs: {net_arch: [128, 128]}
 
 GreenSpray/Greenhouse-v0:
   n_timesteps: 50000

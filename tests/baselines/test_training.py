@@ -177,7 +177,9 @@ def test_unknown_env_kwargs_fail_before_training(tmp_path):
 def test_shipped_recipes_env_kwargs_are_valid():
     for algo in ("ppo", "sac"):
         kw = load_hyperparams(algo, "mix").get("env_kwargs") or {}
-        env = make_env(ENV, **kw)  # raises on a key the env does not know
+        mix_only = ("weights", "balance", "random_start")  # (the mix's own options, baselines/wrappers.py)
+        make_env("mix", **kw).close()
+        env = make_env(ENV, **{k: v for k, v in kw.items() if k not in mix_only})  # raises on an unknown key
         for term, weight in (kw.get("reward") or {}).items():
             assert getattr(env.unwrapped.reward_config, term) == weight
         env.close()
@@ -244,8 +246,10 @@ def test_a_finished_run_resumes_and_bad_input_is_one_line(tmp_path, capsys):
     assert train.main([*cli, "--n-timesteps", "512", "--n-envs", "1", "--vec-env", "dummy"]) == 0
     (run_dir,) = list(runs.iterdir())
     assert latest_checkpoint(run_dir)[1] == 512
-    assert train.main([*cli, "--n-timesteps", "1024", "--n-envs", "1", "--vec-env", "dummy",
-                       "--resume", str(run_dir)]) == 0
+    assert (
+        train.main([*cli, "--n-timesteps", "1024", "--n-envs", "1", "--vec-env", "dummy", "--resume", str(run_dir)])
+        == 0
+    )
     assert latest_checkpoint(run_dir)[1] == 1024
     capsys.readouterr()
     assert train.main([*cli, "--resume", str(tmp_path / "nothing")]) == 2

@@ -1,0 +1,107 @@
+"""Issue 16's training pieces: the mix balanced by steps, route starts, the vec-env default, models with env options."""
+
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from baselines.sb3_policy import SB3Policy
+from baselines.training import load_hyperparams, make_vec_env, save_with_stats, vec_env_kind
+from baselines.wrappers import ScenarioMixEnv
+
+ROUTE, LATERAL = "GreenSpray/Route-v0", "GreenSpray/LateralCrossing-v0"
+
+
+def test_balance_by_steps_picks_the_scenario_furthest_below_its_share():
+    mix = ScenarioMixEnv([LATERAL, ROUTE], weights={"route": 3.0}, balance="steps")
+    assert np.allclose(mix.p, [0.25, 0.75])
+    mix.reset(seed=0)
+    mix.steps_run[:] = [100, 200]  # route has 67% of the steps, its share is 75%
+    assert mix._draw() == 1
+    mix.steps_run[:] = [100, 400]  # 80%: lateral-crossing is due
+    assert mix._draw() == 0
+    mix.steps_run[:] = 0
+    _, info = mix.reset(seed=1)
+    before = mix.steps_run.copy()
+    mix.step(np.zeros(2, np.float32))
+    assert (mix.steps_run - before).tolist() == [int(mix.current == 0), int(mix.current == 1)]
+
+
+def test_balance_by_episodes_is_the_old_draw():
+    a, b = ScenarioMixEnv([LATERAL, ROUTE]), ScenarioMixEnv([LATERAL, ROUTE], balance="episodes")
+    assert [a.reset(seed=s)[1]["scenario_id"] for s in range(8)] == [
+        b.reset(seed=s)[1]["scenario_id"] for s in range(8)
+    ]
+
+
+def test_random_start_applies_to_drawn_episodes_only():
+    mix = ScenarioMixEnv([ROUTE], random_start={ROUTE: 1.0})
+    starts = [mix.reset(seed=s)[1]["route"]["s_m"] for s in range(5)]
+    assert max(starts) > 5.0 and len(set(starts)) == 5
+    # an explicit scenario_index (the held-out evaluation) starts where the scenario does
+    assert mix.reset(seed=0, options={"scenario_index": 0})[1]["route"]["s_m"] < 1.0
+
+
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        ({"weights": {"greenhouse": 1.0}}, "weights: 'greenhouse' is not in the mix"),
+        ({"random_start": {"route": 1.5}}, "random_start"),
+        ({"balance": "time"}, "balance"),
+    ],
+)
+def test_mix_options_are_checked(kw, match):
+    with pytest.raises(ValueError, match=match):
+        ScenarioMixEnv([LATERAL, ROUTE], **kw)
+
+
+def test_vec_env_default_is_one_process_on_small_machines():
+    assert vec_env_kind("auto", 8, cores=2) == "dummy"
+    assert vec_env_kind("auto", 8, cores=16) == "subproc"
+    assert vec_env_kind("auto", 1, cores=16) == "dummy"
+    assert vec_env_kind("subproc", 8, cores=2) == "subproc"
+    venv = make_vec_env(LATERAL, 2, "auto" if vec_env_kind("auto", 2) == "dummy" else "dummy")
+    assert type(venv).__name__ == "DummyVecEnv"
+    venv.close()
+
+
+def test_new_recipes_use_the_issue_16_settings():
+    for algo in ("ppo", "sac"):
+        hp = load_hyperparams(algo, "mix")
+        kw = hp["env_kwargs"]
+        assert hp["n_envs"] >= 8 and kw["action_mode"] == "speed" and kw["reward_mode"] == "criteria"
+        assert kw["info_level"] == "minimal" and kw["balance"] == "steps" and kw["observation"]["blocks"]
+    assert load_hyperparams("ppo", "mix")["n_timesteps"] >= 2_000_000
+    assert load_hyperparams("sac", "mix")["n_timesteps"] >= 500_000
+    old = load_hyperparams("ppo", "mix", "baselines/hyperparams/legacy/ppo.yaml")
+    assert old["n_envs"] == 2 and "action_mode" not in old["env_kwargs"]  # the shipped models' recipe
+
+
+def test_a_model_with_env_options_acts_on_the_default_env_as_in_training(tmp_path):
+    """The harness drives every policy on the default env: the saved options make SB3Policy rebuild
+    the observation and turn the speed setpoint into the default env's action."""
+    from stable_baselines3 import PPO
+
+    opts = {"observation": {"blocks": ["lookahead", "objects", "prev_action", "cruise"]}, "action_mode": "speed"}
+    train_env = gym.make(LATERAL, **opts, reward_mode="criteria")
+    model = PPO("MlpPolicy", train_env, seed=0, device="cpu", n_steps=64)
+    save_with_stats(model, tmp_path / "m.zip", {**opts, "reward_mode": "criteria", "balance": "steps"})
+    assert json.loads((tmp_path / "m.env.json").read_text()) == opts  # only what the policy needs
+    policy = SB3Policy.load("ppo", tmp_path / "m.zip")
+    env = gym.make(LATERAL)
+    obs, info = env.reset(seed=2)
+    o_tr, _ = train_env.reset(seed=2)
+    policy.reset(obs, reset_info := info)
+    for _ in range(30):
+        a = policy.act(obs, info)
+        ref, _ = model.predict(o_tr, deterministic=True)
+        o_tr, *_ = train_env.step(np.clip(ref, -1, 1))
+        obs, _, term, _, info = env.step(a)
+        assert np.array_equal(policy.adapter.observe(obs, info), o_tr)
+        if term:
+            break
+    # a model whose options do not fit the env it is given says so
+    (tmp_path / "m.env.json").write_text(json.dumps({"observation": {"blocks": ["cruise"]}}))
+    with pytest.raises(ValueError, match="observes 145 values"):
+        SB3Policy.load("ppo", tmp_path / "m.zip").reset(obs, reset_info)
