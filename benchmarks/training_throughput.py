@@ -1,4 +1,11 @@
-"""Training throughput on this machine: vectorised env steps per second, and SB3 training steps per second.
+"""Training throughput on this machine: the new training defaults against the old, vectorised env steps per
+second, and SB3 training steps per second.
+
+First (issue 16), in one run: PPO training env steps/s with the new defaults (baselines/hyperparams/ppo.yaml's
+mix: 8 envs in one process (DummyVecEnv), minimal step info, the speed action, observation blocks and
+criteria reward) against the old (baselines/hyperparams/legacy/ppo.yaml's mix, the shipped models' recipe:
+2 SubprocVecEnv workers, full info), as a ratio. The two are timed in turn (new, old, new, old, ...) after
+a warm-up update each, so a change of load on the machine falls on both; the ratio is of the medians.
 
 Setting: the env train.py trains on (default: the scenario mix), random actions, no rendering.
 For n envs in (1, 2): DummyVecEnv (all in this process) and SubprocVecEnv (one process per env);
@@ -7,6 +14,7 @@ few thousand steps, which adds the policy's forward passes and the gradient upda
 depend on what else runs on the cores; the script prints the load average beside them.
 
     .venv/bin/python benchmarks/training_throughput.py [--env mix] [--steps 6000] [--learn-steps 8192]
+    .venv/bin/python benchmarks/training_throughput.py --compare-only --learn-steps 8192 --repeats 3
 """
 
 from __future__ import annotations
@@ -55,6 +63,65 @@ def learn_rate(env_id: str, algo: str, learn_steps: int, kind: str = "auto") -> 
     return model.num_timesteps / dt, n_envs
 
 
+def ppo_session(hyperparams: str | None, kind: str, env_id: str = "mix"):
+    """A PPO model on the recipe of ``hyperparams`` (None: the current one), warmed up by one update."""
+    from baselines.training import _META_KEYS, _normalize, _policy_kwargs, algo_class, load_hyperparams, make_vec_env
+
+    hp = load_hyperparams("ppo", env_id, hyperparams)
+    n_envs = int(hp["n_envs"])
+    venv = make_vec_env(env_id, n_envs, kind, env_kwargs=hp.get("env_kwargs"))
+    venv.seed(0)
+    venv = _normalize(venv, hp.get("normalize"), hp.get("gamma", 0.99), True)
+    kw = {k: v for k, v in hp.items() if k not in _META_KEYS}
+    kw["policy_kwargs"] = _policy_kwargs(kw.get("policy_kwargs"))
+    model = algo_class("ppo")(hp.get("policy", "MlpPolicy"), venv, device="cpu", verbose=0, seed=0, **kw)
+    model.learn(model.n_steps * n_envs)  # warm-up: compilation in every process, first resets
+    inner = venv
+    while hasattr(inner, "venv"):
+        inner = inner.venv
+    return model, venv, n_envs, type(inner).__name__
+
+
+def timed_learn(model, steps: int) -> float:
+    t0 = time.perf_counter()
+    n0 = model.num_timesteps
+    model.learn(steps, reset_num_timesteps=False)
+    return (model.num_timesteps - n0) / (time.perf_counter() - t0)
+
+
+def compare_defaults(learn_steps: int, repeats: int) -> float:
+    """Prints the new-against-old table; returns the ratio of the median rates."""
+    from baselines.training import HYPERPARAMS_DIR
+
+    legacy = str(HYPERPARAMS_DIR / "legacy" / "ppo.yaml")
+    new = ppo_session(None, "auto")
+    old = ppo_session(legacy, "subproc")
+    rates: dict[str, list[float]] = {"new": [], "old": []}
+    for _ in range(repeats):
+        rates["new"].append(timed_learn(new[0], learn_steps))
+        rates["old"].append(timed_learn(old[0], learn_steps))
+    for _, venv, *_ in (new, old):
+        venv.close()
+    med = {k: float(np.median(v)) for k, v in rates.items()}
+    print(
+        f"PPO on the mix, {learn_steps} training steps x {repeats} per setting, in turn (load average "
+        f"{os.getloadavg()[0]:.2f})"
+    )
+    print("| setting | recipe | vec env | n envs | step info | training env steps/s (median; each run) |")
+    print("| --- | --- | --- | --- | --- | --- |")
+    print(
+        f"| new defaults | hyperparams/ppo.yaml | {new[3]} | {new[2]} | minimal | {med['new']:,.0f} "
+        f"({', '.join(f'{r:,.0f}' for r in rates['new'])}) |"
+    )
+    print(
+        f"| old defaults | hyperparams/legacy/ppo.yaml | {old[3]} | {old[2]} | full | {med['old']:,.0f} "
+        f"({', '.join(f'{r:,.0f}' for r in rates['old'])}) |"
+    )
+    ratio = med["new"] / med["old"]
+    print(f"\nratio new / old: {ratio:.2f}x (target >= 2x)\n", flush=True)
+    return ratio
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--env", default="mix", help="env id or 'mix'")
@@ -62,12 +129,17 @@ def main() -> None:
     ap.add_argument("--learn-steps", type=int, default=8192, help="training steps to time per algorithm")
     ap.add_argument("--algos", default="ppo,sac", help="comma-separated algorithms to time learning ('' for none)")
     ap.add_argument("--torch-threads", type=int, default=1, help="torch intra-op threads (train.py's default: 1)")
+    ap.add_argument("--repeats", type=int, default=3, help="timed runs per setting in the new-against-old comparison")
+    ap.add_argument("--compare-only", action="store_true", help="only the new-against-old comparison")
     args = ap.parse_args()
 
     import torch
 
     torch.set_num_threads(args.torch_threads)
     print(f"env {args.env}; {os.cpu_count()} cores; load average before: {os.getloadavg()[0]:.2f}")
+    compare_defaults(args.learn_steps, args.repeats)
+    if args.compare_only:
+        return
     print("| vec env | n envs | env steps/s |")
     print("| --- | --- | --- |")
     for kind in ("dummy", "subproc"):
