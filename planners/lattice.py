@@ -8,7 +8,7 @@ Paper section 3.2 as SPEC.md ("Local planning") reads it. Each control cycle
    ``d_horizon = clip(v T_h, d_min, d_max)`` (ours; the paper says only "related to the current
    vehicle speed") and optionally more horizons, multiples of it (ours). Where the reference turns
    tighter than the turning curvature of :mod:`planners.speed` (a 5 m radius), the longest horizon
-   spans at most ``max_horizon_turn_rad`` (15 deg) of the reference's turn and ends at most
+   spans at most ``max_horizon_turn_rad`` (10 deg) of the reference's turn and ends at most
    ``min_turn_horizon_m`` past the turn's end, never shorter than that (ours): a spiral to an end
    state far round a headland U-turn spreads the turn over its length and so cuts inside it, and
    in a 90-degree corner into an aisle it straightens early and enters the aisle at an angle, nose
