@@ -49,9 +49,10 @@ sys.path.insert(0, str(FsPath(__file__).resolve().parent))  # the sibling benchm
 import global_planning as gp  # noqa: E402
 import tracking as tb  # noqa: E402
 
-from planners.astar import AStarConfig, PlanningError, prepare  # noqa: E402
+from planners.astar import AStarConfig, PlanningError, astar, prepare  # noqa: E402
 from planners.global_planner import GlobalPlannerConfig, PlanResult, plan  # noqa: E402
 from planners.grid import OccupancyGrid  # noqa: E402
+from planners.smoothing import smooth  # noqa: E402
 from planners.types import VehicleGeometry  # noqa: E402
 
 ROOT = FsPath(__file__).resolve().parents[1]
@@ -182,6 +183,22 @@ def _eq2_weight(grid: OccupancyGrid, start, goal, a: AStarConfig) -> float:
     return 1.0 + big_d / (1.0 + a.beta_per_m * d)
 
 
+def _cpu_times(grid, start, goal, a: AStarConfig, cfg: GlobalPlannerConfig, vehicle: VehicleGeometry, space,
+               repeat: int) -> tuple[float, float]:
+    """Median thread CPU time of the search and of search + smoothing (what plan() runs before its
+    metrics), so that other load on the machine stays out of the ratios."""
+    ts, tt = [], []
+    for _ in range(repeat):
+        c0 = time.thread_time()
+        res = astar(grid, start, goal, a, vehicle, space)
+        c1 = time.thread_time()
+        smooth(grid, res.xy_m, vehicle, cfg.smoothing)
+        c2 = time.thread_time()
+        ts.append(c1 - c0)
+        tt.append(c2 - c0)
+    return statistics.median(ts), statistics.median(tt)
+
+
 def plan_route(name: str, k: int, grid, space, start, goal, variants: dict[str, AStarConfig],
                repeat: int, vehicle: VehicleGeometry) -> RouteCase:
     cfg = GlobalPlannerConfig()
@@ -189,16 +206,9 @@ def plan_route(name: str, k: int, grid, space, start, goal, variants: dict[str, 
     trad = plan(grid, start, goal, "traditional", cfg, vehicle, space)
     imp = plan(grid, start, goal, "improved", cfg, vehicle, space)
     five = plan(grid, start, goal, "improved", five_cfg, vehicle, space)
-    ts, tt, is_, it = [trad.search_time_s], [trad.total_time_s], [imp.search_time_s], [imp.total_time_s]
-    for _ in range(repeat - 1):
-        r = plan(grid, start, goal, "traditional", cfg, vehicle, space)
-        ts.append(r.search_time_s)
-        tt.append(r.total_time_s)
-        r = plan(grid, start, goal, "improved", cfg, vehicle, space)
-        is_.append(r.search_time_s)
-        it.append(r.total_time_s)
-    case = RouteCase(name, k, trad, imp, five, statistics.median(ts), statistics.median(tt),
-                     statistics.median(is_), statistics.median(it),
+    ts, tt = _cpu_times(grid, start, goal, replace(cfg.astar, method="traditional"), cfg, vehicle, space, repeat)
+    is_, it = _cpu_times(grid, start, goal, cfg.astar, cfg, vehicle, space, repeat)
+    case = RouteCase(name, k, trad, imp, five, ts, tt, is_, it,
                      start_weight=_eq2_weight(grid, start, goal, cfg.astar))
     for vname, a in variants.items():
         case.variants[vname] = plan(grid, start, goal, "improved", GlobalPlannerConfig(astar=a), vehicle, space)
@@ -376,7 +386,7 @@ def global_claims(g: dict[str, Any]) -> list[Claim]:  # noqa: C901 - one row aft
         f"({fmt_pct(mr['time_pipeline'])}); traditional + smoothing {1e3 * m.t_trad_total_s:.1f} ms",
         f"pipeline vs search: mean {fmt_pct(_mean(cs, 'time_pipeline'))}, median "
         f"{fmt_pct(_median(cs, 'time_pipeline'))}; search alone: mean {fmt_pct(_mean(cs, 'time_search'))}",
-        v, f"Median wall times on this machine (the absolute figures depend on it; the ratios are what compare). "
+        v, f"Median thread CPU times on this machine (the absolute figures depend on it; the ratios are what compare). "
            f"The paper's text credits the dynamic weight for the time saved and says turning-point removal "
            f"shortens the smoothing that follows. Here the improved search is faster than the traditional one "
            f"(fewer expansions: {fmt_pct(mr['expanded'])} on the map), and the smoothing that follows it "
@@ -457,10 +467,7 @@ def _tracker(name: str, lookahead_m: float | None = None):
         return PurePursuit(PurePursuitConfig(lookahead_gain_s=0.0, lookahead_offset_m=lookahead_m,
                                              lookahead_min_m=lookahead_m, lookahead_max_m=lookahead_m))
     if name == PP_FF:
-        cfg = PurePursuitConfig()
-        if "curvature_feedforward" not in PurePursuitConfig.__dataclass_fields__:
-            return None
-        return PurePursuit(replace(cfg, curvature_feedforward=True))
+        return make_tracker("pure_pursuit", config=PurePursuitConfig(curvature_feedforward=True))
     return make_tracker(name)
 
 
@@ -1286,7 +1293,7 @@ def write_report(out_dir: FsPath, claims: list[Claim], g, tr, sc, args, wall_s: 
                   f"Figure: [figures/repro/{c.figure}](figures/repro/{c.figure}).", ""]
     lines += ["## Table 2, per route", "",
               "Traditional (T) = raw grid path, improved (I) = the whole pipeline (five directions, Eq. 2, "
-              "turning-point removal, Bezier corners), as SPEC.md reads Table 2's rows. Times: median wall, ms.", "",
+              "turning-point removal, Bezier corners), as SPEC.md reads Table 2's rows. Times: median thread CPU time, ms.", "",
               "![Table 2](figures/repro/table2.png)", "", "![Fig 5 map](figures/repro/fig5_map.png)", ""]
     lines += per_layout_table(g)
     if g["skipped"]:

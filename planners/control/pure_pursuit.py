@@ -14,6 +14,16 @@ heading and the pre-aim point is where the circle meets that extension (clamping
 the path's end instead makes ``sin(alpha)`` blow up as the cart reaches it); when the cart is
 farther than ``l_d`` from the path, the pre-aim point is the path point ``l_d`` of arc length
 beyond the nearest point (on the same extension if that passes the end).
+
+Curvature feed-forward (ours, ``curvature_feedforward=True``, off by default): Stanley, LQR and MPC
+command the path's curvature when the cart is on the path; the paper's pure pursuit has no such
+term. The variant commands ``k = kappa_ref + (k_pp - k_nom)``: ``kappa_ref`` the path's curvature
+at the cart's projection, ``k_pp = 2 sin(alpha) / l_d`` as above, and ``k_nom`` the curvature pure
+pursuit would command toward the same pre-aim point from the projection itself (on the path, along
+its heading): ``2 sin(alpha_0) / c``, ``c`` the chord to the point. On the path the feedback term
+vanishes and the command is the feed-forward alone, as for the other three; off it, pure
+pursuit's geometry is the feedback about it. Used for a like-for-like Fig 10 comparison
+(benchmarks/reproduce.py).
 """
 
 from __future__ import annotations
@@ -43,6 +53,8 @@ class PurePursuitConfig:
     speed_low_mps: float = 0.4  # v1 (ours)
     speed_high_mps: float = 1.6  # v2 (ours)
     search_window: int = 50  # samples the nearest-point search may move per call (ours)
+    #: add the path's curvature as feed-forward, as Stanley, LQR and MPC have it (ours; module doc)
+    curvature_feedforward: bool = False
 
     def __post_init__(self) -> None:
         if not 0.0 < self.lookahead_min_m <= self.lookahead_max_m:
@@ -104,7 +116,8 @@ class PurePursuit:
     ) -> None:
         self.config = config or PurePursuitConfig()
         self.geometry = geometry or VehicleGeometry()
-        self._cursor = PathCursor(self.config.search_window, full=False)
+        self._cursor = PathCursor(self.config.search_window, full=self.config.curvature_feedforward)
+        self._ff = self.config.curvature_feedforward
         self._j = 0
         c = self.config
         self._v1 = c.speed_low_mps
@@ -114,6 +127,7 @@ class PurePursuit:
         self._kv = c.lookahead_gain_s
         self._l0 = c.lookahead_offset_m
         self._two_l = 2.0 * self.geometry.wheelbase_m
+        self._wheelbase = self.geometry.wheelbase_m
         self._dmax = self.geometry.max_steer_rad
         #: the last pre-aim point (world frame, m) and look-ahead used, for inspection
         self.target_xy: tuple[float, float] = (math.nan, math.nan)
@@ -156,13 +170,27 @@ class PurePursuit:
             return 0.0
         # sin(alpha) = lateral offset of the target in the cart frame / distance (Eq. 23)
         sin_a = (math.cos(h) * dy - math.sin(h) * dx) / dist
-        delta = math.atan(self._two_l * sin_a / ld)  # Eq. 22
+        if self._ff:
+            delta = math.atan(self._wheelbase * self._feedforward_curvature(x, y, tx, ty, sin_a, ld))
+        else:
+            delta = math.atan(self._two_l * sin_a / ld)  # Eq. 22
         dmax = self._dmax
         if delta > dmax:
             return dmax
         if delta < -dmax:
             return -dmax
         return delta
+
+    def _feedforward_curvature(self, x: float, y: float, tx: float, ty: float, sin_a: float, ld: float) -> float:
+        """``kappa_ref + (2 sin(alpha) / l_d - k_nom)`` (module doc, ours)."""
+        _, e, hp, kp = self._cursor.project(x, y)
+        px = x + e * math.sin(hp)  # the projection: the cart moved back onto the path
+        py = y - e * math.cos(hp)
+        dxn = tx - px
+        dyn = ty - py
+        chord = math.sqrt(dxn * dxn + dyn * dyn)
+        k_nom = 0.0 if chord < 1e-9 else 2.0 * (math.cos(hp) * dyn - math.sin(hp) * dxn) / (chord * chord)
+        return kp + 2.0 * sin_a / ld - k_nom
 
     def _target(self, i: int, x: float, y: float, ld: float) -> tuple[float, float]:
         """Where the look-ahead circle about (x, y) meets the path, first crossing past ``i``."""
