@@ -138,6 +138,12 @@ class SB3Policy:
             p = p.with_suffix(".zip")
         if not p.is_file():
             raise FileNotFoundError(f"no saved model at {path}")
+        import torch
+
+        # one intra-op thread: a small MLP per step gains nothing from more, and on a loaded machine
+        # two threads took 79 ms a step against 1.8 ms for one (issue 16; the harness's workers
+        # run one policy each)
+        torch.set_num_threads(1)
         model = algo_class(algo).load(p, device="cpu")
         return cls(model, find_obs_norm(p), name=f"{algo}:{p}", env_options=find_policy_env(p))
 

@@ -63,13 +63,19 @@ def learn_rate(env_id: str, algo: str, learn_steps: int, kind: str = "auto") -> 
     return model.num_timesteps / dt, n_envs
 
 
-def ppo_session(hyperparams: str | None, kind: str, env_id: str = "mix"):
-    """A PPO model on the recipe of ``hyperparams`` (None: the current one), warmed up by one update."""
+def ppo_session(hyperparams: str | None, kind: str, env_id: str = "mix", **override):
+    """A PPO model on the recipe of ``hyperparams`` (None: the current one; ``override``: hyperparameters,
+    ``info_level`` into its env_kwargs), warmed up by one update."""
     from baselines.training import _META_KEYS, _normalize, _policy_kwargs, algo_class, load_hyperparams, make_vec_env
 
     hp = load_hyperparams("ppo", env_id, hyperparams)
+    info_level = override.pop("info_level", None)
+    hp |= override
+    env_kwargs = dict(hp.get("env_kwargs") or {})
+    if info_level is not None:
+        env_kwargs["info_level"] = info_level
     n_envs = int(hp["n_envs"])
-    venv = make_vec_env(env_id, n_envs, kind, env_kwargs=hp.get("env_kwargs"))
+    venv = make_vec_env(env_id, n_envs, kind, env_kwargs=env_kwargs)
     venv.seed(0)
     venv = _normalize(venv, hp.get("normalize"), hp.get("gamma", 0.99), True)
     kw = {k: v for k, v in hp.items() if k not in _META_KEYS}
@@ -79,7 +85,7 @@ def ppo_session(hyperparams: str | None, kind: str, env_id: str = "mix"):
     inner = venv
     while hasattr(inner, "venv"):
         inner = inner.venv
-    return model, venv, n_envs, type(inner).__name__
+    return model, venv, n_envs, type(inner).__name__, env_kwargs.get("info_level", "full")
 
 
 def timed_learn(model, steps: int) -> float:
@@ -90,18 +96,25 @@ def timed_learn(model, steps: int) -> float:
 
 
 def compare_defaults(learn_steps: int, repeats: int) -> float:
-    """Prints the new-against-old table; returns the ratio of the median rates."""
+    """Prints the new-against-old table; returns the ratio of the median rates (new / old recipe)."""
     from baselines.training import HYPERPARAMS_DIR
 
     legacy = str(HYPERPARAMS_DIR / "legacy" / "ppo.yaml")
-    new = ppo_session(None, "auto")
-    old = ppo_session(legacy, "subproc")
-    rates: dict[str, list[float]] = {"new": [], "old": []}
+    settings = {
+        "new defaults": ("hyperparams/ppo.yaml", ppo_session(None, "auto")),
+        "old defaults": ("hyperparams/legacy/ppo.yaml", ppo_session(legacy, "subproc")),
+        # the new recipe with the old vec env and info only (n_steps 1024: the same 2048 steps per update)
+        "new recipe, old vec env": (
+            "hyperparams/ppo.yaml, n_steps 1024",
+            ppo_session(None, "subproc", n_envs=2, n_steps=1024, info_level="full"),
+        ),
+    }
+    rates: dict[str, list[float]] = {k: [] for k in settings}
     for _ in range(repeats):
-        rates["new"].append(timed_learn(new[0], learn_steps))
-        rates["old"].append(timed_learn(old[0], learn_steps))
-    for _, venv, *_ in (new, old):
-        venv.close()
+        for name, (_, sess) in settings.items():
+            rates[name].append(timed_learn(sess[0], learn_steps))
+    for _, sess in settings.values():
+        sess[1].close()
     med = {k: float(np.median(v)) for k, v in rates.items()}
     print(
         f"PPO on the mix, {learn_steps} training steps x {repeats} per setting, in turn (load average "
@@ -109,16 +122,12 @@ def compare_defaults(learn_steps: int, repeats: int) -> float:
     )
     print("| setting | recipe | vec env | n envs | step info | training env steps/s (median; each run) |")
     print("| --- | --- | --- | --- | --- | --- |")
-    print(
-        f"| new defaults | hyperparams/ppo.yaml | {new[3]} | {new[2]} | minimal | {med['new']:,.0f} "
-        f"({', '.join(f'{r:,.0f}' for r in rates['new'])}) |"
-    )
-    print(
-        f"| old defaults | hyperparams/legacy/ppo.yaml | {old[3]} | {old[2]} | full | {med['old']:,.0f} "
-        f"({', '.join(f'{r:,.0f}' for r in rates['old'])}) |"
-    )
-    ratio = med["new"] / med["old"]
-    print(f"\nratio new / old: {ratio:.2f}x (target >= 2x)\n", flush=True)
+    for name, (recipe, (_, _, n, kind, info)) in settings.items():
+        each = ", ".join(f"{r:,.0f}" for r in rates[name])
+        print(f"| {name} | {recipe} | {kind} | {n} | {info} | {med[name]:,.0f} ({each}) |")
+    ratio = med["new defaults"] / med["old defaults"]
+    same = med["new defaults"] / med["new recipe, old vec env"]
+    print(f"\nratio new / old defaults: {ratio:.2f}x (target >= 2x); the vec env and info alone: {same:.2f}x\n")
     return ratio
 
 
