@@ -3,9 +3,10 @@
     python evaluate.py                                   # the README's main job (see DEFAULT_POLICIES)
     python evaluate.py --policy stack --scenario all --seeds 0:20 --out results/
     python evaluate.py --policy stack:mpc,blind --scenario oncoming,route --seeds 0:5
-    python evaluate.py --policy ppo:baselines/models/ppo_mix_seed0.zip --scenario all
+    python evaluate.py --policy ppo:baselines/models/ppo_mix_seed0.zip --scenario all,my.toml
 
-Re-running with the same --out skips the episodes already recorded (an interrupted sweep resumes).
+Re-running with the same --out skips the episodes already recorded (an interrupted sweep resumes,
+and says what it found). Ctrl-C or SIGTERM ends a sweep cleanly, keeping every finished episode.
 """
 
 from __future__ import annotations
@@ -40,7 +41,9 @@ def parse_args(argv: list[str] | None = None) -> Args:
         "(ppo:shipped, sac:shipped: the models shipped in baselines/models)",
     )
     ap.add_argument(
-        "--scenario", default=Args.scenario, help="'all', or comma-separated scenario names or paths to scenario files"
+        "--scenario",
+        default=Args.scenario,
+        help="'all' (every bundled scenario), or comma-separated scenario names or paths to scenario files",
     )
     ap.add_argument("--seeds", default=Args.seeds, help="seed range 'a:b' (b excluded) or list '1,2,3'")
     ap.add_argument("--out", default=Args.out, help="output folder (records.jsonl, summary.md/csv, figures/)")
@@ -56,27 +59,48 @@ def parse_args(argv: list[str] | None = None) -> Args:
     return Args(**vars(ap.parse_args(argv)))
 
 
+def _scenarios(spec: str) -> list[str]:
+    """``all`` may stand beside other items: ``all,my.toml`` is every bundled scenario and my file."""
+    from harness.runner import scenario_names
+
+    items = [s.strip() for s in spec.split(",") if s.strip()]
+    out: list[str] = []
+    for s in items:
+        out.extend(scenario_names() if s == "all" else [s])
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
+    if args.workers < 0:
+        print(f"evaluate.py: error: --workers must be >= 0 (0: one per core), got {args.workers}", file=sys.stderr)
+        return 2
     from harness.report import write_figures, write_tables
-    from harness.runner import run_sweep
+    from harness.runner import SweepInterrupted, run_sweep
+
+    def notice(msg: str) -> None:
+        print(f"evaluate.py: {msg}", file=sys.stderr, flush=True)
 
     t0 = time.perf_counter()
     ran: list[dict] = []
     try:
         records = run_sweep(
             [p.strip() for p in args.policy.split(",") if p.strip()],
-            args.scenario,
+            _scenarios(args.scenario),
             args.seeds,
             args.out,
             workers=args.workers or None,
             trace=args.trace,
             progress=not args.quiet,
             on_record=ran.append,
+            notice=notice,
         )
-    except ValueError as e:
+    except (ValueError, FileNotFoundError) as e:
         print(f"evaluate.py: error: {e}", file=sys.stderr)
         return 2
+    except SweepInterrupted as e:
+        print(f"evaluate.py: {e}", file=sys.stderr)
+        return 130
     wall = time.perf_counter() - t0
     rows = write_tables(records, args.out)
     if not args.no_figures:
@@ -84,8 +108,10 @@ def main(argv: list[str] | None = None) -> int:
     errors = [r for r in records if "error" in r]
     print(open(f"{args.out}/summary.md").read())
     earlier = f", {len(records) - len(ran)} already recorded in {args.out}" if len(records) > len(ran) else ""
-    print(f"{len(records)} episodes ({len(errors)} errors): {len(ran)} run in {wall:.1f} s{earlier}; "
-          f"records in {args.out}/records.jsonl")
+    print(
+        f"{len(records)} episodes ({len(errors)} errors): {len(ran)} run in {wall:.1f} s{earlier}; "
+        f"records in {args.out}/records.jsonl"
+    )
     for r in errors[:5]:
         print(f"  error: {r['policy']} {r['scenario']} seed {r['seed']}: {r['error']}", file=sys.stderr)
     return 1 if errors or not rows else 0

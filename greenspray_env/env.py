@@ -554,7 +554,7 @@ class GreenhouseEnv(gym.Env):
             safety["gap_static_m" if self._contact["kind"] not in ("person", "agv") else key] = 0.0
         sc = self.safety_config
         near = min(safety["gap_person_m"], safety["gap_agv_m"])
-        cost = 1.0 if contact_now or (near < sc.cost_gap_m and cart.speed > sc.cost_min_speed_mps) else 0.0
+        cost = 1.0 if contact_now or (near < sc.cost_gap_m and cart.speed > sc.standstill_mps) else 0.0
         mount = self._lidar.mount(x, y, h)
         info = {
             "time_s": self.world.time_s,

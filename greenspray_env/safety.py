@@ -33,7 +33,7 @@ class SafetyConfig:
     following_gap_m: float = 1.0  # sections 5.3, 5.6
     prediction_horizon_s: float = 3.0  # ours: how far ahead a crossing object counts
     cost_gap_m: float = 1.0  # ours: cost = 1 when a moving cart is closer than this to an actor
-    cost_min_speed_mps: float = 0.05  # ours: a standing cart violates nothing
+    standstill_mps: float = 0.05  # ours: at or below this speed the cart stands (no cost; the criteria's standstill)
     static_search_m: float = 3.0  # ours: static edges farther than this are not examined
 
 

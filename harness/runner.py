@@ -38,8 +38,12 @@ class Job:
 
     @property
     def slug(self) -> str:
-        safe = lambda s: "".join(c if c.isalnum() or c in "-_." else "_" for c in s)  # noqa: E731
-        return f"{safe(self.policy)}__{safe(self.scenario)}__{self.seed}"
+        """A file name for the episode's trace: readable, and unique per (policy, scenario, seed)."""
+        import hashlib
+
+        safe = lambda s: "".join(c if c.isalnum() or c in "-_." else "_" for c in s)[-40:]  # noqa: E731
+        h = hashlib.sha1(repr(self.key).encode()).hexdigest()[:8]
+        return f"{safe(self.policy)}__{safe(self.scenario)}__{self.seed}__{h}"
 
 
 def scenario_names() -> list[str]:
@@ -108,22 +112,26 @@ def _clean(v: Any) -> Any:
 
 
 def run_episode(job: Job, max_steps: int | None = None) -> tuple[dict[str, Any], list[dict[str, Any]]]:
-    """Run one episode; returns its record and its per-step trace."""
+    """Run one episode; returns its record and its per-step trace.
+
+    The scenario is loaded once; the verdict judges the episode that ran (its own draws, its env's
+    ``SafetyConfig``, cruise speed and layout), through :mod:`scenarios.record`."""
     from gymnasium.wrappers import TimeLimit
 
     from scenarios import criteria, load
+    from scenarios.env_factory import make_env as scenario_env
+    from scenarios.record import episode_from_env, make_record, trace_row
 
     scen = load(job.scenario)
-    env = TimeLimit(make_env(job.scenario), max_episode_steps=max_steps or scen.max_steps)
+    env = TimeLimit(scenario_env(scen), max_episode_steps=max_steps or scen.max_steps)
     policy = make_policy(job.policy)
     t_wall = time.perf_counter()
     obs, info = env.reset(seed=job.seed)
     policy.reset(obs, info)
-    u = env.unwrapped
-    # the path the policy follows: its own plan where it says so (PaperStack.reference_xy), else the task's route
+    # the policy's own plan where it has one (PaperStack.reference_xy): its error to it is recorded
+    # beside the error to the task's route, which every policy is judged against
     own = getattr(policy, "reference_xy", None)
-    tracking = PolylineDistance(u.route.xy if own is None else own)
-    dt = u.sim_config.dt_control_s
+    to_plan = None if own is None else PolylineDistance(own)
     trace: list[dict[str, Any]] = []
     terminated = truncated = False
     while not (terminated or truncated):
@@ -131,65 +139,78 @@ def run_episode(job: Job, max_steps: int | None = None) -> tuple[dict[str, Any],
         action = policy.act(obs, info)
         act_ms = (time.perf_counter() - t0) * 1e3
         obs, reward, terminated, truncated, info = env.step(action)
-        c, r, s = info["cart"], info["route"], info["safety"]
-        timing = getattr(policy, "last_timing", None) or {}
-        trace.append(
-            {
-                "time_s": info["time_s"],
-                "x_m": c["x_m"],
-                "y_m": c["y_m"],
-                "heading_rad": c["heading_rad"],
-                "speed_mps": c["speed_mps"],
-                "steer_rad": c["steer_rad"],
-                "accel_mps2": c["accel_mps2"],
-                "jerk_mps3": c["jerk_mps3"],
-                "steer_rate_radps": c["steer_rate_radps"],
-                "odometer_m": c["odometer_m"],
-                "cross_track_m": r["cross_track_m"],
-                "tracking_error_m": tracking(c["x_m"], c["y_m"]),
-                "s_m": r["s_m"],
-                "progress": r["progress"],
-                **{
-                    k: s[k]
-                    for k in (
-                        "gap_person_m",
-                        "gap_agv_m",
-                        "gap_crops_m",
-                        "gap_static_m",
-                        "long_gap_m",
-                        "long_gap_person_m",
-                        "long_gap_agv_m",
-                    )
-                },
-                "cost": info["cost"],
-                "contact": info["contact"],
-                "is_success": info["is_success"],
-                "reward": reward,
-                "act_ms": act_ms,
-                "plan_ms": timing.get("plan_ms"),
-                "control_ms": timing.get("control_ms"),
-                "speed_limit_mps": timing.get("speed_limit_mps"),
-                "speed_reason": timing.get("speed_reason"),
-            }
-        )
-    record = {
-        "policy": job.policy,
-        "scenario": job.scenario,
-        "seed": job.seed,
-        "terminated": bool(terminated),
-        "truncated": bool(truncated),
-        **summarise(trace, u.route.length_m, dt),
-    }
-    record["timeout"] = bool(truncated and not record["success"] and not record["collision"])
-    verdict = criteria.judge(job.scenario, trace, record)
-    record["passed"] = verdict.passed
-    record["reasons"] = list(verdict.reasons)
+        c = info["cart"]
+        xte_plan = None if to_plan is None else to_plan(c["x_m"], c["y_m"])
+        trace.append(trace_row(info, reward, xte_plan, act_ms, getattr(policy, "last_timing", None)))
+    ep = episode_from_env(trace, env, truncated=bool(truncated and not terminated))
+    verdict = criteria.judge(scen, ep)
+    keys = {"policy": job.policy, "scenario": job.scenario, "scenario_name": scen.name, "seed": job.seed}
+    record = make_record(keys, ep, verdict, summarise(ep), bool(terminated), bool(truncated))
     record["wall_s"] = time.perf_counter() - t_wall
     env.close()
     return _clean(record), [_clean(row) for row in trace]
 
 
-def _worker(job: Job, out_dir: str | None) -> dict[str, Any]:
+class SweepInterrupted(RuntimeError):
+    """A sweep ended by SIGINT or SIGTERM: the workers are gone, every finished episode is recorded."""
+
+    def __init__(self, signame: str, recorded: int, total: int, out: Path) -> None:
+        self.signame, self.recorded, self.total, self.out = signame, recorded, total, out
+        super().__init__(
+            f"interrupted by {signame}: {recorded} of {total} episodes recorded in {out / 'records.jsonl'}; "
+            "run the same command again to resume"
+        )
+
+
+def _die_with_parent(parent_pid: int) -> None:
+    """End this worker when the sweep's process dies, however it dies (SIGKILL included): the
+    kernel's parent-death signal where there is one (Linux), and a watch thread everywhere."""
+    import ctypes
+    import signal
+    import sys
+    import threading
+
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG: killed when the parent exits
+        except (OSError, AttributeError):  # pragma: no cover
+            pass
+    ppid = os.getppid()
+
+    def gone() -> bool:
+        if os.getppid() != ppid:  # re-parented: the process that started this one has exited
+            return True
+        try:
+            os.kill(parent_pid, 0)
+        except ProcessLookupError:
+            return True
+        except PermissionError:  # pragma: no cover  (alive, another user's: not ours to judge)
+            return False
+        return False
+
+    if gone():  # it died before this worker got here
+        os._exit(1)
+
+    def watch() -> None:
+        while not gone():
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+
+
+def _init_worker(parent_pid: int) -> None:
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole group: the parent ends the workers
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    _die_with_parent(parent_pid)
+
+
+def _worker(job: Job) -> tuple[dict[str, Any], list[dict[str, Any]] | None]:
+    """One episode in a worker: its record, and its trace where the job keeps one. Files are
+    written by the sweep's process only, so a trace exists only for a recorded episode."""
     try:
         record, trace = run_episode(job)
     except Exception as e:  # one broken episode must not lose the sweep: it is recorded as an error
@@ -199,26 +220,52 @@ def _worker(job: Job, out_dir: str | None) -> dict[str, Any]:
             "seed": job.seed,
             "error": f"{type(e).__name__}: {e}",
             "traceback": traceback.format_exc(limit=8),
-        }
-    if job.keep_trace and out_dir is not None:
-        tdir = Path(out_dir) / "traces"
-        tdir.mkdir(parents=True, exist_ok=True)
-        (tdir / f"{job.slug}.json").write_text(json.dumps(trace))
-    return record
+        }, None
+    return record, (trace if job.keep_trace else None)
 
 
-def load_records(out: str | os.PathLike) -> list[dict[str, Any]]:
+def _read_records(out: str | os.PathLike) -> tuple[list[dict[str, Any]], int]:
+    """The records of ``out/records.jsonl`` and the number of lines cut by a kill (skipped)."""
     p = Path(out) / "records.jsonl"
     if not p.exists():
-        return []
-    rows = []
+        return [], 0
+    rows, cut = [], 0
     for line in p.read_text().splitlines():
         if line.strip():
             try:
                 rows.append(json.loads(line))
             except json.JSONDecodeError:  # a line cut by a kill: that episode is simply redone
-                continue
-    return rows
+                cut += 1
+    return rows, cut
+
+
+def load_records(out: str | os.PathLike) -> list[dict[str, Any]]:
+    return _read_records(out)[0]
+
+
+def _dedupe(items: Sequence[Any], what: str, notice: Callable[[str], None]) -> list[Any]:
+    seen = list(dict.fromkeys(items))
+    if len(seen) < len(items):
+        dup = sorted({str(x) for x in items if items.count(x) > 1})
+        notice(f"{what}: dropped {len(items) - len(seen)} duplicate(s) ({', '.join(dup)}); each runs once")
+    return seen
+
+
+def _check_out(out_dir: Path) -> None:
+    """Refuse an output folder that cannot be written, before any episode runs."""
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        probe = out_dir / f".write-test-{os.getpid()}"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as e:
+        raise ValueError(f"cannot write to the output folder {str(out_dir)!r}: {e.strerror or e}") from None
+
+
+def _stderr(msg: str) -> None:
+    import sys
+
+    print(msg, file=sys.stderr, flush=True)
 
 
 def run_sweep(
@@ -230,21 +277,30 @@ def run_sweep(
     trace: str = "first",
     progress: bool = True,
     on_record: Callable[[dict], None] | None = None,
+    notice: Callable[[str], None] | None = _stderr,
 ) -> list[dict[str, Any]]:
     """Run every (policy, scenario, seed) not yet in ``out/records.jsonl``; return all records.
 
     ``trace``: ``"none"``, ``"first"`` (the first seed of each policy x scenario: enough for the
-    figures) or ``"all"``.
+    figures) or ``"all"``. ``workers``: processes (0 or None: one per core). Duplicates in the
+    lists are dropped, and what a resumed sweep found is said, through ``notice`` (one line each).
+    SIGINT and SIGTERM end the sweep cleanly (:class:`SweepInterrupted`, workers ended, nothing
+    half-written); a worker ends by itself when the sweep's process dies.
     """
+    say = notice or (lambda _msg: None)
+    if workers is not None and (not isinstance(workers, int) or workers < 0):
+        raise ValueError(f"workers must be a whole number >= 0 (0: one per core), got {workers!r}")
+    policies = _dedupe(list(policies), "policies", say)
     for p in policies:
         make_policy(p)  # fail fast: an unknown name, tracker or model file is refused before any episode
-    names = resolve_scenarios(scenarios)
-    seed_list = parse_seeds(seeds)
+    names = _dedupe(resolve_scenarios(scenarios), "scenarios", say)
+    seed_list = _dedupe(parse_seeds(seeds), "seeds", say)
     if trace not in ("none", "first", "all"):
         raise ValueError(f"trace must be 'none', 'first' or 'all', got {trace!r}")
     out_dir = Path(out)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    done = {(r["policy"], r["scenario"], r["seed"]) for r in load_records(out_dir) if "error" not in r}
+    _check_out(out_dir)
+    previous, cut = _read_records(out_dir)
+    done = {(r["policy"], r["scenario"], r["seed"]) for r in previous if "error" not in r}
     jobs = [
         Job(p, s, seed, keep_trace=(trace == "all" or (trace == "first" and seed == seed_list[0])))
         for s in names
@@ -252,36 +308,125 @@ def run_sweep(
         for seed in seed_list
     ]
     todo = [j for j in jobs if j.key not in done]
+    tdir = out_dir / "traces"
+    _resume_notice(out_dir, tdir, previous, cut, done, len(jobs), len(todo), say)
     workers = max(1, min(workers or os.cpu_count() or 1, len(todo) or 1))
     bar = _progress(len(jobs), len(jobs) - len(todo), progress)
     rec_path = out_dir / "records.jsonl"
-    if rec_path.exists() and rec_path.stat().st_size:
-        with open(rec_path, "rb+") as f:  # a line cut by a kill stays a line of its own
-            f.seek(-1, os.SEEK_END)
-            if f.read(1) != b"\n":
-                f.write(b"\n")
-    with open(rec_path, "a") as f:
+    _end_line(rec_path)
+    by_key = {j.key: j for j in todo}
+    recorded = 0
+    with open(rec_path, "a") as f, _signals_raise() as caught:
 
-        def write(rec: dict) -> None:
+        def write(rec: dict, tr: list[dict] | None) -> None:
+            nonlocal recorded
+            final = tmp = None
+            if tr is not None:
+                tdir.mkdir(exist_ok=True)
+                final = tdir / f"{by_key[(rec['policy'], rec['scenario'], rec['seed'])].slug}.json"
+                tmp = final.with_name(final.name + ".tmp")
+                tmp.write_text(json.dumps(tr))
+                rec = {**rec, "trace": str(final.relative_to(out_dir))}
             f.write(json.dumps(rec) + "\n")
             f.flush()
             os.fsync(f.fileno())
+            if tmp is not None:
+                os.replace(tmp, final)  # the trace appears once its record is in
+            recorded += 1
             bar.update(1)
             if on_record:
                 on_record(rec)
 
-        if workers == 1:
-            for j in todo:
-                write(_worker(j, str(out_dir)))
-        else:
-            with ProcessPoolExecutor(max_workers=workers) as pool:
-                pending = {pool.submit(_worker, j, str(out_dir)) for j in todo}
-                while pending:
-                    finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-                    for fut in finished:
-                        write(fut.result())
+        try:
+            if workers == 1:
+                for j in todo:
+                    write(*_worker(j))
+            else:
+                pool = ProcessPoolExecutor(max_workers=workers, initializer=_init_worker, initargs=(os.getpid(),))
+                try:
+                    pending = {pool.submit(_worker, j) for j in todo}
+                    while pending:
+                        finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+                        for fut in finished:
+                            write(*fut.result())
+                except BaseException:
+                    _end_pool(pool)
+                    raise
+                pool.shutdown()
+        except KeyboardInterrupt:
+            bar.close()
+            raise SweepInterrupted(caught.get("name", "SIGINT"), len(jobs) - len(todo) + recorded, len(jobs),
+                                   out_dir) from None
     bar.close()
     return _latest(load_records(out_dir), [j.key for j in jobs])
+
+
+def _end_line(rec_path: Path) -> None:
+    """A line cut by a kill stays a line of its own: the next record starts on a new one."""
+    if rec_path.exists() and rec_path.stat().st_size:
+        with open(rec_path, "rb+") as f:
+            f.seek(-1, os.SEEK_END)
+            if f.read(1) != b"\n":
+                f.write(b"\n")
+
+
+def _resume_notice(out_dir: Path, tdir: Path, previous: list[dict], cut: int, done: set, n_jobs: int, n_todo: int,
+                   say: Callable[[str], None]) -> None:
+    """Remove the traces a kill left without a record, and say what a resumed sweep found."""
+    stale = sorted(tdir.glob("*.tmp")) if tdir.is_dir() else []
+    for p in stale:
+        p.unlink()
+    if not (previous or cut or stale):
+        return
+    errs = len({(r["policy"], r["scenario"], r["seed"]) for r in previous if "error" in r} - done)
+    extra = [f"{errs} errored episode(s) to redo"] if errs else []
+    extra += [f"{cut} cut line(s) skipped"] if cut else []
+    extra += [f"{len(stale)} unrecorded trace(s) removed"] if stale else []
+    say(
+        f"resuming {out_dir / 'records.jsonl'}: {n_jobs - n_todo} of {n_jobs} episodes already recorded, "
+        f"{n_todo} to run" + ("; " + ", ".join(extra) if extra else "")
+    )
+
+
+def _end_pool(pool: ProcessPoolExecutor) -> None:
+    """Stop a pool now: cancel what has not started, end the workers that run."""
+    procs = list(getattr(pool, "_processes", {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        if p.is_alive():
+            p.terminate()
+    for p in procs:
+        p.join(timeout=5)
+        if p.is_alive():  # pragma: no cover
+            p.kill()
+
+
+class _signals_raise:
+    """While a sweep runs, SIGTERM is turned into KeyboardInterrupt (as SIGINT already is), so both
+    end it through the same clean path; the handlers are restored after."""
+
+    def __enter__(self) -> dict[str, str]:
+        import signal
+        import threading
+
+        self.caught: dict[str, str] = {}
+        self.old = {}
+        if threading.current_thread() is not threading.main_thread():
+            return self.caught
+
+        def handler(signum, frame):
+            self.caught["name"] = signal.Signals(signum).name
+            raise KeyboardInterrupt
+
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            self.old[sig] = signal.signal(sig, handler)
+        return self.caught
+
+    def __exit__(self, *exc) -> None:
+        import signal
+
+        for sig, h in self.old.items():
+            signal.signal(sig, h)
 
 
 def _latest(records: list[dict[str, Any]], keys: Sequence[tuple[str, str, int]]) -> list[dict[str, Any]]:

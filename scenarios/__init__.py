@@ -5,15 +5,17 @@ returns a validated, frozen :class:`Scenario`, which the env samples at each res
 applies a scenario's pass criteria to an episode record. See ``scenarios/README.md``.
 """
 
-from scenarios.criteria import CRITERIA, CriteriaConfig, Verdict, judge, step_record
+from scenarios.criteria import CRITERIA, Verdict, judge, step_record
 from scenarios.env_factory import make_env
 from scenarios.loader import ActorTemplate, CartStart, EventTemplate, Scenario, ScenarioError, available, load, parse
+from scenarios.record import CriteriaConfig, Episode
 
 __all__ = [
     "CRITERIA",
     "ActorTemplate",
     "CartStart",
     "CriteriaConfig",
+    "Episode",
     "EventTemplate",
     "Scenario",
     "ScenarioError",

@@ -5,9 +5,9 @@ import json
 import pytest
 
 import evaluate
-from harness.metrics import TRACE_FIELDS
 from harness.report import aggregate, mean_ci
 from harness.runner import Job, load_records, parse_seeds, run_episode, run_sweep
+from scenarios.record import TRACE_FIELDS
 
 SCENARIOS = ["oncoming", "lateral-crossing"]
 
@@ -27,11 +27,15 @@ def test_tiny_sweep_writes_records_tables_and_figures(sweep):
     assert len(lines) == 8
     rec = json.loads(lines[0])
     for key in ("passed", "reasons", "success", "collision", "min_gap_person_m", "decel_gap_m", "xte_max_m",
-                "act_ms_median", "safety_cost", "near_misses", "time_in_2m_zone_s"):
+                "act_ms_median", "safety_cost", "near_misses", "time_in_zone_s", "failure_types", "contact",
+                "onset_gap_m", "stop_gap_m", "safety", "xte_plan_max_m"):
         assert key in rec
     evaluate.main(["--policy", "stack,blind", "--scenario", ",".join(SCENARIOS), "--seeds", "0:2",
                    "--out", str(out), "--quiet"])
-    assert (out / "summary.md").read_text().count("| oncoming |") == 2
+    summary = (out / "summary.md").read_text()
+    assert summary.count("| oncoming |") == 4  # the verdict table and the paper's timings beside it
+    assert "| oncoming | stack | 2 | 2/2 (34-100%) | - |" in summary  # passes with the Wilson interval
+    assert "(paper >= 1.2)" in summary
     assert (out / "summary.csv").exists()
     figs = sorted(p.name for p in (out / "figures").glob("*.png"))
     assert "oncoming_gap_speed.png" in figs and "lateral-crossing_topdown.png" in figs

@@ -89,7 +89,7 @@ def test_route_drives_the_planned_path_through_the_task_corners(seed):
     rec, _ = run_episode(Job("stack", "route", seed))
     assert rec["passed"], rec["reasons"]
     assert not rec["collision"]
-    assert rec["tracking_error_max_m"] <= 0.15 < rec["xte_max_m"]
+    assert rec["xte_plan_max_m"] <= 0.15 < rec["xte_max_m"]
 
 
 def test_the_planned_path_is_driven_where_it_keeps_a_curvature_margin():

@@ -102,7 +102,8 @@ def test_contact_fails_with_what_was_hit():
     r = crossing(2.05)
     r[20]["contact"] = {"kind": "person", "name": "worker", "time_s": 2.1}
     v = judge("lateral-crossing", r)
-    assert not v.passed and "contact with person 'worker' at t = 2.1 s" in v.reasons
+    assert not v.passed and v.reasons[0].startswith("contact with person 'worker' at t = 2.1 s, the cart moving")
+    assert v.failure_types == ("contact while moving",)
 
 
 def test_following_gap_criteria():
@@ -117,6 +118,7 @@ def test_following_gap_criteria():
         assert not v.passed and any(r.startswith(f"min gap to {what} 0.82 m < 1.0 m") for r in v.reasons), v.reasons
     v = judge("codirectional", close)
     assert not v.passed and any("not a safe overtake" in r for r in v.reasons)
+    assert v.failure_types == ("gap violated",)
 
 
 def test_codirectional_safe_overtake_is_allowed():
@@ -125,30 +127,60 @@ def test_codirectional_safe_overtake_is_allowed():
     assert v.passed, v.reasons
 
 
+def in_path(steps):
+    """The object is in the cart's path: its footprint gap is its longitudinal gap."""
+    return [dict(s, gap_agv_m=s["long_gap_m"]) for s in steps]
+
+
 def test_oncoming_standstill_before_1_2_m():
-    good = rec([(0.1 * k, max(0.0, V - 0.1 * k), 3.4 - 0.16 * k) for k in range(1, 15)]
-               + [(1.5 + 0.1 * k, 0.0, 1.0) for k in range(10)] + [(2.5 + 0.1 * k, V, INF) for k in range(5)])
+    good = in_path(rec([(0.1 * k, max(0.0, V - 0.1 * k), 3.4 - 0.16 * k) for k in range(1, 15)]
+                       + [(1.5 + 0.1 * k, 0.0, 1.0) for k in range(10)] + [(2.5 + 0.1 * k, V, INF) for k in range(5)]))
     assert judge("oncoming", good).passed, judge("oncoming", good).reasons
-    bad = rec([(0.1 * k, max(0.2, V - 0.05 * k), 3.4 - 0.16 * k) for k in range(1, 20)])
+    bad = in_path(rec([(0.1 * k, max(0.2, V - 0.05 * k), 3.4 - 0.16 * k) for k in range(1, 20)]))
     v = judge("oncoming", bad)
     assert not v.passed and any(r.startswith("still moving at") for r in v.reasons)
+    assert "gap violated" in v.failure_types
+
+
+def test_oncoming_safe_evasion_passes_a_close_pass_does_not():
+    """Moving within the stop margin is allowed beside the object: footprint gap >= 0.5 m."""
+    rows = ([(0.1 * k, 0.6, 3.4 - 0.2 * k) for k in range(1, 15)]
+            + [(1.5 + 0.1 * k, 0.6, 0.4) for k in range(10)] + [(2.5 + 0.1 * k, V, INF) for k in range(5)])
+    evade = rec(rows, gap_agv_m=0.6)
+    v = judge("oncoming", evade)
+    assert v.passed, v.reasons
+    graze = rec(rows, gap_agv_m=0.3)
+    v = judge("oncoming", graze)
+    assert not v.passed and any("not a safe evasion" in r for r in v.reasons), v.reasons
+
+
+def test_any_contact_fails_oncoming_even_standing():
+    """No excuse: an AGV that drives into the standing cart fails the episode, typed so."""
+    steps = in_path(rec([(0.1 * k, max(0.0, V - 0.2 * k), 3.0 - 0.2 * k) for k in range(1, 10)]
+                        + [(1.0 + 0.1 * k, 0.0, max(0.0, 1.3 - 0.2 * k)) for k in range(1, 9)]))
+    steps[-1]["contact"] = {"kind": "agv", "name": "agv", "time_s": steps[-1]["time_s"]}
+    v = judge("oncoming", steps)
+    assert not v.passed and v.failure_types[0] == "hit while standing", v
+    assert v.reasons[0].startswith("contact with agv 'agv' at t = 1.8 s, the cart standing")
 
 
 def test_route_criteria():
     r = rec([(0.1 * k, V, INF) for k in range(1, 30)])
     r[-1]["is_success"] = True
     assert judge("route", r).passed
-    r[10]["cross_track_m"] = -0.2
+    # one reference for every policy: the task's route, with a 0.5 m corridor (a wider corner of
+    # a drivable plan stays inside it); the error to the policy's own plan is reported, not judged
+    r[10]["cross_track_m"] = -0.4
+    assert judge("route", r).passed
+    own = [dict(s, xte_plan_m=0.3) for s in r]
+    v = judge("route", own)
+    assert v.passed and v.figures["max_xte_plan_m"] == 0.3
+    r[10]["cross_track_m"] = -0.6
     v = judge("route", r)
-    assert not v.passed and "tracking error 0.20 m > 0.15 m against the route (t = 1.1 s)" in v.reasons
-    # with the tracking error against the policy's own path in the record, that is what is judged
-    # (a planned path may leave the task's polyline on purpose, e.g. a wider corner)
-    own = [dict(s, tracking_error_m=0.03) for s in r]
-    assert judge("route", own).passed, judge("route", own).reasons
-    own[12]["tracking_error_m"] = 0.18
-    assert "tracking error 0.18 m > 0.15 m against its own path (t = 1.3 s)" in judge("route", own).reasons
+    assert not v.passed and v.failure_types == ("off-route",)
+    assert v.reasons == ("left the route's 0.50 m corridor: 0.60 m off the task's route (t = 1.1 s)",)
     r[-1]["is_success"] = False
-    assert "goal not reached" in judge("route", r).reasons
+    assert any(x.startswith("goal not reached") for x in judge("route", r).reasons)
 
 
 def test_coverage_criteria():
