@@ -20,21 +20,20 @@ import greenspray_env  # noqa: F401  (registers the ids)
 #: The name ``train.py --env`` takes for the scenario mix.
 MIX_NAME = "mix"
 
-#: The scenario ids of the mix, in a fixed order (an index into this tuple names a scenario).
-SCENARIO_IDS: tuple[str, ...] = (
-    "GreenSpray/LateralCrossing-v0",
-    "GreenSpray/ForwardBraking-v0",
-    "GreenSpray/Codirectional-v0",
-    "GreenSpray/Oncoming-v0",
-    "GreenSpray/OperatorFollowing-v0",
-    "GreenSpray/LeaderAgv-v0",
-    "GreenSpray/Route-v0",
-    "GreenSpray/Coverage-v0",
-)
+def _mix_ids() -> tuple[str, ...]:
+    import scenarios
+    from greenspray_env.registration import scenario_id
+
+    return tuple(scenario_id(n) for n in scenarios.available())
+
+
+#: The scenario ids of the mix: one per file of ``scenarios.available()``, in its (sorted) order (an
+#: index into this tuple names a scenario); a file dropped into ``scenarios/data/`` joins the mix.
+SCENARIO_IDS: tuple[str, ...] = _mix_ids()
 
 
 def registered_scenario_ids() -> list[str]:
-    """The ids of :data:`SCENARIO_IDS` that are registered (all eight once ``scenarios`` is installed)."""
+    """The ids of :data:`SCENARIO_IDS` that are registered (all of them once ``greenspray_env`` is imported)."""
     return [i for i in SCENARIO_IDS if i in gym.registry]
 
 

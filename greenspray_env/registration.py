@@ -1,29 +1,111 @@
 """Gymnasium ids, registered on ``import greenspray_env``.
 
-The scenario ids use the lazy entry point ``scenarios.env_factory:make_env``, so importing
-``greenspray_env`` does not import the ``scenarios`` package; their time limits (episode length
-at 10 Hz) are kept in :data:`SCENARIO_IDS` and checked against the files by the scenario tests.
+The scenario ids come from the files: every ``*.toml`` in the ``scenarios`` package's ``data/``
+folder (the folder ``scenarios.available()`` lists) is registered as ``GreenSpray/<CamelName>-v0``
+(``lateral-crossing.toml`` -> ``GreenSpray/LateralCrossing-v0``) with the episode length the file
+gives (``episode_length_s`` at the control rate), so a file dropped into that folder is an id with
+no other edit. The folder is found without importing ``scenarios`` (the env never imports it), and
+each file is read for that one number only; the scenario itself is loaded, and checked, when the id
+is made, through the lazy entry point ``scenarios.env_factory:make_env``.
+:func:`register_scenario_dir` registers the files of another folder the same way.
 """
 
 from __future__ import annotations
+
+import importlib.util
+import re
+from pathlib import Path
 
 import gymnasium as gym
 
 #: Control steps (10 Hz) before truncation for the default task (100 s).
 GREENHOUSE_MAX_STEPS = 1000
-
-#: id -> (bundled scenario name, max_episode_steps = the file's episode_length_s x 10 Hz)
-SCENARIO_IDS: dict[str, tuple[str, int]] = {
-    "GreenSpray/LateralCrossing-v0": ("lateral-crossing", 160),
-    "GreenSpray/ForwardBraking-v0": ("forward-braking", 200),
-    "GreenSpray/Codirectional-v0": ("codirectional", 300),
-    "GreenSpray/Oncoming-v0": ("oncoming", 180),
-    "GreenSpray/OperatorFollowing-v0": ("operator-following", 160),
-    "GreenSpray/LeaderAgv-v0": ("leader-agv", 400),
-    "GreenSpray/Route-v0": ("route", 600),
-    "GreenSpray/Coverage-v0": ("coverage", 3000),
-}
 SCENARIO_ENTRY_POINT = "scenarios.env_factory:make_env"
+#: ids that are not a scenario file's
+RESERVED_IDS = ("GreenSpray/Greenhouse-v0", "GreenSpray/Scenario-v0")
+
+
+def scenario_id(name: str) -> str:
+    """The gym id of a scenario file's name: ``leader-agv`` -> ``GreenSpray/LeaderAgv-v0``."""
+    camel = "".join(p[:1].upper() + p[1:] for p in re.split(r"[^0-9A-Za-z]+", name) if p)
+    if not camel:
+        raise ValueError(f"a scenario file name needs a letter or digit to make an id from, got {name!r}")
+    return f"GreenSpray/{camel}-v0"
+
+
+def bundled_scenario_dir() -> Path | None:
+    """The ``scenarios`` package's ``data/`` folder, found without importing the package."""
+    try:
+        spec = importlib.util.find_spec("scenarios")
+    except (ImportError, ValueError):  # pragma: no cover
+        return None
+    for loc in (spec.submodule_search_locations or []) if spec else []:
+        d = Path(loc) / "data"
+        if d.is_dir():
+            return d
+    return None
+
+
+def _episode_steps(path: Path) -> int | None:
+    """Control steps of a file's episode (``episode_length_s`` x 10 Hz), None where the file does
+    not give a usable one (the loader then says what is wrong, when the id is made)."""
+    from greenspray_env.env import SimConfig
+
+    try:
+        import tomllib
+    except ImportError:  # pragma: no cover  (Python 3.10)
+        try:
+            import tomli as tomllib
+        except ImportError:
+            return None
+    try:
+        length = tomllib.loads(path.read_text(encoding="utf-8")).get("episode_length_s")
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return None
+    if isinstance(length, bool) or not isinstance(length, int | float) or not 0 < length < 1e6:
+        return None
+    return max(1, int(round(length / SimConfig().dt_control_s)))
+
+
+def scenario_ids(folder: str | Path | None = None) -> dict[str, tuple[str, int | None]]:
+    """id -> (scenario name, max_episode_steps) for every ``*.toml`` in ``folder`` (the bundled
+    folder by default), sorted by name."""
+    d = Path(folder) if folder is not None else bundled_scenario_dir()
+    if d is None or not d.is_dir():
+        return {}
+    out: dict[str, tuple[str, int | None]] = {}
+    for f in sorted(d.glob("*.toml")):
+        env_id = scenario_id(f.stem)
+        if env_id in RESERVED_IDS:
+            import warnings
+
+            warnings.warn(f"scenario file {f} is not registered: {env_id} is the id of another env", stacklevel=2)
+            continue
+        out[env_id] = (f.stem if folder is None else str(f), _episode_steps(f))
+    return out
+
+
+def _register(env_id: str, scenario: str, steps: int | None) -> None:
+    if env_id in gym.registry:
+        return
+    if steps is None:  # the length comes from the file when the env is made (or the file is refused then)
+        gym.register(id=env_id, entry_point=SCENARIO_ENTRY_POINT, kwargs={"scenario": scenario, "time_limit": True})
+    else:
+        gym.register(
+            id=env_id, entry_point=SCENARIO_ENTRY_POINT, kwargs={"scenario": scenario}, max_episode_steps=steps
+        )
+
+
+def register_scenario_dir(folder: str | Path) -> list[str]:
+    """Register every ``*.toml`` of ``folder`` (by path) as ``GreenSpray/<CamelName>-v0``; returns the ids."""
+    ids = scenario_ids(folder)
+    for env_id, (path, steps) in ids.items():
+        _register(env_id, path, steps)
+    return list(ids)
+
+
+#: id -> (bundled scenario name, max_episode_steps), from the files at import time
+SCENARIO_IDS: dict[str, tuple[str, int | None]] = scenario_ids()
 
 
 def register_envs() -> None:
@@ -34,10 +116,7 @@ def register_envs() -> None:
             max_episode_steps=GREENHOUSE_MAX_STEPS,
         )
     for env_id, (name, steps) in SCENARIO_IDS.items():
-        if env_id not in gym.registry:
-            gym.register(
-                id=env_id, entry_point=SCENARIO_ENTRY_POINT, kwargs={"scenario": name}, max_episode_steps=steps
-            )
+        _register(env_id, name, steps)
     if "GreenSpray/Scenario-v0" not in gym.registry:
         # a user's own file: gymnasium.make("GreenSpray/Scenario-v0", scenario="path/to/my.toml");
         # the time limit comes from the file's episode_length_s

@@ -13,35 +13,32 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import greenspray_env  # noqa: F401  (registers the ids)
 import scenarios
-from greenspray_env.registration import SCENARIO_IDS
+from greenspray_env.registration import SCENARIO_IDS, scenario_id
 
-NAMES = [
-    "codirectional",
-    "coverage",
-    "forward-braking",
-    "lateral-crossing",
-    "leader-agv",
-    "oncoming",
-    "operator-following",
-    "route",
-]
+#: every file in scenarios/data/: the tests cover whatever is there
+NAMES = scenarios.available()
 ID_OF = {name: env_id for env_id, (name, _) in SCENARIO_IDS.items()}
+PAPER_AND_OURS = ["codirectional", "coverage", "forward-braking", "lateral-crossing", "leader-agv", "oncoming",
+                  "operator-following", "route"]
 
 
-def test_available_lists_the_eight_bundled_scenarios():
-    assert scenarios.available() == NAMES
+def test_available_lists_the_bundled_scenarios_and_each_is_an_id():
+    assert set(PAPER_AND_OURS) <= set(NAMES) and NAMES == sorted(NAMES)
+    assert ID_OF == {n: scenario_id(n) for n in NAMES}  # one id per file, from its name
+    assert ID_OF["lateral-crossing"] == "GreenSpray/LateralCrossing-v0"
+    assert ID_OF["leader-agv"] == "GreenSpray/LeaderAgv-v0"
 
 
 @pytest.mark.parametrize("name", NAMES)
 def test_bundled_scenario_loads_as_a_frozen_typed_object(name):
     sc = scenarios.load(name)
     assert isinstance(sc, scenarios.Scenario)
-    assert sc.name == name and sc.criteria in scenarios.CRITERIA
-    assert sc.episode_length_s > 0 and sc.cart.cruise_speed_kmh == 4.0
+    assert (sc.name == name or name not in PAPER_AND_OURS) and sc.criteria in scenarios.CRITERIA
+    assert sc.episode_length_s > 0 and (name not in PAPER_AND_OURS or sc.cart.cruise_speed_kmh == 4.0)
     with pytest.raises(AttributeError):
         sc.name = "other"  # type: ignore[misc]
     ep = sc.nominal()
-    assert ep.name == name and ep.start_jitter == (0.0, 0.0, 0.0)
+    assert ep.name == sc.name and ep.start_jitter == (0.0, 0.0, 0.0)
 
 
 @pytest.mark.parametrize("name", NAMES)
