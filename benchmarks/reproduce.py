@@ -772,8 +772,8 @@ def scenario_claims(sc: dict[str, Any]) -> list[Claim]:  # noqa: C901 - one row 
             f"from {r0['decel_gap_m']:.2f} m at T = {r0['decel_time_s']:.1f} s" if r0.get("decel_gap_m") is not None
             else "no deceleration onset",
             f"from {_rng(g)} m at T = {_rng(tt, '{:.1f}')} s ({seeds_txt})",
-            v, "Onset: the first step the cart brakes (below -0.15 m/s^2) with an object within 3.5 m along its "
-               "path (harness/metrics.py). What bound the speed limit at the onset (planners/speed.py's reason), "
+            v, "Onset: scenarios/record.py's Episode.onset, the one the verdicts use (the last step at the "
+               "running maximum speed before the gap falls below Ds - 0.2 m). What bound the speed limit at the onset (planners/speed.py's reason), "
                "and why the onset comes where it does: "
                + "; ".join(f"'{r}': {ONSET_WHY.get(r, 'see planners/speed.py')}" for r in reasons) + ". " + extra,
             "section5.png", rd, (SPEC_SCEN, SPEC_LOCAL)))
@@ -895,11 +895,11 @@ def scenario_claims(sc: dict[str, Any]) -> list[Claim]:  # noqa: C901 - one row 
         f"stops at {_rng([m for m in [recs(s)[0].get('stop_margin_m') for s in SIX if recs(s)] if m is not None])} m (seed 0)",
         f"stops at {_rng(margins)} m ({len(margins)} stops, {seeds_txt})", v,
         "The gap at standstill (stop margin) in every scenario where the cart stops. In 'oncoming' the gap "
-        "falls further after the stop because the AGV keeps coming; SPEC.md's criterion excuses it.",
+        "falls further after the stop because the AGV keeps coming; with no contact the episode passes (any contact fails it).",
         "table3.png", rd, (SPEC_CART, SPEC_SCEN)))
-    te = {s: field_(s, "tracking_error_max_m") for s in (*SIX, "route") if recs(s)}
+    te = {s: field_(s, "xte_plan_max_m") for s in (*SIX, "route") if recs(s)}
     which = "six + route" if "route" in te else "six"
-    te_cov = [eps[k][0]["tracking_error_max_m"] for k in eps if k[0] == "coverage"]
+    te_cov = [eps[k][0]["xte_plan_max_m"] for k in eps if k[0] == "coverage"]
     worst = max(x for v_ in te.values() for x in v_ if x is not None)
     ok_all = worst <= 0.15 and all(x <= 0.15 for x in te_cov)
     v, rd = judge([("max tracking error <= 0.15 m in every scenario, coverage included", ok_all and bool(te_cov)),
@@ -1321,7 +1321,7 @@ def write_report(out_dir: FsPath, claims: list[Claim], g, tr, sc, args, wall_s: 
             v = rec.get(key)
             return "-" if v is None else fmt.format(v)
         lines.append(f"| {s} | {k} | {rec['passed']} | {f('decel_gap_m')} | {f('decel_time_s', '{:.1f}')} | "
-                     f"{f('stop_margin_m')} | {f('min_long_gap_m')} | {f('tracking_error_max_m', '{:.3f}')} |")
+                     f"{f('stop_margin_m')} | {f('min_long_gap_m')} | {f('xte_plan_max_m', '{:.3f}')} |")
     lines += ["", "## Declared deviations and the rows they bear on", "",
               "| docs/SPEC.md section | rows |", "|---|---|"]
     for h in heads:
