@@ -186,6 +186,36 @@ def timings_table(rows: Sequence[dict[str, Any]]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def head_to_head(rows: Sequence[dict[str, Any]]) -> str:
+    """Scenarios x policies: passes with the Wilson 95% interval, the failure types (episodes),
+    contacts and mean route completion per cell; a last row of the passes over all scenarios."""
+    pols = list(dict.fromkeys(r["policy"] for r in rows))
+    scens = sorted({r["scenario"] for r in rows})
+    by = {(r["scenario"], r["policy"]): r for r in rows}
+    lines = ["| scenario | " + " | ".join(pols) + " |", "|---|" + "---|" * len(pols)]
+    for s in scens:
+        cells = []
+        for p in pols:
+            r = by.get((s, p))
+            if r is None:
+                cells.append("-")
+                continue
+            done = r.get("route_completion")
+            cells.append(
+                f"{pass_cell(r)} pass; {failures_cell(r) if r['failures'] else 'no failure'}; "
+                f"{r['contacts']} contact; completion {'-' if done is None else f'{done:.2f}'}"
+            )
+        lines.append(f"| {s} | " + " | ".join(cells) + " |")
+    tot = []
+    for p in pols:
+        k = sum(by[(s, p)]["passes"] for s in scens if (s, p) in by)
+        n = sum(by[(s, p)]["episodes"] for s in scens if (s, p) in by)
+        lo, hi = wilson(k, n)
+        tot.append(f"**{k}/{n}** ({100 * lo:.0f}-{100 * hi:.0f}%)")
+    lines.append("| **passes** | " + " | ".join(tot) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def write_tables(records: Sequence[dict[str, Any]], out: str | Path) -> list[dict[str, Any]]:
     out = Path(out)
     rows = aggregate(records)
@@ -198,6 +228,8 @@ def write_tables(records: Sequence[dict[str, Any]], out: str | Path) -> list[dic
     (out / "summary.md").write_text(
         "Pass: passes / episodes and the Wilson 95% interval of the pass rate. Figures: mean ± 95% interval "
         "over seeds (Student t); '-' where no episode had the figure.\n\n"
+        + head_to_head(rows)
+        + "\n"
         + markdown_table(rows)
         + "\nThe paper's timings (docs/SPEC.md) beside the measured ones: mean [min, max] over seeds. "
         "They are shown, not judged: the pass rules are the criteria's.\n\n"

@@ -17,11 +17,11 @@ Readings of the criteria themselves (ours):
   (the gap grows ``blocked_release_m`` beyond its value at the stop, or reaches Ds) the gap stays
   >= the stop margin; after that the following gap applies.
 * codirectional, "a safe overtake": steps with a longitudinal gap under the following gap are
-  excused while the footprint gap to every actor stays >= ``near_miss_m`` (the cart is beside the
-  object, not behind it).
-* oncoming: at standstill before the gap falls below the stop margin, or a safe evasion (the
-  footprint gap stays >= ``near_miss_m`` while the cart moves within the stop margin); no contact
-  of any kind, standing or not.
+  excused while the object is beside the cart (record's ``beside``: >= ``near_miss_m`` of free
+  space across), not ahead of it.
+* oncoming: at standstill before the gap falls below the stop margin, or a safe evasion (the object
+  beside the cart, as for an overtake, while the cart moves within the stop margin); no contact of
+  any kind, standing or not.
 * route: the goal reached and the rear axle within ``route_corridor_m`` of the task's route, the
   same reference for every policy (the error to the policy's own plan is reported, not judged).
 * coverage, "every aisle traversed": the cart's reference point covers >= ``aisle_coverage_fraction``
@@ -179,6 +179,14 @@ def _resumed(j: _Judge, after: int) -> None:
         )
 
 
+def _not_exercised(j: _Judge, reason: str) -> None:
+    """The scenario's situation did not arise: stuck if the cart ended standing with the way clear,
+    the time limit if it hung back until the end, else the situation just did not arise."""
+    ep = j.ep
+    kind = STUCK if ep.stuck() else (TIME_LIMIT if ep.ended_by_time_limit() else NOT_EXERCISED)
+    j.fail(kind, reason)
+
+
 def _ended(ep: Episode) -> str:
     """The type of "the record ended before the way cleared"."""
     return TIME_LIMIT if ep.truncated else NOT_RESUMED
@@ -210,7 +218,7 @@ def lateral_crossing(ep: Episode) -> Verdict:
     hit = _no_contact(j)
     finite = np.flatnonzero(np.isfinite(gap))
     if len(finite) == 0:
-        j.fail(NOT_EXERCISED, "the person never came into the cart's path: the record shows no crossing")
+        _not_exercised(j, "the person never came into the cart's path: the record shows no crossing")
         return j.verdict()
     _onset(j, gap, "the person")
     j.figures["min_long_gap_person_m"] = float(gap.min())
@@ -238,7 +246,7 @@ def forward_braking(ep: Episode) -> Verdict:
             j.fail(GAP_VIOLATED, f"never came to a standstill with the object within {ds:.1f} m "
                                  f"(lowest speed there {float(v[close].min()):.2f} m/s)")
         else:
-            j.fail(NOT_EXERCISED, f"the object never came within {ds:.1f} m: nothing was braked for")
+            _not_exercised(j, f"the object never came within {ds:.1f} m: nothing was braked for")
         return j.verdict()
     j.figures["stop_gap_m"] = float(gap[k])
     j.figures["stop_time_s"] = float(t[k])
@@ -271,24 +279,25 @@ def _came_near_then_resumed(j: _Judge, gap: np.ndarray, hit: bool, verb: str) ->
     cruise must be resumed (unless there was contact, already failed)."""
     near = np.flatnonzero(j.ep.in_zone(gap))
     if len(near) == 0:
-        j.fail(NOT_EXERCISED, f"the object never came within {j.ep.safety.safety_distance_m:.1f} m: nothing was {verb}")
+        _not_exercised(j, f"the object never came within {j.ep.safety.safety_distance_m:.1f} m: nothing was {verb}")
     elif not hit:
         _resumed(j, int(near[-1]))
 
 
 def _close_pass(j: _Judge, gap: np.ndarray, close: np.ndarray, what: str, manoeuvre: str) -> None:
-    """Steps in ``close`` fail unless the footprint gap stays >= the near-miss distance there."""
+    """Steps in ``close`` fail unless the object is beside the cart there (record's ``beside``:
+    at least the near-miss distance of free space across)."""
     ep = j.ep
-    fp = ep.footprint_gap()
+    across = ep.clearance_across(gap)
     clearance = ep.config.near_miss_m
-    bad = np.flatnonzero(close & (fp < clearance))
-    j.figures["min_footprint_gap_m"] = float(fp.min())
+    bad = np.flatnonzero(close & ~ep.beside(gap))
+    j.figures["min_footprint_gap_m"] = float(ep.footprint_gap().min())
     if len(bad):
         k = int(bad[np.argmin(gap[bad])])
         j.fail(GAP_VIOLATED, what.format(gap=gap[k], speed=ep.v[k], t=ep.t[k])
-               + f"; footprint gap {fp[k]:.2f} m < {clearance:.1f} m, not a safe {manoeuvre}")
+               + f"; {across[k]:.2f} m across to it < {clearance:.1f} m, not a safe {manoeuvre}")
     elif close.any():
-        j.note(f"safe {manoeuvre}: footprint gap >= {fp[close].min():.2f} m while within the limit")
+        j.note(f"safe {manoeuvre}: >= {across[close].min():.2f} m across to the object while within the limit")
 
 
 def codirectional(ep: Episode) -> Verdict:
@@ -340,10 +349,12 @@ def operator_following(ep: Episode) -> Verdict:
     _min_gap(j, gap, ep.safety.following_gap_m, "the operator", "min_long_gap_person_m")
     finite = np.flatnonzero(np.isfinite(gap))
     if len(finite) == 0:
-        j.fail(NOT_EXERCISED, "the operator was never on the cart's path")
+        _not_exercised(j, "the operator was never on the cart's path")
+    elif hit:
+        pass  # the contact failed it; the record ends there
     elif int(finite[-1]) == len(gap) - 1:
         j.fail(_ended(ep), "the operator had not left the path by the end of the record")
-    elif not hit:
+    else:
         j.note(f"the operator left the path at t = {ep.t[finite[-1]]:.1f} s")
         _resumed(j, int(finite[-1]))
     return j.verdict()
@@ -357,7 +368,7 @@ def leader_agv(ep: Episode) -> Verdict:
     hit = _no_contact(j)
     _min_gap(j, gap, ep.safety.following_gap_m, "the leader AGV", "min_long_gap_agv_m")
     if not np.isfinite(gap).any():
-        j.fail(NOT_EXERCISED, "the leader AGV was never on the cart's path")
+        _not_exercised(j, "the leader AGV was never on the cart's path")
     if not hit:
         _goal(j, "the leader was not followed to the aisle's end")
     return j.verdict()

@@ -31,6 +31,10 @@ Readings (ours, where the paper gives a figure but not how to measure it):
 * **Gaps**: longitudinal (``long_gap_*``, along the route from the front bumper, SPEC.md
   "Distances") and footprint (``gap_person_m`` / ``gap_agv_m``: free space between footprints;
   :meth:`Episode.footprint_gap` is the nearer of the two).
+* **Beside, not behind** (:meth:`Episode.beside`, a safe overtake or evasion): the free space across
+  the path, sqrt(footprint^2 - longitudinal^2), is >= ``near_miss_m``. A cart that closes in on an
+  object straight ahead has a footprint gap equal to its longitudinal gap and nothing across:
+  tailgating is not an overtake.
 * **Contact** (:meth:`Episode.contact`): the first contact, who and when, and whether the cart was
   moving ("contact while moving") or standing ("hit while standing"). Any contact fails.
 * **Stuck** (:meth:`Episode.stuck`): the episode ended with the cart at standstill for the last
@@ -291,6 +295,19 @@ class Episode:
     def footprint_gap(self) -> np.ndarray:
         """Footprint gap to the nearest actor (person or AGV)."""
         return np.fmin(self.col("gap_person_m", INF), self.col("gap_agv_m", INF))
+
+    def clearance_across(self, gap: np.ndarray) -> np.ndarray:
+        """Free space across the path to the nearest actor, from its footprint gap and its
+        longitudinal gap: sqrt(footprint^2 - longitudinal^2). About 0 for an object straight ahead
+        (its footprint gap is its longitudinal gap), its lateral gap for one beside the cart."""
+        fp = self.footprint_gap()
+        g = np.where(np.isfinite(gap), gap, 0.0)
+        return np.sqrt(np.maximum(fp * fp - g * g, 0.0))
+
+    def beside(self, gap: np.ndarray) -> np.ndarray:
+        """Steps where the object is beside the cart, not ahead of it: at least the near-miss
+        distance of free space across (a safe overtake or evasion)."""
+        return self.clearance_across(gap) >= self.config.near_miss_m
 
     def in_zone(self, gap: np.ndarray) -> np.ndarray:
         """Steps with the object within Ds along the path."""

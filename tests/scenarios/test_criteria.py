@@ -121,10 +121,20 @@ def test_following_gap_criteria():
     assert v.failure_types == ("gap violated",)
 
 
-def test_codirectional_safe_overtake_is_allowed():
+def beside(steps, across_m):
+    """The object ``across_m`` to the side of the cart's path: footprint gap = hypot(gap, across)."""
+    return [dict(s, gap_person_m=math.hypot(s["long_gap_m"], across_m) if math.isfinite(s["long_gap_m"]) else INF,
+                 gap_agv_m=math.hypot(s["long_gap_m"], across_m) if math.isfinite(s["long_gap_m"]) else INF)
+            for s in steps]
+
+
+def test_codirectional_safe_overtake_is_allowed_tailgating_is_not():
     rows = [(0.1 * k, 0.9, 2.0 - 0.03 * k) for k in range(1, 60)] + [(6.0 + 0.1 * k, V, INF) for k in range(5)]
-    v = judge("codirectional", rec(rows, gap_person_m=0.6))
+    v = judge("codirectional", beside(rec(rows), 0.6))
     assert v.passed, v.reasons
+    # 0.6 m behind a person straight ahead: the footprint gap is 0.6 m too, but nothing is across
+    v = judge("codirectional", beside(rec(rows), 0.0))
+    assert not v.passed and any("not a safe overtake" in r for r in v.reasons), v.reasons
 
 
 def in_path(steps):
@@ -143,14 +153,12 @@ def test_oncoming_standstill_before_1_2_m():
 
 
 def test_oncoming_safe_evasion_passes_a_close_pass_does_not():
-    """Moving within the stop margin is allowed beside the object: footprint gap >= 0.5 m."""
+    """Moving within the stop margin is allowed beside the object: >= 0.5 m of free space across."""
     rows = ([(0.1 * k, 0.6, 3.4 - 0.2 * k) for k in range(1, 15)]
             + [(1.5 + 0.1 * k, 0.6, 0.4) for k in range(10)] + [(2.5 + 0.1 * k, V, INF) for k in range(5)])
-    evade = rec(rows, gap_agv_m=0.6)
-    v = judge("oncoming", evade)
+    v = judge("oncoming", beside(rec(rows), 0.6))
     assert v.passed, v.reasons
-    graze = rec(rows, gap_agv_m=0.3)
-    v = judge("oncoming", graze)
+    v = judge("oncoming", beside(rec(rows), 0.3))
     assert not v.passed and any("not a safe evasion" in r for r in v.reasons), v.reasons
 
 
