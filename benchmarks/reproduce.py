@@ -1126,8 +1126,10 @@ def fig_section5(sc: dict[str, Any], path: FsPath) -> None:
         ax.axhline(1.2 if s != "leader-agv" else 1.0, color="grey", ls=":", lw=0.8)
         if PAPER_T[s] is not None:
             ax.axvline(PAPER_T[s], color="tab:purple", ls="--", lw=0.8, label="paper's T")
-        if rec.get("decel_time_s") is not None:
+        if rec.get("decel_time_s") is not None and rec.get("decel_gap_m") is not None:
             ax.plot(rec["decel_time_s"], rec["decel_gap_m"], "v", color="tab:red", label="our onset")
+        elif rec.get("decel_time_s") is not None:
+            ax.axvline(rec["decel_time_s"], color="tab:red", lw=0.8, label="our onset (no gap there)")
         ax.set_ylim(0, 8)
         ax2 = ax.twinx()
         ax2.plot(t, 3.6 * _arr(tr, "speed_mps"), color="tab:green", lw=1.0)
