@@ -44,13 +44,15 @@ class Box:
     name: str = ""
 
     def polygon(self) -> Polygon:
+        return Polygon(self.corners())
+
+    def corners(self) -> list[tuple[float, float]]:
+        """The four corners, counter-clockwise (computed directly: a shapely polygon per call cost
+        most of a reset)."""
         c, s = math.cos(self.heading_rad), math.sin(self.heading_rad)
         hl, hw = 0.5 * self.length_m, 0.5 * self.width_m
         pts = [(-hl, -hw), (hl, -hw), (hl, hw), (-hl, hw)]
-        return Polygon([(self.x_m + c * px - s * py, self.y_m + s * px + c * py) for px, py in pts])
-
-    def corners(self) -> list[tuple[float, float]]:
-        return list(self.polygon().exterior.coords)[:4]
+        return [(self.x_m + c * px - s * py, self.y_m + s * px + c * py) for px, py in pts]
 
 
 @dataclass(frozen=True)

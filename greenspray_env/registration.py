@@ -21,6 +21,9 @@ import gymnasium as gym
 #: Control steps (10 Hz) before truncation for the default task (100 s).
 GREENHOUSE_MAX_STEPS = 1000
 SCENARIO_ENTRY_POINT = "scenarios.env_factory:make_env"
+#: ``gymnasium.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point")``: the native vector env
+VECTOR_ENTRY_POINT = "greenspray_env.vector:make_vec"
+SCENARIO_VECTOR_ENTRY_POINT = "scenarios.env_factory:make_vec_env"
 #: ids that are not a scenario file's
 RESERVED_IDS = ("GreenSpray/Greenhouse-v0", "GreenSpray/Scenario-v0")
 
@@ -88,12 +91,11 @@ def scenario_ids(folder: str | Path | None = None) -> dict[str, tuple[str, int |
 def _register(env_id: str, scenario: str, steps: int | None) -> None:
     if env_id in gym.registry:
         return
+    points = {"entry_point": SCENARIO_ENTRY_POINT, "vector_entry_point": SCENARIO_VECTOR_ENTRY_POINT}
     if steps is None:  # the length comes from the file when the env is made (or the file is refused then)
-        gym.register(id=env_id, entry_point=SCENARIO_ENTRY_POINT, kwargs={"scenario": scenario, "time_limit": True})
+        gym.register(id=env_id, **points, kwargs={"scenario": scenario, "time_limit": True})
     else:
-        gym.register(
-            id=env_id, entry_point=SCENARIO_ENTRY_POINT, kwargs={"scenario": scenario}, max_episode_steps=steps
-        )
+        gym.register(id=env_id, **points, kwargs={"scenario": scenario}, max_episode_steps=steps)
 
 
 def register_scenario_dir(folder: str | Path) -> list[str]:
@@ -113,6 +115,7 @@ def register_envs() -> None:
         gym.register(
             id="GreenSpray/Greenhouse-v0",
             entry_point="greenspray_env.env:GreenhouseEnv",
+            vector_entry_point=VECTOR_ENTRY_POINT,
             max_episode_steps=GREENHOUSE_MAX_STEPS,
         )
     for env_id, (name, steps) in SCENARIO_IDS.items():
@@ -120,4 +123,9 @@ def register_envs() -> None:
     if "GreenSpray/Scenario-v0" not in gym.registry:
         # a user's own file: gymnasium.make("GreenSpray/Scenario-v0", scenario="path/to/my.toml");
         # the time limit comes from the file's episode_length_s
-        gym.register(id="GreenSpray/Scenario-v0", entry_point=SCENARIO_ENTRY_POINT, kwargs={"time_limit": True})
+        gym.register(
+            id="GreenSpray/Scenario-v0",
+            entry_point=SCENARIO_ENTRY_POINT,
+            vector_entry_point=SCENARIO_VECTOR_ENTRY_POINT,
+            kwargs={"time_limit": True},
+        )

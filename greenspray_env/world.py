@@ -1,6 +1,8 @@
 """The pymunk world: static geometry of a layout, the cart, the actors, and contact events.
 
-A fresh ``pymunk.Space`` is built for every episode. The cart is a dynamic body whose velocity the
+A fresh ``pymunk.Space`` is built for every episode; what does not change between episodes of one
+layout (the obstacles' corners, the static edges the lidar and the gaps use, their classes) is
+computed once per layout by :func:`static_geometry` and reused. The cart is a dynamic body whose velocity the
 kinematic model sets each substep; actors are kinematic bodies moved by their scripts; beds,
 pillars, clutter and walls are static shapes. A contact begin-callback records each new contact
 as a :class:`Contact` (what the cart touched, and when) and disables the collision response, so
@@ -10,6 +12,7 @@ recorded events into termination and reward; the callback itself decides nothing
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -29,6 +32,47 @@ _set_position = pymunk.Body.position.fset
 _set_velocity = pymunk.Body.velocity.fset
 _set_angle = pymunk.Body.angle.fset
 _set_angular_velocity = pymunk.Body.angular_velocity.fset
+
+
+@dataclass(frozen=True, eq=False)
+class StaticGeometry:
+    """What a layout's static obstacles and walls are, in the forms the world, the lidar, the gaps
+    and the vector env's clearance test take; the same for every episode of the layout."""
+
+    obstacles: tuple[tuple[str, str, tuple[tuple[float, float], ...]], ...]  # (kind, name, 4 corners)
+    walls: tuple[tuple[tuple[float, float], tuple[float, float]], ...]
+    segments: np.ndarray  # (S, 4) every obstacle edge then every wall, rows x0, y0, x1, y1
+    kinds: tuple[str, ...]  # the class of each row of ``segments``
+    boxes: np.ndarray  # (B, 4, 2) the obstacles' corners, counter-clockwise
+
+
+_GEOMETRY: dict[int, tuple[weakref.ref, StaticGeometry]] = {}
+
+
+def static_geometry(layout: Layout) -> StaticGeometry:
+    """The :class:`StaticGeometry` of ``layout``, computed at its first use and cached while the
+    layout object lives (layouts are frozen, so a cached entry never goes stale)."""
+    key = id(layout)
+    hit = _GEOMETRY.get(key)
+    if hit is not None and hit[0]() is layout:
+        return hit[1]
+    obstacles = tuple((kind, b.name, tuple(b.corners())) for kind, b in layout.obstacles())
+    walls = tuple((tuple(p0), tuple(p1)) for p0, p1 in layout.wall_segments())
+    segs, kinds = [], []
+    for kind, _, corners in obstacles:
+        e = polygon_segments(np.asarray(corners, dtype=float))
+        segs.append(e)
+        kinds += [kind] * len(e)
+    for p0, p1 in walls:
+        segs.append(np.array([[*p0, *p1]], dtype=float))
+        kinds.append("wall")
+    segments = np.ascontiguousarray(np.vstack(segs), dtype=float)
+    segments.setflags(write=False)
+    boxes = np.array([c for _, _, c in obstacles], dtype=float).reshape(-1, 4, 2)
+    boxes.setflags(write=False)
+    geom = StaticGeometry(obstacles, walls, segments, tuple(kinds), boxes)
+    _GEOMETRY[key] = (weakref.ref(layout, lambda _, key=key: _GEOMETRY.pop(key, None)), geom)
+    return geom
 
 
 @dataclass(frozen=True)
@@ -53,13 +97,14 @@ class World:
         self._substeps = 0
         self.contacts: list[Contact] = []
         self._labels: dict[pymunk.Shape, tuple[str, str]] = {}
+        self.geometry = geom = static_geometry(layout)
         static = self.space.static_body
-        for kind, b in layout.obstacles():
-            shape = pymunk.Poly(static, b.corners())
+        for kind, name, corners in geom.obstacles:
+            shape = pymunk.Poly(static, corners)
             shape.collision_type = STATIC_COLLISION_TYPES[kind]
             self.space.add(shape)
-            self._labels[shape] = (kind, b.name)
-        for i, (p0, p1) in enumerate(layout.wall_segments()):
+            self._labels[shape] = (kind, name)
+        for i, (p0, p1) in enumerate(geom.walls):
             shape = pymunk.Segment(static, p0, p1, 0.0)
             shape.collision_type = STATIC_COLLISION_TYPES["wall"]
             self.space.add(shape)
@@ -88,20 +133,40 @@ class World:
         constant velocity through the substeps, so they sit exactly where the script puts them at
         each control step. The cart's actuators and kinematics advance every substep. With
         ``stop_on_contact`` the step ends at the substep where a new contact begins.
+        (:meth:`advance_actors` then :meth:`run_substeps`; the vector env calls the two halves.)
         """
         t0 = self.time_s
-        span = substeps * dt
+        self.advance_actors(substeps * dt)
+        self.run_substeps(self.cart.substeps(accel_cmd, steer_target, dt, substeps), dt, t0 + substeps * dt,
+                          stop_on_contact)
+
+    def advance_actors(self, span: float) -> None:
+        """First half of :meth:`step`: the actors' scripts over the control step, bodies placed."""
+        self.place_actors(self.advance_scripts(span))
+
+    def advance_scripts(self, span: float) -> list[tuple[float, float]]:
+        """The actors' scripts over the control step; returns where each actor started it."""
+        t0 = self.time_s
+        starts = []
         for a in self.actors:
-            x0, y0 = a.x, a.y
+            starts.append((a.x, a.y))
             a.advance(t0, span)
+        return starts
+
+    def place_actors(self, starts: Sequence[tuple[float, float]]) -> None:
+        """Each actor's body at its start of the step, moving at the velocity of its script (what
+        pymunk needs before :meth:`run_substeps`)."""
+        for a, start in zip(self.actors, starts, strict=True):
             body = a.body
-            _set_position(body, (x0, y0))
+            _set_position(body, start)
             _set_velocity(body, (a.vx, a.vy))
             if a.kind == "agv":
                 _set_angle(body, a.heading)
+
+    def run_substeps(self, rows: list[list[float]], dt: float, t_end: float, stop_on_contact: bool) -> None:
+        """Second half of :meth:`step`: pymunk through the cart's substep ``rows`` (``Cart.substeps``)."""
         n_contacts = len(self.contacts)
         cart, space, body = self.cart, self.space, self.cart.body
-        rows = cart.substeps(accel_cmd, steer_target, dt, substeps)
         row = rows[0]
         for row in rows:
             _set_velocity(body, (row[SUB_VX], row[SUB_VY]))
@@ -113,21 +178,28 @@ class World:
                 break
         cart.commit(row)
         self.time_s = self._substeps * dt
-        if self.time_s < t0 + span - 1e-9:  # stopped early: actors are where their bodies are
+        if self.time_s < t_end - 1e-9:  # stopped early: actors are where their bodies are
             for a in self.actors:
                 p = a.body.position
                 a.x, a.y = p.x, p.y
         update_actor_table(self.actor_table, self.actors)
 
+    def coast(self, row: Sequence[float], x: float, y: float, heading: float, n: int, dt: float) -> None:
+        """Second half of :meth:`step` without pymunk, for a step in which no contact can begin
+        (the vector env proves that first): the cart ends at the pose (x, y, heading) that pymunk's
+        integration of the substeps gives (computed exactly by ``vector_kernels.substeps_batch``),
+        with the state of the last substep ``row``; ``n`` substeps of ``dt`` pass. The actors'
+        bodies are not moved (pymunk places them again before its next step) and the actor table
+        is left to the caller, which refreshes every sub-env's at once."""
+        body = self.cart.body
+        _set_angle(body, heading)
+        _set_position(body, (x, y))
+        self._substeps += n
+        self.cart.commit(row)
+        self.time_s = self._substeps * dt
+
     # ------------------------------------------------------------------ static data
     def static_segments(self) -> tuple[np.ndarray, list[str]]:
-        """Edges (S, 4) of every static obstacle and wall, with the class of each edge."""
-        segs, kinds = [], []
-        for kind, b in self.layout.obstacles():
-            e = polygon_segments(np.asarray(b.corners()))
-            segs.append(e)
-            kinds += [kind] * len(e)
-        for p0, p1 in self.layout.wall_segments():
-            segs.append(np.array([[*p0, *p1]], dtype=float))
-            kinds.append("wall")
-        return np.vstack(segs), kinds
+        """Edges (S, 4) of every static obstacle and wall, with the class of each edge (read-only,
+        shared by every world of the layout)."""
+        return self.geometry.segments, list(self.geometry.kinds)

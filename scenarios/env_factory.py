@@ -14,6 +14,7 @@ from typing import Any
 import gymnasium as gym
 
 from greenspray_env.env import GreenhouseEnv
+from greenspray_env.vector import GreenhouseVectorEnv
 from scenarios.loader import Scenario, load
 
 
@@ -32,3 +33,28 @@ def make_env(scenario: str | Path | Scenario | None = None, time_limit: bool = F
     if time_limit:
         env = gym.wrappers.TimeLimit(env, max_episode_steps=sc.max_episode_steps)
     return env
+
+
+def make_vec_env(
+    num_envs: int = 1,
+    scenario: str | Path | Scenario | None = None,
+    time_limit: bool = False,
+    max_episode_steps: int | None = None,
+    autoreset_mode: str = "next_step",
+    info_level: str = "minimal",
+    **env_kwargs: Any,
+) -> GreenhouseVectorEnv:
+    """The native vector env over ``num_envs`` copies of :func:`make_env`'s env (the scenario ids'
+    ``vector_entry_point``): ``gymnasium.make_vec("GreenSpray/Oncoming-v0", num_envs=16,
+    vectorization_mode="vector_entry_point")``."""
+    if scenario is None:
+        raise TypeError("make_vec_env needs scenario=<bundled name or path to a .toml file>")
+    sc = load(scenario) if not isinstance(scenario, Scenario) else scenario
+    make_env(sc, time_limit=time_limit, **env_kwargs).close()  # bad keyword arguments fail here, once
+    return GreenhouseVectorEnv(
+        num_envs,
+        env_fn=lambda: make_env(sc, time_limit=time_limit, **env_kwargs),
+        max_episode_steps=max_episode_steps,
+        autoreset_mode=autoreset_mode,
+        info_level=info_level,
+    )

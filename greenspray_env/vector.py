@@ -1,0 +1,487 @@
+"""The native vector env: N carts in one process, the heavy work of a step batched across them.
+
+``gymnasium.make_vec("GreenSpray/<Id>-v0", num_envs=N, vectorization_mode="vector_entry_point")``
+returns a :class:`GreenhouseVectorEnv`. Each sub-env is the single env itself (a
+:class:`~greenspray_env.env.GreenhouseEnv`, or the env a factory makes, e.g. the training mix),
+with its own generator, episode source and pymunk space, so resets are the single env's own; a
+step of all N is
+
+1. the actors' scripts of each sub-env (Python, ``World.advance_actors``);
+2. one compiled call for the cart's substeps of every sub-env, with, for each, whether a contact
+   can begin in the step (``vector_kernels.substeps_batch``): where it cannot, the pose is
+   pymunk's integration repeated exactly and pymunk is not called; where it can, pymunk steps
+   the sub-env's space as the single env does (``World.run_substeps``), so contacts are exact;
+3. one compiled call for the lidar, the route projection, the gaps, the observation and the
+   reward of every sub-env (``vector_kernels.observe_batch``).
+
+Every sub-env's trajectory (observations, rewards, terminations, truncations) is the single env's
+with the same seed, bit for bit; ``tests/env/test_vector.py`` checks it on every registered id.
+A sub-env whose env is not the plain ``GreenhouseEnv`` behind ``TimeLimit``/``OrderEnforcing``/
+``PassiveEnvChecker`` (or the scenario mix's choice of one) is stepped by its own ``step()``
+instead, so it stays right, only slower.
+
+Autoreset: Gymnasium 1.x's ``AutoresetMode.NEXT_STEP`` by default (``metadata["autoreset_mode"]``):
+the step after a sub-env's episode ends resets it, returns its first observation with reward 0
+and ignores its action. ``autoreset_mode="same_step"`` resets it in the step that ends the
+episode and puts the last observation in ``info["final_obs"]`` (what SB3's ``VecEnv`` expects; the
+adapter ``baselines.native_vec_env.NativeVecEnv`` uses it).
+
+``info``: ``info_level="minimal"`` (default) gives batched arrays ``is_success``, ``cost`` and
+``contact`` (bool); ``"full"`` adds the single env's per-step fields as batched arrays:
+``time_s``, ``cart``, ``route``, ``safety`` and ``reward_terms`` as dicts of arrays, ``perception``
+and ``contact_detail`` as object arrays (each key with Gymnasium's ``_key`` mask).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from greenspray_env import vector_kernels as K
+from greenspray_env.actors import update_actor_table
+from greenspray_env.env import GreenhouseEnv
+from greenspray_env.sensors import perceive
+
+_PASSIVE_WRAPPERS = (gym.wrappers.OrderEnforcing, gym.wrappers.PassiveEnvChecker)
+_AUTORESET = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
+
+
+def _core(env: gym.Env) -> tuple[GreenhouseEnv | None, int | None]:
+    """The ``GreenhouseEnv`` a sub-env steps this episode and its time limit, or ``(None, None)``
+    when something between them would change a step (then the sub-env's own ``step()`` runs)."""
+    limit = None
+    e = env
+    while True:
+        if type(e) is GreenhouseEnv:
+            return e, limit
+        if isinstance(e, gym.wrappers.TimeLimit):
+            limit = e._max_episode_steps if limit is None else min(limit, e._max_episode_steps)
+            e = e.env
+        elif isinstance(e, _PASSIVE_WRAPPERS):
+            e = e.env
+        elif hasattr(e, "active") and hasattr(e, "env_ids") and type(e).step.__qualname__ == "ScenarioMixEnv.step":
+            e = e.active  # the training mix: one scenario env per episode
+        else:
+            return None, None
+
+
+def _fast_ok(core: GreenhouseEnv) -> bool:
+    """Whether the kernels compute exactly what this env's step does (its default observation,
+    action and reward; rendering to a window is left to the env's own step)."""
+    return core.render_mode != "human" and core._n_obs == core.sensor_config.n_beams + 10
+
+
+class GreenhouseVectorEnv(VectorEnv):
+    """``num_envs`` greenhouse carts stepped together (see the module docstring).
+
+    ``env_fn``: a factory of one sub-env (default: ``GreenhouseEnv(**env_kwargs)``), put behind a
+    ``TimeLimit`` of ``max_episode_steps`` when given; ``gymnasium.make_vec`` passes the id's
+    keyword arguments and time limit. ``autoreset_mode``: ``"next_step"`` (default) or ``"same_step"``.
+    ``info_level``: ``"minimal"`` or ``"full"``.
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": ["rgb_array"]}
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        env_fn: Callable[[], gym.Env] | None = None,
+        max_episode_steps: int | None = None,
+        autoreset_mode: str | AutoresetMode = "next_step",
+        info_level: str = "minimal",
+        **env_kwargs: Any,
+    ) -> None:
+        if not (isinstance(num_envs, int | np.integer) and num_envs >= 1):
+            raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
+        mode = _AUTORESET.get(autoreset_mode, autoreset_mode) if isinstance(autoreset_mode, str) else autoreset_mode
+        if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
+            raise ValueError(f"autoreset_mode must be 'next_step' or 'same_step', got {autoreset_mode!r}")
+        if info_level not in ("minimal", "full"):
+            raise ValueError(f"info_level must be 'minimal' or 'full', got {info_level!r}")
+        if env_fn is None:
+            if env_kwargs.get("render_mode") == "human":
+                raise ValueError("the vector env renders 'rgb_array' frames only; render_mode='human' is not supported")
+
+            def env_fn() -> gym.Env:
+                return GreenhouseEnv(**env_kwargs)
+
+        elif env_kwargs:
+            raise TypeError(f"pass env keyword arguments to env_fn, not beside it: {sorted(env_kwargs)}")
+        self.num_envs = int(num_envs)
+        self.envs = [env_fn() for _ in range(self.num_envs)]
+        if max_episode_steps is not None:
+            self.envs = [gym.wrappers.TimeLimit(e, int(max_episode_steps)) for e in self.envs]
+        self.metadata = dict(self.metadata, autoreset_mode=mode)
+        self.autoreset_mode = mode
+        self.info_level = info_level
+        self.render_mode = getattr(self.envs[0], "render_mode", None)
+        self.single_observation_space = self.envs[0].observation_space
+        self.single_action_space = self.envs[0].action_space
+        for i, e in enumerate(self.envs):
+            if e.observation_space != self.single_observation_space or e.action_space != self.single_action_space:
+                raise ValueError(f"sub-env {i} has other spaces than sub-env 0")
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        n = self.num_envs
+        self._obs = np.zeros((n,) + self.single_observation_space.shape, dtype=np.float32)
+        self._cores: list[GreenhouseEnv | None] = [None] * n
+        self._limits: list[int | None] = [None] * n
+        self._fast = np.zeros(n, dtype=bool)
+        self._clear = np.full(n, -1.0)  # clearance at the start of the next step (-1: unknown, use pymunk)
+        self._contact_code = np.full(n, -1, dtype=np.int64)
+        self._ended = np.zeros(n, dtype=bool)
+        self._has_reset = False
+        self._dirty = True
+        self._consts: dict[int, tuple] = {}
+        #: sub-env steps so far: by the kernels with pymunk, by the kernels without it (no contact
+        #: could begin), by the sub-env's own step()
+        self.step_counts = {"pymunk": 0, "coasted": 0, "own_step": 0}
+
+    # ------------------------------------------------------------------ per-episode bookkeeping
+    def _adopt(self, i: int) -> None:
+        """After sub-env ``i`` reset: find what it steps this episode and whether the kernels may."""
+        core, limit = _core(self.envs[i])
+        self._cores[i], self._limits[i] = core, limit
+        self._fast[i] = core is not None and _fast_ok(core) and self._same_config(core)
+        self._clear[i] = -1.0
+        self._contact_code[i] = -1
+        self._dirty = True
+
+    def _same_config(self, core: GreenhouseEnv) -> bool:
+        """Every fast sub-env must share the kernels' constants (the configs); a sub-env with other
+        configs than the first fast one is stepped by its own ``step()``."""
+        key = (core.cart_config, core.sensor_config, core.safety_config, core.reward_config, core.sim_config)
+        if not self._consts:
+            self._consts[0] = key
+            self._set_constants(core)
+            return True
+        return self._consts[0] == key
+
+    def _set_constants(self, core: GreenhouseEnv) -> None:
+        cfg, sen, saf = core.cart_config, core.sensor_config, core.safety_config
+        rc, sim = core.reward_config, core.sim_config
+        self._angles = np.ascontiguousarray(core._lidar._angles if hasattr(core, "_lidar") else sen.beam_angles())
+        self._params = np.array(
+            [
+                sen.max_range_m, sen.mount_x_m, cfg.rear_overhang_m, cfg.front_from_rear_axle_m, 0.5 * cfg.width_m,
+                cfg.max_speed_mps, cfg.max_steer_rad, cfg.emergency_brake_mps2, sim.cross_track_scale_m,
+                cfg.min_turn_radius_m, saf.static_search_m, saf.prediction_horizon_s, saf.cost_gap_m,
+                saf.cost_min_speed_mps, saf.safety_distance_m, sim.dt_control_s, sim.goal_tolerance_m,
+                sen.range_noise_std_m, cfg.max_steer_rate_radps, K.CLEARANCE_CAP_M, *core._k_lookahead,
+                1.0 if sen.fov_deg >= 360.0 else 0.0,
+            ],
+            dtype=float,
+        )
+        self._reward_w = np.array(
+            [rc.progress_per_m, rc.goal, rc.contact, rc.safety_zone, rc.violation, rc.lateral_per_m2,
+             rc.harsh_accel, rc.harsh_steer, rc.time],
+            dtype=float,
+        )
+        self._cart_consts = (
+            cfg.wheelbase_m, cfg.max_steer_rad, cfg.max_steer_rate_radps, cfg.max_accel_mps2,
+            cfg.emergency_brake_mps2, cfg.max_speed_mps,
+            math.hypot(cfg.front_from_rear_axle_m, 0.5 * cfg.width_m) + 1e-9,
+        )
+        self._noisy = sen.range_noise_std_m > 0
+        self._noise_std = sen.range_noise_std_m
+
+    def _rebuild(self) -> None:
+        """Concatenate every fast sub-env's route, static geometry and actor table (after resets);
+        each world's actor table becomes a view into the concatenation, so its in-place updates
+        land where the kernels read them."""
+        n = self.num_envs
+        xy, hd, ss, kk, ds = [], [], [], [], np.ones(n)
+        segs, groups, boxes, walls, acts = [], [], [], [], []
+        ro, so, bo, wo, ao = ([0] for _ in range(5))
+        for i in range(n):
+            core = self._cores[i]
+            if self._fast[i]:
+                r = core._route
+                xy.append(r.xy), hd.append(r.heading_rad), ss.append(r.s_m), kk.append(r.curvature_per_m)
+                ds[i] = r._ds
+                g = core.world.geometry
+                segs.append(g.segments)
+                groups.append(core._monitor._groups)
+                boxes.append(g.boxes)
+                walls.append(np.array([[*p0, *p1] for p0, p1 in g.walls], dtype=float).reshape(-1, 4))
+                acts.append(core.world.actor_table)
+                ro.append(ro[-1] + len(r.s_m)), so.append(so[-1] + len(g.segments)), bo.append(bo[-1] + len(g.boxes))
+                wo.append(wo[-1] + len(walls[-1])), ao.append(ao[-1] + len(acts[-1]))
+            else:
+                for off in (ro, so, bo, wo, ao):
+                    off.append(off[-1])
+
+        def cat(parts, shape):
+            return np.ascontiguousarray(np.concatenate(parts)) if parts else np.zeros(shape)
+
+        self._r_xy, self._r_h, self._r_s, self._r_k = cat(xy, (0, 2)), cat(hd, (0,)), cat(ss, (0,)), cat(kk, (0,))
+        self._r_off, self._r_ds = np.array(ro, dtype=np.int64), ds
+        self._segs, self._groups = cat(segs, (0, 4)), cat(groups, (0,)).astype(np.int64)
+        self._s_off = np.array(so, dtype=np.int64)
+        self._boxes, self._b_off = cat(boxes, (0, 4, 2)), np.array(bo, dtype=np.int64)
+        self._walls, self._w_off = cat(walls, (0, 4)), np.array(wo, dtype=np.int64)
+        self._acts, self._a_off = cat(acts, (0, 9)), np.array(ao, dtype=np.int64)
+        for i in range(n):
+            if self._fast[i]:
+                self._cores[i].world.actor_table = self._acts[ao[i]:ao[i + 1]]
+        self._dirty = False
+
+    # ------------------------------------------------------------------ gym API
+    def reset(self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        n = self.num_envs
+        if seed is None:
+            seeds: list[int | None] = [None] * n
+        elif isinstance(seed, int | np.integer):
+            seeds = [int(seed) + i for i in range(n)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != n:
+                raise ValueError(f"reset(seed=...) got {len(seeds)} seeds for {n} sub-envs")
+        options = dict(options or {})
+        mask = options.pop("reset_mask", None)
+        mask = np.ones(n, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
+        if mask.shape != (n,):
+            raise ValueError(f"options['reset_mask'] must have shape ({n},), got {mask.shape}")
+        infos: dict[str, Any] = {}
+        for i in np.flatnonzero(mask):
+            obs, info = self.envs[i].reset(seed=seeds[i], options=options or None)
+            self._obs[i] = obs
+            self._adopt(i)
+            self._ended[i] = False
+            if self.info_level == "full":
+                infos = self._add_info(infos, info, i)
+        self._has_reset = True
+        return self._obs.copy(), infos
+
+    def step(self, actions):
+        if not self._has_reset:
+            raise RuntimeError("call reset() before step()")
+        n = self.num_envs
+        a = np.asarray(actions, dtype=np.float64)
+        if a.shape != (n, 2):
+            raise ValueError(f"actions must have shape ({n}, 2), got {np.shape(actions)}")
+        bad = ~np.isfinite(a).all(axis=1)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise ValueError(f"action of sub-env {i} contains NaN or inf: {a[i].tolist()}")
+        rewards = np.zeros(n)
+        term = np.zeros(n, dtype=bool)
+        trunc = np.zeros(n, dtype=bool)
+        success = np.zeros(n, dtype=bool)
+        cost = np.zeros(n)
+        contact = np.zeros(n, dtype=bool)
+        full = self.info_level == "full"
+        infos: dict[str, Any] = {}
+        reset_now = self._ended.copy() if self.autoreset_mode == AutoresetMode.NEXT_STEP else np.zeros(n, dtype=bool)
+        for i in np.flatnonzero(reset_now):
+            obs, info = self.envs[i].reset()
+            self._obs[i] = obs
+            self._adopt(i)
+            if full:
+                infos = self._add_info(infos, info, i)
+        step_mask = ~reset_now
+        fast = np.flatnonzero(step_mask & self._fast)
+        if len(fast):
+            self._step_fast(fast, a, rewards, term, trunc, success, cost, contact, infos if full else None)
+        for i in np.flatnonzero(step_mask & ~self._fast):
+            self.step_counts["own_step"] += 1
+            obs, r, te, tr, info = self.envs[i].step(a[i].astype(np.float32))
+            self._obs[i], rewards[i], term[i], trunc[i] = obs, r, te, tr
+            success[i], cost[i], contact[i] = bool(info.get("is_success", False)), info.get("cost", 0.0), bool(
+                info.get("contact")
+            )
+            if full:
+                infos = self._add_info(infos, info, i)
+        ended = step_mask & (term | trunc)
+        self._ended = ended
+        if self.autoreset_mode == AutoresetMode.SAME_STEP and ended.any():
+            final_obs = np.full(n, None, dtype=object)
+            for i in np.flatnonzero(ended):
+                final_obs[i] = self._obs[i].copy()
+                obs, _ = self.envs[i].reset()
+                self._obs[i] = obs
+                self._adopt(i)
+            infos["final_obs"], infos["_final_obs"] = final_obs, ended.copy()
+            self._ended = np.zeros(n, dtype=bool)
+        infos["is_success"], infos["_is_success"] = success, step_mask
+        infos["cost"], infos["_cost"] = cost, step_mask
+        infos["contact"], infos["_contact"] = contact, step_mask
+        return self._obs.copy(), rewards, term, trunc, infos
+
+    def _step_fast(self, idx, a, rewards, term, trunc, success, cost, contact, infos) -> None:
+        if self._dirty:
+            self._rebuild()
+        cores = [self._cores[i] for i in idx]
+        carts = [core._cart for core in cores]
+        worlds = [core.world for core in cores]
+        wheelbase, steer_max, rate_max, accel_max, brake_max, speed_max, reach = self._cart_consts
+        sim = cores[0].sim_config
+        dt, nsub, stop = sim.dt_physics_s, sim.substeps, sim.terminate_on_contact
+        span = nsub * dt
+        m = len(idx)
+        state = np.array([(c.x, c.y, c.heading, c.speed, c.steer, c.odometer_m) for c in carts])
+        prev = np.array([(e._route_idx, e._s, e._prev_accel, e._cart.steer) for e in cores])
+        u = np.clip(a[idx], -1.0, 1.0)
+        cmds = np.empty((m, 2))
+        cmds[:, 0] = u[:, 0] * np.where(u[:, 0] >= 0.0, accel_max, brake_max)  # cart.action_to_controls
+        cmds[:, 1] = u[:, 1] * steer_max
+        starts = [w.advance_scripts(span) for w in worlds]
+        moving = [(ac.x, ac.y, ac.heading, ac.vx, ac.vy) for w in worlds for ac in w.actors]
+        if moving and len(moving) == len(self._acts):  # every actor table at once (world.actor_table are views)
+            self._acts[:, 1:6] = moving
+        elif moving:  # some fast sub-envs reset instead of stepping
+            for w in worlds:
+                update_actor_table(w.actor_table, w.actors)
+        rows, skip, pose = K.substeps_batch(
+            idx, state, cmds, self._clear, self._acts, self._a_off, nsub, dt,
+            wheelbase, steer_max, rate_max, accel_max, brake_max, speed_max, reach, K.CLEARANCE_MARGIN_M,
+        )
+        contacts = self._move(idx, cores, worlds, starts, rows, skip, pose, nsub, dt, stop)
+        new_contact = contacts[:, 0] > 0
+        after = np.array([(c.x, c.y, c.heading, c.speed, c.steer, c.accel) for c in carts])
+        if self._noisy:
+            noise = np.array([core.np_random.normal(0.0, self._noise_std, len(self._angles)) for core in cores])
+        else:
+            noise = np.zeros((m, 0))
+        out, terms = K.observe_batch(
+            idx, after, prev, contacts, self._obs,
+            self._r_xy, self._r_h, self._r_s, self._r_k, self._r_off, self._r_ds,
+            self._segs, self._groups, self._s_off, self._boxes, self._b_off, self._walls, self._w_off,
+            self._acts, self._a_off, self._angles, noise, self._params, self._reward_w, 2.0,
+        )
+        rewards[idx] = out[:, K.OUT_REWARD_NO_GOAL]
+        cost[idx] = out[:, K.OUT_COST]
+        contact[idx] = new_contact
+        self._clear[idx] = out[:, K.OUT_CLEARANCE]
+        if stop:
+            term[idx] = new_contact
+        s_l = out[:, K.OUT_S].tolist()
+        i_l = out[:, K.OUT_IDX].astype(np.int64).tolist()
+        near_l = out[:, K.OUT_NEAR_GOAL].tolist()
+        goal_max = sim.goal_max_offset_m
+        limits = self._limits
+        render = self.render_mode is not None
+        for j in range(m):
+            core, c, e = cores[j], carts[j], idx[j]
+            core._route_idx, core._s = i_l[j], s_l[j]
+            core._prev_accel = c.accel
+            core._steps += 1
+            if near_l[j] > 0.0:  # GreenhouseEnv._arrived, in Python (its math.hypot is Python's own)
+                gx, gy = core._route.goal_xy
+                if math.hypot(c.x - gx, c.y - gy) <= goal_max:
+                    success[e] = term[e] = True
+                    terms[j, 1] = core.reward_config.goal
+                    total = 0
+                    for v in terms[j].tolist():
+                        total = total + v
+                    rewards[e] = total
+            limit = limits[e]
+            if limit is not None and core._steps >= limit:
+                trunc[e] = True
+            if render:
+                core._last_scan = self._obs[e, : len(self._angles)].astype(float) * self._params[0]
+        if infos is not None:
+            self._full_info(idx, out, terms, infos)
+
+    def _move(self, idx, cores, worlds, starts, rows, skip, pose, nsub, dt, stop) -> np.ndarray:
+        """Each cart over its substeps: coasted where no contact can begin, else through pymunk.
+        Returns (m, 2): a new contact in the step (0/1), the episode's first contact class."""
+        skip_l = skip.tolist()
+        n_skip = sum(skip_l)
+        self.step_counts["coasted"] += n_skip
+        self.step_counts["pymunk"] += len(skip_l) - n_skip
+        contacts = np.zeros((len(skip_l), 2), dtype=np.int64)
+        contacts[:, 1] = self._contact_code[idx]
+        pose_l = pose.tolist()
+        span = nsub * dt
+        for j, world in enumerate(worlds):
+            if skip_l[j]:
+                x, y, h = pose_l[j]
+                world.coast(rows[j, -1].tolist(), x, y, h, nsub, dt)
+                continue
+            core = cores[j]
+            world.place_actors(starts[j])
+            n_contacts = len(world.contacts)
+            world.run_substeps(rows[j].tolist(), dt, world.time_s + span, stop)
+            if len(world.contacts) > n_contacts:
+                contacts[j, 0] = 1
+                if core._contact is None:
+                    ct = world.contacts[n_contacts]
+                    core._contact = {"kind": ct.kind, "name": ct.name, "time_s": ct.time_s}
+                    code = K.CONTACT_CODES.get(ct.kind, K.CONTACT_CODES["unknown"])
+                    self._contact_code[idx[j]] = contacts[j, 1] = code
+        return contacts
+
+    def _full_info(self, idx, out, terms, infos) -> None:
+        """The single env's per-step info of the fast sub-envs, as batched arrays."""
+        for j, i in enumerate(idx):
+            core = self._cores[i]
+            c = core._cart
+            o = out[j].tolist()
+            route = core._route
+            info = {
+                "time_s": core.world.time_s,
+                "cart": {
+                    "x_m": c.x, "y_m": c.y, "heading_rad": (c.heading + math.pi) % (2 * math.pi) - math.pi,
+                    "speed_mps": c.speed, "steer_rad": c.steer, "accel_mps2": c.accel, "odometer_m": c.odometer_m,
+                    "steer_rate_radps": o[K.OUT_STEER_RATE], "jerk_mps3": o[K.OUT_JERK],
+                },
+                "perception": perceive(core.sensor_config, core._lidar.mount(c.x, c.y, c.heading), core._actors),
+                "route": {
+                    "s_m": o[K.OUT_S], "length_m": route.length_m, "cross_track_m": o[K.OUT_LATERAL],
+                    "heading_error_rad": o[K.OUT_HERR], "progress": o[K.OUT_S] / route.length_m,
+                    "index": int(o[K.OUT_IDX]),
+                },
+                "safety": {
+                    "gap_person_m": o[K.OUT_GAP_PERSON], "gap_agv_m": o[K.OUT_GAP_AGV],
+                    "gap_crops_m": o[K.OUT_GAP_CROPS], "gap_static_m": o[K.OUT_GAP_STATIC],
+                    "long_gap_m": o[K.OUT_LONG], "long_gap_person_m": o[K.OUT_LONG_PERSON],
+                    "long_gap_agv_m": o[K.OUT_LONG_AGV], "nearest_track_id": int(o[K.OUT_NEAREST]),
+                },
+                "contact_detail": core._contact,
+                "reward_terms": dict(zip(K.TERM_NAMES, terms[j].tolist(), strict=True)),
+            }
+            self._add_info(infos, info, i)
+
+    # ------------------------------------------------------------------ the rest of the API
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
+            return None
+        return tuple(e.render() for e in self.envs)
+
+    def close_extras(self, **kwargs: Any) -> None:
+        for e in self.envs:
+            e.close()
+
+    def call(self, name: str, *args: Any, **kwargs: Any) -> tuple[Any, ...]:
+        """``getattr(sub_env, name)(*args, **kwargs)`` (or the attribute) for every sub-env."""
+        out = []
+        for e in self.envs:
+            f = e.get_wrapper_attr(name) if isinstance(e, gym.Wrapper) else getattr(e, name)
+            out.append(f(*args, **kwargs) if callable(f) else f)
+        return tuple(out)
+
+    def get_attr(self, name: str) -> tuple[Any, ...]:
+        return tuple(e.get_wrapper_attr(name) if isinstance(e, gym.Wrapper) else getattr(e, name) for e in self.envs)
+
+    def set_attr(self, name: str, values: Any) -> None:
+        if not isinstance(values, list | tuple):
+            values = [values] * self.num_envs
+        for e, v in zip(self.envs, values, strict=True):
+            if isinstance(e, gym.Wrapper):
+                e.set_wrapper_attr(name, v)
+            else:
+                setattr(e, name, v)
+
+
+def make_vec(num_envs: int = 1, **kwargs: Any) -> GreenhouseVectorEnv:
+    """``vector_entry_point`` of ``GreenSpray/Greenhouse-v0``."""
+    return GreenhouseVectorEnv(num_envs, **kwargs)

@@ -1,0 +1,153 @@
+"""The native vector env: every sub-env is the single env with the same seed, bit for bit."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode
+
+import greenspray_env  # noqa: F401  (registers the ids)
+from greenspray_env import ActorEvent, ActorSpec
+from greenspray_env.vector import GreenhouseVectorEnv
+
+IDS = sorted(i for i in gym.registry if i.startswith("GreenSpray/") and i != "GreenSpray/Scenario-v0")
+CROWD = (
+    ActorSpec("person", ((12.0, 0.3), (12.0, 1.3), (12.5, 1.3), (12.5, 0.3)), 0.8, name="crosser"),
+    ActorSpec("person", ((1.0, 2.0), (1.0, 12.0)), 1.0, name="headland walker"),
+    ActorSpec("agv", ((27.0, 0.8), (5.0, 0.8)), 0.6, events=(ActorEvent(8.0, "stop"), ActorEvent(10.0, "go"))),
+)
+
+
+def _actions(n_steps, n_envs, seed=0):
+    rng = np.random.default_rng(seed)
+    a = rng.uniform(-1, 1, (n_steps, n_envs, 2)).astype(np.float32)
+    a[:, :, 0] = np.abs(a[:, :, 0]) * 0.9 + 0.1 * a[:, :, 0]  # mostly forward, so carts reach things
+    return a
+
+
+def single_trajectory(make, seed, actions):
+    """What one single env does under ``actions`` (T, 2) with NEXT_STEP autoreset, as rows."""
+    env = make()
+    obs, _ = env.reset(seed=seed)
+    rows = [("reset", obs.tobytes())]
+    ended = False
+    for a in actions:
+        if ended:
+            obs, _ = env.reset()
+            rows.append(("reset", obs.tobytes()))
+            ended = False
+            continue
+        obs, r, te, tr, info = env.step(a)
+        rows.append((obs.tobytes(), float(r), bool(te), bool(tr), bool(info["is_success"]), float(info["cost"])))
+        ended = te or tr
+    return rows
+
+
+def vector_trajectories(venv, seed, actions):
+    obs, _ = venv.reset(seed=seed)
+    n = venv.num_envs
+    rows = [[("reset", obs[i].tobytes())] for i in range(n)]
+    ended = np.zeros(n, dtype=bool)
+    for a in actions:
+        obs, r, te, tr, info = venv.step(a)
+        for i in range(n):
+            if ended[i]:
+                rows[i].append(("reset", obs[i].tobytes()))
+            else:
+                rows[i].append(
+                    (obs[i].tobytes(), float(r[i]), bool(te[i]), bool(tr[i]), bool(info["is_success"][i]),
+                     float(info["cost"][i]))
+                )
+        ended = te | tr
+    return rows
+
+
+def assert_same(single, vec, label):
+    assert len(single) == len(vec)
+    for t, (x, y) in enumerate(zip(single, vec, strict=True)):
+        assert x == y, f"{label}: first difference at step {t}"
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_every_sub_env_is_the_single_env_bit_for_bit(env_id):
+    n, steps, seed = 2, 160, 11
+    actions = _actions(steps, n)
+    venv = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point")
+    assert isinstance(venv.unwrapped, GreenhouseVectorEnv)
+    assert venv.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
+    vec = vector_trajectories(venv, seed, actions)
+    for i in range(n):
+        single = single_trajectory(lambda: gym.make(env_id), seed + i, actions[:, i])
+        assert_same(single, vec[i], f"{env_id} sub-env {i}")
+
+
+def test_bit_for_bit_through_contacts_and_long_episodes_with_actors():
+    """Contacts not ending the episode, three moving actors: the skip of pymunk is exercised both
+    ways (free space and near things), and the pose stays pymunk's."""
+    kw = {"actors": CROWD, "sim": {"terminate_on_contact": False}}
+    n, steps, seed = 4, 400, 3
+    actions = _actions(steps, n, seed=5)
+    venv = GreenhouseVectorEnv(n, max_episode_steps=300, **kw)
+    vec = vector_trajectories(venv, seed, actions)
+    for i in range(n):
+        single = single_trajectory(
+            lambda: gym.wrappers.TimeLimit(greenspray_env.GreenhouseEnv(**kw), 300), seed + i, actions[:, i]
+        )
+        assert_same(single, vec[i], f"sub-env {i}")
+    assert any(r[0] == "reset" for r in vec[0][1:])  # an episode ended and the next one ran too
+
+
+def test_lidar_noise_draws_from_each_sub_envs_generator():
+    kw = {"sensors": {"range_noise_std_m": 0.05}, "actors": CROWD[:1]}
+    actions = _actions(60, 2)
+    vec = vector_trajectories(GreenhouseVectorEnv(2, **kw), 8, actions)
+    for i in range(2):
+        single = single_trajectory(lambda: greenspray_env.GreenhouseEnv(**kw), 8 + i, actions[:, i])
+        assert_same(single, vec[i], "noise")
+
+
+def test_same_step_autoreset_gives_final_obs():
+    venv = gym.make_vec(
+        "GreenSpray/Greenhouse-v0", num_envs=2, vectorization_mode="vector_entry_point",
+        max_episode_steps=5, autoreset_mode="same_step",
+    )
+    venv.reset(seed=0)
+    for _ in range(4):
+        _, _, te, tr, info = venv.step(np.zeros((2, 2), np.float32))
+        assert not (te | tr).any() and "final_obs" not in info
+    obs, _, te, tr, info = venv.step(np.zeros((2, 2), np.float32))
+    assert tr.all() and info["_final_obs"].all()
+    first, _ = gym.make("GreenSpray/Greenhouse-v0").reset(seed=0)
+    assert not np.array_equal(info["final_obs"][0], obs[0])  # obs is the next episode's first
+
+
+def test_full_info_matches_the_single_env():
+    kw = {"actors": CROWD}
+    venv = GreenhouseVectorEnv(2, info_level="full", **kw)
+    env = greenspray_env.GreenhouseEnv(**kw)
+    venv.reset(seed=4)
+    env.reset(seed=4)
+    for a in _actions(30, 2):
+        _, _, _, _, vinfo = venv.step(a)
+        _, _, _, _, info = env.step(a[0])
+    for group in ("cart", "route", "safety", "reward_terms"):
+        for k, v in info[group].items():
+            assert vinfo[group][k][0] == v, (group, k)
+    assert vinfo["time_s"][0] == info["time_s"]
+    assert [p["track_id"] for p in vinfo["perception"][0]] == [p["track_id"] for p in info["perception"]]
+
+
+def test_bad_actions_and_arguments_are_refused():
+    venv = GreenhouseVectorEnv(2)
+    with pytest.raises(RuntimeError, match="reset"):
+        venv.step(np.zeros((2, 2)))
+    venv.reset(seed=0)
+    with pytest.raises(ValueError, match=r"shape \(2, 2\)"):
+        venv.step(np.zeros(2))
+    with pytest.raises(ValueError, match="sub-env 1"):
+        venv.step(np.array([[0.0, 0.0], [np.nan, 0.0]]))
+    with pytest.raises(ValueError, match="autoreset_mode"):
+        GreenhouseVectorEnv(2, autoreset_mode="sometimes")
+    with pytest.raises(ValueError, match="info_level"):
+        GreenhouseVectorEnv(2, info_level="all")
+    with pytest.raises(ValueError, match="num_envs"):
+        GreenhouseVectorEnv(0)
