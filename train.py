@@ -20,7 +20,7 @@ import argparse
 import json
 import sys
 
-from baselines.training import ALGOS, TrainArgs, train
+from baselines.training import ALGOS, VEC_ENV_KINDS, TrainArgs, train
 from baselines.wrappers import MIX_NAME
 
 
@@ -48,7 +48,11 @@ def parse_args(argv: list[str] | None = None) -> TrainArgs:
     ap.add_argument("--n-eval-episodes", type=int, default=d.n_eval_episodes, help="episodes per evaluation")
     ap.add_argument("--checkpoint-every", type=int, default=d.checkpoint_every, help="env steps between checkpoints")
     ap.add_argument(
-        "--vec-env", choices=("auto", "dummy", "subproc"), default=d.vec_env, help="auto: subproc when n_envs > 1"
+        "--vec-env",
+        choices=VEC_ENV_KINDS,
+        default=d.vec_env,
+        help="auto: subproc when n_envs > 1; native: every env in this process, stepped together "
+        "(greenspray_env.vector)",
     )
     ap.add_argument("--torch-threads", type=int, default=d.torch_threads, help="torch intra-op threads")
     ap.add_argument(

@@ -34,6 +34,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 
 from baselines.wrappers import MIX_NAME, EpisodeList, env_slug, eval_episodes, make_env
@@ -48,6 +49,7 @@ _META_KEYS = ("n_timesteps", "n_envs", "policy", "normalize", "env_kwargs")
 TRAIN_ONLY_ENV_KWARGS = ("balance", "random_start")
 #: env_kwargs a policy needs to see and act as in training (written beside every saved model)
 POLICY_ENV_KWARGS = ("observation", "action_mode")
+VEC_ENV_KINDS = ("auto", "dummy", "subproc", "native")
 
 
 @dataclass
@@ -66,7 +68,7 @@ class TrainArgs:
     eval_every: int = 20_000  # env steps between evaluations
     n_eval_episodes: int = 16
     checkpoint_every: int = 50_000  # env steps between checkpoints
-    vec_env: str = "auto"  # auto (subproc only where the cores allow, see make_vec_env), dummy, subproc
+    vec_env: str = "auto"  # auto (subproc only where the cores allow, see make_vec_env), dummy, subproc, native
     torch_threads: int = 1
     progress_bar: bool = True
     verbose: int = 1
@@ -141,7 +143,9 @@ def make_vec_env(
     episodes=None,
     env_kwargs: dict[str, Any] | None = None,
 ):
-    """``n_envs`` Monitor-wrapped envs, in subprocesses (``subproc``) or in this one (``dummy``).
+    """``n_envs`` Monitor-wrapped envs, in subprocesses (``subproc``) or in this one (``dummy``), or
+    the native vector env (``native``: every env in this process, stepped together by the compiled
+    kernels of ``greenspray_env.vector``, behind one ``VecMonitor`` writing ``native.monitor.csv``).
 
     ``auto``: subprocesses only where the machine has a core for every env and one for the learner
     (``os.cpu_count() > n_envs``); else all in this process. On 2 cores 8 envs in one process ran
@@ -153,10 +157,22 @@ def make_vec_env(
     """
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
-    if kind not in ("auto", "dummy", "subproc"):
-        raise ValueError(f"vec_env must be auto, dummy or subproc, got {kind!r}")
+    if kind not in VEC_ENV_KINDS:
+        raise ValueError(f"vec_env must be one of {', '.join(VEC_ENV_KINDS)}, got {kind!r}")
     if monitor_dir is not None:
         monitor_dir.mkdir(parents=True, exist_ok=True)
+    if kind == "native":
+        from stable_baselines3.common.vec_env import VecMonitor
+
+        from baselines.native_vec_env import NativeVecEnv
+
+        def one() -> gym.Env:
+            env = make_env(env_id, **dict(env_kwargs or {}))
+            return EpisodeList(env, episodes) if episodes is not None else env
+
+        keys = ("is_success", "scenario_id") if env_id == MIX_NAME else ("is_success",)
+        filename = str(monitor_dir / "native") if monitor_dir else None
+        return VecMonitor(NativeVecEnv(one, n_envs), filename=filename, info_keywords=keys)
     fns = [
         _env_fn(env_id, str(monitor_dir / str(i)) if monitor_dir else None, episodes, env_kwargs) for i in range(n_envs)
     ]

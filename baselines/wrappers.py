@@ -142,9 +142,14 @@ class ScenarioMixEnv(gym.Env):
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.active.step(action)
-        self.steps_run[self.current] += 1
+        self.count_step()
         info["scenario_id"] = self.env_ids[self.current]
         return obs, reward, terminated, truncated, info
+
+    def count_step(self) -> None:
+        """One env step of the running scenario, for ``balance="steps"``. ``step`` calls it; so does
+        the native vector env (greenspray_env.vector), which steps :attr:`active` itself."""
+        self.steps_run[self.current] += 1
 
     def render(self):
         return self.active.render()

@@ -1,17 +1,24 @@
-"""Env throughput: control steps per second and reset time, and resident memory over a long run.
+"""Env throughput: control steps per second and reset time, and resident memory over a long run;
+then the same env 16 times over: gymnasium's SyncVectorEnv against the native vector env.
 
 Setting (issue 2): no rendering, random actions, the default 64-beam lidar, three moving actors.
-Target: >= 5,000 control steps per second in one process; one env adds <= ~30 MB, and neither
-100,000 steps nor 1,000 resets make the process grow.
+Targets: >= 5,000 control steps per second in one process; one env adds <= ~30 MB, and neither
+100,000 steps nor 1,000 resets make the process grow (issue 2); reset <= 1 ms median, and the
+native vector env (``greenspray_env.vector``, 16 envs, one process) >= 4x the aggregate steps/s of
+SyncVectorEnv over the same 16 envs (issue 17). Times are wall clock and, beside them, this
+process's CPU time (``time.process_time``): on a machine other jobs share, the CPU time says what
+the code costs and the wall clock what it got.
 
-    .venv/bin/python benchmarks/env_throughput.py [--steps 100000] [--resets 1000]
+    .venv/bin/python benchmarks/env_throughput.py [--steps 100000] [--resets 1000] [--vec-steps 2000]
 """
 
 from __future__ import annotations
 
 import argparse
 import gc
+import os
 import resource
+import statistics
 import time
 
 import numpy as np
@@ -22,10 +29,7 @@ def rss_mb() -> float:
         return int(f.read().split()[1]) * resource.getpagesize() / 2**20
 
 
-def make_env():
-    import gymnasium as gym
-
-    import greenspray_env  # noqa: F401
+def env_kwargs() -> dict:
     from greenspray_env import ActorEvent, ActorSpec
 
     actors = (
@@ -33,13 +37,52 @@ def make_env():
         ActorSpec("person", ((1.0, 2.0), (1.0, 12.0)), 1.0, name="headland walker"),
         ActorSpec("agv", ((27.0, 0.8), (5.0, 0.8)), 0.6, events=(ActorEvent(8.0, "stop"), ActorEvent(10.0, "go"))),
     )
-    return gym.make("GreenSpray/Greenhouse-v0", actors=actors, sim={"terminate_on_contact": False})
+    return {"actors": actors, "sim": {"terminate_on_contact": False}}
+
+
+def make_env():
+    import gymnasium as gym
+
+    import greenspray_env  # noqa: F401
+
+    return gym.make("GreenSpray/Greenhouse-v0", **env_kwargs())
+
+
+def make_sync_env():
+    """One env as SyncVectorEnv can batch it: its ``info["contact"]`` is None until a contact and a
+    dict after, which gymnasium's info batching cannot take (it crashes), so None becomes {}."""
+    import gymnasium as gym
+
+    class ContactInfoAsDict(gym.Wrapper):
+        def step(self, action):
+            obs, r, term, trunc, info = self.env.step(action)
+            if info["contact"] is None:
+                info["contact"] = {}
+            return obs, r, term, trunc, info
+
+    return ContactInfoAsDict(make_env())
+
+
+def vector_rate(venv, n_envs: int, steps: int) -> tuple[float, float]:
+    """Aggregate control steps/s over ``steps`` vector steps (wall clock, CPU time)."""
+    venv.reset(seed=0)
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, (256, n_envs, 2)).astype(np.float32)
+    actions[..., 0] = np.abs(actions[..., 0])  # keep moving
+    for k in range(50):  # warm-up
+        venv.step(actions[k % 256])
+    t0, c0 = time.perf_counter(), time.process_time()
+    for k in range(steps):
+        venv.step(actions[k % 256])
+    return steps * n_envs / (time.perf_counter() - t0), steps * n_envs / (time.process_time() - c0)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--steps", type=int, default=100_000, help="control steps to time")
     ap.add_argument("--resets", type=int, default=1000, help="resets to time")
+    ap.add_argument("--vec-steps", type=int, default=2000, help="vector steps of the native vector env to time")
+    ap.add_argument("--num-envs", type=int, default=16, help="envs of the vector envs")
     args = ap.parse_args()
 
     import gymnasium  # noqa: F401  (import cost outside the measurement)
@@ -63,7 +106,7 @@ def main() -> None:
     for i in range(1000):  # warm-up
         env.step(actions[i % 4096])
     rss_start = rss_mb()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     episodes = 0
     for i in range(args.steps):
         _, _, term, trunc, _ = env.step(actions[i % 4096])
@@ -71,11 +114,15 @@ def main() -> None:
             env.reset()
             episodes += 1
     dt = time.perf_counter() - t0
+    cpu_dt = time.process_time() - c0
     rss_steps = rss_mb()
-    t0 = time.perf_counter()
+    reset_wall, reset_cpu = [], []
     for i in range(args.resets):
+        t0, c0 = time.perf_counter(), time.process_time()
         env.reset(seed=i)
-    reset_s = (time.perf_counter() - t0) / args.resets
+        reset_wall.append(time.perf_counter() - t0)
+        reset_cpu.append(time.process_time() - c0)
+    reset_s = statistics.median(reset_wall)
     gc.collect()
     rss_end = rss_mb()
     # growth or plateau? the allocator's high-water mark rises over the first thousand or so
@@ -91,9 +138,12 @@ def main() -> None:
         gc.collect()
         blocks.append(rss_mb())
     sps = args.steps / dt
-    print(f"control steps/s      : {sps:10.0f}   (target >= 5000: {'PASS' if sps >= 5000 else 'FAIL'}, ratio {sps / 5000:.2f})")
+    print(f"load average         : {os.getloadavg()[0]:10.2f}   ({os.cpu_count()} cores)")
+    print(f"control steps/s      : {sps:10.0f}   (target >= 5000: {'PASS' if sps >= 5000 else 'FAIL'}, ratio {sps / 5000:.2f}; "
+          f"CPU time: {args.steps / cpu_dt:.0f})")
     print(f"time per step        : {dt / args.steps * 1e6:10.1f} us  ({episodes} episodes ended inside the run)")
-    print(f"reset                : {reset_s * 1e3:10.2f} ms")
+    print(f"reset median         : {reset_s * 1e3:10.2f} ms   (target <= 1 ms: {'PASS' if reset_s <= 1e-3 else 'FAIL'}; "
+          f"CPU time {statistics.median(reset_cpu) * 1e3:.2f} ms; mean {statistics.mean(reset_wall) * 1e3:.2f} ms)")
     print(f"RSS library + kernels: {base - before_import:10.1f} MB   (import greenspray_env and the first env's JIT load, once per process)")
     print(f"RSS before env       : {base:10.1f} MB")
     print(f"RSS one env added    : {after_make - base:10.1f} MB   (target <= 30 MB)")
@@ -101,6 +151,24 @@ def main() -> None:
     print(f"RSS {args.resets} resets     : {rss_steps:7.1f} -> {rss_end:7.1f} MB  (growth {rss_end - rss_steps:+.1f} MB)")
     print(f"RSS after 4 more blocks of {args.resets} resets + {args.steps // 10} steps: "
           + " -> ".join(f"{b:.1f}" for b in blocks) + f" MB (first to last block: {blocks[-1] - blocks[0]:+.1f} MB)")
+
+    import gymnasium as gym
+
+    from greenspray_env.vector import GreenhouseVectorEnv
+
+    n = args.num_envs
+    sync = gym.vector.SyncVectorEnv([make_sync_env for _ in range(n)])
+    native = GreenhouseVectorEnv(n, max_episode_steps=1000, **env_kwargs())
+    # the SyncVectorEnv is timed over fewer vector steps (it is the slow one); both see the same actions
+    sync_wall, sync_cpu = vector_rate(sync, n, max(50, args.vec_steps // 5))
+    nat_wall, nat_cpu = vector_rate(native, n, args.vec_steps)
+    counts = native.step_counts
+    ratio, ratio_cpu = nat_wall / sync_wall, nat_cpu / sync_cpu
+    print(f"SyncVectorEnv N={n}  : {sync_wall:10.0f} steps/s aggregate  ({sync_wall / sps:.2f}x one env; CPU time {sync_cpu:.0f})")
+    print(f"native vector N={n}  : {nat_wall:10.0f} steps/s aggregate  ({nat_wall / sps:.2f}x one env; CPU time {nat_cpu:.0f}; "
+          f"{counts['coasted']} of {sum(counts.values())} sub-env steps without pymunk)")
+    print(f"native / Sync        : {ratio:10.2f}x   (target >= 4: {'PASS' if ratio >= 4 else 'FAIL'}; CPU time {ratio_cpu:.2f}x)")
+    print(f"load average after   : {os.getloadavg()[0]:10.2f}")
 
 
 if __name__ == "__main__":

@@ -13,8 +13,14 @@ then PPO (the mix's hyperparameters, n_envs 2, SubprocVecEnv and DummyVecEnv) an
 few thousand steps, which adds the policy's forward passes and the gradient updates. The numbers
 depend on what else runs on the cores; the script prints the load average beside them.
 
+Then (issue 17) PPO on the native vector env (``train.py --vec-env native``: every env in this
+process, stepped together by ``greenspray_env.vector``) against 8 DummyVecEnv envs, the same
+hyperparameters but ``n_envs``; target >= 2x the training steps/s. Each is timed over whole
+rollouts (a multiple of ``n_steps x n_envs``), wall clock and this process's CPU time.
+
     .venv/bin/python benchmarks/training_throughput.py [--env mix] [--steps 6000] [--learn-steps 8192]
     .venv/bin/python benchmarks/training_throughput.py --compare-only --learn-steps 8192 --repeats 3
+    .venv/bin/python benchmarks/training_throughput.py --native-only [--native-envs 8,16]
 """
 
 from __future__ import annotations
@@ -45,10 +51,19 @@ def vec_env_rate(env_id: str, kind: str, n_envs: int, steps: int) -> float:
 
 
 def learn_rate(env_id: str, algo: str, learn_steps: int, kind: str = "auto") -> tuple[float, int]:
+    """Training steps/s (wall clock) and the envs used (the hyperparameter file's)."""
+    wall, _, n = learn_rates(env_id, algo, learn_steps, kind)
+    return wall, n
+
+
+def learn_rates(
+    env_id: str, algo: str, learn_steps: int, kind: str = "auto", n_envs: int | None = None
+) -> tuple[float, float, int]:
+    """Training steps/s by the wall clock and by this process's CPU time, and the envs used."""
     from baselines.training import _META_KEYS, _normalize, _policy_kwargs, algo_class, load_hyperparams, make_vec_env
 
     hp = load_hyperparams(algo, env_id)
-    n_envs = int(hp["n_envs"])
+    n_envs = int(n_envs or hp["n_envs"])
     venv = make_vec_env(env_id, n_envs, kind, env_kwargs=hp.get("env_kwargs"))
     venv = _normalize(venv, hp.get("normalize"), hp.get("gamma", 0.99), True)
     kw = {k: v for k, v in hp.items() if k not in _META_KEYS}
@@ -56,11 +71,28 @@ def learn_rate(env_id: str, algo: str, learn_steps: int, kind: str = "auto") -> 
     if algo != "ppo":
         kw["learning_starts"] = min(int(kw.get("learning_starts", 100)), learn_steps // 4)
     model = algo_class(algo)(hp.get("policy", "MlpPolicy"), venv, device="cpu", verbose=0, seed=0, **kw)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     model.learn(learn_steps)
-    dt = time.perf_counter() - t0
+    dt, cpu = time.perf_counter() - t0, time.process_time() - c0
     venv.close()
-    return model.num_timesteps / dt, n_envs
+    return model.num_timesteps / dt, model.num_timesteps / cpu, n_envs
+
+
+def ppo_native_vs_dummy(env_id: str, learn_steps: int, native_envs: list[int]) -> None:
+    """PPO training steps/s: DummyVecEnv with 8 envs against the native vector env."""
+    from baselines.training import load_hyperparams
+
+    n_steps = int(load_hyperparams("ppo", env_id).get("n_steps", 2048))
+    print(f"\n| PPO ({env_id}) | n envs | training steps/s | CPU-time steps/s | vs DummyVecEnv 8 |")
+    print("| --- | --- | --- | --- | --- |")
+    base = None
+    for kind, n in [("dummy", 8)] + [("native", k) for k in native_envs]:
+        rollout = n_steps * n
+        steps = max(1, -(-learn_steps // rollout)) * rollout  # whole rollouts
+        wall, cpu, _ = learn_rates(env_id, "ppo", steps, kind, n)
+        base = base or (wall, cpu)
+        print(f"| {kind} | {n} | {wall:,.0f} | {cpu:,.0f} | {wall / base[0]:.2f}x (CPU time {cpu / base[1]:.2f}x) |",
+              flush=True)
 
 
 def ppo_session(hyperparams: str | None, kind: str, env_id: str = "mix", **override):
@@ -140,18 +172,25 @@ def main() -> None:
     ap.add_argument("--torch-threads", type=int, default=1, help="torch intra-op threads (train.py's default: 1)")
     ap.add_argument("--repeats", type=int, default=3, help="timed runs per setting in the new-against-old comparison")
     ap.add_argument("--compare-only", action="store_true", help="only the new-against-old comparison")
+    ap.add_argument("--native-envs", default="8,16", help="n envs of the native vector env runs ('' for none)")
+    ap.add_argument("--native-only", action="store_true", help="only the PPO native-vs-DummyVecEnv table")
     args = ap.parse_args()
 
     import torch
 
     torch.set_num_threads(args.torch_threads)
     print(f"env {args.env}; {os.cpu_count()} cores; load average before: {os.getloadavg()[0]:.2f}")
+    native_envs = [int(k) for k in args.native_envs.split(",") if k]
+    if args.native_only:
+        ppo_native_vs_dummy(args.env, args.learn_steps, native_envs)
+        print(f"\nload average after: {os.getloadavg()[0]:.2f}")
+        return
     compare_defaults(args.learn_steps, args.repeats)
     if args.compare_only:
         return
     print("| vec env | n envs | env steps/s |")
     print("| --- | --- | --- |")
-    for kind in ("dummy", "subproc"):
+    for kind in ("dummy", "subproc", "native"):
         for n in (1, 2):
             print(f"| {kind} | {n} | {vec_env_rate(args.env, kind, n, args.steps):,.0f} |", flush=True)
     algos = [a for a in args.algos.split(",") if a]
@@ -162,6 +201,8 @@ def main() -> None:
             for kind in ("subproc", "dummy") if algo == "ppo" else ("dummy",):
                 rate, n = learn_rate(args.env, algo, args.learn_steps, kind)
                 print(f"| {algo} | {n} | {kind} | {rate:,.0f} |", flush=True)
+    if native_envs:
+        ppo_native_vs_dummy(args.env, args.learn_steps, native_envs)
     print(f"\nload average after: {os.getloadavg()[0]:.2f}")
 
 

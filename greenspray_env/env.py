@@ -389,7 +389,7 @@ class GreenhouseEnv(gym.Env):
             x, y, h = self._route_start_pose(ep, options["route_start"])
         self._cart = Cart(self.cart_config, x, y, h, ep.start_speed_mps)
         self._actors = make_actors(ep.actors)
-        self.world = World(ep.layout, self._cart, self._actors)
+        self.world = World(ep.layout, self._cart, self._actors, previous=self.world)
         segs, kinds = self.world.static_segments()
         self._lidar = Lidar(self.sensor_config, segs)
         self._monitor = SafetyMonitor(

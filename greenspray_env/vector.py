@@ -16,14 +16,16 @@ step of all N is
 
 Every sub-env's trajectory (observations, rewards, terminations, truncations) is the single env's
 with the same seed, bit for bit; ``tests/env/test_vector.py`` checks it on every registered id.
-A sub-env whose env is not the plain ``GreenhouseEnv`` behind ``TimeLimit``/``OrderEnforcing``/
-``PassiveEnvChecker`` (or the scenario mix's choice of one) is stepped by its own ``step()``
-instead, so it stays right, only slower.
+A sub-env whose env is not the plain ``GreenhouseEnv`` behind ``TimeLimit``, ``OrderEnforcing``,
+``PassiveEnvChecker`` and wrappers that leave ``step()`` alone (or the scenario mix's choice of
+one) is stepped by its own ``step()`` instead, so it stays right, only slower.
 
 Autoreset: Gymnasium 1.x's ``AutoresetMode.NEXT_STEP`` by default (``metadata["autoreset_mode"]``):
 the step after a sub-env's episode ends resets it, returns its first observation with reward 0
 and ignores its action. ``autoreset_mode="same_step"`` resets it in the step that ends the
-episode and puts the last observation in ``info["final_obs"]`` (what SB3's ``VecEnv`` expects; the
+episode and puts the last observation in ``info["final_obs"]`` and ``is_success``, ``cost``,
+``contact`` (and, on the training mix, ``scenario_id``) of the last step in ``info["final_info"]``
+(what SB3's ``VecEnv`` expects; the
 adapter ``baselines.native_vec_env.NativeVecEnv`` uses it).
 
 ``info``: ``info_level="minimal"`` (default) gives batched arrays ``is_success``, ``cost`` and
@@ -44,37 +46,41 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from greenspray_env import vector_kernels as K
+from greenspray_env.actions import speed_to_accel_action
 from greenspray_env.actors import update_actor_table
-from greenspray_env.env import GreenhouseEnv
+from greenspray_env.env import GreenhouseEnv, RewardConfig
 from greenspray_env.sensors import perceive
 
 _PASSIVE_WRAPPERS = (gym.wrappers.OrderEnforcing, gym.wrappers.PassiveEnvChecker)
 _AUTORESET = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
 
 
-def _core(env: gym.Env) -> tuple[GreenhouseEnv | None, int | None]:
-    """The ``GreenhouseEnv`` a sub-env steps this episode and its time limit, or ``(None, None)``
-    when something between them would change a step (then the sub-env's own ``step()`` runs)."""
+def _core(env: gym.Env) -> tuple[GreenhouseEnv | None, int | None, list[Callable[[], None]]]:
+    """The ``GreenhouseEnv`` a sub-env steps this episode, its time limit and what must hear of each
+    step; ``(None, None, [])`` when something between them would change a step (then the sub-env's
+    own ``step()`` runs). An env that hands its steps to an env ``active`` and counts them with
+    ``count_step()`` (the training mix, ``baselines.wrappers.ScenarioMixEnv``) is seen through."""
     limit = None
+    counters: list[Callable[[], None]] = []
     e = env
     while True:
         if type(e) is GreenhouseEnv:
-            return e, limit
+            return e, limit, counters
         if isinstance(e, gym.wrappers.TimeLimit):
             limit = e._max_episode_steps if limit is None else min(limit, e._max_episode_steps)
             e = e.env
-        elif isinstance(e, _PASSIVE_WRAPPERS):
-            e = e.env
-        elif hasattr(e, "active") and hasattr(e, "env_ids") and type(e).step.__qualname__ == "ScenarioMixEnv.step":
-            e = e.active  # the training mix: one scenario env per episode
+        elif isinstance(e, _PASSIVE_WRAPPERS) or (isinstance(e, gym.Wrapper) and type(e).step is gym.Wrapper.step):
+            e = e.env  # a wrapper that leaves step() alone (e.g. one that only chooses resets)
+        elif hasattr(e, "active") and callable(getattr(e, "count_step", None)):
+            counters.append(e.count_step)  # the training mix: one scenario env per episode, steps counted
+            e = e.active
         else:
-            return None, None
+            return None, None, []
 
 
 def _fast_ok(core: GreenhouseEnv) -> bool:
-    """Whether the kernels compute exactly what this env's step does (its default observation,
-    action and reward; rendering to a window is left to the env's own step)."""
-    return core.render_mode != "human" and core._n_obs == core.sensor_config.n_beams + 10
+    """Whether the kernels may step this env (rendering to a window is left to its own step)."""
+    return core.render_mode != "human" and core._n_base == core.sensor_config.n_beams + 10
 
 
 class GreenhouseVectorEnv(VectorEnv):
@@ -132,6 +138,7 @@ class GreenhouseVectorEnv(VectorEnv):
         self._obs = np.zeros((n,) + self.single_observation_space.shape, dtype=np.float32)
         self._cores: list[GreenhouseEnv | None] = [None] * n
         self._limits: list[int | None] = [None] * n
+        self._counters: list[list[Callable[[], None]]] = [[] for _ in range(n)]
         self._fast = np.zeros(n, dtype=bool)
         self._clear = np.full(n, -1.0)  # clearance at the start of the next step (-1: unknown, use pymunk)
         self._contact_code = np.full(n, -1, dtype=np.int64)
@@ -142,12 +149,13 @@ class GreenhouseVectorEnv(VectorEnv):
         #: sub-env steps so far: by the kernels with pymunk, by the kernels without it (no contact
         #: could begin), by the sub-env's own step()
         self.step_counts = {"pymunk": 0, "coasted": 0, "own_step": 0}
+        self._stalled = np.zeros(n, dtype=bool)
 
     # ------------------------------------------------------------------ per-episode bookkeeping
     def _adopt(self, i: int) -> None:
         """After sub-env ``i`` reset: find what it steps this episode and whether the kernels may."""
-        core, limit = _core(self.envs[i])
-        self._cores[i], self._limits[i] = core, limit
+        core, limit, counters = _core(self.envs[i])
+        self._cores[i], self._limits[i], self._counters[i] = core, limit, counters
         self._fast[i] = core is not None and _fast_ok(core) and self._same_config(core)
         self._clear[i] = -1.0
         self._contact_code[i] = -1
@@ -178,11 +186,9 @@ class GreenhouseVectorEnv(VectorEnv):
             ],
             dtype=float,
         )
-        self._reward_w = np.array(
-            [rc.progress_per_m, rc.goal, rc.contact, rc.safety_zone, rc.violation, rc.lateral_per_m2,
-             rc.harsh_accel, rc.harsh_steer, rc.time],
-            dtype=float,
-        )
+        names = ("progress_per_m", "goal", "contact", "safety_zone", "violation", "lateral_per_m2", "harsh_accel",
+                 "harsh_steer", "time")  # RewardConfig's (a criteria reward is the env's own, in Python)
+        self._reward_w = np.array([getattr(rc, k, 0.0) if isinstance(rc, RewardConfig) else 0.0 for k in names])
         self._cart_consts = (
             cfg.wheelbase_m, cfg.max_steer_rad, cfg.max_steer_rate_radps, cfg.max_accel_mps2,
             cfg.emergency_brake_mps2, cfg.max_speed_mps,
@@ -234,7 +240,7 @@ class GreenhouseVectorEnv(VectorEnv):
 
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None):
-        super().reset(seed=seed)
+        super().reset(seed=int(seed) if isinstance(seed, int | np.integer) else None)
         n = self.num_envs
         if seed is None:
             seeds: list[int | None] = [None] * n
@@ -279,6 +285,7 @@ class GreenhouseVectorEnv(VectorEnv):
         contact = np.zeros(n, dtype=bool)
         full = self.info_level == "full"
         infos: dict[str, Any] = {}
+        self._stalled = np.zeros(n, dtype=bool)
         reset_now = self._ended.copy() if self.autoreset_mode == AutoresetMode.NEXT_STEP else np.zeros(n, dtype=bool)
         for i in np.flatnonzero(reset_now):
             obs, info = self.envs[i].reset()
@@ -297,18 +304,27 @@ class GreenhouseVectorEnv(VectorEnv):
             success[i], cost[i], contact[i] = bool(info.get("is_success", False)), info.get("cost", 0.0), bool(
                 info.get("contact")
             )
+            self._stalled[i] = bool(info.get("stalled", False))
             if full:
                 infos = self._add_info(infos, info, i)
         ended = step_mask & (term | trunc)
         self._ended = ended
         if self.autoreset_mode == AutoresetMode.SAME_STEP and ended.any():
             final_obs = np.full(n, None, dtype=object)
+            final_info = np.full(n, None, dtype=object)
             for i in np.flatnonzero(ended):
                 final_obs[i] = self._obs[i].copy()
+                final_info[i] = {"is_success": bool(success[i]), "cost": float(cost[i]), "contact": bool(contact[i])}
+                if self._stalled[i]:  # the criteria reward's stall truncation (reward.py)
+                    final_info[i]["stalled"] = True
+                sub = self.envs[i]
+                if hasattr(sub, "env_ids") and hasattr(sub, "current"):  # the training mix: which scenario ended
+                    final_info[i]["scenario_id"] = sub.env_ids[sub.current]
                 obs, _ = self.envs[i].reset()
                 self._obs[i] = obs
                 self._adopt(i)
             infos["final_obs"], infos["_final_obs"] = final_obs, ended.copy()
+            infos["final_info"], infos["_final_info"] = final_info, ended.copy()
             self._ended = np.zeros(n, dtype=bool)
         infos["is_success"], infos["_is_success"] = success, step_mask
         infos["cost"], infos["_cost"] = cost, step_mask
@@ -328,10 +344,7 @@ class GreenhouseVectorEnv(VectorEnv):
         m = len(idx)
         state = np.array([(c.x, c.y, c.heading, c.speed, c.steer, c.odometer_m) for c in carts])
         prev = np.array([(e._route_idx, e._s, e._prev_accel, e._cart.steer) for e in cores])
-        u = np.clip(a[idx], -1.0, 1.0)
-        cmds = np.empty((m, 2))
-        cmds[:, 0] = u[:, 0] * np.where(u[:, 0] >= 0.0, accel_max, brake_max)  # cart.action_to_controls
-        cmds[:, 1] = u[:, 1] * steer_max
+        cmds = self._commands(cores, a[idx], sim.dt_control_s)
         starts = [w.advance_scripts(span) for w in worlds]
         moving = [(ac.x, ac.y, ac.heading, ac.vx, ac.vy) for w in worlds for ac in w.actors]
         if moving and len(moving) == len(self._acts):  # every actor table at once (world.actor_table are views)
@@ -365,6 +378,7 @@ class GreenhouseVectorEnv(VectorEnv):
         s_l = out[:, K.OUT_S].tolist()
         i_l = out[:, K.OUT_IDX].astype(np.int64).tolist()
         near_l = out[:, K.OUT_NEAR_GOAL].tolist()
+        s_before = prev[:, 1].tolist()
         goal_max = sim.goal_max_offset_m
         limits = self._limits
         render = self.render_mode is not None
@@ -373,15 +387,17 @@ class GreenhouseVectorEnv(VectorEnv):
             core._route_idx, core._s = i_l[j], s_l[j]
             core._prev_accel = c.accel
             core._steps += 1
-            if near_l[j] > 0.0:  # GreenhouseEnv._arrived, in Python (its math.hypot is Python's own)
-                gx, gy = core._route.goal_xy
-                if math.hypot(c.x - gx, c.y - gy) <= goal_max:
-                    success[e] = term[e] = True
-                    terms[j, 1] = core.reward_config.goal
-                    total = 0
-                    for v in terms[j].tolist():
-                        total = total + v
-                    rewards[e] = total
+            for count in self._counters[e]:
+                count()
+            if near_l[j] > 0.0 and self._arrived(core, goal_max):
+                success[e] = term[e] = True
+                terms[j, 1] = getattr(core.reward_config, "goal", 0.0)
+                total = 0
+                for v in terms[j].tolist():  # GreenhouseEnv.step's float(sum(terms.values()))
+                    total = total + v
+                rewards[e] = total
+            if core._blocks.size or core._criteria is not None:
+                self._own_extras(core, e, out[j].tolist(), s_before[j], rewards, term, trunc, success, new_contact[j])
             limit = limits[e]
             if limit is not None and core._steps >= limit:
                 trunc[e] = True
@@ -389,6 +405,53 @@ class GreenhouseVectorEnv(VectorEnv):
                 core._last_scan = self._obs[e, : len(self._angles)].astype(float) * self._params[0]
         if infos is not None:
             self._full_info(idx, out, terms, infos)
+
+    @staticmethod
+    def _arrived(core: GreenhouseEnv, goal_max: float) -> bool:
+        """The second half of ``GreenhouseEnv._arrived`` (the kernel did the first), in Python: its
+        ``math.hypot`` is Python's own algorithm, not libm's."""
+        gx, gy = core._route.goal_xy
+        c = core._cart
+        return math.hypot(c.x - gx, c.y - gy) <= goal_max
+
+    def _commands(self, cores, actions, dtc) -> np.ndarray:
+        """(m, 2) acceleration commands and steering targets from the actions, as ``step`` maps them:
+        clipped to [-1, 1], a speed setpoint turned into its acceleration action (actions.py) where
+        the env's action_mode is ``speed``, then ``cart.action_to_controls``."""
+        _, steer_max, _, accel_max, brake_max, _, _ = self._cart_consts
+        u = np.clip(actions, -1.0, 1.0)
+        ua, us = u[:, 0].tolist(), u[:, 1].tolist()
+        for j, core in enumerate(cores):
+            core._prev_action = (ua[j], us[j])
+            if core.action_mode == "speed":
+                ua[j] = speed_to_accel_action(ua[j], core._cart.speed, core.cart_config, dtc)
+        u[:, 0] = ua
+        cmds = np.empty(u.shape)
+        cmds[:, 0] = u[:, 0] * np.where(u[:, 0] >= 0.0, accel_max, brake_max)
+        cmds[:, 1] = u[:, 1] * steer_max
+        return cmds
+
+    def _own_extras(self, core, e, o, s_before, rewards, term, trunc, success, contact) -> None:
+        """What the env's own modules add to a step, called as its step calls them: the extra
+        observation blocks (observation.py) and the criteria reward (reward.py)."""
+        c = core._cart
+        if core._blocks.size:
+            cart = {"x_m": c.x, "y_m": c.y, "heading_rad": (c.heading + math.pi) % (2 * math.pi) - math.pi,
+                    "speed_mps": c.speed, "steer_rad": c.steer, "accel_mps2": c.accel, "odometer_m": c.odometer_m}
+            perception = perceive(core.sensor_config, core._lidar.mount(c.x, c.y, c.heading), core._actors)
+            core._blocks.fill(self._obs[e, core._n_base :], cart, core._s, perception, core._prev_action)
+        if core._criteria is not None:
+            gap = o[K.OUT_LONG]
+            terms = core._criteria.terms(
+                core._s - s_before, c.speed, core.episode.cruise_speed_mps, o[K.OUT_LATERAL], gap, o[K.OUT_COST],
+                o[K.OUT_JERK], o[K.OUT_STEER_RATE], bool(success[e]), bool(contact),
+            )  # fmt: skip
+            rewards[e] = float(sum(terms.values()))
+            terminated = bool(success[e]) or (bool(contact) and core.sim_config.terminate_on_contact)
+            term[e] = terminated
+            if not terminated and core._criteria.stalled(c.speed, gap):
+                trunc[e] = True
+                self._stalled[e] = True
 
     def _move(self, idx, cores, worlds, starts, rows, skip, pose, nsub, dt, stop) -> np.ndarray:
         """Each cart over its substeps: coasted where no contact can begin, else through pymunk.

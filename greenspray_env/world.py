@@ -1,13 +1,15 @@
 """The pymunk world: static geometry of a layout, the cart, the actors, and contact events.
 
-A fresh ``pymunk.Space`` is built for every episode; what does not change between episodes of one
-layout (the obstacles' corners, the static edges the lidar and the gaps use, their classes) is
-computed once per layout by :func:`static_geometry` and reused. The cart is a dynamic body whose velocity the
-kinematic model sets each substep; actors are kinematic bodies moved by their scripts; beds,
-pillars, clutter and walls are static shapes. A contact begin-callback records each new contact
-as a :class:`Contact` (what the cart touched, and when) and disables the collision response, so
-the kinematic model stays the single source of the cart's motion. ``step()`` of the env turns the
-recorded events into termination and reward; the callback itself decides nothing.
+What does not change between episodes of one layout is built once: the obstacles' corners, the
+static edges the lidar and the gaps use and their classes (:func:`static_geometry`, per layout),
+and the ``pymunk.Space`` with its static shapes, which the next episode's world takes over from
+the last one's (``World(..., previous=...)``), its cart and actors replaced. The cart is a
+dynamic body whose velocity the kinematic model sets each substep; actors are kinematic bodies
+moved by their scripts; beds, pillars, clutter and walls are static shapes. A contact
+begin-callback records each new contact as a :class:`Contact` (what the cart touched, and when)
+and disables the collision response, so the kinematic model stays the single source of the
+cart's motion. ``step()`` of the env turns the recorded events into termination and reward; the
+callback itself decides nothing.
 """
 
 from __future__ import annotations
@@ -87,31 +89,43 @@ class Contact:
 class World:
     """Owns the space and everything in it; advanced by :meth:`step` in fixed substeps."""
 
-    def __init__(self, layout: Layout, cart: Cart, actors: Sequence[Actor]) -> None:
+    def __init__(self, layout: Layout, cart: Cart, actors: Sequence[Actor], previous: World | None = None) -> None:
+        """``previous``: the world of the episode before; when it has the same layout its space
+        and static shapes are taken over (its cart and actors are removed from it), which saves
+        most of a reset. ``previous`` must not be stepped afterwards."""
         self.layout = layout
-        self.space = pymunk.Space()
-        self.space.gravity = (0.0, 0.0)
         self.cart = cart
         self.actors = list(actors)
         self.time_s = 0.0
         self._substeps = 0
         self.contacts: list[Contact] = []
-        self._labels: dict[pymunk.Shape, tuple[str, str]] = {}
         self.geometry = geom = static_geometry(layout)
-        static = self.space.static_body
-        for kind, name, corners in geom.obstacles:
-            shape = pymunk.Poly(static, corners)
-            shape.collision_type = STATIC_COLLISION_TYPES[kind]
-            self.space.add(shape)
-            self._labels[shape] = (kind, name)
-        for i, (p0, p1) in enumerate(geom.walls):
-            shape = pymunk.Segment(static, p0, p1, 0.0)
-            shape.collision_type = STATIC_COLLISION_TYPES["wall"]
-            self.space.add(shape)
-            self._labels[shape] = ("wall", f"wall{i}")
+        if previous is not None and previous.layout is layout and previous.space is not None:
+            self.space = previous.space
+            self.space.remove(*previous._moving)
+            previous.space = None
+            self._static_labels = previous._static_labels
+        else:
+            self.space = pymunk.Space()
+            self.space.gravity = (0.0, 0.0)
+            self._static_labels = {}
+            static = self.space.static_body
+            for kind, name, corners in geom.obstacles:
+                shape = pymunk.Poly(static, corners)
+                shape.collision_type = STATIC_COLLISION_TYPES[kind]
+                self.space.add(shape)
+                self._static_labels[shape] = (kind, name)
+            for i, (p0, p1) in enumerate(geom.walls):
+                shape = pymunk.Segment(static, p0, p1, 0.0)
+                shape.collision_type = STATIC_COLLISION_TYPES["wall"]
+                self.space.add(shape)
+                self._static_labels[shape] = ("wall", f"wall{i}")
+        self._labels: dict[pymunk.Shape, tuple[str, str]] = dict(self._static_labels)
         cart.add_to(self.space)
+        self._moving: list = [cart.body, cart.shape]
         for a in self.actors:
             a.add_to(self.space)
+            self._moving += [a.body, a.shape]
             self._labels[a.shape] = (a.kind, a.spec.name or f"{a.kind}{a.track_id}")
         self.space.on_collision(CART_COLLISION_TYPE, None, begin=self._on_begin)
         #: the actors' poses, velocities and footprints as one float table (``actors.A_*``), for

@@ -80,6 +80,32 @@ def test_every_sub_env_is_the_single_env_bit_for_bit(env_id):
         assert_same(single, vec[i], f"{env_id} sub-env {i}")
 
 
+TRAINING_OPTIONS = {  # the PPO mix recipe's env options (baselines/hyperparams/ppo.yaml)
+    "action_mode": "speed",
+    "observation": {"blocks": ["lookahead", "objects", "prev_action", "cruise"]},
+    "reward_mode": "criteria",
+    "reward": {"stall_truncate_s": 3.0},
+    "info_level": "minimal",
+}
+
+
+@pytest.mark.parametrize("env_id", ["GreenSpray/Oncoming-v0", "GreenSpray/Route-v0"])
+def test_bit_for_bit_with_the_training_options(env_id):
+    """Speed actions, observation blocks, the criteria reward and its stall truncation: the vector
+    env calls the env's own modules for them, so the numbers stay the single env's."""
+    n, steps, seed = 2, 160, 21
+    actions = _actions(steps, n, seed=2)
+    actions[5:60, :, 0] = -1.0  # stand still for a while: on the route the stall clock runs out
+    venv = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", **TRAINING_OPTIONS)
+    vec = vector_trajectories(venv, seed, actions)
+    assert venv.unwrapped.step_counts["own_step"] == 0
+    if env_id == "GreenSpray/Route-v0":
+        assert any(r[3] for r in vec[0] if r[0] != "reset")  # truncated by the stall clock
+    for i in range(n):
+        single = single_trajectory(lambda: gym.make(env_id, **TRAINING_OPTIONS), seed + i, actions[:, i])
+        assert_same(single, vec[i], f"{env_id} sub-env {i}")
+
+
 def test_bit_for_bit_through_contacts_and_long_episodes_with_actors():
     """Contacts not ending the episode, three moving actors: the skip of pymunk is exercised both
     ways (free space and near things), and the pose stays pymunk's."""

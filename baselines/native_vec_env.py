@@ -1,0 +1,92 @@
+"""An SB3 ``VecEnv`` over the native vector env (``greenspray_env.vector.GreenhouseVectorEnv``).
+
+``train.py --vec-env native`` trains on it: all ``n_envs`` carts in this process, stepped together
+by the compiled kernels, with what ``DummyVecEnv`` of ``Monitor``-wrapped envs gives SB3: ``dones``
+that reset the sub-env in the same step, ``terminal_observation`` and ``TimeLimit.truncated`` in
+the ended sub-env's info (with ``is_success``, and ``scenario_id`` on the mix), seeds ``seed + i``
+at the next reset after :meth:`seed`. Each sub-env's trajectory is the one ``DummyVecEnv`` gives
+(``tests/baselines/test_native_vec_env.py``). Episode statistics and the monitor file come from
+SB3's ``VecMonitor`` around it (:func:`baselines.training.make_vec_env` adds it).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
+
+from greenspray_env.vector import GreenhouseVectorEnv
+
+
+class NativeVecEnv(VecEnv):
+    """``n_envs`` sub-envs made by ``env_fn`` (e.g. ``lambda: baselines.wrappers.make_env("mix")``),
+    stepped by one :class:`GreenhouseVectorEnv` in same-step autoreset mode."""
+
+    def __init__(self, env_fn: Callable[[], gym.Env], n_envs: int) -> None:
+        self.venv = GreenhouseVectorEnv(n_envs, env_fn=env_fn, autoreset_mode="same_step")
+        super().__init__(n_envs, self.venv.single_observation_space, self.venv.single_action_space)
+        self._actions: np.ndarray | None = None
+
+    @property
+    def envs(self) -> list[gym.Env]:
+        return self.venv.envs
+
+    def reset(self):
+        opts = [dict(o) if o else None for o in self._options]
+        if any(o != opts[0] for o in opts):
+            raise ValueError("NativeVecEnv resets every sub-env with the same options; got different ones per env")
+        obs, _ = self.venv.reset(seed=list(self._seeds), options=opts[0])
+        self._reset_seeds()
+        self._reset_options()
+        self.reset_infos = [{} for _ in range(self.num_envs)]
+        return obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = np.asarray(actions)
+
+    def step_wait(self):
+        obs, rewards, term, trunc, info = self.venv.step(self._actions)
+        dones = term | trunc
+        infos: list[dict[str, Any]] = [{"TimeLimit.truncated": False} for _ in range(self.num_envs)]
+        for i in np.flatnonzero(dones):
+            d = infos[i]
+            d["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
+            d["terminal_observation"] = info["final_obs"][i]
+            d.update(info["final_info"][i])
+        return obs, rewards.astype(np.float32), dones, infos
+
+    def close(self) -> None:
+        self.venv.close()
+
+    # ------------------------------------------------------------------ per-env access
+    def _targets(self, indices: VecEnvIndices) -> list[gym.Env]:
+        return [self.venv.envs[i] for i in self._get_indices(indices)]
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        return [e.get_wrapper_attr(attr_name) if isinstance(e, gym.Wrapper) else getattr(e, attr_name)
+                for e in self._targets(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        for e in self._targets(indices):
+            if isinstance(e, gym.Wrapper):
+                e.set_wrapper_attr(attr_name, value)
+            else:
+                setattr(e, attr_name, value)
+
+    def env_method(self, method_name: str, *method_args, indices: VecEnvIndices = None, **method_kwargs) -> list[Any]:
+        out = []
+        for e in self._targets(indices):
+            f = e.get_wrapper_attr(method_name) if isinstance(e, gym.Wrapper) else getattr(e, method_name)
+            out.append(f(*method_args, **method_kwargs))
+        return out
+
+    def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None) -> list[bool]:
+        from stable_baselines3.common import env_util
+
+        return [env_util.is_wrapped(e, wrapper_class) for e in self._targets(indices)]
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        return [e.render() for e in self.venv.envs]

@@ -1,0 +1,59 @@
+"""What a reset reuses (static geometry per layout, the space of the last episode) changes nothing."""
+
+import gymnasium as gym
+import numpy as np
+
+import greenspray_env  # noqa: F401
+from greenspray_env import ActorEvent, ActorSpec, GreenhouseEnv, build_layout
+from greenspray_env.layout import Box
+from greenspray_env.world import static_geometry
+
+ACTORS = (
+    ActorSpec("person", ((12.0, 0.3), (12.0, 1.3), (12.5, 1.3), (12.5, 0.3)), 0.8, name="crosser"),
+    ActorSpec("agv", ((27.0, 0.8), (5.0, 0.8)), 0.6, events=(ActorEvent(8.0, "stop"), ActorEvent(10.0, "go"))),
+)
+
+
+def episode(env, seed, n=250):
+    rng = np.random.default_rng(seed)
+    obs, _ = env.reset(seed=seed)
+    out = [obs.tobytes()]
+    for _ in range(n):
+        a = rng.uniform(-1, 1, 2).astype(np.float32)
+        a[0] = abs(a[0])
+        obs, r, te, tr, info = env.step(a)
+        out.append((obs.tobytes(), r, te, tr, repr(info["contact"]), repr(sorted(info["safety"].items()))))
+        if te or tr:
+            break
+    return out
+
+
+def test_a_reset_after_other_episodes_gives_the_fresh_env_episode():
+    kw = {"actors": ACTORS, "sim": {"terminate_on_contact": False}}
+    used = GreenhouseEnv(**kw)
+    for s in (5, 6, 7):
+        episode(used, s)  # episodes with contacts: the space keeps cached arbiters of the old carts
+    space = used.world.space
+    again = episode(used, 9)
+    assert used.world.space is space  # the space and its static shapes were taken over
+    assert again == episode(GreenhouseEnv(**kw), 9)
+
+
+def test_scenario_episodes_are_the_same_after_reuse():
+    a = gym.make("GreenSpray/Oncoming-v0")
+    for s in (1, 2):
+        episode(a, s, 100)
+    assert episode(a, 3, 150) == episode(gym.make("GreenSpray/Oncoming-v0"), 3, 150)
+
+
+def test_static_geometry_is_cached_per_layout_object_and_matches_the_layout():
+    lay = build_layout(n_beds=2, clutter=(Box(2.0, 5.0, 0.5, 0.5, 0.3, name="crate"),))
+    g = static_geometry(lay)
+    assert static_geometry(lay) is g
+    assert g.kinds.count("wall") == 4 and g.kinds.count("clutter") == 4
+    assert len(g.segments) == 4 * len(lay.obstacles()) + 4
+    for (kind, name, corners), (k2, b) in zip(g.obstacles, lay.obstacles(), strict=True):
+        assert (kind, name) == (k2, b.name)
+        assert np.allclose(corners, list(b.polygon().exterior.coords)[:4])
+    other = build_layout(n_beds=3)
+    assert static_geometry(other) is not g and len(static_geometry(other).boxes) == len(other.obstacles())
