@@ -180,7 +180,7 @@ class GreenhouseVectorEnv(VectorEnv):
                 sen.max_range_m, sen.mount_x_m, cfg.rear_overhang_m, cfg.front_from_rear_axle_m, 0.5 * cfg.width_m,
                 cfg.max_speed_mps, cfg.max_steer_rad, cfg.emergency_brake_mps2, sim.cross_track_scale_m,
                 cfg.min_turn_radius_m, saf.static_search_m, saf.prediction_horizon_s, saf.cost_gap_m,
-                saf.cost_min_speed_mps, saf.safety_distance_m, sim.dt_control_s, sim.goal_tolerance_m,
+                saf.standstill_mps, saf.safety_distance_m, sim.dt_control_s, sim.goal_tolerance_m,
                 sen.range_noise_std_m, cfg.max_steer_rate_radps, K.CLEARANCE_CAP_M, *core._k_lookahead,
                 1.0 if sen.fov_deg >= 360.0 else 0.0,
             ],
