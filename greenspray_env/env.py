@@ -319,7 +319,7 @@ class GreenhouseEnv(gym.Env):
         import shapely  # local: only needed for this one check
 
         footprint = shapely.Polygon(corners)
-        if not ep.layout.hall_polygon().contains(footprint):
+        if not ep.layout.in_hall(footprint):
             problems.append(f"start pose ({x:.2f}, {y:.2f}, {math.degrees(h):.0f} deg) puts the cart outside the hall")
         for kind, b in ep.layout.obstacles():
             if b.polygon().intersects(footprint):

@@ -1,10 +1,14 @@
-"""The greenhouse as data: hall, crop beds, aisles, headlands, pillars, static clutter, depot.
+"""The greenhouse as data: hall, crop beds, aisles, headlands, pillars, walls, clutter, depot.
 
-World frame: x along the crop beds, y across them, origin at the hall's lower-left corner.
-A layout is plain, frozen data; :func:`build_layout` makes one from parameters and
+World frame: origin at the hall's lower-left corner, the hall spans ``0..hall_length_m`` in x and
+``0..hall_width_m`` in y. The beds run along x (SPEC.md's default house) or along y (a house turned
+90 degrees): each :class:`Aisle` says which (``axis``). A layout is plain, frozen data;
+:func:`build_layout` makes a regular one from parameters (``beds_along="y"`` for a turned one),
 :func:`default_house` is SPEC.md's default (5 beds 24 m x 1.0 m, 1.6 m aisles, 4 m headlands,
-a pillar row in each headland; 32 m x 14.6 m). Every layout is validated on construction and a
-bad one raises :class:`LayoutError` listing every problem found.
+a pillar row in each headland; 32 m x 14.6 m) and :func:`greenspray_env.procedural.generate_layout`
+draws random ones. Every layout is validated on construction and a bad one raises
+:class:`LayoutError` listing every problem found. Validation tolerates float noise of up to
+:data:`TOLERANCE_M` (a bed flush with the wall at 14.600000000000001 m in a 14.6 m hall is inside).
 
 Pillar placement (ours): one pillar per bed in each headland, on the bed's centre line, 0.5 m
 from the end wall, where it blocks no aisle and stays outside what a headland U-turn sweeps.
@@ -14,14 +18,18 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
+import numpy as np
 import shapely
 from shapely.geometry import LineString, Polygon
 from shapely.geometry import box as _box
 
 #: Narrowest aisle we accept, as a margin beyond the cart's width (ours).
 DEFAULT_MIN_AISLE_MARGIN_M = 0.3
+#: Float noise a containment or overlap test forgives (1 um: far below anything physical).
+TOLERANCE_M = 1e-6
+AXES = ("x", "y")
 
 
 class LayoutError(ValueError):
@@ -55,21 +63,92 @@ class Box:
 
 @dataclass(frozen=True)
 class Aisle:
-    """A drivable lane between (or beside) beds: its centre line runs along x at ``y_m``."""
+    """A drivable lane between (or beside) beds.
 
-    y_m: float
-    x_start_m: float
-    x_end_m: float
+    Its centre line runs along ``axis`` ("x": beds along x, the default house; "y": a house turned
+    90 degrees) at the across coordinate ``centre_m`` (y for an x aisle, x for a y aisle), from the
+    along coordinate ``start_m`` to ``end_m`` (the bed ends). ``Aisle(y, x0, x1, w)`` is the
+    along-x aisle it always was; ``y_m``, ``x_start_m`` and ``x_end_m`` name its fields for it.
+    """
+
+    centre_m: float
+    start_m: float
+    end_m: float
     width_m: float
+    axis: str = "x"
+
+    def __post_init__(self) -> None:
+        if self.axis not in AXES:
+            raise LayoutError([f"aisle axis must be 'x' or 'y', got {self.axis!r}"], "aisle")
 
     @property
     def centreline(self) -> tuple[tuple[float, float], tuple[float, float]]:
-        return ((self.x_start_m, self.y_m), (self.x_end_m, self.y_m))
+        """((x0, y0), (x1, y1)) from ``start_m`` to ``end_m``."""
+        return (self.point(self.start_m), self.point(self.end_m))
+
+    @property
+    def length_m(self) -> float:
+        return abs(self.end_m - self.start_m)
+
+    def point(self, along_m: float, across_m: float = 0.0) -> tuple[float, float]:
+        """World (x, y) at an along coordinate, ``across_m`` off the centre line (+: +y or +x)."""
+        if self.axis == "x":
+            return (along_m, self.centre_m + across_m)
+        return (self.centre_m + across_m, along_m)
+
+    def local(self, x, y):
+        """(along, across) coordinates of world points: the inverse of :meth:`point`."""
+        if self.axis == "x":
+            return x, y - self.centre_m
+        return y, x - self.centre_m
+
+    def contains(self, x, y):
+        """Whether world points lie in the aisle (between its ends, within half its width)."""
+        along, across = self.local(np.asarray(x, float), np.asarray(y, float))
+        lo, hi = min(self.start_m, self.end_m), max(self.start_m, self.end_m)
+        return (np.abs(across) < 0.5 * self.width_m) & (along >= lo) & (along <= hi)
+
+    def _x_only(self, what: str) -> float:
+        if self.axis != "x":
+            raise AttributeError(
+                f"Aisle.{what} names a field of an aisle along x; this one runs along y "
+                "(use centre_m, start_m, end_m or centreline)"
+            )
+        return {"y_m": self.centre_m, "x_start_m": self.start_m, "x_end_m": self.end_m}[what]
+
+    @property
+    def y_m(self) -> float:
+        return self._x_only("y_m")
+
+    @property
+    def x_start_m(self) -> float:
+        return self._x_only("x_start_m")
+
+    @property
+    def x_end_m(self) -> float:
+        return self._x_only("x_end_m")
+
+
+@dataclass(frozen=True)
+class Place:
+    """A named place scenario templates can use: a point (``kind="point"``, one point) or a
+    straight stretch (``kind="stretch"``, two points) the cart can drive, with ``width_m`` of
+    clear width around it. Heading: of the stretch (first to second point), or of the way into
+    the aisle for an aisle mouth."""
+
+    name: str
+    kind: str
+    points: tuple[tuple[float, float], ...]
+    heading_rad: float = 0.0
+    width_m: float = 0.0
 
 
 @dataclass(frozen=True)
 class Layout:
-    """A validated greenhouse. Obstacles: beds (crops), pillars, clutter and the hall walls."""
+    """A validated greenhouse. Obstacles: beds (crops), pillars, clutter, partition walls (``walls``,
+    boxes of obstacle class ``"wall"``) and the hall walls. ``hall_length_m`` is the hall's extent
+    along x, ``hall_width_m`` along y (whichever way the beds run). ``places``: named points and
+    stretches (:class:`Place`; the generator names aisle mouths and headland stretches)."""
 
     hall_length_m: float
     hall_width_m: float
@@ -80,6 +159,8 @@ class Layout:
     depot: Box = field(default_factory=lambda: Box(2.0, 0.8, 1.6, 1.2, name="depot"))
     headland_width_m: float = 4.0
     min_aisle_width_m: float = 0.85 + DEFAULT_MIN_AISLE_MARGIN_M
+    walls: tuple[Box, ...] = ()
+    places: tuple[Place, ...] = ()
 
     def __post_init__(self) -> None:
         problems = self.problems()
@@ -94,12 +175,38 @@ class Layout:
     def hall_polygon(self) -> Polygon:
         return _box(0.0, 0.0, self.hall_length_m, self.hall_width_m)
 
+    def in_hall(self, geom) -> bool:
+        """Whether a shapely geometry lies inside the hall, forgiving :data:`TOLERANCE_M` of noise."""
+        e = TOLERANCE_M
+        return _box(-e, -e, self.hall_length_m + e, self.hall_width_m + e).contains(geom)
+
+    def depot_pose(self) -> tuple[float, float, float]:
+        """Where a cart parks at the depot: its rear axle at the depot's centre, facing along the
+        depot's long side (+x for the default house's 1.6 m x 1.2 m depot)."""
+        d = self.depot
+        h = d.heading_rad if d.length_m >= d.width_m else d.heading_rad + 0.5 * math.pi
+        return (d.x_m, d.y_m, h)
+
+    @property
+    def beds_along(self) -> str:
+        """``"x"`` or ``"y"``: the way the beds (and aisles) run."""
+        return self.aisles[0].axis if self.aisles else "x"
+
+    def place(self, name: str) -> Place:
+        """The named :class:`Place`; a ``KeyError`` lists the names there are."""
+        for p in self.places:
+            if p.name == name:
+                return p
+        raise KeyError(f"no place {name!r} in this layout; places: {', '.join(p.name for p in self.places) or 'none'}")
+
     def obstacles(self) -> list[tuple[str, Box]]:
-        """Every static obstacle with its class: ``"bed"``, ``"pillar"`` or ``"clutter"``."""
+        """Every static obstacle with its class: ``"bed"``, ``"pillar"``, ``"clutter"`` or ``"wall"``
+        (partition walls; the hall's own walls are :meth:`wall_segments`)."""
         return (
             [("bed", b) for b in self.beds]
             + [("pillar", p) for p in self.pillars]
             + [("clutter", c) for c in self.clutter]
+            + [("wall", w) for w in self.walls]
         )
 
     def obstacle_polygons(self) -> list[Polygon]:
@@ -124,7 +231,7 @@ class Layout:
             return f"position ({x_m}, {y_m}) is not finite"
         p = shapely.Point(x_m, y_m)
         disc = p.buffer(radius_m) if radius_m > 0 else p
-        if not self.hall_polygon().contains(disc):
+        if not self.in_hall(disc):
             return f"({x_m:.2f}, {y_m:.2f}) is outside the hall (0..{self.hall_length_m} x 0..{self.hall_width_m} m)"
         for kind, b in self.obstacles():
             if b.polygon().intersects(disc):
@@ -135,7 +242,7 @@ class Layout:
         """Why a straight move from p0 to p1 (swept disc) hits an obstacle or a wall, or None."""
         line = LineString([tuple(p0), tuple(p1)])
         swept = line.buffer(radius_m) if radius_m > 0 else line
-        if not self.hall_polygon().contains(swept):
+        if not self.in_hall(swept):
             return f"segment {tuple(p0)} -> {tuple(p1)} leaves the hall"
         for kind, b in self.obstacles():
             if b.polygon().intersects(swept):
@@ -148,32 +255,68 @@ class Layout:
         out: list[str] = []
         if not (self.hall_length_m > 0 and self.hall_width_m > 0):
             return [f"hall size must be positive, got {self.hall_length_m} x {self.hall_width_m} m"]
-        hall = self.hall_polygon()
         named = self.obstacles()
         for kind, b in named:
             if not (b.length_m > 0 and b.width_m > 0):
                 out.append(f"{kind} '{b.name}' has a non-positive size {b.length_m} x {b.width_m} m")
                 continue
-            if not hall.contains(b.polygon()):
+            if not self.in_hall(b.polygon()):
                 out.append(f"{kind} '{b.name}' at ({b.x_m}, {b.y_m}) is not inside the hall")
         polys = [(k, b, b.polygon()) for k, b in named if b.length_m > 0 and b.width_m > 0]
         tree = shapely.STRtree([p for _, _, p in polys])
         for i, j in zip(*tree.query([p for _, _, p in polys], predicate="intersects"), strict=True):
-            if i < j and polys[i][2].intersection(polys[j][2]).area > 1e-9:
+            if i < j and polys[i][2].intersection(polys[j][2]).area > TOLERANCE_M * 1e-3:
                 out.append(f"{polys[i][0]} '{polys[i][1].name}' overlaps {polys[j][0]} '{polys[j][1].name}'")
         depot = self.depot.polygon()
-        if not hall.contains(depot):
+        if not self.in_hall(depot):
             out.append(f"depot at ({self.depot.x_m}, {self.depot.y_m}) is not inside the hall")
         for k, b, p in polys:
-            if p.intersection(depot).area > 1e-9:
+            if p.intersection(depot).area > TOLERANCE_M * 1e-3:
                 out.append(f"depot at ({self.depot.x_m}, {self.depot.y_m}) is inside {k} '{b.name}'")
+        across = "y" if self.beds_along == "x" else "x"
         for a in self.aisles:
-            if a.width_m < self.min_aisle_width_m:
+            if a.axis != self.beds_along:
+                out.append(f"aisles run along both x and y (aisle at {across}={a.centre_m:.2f} m runs along {a.axis})")
+            elif a.width_m < self.min_aisle_width_m - TOLERANCE_M:
                 out.append(
-                    f"aisle at y={a.y_m:.2f} m is {a.width_m:.2f} m wide, narrower than the "
+                    f"aisle at {across}={a.centre_m:.2f} m is {a.width_m:.2f} m wide, narrower than the "
                     f"{self.min_aisle_width_m:.2f} m a cart needs"
                 )
+        names = [p.name for p in self.places]
+        for n in sorted({n for n in names if names.count(n) > 1}):
+            out.append(f"place name {n!r} is used more than once")
         return out
+
+    def transposed(self) -> Layout:
+        """The same house with x and y swapped (beds along x become beds along y): a house turned
+        90 degrees and mirrored, so aisle i keeps its number and its distance from the origin."""
+        return Layout(
+            hall_length_m=self.hall_width_m,
+            hall_width_m=self.hall_length_m,
+            beds=tuple(_transpose_box(b) for b in self.beds),
+            aisles=tuple(replace(a, axis="y" if a.axis == "x" else "x") for a in self.aisles),
+            pillars=tuple(_transpose_box(b) for b in self.pillars),
+            clutter=tuple(_transpose_box(b) for b in self.clutter),
+            depot=_transpose_box(self.depot),
+            headland_width_m=self.headland_width_m,
+            min_aisle_width_m=self.min_aisle_width_m,
+            walls=tuple(_transpose_box(b) for b in self.walls),
+            places=tuple(
+                replace(p, points=tuple((y, x) for x, y in p.points), heading_rad=_transpose_heading(p.heading_rad))
+                for p in self.places
+            ),
+        )
+
+
+def _transpose_heading(h: float) -> float:
+    return (0.5 * math.pi - h + math.pi) % (2 * math.pi) - math.pi
+
+
+def _transpose_box(b: Box) -> Box:
+    """A box mirrored across the line y = x (axis-aligned boxes stay exactly axis-aligned)."""
+    if b.heading_rad == 0.0:
+        return Box(b.y_m, b.x_m, b.width_m, b.length_m, 0.0, b.name)
+    return Box(b.y_m, b.x_m, b.length_m, b.width_m, _transpose_heading(b.heading_rad), b.name)
 
 
 # ---------------------------------------------------------------------- builders
@@ -189,13 +332,24 @@ def build_layout(
     clutter: Iterable[Box] = (),
     depot: Box | None = None,
     min_aisle_width_m: float = 0.85 + DEFAULT_MIN_AISLE_MARGIN_M,
+    beds_along: str = "x",
 ) -> Layout:
     """A regular greenhouse: ``n_beds`` beds along x with an aisle between and beside them.
 
     Aisles are numbered 0..n_beds from y = 0 up; bed i lies between aisles i and i+1.
     ``pillar_offset_m``: distance from a bed's end to its headland pillar (default: the pillar
-    stands 0.5 m from the end wall).
+    stands 0.5 m from the end wall). ``beds_along="y"``: the same house with x and y swapped
+    (:meth:`Layout.transposed`; ``clutter`` and ``depot`` are then given in the turned house's frame).
     """
+    if beds_along not in AXES:
+        raise LayoutError([f"beds_along must be 'x' or 'y', got {beds_along!r}"], "layout parameters")
+    if beds_along == "y":
+        turned = tuple(clutter)  # given in the turned house's frame
+        plain = build_layout(
+            n_beds, bed_length_m, bed_width_m, aisle_width_m, headland_width_m, pillars, pillar_size_m,
+            pillar_offset_m, (), None if depot is None else _transpose_box(depot), min_aisle_width_m,
+        ).transposed()
+        return replace(plain, clutter=turned) if turned else plain
     problems = []
     if n_beds < 1:
         problems.append(f"n_beds must be >= 1, got {n_beds}")

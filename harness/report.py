@@ -319,7 +319,7 @@ def _topdown(plt, scen: str, pols: list[str], traces, fig_dir: Path) -> Path:
     fig, ax = plt.subplots(figsize=(9, 9 * lay.hall_width_m / lay.hall_length_m + 0.8))
     for kind, b in lay.obstacles():
         xs, ys = zip(*b.corners(), strict=True)
-        ax.fill(xs, ys, color={"bed": "#4c9141", "pillar": "#555", "clutter": "#a06e3c"}[kind])
+        ax.fill(xs, ys, color={"bed": "#4c9141", "pillar": "#555", "clutter": "#a06e3c", "wall": "#282828"}[kind])
     rx, ry = env.unwrapped.route.xy.T
     ax.plot(rx, ry, "--", color="#3c5ac8", lw=1, label="route")
     for pol in pols:

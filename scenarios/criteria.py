@@ -416,14 +416,17 @@ def coverage(ep: Episode) -> Verdict:
     cfg = ep.config
     x, y = ep.col("x_m"), ep.col("y_m")
     missed = []
-    for i, a in enumerate(aisles):
-        inside = (np.abs(y - a.y_m) < 0.5 * a.width_m) & (x >= a.x_start_m) & (x <= a.x_end_m)
-        n_bins = max(1, int(math.ceil((a.x_end_m - a.x_start_m) / cfg.aisle_bin_m)))
-        bins = np.unique(np.clip(((x[inside] - a.x_start_m) / cfg.aisle_bin_m).astype(int), 0, n_bins - 1))
+    for i, a in enumerate(aisles):  # along x or along y (a turned house)
+        inside = a.contains(x, y)
+        along, _ = a.local(x, y)
+        lo = min(a.start_m, a.end_m)
+        n_bins = max(1, int(math.ceil(a.length_m / cfg.aisle_bin_m)))
+        bins = np.unique(np.clip(((along[inside] - lo) / cfg.aisle_bin_m).astype(int), 0, n_bins - 1))
         frac = len(bins) / n_bins
         j.figures[f"aisle{i}_covered"] = frac
         if frac < cfg.aisle_coverage_fraction:
-            missed.append(f"aisle {i} (y = {a.y_m:.1f} m) {100 * frac:.0f} % covered")
+            across = "y" if a.axis == "x" else "x"
+            missed.append(f"aisle {i} ({across} = {a.centre_m:.1f} m) {100 * frac:.0f} % covered")
     if missed:
         kind = STUCK if ep.stuck() else (TIME_LIMIT if ep.ended_by_time_limit() else GOAL_NOT_REACHED)
         j.fail(kind, f"not every aisle traversed: {'; '.join(missed)} (< {100 * cfg.aisle_coverage_fraction:.0f} %)")

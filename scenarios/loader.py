@@ -379,7 +379,7 @@ LAYOUT_NUMBERS = {
     "pillar_size_m",
     "pillar_offset_m",
 }
-LAYOUT_KEYS = LAYOUT_NUMBERS | {"n_beds", "pillars", "clutter"}
+LAYOUT_KEYS = LAYOUT_NUMBERS | {"n_beds", "pillars", "clutter", "beds_along"}
 BOX_KEYS = {"name", "x_m", "y_m", "length_m", "width_m", "heading_deg"}
 CART_KEYS = {
     "start_x_m",
@@ -411,24 +411,8 @@ ACTOR_KEYS = {
 EVENT_KEYS = {"time_s", "action", "value", "distance_m", "speed_mps", "time_range_s", "value_range"}
 
 
-def _read_layout(rd: _Reader, data: Mapping[str, Any]) -> tuple[Layout | None, dict[str, Any]]:
-    n_before = len(rd.problems)
-    t = rd.table(data, "layout", "layout", required=False)
-    rd.unknown(t, LAYOUT_KEYS, "layout")
-    kwargs: dict[str, Any] = {}
-    for k in sorted(LAYOUT_NUMBERS & set(t)):
-        v = rd.number(t, k, "layout", positive=True)
-        if v is not None:
-            kwargs[k] = v
-    if "n_beds" in t:
-        n = t["n_beds"]
-        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-            rd.bad("layout.n_beds", f"must be a whole number >= 1, got {n!r}")
-        else:
-            kwargs["n_beds"] = n
-    if "pillars" in t:
-        kwargs["pillars"] = rd.boolean(t, "pillars", "layout", True)
-    clutter = []
+def _read_clutter(rd: _Reader, t: Mapping[str, Any]) -> list[Box]:
+    clutter: list[Box] = []
     raw = t.get("clutter", [])
     if not isinstance(raw, list):
         rd.bad("layout.clutter", f"must be an array of tables ([[layout.clutter]]), got {type(raw).__name__}")
@@ -450,6 +434,33 @@ def _read_layout(rd: _Reader, data: Mapping[str, Any]) -> tuple[Layout | None, d
         if all(v is not None for v in vals) and name is not None:
             x, y, ln, wd, h = vals
             clutter.append(Box(x, y, ln, wd, math.radians(h), name=name))
+    return clutter
+
+
+def _read_layout(rd: _Reader, data: Mapping[str, Any]) -> tuple[Layout | None, dict[str, Any]]:
+    n_before = len(rd.problems)
+    t = rd.table(data, "layout", "layout", required=False)
+    rd.unknown(t, LAYOUT_KEYS, "layout")
+    kwargs: dict[str, Any] = {}
+    for k in sorted(LAYOUT_NUMBERS & set(t)):
+        v = rd.number(t, k, "layout", positive=True)
+        if v is not None:
+            kwargs[k] = v
+    if "n_beds" in t:
+        n = t["n_beds"]
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            rd.bad("layout.n_beds", f"must be a whole number >= 1, got {n!r}")
+        else:
+            kwargs["n_beds"] = n
+    if "pillars" in t:
+        kwargs["pillars"] = rd.boolean(t, "pillars", "layout", True)
+    if "beds_along" in t:
+        along = rd.string(t, "beds_along", "layout")
+        if along not in ("x", "y"):
+            rd.bad("layout.beds_along", f"must be 'x' or 'y', got {along!r}")
+        else:
+            kwargs["beds_along"] = along
+    clutter = _read_clutter(rd, t)
     overrides = dict(kwargs)
     if clutter:
         overrides["clutter"] = tuple(clutter)
@@ -541,7 +552,6 @@ def _corners(r: Range | None) -> tuple[float, ...]:
 
 
 def _check_cart(rd: _Reader, layout: Layout, c: CartStart, cfg: CartConfig) -> None:
-    hall = layout.hall_polygon()
     obstacles = layout.obstacles()
     seen: set[str] = set()
     for along in _corners(c.along_range_m):
@@ -552,7 +562,7 @@ def _check_cart(rd: _Reader, layout: Layout, c: CartStart, cfg: CartConfig) -> N
                     rect_corners(x, y, h, cfg.rear_overhang_m, cfg.front_from_rear_axle_m, 0.5 * cfg.width_m)
                 )
                 msgs = []
-                if not hall.contains(fp):
+                if not layout.in_hall(fp):
                     msgs.append("puts the cart's footprint outside the hall")
                 msgs += [f"puts the cart inside {k} '{b.name}'" for k, b in obstacles if b.polygon().intersects(fp)]
                 for m in msgs:
@@ -570,7 +580,7 @@ def _check_cart_route(rd: _Reader, layout: Layout, route: Route, cfg: CartConfig
     half_w = 0.5 * cfg.width_m
     line = shapely.LineString(route.xy)
     corridor = line.buffer(half_w - 1e-6)
-    if not layout.hall_polygon().contains(corridor):
+    if not layout.in_hall(corridor):
         rd.bad("route.waypoints", f"the route's corridor ({half_w:.3f} m either side) runs through a wall")
     for kind, b in layout.obstacles():
         if b.polygon().intersects(corridor):
@@ -578,7 +588,6 @@ def _check_cart_route(rd: _Reader, layout: Layout, route: Route, cfg: CartConfig
 
 
 def _check_actor(rd: _Reader, layout: Layout, a: ActorTemplate, w: str, episode_s: float) -> None:
-    hall = layout.hall_polygon()
     obstacles = layout.obstacles()
     offsets = [(dx, dy) for dx in _corners(a.offset_x_range_m) for dy in _corners(a.offset_y_range_m)]
     start_r = a.radius_m if a.kind == "person" else 0.5 * math.hypot(a.length_m, a.width_m)
@@ -593,7 +602,7 @@ def _check_actor(rd: _Reader, layout: Layout, a: ActorTemplate, w: str, episode_
         pts = [(x + dx, y + dy) for dx, dy in offsets for x, y in (a.route[i - 1], a.route[i])]
         swept = shapely.MultiPoint(pts).convex_hull.buffer(r)
         where = f"{w}.route[{i}]"
-        if not hall.contains(swept):
+        if not layout.in_hall(swept):
             rd.bad(where, f"the leg {a.route[i - 1]} -> {a.route[i]} runs through a wall (swept {r:.2f} m either side)")
         for kind, b in obstacles:
             if b.polygon().intersects(swept):
