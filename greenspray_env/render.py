@@ -119,3 +119,33 @@ class Renderer:
         if self.window is not None:
             self.pg.display.quit()
             self.window = None
+
+
+#: matplotlib colours of the layout's parts (the top-down figures and the contact sheet)
+PLOT_COLOURS = {"bed": "#4c9141", "pillar": "#555555", "clutter": "#a06e3c", "wall": "#282828", "depot": "#c8c8f0"}
+
+
+def plot_layout(ax, layout, places: bool = False, title: str | None = None) -> None:
+    """Draw any layout (beds along x or y, partition walls, clutter, the depot) on a matplotlib axis;
+    with ``places`` also its named headland stretches and aisle mouths."""
+    xs, ys = zip(*layout.depot.corners(), strict=True)
+    ax.fill(xs, ys, color=PLOT_COLOURS["depot"], zorder=1)
+    for kind, b in layout.obstacles():
+        xs, ys = zip(*b.corners(), strict=True)
+        ax.fill(xs, ys, color=PLOT_COLOURS[kind], zorder=2)
+    ax.plot([0, layout.hall_length_m, layout.hall_length_m, 0, 0], [0, 0, layout.hall_width_m, layout.hall_width_m, 0],
+            color=PLOT_COLOURS["wall"], lw=1.5, zorder=3)
+    if places:
+        for p in layout.places:
+            px, py = zip(*p.points, strict=True)
+            if p.kind == "stretch":
+                ax.plot(px, py, color="#3c5ac8", lw=1.0, ls="--", zorder=4)
+            elif p.name.endswith(".entry"):
+                ax.plot(px, py, ">", color="#3c5ac8", ms=2.5, zorder=4)
+            elif p.kind == "dead_end":
+                ax.plot(px, py, "x", color="#c83232", ms=3, zorder=4)
+    ax.set_xlim(-0.3, layout.hall_length_m + 0.3)
+    ax.set_ylim(-0.3, layout.hall_width_m + 0.3)
+    ax.set_aspect("equal")
+    if title:
+        ax.set_title(title, fontsize=7)

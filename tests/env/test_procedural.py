@@ -1,0 +1,143 @@
+"""The layout generator: valid houses or a typed error, bit-for-bit determinism, the features it
+promises, and the reachability check it validates with."""
+
+import math
+import pickle
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from greenspray_env import Box, CartConfig, build_layout, default_house
+from greenspray_env.layout import Layout
+from greenspray_env.procedural import LayoutSpec, LayoutSpecError, generate_layout, spec_from_mapping
+from greenspray_env.reachability import check_reachability
+
+FLOOR = CartConfig().width_m + 0.15
+
+
+def assert_valid(lay: Layout) -> None:
+    assert lay.problems() == []
+    assert check_reachability(lay).ok
+    assert min(a.width_m for a in lay.aisles) >= FLOOR - 1e-9
+    names = {p.name for p in lay.places}
+    assert "depot" in names
+    for i in range(len(lay.aisles)):
+        assert {f"aisle{i}.entry", f"aisle{i}.exit"} <= names
+    assert any(p.kind == "stretch" for p in lay.places)
+
+
+@st.composite
+def spec_fields(draw):
+    """LayoutSpec keyword arguments, possible and impossible ones."""
+    lo_w = draw(st.floats(6.0, 30.0))
+    lo_l = draw(st.floats(12.0, 50.0))
+    n_lo = draw(st.integers(1, 8))
+    aisle_lo = draw(st.floats(0.9, 1.6))
+    h = draw(st.floats(2.0, 5.0))
+    return dict(
+        hall_length_m=(lo_l, lo_l + draw(st.floats(0.0, 20.0))),
+        hall_width_m=(lo_w, lo_w + draw(st.floats(0.0, 10.0))),
+        n_beds=(n_lo, n_lo + draw(st.integers(0, 5))),
+        aisle_width_m=(aisle_lo, aisle_lo + draw(st.floats(0.0, 0.8))),
+        headland_width_m=(h, h + draw(st.floats(0.0, 1.5))),
+        dead_end_probability=draw(st.floats(0.0, 1.0)),
+        partition_probability=draw(st.floats(0.0, 1.0)),
+        blocked_headland_probability=draw(st.floats(0.0, 1.0)),
+        beds_along_y_probability=draw(st.floats(0.0, 1.0)),
+        max_attempts=6,
+    )
+
+
+SPEC_FIELDS = {"hall_width_m", "n_beds", "bed_width_m", "aisle_width_m", "hall_length_m", "headland_width_m",
+               "min_bed_length_m", "max_attempts", "wide_aisles", "side_aisle_width_m", "wide_aisle_width_m"}
+
+
+@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**31 - 1), kw=st.one_of(st.none(), spec_fields()))
+def test_random_seed_and_spec_give_a_valid_layout_or_a_typed_error(seed, kw):
+    try:
+        lay = generate_layout(seed, None if kw is None else LayoutSpec(**kw))
+    except LayoutSpecError as e:
+        assert kw is not None, "the default spec must always generate"
+        assert "impossible LayoutSpec" in str(e) and e.fields and set(e.fields) <= SPEC_FIELDS
+        return
+    assert_valid(lay)
+
+
+def test_same_seed_same_layout_bit_for_bit_and_it_pickles():
+    a, b = generate_layout(11), generate_layout(11)
+    assert a == b
+    assert pickle.loads(pickle.dumps(a)) == a
+    assert generate_layout(12) != a
+    spec = replace(LayoutSpec(), dead_end_probability=1.0)
+    assert generate_layout(11, spec) == generate_layout(11, spec) != a
+
+
+def test_impossible_specs_name_the_range_at_fault():
+    with pytest.raises(LayoutSpecError, match="hall_width_m") as e:
+        LayoutSpec(hall_width_m=(5.0, 6.0), n_beds=(8, 10))
+    assert "hall_width_m" in e.value.fields
+    with pytest.raises(LayoutSpecError, match=r"aisle_width_m = \(0.9, 1.2\) goes below"):
+        LayoutSpec(aisle_width_m=(0.9, 1.2))
+    with pytest.raises(LayoutSpecError, match="min_bed_length_m"):
+        LayoutSpec(hall_length_m=(10.0, 14.0))
+    with pytest.raises(LayoutSpecError, match="low <= high"):
+        LayoutSpec(bed_width_m=(1.5, 1.0))
+    with pytest.raises(LayoutSpecError, match="probability"):
+        LayoutSpec(dead_end_probability=1.5)
+    with pytest.raises(LayoutSpecError, match="no valid layout in 3 draws") as e:
+        generate_layout(0, LayoutSpec(headland_width_m=(1.0, 1.2), max_attempts=3))
+    assert "headland_width_m" in e.value.fields
+    with pytest.raises(LayoutSpecError, match="unknown LayoutSpec field"):
+        spec_from_mapping({"hall_size": [1, 2]})
+    assert spec_from_mapping({"n_beds": [4, 4]}).n_beds == (4, 4)
+    with pytest.raises(ValueError, match="seed must be"):
+        generate_layout(-1)
+
+
+def test_the_generator_makes_every_feature_it_promises():
+    lays = [generate_layout(s) for s in range(40)]
+    assert {lay.beds_along for lay in lays} == {"x", "y"}
+    assert any(p.kind == "dead_end" for lay in lays for p in lay.places)
+    assert any(lay.walls for lay in lays)  # partitions
+    assert any(c.name == "blocked_headland" for lay in lays for c in lay.clutter)
+    assert any(c.name.startswith("crate_mouth") for lay in lays for c in lay.clutter)
+    assert any(c.name.startswith(("tray_stack", "trolley", "crate_")) for lay in lays for c in lay.clutter)
+    assert sum(bool(lay.pillars) for lay in lays) >= 20
+    widths = [a.width_m for lay in lays for a in lay.aisles]
+    assert min(widths) < 1.15 and max(widths) > 2.4
+    assert all(len({a.width_m for a in lay.aisles}) > 1 for lay in lays)  # per-aisle widths
+    sizes = [(lay.hall_length_m, lay.hall_width_m) for lay in lays]
+    assert len(set(sizes)) == 40
+    for lay in lays[:10]:
+        assert_valid(lay)
+
+
+def test_reachability_finds_a_blocked_aisle_and_a_depot_in_a_bed():
+    assert check_reachability(default_house()).ok
+    assert check_reachability(default_house().transposed()).ok
+    lay = build_layout(clutter=[Box(16.0, default_house().aisles[3].y_m, 0.6, 0.6, name="crate")])
+    r = check_reachability(lay)
+    assert r.depot_free and not r.reached[3] and all(r.reached[i] for i in (0, 1, 2, 4, 5))
+    assert "aisle 3" in r.problems()[0]
+    bad = replace(default_house(), depot=Box(3.8, 2.1, 0.3, 0.3, name="depot"))  # the cart would poke into bed0
+    assert not check_reachability(bad).depot_free
+    # a narrow headland with pillars leaves no room to turn at 1.13 m
+    r = check_reachability(build_layout(headland_width_m=2.0))
+    assert not r.ok
+
+
+def test_places_lie_where_they_say():
+    for seed in range(8):
+        lay = generate_layout(seed)
+        for p in lay.places:
+            if p.kind == "stretch":
+                (x0, y0), (x1, y1) = p.points
+                assert math.hypot(x1 - x0, y1 - y0) >= 4.0
+                assert lay.segment_problem(p.points[0], p.points[1], radius_m=0.5 * CartConfig().width_m) is None
+            elif p.name.startswith("aisle"):
+                assert lay.point_problem(*p.points[0]) is None or p.kind == "dead_end"
+        assert np.isfinite(lay.depot_pose()).all()
