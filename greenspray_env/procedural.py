@@ -58,11 +58,11 @@ class LayoutSpec:
     "Along" is the beds' direction, "across" the other; lengths in metres.
     """
 
-    hall_length_m: Range = (22.0, 60.0)  # along the beds, wall to wall
+    hall_length_m: Range = (26.0, 60.0)  # along the beds, wall to wall
     hall_width_m: Range = (10.0, 30.0)  # across the beds
     n_beds: IntRange = (3, 10)
     bed_width_m: Range = (0.8, 1.6)
-    min_bed_length_m: float = 12.0
+    min_bed_length_m: float = 18.0  # the aisle scenarios need about this much aisle
     aisle_width_m: Range = (1.0, 1.9)  # each interior aisle drawn on its own
     #: the two aisles along the side walls: a cart turning into one sweeps its outer corner toward
     #: the wall, so below about 1.45 m it cannot turn in at its 1.13 m radius
@@ -420,7 +420,7 @@ def generate_layout(seed: int, spec: LayoutSpec | None = None) -> Layout:
     )
 
 
-def spec_from_mapping(values: dict) -> LayoutSpec:
+def spec_from_mapping(values: dict, cart: CartConfig | None = None) -> LayoutSpec:
     """A :class:`LayoutSpec` from plain data (a scenario file's ``[layout] generator`` table):
     lists become ranges; unknown keys raise :class:`LayoutSpecError` naming them."""
     valid = {f.name for f in fields(LayoutSpec)} - {"cart"}
@@ -428,4 +428,6 @@ def spec_from_mapping(values: dict) -> LayoutSpec:
     if unknown:
         raise LayoutSpecError([f"unknown LayoutSpec field(s) {unknown}; valid: {', '.join(sorted(valid))}"], unknown)
     kw = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
+    if cart is not None:
+        kw["cart"] = cart
     return LayoutSpec(**kw)

@@ -708,9 +708,31 @@ def _check_geometry(
 
 
 # ---------------------------------------------------------------------- public API
-def parse(data: Mapping[str, Any], source: str = "<scenario>", cart_config: CartConfig | None = None) -> Scenario:
-    """A :class:`Scenario` from parsed TOML data; raises :class:`ScenarioError` listing every problem."""
+def parse(
+    data: Mapping[str, Any],
+    source: str = "<scenario>",
+    cart_config: CartConfig | None = None,
+    layout: Layout | None = None,
+) -> Scenario:
+    """A :class:`Scenario` from parsed TOML data; raises :class:`ScenarioError` listing every problem.
+
+    ``layout``: a ready layout to stage the file on (its own ``[layout]`` table must then be absent).
+    A ``[layout]`` table with ``generator = { seed = 7, ... }`` (a seed and any
+    :class:`~greenspray_env.procedural.LayoutSpec` fields) draws the layout with
+    :func:`~greenspray_env.procedural.generate_layout` and places the file's situation on it with
+    its template (:mod:`scenarios.templates`, picked by the file's ``criteria``).
+    """
     cfg = cart_config or CartConfig()
+    generated = _generated_layout(data, source, cfg) if layout is None else None
+    if generated is not None:
+        from scenarios.templates import TemplateError, place
+
+        try:
+            return place(data, generated, source=source, cart_config=cfg)
+        except TemplateError as e:
+            raise ScenarioError(source, [f"layout.generator: {e}"]) from e
+    if layout is not None and "layout" in data:
+        raise ScenarioError(source, ["layout: the file has its own [layout] table; give a layout or the table"])
     problems: list[str] = []
     rd = _Reader(problems)
     rd.unknown(data, TOP_KEYS, "")
@@ -728,7 +750,10 @@ def parse(data: Mapping[str, Any], source: str = "<scenario>", cart_config: Cart
     if task is not None and task not in TASKS:
         rd.bad("task", f"must be one of {', '.join(TASKS)}, got {task!r}")
     episode_s = rd.number(data, "episode_length_s", "", positive=True)
-    layout, overrides = _read_layout(rd, data)
+    if layout is None:
+        layout, overrides = _read_layout(rd, data)
+    else:
+        overrides = {}
     cart = _read_cart(rd, data)
     route = _read_route(rd, data, cfg)
     raw = data.get("actors", [])
@@ -760,6 +785,30 @@ def parse(data: Mapping[str, Any], source: str = "<scenario>", cart_config: Cart
         layout_overrides=MappingProxyType(overrides),
         task=task or "goal",
     )
+
+
+def _generated_layout(data: Mapping[str, Any], source: str, cfg: CartConfig) -> Layout | None:
+    """The layout a ``[layout] generator = {seed = ..., ...}`` table asks for, or None without one."""
+    t = data.get("layout")
+    if not isinstance(t, Mapping) or "generator" not in t:
+        return None
+    from greenspray_env.procedural import LayoutSpecError, generate_layout, spec_from_mapping
+
+    g = t["generator"]
+    problems = [f"layout.{k}: not allowed beside layout.generator (the generator draws the whole layout)"
+                for k in sorted(set(t) - {"generator"})]
+    if not isinstance(g, Mapping):
+        raise ScenarioError(source, [f"layout.generator: must be a table {{ seed = 7, ... }}, got {g!r}", *problems])
+    seed = g.get("seed")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        problems.append(f"layout.generator.seed: must be a whole number >= 0, got {seed!r}")
+    if problems:
+        raise ScenarioError(source, problems)
+    try:
+        spec = spec_from_mapping({k: v for k, v in g.items() if k != "seed"}, cart=cfg)
+        return generate_layout(seed, spec)
+    except (LayoutSpecError, TypeError) as e:
+        raise ScenarioError(source, [f"layout.generator: {p}" for p in getattr(e, "problems", [str(e)])]) from e
 
 
 def _data_dir():
