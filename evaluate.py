@@ -4,6 +4,7 @@
     python evaluate.py --policy stack --scenario all --seeds 0:20 --out results/
     python evaluate.py --policy stack:mpc,blind --scenario oncoming,route --seeds 0:5
     python evaluate.py --policy ppo:baselines/models/ppo_mix_seed0.zip --scenario all,my.toml
+    python evaluate.py --policy stack,blind --layouts test:0:50 --seeds 0:2   # every template on 50 test layouts
 
 Re-running with the same --out skips the episodes already recorded (an interrupted sweep resumes,
 and says what it found). Ctrl-C or SIGTERM ends a sweep cleanly, keeping every finished episode.
@@ -24,6 +25,7 @@ DEFAULT_POLICIES = "stack,blind,ppo:shipped,sac:shipped"
 class Args:
     policy: str = DEFAULT_POLICIES
     scenario: str = "all"
+    layouts: str = ""
     seeds: str = "0:3"
     out: str = "results"
     workers: int = 0
@@ -44,6 +46,13 @@ def parse_args(argv: list[str] | None = None) -> Args:
         "--scenario",
         default=Args.scenario,
         help="'all' (every bundled scenario), or comma-separated scenario names or paths to scenario files",
+    )
+    ap.add_argument(
+        "--layouts",
+        default=Args.layouts,
+        help="SPLIT:A:B (e.g. test:0:50): run the --scenario templates on layouts A..B-1 of the generated "
+        "train or test split instead of their bundled staging (records name the layout; the summary groups by "
+        "template)",
     )
     ap.add_argument("--seeds", default=Args.seeds, help="seed range 'a:b' (b excluded) or list '1,2,3'")
     ap.add_argument("--out", default=Args.out, help="output folder (records.jsonl, summary.md/csv, figures/)")
@@ -70,6 +79,26 @@ def _scenarios(spec: str) -> list[str]:
     return out
 
 
+def placed_scenarios(scenario: str, layouts: str) -> list[str]:
+    """``--scenario`` templates x ``--layouts SPLIT:A:B`` as ``TEMPLATE@SPLIT:INDEX`` scenario names."""
+    from scenarios.procedural import SPLITS
+    from scenarios.templates import TEMPLATES
+
+    parts = layouts.split(":")
+    if len(parts) != 3 or parts[0] not in SPLITS or not (parts[1].isdigit() and parts[2].isdigit()):
+        raise ValueError(
+            f"--layouts {layouts!r}: expected SPLIT:A:B with SPLIT one of {', '.join(SPLITS)}, e.g. test:0:50"
+        )
+    a, b = int(parts[1]), int(parts[2])
+    if b <= a:
+        raise ValueError(f"--layouts {layouts!r} selects no layout")
+    names = list(TEMPLATES) if scenario == "all" else [s.strip() for s in scenario.split(",") if s.strip()]
+    bad = [s for s in names if s not in TEMPLATES]
+    if bad:
+        raise ValueError(f"--layouts runs templates; {bad} are not (valid: {', '.join(TEMPLATES)})")
+    return [f"{t}@{parts[0]}:{k}" for t in names for k in range(a, b)]
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     if args.workers < 0:
@@ -84,9 +113,10 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     ran: list[dict] = []
     try:
+        scenarios = placed_scenarios(args.scenario, args.layouts) if args.layouts else _scenarios(args.scenario)
         records = run_sweep(
             [p.strip() for p in args.policy.split(",") if p.strip()],
-            _scenarios(args.scenario),
+            scenarios,
             args.seeds,
             args.out,
             workers=args.workers or None,

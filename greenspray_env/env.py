@@ -379,7 +379,13 @@ class GreenhouseEnv(gym.Env):
             ep = self._fixed
         else:
             sample = getattr(self._episodes, "sample", self._episodes)
-            ep = sample(self.np_random, options.get("scenario_seed"))
+            extra = {}
+            if options.get("layout_seed") is not None:  # the Procedural ids: fix the generated layout
+                if not getattr(self._episodes, "accepts_layout_seed", False):
+                    raise ValueError("reset option 'layout_seed' needs an env on generated layouts "
+                                     "(GreenSpray/Procedural-v0 and the GreenSpray/Procedural<Template>-v0 ids)")
+                extra["layout_seed"] = options["layout_seed"]
+            ep = sample(self.np_random, options.get("scenario_seed"), **extra)
             self._check_episode(ep)
         self.episode = ep
         x, y, h = ep.start_pose

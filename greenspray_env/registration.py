@@ -22,7 +22,11 @@ import gymnasium as gym
 GREENHOUSE_MAX_STEPS = 1000
 SCENARIO_ENTRY_POINT = "scenarios.env_factory:make_env"
 #: ids that are not a scenario file's
-RESERVED_IDS = ("GreenSpray/Greenhouse-v0", "GreenSpray/Scenario-v0")
+RESERVED_IDS = ("GreenSpray/Greenhouse-v0", "GreenSpray/Scenario-v0", "GreenSpray/Procedural-v0")
+PROCEDURAL_ENTRY_POINT = "scenarios.env_factory:make_procedural_env"
+#: the bundled scenarios that are templates on generated layouts (scenarios.templates.TEMPLATES)
+PROCEDURAL_TEMPLATES = ("lateral-crossing", "forward-braking", "codirectional", "oncoming", "operator-following",
+                        "leader-agv", "route", "coverage")
 
 
 def scenario_id(name: str) -> str:
@@ -106,6 +110,13 @@ def register_scenario_dir(folder: str | Path) -> list[str]:
 
 #: id -> (bundled scenario name, max_episode_steps), from the files at import time
 SCENARIO_IDS: dict[str, tuple[str, int | None]] = scenario_ids()
+#: one id per scenario template on generated layouts (issue 12): id -> (template, max_episode_steps);
+#: ``gymnasium.make(id, split="train" | "test")``; GreenSpray/Procedural-v0 takes template=...
+PROCEDURAL_IDS: dict[str, tuple[str, int | None]] = {
+    env_id.replace("GreenSpray/", "GreenSpray/Procedural"): (name, steps)
+    for env_id, (name, steps) in SCENARIO_IDS.items()
+    if name in PROCEDURAL_TEMPLATES
+}
 
 
 def register_envs() -> None:
@@ -117,6 +128,14 @@ def register_envs() -> None:
         )
     for env_id, (name, steps) in SCENARIO_IDS.items():
         _register(env_id, name, steps)
+    for env_id, (name, steps) in PROCEDURAL_IDS.items():
+        if env_id not in gym.registry:
+            kw = {"template": name} if steps is not None else {"template": name, "time_limit": True}
+            gym.register(id=env_id, entry_point=PROCEDURAL_ENTRY_POINT, kwargs=kw, max_episode_steps=steps)
+    if "GreenSpray/Procedural-v0" not in gym.registry:
+        # gymnasium.make("GreenSpray/Procedural-v0", template="oncoming", split="train"): the time
+        # limit comes from the template's file
+        gym.register(id="GreenSpray/Procedural-v0", entry_point=PROCEDURAL_ENTRY_POINT, kwargs={"time_limit": True})
     if "GreenSpray/Scenario-v0" not in gym.registry:
         # a user's own file: gymnasium.make("GreenSpray/Scenario-v0", scenario="path/to/my.toml");
         # the time limit comes from the file's episode_length_s

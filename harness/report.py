@@ -86,13 +86,13 @@ def failure_counts(records: Sequence[dict[str, Any]]) -> dict[str, int]:
 
 def aggregate(records: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     groups: dict[tuple[str, str], list[dict]] = defaultdict(list)
-    for r in records:
+    for r in records:  # episodes on generated layouts ("oncoming@test:12") group by their template
         if "error" not in r:
-            groups[(r["scenario"], r["policy"])].append(r)
+            groups[(r.get("template") or r["scenario"], r["policy"])].append(r)
     errors = defaultdict(int)
     for r in records:
         if "error" in r:
-            errors[(r["scenario"], r["policy"])] += 1
+            errors[(r.get("template") or r["scenario"].split("@")[0], r["policy"])] += 1
     rows = []
     for (scen, pol), rs in sorted(groups.items()):
         passes = sum(bool(r["passed"]) for r in rs)
@@ -120,7 +120,8 @@ def aggregate(records: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
             vals = [r[key] for r in rs if r.get(key) is not None]
             row[f"{key}_range"] = (min(vals), max(vals)) if vals else None
         row["safety"] = rs[0].get("safety")
-        row["failed_seeds"] = [r["seed"] for r in rs if not r["passed"]]
+        row["failed_seeds"] = [r["seed"] if "layout_index" not in r else f"{r['split']}:{r['layout_index']}/{r['seed']}"
+                               for r in rs if not r["passed"]]
         row["first_failure"] = next((r["reasons"][0] for r in rs if not r["passed"] and r["reasons"]), "")
         rows.append(row)
     return rows
@@ -316,7 +317,7 @@ def _topdown(plt, scen: str, pols: list[str], traces, fig_dir: Path) -> Path:
     env = make_env(scen)
     env.reset(seed=traces[(scen, pols[0])][0]["seed"])
     lay = env.unwrapped.layout
-    fig, ax = plt.subplots(figsize=(9, 9 * lay.hall_width_m / lay.hall_length_m + 0.8))
+    fig, ax = plt.subplots(figsize=(9, min(9 * lay.hall_width_m / lay.hall_length_m, 14.0) + 0.8))
     for kind, b in lay.obstacles():
         xs, ys = zip(*b.corners(), strict=True)
         ax.fill(xs, ys, color={"bed": "#4c9141", "pillar": "#555", "clutter": "#a06e3c", "wall": "#282828"}[kind])

@@ -58,6 +58,14 @@ def resolve_scenarios(spec: str | Sequence[str]) -> list[str]:
 
     names = scenario_names()
     items = names if spec == "all" else ([s.strip() for s in spec.split(",")] if isinstance(spec, str) else list(spec))
+    placed = [s for s in items if "@" in s and not s.endswith(".toml")]  # "oncoming@test:12" (evaluate --layouts)
+    if placed:
+        from scenarios.procedural import parse_placed_name
+
+        for s in placed:
+            parse_placed_name(s)  # a malformed name is refused now
+        items = [s for s in items if s not in placed]
+        return [*resolve_scenarios(items), *placed] if items else placed
     missing = [s for s in items if s not in names and (s.endswith(".toml") or os.sep in s) and not os.path.isfile(s)]
     if missing:
         raise ValueError(f"scenario file(s) not found: {', '.join(missing)}")
@@ -146,6 +154,11 @@ def run_episode(job: Job, max_steps: int | None = None) -> tuple[dict[str, Any],
     verdict = criteria.judge(scen, ep)
     keys = {"policy": job.policy, "scenario": job.scenario, "scenario_name": scen.name, "seed": job.seed}
     record = make_record(keys, ep, verdict, summarise(ep), bool(terminated), bool(truncated))
+    if "@" in job.scenario:  # a template on a generated layout: name the layout it ran on
+        from scenarios.procedural import SPLITS, parse_placed_name
+
+        template, split, index = parse_placed_name(scen.name)
+        record.update(template=template, split=split, layout_index=index, layout_seed=SPLITS[split] + index)
     record["wall_s"] = time.perf_counter() - t_wall
     env.close()
     return _clean(record), [_clean(row) for row in trace]

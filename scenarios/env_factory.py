@@ -32,3 +32,35 @@ def make_env(scenario: str | Path | Scenario | None = None, time_limit: bool = F
     if time_limit:
         env = gym.wrappers.TimeLimit(env, max_episode_steps=sc.max_episode_steps)
     return env
+
+
+def make_procedural_env(
+    template: str | None = None,
+    split: str = "train",
+    spec: Any = None,
+    time_limit: bool = False,
+    **env_kwargs: Any,
+) -> gym.Env:
+    """A :class:`GreenhouseEnv` on generated layouts: ``template`` (a bundled scenario's name) placed on
+    a layout of ``split`` ("train" or "test", see :mod:`scenarios.procedural`) drawn at each reset;
+    ``options={"layout_seed": k}`` fixes the layout to index k of the split. ``spec``: a
+    :class:`~greenspray_env.procedural.LayoutSpec` (or a mapping of its fields)."""
+    from scenarios.procedural import ProceduralSource
+    from scenarios.templates import TEMPLATES
+
+    if template is None:
+        raise TypeError(f"GreenSpray/Procedural-v0 needs template=<one of {', '.join(TEMPLATES)}>")
+    for key in ("episodes", "layout", "route", "start_pose", "actors"):
+        if key in env_kwargs:
+            raise TypeError(f"{key!r} comes from the template and the generated layout")
+    if isinstance(spec, dict):
+        from greenspray_env.procedural import spec_from_mapping
+
+        spec = spec_from_mapping(spec)
+    source = ProceduralSource(template, split, spec)
+    env: gym.Env = GreenhouseEnv(episodes=source, **env_kwargs)
+    if time_limit:
+        from scenarios.templates import bundled_data
+
+        env = gym.wrappers.TimeLimit(env, max_episode_steps=int(round(bundled_data(template)["episode_length_s"] * 10)))
+    return env

@@ -825,6 +825,10 @@ def load(name_or_path: str | Path, cart_config: CartConfig | None = None) -> Sce
     if isinstance(name_or_path, Scenario):
         return name_or_path
     text_name = str(name_or_path)
+    if "@" in text_name and not text_name.endswith(".toml"):  # "oncoming@test:12": a template on a generated layout
+        from scenarios.procedural import load_placed
+
+        return load_placed(text_name)
     bundled = _data_dir() / f"{text_name}.toml"
     if not text_name.endswith(".toml") and "/" not in text_name and bundled.is_file():
         source, raw = f"{text_name}.toml (bundled)", bundled.read_bytes()

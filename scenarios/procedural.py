@@ -1,0 +1,124 @@
+"""Scenario templates on generated layouts, with a train/test split of layout seeds (ours).
+
+:class:`ProceduralSource` is the episode source of the ``GreenSpray/Procedural-v0`` ids: at each
+reset it picks a layout of its split (from the env's generator, or the ``layout_seed`` reset option),
+generates it (:func:`greenspray_env.procedural.generate_layout`), places the template's situation on
+it (:func:`scenarios.templates.place`) and draws the episode from that scenario.
+
+Splits (layout seeds; ``layout_seed`` and ``--layouts test:a:b`` count from 0 within a split):
+
+* ``train``: layout index k is generator seed k, for k in 0 .. 999,999;
+* ``test``: layout index k is generator seed 1,000,000,000 + k, for k in 0 .. 999,999.
+
+The two never share a layout. A layout a template cannot be placed on (coverage on a house with
+dead-end aisles, codirectional without a wide aisle) gives way to the next index of the split, so
+index k means "the first placeable layout at or after k"; ``info`` of the episode names the index
+actually used (``episode.meta["layout_index"]``, ``["layout_seed"]``).
+
+A scenario name ``"oncoming@test:12"`` (template @ split : index) loads as that scenario
+(:func:`load_placed`): the harness and ``evaluate.py --layouts`` run such names like any other.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from dataclasses import replace
+from types import MappingProxyType
+
+import numpy as np
+
+from greenspray_env.env import EpisodeSource, EpisodeSpec
+from greenspray_env.procedural import LayoutSpec, generate_layout
+
+SPLITS: dict[str, int] = {"train": 0, "test": 1_000_000_000}
+SPLIT_SIZE = 1_000_000
+#: how far past an unplaceable layout index the source looks for the next placeable one
+MAX_SKIP = 50
+
+
+def split_seed(split: str, index: int) -> int:
+    """The generator seed of layout ``index`` of a split."""
+    if split not in SPLITS:
+        raise ValueError(f"split must be one of {', '.join(SPLITS)}, got {split!r}")
+    if isinstance(index, bool) or not isinstance(index, int | np.integer) or not 0 <= index < SPLIT_SIZE:
+        raise ValueError(f"layout index must be a whole number in 0 .. {SPLIT_SIZE - 1}, got {index!r}")
+    return SPLITS[split] + int(index)
+
+
+def placed(template: str, split: str, index: int, spec: LayoutSpec | None = None):
+    """(scenario, index used): the template on the first placeable layout of ``split`` at or after ``index``."""
+    from scenarios.templates import TemplateError, place
+
+    last = None
+    for k in range(index, index + MAX_SKIP):
+        seed = split_seed(split, k)
+        try:
+            sc = place(template, generate_layout(seed, spec))
+        except TemplateError as e:
+            last = e
+            continue
+        name = f"{template}@{split}:{k}"
+        return replace(sc, name=name, source=f"{template} template on {split} layout {k} (seed {seed})"), k
+    raise ValueError(f"template {template!r} places on none of {split} layouts {index}..{index + MAX_SKIP - 1}: {last}")
+
+
+def parse_placed_name(name: str) -> tuple[str, str, int] | None:
+    """``"oncoming@test:12"`` -> ("oncoming", "test", 12); None for any other name."""
+    if "@" not in name:
+        return None
+    template, _, rest = name.partition("@")
+    split, _, idx = rest.partition(":")
+    from scenarios.templates import TEMPLATES
+
+    if template not in TEMPLATES or split not in SPLITS or not idx.isdigit():
+        raise ValueError(f"scenario {name!r}: expected TEMPLATE@SPLIT:INDEX with a template of "
+                         f"{', '.join(TEMPLATES)}, a split of {', '.join(SPLITS)} and a whole index")
+    return template, split, int(idx)
+
+
+def load_placed(name: str):
+    """The scenario a ``TEMPLATE@SPLIT:INDEX`` name stands for (on the default LayoutSpec)."""
+    template, split, index = parse_placed_name(name)  # type: ignore[misc]
+    return placed(template, split, index)[0]
+
+
+class ProceduralSource(EpisodeSource):
+    """Episodes of one template on the layouts of one split (module docstring)."""
+
+    accepts_layout_seed = True
+
+    def __init__(self, template: str, split: str = "train", spec: LayoutSpec | None = None, cache: int = 16) -> None:
+        from scenarios.templates import TEMPLATES
+
+        if template not in TEMPLATES:
+            raise ValueError(f"template must be one of {', '.join(TEMPLATES)}, got {template!r}")
+        if split not in SPLITS:
+            raise ValueError(f"split must be one of {', '.join(SPLITS)}, got {split!r}")
+        self.template, self.split, self.spec = template, split, spec
+        self._cache: OrderedDict[int, tuple] = OrderedDict()
+        self._cache_size = cache
+
+    def scenario(self, index: int):
+        """(scenario, index used) for layout ``index`` of the split (cached)."""
+        if index not in self._cache:
+            self._cache[index] = placed(self.template, self.split, index, self.spec)
+            while len(self._cache) > self._cache_size:
+                self._cache.popitem(last=False)
+        return self._cache[index]
+
+    def sample(self, rng: np.random.Generator, scenario_seed: int | None = None,
+               layout_seed: int | None = None) -> EpisodeSpec:
+        index = int(rng.integers(SPLIT_SIZE)) if layout_seed is None else layout_seed
+        split_seed(self.split, index)  # a bad index is refused here, with the range
+        sc, used = self.scenario(index)
+        ep = sc.sample(rng, scenario_seed)
+        # plain dicts (a mappingproxy does not pickle, and an env on a generated layout must)
+        meta = {k: dict(v) if isinstance(v, MappingProxyType) else v for k, v in ep.meta.items()}
+        meta.update(template=self.template, split=self.split, layout_index=used,
+                    layout_seed=SPLITS[self.split] + used, scenario=self.template)
+        return replace(ep, name=sc.name, meta=meta)
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_cache"] = OrderedDict()  # regenerated on demand: same seeds, same layouts
+        return state

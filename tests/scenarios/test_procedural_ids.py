@@ -1,0 +1,115 @@
+"""The Procedural ids: templates on generated layouts, the train/test split, the layout_seed reset
+option, pickling, and evaluate.py --layouts."""
+
+import json
+import pickle
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import greenspray_env  # noqa: F401
+from greenspray_env.registration import PROCEDURAL_IDS, SCENARIO_IDS
+from scenarios.procedural import SPLIT_SIZE, SPLITS, parse_placed_name, split_seed
+from scenarios.templates import TEMPLATES
+
+
+def _roll(env, seed, options=None, n=5):
+    obs, info = env.reset(seed=seed, options=options)
+    out = [obs]
+    for _ in range(n):
+        out.append(env.step(np.array([0.4, 0.2], dtype=np.float32))[0])
+    return info, np.array(out)
+
+
+def test_one_id_per_template_with_the_files_time_limit():
+    assert sorted(name for name, _ in PROCEDURAL_IDS.values()) == sorted(TEMPLATES)
+    for env_id, (name, steps) in PROCEDURAL_IDS.items():
+        assert env_id.startswith("GreenSpray/Procedural") and gym.spec(env_id).max_episode_steps == steps
+        assert (steps == s for n, s in SCENARIO_IDS.values() if n == name)
+    env = gym.make("GreenSpray/Procedural-v0", template="leader-agv", split="test")
+    assert env.spec.id == "GreenSpray/Procedural-v0"
+    env.reset(seed=0)
+    assert env.unwrapped.episode.meta["template"] == "leader-agv"
+
+
+def test_train_and_test_draw_from_disjoint_layout_seeds():
+    train = gym.make("GreenSpray/ProceduralOncoming-v0", split="train")
+    test = gym.make("GreenSpray/ProceduralOncoming-v0", split="test")
+    tr, te = set(), set()
+    for s in range(4):
+        train.reset(seed=s)
+        test.reset(seed=s)
+        tr.add(train.unwrapped.episode.meta["layout_seed"])
+        te.add(test.unwrapped.episode.meta["layout_seed"])
+    assert all(SPLITS["train"] <= k < SPLITS["train"] + SPLIT_SIZE for k in tr)
+    assert all(SPLITS["test"] <= k < SPLITS["test"] + SPLIT_SIZE for k in te)
+    assert SPLITS["train"] + SPLIT_SIZE <= SPLITS["test"]
+    assert len(tr) == 4  # reset(seed) picks the layout
+
+
+def test_reset_seed_picks_layout_and_episode_bit_for_bit_and_layout_seed_fixes_the_layout():
+    env = gym.make("GreenSpray/ProceduralForwardBraking-v0", split="train")
+    i1, a = _roll(env, 5)
+    lay = env.unwrapped.layout
+    i2, b = _roll(env, 5)
+    assert np.array_equal(a, b) and env.unwrapped.layout == lay
+    i3, _ = _roll(env, 6)
+    assert env.unwrapped.layout != lay
+    _roll(env, 1, {"layout_seed": 3})
+    l3 = env.unwrapped.layout
+    ep1 = env.unwrapped.episode
+    _roll(env, 2, {"layout_seed": 3})
+    assert env.unwrapped.layout == l3 and env.unwrapped.episode.meta["layout_index"] == 3
+    assert ep1.meta["draws"] != env.unwrapped.episode.meta["draws"]  # same layout, another episode
+    assert env.unwrapped.episode.name == "forward-braking@train:3"
+
+
+def test_an_env_on_a_generated_layout_pickles_and_continues_identically():
+    env = gym.make("GreenSpray/ProceduralOncoming-v0", split="test")
+    env.reset(seed=2)
+    for _ in range(3):
+        env.step(np.array([0.3, 0.1], dtype=np.float32))
+    clone = pickle.loads(pickle.dumps(env))
+    a = [env.step(np.array([0.3, -0.1], dtype=np.float32))[0] for _ in range(5)]
+    b = [clone.step(np.array([0.3, -0.1], dtype=np.float32))[0] for _ in range(5)]
+    assert all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
+    clone.reset(seed=7)  # and draws new layouts after unpickling
+
+
+def test_bad_arguments_are_refused_with_what_is_valid():
+    with pytest.raises(ValueError, match="split must be one of train, test"):
+        gym.make("GreenSpray/ProceduralOncoming-v0", split="validation")
+    with pytest.raises(ValueError, match="template must be one of"):
+        gym.make("GreenSpray/Procedural-v0", template="parade")
+    with pytest.raises(TypeError, match="needs template="):
+        gym.make("GreenSpray/Procedural-v0")
+    env = gym.make("GreenSpray/ProceduralOncoming-v0")
+    with pytest.raises(ValueError, match="layout index must be a whole number in 0 .. 999999"):
+        env.reset(seed=0, options={"layout_seed": -1})
+    with pytest.raises(ValueError, match="needs an env on generated layouts"):
+        gym.make("GreenSpray/Oncoming-v0").reset(seed=0, options={"layout_seed": 3})
+    with pytest.raises(ValueError, match="expected TEMPLATE@SPLIT:INDEX"):
+        parse_placed_name("oncoming@dev:3")
+    assert split_seed("test", 4) == SPLITS["test"] + 4
+
+
+def test_evaluate_layouts_runs_templates_on_test_layouts(tmp_path):
+    import evaluate
+
+    names = evaluate.placed_scenarios("oncoming,route", "test:0:2")
+    assert names == ["oncoming@test:0", "oncoming@test:1", "route@test:0", "route@test:1"]
+    with pytest.raises(ValueError, match="expected SPLIT:A:B"):
+        evaluate.placed_scenarios("all", "test:0")
+    with pytest.raises(ValueError, match="runs templates"):
+        evaluate.placed_scenarios("my.toml", "test:0:2")
+    out = tmp_path / "ev"
+    rc = evaluate.main(["--policy", "blind", "--layouts", "test:0:2", "--scenario", "oncoming", "--seeds", "0:1",
+                        "--out", str(out), "--workers", "1", "--no-figures", "--quiet"])
+    assert rc == 0
+    recs = [json.loads(line) for line in (out / "records.jsonl").read_text().splitlines()]
+    assert sorted(r["layout_index"] for r in recs) == [0, 1]
+    assert all(r["template"] == "oncoming" and r["split"] == "test" and r["layout_seed"] >= SPLITS["test"]
+               for r in recs)
+    summary = (out / "summary.md").read_text()
+    assert "| oncoming | blind | 2 |" in summary  # grouped by template
