@@ -11,7 +11,11 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 import greenspray_env  # noqa: F401  (registers the ids)
 from greenspray_env import ActorEvent, ActorSpec
 
-IDS = sorted(i for i in gym.registry if i.startswith("GreenSpray/") and i != "GreenSpray/Scenario-v0")
+# Scenario-v0 and Procedural-v0 need an argument (scenario=, template=); every id they stand for is here
+IDS = sorted(
+    i for i in gym.registry
+    if i.startswith("GreenSpray/") and i not in ("GreenSpray/Scenario-v0", "GreenSpray/Procedural-v0")
+)
 ACTORS = (
     ActorSpec("person", ((12.0, 0.4), (12.0, 1.2)), 0.8, start_time_s=1.0, name="walker"),
     ActorSpec(
