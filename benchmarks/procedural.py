@@ -49,35 +49,39 @@ def main(argv=None) -> None:
     generate_layout(0)  # compile / load the numba kernels
     spec32 = replace(LayoutSpec(), hall_length_m=(32.0, 32.0), hall_width_m=(14.0, 16.0))
     for label, spec in (("32 x 15 m house (hall_length_m 32, hall_width_m 14-16)", spec32), ("default spec", None)):
-        times = []
+        times, cpu = [], []
         for seed in range(args.n):
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             generate_layout(seed, spec)
             times.append(time.perf_counter() - t)
+            cpu.append(time.process_time() - c)
         med = statistics.median(times)
-        print(f"generate_layout + validation, {label}: median {1e3 * med:.1f} ms, p90 "
-              f"{1e3 * sorted(times)[int(0.9 * len(times))]:.1f} ms, {len(times) / sum(times):.1f} layouts/s"
-              + ("  (target <= 50 ms median)" if spec is spec32 else ""))
+        # CPU time of this process too: on a shared machine wall time counts the other processes' turns
+        print(f"generate_layout + validation, {label}: median {1e3 * med:.1f} ms wall ({1e3 * statistics.median(cpu):.1f}"
+              f" ms CPU), p90 {1e3 * sorted(times)[int(0.9 * len(times))]:.1f} ms wall, {len(times) / sum(times):.1f} "
+              f"layouts/s wall ({len(cpu) / sum(cpu):.1f} per CPU-second)" + ("  (target <= 50 ms median)" if spec is spec32 else ""))
     import gymnasium as gym
 
     import greenspray_env  # noqa: F401
 
     env = gym.make("GreenSpray/ProceduralRoute-v0", split="test")
     env.reset(seed=0)
-    times = []
+    times, cpu = [], []
     for seed in range(args.n):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         env.reset(seed=seed, options={"layout_seed": 0})
         times.append(time.perf_counter() - t)
+        cpu.append(time.process_time() - c)
     print(f"env reset on a generated layout (fixed layout_seed, route template): median "
-          f"{1e3 * statistics.median(times):.1f} ms")
-    times = []
+          f"{1e3 * statistics.median(times):.1f} ms wall ({1e3 * statistics.median(cpu):.1f} ms CPU)")
+    times, cpu = [], []
     for seed in range(min(args.n, 20)):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         env.reset(seed=seed)
         times.append(time.perf_counter() - t)
+        cpu.append(time.process_time() - c)
     print(f"env reset drawing a new layout each time (generation + template + reset): median "
-          f"{1e3 * statistics.median(times):.1f} ms")
+          f"{1e3 * statistics.median(times):.1f} ms wall ({1e3 * statistics.median(cpu):.1f} ms CPU)")
     if args.sheet:
         print("contact sheet:", contact_sheet(args.sheet))
 
