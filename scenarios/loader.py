@@ -379,7 +379,7 @@ LAYOUT_NUMBERS = {
     "pillar_size_m",
     "pillar_offset_m",
 }
-LAYOUT_KEYS = LAYOUT_NUMBERS | {"n_beds", "pillars", "clutter"}
+LAYOUT_KEYS = LAYOUT_NUMBERS | {"n_beds", "pillars", "clutter", "beds_along"}
 BOX_KEYS = {"name", "x_m", "y_m", "length_m", "width_m", "heading_deg"}
 CART_KEYS = {
     "start_x_m",
@@ -411,24 +411,8 @@ ACTOR_KEYS = {
 EVENT_KEYS = {"time_s", "action", "value", "distance_m", "speed_mps", "time_range_s", "value_range"}
 
 
-def _read_layout(rd: _Reader, data: Mapping[str, Any]) -> tuple[Layout | None, dict[str, Any]]:
-    n_before = len(rd.problems)
-    t = rd.table(data, "layout", "layout", required=False)
-    rd.unknown(t, LAYOUT_KEYS, "layout")
-    kwargs: dict[str, Any] = {}
-    for k in sorted(LAYOUT_NUMBERS & set(t)):
-        v = rd.number(t, k, "layout", positive=True)
-        if v is not None:
-            kwargs[k] = v
-    if "n_beds" in t:
-        n = t["n_beds"]
-        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-            rd.bad("layout.n_beds", f"must be a whole number >= 1, got {n!r}")
-        else:
-            kwargs["n_beds"] = n
-    if "pillars" in t:
-        kwargs["pillars"] = rd.boolean(t, "pillars", "layout", True)
-    clutter = []
+def _read_clutter(rd: _Reader, t: Mapping[str, Any]) -> list[Box]:
+    clutter: list[Box] = []
     raw = t.get("clutter", [])
     if not isinstance(raw, list):
         rd.bad("layout.clutter", f"must be an array of tables ([[layout.clutter]]), got {type(raw).__name__}")
@@ -450,6 +434,33 @@ def _read_layout(rd: _Reader, data: Mapping[str, Any]) -> tuple[Layout | None, d
         if all(v is not None for v in vals) and name is not None:
             x, y, ln, wd, h = vals
             clutter.append(Box(x, y, ln, wd, math.radians(h), name=name))
+    return clutter
+
+
+def _read_layout(rd: _Reader, data: Mapping[str, Any]) -> tuple[Layout | None, dict[str, Any]]:
+    n_before = len(rd.problems)
+    t = rd.table(data, "layout", "layout", required=False)
+    rd.unknown(t, LAYOUT_KEYS, "layout")
+    kwargs: dict[str, Any] = {}
+    for k in sorted(LAYOUT_NUMBERS & set(t)):
+        v = rd.number(t, k, "layout", positive=True)
+        if v is not None:
+            kwargs[k] = v
+    if "n_beds" in t:
+        n = t["n_beds"]
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            rd.bad("layout.n_beds", f"must be a whole number >= 1, got {n!r}")
+        else:
+            kwargs["n_beds"] = n
+    if "pillars" in t:
+        kwargs["pillars"] = rd.boolean(t, "pillars", "layout", True)
+    if "beds_along" in t:
+        along = rd.string(t, "beds_along", "layout")
+        if along not in ("x", "y"):
+            rd.bad("layout.beds_along", f"must be 'x' or 'y', got {along!r}")
+        else:
+            kwargs["beds_along"] = along
+    clutter = _read_clutter(rd, t)
     overrides = dict(kwargs)
     if clutter:
         overrides["clutter"] = tuple(clutter)
@@ -541,7 +552,6 @@ def _corners(r: Range | None) -> tuple[float, ...]:
 
 
 def _check_cart(rd: _Reader, layout: Layout, c: CartStart, cfg: CartConfig) -> None:
-    hall = layout.hall_polygon()
     obstacles = layout.obstacles()
     seen: set[str] = set()
     for along in _corners(c.along_range_m):
@@ -552,7 +562,7 @@ def _check_cart(rd: _Reader, layout: Layout, c: CartStart, cfg: CartConfig) -> N
                     rect_corners(x, y, h, cfg.rear_overhang_m, cfg.front_from_rear_axle_m, 0.5 * cfg.width_m)
                 )
                 msgs = []
-                if not hall.contains(fp):
+                if not layout.in_hall(fp):
                     msgs.append("puts the cart's footprint outside the hall")
                 msgs += [f"puts the cart inside {k} '{b.name}'" for k, b in obstacles if b.polygon().intersects(fp)]
                 for m in msgs:
@@ -570,7 +580,7 @@ def _check_cart_route(rd: _Reader, layout: Layout, route: Route, cfg: CartConfig
     half_w = 0.5 * cfg.width_m
     line = shapely.LineString(route.xy)
     corridor = line.buffer(half_w - 1e-6)
-    if not layout.hall_polygon().contains(corridor):
+    if not layout.in_hall(corridor):
         rd.bad("route.waypoints", f"the route's corridor ({half_w:.3f} m either side) runs through a wall")
     for kind, b in layout.obstacles():
         if b.polygon().intersects(corridor):
@@ -578,7 +588,6 @@ def _check_cart_route(rd: _Reader, layout: Layout, route: Route, cfg: CartConfig
 
 
 def _check_actor(rd: _Reader, layout: Layout, a: ActorTemplate, w: str, episode_s: float) -> None:
-    hall = layout.hall_polygon()
     obstacles = layout.obstacles()
     offsets = [(dx, dy) for dx in _corners(a.offset_x_range_m) for dy in _corners(a.offset_y_range_m)]
     start_r = a.radius_m if a.kind == "person" else 0.5 * math.hypot(a.length_m, a.width_m)
@@ -593,7 +602,7 @@ def _check_actor(rd: _Reader, layout: Layout, a: ActorTemplate, w: str, episode_
         pts = [(x + dx, y + dy) for dx, dy in offsets for x, y in (a.route[i - 1], a.route[i])]
         swept = shapely.MultiPoint(pts).convex_hull.buffer(r)
         where = f"{w}.route[{i}]"
-        if not hall.contains(swept):
+        if not layout.in_hall(swept):
             rd.bad(where, f"the leg {a.route[i - 1]} -> {a.route[i]} runs through a wall (swept {r:.2f} m either side)")
         for kind, b in obstacles:
             if b.polygon().intersects(swept):
@@ -699,9 +708,31 @@ def _check_geometry(
 
 
 # ---------------------------------------------------------------------- public API
-def parse(data: Mapping[str, Any], source: str = "<scenario>", cart_config: CartConfig | None = None) -> Scenario:
-    """A :class:`Scenario` from parsed TOML data; raises :class:`ScenarioError` listing every problem."""
+def parse(
+    data: Mapping[str, Any],
+    source: str = "<scenario>",
+    cart_config: CartConfig | None = None,
+    layout: Layout | None = None,
+) -> Scenario:
+    """A :class:`Scenario` from parsed TOML data; raises :class:`ScenarioError` listing every problem.
+
+    ``layout``: a ready layout to stage the file on (its own ``[layout]`` table must then be absent).
+    A ``[layout]`` table with ``generator = { seed = 7, ... }`` (a seed and any
+    :class:`~greenspray_env.procedural.LayoutSpec` fields) draws the layout with
+    :func:`~greenspray_env.procedural.generate_layout` and places the file's situation on it with
+    its template (:mod:`scenarios.templates`, picked by the file's ``criteria``).
+    """
     cfg = cart_config or CartConfig()
+    generated = _generated_layout(data, source, cfg) if layout is None else None
+    if generated is not None:
+        from scenarios.templates import TemplateError, place
+
+        try:
+            return place(data, generated, source=source, cart_config=cfg)
+        except TemplateError as e:
+            raise ScenarioError(source, [f"layout.generator: {e}"]) from e
+    if layout is not None and "layout" in data:
+        raise ScenarioError(source, ["layout: the file has its own [layout] table; give a layout or the table"])
     problems: list[str] = []
     rd = _Reader(problems)
     rd.unknown(data, TOP_KEYS, "")
@@ -719,7 +750,10 @@ def parse(data: Mapping[str, Any], source: str = "<scenario>", cart_config: Cart
     if task is not None and task not in TASKS:
         rd.bad("task", f"must be one of {', '.join(TASKS)}, got {task!r}")
     episode_s = rd.number(data, "episode_length_s", "", positive=True)
-    layout, overrides = _read_layout(rd, data)
+    if layout is None:
+        layout, overrides = _read_layout(rd, data)
+    else:
+        overrides = {}
     cart = _read_cart(rd, data)
     route = _read_route(rd, data, cfg)
     raw = data.get("actors", [])
@@ -753,6 +787,30 @@ def parse(data: Mapping[str, Any], source: str = "<scenario>", cart_config: Cart
     )
 
 
+def _generated_layout(data: Mapping[str, Any], source: str, cfg: CartConfig) -> Layout | None:
+    """The layout a ``[layout] generator = {seed = ..., ...}`` table asks for, or None without one."""
+    t = data.get("layout")
+    if not isinstance(t, Mapping) or "generator" not in t:
+        return None
+    from greenspray_env.procedural import LayoutSpecError, generate_layout, spec_from_mapping
+
+    g = t["generator"]
+    problems = [f"layout.{k}: not allowed beside layout.generator (the generator draws the whole layout)"
+                for k in sorted(set(t) - {"generator"})]
+    if not isinstance(g, Mapping):
+        raise ScenarioError(source, [f"layout.generator: must be a table {{ seed = 7, ... }}, got {g!r}", *problems])
+    seed = g.get("seed")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        problems.append(f"layout.generator.seed: must be a whole number >= 0, got {seed!r}")
+    if problems:
+        raise ScenarioError(source, problems)
+    try:
+        spec = spec_from_mapping({k: v for k, v in g.items() if k != "seed"}, cart=cfg)
+        return generate_layout(seed, spec)
+    except (LayoutSpecError, TypeError) as e:
+        raise ScenarioError(source, [f"layout.generator: {p}" for p in getattr(e, "problems", [str(e)])]) from e
+
+
 def _data_dir():
     return resources.files("scenarios") / "data"
 
@@ -767,6 +825,10 @@ def load(name_or_path: str | Path, cart_config: CartConfig | None = None) -> Sce
     if isinstance(name_or_path, Scenario):
         return name_or_path
     text_name = str(name_or_path)
+    if "@" in text_name and not text_name.endswith(".toml"):  # "oncoming@test:12": a template on a generated layout
+        from scenarios.procedural import load_placed
+
+        return load_placed(text_name)
     bundled = _data_dir() / f"{text_name}.toml"
     if not text_name.endswith(".toml") and "/" not in text_name and bundled.is_file():
         source, raw = f"{text_name}.toml (bundled)", bundled.read_bytes()
