@@ -4,9 +4,12 @@
     python evaluate.py --policy stack --scenario all --seeds 0:20 --out results/
     python evaluate.py --policy stack:mpc,blind --scenario oncoming,route --seeds 0:5
     python evaluate.py --policy ppo:baselines/models/ppo_mix_seed0.zip --scenario all,my.toml
+    python evaluate.py --backend ray --workers 2                  # each episode a Ray task, local Ray instance
+    python evaluate.py --backend ray --address HEAD_IP:6379       # on a running Ray cluster (README)
 
 Re-running with the same --out skips the episodes already recorded (an interrupted sweep resumes,
-and says what it found). Ctrl-C or SIGTERM ends a sweep cleanly, keeping every finished episode.
+and says what it found), whichever backend ran it. Ctrl-C or SIGTERM ends a sweep cleanly, keeping
+every finished episode.
 """
 
 from __future__ import annotations
@@ -30,6 +33,8 @@ class Args:
     trace: str = "first"
     no_figures: bool = False
     quiet: bool = False
+    backend: str = "local"
+    address: str | None = None
 
 
 def parse_args(argv: list[str] | None = None) -> Args:
@@ -47,7 +52,23 @@ def parse_args(argv: list[str] | None = None) -> Args:
     )
     ap.add_argument("--seeds", default=Args.seeds, help="seed range 'a:b' (b excluded) or list '1,2,3'")
     ap.add_argument("--out", default=Args.out, help="output folder (records.jsonl, summary.md/csv, figures/)")
-    ap.add_argument("--workers", type=int, default=Args.workers, help="worker processes (0: one per core)")
+    ap.add_argument(
+        "--workers",
+        type=int,
+        default=Args.workers,
+        help="worker processes, or a local Ray instance's CPUs (0: one per core)",
+    )
+    ap.add_argument(
+        "--backend",
+        default=Args.backend,
+        choices=["local", "ray"],
+        help="where the episodes run: local (a process pool) or ray (one Ray task per episode)",
+    )
+    ap.add_argument(
+        "--address",
+        default=None,
+        help="--backend ray: a running Ray cluster's head, host:port (default: start a local instance on 127.0.0.1)",
+    )
     ap.add_argument(
         "--trace",
         default=Args.trace,
@@ -75,6 +96,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.workers < 0:
         print(f"evaluate.py: error: --workers must be >= 0 (0: one per core), got {args.workers}", file=sys.stderr)
         return 2
+    from harness.backends import make_backend
     from harness.report import write_figures, write_tables
     from harness.runner import SweepInterrupted, run_sweep
 
@@ -83,7 +105,9 @@ def main(argv: list[str] | None = None) -> int:
 
     t0 = time.perf_counter()
     ran: list[dict] = []
+    backend = None
     try:
+        backend = make_backend(args.backend, workers=args.workers or None, address=args.address)
         records = run_sweep(
             [p.strip() for p in args.policy.split(",") if p.strip()],
             _scenarios(args.scenario),
@@ -94,6 +118,7 @@ def main(argv: list[str] | None = None) -> int:
             progress=not args.quiet,
             on_record=ran.append,
             notice=notice,
+            backend=backend,
         )
     except (ValueError, FileNotFoundError) as e:
         print(f"evaluate.py: error: {e}", file=sys.stderr)
@@ -101,6 +126,9 @@ def main(argv: list[str] | None = None) -> int:
     except SweepInterrupted as e:
         print(f"evaluate.py: {e}", file=sys.stderr)
         return 130
+    finally:
+        if backend is not None:
+            backend.close()
     wall = time.perf_counter() - t0
     rows = write_tables(records, args.out)
     if not args.no_figures:

@@ -4,10 +4,17 @@
     python train.py --algo sac --env mix --seed 1 --n-timesteps 100000
     python train.py --algo ppo --env mix --seed 0 --resume latest
     python train.py --algo ppo --env mix --set 'env_kwargs={"reward": {"harsh_accel": 0.005}}'
+    python train.py --algo ppo --env mix --backend ray --seeds 0:5        # one run per seed, as Ray tasks
+    python train.py --algo ppo --env mix --backend ray --tune 8 --n-timesteps 50000   # Ray Tune (ASHA)
 
 Hyperparameters come from baselines/hyperparams/{algo}.yaml (rl-zoo style, keyed by env id); its
 `env_kwargs` (e.g. reward weights, or the mix's scenario `weights`) go to every training and
 evaluation env, without changing the env's defaults.
+
+--backend ray runs on a local Ray instance (--workers CPUs, 127.0.0.1) or the cluster at
+--address; each run's folder comes back to --runs-dir. --tune N searches the space in
+baselines/hyperparams/{algo}_search.yaml and writes the best trial's best_hyperparams.yaml
+(train from it with --hyperparams); see baselines/ray_training.py.
 
 The run folder is runs/{env}__{algo}__{seed}__{time}/ (TensorBoard logs, checkpoints, the best
 model by evaluation on held-out seeds, the final model, train_record.json); see
@@ -19,12 +26,19 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from dataclasses import replace
 
+from baselines.ray_training import ClusterArgs
 from baselines.training import ALGOS, TrainArgs, train
 from baselines.wrappers import MIX_NAME
 
 
 def parse_args(argv: list[str] | None = None) -> TrainArgs:
+    return parse_cli(argv)[0]
+
+
+def parse_cli(argv: list[str] | None = None) -> tuple[TrainArgs, ClusterArgs]:
+    """The run's arguments and the cluster flags (``--backend``, ``--seeds``, ``--tune``, ...)."""
     d = TrainArgs()
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--algo", choices=ALGOS, default=d.algo, help="the SB3 algorithm")
@@ -63,7 +77,18 @@ def parse_args(argv: list[str] | None = None) -> TrainArgs:
         metavar="KEY=JSON",
         help="override one hyperparameter, e.g. --set n_steps=256 --set learning_rate=1e-4",
     )
+    c = ClusterArgs()
+    ap.add_argument("--backend", choices=("local", "ray"), default=c.backend, help="where the runs go: here, or Ray")
+    ap.add_argument("--address", default=None, help="--backend ray: a running cluster's head host:port")
+    ap.add_argument("--seeds", default=None, help="one run per seed, 'a:b' (b excluded) or '1,2' (instead of --seed)")
+    ap.add_argument("--tune", type=int, default=0, metavar="N", help="--backend ray: a Ray Tune search of N trials")
+    ap.add_argument("--search-space", default=None, help="default: baselines/hyperparams/{algo}_search.yaml")
+    ap.add_argument("--workers", type=int, default=None, help="CPUs of a local Ray instance (default: every core)")
+    ap.add_argument("--cpus-per-run", type=int, default=None, help="CPUs per Ray run or trial (default: n_envs)")
     ns = ap.parse_args(argv)
+    cluster = ClusterArgs(**{k: vars(ns).pop(k) for k in list(vars(ClusterArgs())) if k in vars(ns)})
+    if cluster.backend != "ray" and (cluster.address or cluster.tune):
+        ap.error("--address and --tune need --backend ray")
     extra = {}
     for item in ns.extra:
         key, sep, value = item.partition("=")
@@ -74,17 +99,39 @@ def parse_args(argv: list[str] | None = None) -> TrainArgs:
         except json.JSONDecodeError:
             extra[key] = value
     ns.extra = extra
-    return TrainArgs(**vars(ns))
+    return TrainArgs(**vars(ns)), cluster
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = parse_args(argv)
+    args, cluster = parse_cli(argv)
     try:
-        run_dir = train(args)
+        if cluster.tune:
+            from baselines.ray_training import tune_search
+
+            print(f"best configuration: {tune_search(args, cluster.tune, cluster)}")
+            return 0
+        if cluster.seeds is None and cluster.backend == "local":
+            print(f"run folder: {train(args)}")
+            return 0
+        from harness.runner import parse_seeds
+
+        seeds = parse_seeds(cluster.seeds if cluster.seeds is not None else [args.seed])
+        if args.run_name and len(seeds) > 1:
+            raise ValueError("--run-name names one run; with several --seeds leave it out")
+        if args.resume and cluster.backend == "ray":
+            raise ValueError("--resume continues a run here: leave out --backend ray")
+        if cluster.backend == "ray":
+            from baselines.ray_training import train_seeds
+
+            _, errors = train_seeds(args, seeds, cluster)
+            for e in errors:
+                print(f"train.py: error: {e}", file=sys.stderr)
+            return 1 if errors else 0
+        for s in seeds:
+            print(f"run folder: {train(replace(args, seed=s))}")
     except (ValueError, FileNotFoundError, FileExistsError) as e:  # bad input: one line, no traceback
         print(f"train.py: error: {e}", file=sys.stderr)
         return 2
-    print(f"run folder: {run_dir}")
     return 0
 
 

@@ -86,29 +86,47 @@ class ObsNorm:
         return cls(vn.obs_rms.mean, vn.obs_rms.var, vn.clip_obs, vn.epsilon)
 
 
-def find_policy_env(model_path: Path) -> dict[str, Any]:
-    """The env options (``observation``, ``action_mode``) the model was trained with; {} for v0's."""
+def _env_candidates(model_path: Path) -> list[Path]:
     p = Path(model_path)
     side = p.with_suffix("").with_name(p.with_suffix("").name + ".env.json")
+    return [side, p.parent / "config.json", p.parent.parent / "config.json"]  # run folder, or its checkpoints/
+
+
+def find_policy_env(model_path: Path) -> dict[str, Any]:
+    """The env options (``observation``, ``action_mode``) the model was trained with; {} for v0's."""
+    side, *configs = _env_candidates(Path(model_path))
     if side.is_file():
         return json.loads(side.read_text())
-    for cfg in (p.parent / "config.json", p.parent.parent / "config.json"):  # run folder, or its checkpoints/
+    for cfg in configs:
         if cfg.is_file():
             kw = json.loads(cfg.read_text()).get("hyperparams", {}).get("env_kwargs") or {}
             return {k: kw[k] for k in ("observation", "action_mode") if k in kw}
     return {}
 
 
-def find_obs_norm(model_path: Path) -> ObsNorm | None:
-    """The normalisation saved beside ``model_path``, or None if the model was trained without one."""
+def _obs_norm_candidates(model_path: Path) -> list[Path]:
     p = Path(model_path)
     stem = p.with_suffix("")
     candidates = [stem.with_name(stem.name + ".obs_norm.json")]
     m = re.match(r"^(?P<algo>[a-z0-9]+)_(?P<steps>\d+)_steps$", stem.name)
     if m:
         candidates.append(p.with_name(f"{m['algo']}_vecnormalize_{m['steps']}_steps.pkl"))
-    candidates += [stem.with_name(stem.name + "_vecnormalize.pkl"), p.with_name("vecnormalize.pkl")]
-    for c in candidates:
+    return candidates + [stem.with_name(stem.name + "_vecnormalize.pkl"), p.with_name("vecnormalize.pkl")]
+
+
+def model_files(model_path: str | Path) -> list[str]:
+    """The files :meth:`SB3Policy.load` reads for ``model_path``: the model (as named), the
+    normalisation and the env options it would use (what must travel with a model to another machine)."""
+    p = Path(model_path)
+    if not p.is_file() and p.with_suffix(".zip").is_file():
+        return model_files(p.with_suffix(".zip"))
+    sides = [next((c for c in cands if c.is_file()), None) for cands in (_obs_norm_candidates(p), _env_candidates(p))]
+    return [str(model_path)] + [str(c) for c in sides if c is not None]
+
+
+def find_obs_norm(model_path: Path) -> ObsNorm | None:
+    """The normalisation saved beside ``model_path``, or None if the model was trained without one."""
+    for c in _obs_norm_candidates(Path(model_path)):
         if c.is_file():
             return ObsNorm.from_json(c) if c.suffix == ".json" else ObsNorm.from_vecnormalize_pickle(c)
     return None

@@ -14,15 +14,17 @@ import os
 import time
 import traceback
 from collections.abc import Callable, Iterable, Sequence
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures import ProcessPoolExecutor
+from contextlib import closing
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from harness.backends import Backend, LocalBackend
 from harness.metrics import PolylineDistance, summarise
-from harness.policy import make_policy
+from harness.policy import make_policy, parse_policy
 
 
 @dataclass(frozen=True)
@@ -210,9 +212,18 @@ def _init_worker(parent_pid: int) -> None:
 
 def _worker(job: Job) -> tuple[dict[str, Any], list[dict[str, Any]] | None]:
     """One episode in a worker: its record, and its trace where the job keeps one. Files are
-    written by the sweep's process only, so a trace exists only for a recorded episode."""
+    written by the sweep's process only, so a trace exists only for a recorded episode. Files a
+    back-end shipped (a scenario file, a model: :mod:`harness.backends`) are read from their local
+    copies; the record names the episode as the sweep does."""
+    from harness.backends import local_path
+
+    name, arg = parse_policy(job.policy)
+    policy = job.policy
+    if arg and name in ("ppo", "sac", "td3"):
+        shipped = [local_path(a) for a in (arg, arg + ".zip") if local_path(a) != a]
+        policy = f"{name}:{shipped[0]}" if shipped else job.policy
     try:
-        record, trace = run_episode(job)
+        record, trace = run_episode(Job(policy, local_path(job.scenario), job.seed, job.keep_trace))
     except Exception as e:  # one broken episode must not lose the sweep: it is recorded as an error
         return {
             "policy": job.policy,
@@ -221,7 +232,27 @@ def _worker(job: Job) -> tuple[dict[str, Any], list[dict[str, Any]] | None]:
             "error": f"{type(e).__name__}: {e}",
             "traceback": traceback.format_exc(limit=8),
         }, None
+    record.update(policy=job.policy, scenario=job.scenario)
     return record, (trace if job.keep_trace else None)
+
+
+def _failed(job: Job, message: str) -> tuple[dict[str, Any], None]:
+    """A job whose run kept failing outside the episode (its worker died): an error record."""
+    rec = {"policy": job.policy, "scenario": job.scenario, "seed": job.seed, "error": f"worker failure: {message}"}
+    return rec, None
+
+
+def _shipped_files(policies: Sequence[str], names: Sequence[str]) -> list[str]:
+    """The files a worker on another machine needs: scenario files and model files (with their
+    side files). The bundled scenarios and shipped models travel with the code."""
+    files = [s for s in names if s not in scenario_names()]
+    for p in policies:
+        name, arg = parse_policy(p)
+        if arg and arg != "shipped" and name in ("ppo", "sac", "td3"):
+            from baselines.sb3_policy import model_files
+
+            files += model_files(arg)
+    return files
 
 
 def _read_records(out: str | os.PathLike) -> tuple[list[dict[str, Any]], int]:
@@ -278,6 +309,7 @@ def run_sweep(
     progress: bool = True,
     on_record: Callable[[dict], None] | None = None,
     notice: Callable[[str], None] | None = _stderr,
+    backend: Backend | None = None,
 ) -> list[dict[str, Any]]:
     """Run every (policy, scenario, seed) not yet in ``out/records.jsonl``; return all records.
 
@@ -285,7 +317,8 @@ def run_sweep(
     figures) or ``"all"``. ``workers``: processes (0 or None: one per core). Duplicates in the
     lists are dropped, and what a resumed sweep found is said, through ``notice`` (one line each).
     SIGINT and SIGTERM end the sweep cleanly (:class:`SweepInterrupted`, workers ended, nothing
-    half-written); a worker ends by itself when the sweep's process dies.
+    half-written); a worker ends by itself when the sweep's process dies. ``backend``: where the
+    episodes run (:mod:`harness.backends`; default the local process pool of ``workers``).
     """
     say = notice or (lambda _msg: None)
     if workers is not None and (not isinstance(workers, int) or workers < 0):
@@ -338,21 +371,11 @@ def run_sweep(
                 on_record(rec)
 
         try:
-            if workers == 1:
-                for j in todo:
-                    write(*_worker(j))
-            else:
-                pool = ProcessPoolExecutor(max_workers=workers, initializer=_init_worker, initargs=(os.getpid(),))
-                try:
-                    pending = {pool.submit(_worker, j) for j in todo}
-                    while pending:
-                        finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-                        for fut in finished:
-                            write(*fut.result())
-                except BaseException:
-                    _end_pool(pool)
-                    raise
-                pool.shutdown()
+            backend = backend or LocalBackend(workers)
+            files = _shipped_files(policies, names) if todo else []
+            with closing(backend.run(_worker, todo, _failed, files)) as results:
+                for rec, tr in results:
+                    write(rec, tr)
         except KeyboardInterrupt:
             bar.close()
             raise SweepInterrupted(caught.get("name", "SIGINT"), len(jobs) - len(todo) + recorded, len(jobs),

@@ -1,0 +1,333 @@
+"""The Ray backend: the same records as the local backend, resume after a killed driver, a head
+started with ``ray start``, worker deaths as error records, training runs as Ray tasks.
+
+Every Ray process here is on 127.0.0.1 with 2 CPUs, and is stopped at the end even on failure: one
+head (``ray start --head --block``, module scope, its process group ended by id) serves most tests;
+one test starts evaluate.py's own local instance. Slow parts are kept small (a few episodes).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import pytest
+
+from harness import backends
+
+for _k, _v in backends.ray_env().items():  # before Ray is imported: loopback only, no usage statistics
+    os.environ[_k] = _v
+os.environ.pop("RAY_ADDRESS", None)
+ray = pytest.importorskip("ray")
+
+from harness.report import aggregate  # noqa: E402
+from harness.runner import Job, _worker, load_records, run_sweep  # noqa: E402
+
+pytestmark = pytest.mark.xdist_group("ray")  # one worker runs them all: one head at a time on 2 cores
+
+ROOT = Path(__file__).resolve().parents[2]
+PY = sys.executable
+MODEL = ROOT / "baselines" / "models" / "ppo_mix_seed0.zip"
+
+
+def _env() -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items() if not k.startswith("RAY_ADDRESS")}
+    env.update(backends.ray_env(), PYTHONPATH=str(ROOT))
+    return env
+
+
+def _free_port(preferred: int) -> int:
+    for port in (preferred, 0):
+        with socket.socket() as s:
+            try:
+                s.bind(("127.0.0.1", port))
+            except OSError:
+                continue
+            return s.getsockname()[1]
+    raise RuntimeError("no free port")
+
+
+def _outcome(rec: dict) -> dict:
+    """A record less its timings (wall time, ms per step): what must not depend on the backend."""
+    return {k: v for k, v in rec.items() if k != "wall_s" and "_ms_" not in k}
+
+
+def _trace_outcome(path: Path) -> list[dict]:
+    return [{k: v for k, v in row.items() if not k.endswith("_ms")} for row in json.loads(path.read_text())]
+
+
+def _stop_group(proc: subprocess.Popen, grace_s: float = 60.0) -> None:
+    """Stop a process started in its own session: SIGTERM to it (``ray start --block`` then stops
+    what it started), and after ``grace_s`` SIGKILL to its whole process group."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(grace_s)
+        except subprocess.TimeoutExpired:
+            pass
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
+    proc.wait(10)
+
+
+def _start_head(port: int, tmp: str) -> tuple[subprocess.Popen, Path]:
+    cmd = [
+        str(Path(PY).with_name("ray")),
+        "start",
+        "--head",
+        f"--port={port}",
+        "--num-cpus=2",
+        "--node-ip-address=127.0.0.1",
+        "--include-dashboard=false",
+        "--disable-usage-stats",
+        f"--temp-dir={tmp}",
+        "--block",
+    ]
+    log = Path(tmp) / "ray_start.log"
+    with open(log, "w") as f:
+        proc = subprocess.Popen(cmd, env=_env(), stdout=f, stderr=subprocess.STDOUT, start_new_session=True)
+    deadline = time.monotonic() + 240
+    while "block forever" not in log.read_text():
+        if proc.poll() is not None or time.monotonic() > deadline:
+            _stop_group(proc)
+            raise RuntimeError(f"ray start failed:\n{log.read_text()[-3000:]}")
+        time.sleep(0.5)
+    return proc, log
+
+
+@pytest.fixture(scope="module")
+def head():
+    """``ray start --head --port 6390 --num-cpus 2 --node-ip-address 127.0.0.1`` (another port if
+    6390 is taken), blocking in its own session; stopped at the end of the module. Three tries: on a
+    busy machine Ray's raylet can miss its 30 s registration deadline."""
+    port = _free_port(6390)
+    tmp = tempfile.mkdtemp(prefix="gsray")  # short: Ray's unix sockets live under it
+    proc = None
+    try:
+        for attempt in range(3):
+            try:
+                proc, _ = _start_head(port, tmp)
+                break
+            except RuntimeError:
+                if attempt == 2:
+                    raise
+        yield f"127.0.0.1:{port}"
+    finally:
+        if proc is not None:
+            _stop_group(proc)
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+@pytest.fixture(scope="module")
+def inputs(tmp_path_factory):
+    """A scenario file and a model file outside the package (they must travel to the workers as data)."""
+    d = tmp_path_factory.mktemp("inputs")
+    shutil.copy(ROOT / "scenarios" / "data" / "lateral-crossing.toml", d / "my-crossing.toml")
+    shutil.copy(MODEL, d / "m.zip")
+    shutil.copy(MODEL.with_suffix(".obs_norm.json"), d / "m.obs_norm.json")
+    return {
+        "policies": ["stack", "blind", f"ppo:{d / 'm.zip'}"],
+        "scenarios": ["oncoming", str(d / "my-crossing.toml")],
+    }
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory, inputs):
+    """The local backend (in this process) on the sweep the Ray runs repeat."""
+    out = tmp_path_factory.mktemp("local")
+    recs = run_sweep(inputs["policies"], inputs["scenarios"], "0:1", out, workers=1, progress=False)
+    assert not [r for r in recs if "error" in r], [r.get("traceback") for r in recs]
+    return out, recs
+
+
+def _evaluate(*args: str, timeout: float = 420) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [PY, "evaluate.py", "--quiet", "--no-figures", *args],
+        cwd=ROOT,
+        env=_env(),
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+
+
+def test_shipped_files_run_from_their_copy_when_the_original_is_gone(tmp_path, inputs):
+    """What a worker on another machine sees: the data, not the driver's path."""
+    scen = tmp_path / "sub" / "mine.toml"
+    scen.parent.mkdir()
+    shutil.copy(ROOT / "scenarios" / "data" / "oncoming.toml", scen)
+    model = tmp_path / "sub" / "m.zip"
+    shutil.copy(MODEL, model)
+    shutil.copy(MODEL.with_suffix(".obs_norm.json"), model.with_suffix(".obs_norm.json"))
+    from baselines.sb3_policy import model_files
+
+    assert model_files(model) == [str(model), str(model.with_suffix(".obs_norm.json"))]
+    shipped = backends.read_files([str(scen), *model_files(model)])
+    expected, _ = _worker(Job(f"ppo:{model}", str(scen), 0))
+    shutil.rmtree(scen.parent)
+    try:
+        backends._materialise(shipped)
+        assert backends.local_path(str(scen)) != str(scen) and Path(backends.local_path(str(scen))).is_file()
+        got, _ = _worker(Job(f"ppo:{model}", str(scen), 0))
+    finally:
+        backends._LOCAL_FILES.clear()
+    assert "error" not in got, got.get("traceback")
+    assert (got["policy"], got["scenario"]) == (f"ppo:{model}", str(scen))  # named as the driver named it
+    assert _outcome(got) == _outcome(expected)
+
+
+def test_ray_sweep_gives_the_local_records_tables_and_traces(tmp_path, reference, inputs):
+    """evaluate.py --backend ray with no --address: its own local Ray instance (2 CPUs, 127.0.0.1)."""
+    ref_out, ref = reference
+    out = tmp_path / "ray"
+    policies, scens = ",".join(inputs["policies"]), ",".join(inputs["scenarios"])
+    p = _evaluate(
+        "--backend",
+        "ray",
+        "--workers",
+        "2",
+        "--policy",
+        policies,
+        "--scenario",
+        scens,
+        "--seeds",
+        "0:1",
+        "--out",
+        str(out),
+    )
+    assert p.returncode == 0, p.stderr[-3000:]
+    got = load_records(out)
+    key = lambda r: (r["policy"], r["scenario"], r["seed"])  # noqa: E731
+    assert sorted(map(key, got)) == sorted(map(key, ref))
+    by = {key(r): _outcome(r) for r in got}
+    for r in ref:
+        assert by[key(r)] == _outcome(r), key(r)
+    drop = lambda rows: [{k: v for k, v in row.items() if "_ms_" not in k} for row in rows]  # noqa: E731
+    assert drop(aggregate(got)) == drop(aggregate(ref))
+    ref_traces = sorted(p.name for p in (ref_out / "traces").glob("*.json"))
+    assert sorted(p.name for p in (out / "traces").glob("*.json")) == ref_traces and ref_traces
+    for name in ref_traces:
+        assert _trace_outcome(out / "traces" / name) == _trace_outcome(ref_out / "traces" / name), name
+
+
+def test_killed_driver_on_a_cluster_resumes_exactly(tmp_path, head, reference):
+    """A head from ``ray start``; the driver is SIGKILLed mid-sweep, re-run, nothing lost or twice."""
+    out = tmp_path / "kill"
+    args = [
+        "--backend",
+        "ray",
+        "--address",
+        head,
+        "--policy",
+        "blind",
+        "--scenario",
+        "oncoming",
+        "--seeds",
+        "0:10",
+        "--trace",
+        "all",
+        "--out",
+        str(out),
+    ]
+    driver = subprocess.Popen(
+        [PY, "evaluate.py", "--quiet", "--no-figures", *args],
+        cwd=ROOT,
+        env=_env(),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+    )
+    try:
+        deadline = time.monotonic() + 300
+        rec = out / "records.jsonl"
+        while not (rec.exists() and rec.read_text().count("\n") >= 1):
+            assert driver.poll() is None, driver.stderr.read()[-3000:]
+            assert time.monotonic() < deadline, "no record within 300 s"
+            time.sleep(0.05)
+    finally:
+        try:
+            os.killpg(driver.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        driver.wait(30)
+    first = load_records(out)
+    assert 1 <= len(first) < 10, "the sweep finished before the kill: nothing was tested"
+    p = _evaluate(*args)
+    assert p.returncode == 0, p.stderr[-3000:]
+    recs = load_records(out)
+    keys = [(r["policy"], r["scenario"], r["seed"]) for r in recs]
+    assert sorted(keys) == [("blind", "oncoming", s) for s in range(10)]  # every episode once
+    assert not [r for r in recs if "error" in r]
+    assert len(list((out / "traces").glob("*.json"))) == 10
+    blind0 = next(r for r in reference[1] if r["policy"] == "blind" and r["scenario"] == "oncoming")
+    assert _outcome(next(r for r in recs if r["seed"] == 0)) == _outcome(blind0)
+
+
+def test_a_task_whose_worker_keeps_dying_becomes_an_error_record(tmp_path, head):
+    attempts = tmp_path / "attempts"
+
+    def flaky(x):  # defined here: Ray ships it by value
+        if x == 2:
+            with open(attempts, "a") as f:
+                f.write("x\n")
+            os._exit(3)
+        return x * 10
+
+    b = backends.RayBackend(address=head, retries=1)
+    try:
+        got = list(b.run(flaky, [1, 2, 3], lambda item, msg: ("failed", item, msg)))
+    finally:
+        b.close()
+    assert sorted(g for g in got if isinstance(g, int)) == [10, 30]
+    failed = [g for g in got if isinstance(g, tuple)]
+    assert len(failed) == 1 and failed[0][1] == 2 and "after 1 retries" in failed[0][2]
+    assert attempts.read_text().count("x") == 2  # the first run and one retry, no more
+
+
+def test_train_two_seeds_as_ray_tasks_writes_two_run_folders(tmp_path, head):
+    p = subprocess.run(
+        [
+            PY,
+            "train.py",
+            "--backend",
+            "ray",
+            "--address",
+            head,
+            "--seeds",
+            "0:2",
+            "--n-timesteps",
+            "4000",
+            "--n-envs",  # one env per run, in the task's process: the two runs share the 2 CPUs
+            "1",
+            "--vec-env",
+            "dummy",
+            "--runs-dir",
+            str(tmp_path),
+            "--no-progress-bar",
+            "--verbose",
+            "0",
+        ],
+        cwd=ROOT,
+        env=_env(),
+        capture_output=True,
+        text=True,
+        timeout=540,
+    )
+    assert p.returncode == 0, p.stderr[-3000:]
+    runs = sorted(d for d in tmp_path.iterdir() if d.is_dir())
+    assert len(runs) == 2, [d.name for d in runs]
+    for seed, d in zip((0, 1), runs, strict=True):
+        assert d.name.startswith(f"mix__ppo__{seed}__")
+        rec = json.loads((d / "train_record.json").read_text())
+        assert rec["seed"] == seed and rec["timesteps"] >= 4000
+        assert (d / "final_model.zip").is_file() and list((d / "monitor").rglob("*.csv"))
