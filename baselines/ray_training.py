@@ -220,16 +220,16 @@ def tune_search(args: TrainArgs, n_trials: int, cluster: ClusterArgs) -> Path:
         raise ValueError(
             f"--eval-every {args.eval_every} > --n-timesteps {n_timesteps}: no evaluation would report to Ray Tune"
         )
-    from ray import tune
-    from ray.tune.schedulers import ASHAScheduler
-
     from harness.backends import init_ray
 
     tune_dir = (Path(args.runs_dir) / f"tune__{env_slug(args.env)}__{args.algo}__{int(time.time())}").resolve()
     trials_dir = tune_dir / "trials"
     trials_dir.mkdir(parents=True, exist_ok=False)
-    ray = init_ray(cluster.address, cluster.workers)
+    ray = init_ray(cluster.address, cluster.workers)  # first: it sets Ray's environment before the import
     try:
+        from ray import tune
+        from ray.tune.schedulers import ASHAScheduler
+
         cpus = max(1, min(cluster.cpus_per_run or _n_envs(args), int(ray.cluster_resources().get("CPU", 1))))
         base = replace(args, n_timesteps=n_timesteps, progress_bar=False)
         scheduler = ASHAScheduler(
@@ -267,12 +267,13 @@ def tune_search(args: TrainArgs, n_trials: int, cluster: ClusterArgs) -> Path:
         w.writeheader()
         w.writerows(sorted(rows, key=lambda r: -r["mean_reward"]))
     best_cfg = {k: _plain(v) for k, v in best.config.items()}
-    entry = dict(hp) | dict(args.extra) | best_cfg
+    # what the search ran with besides the sample (n_steps is per env: the rollout depends on n_envs)
+    entry = dict(hp) | ({"n_envs": args.n_envs} if args.n_envs else {}) | dict(args.extra) | best_cfg
     out = tune_dir / "best_hyperparams.yaml"
     m = best.metrics
     header = (
         f"# Best of {n_trials} Ray Tune trials (ASHA) on {args.env}, {args.algo}: held-out mean reward "
-        f"{m['mean_reward']:.3f} at {m['timesteps']} steps (trial {m.get('trial_id')}).\n"
+        f"{m['mean_reward']:.3f} at {m['timesteps']} steps of {n_timesteps} (trial {m.get('trial_id')}).\n"
         f"# Searched: {json.dumps(space)}\n"
         f"# Train from it: python train.py --algo {args.algo} --env {args.env} --hyperparams {out}\n"
     )

@@ -165,8 +165,14 @@ def _import_ray(address: str | None):
         os.environ.setdefault(k, v)
     try:
         import ray
+        from ray._private import ray_constants
     except ImportError:
         raise ValueError("the ray backend needs Ray: pip install -e '.[cluster]'") from None
+    if _is_loopback(address) and ray_constants.ENABLE_RAY_CLUSTER:  # Ray would use this machine's network address
+        raise RuntimeError(
+            "ray was imported before harness.backends set RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0: a loopback-only "
+            "instance needs it set before the import (call harness.backends.init_ray first)"
+        )
     return ray
 
 

@@ -331,3 +331,49 @@ def test_train_two_seeds_as_ray_tasks_writes_two_run_folders(tmp_path, head):
         rec = json.loads((d / "train_record.json").read_text())
         assert rec["seed"] == seed and rec["timesteps"] >= 4000
         assert (d / "final_model.zip").is_file() and list((d / "monitor").rglob("*.csv"))
+
+
+def test_tune_writes_the_best_trial_as_a_yaml_train_py_reads(tmp_path, head):
+    from baselines.ray_training import load_search_space
+    from baselines.training import load_hyperparams
+
+    space = tmp_path / "space.yaml"
+    space.write_text(
+        "default:\n  learning_rate: {loguniform: [1.0e-4, 1.0e-3]}\n  n_steps: {choice: [128, 256]}\n"
+        "  gamma: {uniform: [0.95, 0.99]}\nmix:\n  learning_rate: {loguniform: [1.0e-4, 1.0e-3]}\n"
+        "  n_steps: {choice: [128, 256]}\n  gamma: {uniform: [0.95, 0.99]}\n"
+    )
+    load_search_space("ppo", "mix", space)
+    p = subprocess.run(
+        [PY, "train.py", "--backend", "ray", "--address", head, "--tune", "2", "--search-space", str(space),
+         "--n-timesteps", "512", "--eval-every", "256", "--n-eval-episodes", "1", "--n-envs", "1",
+         "--vec-env", "dummy", "--set", "batch_size=64", "--runs-dir", str(tmp_path / "runs"), "--verbose", "0"],
+        cwd=ROOT, env=_env(), capture_output=True, text=True, timeout=540,
+    )  # fmt: skip
+    assert p.returncode == 0, p.stderr[-3000:]
+    (tune_dir,) = (tmp_path / "runs").glob("tune__mix__ppo__*")
+    best = load_hyperparams("ppo", "mix", tune_dir / "best_hyperparams.yaml")
+    assert 1e-4 <= best["learning_rate"] <= 1e-3 and best["n_steps"] in (128, 256) and 0.95 <= best["gamma"] <= 0.99
+    assert best["n_envs"] == 1 and best["batch_size"] == 64  # what the search ran with
+    rows = (tune_dir / "trials.csv").read_text().splitlines()
+    assert len(rows) == 3 and rows[0].startswith("trial,mean_reward,timesteps")
+    assert len(list((tune_dir / "trials").glob("trial_*/final_model.zip"))) >= 1
+
+
+@pytest.mark.parametrize(
+    "entry, match",
+    [
+        ("lr: {lognormal: [1, 2]}", "unknown distribution 'lognormal'"),
+        ("lr: {loguniform: [0.0, 1.0]}", "0 < low < high"),
+        ("lr: {uniform: [1.0]}", "uniform takes 2 arguments"),
+        ("lr: {choice: []}", "choice takes a non-empty list"),
+        ("lr: 0.1", "expected one of"),
+    ],
+)
+def test_a_bad_search_space_is_refused_by_name(tmp_path, entry, match):
+    from baselines.ray_training import load_search_space
+
+    f = tmp_path / "s.yaml"
+    f.write_text(f"default:\n  {entry}\n")
+    with pytest.raises(ValueError, match=match):
+        load_search_space("ppo", "mix", f)
