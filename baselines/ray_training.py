@@ -232,9 +232,9 @@ def tune_search(args: TrainArgs, n_trials: int, cluster: ClusterArgs) -> Path:
 
         cpus = max(1, min(cluster.cpus_per_run or _n_envs(args), int(ray.cluster_resources().get("CPU", 1))))
         base = replace(args, n_timesteps=n_timesteps, progress_bar=False)
-        scheduler = ASHAScheduler(
+        scheduler = ASHAScheduler(  # max_t past the budget: a trial that runs to its end finishes its run folder
             time_attr="timesteps",
-            max_t=n_timesteps,
+            max_t=n_timesteps + 1,
             grace_period=min(n_timesteps, max(args.eval_every, n_timesteps // 4)),
             reduction_factor=2,
         )

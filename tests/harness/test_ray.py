@@ -333,6 +333,7 @@ def test_train_two_seeds_as_ray_tasks_writes_two_run_folders(tmp_path, head):
         assert (d / "final_model.zip").is_file() and list((d / "monitor").rglob("*.csv"))
 
 
+@pytest.mark.slow  # Ray Tune's own start-up: minutes on a busy 2-core machine
 def test_tune_writes_the_best_trial_as_a_yaml_train_py_reads(tmp_path, head):
     from baselines.ray_training import load_search_space
     from baselines.training import load_hyperparams
@@ -357,7 +358,7 @@ def test_tune_writes_the_best_trial_as_a_yaml_train_py_reads(tmp_path, head):
     assert best["n_envs"] == 1 and best["batch_size"] == 64  # what the search ran with
     rows = (tune_dir / "trials.csv").read_text().splitlines()
     assert len(rows) == 3 and rows[0].startswith("trial,mean_reward,timesteps")
-    assert len(list((tune_dir / "trials").glob("trial_*/final_model.zip"))) >= 1
+    assert len(list((tune_dir / "trials").glob("trial_*/final_model.zip"))) >= 1  # a trial ASHA kept ran to its end
 
 
 @pytest.mark.parametrize(
