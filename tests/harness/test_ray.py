@@ -2,8 +2,9 @@
 started with ``ray start``, worker deaths as error records, training runs as Ray tasks.
 
 Every Ray process here is on 127.0.0.1 with 2 CPUs, and is stopped at the end even on failure: one
-head (``ray start --head --block``, module scope, its process group ended by id) serves most tests;
-one test starts evaluate.py's own local instance. Slow parts are kept small (a few episodes).
+head (``ray start --head --block``, module scope, its process group ended by id) serves the default
+tests; evaluate.py's own local instance (no ``--address``) and Ray Tune are tested in the slow run.
+Slow parts are kept small (a few episodes).
 """
 
 from __future__ import annotations
@@ -108,18 +109,18 @@ def _start_head(port: int, tmp: str) -> tuple[subprocess.Popen, Path]:
 @pytest.fixture(scope="module")
 def head():
     """``ray start --head --port 6390 --num-cpus 2 --node-ip-address 127.0.0.1`` (another port if
-    6390 is taken), blocking in its own session; stopped at the end of the module. Three tries: on a
-    busy machine Ray's raylet can miss its 30 s registration deadline."""
+    6390 is taken), blocking in its own session; stopped at the end of the module. On a
+    busy machine Ray's raylet can miss its 30 s registration deadline (five tries)."""
     port = _free_port(6390)
     tmp = tempfile.mkdtemp(prefix="gsray")  # short: Ray's unix sockets live under it
     proc = None
     try:
-        for attempt in range(3):
+        for attempt in range(5):
             try:
                 proc, _ = _start_head(port, tmp)
                 break
             except RuntimeError:
-                if attempt == 2:
+                if attempt == 4:
                     raise
         yield f"127.0.0.1:{port}"
     finally:
@@ -186,16 +187,16 @@ def test_shipped_files_run_from_their_copy_when_the_original_is_gone(tmp_path, i
     assert _outcome(got) == _outcome(expected)
 
 
-def test_ray_sweep_gives_the_local_records_tables_and_traces(tmp_path, reference, inputs):
-    """evaluate.py --backend ray with no --address: its own local Ray instance (2 CPUs, 127.0.0.1)."""
+def test_ray_sweep_gives_the_local_records_tables_and_traces(tmp_path, reference, inputs, head):
+    """evaluate.py --backend ray --address HEAD: the records, tables and traces of the local backend."""
     ref_out, ref = reference
     out = tmp_path / "ray"
     policies, scens = ",".join(inputs["policies"]), ",".join(inputs["scenarios"])
     p = _evaluate(
         "--backend",
         "ray",
-        "--workers",
-        "2",
+        "--address",
+        head,
         "--policy",
         policies,
         "--scenario",
@@ -218,6 +219,18 @@ def test_ray_sweep_gives_the_local_records_tables_and_traces(tmp_path, reference
     assert sorted(p.name for p in (out / "traces").glob("*.json")) == ref_traces and ref_traces
     for name in ref_traces:
         assert _trace_outcome(out / "traces" / name) == _trace_outcome(ref_out / "traces" / name), name
+
+
+@pytest.mark.slow  # a second Ray start: on a busy machine Ray's raylet can miss its 30 s deadline
+def test_without_address_a_local_instance_runs_the_sweep(tmp_path, reference):
+    """evaluate.py --backend ray with no --address: its own local Ray instance (2 CPUs, 127.0.0.1)."""
+    out = tmp_path / "local-ray"
+    p = _evaluate("--backend", "ray", "--workers", "2", "--policy", "blind", "--scenario", "oncoming", "--seeds", "0:1",
+                  "--out", str(out))  # fmt: skip
+    assert p.returncode == 0, p.stderr[-3000:]
+    (got,) = load_records(out)
+    ref = next(r for r in reference[1] if r["policy"] == "blind" and r["scenario"] == "oncoming")
+    assert _outcome(got) == _outcome(ref)
 
 
 def test_killed_driver_on_a_cluster_resumes_exactly(tmp_path, head, reference):
