@@ -133,8 +133,9 @@ def main(argv: list[str] | None = None) -> int:
             return 1 if errors else 0
         for s in seeds:
             print(f"run folder: {train(replace(args, seed=s))}")
-    except (ValueError, FileNotFoundError, FileExistsError) as e:  # bad input: one line, no traceback
-        print(f"train.py: error: {e}", file=sys.stderr)
+    except (ValueError, KeyError, FileNotFoundError, FileExistsError) as e:  # bad input: a line each, no traceback
+        for line in str(e.args[0] if isinstance(e, KeyError) and e.args else e).splitlines():
+            print(f"train.py: error: {line}", file=sys.stderr)
         return 2
     return 0
 

@@ -37,6 +37,14 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from baselines.sessions import (
+    early_checkpoint_callback,
+    heartbeat_callback,
+    input_problems,
+    open_session,
+    trim_monitors,
+    write_record,
+)
 from baselines.wrappers import MIX_NAME, EpisodeList, env_slug, eval_episodes, make_env
 
 ALGOS = ("ppo", "sac", "td3")
@@ -44,6 +52,7 @@ OFF_POLICY = ("sac", "td3")
 HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
 TRAIN_SEED_BASE = 100_000
 EVAL_SEED_BASE = 900_000
+EARLY_CHECKPOINT_STEPS = 10_000  # the first checkpoint: at 10% of the session's steps or this, whichever first
 _META_KEYS = ("n_timesteps", "n_envs", "policy", "normalize", "env_kwargs")
 #: env_kwargs that shape the training episodes only; the held-out evaluation runs without them
 TRAIN_ONLY_ENV_KWARGS = ("balance", "random_start")
@@ -370,6 +379,21 @@ def _interrupt_signals():
     return restore
 
 
+def _check_inputs(args: TrainArgs, hp: dict[str, Any]) -> None:
+    """``ValueError`` with one line per bad hyperparameter, count or env option (nothing written yet)."""
+    counts = {k: getattr(args, k) for k in ("n_timesteps", "n_envs", "eval_every", "n_eval_episodes",
+                                            "checkpoint_every", "torch_threads")}  # fmt: skip
+    problems = input_problems(algo_class(args.algo), hp, counts)
+    env_kwargs = hp.get("env_kwargs")
+    if not problems and isinstance(env_kwargs, dict):
+        try:  # a wrong env option fails here, in this process, not in a subprocess after the folder is made
+            make_env(args.env, **env_kwargs).close()
+        except (TypeError, ValueError) as e:
+            problems.append(f"env_kwargs: {' '.join(str(e).split())}")
+    if problems:
+        raise ValueError("\n".join(problems))
+
+
 def train(args: TrainArgs, extra_callbacks: list | None = None) -> Path:
     """Run (or resume) one training; returns the run folder. Ctrl-C saves a checkpoint and the final model."""
     from stable_baselines3.common.vec_env import VecNormalize
@@ -377,26 +401,29 @@ def train(args: TrainArgs, extra_callbacks: list | None = None) -> Path:
     if args.algo not in ALGOS:
         raise ValueError(f"unknown algo {args.algo!r}; valid: {', '.join(ALGOS)}")
     hp = load_hyperparams(args.algo, args.env, args.hyperparams) | dict(args.extra)
+    _check_inputs(args, hp)  # every bad value in one line each, before anything is written
     n_timesteps = int(args.n_timesteps or hp["n_timesteps"])
     n_envs = int(args.n_envs or hp["n_envs"])
     runs_dir = Path(args.runs_dir)
     if args.resume:
         run_dir = find_run(runs_dir, args.env, args.algo, args.seed) if args.resume == "latest" else Path(args.resume)
-        found = latest_checkpoint(run_dir)
-        if found is None:
-            raise FileNotFoundError(f"no checkpoint in {run_dir / 'checkpoints'} to resume from")
+        if not run_dir.is_dir():
+            raise FileNotFoundError(f"no checkpoint in {run_dir}: the run folder does not exist")
+        found = latest_checkpoint(run_dir)  # None: killed before its first checkpoint, restarted in place
     else:
         name = args.run_name or f"{env_slug(args.env)}__{args.algo}__{args.seed}__{int(time.time())}"
         run_dir = runs_dir / name
-        if run_dir.exists():
+        if run_dir.exists() and latest_checkpoint(run_dir) is not None:
             raise FileExistsError(f"{run_dir} exists; pass --resume {run_dir} to continue it")
-        found = None
+        found = None  # a new folder, or one with no checkpoint to lose: started (again) in place
     run_dir.mkdir(parents=True, exist_ok=True)
+    command = " ".join(["python", "train.py", *sys.argv[1:]]) if sys.argv[0].endswith("train.py") else None
+    trim_monitors(run_dir, found[1] if found else 0, n_envs)  # no episode past the checkpoint stays logged
+    journal = open_session(run_dir, command, found[1] if found else 0, n_envs)
 
     seed_everything(args.seed, args.torch_threads)
     gamma = float(hp.get("gamma", 0.99))
     env_kwargs = dict(hp.get("env_kwargs") or {})
-    make_env(args.env, **env_kwargs).close()  # a wrong env_kwargs key fails here, not in a subprocess
     venv = make_vec_env(
         args.env, n_envs, args.vec_env, run_dir / "monitor" / f"from_{found[1] if found else 0}", env_kwargs=env_kwargs
     )
@@ -440,6 +467,11 @@ def train(args: TrainArgs, extra_callbacks: list | None = None) -> Path:
     start_steps = model.num_timesteps
     remaining = max(0, n_timesteps - model.num_timesteps)
     t0 = time.perf_counter()
+    # the first checkpoint comes early (10% of the run or 10k steps, whichever first), so a kill loses little
+    early = start_steps + max(1, min(remaining // 10, EARLY_CHECKPOINT_STEPS))
+    if early < start_steps + args.checkpoint_every:
+        callbacks.append(early_checkpoint_callback(lambda m: save_checkpoint(m, run_dir, args.algo), early))
+    callbacks.append(heartbeat_callback(run_dir, journal, t0))
     interrupted = False
     restore = _interrupt_signals()
     try:
@@ -461,7 +493,7 @@ def train(args: TrainArgs, extra_callbacks: list | None = None) -> Path:
         save_checkpoint(model, run_dir, args.algo)
     save_with_stats(model, run_dir / "final_model.zip", env_kwargs)
     record = {
-        "command": " ".join(["python", "train.py", *sys.argv[1:]]) if sys.argv[0].endswith("train.py") else None,
+        "command": command,
         "algo": args.algo,
         "env": args.env,
         "seed": args.seed,
@@ -475,16 +507,17 @@ def train(args: TrainArgs, extra_callbacks: list | None = None) -> Path:
         "eval": _eval_summary(ev),
         "eval_seeds": f"{EVAL_SEED_BASE}..{EVAL_SEED_BASE + args.n_eval_episodes - 1}",
     }
-    prev = run_dir / "train_record.json"
-    if found and prev.exists():  # a resumed run adds its session to the earlier ones
-        old = json.loads(prev.read_text())
-        record["sessions"] = old.get("sessions", [old]) + [
-            {k: record[k] for k in ("command", "timesteps", "wall_s_this_session")}
-        ]
-        record["wall_s_total"] = round(sum(s["wall_s_this_session"] for s in record["sessions"]), 1)
-    else:
-        record["wall_s_total"] = record["wall_s_this_session"]
-    prev.write_text(json.dumps(record, indent=2))
+    session = journal["sessions"][-1]  # this session in the journal (earlier ones, killed ones marked, before it)
+    session.update(
+        status="interrupted" if interrupted else "finished",
+        timesteps=record["timesteps"],
+        wall_s_this_session=record["wall_s_this_session"],
+    )
+    record["sessions"] = journal["sessions"]
+    record["status"] = session["status"]
+    record["wall_s_total"] = round(sum(s.get("wall_s_this_session", 0.0) for s in record["sessions"]), 1)
+    record["steps_lost_to_kills"] = sum(s.get("steps_lost", 0) for s in record["sessions"])
+    write_record(run_dir, record)
     for e in (venv, eval_env):
         try:
             e.close()

@@ -7,7 +7,8 @@ Targets: >= 5,000 control steps per second in one process; one env adds <= ~30 M
 native vector env (``greenspray_env.vector``, 16 envs, one process) >= 4x the aggregate steps/s of
 SyncVectorEnv over the same 16 envs (issue 17). Times are wall clock and, beside them, this
 process's CPU time (``time.process_time``): on a machine other jobs share, the CPU time says what
-the code costs and the wall clock what it got.
+the code costs and the wall clock what it got. Also 200,000 steps with 2,000 resets
+when the garbage collector is left alone (resets leave no reference cycles, issue 15).
 
     .venv/bin/python benchmarks/env_throughput.py [--steps 100000] [--resets 1000] [--vec-steps 2000]
 """
@@ -77,12 +78,45 @@ def vector_rate(venv, n_envs: int, steps: int) -> tuple[float, float]:
     return steps * n_envs / (time.perf_counter() - t0), steps * n_envs / (time.process_time() - c0)
 
 
+def soak(steps: int, resets: int) -> tuple[float, float, int]:
+    """RSS before and after ``steps`` steps with ``resets`` resets spread over them, leaving the garbage
+    collector alone (issue 15), and how many objects its automatic passes found in reference cycles."""
+    env = make_env()
+    rng = np.random.default_rng(1)
+    actions = rng.uniform(-1, 1, (4096, 2)).astype(np.float32)
+    for i in range(2000):  # warm-up, as above
+        if i % 100 == 0:
+            env.reset(seed=i)
+        env.step(actions[i % 4096])
+    found = []
+
+    def count(phase, info):
+        if phase == "stop":
+            found.append(info["collected"])
+
+    every = max(1, steps // max(1, resets))
+    gc.collect()  # what the set-up left; from here on the collector is left alone
+    gc.callbacks.append(count)
+    try:
+        before = rss_mb()
+        for i in range(steps):
+            if i % every == 0:
+                env.reset(seed=i)
+            env.step(actions[i % 4096])
+        after = rss_mb()
+    finally:
+        gc.callbacks.remove(count)
+    return before, after, sum(found)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--steps", type=int, default=100_000, help="control steps to time")
     ap.add_argument("--resets", type=int, default=1000, help="resets to time")
     ap.add_argument("--vec-steps", type=int, default=2000, help="vector steps of the native vector env to time")
     ap.add_argument("--num-envs", type=int, default=16, help="envs of the vector envs")
+    ap.add_argument("--soak-steps", type=int, default=200_000, help="steps of the run without forcing the GC")
+    ap.add_argument("--soak-resets", type=int, default=2000, help="resets spread over that run")
     args = ap.parse_args()
 
     import gymnasium  # noqa: F401  (import cost outside the measurement)
@@ -151,6 +185,9 @@ def main() -> None:
     print(f"RSS {args.resets} resets     : {rss_steps:7.1f} -> {rss_end:7.1f} MB  (growth {rss_end - rss_steps:+.1f} MB)")
     print(f"RSS after 4 more blocks of {args.resets} resets + {args.steps // 10} steps: "
           + " -> ".join(f"{b:.1f}" for b in blocks) + f" MB (first to last block: {blocks[-1] - blocks[0]:+.1f} MB)")
+    s0, s1, cyc = soak(args.soak_steps, args.soak_resets)
+    print(f"RSS {args.soak_steps} steps + {args.soak_resets} resets, GC left alone: {s0:7.1f} -> {s1:7.1f} MB  "
+          f"(growth {s1 - s0:+.1f} MB; objects the automatic GC found in cycles: {cyc})")
 
     import gymnasium as gym
 

@@ -131,6 +131,11 @@ class Actor:
     def add_to(self, space: pymunk.Space) -> None:
         space.add(self.body, self.shape)
 
+    @property
+    def at_rest_for_good(self) -> bool:
+        """Standing at the end of its route with every event applied: it will not move again."""
+        return self._ev >= len(self._events) and self._next >= len(self._route) and self.speed == 0.0
+
     def _apply_event(self, ev: ActorEvent) -> None:
         nominal = self.spec.speed_mps
         if ev.action == "speed":

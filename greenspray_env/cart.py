@@ -21,6 +21,8 @@ import numpy as np
 import pymunk
 from numba import njit
 
+from greenspray_env.validation import check_fields
+
 CART_COLLISION_TYPE = 10
 
 #: Columns of the table :func:`bicycle_substeps` returns, one row per physics substep.
@@ -44,9 +46,9 @@ class CartConfig:
     max_steer_rate_degps: float = 60.0  # assumption
 
     def __post_init__(self) -> None:
-        bad = [
-            f"{name}={getattr(self, name)!r} must be a positive number"
-            for name in (
+        check_fields(
+            self,
+            positive=(
                 "length_m",
                 "width_m",
                 "wheelbase_m",
@@ -57,13 +59,9 @@ class CartConfig:
                 "emergency_brake_mps2",
                 "max_steer_deg",
                 "max_steer_rate_degps",
-            )
-            if not (
-                isinstance(getattr(self, name), int | float)
-                and math.isfinite(getattr(self, name))
-                and getattr(self, name) > 0
-            )
-        ]
+            ),
+        )
+        bad = []
         if not 0 <= self.rear_overhang_m <= self.length_m - self.wheelbase_m:
             bad.append("rear_overhang_m + wheelbase_m must fit inside length_m")
         if not self.max_steer_deg < 89.0:

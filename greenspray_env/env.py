@@ -21,6 +21,7 @@ from greenspray_env.reward import REWARD_MODES, CriteriaReward, criteria_config
 from greenspray_env.route import Route, route_from
 from greenspray_env.safety import SafetyConfig, SafetyMonitor
 from greenspray_env.sensors import Lidar, SensorConfig, perceive
+from greenspray_env.validation import check_fields
 from greenspray_env.world import World
 
 #: ``info_level``: "full" (default) or "minimal", the step info for training (no copies of big dicts).
@@ -43,8 +44,12 @@ class SimConfig:
     cross_track_scale_m: float = 2.0  # ours: normalisation of the cross-track feature
 
     def __post_init__(self) -> None:
-        if not (self.physics_hz > 0 and self.control_hz > 0):
-            raise ValueError("SimConfig: physics_hz and control_hz must be > 0")
+        check_fields(
+            self,
+            positive=("goal_tolerance_m", "goal_max_offset_m", "cross_track_scale_m"),
+            # at most 1000 substeps per control step, at most 100 steps per simulated second (ours)
+            ranges={"physics_hz": (1e-3, 1e4), "control_hz": (1e-3, 100.0)},
+        )
         ratio = self.physics_hz / self.control_hz
         if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
             raise ValueError(
@@ -81,6 +86,9 @@ class RewardConfig:
     harsh_steer: float = 0.05  # - per second of (steer rate / max steer rate)^2
     time: float = 0.05  # - per second
 
+    def __post_init__(self) -> None:
+        check_fields(self)  # every weight finite and >= 0 (0 drops the term; the sign is in the term)
+
 
 @dataclass(frozen=True)
 class EpisodeSpec:
@@ -103,6 +111,52 @@ class EpisodeSource:
 
     def sample(self, rng: np.random.Generator, scenario_seed: int | None = None) -> EpisodeSpec:  # pragma: no cover
         raise NotImplementedError
+
+
+#: The keys ``reset(options=...)`` takes (an :class:`EpisodeSource` may add its own in ``reset_options``).
+RESET_OPTIONS = {
+    "scenario_seed": "a whole number >= 0: draws the scenario's variant from its own generator",
+    "route_start": "a fraction of the route in [0, 1), or 'random': the cart starts on the route there",
+}
+
+
+def _check_reset_options(options: Any, extra: Sequence[str] = ()) -> dict[str, Any]:
+    """``options`` as a dict, or ``ValueError``/``TypeError`` naming the option at fault."""
+    if options is None:
+        return {}
+    if not isinstance(options, Mapping):
+        raise TypeError(f"reset options must be a dict (or None), got {type(options).__name__} {options!r:.60}")
+    valid = set(RESET_OPTIONS) | set(extra)
+    unknown = sorted(str(k) for k in options if k not in valid)
+    if unknown:
+        raise ValueError(f"unknown reset option(s) {unknown}; valid: {sorted(valid)}")
+    seed = options.get("scenario_seed")
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0):
+        raise ValueError(f"reset option scenario_seed must be a whole number >= 0 (or None), got {seed!r:.60}")
+    return dict(options)
+
+
+def _action_values(action: Any) -> tuple[float, float]:
+    """The two commands of an action of shape (2,) of real numbers, or ``ValueError`` saying what is wrong."""
+    try:
+        shape = np.shape(action)
+    except ValueError:  # ragged nesting
+        shape = None
+    if shape != (2,):
+        raise ValueError(f"action must have shape (2,) [u_accel, u_steer], got shape {shape}: {action!r:.80}")
+    if isinstance(action, np.ndarray):
+        if action.dtype.kind not in "iuf":
+            raise ValueError(f"action must hold real numbers, got dtype {action.dtype}: {action!r:.80}")
+        values = action.tolist()
+    else:
+        values = list(action)
+        for v in values:
+            if isinstance(v, bool | np.bool_) or not isinstance(v, int | float | np.integer | np.floating):
+                raise ValueError(f"action must hold real numbers, got {type(v).__name__} {v!r:.40} in {action!r:.80}")
+    u_a, u_s = float(values[0]), float(values[1])
+    if not (math.isfinite(u_a) and math.isfinite(u_s)):
+        raise ValueError(f"action contains NaN or inf: {action!r}")
+    return u_a, u_s
 
 
 def _config(cls, value, name: str):
@@ -373,8 +427,9 @@ class GreenhouseEnv(gym.Env):
 
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        """Start an episode. ``options``: see :data:`RESET_OPTIONS` (anything else is refused, named)."""
+        options = _check_reset_options(options, getattr(self._episodes, "reset_options", ()))
         super().reset(seed=seed)
-        options = options or {}
         if self._episodes is None:
             ep = self._fixed
         else:
@@ -413,6 +468,7 @@ class GreenhouseEnv(gym.Env):
         if self._blocks.size:
             self._blocks.reset(ep.route.xy, ep.cruise_speed_mps)
         self._steps = 0
+        self._ended: str | None = None  # why the episode ended ("contact", "arrived", "stalled"): step() refuses
         self._contact = None
         self._last_scan = None
         self.overlay = {}
@@ -432,15 +488,16 @@ class GreenhouseEnv(gym.Env):
     def step(self, action):
         if self.world is None:
             raise RuntimeError("call reset() before step()")
-        if isinstance(action, np.ndarray) and action.shape == (2,):  # the common case, checked cheaply
+        if self._ended:
+            raise RuntimeError(
+                f"the episode has ended (at step {self._steps}: {self._ended}); call reset() before step()"
+            )
+        if isinstance(action, np.ndarray) and action.shape == (2,) and action.dtype.kind == "f":  # the common case
             u_a, u_s = float(action[0]), float(action[1])
+            if not (math.isfinite(u_a) and math.isfinite(u_s)):
+                raise ValueError(f"action contains NaN or inf: {action!r}")
         else:
-            a = np.asarray(action, dtype=np.float64).reshape(-1)
-            if a.shape != (2,):
-                raise ValueError(f"action must have shape (2,), got {np.shape(action)}")
-            u_a, u_s = float(a[0]), float(a[1])
-        if not (math.isfinite(u_a) and math.isfinite(u_s)):
-            raise ValueError(f"action contains NaN or inf: {action!r}")
+            u_a, u_s = _action_values(action)
         u_a, u_s = min(max(u_a, -1.0), 1.0), min(max(u_s, -1.0), 1.0)
         self._prev_action = (u_a, u_s)
         if self.action_mode == "speed":  # (actions.py) the setpoint as the accel action that tracks it
@@ -490,6 +547,7 @@ class GreenhouseEnv(gym.Env):
         info["reward_terms"] = terms
         info["is_success"] = success
         terminated = success or (contact and sim.terminate_on_contact)
+        self._ended = ("arrived" if success else "contact") if terminated else None
         if self.render_mode == "human":
             self.render()
         if self.info_level == "minimal":
@@ -507,6 +565,7 @@ class GreenhouseEnv(gym.Env):
         info["is_success"] = success
         terminated = success or (contact and self.sim_config.terminate_on_contact)
         truncated = not terminated and self._criteria.stalled(cart.speed, gap)
+        self._ended = ("arrived" if success else "contact") if terminated else ("stalled" if truncated else None)
         if truncated:
             info["stalled"] = True
         if self.render_mode == "human":

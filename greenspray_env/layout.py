@@ -25,6 +25,8 @@ import shapely
 from shapely.geometry import LineString, Polygon
 from shapely.geometry import box as _box
 
+from greenspray_env.limits import LIMITS
+
 #: Narrowest aisle we accept, as a margin beyond the cart's width (ours).
 DEFAULT_MIN_AISLE_MARGIN_M = 0.3
 #: Float noise a containment or overlap test forgives (1 um: far below anything physical).
@@ -352,21 +354,25 @@ def build_layout(
             pillar_offset_m, (), None if depot is None else _transpose_box(depot), min_aisle_width_m,
         ).transposed()
         return replace(plain, clutter=turned) if turned else plain
-    problems = []
-    if n_beds < 1:
-        problems.append(f"n_beds must be >= 1, got {n_beds}")
-    for name, v in (
-        ("bed_length_m", bed_length_m),
-        ("bed_width_m", bed_width_m),
-        ("aisle_width_m", aisle_width_m),
-        ("headland_width_m", headland_width_m),
-    ):
-        if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
-            problems.append(f"{name} must be a positive number, got {v!r}")
+    problems = _parameter_problems(
+        n_beds, bed_length_m, bed_width_m, aisle_width_m, headland_width_m, pillar_size_m, pillar_offset_m
+    )
+    clutter = tuple(clutter)
+    if len(clutter) > LIMITS.max_clutter:
+        problems.append(f"clutter has {len(clutter)} boxes, at most {LIMITS.max_clutter} (greenspray_env.limits)")
     if problems:
         raise LayoutError(problems, "layout parameters")
     hall_length = round(bed_length_m + 2 * headland_width_m, 9)
     hall_width = round(n_beds * bed_width_m + (n_beds + 1) * aisle_width_m, 9)
+    if max(hall_length, hall_width) > LIMITS.max_hall_side_m:
+        raise LayoutError(
+            [
+                f"the hall would be {hall_length:g} m x {hall_width:g} m (bed_length_m + 2 headland_width_m by "
+                f"n_beds bed_width_m + (n_beds + 1) aisle_width_m); at most {LIMITS.max_hall_side_m:g} m a side "
+                "(greenspray_env.limits)"
+            ],
+            "layout parameters",
+        )
     x0, x1 = headland_width_m, headland_width_m + bed_length_m
     if pillar_offset_m is None:
         pillar_offset_m = headland_width_m - 0.5
@@ -392,6 +398,27 @@ def build_layout(
         headland_width_m=headland_width_m,
         min_aisle_width_m=min_aisle_width_m,
     )
+
+
+def _parameter_problems(n_beds, bed_length_m, bed_width_m, aisle_width_m, headland_width_m, pillar_size_m,
+                        pillar_offset_m) -> list[str]:
+    """:func:`build_layout`'s arguments against :data:`greenspray_env.limits.LIMITS`."""
+    problems = []
+    if isinstance(n_beds, bool) or not isinstance(n_beds, int) or not 1 <= n_beds <= LIMITS.max_beds:
+        problems.append(f"n_beds must be a whole number in 1..{LIMITS.max_beds}, got {n_beds!r}")
+    lo, hi = LIMITS.min_size_m, LIMITS.max_hall_side_m
+    sizes = [
+        ("bed_length_m", bed_length_m),
+        ("bed_width_m", bed_width_m),
+        ("aisle_width_m", aisle_width_m),
+        ("headland_width_m", headland_width_m),
+        ("pillar_size_m", pillar_size_m),
+    ]
+    for name, v in sizes + ([("pillar_offset_m", pillar_offset_m)] if pillar_offset_m is not None else []):
+        low = 0.0 if name == "pillar_offset_m" else lo
+        if isinstance(v, bool) or not (isinstance(v, int | float) and math.isfinite(v) and low <= v <= hi):
+            problems.append(f"{name} must be a number of metres in {low:g}..{hi:g}, got {v!r}")
+    return problems
 
 
 def default_house() -> Layout:

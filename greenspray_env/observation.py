@@ -73,7 +73,7 @@ class ObservationConfig:
             problems.append(f"n_objects must be an integer in 1..32, got {self.n_objects!r}")
         for name in ("lookahead_scale_m", "object_scale_m", "object_speed_scale_mps", "object_size_scale_m"):
             v = getattr(self, name)
-            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+            if isinstance(v, bool) or not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 problems.append(f"{name} must be a positive number, got {v!r}")
         if problems:
             raise ValueError("invalid ObservationConfig: " + "; ".join(problems))

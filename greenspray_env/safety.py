@@ -19,6 +19,7 @@ import numpy as np
 
 from greenspray_env.geometry import actor_gaps, polygon_segments_gap
 from greenspray_env.route import Route
+from greenspray_env.validation import check_fields
 
 INF = float("inf")
 LONG_GAP_WINDOW = 120  # route samples either side of the cart's own searched for an actor's projection
@@ -35,6 +36,9 @@ class SafetyConfig:
     cost_gap_m: float = 1.0  # ours: cost = 1 when a moving cart is closer than this to an actor
     standstill_mps: float = 0.05  # ours: at or below this speed the cart stands (no cost; the criteria's standstill)
     static_search_m: float = 3.0  # ours: static edges farther than this are not examined
+
+    def __post_init__(self) -> None:
+        check_fields(self, positive=("safety_distance_m", "stop_margin_m", "following_gap_m", "static_search_m"))
 
 
 def longitudinal_gap(

@@ -21,6 +21,7 @@ import numpy as np
 
 from greenspray_env.actors import Actor
 from greenspray_env.geometry import scene_cast
+from greenspray_env.validation import check_fields
 
 
 @dataclass(frozen=True)
@@ -33,13 +34,13 @@ class SensorConfig:
     perception_range_m: float = 8.0
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.n_beams, int) and self.n_beams >= 1):
-            raise ValueError(f"SensorConfig.n_beams must be a positive int, got {self.n_beams!r}")
-        for name in ("max_range_m", "fov_deg", "perception_range_m"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"SensorConfig.{name} must be > 0, got {getattr(self, name)}")
-        if self.range_noise_std_m < 0:
-            raise ValueError("SensorConfig.range_noise_std_m must be >= 0")
+        check_fields(
+            self,
+            positive=("max_range_m", "perception_range_m"),
+            signed=("mount_x_m",),
+            counts=("n_beams",),
+            ranges={"fov_deg": (1e-6, 360.0)},
+        )
 
     def beam_angles(self) -> np.ndarray:
         """Beam angles in the cart frame (rad), counter-clockwise from straight ahead."""

@@ -86,6 +86,16 @@ class Contact:
     time_s: float
 
 
+def _drop_handles(objects) -> None:
+    """Break the cycle pymunk 7 gives each body and shape (a cffi handle to itself, the C side's user
+    data), for objects no longer in any space: reference counting then frees them at once."""
+    for o in objects:
+        if isinstance(o, pymunk.Shape):
+            o._h = None
+        else:
+            o._data_handle = None
+
+
 class World:
     """Owns the space and everything in it; advanced by :meth:`step` in fixed substeps."""
 
@@ -103,9 +113,12 @@ class World:
         if previous is not None and previous.layout is layout and previous.space is not None:
             self.space = previous.space
             self.space.remove(*previous._moving)
+            _drop_handles(previous._moving)  # the last episode's cart and actors: freed now (issue 15)
             previous.space = None
             self._static_labels = previous._static_labels
         else:
+            if previous is not None:
+                previous.close()
             self.space = pymunk.Space()
             self.space.gravity = (0.0, 0.0)
             self._static_labels = {}
@@ -131,6 +144,28 @@ class World:
         #: the actors' poses, velocities and footprints as one float table (``actors.A_*``), for
         #: the compiled sensing and safety kernels; refreshed by every step
         self.actor_table = actor_table(self.actors)
+
+    def close(self) -> None:
+        """Free the world now: take everything out of the space and break the reference cycles of
+        pymunk's objects, so reference counting frees them at the env's next reset instead of the
+        cyclic garbage collector some time later (issue 15: 55 MB over 2,000 resets without it).
+
+        pymunk 7 gives each body, shape and collision handler a cffi handle to itself (the C
+        side's user data), and a handler keeps its space and its callbacks, here this world's
+        bound ``_on_begin``. Once nothing is in the space, no C code reads those handles again.
+        The world cannot be stepped afterwards."""
+        space = self.space
+        if space is None:
+            return
+        shapes, bodies = list(space.shapes), list(space.bodies)
+        space.remove(*shapes, *bodies)
+        for handler in space._handlers.values():
+            handler._begin = handler._pre_solve = handler._post_solve = handler._separate = None
+            handler._userData = None
+        space._handlers.clear()
+        _drop_handles([*shapes, *bodies, space.static_body])
+        self._labels.clear()
+        self.space = None
 
     def _on_begin(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data) -> None:
         a, b = arbiter.shapes

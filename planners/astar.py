@@ -52,6 +52,7 @@ from numba import njit
 
 from planners.grid import OccupancyGrid
 from planners.types import PlanningError, VehicleGeometry
+from planners.validation import check_fields
 
 SQRT2 = math.sqrt(2.0)
 _VEHICLE = VehicleGeometry()  # the default cart (a frozen value, not a tunable)
@@ -132,6 +133,7 @@ class AStarConfig:
     clearance_penalty_ref_m: float = 0.8
 
     def __post_init__(self) -> None:
+        check_fields(self, nonnegative=False)  # real, finite numbers; signs and ranges below
         if self.method not in ("improved", "traditional"):
             raise ValueError(f"AStarConfig.method must be 'improved' or 'traditional', got {self.method!r}")
         if self.sectors not in ("nearest", "table1"):

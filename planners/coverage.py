@@ -26,6 +26,7 @@ from planners.astar import AStarConfig, SearchSpace, astar, prepare
 from planners.grid import OccupancyGrid
 from planners.smoothing import SmoothingConfig, remove_redundant_turning_points, smooth_corners
 from planners.types import Path, PlanningError, VehicleGeometry
+from planners.validation import check_fields
 
 _VEHICLE = VehicleGeometry()  # the default cart (a frozen value, not a tunable)
 
@@ -42,6 +43,7 @@ class CoverageConfig:
     lead_m: float = 1.3
 
     def __post_init__(self) -> None:
+        check_fields(self, nonnegative=False)  # real, finite numbers; signs and ranges below
         if self.lead_m < 0:
             raise ValueError(f"CoverageConfig.lead_m must be >= 0, got {self.lead_m}")
 

@@ -25,6 +25,7 @@ from planners.astar import AStarConfig, AStarResult, SearchSpace, astar
 from planners.grid import OccupancyGrid
 from planners.smoothing import SmoothingConfig, SmoothingResult, path_footprint_margin, smooth
 from planners.types import Path, PlanningError, VehicleGeometry
+from planners.validation import check_fields
 
 _VEHICLE = VehicleGeometry()  # the default cart (a frozen value, not a tunable)
 
@@ -40,6 +41,9 @@ class MetricsConfig:
     #: footprint circles for the collision figure.
     footprint_circles: int = 7
 
+    def __post_init__(self) -> None:
+        check_fields(self, positive=("sample_spacing_m",), counts=("footprint_circles",))
+
 
 @dataclass(frozen=True)
 class GlobalPlannerConfig:
@@ -52,6 +56,9 @@ class GlobalPlannerConfig:
     smooth: bool = True
     #: with a start heading: the search starts this far ahead of the start along it (m, ours).
     lead_in_m: float = 1.0
+
+    def __post_init__(self) -> None:
+        check_fields(self)
 
 
 @dataclass(frozen=True)

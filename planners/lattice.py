@@ -87,6 +87,7 @@ from planners.speed import (
 )
 from planners.spiral import SpiralConfig, SpiralSet, SpiralSolver
 from planners.types import CartState, Path, PerceivedObject, PlanningError, VehicleGeometry
+from planners.validation import check_fields
 
 
 @dataclass(frozen=True)
@@ -130,6 +131,7 @@ class LatticeConfig:
     cost_normalisation: str = "scale"  # (ours) "scale" or "set_max", see the module docstring
 
     def __post_init__(self) -> None:
+        check_fields(self, nonnegative=False)  # real, finite numbers; signs and ranges below
         if self.n_offsets < 1:
             raise ValueError(f"LatticeConfig.n_offsets must be >= 1, got {self.n_offsets}")
         if not self.horizon_factors or any(not f > 0 for f in self.horizon_factors):

@@ -54,6 +54,7 @@ from numba import njit
 
 from planners.grid import OccupancyGrid
 from planners.types import Path, PlanningError, VehicleGeometry
+from planners.validation import check_fields
 
 _VEHICLE = VehicleGeometry()  # the default cart (a frozen value, not a tunable)
 
@@ -102,6 +103,7 @@ class SmoothingConfig:
     repair_max_checks: int = 1500
 
     def __post_init__(self) -> None:
+        check_fields(self, nonnegative=False)  # real, finite numbers; signs and ranges below
         if self.safety_margin_m < 0 or self.corner_allowance_m < 0:
             raise ValueError("SmoothingConfig margins must be >= 0")
         if self.footprint_circles < 1 or self.n_spreads < 1 or self.curve_samples < 4:

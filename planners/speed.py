@@ -48,6 +48,7 @@ import numpy as np
 from numba import njit
 
 from planners.types import CartState, Path, PerceivedObject, VehicleGeometry
+from planners.validation import check_fields
 
 
 class SpeedReason(str, Enum):
@@ -86,6 +87,7 @@ class SpeedConfig:
     max_yaw_rate_radps: float = 1.0  # (ours) Table 3's yaw-rate limit, as a cap v <= w / |k|
 
     def __post_init__(self) -> None:
+        check_fields(self, nonnegative=False)  # real, finite numbers; signs and ranges below
         for name in ("cruise_speed_mps", "cautious_speed_mps", "control_period_s",
                      "prediction_step_s", "max_yaw_rate_radps", "turning_curvature_per_m"):
             if not getattr(self, name) > 0:

@@ -50,6 +50,7 @@ import numpy as np
 from numba import njit
 
 from planners.types import Path, PlanningError
+from planners.validation import check_fields
 
 # Knot form: (b s_f, c s_f^2, d s_f^3) = COEF @ (p0, p1, p2, p3); exact algebra, not tunables.
 _B = np.array([-11.0, 18.0, -9.0, 2.0]) / 2.0
@@ -98,6 +99,7 @@ class SpiralConfig:
     warm_start_heading_rad: float = 0.05  # per metre of chord, and its heading this close (ours)
 
     def __post_init__(self) -> None:
+        check_fields(self, nonnegative=False)  # real, finite numbers; signs and ranges below
         if self.quadrature_nodes < 4 or self.sample_quadrature_nodes < 1:
             raise ValueError("SpiralConfig: quadrature_nodes >= 4 and sample_quadrature_nodes >= 1")
         if self.samples < 2:

@@ -34,6 +34,7 @@ from planners.grid import OccupancyGrid
 from planners.lattice import LatticeConfig, LatticePlanner, LocalPlan
 from planners.smoothing import remove_redundant_turning_points, smooth, smooth_corners
 from planners.types import CartState, Path, PerceivedObject, PlanningError, VehicleGeometry
+from planners.validation import check_fields
 
 
 @dataclass(frozen=True)
@@ -58,6 +59,13 @@ class StackConfig:
     # waypoints as corners (False: removal over the whole path, which may drop them)
     global_planner: GlobalPlannerConfig = field(default_factory=GlobalPlannerConfig)
     lattice: LatticeConfig | None = None  # None: defaults with the cart's geometry and cruise speed
+
+    def __post_init__(self) -> None:
+        check_fields(
+            self,
+            positive=("grid_resolution_m", "reference_spacing_m", "control_period_s", "speed_gain_per_s"),
+            ranges={"planned_curvature_fraction": (1e-6, 1.0)},
+        )
 
 
 def vehicle_from_config(cfg: Any) -> VehicleGeometry:

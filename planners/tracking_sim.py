@@ -27,6 +27,7 @@ import numpy as np
 
 from planners.control import PathTracker
 from planners.types import CartState, Path, VehicleGeometry
+from planners.validation import check_fields
 
 __all__ = [
     "SimConfig",
@@ -51,6 +52,7 @@ class SimConfig:
     end_tolerance_m: float = 0.02  # stop when the projection is this close to the path's end
 
     def __post_init__(self) -> None:
+        check_fields(self, nonnegative=False)  # real, finite numbers; signs and ranges below
         if self.control_period_s <= 0 or self.substeps < 1:
             raise ValueError("SimConfig needs control_period_s > 0 and substeps >= 1")
 

@@ -11,6 +11,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from planners.validation import check_fields
+
 
 class PlanningError(RuntimeError):
     """A planner could not produce a result; the message names the reason."""
@@ -31,6 +33,7 @@ class VehicleGeometry:
     emergency_brake_mps2: float = 2.5  # assumption
 
     def __post_init__(self) -> None:
+        check_fields(self, nonnegative=False)  # real, finite numbers; signs and ranges below
         for name in ("length_m", "width_m", "wheelbase_m", "max_steer_rad"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"VehicleGeometry.{name} must be > 0, got {getattr(self, name)}")

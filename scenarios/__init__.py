@@ -7,7 +7,17 @@ applies a scenario's pass criteria to an episode record. See ``scenarios/README.
 
 from scenarios.criteria import CRITERIA, Verdict, judge, step_record
 from scenarios.env_factory import make_env
-from scenarios.loader import ActorTemplate, CartStart, EventTemplate, Scenario, ScenarioError, available, load, parse
+from scenarios.loader import (
+    ActorTemplate,
+    CartStart,
+    EventTemplate,
+    Scenario,
+    ScenarioError,
+    available,
+    load,
+    loads,
+    parse,
+)
 from scenarios.record import CriteriaConfig, Episode
 
 __all__ = [
@@ -23,6 +33,7 @@ __all__ = [
     "available",
     "judge",
     "load",
+    "loads",
     "make_env",
     "parse",
     "step_record",

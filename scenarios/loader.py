@@ -23,27 +23,53 @@ start jitter is switched off: the scenario draws the start itself.
 from __future__ import annotations
 
 import math
+import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from types import MappingProxyType
 from typing import Any
 
 import numpy as np
 import shapely
-import tomllib
+import shapely.affinity
 
 from greenspray_env.actors import ACTOR_KINDS, EVENT_ACTIONS, Actor, ActorEvent, ActorSpec
 from greenspray_env.cart import CartConfig
 from greenspray_env.env import EpisodeSource, EpisodeSpec
 from greenspray_env.geometry import rect_corners
 from greenspray_env.layout import Box, Layout, LayoutError, build_layout
+from greenspray_env.limits import LIMITS, Limits
 from greenspray_env.route import Route
 
 TASKS = ("goal", "coverage")
 CONTROL_HZ = 10.0  # the env's default control rate: max_episode_steps = episode_length_s * 10
 Range = tuple[float, float]
+
+
+class FrozenMapping(Mapping):
+    """A read-only mapping that pickles and deep-copies (``types.MappingProxyType`` does neither, and
+    a scenario env must: SB3's subprocess envs and ``copy.deepcopy`` both need it)."""
+
+    __slots__ = ("_data",)
+
+    def __init__(self, data: Mapping[str, Any] | None = None) -> None:
+        self._data = dict(data or {})
+
+    def __getitem__(self, key: str) -> Any:
+        return self._data[key]
+
+    def __iter__(self):
+        return iter(self._data)
+
+    def __len__(self) -> int:
+        return len(self._data)
+
+    def __repr__(self) -> str:
+        return f"FrozenMapping({self._data!r})"
+
+    def __reduce__(self):
+        return (FrozenMapping, (self._data,))
 
 
 class ScenarioError(ValueError):
@@ -123,7 +149,7 @@ class Scenario(EpisodeSource):
     cart: CartStart
     actors: tuple[ActorTemplate, ...]
     source: str
-    layout_overrides: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
+    layout_overrides: Mapping[str, Any] = field(default_factory=FrozenMapping)
     task: str = "goal"  # "goal" (drive the route to its end) or "coverage" (cover every aisle)
 
     @property
@@ -168,14 +194,14 @@ class Scenario(EpisodeSource):
             spec, values = _actor_spec(a, draw)
             actors.append(spec)
             drawn.update({f"{a.name}.{k}": v for k, v in values.items()})
-        meta = MappingProxyType(
+        meta = FrozenMapping(
             {
                 "scenario": self.name,
                 "criteria": self.criteria,
                 "task": self.task,
                 "paper_section": self.paper_section,
                 "episode_length_s": self.episode_length_s,
-                "draws": MappingProxyType(drawn),
+                "draws": FrozenMapping(drawn),
             }
         )
         return EpisodeSpec(
@@ -230,6 +256,21 @@ def _actor_spec(a: ActorTemplate, draw) -> tuple[ActorSpec, dict[str, float]]:
 _MISSING = object()
 
 
+def _finite(v: float | int) -> float | None:
+    """``float(v)`` when it is finite (TOML integers may be too large for a float), else None."""
+    try:
+        f = float(v)
+    except OverflowError:
+        return None
+    return f if math.isfinite(f) else None
+
+
+def _short(v: Any, n: int = 80) -> str:
+    """``repr(v)`` cut to ``n`` characters, so a huge value keeps the message one readable line."""
+    r = repr(v)
+    return r if len(r) <= n else r[: n - 4] + " ..."
+
+
 class _Reader:
     """Typed access to a TOML table that records problems instead of raising on the first."""
 
@@ -263,7 +304,10 @@ class _Reader:
         default: Any = _MISSING,
         minimum: float | None = None,
         positive: bool = False,
+        maximum: float | None = None,
+        why: str = "",
     ) -> float | None:
+        """A finite number; ``maximum`` (and ``why``, the reason for it) bounds it from above."""
         v = data.get(key, _MISSING)
         name = f"{where}.{key}" if where else key
         if v is _MISSING:
@@ -272,11 +316,11 @@ class _Reader:
                 return None
             return default
         if isinstance(v, bool) or not isinstance(v, int | float):
-            self.bad(name, f"must be a number, got {type(v).__name__} {v!r}")
+            self.bad(name, f"must be a number, got {type(v).__name__} {_short(v)}")
             return None
-        v = float(v)
-        if not math.isfinite(v):
-            self.bad(name, f"must be finite, got {v}")
+        v = _finite(v)
+        if v is None:
+            self.bad(name, f"must be finite, got {_short(data[key])}")
             return None
         if positive and not v > 0:
             self.bad(name, f"must be > 0, got {v:g}")
@@ -284,6 +328,9 @@ class _Reader:
         if minimum is not None and v < minimum:
             what = "negative speeds are not allowed" if "speed" in key else f"must be >= {minimum:g}"
             self.bad(name, f"{what}, got {v:g}")
+            return None
+        if maximum is not None and v > maximum:
+            self.bad(name, f"must be <= {maximum:g}{' (' + why + ')' if why else ''}, got {v:g}")
             return None
         return v
 
@@ -308,7 +355,14 @@ class _Reader:
         return v
 
     def range_(
-        self, data: Mapping[str, Any], key: str, where: str, contains: float | None, minimum: float | None = None
+        self,
+        data: Mapping[str, Any],
+        key: str,
+        where: str,
+        contains: float | None,
+        minimum: float | None = None,
+        maximum: float | None = None,
+        why: str = "",
     ) -> Range | None:
         v = data.get(key, _MISSING)
         if v is _MISSING:
@@ -316,40 +370,61 @@ class _Reader:
         name = f"{where}.{key}"
         numbers = isinstance(v, list) and all(isinstance(x, int | float) and not isinstance(x, bool) for x in v)
         if not (numbers and len(v) == 2):
-            self.bad(name, f"must be a range [low, high] of two numbers, got {v!r}")
+            self.bad(name, f"must be a range [low, high] of two numbers, got {_short(v)}")
             return None
-        lo, hi = float(v[0]), float(v[1])
-        if not (math.isfinite(lo) and math.isfinite(hi)) or lo > hi:
-            self.bad(name, f"must be [low, high] with low <= high, got {v!r}")
+        lo, hi = _finite(v[0]), _finite(v[1])
+        if lo is None or hi is None or lo > hi:
+            self.bad(name, f"must be [low, high] of finite numbers with low <= high, got {_short(v)}")
             return None
         if minimum is not None and lo < minimum:
             what = "negative speeds are not allowed" if "speed" in key else f"must be >= {minimum:g}"
             self.bad(name, f"{what}, got low = {lo:g}")
+            return None
+        if maximum is not None and hi > maximum:
+            self.bad(name, f"must be <= {maximum:g}{' (' + why + ')' if why else ''}, got high = {hi:g}")
             return None
         if contains is not None and not lo - 1e-12 <= contains <= hi + 1e-12:
             self.bad(name, f"[{lo:g}, {hi:g}] does not contain the nominal value {contains:g}")
             return None
         return (lo, hi)
 
-    def points(self, data: Mapping[str, Any], key: str, where: str, min_len: int) -> tuple[tuple[float, float], ...]:
+    def points(
+        self,
+        data: Mapping[str, Any],
+        key: str,
+        where: str,
+        min_len: int,
+        max_len: int,
+        bounds: tuple[float, float] | None = None,
+    ) -> tuple[tuple[float, float], ...]:
+        """Waypoints ``[[x_m, y_m], ...]``; with ``bounds`` (the hall's length and width) each inside it."""
         v = data.get(key, _MISSING)
         name = f"{where}.{key}"
         if v is _MISSING:
             self.bad(name, "missing field")
             return ()
+        if isinstance(v, list) and len(v) > max_len:
+            self.bad(name, f"{len(v)} waypoints, at most {max_len} (greenspray_env.limits)")
+            return ()
         ok = isinstance(v, list) and all(
             isinstance(p, list)
             and len(p) == 2
-            and all(isinstance(c, int | float) and not isinstance(c, bool) and math.isfinite(c) for c in p)
+            and all(isinstance(c, int | float) and not isinstance(c, bool) and _finite(c) is not None for c in p)
             for p in v
         )
         if not ok:
-            self.bad(name, f"must be a list of [x_m, y_m] pairs, got {v!r}")
+            self.bad(name, f"must be a list of [x_m, y_m] pairs of finite numbers, got {_short(v)}")
             return ()
         if len(v) < min_len:
             self.bad(name, f"needs at least {min_len} waypoint(s), got {len(v)}")
             return ()
         pts = tuple((float(p[0]), float(p[1])) for p in v)
+        if bounds is not None:
+            for i, (x, y) in enumerate(pts):
+                if not (0.0 <= x <= bounds[0] and 0.0 <= y <= bounds[1]):
+                    hall = f"0..{bounds[0]:g} x 0..{bounds[1]:g} m"
+                    self.bad(name, f"[{i}] = ({x:g}, {y:g}) is outside the hall ({hall}): it runs through a wall")
+                    return ()
         for i in range(1, len(pts)):
             if math.dist(pts[i - 1], pts[i]) < 1e-6:
                 self.bad(f"{name}[{i}]", "repeats the previous waypoint")
@@ -411,11 +486,42 @@ ACTOR_KEYS = {
 EVENT_KEYS = {"time_s", "action", "value", "distance_m", "speed_mps", "time_range_s", "value_range"}
 
 
-def _read_clutter(rd: _Reader, t: Mapping[str, Any]) -> list[Box]:
-    clutter: list[Box] = []
+_HALL_WHY = "no hall side is longer; greenspray_env.limits"
+
+
+def _read_layout(rd: _Reader, data: Mapping[str, Any], lim: Limits) -> tuple[Layout | None, dict[str, Any]]:
+    n_before = len(rd.problems)
+    t = rd.table(data, "layout", "layout", required=False)
+    rd.unknown(t, LAYOUT_KEYS, "layout")
+    kwargs: dict[str, Any] = {}
+    side = lim.max_hall_side_m
+    for k in sorted(LAYOUT_NUMBERS & set(t)):
+        v = rd.number(t, k, "layout", positive=True, maximum=side, why=_HALL_WHY)
+        if v is not None:
+            kwargs[k] = v
+    if "n_beds" in t:
+        n = t["n_beds"]
+        if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= lim.max_beds:
+            rd.bad(
+                "layout.n_beds", f"must be a whole number in 1..{lim.max_beds} (greenspray_env.limits), got {_short(n)}"
+            )
+        else:
+            kwargs["n_beds"] = n
+    if "pillars" in t:
+        kwargs["pillars"] = rd.boolean(t, "pillars", "layout", True)
+    if "beds_along" in t:
+        along = rd.string(t, "beds_along", "layout")
+        if along not in ("x", "y"):
+            rd.bad("layout.beds_along", f"must be 'x' or 'y', got {_short(along)}")
+        else:
+            kwargs["beds_along"] = along
+    clutter = []
     raw = t.get("clutter", [])
     if not isinstance(raw, list):
         rd.bad("layout.clutter", f"must be an array of tables ([[layout.clutter]]), got {type(raw).__name__}")
+        raw = []
+    if len(raw) > lim.max_clutter:
+        rd.bad("layout.clutter", f"{len(raw)} boxes, at most {lim.max_clutter} (greenspray_env.limits)")
         raw = []
     for i, c in enumerate(raw):
         w = f"layout.clutter[{i}]"
@@ -424,43 +530,16 @@ def _read_clutter(rd: _Reader, t: Mapping[str, Any]) -> list[Box]:
             continue
         rd.unknown(c, BOX_KEYS, w)
         vals = [
-            rd.number(c, "x_m", w),
-            rd.number(c, "y_m", w),
-            rd.number(c, "length_m", w, positive=True),
-            rd.number(c, "width_m", w, positive=True),
-            rd.number(c, "heading_deg", w, default=0.0),
+            rd.number(c, "x_m", w, minimum=0.0, maximum=side, why=_HALL_WHY),
+            rd.number(c, "y_m", w, minimum=0.0, maximum=side, why=_HALL_WHY),
+            rd.number(c, "length_m", w, positive=True, maximum=side, why=_HALL_WHY),
+            rd.number(c, "width_m", w, positive=True, maximum=side, why=_HALL_WHY),
+            rd.number(c, "heading_deg", w, default=0.0, minimum=-lim.max_heading_deg, maximum=lim.max_heading_deg),
         ]
         name = rd.string(c, "name", w, default=f"clutter{i}")
         if all(v is not None for v in vals) and name is not None:
             x, y, ln, wd, h = vals
             clutter.append(Box(x, y, ln, wd, math.radians(h), name=name))
-    return clutter
-
-
-def _read_layout(rd: _Reader, data: Mapping[str, Any]) -> tuple[Layout | None, dict[str, Any]]:
-    n_before = len(rd.problems)
-    t = rd.table(data, "layout", "layout", required=False)
-    rd.unknown(t, LAYOUT_KEYS, "layout")
-    kwargs: dict[str, Any] = {}
-    for k in sorted(LAYOUT_NUMBERS & set(t)):
-        v = rd.number(t, k, "layout", positive=True)
-        if v is not None:
-            kwargs[k] = v
-    if "n_beds" in t:
-        n = t["n_beds"]
-        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-            rd.bad("layout.n_beds", f"must be a whole number >= 1, got {n!r}")
-        else:
-            kwargs["n_beds"] = n
-    if "pillars" in t:
-        kwargs["pillars"] = rd.boolean(t, "pillars", "layout", True)
-    if "beds_along" in t:
-        along = rd.string(t, "beds_along", "layout")
-        if along not in ("x", "y"):
-            rd.bad("layout.beds_along", f"must be 'x' or 'y', got {along!r}")
-        else:
-            kwargs["beds_along"] = along
-    clutter = _read_clutter(rd, t)
     overrides = dict(kwargs)
     if clutter:
         overrides["clutter"] = tuple(clutter)
@@ -474,46 +553,63 @@ def _read_layout(rd: _Reader, data: Mapping[str, Any]) -> tuple[Layout | None, d
         return None, overrides
 
 
-def _read_cart(rd: _Reader, data: Mapping[str, Any]) -> CartStart | None:
+def _read_cart(rd: _Reader, data: Mapping[str, Any], cfg: CartConfig, lim: Limits) -> CartStart | None:
     t = rd.table(data, "cart", "cart")
     if not t and "cart" not in data:
         return None
     rd.unknown(t, CART_KEYS, "cart")
-    x = rd.number(t, "start_x_m", "cart")
-    y = rd.number(t, "start_y_m", "cart")
-    h = rd.number(t, "start_heading_deg", "cart")
-    v0 = rd.number(t, "start_speed_kmh", "cart", minimum=0.0)
-    vc = rd.number(t, "cruise_speed_kmh", "cart", positive=True)
-    along = rd.range_(t, "start_along_range_m", "cart", 0.0)
-    across = rd.range_(t, "start_across_range_m", "cart", 0.0)
-    dh = rd.range_(t, "start_heading_range_deg", "cart", 0.0)
+    side, hmax = lim.max_hall_side_m, lim.max_heading_deg
+    x = rd.number(t, "start_x_m", "cart", minimum=0.0, maximum=side, why=_HALL_WHY)
+    y = rd.number(t, "start_y_m", "cart", minimum=0.0, maximum=side, why=_HALL_WHY)
+    h = rd.number(t, "start_heading_deg", "cart", minimum=-hmax, maximum=hmax)
+    vmax_kmh = cfg.max_speed_mps * 3.6
+    why = f"the cart's top speed, CartConfig.max_speed_mps = {cfg.max_speed_mps:g} m/s"
+    v0 = rd.number(t, "start_speed_kmh", "cart", minimum=0.0, maximum=vmax_kmh + 1e-9, why=why)
+    vc = rd.number(t, "cruise_speed_kmh", "cart", positive=True, maximum=vmax_kmh + 1e-9, why=why)
+    along = rd.range_(t, "start_along_range_m", "cart", 0.0, -side, side, _HALL_WHY)
+    across = rd.range_(t, "start_across_range_m", "cart", 0.0, -side, side, _HALL_WHY)
+    dh = rd.range_(t, "start_heading_range_deg", "cart", 0.0, -180.0, 180.0)
     if None in (x, y, h, v0, vc):
         return None
     return CartStart(x, y, h, v0, vc, along, across, dh)
 
 
-def _read_event(rd: _Reader, e: Any, w: str) -> EventTemplate | None:
+def _event_value_bounds(action: str | None, vmax: float, lim: Limits) -> tuple[float | None, float | None, str]:
+    """(minimum, maximum, why) of an event's ``value``: a speed, a sideways step (m) or a turn (deg)."""
+    if action == "speed":
+        return 0.0, vmax, "the fastest such an actor moves; greenspray_env.limits"
+    if action == "step_out":
+        return -lim.max_step_out_m, lim.max_step_out_m, "greenspray_env.limits"
+    if action == "turn_away":
+        return -lim.max_turn_deg, lim.max_turn_deg, "greenspray_env.limits"
+    return None, None, ""
+
+
+def _read_event(rd: _Reader, e: Any, w: str, vmax: float, lim: Limits) -> EventTemplate | None:
     if not isinstance(e, Mapping):
         rd.bad(w, f"must be a table, got {type(e).__name__}")
         return None
     rd.unknown(e, EVENT_KEYS, w)
-    t = rd.number(e, "time_s", w, minimum=0.0)
+    ep_why = "the longest episode; greenspray_env.limits"
+    t = rd.number(e, "time_s", w, minimum=0.0, maximum=lim.max_episode_s, why=ep_why)
     action = rd.string(e, "action", w)
     if action is not None and action not in EVENT_ACTIONS:
         rd.bad(f"{w}.action", f"unknown action {action!r} (valid: {', '.join(EVENT_ACTIONS)})")
         action = None
-    is_speed = action == "speed"
-    value = rd.number(e, "value", w, default=0.0, minimum=0.0 if is_speed else None)
-    dist = rd.number(e, "distance_m", w, default=10.0, positive=True)
-    speed = rd.number(e, "speed_mps", w, default=None, minimum=0.0)
-    tr = rd.range_(e, "time_range_s", w, t, minimum=0.0)
-    vr = rd.range_(e, "value_range", w, value, minimum=0.0 if is_speed else None)
+    lo, hi, why = _event_value_bounds(action, vmax, lim)
+    value = rd.number(e, "value", w, default=0.0, minimum=lo, maximum=hi, why=why)
+    side_why = "twice the longest hall side; greenspray_env.limits"
+    dist = rd.number(e, "distance_m", w, default=10.0, positive=True, maximum=2 * lim.max_hall_side_m, why=side_why)
+    v_why = "the fastest such an actor moves; greenspray_env.limits"
+    speed = rd.number(e, "speed_mps", w, default=None, minimum=0.0, maximum=vmax, why=v_why)
+    tr = rd.range_(e, "time_range_s", w, t, 0.0, lim.max_episode_s, ep_why)
+    vr = rd.range_(e, "value_range", w, value, lo, hi, why)
     if None in (t, action, value, dist):
         return None
     return EventTemplate(t, action, value, dist, speed, tr, vr)
 
 
-def _read_actor(rd: _Reader, a: Any, w: str) -> ActorTemplate | None:
+def _read_actor(rd: _Reader, a: Any, w: str, lim: Limits) -> ActorTemplate | None:
     if not isinstance(a, Mapping):
         rd.bad(w, f"must be a table, got {type(a).__name__}")
         return None
@@ -521,28 +617,52 @@ def _read_actor(rd: _Reader, a: Any, w: str) -> ActorTemplate | None:
     name = rd.string(a, "name", w)
     kind = rd.string(a, "kind", w)
     if kind is not None and kind not in ACTOR_KINDS:
-        rd.bad(f"{w}.kind", f"must be one of {', '.join(ACTOR_KINDS)}, got {kind!r}")
+        rd.bad(f"{w}.kind", f"must be one of {', '.join(ACTOR_KINDS)}, got {_short(kind)}")
         kind = None
-    route = rd.points(a, "route", w, 1)
-    speed = rd.number(a, "speed_mps", w, minimum=0.0)
-    t0 = rd.number(a, "start_time_s", w, default=0.0, minimum=0.0)
-    radius = rd.number(a, "radius_m", w, default=0.3, positive=True)
-    length = rd.number(a, "length_m", w, default=1.0, positive=True)
-    width = rd.number(a, "width_m", w, default=0.7, positive=True)
-    accel = rd.number(a, "accel_mps2", w, default=1.0, positive=True)
-    sr = rd.range_(a, "speed_range_mps", w, speed, minimum=0.0)
-    tr = rd.range_(a, "start_time_range_s", w, t0, minimum=0.0)
-    ox = rd.range_(a, "offset_x_range_m", w, 0.0)
-    oy = rd.range_(a, "offset_y_range_m", w, 0.0)
+    route = rd.points(a, "route", w, 1, lim.max_actor_waypoints)  # in the hall: _check_actor
+    vmax = lim.max_speed_mps(kind or "person")
+    v_why = f"the fastest a{'n AGV' if kind == 'agv' else ' person'} moves here; greenspray_env.limits"
+    speed = rd.number(a, "speed_mps", w, minimum=0.0, maximum=vmax, why=v_why)
+    ep_why = "the longest episode; greenspray_env.limits"
+    t0 = rd.number(a, "start_time_s", w, default=0.0, minimum=0.0, maximum=lim.max_episode_s, why=ep_why)
+    size_why = "greenspray_env.limits"
+    r_lo, r_hi = lim.person_radius_m if kind == "person" else (lim.min_size_m, lim.max_hall_side_m)
+    l_lo, l_hi = lim.agv_length_m if kind == "agv" else (lim.min_size_m, lim.max_hall_side_m)
+    w_lo, w_hi = lim.agv_width_m if kind == "agv" else (lim.min_size_m, lim.max_hall_side_m)
+    radius = rd.number(a, "radius_m", w, default=0.3, minimum=r_lo, maximum=r_hi, why=size_why)
+    length = rd.number(a, "length_m", w, default=1.0, minimum=l_lo, maximum=l_hi, why=size_why)
+    width = rd.number(a, "width_m", w, default=0.7, minimum=w_lo, maximum=w_hi, why=size_why)
+    accel = rd.number(a, "accel_mps2", w, default=1.0, positive=True, maximum=lim.max_actor_accel_mps2, why=size_why)
+    sr = rd.range_(a, "speed_range_mps", w, speed, 0.0, vmax, v_why)
+    tr = rd.range_(a, "start_time_range_s", w, t0, 0.0, lim.max_episode_s, ep_why)
+    side = lim.max_hall_side_m
+    ox = rd.range_(a, "offset_x_range_m", w, 0.0, -side, side, _HALL_WHY)
+    oy = rd.range_(a, "offset_y_range_m", w, 0.0, -side, side, _HALL_WHY)
     raw = a.get("events", [])
     if not isinstance(raw, list):
         rd.bad(f"{w}.events", f"must be an array of tables ([[actors.events]]), got {type(raw).__name__}")
         raw = []
-    events = [_read_event(rd, e, f"{w}.events[{i}]") for i, e in enumerate(raw)]
+    if len(raw) > lim.max_events:
+        rd.bad(f"{w}.events", f"{len(raw)} events, at most {lim.max_events} (greenspray_env.limits)")
+        raw = []
+    events = [_read_event(rd, e, f"{w}.events[{i}]", vmax, lim) for i, e in enumerate(raw)]
     if None in (name, kind, speed, t0, radius, length, width, accel) or not route or None in events:
         return None
     return ActorTemplate(
-        name, kind, route, speed, t0, tuple(events), radius, length, width, accel, sr, tr, ox, oy  # type: ignore[arg-type]
+        name,
+        kind,
+        route,
+        speed,
+        t0,
+        tuple(events),
+        radius,
+        length,
+        width,
+        accel,
+        sr,
+        tr,
+        ox,
+        oy,  # type: ignore[arg-type]
     )
 
 
@@ -551,49 +671,145 @@ def _corners(r: Range | None) -> tuple[float, ...]:
     return (0.0,) if r is None else (r[0], r[1])
 
 
-def _check_cart(rd: _Reader, layout: Layout, c: CartStart, cfg: CartConfig) -> None:
-    obstacles = layout.obstacles()
+class _Scene:
+    """The layout's static geometry built once per file: the hall, the obstacles in an STRtree (so a
+    check costs O(log n) per shape, not one shapely call per obstacle) and free space per radius."""
+
+    def __init__(self, layout: Layout) -> None:
+        self.layout = layout
+        self.hall = layout.hall_polygon()
+        shapely.prepare(self.hall)
+        self.obstacles = layout.obstacles()
+        self.tree = shapely.STRtree([b.polygon() for _, b in self.obstacles])
+        self._free: dict[float, Any] = {}
+
+    def hits(self, geom) -> list[tuple[str, Box]]:
+        """The obstacles ``geom`` touches, in the layout's order."""
+        return [self.obstacles[i] for i in sorted(self.tree.query(geom, predicate="intersects").tolist())]
+
+    def disc_problem(self, x: float, y: float, r: float) -> str | None:
+        """:meth:`Layout.point_problem`'s answer, through the tree."""
+        disc = shapely.Point(x, y).buffer(r) if r > 0 else shapely.Point(x, y)
+        lay = self.layout
+        if not lay.in_hall(disc):
+            return f"({x:.2f}, {y:.2f}) is outside the hall (0..{lay.hall_length_m} x 0..{lay.hall_width_m} m)"
+        hit = self.hits(disc)
+        return f"({x:.2f}, {y:.2f}) is inside {hit[0][0]} '{hit[0][1].name}'" if hit else None
+
+    def free(self, r: float):
+        """Free space shrunk by ``r`` (where the centre of a disc of radius ``r`` may be), prepared."""
+        if r not in self._free:
+            f = self.layout.free_space().buffer(-(r - 1e-6))
+            shapely.prepare(f)
+            self._free[r] = f
+        return self._free[r]
+
+
+def _cart_starts(c: CartStart) -> list[tuple[float, float, float]]:
+    """The cart's start pose at every corner of its start ranges."""
+    return [
+        _start_pose(c, along, across, dh)
+        for along in _corners(c.along_range_m)
+        for across in _corners(c.across_range_m)
+        for dh in _corners(c.heading_range_deg)
+    ]
+
+
+def _cart_footprint(cfg: CartConfig, x: float, y: float, h: float):
+    return shapely.Polygon(rect_corners(x, y, h, cfg.rear_overhang_m, cfg.front_from_rear_axle_m, 0.5 * cfg.width_m))
+
+
+def _check_cart(rd: _Reader, scene: _Scene, c: CartStart, cfg: CartConfig) -> None:
     seen: set[str] = set()
-    for along in _corners(c.along_range_m):
-        for across in _corners(c.across_range_m):
-            for dh in _corners(c.heading_range_deg):
-                x, y, h = _start_pose(c, along, across, dh)
-                fp = shapely.Polygon(
-                    rect_corners(x, y, h, cfg.rear_overhang_m, cfg.front_from_rear_axle_m, 0.5 * cfg.width_m)
+    for x, y, h in _cart_starts(c):
+        fp = _cart_footprint(cfg, x, y, h)
+        msgs = []
+        if not scene.layout.in_hall(fp):
+            msgs.append("puts the cart's footprint outside the hall")
+        msgs += [f"puts the cart inside {k} '{b.name}'" for k, b in scene.hits(fp)]
+        for m in msgs:
+            if m not in seen:
+                seen.add(m)
+                rd.bad(
+                    "cart.start_x_m/start_y_m",
+                    f"the start ({x:.2f}, {y:.2f}, {math.degrees(h):.0f} deg, at the ends of the start ranges) {m}",
                 )
-                msgs = []
-                if not layout.in_hall(fp):
-                    msgs.append("puts the cart's footprint outside the hall")
-                msgs += [f"puts the cart inside {k} '{b.name}'" for k, b in obstacles if b.polygon().intersects(fp)]
-                for m in msgs:
-                    if m not in seen:
-                        seen.add(m)
-                        rd.bad(
-                            "cart.start_x_m/start_y_m",
-                            f"the start ({x:.2f}, {y:.2f}, {math.degrees(h):.0f} deg, at the ends of the start "
-                            f"ranges) {m}",
-                        )
 
 
-def _check_cart_route(rd: _Reader, layout: Layout, route: Route, cfg: CartConfig) -> None:
+def _check_cart_route(rd: _Reader, scene: _Scene, route: Route, cfg: CartConfig) -> None:
     """The route's corridor (half the cart's width either side) must stay in free space."""
     half_w = 0.5 * cfg.width_m
-    line = shapely.LineString(route.xy)
-    corridor = line.buffer(half_w - 1e-6)
-    if not layout.in_hall(corridor):
+    corridor = shapely.LineString(route.xy).buffer(half_w - 1e-6)
+    if not scene.layout.in_hall(corridor):
         rd.bad("route.waypoints", f"the route's corridor ({half_w:.3f} m either side) runs through a wall")
-    for kind, b in layout.obstacles():
-        if b.polygon().intersects(corridor):
-            rd.bad("route.waypoints", f"the route runs through {kind} '{b.name}' (corridor {half_w:.3f} m either side)")
+    for kind, b in scene.hits(corridor):
+        rd.bad("route.waypoints", f"the route runs through {kind} '{b.name}' (corridor {half_w:.3f} m either side)")
 
 
-def _check_actor(rd: _Reader, layout: Layout, a: ActorTemplate, w: str, episode_s: float) -> None:
-    obstacles = layout.obstacles()
+def _check_cart_on_route(rd: _Reader, c: CartStart, route: Route, lim: Limits) -> None:
+    """The cart starts on its task: its rear axle near the route at every end of its start ranges."""
+    line = shapely.LineString(route.xy)
+    worst = max(_cart_starts(c), key=lambda p: line.distance(shapely.Point(p[0], p[1])))
+    d = line.distance(shapely.Point(worst[0], worst[1]))
+    if d > lim.max_start_offset_m:
+        rd.bad(
+            "cart.start_x_m/start_y_m",
+            f"the start ({worst[0]:.2f}, {worst[1]:.2f}) is {d:.2f} m from the route; the cart must start within "
+            f"{lim.max_start_offset_m:g} m of it (rear axle, at every end of the start ranges; greenspray_env.limits)",
+        )
+
+
+def _actor_start_region(a: ActorTemplate):
+    """Everything the actor's footprint covers at t = 0 over its offset ranges (it stands at route[0],
+    an AGV facing its first leg, as :class:`~greenspray_env.actors.Actor` puts it)."""
+    x0, y0 = a.route[0]
+    if a.kind == "person":
+        shape = shapely.Point(x0, y0).buffer(a.radius_m)
+    else:
+        h = math.atan2(a.route[1][1] - y0, a.route[1][0] - x0) if len(a.route) > 1 else 0.0
+        shape = shapely.Polygon(rect_corners(x0, y0, h, 0.5 * a.length_m, 0.5 * a.length_m, 0.5 * a.width_m))
+    ox, oy = a.offset_x_range_m or (0.0, 0.0), a.offset_y_range_m or (0.0, 0.0)
+    if ox == (0.0, 0.0) and oy == (0.0, 0.0):
+        return shape
+    # the footprint swept over the offset rectangle: the hull of its four corner copies (it is convex)
+    moved = [shapely.affinity.translate(shape, dx, dy) for dx in ox for dy in oy]
+    return shapely.MultiPolygon(moved).convex_hull
+
+
+def _check_start_overlaps(
+    rd: _Reader, cart: CartStart | None, actors: Sequence[ActorTemplate | None], cfg: CartConfig
+) -> None:
+    """Nothing overlaps the cart or each other at t = 0, wherever the start ranges put them."""
+    regions = [(i, a, _actor_start_region(a)) for i, a in enumerate(actors) if a is not None]
+    if cart is not None:
+        starts = _cart_starts(cart)
+        fps = [_cart_footprint(cfg, *p) for p in starts]
+        # small heading ranges bulge the swept footprint a little past the hull of its corner poses
+        cart_region = shapely.MultiPolygon(fps).convex_hull.buffer(0.01) if len(fps) > 1 else fps[0]
+        for i, a, reg in regions:
+            if reg.intersects(cart_region):
+                rd.bad(
+                    f"actors[{i}].route[0]",
+                    f"'{a.name}' stands on the cart's start footprint at t = 0 (somewhere in its offset ranges "
+                    "and the cart's start ranges): a contact before the first step",
+                )
+    tree = shapely.STRtree([r for _, _, r in regions])
+    for k, (i, a, reg) in enumerate(regions):
+        for m in sorted(tree.query(reg, predicate="intersects").tolist()):
+            if m < k:
+                j, b, _ = regions[m]
+                rd.bad(
+                    f"actors[{i}].route[0]",
+                    f"'{a.name}' overlaps actors[{j}] '{b.name}' at t = 0 (somewhere in their offset ranges)",
+                )
+
+
+def _check_actor(rd: _Reader, scene: _Scene, a: ActorTemplate, w: str, episode_s: float) -> None:
     offsets = [(dx, dy) for dx in _corners(a.offset_x_range_m) for dy in _corners(a.offset_y_range_m)]
     start_r = a.radius_m if a.kind == "person" else 0.5 * math.hypot(a.length_m, a.width_m)
     for dx, dy in offsets:
         x, y = a.route[0][0] + dx, a.route[0][1] + dy
-        p = layout.point_problem(x, y, radius_m=start_r)
+        p = scene.disc_problem(x, y, start_r)
         if p:
             rd.bad(f"{w}.route[0]", f"the actor starts at an invalid place (offset {dx:+.2f}, {dy:+.2f} m): {p}")
             break
@@ -602,11 +818,10 @@ def _check_actor(rd: _Reader, layout: Layout, a: ActorTemplate, w: str, episode_
         pts = [(x + dx, y + dy) for dx, dy in offsets for x, y in (a.route[i - 1], a.route[i])]
         swept = shapely.MultiPoint(pts).convex_hull.buffer(r)
         where = f"{w}.route[{i}]"
-        if not layout.in_hall(swept):
+        if not scene.layout.in_hall(swept):
             rd.bad(where, f"the leg {a.route[i - 1]} -> {a.route[i]} runs through a wall (swept {r:.2f} m either side)")
-        for kind, b in obstacles:
-            if b.polygon().intersects(swept):
-                rd.bad(where, f"the leg {a.route[i - 1]} -> {a.route[i]} runs through {kind} '{b.name}'")
+        for kind, b in scene.hits(swept):
+            rd.bad(where, f"the leg {a.route[i - 1]} -> {a.route[i]} runs through {kind} '{b.name}'")
     t0_hi = a.start_time_s if a.start_time_range_s is None else a.start_time_range_s[1]
     if t0_hi > episode_s:
         rd.bad(f"{w}.start_time_s", f"the actor starts at {t0_hi:g} s, after the episode ends ({episode_s:g} s)")
@@ -623,11 +838,19 @@ def _check_actor(rd: _Reader, layout: Layout, a: ActorTemplate, w: str, episode_
         prev_hi, prev_i = max(prev_hi, hi), i
 
 
-def _check_actor_motion(rd: _Reader, layout: Layout, a: ActorTemplate, w: str, episode_s: float) -> None:
+class _Budget:
+    """How many actor control steps the motion check may still simulate (``Limits.max_script_check_steps``)."""
+
+    def __init__(self, steps: int) -> None:
+        self.total = self.left = steps
+
+
+def _check_actor_motion(
+    rd: _Reader, scene: _Scene, a: ActorTemplate, w: str, episode_s: float, budget: _Budget
+) -> bool:
     """Simulate the actor with its nominal draw and with every range at each end: it must stay in
-    free space (catches a step-out or turn into a bed or a wall)."""
-    free = layout.free_space().buffer(-(a.sweep_radius_m - 1e-6))
-    shapely.prepare(free)
+    free space (catches a step-out or turn into a bed or a wall). False when the budget ran out."""
+    free = scene.free(a.sweep_radius_m)
     ranges: list[tuple[str, Range | None]] = [
         ("speed", a.speed_range_mps),
         ("start", a.start_time_range_s),
@@ -653,29 +876,55 @@ def _check_actor_motion(rd: _Reader, layout: Layout, a: ActorTemplate, w: str, e
 
         spec, _ = _actor_spec(a, draw)
         act = Actor(spec, track_id=0)
-        xs, ys = np.empty(n), np.empty(n)
+        xs, ys = [], []
         for k in range(n):
+            if budget.left <= 0:
+                rd.bad(
+                    f"{w}.events",
+                    f"checking the actors' scripted motion at the ends of their ranges needs more than the "
+                    f"{budget.total:,} simulated steps a file may use (greenspray_env.limits): fewer actors or "
+                    "randomised ranges, or a shorter episode_length_s",
+                )
+                return False
+            budget.left -= 1
             act.advance(k * dt, dt)
-            xs[k], ys[k] = act.x, act.y
-        inside = shapely.contains_xy(free, xs, ys)
+            xs.append(act.x)
+            ys.append(act.y)
+            if act.at_rest_for_good:  # it stands where it is until the episode ends
+                break
+        inside = shapely.contains_xy(free, np.asarray(xs), np.asarray(ys))
         if not inside.all():
             k = int(np.argmin(inside))
-            p = layout.point_problem(float(xs[k]), float(ys[k]), radius_m=a.sweep_radius_m) or "leaves free space"
+            p = scene.disc_problem(xs[k], ys[k], a.sweep_radius_m) or "leaves free space"
             rd.bad(f"{w}.events", f"its scripted motion reaches an invalid place at t = {(k + 1) * dt:.1f} s: {p}")
-            return
+            return True
+    return True
 
 
-def _read_route(rd: _Reader, data: Mapping[str, Any], cfg: CartConfig) -> Route | None:
-    rt = rd.table(data, "route", "route")
+def _read_route(
+    rd: _Reader, data: Mapping[str, Any], cfg: CartConfig, lim: Limits, bounds: tuple[float, float] | None
+) -> Route | None:
+    if not isinstance(data.get("route"), Mapping):
+        rd.table(data, "route", "route")  # says what is wrong with it
+        return None
+    rt = data["route"]
     rd.unknown(rt, ROUTE_KEYS, "route")
-    waypoints = rd.points(rt, "waypoints", "route", 2) if rt else ()
-    corner = rd.number(rt, "corner_radius_m", "route", default=0.0, minimum=0.0) if rt else None
+    side = lim.max_hall_side_m
+    waypoints = rd.points(rt, "waypoints", "route", 2, lim.max_route_waypoints, bounds or (side, side))
+    why = "greenspray_env.limits"
+    corner = rd.number(
+        rt, "corner_radius_m", "route", default=0.0, minimum=0.0, maximum=lim.max_corner_radius_m, why=why
+    )
     if corner is not None and 0.0 < corner < cfg.min_turn_radius_m - 1e-9:
         rd.bad(
             "route.corner_radius_m",
             f"{corner:g} m is tighter than the cart's turning radius ({cfg.min_turn_radius_m:.2f} m)",
         )
     if not (waypoints and corner is not None):
+        return None
+    length = sum(math.dist(p, q) for p, q in zip(waypoints, waypoints[1:], strict=False))
+    if length > lim.max_route_length_m:
+        rd.bad("route.waypoints", f"the route is {length:.0f} m long, at most {lim.max_route_length_m:g} m ({why})")
         return None
     try:
         return Route(np.asarray(waypoints, float), corner_radius_m=corner)
@@ -692,19 +941,28 @@ def _check_geometry(
     actors: Sequence[ActorTemplate | None],
     episode_s: float | None,
     cfg: CartConfig,
+    lim: Limits,
 ) -> None:
+    scene = _Scene(layout)
     if cart is not None:
-        _check_cart(rd, layout, cart, cfg)
+        _check_cart(rd, scene, cart, cfg)
     if route is not None:
-        _check_cart_route(rd, layout, route, cfg)
+        _check_cart_route(rd, scene, route, cfg)
+        if cart is not None:
+            _check_cart_on_route(rd, cart, route, lim)
+    _check_start_overlaps(rd, cart, actors, cfg)
     if episode_s is None:
         return
+    budget = _Budget(lim.max_script_check_steps)
     for i, a in enumerate(actors):
         if a is not None:
             n_before = len(rd.problems)
-            _check_actor(rd, layout, a, f"actors[{i}]", episode_s)
-            if len(rd.problems) == n_before:  # its motion is only simulated once its script is sound
-                _check_actor_motion(rd, layout, a, f"actors[{i}]", episode_s)
+            _check_actor(rd, scene, a, f"actors[{i}]", episode_s)
+            # its motion is only simulated once its script is sound; the budget is the file's
+            if len(rd.problems) == n_before and not _check_actor_motion(
+                rd, scene, a, f"actors[{i}]", episode_s, budget
+            ):
+                return
 
 
 # ---------------------------------------------------------------------- public API
@@ -713,6 +971,7 @@ def parse(
     source: str = "<scenario>",
     cart_config: CartConfig | None = None,
     layout: Layout | None = None,
+    limits: Limits | None = None,
 ) -> Scenario:
     """A :class:`Scenario` from parsed TOML data; raises :class:`ScenarioError` listing every problem.
 
@@ -720,9 +979,12 @@ def parse(
     A ``[layout]`` table with ``generator = { seed = 7, ... }`` (a seed and any
     :class:`~greenspray_env.procedural.LayoutSpec` fields) draws the layout with
     :func:`~greenspray_env.procedural.generate_layout` and places the file's situation on it with
-    its template (:mod:`scenarios.templates`, picked by the file's ``criteria``).
+    its template (:mod:`scenarios.templates`, picked by the file's ``criteria``). ``limits`` (default
+    :data:`greenspray_env.limits.LIMITS`) bounds every size, count, duration and speed, so that any
+    file is answered quickly.
     """
     cfg = cart_config or CartConfig()
+    lim = limits or LIMITS
     generated = _generated_layout(data, source, cfg) if layout is None else None
     if generated is not None:
         from scenarios.templates import TemplateError, place
@@ -745,31 +1007,47 @@ def parse(
         from scenarios.criteria import CRITERIA
 
         if criteria not in CRITERIA:
-            rd.bad("criteria", f"unknown criteria {criteria!r} (valid: {', '.join(sorted(CRITERIA))})")
+            rd.bad("criteria", f"unknown criteria {_short(criteria)} (valid: {', '.join(sorted(CRITERIA))})")
+            criteria = None
     task = rd.string(data, "task", "", default="goal")
     if task is not None and task not in TASKS:
-        rd.bad("task", f"must be one of {', '.join(TASKS)}, got {task!r}")
-    episode_s = rd.number(data, "episode_length_s", "", positive=True)
+        rd.bad("task", f"must be one of {', '.join(TASKS)}, got {_short(task)}")
+    ep_why = "greenspray_env.limits"
+    episode_s = rd.number(data, "episode_length_s", "", positive=True, maximum=lim.max_episode_s, why=ep_why)
     if layout is None:
-        layout, overrides = _read_layout(rd, data)
+        layout, overrides = _read_layout(rd, data, lim)
     else:
         overrides = {}
-    cart = _read_cart(rd, data)
-    route = _read_route(rd, data, cfg)
+    bounds = (layout.hall_length_m, layout.hall_width_m) if layout is not None else None
+    cart = _read_cart(rd, data, cfg, lim)
+    route = _read_route(rd, data, cfg, lim, bounds)
     raw = data.get("actors", [])
     if not isinstance(raw, list):
         rd.bad("actors", f"must be an array of tables ([[actors]]), got {type(raw).__name__}")
         raw = []
-    actors = [_read_actor(rd, a, f"actors[{i}]") for i, a in enumerate(raw)]
+    if len(raw) > lim.max_actors:
+        rd.bad("actors", f"{len(raw)} actors, at most {lim.max_actors} (greenspray_env.limits)")
+        raw = []
+    actors = [_read_actor(rd, a, f"actors[{i}]", lim) for i, a in enumerate(raw)]
     names = [a.name for a in actors if a is not None]
     for n in sorted({n for n in names if names.count(n) > 1}):
-        rd.bad("actors", f"the name {n!r} is used more than once")
+        rd.bad("actors", f"the name {_short(n)} is used more than once")
     if layout is not None:
-        _check_geometry(rd, layout, cart, route, actors, episode_s, cfg)
+        _check_geometry(rd, layout, cart, route, actors, episode_s, cfg, lim)
+    # every missing part has been named above; this only guards the invariant (an assert would vanish
+    # under python -O and let a half-read file through)
+    for field_name, value in (
+        ("name", name),
+        ("criteria", criteria),
+        ("episode_length_s", episode_s),
+        ("layout", layout),
+        ("route", route),
+        ("cart", cart),
+    ):
+        if value is None and not problems:
+            rd.bad(field_name, "could not be read")
     if problems:
         raise ScenarioError(source, problems)
-    assert name is not None and criteria is not None and episode_s is not None and layout is not None
-    assert route is not None and cart is not None
     return Scenario(
         name=name,
         title=title or name,
@@ -782,7 +1060,7 @@ def parse(
         cart=cart,
         actors=tuple(a for a in actors if a is not None),
         source=source,
-        layout_overrides=MappingProxyType(overrides),
+        layout_overrides=FrozenMapping(overrides),
         task=task or "goal",
     )
 
@@ -795,8 +1073,10 @@ def _generated_layout(data: Mapping[str, Any], source: str, cfg: CartConfig) -> 
     from greenspray_env.procedural import LayoutSpecError, generate_layout, spec_from_mapping
 
     g = t["generator"]
-    problems = [f"layout.{k}: not allowed beside layout.generator (the generator draws the whole layout)"
-                for k in sorted(set(t) - {"generator"})]
+    problems = [
+        f"layout.{k}: not allowed beside layout.generator (the generator draws the whole layout)"
+        for k in sorted(set(t) - {"generator"})
+    ]
     if not isinstance(g, Mapping):
         raise ScenarioError(source, [f"layout.generator: must be a table {{ seed = 7, ... }}, got {g!r}", *problems])
     seed = g.get("seed")
@@ -820,7 +1100,7 @@ def available() -> list[str]:
     return sorted(p.name[: -len(".toml")] for p in _data_dir().iterdir() if p.name.endswith(".toml"))
 
 
-def load(name_or_path: str | Path, cart_config: CartConfig | None = None) -> Scenario:
+def load(name_or_path: str | Path, cart_config: CartConfig | None = None, limits: Limits | None = None) -> Scenario:
     """A bundled scenario by name (``"oncoming"``) or a scenario file by path."""
     if isinstance(name_or_path, Scenario):
         return name_or_path
@@ -839,8 +1119,21 @@ def load(name_or_path: str | Path, cart_config: CartConfig | None = None) -> Sce
                 f"no scenario named {text_name!r} and no such file; bundled: {', '.join(available())}"
             )
         source, raw = str(path), path.read_bytes()
+    return loads(raw, source, cart_config, limits)
+
+
+def loads(
+    text: str | bytes, source: str = "<string>", cart_config: CartConfig | None = None, limits: Limits | None = None
+) -> Scenario:
+    """A scenario from the text of a scenario file; ``source`` names it in the error."""
+    raw = text.encode("utf-8") if isinstance(text, str) else text
+    lim = limits or LIMITS
+    if len(raw) > lim.max_file_bytes:
+        raise ScenarioError(
+            source, [f"file: {len(raw):,} bytes, at most {lim.max_file_bytes:,} (greenspray_env.limits)"]
+        )
     try:
         data = tomllib.loads(raw.decode("utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError, RecursionError) as e:
         raise ScenarioError(source, [f"not valid TOML: {e}"]) from e
-    return parse(data, source=source, cart_config=cart_config)
+    return parse(data, source=source, cart_config=cart_config, limits=limits)

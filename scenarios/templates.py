@@ -32,11 +32,11 @@ from __future__ import annotations
 
 import copy
 import math
+import tomllib
 from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
-import tomllib
 
 from greenspray_env.cart import CartConfig
 from greenspray_env.layout import Aisle, Box, Layout, Place

@@ -19,6 +19,7 @@ import scipy.linalg
 from planners.control.base import check_state, wrap_angle
 from planners.control.cursor import PathCursor
 from planners.types import CartState, Path, VehicleGeometry
+from planners.validation import check_fields
 
 __all__ = ["LQR", "LQRConfig", "lqr_gain"]
 
@@ -36,6 +37,7 @@ class LQRConfig:
     search_window: int = 50  # (ours)
 
     def __post_init__(self) -> None:
+        check_fields(self, nonnegative=False)  # real, finite numbers; signs and ranges below
         for name in ("lateral_weight_per_m2", "curvature_weight_m2", "control_period_s",
                      "speed_bin_mps", "min_speed_mps"):
             if not getattr(self, name) > 0.0:

@@ -26,6 +26,7 @@ import scipy.sparse as sp
 from planners.control.base import check_state, wrap_angle
 from planners.control.cursor import PathCursor
 from planners.types import CartState, Path, VehicleGeometry
+from planners.validation import check_fields
 
 __all__ = ["MPC", "MPCConfig", "MPCDiagnostics"]
 
@@ -51,6 +52,7 @@ class MPCConfig:
     search_window: int = 50  # (ours)
 
     def __post_init__(self) -> None:
+        check_fields(self, nonnegative=False)  # real, finite numbers; signs and ranges below
         if self.horizon_steps < 2:
             raise ValueError(f"MPCConfig.horizon_steps must be >= 2, got {self.horizon_steps}")
         for name in ("stage_length_m", "lateral_weight_per_m2", "control_period_s",

@@ -35,6 +35,7 @@ from dataclasses import dataclass
 from planners.control.base import check_state
 from planners.control.cursor import PathCursor
 from planners.types import CartState, Path, VehicleGeometry
+from planners.validation import check_fields
 
 __all__ = ["PurePursuit", "PurePursuitConfig", "adaptive_lookahead_m"]
 
@@ -57,6 +58,7 @@ class PurePursuitConfig:
     curvature_feedforward: bool = False
 
     def __post_init__(self) -> None:
+        check_fields(self, nonnegative=False)  # real, finite numbers; signs and ranges below
         if not 0.0 < self.lookahead_min_m <= self.lookahead_max_m:
             raise ValueError(
                 "PurePursuitConfig needs 0 < lookahead_min_m <= lookahead_max_m, got "

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from planners.control.base import check_state, wrap_angle
 from planners.control.cursor import PathCursor
 from planners.types import CartState, Path, VehicleGeometry
+from planners.validation import check_fields
 
 __all__ = ["Stanley", "StanleyConfig"]
 
@@ -29,6 +30,7 @@ class StanleyConfig:
     search_window: int = 50  # (ours)
 
     def __post_init__(self) -> None:
+        check_fields(self, nonnegative=False)  # real, finite numbers; signs and ranges below
         if self.cross_track_gain_per_s <= 0.0 or self.softening_mps <= 0.0:
             raise ValueError("StanleyConfig gains must be > 0")
         if self.search_window < 1:

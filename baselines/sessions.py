@@ -1,0 +1,255 @@
+"""What makes a training run survive kills and bad input (issue 15): the checks of a run's inputs
+before its folder is made, the session journal in ``train_record.json``, and the trimming of the
+Monitor files of a session that was killed after its last checkpoint.
+
+* **Inputs.** :func:`input_problems` checks every hyperparameter (a key the algorithm or the
+  meta keys know; the type of its default; the range its meaning allows: ``gamma`` in (0, 1],
+  ``batch_size`` >= 1, ...) and the run's counts, and returns one line per problem; ``env_kwargs``
+  are checked by building the env once. Nothing is written before they pass.
+* **Journal.** Each session appends itself to ``train_record.json``'s ``sessions`` as ``running``
+  when it starts and updates its step count every :data:`HEARTBEAT_STEPS` steps. A session that
+  finds an earlier one still ``running`` knows it was killed (SIGKILL, a lost machine): it marks it
+  ``killed`` with ``reached_timesteps`` (its last heartbeat) and ``steps_lost`` (those past the
+  checkpoint this session resumes from, at least).
+* **Monitor files.** A session resumed from checkpoint C writes ``monitor/from_C/``. The episodes
+  earlier sessions logged past C are moved out of ``monitor/from_*`` (into ``*.monitor.csv.lost``
+  beside them, or a whole ``lost_from_*`` folder), so the monitor files of a run never overlap.
+"""
+
+from __future__ import annotations
+
+import inspect
+import json
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+HEARTBEAT_STEPS = 500  # env steps between the journal's updates of a running session
+
+#: (low, high, integer) of the hyperparameters whose meaning bounds them (None: no bound that side)
+_RANGES: dict[str, tuple[float | None, float | None, bool]] = {
+    "n_timesteps": (1, None, True),
+    "n_envs": (1, 1024, True),
+    "n_steps": (1, None, True),
+    "batch_size": (1, None, True),
+    "n_epochs": (1, None, True),
+    "buffer_size": (1, None, True),
+    "learning_starts": (0, None, True),
+    "policy_delay": (1, None, True),
+    "gamma": (1e-9, 1.0, False),
+    "gae_lambda": (0.0, 1.0, False),
+    "tau": (1e-9, 1.0, False),
+    "learning_rate": (1e-12, 1.0, False),
+    "clip_range": (1e-9, None, False),
+    "vf_coef": (0.0, None, False),
+    "max_grad_norm": (1e-12, None, False),
+    "target_kl": (1e-12, None, False),
+    "target_policy_noise": (0.0, None, False),
+    "target_noise_clip": (0.0, None, False),
+}
+_META = {"n_timesteps": 1, "n_envs": 1, "policy": "MlpPolicy", "normalize": False, "env_kwargs": {}}
+
+
+def _number_problem(key: str, v: Any, integer: bool) -> str | None:
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        return f"{key}: must be a {'whole number' if integer else 'number'}, got {type(v).__name__} {v!r:.60}"
+    if integer and not isinstance(v, int):
+        return f"{key}: must be a whole number, got {v!r}"
+    if not math.isfinite(v):
+        return f"{key}: must be finite, got {v!r}"
+    lo, hi, _ = _RANGES.get(key, (None, None, integer))
+    if lo is not None and v < lo:
+        return f"{key}: must be >= {lo:g}, got {v!r}"
+    if hi is not None and v > hi:
+        return f"{key}: must be <= {hi:g}, got {v!r}"
+    return None
+
+
+def _value_problem(key: str, v: Any, default: Any) -> str | None:
+    """``v`` against the meaning of ``key`` (its range) and the type of the algorithm's default."""
+    if key == "ent_coef" and isinstance(v, str):
+        return None if v == "auto" or v.startswith("auto_") else f"ent_coef: a number >= 0 or 'auto', got {v!r:.60}"
+    if key == "train_freq" and isinstance(v, list):
+        ok = len(v) == 2 and isinstance(v[0], int) and not isinstance(v[0], bool) and v[0] >= 1
+        return None if ok and v[1] in ("step", "episode") else f"train_freq: N or [N, 'step'|'episode'], got {v!r}"
+    if key == "gradient_steps" and v == -1:
+        return None
+    if key in _RANGES:
+        if v is None and default is None:
+            return None
+        return _number_problem(key, v, _RANGES[key][2])
+    if isinstance(default, bool):
+        return None if isinstance(v, bool) else f"{key}: must be true or false, got {v!r:.60}"
+    if isinstance(default, int | float) and not (v is None and default is None):
+        problem = _number_problem(key, v, isinstance(default, int) and key != "ent_coef")
+        if problem is None and v < 0 and key not in ("gradient_steps", "seed"):
+            return f"{key}: must be >= 0, got {v!r}"
+        return problem
+    if isinstance(default, dict) and v is not None and not isinstance(v, dict):
+        return f"{key}: must be a table of options, got {type(v).__name__} {v!r:.60}"
+    if isinstance(default, str) and not isinstance(v, str):
+        return f"{key}: must be a string, got {type(v).__name__} {v!r:.60}"
+    return None
+
+
+def input_problems(algo_cls, hp: dict[str, Any], counts: dict[str, Any]) -> list[str]:
+    """One line per problem of the hyperparameters ``hp`` of ``algo_cls`` and the run's ``counts``
+    (``n_timesteps``, ``eval_every``, ... as given on the command line)."""
+    params = {
+        n: p.default
+        for n, p in inspect.signature(algo_cls.__init__).parameters.items()
+        if n not in ("self", "policy", "env", "kwargs", "device", "tensorboard_log", "verbose", "_init_setup_model")
+    }
+    problems = []
+    for key, v in hp.items():
+        if key in _META:
+            if key in ("n_timesteps", "n_envs"):
+                p = _number_problem(key, v, True)
+            elif key == "policy":
+                p = None if isinstance(v, str) else f"policy: must be a policy name, got {v!r:.60}"
+            elif key == "normalize":
+                p = None if isinstance(v, bool | dict) else f"normalize: true, false or a table, got {v!r:.60}"
+            else:
+                p = None if isinstance(v, dict) else f"env_kwargs: must be a table of env options, got {v!r:.60}"
+        elif key not in params:
+            valid = ", ".join(sorted([*params, *_META]))
+            p = f"{key}: unknown hyperparameter for {algo_cls.__name__} (valid: {valid})"
+        else:
+            default = params[key]
+            p = _value_problem(key, v, None if default is inspect.Parameter.empty else default)
+        if p:
+            problems.append(p)
+    for key, v in counts.items():
+        if v is not None:
+            p = _number_problem(key, v, True)
+            if p is None and v < 1:
+                p = f"{key}: must be >= 1, got {v!r}"
+            if p:
+                problems.append(p)
+    return problems
+
+
+# ---------------------------------------------------------------------------------------- the journal
+def read_record(run_dir: Path) -> dict[str, Any]:
+    p = run_dir / "train_record.json"
+    if not p.is_file():
+        return {}
+    try:
+        return json.loads(p.read_text())
+    except json.JSONDecodeError:  # cut short by a kill while it was written
+        return {}
+
+
+def write_record(run_dir: Path, record: dict[str, Any]) -> None:
+    """Write ``train_record.json`` whole or not at all (through a temporary file)."""
+    tmp = run_dir / "train_record.json.tmp"
+    tmp.write_text(json.dumps(record, indent=2))
+    tmp.replace(run_dir / "train_record.json")
+
+
+def open_session(run_dir: Path, command: str | None, start_timesteps: int, n_envs: int) -> dict[str, Any]:
+    """The record with the earlier sessions (a ``running`` one marked ``killed``) and this one appended."""
+    record = read_record(run_dir)
+    sessions = list(record.get("sessions") or ([] if not record else [_legacy_session(record)]))
+    for s in sessions:
+        if s.get("status") == "running":
+            s["status"] = "killed"
+            s["reached_timesteps"] = int(s.get("timesteps", s.get("start_timesteps", 0)))
+            s["resumed_from_timesteps"] = start_timesteps
+            s["steps_lost"] = max(0, s["reached_timesteps"] - start_timesteps)
+    sessions.append(
+        {
+            "command": command,
+            "status": "running",
+            "start_timesteps": start_timesteps,
+            "timesteps": start_timesteps,
+            "n_envs": n_envs,
+            "started_unix": round(time.time(), 1),
+            "wall_s_this_session": 0.0,
+        }
+    )
+    record["sessions"] = sessions
+    record["status"] = "running"
+    write_record(run_dir, record)
+    return record
+
+
+def _legacy_session(old: dict[str, Any]) -> dict[str, Any]:
+    """A record written before the journal existed, as its one finished session."""
+    return {k: old[k] for k in ("command", "timesteps", "wall_s_this_session") if k in old} | {"status": "finished"}
+
+
+def heartbeat_callback(run_dir: Path, record: dict[str, Any], t0: float):
+    """An SB3 callback that keeps this session's step count in the journal up to date."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class Heartbeat(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self._last = -HEARTBEAT_STEPS
+
+        def _on_step(self) -> bool:
+            if self.num_timesteps - self._last >= HEARTBEAT_STEPS:
+                self._last = self.num_timesteps
+                s = record["sessions"][-1]
+                s["timesteps"] = int(self.num_timesteps)
+                s["wall_s_this_session"] = round(time.perf_counter() - t0, 1)
+                write_record(run_dir, record)
+            return True
+
+    return Heartbeat()
+
+
+def early_checkpoint_callback(save, at_steps: int):
+    """An SB3 callback that calls ``save(model)`` once, when the run reaches ``at_steps``."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class EarlyCheckpoint(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self.done = False
+
+        def _on_step(self) -> bool:
+            if not self.done and self.num_timesteps >= at_steps:
+                self.done = True
+                save(self.model)
+            return True
+
+    return EarlyCheckpoint()
+
+
+# ---------------------------------------------------------------------------------------- monitor files
+def trim_monitors(run_dir: Path, resume_steps: int, n_envs: int) -> int:
+    """Move out of ``monitor/from_*`` every episode logged past ``resume_steps``; returns how many.
+
+    In a vectorised env all envs step together, so an episode that ended after ``L`` steps of its
+    env (the running sum of Monitor's ``l``) ended at run step ``start + n_envs * L``."""
+    moved = 0
+    mon = run_dir / "monitor"
+    for session in sorted(mon.glob("from_*")) if mon.is_dir() else []:
+        try:
+            start = int(session.name.split("_", 1)[1])
+        except ValueError:
+            continue
+        if start >= resume_steps:
+            target = mon / f"lost_{session.name}_{int(time.time())}"
+            moved += sum(max(0, len(f.read_text().splitlines()) - 2) for f in session.glob("*.monitor.csv"))
+            session.rename(target)
+            continue
+        for f in session.glob("*.monitor.csv"):
+            lines = f.read_text().splitlines()
+            if len(lines) < 2:
+                continue
+            head, rows = lines[:2], lines[2:]
+            col = head[1].split(",").index("l")
+            keep, lost, done = [], [], 0
+            for row in rows:
+                done += int(float(row.split(",")[col]))
+                (keep if start + n_envs * done <= resume_steps else lost).append(row)
+            if lost:
+                f.write_text("\n".join(head + keep) + "\n")
+                with open(f.with_name(f.name + ".lost"), "a") as out:
+                    out.write("\n".join((head if out.tell() == 0 else []) + lost) + "\n")
+                moved += len(lost)
+    return moved

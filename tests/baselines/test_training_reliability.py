@@ -1,0 +1,149 @@
+"""train.py survives kills and bad input (issue 15, item 5), on tiny budgets: an early first checkpoint,
+a folder with no checkpoint restarted in place, a killed session recorded with the steps it lost,
+monitor files that never overlap, and every bad --set value refused in one line before a folder is made."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+import train
+from baselines.export import training_episodes
+from baselines.sessions import input_problems
+from baselines.training import algo_class, latest_checkpoint, load_hyperparams
+
+ENV = "GreenSpray/LateralCrossing-v0"  # episodes of at most 160 steps: several in a tiny run
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _cli(runs_dir, *extra):
+    return [
+        "--algo", "ppo", "--env", ENV, "--seed", "4", "--runs-dir", str(runs_dir), "--no-progress-bar",
+        "--eval-every", "100000", "--n-eval-episodes", "1", "--checkpoint-every", "100000", "--verbose", "0",
+        "--n-envs", "1", "--vec-env", "dummy",
+        "--set", "n_steps=128", "--set", "batch_size=64", "--set", "n_epochs=1", *extra,
+    ]  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("setting", "says"),
+    [
+        ("n_steps=abc", "n_steps: must be a whole number, got str 'abc'"),
+        ("batch_size=0", "batch_size: must be >= 1, got 0"),
+        ("gamma=2", "gamma: must be <= 1, got 2"),
+        ("learning_rate=NaN", "learning_rate: must be finite"),
+        ("n_epochs=2.5", "n_epochs: must be a whole number, got 2.5"),
+        ("nonsense=1", "nonsense: unknown hyperparameter for PPO"),
+        ('env_kwargs={"reward": {"contact": "x"}}', "env_kwargs: invalid RewardConfig: contact='x'"),
+        ('env_kwargs={"rewards": {}}', "env_kwargs: "),
+        ("env_kwargs=3", "env_kwargs: must be a table of env options"),
+    ],
+)
+def test_a_bad_set_value_is_one_line_before_any_folder(tmp_path, capsys, setting, says):
+    runs = tmp_path / "runs"
+    assert train.main([*_cli(runs), "--n-timesteps", "256", "--set", setting]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("train.py: error: " + says), err
+    assert not runs.exists()  # nothing was written
+
+
+def test_every_bad_value_gets_its_own_line(tmp_path, capsys):
+    runs = tmp_path / "runs"
+    args = ["--n-timesteps", "0", "--set", "gamma=-1", "--set", "batch_size=x", "--set", "typo=1"]
+    assert train.main([*_cli(runs), *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 4 and all(line.startswith("train.py: error: ") for line in err), err
+    for word in ("gamma", "batch_size", "typo", "n_timesteps"):
+        assert any(word in line for line in err), (word, err)
+    assert not runs.exists()
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_the_shipped_hyperparameter_files_pass_the_checks(algo):
+    import yaml
+
+    table = yaml.safe_load((ROOT / "baselines" / "hyperparams" / f"{algo}.yaml").read_text())
+    for key in table:
+        assert input_problems(algo_class(algo), load_hyperparams(algo, key), {}) == [], key
+
+
+def test_the_first_checkpoint_comes_at_a_tenth_of_the_run(tmp_path):
+    runs = tmp_path / "runs"
+    assert train.main([*_cli(runs), "--n-timesteps", "1024"]) == 0  # (PPO: rollouts of 128 steps)
+    (run_dir,) = list(runs.iterdir())
+    names = {p.name for p in (run_dir / "checkpoints").glob("ppo_*_steps.zip")}
+    assert names == {"ppo_102_steps.zip", "ppo_1024_steps.zip"}  # 10% of the run (10k caps longer ones), the end
+    rec = json.loads((run_dir / "train_record.json").read_text())
+    assert [s["status"] for s in rec["sessions"]] == ["finished"] and rec["steps_lost_to_kills"] == 0
+
+
+def _wait_for(pred, timeout_s=600.0):
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout_s:
+        v = pred()
+        if v:
+            return v
+        time.sleep(0.5)
+    raise AssertionError("timed out")
+
+
+def _session_steps(run_dir):
+    try:
+        return json.loads((run_dir / "train_record.json").read_text())["sessions"][-1]["timesteps"]
+    except (FileNotFoundError, json.JSONDecodeError, KeyError, IndexError):
+        return 0
+
+
+def test_a_sigkill_after_a_checkpoint_is_recorded_with_the_steps_lost(tmp_path):
+    runs = tmp_path / "runs"
+    cli = _cli(runs, "--n-timesteps", "20000", "--run-name", "killed")
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.Popen([sys.executable, "train.py", *cli], cwd=ROOT, env=env, stderr=subprocess.PIPE)
+    run_dir = runs / "killed"
+    try:
+        _wait_for(lambda: _session_steps(run_dir) >= 2500 or proc.poll() is not None)
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    assert proc.returncode == -signal.SIGKILL
+    assert latest_checkpoint(run_dir)[1] == 2000  # the early one: 10% of 20000
+    reached = _session_steps(run_dir)
+    assert train.main([*_cli(runs, "--n-timesteps", "2128", "--resume", str(run_dir))]) == 0
+    rec = json.loads((run_dir / "train_record.json").read_text())
+    killed, resumed = rec["sessions"]
+    assert killed["status"] == "killed" and killed["reached_timesteps"] == reached >= 2500
+    assert killed["steps_lost"] == reached - 2000 == rec["steps_lost_to_kills"]
+    assert resumed["status"] == "finished" and resumed["start_timesteps"] == 2000 and rec["timesteps"] == 2128
+    # the killed session's episodes past the checkpoint left its monitor files: no two sessions overlap
+    assert list((run_dir / "monitor" / "from_0").glob("*.monitor.csv.lost"))
+    steps = training_episodes(run_dir)["steps"]
+    assert (steps[1:] > steps[:-1]).all() and steps[-1] <= 2128
+    first = steps[steps <= 2000]
+    assert len(first) and len(steps) > len(first)
+
+
+def test_a_folder_killed_before_its_first_checkpoint_restarts_in_place(tmp_path, capsys):
+    runs = tmp_path / "runs"
+    run_dir = runs / "early"
+    (run_dir / "monitor" / "from_0").mkdir(parents=True)
+    old_episode = '#{"t_start": 0}\nr,l,t,is_success\n1.0,90,1.0,False\n'
+    (run_dir / "monitor" / "from_0" / "0.monitor.csv").write_text(old_episode)
+    (run_dir / "train_record.json").write_text(json.dumps({"sessions": [{"status": "running", "timesteps": 500}]}))
+    assert train.main([*_cli(runs, "--n-timesteps", "256", "--run-name", "early")]) == 0  # same name, no --resume
+    rec = json.loads((run_dir / "train_record.json").read_text())
+    assert [s["status"] for s in rec["sessions"]] == ["killed", "finished"]
+    assert rec["sessions"][0]["steps_lost"] == 500 and rec["timesteps"] == 256
+    assert list((run_dir / "monitor").glob("lost_from_0_*/0.monitor.csv"))  # the old episodes kept aside
+    # with a checkpoint now, the same name without --resume is refused (it would lose work) ...
+    assert train.main([*_cli(runs, "--n-timesteps", "256", "--run-name", "early")]) == 2
+    assert "pass --resume" in capsys.readouterr().err
+    # ... and a --resume of a folder with no checkpoint starts it in place too
+    other = runs / "other"
+    other.mkdir()
+    assert train.main([*_cli(runs, "--n-timesteps", "128", "--resume", str(other))]) == 0
+    assert latest_checkpoint(other)[1] == 128
