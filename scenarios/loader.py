@@ -489,6 +489,36 @@ EVENT_KEYS = {"time_s", "action", "value", "distance_m", "speed_mps", "time_rang
 _HALL_WHY = "no hall side is longer; greenspray_env.limits"
 
 
+def _read_clutter(rd: _Reader, t: Mapping[str, Any], lim: Limits) -> list[Box]:
+    side = lim.max_hall_side_m
+    clutter: list[Box] = []
+    raw = t.get("clutter", [])
+    if not isinstance(raw, list):
+        rd.bad("layout.clutter", f"must be an array of tables ([[layout.clutter]]), got {type(raw).__name__}")
+        raw = []
+    if len(raw) > lim.max_clutter:
+        rd.bad("layout.clutter", f"{len(raw)} boxes, at most {lim.max_clutter} (greenspray_env.limits)")
+        raw = []
+    for i, c in enumerate(raw):
+        w = f"layout.clutter[{i}]"
+        if not isinstance(c, Mapping):
+            rd.bad(w, f"must be a table, got {type(c).__name__}")
+            continue
+        rd.unknown(c, BOX_KEYS, w)
+        vals = [
+            rd.number(c, "x_m", w, minimum=0.0, maximum=side, why=_HALL_WHY),
+            rd.number(c, "y_m", w, minimum=0.0, maximum=side, why=_HALL_WHY),
+            rd.number(c, "length_m", w, positive=True, maximum=side, why=_HALL_WHY),
+            rd.number(c, "width_m", w, positive=True, maximum=side, why=_HALL_WHY),
+            rd.number(c, "heading_deg", w, default=0.0, minimum=-lim.max_heading_deg, maximum=lim.max_heading_deg),
+        ]
+        name = rd.string(c, "name", w, default=f"clutter{i}")
+        if all(v is not None for v in vals) and name is not None:
+            x, y, ln, wd, h = vals
+            clutter.append(Box(x, y, ln, wd, math.radians(h), name=name))
+    return clutter
+
+
 def _read_layout(rd: _Reader, data: Mapping[str, Any], lim: Limits) -> tuple[Layout | None, dict[str, Any]]:
     n_before = len(rd.problems)
     t = rd.table(data, "layout", "layout", required=False)
@@ -515,31 +545,7 @@ def _read_layout(rd: _Reader, data: Mapping[str, Any], lim: Limits) -> tuple[Lay
             rd.bad("layout.beds_along", f"must be 'x' or 'y', got {_short(along)}")
         else:
             kwargs["beds_along"] = along
-    clutter = []
-    raw = t.get("clutter", [])
-    if not isinstance(raw, list):
-        rd.bad("layout.clutter", f"must be an array of tables ([[layout.clutter]]), got {type(raw).__name__}")
-        raw = []
-    if len(raw) > lim.max_clutter:
-        rd.bad("layout.clutter", f"{len(raw)} boxes, at most {lim.max_clutter} (greenspray_env.limits)")
-        raw = []
-    for i, c in enumerate(raw):
-        w = f"layout.clutter[{i}]"
-        if not isinstance(c, Mapping):
-            rd.bad(w, f"must be a table, got {type(c).__name__}")
-            continue
-        rd.unknown(c, BOX_KEYS, w)
-        vals = [
-            rd.number(c, "x_m", w, minimum=0.0, maximum=side, why=_HALL_WHY),
-            rd.number(c, "y_m", w, minimum=0.0, maximum=side, why=_HALL_WHY),
-            rd.number(c, "length_m", w, positive=True, maximum=side, why=_HALL_WHY),
-            rd.number(c, "width_m", w, positive=True, maximum=side, why=_HALL_WHY),
-            rd.number(c, "heading_deg", w, default=0.0, minimum=-lim.max_heading_deg, maximum=lim.max_heading_deg),
-        ]
-        name = rd.string(c, "name", w, default=f"clutter{i}")
-        if all(v is not None for v in vals) and name is not None:
-            x, y, ln, wd, h = vals
-            clutter.append(Box(x, y, ln, wd, math.radians(h), name=name))
+    clutter = _read_clutter(rd, t, lim)
     overrides = dict(kwargs)
     if clutter:
         overrides["clutter"] = tuple(clutter)
