@@ -258,7 +258,7 @@ def _failed(job: Job, message: str) -> tuple[dict[str, Any], None]:
 def _shipped_files(policies: Sequence[str], names: Sequence[str]) -> list[str]:
     """The files a worker on another machine needs: scenario files and model files (with their
     side files). The bundled scenarios and shipped models travel with the code."""
-    files = [s for s in names if s not in scenario_names()]
+    files = [s for s in names if s not in scenario_names() and os.path.isfile(s)]  # (not TEMPLATE@SPLIT:K names)
     for p in policies:
         name, arg = parse_policy(p)
         if arg and arg != "shipped" and name in ("ppo", "sac", "td3"):
