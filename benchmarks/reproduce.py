@@ -28,6 +28,7 @@ Run: ``PYTHONPATH=. .venv/bin/python benchmarks/reproduce.py`` (about 10 minutes
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import math
 import os
 import platform
@@ -1274,7 +1275,10 @@ def write_report(out_dir: FsPath, claims: list[Claim], g, tr, sc, args, wall_s: 
         f"routes ({len(g['cases'])} routes). Fig 10: the tracking cases of `benchmarks/tracking.py` "
         f"({len(tr['scenarios'])}). Section 5 and Table 3: {_seeds_txt(sc['seeds'])} of each scenario"
         + (", and seed 0 of `coverage`." if any(k[0] == "coverage" for k in sc["eps"]) else "."),
-        "* The procedural test split (issue 12) is not on main when this was generated: its column is left out.",
+        ("* The procedural generator (greenspray_env/procedural.py, issue 12) is in this commit, but this report "
+         "does not yet run its test split: that column is left out (a follow-up)."
+         if importlib.util.find_spec("greenspray_env.procedural") is not None else
+         "* The procedural test split (issue 12) is not in this commit: its column is left out."),
         "",
         "## Claims",
         "",
