@@ -33,7 +33,8 @@ def test_tiny_sweep_writes_records_tables_and_figures(sweep):
     evaluate.main(["--policy", "stack,blind", "--scenario", ",".join(SCENARIOS), "--seeds", "0:2",
                    "--out", str(out), "--quiet"])
     summary = (out / "summary.md").read_text()
-    assert summary.count("| oncoming |") == 4  # the verdict table and the paper's timings beside it
+    # the head-to-head row, the verdict table's two rows and the paper's timings beside them
+    assert summary.count("| oncoming |") == 5
     assert "| oncoming | stack | 2 | 2/2 (34-100%) | - |" in summary  # passes with the Wilson interval
     assert "(paper >= 1.2)" in summary
     assert (out / "summary.csv").exists()
