@@ -27,6 +27,7 @@ SCENARIO_VECTOR_ENTRY_POINT = "scenarios.env_factory:make_vec_env"
 #: ids that are not a scenario file's
 RESERVED_IDS = ("GreenSpray/Greenhouse-v0", "GreenSpray/Scenario-v0", "GreenSpray/Procedural-v0")
 PROCEDURAL_ENTRY_POINT = "scenarios.env_factory:make_procedural_env"
+PROCEDURAL_VECTOR_ENTRY_POINT = "scenarios.env_factory:make_procedural_vec_env"
 #: the bundled scenarios that are templates on generated layouts (scenarios.templates.TEMPLATES)
 PROCEDURAL_TEMPLATES = ("lateral-crossing", "forward-braking", "codirectional", "oncoming", "operator-following",
                         "leader-agv", "route", "coverage")
@@ -134,11 +135,17 @@ def register_envs() -> None:
     for env_id, (name, steps) in PROCEDURAL_IDS.items():
         if env_id not in gym.registry:
             kw = {"template": name} if steps is not None else {"template": name, "time_limit": True}
-            gym.register(id=env_id, entry_point=PROCEDURAL_ENTRY_POINT, kwargs=kw, max_episode_steps=steps)
+            gym.register(
+                id=env_id, entry_point=PROCEDURAL_ENTRY_POINT, vector_entry_point=PROCEDURAL_VECTOR_ENTRY_POINT,
+                kwargs=kw, max_episode_steps=steps,
+            )
     if "GreenSpray/Procedural-v0" not in gym.registry:
         # gymnasium.make("GreenSpray/Procedural-v0", template="oncoming", split="train"): the time
         # limit comes from the template's file
-        gym.register(id="GreenSpray/Procedural-v0", entry_point=PROCEDURAL_ENTRY_POINT, kwargs={"time_limit": True})
+        gym.register(
+            id="GreenSpray/Procedural-v0", entry_point=PROCEDURAL_ENTRY_POINT,
+            vector_entry_point=PROCEDURAL_VECTOR_ENTRY_POINT, kwargs={"time_limit": True},
+        )
     if "GreenSpray/Scenario-v0" not in gym.registry:
         # a user's own file: gymnasium.make("GreenSpray/Scenario-v0", scenario="path/to/my.toml");
         # the time limit comes from the file's episode_length_s

@@ -90,3 +90,22 @@ def make_procedural_env(
 
         env = gym.wrappers.TimeLimit(env, max_episode_steps=int(round(bundled_data(template)["episode_length_s"] * 10)))
     return env
+
+
+def make_procedural_vec_env(
+    num_envs: int = 1,
+    max_episode_steps: int | None = None,
+    autoreset_mode: str = "next_step",
+    info_level: str = "minimal",
+    **kwargs: Any,
+) -> GreenhouseVectorEnv:
+    """The native vector env over ``num_envs`` copies of :func:`make_procedural_env`'s env (the
+    procedural ids' ``vector_entry_point``; ``kwargs`` as :func:`make_procedural_env` takes them)."""
+    make_procedural_env(**kwargs).close()  # bad keyword arguments fail here, once
+    return GreenhouseVectorEnv(
+        num_envs,
+        env_fn=lambda: make_procedural_env(**kwargs),
+        max_episode_steps=max_episode_steps,
+        autoreset_mode=autoreset_mode,
+        info_level=info_level,
+    )

@@ -9,7 +9,8 @@ import greenspray_env  # noqa: F401  (registers the ids)
 from greenspray_env import ActorEvent, ActorSpec
 from greenspray_env.vector import GreenhouseVectorEnv
 
-IDS = sorted(i for i in gym.registry if i.startswith("GreenSpray/") and i != "GreenSpray/Scenario-v0")
+NEEDS_ARGS = ("GreenSpray/Scenario-v0", "GreenSpray/Procedural-v0")  # a file / a template (their ids are here)
+IDS = sorted(i for i in gym.registry if i.startswith("GreenSpray/") and i not in NEEDS_ARGS)
 CROWD = (
     ActorSpec("person", ((12.0, 0.3), (12.0, 1.3), (12.5, 1.3), (12.5, 0.3)), 0.8, name="crosser"),
     ActorSpec("person", ((1.0, 2.0), (1.0, 12.0)), 1.0, name="headland walker"),
