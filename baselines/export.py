@@ -73,9 +73,9 @@ def export_run(run_dir: str | Path, name: str, dest: str | Path = MODELS_DIR, wh
         raise FileNotFoundError(f"{src} does not exist")
     out = dest / f"{name}.zip"
     shutil.copyfile(src, out)
-    norm = src.with_suffix(".obs_norm.json")
-    if norm.is_file():
-        shutil.copyfile(norm, out.with_suffix(".obs_norm.json"))
+    for side in (".obs_norm.json", ".env.json"):  # the statistics; the env options it sees and acts with
+        if src.with_suffix(side).is_file():
+            shutil.copyfile(src.with_suffix(side), out.with_suffix(side))
     record: dict[str, Any] = json.loads((run_dir / "train_record.json").read_text())
     config = json.loads((run_dir / "config.json").read_text())
     ev = evaluations(run_dir)

@@ -105,3 +105,17 @@ def test_a_model_with_env_options_acts_on_the_default_env_as_in_training(tmp_pat
     (tmp_path / "m.env.json").write_text(json.dumps({"observation": {"blocks": ["cruise"]}}))
     with pytest.raises(ValueError, match="observes 145 values"):
         SB3Policy.load("ppo", tmp_path / "m.zip").reset(obs, reset_info)
+
+
+def test_export_ships_the_env_options_with_the_model(tmp_path):
+    from baselines.export import export_run
+
+    run = tmp_path / "run"
+    (run / "eval").mkdir(parents=True)
+    (run / "best_model.zip").write_bytes(b"zip")
+    (run / "best_model.env.json").write_text(json.dumps({"action_mode": "speed"}))
+    (run / "train_record.json").write_text(json.dumps({"command": "python train.py"}))
+    (run / "config.json").write_text(json.dumps({"hyperparams": {"n_envs": 8}}))
+    np.savez(run / "eval" / "evaluations.npz", timesteps=[100], results=[[1.0, 2.0]], ep_lengths=[[5, 5]])
+    out = export_run(run, "ppo_x", dest=tmp_path / "models")
+    assert json.loads(out.with_suffix(".env.json").read_text()) == {"action_mode": "speed"}
