@@ -17,9 +17,13 @@ Improved A* (paper section 2.2, optimisation (1)):
   ``sectors="table1"``: the literal table, six 60-degree sectors with centres n2, n3, n8, n7, n6,
   n1 (no sector is centred on n5 or n4).
 * Completeness fallback (ours): when pruning empties the open list (a route that must lead away
-  from the goal: serpentines, dead-end aisles), the dropped neighbours of every node expanded so
-  far are admitted; the search then continues with five directions. Those re-expansions are
-  counted in ``fallback_expansions``, apart from ``expanded_nodes``.
+  from the goal: serpentines, dead-end aisles), the search starts again from the start with all
+  eight directions, without Eq. 2's weight and with the octile heuristic weighted by
+  ``1 + fallback_suboptimality`` (1.05): weighted A* with a consistent heuristic, so its path is
+  at most 5 % longer than the shortest. Its expansions are counted in ``fallback_expansions``,
+  apart from ``expanded_nodes``. (An earlier fallback admitted the dropped neighbours of every
+  node expanded so far and went on with five directions and Eq. 2's weight; on a dead-end aisle
+  its path was 80.7 m with 2,952 degrees of turning against the shortest 52.3 m, issue 14.)
 * Dynamic heuristic weight (Eq. 2), read as ``f(k) = g(k) + [1 + D(k) / (1 + beta d(k))] h(k)``:
   ``D(k)`` the Euclidean distance from k to the goal, ``d(k)`` the channel width at k, taken as
   twice the clearance at k, ``beta`` a weight (the paper gives no value; 1 per metre is ours).
@@ -49,6 +53,7 @@ from typing import Literal
 
 import numpy as np
 from numba import njit
+from scipy import ndimage
 
 from planners.grid import OccupancyGrid
 from planners.types import PlanningError, VehicleGeometry
@@ -108,6 +113,23 @@ class NoPathError(PlanningError):
     """The goal cannot be reached from the start on the inflated grid."""
 
 
+class GoalEnclosedError(NoPathError):
+    """The goal's free region is closed off from the start's: no opening of any width joins them."""
+
+
+class NarrowPassageError(NoPathError):
+    """Every corridor from the start to the goal has a passage narrower than the cart needs.
+
+    ``xy_m`` is the narrowest point of the widest corridor, ``width_m`` its width (to within a grid
+    cell), ``needed_m`` what the cart needs (twice the inflation radius)."""
+
+    def __init__(self, message: str, xy_m: tuple[float, float], width_m: float, needed_m: float) -> None:
+        super().__init__(message)
+        self.xy_m = xy_m
+        self.width_m = width_m
+        self.needed_m = needed_m
+
+
 # ---------------------------------------------------------------------------- config / result
 @dataclass(frozen=True)
 class AStarConfig:
@@ -118,8 +140,11 @@ class AStarConfig:
     inflation_m: float | None = None
     #: improved only: "nearest" (8 sectors, default) or "table1" (Table 1's six sectors as printed).
     sectors: Literal["nearest", "table1"] = "nearest"
-    #: improved only: admit dropped directions when the open list empties (ours).
+    #: improved only: when the five-direction search dead-ends, search again in eight directions (ours).
     completeness_fallback: bool = True
+    #: the fallback's heuristic weight is 1 + this: its path is at most this fraction longer than
+    #: the shortest (weighted A* with a consistent heuristic, ours).
+    fallback_suboptimality: float = 0.05
     #: improved only: Eq. 2's dynamic heuristic weight.
     dynamic_weight: bool = True
     #: "metres" (D as printed) or "normalised" (D / D0, ours).
@@ -142,6 +167,8 @@ class AStarConfig:
             raise ValueError("AStarConfig.beta_per_m and clearance_penalty_weight must be >= 0")
         if self.clearance_penalty_ref_m <= 0:
             raise ValueError("AStarConfig.clearance_penalty_ref_m must be > 0")
+        if not 0.0 <= self.fallback_suboptimality <= 1.0:
+            raise ValueError(f"AStarConfig.fallback_suboptimality must be in [0, 1], got {self.fallback_suboptimality}")
         if self.inflation_m is not None and self.inflation_m < 0:
             raise ValueError(f"AStarConfig.inflation_m must be >= 0, got {self.inflation_m}")
 
@@ -153,7 +180,7 @@ class AStarResult:
     xy_m: np.ndarray  # (N, 2): the exact start, the cell centres between, the exact goal
     cells: np.ndarray  # (N, 2) int: (ix, iy) of each cell on the path
     expanded_nodes: int  # nodes popped and expanded (in the paper's sense)
-    fallback_expansions: int  # closed nodes re-expanded for their dropped directions (ours)
+    fallback_expansions: int  # nodes expanded by the completeness fallback's search (ours)
     time_s: float  # wall time of the search, including the grid preparation
     cost: float  # g of the goal (m, plus the clearance penalty if any)
     method: str
@@ -230,16 +257,13 @@ def astar(
     gx, gy = _cell_of(grid, goal, "goal")
     s_idx, g_idx = space.index(sx, sy), space.index(gx, gy)
     if not space.free[s_idx]:
-        raise StartOccupiedError(
-            f"start ({sx}, {sy}) is occupied or within {inflation:.3f} m of an obstacle "
-            f"(clearance {grid.clearance_m[sy, sx]:.3f} m)"
-        )
+        raise StartOccupiedError(_blocked_message(grid, "start", start, (sx, sy), inflation))
     if not space.free[g_idx]:
-        raise GoalOccupiedError(
-            f"goal ({gx}, {gy}) is occupied or within {inflation:.3f} m of an obstacle "
-            f"(clearance {grid.clearance_m[gy, gx]:.3f} m)"
-        )
-    path_idx, expanded, fallback, cost = _search(space, s_idx, g_idx, config)
+        raise GoalOccupiedError(_blocked_message(grid, "goal", goal, (gx, gy), inflation))
+    try:
+        path_idx, expanded, fallback, cost = _search(space, s_idx, g_idx, config)
+    except NoPathError as e:
+        raise diagnose_no_path(space, start, goal, str(e)) from None
     W = space.width
     cells = np.array([(i % W - 1, i // W - 1) for i in path_idx], dtype=np.intp)
     if len(cells) == 1:  # start and goal in one cell
@@ -258,10 +282,106 @@ def astar(
     )
 
 
+def _blocked_message(grid: OccupancyGrid, what: str, xy, cell: tuple[int, int], inflation: float) -> str:
+    """Why a start or goal cell is not free, in metres and names."""
+    p = np.asarray(xy, dtype=float).reshape(2)
+    near, dist = grid.nearest_obstacles(p, 1)[0]
+    where = f"{what} ({p[0]:.2f}, {p[1]:.2f})"
+    if dist <= 0.0:
+        return f"{where} is inside {near}"
+    clear = float(grid.clearance_m[cell[1], cell[0]])
+    return (f"{where} is too close to {near} ({dist:.2f} m; {clear:.2f} m of clearance on the "
+            f"{grid.resolution_m:.2f} m grid) for the {inflation:.2f} m the cart needs (half its width)")
+
+
+def diagnose_no_path(space: SearchSpace, start, goal, detail: str = "") -> NoPathError:
+    """The reason there is no path from ``start`` to ``goal`` on ``space`` (both free on it), as the
+    error to raise: :class:`GoalEnclosedError` when no opening of any width joins the goal's free
+    region to the start's; :class:`NarrowPassageError` naming the narrowest passage of the widest
+    corridor (where, how wide, between which obstacles) when one joins them but is narrower than
+    the cart; else a plain :class:`NoPathError`.
+
+    The widest corridor (ours): the largest clearance ``r`` at which the start and the goal are
+    still connected in ``{clearance >= r}`` (bisection, 4-connected); its narrowest point is the
+    least-clearance cell of a shortest path at that level; the width is twice that clearance
+    (the clearance map errs low by up to half a cell, so the width by up to one cell).
+    """
+    grid = space.grid
+    sx, sy = _cell_of(grid, start, "start")
+    gx, gy = _cell_of(grid, goal, "goal")
+    p0 = np.asarray(start, dtype=float).reshape(2)
+    p1 = np.asarray(goal, dtype=float).reshape(2)
+    need = 2.0 * space.inflation_m
+    tail = f" ({detail})" if detail else ""
+    free = ~grid.occupied
+    lab, _ = ndimage.label(free, structure=np.ones((3, 3), dtype=bool))
+    if lab[sy, sx] == 0 or lab[gy, gx] == 0 or lab[sy, sx] != lab[gy, gx]:
+        near = ", ".join(n for n, _ in grid.nearest_obstacles(p1, 3))
+        return GoalEnclosedError(
+            f"no path: the goal ({p1[0]:.2f}, {p1[1]:.2f}) lies in a region enclosed by obstacles "
+            f"(near {near}); no opening of any width joins it to the start ({p0[0]:.2f}, {p0[1]:.2f}){tail}"
+        )
+    clear = grid.clearance_m
+    cross = ndimage.generate_binary_structure(2, 1)
+
+    def joined(r: float) -> bool:
+        lab, _ = ndimage.label(clear >= r, structure=cross)
+        return lab[sy, sx] != 0 and lab[sy, sx] == lab[gy, gx]
+
+    lo, hi = 0.0, float(min(clear[sy, sx], clear[gy, gx]))
+    if joined(hi):
+        return NoPathError(f"no path from ({p0[0]:.2f}, {p0[1]:.2f}) to ({p1[0]:.2f}, {p1[1]:.2f}){tail}")
+    if joined(1e-12):
+        lo = 1e-12
+        for _ in range(40):  # lo joins them, hi does not
+            mid = 0.5 * (lo + hi)
+            if joined(mid):
+                lo = mid
+            else:
+                hi = mid
+            if hi - lo < 1e-4:
+                break
+    else:
+        hi = 1e-12
+    level = np.pad(clear >= lo, 1, constant_values=False) if lo > 0 else np.pad(free, 1, constant_values=False)
+    W = level.shape[1]
+    mask = np.ascontiguousarray(level, dtype=np.uint8).reshape(-1)
+    path, _, _, found = _kernel(
+        mask, space.clearance_f8, W, (sy + 1) * W + sx + 1, (gy + 1) * W + gx + 1, grid.resolution_m,
+        _MOVE_DX, _MOVE_DY, np.arange(8, dtype=np.int64)[None, :], 360.0, 0.0, False, 1.0, 0.0,
+        0.0, 1.0, 1.0,
+    )
+    if not found or len(path) == 0:
+        return NoPathError(f"no path from ({p0[0]:.2f}, {p0[1]:.2f}) to ({p1[0]:.2f}, {p1[1]:.2f}){tail}")
+    cells = np.array([(i % W - 1, i // W - 1) for i in path])
+    c = clear[cells[:, 1], cells[:, 0]]
+    # the passage that matters lies where the path leaves the start's side at the level that
+    # parts them (hi) for good and before it reaches the goal's side: narrow places it could
+    # have gone round (a gap beside a pillar) are passed over
+    lab_hi, _ = ndimage.label(clear >= hi, structure=cross)
+    on = lab_hi[cells[:, 1], cells[:, 0]]
+    side_a, side_b = lab_hi[sy, sx], lab_hi[gy, gx]
+    in_a = np.flatnonzero(on == side_a) if side_a else np.zeros(0, dtype=int)
+    ia = int(in_a.max()) if len(in_a) else 0
+    in_b = np.flatnonzero((on == side_b) & (np.arange(len(on)) > ia)) if side_b else np.zeros(0, dtype=int)
+    ib = int(in_b.min()) if len(in_b) else len(on) - 1
+    k = ia + int(np.argmin(c[ia:ib + 1]))
+    xy = grid.cell_to_world(cells[k, 0], cells[k, 1])
+    width = 2.0 * float(c[k])
+    sides = " and ".join(n for n, _ in grid.nearest_obstacles(xy, 2))
+    return NarrowPassageError(
+        f"no path: the widest corridor from ({p0[0]:.2f}, {p0[1]:.2f}) to ({p1[0]:.2f}, {p1[1]:.2f}) "
+        f"narrows to about {width:.2f} m at ({xy[0]:.2f}, {xy[1]:.2f}), between {sides}; the cart "
+        f"needs {need:.2f} m (its width){tail}",
+        (float(xy[0]), float(xy[1])), width, need,
+    )
+
+
 def _search(
     space: SearchSpace, s_idx: int, g_idx: int, config: AStarConfig
 ) -> tuple[list[int], int, int, float]:
-    """The search, compiled: :func:`_kernel` with the settings unpacked into arrays.
+    """The search, compiled: :func:`_kernel` with the settings unpacked into arrays; then, where the
+    five-direction search dead-ends, the completeness fallback (a second, eight-direction search).
 
     Same algorithm, same heap entries ``(f, h, index)`` and so the same tie-breaking, the same
     path, counts and cost as :func:`_search_reference` (numba, ours: about 10x faster).
@@ -269,28 +389,34 @@ def _search(
     W = space.width
     res = space.grid.resolution_m
     improved = config.method == "improved"
+    all8 = np.arange(8, dtype=np.int64)[None, :]
     if improved:
         sectors = _NEAREST_SECTORS if config.sectors == "nearest" else _TABLE1_SECTORS
         sec_width = 360.0 / len(sectors)
         sec_shift = 0.5 * sec_width if config.sectors == "nearest" else 30.0
         kept = np.array(sectors, dtype=np.int64)
-        dropped = np.array([[k for k in range(8) if k not in sec] for sec in sectors], dtype=np.int64)
     else:
-        kept, dropped = np.arange(8, dtype=np.int64)[None, :], np.zeros((1, 0), dtype=np.int64)
-        sec_width, sec_shift = 360.0, 0.0
+        kept, sec_width, sec_shift = all8, 360.0, 0.0
     gx, gy = g_idx % W, g_idx // W
     d0 = res * math.hypot(s_idx % W - gx, s_idx // W - gy)
     d_scale = res / d0 if (config.weight_mode == "normalised" and d0 > 0) else res
-    path, expanded, fallback, cost, found = _kernel(
-        space.free_u8, space.clearance_f8, W, s_idx, g_idx, res, _MOVE_DX, _MOVE_DY, kept, dropped,
-        sec_width, sec_shift, improved, improved and config.completeness_fallback,
-        improved and config.dynamic_weight, d_scale, 2.0 * config.beta_per_m,
-        config.clearance_penalty_weight, config.clearance_penalty_ref_m,
+    pen = (config.clearance_penalty_weight, config.clearance_penalty_ref_m)
+    path, expanded, cost, found = _kernel(
+        space.free_u8, space.clearance_f8, W, s_idx, g_idx, res, _MOVE_DX, _MOVE_DY, kept,
+        sec_width, sec_shift, improved and config.dynamic_weight, d_scale, 2.0 * config.beta_per_m,
+        pen[0], pen[1], 1.0,
     )
+    fallback = 0
+    if not found and improved and config.completeness_fallback:
+        # completeness fallback (ours): eight directions, no Eq. 2, heuristic weight 1 + eps
+        path, fallback, cost, found = _kernel(
+            space.free_u8, space.clearance_f8, W, s_idx, g_idx, res, _MOVE_DX, _MOVE_DY, all8,
+            360.0, 0.0, False, d_scale, 0.0, pen[0], pen[1], 1.0 + config.fallback_suboptimality,
+        )
     if not found:
         raise NoPathError(
             f"no path on the grid inflated by {space.inflation_m:.3f} m "
-            f"({expanded} nodes expanded, {fallback} fallback re-expansions)"
+            f"({expanded} nodes expanded, {fallback} by the fallback)"
         )
     return path.tolist(), int(expanded), int(fallback), float(cost)
 
@@ -301,7 +427,7 @@ _MOVE_DY = np.array([d[1] for d in _DIRS], dtype=np.int64)
 
 @njit(cache=True)
 def _relax(cur, gc, dirs, free, clear, closed, g, parent, heap, offs, step, ox, oy, W, gx, gy, res,
-           dyn, d_scale, beta2, pen_w, pen_ref):  # pragma: no cover - compiled
+           dyn, d_scale, beta2, pen_w, pen_ref, h_weight):  # pragma: no cover - compiled
     """Relax the moves ``dirs`` (indices into the eight) out of ``cur``; pushes onto ``heap``."""
     k_oct = SQRT2 - 2.0
     for k in dirs:
@@ -322,6 +448,8 @@ def _relax(cur, gc, dirs, free, clear, closed, g, parent, heap, offs, step, ox, 
             h = res * (dx + dy + k_oct * (dx if dx < dy else dy))
             if dyn:
                 f = ng + (1.0 + d_scale * math.hypot(dx, dy) / (1.0 + beta2 * clear[nb])) * h
+            elif h_weight != 1.0:
+                f = ng + h_weight * h
             else:
                 f = ng + h
             heapq.heappush(heap, (f, h, nb))
@@ -334,11 +462,12 @@ def _sector(cur, W, gx, gy, sec_width, sec_shift, n_sec):  # pragma: no cover - 
 
 
 @njit(cache=True)
-def _kernel(free, clear, W, s_idx, g_idx, res, mdx, mdy, kept, dropped, sec_width, sec_shift,
-            improved, fallback_on, dyn, d_scale, beta2, pen_w, pen_ref):  # pragma: no cover - compiled
-    """:func:`_search_reference` in numba over preallocated arrays; ``heapq`` on tuples.
+def _kernel(free, clear, W, s_idx, g_idx, res, mdx, mdy, kept, sec_width, sec_shift,
+            dyn, d_scale, beta2, pen_w, pen_ref, h_weight):  # pragma: no cover - compiled
+    """One search of :func:`_search_reference` in numba over preallocated arrays; ``heapq`` on
+    tuples. ``kept`` holds the directions of each sector (one row of all eight: no pruning).
 
-    Returns (path indices, expanded, fallback, cost, found).
+    Returns (path indices, expanded, cost, found).
     """
     n_cells = free.shape[0]
     offs = mdx + mdy * W
@@ -356,28 +485,11 @@ def _kernel(free, clear, W, s_idx, g_idx, res, mdx, mdy, kept, dropped, sec_widt
     g = np.full(n_cells, np.inf)
     parent = np.full(n_cells, -1, dtype=np.int64)
     closed = np.zeros(n_cells, dtype=np.bool_)
-    pruned = np.empty(n_cells, dtype=np.int64)  # expanded with some directions dropped
-    p_lo = 0
-    p_hi = 0
     g[s_idx] = 0.0
     heap = [(0.0, 0.0, s_idx)]
     expanded = 0
-    fallback = 0
     found = False
-    while True:
-        if len(heap) == 0:
-            if not (fallback_on and p_hi > p_lo):
-                break
-            # completeness fallback (ours): admit the dropped neighbours of pruned nodes
-            lo, hi = p_lo, p_hi
-            p_lo = p_hi
-            for j in range(lo, hi):
-                cur = pruned[j]
-                fallback += 1
-                sec = _sector(cur, W, gx, gy, sec_width, sec_shift, n_sec)
-                _relax(cur, g[cur], dropped[sec], free, clear, closed, g, parent, heap, offs, step, ox, oy,
-                       W, gx, gy, res, dyn, d_scale, beta2, pen_w, pen_ref)
-            continue
+    while len(heap) > 0:
         item = heapq.heappop(heap)
         cur = item[2]
         if closed[cur]:
@@ -387,14 +499,12 @@ def _kernel(free, clear, W, s_idx, g_idx, res, mdx, mdy, kept, dropped, sec_widt
         if cur == g_idx:
             found = True
             break
-        if improved:
+        if n_sec > 1:
             dirs = kept[_sector(cur, W, gx, gy, sec_width, sec_shift, n_sec)]
-            pruned[p_hi] = cur
-            p_hi += 1
         else:
             dirs = kept[0]
         _relax(cur, g[cur], dirs, free, clear, closed, g, parent, heap, offs, step, ox, oy,
-               W, gx, gy, res, dyn, d_scale, beta2, pen_w, pen_ref)
+               W, gx, gy, res, dyn, d_scale, beta2, pen_w, pen_ref, h_weight)
     n = 0
     if found:
         k = g_idx
@@ -406,15 +516,38 @@ def _kernel(free, clear, W, s_idx, g_idx, res, mdx, mdy, kept, dropped, sec_widt
     for j in range(n - 1, -1, -1):
         path[j] = k
         k = parent[k]
-    return path, expanded, fallback, g[g_idx], found
+    return path, expanded, g[g_idx], found
 
 
-def _search_reference(  # noqa: C901 - one loop, kept in one piece to read as the algorithm
+def _search_reference(
     space: SearchSpace, s_idx: int, g_idx: int, config: AStarConfig
 ) -> tuple[list[int], int, int, float]:
     """The search in plain Python over flat padded indices: the readable reference of
-    :func:`_kernel` (the tests check that both return the same path, counts and cost).
-    Returns (path, expanded, fallback, cost)."""
+    :func:`_search` and :func:`_kernel` (the tests check that both return the same path, counts
+    and cost). Returns (path, expanded, fallback, cost)."""
+    improved = config.method == "improved"
+    dyn = improved and config.dynamic_weight
+    sectors = (_NEAREST_SECTORS if config.sectors == "nearest" else _TABLE1_SECTORS) if improved else None
+    found, path, expanded, cost = _one_search_reference(space, s_idx, g_idx, config, sectors, dyn, 1.0)
+    fallback = 0
+    if not found and improved and config.completeness_fallback:
+        # completeness fallback (ours): eight directions, no Eq. 2, heuristic weight 1 + eps
+        found, path, fallback, cost = _one_search_reference(
+            space, s_idx, g_idx, config, None, False, 1.0 + config.fallback_suboptimality)
+    if not found:
+        raise NoPathError(
+            f"no path on the grid inflated by {space.inflation_m:.3f} m "
+            f"({expanded} nodes expanded, {fallback} by the fallback)"
+        )
+    return path, expanded, fallback, cost
+
+
+def _one_search_reference(  # noqa: C901 - one loop, kept in one piece to read as the algorithm
+    space: SearchSpace, s_idx: int, g_idx: int, config: AStarConfig,
+    sectors: tuple[tuple[int, ...], ...] | None, dyn: bool, h_weight: float,
+) -> tuple[bool, list[int], int, float]:
+    """One A*: five directions by sector (``sectors``) or all eight (None); Eq. 2's weight when
+    ``dyn``, else ``h_weight`` times the octile heuristic. Returns (found, path, expanded, cost)."""
     W = space.width
     n_cells = len(space.free)
     res = space.grid.resolution_m
@@ -425,18 +558,13 @@ def _search_reference(  # noqa: C901 - one loop, kept in one piece to read as th
         (dx + dy * W, res * (SQRT2 if dx and dy else 1.0), dx if dy else 0, dy * W if dx else 0)
         for dx, dy in _DIRS
     ]
-    improved = config.method == "improved"
-    if improved:
-        sectors = _NEAREST_SECTORS if config.sectors == "nearest" else _TABLE1_SECTORS
+    if sectors is not None:
         sec_width = 360.0 / len(sectors)
-        sec_shift = 0.5 * sec_width if config.sectors == "nearest" else 30.0
-        kept = [tuple(moves[k] for k in s) for s in sectors]
-        dropped = [tuple(moves[k] for k in range(8) if k not in s) for s in sectors]
+        sec_shift = 0.5 * sec_width if sectors is _NEAREST_SECTORS else 30.0
+        kept = [tuple(moves[k] for k in sec) for sec in sectors]
     else:
-        kept, dropped, sec_width, sec_shift = [tuple(moves)], [()], 360.0, 0.0
+        kept, sec_width, sec_shift = [tuple(moves)], 360.0, 0.0
     n_sec = len(kept)
-    all_moves = tuple(moves)
-    dyn = improved and config.dynamic_weight
     beta2 = 2.0 * config.beta_per_m
     pen_w = config.clearance_penalty_weight
     pen_ref = config.clearance_penalty_ref_m
@@ -450,14 +578,25 @@ def _search_reference(  # noqa: C901 - one loop, kept in one piece to read as th
     g = [inf] * n_cells
     parent = [-1] * n_cells
     closed = bytearray(n_cells)
-    pruned: list[int] = []  # expanded with some directions dropped, not yet re-expanded
     g[s_idx] = 0.0
     heap: list[tuple[float, float, int]] = [(0.0, 0.0, s_idx)]
     expanded = 0
-    fallback = 0
     found = False
-
-    def relax(cur: int, gc: float, dirs: tuple[tuple[int, float, int, int], ...]) -> None:
+    while heap:
+        _, _, cur = pop(heap)
+        if closed[cur]:
+            continue
+        closed[cur] = 1
+        expanded += 1
+        if cur == g_idx:
+            found = True
+            break
+        if n_sec > 1:
+            a = degrees(atan2(gx - cur % W, gy - cur // W)) % 360.0
+            dirs = kept[int(((a + sec_shift) % 360.0) // sec_width) % n_sec]
+        else:
+            dirs = kept[0]
+        gc = g[cur]
         for off, c, ox, oy in dirs:
             nb = cur + off
             if not free[nb] or closed[nb]:
@@ -475,61 +614,14 @@ def _search_reference(  # noqa: C901 - one loop, kept in one piece to read as th
                 h = res * (dx + dy + k_oct * (dx if dx < dy else dy))
                 if dyn:
                     push(heap, (ng + (1.0 + d_scale * hypot(dx, dy) / (1.0 + beta2 * clear[nb])) * h, h, nb))
-                else:
-                    push(heap, (ng + h, h, nb))
-
-    while True:
-        if not heap:
-            if not (improved and config.completeness_fallback and pruned):
-                break
-            # completeness fallback (ours): admit the dropped neighbours of pruned nodes
-            batch, pruned = pruned, []
-            for cur in batch:
-                fallback += 1
-                a = degrees(atan2(gx - cur % W, gy - cur // W)) % 360.0
-                relax(cur, g[cur], dropped[int(((a + sec_shift) % 360.0) // sec_width) % n_sec])
-            continue
-        _, _, cur = pop(heap)
-        if closed[cur]:
-            continue
-        closed[cur] = 1
-        expanded += 1
-        if cur == g_idx:
-            found = True
-            break
-        if improved:
-            a = degrees(atan2(gx - cur % W, gy - cur // W)) % 360.0
-            dirs = kept[int(((a + sec_shift) % 360.0) // sec_width) % n_sec]
-            pruned.append(cur)
-        else:
-            dirs = all_moves
-        gc = g[cur]
-        for off, c, ox, oy in dirs:  # relax(), inlined for speed
-            nb = cur + off
-            if not free[nb] or closed[nb]:
-                continue
-            if ox and not (free[cur + ox] and free[cur + oy]):
-                continue
-            if pen_w:
-                c *= 1.0 + pen_w * max(0.0, 1.0 - clear[nb] / pen_ref)
-            ng = gc + c
-            if ng < g[nb]:
-                g[nb] = ng
-                parent[nb] = cur
-                dx = abs(nb % W - gx)
-                dy = abs(nb // W - gy)
-                h = res * (dx + dy + k_oct * (dx if dx < dy else dy))
-                if dyn:
-                    push(heap, (ng + (1.0 + d_scale * hypot(dx, dy) / (1.0 + beta2 * clear[nb])) * h, h, nb))
+                elif h_weight != 1.0:
+                    push(heap, (ng + h_weight * h, h, nb))
                 else:
                     push(heap, (ng + h, h, nb))
     if not found:
-        raise NoPathError(
-            f"no path on the grid inflated by {space.inflation_m:.3f} m "
-            f"({expanded} nodes expanded, {fallback} fallback re-expansions)"
-        )
+        return False, [], expanded, inf
     path = [g_idx]
     while parent[path[-1]] != -1:
         path.append(parent[path[-1]])
     path.reverse()
-    return path, expanded, fallback, g[g_idx]
+    return True, path, expanded, g[g_idx]

@@ -2,8 +2,16 @@
 
 The planners see the layout as a boolean grid (default 0.1 m cells) and a clearance map, the
 Euclidean distance from each cell centre to the nearest obstacle, in metres. The hall boundary
-counts as an obstacle. A cell is occupied when any obstacle polygon touches its square, so the
-grid is conservative: a free cell's square holds no obstacle.
+counts as an obstacle. A cell is occupied when an obstacle polygon comes into its square by more
+than ``OCCUPANCY_TOLERANCE_M`` (1 um, ours), so the grid is conservative up to that tolerance: a
+free cell's square holds no obstacle deeper than it. The tolerance makes the grid independent of
+rounding: an edge on a cell boundary (a bed edge at y = 2.1 m on a 0.1 m grid) occupies the cells
+it bounds on its own side only, whether it was computed as 2.1000000000000001 or
+2.0999999999999996, so the same geometry gives the same grid whichever way it was built.
+
+Obstacles may carry names (``from_layout`` takes them from a layout's ``obstacles()``, e.g.
+"bed 'bed0'"); :meth:`OccupancyGrid.describe` says in metres and names where a point stands
+relative to them (the planners' error messages use it).
 
 Clearance (ours): ``(EDT to the nearest occupied cell centre) - resolution / 2``, clipped at 0,
 an estimate of the distance to the obstacle's edge that errs on the safe side by at most half a
@@ -15,7 +23,8 @@ Indexing: ``occupied[iy, ix]``, row ``iy`` along world y, column ``ix`` along wo
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+import math
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -23,6 +32,9 @@ import numpy as np
 import shapely
 from scipy import ndimage
 from shapely.geometry.base import BaseGeometry
+
+#: how far (m) an obstacle must come into a cell's square to occupy it (ours; see the module doc)
+OCCUPANCY_TOLERANCE_M = 1e-6
 
 
 class LayoutLike(Protocol):
@@ -41,6 +53,8 @@ class OccupancyGrid:
     occupied: np.ndarray  # bool (ny, nx)
     resolution_m: float
     origin_m: tuple[float, float]  # world position of the lower-left corner of cell (0, 0)
+    #: the obstacles by name, for messages: ((name, shapely geometry), ...); may be empty
+    named_obstacles: tuple[tuple[str, BaseGeometry], ...] = field(default=(), repr=False)
     clearance_m: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -64,8 +78,12 @@ class OccupancyGrid:
         polygons: Iterable[BaseGeometry],
         bounds_m: tuple[float, float, float, float],
         resolution_m: float = 0.1,
+        names: Sequence[str] | None = None,
     ) -> OccupancyGrid:
-        """Rasterise shapely geometries inside ``bounds_m = (xmin, ymin, xmax, ymax)``."""
+        """Rasterise shapely geometries inside ``bounds_m = (xmin, ymin, xmax, ymax)``.
+
+        ``names`` (one per geometry, optional) name them in messages; unnamed ones are
+        "obstacle <i>"."""
         xmin, ymin, xmax, ymax = (float(b) for b in bounds_m)
         if not (xmax > xmin and ymax > ymin):
             raise ValueError(f"bounds_m must be (xmin, ymin, xmax, ymax) with max > min, got {bounds_m}")
@@ -74,10 +92,19 @@ class OccupancyGrid:
         nx = int(np.ceil((xmax - xmin) / resolution_m - 1e-9))
         ny = int(np.ceil((ymax - ymin) / resolution_m - 1e-9))
         occupied = np.zeros((ny, nx), dtype=bool)
-        geoms = [g for g in polygons if g is not None and not g.is_empty]
+        polygons = list(polygons)
+        if names is not None and len(names) != len(polygons):
+            raise ValueError(f"from_polygons got {len(names)} names for {len(polygons)} polygons")
+        named = tuple(
+            (str(names[i]) if names is not None else f"obstacle {i}", g)
+            for i, g in enumerate(polygons) if g is not None and not g.is_empty
+        )
+        geoms = [g for _, g in named]
         if geoms:
-            # A cell is hit when the obstacle comes within half a cell (square buffer) of its centre.
-            union = shapely.unary_union(geoms).buffer(0.5 * resolution_m, join_style="mitre")
+            # A cell is hit when the obstacle comes within half a cell (square buffer) of its centre,
+            # by more than the tolerance (so a boundary on a cell edge decides nothing by rounding).
+            union = shapely.unary_union(geoms).buffer(0.5 * resolution_m - OCCUPANCY_TOLERANCE_M,
+                                                      join_style="mitre")
             shapely.prepare(union)
             xs = xmin + (np.arange(nx) + 0.5) * resolution_m
             ys = ymin + (np.arange(ny) + 0.5) * resolution_m
@@ -91,12 +118,24 @@ class OccupancyGrid:
                     continue
                 sub = shapely.contains_xy(g, gx[iy0:iy1, ix0:ix1], gy[iy0:iy1, ix0:ix1])
                 occupied[iy0:iy1, ix0:ix1] |= sub
-        return cls(occupied=occupied, resolution_m=float(resolution_m), origin_m=(xmin, ymin))
+        return cls(occupied=occupied, resolution_m=float(resolution_m), origin_m=(xmin, ymin),
+                   named_obstacles=named)
 
     @classmethod
     def from_layout(cls, layout: LayoutLike | Any, resolution_m: float = 0.1) -> OccupancyGrid:
-        """Grid of a layout object that offers ``bounds_m`` and ``obstacle_polygons()``."""
-        return cls.from_polygons(layout.obstacle_polygons(), layout.bounds_m, resolution_m)
+        """Grid of a layout object that offers ``bounds_m`` and ``obstacle_polygons()``; where it
+        also offers ``obstacles()`` (pairs of kind and an object with ``name``, as the env's
+        ``Layout`` does), the obstacles are named "<kind> '<name>'" in messages."""
+        polys = list(layout.obstacle_polygons())
+        names = None
+        if hasattr(layout, "obstacles"):
+            try:
+                named = list(layout.obstacles())
+                cand = [f"{kind} '{getattr(o, 'name', '') or i}'" for i, (kind, o) in enumerate(named)]
+                names = cand if len(cand) == len(polys) else None
+            except (TypeError, ValueError):
+                names = None
+        return cls.from_polygons(polys, layout.bounds_m, resolution_m, names)
 
     # ----------------------------------------------------------------- geometry
     @property
@@ -158,3 +197,32 @@ class OccupancyGrid:
     def is_free(self, xy: np.ndarray, radius_m: float = 0.0) -> np.ndarray:
         """Whether discs of ``radius_m`` at world points are clear of obstacles (and on the map)."""
         return self.clearance_at(xy) >= radius_m
+
+    # ----------------------------------------------------------------- messages
+    def nearest_obstacles(self, xy: Sequence[float], k: int = 2) -> list[tuple[str, float]]:
+        """The ``k`` nearest named obstacles and hall walls to a point: (name, distance in m), nearest
+        first; distance 0 for a point inside one."""
+        p = shapely.Point(float(xy[0]), float(xy[1]))
+        x0, y0, x1, y1 = self.bounds_m
+        out = [(name, float(g.distance(p))) for name, g in self.named_obstacles]
+        out += [("the hall's south wall", abs(p.y - y0)), ("the hall's north wall", abs(y1 - p.y)),
+                ("the hall's west wall", abs(p.x - x0)), ("the hall's east wall", abs(x1 - p.x))]
+        out.sort(key=lambda t: t[1])
+        return out[:k]
+
+    def describe(self, xy: Sequence[float], radius_m: float = 0.0) -> str:
+        """Where a point stands relative to the obstacles, in metres and names, e.g. "(10.00, 2.10)
+        is inside bed 'bed0'" or "(2.20, 1.00) is 0.30 m from the hall's south wall" (the nearest)."""
+        x, y = float(xy[0]), float(xy[1])
+        where = f"({x:.2f}, {y:.2f})"
+        if not (math.isfinite(x) and math.isfinite(y)):
+            return f"{where} is not a finite point"
+        x0, y0, x1, y1 = self.bounds_m
+        if not (x0 <= x <= x1 and y0 <= y <= y1):
+            return f"{where} is outside the map ({x0:.2f}..{x1:.2f} x {y0:.2f}..{y1:.2f} m)"
+        name, dist = self.nearest_obstacles((x, y), 1)[0]
+        if dist <= 0.0:
+            return f"{where} is inside {name}"
+        if radius_m > 0.0 and dist < radius_m:
+            return f"{where} is {dist:.2f} m from {name}, closer than the {radius_m:.2f} m it needs"
+        return f"{where} is {dist:.2f} m from {name}"

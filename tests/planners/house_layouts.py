@@ -44,3 +44,29 @@ def default_house(pillar_offset_m: float = 3.5) -> House:
     y = 0.8 + 2.6 i, 4 m headlands, pillars on the bed centre lines 0.5 m from the end walls
     (the env's placement; ``pillar_offset_m=1.0`` gives the earlier one at x = 3 and x = 29)."""
     return house(pillar_offset_m=pillar_offset_m)
+
+
+def serpentine_house(n_beds: int = 5, bed_length_m: float = 24.0, bed_width_m: float = 1.0,
+                     aisle_width_m: float = 1.6, headland_m: float = 4.0) -> House:
+    """Beds joined alternately to the west and the east wall: one lane winds through the house,
+    so the way to a goal on the far side leads away from it in every other aisle."""
+    base = house(n_beds, bed_length_m, bed_width_m, aisle_width_m, headland_m, pillars=False)
+    x_end = base.bounds_m[2]
+    polys = []
+    for i, b in enumerate(base.polygons):
+        bx0, by0, bx1, by1 = b.bounds
+        polys.append(box(0.0, by0, bx1, by1) if i % 2 == 0 else box(bx0, by0, x_end, by1))
+    return House(polys, base.bounds_m, base.aisles)
+
+
+def dead_end_house(n_beds: int = 5, bed_length_m: float = 24.0, bed_width_m: float = 1.0,
+                   aisle_width_m: float = 1.6, headland_m: float = 4.0, closed=(1, 2, 3)) -> House:
+    """The default geometry with the aisles ``closed`` walled off at their east end: a route from
+    the west headland into the east headland must not follow them, though they point at it."""
+    base = house(n_beds, bed_length_m, bed_width_m, aisle_width_m, headland_m, pillars=False)
+    polys = list(base.polygons)
+    x1 = headland_m + bed_length_m
+    for i in closed:
+        (_, y), _ = base.aisles[i]
+        polys.append(box(x1 - 0.3, y - 0.5 * aisle_width_m, x1, y + 0.5 * aisle_width_m))
+    return House(polys, base.bounds_m, base.aisles)

@@ -104,6 +104,54 @@ def test_dead_end_needs_the_fallback():
     assert r.fallback_expansions > 0
     _check_raw(g, r)
     assert r.cost >= trad.cost - 1e-9
+    assert r.length_m <= 1.05 * trad.length_m + 1e-9  # the fallback's bound
+
+
+@pytest.mark.parametrize("which", ["serpentine", "serpentine 3 beds", "dead-end", "all closed"])
+def test_fallback_stays_within_10_percent_of_the_shortest_path(which):
+    """Issue 14: the earlier fallback (dropped directions admitted, five directions and Eq. 2 after)
+    wandered: 173.9 m against 150.4 m on the serpentine house, 92.5 against 83.7 m on the 3-bed one."""
+    from tests.planners.house_layouts import dead_end_house, serpentine_house
+
+    h, start, goal = {
+        "serpentine": (serpentine_house(), (2.0, 0.8), (14.0, 13.8)),
+        "serpentine 3 beds": (serpentine_house(n_beds=3, aisle_width_m=2.0), (30.0, 1.0), (2.0, 10.0)),
+        "dead-end": (dead_end_house(), (1.5, 7.0), (30.0, 5.0)),
+        "all closed": (dead_end_house(closed=(0, 1, 2, 3, 4)), (2.0, 0.8), (30.0, 13.8)),
+    }[which]
+    g = OccupancyGrid.from_polygons(h.polygons, h.bounds_m)
+    trad = astar(g, start, goal, TRAD)
+    r = astar(g, start, goal, IMPR)
+    _check_raw(g, r)
+    assert r.length_m <= 1.10 * trad.length_m, (r.length_m, trad.length_m)
+    if which.startswith("serpentine"):
+        assert r.fallback_expansions > 0  # the five directions dead-end on a serpentine
+
+
+def test_no_path_errors_say_why_in_metres_and_names():
+    from planners.astar import GoalEnclosedError, NarrowPassageError
+    from tests.planners.house_layouts import house
+
+    h = house()
+    named = OccupancyGrid.from_polygons(h.polygons, h.bounds_m, 0.1,
+                                        names=[f"box{i}" for i in range(len(h.polygons))])
+    with pytest.raises(StartOccupiedError, match=r"start \(10.00, 2.10\) is inside box0"):
+        astar(named, (10.0, 2.1), (20.0, 0.8), IMPR)
+    with pytest.raises(GoalOccupiedError, match=r"goal \(10.00, 1.40\) is too close to box0 \(0.20 m"):
+        astar(named, (2.0, 0.8), (10.0, 1.4), IMPR)
+    # aisle 2 walled off at both ends: its middle is enclosed
+    walls = [box(10, 5.2, 10.3, 6.8), box(20, 5.2, 20.3, 6.8)]
+    g = OccupancyGrid.from_polygons(h.polygons + walls, h.bounds_m, 0.1)
+    with pytest.raises(GoalEnclosedError, match=r"no path: the goal \(15.00, 6.00\) lies in a region enclosed"):
+        astar(g, (2.0, 0.8), (15.0, 6.0), IMPR)
+    # the same aisle with a 0.7 m gap in one wall: open, but narrower than the 0.85 m cart
+    walls = [box(10, 5.2, 10.3, 5.5), box(10, 6.2, 10.3, 6.8), box(20, 5.2, 20.3, 6.8)]
+    g = OccupancyGrid.from_polygons(h.polygons + walls, h.bounds_m, 0.1, names=None)
+    for cfg in (IMPR, TRAD):
+        with pytest.raises(NarrowPassageError, match="narrows to about 0.70 m") as e:
+            astar(g, (2.0, 0.8), (15.0, 6.0), cfg)
+        assert e.value.width_m == pytest.approx(0.7, abs=0.1) and e.value.needed_m == pytest.approx(0.85)
+        assert abs(e.value.xy_m[0] - 10.15) < 0.2 and 5.5 <= e.value.xy_m[1] <= 6.2
 
 
 def test_improved_expands_fewer_nodes_on_the_house():

@@ -42,3 +42,58 @@ def test_grid_clearance_in_an_aisle():
     assert c[1] == 0.0  # inside a bed
     assert c[2] == 0.0  # off the map
     assert g.occupied[20, 100] and not g.occupied[8, 100]
+
+
+def _random_house_params(rng):
+    """House sizes on a 0.1 m raster, as real houses are given: every edge falls on a cell boundary,
+    where rounding decides occupancy unless the grid has a tolerance."""
+    hw = float(rng.choice(np.arange(3.0, 5.05, 0.1)))
+    return dict(n_beds=int(rng.integers(1, 9)), bed_length_m=float(rng.choice([8.0, 12.0, 18.3, 24.0, 30.5])),
+                bed_width_m=float(rng.choice(np.arange(0.6, 1.75, 0.1))),
+                aisle_width_m=float(rng.choice(np.arange(1.2, 3.25, 0.1))), headland=hw)
+
+
+def test_from_layout_and_from_polygons_give_the_same_grid_over_random_houses():
+    """Issue 14: the same geometry, once as the env's Layout (Box centres +- half sizes) and once as
+    shapely boxes from corner coordinates, differed by up to 1,920 cells (whole 0.1 m rows flipped on
+    1e-16 m of rounding)."""
+    from greenspray_env.layout import Box, build_layout
+    from tests.planners.house_layouts import house
+
+    rng = np.random.default_rng(14)
+    for _ in range(40):
+        p = _random_house_params(rng)
+        hw = p.pop("headland")
+        # a box in the east headland beside aisle 0, clear of the depot and the pillars
+        clutter = [(hw + p["bed_length_m"] + 0.5 * hw, round(0.5 * p["aisle_width_m"], 1), 0.4, 0.6)]
+        lay = build_layout(headland_width_m=hw, pillar_offset_m=hw - 0.5,
+                           clutter=[Box(x, y, lx, wy, name="c0") for x, y, lx, wy in clutter], **p)
+        h = house(headland_m=hw, pillar_offset_m=hw - 0.5,
+                  clutter=[(x - lx / 2, y - wy / 2, x + lx / 2, y + wy / 2) for x, y, lx, wy in clutter],
+                  **p)
+        a = OccupancyGrid.from_layout(lay, 0.1)
+        b = OccupancyGrid.from_polygons(h.polygons, h.bounds_m, 0.1)
+        assert a.shape == b.shape, p
+        assert np.array_equal(a.occupied, b.occupied), (p, int((a.occupied != b.occupied).sum()))
+
+
+def test_occupancy_does_not_flip_on_rounding_at_a_cell_boundary():
+    for eps in (-1e-15, 0.0, 1e-15, 1e-12):
+        g = OccupancyGrid.from_polygons([box(1.0, 2.1 + eps, 3.0, 3.0)], (0, 0, 4, 4), 0.1)
+        rows = np.flatnonzero(g.occupied[:, 15])
+        assert rows.min() == 21, eps  # the cell [2.1, 2.2) is the first occupied, [2.0, 2.1) stays free
+    # an obstacle that really comes into a cell (by far more than the tolerance) occupies it
+    g = OccupancyGrid.from_polygons([box(1.0, 2.09, 3.0, 3.0)], (0, 0, 4, 4), 0.1)
+    assert g.occupied[20, 15]
+
+
+def test_grid_names_obstacles_from_a_layout_and_describes_points_in_metres():
+    from greenspray_env.layout import default_house
+
+    g = OccupancyGrid.from_layout(default_house(), 0.1)
+    assert "bed 'bed0'" in [n for n, _ in g.named_obstacles]
+    assert g.describe((10.0, 2.1)) == "(10.00, 2.10) is inside bed 'bed0'"
+    assert g.describe((10.0, 1.4), 0.425) == "(10.00, 1.40) is 0.20 m from bed 'bed0', closer than the 0.42 m it needs"
+    assert "south wall" in g.describe((20.0, 0.2))
+    unnamed = OccupancyGrid.from_polygons([box(1, 1, 2, 2)], (0, 0, 4, 4), 0.1)
+    assert unnamed.describe((1.5, 1.5)) == "(1.50, 1.50) is inside obstacle 0"
