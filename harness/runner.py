@@ -172,6 +172,10 @@ def run_episode(job: Job, max_steps: int | None = None) -> tuple[dict[str, Any],
                 "speed_reason": timing.get("speed_reason"),
             }
         )
+        # a policy that has given up (PaperStack.failure: "stuck: ...", "not drivable: ...") ends
+        # the episode once the cart stands; the record keeps its reason
+        if getattr(policy, "failure", None) and abs(c["speed_mps"]) < 1e-3 and not (terminated or truncated):
+            break
     record = {
         "policy": job.policy,
         "scenario": job.scenario,
@@ -182,8 +186,10 @@ def run_episode(job: Job, max_steps: int | None = None) -> tuple[dict[str, Any],
     }
     record["timeout"] = bool(truncated and not record["success"] and not record["collision"])
     verdict = criteria.judge(job.scenario, trace, record)
-    record["passed"] = verdict.passed
-    record["reasons"] = list(verdict.reasons)
+    failure = getattr(policy, "failure", None)
+    record["policy_failure"] = failure
+    record["passed"] = verdict.passed and not failure
+    record["reasons"] = list(verdict.reasons) + ([f"policy gave up: {failure}"] if failure else [])
     record["wall_s"] = time.perf_counter() - t_wall
     env.close()
     return _clean(record), [_clean(row) for row in trace]

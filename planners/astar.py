@@ -17,13 +17,18 @@ Improved A* (paper section 2.2, optimisation (1)):
   ``sectors="table1"``: the literal table, six 60-degree sectors with centres n2, n3, n8, n7, n6,
   n1 (no sector is centred on n5 or n4).
 * Completeness fallback (ours): when pruning empties the open list (a route that must lead away
-  from the goal: serpentines, dead-end aisles), the search starts again from the start with all
-  eight directions, without Eq. 2's weight and with the octile heuristic weighted by
-  ``1 + fallback_suboptimality`` (1.05): weighted A* with a consistent heuristic, so its path is
-  at most 5 % longer than the shortest. Its expansions are counted in ``fallback_expansions``,
-  apart from ``expanded_nodes``. (An earlier fallback admitted the dropped neighbours of every
-  node expanded so far and went on with five directions and Eq. 2's weight; on a dead-end aisle
-  its path was 80.7 m with 2,952 degrees of turning against the shortest 52.3 m, issue 14.)
+  from the goal: serpentines, dead-end aisles), the dropped neighbours of every node expanded so
+  far are admitted and the search continues with five directions. That alone may wander (issue
+  14: 80.7 m and 2,952 degrees of turning on a dead-end aisle against the shortest 52.3 m; 173.9
+  against 150.4 m on a serpentine house), so once it has run, a check search runs from the start
+  with all eight directions, without Eq. 2's weight and with the octile heuristic weighted by
+  ``1 + fallback_suboptimality`` (1.05; weighted A* with a consistent heuristic: at most 5 %
+  longer than the shortest). The five-direction path is kept while it is at most
+  ``fallback_keep_ratio`` (1.04) times the check's length, so within 1.04 x 1.05 < 1.10 of the
+  shortest; else the check's path is taken. (Kept where it is close because it tends to keep
+  the way it set out: from a lead-in ahead of the cart, the shortest grid path may turn back on
+  itself where the five-direction one drives on.) Every expansion after the dead end (re-
+  expansions and the check's) counts in ``fallback_expansions``, apart from ``expanded_nodes``.
 * Dynamic heuristic weight (Eq. 2), read as ``f(k) = g(k) + [1 + D(k) / (1 + beta d(k))] h(k)``:
   ``D(k)`` the Euclidean distance from k to the goal, ``d(k)`` the channel width at k, taken as
   twice the clearance at k, ``beta`` a weight (the paper gives no value; 1 per metre is ours).
@@ -142,9 +147,12 @@ class AStarConfig:
     sectors: Literal["nearest", "table1"] = "nearest"
     #: improved only: when the five-direction search dead-ends, search again in eight directions (ours).
     completeness_fallback: bool = True
-    #: the fallback's heuristic weight is 1 + this: its path is at most this fraction longer than
-    #: the shortest (weighted A* with a consistent heuristic, ours).
+    #: the fallback's check search: heuristic weight 1 + this, so its path is at most this fraction
+    #: longer than the shortest (weighted A* with a consistent heuristic, ours).
     fallback_suboptimality: float = 0.05
+    #: the five-direction fallback path is kept while at most this many times the check search's
+    #: length (1.04 x 1.05: within 10 % of the shortest), else the check search's path (ours).
+    fallback_keep_ratio: float = 1.04
     #: improved only: Eq. 2's dynamic heuristic weight.
     dynamic_weight: bool = True
     #: "metres" (D as printed) or "normalised" (D / D0, ours).
@@ -167,6 +175,8 @@ class AStarConfig:
             raise ValueError("AStarConfig.beta_per_m and clearance_penalty_weight must be >= 0")
         if self.clearance_penalty_ref_m <= 0:
             raise ValueError("AStarConfig.clearance_penalty_ref_m must be > 0")
+        if not self.fallback_keep_ratio >= 1.0:
+            raise ValueError(f"AStarConfig.fallback_keep_ratio must be >= 1, got {self.fallback_keep_ratio}")
         if not 0.0 <= self.fallback_suboptimality <= 1.0:
             raise ValueError(f"AStarConfig.fallback_suboptimality must be in [0, 1], got {self.fallback_suboptimality}")
         if self.inflation_m is not None and self.inflation_m < 0:
@@ -180,7 +190,7 @@ class AStarResult:
     xy_m: np.ndarray  # (N, 2): the exact start, the cell centres between, the exact goal
     cells: np.ndarray  # (N, 2) int: (ix, iy) of each cell on the path
     expanded_nodes: int  # nodes popped and expanded (in the paper's sense)
-    fallback_expansions: int  # nodes expanded by the completeness fallback's search (ours)
+    fallback_expansions: int  # expansions after the five-direction search dead-ended (ours)
     time_s: float  # wall time of the search, including the grid preparation
     cost: float  # g of the goal (m, plus the clearance penalty if any)
     method: str
@@ -346,10 +356,10 @@ def diagnose_no_path(space: SearchSpace, start, goal, detail: str = "") -> NoPat
     level = np.pad(clear >= lo, 1, constant_values=False) if lo > 0 else np.pad(free, 1, constant_values=False)
     W = level.shape[1]
     mask = np.ascontiguousarray(level, dtype=np.uint8).reshape(-1)
-    path, _, _, found = _kernel(
+    path, _, _, _, found = _kernel(
         mask, space.clearance_f8, W, (sy + 1) * W + sx + 1, (gy + 1) * W + gx + 1, grid.resolution_m,
-        _MOVE_DX, _MOVE_DY, np.arange(8, dtype=np.int64)[None, :], 360.0, 0.0, False, 1.0, 0.0,
-        0.0, 1.0, 1.0,
+        _MOVE_DX, _MOVE_DY, np.arange(8, dtype=np.int64)[None, :], np.zeros((1, 0), dtype=np.int64),
+        360.0, 0.0, False, False, False, 1.0, 0.0, 0.0, 1.0, 1.0,
     )
     if not found or len(path) == 0:
         return NoPathError(f"no path from ({p0[0]:.2f}, {p0[1]:.2f}) to ({p1[0]:.2f}, {p1[1]:.2f}){tail}")
@@ -377,6 +387,14 @@ def diagnose_no_path(space: SearchSpace, start, goal, detail: str = "") -> NoPat
     )
 
 
+def _polyline_length(path, W: int, res: float) -> float:
+    """Length (m) of a path of padded flat indices."""
+    p = np.asarray(path)
+    if len(p) < 2:
+        return 0.0
+    return float(res * np.hypot(np.diff(p % W), np.diff(p // W)).sum())
+
+
 def _search(
     space: SearchSpace, s_idx: int, g_idx: int, config: AStarConfig
 ) -> tuple[list[int], int, int, float]:
@@ -401,18 +419,24 @@ def _search(
     d0 = res * math.hypot(s_idx % W - gx, s_idx // W - gy)
     d_scale = res / d0 if (config.weight_mode == "normalised" and d0 > 0) else res
     pen = (config.clearance_penalty_weight, config.clearance_penalty_ref_m)
-    path, expanded, cost, found = _kernel(
-        space.free_u8, space.clearance_f8, W, s_idx, g_idx, res, _MOVE_DX, _MOVE_DY, kept,
-        sec_width, sec_shift, improved and config.dynamic_weight, d_scale, 2.0 * config.beta_per_m,
-        pen[0], pen[1], 1.0,
+    fb_on = improved and config.completeness_fallback
+    dropped = (np.array([[k for k in range(8) if k not in sec] for sec in sectors], dtype=np.int64)
+               if improved else np.zeros((1, 0), dtype=np.int64))
+    path, expanded, fallback, cost, found = _kernel(
+        space.free_u8, space.clearance_f8, W, s_idx, g_idx, res, _MOVE_DX, _MOVE_DY, kept, dropped,
+        sec_width, sec_shift, improved, fb_on, improved and config.dynamic_weight, d_scale,
+        2.0 * config.beta_per_m, pen[0], pen[1], 1.0,
     )
-    fallback = 0
-    if not found and improved and config.completeness_fallback:
-        # completeness fallback (ours): eight directions, no Eq. 2, heuristic weight 1 + eps
-        path, fallback, cost, found = _kernel(
+    if found and fallback > 0:
+        # the fallback ran: check its path against a near-shortest one (ours, see the module doc)
+        alt, alt_n, _, alt_cost, _ = _kernel(
             space.free_u8, space.clearance_f8, W, s_idx, g_idx, res, _MOVE_DX, _MOVE_DY, all8,
-            360.0, 0.0, False, d_scale, 0.0, pen[0], pen[1], 1.0 + config.fallback_suboptimality,
+            np.zeros((1, 0), dtype=np.int64), 360.0, 0.0, False, False, False, d_scale, 0.0, pen[0], pen[1],
+            1.0 + config.fallback_suboptimality,
         )
+        fallback += alt_n
+        if _polyline_length(alt, W, res) * config.fallback_keep_ratio < _polyline_length(path, W, res):
+            path, cost = alt, alt_cost
     if not found:
         raise NoPathError(
             f"no path on the grid inflated by {space.inflation_m:.3f} m "
@@ -462,12 +486,11 @@ def _sector(cur, W, gx, gy, sec_width, sec_shift, n_sec):  # pragma: no cover - 
 
 
 @njit(cache=True)
-def _kernel(free, clear, W, s_idx, g_idx, res, mdx, mdy, kept, sec_width, sec_shift,
-            dyn, d_scale, beta2, pen_w, pen_ref, h_weight):  # pragma: no cover - compiled
-    """One search of :func:`_search_reference` in numba over preallocated arrays; ``heapq`` on
-    tuples. ``kept`` holds the directions of each sector (one row of all eight: no pruning).
+def _kernel(free, clear, W, s_idx, g_idx, res, mdx, mdy, kept, dropped, sec_width, sec_shift,
+            improved, fallback_on, dyn, d_scale, beta2, pen_w, pen_ref, h_weight):  # pragma: no cover - compiled
+    """:func:`_search_reference` in numba over preallocated arrays; ``heapq`` on tuples.
 
-    Returns (path indices, expanded, cost, found).
+    Returns (path indices, expanded, fallback, cost, found).
     """
     n_cells = free.shape[0]
     offs = mdx + mdy * W
@@ -485,11 +508,28 @@ def _kernel(free, clear, W, s_idx, g_idx, res, mdx, mdy, kept, sec_width, sec_sh
     g = np.full(n_cells, np.inf)
     parent = np.full(n_cells, -1, dtype=np.int64)
     closed = np.zeros(n_cells, dtype=np.bool_)
+    pruned = np.empty(n_cells, dtype=np.int64)  # expanded with some directions dropped
+    p_lo = 0
+    p_hi = 0
     g[s_idx] = 0.0
     heap = [(0.0, 0.0, s_idx)]
     expanded = 0
+    fallback = 0
     found = False
-    while len(heap) > 0:
+    while True:
+        if len(heap) == 0:
+            if not (fallback_on and p_hi > p_lo):
+                break
+            # completeness fallback (ours): admit the dropped neighbours of pruned nodes
+            lo, hi = p_lo, p_hi
+            p_lo = p_hi
+            for j in range(lo, hi):
+                cur = pruned[j]
+                fallback += 1
+                sec = _sector(cur, W, gx, gy, sec_width, sec_shift, n_sec)
+                _relax(cur, g[cur], dropped[sec], free, clear, closed, g, parent, heap, offs, step, ox, oy,
+                       W, gx, gy, res, dyn, d_scale, beta2, pen_w, pen_ref, h_weight)
+            continue
         item = heapq.heappop(heap)
         cur = item[2]
         if closed[cur]:
@@ -499,8 +539,10 @@ def _kernel(free, clear, W, s_idx, g_idx, res, mdx, mdy, kept, sec_width, sec_sh
         if cur == g_idx:
             found = True
             break
-        if n_sec > 1:
+        if improved:
             dirs = kept[_sector(cur, W, gx, gy, sec_width, sec_shift, n_sec)]
+            pruned[p_hi] = cur
+            p_hi += 1
         else:
             dirs = kept[0]
         _relax(cur, g[cur], dirs, free, clear, closed, g, parent, heap, offs, step, ox, oy,
@@ -516,7 +558,7 @@ def _kernel(free, clear, W, s_idx, g_idx, res, mdx, mdy, kept, sec_width, sec_sh
     for j in range(n - 1, -1, -1):
         path[j] = k
         k = parent[k]
-    return path, expanded, g[g_idx], found
+    return path, expanded, fallback, g[g_idx], found
 
 
 def _search_reference(
@@ -525,20 +567,15 @@ def _search_reference(
     """The search in plain Python over flat padded indices: the readable reference of
     :func:`_search` and :func:`_kernel` (the tests check that both return the same path, counts
     and cost). Returns (path, expanded, fallback, cost)."""
-    improved = config.method == "improved"
-    dyn = improved and config.dynamic_weight
-    sectors = (_NEAREST_SECTORS if config.sectors == "nearest" else _TABLE1_SECTORS) if improved else None
-    found, path, expanded, cost = _one_search_reference(space, s_idx, g_idx, config, sectors, dyn, 1.0)
-    fallback = 0
-    if not found and improved and config.completeness_fallback:
-        # completeness fallback (ours): eight directions, no Eq. 2, heuristic weight 1 + eps
-        found, path, fallback, cost = _one_search_reference(
+    path, expanded, fallback, cost = _admit_search_reference(space, s_idx, g_idx, config)
+    if fallback > 0:
+        # the fallback ran: check its path against a near-shortest one (module doc)
+        _, alt, alt_n, alt_cost = _one_search_reference(
             space, s_idx, g_idx, config, None, False, 1.0 + config.fallback_suboptimality)
-    if not found:
-        raise NoPathError(
-            f"no path on the grid inflated by {space.inflation_m:.3f} m "
-            f"({expanded} nodes expanded, {fallback} by the fallback)"
-        )
+        fallback += alt_n
+        W, res = space.width, space.grid.resolution_m
+        if _polyline_length(alt, W, res) * config.fallback_keep_ratio < _polyline_length(path, W, res):
+            path, cost = alt, alt_cost
     return path, expanded, fallback, cost
 
 
@@ -625,3 +662,129 @@ def _one_search_reference(  # noqa: C901 - one loop, kept in one piece to read a
         path.append(parent[path[-1]])
     path.reverse()
     return True, path, expanded, g[g_idx]
+
+
+def _admit_search_reference(  # noqa: C901 - one loop, kept in one piece to read as the algorithm
+    space: SearchSpace, s_idx: int, g_idx: int, config: AStarConfig
+) -> tuple[list[int], int, int, float]:
+    """The search in plain Python over flat padded indices: the readable reference of
+    :func:`_kernel` (the tests check that both return the same path, counts and cost).
+    Returns (path, expanded, fallback, cost)."""
+    W = space.width
+    n_cells = len(space.free)
+    res = space.grid.resolution_m
+    free = space.free
+    clear = space.clearance
+    # per direction: (offset, step length, orthogonal offsets for the corner-cutting test or 0)
+    moves = [
+        (dx + dy * W, res * (SQRT2 if dx and dy else 1.0), dx if dy else 0, dy * W if dx else 0)
+        for dx, dy in _DIRS
+    ]
+    improved = config.method == "improved"
+    if improved:
+        sectors = _NEAREST_SECTORS if config.sectors == "nearest" else _TABLE1_SECTORS
+        sec_width = 360.0 / len(sectors)
+        sec_shift = 0.5 * sec_width if config.sectors == "nearest" else 30.0
+        kept = [tuple(moves[k] for k in s) for s in sectors]
+        dropped = [tuple(moves[k] for k in range(8) if k not in s) for s in sectors]
+    else:
+        kept, dropped, sec_width, sec_shift = [tuple(moves)], [()], 360.0, 0.0
+    n_sec = len(kept)
+    all_moves = tuple(moves)
+    dyn = improved and config.dynamic_weight
+    beta2 = 2.0 * config.beta_per_m
+    pen_w = config.clearance_penalty_weight
+    pen_ref = config.clearance_penalty_ref_m
+    gx, gy = g_idx % W, g_idx // W
+    d0 = res * math.hypot(s_idx % W - gx, s_idx // W - gy)
+    d_scale = res / d0 if (config.weight_mode == "normalised" and d0 > 0) else res
+    k_oct = SQRT2 - 2.0
+    atan2, hypot, degrees, inf = math.atan2, math.hypot, math.degrees, math.inf
+    push, pop = heapq.heappush, heapq.heappop
+
+    g = [inf] * n_cells
+    parent = [-1] * n_cells
+    closed = bytearray(n_cells)
+    pruned: list[int] = []  # expanded with some directions dropped, not yet re-expanded
+    g[s_idx] = 0.0
+    heap: list[tuple[float, float, int]] = [(0.0, 0.0, s_idx)]
+    expanded = 0
+    fallback = 0
+    found = False
+
+    def relax(cur: int, gc: float, dirs: tuple[tuple[int, float, int, int], ...]) -> None:
+        for off, c, ox, oy in dirs:
+            nb = cur + off
+            if not free[nb] or closed[nb]:
+                continue
+            if ox and not (free[cur + ox] and free[cur + oy]):
+                continue
+            if pen_w:
+                c *= 1.0 + pen_w * max(0.0, 1.0 - clear[nb] / pen_ref)
+            ng = gc + c
+            if ng < g[nb]:
+                g[nb] = ng
+                parent[nb] = cur
+                dx = abs(nb % W - gx)
+                dy = abs(nb // W - gy)
+                h = res * (dx + dy + k_oct * (dx if dx < dy else dy))
+                if dyn:
+                    push(heap, (ng + (1.0 + d_scale * hypot(dx, dy) / (1.0 + beta2 * clear[nb])) * h, h, nb))
+                else:
+                    push(heap, (ng + h, h, nb))
+
+    while True:
+        if not heap:
+            if not (improved and config.completeness_fallback and pruned):
+                break
+            # completeness fallback (ours): admit the dropped neighbours of pruned nodes
+            batch, pruned = pruned, []
+            for cur in batch:
+                fallback += 1
+                a = degrees(atan2(gx - cur % W, gy - cur // W)) % 360.0
+                relax(cur, g[cur], dropped[int(((a + sec_shift) % 360.0) // sec_width) % n_sec])
+            continue
+        _, _, cur = pop(heap)
+        if closed[cur]:
+            continue
+        closed[cur] = 1
+        expanded += 1
+        if cur == g_idx:
+            found = True
+            break
+        if improved:
+            a = degrees(atan2(gx - cur % W, gy - cur // W)) % 360.0
+            dirs = kept[int(((a + sec_shift) % 360.0) // sec_width) % n_sec]
+            pruned.append(cur)
+        else:
+            dirs = all_moves
+        gc = g[cur]
+        for off, c, ox, oy in dirs:  # relax(), inlined for speed
+            nb = cur + off
+            if not free[nb] or closed[nb]:
+                continue
+            if ox and not (free[cur + ox] and free[cur + oy]):
+                continue
+            if pen_w:
+                c *= 1.0 + pen_w * max(0.0, 1.0 - clear[nb] / pen_ref)
+            ng = gc + c
+            if ng < g[nb]:
+                g[nb] = ng
+                parent[nb] = cur
+                dx = abs(nb % W - gx)
+                dy = abs(nb // W - gy)
+                h = res * (dx + dy + k_oct * (dx if dx < dy else dy))
+                if dyn:
+                    push(heap, (ng + (1.0 + d_scale * hypot(dx, dy) / (1.0 + beta2 * clear[nb])) * h, h, nb))
+                else:
+                    push(heap, (ng + h, h, nb))
+    if not found:
+        raise NoPathError(
+            f"no path on the grid inflated by {space.inflation_m:.3f} m "
+            f"({expanded} nodes expanded, {fallback} fallback re-expansions)"
+        )
+    path = [g_idx]
+    while parent[path[-1]] != -1:
+        path.append(parent[path[-1]])
+    path.reverse()
+    return path, expanded, fallback, g[g_idx]

@@ -11,20 +11,50 @@ Both raw and smoothed metrics are kept for both methods, so a fairer comparison 
 search plus the same smoothing) is also at hand. "Number of collisions" becomes "dangerous
 points" (ours): samples, 0.1 m apart along the path, whose clearance is below half the cart's
 width plus 0.1 m. Turning angle: the sum of absolute heading changes along the path's samples.
+
+Multi-leg form (ours, what :class:`planners.stack.PaperStack` drives): ``via`` points between the
+start and the goal are passed in order, one search per leg on one prepared grid; with
+``keep_via_points`` the turning-point removal runs per leg, so the via points stay corners, and
+the Bézier corners run over the whole.
+
+Drivability (ours, SPEC.md's "never silently"): :func:`drivability` checks a path as the cart
+would drive it, and ``PlanResult.problems`` lists every reason it cannot: each corner whose
+curvature exceeds the cart's steering limit (by more than ``curvature_tolerance``; a sharp
+vertex kept by the smoother counts with infinite curvature), footprint circles that come into an
+obstacle along it, and a body that does not fit at the start (the rear overhang behind it
+included) or at the goal (the front beyond it along the final heading included). Obstacles are
+named where the grid knows their names. ``collision_free`` (also ``drivable``) is "no problems".
+Peak curvature in the metrics is the path's true peak: the larger of its sampled curvature and
+its heading change per arc length between samples (infinite at a kept sharp vertex).
 """
 
 from __future__ import annotations
 
+import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import numpy as np
 
-from planners.astar import AStarConfig, AStarResult, SearchSpace, astar
+from planners.astar import AStarConfig, AStarResult, SearchSpace, astar, prepare
 from planners.grid import OccupancyGrid
-from planners.smoothing import SmoothingConfig, SmoothingResult, path_footprint_margin, smooth
+from planners.smoothing import (
+    SmoothingConfig,
+    SmoothingResult,
+    footprint_margin,
+    path_footprint_margin,
+    remove_redundant_turning_points,
+    smooth,
+    smooth_corners,
+    turning_point_indices,
+)
 from planners.types import Path, PlanningError, VehicleGeometry
+
+
+class LeadInError(PlanningError):
+    """No free lead-in ahead of the start along its heading."""
 
 _VEHICLE = VehicleGeometry()  # the default cart (a frozen value, not a tunable)
 
@@ -42,16 +72,64 @@ class MetricsConfig:
 
 
 @dataclass(frozen=True)
+class DrivabilityConfig:
+    """How :func:`drivability` checks a path (ours)."""
+
+    #: footprint circles along the cart's axis (the stack uses the lattice's count, 3).
+    footprint_circles: int = 7
+    #: relative slack on the steering limit before a corner counts as too sharp.
+    curvature_tolerance: float = 0.02
+    #: the path is checked at this spacing (m).
+    sample_spacing_m: float = 0.1
+
+    def __post_init__(self) -> None:
+        if self.footprint_circles < 1:
+            raise ValueError(f"DrivabilityConfig.footprint_circles must be >= 1, got {self.footprint_circles}")
+        if not self.curvature_tolerance >= 0:
+            raise ValueError(f"DrivabilityConfig.curvature_tolerance must be >= 0, got {self.curvature_tolerance}")
+        if not self.sample_spacing_m > 0:
+            raise ValueError(f"DrivabilityConfig.sample_spacing_m must be > 0, got {self.sample_spacing_m}")
+
+
+@dataclass(frozen=True)
 class GlobalPlannerConfig:
-    """One config for the pipeline: the search, the smoothing and the metrics."""
+    """One config for the pipeline: the search, the smoothing, the metrics and the drivability check."""
 
     astar: AStarConfig = field(default_factory=AStarConfig)
     smoothing: SmoothingConfig = field(default_factory=SmoothingConfig)
     metrics: MetricsConfig = field(default_factory=MetricsConfig)
+    drivability: DrivabilityConfig = field(default_factory=DrivabilityConfig)
     #: smooth the path (turning-point removal and Bézier corners) for either method.
     smooth: bool = True
-    #: with a start heading: the search starts this far ahead of the start along it (m, ours).
+    #: with a start heading: the search starts this far ahead of the start along it (m, ours);
+    #: the one lead-in of the project (the stack plans with it).
     lead_in_m: float = 1.0
+    #: with via points: turning-point removal per leg, so the via points stay corners (ours).
+    keep_via_points: bool = True
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.lead_in_m) and self.lead_in_m >= 0):
+            raise ValueError(f"GlobalPlannerConfig.lead_in_m must be a finite number >= 0, got {self.lead_in_m}")
+
+
+@dataclass(frozen=True)
+class Drivability:
+    """What :func:`drivability` found: the verdict, its figures and every problem in words."""
+
+    problems: tuple[str, ...]
+    peak_curvature_per_m: float  # true peak (see the module doc)
+    peak_curvature_xy: tuple[float, float]
+    min_circle_clearance_m: float  # least clearance - radius of the footprint circles along the path
+    min_clearance_xy: tuple[float, float]
+
+    @property
+    def drivable(self) -> bool:
+        return not self.problems
+
+    def as_dict(self) -> dict:
+        return {"drivable": self.drivable, "problems": list(self.problems),
+                "peak_curvature_per_m": self.peak_curvature_per_m, "peak_curvature_xy": self.peak_curvature_xy,
+                "min_circle_clearance_m": self.min_circle_clearance_m, "min_clearance_xy": self.min_clearance_xy}
 
 
 @dataclass(frozen=True)
@@ -79,14 +157,21 @@ class PlanResult:
     smoothed_metrics: PathMetrics | None
     search_time_s: float
     total_time_s: float
-    #: what is wrong with the path to drive, in words; empty when its footprint stays clear on the
-    #: map (smoothing's infeasible corners and a body that cannot fit at the start or the goal are
-    #: reported here, never silently)
+    #: what is wrong with the path to drive, in words (:func:`drivability`); empty when the cart
+    #: can drive it: every corner within the steering limit, the footprint clear along it and the
+    #: body clear at the start and at the goal (never silently)
     problems: tuple[str, ...] = ()
+    #: the drivability figures of the path to drive
+    check: Drivability | None = None
 
     @property
     def collision_free(self) -> bool:
-        """The footprint of the path to drive stays clear of everything on the clearance map."""
+        """The path to drive is drivable: no problem found (the name is kept from Table 2's
+        "collisions"; it means every check of :func:`drivability` passed)."""
+        return not self.problems
+
+    @property
+    def drivable(self) -> bool:
         return not self.problems
 
     @property
@@ -132,8 +217,31 @@ def path_metrics(
         dangerous_points=int(np.sum(clearance < vehicle.half_width_m + config.danger_margin_m)),
         min_clearance_m=float(clearance.min()),
         min_footprint_margin_m=float(fp.min()),
-        peak_curvature_per_m=float(np.abs(path.curvature_per_m).max()),
+        peak_curvature_per_m=true_peak_curvature(path)[0],
     )
+
+
+def _discrete_curvature(path: Path) -> np.ndarray:
+    """Per sample, the larger of its |curvature| and the heading change per arc length to its
+    neighbours; infinite where the heading jumps between coincident samples."""
+    k = np.abs(np.asarray(path.curvature_per_m, dtype=float))
+    dh = np.abs((np.diff(path.heading_rad) + np.pi) % (2 * np.pi) - np.pi)
+    ds = np.diff(path.s_m)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rate = np.where(ds > 1e-9, dh / np.maximum(ds, 1e-300), np.where(dh > 1e-6, np.inf, 0.0))
+    out = k.copy()
+    out[:-1] = np.maximum(out[:-1], rate)
+    out[1:] = np.maximum(out[1:], rate)
+    return out
+
+
+def true_peak_curvature(path: Path) -> tuple[float, int]:
+    """The path's true peak curvature (1/m) and the sample where it is: the larger of the sampled
+    curvature and the heading change per arc length between samples, so a sharp vertex the
+    curvature array does not show (a corner kept unsmoothed) counts."""
+    k = _discrete_curvature(path)
+    i = int(np.argmax(k))
+    return float(k[i]), i
 
 
 def _lead_in(grid: OccupancyGrid, p0: np.ndarray, heading: float, lead_m: float, a_cfg: AStarConfig,
@@ -147,8 +255,11 @@ def _lead_in(grid: OccupancyGrid, p0: np.ndarray, heading: float, lead_m: float,
         link = p0 + np.linspace(0.0, d, max(2, int(np.ceil(d / (0.5 * grid.resolution_m))) + 1))[:, None] * u
         if bool(np.all(grid.is_free(link, inflation))):
             return p0 + d * u
-    raise PlanningError(f"no free lead-in of {lead_m:.2f} m ahead of the start {tuple(p0.round(3).tolist())} "
-                        f"along heading {heading:.3f} rad")
+    link = p0 + np.linspace(0.0, lead_m, max(2, int(np.ceil(lead_m / (0.5 * grid.resolution_m))) + 1))[:, None] * u
+    bad = link[~grid.is_free(link, inflation)]
+    why = f": {grid.describe(bad[0], inflation)}" if len(bad) else ""
+    raise LeadInError(f"no free lead-in of {lead_m:.2f} m ahead of the start ({p0[0]:.2f}, {p0[1]:.2f}) "
+                      f"along heading {math.degrees(heading):.1f} deg{why}")
 
 
 def plan(
@@ -160,34 +271,77 @@ def plan(
     vehicle: VehicleGeometry = _VEHICLE,
     space: SearchSpace | None = None,
     start_heading_rad: float | None = None,
+    via: Sequence[Sequence[float]] | np.ndarray = (),
 ) -> PlanResult:
-    """Plan a global path from ``start`` to ``goal`` (world frame, metres).
+    """Plan a global path from ``start`` through ``via`` (in order) to ``goal`` (world frame, metres).
 
     ``method`` overrides ``config.astar.method``. ``space`` (from :func:`planners.astar.prepare`)
     reuses a prepared grid across calls. ``start_heading_rad`` (ours; grid A* knows no heading
     and the cart cannot turn on the spot): the search starts ``config.lead_in_m`` ahead along
     the heading (half that if the first is blocked) and the smoothed path leaves the start along
-    it. Raises the :class:`~planners.types.PlanningError` subclasses of :mod:`planners.astar`
-    when there is no path, and :class:`~planners.types.PlanningError` when there is no room
-    ahead of the start along its heading.
+    it. ``via``: points the path passes in order, one search per leg (see the module doc).
+    Raises the :class:`~planners.types.PlanningError` subclasses of :mod:`planners.astar`
+    when there is no path (they say why, in metres and names), and :class:`LeadInError` when there
+    is no room ahead of the start along its heading. A path that is found but cannot be driven
+    is returned with its ``problems``.
     """
     t0 = time.perf_counter()
-    if np.allclose(np.asarray(start, dtype=float), np.asarray(goal, dtype=float), atol=1e-9):
-        raise PlanningError(f"start and goal coincide at {tuple(np.asarray(start).tolist())}")
     a_cfg = config.astar if config.astar.method == method else replace(config.astar, method=method)
     p0 = np.asarray(start, dtype=float).reshape(2)
+    targets = [np.asarray(v, dtype=float).reshape(2) for v in via] + [np.asarray(goal, dtype=float).reshape(2)]
+    if np.allclose(p0, targets[-1], atol=1e-9) and len(targets) == 1:
+        raise PlanningError(f"start and goal coincide at {tuple(p0.tolist())}")
+    inflation = vehicle.half_width_m if a_cfg.inflation_m is None else a_cfg.inflation_m
+    if space is None or space.grid is not grid or space.inflation_m != inflation:
+        space = prepare(grid, inflation)
     origin = p0
     if start_heading_rad is not None:
         origin = _lead_in(grid, p0, float(start_heading_rad), config.lead_in_m, a_cfg, vehicle)
-    search = astar(grid, origin, goal, a_cfg, vehicle, space)
-    raw_xy = search.xy_m if origin is p0 else np.vstack([p0[None], search.xy_m])
+    head = [p0] if origin is p0 else [p0, origin]
+    legs: list[AStarResult] = []
+    prev = origin
+    for tgt in targets:
+        if math.hypot(tgt[0] - prev[0], tgt[1] - prev[1]) < 1e-6:
+            continue
+        leg = None
+        if not legs and origin is not p0:
+            # the first leg leaves the lead-in forward (ours): the cart behind it and the discs of
+            # its tightest turns either side are closed to the search, so a way back to where it
+            # came from has to go round them, as the cart would; where that finds nothing, the
+            # search runs without them
+            try:
+                leg = astar(grid, prev, tgt, a_cfg, vehicle,
+                            _forward_space(space, p0, origin, float(start_heading_rad), vehicle))
+            except PlanningError:
+                leg = None
+        legs.append(leg if leg is not None else astar(grid, prev, tgt, a_cfg, vehicle, space))
+        prev = tgt
+    if not legs:
+        raise PlanningError(f"start and goal coincide at {tuple(p0.tolist())}")
+    raw_xy = np.vstack([np.asarray(head)] + [leg.xy_m[1:] for leg in legs])
+    search = legs[0] if len(legs) == 1 else _join(legs)
     t_search = time.perf_counter() - t0
     raw = Path.from_xy(raw_xy)
     sm: SmoothingResult | None = None
+    keep_heading = origin is not p0
     if config.smooth:
-        sm = smooth(grid, raw_xy, vehicle, config.smoothing, keep_start_heading=origin is not p0)
+        if len(legs) > 1 and config.keep_via_points:
+            t1 = time.perf_counter()
+            anchors = [np.asarray(head)]
+            for leg in legs:
+                anchors.append(remove_redundant_turning_points(grid, leg.xy_m, vehicle, config.smoothing)[1:])
+            anchors_xy = np.vstack(anchors)
+            keep = np.r_[True, np.hypot(*np.diff(anchors_xy, axis=0).T) > 1e-6]
+            path_s, n_c, n_bad, peak = smooth_corners(grid, anchors_xy[keep], vehicle, config.smoothing,
+                                                      keep_start_heading=keep_heading)
+            sm = SmoothingResult(path_s, anchors_xy[keep], len(turning_point_indices(raw_xy)), n_c, n_bad, peak,
+                                 time.perf_counter() - t1)
+        else:
+            sm = smooth(grid, raw_xy, vehicle, config.smoothing, keep_start_heading=keep_heading)
     total = time.perf_counter() - t0
     path = raw if sm is None else sm.path
+    check = drivability(grid, path, vehicle, config.drivability, start_heading_rad=start_heading_rad,
+                        infeasible_corners=0 if sm is None else sm.infeasible_corners)
     return PlanResult(
         method=method,
         raw=raw,
@@ -198,28 +352,178 @@ def plan(
         smoothed_metrics=None if sm is None else path_metrics(grid, sm.path, vehicle, config.metrics),
         search_time_s=t_search,
         total_time_s=total,
-        problems=_footprint_problems(grid, path, vehicle, config, sm),
+        problems=check.problems,
+        check=check,
     )
 
 
-def _footprint_problems(grid: OccupancyGrid, path: Path, vehicle: VehicleGeometry, config: GlobalPlannerConfig,
-                        sm: SmoothingResult | None) -> tuple[str, ...]:
-    """Where the footprint of ``path`` comes into obstacles on the map, attributed to a cause."""
-    fp = path_footprint_margin(grid, path, vehicle, config.metrics.footprint_circles)
-    bad = fp < -1e-6
-    if not bad.any():
-        return ()
+def body_overlaps(grid: OccupancyGrid, xy, heading_rad: float, vehicle: VehicleGeometry = _VEHICLE,
+                  n_circles: int = 7) -> list[tuple[str, float]]:
+    """What the cart's body (its rectangle, rear axle at ``xy``) overlaps: (name, depth m) per
+    obstacle or hall wall, the depth being the overlap's smaller extent along and across the
+    heading. Exact on the grid's named geometry; a grid without it (built from an array) is checked
+    with the footprint circles on the clearance map instead, named "an obstacle on the map"."""
+    import shapely
+    from shapely.geometry import box as _box
+
+    x, y = float(xy[0]), float(xy[1])
+    c, s_ = math.cos(heading_rad), math.sin(heading_rad)
+    if not grid.named_obstacles and grid.occupied.any():
+        m = footprint_margin(grid, np.array([[x, y]]), np.array([heading_rad]), vehicle, n_circles)[0]
+        return [("an obstacle on the map", float(-m))] if m < -1e-6 else []
+    rb, fr, hw = vehicle.rear_overhang_m, vehicle.front_from_rear_axle_m, vehicle.half_width_m
+    corners = [(-rb, -hw), (fr, -hw), (fr, hw), (-rb, hw)]
+    body = shapely.Polygon([(x + c * a - s_ * b, y + s_ * a + c * b) for a, b in corners])
     out = []
-    if sm is not None and sm.infeasible_corners:
-        out.append(f"{sm.infeasible_corners} corner(s) with no room for the turning radius and the footprint")
-    body = vehicle.length_m
-    for name, near in (("start", path.s_m <= body), ("goal", path.s_m >= path.s_m[-1] - body)):
-        if (bad & near).any():
-            i = int(np.argmin(np.where(near, fp, np.inf)))
-            xy = path.xy[0] if name == "start" else path.xy[-1]
-            out.append(f"the cart's footprint near the {name} ({xy[0]:.3f}, {xy[1]:.3f}) comes {-fp[i]:.3f} m into an "
-                       f"obstacle on the clearance map (at s = {path.s_m[i]:.2f} m): move the {name} farther from it")
-    if not out:
-        i = int(np.argmin(fp))
-        out.append(f"the footprint comes {-fp[i]:.3f} m into an obstacle at ({path.xy[i, 0]:.2f}, {path.xy[i, 1]:.2f})")
-    return tuple(out)
+
+    def depth(part) -> float:
+        pts = np.asarray(shapely.get_coordinates(part))
+        if len(pts) == 0:
+            return 0.0
+        along = pts[:, 0] * c + pts[:, 1] * s_
+        across = -pts[:, 0] * s_ + pts[:, 1] * c
+        return float(min(np.ptp(along), np.ptp(across)))
+
+    for name, g in grid.named_obstacles:
+        if g.intersects(body):
+            d = depth(g.intersection(body))
+            if d > 1e-6:
+                out.append((name, d))
+    x0, y0, x1, y1 = grid.bounds_m
+    outside = body.difference(_box(x0, y0, x1, y1))
+    if not outside.is_empty:
+        for part in getattr(outside, "geoms", [outside]):
+            d = depth(part)
+            if d > 1e-6:
+                cx, cy = part.centroid.x, part.centroid.y
+                wall = min((("the hall's south wall", cy - y0), ("the hall's north wall", y1 - cy),
+                            ("the hall's west wall", cx - x0), ("the hall's east wall", x1 - cx)),
+                           key=lambda t: t[1])[0]
+                out.append((wall, d))
+    return out
+
+
+def _forward_space(space: SearchSpace, p0: np.ndarray, origin: np.ndarray, heading: float,
+                   vehicle: VehicleGeometry) -> SearchSpace:
+    """``space`` with the cells closed that a cart at ``p0`` facing ``heading`` cannot reach going
+    forward without a U-turn: its body behind the rear axle, and the two discs of 90 % of its
+    turning radius either side of its heading line at ``p0``, 1.5 cells off it so the lane ahead
+    stays open on the grid (ours). The search then starts at the lead-in point ``origin``."""
+    grid = space.grid
+    ny, nx = grid.shape
+    u = np.array([math.cos(heading), math.sin(heading)])
+    n = np.array([-u[1], u[0]])
+    r_turn = 0.9 * vehicle.min_turn_radius_m
+    reach = r_turn * 2.0 + vehicle.length_m + 1.0
+    ix0, iy0 = grid.world_to_cell(origin - reach)
+    ix1, iy1 = grid.world_to_cell(origin + reach)
+    ix0, iy0 = max(int(ix0), 0), max(int(iy0), 0)
+    ix1, iy1 = min(int(ix1) + 1, nx), min(int(iy1) + 1, ny)
+    if ix1 <= ix0 or iy1 <= iy0:
+        return space
+    iy, ix = np.mgrid[iy0:iy1, ix0:ix1]
+    c = grid.cell_to_world(ix, iy)
+    closed = np.zeros(c.shape[:2], dtype=bool)
+    lane = 1.5 * grid.resolution_m  # the discs stand this far off the heading line: a lane ahead stays open
+    for side in (1.0, -1.0):
+        ctr = p0 + side * (r_turn + lane) * n
+        closed |= np.hypot(c[..., 0] - ctr[0], c[..., 1] - ctr[1]) < r_turn
+    a = p0 - vehicle.rear_overhang_m * u
+    b = p0 - (vehicle.half_width_m + 0.1) * u  # its end disc stops 0.1 m behind the rear axle
+    ab = b - a
+    t = np.clip(((c[..., 0] - a[0]) * ab[0] + (c[..., 1] - a[1]) * ab[1]) / max(float(ab @ ab), 1e-12), 0.0, 1.0)
+    closed |= np.hypot(c[..., 0] - a[0] - t * ab[0], c[..., 1] - a[1] - t * ab[1]) < vehicle.half_width_m
+    oi, oj = grid.world_to_cell(origin)
+    closed[int(oj) - iy0 if iy0 <= oj < iy1 else 0, int(oi) - ix0 if ix0 <= oi < ix1 else 0] &= not (
+        iy0 <= oj < iy1 and ix0 <= oi < ix1)
+    free = space.free_u8.reshape(ny + 2, nx + 2).copy()
+    free[iy0 + 1:iy1 + 1, ix0 + 1:ix1 + 1][closed] = 0
+    free_u8 = np.ascontiguousarray(free.reshape(-1))
+    free_u8.setflags(write=False)
+    return SearchSpace(grid, space.inflation_m, free_u8.tobytes(), space.clearance, space.width, free_u8,
+                       space.clearance_f8)
+
+
+def _join(legs: list[AStarResult]) -> AStarResult:
+    """One :class:`AStarResult` for the legs of a multi-leg search (counts and costs summed)."""
+    return AStarResult(
+        xy_m=np.vstack([legs[0].xy_m] + [leg.xy_m[1:] for leg in legs[1:]]),
+        cells=np.vstack([legs[0].cells] + [leg.cells[1:] for leg in legs[1:]]),
+        expanded_nodes=sum(leg.expanded_nodes for leg in legs),
+        fallback_expansions=sum(leg.fallback_expansions for leg in legs),
+        time_s=sum(leg.time_s for leg in legs),
+        cost=sum(leg.cost for leg in legs),
+        method=legs[0].method,
+    )
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """(first, last) index of each run of True in ``mask``."""
+    d = np.diff(np.r_[0, mask.astype(np.int8), 0])
+    return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1) - 1, strict=True))
+
+
+def drivability(
+    grid: OccupancyGrid,
+    path: Path,
+    vehicle: VehicleGeometry = _VEHICLE,
+    config: DrivabilityConfig = DrivabilityConfig(),
+    start_heading_rad: float | None = None,
+    infeasible_corners: int = 0,
+    max_listed: int = 8,
+) -> Drivability:
+    """Can the cart drive ``path``: every reason it cannot, in metres and names (module doc).
+
+    ``start_heading_rad``: the cart's heading at the start, for the body there (default: the
+    path's). ``infeasible_corners``: the smoother's count, named in the message. At most
+    ``max_listed`` corners and contact stretches are listed one by one, then counted.
+    """
+    p = path.resample(config.sample_spacing_m)
+    # a kept sharp vertex: resampling spreads its heading jump over one spacing; the rate shows it
+    k = _discrete_curvature(p)
+    k_lim = vehicle.max_curvature_per_m * (1.0 + config.curvature_tolerance)
+    off, r = vehicle.footprint_circles(config.footprint_circles)
+    fx = p.x_m[:, None] + off * np.cos(p.heading_rad)[:, None]
+    fy = p.y_m[:, None] + off * np.sin(p.heading_rad)[:, None]
+    clear = grid.clearance_at(np.stack([fx, fy], axis=-1)) - r  # (N, C)
+    # along the path, the body over the path only (the ends are checked whole below)
+    pos = p.s_m[:, None] + off[None, :]
+    along = np.where((pos < -1e-9) | (pos > p.s_m[-1] + 1e-9), np.inf, clear).min(axis=1)
+    problems: list[str] = []
+    sharp = _runs(k > k_lim)
+    for j, (i0, i1) in enumerate(sharp):
+        if j == max_listed:
+            problems.append(f"... and {len(sharp) - max_listed} more corner(s) above the steering limit")
+            break
+        i = i0 + int(np.argmax(k[i0:i1 + 1]))
+        peak = "a sharp vertex" if not math.isfinite(k[i]) else f"{k[i]:.2f} /m"
+        problems.append(f"the corner at ({p.x_m[i]:.2f}, {p.y_m[i]:.2f}) turns at {peak}, above the cart's "
+                        f"steering limit {vehicle.max_curvature_per_m:.2f} /m (turning radius "
+                        f"{vehicle.min_turn_radius_m:.2f} m)")
+    if infeasible_corners and sharp:
+        problems.append(f"the smoother found no room for the turning radius and the footprint at "
+                        f"{infeasible_corners} corner(s)")
+    hits = _runs(along < -1e-6)
+    for j, (i0, i1) in enumerate(hits):
+        if j == max_listed:
+            problems.append(f"... and {len(hits) - max_listed} more stretch(es) where the footprint meets an obstacle")
+            break
+        i = i0 + int(np.argmin(along[i0:i1 + 1]))
+        q = int(np.argmin(clear[i]))
+        near = grid.nearest_obstacles((fx[i, q], fy[i, q]), 1)[0][0]
+        problems.append(f"the cart's footprint at ({p.x_m[i]:.2f}, {p.y_m[i]:.2f}) comes {-along[i]:.2f} m into "
+                        f"{near} (s = {p.s_m[i]:.2f} m)")
+    # the whole body at the start (with its rear overhang) and at the goal (with its front beyond it)
+    h0 = float(p.heading_rad[0]) if start_heading_rad is None else float(start_heading_rad)
+    for name, xy, h in (("start", p.xy[0], h0), ("goal", p.xy[-1], float(p.heading_rad[-1]))):
+        for near, depth in body_overlaps(grid, xy, h, vehicle, config.footprint_circles):
+            problems.append(f"the cart's body at the {name} ({xy[0]:.2f}, {xy[1]:.2f}), heading "
+                            f"{math.degrees(h):.0f} deg, comes {depth:.2f} m into {near}: move the {name} "
+                            f"farther from it")
+    i_k, i_c = int(np.argmax(k)), int(np.argmin(along))
+    return Drivability(
+        problems=tuple(problems),
+        peak_curvature_per_m=float(k[i_k]), peak_curvature_xy=(float(p.x_m[i_k]), float(p.y_m[i_k])),
+        min_circle_clearance_m=float(clear.min(axis=1)[i_c]) if np.isinf(along[i_c]) else float(along[i_c]),
+        min_clearance_xy=(float(p.x_m[i_c]), float(p.y_m[i_c])),
+    )

@@ -26,13 +26,18 @@ from typing import Any
 
 import numpy as np
 
-from planners.astar import astar, prepare
+from planners.astar import prepare
 from planners.control import TrackerConfig, make_tracker
 from planners.coverage import coverage_route
-from planners.global_planner import GlobalPlannerConfig
+from planners.global_planner import (
+    GlobalPlannerConfig,
+    LeadInError,
+    PlanResult,
+    drivability,
+    plan,
+)
 from planners.grid import OccupancyGrid
 from planners.lattice import LatticeConfig, LatticePlanner, LocalPlan
-from planners.smoothing import remove_redundant_turning_points, smooth, smooth_corners
 from planners.types import CartState, Path, PerceivedObject, PlanningError, VehicleGeometry
 
 
@@ -46,16 +51,15 @@ class StackConfig:
     control_period_s: float = 0.1  # the env's control step (10 Hz)
     speed_gain_per_s: float = 1.0 / 0.1  # (ours) reach the limit in one period where possible
     creep_speed_mps: float = 0.25  # (ours) approach to the goal past the lattice's end of reference
-    lead_in_m: float = 1.0  # (ours) the plan starts this far ahead along the cart's heading, where free
-    check_drivable: bool = True  # (ours) check the smoothed path, fall back to the task's route where it fails
-    curvature_tolerance: float = 0.02  # (ours) relative slack on the steering limit in that check
+    check_drivable: bool = True  # (ours) fall back to the task's route where the plan is not drivable
     #: (ours) the planned path is driven when it is drivable with its peak curvature within this
     #: fraction of the steering limit; else the task's route where that is drivable. A drivable
     #: corner close to the limit leaves the lattice no room for its offsets (issue 7, route seed 15:
     #: two corners at the mouth of aisle 4, peak 0.85 /m against the limit's 0.89 /m)
     planned_curvature_fraction: float = 0.9
-    keep_via_points: bool = True  # (ours) turning-point removal per leg: the path keeps the route's
-    # waypoints as corners (False: removal over the whole path, which may drop them)
+    #: the global pipeline (planners.global_planner.plan): its lead_in_m is the plan's lead-in ahead
+    #: of the cart, keep_via_points keeps the route's waypoints as corners; the drivability check
+    #: uses the lattice's footprint circles (its footprint_circles is replaced by the lattice's)
     global_planner: GlobalPlannerConfig = field(default_factory=GlobalPlannerConfig)
     lattice: LatticeConfig | None = None  # None: defaults with the cart's geometry and cruise speed
 
@@ -92,6 +96,9 @@ class PaperStack:
 
     def __init__(self, config: StackConfig | None = None) -> None:
         self.config = config or StackConfig()
+        #: why this policy has given up, in words (None while it drives): the harness ends the
+        #: episode on it and keeps it in the record
+        self.failure: str | None = None
         self.global_path: Path | None = None
         self.last_plan: LocalPlan | None = None
         self.last_timing: dict[str, Any] = {}
@@ -104,14 +111,22 @@ class PaperStack:
         self.grid = OccupancyGrid.from_layout(info["layout"], cfg.grid_resolution_m)
         start = cart_state(info)
         goal = np.asarray(info["route_xy"][-1], dtype=float)
+        self.failure: str | None = None
+        self.global_result: PlanResult | None = None
         if info.get("task") == "coverage":
             aisles = info["layout"].aisle_centrelines()
             route = coverage_route(self.grid, start.xy, aisles, vehicle=self.vehicle)
             self.global_path = route.path
+            self.global_report = {"source": "planned", **self.drivability(self.global_path, start.heading_rad)}
         else:
             via = np.asarray(info.get("route_waypoints", info["route_xy"][[0, -1]]), dtype=float)[1:]
-            self.global_path = self.plan_global(start, via)
-        self.global_report = {"source": "planned", **self.drivability(self.global_path)}
+            try:
+                self.global_path = self.plan_global(start, via)
+                self.global_report = {"source": "planned", **self.global_result.check.as_dict()}
+            except PlanningError as e:
+                self.global_path = None
+                self.global_report = {"source": "none", "drivable": False, "problems": [str(e)],
+                                      "peak_curvature_per_m": math.nan}
         if cfg.check_drivable and info.get("route_xy") is not None:
             # (ours) the drivability check is a necessary condition only: a path that passes it
             # may still have a corner the lattice cannot follow, so a planned path turning close to
@@ -127,6 +142,15 @@ class PaperStack:
                            f"{cfg.planned_curvature_fraction:.0%} of the steering limit")
                     self.global_report = {"source": f"task route ({why})", "planned": planned, **alt_report}
                     self.global_path = alt
+                elif not planned["drivable"]:
+                    self.global_report = {**planned, "task_route": alt_report}
+        if cfg.check_drivable and not self.global_report["drivable"]:
+            # never drive a path that failed its own check: stand still and say why (ours)
+            self.failure = "not drivable: " + "; ".join(self.global_report["problems"])
+        if self.global_path is None:
+            self.global_path = Path.from_xy(np.array([start.xy, start.xy + 0.2 * np.array(
+                [math.cos(start.heading_rad), math.sin(start.heading_rad)])]))
+            self.failure = self.failure or "no global path: " + "; ".join(self.global_report["problems"])
         self.reference = self.global_path.resample(cfg.reference_spacing_m)
         self.goal = goal
         lat = cfg.lattice or LatticeConfig(geometry=self.vehicle)
@@ -140,61 +164,39 @@ class PaperStack:
         self.global_plan_ms = (time.perf_counter() - t0) * 1e3
         self.last_plan = None
 
+    def _global_config(self) -> GlobalPlannerConfig:
+        """The global pipeline's config, its drivability check with the lattice's footprint circles."""
+        gp = self.config.global_planner
+        n_c = (self.config.lattice or LatticeConfig()).footprint_circles
+        return replace(gp, drivability=replace(gp.drivability, footprint_circles=n_c))
+
     def plan_global(self, start: CartState, via: np.ndarray) -> Path:
-        """Improved A* through the task's via points (the route's waypoints after its start), one
-        search per leg on one prepared grid, then turning-point removal and Bézier corners over
-        the whole (section 2). The first leg starts ``lead_in_m`` ahead along the cart's heading
-        (ours): grid A* knows no heading, and the cart cannot turn on the spot."""
+        """Improved A* through the task's via points (the route's waypoints after its start) by
+        :func:`planners.global_planner.plan` (one search per leg on one prepared grid, turning-point
+        removal per leg and Bézier corners over the whole, section 2); the result, with its
+        drivability check, is kept in ``global_result``. The first leg starts the config's
+        ``lead_in_m`` ahead along the cart's heading (ours: grid A* knows no heading, and the cart
+        cannot turn on the spot); where there is no room for it, the plan starts at the cart."""
         cfg = self.config
-        a_cfg = replace(cfg.global_planner.astar, method=cfg.global_method)
+        gp = self._global_config()
+        a_cfg = replace(gp.astar, method=cfg.global_method)
         inflation = self.vehicle.half_width_m if a_cfg.inflation_m is None else a_cfg.inflation_m
         space = prepare(self.grid, inflation)
-        p0 = start.xy
-        lead = p0 + cfg.lead_in_m * np.array([math.cos(start.heading_rad), math.sin(start.heading_rad)])
-        pts = [p0]
-        if cfg.lead_in_m > 0 and self.grid.is_free(lead[None], inflation)[0]:
-            pts.append(lead)
-        raw = [np.asarray(pts)]
-        legs = []
-        prev = pts[-1]
-        for goal in via:
-            if math.hypot(goal[0] - prev[0], goal[1] - prev[1]) < 1e-6:
-                continue
-            leg = astar(self.grid, prev, goal, a_cfg, self.vehicle, space).xy_m
-            raw.append(leg[1:])
-            legs.append(leg)
-            prev = goal
-        xy = np.vstack(raw)
-        if not cfg.global_planner.smooth:
-            return Path.from_xy(xy)
-        sm_cfg = cfg.global_planner.smoothing
-        if not cfg.keep_via_points or not legs:
-            return smooth(self.grid, xy, self.vehicle, sm_cfg).path
-        anchors = [np.asarray(pts)]
-        for leg in legs:
-            anchors.append(remove_redundant_turning_points(self.grid, leg, self.vehicle, sm_cfg)[1:])
-        anchors_xy = np.vstack(anchors)
-        keep = np.r_[True, np.hypot(*np.diff(anchors_xy, axis=0).T) > 1e-6]
-        return smooth_corners(self.grid, anchors_xy[keep], self.vehicle, sm_cfg,
-                              keep_start_heading=len(pts) > 1)[0]
+        via = np.asarray(via, dtype=float).reshape(-1, 2)
+        heading = start.heading_rad if gp.lead_in_m > 0 else None
+        try:
+            res = plan(self.grid, start.xy, via[-1], cfg.global_method, gp, self.vehicle, space,
+                       start_heading_rad=heading, via=via[:-1])
+        except LeadInError:
+            res = plan(self.grid, start.xy, via[-1], cfg.global_method, gp, self.vehicle, space, via=via[:-1])
+        self.global_result = res
+        return res.path
 
-    def drivability(self, path: Path) -> dict[str, Any]:
-        """Can the cart drive ``path``: peak curvature within the steering limit and the local
-        planner's footprint circles clear of the map along it (ours; the lattice then finds
-        collision-free candidates near it). Returns the figures and the verdict."""
-        p = path.resample(self.config.reference_spacing_m)
-        off, r = self.vehicle.footprint_circles(3)
-        fx = p.x_m[:, None] + off * np.cos(p.heading_rad)[:, None]
-        fy = p.y_m[:, None] + off * np.sin(p.heading_rad)[:, None]
-        clear = self.grid.clearance_at(np.column_stack([fx.ravel(), fy.ravel()])).reshape(fx.shape).min(axis=1) - r
-        k = np.abs(p.curvature_per_m)
-        k_lim = self.vehicle.max_curvature_per_m * (1.0 + self.config.curvature_tolerance)
-        i_k, i_c = int(np.argmax(k)), int(np.argmin(clear))
-        return {
-            "drivable": bool(k[i_k] <= k_lim and clear[i_c] >= 0.0),
-            "peak_curvature_per_m": float(k[i_k]), "peak_curvature_xy": (float(p.x_m[i_k]), float(p.y_m[i_k])),
-            "min_circle_clearance_m": float(clear[i_c]), "min_clearance_xy": (float(p.x_m[i_c]), float(p.y_m[i_c])),
-        }
+    def drivability(self, path: Path, start_heading_rad: float | None = None) -> dict[str, Any]:
+        """Can the cart drive ``path`` (:func:`planners.global_planner.drivability` with the lattice's
+        footprint circles): the figures, the problems and the verdict."""
+        return drivability(self.grid, path, self.vehicle, self._global_config().drivability,
+                           start_heading_rad=start_heading_rad).as_dict()
 
     # ------------------------------------------------------------------ each control step
     def act(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
@@ -202,6 +204,10 @@ class PaperStack:
             raise RuntimeError("PaperStack.act() before reset()")
         cfg, veh = self.config, self.vehicle
         state = cart_state(info)
+        if self.failure is not None:  # nothing to drive (ours): brake to a standstill and hold
+            self.last_timing = {"plan_ms": 0.0, "control_ms": 0.0, "speed_limit_mps": 0.0, "speed_reason": "stop"}
+            return to_action(-veh.emergency_brake_mps2 if state.speed_mps > 1e-3 else -veh.service_brake_mps2,
+                             state.steer_rad, veh)
         objects = [PerceivedObject.from_dict(d) for d in info.get("perception", ())]
         t0 = time.perf_counter()
         local = self.lattice.plan(state, self.reference, objects, self.grid)

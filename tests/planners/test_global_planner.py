@@ -7,7 +7,7 @@ from hypothesis import strategies as st
 from shapely.geometry import box
 
 from planners.astar import NoPathError
-from planners.global_planner import GlobalPlannerConfig, plan
+from planners.global_planner import GlobalPlannerConfig, body_overlaps, plan, true_peak_curvature
 from planners.grid import OccupancyGrid
 from planners.smoothing import path_footprint_margin
 from planners.types import PlanningError, VehicleGeometry
@@ -113,12 +113,20 @@ def test_random_houses(world):
     assert t.raw_metrics.min_clearance_m >= V.half_width_m - 0.05
     p = r.smoothed
     assert g.clearance_at(p.xy).min() >= V.half_width_m - 0.05, "the cart's width stays clear"
-    # the footprint is clear, or the result says why not (never silently)
-    assert r.collision_free == (path_footprint_margin(g, p, V).min() >= -1e-6), r.problems
+    # drivable, or the result says why not (never silently): footprint along the path, the whole
+    # body at the start and at the goal (beyond it along the final heading), every corner's curvature
+    along = path_footprint_margin(g, p, V).min()
+    overlaps = [o for i in (0, -1) for o in body_overlaps(g, p.xy[i], float(p.heading_rad[i]), V)]
+    peak = true_peak_curvature(p.resample(0.1))[0]
+    k_lim = V.max_curvature_per_m * 1.02
+    if r.collision_free:
+        assert along >= -1e-3 and not overlaps and peak <= k_lim + 1e-6
+    else:
+        assert along < 1e-3 or overlaps or peak > 0.99 * k_lim, r.problems
     if r.smoothing.infeasible_corners == 0:
         assert np.abs(p.curvature_per_m).max() <= V.max_curvature_per_m + 1e-9
         # with every corner feasible, only a start or goal too tight for the body can collide
-        assert all("near the start" in m or "near the goal" in m for m in r.problems), r.problems
+        assert all("at the start" in m or "at the goal" in m or "footprint" in m for m in r.problems), r.problems
     else:  # a corner with no room for the turning radius is reported, never hidden
         assert r.smoothing.peak_curvature_per_m > V.max_curvature_per_m or \
             path_footprint_margin(g, p, V).min() < 0
@@ -134,7 +142,8 @@ def test_goal_too_tight_for_the_body_is_reported():
     assert r.smoothing.infeasible_corners == 0
     assert path_footprint_margin(g, r.smoothed, V).min() < 0
     assert not r.collision_free
-    assert len(r.problems) == 1 and "near the goal (14.688, 1.000)" in r.problems[0]
+    assert any("body at the goal (14.69, 1.00), heading 0 deg, comes 0.43 m into obstacle 1" in m
+               for m in r.problems), r.problems
     clear = plan(g, (1.5, 1.0), (14.0, 1.0), "improved")
     assert clear.collision_free and clear.problems == ()
 
@@ -194,3 +203,30 @@ def test_a_reversal_in_an_aisle_is_reported(default_grid):
     r = plan(default_grid, (10.0, 3.4), (20.0, 3.4), start_heading_rad=np.pi)
     assert r.smoothing.infeasible_corners >= 1
     assert r.smoothing.peak_curvature_per_m > V.max_curvature_per_m
+
+
+def test_body_beyond_the_goal_and_sharp_corners_are_reported():
+    """Issue 14: a goal near a wall planned "clear" with the front bumper in the wall (the body past
+    the goal was not checked); a corner the smoother kept sharp read peak curvature 0.0."""
+    g = OccupancyGrid.from_polygons([], (0.0, 0.0, 10.0, 4.0), 0.1, names=[])
+    r = plan(g, (2.0, 2.0), (9.5, 2.0), start_heading_rad=0.0)  # front bumper 0.5 m past the goal
+    assert not r.collision_free and not r.drivable
+    assert any("body at the goal (9.50, 2.00), heading 0 deg" in m and "east wall" in m for m in r.problems), r.problems
+    assert plan(g, (2.0, 2.0), (8.5, 2.0), start_heading_rad=0.0).collision_free
+    # a reversal: the smoother keeps a cusp; its true curvature is reported, and the corner named
+    h = default_house()
+    dg = OccupancyGrid.from_layout(h)
+    r = plan(dg, (10.0, 3.4), (20.0, 3.4), start_heading_rad=np.pi)
+    assert r.smoothed_metrics.peak_curvature_per_m > 2 * V.max_curvature_per_m
+    assert any("turns at" in m and "above the cart's steering limit 0.89 /m" in m for m in r.problems), r.problems
+
+
+def test_multi_leg_plan_passes_the_via_points():
+    h = default_house()
+    g = OccupancyGrid.from_layout(h)
+    via = [(2.2, 6.0), (10.0, 6.0)]
+    r = plan(g, (2.0, 0.8), (27.0, 6.0), via=via, start_heading_rad=0.0)
+    for v in via:
+        assert np.hypot(*(r.raw.xy - np.asarray(v)).T).min() < 1e-9  # the raw path passes them
+    assert r.expanded_nodes > 0 and r.collision_free, r.problems
+    assert r.smoothing.anchors_xy.shape[1] == 2
