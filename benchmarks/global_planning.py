@@ -50,6 +50,8 @@ EQ2_VARIANTS = {
 
 def make_layout(**kw):
     """A layout from the env's ``build_layout`` when it exists, else the same geometry here."""
+    if "special" in kw:
+        return SPECIAL[kw["special"]]()
     try:
         from greenspray_env.layout import Box, build_layout
     except ImportError:  # pragma: no cover - before the env's layout module exists
@@ -82,6 +84,32 @@ def _shapely_layout(n_beds=5, bed_length_m=24.0, bed_width_m=1.0, aisle_width_m=
                            obstacle_polygons=lambda: polys, aisle_centrelines=lambda: aisles)
 
 
+def _walled(kind: str, n_beds: int = 5, aisle_width_m: float = 1.6):
+    """Houses that make the five-direction search dead-end (ours): ``serpentine`` (beds joined
+    alternately to the west and east walls, one lane winding through) and ``dead-end`` (aisles 1-3
+    walled off at their east end)."""
+    from types import SimpleNamespace
+
+    from shapely.geometry import box
+
+    base = _shapely_layout(n_beds=n_beds, aisle_width_m=aisle_width_m, pillars=False)
+    x_end = base.bounds_m[2]
+    polys = []
+    for i, b in enumerate(base.obstacle_polygons()):
+        bx0, by0, bx1, by1 = b.bounds
+        polys.append(box(0.0, by0, bx1, by1) if kind == "serpentine" and i % 2 == 0 else
+                     box(bx0, by0, x_end, by1) if kind == "serpentine" else b)
+    if kind == "dead-end":
+        for (_, y), (x1, _) in base.aisle_centrelines()[1:4]:
+            polys.append(box(x1 - 0.3, y - 0.5 * aisle_width_m, x1, y + 0.5 * aisle_width_m))
+    return SimpleNamespace(bounds_m=base.bounds_m, obstacle_polygons=lambda: polys,
+                           aisle_centrelines=base.aisle_centrelines)
+
+
+#: layouts built here rather than by the env's build_layout
+SPECIAL = {"serpentine": lambda: _walled("serpentine"), "serpentine, 3 beds 2.0 m": lambda: _walled("serpentine", 3, 2.0),
+           "dead-end aisles": lambda: _walled("dead-end")}
+
 LAYOUTS = {
     "default house": {},
     "3 beds": {"n_beds": 3},
@@ -95,6 +123,7 @@ LAYOUTS = {
     "clutter in headlands": {"clutter": ((2.0, 5.0, 0.8, 0.6), (30.0, 9.0, 0.6, 0.6), (1.5, 10.5, 0.6, 0.8))},
     "clutter in aisles": {"clutter": ((14.0, 6.0, 0.4, 0.3), (20.0, 3.4, 0.4, 0.3))},
     "2 beds, 2.0 m aisles": {"n_beds": 2, "aisle_width_m": 2.0},
+    **{name: {"special": name} for name in SPECIAL},
 }
 
 
@@ -193,7 +222,8 @@ def main() -> None:
     rows = []
     print(f"{'layout':24s} {'route':>5s} | {'len T':>6s} {'len I':>6s} {'turn T':>6s} {'turn I':>6s} "
           f"{'dng T':>5s} {'dng I':>5s} {'exp T':>6s} {'exp I':>5s} {'fb':>4s} {'ms T':>6s} {'ms I':>5s} "
-          f"| {'T+sm len':>8s} {'turn':>5s} {'dng':>4s} | norm: {'exp':>5s} {'len':>6s} {'dng':>4s}")
+          f"| {'T+sm len':>8s} {'turn':>5s} {'dng':>4s} | norm: {'exp':>5s} {'len':>6s} {'dng':>4s} "
+          f"| {'raw I/T':>7s} {'pipe T':>6s} {'pipe I':>6s}")
     default_timings = []
     default_split = []
     grid_times = {}
@@ -212,14 +242,18 @@ def main() -> None:
                 print(f"{name:24s} {k:5d} | no path: {e}")
                 continue
             t_ms = [trad.search_time_s]
+            t_pipe = [trad.total_time_s]
             i_ms = [imp.total_time_s]
             i_search = [imp.search_time_s]
             for _ in range(args.repeat - 1):
-                t_ms.append(plan(grid, start, goal, "traditional", cfg, vehicle, space).search_time_s)
+                r_t = plan(grid, start, goal, "traditional", cfg, vehicle, space)
+                t_ms.append(r_t.search_time_s)
+                t_pipe.append(r_t.total_time_s)
                 r = plan(grid, start, goal, "improved", cfg, vehicle, space)
                 i_ms.append(r.total_time_s)
                 i_search.append(r.search_time_s)
             tt, ti = statistics.median(t_ms), statistics.median(i_ms)
+            raw_ratio = imp.raw_metrics.length_m / trad.raw_metrics.length_m
             if name == "default house":
                 default_timings.extend(i_ms)
                 default_split.append((k, statistics.median(i_search), ti))
@@ -230,7 +264,8 @@ def main() -> None:
                   f"{rt['expanded_nodes']:6.0f} {ri['expanded_nodes']:5.0f} {imp.fallback_expansions:4d} "
                   f"{1e3 * tt:6.2f} {1e3 * ti:5.2f} | {ts.length_m:8.2f} {ts.turning_deg:5.0f} "
                   f"{ts.dangerous_points:4d} | norm: {nrm.expanded_nodes:5d} {nrm.smoothed_metrics.length_m:6.2f} "
-                  f"{nrm.smoothed_metrics.dangerous_points:4d}"
+                  f"{nrm.smoothed_metrics.dangerous_points:4d} | {raw_ratio:7.3f} "
+                  f"{1e3 * statistics.median(t_pipe):6.2f} {1e3 * ti:6.2f}"
                   + (f"  [infeasible corners: {imp.smoothing.infeasible_corners}]"
                      if imp.smoothing.infeasible_corners else ""))
             rows.append({
@@ -243,6 +278,9 @@ def main() -> None:
                 "time": _ratio(ti, tt),
                 "time_search": _ratio(statistics.median(i_search), tt),
                 "length_vs_tsm": _ratio(ri["length_m"], ts.length_m),
+                "raw_ratio": raw_ratio,
+                "fallback": imp.fallback_expansions > 0,
+                "layout": name,
             })
     print()
     print(f"Ratios improved vs traditional, mean over {len(rows)} routes on {len(LAYOUTS)} layouts (paper's bar):")
@@ -258,6 +296,13 @@ def main() -> None:
           f"(median {statistics.median(r['time_search'] for r in rows):+7.1f}%)")
     print(f"  {'expanded nodes, normalised Eq. 2':34s} {statistics.mean(r['expanded_norm'] for r in rows):+7.1f}%")
     print(f"  {'length vs traditional + smoothing':34s} {statistics.mean(r['length_vs_tsm'] for r in rows):+7.1f}%")
+    fb = [r for r in rows if r["fallback"]]
+    worst = max(rows, key=lambda r: r["raw_ratio"])
+    print(f"  raw path length improved / traditional: max {worst['raw_ratio']:.3f} ({worst['layout']}); "
+          f"where the completeness fallback ran ({len(fb)} routes): max "
+          f"{max((r['raw_ratio'] for r in fb), default=float('nan')):.3f} (bound 1.10)")
+    print("  (columns raw I/T: improved raw length over traditional's; pipe T / pipe I: the whole pipeline,"
+          " search + smoothing, in ms, the time the stack pays)")
     print()
     print("Grid build (from_layout, 0.1 m): " + ", ".join(
         f"{k}: {1e3 * v:.1f} ms" for k, v in list(grid_times.items())[:3]) + ", ...")

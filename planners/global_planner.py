@@ -81,6 +81,9 @@ class DrivabilityConfig:
     curvature_tolerance: float = 0.02
     #: the path is checked at this spacing (m).
     sample_spacing_m: float = 0.1
+    #: with the cart's heading at the start: the most the path may leave the start away from it
+    #: (degrees; the cart cannot turn on the spot).
+    max_start_turn_deg: float = 20.0
 
     def __post_init__(self) -> None:
         if self.footprint_circles < 1:
@@ -515,6 +518,10 @@ def drivability(
                         f"{near} (s = {p.s_m[i]:.2f} m)")
     # the whole body at the start (with its rear overhang) and at the goal (with its front beyond it)
     h0 = float(p.heading_rad[0]) if start_heading_rad is None else float(start_heading_rad)
+    turn0 = abs((float(p.heading_rad[0]) - h0 + math.pi) % (2 * math.pi) - math.pi)
+    if math.degrees(turn0) > config.max_start_turn_deg:
+        problems.append(f"the path leaves the start ({p.x_m[0]:.2f}, {p.y_m[0]:.2f}) at {math.degrees(turn0):.0f} deg "
+                        f"to the cart's heading: the cart cannot turn on the spot")
     for name, xy, h in (("start", p.xy[0], h0), ("goal", p.xy[-1], float(p.heading_rad[-1]))):
         for near, depth in body_overlaps(grid, xy, h, vehicle, config.footprint_circles):
             problems.append(f"the cart's body at the {name} ({xy[0]:.2f}, {xy[1]:.2f}), heading "

@@ -38,6 +38,7 @@ from planners.global_planner import (
 )
 from planners.grid import OccupancyGrid
 from planners.lattice import LatticeConfig, LatticePlanner, LocalPlan
+from planners.speed import SpeedLimit, SpeedReason, longitudinal_gaps
 from planners.types import CartState, Path, PerceivedObject, PlanningError, VehicleGeometry
 
 
@@ -61,6 +62,16 @@ class StackConfig:
     #: of the cart, keep_via_points keeps the route's waypoints as corners; the drivability check
     #: uses the lattice's footprint circles (its footprint_circles is replaced by the lattice's)
     global_planner: GlobalPlannerConfig = field(default_factory=GlobalPlannerConfig)
+    #: (ours) emergency brake from the first cycle an object is inside the stopping distance along
+    #: the cart's present motion, even where the chosen candidate swerves (issue 14)
+    emergency_on_motion: bool = True
+    #: (ours) recovery: blocked by static geometry alone (every lattice candidate collides with the
+    #: map, none with an object, no object near) for longer than this, the stack replans globally
+    #: from its pose; after max_replans such replans, or when a replan fails, it gives up with a
+    #: "stuck: ..." failure the record keeps
+    stuck_replan_s: float = 2.0
+    max_replans: int = 2
+    stuck_object_clearance_m: float = 2.5  # no object closer than this to the cart counts as "none near"
     lattice: LatticeConfig | None = None  # None: defaults with the cart's geometry and cruise speed
 
 
@@ -113,13 +124,18 @@ class PaperStack:
         goal = np.asarray(info["route_xy"][-1], dtype=float)
         self.failure: str | None = None
         self.global_result: PlanResult | None = None
+        self._t = 0.0
+        self._stuck_since: float | None = None
+        self._replans = 0
+        self.replans: list[str] = []  # what each recovery replan did, in words
         if info.get("task") == "coverage":
             aisles = info["layout"].aisle_centrelines()
             route = coverage_route(self.grid, start.xy, aisles, vehicle=self.vehicle)
             self.global_path = route.path
-            self.global_report = {"source": "planned", **self.drivability(self.global_path, start.heading_rad)}
+            self.global_report = {"source": "planned", **self.drivability(self.global_path)}
         else:
             via = np.asarray(info.get("route_waypoints", info["route_xy"][[0, -1]]), dtype=float)[1:]
+            self._via = via
             try:
                 self.global_path = self.plan_global(start, via)
                 self.global_report = {"source": "planned", **self.global_result.check.as_dict()}
@@ -213,6 +229,18 @@ class PaperStack:
         local = self.lattice.plan(state, self.reference, objects, self.grid)
         t1 = time.perf_counter()
         self.last_plan = local
+        self._t = float(info.get("time_s", self._t + cfg.control_period_s))
+        if self._blocked_by_geometry(state, local, objects):
+            if self._stuck_since is None:
+                self._stuck_since = self._t
+            elif self._t - self._stuck_since > cfg.stuck_replan_s:
+                self._recover(state, local)
+                if self.failure is not None:
+                    return self.act(obs, info)
+                local = self.lattice.plan(state, self.reference, objects, self.grid)
+                self.last_plan = local
+        else:
+            self._stuck_since = None
         if local.trajectory is not None:
             path = local.trajectory
             v_lim, decel = local.speed.limit_mps, local.speed.decel_mps2
@@ -223,6 +251,16 @@ class PaperStack:
             decel = veh.service_brake_mps2
             if not local.feasible and local.infeasible_reason != "end of reference reached":
                 v_lim = 0.0
+        # (ours) the emergency brake from the first cycle an object is inside the stopping distance
+        # along the way the cart is moving now (its heading and steering), even where the chosen
+        # candidate swerves round it: the limit the chosen trajectory gets would brake with the
+        # service brake only, and the emergency brake would come a cycle or two later
+        emergency = self._emergency_limit(state, objects)
+        if emergency is not None and emergency.limit_mps < v_lim:
+            v_lim, decel = emergency.limit_mps, emergency.decel_mps2
+            local_reason = emergency.reason.value
+        else:
+            local_reason = local.speed.reason.value
         steer = self.tracker.steer(state, path)
         t2 = time.perf_counter()
         v = state.speed_mps
@@ -234,9 +272,80 @@ class PaperStack:
             "plan_ms": (t1 - t0) * 1e3,
             "control_ms": (t2 - t1) * 1e3,
             "speed_limit_mps": v_lim,
-            "speed_reason": local.speed.reason.value,
+            "speed_reason": local_reason,
         }
         return to_action(accel, steer, veh)
+
+    def _blocked_by_geometry(self, state: CartState, local: LocalPlan, objects: list[PerceivedObject]) -> bool:
+        """No free candidate because of the map alone: every valid candidate collides with the map
+        and none with an object (or none converged), and no object is near (ours)."""
+        if local.feasible or local.infeasible_reason == "end of reference reached":
+            return False
+        c = local.candidates
+        valid = c.valid
+        if valid.any() and (c.collides_objects[valid].any() or not c.collides_static[valid].all()):
+            return False
+        near = self.config.stuck_object_clearance_m
+        return not any(math.hypot(o.x_m - state.x_m, o.y_m - state.y_m) - o.bounding_radius_m < near
+                       for o in objects)
+
+    def _recover(self, state: CartState, local: LocalPlan) -> None:
+        """Replan globally from the cart's pose through the via points still ahead, or give up."""
+        cfg = self.config
+        since = self._stuck_since if self._stuck_since is not None else self._t
+        why = (f"stuck: {local.infeasible_reason or 'no free candidate'} at ({state.x_m:.2f}, {state.y_m:.2f}) "
+               f"since t = {since:.1f} s")
+        if self._replans >= cfg.max_replans:
+            self.failure = f"{why} (after {self._replans} global replan(s))"
+            return
+        via = np.asarray(getattr(self, "_via", np.asarray([self.goal])), dtype=float).reshape(-1, 2)
+        ref = self.reference
+        s_cart = local.reference_s_m
+        idx = [int(np.argmin(np.hypot(ref.x_m - v[0], ref.y_m - v[1]))) for v in via[:-1]]
+        ahead = [v for v, i in zip(via[:-1], idx, strict=True) if ref.s_m[i] > s_cart + 0.5]
+        via_left = np.vstack(ahead + [via[-1]]) if ahead else via[-1:]
+        self._replans += 1
+        try:
+            path = self.plan_global(state, via_left)
+            check = self.global_result.check
+        except PlanningError as e:
+            self.failure = f"{why}; the replan from there failed: {e}"
+            return
+        if not check.drivable:
+            self.failure = f"{why}; the replan from there is not drivable: " + "; ".join(check.problems)
+            return
+        self.replans.append(f"t = {self._t:.1f} s: {why}; replanned from the pose ({path.length_m:.1f} m)")
+        self.global_path = path
+        self.global_report = {"source": f"replanned at t = {self._t:.1f} s", **check.as_dict()}
+        self.reference = path.resample(cfg.reference_spacing_m)
+        self.lattice.reset()
+        self.tracker.reset()
+        self._stuck_since = None
+
+    def _emergency_limit(self, state: CartState, objects: list[PerceivedObject]) -> SpeedLimit | None:
+        """The speed limit along the cart's present motion (an arc of its heading and steering, as
+        long as the service-brake stop plus the stop margin and 1 m) where that needs the emergency
+        brake, else None (ours)."""
+        if not objects or state.speed_mps <= 1e-3 or not self.config.emergency_on_motion:
+            return None
+        veh, sc = self.vehicle, self.lattice.config.speed
+        v = state.speed_mps
+        length = v * sc.reaction_time_s + v * v / (2.0 * veh.service_brake_mps2) + sc.stop_margin_m + 1.0
+        s = np.linspace(0.0, length, max(3, int(math.ceil(length / 0.1)) + 1))
+        k = state.curvature_per_m(veh.wheelbase_m)
+        h = state.heading_rad + k * s
+        if abs(k) > 1e-9:
+            x = state.x_m + (np.sin(h) - math.sin(state.heading_rad)) / k
+            y = state.y_m - (np.cos(h) - math.cos(state.heading_rad)) / k
+        else:
+            x = state.x_m + s * math.cos(state.heading_rad)
+            y = state.y_m + s * math.sin(state.heading_rad)
+        arc = Path(x, y, (h + math.pi) % (2 * math.pi) - math.pi, np.full(len(s), k), s)
+        gaps = longitudinal_gaps(arc, objects, veh, sc)
+        if not np.isfinite(gaps.gap_m).any():
+            return None
+        lim = self.lattice.speed_limiter.limit(state, arc, objects, gaps=gaps)
+        return lim if lim.reason == SpeedReason.EMERGENCY else None
 
     @property
     def reference_xy(self) -> np.ndarray | None:
