@@ -405,12 +405,16 @@ class SpeedLimiter:
         decel = b
         # the motor window: never more than one period of acceleration
         v = min(v, v_c + geo.max_accel_mps2 * cfg.control_period_s)
-        # a stopping limit that service braking cannot meet within one period: emergency braking
-        stopping = reason in (SpeedReason.BRAKE, SpeedReason.STOP, SpeedReason.END)
-        if stopping and v < v_c - b * cfg.control_period_s - 1e-9:
+        # a stopping limit that service braking cannot meet within one period: emergency braking,
+        # whether or not a lower task cap binds (issue 14: a cautious cap below the stopping limit
+        # used to hide it for a cycle, and the cart braked at the service rate first)
+        stops = [t for t in terms if t[1] in (SpeedReason.BRAKE, SpeedReason.STOP, SpeedReason.END)]
+        v_stop, _, stop_detail, stop_gap, stop_obj = min(stops, key=lambda t: t[0]) if stops else (math.inf,) * 5
+        if v_stop < v_c - b * cfg.control_period_s - 1e-9:
             decel = geo.emergency_brake_mps2
             what = "every candidate collides; " if blocked else ""
-            reason, detail = SpeedReason.EMERGENCY, f"emergency: {what}{detail}"
+            reason, detail = SpeedReason.EMERGENCY, f"emergency: {what}{stop_detail}"
+            gap, obj = stop_gap, stop_obj
         elif blocked:
             detail = f"{detail}; every candidate collides"
         return SpeedLimit(float(v), reason, detail, float(gap), decel, obj)
