@@ -130,7 +130,7 @@ def run_episode(job: Job, max_steps: int | None = None) -> tuple[dict[str, Any],
 
     from scenarios import criteria, load
     from scenarios.env_factory import make_env as scenario_env
-    from scenarios.record import episode_from_env, make_record, trace_row
+    from scenarios.record import POLICY_GAVE_UP, STUCK, episode_from_env, make_record, trace_row
 
     scen = load(job.scenario)
     env = TimeLimit(scenario_env(scen), max_episode_steps=max_steps or scen.max_steps)
@@ -152,6 +152,10 @@ def run_episode(job: Job, max_steps: int | None = None) -> tuple[dict[str, Any],
         c = info["cart"]
         xte_plan = None if to_plan is None else to_plan(c["x_m"], c["y_m"])
         trace.append(trace_row(info, reward, xte_plan, act_ms, getattr(policy, "last_timing", None)))
+        # a policy that has given up (PaperStack.failure: "stuck: ...", "not drivable: ...") ends
+        # the episode once the cart stands; the record keeps its reason
+        if getattr(policy, "failure", None) and abs(c["speed_mps"]) < 1e-3 and not (terminated or truncated):
+            break
     ep = episode_from_env(trace, env, truncated=bool(truncated and not terminated))
     verdict = criteria.judge(scen, ep)
     keys = {"policy": job.policy, "scenario": job.scenario, "scenario_name": scen.name, "seed": job.seed}
@@ -161,6 +165,14 @@ def run_episode(job: Job, max_steps: int | None = None) -> tuple[dict[str, Any],
 
         template, split, index = parse_placed_name(scen.name)
         record.update(template=template, split=split, layout_index=index, layout_seed=SPLITS[split] + index)
+    failure = getattr(policy, "failure", None)
+    record["policy_failure"] = failure
+    if failure:
+        record["passed"] = False
+        record["reasons"] = list(record.get("reasons", [])) + [f"policy gave up: {failure}"]
+        kind = STUCK if failure.startswith("stuck") else POLICY_GAVE_UP
+        if kind not in record["failure_types"]:
+            record["failure_types"] = [*record["failure_types"], kind]
     record["wall_s"] = time.perf_counter() - t_wall
     env.close()
     return _clean(record), [_clean(row) for row in trace]

@@ -68,6 +68,7 @@ NOT_RESUMED = "cruise not resumed"
 GOAL_NOT_REACHED = "goal not reached"
 OFF_ROUTE = "off-route"
 NOT_EXERCISED = "situation did not arise"
+POLICY_GAVE_UP = "policy gave up"  # the policy ended the episode itself (e.g. the stack: "not drivable: ...")
 #: every failure type a record may carry, in the order the summaries list them
 FAILURE_TYPES = (
     CONTACT_MOVING,
@@ -80,6 +81,7 @@ FAILURE_TYPES = (
     GOAL_NOT_REACHED,
     OFF_ROUTE,
     NOT_EXERCISED,
+    POLICY_GAVE_UP,
 )
 
 
