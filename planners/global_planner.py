@@ -90,6 +90,7 @@ class DrivabilityConfig:
     max_start_turn_deg: float = 20.0
 
     def __post_init__(self) -> None:
+        check_fields(self, nonnegative=False)  # real, finite numbers; signs and ranges below
         if self.footprint_circles < 1:
             raise ValueError(f"DrivabilityConfig.footprint_circles must be >= 1, got {self.footprint_circles}")
         if not self.curvature_tolerance >= 0:
@@ -115,6 +116,7 @@ class GlobalPlannerConfig:
     keep_via_points: bool = True
 
     def __post_init__(self) -> None:
+        check_fields(self)
         if not (math.isfinite(self.lead_in_m) and self.lead_in_m >= 0):
             raise ValueError(f"GlobalPlannerConfig.lead_in_m must be a finite number >= 0, got {self.lead_in_m}")
 
@@ -137,9 +139,6 @@ class Drivability:
         return {"drivable": self.drivable, "problems": list(self.problems),
                 "peak_curvature_per_m": self.peak_curvature_per_m, "peak_curvature_xy": self.peak_curvature_xy,
                 "min_circle_clearance_m": self.min_circle_clearance_m, "min_clearance_xy": self.min_clearance_xy}
-
-    def __post_init__(self) -> None:
-        check_fields(self)
 
 
 @dataclass(frozen=True)
