@@ -139,6 +139,9 @@ class PaperStack:
         if info.get("task") == "coverage":
             aisles = info["layout"].aisle_centrelines()
             route = coverage_route(self.grid, start.xy, aisles, vehicle=self.vehicle)
+            # (ours) no recovery replan on a coverage task: a replan "from the pose to the goal" would
+            # skip the serpentine's aisles (and drove into wall 3 at the first U-turn); the lattice waits
+            self._via = None
             self.global_path = route.path
             self.global_report = {"source": "planned", **self.drivability(self.global_path)}
         else:
@@ -238,7 +241,7 @@ class PaperStack:
         t1 = time.perf_counter()
         self.last_plan = local
         self._t = float(info.get("time_s", self._t + cfg.control_period_s))
-        if self._blocked_by_geometry(state, local, objects):
+        if self._via is not None and self._blocked_by_geometry(state, local, objects):
             if self._stuck_since is None:
                 self._stuck_since = self._t
             elif self._t - self._stuck_since > cfg.stuck_replan_s:

@@ -86,6 +86,7 @@ class ProceduralSource(EpisodeSource):
     """Episodes of one template on the layouts of one split (module docstring)."""
 
     accepts_layout_seed = True
+    reset_options = ("layout_seed",)  # the env's reset(options=...) check accepts it (greenspray_env.env)
 
     def __init__(self, template: str, split: str = "train", spec: LayoutSpec | None = None, cache: int = 16) -> None:
         from scenarios.templates import TEMPLATES

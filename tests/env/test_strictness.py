@@ -21,6 +21,8 @@ USER_FILE = Path(scenarios.loader.__file__).parent / "data" / "oncoming.toml"
 def _make(env_id):
     if env_id == "GreenSpray/Scenario-v0":
         return gym.make(env_id, scenario=str(USER_FILE))
+    if env_id == "GreenSpray/Procedural-v0":  # the one id that needs a template
+        return gym.make(env_id, template="oncoming", split="test")
     return gym.make(env_id)
 
 
