@@ -752,6 +752,21 @@ def _check_cart_route(rd: _Reader, scene: _Scene, route: Route, cfg: CartConfig)
         rd.bad("route.waypoints", f"the route runs through {kind} '{b.name}' (corridor {half_w:.3f} m either side)")
 
 
+def _check_cart_goal(rd: _Reader, scene: _Scene, route: Route, cfg: CartConfig) -> None:
+    """The cart can stand at the route's end: its whole body there (rear axle on the last
+    waypoint, heading along the last leg, the front bumper beyond it) in the hall and clear."""
+    xy = route.xy
+    d = xy[-1] - xy[-2]
+    x, y, h = float(xy[-1, 0]), float(xy[-1, 1]), math.atan2(float(d[1]), float(d[0]))
+    fp = _cart_footprint(cfg, x, y, h)
+    msgs = [] if scene.layout.in_hall(fp) else ["the hall's wall"]
+    msgs += [f"{k} '{b.name}'" for k, b in scene.hits(fp)]
+    for m in msgs:
+        rd.bad("route.waypoints", f"the route ends at ({x:.2f}, {y:.2f}), heading {math.degrees(h):.0f} deg, where "
+               f"the cart's body (front bumper {cfg.front_from_rear_axle_m:.3f} m beyond the rear axle) runs into "
+               f"{m}: end the route farther from it")
+
+
 def _check_cart_on_route(rd: _Reader, c: CartStart, route: Route, lim: Limits) -> None:
     """The cart starts on its task: its rear axle near the route at every end of its start ranges."""
     line = shapely.LineString(route.xy)
@@ -954,6 +969,7 @@ def _check_geometry(
         _check_cart(rd, scene, cart, cfg)
     if route is not None:
         _check_cart_route(rd, scene, route, cfg)
+        _check_cart_goal(rd, scene, route, cfg)
         if cart is not None:
             _check_cart_on_route(rd, cart, route, lim)
     _check_start_overlaps(rd, cart, actors, cfg)

@@ -153,6 +153,12 @@ def _headland_candidates(layout: Layout, before_m: float, after_m: float) -> lis
     return out
 
 
+def _lane_end(p0: np.ndarray, u: np.ndarray, length: float) -> list[float]:
+    """The route's end on a stretch: the cart's front bumper 0.1 m short of the stretch's end (a
+    stretch ends where a point, not the whole body, still has the cart's half width clear)."""
+    return _pt(p0 + (length - FRONT - 0.1) * u)
+
+
 def _set_cart(data: dict, pos: np.ndarray, u: np.ndarray) -> None:
     data["cart"]["start_x_m"], data["cart"]["start_y_m"] = _pt(pos)
     data["cart"]["start_heading_deg"] = _heading_deg(u)
@@ -160,13 +166,13 @@ def _set_cart(data: dict, pos: np.ndarray, u: np.ndarray) -> None:
 
 def _lateral_crossing(data: dict, layout: Layout, choice: int) -> list[dict]:
     out = []
-    for st, reverse, (_, _m, v, s, _depth) in _headland_candidates(layout, 3.4 + FRONT + REAR + 0.4, 3.0):
+    for st, reverse, (_, _m, v, s, _depth) in _headland_candidates(layout, 3.4 + FRONT + REAR + 0.4, 3.0 + FRONT):
         p0, u, length = _lane_setup(st, reverse)
         line_pt = p0 + s * u  # where the person's path crosses the cart's line
         for beyond in (1.3, 1.1, 0.95):
             d = copy.deepcopy(data)
             _set_cart(d, line_pt - (3.4 + FRONT) * u, u)
-            d["route"]["waypoints"] = [_pt(p0 + 0.1 * u), _pt(p0 + (length - 0.1) * u)]
+            d["route"]["waypoints"] = [_pt(p0 + 0.1 * u), _lane_end(p0, u, length)]
             person = d["actors"][0]
             person["route"] = [_pt(line_pt + 1.825 * v), _pt(line_pt - beyond * v)]
             # the file's offsets: 0.05 m along the walk, 0.15 m across it (where in the mouth)
@@ -177,12 +183,12 @@ def _lateral_crossing(data: dict, layout: Layout, choice: int) -> list[dict]:
 
 def _oncoming(data: dict, layout: Layout, choice: int) -> list[dict]:
     out = []
-    for st, reverse, (_, m, v, s, _depth) in _headland_candidates(layout, 3.495 + REAR + 0.4, 1.5 + 0.5 + 0.3):
+    for st, reverse, (_, m, v, s, _depth) in _headland_candidates(layout, 3.495 + REAR + 0.4, 1.5 + 0.5 + 0.3 + FRONT):
         p0, u, length = _lane_setup(st, reverse)
         turn_pt = p0 + s * u
         d = copy.deepcopy(data)
         _set_cart(d, turn_pt - 3.495 * u, u)
-        d["route"]["waypoints"] = [_pt(p0 + 0.1 * u), _pt(p0 + (length - 0.1) * u)]
+        d["route"]["waypoints"] = [_pt(p0 + 0.1 * u), _lane_end(p0, u, length)]
         agv = d["actors"][0]
         agv["route"] = [_pt(turn_pt + 1.5 * u), _pt(turn_pt), _pt(m + 4.0 * v)]
         agv.pop("offset_x_range_m", None)
@@ -201,14 +207,14 @@ def _operator_following(data: dict, layout: Layout, choice: int) -> list[dict]:
     for st in _stretches(layout):
         for reverse in (False, True):
             p0, u, length = _lane_setup(st, reverse)
-            if length < 11.0:
+            if length < 11.0 + FRONT:
                 continue
-            for s_cart in np.arange(REAR + 0.3, length - 10.5, 1.0):
+            for s_cart in np.arange(REAR + 0.3, length - 10.5 - FRONT, 1.0):
                 for step in (1.2, -1.2, 1.0, -1.0):
                     d = copy.deepcopy(data)
                     cart = p0 + s_cart * u
                     _set_cart(d, cart, u)
-                    d["route"]["waypoints"] = [_pt(p0 + max(0.1, s_cart - 0.6) * u), _pt(p0 + (length - 0.1) * u)]
+                    d["route"]["waypoints"] = [_pt(p0 + max(0.1, s_cart - 0.6) * u), _lane_end(p0, u, length)]
                     op = d["actors"][0]
                     op["route"] = [_pt(cart + 3.805 * u), _pt(p0 + min(s_cart + 11.9, length - 0.35) * u)]
                     op["events"][0]["value"] = step
@@ -407,11 +413,11 @@ _STAGERS = {
     "coverage": _coverage,
 }
 _NEEDS = {
-    "lateral-crossing": "a headland stretch with an aisle mouth 5 m from one end and 3 m from the other",
+    "lateral-crossing": "a headland stretch with an aisle mouth 5 m from one end and 4 m from the other",
     "forward-braking": "an aisle at least 14 m long",
     "codirectional": "an aisle at least 2.4 m wide and 20 m long, open at one end",
-    "oncoming": "a headland stretch with an aisle mouth 4.1 m from one end and 2.3 m from the other",
-    "operator-following": "a headland stretch at least 11 m long with room to step aside",
+    "oncoming": "a headland stretch with an aisle mouth 4.1 m from one end and 3.3 m from the other",
+    "operator-following": "a headland stretch at least 12 m long with room to step aside",
     "leader-agv": "an aisle at least 14.5 m long, open at one end",
     "route": "a stretch of the depot's headland with an aisle mouth at least 6 m along it",
     "coverage": "headlands at both ends",

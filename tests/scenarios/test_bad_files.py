@@ -107,6 +107,17 @@ def test_cart_route_through_a_wall(tmp_path):
     assert any(p.startswith("route.waypoints") and "through a wall" in p for p in err.problems), err.problems
 
 
+def test_cart_route_ending_where_the_body_does_not_fit(tmp_path):
+    # the corridor (half the cart's width round the line) stays in the 14.6 m hall, but the cart
+    # standing at the end puts its front bumper 0.995 m beyond the rear axle, into the north wall
+    text = GOOD.replace("waypoints = [[2.2, 1.0], [2.2, 12.5]]", "waypoints = [[2.2, 1.0], [2.2, 14.0]]")
+    err = _refused(tmp_path, text)
+    assert any(p.startswith("route.waypoints: the route ends at (2.20, 14.00), heading 90 deg") and
+               "the hall's wall" in p for p in err.problems), err.problems
+    # 0.1 m short of the wall it loads
+    scenarios.load(_write(tmp_path, GOOD.replace("[2.2, 12.5]]", "[2.2, 13.5]]"), "ok.toml"))
+
+
 def test_cart_starting_inside_a_bed(tmp_path):
     text = GOOD.replace("start_x_m = 2.2\n", "start_x_m = 6.0\n").replace("start_y_m = 1.6 ", "start_y_m = 2.1 ")
     err = _refused(tmp_path, text)
