@@ -59,6 +59,13 @@ class StackConfig:
     #: corner close to the limit leaves the lattice no room for its offsets (issue 7, route seed 15:
     #: two corners at the mouth of aisle 4, peak 0.85 /m against the limit's 0.89 /m)
     planned_curvature_fraction: float = 0.9
+    #: (ours) the task's route is where the cart is asked to drive (the judge keeps every policy's
+    #: rear axle within 0.5 m of it): a planned path that strays farther than this from it (the
+    #: shortest path cuts an open headland corner by 0.8-1.4 m on generated houses) gives way to
+    #: the route where that is drivable. 0.05 m inside the judge's corridor: the bundled route's
+    #: planned corner into aisle 4 strays 0.41 m and is driven within the corridor. None: the
+    #: planned path is driven wherever it goes
+    route_deviation_m: float | None = 0.45
     #: the global pipeline (planners.global_planner.plan): its lead_in_m is the plan's lead-in ahead
     #: of the cart, keep_via_points keeps the route's waypoints as corners; the drivability check
     #: uses the lattice's footprint circles (its footprint_circles is replaced by the lattice's)
@@ -78,7 +85,8 @@ class StackConfig:
     def __post_init__(self) -> None:
         check_fields(
             self,
-            positive=("grid_resolution_m", "reference_spacing_m", "control_period_s", "speed_gain_per_s"),
+            positive=("grid_resolution_m", "reference_spacing_m", "control_period_s", "speed_gain_per_s",
+                      "route_deviation_m"),
             ranges={"planned_curvature_fraction": (1e-6, 1.0)},
         )
 
@@ -103,6 +111,17 @@ def to_action(accel_mps2: float, steer_rad: float, vehicle: VehicleGeometry) -> 
     ua = accel_mps2 / (vehicle.max_accel_mps2 if accel_mps2 >= 0 else vehicle.emergency_brake_mps2)
     us = steer_rad / vehicle.max_steer_rad
     return np.clip(np.array([ua, us], dtype=np.float32), -1.0, 1.0)
+
+
+def _max_distance_to(path: Path, xy: np.ndarray) -> float:
+    """The farthest any point of ``path`` lies from the polyline ``xy`` (m)."""
+    a, b = xy[:-1], xy[1:]
+    ab = b - a
+    ab2 = np.maximum((ab * ab).sum(axis=1), 1e-12)
+    p = path.xy[:, None, :]
+    t = np.clip(((p - a) * ab).sum(axis=2) / ab2, 0.0, 1.0)
+    d = np.hypot(*(p - (a + t[..., None] * ab)).transpose(2, 0, 1))
+    return float(d.min(axis=1).max())
 
 
 def cart_state(info: dict[str, Any]) -> CartState:
@@ -160,13 +179,20 @@ class PaperStack:
             # the steering limit gives way to the task's route where that is drivable
             planned = self.global_report
             k_ok = cfg.planned_curvature_fraction * self.vehicle.max_curvature_per_m
-            if not (planned["drivable"] and planned["peak_curvature_per_m"] <= k_ok):
-                alt = Path.from_xy(np.asarray(info["route_xy"], dtype=float))
+            route_xy = np.asarray(info["route_xy"], dtype=float)
+            stray = (_max_distance_to(self.global_path, route_xy)
+                     if cfg.route_deviation_m is not None and planned["drivable"] else 0.0)
+            too_far = cfg.route_deviation_m is not None and stray > cfg.route_deviation_m
+            if not (planned["drivable"] and planned["peak_curvature_per_m"] <= k_ok) or too_far:
+                alt = Path.from_xy(route_xy)
                 alt_report = self.drivability(alt)
                 if alt_report["drivable"]:
                     why = ("the planned path is not drivable" if not planned["drivable"] else
                            f"the planned path turns at {planned['peak_curvature_per_m']:.2f} /m, above "
-                           f"{cfg.planned_curvature_fraction:.0%} of the steering limit")
+                           f"{cfg.planned_curvature_fraction:.0%} of the steering limit"
+                           if planned["peak_curvature_per_m"] > k_ok else
+                           f"the planned path strays {stray:.2f} m from the task's route, more than "
+                           f"{cfg.route_deviation_m:.2f} m")
                     self.global_report = {"source": f"task route ({why})", "planned": planned, **alt_report}
                     self.global_path = alt
                 elif not planned["drivable"]:

@@ -24,6 +24,9 @@ holds them on generated layouts too), and keeping the file's speeds, ranges and 
   headland turn has room for 1.3 m fillets), turning in the headlands' stretches; needs a headland
   at both ends (a house with dead-end aisles raises :class:`TemplateError`).
 
+A route or coverage task's episode length grows with its route: the file's, scaled by the staged
+route's length over the file's own.
+
 Where several placements fit, ``choice`` (an int) picks among them. A layout that offers none
 raises :class:`TemplateError` naming what the template needs.
 """
@@ -40,6 +43,7 @@ import numpy as np
 
 from greenspray_env.cart import CartConfig
 from greenspray_env.layout import Aisle, Box, Layout, Place
+from greenspray_env.limits import LIMITS
 
 TEMPLATES = (
     "lateral-crossing",
@@ -434,13 +438,35 @@ def bundled_data(template: str) -> dict:
     return tomllib.loads((_data_dir() / f"{template}.toml").read_text())
 
 
+def _polyline_m(points) -> float:
+    xy = np.asarray(points, dtype=float).reshape(-1, 2)
+    return float(np.hypot(*np.diff(xy, axis=0).T).sum())
+
+
+def _scaled_episode(data: Mapping[str, Any], staged: dict) -> None:
+    """A route or coverage task on a bigger house gets the time its length needs: the file's
+    episode length scaled by the staged route's length over the file's own (in whole 10 s, at
+    most the loader's limit), never shortened."""
+    try:
+        ep = float(data["episode_length_s"])
+        ratio = _polyline_m(staged["route"]["waypoints"]) / _polyline_m(data["route"]["waypoints"])
+    except (KeyError, TypeError, ValueError, ZeroDivisionError):
+        return  # the loader names what is wrong with the file
+    if math.isfinite(ep) and math.isfinite(ratio) and ratio > 1.0:
+        staged["episode_length_s"] = min(10.0 * math.ceil(ep * ratio / 10.0), LIMITS.max_episode_s)
+
+
 def candidates(data: Mapping[str, Any], layout: Layout) -> list[dict]:
     """Every staging of the file's situation the template finds on the layout (unvalidated)."""
     kind = data.get("criteria")
     if kind not in _STAGERS:
         raise TemplateError(f"no template for criteria {kind!r}; templates: {', '.join(TEMPLATES)}")
     base = {k: copy.deepcopy(v) for k, v in data.items() if k != "layout"}
-    return _STAGERS[kind](base, layout, 0)
+    out = _STAGERS[kind](base, layout, 0)
+    if kind in ("route", "coverage"):
+        for d in out:
+            _scaled_episode(data, d)
+    return out
 
 
 def place(template: str | Mapping[str, Any], layout: Layout, choice: int = 0, source: str | None = None,
