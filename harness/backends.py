@@ -17,13 +17,23 @@ named in ``files`` (scenario files, model files and their normalisation statisti
 once per sweep and written to a cache folder on each worker's machine; the function maps a path to
 its local copy with :func:`local_path`. Each machine of a cluster needs the project's dependencies
 installed (``pip install -e '.[rl,cluster]'``).
+
+A Ray instance this process starts dies with it, even when it is SIGKILLed: its direct children
+are tied to it by the kernel (``PR_SET_PDEATHSIG``; Ray does this for :func:`init_ray`'s instance,
+:func:`start_head` for ``ray start``), and a watchdog process (:func:`watch`) ends what they started
+(Ray's workers and agents, which Ray's own checks leave running for up to a minute) within a few
+seconds of the parent's death. A cluster at an ``address`` is not ours: nothing here stops it.
 """
 
 from __future__ import annotations
 
 import ipaddress
 import os
+import signal
+import subprocess
+import sys
 import tempfile
+import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
@@ -211,6 +221,7 @@ def init_ray(address: str | None = None, workers: int | None = None):
         before = _children()
         try:
             ray.init(address="local", _node_ip_address="127.0.0.1", **local, **common)
+            _WATCHDOGS.append(watch(_children() - before))  # what Ray started here ends with this process
             return ray
         except Exception as e:
             # Ray gives its raylet 30 s to register (not configurable): on a machine busy with other
@@ -223,6 +234,8 @@ def init_ray(address: str | None = None, workers: int | None = None):
 
 #: tries to start a local Ray instance (see :func:`init_ray`)
 START_ATTEMPTS = 3
+#: the watchdogs of the local instances this process started (kept: a Popen dropped while running warns)
+_WATCHDOGS: list[subprocess.Popen | None] = []
 
 
 def _children() -> set[int]:
@@ -237,9 +250,6 @@ def _children() -> set[int]:
 
 
 def _stop(pids: set[int]) -> None:
-    import signal
-    import time
-
     for sig in (signal.SIGTERM, signal.SIGKILL):
         for pid in pids:
             try:
@@ -252,6 +262,180 @@ def _stop(pids: set[int]) -> None:
             os.waitpid(pid, os.WNOHANG)
         except ChildProcessError:
             pass
+
+
+# ---------------------------------------------------------------------------------------- fate sharing
+#: how often the watchdog looks at its parent and at the processes it guards, in seconds
+WATCH_PERIOD_S = 0.5
+#: between the watchdog's SIGTERM to what is left and its SIGKILL, in seconds
+WATCH_GRACE_S = 3.0
+
+
+def watch(roots: set[int], max_s: float | None = None) -> subprocess.Popen | None:
+    """Start a watchdog that ends ``roots`` (processes this process started) and every process they
+    start, once this process has died (however: a SIGKILL included), or after ``max_s`` seconds.
+
+    The watchdog is a small process in its own session (a kill of this process's group does not
+    reach it); every :data:`WATCH_PERIOD_S` it records the processes under ``roots`` (pid and start
+    time: a pid the system reused is never signalled), and when its parent is gone it sends them
+    SIGTERM, then SIGKILL to those alive :data:`WATCH_GRACE_S` later, and exits. It also exits once
+    everything it guards has ended. None (and nothing started) when ``roots`` is empty or there is
+    no ``/proc`` (not Linux)."""
+    if not roots or not Path("/proc/self/stat").exists():
+        return None
+    code = "import sys; sys.path.insert(0, sys.argv[1]); import harness.backends as b; b._watchdog(sys.argv[2:])"
+    args = [str(os.getpid()), str(max_s if max_s is not None else -1), *map(str, sorted(roots))]
+    return subprocess.Popen(
+        [sys.executable, "-c", code, str(Path(__file__).resolve().parents[1]), *args],
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+
+
+def _start_time(pid: int) -> int | None:
+    """A process's start time in clock ticks since boot (``/proc/PID/stat`` field 22), None if gone."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    fields = stat.rsplit(")", 1)[1].split()  # the command name, in parentheses, may hold spaces
+    return None if fields[0] == "Z" else int(fields[19])
+
+
+def _tree(known: dict[int, int]) -> dict[int, int]:
+    """``known`` ({pid: start time}) less the processes that ended, plus their children, recursively."""
+    alive = {pid: t for pid, t in known.items() if _start_time(pid) == t}
+    todo = list(alive)
+    while todo:
+        pid = todo.pop()
+        for task in Path(f"/proc/{pid}/task").glob("*"):
+            try:
+                kids = [int(k) for k in (task / "children").read_text().split()]
+            except OSError:
+                continue
+            for kid in kids:
+                if kid not in alive and (t := _start_time(kid)) is not None:
+                    alive[kid] = t
+                    todo.append(kid)
+    return alive
+
+
+def _signal(known: dict[int, int], sig: int) -> None:
+    for pid, t in known.items():
+        if _start_time(pid) == t:
+            try:
+                os.kill(pid, sig)
+            except (ProcessLookupError, PermissionError):
+                pass
+
+
+def _watchdog(argv: list[str]) -> None:
+    """The watchdog's body (see :func:`watch`): ``argv`` is the parent's pid, ``max_s`` (< 0: none), the roots."""
+    parent, max_s, roots = int(argv[0]), float(argv[1]), [int(a) for a in argv[2:]]
+    deadline = time.monotonic() + max_s if max_s >= 0 else float("inf")
+    stopped: list[int] = []
+    signal.signal(signal.SIGUSR1, lambda sig, frame: stopped.append(sig))  # the parent's "stop them now"
+    known = _tree({pid: t for pid in roots if (t := _start_time(pid)) is not None})
+    while known and os.getppid() == parent and time.monotonic() < deadline and not stopped:
+        time.sleep(WATCH_PERIOD_S)
+        known = _tree(known)
+    # the parent is gone (this process was handed to init or a subreaper), the time is up, or told to
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        known = _tree(known)
+        _signal(known, sig)
+        end = time.monotonic() + WATCH_GRACE_S
+        while (known := _tree(known)) and time.monotonic() < end:
+            time.sleep(0.1)
+
+
+def _die_with_parent(parent: int, sig: int) -> Callable[[], None]:
+    """A ``preexec_fn``: the child gets ``sig`` when ``parent`` (the thread that started it) dies."""
+
+    def preexec() -> None:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.prctl(1, sig, 0, 0, 0) != 0:  # PR_SET_PDEATHSIG
+            raise OSError(ctypes.get_errno(), "prctl(PR_SET_PDEATHSIG) failed")
+        if os.getppid() != parent:  # the parent died before the line above: nobody will signal
+            os._exit(1)
+
+    return preexec
+
+
+def start_head(
+    port: int,
+    num_cpus: int,
+    temp_dir: str | os.PathLike,
+    max_s: float | None = None,
+    start_timeout_s: float = 240.0,
+) -> subprocess.Popen:
+    """``ray start --head --block`` on 127.0.0.1 (``port``, ``num_cpus``, no dashboard, no usage
+    statistics, its files under ``temp_dir``) that dies with this process: the ``ray start`` process
+    gets SIGTERM from the kernel when this process dies (it then stops its Ray processes) and a
+    :func:`watch` watchdog ends whatever is left; ``max_s`` bounds the head's life. Returns once the
+    head is up (its log says it blocks), or raises RuntimeError with the log's end (its processes
+    stopped). Stop it with :func:`stop_head`. For tests and benchmarks: a user's cluster is started
+    by hand (README) and lives as long as they want."""
+    cmd = [
+        str(Path(sys.executable).with_name("ray")),
+        "start",
+        "--head",
+        f"--port={port}",
+        f"--num-cpus={num_cpus}",
+        "--node-ip-address=127.0.0.1",
+        "--include-dashboard=false",
+        "--disable-usage-stats",
+        f"--temp-dir={temp_dir}",
+        "--block",
+    ]
+    env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"} | ray_env()
+    log = Path(temp_dir) / "ray_start.log"
+    log.parent.mkdir(parents=True, exist_ok=True)
+    with open(log, "w") as f:
+        proc = subprocess.Popen(
+            cmd,
+            env=env,
+            stdin=subprocess.DEVNULL,
+            stdout=f,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,  # Ctrl-C in the terminal is the parent's to handle
+            preexec_fn=_die_with_parent(os.getpid(), signal.SIGTERM),
+        )
+    proc.watchdog = watch({proc.pid}, max_s)  # type: ignore[attr-defined]
+    deadline = time.monotonic() + start_timeout_s
+    while "block forever" not in log.read_text():
+        if proc.poll() is not None or time.monotonic() > deadline:
+            stop_head(proc)
+            raise RuntimeError(f"ray start failed:\n{log.read_text()[-3000:]}")
+        time.sleep(0.5)
+    return proc
+
+
+def stop_head(proc: subprocess.Popen, grace_s: float = 60.0) -> None:
+    """Stop a head from :func:`start_head`: SIGTERM (``ray start --block`` then stops what it
+    started), after ``grace_s`` SIGKILL to its process group, and the watchdog's sweep of the rest."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(grace_s)
+        except subprocess.TimeoutExpired:
+            pass
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
+    proc.wait(10)
+    dog = getattr(proc, "watchdog", None)
+    if dog is not None:  # its parent lives on: tell it its time is up (it then ends what is left)
+        dog.send_signal(signal.SIGUSR1)
+        try:
+            dog.wait(WATCH_GRACE_S * 2 + 10)
+        except subprocess.TimeoutExpired:
+            dog.kill()
+            dog.wait(10)
 
 
 class RayBackend:

@@ -1,10 +1,12 @@
 """The Ray backend: the same records as the local backend, resume after a killed driver, a head
 started with ``ray start``, worker deaths as error records, training runs as Ray tasks.
 
-Every Ray process here is on 127.0.0.1 with 2 CPUs, and is stopped at the end even on failure: one
-head (``ray start --head --block``, module scope, its process group ended by id) serves the default
-tests; evaluate.py's own local instance (no ``--address``) and Ray Tune are tested in the slow run.
-Slow parts are kept small (a few episodes).
+Every Ray process here is on 127.0.0.1 with 2 CPUs, and is stopped at the end even on failure, and
+with the test process if that is killed: one head (``ray start --head --block`` through
+:func:`harness.backends.start_head`, module scope) serves the default tests; evaluate.py's own
+local instance (no ``--address``), Ray Tune, and the SIGKILL of a process that started a local
+instance or a head are tested in the slow run (each a Ray start of its own). Slow parts are kept
+small (a few episodes).
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -65,51 +68,15 @@ def _trace_outcome(path: Path) -> list[dict]:
     return [{k: v for k, v in row.items() if not k.endswith("_ms")} for row in json.loads(path.read_text())]
 
 
-def _stop_group(proc: subprocess.Popen, grace_s: float = 60.0) -> None:
-    """Stop a process started in its own session: SIGTERM to it (``ray start --block`` then stops
-    what it started), and after ``grace_s`` SIGKILL to its whole process group."""
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(grace_s)
-        except subprocess.TimeoutExpired:
-            pass
-    try:
-        os.killpg(proc.pid, signal.SIGKILL)
-    except ProcessLookupError:
-        pass
-    proc.wait(10)
-
-
-def _start_head(port: int, tmp: str) -> tuple[subprocess.Popen, Path]:
-    cmd = [
-        str(Path(PY).with_name("ray")),
-        "start",
-        "--head",
-        f"--port={port}",
-        "--num-cpus=2",
-        "--node-ip-address=127.0.0.1",
-        "--include-dashboard=false",
-        "--disable-usage-stats",
-        f"--temp-dir={tmp}",
-        "--block",
-    ]
-    log = Path(tmp) / "ray_start.log"
-    with open(log, "w") as f:
-        proc = subprocess.Popen(cmd, env=_env(), stdout=f, stderr=subprocess.STDOUT, start_new_session=True)
-    deadline = time.monotonic() + 240
-    while "block forever" not in log.read_text():
-        if proc.poll() is not None or time.monotonic() > deadline:
-            _stop_group(proc)
-            raise RuntimeError(f"ray start failed:\n{log.read_text()[-3000:]}")
-        time.sleep(0.5)
-    return proc, log
+#: the longest a test's head may live (the watchdog of :func:`backends.start_head` then ends it)
+HEAD_MAX_S = 3600.0
 
 
 @pytest.fixture(scope="module")
 def head():
     """``ray start --head --port 6390 --num-cpus 2 --node-ip-address 127.0.0.1`` (another port if
-    6390 is taken), blocking in its own session; stopped at the end of the module. On a
+    6390 is taken), blocking in its own session; stopped at the end of the module, and with this
+    process if it is killed (:func:`backends.start_head`), after an hour at most. On a
     busy machine Ray's raylet can miss its hard-coded 30 s registration deadline: three tries, then
     the tests that need the head are skipped with that reason (any other start failure fails)."""
     port = _free_port(6390)
@@ -118,7 +85,7 @@ def head():
     try:
         for attempt in range(3):
             try:
-                proc, _ = _start_head(port, tmp)
+                proc = backends.start_head(port, 2, tmp, max_s=HEAD_MAX_S)  # dies with this process
                 break
             except RuntimeError as e:
                 if attempt == 2:
@@ -128,7 +95,7 @@ def head():
         yield f"127.0.0.1:{port}"
     finally:
         if proc is not None:
-            _stop_group(proc)
+            backends.stop_head(proc)
         shutil.rmtree(tmp, ignore_errors=True)
 
 
@@ -394,3 +361,107 @@ def test_a_bad_search_space_is_refused_by_name(tmp_path, entry, match):
     f.write_text(f"default:\n  {entry}\n")
     with pytest.raises(ValueError, match=match):
         load_search_space("ppo", "mix", f)
+
+
+# ---------------------------------------------------------------------------------------- dies with its parent
+_CHILD = """
+import json, os, sys, time
+sys.path.insert(0, {root!r})
+from harness import backends
+{start}
+tree = backends._tree({{p: backends._start_time(p) for p in backends._children()}})
+print(json.dumps({{"tree": tree, "session": session}}), flush=True)
+parent = {parent}
+while os.getppid() == parent:  # until killed; on its own if the test process dies first
+    time.sleep(0.5)
+"""
+
+_LOCAL = """ray = backends.init_ray(workers=2)
+ray.get([ray.remote(lambda: os.getpid()).remote() for _ in range(2)])  # Ray's worker processes exist
+session = ray._private.worker._global_node.get_session_dir_path()"""
+
+_HEAD = """head = backends.start_head({port}, 2, {tmp!r})
+session = {tmp!r}"""
+
+_FAKE = """import subprocess
+p = subprocess.Popen(["sh", "-c", "sleep 300 & sleep 300 & wait"], stdout=subprocess.DEVNULL)  # sh, 2 sleeps
+time.sleep(1)
+backends._WATCHDOGS.append(backends.watch({p.pid}))
+time.sleep(1)  # the watchdog has recorded the tree
+session = None"""
+
+
+def _cmdlines_with(text: str) -> list[str]:
+    out = []
+    for d in Path("/proc").glob("[0-9]*"):
+        try:
+            cmd = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+        except OSError:
+            continue
+        if text in cmd:
+            out.append(f"{d.name}: {cmd[:200]}")
+    return out
+
+
+def _kill_and_wait(start: str, within_s: float) -> tuple[dict[int, int], float]:
+    """Run a child that starts processes (``start``) and prints them; SIGKILL it once they are up;
+    wait until every process it had started (pid and start time) has ended and no process names
+    its Ray session folder; returns them and how long they took to end after the kill."""
+    child = subprocess.Popen(
+        [PY, "-c", _CHILD.format(root=str(ROOT), start=start, parent=os.getpid())],
+        cwd=ROOT,
+        env=_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    timer = threading.Timer(300, child.kill)  # a start that hangs fails the test, it does not hang it
+    timer.start()
+    try:
+        line = child.stdout.readline()  # the child has started what it starts, or has failed
+        assert line, child.stderr.read()[-3000:]
+        info = json.loads(line)
+    finally:
+        timer.cancel()
+        child.kill()  # SIGKILL: no atexit, no finally, no Ray shutdown hook in the child
+        child.wait(30)
+        killed = time.monotonic()
+    tree = {int(pid): t for pid, t in info["tree"].items()}
+    assert tree, "the child started nothing: nothing was tested"
+    while True:
+        left = {pid: t for pid, t in tree.items() if backends._start_time(pid) == t}
+        named = _cmdlines_with(info["session"]) if info["session"] else []
+        if not left and not named:
+            return tree, time.monotonic() - killed
+        if time.monotonic() - killed > within_s:
+            backends._signal(left, signal.SIGKILL)  # leave nothing behind, then fail
+            pytest.fail(f"{len(left)} of {len(tree)} processes alive {within_s:.0f} s after the kill: {left}; {named}")
+        time.sleep(0.5)
+
+
+def test_the_watchdog_ends_what_a_killed_process_started():
+    """No Ray: a process starts a small tree of processes under a watchdog and is SIGKILLed."""
+    tree, took = _kill_and_wait(_FAKE, within_s=30)
+    assert len(tree) >= 4  # sh, two sleeps, the watchdog
+    assert took < 10
+
+
+@pytest.mark.slow  # a Ray start of its own
+def test_a_killed_driver_takes_its_local_ray_instance_with_it():
+    """What ``evaluate.py --backend ray`` (no --address) starts: ``ray.init`` in the driver, its GCS,
+    raylet, agents and workers; the driver is SIGKILLed; every one of them ends within 30 s (the
+    watchdog's work: Ray's own checks leave its agents running for 50 to 80 s on this machine)."""
+    tree, _ = _kill_and_wait(_LOCAL, within_s=30)
+    assert len(tree) >= 8, tree  # gcs_server, raylet, monitors, two agents, two workers, the watchdog
+
+
+@pytest.mark.slow  # a Ray start of its own
+def test_a_killed_parent_takes_its_ray_start_head_with_it():
+    """What the tests' head fixture starts: ``ray start --head --block``; its parent is SIGKILLed."""
+    tmp = tempfile.mkdtemp(prefix="gsk")  # short: Ray's unix sockets live under it
+    try:
+        tree, _ = _kill_and_wait(_HEAD.format(port=_free_port(6391), tmp=tmp), within_s=30)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    assert len(tree) >= 6, tree  # ray start, gcs_server, raylet, agents, the watchdog
