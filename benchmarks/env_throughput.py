@@ -11,6 +11,7 @@ the code costs and the wall clock what it got. Also 200,000 steps with 2,000 res
 when the garbage collector is left alone (resets leave no reference cycles, issue 15).
 
     .venv/bin/python benchmarks/env_throughput.py [--steps 100000] [--resets 1000] [--vec-steps 2000]
+    .venv/bin/python benchmarks/env_throughput.py --soak-only [--soak-steps 200000] [--soak-resets 2000]
 """
 
 from __future__ import annotations
@@ -78,9 +79,10 @@ def vector_rate(venv, n_envs: int, steps: int) -> tuple[float, float]:
     return steps * n_envs / (time.perf_counter() - t0), steps * n_envs / (time.process_time() - c0)
 
 
-def soak(steps: int, resets: int) -> tuple[float, float, int]:
+def soak(steps: int, resets: int, samples: list[tuple[int, float]] | None = None) -> tuple[float, float, int]:
     """RSS before and after ``steps`` steps with ``resets`` resets spread over them, leaving the garbage
-    collector alone (issue 15), and how many objects its automatic passes found in reference cycles."""
+    collector alone (issue 15), and how many objects its automatic passes found in reference cycles.
+    ``samples``, if given, receives (step, RSS in MB) at ten points of the run (is it flat, or rising?)."""
     env = make_env()
     rng = np.random.default_rng(1)
     actions = rng.uniform(-1, 1, (4096, 2)).astype(np.float32)
@@ -99,10 +101,13 @@ def soak(steps: int, resets: int) -> tuple[float, float, int]:
     gc.callbacks.append(count)
     try:
         before = rss_mb()
+        sample_every = max(1, steps // 10)
         for i in range(steps):
             if i % every == 0:
                 env.reset(seed=i)
             env.step(actions[i % 4096])
+            if samples is not None and (i + 1) % sample_every == 0:
+                samples.append((i + 1, rss_mb()))
         after = rss_mb()
     finally:
         gc.callbacks.remove(count)
@@ -117,7 +122,11 @@ def main() -> None:
     ap.add_argument("--num-envs", type=int, default=16, help="envs of the vector envs")
     ap.add_argument("--soak-steps", type=int, default=200_000, help="steps of the run without forcing the GC")
     ap.add_argument("--soak-resets", type=int, default=2000, help="resets spread over that run")
+    ap.add_argument("--soak-only", action="store_true", help="only the run without forcing the GC (issue 15)")
     args = ap.parse_args()
+    if args.soak_only:
+        main_soak(args.soak_steps, args.soak_resets)
+        return
 
     import gymnasium  # noqa: F401  (import cost outside the measurement)
     import pymunk  # noqa: F401
@@ -206,6 +215,21 @@ def main() -> None:
           f"{counts['coasted']} of {sum(counts.values())} sub-env steps without pymunk)")
     print(f"native / Sync        : {ratio:10.2f}x   (target >= 4: {'PASS' if ratio >= 4 else 'FAIL'}; CPU time {ratio_cpu:.2f}x)")
     print(f"load average after   : {os.getloadavg()[0]:10.2f}")
+
+
+def main_soak(steps: int, resets: int) -> None:
+    """``--soak-only``: the soak alone, with its RSS along the way, its time and the load."""
+    load0, t0, c0 = os.getloadavg()[0], time.perf_counter(), time.process_time()
+    samples: list[tuple[int, float]] = []
+    s0, s1, cyc = soak(steps, resets, samples)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    print(f"load average         : {load0:10.2f} -> {os.getloadavg()[0]:.2f}   ({os.cpu_count()} cores)")
+    print(f"soak                 : {steps} steps, {resets} resets, GC left alone, {wall:.1f} s (CPU time {cpu:.1f} s)")
+    print(
+        f"RSS                  : {s0:7.1f} -> {s1:7.1f} MB  (growth {s1 - s0:+.1f} MB; "
+        f"objects the automatic GC found in cycles: {cyc})"
+    )
+    print("RSS along the run    : " + ", ".join(f"{k:,} {mb:.1f}" for k, mb in samples) + " MB (step, RSS)")
 
 
 if __name__ == "__main__":
