@@ -512,7 +512,17 @@ def drivability(
     if infeasible_corners and sharp:
         problems.append(f"the smoother found no room for the turning radius and the footprint at "
                         f"{infeasible_corners} corner(s)")
-    hits = _runs(along < -1e-6)
+    touching = along < -1e-6
+    if grid.named_obstacles and touching.any():
+        # (ours) the circles on the clearance map are a conservative screen (each circle bulges
+        # past the body's sides, the map is bilinear on 0.1 m cells: a body clear by 1 cm reads
+        # a few cm "into" a bed); where the grid has its named geometry, the body's rectangle
+        # at each flagged sample decides, as at the start and the goal
+        for i in np.flatnonzero(touching):
+            if not body_overlaps(grid, p.xy[i], float(p.heading_rad[i]), vehicle, config.footprint_circles):
+                touching[i] = False
+                along[i] = max(0.0, along[i])
+    hits = _runs(touching)
     for j, (i0, i1) in enumerate(hits):
         if j == max_listed:
             problems.append(f"... and {len(hits) - max_listed} more stretch(es) where the footprint meets an obstacle")

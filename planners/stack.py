@@ -77,6 +77,8 @@ class StackConfig:
     #: map, none with an object, no object near) for longer than this, the stack replans globally
     #: from its pose; after max_replans such replans, or when a replan fails, it gives up with a
     #: "stuck: ..." failure the record keeps
+    #: (ours) a coverage plan must end this close to the task's goal, else the task's route is driven
+    goal_tolerance_m: float = 0.5
     stuck_replan_s: float = 2.0
     max_replans: int = 2
     stuck_object_clearance_m: float = 2.5  # no object closer than this to the cart counts as "none near"
@@ -86,7 +88,7 @@ class StackConfig:
         check_fields(
             self,
             positive=("grid_resolution_m", "reference_spacing_m", "control_period_s", "speed_gain_per_s",
-                      "route_deviation_m"),
+                      "route_deviation_m", "goal_tolerance_m"),
             ranges={"planned_curvature_fraction": (1e-6, 1.0)},
         )
 
@@ -158,11 +160,20 @@ class PaperStack:
         if info.get("task") == "coverage":
             aisles = info["layout"].aisle_centrelines()
             route = coverage_route(self.grid, start.xy, aisles, vehicle=self.vehicle)
-            # (ours) no recovery replan on a coverage task: a replan "from the pose to the goal" would
-            # skip the serpentine's aisles (and drove into wall 3 at the first U-turn); the lattice waits
+            # (ours) no recovery replan on the stack's own coverage plan: a replan "from the pose to the
+            # goal" would skip the serpentine's aisles (and drove into wall 3 at the first U-turn);
+            # blocked by the map, it gives up with a "stuck: ..." reason instead
             self._via = None
             self.global_path = route.path
             self.global_report = {"source": "planned", **self.drivability(self.global_path)}
+            end = self.global_path.xy[-1]
+            miss = float(np.hypot(*(end - goal)))
+            if miss > cfg.goal_tolerance_m:
+                # (ours) the serpentine ends where its last aisle does; a task that ends elsewhere
+                # is driven on its own route (below), never by creeping from one end to the other
+                self.global_report = {**self.global_report, "drivable": False, "problems": [
+                    *self.global_report["problems"], f"the coverage plan ends at ({end[0]:.2f}, {end[1]:.2f}), "
+                    f"{miss:.2f} m from the task's goal ({goal[0]:.2f}, {goal[1]:.2f})"]}
         else:
             via = np.asarray(info.get("route_waypoints", info["route_xy"][[0, -1]]), dtype=float)[1:]
             self._via = via
@@ -180,9 +191,10 @@ class PaperStack:
             planned = self.global_report
             k_ok = cfg.planned_curvature_fraction * self.vehicle.max_curvature_per_m
             route_xy = np.asarray(info["route_xy"], dtype=float)
-            stray = (_max_distance_to(self.global_path, route_xy)
-                     if cfg.route_deviation_m is not None and planned["drivable"] else 0.0)
-            too_far = cfg.route_deviation_m is not None and stray > cfg.route_deviation_m
+            # (a coverage task is judged on its aisles, not on a corridor: its own order may differ)
+            keep_near = cfg.route_deviation_m is not None and info.get("task") != "coverage"
+            stray = _max_distance_to(self.global_path, route_xy) if keep_near and planned["drivable"] else 0.0
+            too_far = keep_near and stray > cfg.route_deviation_m
             if not (planned["drivable"] and planned["peak_curvature_per_m"] <= k_ok) or too_far:
                 alt = Path.from_xy(route_xy)
                 alt_report = self.drivability(alt)
@@ -195,6 +207,10 @@ class PaperStack:
                            f"{cfg.route_deviation_m:.2f} m")
                     self.global_report = {"source": f"task route ({why})", "planned": planned, **alt_report}
                     self.global_path = alt
+                    if self._via is None and info.get("route_waypoints") is not None:
+                        # a coverage task on its own route: a recovery replan goes through the
+                        # route's corners still ahead, so through every aisle still to cover
+                        self._via = np.asarray(info["route_waypoints"], dtype=float)[1:]
                 elif not planned["drivable"]:
                     self.global_report = {**planned, "task_route": alt_report}
         if cfg.check_drivable and not self.global_report["drivable"]:
@@ -267,7 +283,9 @@ class PaperStack:
         t1 = time.perf_counter()
         self.last_plan = local
         self._t = float(info.get("time_s", self._t + cfg.control_period_s))
-        if self._via is not None and self._blocked_by_geometry(state, local, objects):
+        # stuck: blocked by the map at a standstill (a cart still rolling on its last trajectory
+        # while the lattice finds no new one is not stuck: the next cycles usually free it)
+        if abs(state.speed_mps) < 0.05 and self._blocked_by_geometry(state, local, objects):
             if self._stuck_since is None:
                 self._stuck_since = self._t
             elif self._t - self._stuck_since > cfg.stuck_replan_s:
@@ -332,6 +350,10 @@ class PaperStack:
         since = self._stuck_since if self._stuck_since is not None else self._t
         why = (f"stuck: {local.infeasible_reason or 'no free candidate'} at ({state.x_m:.2f}, {state.y_m:.2f}) "
                f"since t = {since:.1f} s")
+        if self._via is None:
+            self.failure = (f"{why} (a coverage plan is not replanned: a replan from the pose to the goal would "
+                            "skip the aisles still ahead)")
+            return
         if self._replans >= cfg.max_replans:
             self.failure = f"{why} (after {self._replans} global replan(s))"
             return

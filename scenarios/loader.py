@@ -38,7 +38,7 @@ from greenspray_env.actors import ACTOR_KINDS, EVENT_ACTIONS, Actor, ActorEvent,
 from greenspray_env.cart import CartConfig
 from greenspray_env.env import EpisodeSource, EpisodeSpec
 from greenspray_env.geometry import rect_corners
-from greenspray_env.layout import Box, Layout, LayoutError, build_layout
+from greenspray_env.layout import TOLERANCE_M, Box, Layout, LayoutError, build_layout
 from greenspray_env.limits import LIMITS, Limits
 from greenspray_env.route import Route
 
@@ -752,6 +752,44 @@ def _check_cart_route(rd: _Reader, scene: _Scene, route: Route, cfg: CartConfig)
         rd.bad("route.waypoints", f"the route runs through {kind} '{b.name}' (corridor {half_w:.3f} m either side)")
 
 
+def route_bodies(route: Route, cfg: CartConfig) -> np.ndarray:
+    """The cart's rectangle at every sample of ``route`` (rear axle on it, heading along it), as an
+    array of shapely polygons."""
+    xy = route.xy
+    d = np.diff(xy, axis=0)
+    h = np.arctan2(d[:, 1], d[:, 0])
+    h = np.r_[h, h[-1]]
+    c, s_ = np.cos(h)[:, None], np.sin(h)[:, None]
+    rb, fr, hw = cfg.rear_overhang_m, cfg.front_from_rear_axle_m, 0.5 * cfg.width_m
+    la = np.array([-rb, fr, fr, -rb])
+    lc = np.array([-hw, -hw, hw, hw])
+    return shapely.polygons(np.stack([xy[:, :1] + c * la - s_ * lc, xy[:, 1:] + s_ * la + c * lc], axis=-1))
+
+
+def _check_cart_body_along(rd: _Reader, scene: _Scene, route: Route, cfg: CartConfig) -> None:
+    """The cart's body can follow the route: its rectangle at every sample (rear axle on the
+    route, heading along it) stays in the hall and off every obstacle. The corridor check above
+    misses the body's overhangs swinging out at a corner (a crate at an aisle mouth, a trolley
+    beside a U-turn)."""
+    xy = route.xy
+    bodies = route_bodies(route, cfg)
+    s_m = np.r_[0.0, np.cumsum(np.hypot(*np.diff(xy, axis=0).T))]
+    seen: dict[str, int] = {}
+    ip, io = scene.tree.query(bodies, predicate="intersects")
+    for i, j in sorted(zip(ip.tolist(), io.tolist(), strict=True)):
+        kind, b = scene.obstacles[j]
+        seen.setdefault(f"{kind} '{b.name}'", i)
+    e = TOLERANCE_M
+    hall = shapely.box(-e, -e, scene.layout.hall_length_m + e, scene.layout.hall_width_m + e)
+    out = np.flatnonzero(~shapely.covers(hall, bodies))
+    if len(out):
+        seen.setdefault("the hall's wall", int(out[0]))
+    for what, i in sorted(seen.items(), key=lambda t: t[1]):
+        rd.bad("route.waypoints", f"the cart's body following the route meets {what} at ({xy[i, 0]:.2f}, "
+               f"{xy[i, 1]:.2f}), {s_m[i]:.1f} m along it (its overhangs swing out at a corner): route "
+               "the cart farther from it")
+
+
 def _check_cart_goal(rd: _Reader, scene: _Scene, route: Route, cfg: CartConfig) -> None:
     """The cart can stand at the route's end: its whole body there (rear axle on the last
     waypoint, heading along the last leg, the front bumper beyond it) in the hall and clear."""
@@ -970,6 +1008,7 @@ def _check_geometry(
     if route is not None:
         _check_cart_route(rd, scene, route, cfg)
         _check_cart_goal(rd, scene, route, cfg)
+        _check_cart_body_along(rd, scene, route, cfg)
         if cart is not None:
             _check_cart_on_route(rd, cart, route, lim)
     _check_start_overlaps(rd, cart, actors, cfg)

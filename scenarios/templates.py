@@ -362,6 +362,31 @@ def _route(data: dict, layout: Layout, choice: int) -> list[dict]:
     return out
 
 
+def _body_clearance(layout: Layout, route: Mapping[str, Any], headlands_only: bool = False) -> float:
+    """The least clearance (m) of the cart's body along a route table, to any obstacle or wall
+    (``headlands_only``: where the rear axle is outside every aisle); -inf where the table is not
+    a route."""
+    from greenspray_env.route import Route
+    from scenarios.loader import route_bodies
+
+    import shapely
+
+    try:
+        r = Route(np.asarray(route["waypoints"], float), corner_radius_m=float(route.get("corner_radius_m", 0.0)))
+    except (KeyError, TypeError, ValueError):
+        return -math.inf
+    bodies = route_bodies(r, _CART)
+    if headlands_only:
+        keep = [not any(a.contains(x, y) for a in layout.aisles) for x, y in r.xy]
+        bodies = bodies[np.asarray(keep, dtype=bool)] if any(keep) else bodies
+    xy = shapely.get_coordinates(bodies)
+    wall = min(xy[:, 0].min(), xy[:, 1].min(), layout.hall_length_m - xy[:, 0].max(),
+               layout.hall_width_m - xy[:, 1].max())
+    tree = shapely.STRtree([b.polygon() for _, b in layout.obstacles()])
+    _, dist = tree.query_nearest(bodies, return_distance=True, all_matches=False)
+    return float(min(wall, dist.min() if len(dist) else math.inf))
+
+
 def _aisle_end_open(layout: Layout, a: Aisle, pt: np.ndarray) -> bool:
     for which in ("start", "end"):
         m, _, is_open = _aisle_end(layout, a, which)
@@ -403,7 +428,9 @@ def _coverage(data: dict, layout: Layout, choice: int) -> list[dict]:
                 clean.append(p)
         d["route"]["waypoints"] = [_pt(p) for p in clean]
         out.append(d)
-    return out
+    # the roomiest turns first: the loader only asks the body to fit, the stack's lattice keeps a
+    # margin (in the aisles the room is the aisle's, the same for every candidate)
+    return sorted(out, key=lambda d: -_body_clearance(layout, d["route"], headlands_only=True))
 
 
 _STAGERS = {

@@ -49,3 +49,50 @@ def test_a_long_route_gets_the_time_it_needs():
     assert sc.episode_length_s >= 1.5 * length / sc.cruise_speed_mps
     rec, _ = run_episode(Job("stack", "route@test:9", 0))
     assert rec["passed"], rec["reasons"]
+
+
+def test_a_coverage_route_whose_overhang_swings_into_a_crate_is_refused_by_the_loader():
+    """Coverage on test layout 3: the route's corridor (half the cart's width round its line) is
+    clear, but the front overhang swings into the crate at an aisle mouth at a headland corner."""
+    from greenspray_env.procedural import generate_layout
+    from scenarios.loader import ScenarioError, parse
+    from scenarios.procedural import split_seed
+    from scenarios.templates import bundled_data, candidates
+
+    lay = generate_layout(split_seed("test", 3))
+    d = candidates(bundled_data("coverage"), lay)[0]
+    with pytest.raises(ScenarioError) as e:
+        parse(d, source="coverage on test layout 3", layout=lay)
+    assert any("the cart's body following the route meets clutter 'crate_mouth9_near'" in p and
+               "through" not in p for p in e.value.problems), e.value.problems
+
+
+def test_the_drivability_check_confirms_a_circle_contact_on_the_body_itself():
+    """coverage@test:11's own route: the footprint circles on the 0.1 m clearance map read the body
+    0.02 m "into" bed 8 where its rectangle is clear (the loader checks the rectangle); where the
+    grid has its named geometry the rectangle decides, so the stack drives the route."""
+    import dataclasses
+
+    from planners.global_planner import drivability
+    from planners.grid import OccupancyGrid
+    from planners.types import Path
+    from scenarios.procedural import load_placed
+
+    sc = load_placed("coverage@test:11")
+    grid = OccupancyGrid.from_layout(sc.layout, 0.1)
+    path = Path.from_xy(sc.route.xy)
+    cfg = PaperStack()._global_config().drivability  # the lattice's footprint circles
+    circles_only = drivability(dataclasses.replace(grid, named_obstacles=()), path, config=cfg)
+    assert not circles_only.drivable and any("comes 0.0" in p for p in circles_only.problems), circles_only.problems
+    exact = drivability(grid, path, config=cfg)
+    assert exact.drivable, exact.problems
+
+
+def test_a_coverage_task_blocked_at_a_turn_ends_with_a_typed_reason_not_at_the_time_limit():
+    """coverage@test:1: the lattice finds no free candidate by a partition's end in a headland turn;
+    the stack waited there for 350 s until the time limit. It now replans through the route's
+    corners still ahead, and when that is not drivable gives up with "stuck: ... since t = ..." ."""
+    rec, _ = run_episode(Job("stack", "coverage@test:1", 0))
+    assert not rec["passed"]
+    assert rec["policy_failure"].startswith("stuck: ") and " since t = " in rec["policy_failure"]
+    assert "stuck" in rec["failure_types"] and rec["duration_s"] < 100.0
