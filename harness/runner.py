@@ -420,16 +420,25 @@ def _end_line(rec_path: Path) -> None:
 
 def _resume_notice(out_dir: Path, tdir: Path, previous: list[dict], cut: int, done: set, n_jobs: int, n_todo: int,
                    say: Callable[[str], None]) -> None:
-    """Remove the traces a kill left without a record, and say what a resumed sweep found."""
-    stale = sorted(tdir.glob("*.tmp")) if tdir.is_dir() else []
-    for p in stale:
-        p.unlink()
+    """Finish the traces whose record a kill left written (it came between the record and the
+    trace's rename), remove those without one, and say what a resumed sweep found."""
+    named = {r["trace"] for r in previous if r.get("trace")}
+    stale, finished = [], 0
+    for p in sorted(tdir.glob("*.tmp")) if tdir.is_dir() else []:
+        final = p.with_name(p.name[: -len(".tmp")])
+        if str(final.relative_to(out_dir)) in named:
+            os.replace(p, final)
+            finished += 1
+        else:
+            p.unlink()
+            stale.append(p)
     if not (previous or cut or stale):
         return
     errs = len({(r["policy"], r["scenario"], r["seed"]) for r in previous if "error" in r} - done)
     extra = [f"{errs} errored episode(s) to redo"] if errs else []
     extra += [f"{cut} cut line(s) skipped"] if cut else []
     extra += [f"{len(stale)} unrecorded trace(s) removed"] if stale else []
+    extra += [f"{finished} recorded trace(s) put in place"] if finished else []
     say(
         f"resuming {out_dir / 'records.jsonl'}: {n_jobs - n_todo} of {n_jobs} episodes already recorded, "
         f"{n_todo} to run" + ("; " + ", ".join(extra) if extra else "")

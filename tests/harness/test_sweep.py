@@ -69,6 +69,24 @@ def test_killed_sweep_resumes_without_redoing_or_losing(tmp_path, sweep):
         (r["policy"], r["scenario"], r["seed"]) for r in records}
 
 
+def test_a_kill_between_a_record_and_its_trace_keeps_the_trace(tmp_path, capsys):
+    """A record is written before its trace's ``.tmp`` is renamed: a kill between the two left a
+    recorded episode whose trace the resume deleted (issue 18's cluster-kill test, 9 traces of 10)."""
+    run_sweep(["stack"], ["oncoming"], "0:2", tmp_path, workers=1, progress=False, trace="all")
+    rec = load_records(tmp_path)
+    final = tmp_path / rec[0]["trace"]
+    final.rename(final.with_name(final.name + ".tmp"))  # as if killed before the rename
+    (tmp_path / "traces" / "orphan.json.tmp").write_text("[]")  # a trace whose record never came
+    seen = []
+    run_sweep(["stack"], ["oncoming"], "0:2", tmp_path, workers=1, progress=False, trace="all",
+              on_record=seen.append, notice=print)
+    assert seen == []  # nothing redone
+    assert final.exists() and json.loads(final.read_text())
+    assert not list((tmp_path / "traces").glob("*.tmp"))
+    out = capsys.readouterr().out
+    assert "1 recorded trace(s) put in place" in out and "1 unrecorded trace(s) removed" in out
+
+
 def test_same_seed_same_record():
     a, ta = run_episode(Job("stack", "oncoming", 3))
     b, tb = run_episode(Job("stack", "oncoming", 3))
