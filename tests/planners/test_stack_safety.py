@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import math
 
+import pytest
+
 from harness.runner import Job, run_episode
 
 
@@ -111,3 +113,70 @@ def test_standing_person_in_a_1_6_m_aisle_is_waited_for_not_squeezed_past(tmp_pa
     assert min(r["long_gap_person_m"] for r in trace if r["long_gap_person_m"] is not None) >= 1.2
     assert all(r["gap_person_m"] is None or r["gap_person_m"] > 0.9 for r in trace)
     assert not math.isnan(rec["time_to_goal_s"])
+
+
+def _aisle_person_aside(path, aisle_width_m: float, off_m: float) -> float:
+    """A worker stands ``off_m`` off the centre line of aisle 1 (3 beds), 6 m ahead of the cart,
+    for the whole episode."""
+    y = 1.5 * aisle_width_m + 1.0
+    _aisle_person(path, aisle_width_m, leave_at_s=39.0)
+    path.write_text(path.read_text().replace(f"route = [[12.0, {y}], [31.0, {y}]]",
+                                             f"route = [[12.0, {y + off_m}], [12.5, {y + off_m}]]"))
+    return y
+
+
+@pytest.mark.xfail(strict=True, reason="issue 14, open: the stack passes the person with a 0.31 m footprint gap; "
+                   "keeping 0.5 m to every person (branch w2/overtake-s4) also slows it for people standing beside "
+                   "its line")
+def test_standing_person_beside_the_line_of_a_2_6_m_aisle_is_overtaken_with_half_a_metre(tmp_path):
+    """Where the free width allows the cart plus 0.5 m each side of the person, the stack passes
+    them (StackConfig.overtake_people, ours) instead of waiting, keeping >= 0.5 m of footprint gap."""
+    f = tmp_path / "aside.toml"
+    _aisle_person_aside(f, 2.6, 0.9)
+    rec, trace = run_episode(Job("stack", str(f), 0))
+    assert rec["success"] and not rec["collision"], rec["reasons"]
+    assert rec["time_to_goal_s"] < 30.0  # it did not wait for the person (who never leaves)
+    beside = [r for r in trace if 10.5 < r["x_m"] < 13.5]
+    assert beside and min(r["gap_person_m"] for r in beside if r["gap_person_m"] is not None) >= 0.5
+
+
+@pytest.mark.xfail(strict=True, reason="issue 14, open: the AGV closes at 1.6 m/s and enters the lattice's 3 s "
+                   "prediction only 4.8 m away, too near to swerve at the 1/8 m^-1 curvature bound; the cart stops "
+                   "in its path and is hit standing (a longer horizon for head-on objects alone did not fix it)")
+def test_an_oncoming_agv_that_does_not_turn_away_in_a_4_m_headland_is_evaded_with_half_a_metre(tmp_path):
+    """An AGV drives south along the cart's line in the 4 m west headland and never turns into an
+    aisle: the lattice's check over time (the candidate's pose at t against the AGV's predicted pose
+    at t) finds the sideways candidates free, and the cart passes with >= 0.5 m of footprint gap."""
+    f = tmp_path / "head-on.toml"
+    f.write_text('''name = "head-on"
+title = "AGV head-on in a headland"
+paper_section = "ours"
+description = "an AGV drives straight at the cart along the west headland and does not turn away"
+criteria = "route"
+episode_length_s = 30.0
+
+[cart]
+start_x_m = 2.2
+start_y_m = 1.605
+start_heading_deg = 90.0
+start_speed_kmh = 4.0
+cruise_speed_kmh = 4.0
+
+[route]
+waypoints = [[2.2, 1.0], [2.2, 13.0]]
+corner_radius_m = 0.0
+
+[[actors]]
+name = "agv"
+kind = "agv"
+length_m = 1.0
+width_m = 0.7
+accel_mps2 = 1.0
+route = [[2.2, 12.0], [2.2, 0.6]]
+speed_mps = 0.5
+start_time_s = 0.0
+''')
+    rec, trace = run_episode(Job("stack", str(f), 0))
+    assert not rec["collision"], rec["reasons"]
+    assert rec["success"], rec["reasons"]
+    assert rec["min_gap_agv_m"] >= 0.5, rec["min_gap_agv_m"]
