@@ -8,7 +8,9 @@ project's reading of the paper's map, the ``route`` scenario's house, depot to t
 aisle 4, 35.3 m of route against Table 2's 36.22 m; for Fig 10: the lane change at 4 km/h; for
 section 5: seed 0 of the bundled scenario), ours over a breadth of cases (the 12 layouts x 3 routes
 of ``benchmarks/global_planning.py``; the seven tracking cases of ``benchmarks/tracking.py``;
-seeds of each scenario), a verdict and the reason, measured.
+seeds of each scenario), for the section 5 and 6 rows and Table 3's also the procedural test
+split (the six actor templates on test layouts 0-9, seed 0; scenarios/procedural.py), a verdict
+and the reason, measured.
 
 Verdicts (computed here, never written by hand):
 
@@ -22,7 +24,8 @@ Verdicts (computed here, never written by hand):
 
 Run: ``PYTHONPATH=. .venv/bin/python benchmarks/reproduce.py`` (about 10 minutes on 2 cores);
 ``--quick`` runs a few cases of each part (for the tests; its figures are not the report's);
-``--out DIR`` writes ``DIR/REPRODUCTION.md`` and ``DIR/figures/repro/`` (default: ``docs``).
+``--out DIR`` writes ``DIR/REPRODUCTION.md`` and ``DIR/figures/repro/`` (default: ``docs``);
+``--commit REV`` names the commit for a run from ``git archive`` (no ``.git`` there).
 """
 
 from __future__ import annotations
@@ -661,11 +664,20 @@ def _episode(args: tuple[str, int]) -> tuple[str, int, dict, list]:
     return args[0], args[1], rec, trace
 
 
+PROC_LAYOUTS, PROC_LAYOUTS_QUICK = 10, 2  # test-split layout indices 0 .. n-1, seed 0
+
+
 def run_scenarios(quick: bool, log: Callable[[str], None], workers: int) -> dict[str, Any]:
+    """The bundled scenarios over seeds, and the six actor templates on the procedural test split
+    (``TEMPLATE@test:K``, seed 0; scenarios/procedural.py), one episode list for both."""
     seeds = [0] if quick else [0, 1, 2, 3, 4]
     jobs = [(s, k) for s in SIX for k in seeds]
     if not quick:
         jobs += [("route", k) for k in seeds] + [("coverage", 0)]
+    n_proc = PROC_LAYOUTS_QUICK if quick else PROC_LAYOUTS
+    has_proc = importlib.util.find_spec("scenarios.procedural") is not None
+    if has_proc:
+        jobs += [(f"{s}@test:{k}", 0) for s in SIX for k in range(n_proc)]
     out: dict[tuple[str, int], tuple[dict, list]] = {}
     t0 = time.perf_counter()
     if workers > 1:
@@ -677,10 +689,26 @@ def run_scenarios(quick: bool, log: Callable[[str], None], workers: int) -> dict
             s, k, rec, trace = _episode(j)
             out[(s, k)] = (rec, trace)
     log(f"  scenarios: {len(jobs)} episodes in {time.perf_counter() - t0:.0f} s")
+    eps = {key: v for key, v in out.items() if "@" not in key[0]}
+    # a layout index a template cannot be placed on gives way to the next placeable one, so two
+    # indices can name one layout: each layout counts once
+    proc: dict[str, list[tuple[dict, list]]] = {s: [] for s in SIX} if has_proc else {}
+    seen: set[tuple[str, int]] = set()
+    for (name, _k), (rec, trace) in sorted(out.items()):
+        if "@" in name:
+            template = name.split("@", 1)[0]
+            used = (template, int(rec.get("layout_index", name.rsplit(":", 1)[1])))
+            if used not in seen:
+                seen.add(used)
+                proc[template].append((rec, trace))
     from greenspray_env.cart import CartConfig
+    from greenspray_env.safety import SafetyConfig
+    from scenarios.record import CriteriaConfig
 
     cart = CartConfig()
-    return {"eps": out, "seeds": seeds, "brake_mps2": cart.service_brake_mps2, "accel_mps2": cart.max_accel_mps2}
+    return {"eps": eps, "seeds": seeds, "proc": proc, "proc_asked": n_proc,
+            "brake_mps2": cart.service_brake_mps2, "accel_mps2": cart.max_accel_mps2,
+            "safety": SafetyConfig(), "criteria": CriteriaConfig()}
 
 
 def _arr(trace: list[dict], key: str) -> np.ndarray:
@@ -741,233 +769,390 @@ def _rng(vals: Sequence[float | None], fmt: str = "{:.2f}") -> str:
     return fmt.format(lo) if abs(hi - lo) < 1e-9 else f"{fmt.format(lo)}-{fmt.format(hi)}"
 
 
+Ep = tuple[dict, list[dict]]
+Fmt = Callable[..., str]
+
+
+def _mmm(vals: Sequence[float | None], fmt: str = "{:.2f}") -> str:
+    """mean [min, max] of the values there are, and how many of them there are where some are missing."""
+    v = [x for x in vals if x is not None and math.isfinite(x)]
+    if not v:
+        return "none"
+    out = f"{fmt.format(statistics.fmean(v))} [{fmt.format(min(v))}, {fmt.format(max(v))}]"
+    return out if len(v) == len(vals) else f"{out} (on {len(v)} of {len(vals)})"
+
+
+@dataclass
+class Following:
+    """The co-directional episode as section 5.3 tells it (read from the trace, not from the stack's labels)."""
+
+    predicted_s: float | None  # first step with the object counted in the path (predicted to cross into it)
+    entry_s: float | None  # first step with the object in the path: footprint gap >= longitudinal gap - 1 cm
+    decel_s: float | None  # the deceleration's start: last step at the running maximum speed before the first drop
+    min_gap_m: float | None  # least longitudinal (following) gap, the record's min_follow_gap_m
+    cart_mps: float | None  # median speed while following
+    leader_mps: float | None  # median of cart speed + the gap's rate while following
+    matched: bool  # the cart held the leader's speed, or the cap where the leader is faster
+    resumed_s: float | None  # back at 95% cruise after following
+
+
+def following(rec: dict, trace: list[dict], cruise_mps: float, cap_mps: float, tol_mps: float) -> Following:
+    """Section 5.3's figures of one episode. The object is in the path once its footprint gap is no
+    smaller than its longitudinal gap (less 1 cm): before that the longitudinal gap is to where it is
+    predicted to cross into the path (greenspray_env/safety.py), not to where it is. Following: the
+    steps with the object in the path, the cart below 90% cruise and at least 1 s after the
+    deceleration began (the 4 -> 2 km/h transient over); the leader's speed there is the cart's plus
+    the gap's rate (median over those steps, so the leader's speeding away at the end weighs little)."""
+    t, v, g = _arr(trace, "time_s"), _arr(trace, "speed_mps"), _arr(trace, "long_gap_m")
+    foot = np.fmin(_arr(trace, "gap_person_m"), _arr(trace, "gap_agv_m"))
+    fin = np.isfinite(g)
+    inpath = fin & (foot >= g - 0.01)
+
+    def first(m: np.ndarray) -> float | None:
+        return float(t[np.argmax(m)]) if m.any() else None
+
+    run = np.maximum.accumulate(v)
+    drop = np.flatnonzero(v < run - tol_mps)
+    decel = None
+    if len(drop):
+        k = int(drop[0])
+        decel = float(t[np.flatnonzero(v[: k + 1] >= run[k] - 1e-12)[-1]])
+    phase = inpath & (v < 0.9 * cruise_mps) & (t >= (decel if decel is not None else math.inf) + 1.0)
+    cart = leader = resumed = None
+    matched = False
+    idx = np.flatnonzero(phase)
+    if len(idx) >= 10:
+        dt = float(np.median(np.diff(t)))
+        rate = np.gradient(np.where(fin, g, np.nan), dt)
+        cart = float(np.median(v[idx]))
+        leader = float(np.nanmedian(v[idx] + rate[idx]))
+        matched = abs(cart - min(leader, cap_mps)) <= 0.05
+        back = np.flatnonzero((t > t[idx[-1]]) & (v >= 0.95 * cruise_mps))
+        resumed = float(t[back[0]]) if len(back) else None
+    return Following(first(fin), first(inpath), decel, rec.get("min_follow_gap_m"), cart, leader, matched, resumed)
+
+
 def scenario_claims(sc: dict[str, Any]) -> list[Claim]:  # noqa: C901 - one row after another
     eps, seeds = sc["eps"], sc["seeds"]
-    cruise = 4.0 / 3.6
+    safety, crit = sc["safety"], sc["criteria"]
+    cruise, cap = 4.0 / 3.6, 2.0 / 3.6
     claims: list[Claim] = []
     seeds_txt = _seeds_txt(seeds)
 
-    def recs(s: str) -> list[dict]:
-        return [eps[(s, k)][0] for k in seeds if (s, k) in eps]
+    def bund(s: str) -> list[Ep]:
+        return [eps[(s, k)] for k in seeds if (s, k) in eps]
 
-    def traces(s: str) -> list[list[dict]]:
-        return [eps[(s, k)][1] for k in seeds if (s, k) in eps]
+    def proc(s: str) -> list[Ep]:
+        return sc["proc"].get(s, [])
 
-    def field_(s: str, key: str) -> list[float | None]:
-        return [r.get(key) for r in recs(s)]
+    def add(key: str, src: str, text: str, paper: str, s: str | None,
+            measure: Callable[[list[Ep], Fmt], tuple[str, list[tuple[str, bool]]]], reason: str, fig: str,
+            spec: tuple[str, ...], first: list[Ep] | None = None, first_txt: str = "",
+            what: str = "") -> None:
+        """One row: ``measure`` on seed 0 (ours), on the seeds (breadth, the verdict's) and on the
+        procedural test split, each judged by the same readings."""
+        b = bund(s) if s else [e for x in SIX for e in bund(x)]
+        p = proc(s) if s else [e for x in SIX for e in proc(x)]
+        ours, _ = measure(first if first is not None else b[:1], _rng)
+        breadth, readings = measure(b, _rng)
+        v, rd = judge(readings)
+        ptxt = "-"
+        if p:
+            ptxt_, pread = measure(p, _mmm)
+            pv, prd = judge(pread)
+            n = len({(r.get("template"), r.get("layout_index")) for r, _ in p})
+            where = f"{n} layouts" if s else f"{len(p)} episodes, six templates"
+            ptxt = f"{ptxt_} ({where})"
+            reason = reason.rstrip() + (f" On the procedural test split ({where}, seed 0) the same test gives: **{pv}**"
+                       + (f" (under the reading: {prd})" if prd else "") + ".")
+        claims.append(Claim(key, src, text, paper, ours + first_txt, f"{breadth} ({seeds_txt}{what})", v, reason,
+                            fig, rd, spec, ptxt))
 
     def onset_rows(s: str, t_paper: float, src: str, text: str, extra: str, band_t: float = 0.3) -> None:
-        g = field_(s, "decel_gap_m")
-        tt = field_(s, "decel_time_s")
-        r0 = recs(s)[0]
-        gap_ok = all(x is not None and abs(x - 2.0) <= 0.2 for x in g)
-        t_ok = all(x is not None and abs(x - t_paper) <= band_t for x in tt)
-        early_ok = all(x is not None and x >= 1.8 for x in g)
-        reasons = sorted({_onset_reason(tr, r["decel_time_s"]) for tr, r in zip(traces(s), recs(s), strict=True)})
-        v, rd = judge([(f"onset at 2.0 +/- 0.2 m and T = {t_paper} +/- {band_t} s", gap_ok and t_ok),
-                       ("onset at 2.0 +/- 0.2 m (the timing is the staging's, not the planner's)", gap_ok),
-                       ("onset at the 2.0 m mark or earlier (SPEC.md's criterion: 2.0 +/- 0.2 m or earlier)",
-                        early_ok)])
-        claims.append(Claim(
-            f"S5-{s}-onset", src, text, f"deceleration from 2 m, T = {t_paper} s",
-            f"from {r0['decel_gap_m']:.2f} m at T = {r0['decel_time_s']:.1f} s" if r0.get("decel_gap_m") is not None
-            else "no deceleration onset",
-            f"from {_rng(g)} m at T = {_rng(tt, '{:.1f}')} s ({seeds_txt})",
-            v, "Onset: scenarios/record.py's Episode.onset, the one the verdicts use (the last step at the "
-               "running maximum speed before the gap falls below Ds - 0.2 m). What bound the speed limit at the onset (planners/speed.py's reason), "
-               "and why the onset comes where it does: "
-               + "; ".join(f"'{r}': {ONSET_WHY.get(r, 'see planners/speed.py')}" for r in reasons) + ". " + extra,
-            "section5.png", rd, (SPEC_SCEN, SPEC_LOCAL)))
+        def measure(E: list[Ep], f: Fmt) -> tuple[str, list[tuple[str, bool]]]:
+            g = [r.get("decel_gap_m") for r, _ in E]
+            tt = [r.get("decel_time_s") for r, _ in E]
+            gap_ok = all(x is not None and abs(x - 2.0) <= 0.2 for x in g)
+            t_ok = all(x is not None and abs(x - t_paper) <= band_t for x in tt)
+            early_ok = all(x is not None and x >= 1.8 for x in g)
+            txt = "no deceleration onset" if all(x is None for x in g) else \
+                f"from {f(g)} m at T = {f(tt, '{:.1f}')} s"
+            return txt, [(f"onset at 2.0 +/- 0.2 m and T = {t_paper} +/- {band_t} s", gap_ok and t_ok),
+                         ("onset at 2.0 +/- 0.2 m (the timing is the staging's, not the planner's)", gap_ok),
+                         ("onset at the 2.0 m mark or earlier (SPEC.md's criterion: 2.0 +/- 0.2 m or earlier)",
+                          early_ok)]
+        reasons = sorted({_onset_reason(tr, r["decel_time_s"]) for r, tr in bund(s)})
+        add(f"S5-{s}-onset", src, text, f"deceleration from 2 m, T = {t_paper} s", s, measure,
+            "Onset: scenarios/record.py's Episode.onset, the one the verdicts use (the last step at the "
+            "running maximum speed before the gap falls below Ds - 0.2 m). What bound the speed limit at the onset "
+            "(planners/speed.py's reason), and why the onset comes where it does: "
+            + "; ".join(f"'{r}': {ONSET_WHY.get(r, 'see planners/speed.py')}" for r in reasons) + ". " + extra,
+            "section5.png", (SPEC_SCEN, SPEC_LOCAL))
 
-    if recs("lateral-crossing"):
+    if bund("lateral-crossing"):
         onset_rows("lateral-crossing", 1.0, "5.1, Fig 12", "lateral crossing: deceleration triggered at a "
                    "longitudinal gap of 2 m (T = 1 s)", "")
-        mins, resumes = [], []
-        for tr, r in zip(traces("lateral-crossing"), recs("lateral-crossing"), strict=True):
-            t = _arr(tr, "time_s")
-            v = _arr(tr, "speed_mps")
-            t_on = r.get("decel_time_s") or 0.0
-            sel = (t >= t_on) & (t <= t_on + 4.0)
-            mins.append(float(v[sel].min()) if sel.any() else None)
-            resumes.append(_resume_time(tr, t_on, cruise))
-        slows = all(x is not None and x > STANDSTILL for x in mins)
-        v_, rd = judge([("the cart slows without stopping and resumes cruise", slows and all(resumes))])
-        claims.append(Claim(
-            "S5-lateral-crossing-slow", "5.1, Fig 12", "lateral crossing: the cart slows (the gap's slope "
+
+        def slow(E: list[Ep], f: Fmt) -> tuple[str, list[tuple[str, bool]]]:
+            mins, resumes = [], []
+            for r, tr in E:
+                t, v = _arr(tr, "time_s"), _arr(tr, "speed_mps")
+                t_on = r.get("decel_time_s") or 0.0
+                sel = (t >= t_on) & (t <= t_on + 4.0)
+                mins.append(float(v[sel].min()) if sel.any() else None)
+                resumes.append(_resume_time(tr, t_on, cruise))
+            ok = all(x is not None and x > STANDSTILL for x in mins) and all(x is not None for x in resumes)
+            return (f"min speed {f(mins)} m/s; cruise again at T = {f(resumes, '{:.1f}')} s",
+                    [("the cart slows without stopping and resumes cruise", ok)])
+        add("S5-lateral-crossing-slow", "5.1, Fig 12", "lateral crossing: the cart slows (the gap's slope "
             "falls), the person crosses by T = 2.8 s, the cart resumes cruise at once",
-            "slows, crossed at 2.8 s, cruise resumed", f"min speed {mins[0]:.2f} m/s, cruise again at T = "
-            f"{resumes[0] if resumes[0] is not None else float('nan'):.1f} s",
-            f"min speed {_rng(mins)} m/s; cruise again at T = {_rng(resumes, '{:.1f}')} s ({seeds_txt})",
-            v_, "The stack's speed limit (Table 3's v_length) sees the person's predicted crossing point in the "
-                "cart's corridor and plans to stop 1.2 m short of it; the person is out of the corridor only "
-                "after the cart has come (nearly) to a standstill, where the paper's cart only slowed. The "
-                "paper's Fig 12 gives no minimum speed.",
-            "section5.png", rd, (SPEC_SCEN, SPEC_LOCAL)))
-    if recs("forward-braking"):
+            "slows, crossed at 2.8 s, cruise resumed", "lateral-crossing", slow,
+            "The stack's speed limit (Table 3's v_length) sees the person's predicted crossing point in the "
+            "cart's corridor and plans to stop 1.2 m short of it; the person is out of the corridor only "
+            "after the cart has come (nearly) to a standstill, where the paper's cart only slowed. The "
+            "paper's Fig 12 gives no minimum speed.", "section5.png", (SPEC_SCEN, SPEC_LOCAL))
+    if bund("forward-braking"):
         onset_rows("forward-braking", 2.0, "5.2, Fig 13", "forward braking: deceleration at the 2 m threshold "
                    "(T = 2 s), brakes to a full stop", "The stop of the object ahead is ours (SPEC.md).")
-        sm = field_("forward-braking", "stop_margin_m")
-        ok = all(x is not None and x >= 1.2 for x in sm)
-        v, rd = judge([("at standstill with a gap >= 1.2 m (section 6's margin)", ok)])
-        claims.append(Claim(
-            "S5-forward-braking-stop", "5.2, Fig 13", "forward braking: full stop keeping the safety margin",
-            "full stop, margin kept (>= 1.2 m, section 6)", f"stopped at {_rng(sm[:1])} m",
-            f"stopped at {_rng(sm)} m ({seeds_txt})", v,
+
+        def stop(E: list[Ep], f: Fmt) -> tuple[str, list[tuple[str, bool]]]:
+            sm = [r.get("stop_margin_m") for r, _ in E]
+            return (f"stopped at {f(sm)} m", [("at standstill with a gap >= 1.2 m (section 6's margin)",
+                                               all(x is not None and x >= safety.stop_margin_m for x in sm))])
+        add("S5-forward-braking-stop", "5.2, Fig 13", "forward braking: full stop keeping the safety margin",
+            "full stop, margin kept (>= 1.2 m, section 6)", "forward-braking", stop,
             "Service braking 1.0 m/s^2 (ours, SPEC.md: the paper gives none) stops from 4 km/h in 0.62 m; the "
-            "v_length limit aims at the 1.2 m margin plus a 0.1 m buffer.", "section5.png", rd, (SPEC_CART, SPEC_SCEN)))
-    if recs("codirectional"):
-        tt = field_("codirectional", "decel_time_s")
-        gaps = [min(x for x in (r.get("min_gap_person_m"), r.get("min_gap_agv_m")) if x is not None)
-                for r in recs("codirectional")]
-        t_ok = all(x is not None and abs(x - 1.0) <= 0.3 for x in tt)
-        early = all(x is not None and x <= 1.3 for x in tt)
-        g_ok = all(x >= 1.0 for x in gaps)
-        v, rd = judge([("onset at T = 1.0 +/- 0.3 s and footprint gap >= 1.0 m", t_ok and g_ok),
-                       ("onset at or before T = 1.3 s (the stack predicts the entry) and gap >= 1.0 m", early and g_ok)])
-        claims.append(Claim(
-            "S5-codirectional", "5.3, Fig 14", "co-directional: an object enters the path at T = 1 s, "
-            "deceleration at once, >= 1 m kept", "decel. at T = 1 s, gap >= 1 m",
-            f"decel. at T = {_rng(tt[:1], '{:.1f}')} s, min gap {gaps[0]:.2f} m",
-            f"decel. at T = {_rng(tt, '{:.1f}')} s, min gap {_rng(gaps)} m ({seeds_txt})", v,
-            "The person is predicted (constant velocity, ours) to enter the corridor before they are in it, so "
-            "the cart can begin braking before T = 1 s. Gap: footprint to footprint.",
-            "section5.png", rd, (SPEC_SCEN, SPEC_LOCAL)))
-    if recs("oncoming"):
+            "v_length limit aims at the 1.2 m margin plus a 0.1 m buffer.", "section5.png", (SPEC_CART, SPEC_SCEN))
+    if bund("codirectional"):
+        def codir(E: list[Ep], f: Fmt) -> tuple[str, list[tuple[str, bool]]]:
+            fo = [following(r, tr, cruise, cap, crit.decel_tolerance_mps) for r, tr in E]
+            kmh = [None if x.cart_mps is None else 3.6 * x.cart_mps for x in fo]
+            lkmh = [None if x.leader_mps is None else 3.6 * x.leader_mps for x in fo]
+            lead = [None if x.entry_s is None or x.decel_s is None else x.entry_s - x.decel_s for x in fo]
+            gap_ok = all(x.min_gap_m is not None and x.min_gap_m >= safety.following_gap_m for x in fo)
+            kept = all(x.matched and x.resumed_s is not None for x in fo)
+            entry_ok = all(x.entry_s is not None and abs(x.entry_s - 1.0) <= 0.3 for x in fo)
+            at_once = all(x.entry_s is not None and x.decel_s is not None and abs(x.decel_s - x.entry_s) <= 0.3
+                          for x in fo)
+            by_entry = all(x.entry_s is not None and x.decel_s is not None and x.decel_s <= x.entry_s + 0.3
+                           for x in fo)
+            txt = (f"in the path at T = {f([x.entry_s for x in fo], '{:.1f}')} s; decel. from T = "
+                   f"{f([x.decel_s for x in fo], '{:.1f}')} s ({f(lead, '{:.1f}')} s before the entry); least "
+                   f"gap {f([x.min_gap_m for x in fo])} m; {f(kmh)} km/h behind a leader at {f(lkmh)} km/h "
+                   f"(matched {sum(x.matched for x in fo)}/{len(fo)}); cruise again at "
+                   f"T = {f([x.resumed_s for x in fo], '{:.1f}')} s")
+            tail = ("least following gap >= 1.0 m, the cart's speed held to the leader's (within 0.05 m/s; Table 4's "
+                    "2 km/h cap where the leader is faster) and cruise resumed after it left")
+            return txt, [(f"in the path at T = 1.0 +/- 0.3 s, deceleration within 0.3 s of the entry, {tail}",
+                          entry_ok and at_once and gap_ok and kept),
+                         (f"in the path at T = 1.0 +/- 0.3 s, deceleration by 0.3 s after the entry or earlier (on "
+                          f"the object's predicted motion, ours), {tail}", entry_ok and by_entry and gap_ok and kept),
+                         (f"deceleration by 0.3 s after the entry or earlier, whenever the staging puts the entry, "
+                          f"{tail}", by_entry and gap_ok and kept)]
+        co = bund("codirectional")
+        n_onset = sum(r.get("decel_time_s") is not None for r, _ in co)
+        co_gaps = [r.get("min_follow_gap_m") for r, _ in co]
+        n_nogap = sum(r.get("decel_time_s") is not None and r.get("decel_gap_m") is None for r, _ in co)
+        add("S5-codirectional", "5.3, Fig 14", "co-directional: an object enters the path at T = 1 s, the cart "
+            "decelerates at once and keeps >= 1 m, then resumes cruise once the object speeds away",
+            "entry T = 1 s; decel. at once; gap >= 1 m; cruise resumed", "codirectional", codir,
+            f"Episode.onset dates a deceleration for {n_onset} of {len(co)} seeds only: the following gap "
+            f"settles at {_rng(co_gaps)} m, about Ds - 0.2 m = 1.8 m, so whether it crosses 1.8 m at all is "
+            f"chance; of the onsets it dates, {n_nogap} have no gap (decel_gap_m empty: the object was not yet "
+            "counted in the path). That onset is not what 5.3 claims; the row reads the claim as the "
+            "paper tells it, from the trace (benchmarks/reproduce.py's following()). In the "
+            "path: the footprint gap is no smaller than the longitudinal gap (before that the longitudinal "
+            "gap is to where the object is predicted to cross into the corridor, greenspray_env/safety.py). "
+            "Deceleration: the last step at the running maximum speed before the first drop of more than "
+            f"{crit.decel_tolerance_mps:.2f} m/s. The stack counts the worker in its path as soon as they are "
+            "predicted to cross into it within 3 s (constant velocity, ours), so it starts slowing before "
+            "the entry, and follows at Table 4's 2 km/h cap for following. The leader's speed: the cart's "
+            "plus the gap's rate, median over the steps spent following.",
+            "section5.png", (SPEC_SCEN, SPEC_LOCAL))
+    if bund("oncoming"):
         onset_rows("oncoming", 1.0, "5.4, Fig 15", "oncoming: brakes from the 2 m threshold",
                    "With a closing object a fixed 2 m trigger cannot keep 1.2 m (SPEC.md): braking starts earlier by "
                    "design. The paper's T for the onset is not printed; 1.0 s is used as a placeholder band.")
-        stops = [_standstill_time(tr, r.get("decel_time_s") or 0.0) for tr, r in
-                 zip(traces("oncoming"), recs("oncoming"), strict=True)]
-        ok = all(x is not None and abs(x - 2.0) <= 0.3 for x in stops)
-        early = all(x is not None and x <= 2.3 for x in stops)
-        v, rd = judge([("standstill at T = 2.0 +/- 0.3 s", ok), ("standstill by T = 2.3 s (earlier)", early)])
-        claims.append(Claim(
-            "S5-oncoming-stop", "5.4, Fig 15", "oncoming: complete stop at T = 2 s", "stopped at T = 2 s",
-            f"stopped at T = {_rng(stops[:1], '{:.1f}')} s", f"stopped at T = {_rng(stops, '{:.1f}')} s ({seeds_txt})",
-            v, "The braking limit uses the AGV's predicted motion (SPEC.md 'oncoming'); after the stop the AGV keeps "
-               "coming before it turns away (the gap falls below 1.2 m, which is not the cart's doing).",
-            "section5.png", rd, (SPEC_SCEN,)))
-    if recs("operator-following"):
-        tt = field_("operator-following", "decel_time_s")
-        res = [_resume_time(tr, 4.5, cruise) for tr in traces("operator-following")]
-        gaps = [r.get("min_gap_person_m") for r in recs("operator-following")]
-        t_ok = all(x is not None and abs(x - 1.0) <= 0.3 for x in tt)
-        early = all(x is not None and x <= 1.3 for x in tt)
-        g_ok = all(x is not None and x >= 1.0 for x in gaps)
-        v, rd = judge([("deceleration at T = 1.0 +/- 0.3 s, cruise resumed after the exit", t_ok and all(res)),
-                       ("deceleration by T = 1.3 s, cruise resumed after the exit", early and all(res))])
-        claims.append(Claim(
-            "S5-operator-following", "5.5, Fig 16", "operator following: deceleration at T = 1.0 s, the operator "
-            "exits at T = 4.5 s, cruise resumed", "decel. T = 1.0 s; exit 4.5 s; resumed",
-            f"decel. at T = {_rng(tt[:1], '{:.1f}')} s; cruise again at T = {_rng(res[:1], '{:.1f}')} s; "
-            f"min footprint gap {_rng(gaps[:1])} m",
-            f"decel. at T = {_rng(tt, '{:.1f}')} s; cruise again at T = {_rng(res, '{:.1f}')} s; min footprint "
-            f"gap {_rng(gaps)} m ({seeds_txt})", v,
+
+        def onc(E: list[Ep], f: Fmt) -> tuple[str, list[tuple[str, bool]]]:
+            stops = [_standstill_time(tr, r.get("decel_time_s") or 0.0) for r, tr in E]
+            ok = all(x is not None and abs(x - 2.0) <= 0.3 for x in stops)
+            early = all(x is not None and x <= 2.3 for x in stops)
+            return (f"stopped at T = {f(stops, '{:.1f}')} s",
+                    [("standstill at T = 2.0 +/- 0.3 s", ok), ("standstill by T = 2.3 s (earlier)", early)])
+        add("S5-oncoming-stop", "5.4, Fig 15", "oncoming: complete stop at T = 2 s", "stopped at T = 2 s",
+            "oncoming", onc,
+            "The braking limit uses the AGV's predicted motion (SPEC.md 'oncoming'); after the stop the AGV keeps "
+            "coming before it turns away (the gap falls below 1.2 m, which is not the cart's doing).",
+            "section5.png", (SPEC_SCEN,))
+    if bund("operator-following"):
+        def op(E: list[Ep], f: Fmt) -> tuple[str, list[tuple[str, bool]]]:
+            tt = [r.get("decel_time_s") for r, _ in E]
+            res = [_resume_time(tr, 4.5, cruise) for _, tr in E]
+            gaps = [r.get("min_gap_person_m") for r, _ in E]
+            t_ok = all(x is not None and abs(x - 1.0) <= 0.3 for x in tt)
+            early = all(x is not None and x <= 1.3 for x in tt)
+            resumed = all(x is not None for x in res)
+            return (f"decel. at T = {f(tt, '{:.1f}')} s; cruise again at T = {f(res, '{:.1f}')} s; min footprint "
+                    f"gap {f(gaps)} m",
+                    [("deceleration at T = 1.0 +/- 0.3 s, cruise resumed after the exit", t_ok and resumed),
+                     ("deceleration by T = 1.3 s, cruise resumed after the exit", early and resumed)])
+        g_ok = all(r.get("min_gap_person_m") is not None and r["min_gap_person_m"] >= 1.0
+                   for r, _ in bund("operator-following"))
+        add("S5-operator-following", "5.5, Fig 16", "operator following: deceleration at T = 1.0 s, the operator "
+            "exits at T = 4.5 s, cruise resumed", "decel. T = 1.0 s; exit 4.5 s; resumed", "operator-following", op,
             "The footprint gap to the operator can fall below 1 m while they step aside (beside, not ahead "
             "of, the cart); the following gap along the path is what the criterion holds (>= 1.0 m)."
-            + ("" if g_ok else " Here it does fall below 1.0 m."),
-            "section5.png", rd, (SPEC_SCEN,)))
-    if recs("leader-agv"):
-        gaps = [r.get("min_gap_agv_m") for r in recs("leader-agv")]
-        ok = all(x is not None and x >= 1.0 for x in gaps)
-        v, rd = judge([("footprint gap to the leader >= 1.0 m throughout", ok)])
-        claims.append(Claim(
-            "S5-leader-agv", "5.6, Fig 17", "leader AGV: the gap stays >= 1 m through its speed changes",
-            ">= 1 m", f"min gap {_rng(gaps[:1])} m", f"min gap {_rng(gaps)} m ({seeds_txt})", v,
+            + ("" if g_ok else " Here it does fall below 1.0 m."), "section5.png", (SPEC_SCEN,))
+    if bund("leader-agv"):
+        def lead(E: list[Ep], f: Fmt) -> tuple[str, list[tuple[str, bool]]]:
+            gaps = [r.get("min_gap_agv_m") for r, _ in E]
+            return (f"min gap {f(gaps)} m", [("footprint gap to the leader >= 1.0 m throughout",
+                                             all(x is not None and x >= safety.following_gap_m for x in gaps))])
+        add("S5-leader-agv", "5.6, Fig 17", "leader AGV: the gap stays >= 1 m through its speed changes", ">= 1 m",
+            "leader-agv", lead,
             "Stop-and-go of the leader is ours (SPEC.md); followers keep the 1.2 m stop margin (planners/speed.py), "
-            "more than the paper's 1.0 m.", "section5.png", rd, (SPEC_SCEN, SPEC_LOCAL)))
-    # section 6 conclusions
-    all_g = [x for s in SIX for x in field_(s, "decel_gap_m") if x is not None]
-    early = all(x >= 1.8 for x in all_g)
-    at = all(abs(x - 2.0) <= 0.2 for x in all_g)
-    v, rd = judge([("every onset at 2.0 +/- 0.2 m", at), ("every onset at 2.0 m or earlier (>= 1.8 m)", early)])
-    claims.append(Claim(
-        "S6-onset", "Section 6", "graded deceleration triggered at a longitudinal threat distance of 2.0 m",
-        "2.0 m", f"{_rng([recs(s)[0].get('decel_gap_m') for s in SIX if recs(s)])} m (seed 0, six scenarios)",
-        f"{_rng(all_g)} m ({seeds_txt}, six scenarios)", v,
+            "more than the paper's 1.0 m.", "section5.png", (SPEC_SCEN, SPEC_LOCAL))
+
+    # section 6 conclusions, over the six scenarios (seed 0 of each for "ours")
+    firsts = [bund(s)[0] for s in SIX if bund(s)]
+
+    def onset6(E: list[Ep], f: Fmt) -> tuple[str, list[tuple[str, bool]]]:
+        g = [r["decel_gap_m"] for r, _ in E if r.get("decel_gap_m") is not None]
+        return f"{f(g)} m", [("every onset at 2.0 +/- 0.2 m", bool(g) and all(abs(x - 2.0) <= 0.2 for x in g)),
+                             ("every onset at 2.0 m or earlier (>= 1.8 m)", bool(g) and all(x >= 1.8 for x in g))]
+    add("S6-onset", "Section 6", "graded deceleration triggered at a longitudinal threat distance of 2.0 m", "2.0 m",
+        None, onset6,
         "See the section 5 onset rows: the onset is at or before the 2 m mark; how much before depends on the "
-        "closing speed and on the reaction-time look-ahead of the trigger (planners/speed.py).",
-        "section5.png", rd, (SPEC_SCEN, SPEC_LOCAL)))
-    margins = [x for s in SIX for x in field_(s, "stop_margin_m") if x is not None]
-    ok = bool(margins) and min(margins) >= 1.2
-    v, rd = judge([("every stop at a longitudinal gap >= 1.2 m", ok)])
-    claims.append(Claim(
-        "S6-margin", "Section 6", "a minimum safe distance >= 1.2 m is kept", ">= 1.2 m",
-        f"stops at {_rng([m for m in [recs(s)[0].get('stop_margin_m') for s in SIX if recs(s)] if m is not None])} m (seed 0)",
-        f"stops at {_rng(margins)} m ({len(margins)} stops, {seeds_txt})", v,
+        "closing speed and on the reaction-time look-ahead of the trigger (planners/speed.py). Episodes with no "
+        "gap-crossing onset (codirectional, where the gap stays above 1.8 m) are left out.",
+        "section5.png", (SPEC_SCEN, SPEC_LOCAL), first=firsts, first_txt=" (seed 0, six scenarios)",
+        what=", six scenarios")
+
+    def margin6(E: list[Ep], f: Fmt) -> tuple[str, list[tuple[str, bool]]]:
+        m = [r["stop_margin_m"] for r, _ in E if r.get("stop_margin_m") is not None]
+        return (f"stops at {f(m)} m over {len(m)} stops",
+                [("every stop at a longitudinal gap >= 1.2 m", bool(m) and min(m) >= safety.stop_margin_m)])
+    add("S6-margin", "Section 6", "a minimum safe distance >= 1.2 m is kept", ">= 1.2 m", None, margin6,
         "The gap at standstill (stop margin) in every scenario where the cart stops. In 'oncoming' the gap "
-        "falls further after the stop because the AGV keeps coming; with no contact the episode passes (any contact fails it).",
-        "table3.png", rd, (SPEC_CART, SPEC_SCEN)))
-    te = {s: field_(s, "xte_plan_max_m") for s in (*SIX, "route") if recs(s)}
+        "falls further after the stop because the AGV keeps coming; with no contact the episode passes (any "
+        "contact fails it).", "table3.png", (SPEC_CART, SPEC_SCEN), first=firsts, first_txt=" (seed 0)")
+
+    te = {s: [r.get("xte_plan_max_m") for r, _ in eps_] for s in (*SIX, "route") if (eps_ := bund(s))}
     which = "six + route" if "route" in te else "six"
     te_cov = [eps[k][0]["xte_plan_max_m"] for k in eps if k[0] == "coverage"]
     worst = max(x for v_ in te.values() for x in v_ if x is not None)
-    ok_all = worst <= 0.15 and all(x <= 0.15 for x in te_cov)
+    ok_all = worst <= crit.tracking_error_m and all(x <= crit.tracking_error_m for x in te_cov)
     v, rd = judge([("max tracking error <= 0.15 m in every scenario, coverage included", ok_all and bool(te_cov)),
                    (f"max tracking error <= 0.15 m in the paper's scenarios ({which}; coverage, ours, left out)",
-                    worst <= 0.15)])
+                    worst <= crit.tracking_error_m)])
+    p_te = [r.get("xte_plan_max_m") for s in SIX for r, _ in proc(s)]
+    reason = ("Tracking error: distance of the rear axle to the path the stack follows (its own global plan), per "
+              "step. The coverage run (ours: serpentine with 1.3 m-radius headland U-turns) is the hardest: its tight "
+              "U-turns are where the error peaks.")
+    if p_te:
+        p_worst = max(x for x in p_te if x is not None)
+        pv, prd = judge([("max tracking error <= 0.15 m in every scenario, coverage included", False),
+                         ("max tracking error <= 0.15 m on the six templates (coverage is not run on the split)",
+                          p_worst <= crit.tracking_error_m)])
+        reason += (f" On the procedural test split ({len(p_te)} episodes, six templates, seed 0) the largest is "
+                   f"{p_worst:.3f} m; the same test gives: **{pv}**" + (f" (under the reading: {prd})" if prd else "")
+                   + ".")
     claims.append(Claim(
         "S6-tracking", "Section 6", "path-tracking error <= 0.15 m in dynamic and static obstacle scenarios",
         "<= 0.15 m", f"max {max(x for x in (te[s][0] for s in te) if x is not None):.3f} m (seed 0, {which})",
         f"max {worst:.3f} m ({seeds_txt}, {which}); coverage "
-        + (f"{max(te_cov):.3f} m" if te_cov else "not run (quick)"), v,
-        "Tracking error: distance of the rear axle to the path the stack follows (its own global plan), per step. "
-        "The coverage run (ours: serpentine with 1.3 m-radius headland U-turns) is the hardest: its tight "
-        "U-turns are where the error peaks.", "section5.png", rd, (SPEC_SCEN, SPEC_EVAL)))
+        + (f"{max(te_cov):.3f} m" if te_cov else "not run (quick)"), v, reason, "section5.png", rd,
+        (SPEC_SCEN, SPEC_EVAL), f"max {_mmm(p_te, '{:.3f}')} m ({len(p_te)} episodes, six templates)" if p_te else "-"))
     return claims
 
 
-def table3_claims(sc: dict[str, Any]) -> list[Claim]:
-    eps = sc["eps"]
-    b = sc["brake_mps2"]
-    cruise, cautious = 4.0 / 3.6, 2.0 / 3.6
-    vmax, vcaut_max, amax, dmin, emerg, viol, moving = 0.0, 0.0, 0.0, 0.0, 0, 0, 0
-    for (_s, _k), (_rec, tr) in eps.items():
+@dataclass
+class Limits:
+    """Table 3's limits measured over a set of traces."""
+
+    n: int = 0
+    vmax: float = 0.0
+    vcaut_max: float = 0.0
+    amax: float = 0.0
+    dmin: float = 0.0
+    emerg: int = 0
+    viol: int = 0
+    moving: int = 0
+
+
+def limits(traces: Sequence[list[dict]], brake_mps2: float, margin_m: float) -> Limits:
+    lim = Limits(n=len(traces))
+    for tr in traces:
         v = _arr(tr, "speed_mps")
         a = _arr(tr, "accel_mps2")
         gap = _arr(tr, "long_gap_m")
         reason = [str(r.get("speed_reason")) for r in tr]
-        vmax = max(vmax, float(np.nanmax(v)))
+        lim.vmax = max(lim.vmax, float(np.nanmax(v)))
         run = 0
         for k, rs in enumerate(reason):
             run = run + 1 if rs in ("turning", "follow", "slow", "avoiding") else 0
             if run >= 10:  # 1 s inside a cautious phase: the decel. from cruise takes <= 0.56 s
-                vcaut_max = max(vcaut_max, float(v[k]))
-        amax = max(amax, float(np.nanmax(a)))
+                lim.vcaut_max = max(lim.vcaut_max, float(v[k]))
+        lim.amax = max(lim.amax, float(np.nanmax(a)))
         em = np.array([rs == "emergency" for rs in reason])
-        dmin = min(dmin, float(np.nanmin(np.where(em, 0.0, a))))
-        emerg += int(em.sum())
-        vl = np.sqrt(2.0 * b * np.clip(gap - 1.2, 0.0, None))
+        lim.dmin = min(lim.dmin, float(np.nanmin(np.where(em, 0.0, a))))
+        lim.emerg += int(em.sum())
+        vl = np.sqrt(2.0 * brake_mps2 * np.clip(gap - margin_m, 0.0, None))
         mv = v > STANDSTILL
-        moving += int(mv.sum())
-        viol += int(np.sum(mv & np.isfinite(gap) & (v > vl + 0.05)))
+        lim.moving += int(mv.sum())
+        lim.viol += int(np.sum(mv & np.isfinite(gap) & (v > vl + 0.05)))
+    return lim
+
+
+def table3_claims(sc: dict[str, Any]) -> list[Claim]:
+    b = sc["brake_mps2"]
+    margin = sc["safety"].stop_margin_m
+    cruise, cautious = 4.0 / 3.6, 2.0 / 3.6
+    ours = limits([tr for _rec, tr in sc["eps"].values()], b, margin)
+    p_eps = [e for s in SIX for e in sc["proc"].get(s, [])]
+    theirs = limits([tr for _rec, tr in p_eps], b, margin) if p_eps else None
+
+    rows: list[tuple[str, str, str, str, Callable[[Limits], tuple[str, list[tuple[str, bool]]]], str, tuple]] = [
+        ("T3-vmaxl", "Table 3, Table 4", "v <= v_maxl, the task's cap (4 km/h cruise; 2 km/h while turning, "
+         "following or avoiding)", "4 km/h; 2 km/h",
+         lambda m: (f"max {3.6 * m.vmax:.2f} km/h; {3.6 * m.vcaut_max:.2f} km/h in cautious phases",
+                    [("speed <= 4 km/h always and <= 2 km/h after 1 s in a turning/following/avoiding/slow phase",
+                      m.vmax <= cruise * 1.01 and m.vcaut_max <= cautious * 1.01)]),
+         "From the traces: the largest speed, and the largest after one second inside a phase where the stack's "
+         "binding reason is turning, follow, slow or avoiding (the deceleration from 4 to 2 km/h takes 0.56 s).",
+         (SPEC_LOCAL, SPEC_CART)),
+        ("T3-motor", "Table 3, Table 4", "v in the motor's window [v_c - v_b dt, v_c + v_a dt], a_max = 0.5 m/s^2",
+         "a_max 0.5 m/s^2",
+         lambda m: (f"max acceleration {m.amax:.3f} m/s^2; strongest service braking {-m.dmin:.2f} m/s^2; "
+                    f"{m.emerg} emergency steps",
+                    [(f"acceleration <= 0.5 m/s^2; braking <= {b:.1f} m/s^2 outside emergency steps",
+                      m.amax <= 0.5 + 1e-6 and m.dmin >= -b - 1e-6)]),
+         "v_b is not printed; service braking 1.0 m/s^2 and the 2.5 m/s^2 emergency brake are ours (SPEC.md).",
+         (SPEC_CART,)),
+        ("T3-length", "Table 3", "v <= v_length = sqrt(2 v_b dist): the cart can stop before the obstacle",
+         "v <= sqrt(2 v_b dist)",
+         lambda m: (f"{m.viol} of {m.moving} moving steps above it",
+                    [("no moving step with v > sqrt(2 v_b (gap - 1.2 m)) + 0.05 m/s", m.viol == 0),
+                     ("<= 1% of moving steps above it (a closing object shrinks the gap within a step)",
+                      m.moving > 0 and m.viol <= 0.01 * m.moving)]),
+         "dist read as the longitudinal gap less the 1.2 m stop margin (SPEC.md); v_b the service braking. With "
+         "an object's predicted motion the stack brakes earlier than this bound alone (SPEC.md 'oncoming').",
+         (SPEC_LOCAL, SPEC_SCEN)),
+    ]
     claims = []
-    v, rd = judge([("speed <= 4 km/h always and <= 2 km/h after 1 s in a turning/following/avoiding/slow phase",
-                    vmax <= cruise * 1.01 and vcaut_max <= cautious * 1.01)])
-    claims.append(Claim(
-        "T3-vmaxl", "Table 3, Table 4", "v <= v_maxl, the task's cap (4 km/h cruise; 2 km/h while turning, "
-        "following or avoiding)", "4 km/h; 2 km/h", f"max {3.6 * vmax:.2f} km/h; {3.6 * vcaut_max:.2f} km/h in cautious phases",
-        f"over {len(eps)} episodes", v,
-        "From the traces: the largest speed, and the largest after one second inside a phase where the stack's "
-        "binding reason is turning, follow, slow or avoiding (the deceleration from 4 to 2 km/h takes 0.56 s).",
-        "table3.png", rd, (SPEC_LOCAL, SPEC_CART)))
-    v, rd = judge([(f"acceleration <= 0.5 m/s^2; braking <= {b:.1f} m/s^2 outside emergency steps",
-                    amax <= 0.5 + 1e-6 and dmin >= -b - 1e-6)])
-    claims.append(Claim(
-        "T3-motor", "Table 3, Table 4", "v in the motor's window [v_c - v_b dt, v_c + v_a dt], a_max = 0.5 m/s^2",
-        "a_max 0.5 m/s^2", f"max acceleration {amax:.3f} m/s^2; strongest service braking {-dmin:.2f} m/s^2; "
-                           f"{emerg} emergency steps", f"over {len(eps)} episodes", v,
-        "v_b is not printed; service braking 1.0 m/s^2 and the 2.5 m/s^2 emergency brake are ours (SPEC.md).",
-        "table3.png", rd, (SPEC_CART,)))
-    v, rd = judge([("no moving step with v > sqrt(2 v_b (gap - 1.2 m)) + 0.05 m/s", viol == 0),
-                   ("<= 1% of moving steps above it (a closing object shrinks the gap within a step)",
-                    moving > 0 and viol <= 0.01 * moving)])
-    claims.append(Claim(
-        "T3-length", "Table 3", "v <= v_length = sqrt(2 v_b dist): the cart can stop before the obstacle",
-        "v <= sqrt(2 v_b dist)", f"{viol} of {moving} moving steps above it", f"over {len(eps)} episodes", v,
-        "dist read as the longitudinal gap less the 1.2 m stop margin (SPEC.md); v_b the service braking. With "
-        "an object's predicted motion the stack brakes earlier than this bound alone (SPEC.md 'oncoming').",
-        "table3.png", rd, (SPEC_LOCAL, SPEC_SCEN)))
+    for key, src, text, paper, measure, reason, spec in rows:
+        txt, readings = measure(ours)
+        v, rd = judge(readings)
+        ptxt = "-"
+        if theirs is not None:
+            ptxt_, pread = measure(theirs)
+            pv, prd = judge(pread)
+            ptxt = f"{ptxt_} ({theirs.n} episodes, six templates)"
+            reason += (f" On the procedural test split ({theirs.n} episodes, seed 0) the same test gives: **{pv}**"
+                       + (f" (under the reading: {prd})" if prd else "") + ".")
+        claims.append(Claim(key, src, text, paper, txt, f"over {ours.n} episodes", v, reason, "table3.png", rd,
+                            spec, ptxt))
     return claims
 
 
@@ -1275,19 +1460,23 @@ def write_report(out_dir: FsPath, claims: list[Claim], g, tr, sc, args, wall_s: 
         f"routes ({len(g['cases'])} routes). Fig 10: the tracking cases of `benchmarks/tracking.py` "
         f"({len(tr['scenarios'])}). Section 5 and Table 3: {_seeds_txt(sc['seeds'])} of each scenario"
         + (", and seed 0 of `coverage`." if any(k[0] == "coverage" for k in sc["eps"]) else "."),
-        ("* The procedural generator (greenspray_env/procedural.py, issue 12) is in this commit, but this report "
-         "does not yet run its test split: that column is left out (a follow-up)."
-         if importlib.util.find_spec("greenspray_env.procedural") is not None else
-         "* The procedural test split (issue 12) is not in this commit: its column is left out."),
+        (f"* The procedural test split (scenarios/procedural.py, issue 12): the stack on the six actor templates "
+         f"placed on test layouts 0-{sc['proc_asked'] - 1} (`TEMPLATE@test:K`, seed 0; an index a template cannot be "
+         f"placed on gives way to the next placeable layout, and each layout counts once: "
+         f"{sum(len(v) for v in sc['proc'].values())} episodes), reported as mean [min, max] and judged by the row's "
+         "own test (the verdict column is the bundled seeds'; the 'why' section gives the split's). Section 2 and "
+         "Fig 10 rows have no counterpart there (-)."
+         if sc["proc"] else "* The procedural test split (issue 12) is not in this commit: its column is all -."),
         "",
         "## Claims",
         "",
-        "| # | source | claim | paper | ours, paper's setting | ours, breadth | verdict | figure |",
-        "|---|---|---|---|---|---|---|---|",
+        "| # | source | claim | paper | ours, paper's setting | ours, breadth | ours, procedural test split | verdict "
+        "| figure |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for c in claims:
         lines.append(f"| [{c.key}](#{slug(c.key)}) | {_cell(c.source)} | {_cell(c.claim)} | {_cell(c.paper)} | "
-                     f"{_cell(c.ours)} | {_cell(c.breadth)} | **{c.verdict}** | "
+                     f"{_cell(c.ours)} | {_cell(c.breadth)} | {_cell(c.procedural)} | **{c.verdict}** | "
                      f"[{c.figure}](figures/repro/{c.figure}) |")
     counts = {v: sum(c.verdict == v for c in claims) for v in VERDICTS}
     lines += ["", "Verdicts: " + ", ".join(f"{n} {v}" for v, n in counts.items()) + f" (of {len(claims)}).", ""]
@@ -1330,6 +1519,18 @@ def write_report(out_dir: FsPath, claims: list[Claim], g, tr, sc, args, wall_s: 
             return "-" if v is None else fmt.format(v)
         lines.append(f"| {s} | {k} | {rec['passed']} | {f('decel_gap_m')} | {f('decel_time_s', '{:.1f}')} | "
                      f"{f('stop_margin_m')} | {f('min_long_gap_m')} | {f('xte_plan_max_m', '{:.3f}')} |")
+    if sc["proc"]:
+        lines += ["", "### The procedural test split, per episode", "",
+                  "| template | layout | passed | decel. gap (m) | decel. T (s) | stop margin (m) | min long. gap (m) | "
+                  "max tracking error (m) |", "|---|---|---|---|---|---|---|---|"]
+        for s in SIX:
+            for rec, _tr in sc["proc"].get(s, []):
+                def f(key: str, fmt: str = "{:.2f}", rec: dict = rec) -> str:
+                    v = rec.get(key)
+                    return "-" if v is None else fmt.format(v)
+                lines.append(f"| {s} | {rec.get('layout_index')} | {rec['passed']} | {f('decel_gap_m')} | "
+                             f"{f('decel_time_s', '{:.1f}')} | {f('stop_margin_m')} | {f('min_long_gap_m')} | "
+                             f"{f('xte_plan_max_m', '{:.3f}')} |")
     lines += ["", "## Declared deviations and the rows they bear on", "",
               "| docs/SPEC.md section | rows |", "|---|---|"]
     for h in heads:
@@ -1345,9 +1546,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="a few cases of each part (for the tests)")
     ap.add_argument("--out", default=str(ROOT / "docs"), help="folder for REPRODUCTION.md and figures/repro/")
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="processes for the episodes")
+    ap.add_argument("--commit", default=None,
+                    help="the commit to name in the report, for a run outside a git checkout (a `git archive` "
+                         "export); default: git's HEAD here")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
-    rev = _git_rev()  # before anything is written
+    rev = args.commit or _git_rev()  # before anything is written
     out_dir = FsPath(args.out)
     fig_dir = out_dir / "figures" / "repro"
     fig_dir.mkdir(parents=True, exist_ok=True)

@@ -31,6 +31,8 @@ EXPECTED = {
     "T3-motor", "T3-length",
 }
 VERDICTS = ("reproduced", "reproduced under a stated reading", "not reproduced")
+#: the rows with a figure measured on the procedural test split (section 5, section 6, Table 3)
+PROCEDURAL = {k for k in EXPECTED if k.startswith(("S5-", "S6-", "T3-"))}
 
 
 def _module():
@@ -58,7 +60,9 @@ def _claim_rows(text: str) -> list[list[str]]:
 
 
 def check_report(report: Path) -> dict[str, str]:
-    """Structure of a generated report; returns the verdict of each claim."""
+    """Structure of a generated report; returns the verdict of each claim. Columns: #, source, claim,
+    paper, ours on the paper's setting, ours over the breadth, ours on the procedural test split,
+    verdict, figure."""
     text = report.read_text()
     rows = _claim_rows(text)
     assert rows, f"{report}: no claim rows"
@@ -67,12 +71,12 @@ def check_report(report: Path) -> dict[str, str]:
     mod = _module()
     anchors = {mod.slug(h) for h in spec_heads}
     for cells in rows:
-        assert len(cells) == 8, f"a claim row with {len(cells)} cells: {cells}"
+        assert len(cells) == 9, f"a claim row with {len(cells)} cells: {cells}"
         key = re.match(r"\[([^\]]+)\]", cells[0]).group(1)
-        verdict = cells[6].strip("*")
+        verdict = cells[7].strip("*")
         assert verdict in VERDICTS, f"{key}: verdict {verdict!r}"
-        fig = re.search(r"\]\(([^)]+\.png)\)", cells[7])
-        assert fig, f"{key}: no figure link in {cells[7]!r}"
+        fig = re.search(r"\]\(([^)]+\.png)\)", cells[8])
+        assert fig, f"{key}: no figure link in {cells[8]!r}"
         png = report.parent / fig.group(1)
         assert png.is_file() and png.stat().st_size > 1000, f"{key}: figure {png} missing or empty"
         assert cells[3] and cells[4] and cells[5], f"{key}: a figure cell is empty"
@@ -80,6 +84,14 @@ def check_report(report: Path) -> dict[str, str]:
         assert len(section) == 2, f"{key}: no 'why' section"
         why = section[1].split("\n### ", 1)[0]
         assert verdict in why, f"{key}: the 'why' section does not repeat the verdict"
+        if key in PROCEDURAL:  # a measured figure on the split, and the split's own verdict in the 'why'
+            assert re.search(r"\d", cells[6]) and "none" not in cells[6].split("(")[0], \
+                f"{key}: no procedural figure in {cells[6]!r}"
+            assert re.search(r"\(\d+ (layouts|episodes)", cells[6]), f"{key}: how many cases? {cells[6]!r}"
+            split = re.search(r"On the procedural test split .*? gives: \*\*([^*]+)\*\*", why)
+            assert split and split.group(1) in VERDICTS, f"{key}: no verdict for the procedural test split"
+        else:
+            assert cells[6] == "-", f"{key}: a procedural figure where the split has no counterpart: {cells[6]!r}"
         if verdict == VERDICTS[1]:
             assert "under the reading:" in why, f"{key}: a stated reading that is not stated"
         for anchor in re.findall(r"SPEC\.md#([\w-]+)", why):
@@ -124,4 +136,5 @@ def test_committed_report_is_a_full_run_with_every_claim():
     text = report.read_text()
     assert "**--quick**" not in text, "docs/REPRODUCTION.md was generated with --quick"
     assert "36 routes on 12 layouts" in text
+    assert "test layouts 0-9" in text, "the procedural column is not the full run's (test layouts 0-9)"
     assert len(verdicts) == len(EXPECTED)
