@@ -6,8 +6,8 @@ claims, each section 5 scenario's threshold and timing, the section 6 conclusion
 limits. Each row gives the paper's figure, ours on the paper's setting (for section 2: the
 project's reading of the paper's map, the ``route`` scenario's house, depot to the far end of
 aisle 4, 35.3 m of route against Table 2's 36.22 m; for Fig 10: the lane change at 4 km/h; for
-section 5: seed 0 of the bundled scenario), ours over a breadth of cases (the 12 layouts x 3 routes
-of ``benchmarks/global_planning.py``; the seven tracking cases of ``benchmarks/tracking.py``;
+section 5: seed 0 of the bundled scenario), ours over a breadth of cases (the layouts x routes of
+``benchmarks/global_planning.py``; the seven tracking cases of ``benchmarks/tracking.py``;
 seeds of each scenario), for the section 5 and 6 rows and Table 3's also the procedural test
 split (the six actor templates on test layouts 0-9, seed 0; scenarios/procedural.py), a verdict
 and the reason, measured.

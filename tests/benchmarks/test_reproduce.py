@@ -135,6 +135,7 @@ def test_committed_report_is_a_full_run_with_every_claim():
     verdicts = check_report(report)
     text = report.read_text()
     assert "**--quick**" not in text, "docs/REPRODUCTION.md was generated with --quick"
-    assert "36 routes on 12 layouts" in text
+    n_layouts = len(_module().gp.LAYOUTS)
+    assert f"routes on {n_layouts} layouts" in text, f"not a full run over the {n_layouts} benchmark layouts"
     assert "test layouts 0-9" in text, "the procedural column is not the full run's (test layouts 0-9)"
     assert len(verdicts) == len(EXPECTED)
