@@ -34,6 +34,7 @@ raises :class:`TemplateError` naming what the template needs.
 from __future__ import annotations
 
 import copy
+import functools
 import math
 import tomllib
 from collections.abc import Mapping
@@ -362,6 +363,13 @@ def _route(data: dict, layout: Layout, choice: int) -> list[dict]:
     return out
 
 
+@functools.lru_cache(maxsize=8)
+def _obstacle_tree(layout: Layout):
+    import shapely
+
+    return shapely.STRtree([b.polygon() for _, b in layout.obstacles()])
+
+
 def _body_clearance(layout: Layout, route: Mapping[str, Any], headlands_only: bool = False) -> float:
     """The least clearance (m) of the cart's body along a route table, to any obstacle or wall
     (``headlands_only``: where the rear axle is outside every aisle); -inf where the table is not
@@ -377,13 +385,14 @@ def _body_clearance(layout: Layout, route: Mapping[str, Any], headlands_only: bo
         return -math.inf
     bodies = route_bodies(r, _CART)
     if headlands_only:
-        keep = [not any(a.contains(x, y) for a in layout.aisles) for x, y in r.xy]
-        bodies = bodies[np.asarray(keep, dtype=bool)] if any(keep) else bodies
+        inside = np.zeros(len(r.xy), dtype=bool)
+        for a in layout.aisles:
+            inside |= a.contains(r.xy[:, 0], r.xy[:, 1])
+        bodies = bodies[~inside] if (~inside).any() else bodies
     xy = shapely.get_coordinates(bodies)
     wall = min(xy[:, 0].min(), xy[:, 1].min(), layout.hall_length_m - xy[:, 0].max(),
                layout.hall_width_m - xy[:, 1].max())
-    tree = shapely.STRtree([b.polygon() for _, b in layout.obstacles()])
-    _, dist = tree.query_nearest(bodies, return_distance=True, all_matches=False)
+    _, dist = _obstacle_tree(layout).query_nearest(bodies, return_distance=True, all_matches=False)
     return float(min(wall, dist.min() if len(dist) else math.inf))
 
 
@@ -407,19 +416,36 @@ def _coverage(data: dict, layout: Layout, choice: int) -> list[dict]:
     lanes = {}
     for st in _stretches(layout):
         lanes.setdefault(st.name.split(".")[1], []).append(st)
+    ends = []
+    for k, i in enumerate(order):
+        a = layout.aisles[i]
+        entry_side = "start" if k % 2 == 0 else "end"
+        m_in, v_in, _ = _aisle_end(layout, a, entry_side)
+        m_out, v_out, _ = _aisle_end(layout, a, "end" if entry_side == "start" else "start")
+        ends.append((m_in, v_in, m_out, v_out))  # v_in, v_out point into the aisle
+    depths = (2.3, 2.0, 1.7, 1.5)  # deeper turns first: a straighter way into each aisle
+    radius = data.get("route", {}).get("corner_radius_m", 0.0)
+
+    def turn_room(k: int, depth: float) -> float:
+        """The body's least clearance round turn k (aisle k's exit to aisle k+1's entry) at ``depth``."""
+        _, _, m_out, v_out = ends[k]
+        m_in, v_in, _, _ = ends[k + 1]
+        pts = [m_out + 2.0 * v_out, m_out - depth * v_out, m_in - depth * v_in, m_in + 2.0 * v_in]
+        return _body_clearance(layout, {"waypoints": [_pt(p) for p in pts], "corner_radius_m": radius},
+                               headlands_only=True)
+
+    # one depth for every turn, or each turn at its own roomiest depth
+    plans = [[d] * (n - 1) for d in depths]
+    plans.insert(0, [max(depths, key=lambda d: turn_room(k, d)) for k in range(n - 1)])
     out = []
-    for depth in (2.3, 2.0, 1.7, 1.5):  # deeper turns first: a straighter way into each aisle
+    for turn_depths in plans:
         pts = []
         x, y, h = layout.depot_pose()
         pts.append(np.array([x, y]))
-        for k, i in enumerate(order):  # corners only at the headland lane: every fillet keeps its 1.3 m
-            a = layout.aisles[i]
-            entry_side = "start" if k % 2 == 0 else "end"
-            m_in, v_in, _ = _aisle_end(layout, a, entry_side)
-            m_out, v_out, _ = _aisle_end(layout, a, "end" if entry_side == "start" else "start")
+        for k, (m_in, v_in, m_out, v_out) in enumerate(ends):  # corners only at the headland lane
             if k > 0:
-                pts.append(m_in - depth * v_in)
-            pts.append(m_out - (depth if k < n - 1 else 0.3) * v_out)  # v_out points into the aisle
+                pts.append(m_in - turn_depths[k - 1] * v_in)
+            pts.append(m_out - (turn_depths[k] if k < n - 1 else 0.3) * v_out)
         d = copy.deepcopy(data)
         _set_cart(d, pts[0], _unit(pts[0], pts[1])[0])
         clean = [pts[0]]
@@ -427,7 +453,8 @@ def _coverage(data: dict, layout: Layout, choice: int) -> list[dict]:
             if float(np.hypot(*(p - clean[-1]))) > 1e-6:
                 clean.append(p)
         d["route"]["waypoints"] = [_pt(p) for p in clean]
-        out.append(d)
+        if d["route"]["waypoints"] not in [o["route"]["waypoints"] for o in out]:
+            out.append(d)
     # the roomiest turns first: the loader only asks the body to fit, the stack's lattice keeps a
     # margin (in the aisles the room is the aisle's, the same for every candidate)
     return sorted(out, key=lambda d: -_body_clearance(layout, d["route"], headlands_only=True))
