@@ -735,6 +735,15 @@ def _resume_time(trace: list[dict], after_s: float, cruise: float) -> float | No
     return None if len(back) == 0 else float(t[k0 + back[0]])
 
 
+def _stood_before(trace: list[dict], gap_m: float) -> bool:
+    """Whether the cart was at a standstill when the longitudinal gap first fell below ``gap_m``."""
+    for r in trace:
+        g = r.get("long_gap_m")
+        if g is not None and g < gap_m:
+            return float(r["speed_mps"]) <= STANDSTILL
+    return False
+
+
 def _onset_reason(trace: list[dict], t_on: float | None) -> str:
     if t_on is None:
         return "-"
@@ -874,9 +883,14 @@ def scenario_claims(sc: dict[str, Any]) -> list[Claim]:  # noqa: C901 - one row 
             tt = [r.get("decel_time_s") for r, _ in E]
             gap_ok = all(x is not None and abs(x - 2.0) <= 0.2 for x in g)
             t_ok = all(x is not None and abs(x - t_paper) <= band_t for x in tt)
-            early_ok = all(x is not None and x >= 1.8 for x in g)
+            # no onset because the cart already stood when the gap fell below Ds - 0.2 m (the judge's
+            # "standing"): it began braking earlier than the mark, which "or earlier" admits
+            stood = [x is None and _stood_before(tr, 1.8) for x, (_, tr) in zip(g, E, strict=True)]
+            early_ok = all((x is not None and x >= 1.8) or st for x, st in zip(g, stood, strict=True))
             txt = "no deceleration onset" if all(x is None for x in g) else \
                 f"from {f(g)} m at T = {f(tt, '{:.1f}')} s"
+            if any(stood):
+                txt += f" ({sum(stood)} of {len(E)} standing before the gap fell below 1.8 m: braked earlier)"
             return txt, [(f"onset at 2.0 +/- 0.2 m and T = {t_paper} +/- {band_t} s", gap_ok and t_ok),
                          ("onset at 2.0 +/- 0.2 m (the timing is the staging's, not the planner's)", gap_ok),
                          ("onset at the 2.0 m mark or earlier (SPEC.md's criterion: 2.0 +/- 0.2 m or earlier)",
