@@ -41,10 +41,12 @@ from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
+import shapely
 
 from greenspray_env.cart import CartConfig
 from greenspray_env.layout import Aisle, Box, Layout, Place
 from greenspray_env.limits import LIMITS
+from greenspray_env.route import Route
 
 TEMPLATES = (
     "lateral-crossing",
@@ -365,8 +367,6 @@ def _route(data: dict, layout: Layout, choice: int) -> list[dict]:
 
 @functools.lru_cache(maxsize=8)
 def _obstacle_tree(layout: Layout):
-    import shapely
-
     return shapely.STRtree([b.polygon() for _, b in layout.obstacles()])
 
 
@@ -374,10 +374,7 @@ def _body_clearance(layout: Layout, route: Mapping[str, Any], headlands_only: bo
     """The least clearance (m) of the cart's body along a route table, to any obstacle or wall
     (``headlands_only``: where the rear axle is outside every aisle); -inf where the table is not
     a route."""
-    from greenspray_env.route import Route
-    from scenarios.loader import route_bodies
-
-    import shapely
+    from scenarios.loader import route_bodies  # the loader imports this module lazily too
 
     try:
         r = Route(np.asarray(route["waypoints"], float), corner_radius_m=float(route.get("corner_radius_m", 0.0)))
