@@ -76,11 +76,15 @@ def test_workers_die_with_a_killed_parent_and_the_sweep_resumes(tmp_path):
         for w in workers:
             if _alive(w):
                 os.kill(w, signal.SIGKILL)
-    # a trace exists only for a recorded episode; nothing half-written is left behind as final
+    # a trace exists only for a recorded episode; nothing half-written is left behind as final. A kill
+    # between a record's write and its trace's rename leaves that trace as .tmp, which the resume puts
+    # in place (checked below: every record's trace is there afterwards)
     done = load_records(out)
     assert 1 <= len(done) < 4
     traces = {p.name for p in (out / "traces").glob("*.json")}
-    assert traces == {Path(r["trace"]).name for r in done}
+    pending = {p.name[: -len(".tmp")] for p in (out / "traces").glob("*.json.tmp")}
+    recorded = {Path(r["trace"]).name for r in done}
+    assert traces <= recorded <= traces | pending
     # the resumed sweep says what it found and runs only the rest
     said, seen = [], []
     records = run_sweep(["stack"], "route", "0:4", out, workers=1, trace="all", progress=False,
