@@ -432,8 +432,11 @@ def train(args: TrainArgs, extra_callbacks: list | None = None) -> Path:
     episodes = eval_episodes(args.env, args.n_eval_episodes, EVAL_SEED_BASE)
     # the evaluation uses the training env_kwargs too: the best model is picked by the reward it trained on
     eval_kwargs = {k: v for k, v in env_kwargs.items() if k not in TRAIN_ONLY_ENV_KWARGS}
+    # the same kind of vec env as training's (dummy for subproc): EvalCallback syncs the normalisation
+    # statistics by walking both wrapper chains in step, and the native env's VecMonitor is one more link
+    eval_kind = "native" if args.vec_env == "native" else "dummy"
     eval_env = _normalize(
-        make_vec_env(args.env, 1, "dummy", None, episodes, eval_kwargs), hp.get("normalize"), gamma, False
+        make_vec_env(args.env, 1, eval_kind, None, episodes, eval_kwargs), hp.get("normalize"), gamma, False
     )
     cls = algo_class(args.algo)
     if found:

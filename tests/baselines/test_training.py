@@ -255,3 +255,17 @@ def test_a_finished_run_resumes_and_bad_input_is_one_line(tmp_path, capsys):
     assert train.main([*cli, "--resume", str(tmp_path / "nothing")]) == 2
     err = capsys.readouterr().err
     assert err.startswith("train.py: error: no checkpoint in") and "Traceback" not in err
+
+
+def test_train_on_the_native_vec_env_evaluates_and_resumes(tmp_path):
+    # the held-out evaluation syncs VecNormalize's statistics down both wrapper chains; the native
+    # env's VecMonitor once made them differ and the first evaluation failed with an AssertionError
+    train.main(_cli(tmp_path, "--n-timesteps", "1024", "--n-envs", "2", "--vec-env", "native"))
+    (run_dir,) = list(tmp_path.iterdir())
+    rec = json.loads((run_dir / "train_record.json").read_text())
+    assert rec["status"] == "finished" and rec["timesteps"] == 1024
+    assert (run_dir / "eval" / "evaluations.npz").is_file()
+    train.main(_cli(tmp_path, "--n-timesteps", "2048", "--n-envs", "2", "--vec-env", "native", "--resume"))
+    rec = json.loads((run_dir / "train_record.json").read_text())
+    assert rec["status"] == "finished" and rec["timesteps"] == 2048
+    assert len(np.load(run_dir / "eval" / "evaluations.npz")["timesteps"]) == 2
