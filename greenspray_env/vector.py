@@ -83,6 +83,17 @@ def _fast_ok(core: GreenhouseEnv) -> bool:
     return core.render_mode != "human" and core._n_base == core.sensor_config.n_beams + 10
 
 
+
+def _mix_of(env):
+    """The training mix (an env with ``env_ids`` and ``current``) at or inside ``env``'s wrappers, or
+    None: Gymnasium 1.x wrappers do not forward attributes, and the held-out evaluation wraps the mix
+    in its episode list."""
+    while env is not None:
+        if hasattr(env, "env_ids") and hasattr(env, "current"):
+            return env
+        env = getattr(env, "env", None)
+    return None
+
 class GreenhouseVectorEnv(VectorEnv):
     """``num_envs`` greenhouse carts stepped together (see the module docstring).
 
@@ -317,9 +328,9 @@ class GreenhouseVectorEnv(VectorEnv):
                 final_info[i] = {"is_success": bool(success[i]), "cost": float(cost[i]), "contact": bool(contact[i])}
                 if self._stalled[i]:  # the criteria reward's stall truncation (reward.py)
                     final_info[i]["stalled"] = True
-                sub = self.envs[i]
-                if hasattr(sub, "env_ids") and hasattr(sub, "current"):  # the training mix: which scenario ended
-                    final_info[i]["scenario_id"] = sub.env_ids[sub.current]
+                mix = _mix_of(self.envs[i])
+                if mix is not None:  # the training mix: which scenario ended
+                    final_info[i]["scenario_id"] = mix.env_ids[mix.current]
                 obs, _ = self.envs[i].reset()
                 self._obs[i] = obs
                 self._adopt(i)

@@ -269,3 +269,16 @@ def test_train_on_the_native_vec_env_evaluates_and_resumes(tmp_path):
     rec = json.loads((run_dir / "train_record.json").read_text())
     assert rec["status"] == "finished" and rec["timesteps"] == 2048
     assert len(np.load(run_dir / "eval" / "evaluations.npz")["timesteps"]) == 2
+
+
+def test_train_on_the_native_vec_env_evaluates_the_mix(tmp_path):
+    # the held-out evaluation wraps the mix in its episode list; the native env once looked for the
+    # mix's scenario only on the outer wrapper and VecMonitor failed with KeyError 'scenario_id'
+    args = ["--algo", "ppo", "--env", "mix", "--seed", "0", "--runs-dir", str(tmp_path), "--no-progress-bar",
+            "--eval-every", "512", "--n-eval-episodes", "1", "--checkpoint-every", "512", "--verbose", "0",
+            "--n-timesteps", "512", "--n-envs", "2", "--vec-env", "native", *TINY_PPO]
+    train.main(args)
+    (run_dir,) = list(tmp_path.iterdir())
+    rec = json.loads((run_dir / "train_record.json").read_text())
+    assert rec["status"] == "finished" and rec["timesteps"] == 512
+    assert (run_dir / "eval" / "evaluations.npz").is_file()
