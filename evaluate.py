@@ -57,7 +57,7 @@ def parse_args(argv: list[str] | None = None) -> Args:
         default=Args.layouts,
         help="SPLIT:A:B (e.g. test:0:50): run the --scenario templates on layouts A..B-1 of the generated "
         "train or test split instead of their bundled staging (records name the layout; the summary groups by "
-        "template)",
+        "template); each template runs on the layouts of the range it places on, each once",
     )
     ap.add_argument("--seeds", default=Args.seeds, help="seed range 'a:b' (b excluded) or list '1,2,3'")
     ap.add_argument("--out", default=Args.out, help="output folder (records.jsonl, summary.md/csv, figures/)")
@@ -100,9 +100,11 @@ def _scenarios(spec: str) -> list[str]:
     return out
 
 
-def placed_scenarios(scenario: str, layouts: str) -> list[str]:
-    """``--scenario`` templates x ``--layouts SPLIT:A:B`` as ``TEMPLATE@SPLIT:INDEX`` scenario names."""
-    from scenarios.procedural import SPLITS
+def placed_scenarios(scenario: str, layouts: str, notice=None) -> list[str]:
+    """``--scenario`` templates x ``--layouts SPLIT:A:B`` as ``TEMPLATE@SPLIT:INDEX`` scenario names:
+    each template on every layout of A..B-1 it places on, each layout once (``notice`` is told how
+    many it skips); a template that places on none of them is an error."""
+    from scenarios.procedural import SPLITS, places
     from scenarios.templates import TEMPLATES
 
     parts = layouts.split(":")
@@ -117,7 +119,15 @@ def placed_scenarios(scenario: str, layouts: str) -> list[str]:
     bad = [s for s in names if s not in TEMPLATES]
     if bad:
         raise ValueError(f"--layouts runs templates; {bad} are not (valid: {', '.join(TEMPLATES)})")
-    return [f"{t}@{parts[0]}:{k}" for t in names for k in range(a, b)]
+    out = []
+    for t in names:
+        fits = [k for k in range(a, b) if places(t, parts[0], k)]
+        if not fits:
+            raise ValueError(f"--layouts {layouts!r}: template {t!r} places on none of these layouts")
+        if notice is not None and len(fits) < b - a:
+            notice(f"{t}: {len(fits)} of the {b - a} layouts {layouts} (the others cannot host it)")
+        out.extend(f"{t}@{parts[0]}:{k}" for k in fits)
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -136,7 +146,7 @@ def main(argv: list[str] | None = None) -> int:
     ran: list[dict] = []
     backend = None
     try:
-        scenarios = placed_scenarios(args.scenario, args.layouts) if args.layouts else _scenarios(args.scenario)
+        scenarios = placed_scenarios(args.scenario, args.layouts, notice) if args.layouts else _scenarios(args.scenario)
         backend = make_backend(args.backend, workers=args.workers or None, address=args.address)
         records = run_sweep(
             [p.strip() for p in args.policy.split(",") if p.strip()],

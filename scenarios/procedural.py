@@ -13,7 +13,9 @@ Splits (layout seeds; ``layout_seed`` and ``--layouts test:a:b`` count from 0 wi
 The two never share a layout. A layout a template cannot be placed on (coverage on a house with
 dead-end aisles, codirectional without a wide aisle) gives way to the next index of the split, so
 index k means "the first placeable layout at or after k"; ``info`` of the episode names the index
-actually used (``episode.meta["layout_index"]``, ``["layout_seed"]``).
+actually used (``episode.meta["layout_index"]``, ``["layout_seed"]``). A sweep over a range of
+indexes (``evaluate.py --layouts``) runs each template only on the layouts of the range it places
+on (:func:`places`), each once: skipping ahead there would run one layout several times.
 
 A scenario name ``"oncoming@test:12"`` (template @ split : index) loads as that scenario
 (:func:`load_placed`): the harness and ``evaluate.py --layouts`` run such names like any other.
@@ -60,6 +62,17 @@ def placed(template: str, split: str, index: int, spec: LayoutSpec | None = None
         name = f"{template}@{split}:{k}"
         return replace(sc, name=name, source=f"{template} template on {split} layout {k} (seed {seed})"), k
     raise ValueError(f"template {template!r} places on none of {split} layouts {index}..{index + MAX_SKIP - 1}: {last}")
+
+
+def places(template: str, split: str, index: int, spec: LayoutSpec | None = None) -> bool:
+    """Whether the template places on layout ``index`` of ``split`` itself (no skipping ahead)."""
+    from scenarios.templates import TemplateError, place
+
+    try:
+        place(template, generate_layout(split_seed(split, index), spec))
+    except TemplateError:
+        return False
+    return True
 
 
 def parse_placed_name(name: str) -> tuple[str, str, int] | None:

@@ -10,7 +10,7 @@ import pytest
 
 import greenspray_env  # noqa: F401
 from greenspray_env.registration import PROCEDURAL_IDS, SCENARIO_IDS
-from scenarios.procedural import SPLIT_SIZE, SPLITS, parse_placed_name, split_seed
+from scenarios.procedural import SPLIT_SIZE, SPLITS, parse_placed_name, places, split_seed
 from scenarios.templates import TEMPLATES
 
 
@@ -99,6 +99,12 @@ def test_evaluate_layouts_runs_templates_on_test_layouts(tmp_path):
 
     names = evaluate.placed_scenarios("oncoming,route", "test:0:2")
     assert names == ["oncoming@test:0", "oncoming@test:1", "route@test:0", "route@test:1"]
+    # test layouts 1 and 3 have dead-end aisles, where coverage does not place: once the sweep ran
+    # coverage@test:1 on layout 2 (the next placeable one) as well as coverage@test:2, one layout twice
+    told = []
+    assert evaluate.placed_scenarios("coverage", "test:0:4", told.append) == ["coverage@test:0", "coverage@test:2"]
+    assert told == ["coverage: 2 of the 4 layouts test:0:4 (the others cannot host it)"]
+    assert [places("coverage", "test", k) for k in range(4)] == [True, False, True, False]
     with pytest.raises(ValueError, match="expected SPLIT:A:B"):
         evaluate.placed_scenarios("all", "test:0")
     with pytest.raises(ValueError, match="runs templates"):
