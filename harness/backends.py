@@ -365,6 +365,14 @@ def _die_with_parent(parent: int, sig: int) -> Callable[[], None]:
     return preexec
 
 
+def ensure_auth_token(ray_cli: str, env: dict[str, str], timeout_s: float = 60.0) -> None:
+    """Make Ray's authentication token (``~/.ray/auth_token``) if there is none, as ``ray.init()``
+    does for a new local instance: ``ray start`` with token authentication refuses to start without
+    one, and a fresh machine has none. An existing token is kept."""
+    subprocess.run([ray_cli, "get-auth-token", "--generate"], env=env, check=True, capture_output=True,
+                   stdin=subprocess.DEVNULL, timeout=timeout_s)
+
+
 def start_head(
     port: int,
     num_cpus: int,
@@ -392,6 +400,7 @@ def start_head(
         "--block",
     ]
     env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"} | ray_env()
+    ensure_auth_token(cmd[0], env, start_timeout_s)
     log = Path(temp_dir) / "ray_start.log"
     log.parent.mkdir(parents=True, exist_ok=True)
     with open(log, "w") as f:

@@ -132,6 +132,20 @@ def _evaluate(*args: str, timeout: float = 420) -> subprocess.CompletedProcess:
     )
 
 
+def test_a_fresh_machine_gets_a_ray_token_before_its_head_starts(tmp_path):
+    # on a machine without ~/.ray/auth_token `ray start --head` failed with AuthenticationError
+    # (ray.init() makes a token for a new local instance, `ray start` does not)
+    env = {**os.environ, **backends.ray_env(), "HOME": str(tmp_path)}
+    env.pop("RAY_AUTH_TOKEN", None)
+    env.pop("RAY_AUTH_TOKEN_PATH", None)
+    cli = str(Path(sys.executable).with_name("ray"))
+    backends.ensure_auth_token(cli, env)
+    token = (tmp_path / ".ray" / "auth_token").read_text()
+    assert len(token) >= 32
+    backends.ensure_auth_token(cli, env)  # an existing token is kept
+    assert (tmp_path / ".ray" / "auth_token").read_text() == token
+
+
 def test_shipped_files_run_from_their_copy_when_the_original_is_gone(tmp_path, inputs):
     """What a worker on another machine sees: the data, not the driver's path."""
     scen = tmp_path / "sub" / "mine.toml"
