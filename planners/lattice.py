@@ -115,6 +115,11 @@ class LatticeConfig:
     static_margin_m: float = 0.05  # (ours) clearance kept to static obstacles beyond the circles
     object_margin_m: float = 0.25  # (ours) clearance kept to perceived objects beyond the circles
     margin_tolerance_m: float = 0.03  # (ours) a candidate may stay as deep in a margin as the cart is
+    exact_static_check: bool = True  # (ours) when every candidate collides, those whose footprint
+    # circles meet static geometry are checked again with the body's rectangle on the grid's named
+    # geometry (the circles overhang the body's sides by their radius less its half-width); so
+    # too where the cart's own circles are inside the static margin
+    tight_speed_mps: float = 0.3  # (ours) the speed limit on a candidate only the rectangle clears
     extension_m: float = 2.0  # (ours) candidates continue this far along the offset reference
     extension_samples: int = 6  # (ours)
     min_prediction_speed_mps: float = 0.3  # (ours) v_min of the candidate's time
@@ -139,7 +144,7 @@ class LatticeConfig:
         if not 0 < self.min_horizon_m <= self.max_horizon_m:
             raise ValueError("LatticeConfig: need 0 < min_horizon_m <= max_horizon_m")
         for name in ("horizon_time_s", "max_lattice_curvature_per_m", "max_lane_width_m",
-                     "default_lane_width_m", "safety_sigma_candidates", "min_plan_length_m"):
+                     "default_lane_width_m", "safety_sigma_candidates", "min_plan_length_m", "tight_speed_mps"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"LatticeConfig.{name} must be > 0, got {getattr(self, name)}")
         for name in ("static_margin_m", "object_margin_m", "extension_m", "min_prediction_speed_mps",
@@ -264,6 +269,8 @@ class LatticePlanner:
         self._ref: Path | None = None
         self._ref_heading: np.ndarray | None = None
         self._grid: OccupancyGrid | None = None
+        self._exact_grid: OccupancyGrid | None = None
+        self._exact_tree = None
 
     # ------------------------------------------------------------------ reference helpers
     def _use_reference(self, ref: Path) -> np.ndarray:
@@ -455,6 +462,17 @@ class LatticePlanner:
             fs_all = np.full((n_all, fsk.shape[1]), np.inf)
             fs_all[idx] = fsk
             first_standing = (fs_all, owner_k)
+        # tight spots (ours): where no candidate's circles are clear, or the cart's own circles are
+        # already inside the static margin, the body's rectangle on the named geometry decides, for
+        # every candidate; a cart on a candidate only the rectangle clears creeps (cfg.tight_speed_mps)
+        circles_static = None
+        if cfg.exact_static_check and grid is not None and grid.named_obstacles and len(idx):
+            ch0, sh0 = math.cos(state.heading_rad), math.sin(state.heading_rad)
+            start_clear = float(self._clearance(grid, state.x_m + self._foot_off * ch0,
+                                                state.y_m + self._foot_off * sh0).min())
+            if start_clear < self._foot_r + cfg.static_margin_m or not (valid & ~col_static & ~col_obj).any():
+                circles_static = col_static.copy()
+                col_static[idx], first_static[idx] = self._exact_static(grid, X[idx], Y[idx], Hd[idx], S[idx])
         collides = col_static | col_obj
         feasible = valid & ~collides
         first_contact = np.minimum(first_static, first_obj)
@@ -511,6 +529,11 @@ class LatticePlanner:
             lateral_offset_m=offset if abs(offset) >= abs(lat0) else lat0,
             distance_to_end_m=remaining - cfg.min_plan_length_m, curvature_ahead_per_m=k_ahead,
         )
+        tight = circles_static is not None and chosen is not None and bool(feasible[chosen] and circles_static[chosen])
+        if tight and speed.limit_mps > cfg.tight_speed_mps:
+            speed = SpeedLimit(cfg.tight_speed_mps, SpeedReason.TIGHT, f"tight: the body's rectangle decides, "
+                               f"creeping at {cfg.tight_speed_mps:.2f} m/s", speed.gap_m, geo.service_brake_mps2,
+                               speed.object_index)
         return LocalPlan(traj, chosen, speed, candidates, bool(feasible.any()), infeasible_reason,
                          offset, s0, d_h)
 
@@ -592,6 +615,38 @@ class LatticePlanner:
             cfg.object_margin_m, max(v, cfg.min_prediction_speed_mps), cfg.speed.prediction_horizon_s,
         )
         return col_static, first_static, col_obj, first_obj, (first_k[:, ~moving], owner[~moving])
+
+    def _exact_static(self, grid: OccupancyGrid, X, Y, Hd, S) -> tuple[np.ndarray, np.ndarray]:
+        """Static collisions (rows, first contact s) of candidates on the grid's named geometry and
+        hall walls, with the body's rectangle at every sample; the margin rule of the circles: contact
+        always counts, the static margin only deeper than where the cart already is (ours)."""
+        import shapely
+
+        cfg = self.config
+        geo = cfg.geometry
+        if self._exact_grid is not grid:
+            self._exact_grid = grid
+            self._exact_tree = shapely.STRtree([g for _, g in grid.named_obstacles])
+        rb, fr, hw = geo.rear_overhang_m, geo.front_from_rear_axle_m, geo.half_width_m
+        a = np.array([-rb, fr, fr, -rb])
+        b = np.array([-hw, -hw, hw, hw])
+        c, s_ = np.cos(Hd)[..., None], np.sin(Hd)[..., None]
+        cx = X[..., None] + c * a - s_ * b  # (N, P, 4) corners
+        cy = Y[..., None] + s_ * a + c * b
+        rects = shapely.polygons(np.stack([cx, cy], axis=-1).reshape(-1, 4, 2))
+        near, dist = self._exact_tree.query_nearest(rects, return_distance=True, all_matches=False)
+        clear = np.full(len(rects), np.inf)
+        clear[near[0]] = dist
+        x0, y0, x1, y1 = grid.bounds_m
+        wall = np.minimum(np.minimum(cx.min(axis=2) - x0, x1 - cx.max(axis=2)),
+                          np.minimum(cy.min(axis=2) - y0, y1 - cy.max(axis=2)))
+        clear = np.minimum(clear.reshape(X.shape), wall)  # (N, P)
+        depth = cfg.static_margin_m - clear
+        start_depth = depth[:, :1]
+        allowed = np.maximum(start_depth, 0.0) + cfg.margin_tolerance_m
+        contact = (clear <= 0.0) & (start_depth < cfg.static_margin_m)
+        hit = contact | (depth > allowed)
+        return hit.any(axis=1), np.where(hit, S, np.inf).min(axis=1)
 
     def _collisions_reference(self, X, Y, Hd, S, conv, v, objects, grid, start_xy):
         cfg = self.config

@@ -62,6 +62,7 @@ class SpeedReason(str, Enum):
     BRAKE = "brake"  # the braking-distance limit binds
     STOP = "stop"  # the braking-distance limit is zero: hold
     END = "end of reference"  # braking to stop at the end of the reference path
+    TIGHT = "tight"  # the lattice's exact body check decides (a tight spot): creep
     EMERGENCY = "emergency"  # service braking is not enough, or nothing is feasible and contact is near
 
 

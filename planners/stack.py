@@ -131,6 +131,19 @@ def cart_state(info: dict[str, Any]) -> CartState:
     return CartState(c["x_m"], c["y_m"], c["heading_rad"], c["speed_mps"], c["steer_rad"], c["accel_mps2"])
 
 
+
+def via_ahead(ref: Path, via: np.ndarray, s_m: float, min_ahead_m: float = 0.5) -> np.ndarray:
+    """The via points (rows of ``via``, the last one the goal) that ``ref`` passes more than
+    ``min_ahead_m`` beyond arc length ``s_m``, and the goal. Each via point is matched where the
+    reference passes it, in their order: a coverage route passes some corners twice (the way back
+    along a headland), and the nearest pass can be the earlier one."""
+    idx, start = [], 0
+    for v in via[:-1]:
+        start += int(np.argmin(np.hypot(ref.x_m[start:] - v[0], ref.y_m[start:] - v[1])))
+        idx.append(start)
+    ahead = [v for v, i in zip(via[:-1], idx, strict=True) if ref.s_m[i] > s_m + min_ahead_m]
+    return np.vstack(ahead + [via[-1]]) if ahead else via[-1:]
+
 class PaperStack:
     """Hierarchical planner-in-the-loop policy (global plan, local lattice, speed limit, tracker)."""
 
@@ -358,11 +371,7 @@ class PaperStack:
             self.failure = f"{why} (after {self._replans} global replan(s))"
             return
         via = np.asarray(getattr(self, "_via", np.asarray([self.goal])), dtype=float).reshape(-1, 2)
-        ref = self.reference
-        s_cart = local.reference_s_m
-        idx = [int(np.argmin(np.hypot(ref.x_m - v[0], ref.y_m - v[1]))) for v in via[:-1]]
-        ahead = [v for v, i in zip(via[:-1], idx, strict=True) if ref.s_m[i] > s_cart + 0.5]
-        via_left = np.vstack(ahead + [via[-1]]) if ahead else via[-1:]
+        via_left = via_ahead(self.reference, via, local.reference_s_m)
         self._replans += 1
         try:
             path = self.plan_global(state, via_left)
@@ -375,6 +384,7 @@ class PaperStack:
             return
         self.replans.append(f"t = {self._t:.1f} s: {why}; replanned from the pose ({path.length_m:.1f} m)")
         self.global_path = path
+        self._via = via_left  # the new reference passes these, in order
         self.global_report = {"source": f"replanned at t = {self._t:.1f} s", **check.as_dict()}
         self.reference = path.resample(cfg.reference_spacing_m)
         self.lattice.reset()

@@ -420,7 +420,7 @@ def _coverage(data: dict, layout: Layout, choice: int) -> list[dict]:
         m_in, v_in, _ = _aisle_end(layout, a, entry_side)
         m_out, v_out, _ = _aisle_end(layout, a, "end" if entry_side == "start" else "start")
         ends.append((m_in, v_in, m_out, v_out))  # v_in, v_out point into the aisle
-    depths = (2.3, 2.0, 1.7, 1.5)  # deeper turns first: a straighter way into each aisle
+    depths = (3.2, 2.9, 2.6, 2.3, 2.0, 1.7, 1.5)  # deeper turns first: a straighter way into each aisle
     radius = data.get("route", {}).get("corner_radius_m", 0.0)
 
     def turn_room(k: int, depth: float) -> float:

@@ -303,3 +303,52 @@ def test_compiled_reference_lookup_equals_numpy():
     for got, want in zip(planner._interp(sq), planner._interp_reference(sq), strict=True):
         assert got.shape == sq.shape
         np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+
+
+def _narrow_aisle(width, x0=3.0):
+    beds = [box(x0, -1.0, 40, 0.0), box(x0, width, 40, width + 1.0)]
+    names = ["bed 'south'", "bed 'north'"]
+    return OccupancyGrid.from_polygons(beds, (0.0, -1.0, 40.0, width + 1.0), 0.1, names)
+
+
+def test_a_narrow_aisle_the_circles_refuse_is_crept_into_on_the_bodys_rectangle():
+    """A 0.96 m aisle leaves the 0.85 m body 0.055 m a side: from its mouth the footprint circles
+    (radius 0.47 m) on the 0.1 m clearance map reach into the static margin, so every candidate
+    "collides" and the cart stood at the mouths of narrow aisles (coverage on generated houses).
+    The body's rectangle on the named geometry decides there, and the cart creeps."""
+    width = 0.96
+    grid = _narrow_aisle(width)
+    ref = straight_ref(width / 2)
+    state = CartState(1.0, width / 2, 0.0, 0.3, 0.0)
+    circles_only = LatticePlanner(LatticeConfig(exact_static_check=False)).plan(state, ref, (), grid)
+    assert not circles_only.feasible and circles_only.infeasible_reason.startswith("every candidate collides")
+    plan = LatticePlanner().plan(state, ref, (), grid)
+    assert plan.feasible, plan.infeasible_reason
+    assert plan.speed.reason == SpeedReason.TIGHT and plan.speed.limit_mps == pytest.approx(0.3)
+    traj = plan.trajectory
+    for x, y, h in zip(traj.x_m, traj.y_m, traj.heading_rad, strict=True):  # the body is clear all along
+        assert min(footprint(x, y, h).distance(b) for _, b in grid.named_obstacles) > 0.0
+    # a 0.88 m aisle leaves 0.015 m a side, inside the static margin: the rectangle refuses it too
+    narrow = LatticePlanner().plan(CartState(1.0, 0.44, 0.0, 0.3, 0.0), straight_ref(0.44), (), _narrow_aisle(0.88))
+    assert not narrow.feasible
+
+
+def test_the_rectangle_check_keeps_the_circles_margin_rule():
+    """Contact always counts; the static margin only deeper than where the cart already is."""
+    planner = LatticePlanner()
+    grid = _narrow_aisle(1.02)
+    # from the aisle's centre line, turning into the north bed: contact within the horizon
+    X = np.array([[4.0, 4.5, 5.0, 5.5]])
+    Y = np.array([[0.51, 0.61, 0.71, 0.81]])
+    H = np.array([[0.0, 0.2, 0.2, 0.2]])
+    S = np.array([[0.0, 0.51, 1.02, 1.53]])
+    hit, first = planner._exact_static(grid, X, Y, H, S)
+    assert hit[0] and first[0] == pytest.approx(0.51)
+    straight = planner._exact_static(grid, X, np.full_like(Y, 0.51), np.zeros_like(H), S)
+    assert not straight[0][0] and math.isinf(straight[1][0])
+    # a cart already 0.02 m from the north bed (inside the 0.05 m margin) may stay as near, not nearer
+    y0 = 1.02 - 0.02 - GEO.half_width_m
+    stay = planner._exact_static(grid, X, np.full_like(Y, y0), np.zeros_like(H), S)
+    assert not stay[0][0]
+    closer = planner._exact_static(grid, X, np.array([[y0, y0, y0 + 0.04, y0 + 0.04]]), np.zeros_like(H), S)
+    assert closer[0][0] and closer[1][0] == pytest.approx(1.02)

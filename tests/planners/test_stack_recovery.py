@@ -61,3 +61,23 @@ def test_a_path_that_fails_its_check_is_never_driven():
     assert "body at the goal" in st.failure and "east wall" in st.failure
     a = st.act(None, _info(2.0, 0.8, 0.0, [(2.0, 0.8), (x_goal, 0.8)], t=0.1, speed=1.0))
     assert a[0] == -1.0  # emergency brake to a standstill, then hold
+
+
+def test_via_points_are_matched_in_order_on_a_route_that_passes_a_corner_twice():
+    """A coverage route comes back along a headland past corners it turned at before. Matched to
+    the nearest point of the route, the corner at (9, 1) of coverage@test:47 read as passed, and the
+    stack's replan from the next aisle's mouth skipped that aisle (its record: 0 % covered)."""
+    import numpy as np
+
+    from planners.stack import via_ahead
+    from planners.types import Path
+
+    corners = np.array([[0.0, 1.0], [0.0, 20.0], [6.0, 20.0], [6.0, 1.0], [12.0, 1.0], [12.0, 20.0],
+                        [3.0, 20.0], [3.0, 1.0], [9.0, 1.0], [9.0, 20.0]])
+    ref = Path.from_xy(corners).resample(0.1)
+    via = corners[1:]
+    s_mouth = float(ref.s_m[np.argmin(np.hypot(ref.x_m - 3.0, ref.y_m - 19.0) + (ref.s_m < 60) * 1e3)])
+    left = via_ahead(ref, via, s_mouth)  # the cart at the mouth of the aisle at x = 3, going south
+    assert left.tolist() == [[3.0, 1.0], [9.0, 1.0], [9.0, 20.0]]
+    assert via_ahead(ref, via, 0.0).tolist() == via.tolist()
+    assert via_ahead(ref, via, float(ref.s_m[-1])).tolist() == [[9.0, 20.0]]  # only the goal

@@ -92,7 +92,10 @@ def test_a_coverage_task_blocked_at_a_turn_ends_with_a_typed_reason_not_at_the_t
     """coverage@test:1: the lattice finds no free candidate by a partition's end in a headland turn;
     the stack waited there for 350 s until the time limit. It now replans through the route's
     corners still ahead, and when that is not drivable gives up with "stuck: ... since t = ..." ."""
+    from scenarios.procedural import load_placed
+
     rec, _ = run_episode(Job("stack", "coverage@test:1", 0))
     assert not rec["passed"]
     assert rec["policy_failure"].startswith("stuck: ") and " since t = " in rec["policy_failure"]
-    assert "stuck" in rec["failure_types"] and rec["duration_s"] < 100.0
+    limit = load_placed("coverage@test:1").episode_length_s
+    assert "stuck" in rec["failure_types"] and rec["duration_s"] < 0.5 * limit, (rec["duration_s"], limit)
