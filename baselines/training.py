@@ -77,7 +77,7 @@ class TrainArgs:
     eval_every: int = 20_000  # env steps between evaluations
     n_eval_episodes: int = 16
     checkpoint_every: int = 50_000  # env steps between checkpoints
-    vec_env: str = "auto"  # auto (subproc only where the cores allow, see make_vec_env), dummy, subproc, native
+    vec_env: str = "auto"  # auto (subproc where the cores allow, else native: see make_vec_env), dummy, subproc, native
     torch_threads: int = 1
     progress_bar: bool = True
     verbose: int = 1
@@ -157,9 +157,10 @@ def make_vec_env(
     kernels of ``greenspray_env.vector``, behind one ``VecMonitor`` writing ``native.monitor.csv``).
 
     ``auto``: subprocesses only where the machine has a core for every env and one for the learner
-    (``os.cpu_count() > n_envs``); else all in this process. On 2 cores 8 envs in one process ran
+    (``os.cpu_count() > n_envs``); else the native vector env. On 2 cores 8 envs in one process ran
     3.5x the env steps of 2 subprocesses (issue 16): the workers compete with the learner for the
-    cores and every step's observation and info cross a pipe.
+    cores and every step's observation and info cross a pipe; the native env trains PPO 1.3x faster
+    than DummyVecEnv over the same envs, with the same steps (issue 17).
 
     ``env_kwargs`` go to every env's constructor (rl-zoo's ``env_kwargs``), e.g. ``{"reward":
     {"harsh_accel": 0.005}}`` for other reward weights, or ``{"weights": [...]}`` for the mix.
@@ -170,6 +171,7 @@ def make_vec_env(
         raise ValueError(f"vec_env must be one of {', '.join(VEC_ENV_KINDS)}, got {kind!r}")
     if monitor_dir is not None:
         monitor_dir.mkdir(parents=True, exist_ok=True)
+    kind = vec_env_kind(kind, n_envs)
     if kind == "native":
         from stable_baselines3.common.vec_env import VecMonitor
 
@@ -185,15 +187,16 @@ def make_vec_env(
     fns = [
         _env_fn(env_id, str(monitor_dir / str(i)) if monitor_dir else None, episodes, env_kwargs) for i in range(n_envs)
     ]
-    return SubprocVecEnv(fns) if vec_env_kind(kind, n_envs) == "subproc" else DummyVecEnv(fns)
+    return SubprocVecEnv(fns) if kind == "subproc" else DummyVecEnv(fns)
 
 
 def vec_env_kind(kind: str, n_envs: int, cores: int | None = None) -> str:
-    """``dummy`` or ``subproc`` for ``kind`` (``auto``: subprocesses only with a core per env and one more)."""
+    """The vec env kind for ``kind``: ``auto`` is subprocesses with a core per env and one more,
+    else the native vector env (every env in this process, the same steps as DummyVecEnv)."""
     if kind != "auto":
         return kind
     cores = cores if cores is not None else (os.cpu_count() or 1)
-    return "subproc" if 1 < n_envs < cores else "dummy"
+    return "subproc" if 1 < n_envs < cores else "native"
 
 
 # ---------------------------------------------------------------------------------------- saving
@@ -434,7 +437,7 @@ def train(args: TrainArgs, extra_callbacks: list | None = None) -> Path:
     eval_kwargs = {k: v for k, v in env_kwargs.items() if k not in TRAIN_ONLY_ENV_KWARGS}
     # the same kind of vec env as training's (dummy for subproc): EvalCallback syncs the normalisation
     # statistics by walking both wrapper chains in step, and the native env's VecMonitor is one more link
-    eval_kind = "native" if args.vec_env == "native" else "dummy"
+    eval_kind = "native" if vec_env_kind(args.vec_env, n_envs) == "native" else "dummy"
     eval_env = _normalize(
         make_vec_env(args.env, 1, eval_kind, None, episodes, eval_kwargs), hp.get("normalize"), gamma, False
     )

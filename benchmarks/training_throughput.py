@@ -133,7 +133,9 @@ def compare_defaults(learn_steps: int, repeats: int) -> float:
 
     legacy = str(HYPERPARAMS_DIR / "legacy" / "ppo.yaml")
     settings = {
+        # auto: the native vector env on a machine without a core per env (train.py's default)
         "new defaults": ("hyperparams/ppo.yaml", ppo_session(None, "auto")),
+        "new recipe, 8 DummyVecEnv": ("hyperparams/ppo.yaml", ppo_session(None, "dummy")),
         "old defaults": ("hyperparams/legacy/ppo.yaml", ppo_session(legacy, "subproc")),
         # the new recipe with the old vec env and info only (n_steps 1024: the same 2048 steps per update)
         "new recipe, old vec env": (
@@ -158,8 +160,10 @@ def compare_defaults(learn_steps: int, repeats: int) -> float:
         each = ", ".join(f"{r:,.0f}" for r in rates[name])
         print(f"| {name} | {recipe} | {kind} | {n} | {info} | {med[name]:,.0f} ({each}) |")
     ratio = med["new defaults"] / med["old defaults"]
+    dummy = med["new recipe, 8 DummyVecEnv"] / med["old defaults"]
     same = med["new defaults"] / med["new recipe, old vec env"]
-    print(f"\nratio new / old defaults: {ratio:.2f}x (target >= 2x); the vec env and info alone: {same:.2f}x\n")
+    print(f"\nratio new / old defaults: {ratio:.2f}x (target >= 2x); with 8 DummyVecEnv instead of the native "
+          f"vector env: {dummy:.2f}x; the vec env and info alone: {same:.2f}x\n")
     return ratio
 
 

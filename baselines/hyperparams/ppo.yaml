@@ -21,7 +21,7 @@
 #   tracking bonus, contact -50, and truncation after 10 s standing with the way clear;
 # - the mix balanced by steps, route and coverage episodes starting at a random point of the
 #   route half of the time (their headland turns come late otherwise);
-# - 8 envs in one process (DummyVecEnv; `auto` picks subprocesses only where the cores allow),
+# - 8 envs in one process (the native vector env; `auto` picks subprocesses only where the cores allow),
 #   minimal step info: 3.5x the env steps per second of 2 subprocesses on 2 cores.
 
 mix:  # every registered scenario (baselines.wrappers.ScenarioMixEnv)

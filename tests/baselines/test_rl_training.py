@@ -57,11 +57,15 @@ def test_mix_options_are_checked(kw, match):
 
 
 def test_vec_env_default_is_one_process_on_small_machines():
-    assert vec_env_kind("auto", 8, cores=2) == "dummy"
+    assert vec_env_kind("auto", 8, cores=2) == "native"
     assert vec_env_kind("auto", 8, cores=16) == "subproc"
-    assert vec_env_kind("auto", 1, cores=16) == "dummy"
+    assert vec_env_kind("auto", 1, cores=16) == "native"
     assert vec_env_kind("subproc", 8, cores=2) == "subproc"
-    venv = make_vec_env(LATERAL, 2, "auto" if vec_env_kind("auto", 2) == "dummy" else "dummy")
+    assert vec_env_kind("dummy", 8, cores=16) == "dummy"
+    venv = make_vec_env(LATERAL, 2, "auto" if vec_env_kind("auto", 2) == "native" else "native")
+    assert type(venv).__name__ == "VecMonitor" and type(venv.venv).__name__ == "NativeVecEnv"
+    venv.close()
+    venv = make_vec_env(LATERAL, 2, "dummy")
     assert type(venv).__name__ == "DummyVecEnv"
     venv.close()
 
