@@ -65,23 +65,45 @@ def training_episodes(run_dir: Path) -> dict[str, np.ndarray]:
 
 
 def export_run(run_dir: str | Path, name: str, dest: str | Path = MODELS_DIR, which: str = "best") -> Path:
-    """Copy ``{which}_model.zip`` (+ statistics) to ``dest/NAME.zip`` with ``NAME.json``; returns the zip."""
+    """Copy ``{which}_model.zip`` (+ statistics) to ``dest/NAME.zip`` with ``NAME.json``; returns the zip.
+
+    ``which``: ``best``, ``final``, or a number of steps: the checkpoint of that step (its
+    VecNormalize statistics written as ``NAME.obs_norm.json``; the run's env options beside it)."""
     run_dir, dest = Path(run_dir), Path(dest)
     dest.mkdir(parents=True, exist_ok=True)
-    src = run_dir / f"{which}_model.zip"
+    config = json.loads((run_dir / "config.json").read_text())
+    if which.isdigit():
+        algo = config.get("algo") or json.loads((run_dir / "train_record.json").read_text())["algo"]
+        src = run_dir / "checkpoints" / f"{algo}_{int(which)}_steps.zip"
+        label = f"checkpoints/{src.name}"
+    else:
+        src = run_dir / f"{which}_model.zip"
+        label = f"{which}_model.zip"
     if not src.is_file():
         raise FileNotFoundError(f"{src} does not exist")
     out = dest / f"{name}.zip"
     shutil.copyfile(src, out)
-    for side in (".obs_norm.json", ".env.json"):  # the statistics; the env options it sees and acts with
-        if src.with_suffix(side).is_file():
-            shutil.copyfile(src.with_suffix(side), out.with_suffix(side))
+    if which.isdigit():
+        from baselines.sb3_policy import find_obs_norm
+
+        norm = find_obs_norm(src)
+        if norm is not None:
+            out.with_suffix(".obs_norm.json").write_text(json.dumps(
+                {"mean": norm.mean.tolist(), "var": norm.var.tolist(), "clip_obs": norm.clip_obs,
+                 "epsilon": norm.epsilon, "norm_obs": True}))
+        for env_side in (run_dir / "final_model.env.json", run_dir / "best_model.env.json"):
+            if env_side.is_file():
+                shutil.copyfile(env_side, out.with_suffix(".env.json"))
+                break
+    else:
+        for side in (".obs_norm.json", ".env.json"):  # the statistics; the env options it sees and acts with
+            if src.with_suffix(side).is_file():
+                shutil.copyfile(src.with_suffix(side), out.with_suffix(side))
     record: dict[str, Any] = json.loads((run_dir / "train_record.json").read_text())
-    config = json.loads((run_dir / "config.json").read_text())
     ev = evaluations(run_dir)
     record.update(
         {
-            "shipped": f"{which}_model.zip of run {run_dir.name}",
+            "shipped": f"{label} of run {run_dir.name}",
             "hyperparams": config["hyperparams"],
             "evaluations": {k: np.round(v, 4).tolist() for k, v in ev.items()},
             "zip_bytes": out.stat().st_size,
@@ -181,7 +203,7 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("runs", nargs="*", help="run folders")
     ap.add_argument("--name", help="shipped model name (one run): NAME.zip, NAME.json")
-    ap.add_argument("--which", choices=("best", "final"), default="best", help="the model of the run to ship")
+    ap.add_argument("--which", default="best", help="the model to ship: best, final, or a checkpoint's steps")
     ap.add_argument("--dest", default=str(MODELS_DIR), help="where shipped models go")
     ap.add_argument("--curves", action="store_true", help="plot the runs' learning curves instead of exporting")
     ap.add_argument("--harness", metavar="RECORDS", help="add a harness sweep's per-scenario results to NAME.json")
@@ -200,6 +222,8 @@ def main(argv: list[str] | None = None) -> None:
         return
     if len(args.runs) != 1 or not args.name:
         ap.error("export takes one run folder and --name")
+    if args.which not in ("best", "final") and not args.which.isdigit():
+        ap.error(f"--which takes best, final or a number of steps, got {args.which!r}")
     print(export_run(args.runs[0], args.name, args.dest, args.which))
 
 

@@ -282,3 +282,20 @@ def test_train_on_the_native_vec_env_evaluates_the_mix(tmp_path):
     rec = json.loads((run_dir / "train_record.json").read_text())
     assert rec["status"] == "finished" and rec["timesteps"] == 512
     assert (run_dir / "eval" / "evaluations.npz").is_file()
+
+
+def test_a_checkpoint_ships_and_acts_as_it_did_in_its_run(ppo_run, tmp_path):
+    # a budget sweep evaluates checkpoints: the model shipped must be the one evaluated, statistics and all
+    from baselines.export import export_run
+
+    ckpt, steps = latest_checkpoint(ppo_run)
+    out = export_run(ppo_run, "ppo_ckpt", dest=tmp_path, which=str(steps))
+    assert out.read_bytes() == ckpt.read_bytes()
+    assert out.with_suffix(".obs_norm.json").is_file()  # (no .env.json: this run used the default env options)
+    rec = json.loads(out.with_suffix(".json").read_text())
+    assert rec["shipped"].startswith(f"checkpoints/ppo_{steps}_steps.zip")
+    env = make_env(ENV)
+    obs, info = env.reset(seed=4)
+    np.testing.assert_array_equal(SB3Policy.load("ppo", out).act(obs, info), SB3Policy.load("ppo", ckpt).act(obs, info))
+    with pytest.raises(FileNotFoundError):
+        export_run(ppo_run, "none", dest=tmp_path, which="123")
