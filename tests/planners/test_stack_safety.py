@@ -140,9 +140,11 @@ def test_standing_person_beside_the_line_of_a_2_6_m_aisle_is_overtaken_with_half
     assert beside and min(r["gap_person_m"] for r in beside if r["gap_person_m"] is not None) >= 0.5
 
 
-@pytest.mark.xfail(strict=True, reason="issue 14, open: the AGV closes at 1.6 m/s and enters the lattice's 3 s "
-                   "prediction only 4.8 m away, too near to swerve at the 1/8 m^-1 curvature bound; the cart stops "
-                   "in its path and is hit standing (a longer horizon for head-on objects alone did not fix it)")
+@pytest.mark.xfail(strict=True, reason="issue 14, open: every valid candidate collides with the AGV's prediction; "
+                   "the lattice's curvature bound (1/8 m^-1 over the reference's) lets only the longest horizon "
+                   "(8.8 m) reach 1.3 m aside, and the AGV is met half way along it, ~0.6 m aside against the 1.07 m "
+                   "needed; a 6 s or 9 s prediction horizon only brakes earlier (the cart moves <= 0.07 m aside) "
+                   "and it is hit standing. Next: evasive candidates with a larger curvature bound")
 def test_an_oncoming_agv_that_does_not_turn_away_in_a_4_m_headland_is_evaded_with_half_a_metre(tmp_path):
     """An AGV drives south along the cart's line in the 4 m west headland and never turns into an
     aisle: the lattice's check over time (the candidate's pose at t against the AGV's predicted pose
