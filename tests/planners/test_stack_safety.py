@@ -144,7 +144,9 @@ def test_standing_person_beside_the_line_of_a_2_6_m_aisle_is_overtaken_with_half
                    "the lattice's curvature bound (1/8 m^-1 over the reference's) lets only the longest horizon "
                    "(8.8 m) reach 1.3 m aside, and the AGV is met half way along it, ~0.6 m aside against the 1.07 m "
                    "needed; a 6 s or 9 s prediction horizon only brakes earlier (the cart moves <= 0.07 m aside) "
-                   "and it is hit standing. Next: evasive candidates with a larger curvature bound")
+                   "and it is hit standing. Tried (not kept): a 6 s prediction for head-on objects in the candidates' "
+                   "check plus candidates up to 0.4 m^-1 when all collide: every candidate then meets the AGV "
+                   "(3-4 m ahead) or a static margin (the >= 1.15 m offsets), and the cart still stops")
 def test_an_oncoming_agv_that_does_not_turn_away_in_a_4_m_headland_is_evaded_with_half_a_metre(tmp_path):
     """An AGV drives south along the cart's line in the 4 m west headland and never turns into an
     aisle: the lattice's check over time (the candidate's pose at t against the AGV's predicted pose
