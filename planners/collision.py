@@ -40,7 +40,7 @@ def candidate_collisions(  # noqa: C901 - one pass over candidates, kept in one 
     clear, nx2, ny2, res, ox, oy,  # zero-padded clearance map, flattened; padded shape; resolution; origin
     use_grid, static_margin, tolerance,
     centres, vel, radii, moving,  # object circles (K, 2), (K, 2), (K,), (K,) bool
-    object_margin, v_pred, horizon_s,
+    object_margin, v_pred, horizon_s,  # the margin kept to each object circle (K,)
 ):  # pragma: no cover - compiled
     """``(col_static, first_static, col_obj, first_obj, first_by_circle)``: per candidate, whether and
     where (arc length) it first meets the map, and the objects; per candidate and object circle, the
@@ -91,14 +91,14 @@ def candidate_collisions(  # noqa: C901 - one pass over candidates, kept in one 
                         deepest = -np.inf
                         for q in range(nc):
                             dist = math.hypot(fx[q] - qx, fy[q] - qy)
-                            deepest = max(deepest, foot_r + radii[k] + object_margin - dist)
+                            deepest = max(deepest, foot_r + radii[k] + object_margin[k] - dist)
                         allowed_k[k] = max(deepest, 0.0) + tolerance
                     if moving[k] and not t_raw < horizon_s:
                         continue  # the prediction ends at the horizon
                     close = False
                     for q in range(nc):
                         dist = math.hypot(fx[q] - qx, fy[q] - qy)
-                        if dist < foot_r + radii[k] or foot_r + radii[k] + object_margin - dist > allowed_k[k]:
+                        if dist < foot_r + radii[k] or foot_r + radii[k] + object_margin[k] - dist > allowed_k[k]:
                             close = True
                             break
                     if close:

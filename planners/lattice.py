@@ -114,6 +114,11 @@ class LatticeConfig:
     footprint_circles: int = 3  # circles along the cart's axis (Fig 8; the count is ours)
     static_margin_m: float = 0.05  # (ours) clearance kept to static obstacles beyond the circles
     object_margin_m: float = 0.25  # (ours) clearance kept to perceived objects beyond the circles
+    person_margin_m: float | None = 0.5  # (ours) the clearance kept to a standing person (kind "person",
+    # slower than standing_speed_mps): overtaken with 0.5 m where the aisle has the room, else waited
+    # for; a walking person keeps object_margin_m (the criteria time the resume by the way clearing);
+    # None: object_margin_m for everyone
+    standing_speed_mps: float = 0.2  # (ours)
     margin_tolerance_m: float = 0.03  # (ours) a candidate may stay as deep in a margin as the cart is
     exact_static_check: bool = True  # (ours) when every candidate collides, those whose footprint
     # circles meet static geometry are checked again with the body's rectangle on the grid's named
@@ -158,6 +163,8 @@ class LatticeConfig:
             raise ValueError(f"LatticeConfig.max_horizon_turn_rad must be > 0 or None, got {self.max_horizon_turn_rad}")
         if not 0 < self.min_turn_horizon_m <= self.min_horizon_m:
             raise ValueError("LatticeConfig: need 0 < min_turn_horizon_m <= min_horizon_m")
+        if self.person_margin_m is not None and not (math.isfinite(self.person_margin_m) and self.person_margin_m >= 0):
+            raise ValueError(f"LatticeConfig.person_margin_m must be >= 0 or None, got {self.person_margin_m}")
         if self.footprint_circles < 1 or self.extension_samples < 2:
             raise ValueError("LatticeConfig: footprint_circles >= 1 and extension_samples >= 2")
 
@@ -237,7 +244,7 @@ def _wrap(a):
     return (a + np.pi) % (2.0 * np.pi) - np.pi
 
 
-_NO_CIRCLES = (np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), np.zeros(0, dtype=np.intp))
+_NO_CIRCLES = (np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), np.zeros(0, dtype=np.intp), np.zeros(0))
 
 
 class LatticePlanner:
@@ -546,14 +553,17 @@ class LatticePlanner:
             self._pad_shape = (grid.shape[0] + 2, grid.shape[1] + 2)
 
     def _near_circles(self, objects, s_max: float, start_xy) -> tuple[np.ndarray, ...]:
-        """The objects' circles (centres, velocities, radii, owners) that can come within reach of a
-        candidate of arc length up to ``s_max`` over the prediction (ours: fewer to check)."""
+        """The objects' circles (centres, velocities, radii, owners, margins) that can come within
+        reach of a candidate of arc length up to ``s_max`` over the prediction (ours: fewer to check)."""
         cfg = self.config
         centres, vel, radii, owner = object_circles(objects)
+        person = cfg.object_margin_m if cfg.person_margin_m is None else cfg.person_margin_m
+        standing = [o.kind == "person" and math.hypot(o.vx_mps, o.vy_mps) < cfg.standing_speed_mps for o in objects]
+        margin = np.array([person if standing[i] else cfg.object_margin_m for i in owner.tolist()])
         reach = s_max + float(np.max(self._foot_off)) + self._foot_r
-        reach += cfg.object_margin_m + radii + np.hypot(vel[:, 0], vel[:, 1]) * cfg.speed.prediction_horizon_s
+        reach += margin + radii + np.hypot(vel[:, 0], vel[:, 1]) * cfg.speed.prediction_horizon_s
         near = np.hypot(centres[:, 0] - start_xy[0], centres[:, 1] - start_xy[1]) < reach
-        return centres[near], vel[near], radii[near], owner[near]
+        return centres[near], vel[near], radii[near], owner[near], margin[near]
 
     def _clearance(self, grid: OccupancyGrid, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Bilinear clearance like :meth:`OccupancyGrid.clearance_at` (0 off the map), with fewer
@@ -607,12 +617,14 @@ class LatticePlanner:
             clear, res, ox, oy = self._padded, grid.resolution_m, grid.origin_m[0], grid.origin_m[1]
         else:
             clear, nx2, ny2, res, ox, oy = np.zeros(4), 2, 2, 1.0, 0.0, 0.0
-        centres, vel, radii, owner = self._near_circles(objects, float(np.max(S)), start_xy) if objects else _NO_CIRCLES
+        centres, vel, radii, owner, margin = (self._near_circles(objects, float(np.max(S)), start_xy) if objects
+                                              else _NO_CIRCLES)
         moving = np.hypot(vel[:, 0], vel[:, 1]) > 0.05
         col_static, first_static, col_obj, first_obj, first_k = candidate_collisions(
             X, Y, Hd, S, off, r, clear, nx2, ny2, res, ox, oy, grid is not None, cfg.static_margin_m,
             cfg.margin_tolerance_m, np.ascontiguousarray(centres), np.ascontiguousarray(vel), radii, moving,
-            cfg.object_margin_m, max(v, cfg.min_prediction_speed_mps), cfg.speed.prediction_horizon_s,
+            np.ascontiguousarray(margin, dtype=float), max(v, cfg.min_prediction_speed_mps),
+            cfg.speed.prediction_horizon_s,
         )
         return col_static, first_static, col_obj, first_obj, (first_k[:, ~moving], owner[~moving])
 
@@ -682,7 +694,7 @@ class LatticePlanner:
             col_static = np.zeros(n, dtype=bool)
             first_static = inf.copy()
         if objects:
-            centres, vel, radii, owner = self._near_circles(objects, float(np.max(s_zero)), start_xy)
+            centres, vel, radii, owner, margin = self._near_circles(objects, float(np.max(s_zero)), start_xy)
         if objects and len(radii):
             v_pred = max(v, cfg.min_prediction_speed_mps)
             t_raw = s_zero / v_pred  # (N, P)
@@ -692,7 +704,7 @@ class LatticePlanner:
             dx = fx[:, :, :, None] - qx[:, :, None, :]  # (N, P, C, K)
             dy = fy[:, :, :, None] - qy[:, :, None, :]
             dist = np.sqrt(dx * dx + dy * dy)  # (N, P, C, K)
-            depth = (r + radii + cfg.object_margin_m) - dist
+            depth = (r + radii + margin) - dist
             allowed = np.maximum(depth[:, :1].max(axis=2, keepdims=True), 0.0) + cfg.margin_tolerance_m
             close = (dist < r + radii) | (depth > allowed)
             # a moving object's prediction ends at the horizon: later samples are not checked against it

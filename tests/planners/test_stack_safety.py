@@ -12,9 +12,10 @@ from harness.runner import Job, run_episode
 
 
 def _headland_step_out(path) -> None:
-    """The cart cruises north along the west headland (x = 2.2); at t = 1.3 s a worker at the mouth
-    of aisle 2 (y = 6.0), just outside the corridor, steps west into the cart's path and stops in
-    it: the longitudinal gap is 1.5 m the first cycle the person is in the corridor."""
+    """The cart cruises north along the west headland (x = 2.2); at t = 1.4 s a worker at the mouth
+    of aisle 2 (y = 6.0), outside the corridor and 0.575 m from the body's line (beyond the 0.5 m
+    the lattice keeps to people, so the cart cruises past them), steps west into the cart's path and
+    stops in it: the longitudinal gap is 1.43 m the first cycle the person is in the corridor."""
     path.write_text('''name = "step-out"
 title = "person steps out 1.5 m ahead"
 paper_section = "ours"
@@ -38,9 +39,9 @@ name = "worker"
 kind = "person"
 radius_m = 0.3
 accel_mps2 = 3.0
-route = [[3.3, 6.0], [2.7, 6.0]]
+route = [[3.5, 6.0], [2.7, 6.0]]
 speed_mps = 1.5
-start_time_s = 1.3
+start_time_s = 1.4
 ''')
 
 
@@ -125,12 +126,10 @@ def _aisle_person_aside(path, aisle_width_m: float, off_m: float) -> float:
     return y
 
 
-@pytest.mark.xfail(strict=True, reason="issue 14, open: the stack passes the person with a 0.31 m footprint gap; "
-                   "keeping 0.5 m to every person (branch w2/overtake-s4) also slows it for people standing beside "
-                   "its line")
 def test_standing_person_beside_the_line_of_a_2_6_m_aisle_is_overtaken_with_half_a_metre(tmp_path):
-    """Where the free width allows the cart plus 0.5 m each side of the person, the stack passes
-    them (StackConfig.overtake_people, ours) instead of waiting, keeping >= 0.5 m of footprint gap."""
+    """Where the free width allows the cart plus 0.5 m beside the person, the stack passes them
+    instead of waiting, keeping >= 0.5 m of footprint gap (LatticeConfig.person_margin_m, ours: with
+    the 0.25 m kept to every object it passed at 0.31 m)."""
     f = tmp_path / "aside.toml"
     _aisle_person_aside(f, 2.6, 0.9)
     rec, trace = run_episode(Job("stack", str(f), 0))
