@@ -154,9 +154,13 @@ def test_shipped_files_run_from_their_copy_when_the_original_is_gone(tmp_path, i
     model = tmp_path / "sub" / "m.zip"
     shutil.copy(MODEL, model)
     shutil.copy(MODEL.with_suffix(".obs_norm.json"), model.with_suffix(".obs_norm.json"))
+    sides = [model.with_suffix(".obs_norm.json")]
+    if MODEL.with_suffix(".env.json").is_file():  # the env options it was trained with (speed actions, blocks)
+        shutil.copy(MODEL.with_suffix(".env.json"), model.with_suffix(".env.json"))
+        sides.append(model.with_suffix(".env.json"))
     from baselines.sb3_policy import model_files
 
-    assert model_files(model) == [str(model), str(model.with_suffix(".obs_norm.json"))]
+    assert model_files(model) == [str(model), *map(str, sides)]
     shipped = backends.read_files([str(scen), *model_files(model)])
     expected, _ = _worker(Job(f"ppo:{model}", str(scen), 0))
     shutil.rmtree(scen.parent)
