@@ -168,6 +168,13 @@ class SB3Policy:
     def reset(self, obs: np.ndarray, info: dict[str, Any]) -> None:
         """The policies are feed-forward; with env options, the adapter starts the episode."""
         if not self.env_options:
+            n_model = self.model.observation_space.shape[0]
+            if n_model != len(obs):
+                raise ValueError(
+                    f"{self.name}: the model observes {n_model} values, this env gives {len(obs)}; a model trained "
+                    "with observation blocks or another action mode needs its env options beside it "
+                    "(NAME.env.json, or the run's config.json): copy them with the model"
+                )
             return
         from greenspray_env.observation import ObservationAdapter, observation_config
 

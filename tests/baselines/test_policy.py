@@ -77,3 +77,21 @@ def test_shipped_index_names_existing_small_models_with_their_notes():
             note = json.loads(m.with_suffix(".json").read_text())
             assert note["command"].startswith("python train.py") and note["timesteps"] > 0 and note["wall_s_total"] > 0
             assert m.with_suffix(".obs_norm.json").is_file()
+
+
+def test_a_model_copied_without_its_env_options_says_so(tmp_path):
+    # the shipped models act with speed actions and observation blocks (NAME.env.json); copied
+    # without that file the policy once failed deep in numpy ("operands could not be broadcast")
+    import shutil
+
+    from baselines.sb3_policy import SB3Policy
+    from harness.runner import make_env
+
+    src = MODELS / "ppo_mix_seed0.zip"
+    shutil.copy(src, tmp_path / "m.zip")
+    shutil.copy(src.with_suffix(".obs_norm.json"), tmp_path / "m.obs_norm.json")
+    policy = SB3Policy.load("ppo", tmp_path / "m.zip")
+    env = make_env("oncoming")
+    obs, info = env.reset(seed=0)
+    with pytest.raises(ValueError, match="needs its env options beside it"):
+        policy.reset(obs, info)

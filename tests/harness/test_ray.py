@@ -106,6 +106,8 @@ def inputs(tmp_path_factory):
     shutil.copy(ROOT / "scenarios" / "data" / "lateral-crossing.toml", d / "my-crossing.toml")
     shutil.copy(MODEL, d / "m.zip")
     shutil.copy(MODEL.with_suffix(".obs_norm.json"), d / "m.obs_norm.json")
+    if MODEL.with_suffix(".env.json").is_file():  # the env options it acts with (speed actions, blocks)
+        shutil.copy(MODEL.with_suffix(".env.json"), d / "m.env.json")
     return {
         "policies": ["stack", "blind", f"ppo:{d / 'm.zip'}"],
         "scenarios": ["oncoming", str(d / "my-crossing.toml")],
