@@ -120,10 +120,10 @@ class LatticeConfig:
     # None: object_margin_m for everyone
     standing_speed_mps: float = 0.2  # (ours)
     margin_tolerance_m: float = 0.03  # (ours) a candidate may stay as deep in a margin as the cart is
-    exact_static_check: bool = True  # (ours) when every candidate collides, those whose footprint
-    # circles meet static geometry are checked again with the body's rectangle on the grid's named
-    # geometry (the circles overhang the body's sides by their radius less its half-width); so
-    # too where the cart's own circles are inside the static margin
+    exact_static_check: bool = True  # (ours) where no candidate's footprint circles are clear, or the
+    # cart's own circles are inside the static margin, every candidate is checked against static
+    # geometry with the body's rectangle on the grid's named geometry instead (the circles overhang
+    # the body's sides by their radius less its half-width, and the 0.1 m map rounds)
     tight_speed_mps: float = 0.3  # (ours) the speed limit on a candidate only the rectangle clears
     extension_m: float = 2.0  # (ours) candidates continue this far along the offset reference
     extension_samples: int = 6  # (ours)
@@ -152,8 +152,9 @@ class LatticeConfig:
                      "default_lane_width_m", "safety_sigma_candidates", "min_plan_length_m", "tight_speed_mps"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"LatticeConfig.{name} must be > 0, got {getattr(self, name)}")
-        for name in ("static_margin_m", "object_margin_m", "extension_m", "min_prediction_speed_mps",
-                     "weight_safety", "weight_smoothness", "weight_offset", "curvature_rate_weight"):
+        for name in ("static_margin_m", "object_margin_m", "standing_speed_mps", "extension_m",
+                     "min_prediction_speed_mps", "weight_safety", "weight_smoothness", "weight_offset",
+                     "curvature_rate_weight"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"LatticeConfig.{name} must be >= 0, got {getattr(self, name)}")
         if self.cost_normalisation not in ("scale", "set_max"):
