@@ -264,7 +264,25 @@ def save_checkpoint(model, run_dir: Path, algo: str) -> Path:
         vn.save(_checkpoint_side(p, "vecnormalize", "pkl"))
     if algo in OFF_POLICY:
         model.save_replay_buffer(_checkpoint_side(p, "replay_buffer", "pkl"))
+        prune_replay_buffers(d)
     return p
+
+
+def prune_replay_buffers(checkpoints: Path) -> list[Path]:
+    """Delete every replay buffer of a checkpoint folder but the newest (a resume reads only that
+    one; each is the whole buffer: 590 MB for SAC's 500k transitions of the mix, so a 500k run
+    checkpointed every 50k kept 6 GB). The models and statistics of every checkpoint stay (a budget
+    sweep evaluates them). Returns the deleted files."""
+    bufs = []
+    for f in Path(checkpoints).glob("*_replay_buffer_*_steps.pkl"):
+        m = re.match(r"^(?P<algo>[a-z0-9]+)_replay_buffer_(?P<steps>\d+)_steps\.pkl$", f.name)
+        if m:
+            bufs.append((int(m["steps"]), f))
+    bufs.sort()
+    gone = [f for _, f in bufs[:-1]]
+    for f in gone:
+        f.unlink(missing_ok=True)
+    return gone
 
 
 def find_run(runs_dir: Path, env_id: str, algo: str, seed: int) -> Path:
@@ -309,8 +327,17 @@ def _callbacks(args: TrainArgs, run_dir: Path, eval_env, n_envs: int, resuming: 
                 self.eval_env.env_method("rewind")
             return super()._on_step()
 
+    class Checkpoint(CheckpointCallback):
+        """CheckpointCallback that keeps only the newest replay buffer (:func:`prune_replay_buffers`)."""
+
+        def _on_step(self) -> bool:
+            ok = super()._on_step()
+            if self.save_replay_buffer and self.n_calls % self.save_freq == 0:
+                prune_replay_buffers(Path(self.save_path))
+            return ok
+
     every = lambda steps: max(1, steps // n_envs)  # noqa: E731  (callbacks count vectorised steps)
-    ckpt = CheckpointCallback(
+    ckpt = Checkpoint(
         save_freq=every(args.checkpoint_every),
         save_path=str(run_dir / "checkpoints"),
         name_prefix=args.algo,

@@ -299,3 +299,19 @@ def test_a_checkpoint_ships_and_acts_as_it_did_in_its_run(ppo_run, tmp_path):
     np.testing.assert_array_equal(SB3Policy.load("ppo", out).act(obs, info), SB3Policy.load("ppo", ckpt).act(obs, info))
     with pytest.raises(FileNotFoundError):
         export_run(ppo_run, "none", dest=tmp_path, which="123")
+
+
+def test_an_off_policy_run_keeps_only_its_newest_replay_buffer_and_resumes(tmp_path):
+    # each checkpoint's replay buffer is the whole buffer (590 MB for SAC's 500k on the mix): a
+    # 500k run checkpointed every 50k once kept 6 GB; only the newest is needed to resume
+    args = TrainArgs(algo="sac", env=ENV, seed=2, n_timesteps=400, n_envs=1, runs_dir=str(tmp_path),
+                     eval_every=10_000, n_eval_episodes=1, checkpoint_every=100, progress_bar=False, verbose=0,
+                     extra={"learning_starts": 50, "batch_size": 32, "train_freq": 1, "gradient_steps": 1})  # fmt: skip
+    run_dir = train.train(args)
+    ck = run_dir / "checkpoints"
+    assert sorted(p.name for p in ck.glob("*_replay_buffer_*")) == ["sac_replay_buffer_400_steps.pkl"]
+    assert len(list(ck.glob("sac_*00_steps.zip"))) == 4  # every checkpoint's model stays (budget sweeps)
+    train.train(TrainArgs(**{**vars(args), "n_timesteps": 600, "resume": "latest"}))
+    rec = json.loads((run_dir / "train_record.json").read_text())
+    assert rec["timesteps"] == 600 and rec["timesteps_this_session"] == 200
+    assert sorted(p.name for p in ck.glob("*_replay_buffer_*")) == ["sac_replay_buffer_600_steps.pkl"]
