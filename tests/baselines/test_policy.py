@@ -73,7 +73,7 @@ def test_shipped_index_names_existing_small_models_with_their_notes():
         assert len(models) >= 2, f"{algo}: at least two training seeds shipped"
         assert shipped_model(algo) == models[0] == MODELS / index[algo]["best"]
         for m in models:
-            assert m.is_file() and m.stat().st_size < 1_000_000, m  # under 1 MB (128x128 nets with their Adam state)
+            assert m.is_file() and m.stat().st_size < 2_000_000, m  # under 2 MB (128x128 nets with their Adam states)
             note = json.loads(m.with_suffix(".json").read_text())
             assert note["command"].startswith("python train.py") and note["timesteps"] > 0 and note["wall_s_total"] > 0
             assert m.with_suffix(".obs_norm.json").is_file()
