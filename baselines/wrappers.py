@@ -59,6 +59,9 @@ class ScenarioMixEnv(gym.Env):
       random point along the route (the env's reset option ``route_start="random"``), for
       ``route`` and ``coverage``, whose turns come late in the episode otherwise. Drawn episodes
       only: an explicit ``scenario_index`` (the evaluation) starts where the scenario does.
+    - ``procedural``: ``"train"`` (or ``"test"``): the mix of the scenario templates on generated
+      layouts of that split (``GreenSpray/Procedural<Name>-v0``, a layout drawn per episode)
+      instead of the bundled scenarios; ``weights`` and ``random_start`` take the same names.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
@@ -69,8 +72,18 @@ class ScenarioMixEnv(gym.Env):
         weights: Sequence[float] | Mapping[str, float] | None = None,
         balance: str = "episodes",
         random_start: Mapping[str, float] | None = None,
+        procedural: str | None = None,
         **kwargs: Any,
     ):
+        if procedural is not None:
+            from greenspray_env.registration import PROCEDURAL_IDS
+
+            if env_ids is not None:
+                raise ValueError("give the mix env_ids or procedural (a split), not both")
+            if procedural not in ("train", "test"):
+                raise ValueError(f"procedural must be a split, 'train' or 'test', got {procedural!r}")
+            env_ids = [i for i in PROCEDURAL_IDS if i in gym.registry]
+            kwargs = {**kwargs, "split": procedural}
         ids = list(env_ids) if env_ids is not None else registered_scenario_ids()
         if not ids:
             raise ValueError(
@@ -109,10 +122,11 @@ class ScenarioMixEnv(gym.Env):
 
     def _index(self, key: str, what: str) -> int:
         """The position of an id, or of a bundled scenario name (``"route"``), in ``env_ids``."""
+        from greenspray_env.registration import PROCEDURAL_IDS
         from greenspray_env.registration import SCENARIO_IDS as NAMES
 
         for k, i in enumerate(self.env_ids):
-            if key == i or key == NAMES.get(i, (None,))[0]:
+            if key == i or key == NAMES.get(i, PROCEDURAL_IDS.get(i, (None,)))[0]:
                 return k
         raise ValueError(f"{what}: {key!r} is not in the mix; valid: {', '.join(self.env_ids)}")
 

@@ -123,3 +123,27 @@ def test_export_ships_the_env_options_with_the_model(tmp_path):
     np.savez(run / "eval" / "evaluations.npz", timesteps=[100], results=[[1.0, 2.0]], ep_lengths=[[5, 5]])
     out = export_run(run, "ppo_x", dest=tmp_path / "models")
     assert json.loads(out.with_suffix(".env.json").read_text()) == {"action_mode": "speed"}
+
+
+def test_the_mix_can_draw_the_templates_on_the_procedural_train_split():
+    # issue 16: train on generated layouts (the train split) instead of the eight bundled houses
+    from baselines.wrappers import ScenarioMixEnv
+
+    env = ScenarioMixEnv(procedural="train", balance="steps", random_start={"route": 0.5, "coverage": 0.5},
+                         action_mode="speed", info_level="minimal")
+    assert len(env.env_ids) == 8 and all(i.startswith("GreenSpray/Procedural") for i in env.env_ids)
+    layouts = set()
+    for ep in range(4):
+        obs, info = env.reset(seed=ep)
+        assert env.observation_space.contains(obs)
+        inner = env.active.unwrapped
+        meta = inner.episode.meta
+        assert meta["split"] == "train" and 0 <= meta["layout_index"] < 1_000_000
+        layouts.add(meta["layout_seed"])
+        for _ in range(3):
+            obs, r, term, trunc, info = env.step(env.action_space.sample())
+    assert len(layouts) > 1  # a layout drawn per episode
+    with pytest.raises(ValueError, match="not both"):
+        ScenarioMixEnv(env_ids=["GreenSpray/Route-v0"], procedural="train")
+    with pytest.raises(ValueError, match="'train' or 'test'"):
+        ScenarioMixEnv(procedural="dev")
