@@ -144,6 +144,24 @@ def _ratio(new: float, old: float) -> float:
     return 100.0 * (new - old) / old if old else (0.0 if new == old else float("inf"))
 
 
+def _pyastar2d_s(grid: OccupancyGrid, start, goal, inflation: float, repeat: int) -> float | None:
+    """pyastar2d's median time (s) on the same inflated grid, or None where it is not installed."""
+    try:
+        import pyastar2d
+    except ImportError:
+        return None
+    free = ~grid.inflated(inflation)
+    s = tuple(int(v) for v in grid.world_to_cell(np.array(start))[::-1])
+    g = tuple(int(v) for v in grid.world_to_cell(np.array(goal))[::-1])
+    w = np.where(free, 1.0, np.inf).astype(np.float32)
+    ts = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        pyastar2d.astar_path(w, s, g, allow_diagonal=True)
+        ts.append(time.perf_counter() - t0)
+    return statistics.median(ts)
+
+
 def _reference_solvers(grid: OccupancyGrid, start, goal, inflation: float, repeat: int) -> dict[str, str]:
     free = ~grid.inflated(inflation)
     s = tuple(int(v) for v in grid.world_to_cell(np.array(start))[::-1])
@@ -223,9 +241,10 @@ def main() -> None:
     print(f"{'layout':24s} {'route':>5s} | {'len T':>6s} {'len I':>6s} {'turn T':>6s} {'turn I':>6s} "
           f"{'dng T':>5s} {'dng I':>5s} {'exp T':>6s} {'exp I':>5s} {'fb':>4s} {'ms T':>6s} {'ms I':>5s} "
           f"| {'T+sm len':>8s} {'turn':>5s} {'dng':>4s} | norm: {'exp':>5s} {'len':>6s} {'dng':>4s} "
-          f"| {'raw I/T':>7s} {'pipe T':>6s} {'pipe I':>6s}")
+          f"| {'raw I/T':>7s} {'pipe T':>6s} {'pipe I':>6s} {'pyA*':>5s} {'I/pyA*':>6s}")
     default_timings = []
     default_split = []
+    py_ratios: list[tuple[float, str, int]] = []  # the whole pipeline over pyastar2d's search, per route
     grid_times = {}
     for name, kw in LAYOUTS.items():
         layout = make_layout(**kw)
@@ -253,6 +272,9 @@ def main() -> None:
                 i_ms.append(r.total_time_s)
                 i_search.append(r.search_time_s)
             tt, ti = statistics.median(t_ms), statistics.median(i_ms)
+            t_py = _pyastar2d_s(grid, start, goal, vehicle.half_width_m, args.repeat)
+            if t_py:
+                py_ratios.append((ti / t_py, name, k))
             raw_ratio = imp.raw_metrics.length_m / trad.raw_metrics.length_m
             if name == "default house":
                 default_timings.extend(i_ms)
@@ -265,7 +287,8 @@ def main() -> None:
                   f"{1e3 * tt:6.2f} {1e3 * ti:5.2f} | {ts.length_m:8.2f} {ts.turning_deg:5.0f} "
                   f"{ts.dangerous_points:4d} | norm: {nrm.expanded_nodes:5d} {nrm.smoothed_metrics.length_m:6.2f} "
                   f"{nrm.smoothed_metrics.dangerous_points:4d} | {raw_ratio:7.3f} "
-                  f"{1e3 * statistics.median(t_pipe):6.2f} {1e3 * ti:6.2f}"
+                  f"{1e3 * statistics.median(t_pipe):6.2f} {1e3 * ti:6.2f} "
+                  + (f"{1e3 * t_py:5.2f} {ti / t_py:6.2f}" if t_py else f"{'-':>5s} {'-':>6s}")
                   + (f"  [infeasible corners: {imp.smoothing.infeasible_corners}]"
                      if imp.smoothing.infeasible_corners else ""))
             rows.append({
@@ -301,6 +324,14 @@ def main() -> None:
     print(f"  raw path length improved / traditional: max {worst['raw_ratio']:.3f} ({worst['layout']}); "
           f"where the completeness fallback ran ({len(fb)} routes): max "
           f"{max((r['raw_ratio'] for r in fb), default=float('nan')):.3f} (bound 1.10)")
+    if py_ratios:
+        worst = max(py_ratios)
+        within = sum(r <= 2.0 for r, _, _ in py_ratios)
+        print(f"  whole pipeline (improved A* + smoothing) over pyastar2d's search on the same grid: median "
+              f"{statistics.median(r for r, _, _ in py_ratios):.2f}x, max {worst[0]:.2f}x ({worst[1]} route "
+              f"{worst[2]}); within 2x on {within}/{len(py_ratios)} routes (issue 17: every route)")
+    else:
+        print("  pyastar2d not installed (pip install -e '.[bench]'): no pipeline / pyastar2d ratios")
     print("  (columns raw I/T: improved raw length over traditional's; pipe T / pipe I: the whole pipeline,"
           " search + smoothing, in ms, the time the stack pays)")
     print()
