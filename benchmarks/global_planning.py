@@ -179,18 +179,8 @@ def _reference_solvers(grid: OccupancyGrid, start, goal, inflation: float, repea
             route_through_array(cost, s, g, fully_connected=True, geometric=True)
             ts.append(time.perf_counter() - t0)
         out["skimage route_through_array"] = f"{1e3 * statistics.median(ts):.2f} ms"
-    try:
-        import pyastar2d
-    except ImportError:
-        out["pyastar2d"] = "not installed (pip install -e '.[bench]')"
-    else:
-        w = np.where(free, 1.0, np.inf).astype(np.float32)
-        ts = []
-        for _ in range(repeat):
-            t0 = time.perf_counter()
-            pyastar2d.astar_path(w, s, g, allow_diagonal=True)
-            ts.append(time.perf_counter() - t0)
-        out["pyastar2d"] = f"{1e3 * statistics.median(ts):.2f} ms"
+    t_py = _pyastar2d_s(grid, start, goal, inflation, repeat)
+    out["pyastar2d"] = "not installed (pip install -e '.[bench]')" if t_py is None else f"{1e3 * t_py:.2f} ms"
     return out
 
 
