@@ -62,6 +62,17 @@ Paper section 3.2 as SPEC.md ("Local planning") reads it. Each control cycle
    (an emergency stop when service braking cannot); objects in the corridor are left to the
    corridor gap of :mod:`planners.speed`, exact in geometry and braking with predicted motion.
    The reference's end is a stop point ``min_plan_length_m`` short of it (ours).
+8. Tight spots (ours). Where no candidate's circles are clear, or the cart's own are inside the
+   static margin, the body's rectangle on the grid's named geometry decides for every candidate
+   (``exact_static_check``), and a candidate only it clears is driven at ``tight_speed_mps``. Where
+   even so every candidate collides with static geometry alone and the cart is on the reference
+   (``reference_fallback``), the reference itself from the cart's pose is checked the same way and
+   driven at that creep if clear: in a sharp turn the horizons are 1 m, and their spirals leave the
+   reference by the few centimetres that an aisle mouth of 1.2 m does not have. Either way the plan
+   says ``tight``. Approaching a narrow place on the reference (free width under the body's plus
+   ``narrow_slack_m`` each side, within ``narrow_lookahead_m``), the cart keeps to the reference's
+   own lane while a candidate there is free: an offset chosen in the headland leaves it off line
+   and at an angle in the mouth.
 
 Frames: world frame; candidates start at the cart's rear-axle centre.
 """
@@ -125,6 +136,17 @@ class LatticeConfig:
     # geometry with the body's rectangle on the grid's named geometry instead (the circles overhang
     # the body's sides by their radius less its half-width, and the 0.1 m map rounds)
     tight_speed_mps: float = 0.3  # (ours) the speed limit on a candidate only the rectangle clears
+    narrow_lookahead_m: float | None = 6.0  # (ours) where the reference passes a narrow place (free
+    # width, twice its clearance, under the body's width plus narrow_slack_m each side) within this
+    # far ahead, the cart keeps to the reference (offset 0) while a candidate there is free: an
+    # offset chosen before an aisle mouth leaves the cart off line and at an angle in the mouth; None: off
+    narrow_slack_m: float = 0.3  # (ours)
+    reference_fallback: bool = True  # (ours) where every candidate collides with static geometry only
+    # and the cart is on the reference, the reference itself from the cart's pose, checked with the
+    # body's rectangle, is driven at tight_speed_mps if it is clear (the short spirals of a sharp turn
+    # leave the reference by a few centimetres, which in a 1.2 m aisle mouth is the margin)
+    reference_fallback_offset_m: float = 0.15  # (ours) the most the cart may be off the reference
+    reference_fallback_heading_deg: float = 8.0  # (ours) and off its heading
     extension_m: float = 2.0  # (ours) candidates continue this far along the offset reference
     extension_samples: int = 6  # (ours)
     min_prediction_speed_mps: float = 0.3  # (ours) v_min of the candidate's time
@@ -154,7 +176,8 @@ class LatticeConfig:
                 raise ValueError(f"LatticeConfig.{name} must be > 0, got {getattr(self, name)}")
         for name in ("static_margin_m", "object_margin_m", "standing_speed_mps", "extension_m",
                      "min_prediction_speed_mps", "weight_safety", "weight_smoothness", "weight_offset",
-                     "curvature_rate_weight"):
+                     "curvature_rate_weight", "narrow_slack_m", "reference_fallback_offset_m",
+                     "reference_fallback_heading_deg"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"LatticeConfig.{name} must be >= 0, got {getattr(self, name)}")
         if self.cost_normalisation not in ("scale", "set_max"):
@@ -164,6 +187,9 @@ class LatticeConfig:
             raise ValueError(f"LatticeConfig.max_horizon_turn_rad must be > 0 or None, got {self.max_horizon_turn_rad}")
         if not 0 < self.min_turn_horizon_m <= self.min_horizon_m:
             raise ValueError("LatticeConfig: need 0 < min_turn_horizon_m <= min_horizon_m")
+        if self.narrow_lookahead_m is not None and not (math.isfinite(self.narrow_lookahead_m)
+                                                        and self.narrow_lookahead_m > 0):
+            raise ValueError(f"LatticeConfig.narrow_lookahead_m must be > 0 or None, got {self.narrow_lookahead_m}")
         if self.person_margin_m is not None and not (math.isfinite(self.person_margin_m) and self.person_margin_m >= 0):
             raise ValueError(f"LatticeConfig.person_margin_m must be >= 0 or None, got {self.person_margin_m}")
         if self.footprint_circles < 1 or self.extension_samples < 2:
@@ -235,6 +261,9 @@ class LocalPlan:
     lateral_offset_m: float  # the chosen candidate's end offset from the reference (0 if none)
     reference_s_m: float  # the cart's projection on the reference
     horizon_m: float  # d_horizon of this cycle
+    #: (ours) a tight spot: the trajectory is free only by the body's rectangle (a candidate the
+    #: circles flag, or the reference itself where no candidate clears); the cart creeps
+    tight: bool = False
 
     @property
     def speed_limit_mps(self) -> float:
@@ -492,7 +521,14 @@ class LatticePlanner:
         cost = cfg.weight_safety * cs + cfg.weight_smoothness * cr + cfg.weight_offset * ce
         cost = np.where(feasible, cost, np.inf)
 
+        # approaching a narrow place (ours): the reference's own lane while it is free
+        if cfg.narrow_lookahead_m is not None and grid is not None:
+            centre = offsets.ravel() == 0.0
+            if (feasible & centre).any() and (feasible & ~centre).any() and self._narrow_ahead(grid, s0, remaining):
+                cost = np.where(centre, cost, np.inf)
+
         infeasible_reason = None
+        on_reference = None  # the reference from the cart's pose, where it is driven instead (ours)
         if feasible.any():
             chosen = int(np.argmin(cost))
         elif valid.any():
@@ -502,6 +538,11 @@ class LatticePlanner:
             best = np.flatnonzero(far >= far.max() - cfg.fallback_contact_slack_m)
             chosen = int(best[np.argmin(j_cost[best])])
             infeasible_reason = f"every candidate collides (first contact {first_contact[chosen]:.2f} m ahead)"
+            if circles_static is not None and cfg.reference_fallback and not col_obj[valid].any():
+                on_reference = self._reference_if_clear(ref, heading_u, state, s0, lat0,
+                                                        float(horizons.max()), objects, grid)
+                if on_reference is not None:
+                    chosen, infeasible_reason = None, None
         else:
             chosen = None
             infeasible_reason = "no candidate converged within the curvature bound"
@@ -514,7 +555,10 @@ class LatticePlanner:
             x_m=X, y_m=Y, heading_rad=Hd, curvature_per_m=K, s_m=S, spirals=spirals,
         )
 
-        if chosen is not None:
+        if on_reference is not None:
+            traj, offset, contact_s = on_reference, 0.0, math.inf
+            gaps = longitudinal_gaps(traj, objects, geo, cfg.speed)
+        elif chosen is not None:
             traj = Path(X[chosen].copy(), Y[chosen].copy(), Hd[chosen].copy(), K[chosen].copy(), S[chosen].copy())
             offset = float(offsets.ravel()[chosen])
             gaps = longitudinal_gaps(traj, objects, geo, cfg.speed)
@@ -533,19 +577,53 @@ class LatticePlanner:
         k_ahead = float(np.max(np.abs(np.interp(
             s0 + np.linspace(0.0, cfg.speed.turn_lookahead_m, 9), ref.s_m, ref.curvature_per_m))))
         speed = self.speed_limiter.limit(
-            state, traj, objects, gaps=gaps, contact_s_m=contact_s, blocked=not feasible.any(),
+            state, traj, objects, gaps=gaps, contact_s_m=contact_s, blocked=not feasible.any() and on_reference is None,
             lateral_offset_m=offset if abs(offset) >= abs(lat0) else lat0,
             distance_to_end_m=remaining - cfg.min_plan_length_m, curvature_ahead_per_m=k_ahead,
         )
         tight = circles_static is not None and chosen is not None and bool(feasible[chosen] and circles_static[chosen])
-        if tight and speed.limit_mps > cfg.tight_speed_mps:
-            speed = SpeedLimit(cfg.tight_speed_mps, SpeedReason.TIGHT, f"tight: the body's rectangle decides, "
+        if (tight or on_reference is not None) and speed.limit_mps > cfg.tight_speed_mps:
+            what = "the body's rectangle decides" if tight else "no candidate clears, following the reference"
+            speed = SpeedLimit(cfg.tight_speed_mps, SpeedReason.TIGHT, f"tight: {what}, "
                                f"creeping at {cfg.tight_speed_mps:.2f} m/s", speed.gap_m, geo.service_brake_mps2,
                                speed.object_index)
-        return LocalPlan(traj, chosen, speed, candidates, bool(feasible.any()), infeasible_reason,
-                         offset, s0, d_h)
+        return LocalPlan(traj, chosen, speed, candidates, bool(feasible.any()) or on_reference is not None,
+                         infeasible_reason, offset, s0, d_h, tight or on_reference is not None)
 
     # ------------------------------------------------------------------ pieces
+    def _narrow_ahead(self, grid: OccupancyGrid, s0: float, remaining: float) -> bool:
+        """Whether the reference passes a place narrower than the body's width plus
+        ``narrow_slack_m`` each side within ``narrow_lookahead_m`` ahead (ours)."""
+        cfg = self.config
+        sq = s0 + np.arange(0.0, min(float(cfg.narrow_lookahead_m), remaining) + 1e-9, 0.2)
+        x, y, _h, _k = self._interp(sq)
+        return bool(2.0 * self._clearance(grid, x, y).min() < cfg.geometry.width_m + 2.0 * cfg.narrow_slack_m)
+
+    def _reference_if_clear(self, ref: Path, heading_u: np.ndarray, state: CartState, s0: float, lat0: float,
+                            length: float, objects, grid: OccupancyGrid) -> Path | None:
+        """The reference ahead of the cart (``length`` plus the extension) where the cart is on it
+        and the body's rectangle, from the cart's own pose on, clears static geometry by the lattice's
+        margin rule and the footprint circles clear every object (ours); None otherwise."""
+        cfg = self.config
+        h_ref = float(np.interp(s0, ref.s_m, heading_u))
+        if (abs(lat0) > cfg.reference_fallback_offset_m
+                or abs(_wrap(state.heading_rad - h_ref)) > math.radians(cfg.reference_fallback_heading_deg)):
+            return None
+        tail = self._reference_tail(ref, heading_u, s0, length + cfg.extension_m)
+        X = np.concatenate([[state.x_m], tail.x_m])[None, :]
+        Y = np.concatenate([[state.y_m], tail.y_m])[None, :]
+        H = np.concatenate([[state.heading_rad], tail.heading_rad])[None, :]
+        S = np.concatenate([[0.0], tail.s_m])[None, :]
+        hit, _first = self._exact_static(grid, X, Y, H, S)
+        if hit[0]:
+            return None
+        if objects:
+            _cst, _fst, cob, _fob, _k = self._collisions(X, Y, H, S, np.ones(1, dtype=bool), max(state.speed_mps, 0.0),
+                                                        objects, grid, (state.x_m, state.y_m))
+            if cob[0]:
+                return None
+        return tail
+
     def _use_grid(self, grid: OccupancyGrid) -> None:
         """The clearance map padded with a ring of zeros, flattened (cached per grid)."""
         if self._grid is not grid:

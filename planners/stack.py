@@ -27,8 +27,9 @@ from typing import Any
 import numpy as np
 
 from planners.astar import prepare
-from planners.control import TrackerConfig, make_tracker
+from planners.control import PurePursuitConfig, TrackerConfig, make_tracker
 from planners.coverage import coverage_route
+from planners.fillets import fit_fillets
 from planners.global_planner import (
     GlobalPlannerConfig,
     LeadInError,
@@ -83,12 +84,21 @@ class StackConfig:
     max_replans: int = 2
     stuck_object_clearance_m: float = 2.5  # no object closer than this to the cart counts as "none near"
     lattice: LatticeConfig | None = None  # None: defaults with the cart's geometry and cruise speed
+    #: (ours) where the task's route is driven instead of the plan, its corners are rounded anew, each
+    #: with the radius that keeps the body farthest from the geometry (planners.fillets), not the
+    #: route's one radius (1.3 m fillets end too close to the mouth of a 1.2 m aisle)
+    fit_route_fillets: bool = True
+    #: (ours) where the lattice creeps through a tight spot (LocalPlan.tight), pure pursuit aims
+    #: this close (m) instead of its adaptive look-ahead (0.6 m at a creep): a look-ahead that long
+    #: cuts the end of a turn into a 1.2 m aisle by a few degrees, and the nose meets the far bed's
+    #: corner. None: the one look-ahead everywhere (and for the other trackers)
+    tight_lookahead_m: float | None = 0.4
 
     def __post_init__(self) -> None:
         check_fields(
             self,
             positive=("grid_resolution_m", "reference_spacing_m", "control_period_s", "speed_gain_per_s",
-                      "route_deviation_m", "goal_tolerance_m"),
+                      "route_deviation_m", "goal_tolerance_m", "tight_lookahead_m"),
             ranges={"planned_curvature_fraction": (1e-6, 1.0)},
         )
 
@@ -124,6 +134,13 @@ def _max_distance_to(path: Path, xy: np.ndarray) -> float:
     t = np.clip(((p - a) * ab).sum(axis=2) / ab2, 0.0, 1.0)
     d = np.hypot(*(p - (a + t[..., None] * ab)).transpose(2, 0, 1))
     return float(d.min(axis=1).max())
+
+
+def _fillet_radius(route: Path) -> float:
+    """The corner radius of a route sampled from straight legs and circular fillets (0: sharp corners)."""
+    k = np.abs(route.curvature_per_m)
+    curved = k[(k > 0.05) & np.isfinite(k)]
+    return float(1.0 / np.median(curved)) if len(curved) >= 3 else 0.0
 
 
 def cart_state(info: dict[str, Any]) -> CartState:
@@ -211,6 +228,14 @@ class PaperStack:
             if not (planned["drivable"] and planned["peak_curvature_per_m"] <= k_ok) or too_far:
                 alt = Path.from_xy(route_xy)
                 alt_report = self.drivability(alt)
+                if cfg.fit_route_fillets and info.get("route_waypoints") is not None and self.grid.named_obstacles:
+                    # (ours) the task's corners, each rounded with the radius that leaves the body most room
+                    # a route judged on its corridor: tighter corners only, never wider than its own
+                    cap = _fillet_radius(alt) if keep_near else None
+                    fitted = fit_fillets(self.grid, info["route_waypoints"], self.vehicle, max_radius_m=cap).path
+                    fitted_report = self.drivability(fitted)
+                    if fitted_report["drivable"] or not alt_report["drivable"]:
+                        alt, alt_report = fitted, fitted_report
                 if alt_report["drivable"]:
                     why = ("the planned path is not drivable" if not planned["drivable"] else
                            f"the planned path turns at {planned['peak_curvature_per_m']:.2f} /m, above "
@@ -243,6 +268,12 @@ class PaperStack:
         )
         self.lattice = LatticePlanner(lat)
         self.tracker = make_tracker(cfg.tracker, self.vehicle, cfg.tracker_config)
+        self.tight_tracker = None
+        if cfg.tight_lookahead_m is not None and cfg.tracker == "pure_pursuit":
+            L = cfg.tight_lookahead_m
+            self.tight_tracker = make_tracker(cfg.tracker, self.vehicle, replace(
+                cfg.tracker_config or PurePursuitConfig(), lookahead_gain_s=0.0, lookahead_offset_m=L,
+                lookahead_min_m=L, lookahead_max_m=L))
         self.global_plan_ms = (time.perf_counter() - t0) * 1e3
         self.last_plan = None
 
@@ -329,7 +360,8 @@ class PaperStack:
             local_reason = emergency.reason.value
         else:
             local_reason = local.speed.reason.value
-        steer = self.tracker.steer(state, path)
+        tight = self.tight_tracker is not None and local.tight
+        steer = (self.tight_tracker if tight else self.tracker).steer(state, path)
         t2 = time.perf_counter()
         v = state.speed_mps
         accel = cfg.speed_gain_per_s * (v_lim - v)
@@ -389,6 +421,8 @@ class PaperStack:
         self.reference = path.resample(cfg.reference_spacing_m)
         self.lattice.reset()
         self.tracker.reset()
+        if self.tight_tracker is not None:
+            self.tight_tracker.reset()
         self._stuck_since = None
 
     def _emergency_limit(self, state: CartState, objects: list[PerceivedObject]) -> SpeedLimit | None:

@@ -21,7 +21,8 @@ def test_a_planned_path_that_cuts_a_headland_corner_gives_way_to_the_task_route(
     stack = PaperStack()
     stack.reset(obs, info)
     assert stack.global_report["source"].startswith("task route (the planned path strays 1.")
-    assert _max_distance_to(stack.global_path, np.asarray(info["route_xy"])) < 1e-9
+    # the route's corner rounded to the room (planners.fillets): in the open, its own 1.3 m radius
+    assert _max_distance_to(stack.global_path, np.asarray(info["route_xy"])) < 0.02
     rec, _ = run_episode(Job("stack", "route@test:4", 0))
     assert rec["passed"], rec["reasons"]
     assert rec["xte_max_m"] < 0.5
@@ -89,13 +90,85 @@ def test_the_drivability_check_confirms_a_circle_contact_on_the_body_itself():
 
 
 def test_a_coverage_task_blocked_at_a_turn_ends_with_a_typed_reason_not_at_the_time_limit():
-    """coverage@test:1: the lattice finds no free candidate by a partition's end in a headland turn;
+    """coverage@test:1: the lattice found no free candidate by a partition's end in a headland turn;
     the stack waited there for 350 s until the time limit. It now replans through the route's
-    corners still ahead, and when that is not drivable gives up with "stuck: ... since t = ..." ."""
+    corners still ahead, and when that is not drivable gives up with "stuck: ... since t = ..." .
+    (The stack of today passes there, test_coverage_enters_narrow_aisles_from_a_turn; the stack
+    without the fitted fillets, the reference fallback and the tight look-ahead still stops, and
+    shows the recovery.)"""
+    from planners.lattice import LatticeConfig
     from scenarios.procedural import load_placed
 
-    rec, _ = run_episode(Job("stack", "coverage@test:1", 0))
-    assert not rec["passed"]
-    assert rec["policy_failure"].startswith("stuck: ") and " since t = " in rec["policy_failure"]
+    old = StackConfig(fit_route_fillets=False, tight_lookahead_m=None, lattice=LatticeConfig(reference_fallback=False))
+    env = make_env("coverage@test:1")
+    obs, info = env.reset(seed=0)
+    stack = PaperStack(old)
+    stack.reset(obs, info)
     limit = load_placed("coverage@test:1").episode_length_s
-    assert "stuck" in rec["failure_types"] and rec["duration_s"] < 0.5 * limit, (rec["duration_s"], limit)
+    while stack.failure is None and info["time_s"] < limit:
+        obs, _r, term, trunc, info = env.step(stack.act(obs, info))
+        assert not info.get("contact"), info.get("contact")
+        if term or trunc:
+            break
+    assert stack.failure is not None and stack.failure.startswith("stuck: ") and " since t = " in stack.failure
+    assert info["time_s"] < 0.5 * limit, (info["time_s"], limit)
+    assert stack.replans or "replan" in stack.failure
+
+
+@pytest.mark.parametrize("name", ["coverage@test:29", "coverage@test:2"])
+def test_coverage_enters_narrow_aisles_from_a_turn(name):
+    """Coverage on test layouts 29 and 2 stopped for good at the mouth of a 1.16 m aisle (29) and a
+    1.2 m one (2): the task's 1.3 m fillets end 0.7 m before the mouth, the nose reaches the far bed's
+    corner still turning, 3 cm clear, and every lattice candidate collides. Now the stack rounds the
+    route's corners to the room (planners.fillets), follows the route itself where no candidate
+    clears but the body's rectangle from the cart's pose does, and aims pure pursuit 0.4 m ahead
+    while it creeps there."""
+    env = make_env(name)
+    obs, info = env.reset(seed=0)
+    stack = PaperStack()
+    stack.reset(obs, info)
+    assert stack.global_report["source"].startswith("task route"), stack.global_report["source"]
+    assert np.max(np.abs(stack.global_path.curvature_per_m)) > 1 / 1.3 + 1e-3  # a corner tighter than the file's
+    rec, _ = run_episode(Job("stack", name, 0))
+    assert rec["passed"], rec["reasons"]
+    assert not rec["collision"]
+
+
+def test_where_every_short_spiral_leaves_the_reference_the_lattice_drives_the_reference_if_the_body_clears():
+    """coverage@test:26 on the task's own 1.3 m fillets: at the mouth of a 1.19 m aisle the only
+    valid candidates (1 m horizons in the turn) leave the reference by a few centimetres into the
+    partition's margin, and the cart stopped for good; the reference itself, from the cart's pose,
+    clears with the body's rectangle. With a person standing on it, it is not driven."""
+    from dataclasses import replace
+
+    from planners.lattice import LatticeConfig, LatticePlanner
+    from planners.speed import SpeedReason
+    from planners.stack import cart_state
+    from planners.types import PerceivedObject
+
+    env = make_env("coverage@test:26")
+    obs, info = env.reset(seed=0)
+    old = StackConfig(fit_route_fillets=False, tight_lookahead_m=None, lattice=LatticeConfig(reference_fallback=False))
+    stack = PaperStack(old)
+    stack.reset(obs, info)
+    for _ in range(1500):
+        obs, _r, _term, _trunc, info = env.step(stack.act(obs, info))
+        if stack._stuck_since is not None:
+            break
+    assert stack._stuck_since is not None, "the old configuration no longer gets stuck here"
+    state = cart_state(info)
+    assert not stack.lattice.plan(state, stack.reference, (), stack.grid).feasible
+    planner = LatticePlanner(replace(stack.lattice.config, reference_fallback=True))
+    lp = planner.plan(state, stack.reference, (), stack.grid)
+    assert lp.feasible and lp.chosen_index is None and lp.infeasible_reason is None
+    assert lp.tight and lp.speed.limit_mps <= 0.3 + 1e-9
+    assert lp.speed.reason in (SpeedReason.TIGHT, SpeedReason.TURNING)
+    ref = stack.reference
+    gap = [np.hypot(ref.x_m - x, ref.y_m - y).min() for x, y in lp.trajectory.xy]
+    assert max(gap) < 0.06  # on the reference (resampled at 0.1 m)
+    ahead = lp.trajectory.xy[10]
+    person = PerceivedObject(x_m=float(ahead[0]), y_m=float(ahead[1]), vx_mps=0.0, vy_mps=0.0, kind="person",
+                             radius_m=0.3)
+    blocked = LatticePlanner(replace(stack.lattice.config, reference_fallback=True)).plan(
+        state, stack.reference, (person,), stack.grid)
+    assert not blocked.feasible
