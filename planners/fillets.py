@@ -7,8 +7,8 @@ bed's corner still turning, 3 cm clear, and the cart, a degree or two behind the
 touches it. :func:`fit_fillets` rounds each corner of the route's polyline with the radius, among
 a few from just above the cart's turning radius to 2 m, whose stretch keeps the body's rectangle
 farthest from the named geometry and the hall's walls (ties within ``tie_m``: the larger radius,
-the gentler turn); a route judged on a corridor round it caps the radii at its own. Corners are independent: a fillet never takes more than half of a leg it shares
-with the next corner.
+the gentler turn); a route judged on a corridor round it caps the radii at its own. Corners are
+independent: a fillet never takes more than half of a leg it shares with the next corner.
 
 :class:`BodyClearance` is the exact body check shared with the lattice's tight spots
 (:meth:`planners.lattice.LatticePlanner._exact_static`): the rectangle's distance to the grid's

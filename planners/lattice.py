@@ -521,11 +521,7 @@ class LatticePlanner:
         cost = cfg.weight_safety * cs + cfg.weight_smoothness * cr + cfg.weight_offset * ce
         cost = np.where(feasible, cost, np.inf)
 
-        # approaching a narrow place (ours): the reference's own lane while it is free
-        if cfg.narrow_lookahead_m is not None and grid is not None:
-            centre = offsets.ravel() == 0.0
-            if (feasible & centre).any() and (feasible & ~centre).any() and self._narrow_ahead(grid, s0, remaining):
-                cost = np.where(centre, cost, np.inf)
+        cost = self._keep_lane(cost, feasible, offsets.ravel(), grid, s0, remaining)
 
         infeasible_reason = None
         on_reference = None  # the reference from the cart's pose, where it is driven instead (ours)
@@ -538,7 +534,7 @@ class LatticePlanner:
             best = np.flatnonzero(far >= far.max() - cfg.fallback_contact_slack_m)
             chosen = int(best[np.argmin(j_cost[best])])
             infeasible_reason = f"every candidate collides (first contact {first_contact[chosen]:.2f} m ahead)"
-            if circles_static is not None and cfg.reference_fallback and not col_obj[valid].any():
+            if circles_static is not None and not col_obj[valid].any():  # blocked by static geometry alone
                 on_reference = self._reference_if_clear(ref, heading_u, state, s0, lat0,
                                                         float(horizons.max()), objects, grid)
                 if on_reference is not None:
@@ -591,13 +587,20 @@ class LatticePlanner:
                          infeasible_reason, offset, s0, d_h, tight or on_reference is not None)
 
     # ------------------------------------------------------------------ pieces
-    def _narrow_ahead(self, grid: OccupancyGrid, s0: float, remaining: float) -> bool:
-        """Whether the reference passes a place narrower than the body's width plus
-        ``narrow_slack_m`` each side within ``narrow_lookahead_m`` ahead (ours)."""
+    def _keep_lane(self, cost: np.ndarray, feasible: np.ndarray, offsets: np.ndarray, grid: OccupancyGrid | None,
+                   s0: float, remaining: float) -> np.ndarray:
+        """The costs with every offset candidate ruled out where the reference passes a place
+        narrower than the body's width plus ``narrow_slack_m`` each side within
+        ``narrow_lookahead_m`` ahead and a candidate on the reference's own lane is free (ours)."""
         cfg = self.config
+        centre = offsets == 0.0
+        if cfg.narrow_lookahead_m is None or grid is None or not feasible[centre].any() or not feasible[~centre].any():
+            return cost
         sq = s0 + np.arange(0.0, min(float(cfg.narrow_lookahead_m), remaining) + 1e-9, 0.2)
         x, y, _h, _k = self._interp(sq)
-        return bool(2.0 * self._clearance(grid, x, y).min() < cfg.geometry.width_m + 2.0 * cfg.narrow_slack_m)
+        if 2.0 * self._clearance(grid, x, y).min() < cfg.geometry.width_m + 2.0 * cfg.narrow_slack_m:
+            return np.where(centre, cost, np.inf)
+        return cost
 
     def _reference_if_clear(self, ref: Path, heading_u: np.ndarray, state: CartState, s0: float, lat0: float,
                             length: float, objects, grid: OccupancyGrid) -> Path | None:
@@ -606,7 +609,7 @@ class LatticePlanner:
         margin rule and the footprint circles clear every object (ours); None otherwise."""
         cfg = self.config
         h_ref = float(np.interp(s0, ref.s_m, heading_u))
-        if (abs(lat0) > cfg.reference_fallback_offset_m
+        if (not cfg.reference_fallback or abs(lat0) > cfg.reference_fallback_offset_m
                 or abs(_wrap(state.heading_rad - h_ref)) > math.radians(cfg.reference_fallback_heading_deg)):
             return None
         tail = self._reference_tail(ref, heading_u, s0, length + cfg.extension_m)
