@@ -139,13 +139,17 @@ def test_standing_person_beside_the_line_of_a_2_6_m_aisle_is_overtaken_with_half
     assert beside and min(r["gap_person_m"] for r in beside if r["gap_person_m"] is not None) >= 0.5
 
 
-@pytest.mark.xfail(strict=True, reason="issue 14, open: every valid candidate collides with the AGV's prediction; "
-                   "the lattice's curvature bound (1/8 m^-1 over the reference's) lets only the longest horizon "
-                   "(8.8 m) reach 1.3 m aside, and the AGV is met half way along it, ~0.6 m aside against the 1.07 m "
-                   "needed; a 6 s or 9 s prediction horizon only brakes earlier (the cart moves <= 0.07 m aside) "
-                   "and it is hit standing. Tried (not kept): a 6 s prediction for head-on objects in the candidates' "
-                   "check plus candidates up to 0.4 m^-1 when all collide: every candidate then meets the AGV "
-                   "(3-4 m ahead) or a static margin (the >= 1.15 m offsets), and the cart still stops")
+@pytest.mark.xfail(strict=True, reason="issue 14, open: the headland's free width between the pillars' faces "
+                   "(x = 0.65) and the bed ends (4.0) is 3.35 m; with the AGV on x = 2.2 (1.85-2.55) the cart's "
+                   "0.85 m plus the 0.5 m gap leave 0.10 m of slack, east only. The AGV is perceived 8.9 m ahead "
+                   "(7.2 m from the cart's front to its near end): a 1.3 m shift done before they meet is at most "
+                   "~4.5 m long at 1.11 m/s against its 0.5 m/s, and over <= 5 m a quintic shift sweeps the front "
+                   "corner up to 0.09 m past its final line, onto the bed ends (body clearance 0.0); a 6 m shift "
+                   "clears by 0.06 m but needs 9.2 m. Tried and not kept: a give-way manoeuvre (quintic shift "
+                   "checked with the body's rectangle, stop aside, wait); earlier: a 6 s prediction for head-on "
+                   "objects with candidates to 0.4-0.6 m^-1 and 13 offsets (every candidate meets the AGV or the "
+                   "margin; the chosen side flips cycle to cycle), and the 1/8 m^-1 lattice (only its 8.8 m horizon "
+                   "reaches 1.3 m aside, met half way)")
 def test_an_oncoming_agv_that_does_not_turn_away_in_a_4_m_headland_is_evaded_with_half_a_metre(tmp_path):
     """An AGV drives south along the cart's line in the 4 m west headland and never turns into an
     aisle: the lattice's check over time (the candidate's pose at t against the AGV's predicted pose
