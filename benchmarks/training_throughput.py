@@ -16,7 +16,8 @@ depend on what else runs on the cores; the script prints the load average beside
 Then (issue 17) PPO on the native vector env (``train.py --vec-env native``: every env in this
 process, stepped together by ``greenspray_env.vector``) against 8 DummyVecEnv envs, the same
 hyperparameters but ``n_envs``; target >= 2x the training steps/s. Each is timed over whole
-rollouts (a multiple of ``n_steps x n_envs``), wall clock and this process's CPU time.
+rollouts (a multiple of ``n_steps x n_envs``), wall clock and this process's CPU time. A last row runs
+the same PPO on a zero-cost vector env: the ceiling no env speed-up can pass.
 
     .venv/bin/python benchmarks/training_throughput.py [--env mix] [--steps 6000] [--learn-steps 8192]
     .venv/bin/python benchmarks/training_throughput.py --compare-only --learn-steps 8192 --repeats 3
@@ -64,7 +65,12 @@ def learn_rates(
 
     hp = load_hyperparams(algo, env_id)
     n_envs = int(n_envs or hp["n_envs"])
-    venv = make_vec_env(env_id, n_envs, kind, env_kwargs=hp.get("env_kwargs"))
+    if kind == "zero-cost":
+        like = make_vec_env(env_id, 1, "dummy", env_kwargs=hp.get("env_kwargs"))
+        venv = zero_cost_vec_env(like, n_envs)
+        like.close()
+    else:
+        venv = make_vec_env(env_id, n_envs, kind, env_kwargs=hp.get("env_kwargs"))
     venv = _normalize(venv, hp.get("normalize"), hp.get("gamma", 0.99), True)
     kw = {k: v for k, v in hp.items() if k not in _META_KEYS}
     kw["policy_kwargs"] = _policy_kwargs(kw.get("policy_kwargs"))
@@ -79,20 +85,64 @@ def learn_rates(
 
 
 def ppo_native_vs_dummy(env_id: str, learn_steps: int, native_envs: list[int]) -> None:
-    """PPO training steps/s: DummyVecEnv with 8 envs against the native vector env."""
+    """PPO training steps/s: DummyVecEnv with 8 envs against the native vector env, and the ceiling:
+    PPO with the same hyperparameters on a vector env that costs nothing (``zero-cost``: the same
+    spaces, zeros for observations and rewards, an episode end every 500 steps). No env, however fast,
+    trains faster than that row; its ratio to DummyVecEnv is the most any env speed-up can give."""
     from baselines.training import load_hyperparams
 
     n_steps = int(load_hyperparams("ppo", env_id).get("n_steps", 2048))
     print(f"\n| PPO ({env_id}) | n envs | training steps/s | CPU-time steps/s | vs DummyVecEnv 8 |")
     print("| --- | --- | --- | --- | --- |")
     base = None
-    for kind, n in [("dummy", 8)] + [("native", k) for k in native_envs]:
+    for kind, n in [("dummy", 8)] + [("native", k) for k in native_envs] + [("zero-cost", 8)]:
         rollout = n_steps * n
         steps = max(1, -(-learn_steps // rollout)) * rollout  # whole rollouts
         wall, cpu, _ = learn_rates(env_id, "ppo", steps, kind, n)
         base = base or (wall, cpu)
         print(f"| {kind} | {n} | {wall:,.0f} | {cpu:,.0f} | {wall / base[0]:.2f}x (CPU time {cpu / base[1]:.2f}x) |",
               flush=True)
+
+
+def zero_cost_vec_env(like, n_envs: int, episode_steps: int = 500):
+    """A VecEnv with the spaces of ``like`` whose step costs nothing: the timing instrument of the
+    ceiling row (it is not an env of the project)."""
+    from stable_baselines3.common.vec_env import VecEnv
+
+    class ZeroCost(VecEnv):
+        def __init__(self) -> None:
+            super().__init__(n_envs, like.observation_space, like.action_space)
+            self._obs = np.zeros((n_envs, *like.observation_space.shape), dtype=like.observation_space.dtype)
+            self._t = 0
+
+        def reset(self):
+            self._t = 0
+            return self._obs.copy()
+
+        def step_async(self, actions) -> None:
+            self._t += 1
+
+        def step_wait(self):
+            done = np.full(n_envs, self._t % episode_steps == 0)
+            infos = [{"terminal_observation": self._obs[0]} if d else {} for d in done]
+            return self._obs.copy(), np.zeros(n_envs, dtype=np.float32), done, infos
+
+        def close(self) -> None:
+            pass
+
+        def get_attr(self, attr_name, indices=None):
+            return [None] * n_envs
+
+        def set_attr(self, attr_name, value, indices=None) -> None:
+            pass
+
+        def env_method(self, method_name, *args, indices=None, **kwargs):
+            return [None] * n_envs
+
+        def env_is_wrapped(self, wrapper_class, indices=None):
+            return [False] * n_envs
+
+    return ZeroCost()
 
 
 def ppo_session(hyperparams: str | None, kind: str, env_id: str = "mix", **override):
