@@ -41,10 +41,11 @@ Improved A* (paper section 2.2, optimisation (1)):
 Ties on f are broken towards the smaller h (ours; it only changes which of equal-cost paths wins
 and how many nodes are expanded).
 
-Implementation (ours): the loop runs as a numba kernel (:func:`_kernel`, ``heapq`` on
-``(f, h, index)`` tuples over preallocated arrays of the padded grid), about ten times faster
-than Python; :func:`_search_reference` is the same loop in plain Python, kept as the readable
-statement of the algorithm, and the tests check that both give the same path, counts and cost.
+Implementation (ours): the loop runs as a numba kernel (:func:`_kernel`, over preallocated
+arrays of the padded grid, its open list a binary heap on three arrays in the order of the
+``(f, h, index)`` tuples), about twenty times faster than Python; :func:`_search_reference` is
+the same loop in plain Python with ``heapq`` on the tuples, kept as the readable statement of the
+algorithm, and the tests check that both give the same path, counts and cost.
 """
 
 from __future__ import annotations
@@ -273,11 +274,11 @@ def astar(
     if not space.free[g_idx]:
         raise GoalOccupiedError(_blocked_message(grid, "goal", goal, (gx, gy), inflation))
     try:
-        path_idx, expanded, fallback, cost = _search(space, s_idx, g_idx, config)
+        path_idx, expanded, fallback, cost = _search_indices(space, s_idx, g_idx, config)
     except NoPathError as e:
         raise diagnose_no_path(space, start, goal, str(e)) from None
     W = space.width
-    cells = np.array([(i % W - 1, i // W - 1) for i in path_idx], dtype=np.intp)
+    cells = np.stack([path_idx % W - 1, path_idx // W - 1], axis=1).astype(np.intp)
     if len(cells) == 1:  # start and goal in one cell
         cells = np.vstack([cells, cells])
     xy = grid.cell_to_world(cells[:, 0], cells[:, 1])
@@ -403,9 +404,17 @@ def _search(
     """The search, compiled: :func:`_kernel` with the settings unpacked into arrays; then, where the
     five-direction search dead-ends, the completeness fallback (a second, eight-direction search).
 
-    Same algorithm, same heap entries ``(f, h, index)`` and so the same tie-breaking, the same
-    path, counts and cost as :func:`_search_reference` (numba, ours: about 10x faster).
+    Same algorithm, same heap order ``(f, h, index)`` and so the same tie-breaking, the same
+    path, counts and cost as :func:`_search_reference` (numba, ours: about 20x faster).
     """
+    path, expanded, fallback, cost = _search_indices(space, s_idx, g_idx, config)
+    return path.tolist(), expanded, fallback, cost
+
+
+def _search_indices(
+    space: SearchSpace, s_idx: int, g_idx: int, config: AStarConfig
+) -> tuple[np.ndarray, int, int, float]:
+    """:func:`_search` with the path as an array of padded flat indices."""
     W = space.width
     res = space.grid.resolution_m
     improved = config.method == "improved"
@@ -444,17 +453,80 @@ def _search(
             f"no path on the grid inflated by {space.inflation_m:.3f} m "
             f"({expanded} nodes expanded, {fallback} by the fallback)"
         )
-    return path.tolist(), int(expanded), int(fallback), float(cost)
+    return path, int(expanded), int(fallback), float(cost)
 
 
 _MOVE_DX = np.array([d[0] for d in _DIRS], dtype=np.int64)
 _MOVE_DY = np.array([d[1] for d in _DIRS], dtype=np.int64)
 
 
+@njit(cache=True, inline="always")
+def _heap_push(hf, hh, hi, n, f, h, i):  # pragma: no cover - compiled
+    """Push ``(f, h, i)`` onto the binary heap in ``hf, hh, hi[:n]``; returns the new size.
+
+    The heap orders entries as Python orders the tuples ``(f, h, i)``: by f, then h, then i.
+    The pops follow from that total order alone, so they are those of ``heapq`` on the tuples."""
+    pos = n
+    while pos > 0:
+        par = (pos - 1) >> 1
+        pf = hf[par]
+        if f < pf or (f == pf and (h < hh[par] or (h == hh[par] and i < hi[par]))):
+            hf[pos] = pf
+            hh[pos] = hh[par]
+            hi[pos] = hi[par]
+            pos = par
+        else:
+            break
+    hf[pos] = f
+    hh[pos] = h
+    hi[pos] = i
+    return n + 1
+
+
+@njit(cache=True, inline="always")
+def _heap_pop(hf, hh, hi, n):  # pragma: no cover - compiled
+    """Remove the least entry (at the root) of the heap ``hf, hh, hi[:n]``; returns the new size."""
+    n -= 1
+    f, h, i = hf[n], hh[n], hi[n]
+    pos = 0
+    while True:
+        c = 2 * pos + 1
+        if c >= n:
+            break
+        r = c + 1
+        if r < n and (hf[r] < hf[c] or (hf[r] == hf[c] and (hh[r] < hh[c] or (hh[r] == hh[c] and hi[r] < hi[c])))):
+            c = r
+        cf = hf[c]
+        if cf < f or (cf == f and (hh[c] < h or (hh[c] == h and hi[c] < i))):
+            hf[pos] = cf
+            hh[pos] = hh[c]
+            hi[pos] = hi[c]
+            pos = c
+        else:
+            break
+    hf[pos] = f
+    hh[pos] = h
+    hi[pos] = i
+    return n
+
+
 @njit(cache=True)
-def _relax(cur, gc, dirs, free, clear, closed, g, parent, heap, offs, step, ox, oy, W, gx, gy, res,
+def _heap_grow(hf, hh, hi, n):  # pragma: no cover - compiled
+    """The heap's arrays at twice the size, the first ``n`` entries copied."""
+    f = np.empty(2 * hf.shape[0])
+    h = np.empty(2 * hf.shape[0])
+    i = np.empty(2 * hf.shape[0], dtype=np.int64)
+    f[:n] = hf[:n]
+    h[:n] = hh[:n]
+    i[:n] = hi[:n]
+    return f, h, i
+
+
+@njit(cache=True, inline="always")
+def _relax(cur, gc, dirs, free, clear, closed, g, parent, hf, hh, hi, n_heap, offs, step, ox, oy, W, gx, gy, res,
            dyn, d_scale, beta2, pen_w, pen_ref, h_weight):  # pragma: no cover - compiled
-    """Relax the moves ``dirs`` (indices into the eight) out of ``cur``; pushes onto ``heap``."""
+    """Relax the moves ``dirs`` (indices into the eight) out of ``cur``; pushes onto the heap
+    ``hf, hh, hi[:n_heap]`` and returns its new size."""
     k_oct = SQRT2 - 2.0
     for k in dirs:
         nb = cur + offs[k]
@@ -478,10 +550,11 @@ def _relax(cur, gc, dirs, free, clear, closed, g, parent, heap, offs, step, ox, 
                 f = ng + h_weight * h
             else:
                 f = ng + h
-            heapq.heappush(heap, (f, h, nb))
+            n_heap = _heap_push(hf, hh, hi, n_heap, f, h, nb)
+    return n_heap
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _sector(cur, W, gx, gy, sec_width, sec_shift, n_sec):  # pragma: no cover - compiled
     a = math.degrees(math.atan2(gx - cur % W, gy - cur // W)) % 360.0
     return int(((a + sec_shift) % 360.0) // sec_width) % n_sec
@@ -490,7 +563,8 @@ def _sector(cur, W, gx, gy, sec_width, sec_shift, n_sec):  # pragma: no cover - 
 @njit(cache=True)
 def _kernel(free, clear, W, s_idx, g_idx, res, mdx, mdy, kept, dropped, sec_width, sec_shift,
             improved, fallback_on, dyn, d_scale, beta2, pen_w, pen_ref, h_weight):  # pragma: no cover - compiled
-    """:func:`_search_reference` in numba over preallocated arrays; ``heapq`` on tuples.
+    """:func:`_search_reference` in numba over preallocated arrays; the open list is a binary
+    heap on three arrays (:func:`_heap_push`, :func:`_heap_pop`) in ``heapq``'s order.
 
     Returns (path indices, expanded, fallback, cost, found).
     """
@@ -514,12 +588,15 @@ def _kernel(free, clear, W, s_idx, g_idx, res, mdx, mdy, kept, dropped, sec_widt
     p_lo = 0
     p_hi = 0
     g[s_idx] = 0.0
-    heap = [(0.0, 0.0, s_idx)]
+    heap_f = np.empty(4096)
+    heap_h = np.empty(4096)
+    heap_i = np.empty(4096, dtype=np.int64)
+    n_heap = _heap_push(heap_f, heap_h, heap_i, 0, 0.0, 0.0, s_idx)
     expanded = 0
     fallback = 0
     found = False
     while True:
-        if len(heap) == 0:
+        if n_heap == 0:
             if not (fallback_on and p_hi > p_lo):
                 break
             # completeness fallback (ours): admit the dropped neighbours of pruned nodes
@@ -529,11 +606,14 @@ def _kernel(free, clear, W, s_idx, g_idx, res, mdx, mdy, kept, dropped, sec_widt
                 cur = pruned[j]
                 fallback += 1
                 sec = _sector(cur, W, gx, gy, sec_width, sec_shift, n_sec)
-                _relax(cur, g[cur], dropped[sec], free, clear, closed, g, parent, heap, offs, step, ox, oy,
-                       W, gx, gy, res, dyn, d_scale, beta2, pen_w, pen_ref, h_weight)
+                if n_heap + 8 > heap_f.shape[0]:
+                    heap_f, heap_h, heap_i = _heap_grow(heap_f, heap_h, heap_i, n_heap)
+                n_heap = _relax(cur, g[cur], dropped[sec], free, clear, closed, g, parent, heap_f, heap_h, heap_i,
+                                n_heap, offs, step, ox, oy, W, gx, gy, res, dyn, d_scale, beta2, pen_w, pen_ref,
+                                h_weight)
             continue
-        item = heapq.heappop(heap)
-        cur = item[2]
+        cur = heap_i[0]
+        n_heap = _heap_pop(heap_f, heap_h, heap_i, n_heap)
         if closed[cur]:
             continue
         closed[cur] = True
@@ -547,8 +627,10 @@ def _kernel(free, clear, W, s_idx, g_idx, res, mdx, mdy, kept, dropped, sec_widt
             p_hi += 1
         else:
             dirs = kept[0]
-        _relax(cur, g[cur], dirs, free, clear, closed, g, parent, heap, offs, step, ox, oy,
-               W, gx, gy, res, dyn, d_scale, beta2, pen_w, pen_ref, h_weight)
+        if n_heap + 8 > heap_f.shape[0]:  # a relaxation pushes at most 8
+            heap_f, heap_h, heap_i = _heap_grow(heap_f, heap_h, heap_i, n_heap)
+        n_heap = _relax(cur, g[cur], dirs, free, clear, closed, g, parent, heap_f, heap_h, heap_i, n_heap, offs,
+                        step, ox, oy, W, gx, gy, res, dyn, d_scale, beta2, pen_w, pen_ref, h_weight)
     n = 0
     if found:
         k = g_idx

@@ -14,6 +14,9 @@ from planners.astar import (
     NoPathError,
     OffMapError,
     StartOccupiedError,
+    _heap_grow,
+    _heap_pop,
+    _heap_push,
     _search,
     _search_reference,
     astar,
@@ -245,6 +248,32 @@ def test_compiled_kernel_matches_the_python_reference(world, cfg):
             _search(space, s_idx, g_idx, cfg)
         return
     assert _search(space, s_idx, g_idx, cfg) == ref
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.tuples(st.sampled_from([0.0, 0.5, 1.0, 1.5, 2.0]), st.sampled_from([0.0, 0.1, 0.2]),
+                          st.integers(0, 5), st.booleans()), min_size=1, max_size=300))
+def test_array_heap_pops_as_heapq_does(ops):
+    """The kernel's open list (three arrays, grown by doubling) pops what ``heapq`` pops from the
+    same ``(f, h, index)`` tuples, ties on f and h included (few values: many ties)."""
+    import heapq
+
+    hf, hh, hi = np.empty(2), np.empty(2), np.empty(2, dtype=np.int64)
+    n, ref = 0, []
+    for f, h, i, pop in ops:
+        if pop and ref:
+            assert (hf[0], hh[0], hi[0]) == heapq.heappop(ref)
+            n = _heap_pop(hf, hh, hi, n)
+        else:
+            if n + 1 > len(hf):
+                hf, hh, hi = _heap_grow(hf, hh, hi, n)
+            n = _heap_push(hf, hh, hi, n, f, h, i)
+            heapq.heappush(ref, (f, h, i))
+        assert n == len(ref)
+    while ref:
+        assert (hf[0], hh[0], hi[0]) == heapq.heappop(ref)
+        n = _heap_pop(hf, hh, hi, n)
+    assert n == 0
 
 
 def test_compiled_kernel_matches_on_the_house():
