@@ -39,8 +39,10 @@ their clearance wins (:func:`_repair`). Only what still fails is counted infeasi
 Collision checks use the footprint as circles along the cart's axis (paper Fig 8,
 ``VehicleGeometry.footprint_circles``) at the sampled pose, plus the reference-point clearance
 ``half_width + safety_margin`` (relaxed to the adjacent links' own clearance in narrow spaces).
-The clearance lookups along links and the candidate evaluation of a corner run as numba kernels
-(ours, for speed: the same bilinear lookup and the same choice as the numpy formulation).
+The clearance lookups along links, the candidate evaluation of a corner and the repair's quick
+tests of its candidates run as numba kernels (ours, for speed: the same bilinear lookup, the same
+choice as the numpy formulation and the same answers as :meth:`_Ctx.room_ok`, the Python
+statement of the room test, which the tests compare them with).
 """
 
 from __future__ import annotations
@@ -247,6 +249,74 @@ def _links_min(c, nx, ny, ox, oy, inv, a, b, step):  # pragma: no cover - compil
                 m = v
         out[k] = m
     return out
+
+
+@njit(cache=True)
+def _py_hypot(x, y):  # pragma: no cover - compiled
+    """``math.hypot(x, y)`` as CPython 3.11 computes it (``vector_norm`` in its mathmodule.c:
+    power-of-two scaling, Veltkamp splits, compensated sums, one correction step), bit for bit.
+    Ours: libm's ``hypot`` (numba's, numpy's) differs from it in the last bit for a few inputs in
+    a thousand, and the compiled repair test (:func:`_quick_pass`) must decide as its Python
+    statement (:meth:`_Ctx.room_ok`) does."""
+    ax = abs(x)
+    ay = abs(y)
+    mx = 0.0  # the largest, NaNs passed over
+    if ax > mx:
+        mx = ax
+    if ay > mx:
+        mx = ay
+    if math.isinf(mx):
+        return mx
+    if math.isnan(ax) or math.isnan(ay):
+        return math.nan
+    if mx == 0.0:
+        return mx
+    csum = 1.0
+    frac1 = 0.0
+    frac2 = 0.0
+    frac3 = 0.0
+    _, max_e = math.frexp(mx)
+    if max_e < -1023:  # a subnormal largest component: divide by it instead of scaling
+        for v in (ax, ay):
+            v = v / mx
+            v = v * v
+            old = csum
+            csum += v
+            frac1 += (old - csum) + v
+        return mx * math.sqrt(csum - 1.0 + frac1)
+    scale = math.ldexp(1.0, -max_e)
+    for v in (ax, ay):
+        v *= scale
+        t = v * 134217729.0  # 2 ** 27 + 1
+        hi = t - (t - v)
+        lo = v - hi
+        v = hi * hi
+        old = csum
+        csum += v
+        frac1 += (old - csum) + v
+        v = 2.0 * hi * lo
+        old = csum
+        csum += v
+        frac2 += (old - csum) + v
+        frac3 += lo * lo
+    h = math.sqrt(csum - 1.0 + (frac1 + frac2 + frac3))
+    t = h * 134217729.0
+    hi = t - (t - h)
+    lo = h - hi
+    v = -hi * hi
+    old = csum
+    csum += v
+    frac1 += (old - csum) + v
+    v = -2.0 * hi * lo
+    old = csum
+    csum += v
+    frac2 += (old - csum) + v
+    v = -lo * lo
+    old = csum
+    csum += v
+    frac3 += (old - csum) + v
+    v = csum - 1.0 + (frac1 + frac2 + frac3)
+    return (h + v / (2.0 * h)) / scale
 
 
 def remove_redundant_turning_points(
@@ -563,6 +633,90 @@ def _unit_peak_table(handle_ratios: tuple[float, ...], samples: int) -> tuple[np
     return _PEAK_TABLES[key]
 
 
+@njit(cache=True, inline="always")
+def _share_c(length, mine, other, other_is_end):  # pragma: no cover - compiled
+    """:func:`_share`, compiled."""
+    if other_is_end:
+        return length
+    total = mine + other
+    return length * (0.5 if total <= 0 else mine / total)
+
+
+@njit(cache=True)
+def _room_ok(xy, caps, w_lo, w_hi, peak, da, k_max):  # pragma: no cover - compiled
+    """:meth:`_Ctx.room_ok` for ``which = range(w_lo, w_hi)`` (not empty), compiled: the same
+    operations in the same order (``math.hypot`` as :func:`_py_hypot`), so the same answer."""
+    n = xy.shape[0]
+    seg = np.empty(n - 1)
+    for k in range(n - 1):
+        seg[k] = _py_hypot(xy[k + 1, 0] - xy[k, 0], xy[k + 1, 1] - xy[k, 1])
+    need = np.zeros(n)
+    lo = max(1, w_lo - 1)
+    hi = min(n - 2, w_hi)  # max(which) + 1
+    n_peak = peak.shape[0]
+    for k in range(lo, hi + 1):
+        ax = xy[k, 0] - xy[k - 1, 0]
+        ay = xy[k, 1] - xy[k - 1, 1]
+        bx = xy[k + 1, 0] - xy[k, 0]
+        by = xy[k + 1, 1] - xy[k, 1]
+        f = abs(math.atan2(ax * by - ay * bx, ax * bx + ay * by)) / da
+        j = min(int(f), n_peak - 2)
+        need[k] = (peak[j] + (peak[j + 1] - peak[j]) * (f - j)) / k_max
+    for k in range(w_lo, w_hi):
+        room = min(_share_c(seg[k - 1], need[k], need[k - 1], k - 1 == 0),
+                   _share_c(seg[k], need[k], need[k + 1], k + 1 == n - 1))
+        if caps[k] < room:
+            room = caps[k]
+        if room * (1.0 - 1e-6) < need[k]:
+            return False
+    return True
+
+
+@njit(cache=True)
+def _quick_pass(pts, caps, cand_a, cand_b, cand_mid, cand_nm, j, checks, max_checks, peak, da, k_max,
+                c, nx, ny, ox, oy, inv, step, r_fp, target):  # pragma: no cover - compiled
+    """The first repair candidate from ``j`` on that passes :func:`_repair`'s quick tests (the
+    room each new corner needs, :func:`_room_ok`; the clearance of the new links against the old
+    ones), counting each candidate tried in ``checks`` and stopping once it exceeds
+    ``max_checks``. Returns (that candidate or -1, checks)."""
+    n_v = pts.shape[0]
+    while j < cand_a.shape[0]:
+        checks += 1
+        if checks > max_checks:
+            return -1, checks
+        a = cand_a[j]
+        b = cand_b[j]
+        nm = cand_nm[j]
+        lo = a - 1
+        hi = a + nm  # the new links are lo .. hi (new indices)
+        k0 = max(0, a - 3)
+        tail = min(b + 4, n_v) - (b + 1)
+        n_loc = (a - k0) + nm + tail
+        local = np.empty((n_loc, 2))
+        local_caps = np.empty(n_loc)
+        for k in range(a - k0):
+            local[k] = pts[k0 + k]
+            local_caps[k] = caps[k0 + k]
+        for k in range(nm):
+            local[a - k0 + k] = cand_mid[j, k]
+            local_caps[a - k0 + k] = np.inf
+        for k in range(tail):
+            local[a - k0 + nm + k] = pts[b + 1 + k]
+            local_caps[a - k0 + nm + k] = caps[b + 1 + k]
+        n_new = n_v - (b - a + 1) + nm
+        # quick necessary test on the neighbourhood (its cut ends count as ends: lenient)
+        if _room_ok(local, local_caps, max(1, lo) - k0, min(hi + 1, n_new - 1) - k0, peak, da, k_max):
+            old = _links_min(c, nx, ny, ox, oy, inv, pts[lo:b + 1], pts[lo + 1:b + 2], step).min()
+            need_clear = min(target, old)
+            if r_fp > need_clear:
+                need_clear = r_fp
+            link = _links_min(c, nx, ny, ox, oy, inv, local[lo - k0:hi - k0], local[lo - k0 + 1:hi - k0 + 1], step)
+            if not link.min() < need_clear:
+                return j, checks
+        j += 1
+    return -1, checks
+
+
 class _Ctx:
     """What every corner of one smoothing call shares: the clearance lookups and the limits."""
 
@@ -591,7 +745,9 @@ class _Ctx:
 
     def room_ok(self, pts: np.ndarray, caps: np.ndarray, which) -> bool:
         """Whether each vertex in ``which`` has at least the spread its curvature needs: the same
-        shares as :meth:`geometry`, in plain Python for the few points of a neighbourhood."""
+        shares as :meth:`geometry`, in plain Python for the few points of a neighbourhood. The
+        readable statement of :func:`_room_ok`, which :func:`_repair` runs (compiled, within
+        :func:`_quick_pass`); the tests check that both answer alike."""
         grid_a, peak = _unit_peak_table(tuple(self.config.handle_ratios), self.config.curve_samples)
         xy = pts.tolist()
         n = len(xy)
@@ -673,10 +829,16 @@ def _repair(
     spread cap (the coverage route's run ends) are never replaced. Repeats while corners get
     repaired, within a budget of candidates (``repair_max_checks``, ``repair_max_evaluations``
     per corner, ``repair_max_total_evaluations``); what is left is reported as before.
+    Implementation (ours): the candidates come as arrays (:func:`_repair_candidates`), the quick
+    tests (room, link clearance) run compiled over them (:func:`_quick_pass`), and only those
+    that pass have their curves evaluated here.
     """
     cfg = ctx.config
     skip = 0
     checks = evals = 0
+    grid_a, peak = _unit_peak_table(tuple(cfg.handle_ratios), cfg.curve_samples)
+    da = float(grid_a[1] - grid_a[0])
+    cl = ctx.clear
     for _ in range(4 * len(pts)):
         if checks >= cfg.repair_max_checks or evals >= cfg.repair_max_total_evaluations:
             break  # the time budget is spent: what is left stays reported
@@ -686,27 +848,20 @@ def _repair(
         i = bad[skip]
         found = None
         n_eval = 0
-        old_links: dict[tuple[int, int], float] = {}
-        for _, a, b, mid in _repair_candidates(ctx, pts, caps, i):
-            checks += 1
-            if checks > cfg.repair_max_checks:
+        cand = _repair_candidates(ctx, pts, caps, i)
+        j = 0
+        while True:
+            # the quick tests (room for each new corner, clearance of the new links), compiled
+            j, checks = _quick_pass(pts, caps, cand.a, cand.b, cand.mid, cand.nm, j, checks, cfg.repair_max_checks,
+                                    peak, da, ctx.k_max, cl.flat, cl.nx, cl.ny, cl.ox, cl.oy, cl.inv, ctx.step,
+                                    ctx.r_fp, ctx.target)
+            if j < 0:
                 break
+            a, b, mid = int(cand.a[j]), int(cand.b[j]), cand.mid[j, : cand.nm[j]]
+            j += 1
             lo, hi = a - 1, a + len(mid)  # the new links are lo .. hi (new indices)
-            k0 = max(0, a - 3)
-            local = np.vstack([pts[k0:a], mid, pts[b + 1 : b + 4]])
-            local_caps = np.concatenate([caps[k0:a], np.full(len(mid), np.inf), caps[b + 1 : b + 4]])
             n_new = len(pts) - (b - a + 1) + len(mid)
             which = list(range(max(1, lo - 1), min(hi + 2, n_new - 1)))  # shares reach one further
-            # quick necessary test on the neighbourhood (its cut ends count as ends: lenient)
-            strict = range(max(1, lo), min(hi + 1, n_new - 1))
-            if not ctx.room_ok(local, local_caps, [k - k0 for k in strict]):
-                continue
-            if (lo, b) not in old_links:
-                old_links[lo, b] = float(ctx.clear.links_min(pts[lo : b + 1], pts[lo + 1 : b + 2], ctx.step).min())
-            need_clear = max(ctx.r_fp, min(ctx.target, old_links[lo, b]))
-            link = ctx.clear.links_min(local[lo - k0 : hi - k0], local[lo - k0 + 1 : hi - k0 + 1], ctx.step)
-            if link.min() < need_clear:
-                continue
             new_pts = np.vstack([pts[:a], mid, pts[b + 1 :]])
             new_caps = np.concatenate([caps[:a], np.full(len(mid), np.inf), caps[b + 1 :]])
             # the window's own corners and its two ends must come out feasible; the corners one
@@ -729,50 +884,102 @@ def _repair(
     return pts, caps, corners
 
 
-def _repair_candidates(ctx: _Ctx, pts: np.ndarray, caps: np.ndarray, i: int) -> list:
-    """(polyline length, a, b, new vertices) of each repair of vertex ``i`` that replaces the
-    vertices ``a .. b``, shortest first."""
+@dataclass(frozen=True, eq=False)
+class _Candidates:
+    """Repairs of one vertex, shortest polyline first: each replaces the vertices ``a .. b`` by
+    the first ``nm`` (1 or 2) rows of ``mid``."""
+
+    length: np.ndarray  # (C,) polyline length after the repair
+    a: np.ndarray  # (C,) int
+    b: np.ndarray  # (C,) int
+    mid: np.ndarray  # (C, 2, 2) new vertices
+    nm: np.ndarray  # (C,) int: how many of them
+
+
+def _repair_candidates(ctx: _Ctx, pts: np.ndarray, caps: np.ndarray, i: int) -> _Candidates:
+    """Each repair of vertex ``i`` that replaces the vertices ``a .. b`` (:class:`_Candidates`),
+    shortest polyline first (stable: options of equal length in the order generated)."""
     cfg = ctx.config
     n_v = len(pts)
     seg = np.diff(pts, axis=0)
     seg_len = np.hypot(seg[:, 0], seg[:, 1])
     u = seg / seg_len[:, None]
     turn = np.arctan2(u[:-1, 0] * u[1:, 1] - u[:-1, 1] * u[1:, 0], np.sum(u[:-1] * u[1:], axis=1))
-    out = []
+    total = seg_len.sum()
+    parts: list[tuple[np.ndarray, int, int, np.ndarray, np.ndarray]] = []
     for a in range(max(1, i - cfg.repair_max_window + 1), i + 1):
         for b in range(i, min(n_v - 2, a + cfg.repair_max_window - 1) + 1):
             if np.isfinite(caps[a : b + 1]).any():
                 continue  # a capped vertex (a coverage run's end) stays where it is
             swept = float(turn[a - 1 : b].sum())  # signed turn over the window's vertices
-            mids = _window_options(pts, u, seg_len, a, b, swept, cfg, ctx.keep_start_heading and a == 1)
-            if not mids:
+            mid, nm = _window_options(pts, u, seg_len, a, b, swept, cfg, ctx.keep_start_heading and a == 1)
+            if not len(nm):
                 continue
-            (xi, yi), (xo, yo) = pts[a - 1].tolist(), pts[b + 1].tolist()
-            base = float(seg_len.sum() - seg_len[a - 1 : b + 1].sum())
-            for mid in mids:
-                q = mid.tolist()
-                legs = [math.hypot(q[0][0] - xi, q[0][1] - yi), math.hypot(xo - q[-1][0], yo - q[-1][1])]
-                if len(q) == 2:
-                    legs.append(math.hypot(q[1][0] - q[0][0], q[1][1] - q[0][1]))
-                if min(legs) < 1e-6:
-                    continue  # a degenerate option (two vertices in one place)
-                out.append((base + sum(legs), a, b, mid))
-    out.sort(key=lambda r: r[0])
-    return out
+            base = float(total - seg_len[a - 1 : b + 1].sum())
+            length, ok = _option_lengths(mid, nm, pts[a - 1], pts[b + 1], base)
+            parts.append((length[ok], a, b, mid[ok], nm[ok]))
+    if not parts:
+        return _Candidates(np.zeros(0), np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 2, 2)),
+                           np.zeros(0, np.int64))
+    length = np.concatenate([p[0] for p in parts])
+    order = np.argsort(length, kind="stable")
+    return _Candidates(
+        length[order],
+        np.concatenate([np.full(len(p[0]), p[1], dtype=np.int64) for p in parts])[order],
+        np.concatenate([np.full(len(p[0]), p[2], dtype=np.int64) for p in parts])[order],
+        np.ascontiguousarray(np.concatenate([p[3] for p in parts])[order]),
+        np.concatenate([p[4] for p in parts])[order],
+    )
+
+
+@njit(cache=True)
+def _option_lengths(mid, nm, p_in, p_out, base):  # pragma: no cover - compiled
+    """Per option, the polyline's length with it (``base`` plus its legs, summed as Python sums
+    the list of legs; ``math.hypot`` as :func:`_py_hypot`) and whether no leg is degenerate (two
+    vertices in one place)."""
+    n = nm.shape[0]
+    length = np.empty(n)
+    ok = np.empty(n, dtype=np.bool_)
+    for k in range(n):
+        last = nm[k] - 1
+        l0 = _py_hypot(mid[k, 0, 0] - p_in[0], mid[k, 0, 1] - p_in[1])
+        l1 = _py_hypot(p_out[0] - mid[k, last, 0], p_out[1] - mid[k, last, 1])
+        legs = l0 + l1
+        shortest = min(l0, l1)
+        if nm[k] == 2:
+            l2 = _py_hypot(mid[k, 1, 0] - mid[k, 0, 0], mid[k, 1, 1] - mid[k, 0, 1])
+            legs += l2
+            shortest = min(shortest, l2)
+        length[k] = base + legs
+        ok[k] = not shortest < 1e-6
+    return length, ok
 
 
 def _window_options(pts: np.ndarray, u: np.ndarray, seg_len: np.ndarray, a: int, b: int, swept: float,
-                    cfg: SmoothingConfig, on_entry_line: bool = False) -> list[np.ndarray]:
-    """New vertices ((1, 2) or (2, 2) arrays) for the window ``a .. b`` (see :func:`_repair`);
-    ``on_entry_line``: only single vertices on the line into the window (a kept start heading)."""
-    options: list[np.ndarray] = []
+                    cfg: SmoothingConfig, on_entry_line: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """New vertices for the window ``a .. b`` (see :func:`_repair`): (C, 2, 2) with the number
+    of vertices of each, 1 or 2; ``on_entry_line``: only single vertices on the line into the
+    window (a kept start heading)."""
+    singles: list[np.ndarray] = []  # (m, 2) each
+    pairs: list[np.ndarray] = []  # (m, 2, 2) each, after the singles
     if abs(swept) < math.radians(150.0) or on_entry_line:
-        options += _vertex_options(pts, u, seg_len, a, b, cfg, on_entry_line)
+        singles += _vertex_options(pts, u, seg_len, a, b, cfg, on_entry_line)
     if abs(swept) > math.radians(100.0):
-        options += _uturn_options(pts, u, a, b, cfg, on_entry_line)
+        pairs += _uturn_options(pts, u, a, b, cfg, on_entry_line)
     if abs(swept) < math.radians(30.0) and a < b:
-        options += _jog_options(pts, u, a, b, cfg, on_entry_line)
-    return options
+        pairs += _jog_options(pts, u, a, b, cfg, on_entry_line)
+    one = np.concatenate(singles) if singles else np.zeros((0, 2))
+    two = np.concatenate(pairs) if pairs else np.zeros((0, 2, 2))
+    mid = np.zeros((len(one) + len(two), 2, 2))
+    mid[: len(one), 0] = one
+    mid[len(one) :] = two
+    return mid, np.r_[np.ones(len(one), dtype=np.int64), np.full(len(two), 2, dtype=np.int64)]
+
+
+def _pairs_at(p_in: np.ndarray, p_out: np.ndarray, ax: np.ndarray, depths: np.ndarray) -> np.ndarray:
+    """Vertex pairs at each depth along ``ax``, one on the line through ``p_in``, one on the line
+    through ``p_out`` (both across ``ax``): (m, 2, 2)."""
+    return np.stack([p_in + (depths - p_in @ ax)[:, None] * ax, p_out + (depths - p_out @ ax)[:, None] * ax], axis=1)
 
 
 def _jog_options(pts: np.ndarray, u: np.ndarray, a: int, b: int, cfg: SmoothingConfig,
@@ -787,8 +994,7 @@ def _jog_options(pts: np.ndarray, u: np.ndarray, a: int, b: int, cfg: SmoothingC
             continue
         lo, hi = float((pts[a : b + 1] @ ax).min()), float((pts[a : b + 1] @ ax).max())
         c_lo, c_hi = max(p_in @ ax + step, lo - reach), min(p_out @ ax - step, hi + reach)
-        for c in np.arange(c_lo, c_hi + 1e-9, step):
-            options.append(np.array([p_in + (c - p_in @ ax) * ax, p_out + (c - p_out @ ax) * ax]))
+        options.append(_pairs_at(p_in, p_out, ax, np.arange(c_lo, c_hi + 1e-9, step)))
     return options
 
 
@@ -807,11 +1013,11 @@ def _vertex_options(pts: np.ndarray, u: np.ndarray, seg_len: np.ndarray, a: int,
         if t > 1e-3 and s_ > 1e-3:
             options.append((p_in + t * u_in)[None])
     if not on_entry_line:
-        for d in np.arange(max(step, seg_len[b] - reach), seg_len[b] + reach + 1e-9, step):
-            options.append((p_out - d * u_out)[None])
+        d = np.arange(max(step, seg_len[b] - reach), seg_len[b] + reach + 1e-9, step)
+        options.append(p_out - d[:, None] * u_out)
     lo = step if on_entry_line else max(step, seg_len[a - 1] - reach)
-    for d in np.arange(lo, seg_len[a - 1] + reach + 1e-9, step):
-        options.append((p_in + d * u_in)[None])
+    d = np.arange(lo, seg_len[a - 1] + reach + 1e-9, step)
+    options.append(p_in + d[:, None] * u_in)
     return options
 
 
@@ -824,7 +1030,7 @@ def _uturn_options(pts: np.ndarray, u: np.ndarray, a: int, b: int, cfg: Smoothin
     u_in, u_out = u[a - 1], u[b]
     step, reach = cfg.uturn_step_m, cfg.uturn_reach_m
     if on_entry_line:
-        return _depths(pts, u_in, a, b, p_in, p_out, step, reach)
+        return [_depths(pts, u_in, a, b, p_in, p_out, step, reach)]
     axes = []
     v = p_out - p_in
     if np.hypot(*v) > 1e-9:
@@ -843,17 +1049,16 @@ def _uturn_options(pts: np.ndarray, u: np.ndarray, a: int, b: int, cfg: Smoothin
     for ax in axes:
         if ax @ u_in <= 0.0 or ax @ u_out >= 0.0:
             continue
-        options += _depths(pts, ax, a, b, p_in, p_out, step, reach)
+        options.append(_depths(pts, ax, a, b, p_in, p_out, step, reach))
     return options
 
 
 def _depths(pts: np.ndarray, ax: np.ndarray, a: int, b: int, p_in: np.ndarray, p_out: np.ndarray, step: float,
-            reach: float) -> list[np.ndarray]:
+            reach: float) -> np.ndarray:
     """Vertex pairs at each depth along ``ax`` within ``reach`` of the window's farthest anchor."""
     far = float((pts[a : b + 1] @ ax).max())
     c_lo = max(p_in @ ax + step, p_out @ ax + step, far - reach)
-    return [np.array([p_in + (c - p_in @ ax) * ax, p_out + (c - p_out @ ax) * ax])
-            for c in np.arange(c_lo, far + reach + 1e-9, step)]
+    return _pairs_at(p_in, p_out, ax, np.arange(c_lo, far + reach + 1e-9, step))
 
 
 def _share(length: float, mine: float, other: float, other_is_end: bool) -> float:

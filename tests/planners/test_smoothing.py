@@ -105,3 +105,137 @@ def test_bad_inputs():
     with pytest.raises(ValueError):
         SmoothingConfig(spread_ratio=1.5)
     assert math.isfinite(SmoothingConfig().safety_margin_m)
+
+
+# ---------------------------------------------------------------------------- compiled repair tests
+def _serpentine_case():
+    """A U-turn round a bed end: the raw A* path's anchors and corners, and a vertex to repair."""
+    from planners.astar import AStarConfig, astar
+    from planners.smoothing import _Ctx, _drop_collinear
+
+    from .house_layouts import house
+
+    g = OccupancyGrid.from_layout(house())
+    r = astar(g, (16.0, 0.8), (16.0, 3.4), AStarConfig())  # aisle 0 to aisle 1 round the west bed end
+    cfg = SmoothingConfig()
+    anchors = remove_redundant_turning_points(g, r.xy_m, V, cfg)
+    pts, caps = _drop_collinear(anchors, np.full(len(anchors), np.inf))
+    ctx = _Ctx(g, V, cfg)
+    corners = ctx.corners(pts, caps, range(1, len(pts) - 1))
+    bad = [i for i in sorted(corners) if not corners[i].feasible]
+    return g, ctx, pts, caps, bad
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.floats(allow_nan=True, allow_infinity=True), st.floats(allow_nan=True, allow_infinity=True))
+def test_compiled_hypot_is_pythons(x, y):
+    """The repair test's compiled hypot is CPython's math.hypot bit for bit (libm's is not)."""
+    from planners.smoothing import _py_hypot
+
+    got, want = _py_hypot(x, y), math.hypot(x, y)
+    assert (math.isnan(got) and math.isnan(want)) or got.hex() == want.hex()
+
+
+def test_compiled_hypot_on_many_lengths():
+    from numba import njit
+
+    from planners.smoothing import _py_hypot
+
+    @njit
+    def many(x, y):
+        out = np.empty_like(x)
+        for k in range(x.shape[0]):
+            out[k] = _py_hypot(x[k], y[k])
+        return out
+
+    rng = np.random.default_rng(3)
+    x = rng.normal(size=50000) * rng.choice([1e-310, 1e-3, 0.1, 1.0, 30.0, 1e200], 50000)
+    y = rng.normal(size=50000) * rng.choice([1e-310, 1e-3, 0.1, 1.0, 30.0], 50000)
+    x[:20000], y[:20000] = np.round(x[:20000], 1), np.round(y[:20000], 2)  # grid-like steps
+    want = np.array([math.hypot(a, b) for a, b in zip(x.tolist(), y.tolist(), strict=True)])
+    assert np.array_equal(many(x, y), want)
+    assert not np.array_equal(np.hypot(x, y), want)  # why it is needed: libm rounds some otherwise
+
+
+def test_compiled_room_test_equals_the_reference():
+    """_room_ok (compiled) answers as _Ctx.room_ok (Python) on random neighbourhoods, both ways."""
+    from planners.smoothing import _Ctx, _room_ok, _unit_peak_table
+
+    g = OccupancyGrid.from_polygons([], (0, 0, 10, 10), 0.1)
+    cfg = SmoothingConfig()
+    ctx = _Ctx(g, V, cfg)
+    grid_a, peak = _unit_peak_table(tuple(cfg.handle_ratios), cfg.curve_samples)
+    da = float(grid_a[1] - grid_a[0])
+    rng = np.random.default_rng(7)
+    answers = []
+    for _ in range(3000):
+        n = int(rng.integers(3, 9))
+        xy = np.cumsum(rng.normal(size=(n, 2)) * rng.choice([0.3, 1.0, 3.0]), axis=0)
+        if rng.random() < 0.5:
+            xy = np.round(xy, 1)  # grid-like coordinates
+        if np.any(np.hypot(*np.diff(xy, axis=0).T) < 1e-6):
+            continue
+        caps = np.where(rng.random(n) < 0.2, rng.uniform(0.1, 3.0, n), np.inf)
+        w_lo = int(rng.integers(1, n - 1))
+        w_hi = int(rng.integers(w_lo + 1, n))
+        want = ctx.room_ok(xy, caps, list(range(w_lo, w_hi)))
+        assert _room_ok(xy, caps, w_lo, w_hi, peak, da, ctx.k_max) == want
+        answers.append(want)
+    assert any(answers) and not all(answers)
+
+
+def test_compiled_quick_tests_pass_what_the_python_tests_pass():
+    """_quick_pass yields, in order, exactly the candidates the quick tests written in Python pass
+    (room for the new corners, new links as clear as the old), and counts every one it tries."""
+    from planners.smoothing import _quick_pass, _repair_candidates, _unit_peak_table
+
+    g, ctx, pts, caps, bad = _serpentine_case()
+    assert bad
+    cfg, cl = ctx.config, ctx.clear
+    grid_a, peak = _unit_peak_table(tuple(cfg.handle_ratios), cfg.curve_samples)
+    da = float(grid_a[1] - grid_a[0])
+    for i in bad:
+        cand = _repair_candidates(ctx, pts, caps, i)
+        assert len(cand.a) > 10 and np.all(np.diff(cand.length) >= 0)
+        want = []
+        for j in range(len(cand.a)):
+            a, b, mid = int(cand.a[j]), int(cand.b[j]), cand.mid[j, : cand.nm[j]]
+            lo, hi, k0 = a - 1, a + len(mid), max(0, a - 3)
+            local = np.vstack([pts[k0:a], mid, pts[b + 1 : b + 4]])
+            local_caps = np.concatenate([caps[k0:a], np.full(len(mid), np.inf), caps[b + 1 : b + 4]])
+            n_new = len(pts) - (b - a + 1) + len(mid)
+            if not ctx.room_ok(local, local_caps, [k - k0 for k in range(max(1, lo), min(hi + 1, n_new - 1))]):
+                continue
+            old = float(cl.links_min(pts[lo : b + 1], pts[lo + 1 : b + 2], ctx.step).min())
+            link = cl.links_min(local[lo - k0 : hi - k0], local[lo - k0 + 1 : hi - k0 + 1], ctx.step)
+            if link.min() >= max(ctx.r_fp, min(ctx.target, old)):
+                want.append(j)
+        got, j, checks = [], 0, 0
+        while True:
+            j, checks = _quick_pass(pts, caps, cand.a, cand.b, cand.mid, cand.nm, j, checks, 10**9, peak, da,
+                                    ctx.k_max, cl.flat, cl.nx, cl.ny, cl.ox, cl.oy, cl.inv, ctx.step, ctx.r_fp,
+                                    ctx.target)
+            if j < 0:
+                break
+            got.append(j)
+            j += 1
+        assert got == want and checks == len(cand.a)
+        assert 0 < len(want) < len(cand.a)  # the tests decide both ways here
+        # the budget: it stops after max_checks candidates, however many pass
+        j, checks = _quick_pass(pts, caps, cand.a, cand.b, cand.mid, cand.nm, 0, 0, 3, peak, da, ctx.k_max,
+                                cl.flat, cl.nx, cl.ny, cl.ox, cl.oy, cl.inv, ctx.step, ctx.r_fp, ctx.target)
+        assert (j, checks) == ((want[0], want[0] + 1) if want[0] < 3 else (-1, 4))
+
+
+def test_repair_candidates_are_the_polylines_shortest_first():
+    """Each candidate's length is its new polyline's length (to rounding), and they come sorted."""
+    from planners.smoothing import _repair_candidates
+
+    g, ctx, pts, caps, bad = _serpentine_case()
+    cand = _repair_candidates(ctx, pts, caps, bad[0])
+    assert set(cand.nm.tolist()) == {1, 2}
+    for j in range(0, len(cand.a), 7):
+        a, b, mid = int(cand.a[j]), int(cand.b[j]), cand.mid[j, : cand.nm[j]]
+        new = np.vstack([pts[:a], mid, pts[b + 1 :]])
+        assert cand.length[j] == pytest.approx(np.hypot(*np.diff(new, axis=0).T).sum(), abs=1e-9)
+    assert np.all(np.diff(cand.length) >= 0)
