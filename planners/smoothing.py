@@ -235,20 +235,80 @@ def _bilinear(c, nx, ny, ox, oy, inv, x, y):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
+def _link_min(c, nx, ny, ox, oy, inv, ax, ay, bx, by, step):  # pragma: no cover - compiled
+    """Least clearance along the straight link ``(ax, ay) -> (bx, by)``, sampled at most ``step``
+    apart, its ends included."""
+    dx = bx - ax
+    dy = by - ay
+    n = max(2, int(math.ceil(math.hypot(dx, dy) / step)) + 1)
+    m = np.inf
+    for j in range(n):
+        t = j / (n - 1)
+        v = _bilinear(c, nx, ny, ox, oy, inv, ax + dx * t, ay + dy * t)
+        if v < m:
+            m = v
+    return m
+
+
+@njit(cache=True)
 def _links_min(c, nx, ny, ox, oy, inv, a, b, step):  # pragma: no cover - compiled
     out = np.empty(a.shape[0])
     for k in range(a.shape[0]):
-        dx = b[k, 0] - a[k, 0]
-        dy = b[k, 1] - a[k, 1]
-        n = max(2, int(math.ceil(math.hypot(dx, dy) / step)) + 1)
-        m = np.inf
-        for j in range(n):
-            t = j / (n - 1)
-            v = _bilinear(c, nx, ny, ox, oy, inv, a[k, 0] + dx * t, a[k, 1] + dy * t)
-            if v < m:
-                m = v
-        out[k] = m
+        out[k] = _link_min(c, nx, ny, ox, oy, inv, a[k, 0], a[k, 1], b[k, 0], b[k, 1], step)
     return out
+
+
+@njit(cache=True)
+def _reduce_anchors(xy, cand, levels, target, c, nx, ny, ox, oy, inv, step):  # pragma: no cover - compiled
+    """:func:`remove_redundant_turning_points`'s two passes over the raw polyline ``xy`` and its
+    candidate indices ``cand`` (the turning points and the last point), compiled: the greedy
+    links at the first of ``levels`` that reaches past the next candidate, then the second pass
+    at ``target``. Returns the anchors (K, 2)."""
+    anchors = np.empty(cand.shape[0] + 1, dtype=np.int64)
+    anchors[0] = 0
+    n_a = 1
+    i = 0  # position in cand of the next candidate
+    while i < cand.shape[0]:
+        ax = xy[anchors[n_a - 1], 0]
+        ay = xy[anchors[n_a - 1], 1]
+        best = i  # if nothing links, the raw path is straight up to the next turning point
+        for level in levels:
+            j = i
+            while j < cand.shape[0] and _link_min(c, nx, ny, ox, oy, inv, ax, ay, xy[cand[j], 0], xy[cand[j], 1],
+                                                  step) >= level:
+                j += 1
+            if j > i:
+                best = j - 1
+                break
+        anchors[n_a] = cand[best]
+        n_a += 1
+        i = best + 1
+    pts = np.empty((n_a, 2))
+    for k in range(n_a):
+        pts[k] = xy[anchors[k]]
+    # second pass: drop anchors whose neighbours see each other at least as safely
+    n = n_a
+    link = np.empty(max(n - 1, 0))
+    changed = True
+    while changed and n > 2:
+        changed = False
+        for k in range(n - 1):
+            link[k] = _link_min(c, nx, ny, ox, oy, inv, pts[k, 0], pts[k, 1], pts[k + 1, 0], pts[k + 1, 1], step)
+        k = 1
+        while k < n - 1:
+            need = min(target, min(link[k - 1], link[k]))
+            skip = _link_min(c, nx, ny, ox, oy, inv, pts[k - 1, 0], pts[k - 1, 1], pts[k + 1, 0], pts[k + 1, 1], step)
+            if skip >= need:
+                for q in range(k, n - 1):  # drop anchor k: the link k-1 -> k+1 replaces two
+                    pts[q] = pts[q + 1]
+                for q in range(k, n - 2):
+                    link[q] = link[q + 1]
+                link[k - 1] = skip
+                n -= 1
+                changed = True
+            else:
+                k += 1
+    return pts[:n].copy()
 
 
 @njit(cache=True)
@@ -330,7 +390,33 @@ def remove_redundant_turning_points(
     After the paper's greedy pass, a second pass (ours) drops any anchor whose two neighbours
     see each other with at least the clearance of the two links it replaces (or the middle
     relaxation level): it removes the short zig-zags a greedy pass leaves near corners.
+    Both passes run compiled (:func:`_reduce_anchors`, ours); the same in plain Python is
+    :func:`_remove_redundant_turning_points_reference`, and the tests check both give the same anchors.
     """
+    xy = np.asarray(xy, dtype=float)
+    if len(xy) < 3:
+        return xy.copy()
+    clear = _Clearance(grid)
+    step = config.check_step_m or 0.5 * grid.resolution_m
+    hw = vehicle.half_width_m
+    extra = config.safety_margin_m + config.corner_allowance_m
+    _, r_fp = vehicle.footprint_circles(config.footprint_circles)
+    levels = [max(hw + f * extra, r_fp) for f in config.relax_fractions]
+    cand = np.r_[turning_point_indices(xy), len(xy) - 1].astype(np.int64)
+    target = levels[len(levels) // 2]
+    pts = _reduce_anchors(np.ascontiguousarray(xy), cand, np.array(levels, dtype=float), float(target), clear.flat,
+                          clear.nx, clear.ny, clear.ox, clear.oy, clear.inv, float(step))
+    return pts
+
+
+def _remove_redundant_turning_points_reference(
+    grid: OccupancyGrid,
+    xy: np.ndarray,
+    vehicle: VehicleGeometry = _VEHICLE,
+    config: SmoothingConfig = SmoothingConfig(),
+) -> np.ndarray:
+    """:func:`remove_redundant_turning_points` in plain Python with numpy: the readable statement
+    of its two passes (the tests check that the compiled one gives the same anchors)."""
     xy = np.asarray(xy, dtype=float)
     if len(xy) < 3:
         return xy.copy()
@@ -343,20 +429,12 @@ def remove_redundant_turning_points(
     cand = np.r_[turning_point_indices(xy), len(xy) - 1]
     anchors = [0]
     i = 0  # position in cand of the next candidate
-    chunk = 8
     while i < len(cand):
         a = xy[anchors[-1]]
         best = i  # if nothing links, the raw path is straight up to the next turning point
         for level in levels:
-            j = i
-            while j < len(cand):
-                block = cand[j : j + chunk]
-                ok = clear.links_min(a, xy[block], step) >= level
-                if ok.all():
-                    j += len(block)
-                    continue
-                j += int(np.argmin(ok))
-                break
+            ok = clear.links_min(a, xy[cand[i:]], step) >= level
+            j = i + (len(ok) if ok.all() else int(np.argmin(ok)))  # up to the first blocked link
             if j > i:
                 best = j - 1
                 break
@@ -1071,7 +1149,122 @@ def _share(length: float, mine: float, other: float, other_is_end: bool) -> floa
 
 
 def _sample(pts: np.ndarray, corners: list[_Corner | None], ds: float) -> Path:
-    """Straight runs and corner curves sampled at about ``ds``, with analytic heading/curvature."""
+    """Straight runs and corner curves sampled at about ``ds``, with analytic heading/curvature:
+    from each vertex's corner start, the curve (Eq. 3, tau = k / n, n from the control polygon's
+    length) with its heading and Eq. 6 curvature, then the straight run to the next corner start;
+    the goal closes it. Compiled (:func:`_sample_kernel`, ours); :func:`_sample_reference` is the
+    same with numpy, piece by piece."""
+    n_v = len(pts)
+    ctrl = np.zeros((n_v, 4, 2))
+    has = np.zeros(n_v, dtype=np.bool_)
+    for i in range(1, n_v - 1):
+        c = corners[i]
+        if c is not None:
+            ctrl[i] = c.ctrl
+            has[i] = True
+    x, y, heading, curv, s = _sample_kernel(np.ascontiguousarray(pts, dtype=float), ctrl, has, float(ds))
+    return Path(x, y, heading, curv, s)
+
+
+@njit(cache=True)
+def _sample_pieces(pts, ctrl, has, ds, out_xy, out_h, out_k):  # pragma: no cover - compiled
+    """The samples of :func:`_sample` before duplicates are dropped; with ``out_xy`` of size 0
+    only counted. Returns their number. The arithmetic is numpy's in :func:`_bezier` and
+    :func:`_curvature`, element by element (``x ** 3`` as ``pow``, ``math.hypot`` as CPython's)."""
+    n_v = pts.shape[0]
+    fill = out_xy.shape[0] > 0
+    m = 0
+    cx = pts[0, 0]
+    cy = pts[0, 1]
+    for i in range(1, n_v):
+        curve = False
+        if i < n_v - 1 and has[i]:
+            curve = _py_hypot(ctrl[i, 3, 0] - ctrl[i, 0, 0], ctrl[i, 3, 1] - ctrl[i, 0, 1]) >= 1e-9
+        ex = ctrl[i, 0, 0] if curve else pts[i, 0]
+        ey = ctrl[i, 0, 1] if curve else pts[i, 1]
+        sx = ex - cx
+        sy = ey - cy
+        length = _py_hypot(sx, sy)
+        if length > 1e-9:
+            n = max(1, int(math.ceil(length / ds)))
+            if fill:
+                h = math.atan2(sy, sx)
+                for k in range(n):
+                    t = k / n  # excludes the end (the next piece starts there)
+                    out_xy[m + k, 0] = cx + t * sx
+                    out_xy[m + k, 1] = cy + t * sy
+                    out_h[m + k] = h
+                    out_k[m + k] = 0.0
+            m += n
+        if curve:
+            approx = 0.0
+            for j in range(3):
+                approx += math.hypot(ctrl[i, j + 1, 0] - ctrl[i, j, 0], ctrl[i, j + 1, 1] - ctrl[i, j, 1])
+            n = max(4, int(math.ceil(approx / ds)))
+            if fill:
+                p = ctrl[i]
+                d = np.empty(4)  # first and second derivative
+                for k in range(n):
+                    t = k / n
+                    u = 1.0 - t
+                    for j in range(2):
+                        out_xy[m + k, j] = math.pow(u, 3.0) * p[0, j] + 3 * t * u**2 * p[1, j] \
+                            + 3 * t**2 * u * p[2, j] + math.pow(t, 3.0) * p[3, j]
+                        d[j] = 3 * u**2 * (p[1, j] - p[0, j]) + 6 * u * t * (p[2, j] - p[1, j]) \
+                            + 3 * t**2 * (p[3, j] - p[2, j])
+                        d[2 + j] = 6 * u * (p[2, j] - 2 * p[1, j] + p[0, j]) + 6 * t * (p[3, j] - 2 * p[2, j] + p[1, j])
+                    out_h[m + k] = math.atan2(d[1], d[0])
+                    out_k[m + k] = (d[0] * d[3] - d[1] * d[2]) / math.pow(max(math.hypot(d[0], d[1]), 1e-12), 3.0)
+            m += n
+            cx = ctrl[i, 3, 0]
+            cy = ctrl[i, 3, 1]
+        else:
+            cx = pts[i, 0]
+            cy = pts[i, 1]
+    if fill:
+        # the goal, heading from the last sample (or the one before where they coincide)
+        dx = pts[n_v - 1, 0] - out_xy[m - 1, 0]
+        dy = pts[n_v - 1, 1] - out_xy[m - 1, 1]
+        out_xy[m] = pts[n_v - 1]
+        out_h[m] = math.atan2(dy, dx) if _py_hypot(dx, dy) > 1e-12 else out_h[m - 1]
+        out_k[m] = 0.0
+    return m + 1
+
+
+@njit(cache=True)
+def _sample_kernel(pts, ctrl, has, ds):  # pragma: no cover - compiled
+    """:func:`_sample`'s arrays: x, y, heading, curvature and arc length, duplicates dropped."""
+    n = _sample_pieces(pts, ctrl, has, ds, np.zeros((0, 2)), np.zeros(0), np.zeros(0))
+    xy = np.empty((n, 2))
+    h = np.empty(n)
+    k = np.empty(n)
+    _sample_pieces(pts, ctrl, has, ds, xy, h, k)
+    keep = np.empty(n, dtype=np.bool_)
+    keep[0] = True
+    n_keep = 1
+    for j in range(1, n):
+        keep[j] = math.hypot(xy[j, 0] - xy[j - 1, 0], xy[j, 1] - xy[j - 1, 1]) > 1e-12
+        n_keep += keep[j]
+    x = np.empty(n_keep)
+    y = np.empty(n_keep)
+    hh = np.empty(n_keep)
+    kk = np.empty(n_keep)
+    s = np.empty(n_keep)
+    q = 0
+    for j in range(n):
+        if keep[j]:
+            x[q] = xy[j, 0]
+            y[q] = xy[j, 1]
+            hh[q] = h[j]
+            kk[q] = k[j]
+            s[q] = 0.0 if q == 0 else s[q - 1] + math.hypot(x[q] - x[q - 1], y[q] - y[q - 1])
+            q += 1
+    return x, y, hh, kk, s
+
+
+def _sample_reference(pts: np.ndarray, corners: list[_Corner | None], ds: float) -> Path:
+    """:func:`_sample` with numpy, piece by piece: its readable statement (the tests check that
+    both give the same samples)."""
     xs: list[np.ndarray] = []
     hs: list[np.ndarray] = []
     ks: list[np.ndarray] = []

@@ -239,3 +239,64 @@ def test_repair_candidates_are_the_polylines_shortest_first():
         new = np.vstack([pts[:a], mid, pts[b + 1 :]])
         assert cand.length[j] == pytest.approx(np.hypot(*np.diff(new, axis=0).T).sum(), abs=1e-9)
     assert np.all(np.diff(cand.length) >= 0)
+
+
+def test_compiled_turning_point_removal_equals_the_reference():
+    """remove_redundant_turning_points (compiled) gives the reference's anchors bit for bit on
+    A* paths through random clutter (tight places relax the level) and on raw zig-zags."""
+    from planners.astar import AStarConfig, PlanningError, astar
+    from planners.smoothing import _remove_redundant_turning_points_reference
+
+    rng = np.random.default_rng(11)
+    cfg = SmoothingConfig()
+    n_removed = n_kept = 0
+    for _ in range(25):
+        boxes = []
+        for _ in range(int(rng.integers(2, 9))):
+            x, y = rng.uniform(1.0, 11.0), rng.uniform(1.0, 7.0)
+            boxes.append(box(x, y, x + rng.uniform(0.2, 2.5), y + rng.uniform(0.2, 2.5)))
+        g = OccupancyGrid.from_polygons(boxes, (0, 0, 12, 8), 0.1)
+        start, goal = (0.6, rng.uniform(0.6, 7.4)), (11.4, rng.uniform(0.6, 7.4))
+        for method in ("improved", "traditional"):
+            try:
+                xy = astar(g, start, goal, AStarConfig(method=method), V).xy_m
+            except PlanningError:
+                continue
+            for raw in (xy, xy + rng.normal(scale=0.02, size=xy.shape)):  # on and off the cell centres
+                got = remove_redundant_turning_points(g, raw, V, cfg)
+                want = _remove_redundant_turning_points_reference(g, raw, V, cfg)
+                assert got.shape == want.shape and np.array_equal(got, want)
+                n_removed += len(raw) - len(got)
+                n_kept += len(got) > 2
+    assert n_removed > 0 and n_kept > 0
+
+
+def test_compiled_sampling_equals_the_reference():
+    """_sample (compiled) gives _sample_reference's samples bit for bit: straight runs, curves of
+    every handle ratio, kept sharp vertices (zero spread) and corners that end on the goal."""
+    from planners.smoothing import _Ctx, _drop_collinear, _sample, _sample_reference
+
+    g = OccupancyGrid.from_polygons([box(4.0, 3.0, 6.0, 5.0)], (0, 0, 12, 8), 0.1)
+    rng = np.random.default_rng(5)
+    n_curves = n_sharp = 0
+    for trial in range(60):
+        n = int(rng.integers(2, 7))
+        pts = np.cumsum(rng.uniform(-2.5, 2.5, size=(n, 2)), axis=0) + (6.0, 4.0)
+        pts = np.clip(pts, 0.5, [11.5, 7.5])
+        if trial % 3 == 0:
+            pts = np.round(pts, 1)
+        pts, caps = _drop_collinear(pts, np.full(len(pts), np.inf))
+        if len(pts) < 2 or np.any(np.hypot(*np.diff(pts, axis=0).T) < 1e-6):
+            continue
+        cfg = SmoothingConfig(sample_spacing_m=float(rng.choice([0.05, 0.1, 0.37])))
+        ctx = _Ctx(g, V, cfg)
+        corners = ctx.corners(pts, caps, range(1, len(pts) - 1))
+        listed = [corners.get(i) for i in range(len(pts))]
+        if trial % 4 == 1 and len(pts) > 2:
+            listed[1] = None  # a vertex without a corner
+        got, want = _sample(pts, listed, cfg.sample_spacing_m), _sample_reference(pts, listed, cfg.sample_spacing_m)
+        for f in ("x_m", "y_m", "heading_rad", "curvature_per_m", "s_m"):
+            assert np.array_equal(getattr(got, f), getattr(want, f)), f
+        n_curves += sum(c is not None and np.isfinite(c.peak_k) for c in listed)
+        n_sharp += sum(c is not None and not np.isfinite(c.peak_k) for c in listed)
+    assert n_curves > 20 and n_sharp > 0
