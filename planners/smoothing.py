@@ -171,16 +171,33 @@ def path_footprint_margin(
 def turning_point_indices(xy: np.ndarray) -> np.ndarray:
     """Indices of the vertices where the discrete second difference is non-zero (Fig 2).
 
-    For a grid path the step vectors are compared exactly after rounding to 1e-9 m.
+    For a grid path the step vectors are compared exactly after rounding to 1e-9 m: a vertex
+    turns where the unit steps before and after it differ by more than that (summed over x and y;
+    a zero step counts as the zero vector). Compiled (:func:`_turning_mask`, ours).
     """
     xy = np.asarray(xy, dtype=float)
     if len(xy) < 3:
         return np.zeros(0, dtype=np.intp)
-    d = np.diff(xy, axis=0)
-    n = np.hypot(d[:, 0], d[:, 1])[:, None]
-    u = np.divide(d, n, out=np.zeros_like(d), where=n > 0)
-    second = np.abs(np.diff(u, axis=0)).sum(axis=1)
-    return np.flatnonzero(second > 1e-9) + 1
+    return np.flatnonzero(_turning_mask(np.ascontiguousarray(xy))) + 1
+
+
+@njit(cache=True)
+def _turning_mask(xy):  # pragma: no cover - compiled
+    """Per inner vertex of ``xy`` (N >= 3), whether it turns (see :func:`turning_point_indices`):
+    numpy's ``np.abs(np.diff(u, axis=0)).sum(axis=1) > 1e-9`` on the unit steps ``u``."""
+    n = xy.shape[0]
+    u = np.zeros((n - 1, 2))
+    for k in range(n - 1):
+        dx = xy[k + 1, 0] - xy[k, 0]
+        dy = xy[k + 1, 1] - xy[k, 1]
+        h = math.hypot(dx, dy)
+        if h > 0:
+            u[k, 0] = dx / h
+            u[k, 1] = dy / h
+    out = np.empty(n - 2, dtype=np.bool_)
+    for k in range(n - 2):
+        out[k] = abs(u[k + 1, 0] - u[k, 0]) + abs(u[k + 1, 1] - u[k, 1]) > 1e-9
+    return out
 
 
 class _Clearance:
@@ -526,6 +543,9 @@ def _fill_ctrl(ctrl, b, u1, u2, d, lam):  # pragma: no cover - compiled
             k += 1
 
 
+_COS_REVERSAL = math.cos(math.radians(170.0))  # a corner turning by more is (nearly) a reversal
+
+
 def _choose_corner(
     clear: _Clearance,
     b: np.ndarray,
@@ -544,8 +564,10 @@ def _choose_corner(
     collision-free curve, reported infeasible. Checked along each candidate: the footprint
     circles at the sampled poses, the reference point's clearance, and the straight approach to
     P0 and departure from P3, where the body sticks out over the corner (front on the way in,
-    rear on the way out); they move with the spread (ours). Compiled (:func:`_corner_kernel`)."""
-    if float(u1 @ u2) < math.cos(math.radians(170.0)):
+    rear on the way out); they move with the spread (ours). Compiled (:func:`_corner_kernel`);
+    :meth:`_Ctx.corners` runs it for all its corners in one compiled call (:func:`_choose_corners`),
+    and the tests check that both choose alike."""
+    if float(u1 @ u2) < _COS_REVERSAL:
         # (nearly) a reversal: the candidates fold back into a cusp (a spread of tens of metres
         # would be needed for the curvature limit); a U-turn needs two corners (see _repair)
         return _Corner(np.repeat(b[None, :], 4, axis=0), math.inf, False)
@@ -576,23 +598,27 @@ def _corner_samples(vehicle: VehicleGeometry, config: SmoothingConfig) -> tuple:
 
 
 @njit(cache=True)
-def _corner_margin(c, nx, ny, ox, oy, inv, x, y, h, offsets, radius, ref):  # pragma: no cover - compiled
-    """Least of (footprint circles' clearance - radius) and (reference clearance - ref) at a pose."""
+def _pose_clear(c, nx, ny, ox, oy, inv, x, y, h, offsets, radius, ref):  # pragma: no cover - compiled
+    """Whether the pose keeps the reference clearance ``ref`` (less 1e-9) at its point and every
+    footprint circle clear (clearance >= radius); stops at the first that does not."""
+    if _bilinear(c, nx, ny, ox, oy, inv, x, y) - ref + 1e-9 < 0.0:
+        return False
     ch = math.cos(h)
     sh = math.sin(h)
-    m = _bilinear(c, nx, ny, ox, oy, inv, x, y) - ref + 1e-9
     for o in offsets:
-        v = _bilinear(c, nx, ny, ox, oy, inv, x + o * ch, y + o * sh) - radius
-        if v < m:
-            m = v
-    return m
+        if _bilinear(c, nx, ny, ox, oy, inv, x + o * ch, y + o * sh) - radius < 0.0:
+            return False
+    return True
 
 
 @njit(cache=True)
 def _corner_kernel(c, nx, ny, ox, oy, inv, ctrl, tau, t_in, t_out, u1, u2, offsets, radius, ref,
                    peak):  # pragma: no cover - compiled
     """Fill ``peak`` (sampled Eq. 6) per candidate; return the index of the least curved
-    collision-free candidate (stable order), or -1."""
+    collision-free candidate (stable order), or -1. A candidate is collision-free when every pose
+    along it is clear (:func:`_pose_clear`): the curve's, checked from its middle outwards (where
+    a corner that cuts too deep meets the obstacle first: the answer is the same in any order,
+    only found sooner), then the approach and the departure."""
     n_c = ctrl.shape[0]
     for k in range(n_c):
         pk = 0.0
@@ -611,33 +637,35 @@ def _corner_kernel(c, nx, ny, ox, oy, inv, ctrl, tau, t_in, t_out, u1, u2, offse
                 pk = kk
         peak[k] = pk
     order = np.argsort(peak, kind="mergesort")
+    middle_out = np.argsort(np.abs(tau - 0.5), kind="mergesort")
     h_in = math.atan2(u1[1], u1[0])
     h_out = math.atan2(u2[1], u2[0])
     for k in order:
         ok = True
-        for t in t_in:
-            if _corner_margin(c, nx, ny, ox, oy, inv, ctrl[k, 0, 0] - t * u1[0], ctrl[k, 0, 1] - t * u1[1],
-                              h_in, offsets, radius, ref) < 0.0:
+        for q in middle_out:
+            t = tau[q]
+            u = 1.0 - t
+            x = u**3 * ctrl[k, 0, 0] + 3 * t * u**2 * ctrl[k, 1, 0] + 3 * t**2 * u * ctrl[k, 2, 0] \
+                + t**3 * ctrl[k, 3, 0]
+            y = u**3 * ctrl[k, 0, 1] + 3 * t * u**2 * ctrl[k, 1, 1] + 3 * t**2 * u * ctrl[k, 2, 1] \
+                + t**3 * ctrl[k, 3, 1]
+            d1x = 3 * u**2 * (ctrl[k, 1, 0] - ctrl[k, 0, 0]) + 6 * u * t * (ctrl[k, 2, 0] - ctrl[k, 1, 0]) \
+                + 3 * t**2 * (ctrl[k, 3, 0] - ctrl[k, 2, 0])
+            d1y = 3 * u**2 * (ctrl[k, 1, 1] - ctrl[k, 0, 1]) + 6 * u * t * (ctrl[k, 2, 1] - ctrl[k, 1, 1]) \
+                + 3 * t**2 * (ctrl[k, 3, 1] - ctrl[k, 2, 1])
+            if not _pose_clear(c, nx, ny, ox, oy, inv, x, y, math.atan2(d1y, d1x), offsets, radius, ref):
                 ok = False
                 break
         if ok:
-            for t in tau:
-                u = 1.0 - t
-                x = u**3 * ctrl[k, 0, 0] + 3 * t * u**2 * ctrl[k, 1, 0] + 3 * t**2 * u * ctrl[k, 2, 0] \
-                    + t**3 * ctrl[k, 3, 0]
-                y = u**3 * ctrl[k, 0, 1] + 3 * t * u**2 * ctrl[k, 1, 1] + 3 * t**2 * u * ctrl[k, 2, 1] \
-                    + t**3 * ctrl[k, 3, 1]
-                d1x = 3 * u**2 * (ctrl[k, 1, 0] - ctrl[k, 0, 0]) + 6 * u * t * (ctrl[k, 2, 0] - ctrl[k, 1, 0]) \
-                    + 3 * t**2 * (ctrl[k, 3, 0] - ctrl[k, 2, 0])
-                d1y = 3 * u**2 * (ctrl[k, 1, 1] - ctrl[k, 0, 1]) + 6 * u * t * (ctrl[k, 2, 1] - ctrl[k, 1, 1]) \
-                    + 3 * t**2 * (ctrl[k, 3, 1] - ctrl[k, 2, 1])
-                if _corner_margin(c, nx, ny, ox, oy, inv, x, y, math.atan2(d1y, d1x), offsets, radius, ref) < 0.0:
+            for t in t_in:
+                if not _pose_clear(c, nx, ny, ox, oy, inv, ctrl[k, 0, 0] - t * u1[0], ctrl[k, 0, 1] - t * u1[1],
+                                   h_in, offsets, radius, ref):
                     ok = False
                     break
         if ok:
             for t in t_out:
-                if _corner_margin(c, nx, ny, ox, oy, inv, ctrl[k, 3, 0] + t * u2[0], ctrl[k, 3, 1] + t * u2[1],
-                                  h_out, offsets, radius, ref) < 0.0:
+                if not _pose_clear(c, nx, ny, ox, oy, inv, ctrl[k, 3, 0] + t * u2[0], ctrl[k, 3, 1] + t * u2[1],
+                                   h_out, offsets, radius, ref):
                     ok = False
                     break
         if ok:
@@ -680,14 +708,32 @@ def smooth_corners(
 
 
 def _drop_collinear(pts: np.ndarray, caps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``pts`` and ``caps`` without the inner vertices where the path runs straight on (unit
+    steps before and after with a cross product under 1e-9 and a positive dot product)."""
     if len(pts) <= 2:
         return pts, caps
-    d = np.diff(pts, axis=0)
-    u = d / np.hypot(d[:, 0], d[:, 1])[:, None]
-    cross = u[:-1, 0] * u[1:, 1] - u[:-1, 1] * u[1:, 0]
-    dot = np.sum(u[:-1] * u[1:], axis=1)
-    straight = np.r_[False, (np.abs(cross) < 1e-9) & (dot > 0), False]
-    return pts[~straight], caps[~straight]
+    keep = _not_straight(np.ascontiguousarray(pts, dtype=float))
+    return pts[keep], caps[keep]
+
+
+@njit(cache=True, error_model="numpy")
+def _not_straight(pts):  # pragma: no cover - compiled
+    """:func:`_drop_collinear`'s mask: False at the inner vertices where the path runs straight on
+    (numpy's error model: a repeated point gives NaN directions and is kept, as with numpy)."""
+    n = pts.shape[0]
+    u = np.empty((n - 1, 2))
+    for k in range(n - 1):
+        dx = pts[k + 1, 0] - pts[k, 0]
+        dy = pts[k + 1, 1] - pts[k, 1]
+        h = math.hypot(dx, dy)
+        u[k, 0] = dx / h
+        u[k, 1] = dy / h
+    keep = np.ones(n, dtype=np.bool_)
+    for k in range(n - 2):
+        cross = u[k, 0] * u[k + 1, 1] - u[k, 1] * u[k + 1, 0]
+        dot = u[k, 0] * u[k + 1, 0] + u[k, 1] * u[k + 1, 1]
+        keep[k + 1] = not (abs(cross) < 1e-9 and dot > 0)
+    return keep
 
 
 _PEAK_TABLES: dict[tuple[tuple[float, ...], int], tuple[np.ndarray, np.ndarray]] = {}
@@ -860,23 +906,65 @@ class _Ctx:
                            _share(seg_len[i], need[i], need[i + 1], i + 1 == n_v - 1), caps[i]) * (1.0 - 1e-6)
         return u, d_max, need
 
-    def corners(self, pts: np.ndarray, caps: np.ndarray, which, stop_at_bad: bool = False) -> dict[int, _Corner]:
+    def corners(self, pts: np.ndarray, caps: np.ndarray, which) -> dict[int, _Corner]:
+        """The corner chosen at each vertex in ``which`` (:func:`_choose_corner`'s choice, compiled
+        for all of them at once: :func:`_choose_corners`)."""
         which = list(which)
-        out: dict[int, _Corner] = {}
         if not which:
-            return out
+            return {}
         u, d_max, need = self.geometry(pts, caps)
         lo, hi = min(which) - 1, max(which) + 1  # only the links these corners touch
         link_clear = np.full(len(pts) - 1, np.inf)
         link_clear[lo:hi] = self.clear.links_min(pts[lo:hi], pts[lo + 1 : hi + 1], self.step)
-        for i in which:
-            ref = min(self.target, link_clear[i - 1], link_clear[i])
-            c = _choose_corner(self.clear, pts[i], u[i - 1], u[i], d_max[i], ref, self.k_max, self.vehicle,
-                               self.config, need[i])
-            out[i] = c
-            if stop_at_bad and not c.feasible:
-                break
-        return out
+        refs = np.array([min(self.target, link_clear[i - 1], link_clear[i]) for i in which], dtype=float)
+        dots = np.array([float(u[i - 1] @ u[i]) for i in which])
+        tau, t_in, t_out, offsets, radius = _corner_samples(self.vehicle, self.config)
+        cl, cfg = self.clear, self.config
+        ctrl, peak, ok = _choose_corners(
+            cl.flat, cl.nx, cl.ny, cl.ox, cl.oy, cl.inv, np.ascontiguousarray(pts, dtype=float), u, d_max, need,
+            refs, dots, np.array(which, dtype=np.int64), float(self.k_max), _COS_REVERSAL, cfg.n_spreads,
+            float(cfg.spread_ratio), self._lam, tau, t_in, t_out, offsets, radius)
+        return {i: _Corner(ctrl[q], float(peak[q]), bool(ok[q])) for q, i in enumerate(which)}
+
+
+@njit(cache=True)
+def _choose_corners(c, nx, ny, ox, oy, inv, pts, u, d_max, need, refs, dots, which, k_max, cos_reversal, n_spreads,
+                    ratio, lam, tau, t_in, t_out, offsets, radius):  # pragma: no cover - compiled
+    """:func:`_choose_corner` at each vertex ``which[q]`` (its reference clearance ``refs[q]``, its
+    ``u1 @ u2`` in ``dots[q]``), compiled: the same candidates (:func:`_corner_candidates`, the
+    spreads as numpy's ``ratio ** arange(n)``, i.e. ``pow``) and the same choice
+    (:func:`_corner_kernel`). Returns (control polygons (m, 4, 2), peak curvatures, feasible)."""
+    m = which.shape[0]
+    out_ctrl = np.empty((m, 4, 2))
+    out_peak = np.empty(m)
+    out_ok = np.zeros(m, dtype=np.bool_)
+    n_lam = lam.shape[0]
+    for q in range(m):
+        i = which[q]
+        best = -1
+        if not dots[q] < cos_reversal:
+            dm = d_max[i]
+            nd = need[i]
+            n = n_spreads
+            if dm > 0 and nd > 0 and 0.7 * nd < dm:
+                n = max(n, min(60, int(math.ceil(math.log(0.7 * nd / dm) / math.log(ratio))) + 1))
+            d = np.empty(n)
+            for k in range(n):
+                d[k] = dm * math.pow(ratio, float(k))
+            ctrl = np.empty((n * n_lam, 4, 2))
+            _fill_ctrl(ctrl, pts[i], u[i - 1], u[i], d, lam)
+            peak = np.empty(n * n_lam)
+            best = _corner_kernel(c, nx, ny, ox, oy, inv, ctrl, tau, t_in, t_out, u[i - 1], u[i], offsets, radius,
+                                  refs[q], peak)
+        if best >= 0:
+            out_ctrl[q] = ctrl[best]
+            out_peak[q] = peak[best]
+            out_ok[q] = peak[best] <= k_max
+        else:  # a reversal, or nothing collision-free: the sharp vertex
+            for k in range(4):
+                out_ctrl[q, k] = pts[i]
+            out_peak[q] = np.inf
+    return out_ctrl, out_peak, out_ok
 
 
 def _repair(

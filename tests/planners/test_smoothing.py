@@ -300,3 +300,67 @@ def test_compiled_sampling_equals_the_reference():
         n_curves += sum(c is not None and np.isfinite(c.peak_k) for c in listed)
         n_sharp += sum(c is not None and not np.isfinite(c.peak_k) for c in listed)
     assert n_curves > 20 and n_sharp > 0
+
+
+def test_compiled_turning_points_and_straight_vertices_equal_numpy():
+    """turning_point_indices and _drop_collinear (compiled masks) against their numpy formulas on
+    grid paths (exact steps, repeated points) and on jittered polylines."""
+    from planners.smoothing import _drop_collinear
+
+    rng = np.random.default_rng(2)
+    n_turns = n_dropped = 0
+    for trial in range(300):
+        n = int(rng.integers(3, 40))
+        steps = rng.integers(-1, 2, size=(n - 1, 2)) * 0.1
+        if trial % 3 == 0:
+            steps = steps + rng.normal(scale=1e-10 if trial % 2 else 1e-3, size=steps.shape)
+        xy = np.vstack([[1.05, 2.05], 1.05 + np.cumsum(steps, axis=0)])
+        d = np.diff(xy, axis=0)
+        nn = np.hypot(d[:, 0], d[:, 1])[:, None]
+        u = np.divide(d, nn, out=np.zeros_like(d), where=nn > 0)
+        want = np.flatnonzero(np.abs(np.diff(u, axis=0)).sum(axis=1) > 1e-9) + 1
+        got = turning_point_indices(xy)
+        assert np.array_equal(got, want)
+        n_turns += len(got)
+        pts = xy[np.r_[True, nn[:, 0] > 1e-9]]  # as smooth_corners passes them: no repeated points
+        if len(pts) < 3:
+            continue
+        caps = rng.uniform(0.5, 2.0, len(pts))
+        d = np.diff(pts, axis=0)
+        u = d / np.hypot(d[:, 0], d[:, 1])[:, None]
+        cross = u[:-1, 0] * u[1:, 1] - u[:-1, 1] * u[1:, 0]
+        straight = np.r_[False, (np.abs(cross) < 1e-9) & (np.sum(u[:-1] * u[1:], axis=1) > 0), False]
+        got_p, got_c = _drop_collinear(pts, caps)
+        assert np.array_equal(got_p, pts[~straight]) and np.array_equal(got_c, caps[~straight])
+        n_dropped += int(straight.sum())
+    assert n_turns > 100 and n_dropped > 100
+
+
+def test_corners_chosen_at_once_equal_the_one_by_one_choice():
+    """_Ctx.corners (all corners in one compiled call) chooses as _choose_corner does corner by
+    corner: the same control polygon, peak curvature and verdict, reversals and blocked corners
+    (the sharp vertex kept) included."""
+    from planners.smoothing import _choose_corner, _Ctx, _drop_collinear
+
+    g = OccupancyGrid.from_polygons([box(4.0, 3.0, 6.0, 5.0), box(8.0, 1.0, 8.6, 6.0)], (0, 0, 12, 8), 0.1)
+    cfg = SmoothingConfig()
+    ctx = _Ctx(g, V, cfg)
+    rng = np.random.default_rng(9)
+    kinds = {"feasible": 0, "infeasible": 0, "sharp": 0}
+    for trial in range(80):
+        n = int(rng.integers(3, 7))
+        pts = np.clip(np.cumsum(rng.uniform(-3.0, 3.0, size=(n, 2)), axis=0) + (6.0, 4.0), 0.4, [11.6, 7.6])
+        if trial % 5 == 0:  # a reversal
+            pts[2] = pts[0] + (pts[1] - pts[0]) * 0.3
+        pts, caps = _drop_collinear(pts, np.where(rng.random(len(pts)) < 0.2, 0.8, np.inf))
+        if len(pts) < 3 or np.any(np.hypot(*np.diff(pts, axis=0).T) < 1e-3):
+            continue
+        got = ctx.corners(pts, caps, range(1, len(pts) - 1))
+        u, d_max, need = ctx.geometry(pts, caps)
+        link = ctx.clear.links_min(pts[:-1], pts[1:], ctx.step)
+        for i, c in got.items():
+            ref = min(ctx.target, link[i - 1], link[i])
+            want = _choose_corner(ctx.clear, pts[i], u[i - 1], u[i], d_max[i], ref, ctx.k_max, V, cfg, need[i])
+            assert np.array_equal(c.ctrl, want.ctrl) and c.peak_k == want.peak_k and c.feasible == want.feasible
+            kinds["sharp" if not np.isfinite(c.peak_k) else "feasible" if c.feasible else "infeasible"] += 1
+    assert all(v > 0 for v in kinds.values()), kinds
