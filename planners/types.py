@@ -10,6 +10,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 from planners.validation import check_fields
 
@@ -168,28 +169,17 @@ class Path:
 
     @classmethod
     def from_xy(cls, xy: np.ndarray) -> Path:
-        """Heading and curvature from finite differences of a polyline (duplicates removed)."""
+        """Heading and curvature from finite differences of a polyline (duplicates removed):
+        each vertex's heading is the mean of its two segments' directions, its curvature the
+        turn between them over their mean length (the ends take their neighbour's). Compiled
+        (:func:`_from_xy_kernel`, ours: numpy's arithmetic element by element)."""
         xy = np.asarray(xy, dtype=float)
         if xy.ndim != 2 or xy.shape[1] != 2:
             raise ValueError(f"Path.from_xy expects an (N, 2) array, got shape {xy.shape}")
-        keep = np.r_[True, np.hypot(*np.diff(xy, axis=0).T) > 1e-9]
-        xy = xy[keep]
-        if len(xy) < 2:
+        x, y, heading, curvature, s = _from_xy_kernel(np.ascontiguousarray(xy))
+        if len(x) < 2:
             raise ValueError("Path.from_xy needs at least two distinct points")
-        d = np.diff(xy, axis=0)
-        seg = np.hypot(d[:, 0], d[:, 1])
-        s = np.r_[0.0, np.cumsum(seg)]
-        seg_heading = np.arctan2(d[:, 1], d[:, 0])
-        heading = np.r_[seg_heading, seg_heading[-1]]
-        # vertex headings: mean of adjacent segment directions
-        if len(seg_heading) > 1:
-            turn = _wrap(np.diff(seg_heading))
-            heading[1:-1] = seg_heading[:-1] + 0.5 * turn
-            curv_inner = turn / (0.5 * (seg[:-1] + seg[1:]))
-            curvature = np.r_[curv_inner[0], curv_inner, curv_inner[-1]]
-        else:
-            curvature = np.zeros(len(xy))
-        return cls(xy[:, 0].copy(), xy[:, 1].copy(), _wrap(heading), curvature, s)
+        return cls(x, y, heading, curvature, s)
 
     @property
     def xy(self) -> np.ndarray:
@@ -219,3 +209,50 @@ class Path:
     def total_turning_deg(self) -> float:
         """Sum of absolute heading changes along the path, in degrees (Table 2's turning angle)."""
         return float(np.degrees(np.sum(np.abs(_wrap(np.diff(self.heading_rad))))))
+
+
+@njit(cache=True)
+def _from_xy_kernel(xy):  # pragma: no cover - compiled
+    """:meth:`Path.from_xy`'s arrays (x, y, heading, curvature, s), as its numpy statement
+    computed them: repeated points (within 1e-9 m) dropped, ``s`` the running sum of the segment
+    lengths, vertex headings ``h[k-1] + turn / 2`` and curvature ``turn / mean length`` with
+    ``turn`` wrapped to [-pi, pi), the headings wrapped. Fewer than two points: short arrays."""
+    n = xy.shape[0]
+    keep = np.empty(n, dtype=np.bool_)
+    m = 0
+    for k in range(n):
+        keep[k] = k == 0 or math.hypot(xy[k, 0] - xy[k - 1, 0], xy[k, 1] - xy[k - 1, 1]) > 1e-9
+        m += keep[k]
+    x = np.empty(m)
+    y = np.empty(m)
+    q = 0
+    for k in range(n):
+        if keep[k]:
+            x[q] = xy[k, 0]
+            y[q] = xy[k, 1]
+            q += 1
+    heading = np.empty(m)
+    curvature = np.zeros(m)
+    s = np.zeros(m)
+    if m < 2:
+        return x, y, heading, curvature, s
+    seg = np.empty(m - 1)
+    seg_h = np.empty(m - 1)
+    for k in range(m - 1):
+        dx = x[k + 1] - x[k]
+        dy = y[k + 1] - y[k]
+        seg[k] = math.hypot(dx, dy)
+        seg_h[k] = math.atan2(dy, dx)
+        s[k + 1] = s[k] + seg[k]
+    heading[: m - 1] = seg_h
+    heading[m - 1] = seg_h[m - 2]
+    if m > 2:
+        for k in range(1, m - 1):
+            turn = (seg_h[k] - seg_h[k - 1] + np.pi) % (2.0 * np.pi) - np.pi
+            heading[k] = seg_h[k - 1] + 0.5 * turn
+            curvature[k] = turn / (0.5 * (seg[k - 1] + seg[k]))
+        curvature[0] = curvature[1]
+        curvature[m - 1] = curvature[m - 2]
+    for k in range(m):
+        heading[k] = (heading[k] + np.pi) % (2.0 * np.pi) - np.pi
+    return x, y, heading, curvature, s

@@ -97,3 +97,50 @@ def test_grid_names_obstacles_from_a_layout_and_describes_points_in_metres():
     assert "south wall" in g.describe((20.0, 0.2))
     unnamed = OccupancyGrid.from_polygons([box(1, 1, 2, 2)], (0, 0, 4, 4), 0.1)
     assert unnamed.describe((1.5, 1.5)) == "(1.50, 1.50) is inside obstacle 0"
+
+
+def _from_xy_numpy(xy):
+    """Path.from_xy's arrays as numpy computed them before the kernel (the reference)."""
+    def wrap(a):
+        return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+    xy = xy[np.r_[True, np.hypot(*np.diff(xy, axis=0).T) > 1e-9]]
+    d = np.diff(xy, axis=0)
+    seg = np.hypot(d[:, 0], d[:, 1])
+    s = np.r_[0.0, np.cumsum(seg)]
+    seg_heading = np.arctan2(d[:, 1], d[:, 0])
+    heading = np.r_[seg_heading, seg_heading[-1]]
+    if len(seg_heading) > 1:
+        turn = wrap(np.diff(seg_heading))
+        heading[1:-1] = seg_heading[:-1] + 0.5 * turn
+        curv_inner = turn / (0.5 * (seg[:-1] + seg[1:]))
+        curvature = np.r_[curv_inner[0], curv_inner, curv_inner[-1]]
+    else:
+        curvature = np.zeros(len(xy))
+    return xy[:, 0], xy[:, 1], wrap(heading), curvature, s
+
+
+def test_compiled_from_xy_equals_numpy():
+    """Path.from_xy (compiled) gives the numpy formulation's arrays bit for bit: grid paths with
+    repeated points, reversals (turns of pi), random polylines; two points; errors."""
+    rng = np.random.default_rng(4)
+    for trial in range(200):
+        n = int(rng.integers(2, 60))
+        if trial % 2:
+            xy = 1.05 + np.cumsum(rng.integers(-1, 2, size=(n, 2)) * 0.1, axis=0)  # repeats, reversals
+        else:
+            xy = np.cumsum(rng.normal(size=(n, 2)) * rng.choice([1e-3, 0.3, 5.0]), axis=0)
+        if np.sum(np.hypot(*np.diff(xy, axis=0).T) > 1e-9) < 1:
+            with pytest.raises(ValueError):
+                Path.from_xy(xy)
+            continue
+        p = Path.from_xy(xy)
+        for got, want in zip((p.x_m, p.y_m, p.heading_rad, p.curvature_per_m, p.s_m), _from_xy_numpy(xy),
+                             strict=True):
+            assert np.array_equal(got, want)
+    with pytest.raises(ValueError):
+        Path.from_xy(np.zeros((3, 2)))
+    with pytest.raises(ValueError):
+        Path.from_xy(np.zeros((3, 3)))
+    with pytest.raises(ValueError):
+        Path.from_xy(np.zeros((0, 2)))
