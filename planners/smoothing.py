@@ -894,7 +894,8 @@ class _Ctx:
 
     def geometry(self, pts: np.ndarray, caps: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Unit directions, the largest spread at each vertex, and the needs (ours: shares of a
-        segment in proportion to the needs of the corners at its two ends)."""
+        segment in proportion to the needs of the corners at its two ends). The readable statement
+        of :func:`_geometry_kernel`, which :meth:`corners` runs (the tests compare the two)."""
         seg = np.diff(pts, axis=0)
         seg_len = np.hypot(seg[:, 0], seg[:, 1])
         u = seg / seg_len[:, None]
@@ -907,24 +908,96 @@ class _Ctx:
         return u, d_max, need
 
     def corners(self, pts: np.ndarray, caps: np.ndarray, which) -> dict[int, _Corner]:
-        """The corner chosen at each vertex in ``which`` (:func:`_choose_corner`'s choice, compiled
-        for all of them at once: :func:`_choose_corners`)."""
+        """The corner chosen at each vertex in ``which``: :meth:`geometry`'s spreads and needs, the
+        reference clearance of the links each touches, then :func:`_choose_corner`'s choice, all in
+        one compiled call (:func:`_corners_kernel`; the tests compare it with those)."""
         which = list(which)
         if not which:
             return {}
-        u, d_max, need = self.geometry(pts, caps)
-        lo, hi = min(which) - 1, max(which) + 1  # only the links these corners touch
-        link_clear = np.full(len(pts) - 1, np.inf)
-        link_clear[lo:hi] = self.clear.links_min(pts[lo:hi], pts[lo + 1 : hi + 1], self.step)
-        refs = np.array([min(self.target, link_clear[i - 1], link_clear[i]) for i in which], dtype=float)
-        dots = np.array([float(u[i - 1] @ u[i]) for i in which])
+        grid_a, peak_tab = _unit_peak_table(tuple(self.config.handle_ratios), self.config.curve_samples)
         tau, t_in, t_out, offsets, radius = _corner_samples(self.vehicle, self.config)
         cl, cfg = self.clear, self.config
-        ctrl, peak, ok = _choose_corners(
-            cl.flat, cl.nx, cl.ny, cl.ox, cl.oy, cl.inv, np.ascontiguousarray(pts, dtype=float), u, d_max, need,
-            refs, dots, np.array(which, dtype=np.int64), float(self.k_max), _COS_REVERSAL, cfg.n_spreads,
+        ctrl, peak, ok = _corners_kernel(
+            cl.flat, cl.nx, cl.ny, cl.ox, cl.oy, cl.inv, np.ascontiguousarray(pts, dtype=float),
+            np.ascontiguousarray(caps, dtype=float), np.array(which, dtype=np.int64), grid_a, peak_tab,
+            float(self.k_max), float(self.target), float(self.step), _COS_REVERSAL, cfg.n_spreads,
             float(cfg.spread_ratio), self._lam, tau, t_in, t_out, offsets, radius)
         return {i: _Corner(ctrl[q], float(peak[q]), bool(ok[q])) for q, i in enumerate(which)}
+
+
+@njit(cache=True)
+def _interp(x, xp, fp):  # pragma: no cover - compiled
+    """``np.interp(x, xp, fp)`` for one ``x`` and an increasing ``xp``, as numpy computes it."""
+    n = xp.shape[0]
+    if x < xp[0]:
+        return fp[0]
+    if x > xp[n - 1]:
+        return fp[n - 1]
+    lo = 0
+    hi = n
+    while lo < hi:  # j: the last index with xp[j] <= x
+        mid = (lo + hi) >> 1
+        if xp[mid] > x:
+            hi = mid
+        else:
+            lo = mid + 1
+    j = lo - 1
+    if j == n - 1 or xp[j] == x:
+        return fp[j]
+    slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
+    return slope * (x - xp[j]) + fp[j]
+
+
+@njit(cache=True, error_model="numpy")
+def _geometry_kernel(pts, caps, grid_a, peak_tab, k_max):  # pragma: no cover - compiled
+    """:meth:`_Ctx.geometry`, compiled: unit directions, largest spreads and needs, with numpy's
+    arithmetic element by element (``u1 @ u2`` and ``np.sum(u1 * u2)`` are both the two products'
+    sum, ``np.interp`` as :func:`_interp`; numpy's error model, as with the arrays)."""
+    n_v = pts.shape[0]
+    seg_len = np.empty(n_v - 1)
+    u = np.empty((n_v - 1, 2))
+    for k in range(n_v - 1):
+        dx = pts[k + 1, 0] - pts[k, 0]
+        dy = pts[k + 1, 1] - pts[k, 1]
+        seg_len[k] = math.hypot(dx, dy)
+        u[k, 0] = dx / seg_len[k]
+        u[k, 1] = dy / seg_len[k]
+    need = np.zeros(n_v)
+    for i in range(1, n_v - 1):
+        cross = u[i - 1, 0] * u[i, 1] - u[i - 1, 1] * u[i, 0]
+        dot = u[i - 1, 0] * u[i, 0] + u[i - 1, 1] * u[i, 1]
+        need[i] = _interp(abs(math.atan2(cross, dot)), grid_a, peak_tab) / k_max
+    d_max = np.zeros(n_v)
+    for i in range(1, n_v - 1):
+        room = min(_share_c(seg_len[i - 1], need[i], need[i - 1], i - 1 == 0),
+                   _share_c(seg_len[i], need[i], need[i + 1], i + 1 == n_v - 1))
+        if caps[i] < room:
+            room = caps[i]
+        d_max[i] = room * (1.0 - 1e-6)
+    return u, d_max, need
+
+
+@njit(cache=True)
+def _corners_kernel(c, nx, ny, ox, oy, inv, pts, caps, which, grid_a, peak_tab, k_max, target, step, cos_reversal,
+                    n_spreads, ratio, lam, tau, t_in, t_out, offsets, radius):  # pragma: no cover - compiled
+    """:meth:`_Ctx.corners`: the geometry (:func:`_geometry_kernel`), the least clearance of the
+    links the corners touch (the reference clearance of each corner: of its two links, at most
+    ``target``), then the choice (:func:`_choose_corners`)."""
+    u, d_max, need = _geometry_kernel(pts, caps, grid_a, peak_tab, k_max)
+    m = which.shape[0]
+    lo = which.min() - 1
+    hi = which.max() + 1
+    link = np.full(pts.shape[0] - 1, np.inf)
+    for k in range(lo, hi):
+        link[k] = _link_min(c, nx, ny, ox, oy, inv, pts[k, 0], pts[k, 1], pts[k + 1, 0], pts[k + 1, 1], step)
+    refs = np.empty(m)
+    dots = np.empty(m)
+    for q in range(m):
+        i = which[q]
+        refs[q] = min(target, min(link[i - 1], link[i]))
+        dots[q] = u[i - 1, 0] * u[i, 0] + u[i - 1, 1] * u[i, 1]
+    return _choose_corners(c, nx, ny, ox, oy, inv, pts, u, d_max, need, refs, dots, which, k_max, cos_reversal,
+                           n_spreads, ratio, lam, tau, t_in, t_out, offsets, radius)
 
 
 @njit(cache=True)

@@ -364,3 +364,26 @@ def test_corners_chosen_at_once_equal_the_one_by_one_choice():
             assert np.array_equal(c.ctrl, want.ctrl) and c.peak_k == want.peak_k and c.feasible == want.feasible
             kinds["sharp" if not np.isfinite(c.peak_k) else "feasible" if c.feasible else "infeasible"] += 1
     assert all(v > 0 for v in kinds.values()), kinds
+
+
+def test_compiled_interp_and_geometry_equal_numpy():
+    """_interp is np.interp on the peak table (inside, on its knots, beyond both ends) and
+    _geometry_kernel is _Ctx.geometry, bit for bit, on random polylines with capped vertices."""
+    from planners.smoothing import _Ctx, _geometry_kernel, _interp, _unit_peak_table
+
+    cfg = SmoothingConfig()
+    grid_a, peak = _unit_peak_table(tuple(cfg.handle_ratios), cfg.curve_samples)
+    rng = np.random.default_rng(8)
+    x = np.r_[rng.uniform(-0.1, math.pi + 0.1, 3000), grid_a[::97], 0.0, math.pi, grid_a[-1]]
+    assert np.array_equal([_interp(v, grid_a, peak) for v in x], np.interp(x, grid_a, peak))
+    ctx = _Ctx(OccupancyGrid.from_polygons([], (0, 0, 10, 10), 0.1), V, cfg)
+    for _ in range(200):
+        pts = np.cumsum(rng.normal(size=(int(rng.integers(2, 9)), 2)) * rng.choice([0.2, 1.0, 4.0]), axis=0)
+        if rng.random() < 0.5:
+            pts = np.round(pts, 1)
+        if np.any(np.hypot(*np.diff(pts, axis=0).T) < 1e-6):
+            continue
+        caps = np.where(rng.random(len(pts)) < 0.3, rng.uniform(0.1, 2.0, len(pts)), np.inf)
+        for got, want in zip(_geometry_kernel(pts, caps, grid_a, peak, ctx.k_max), ctx.geometry(pts, caps),
+                             strict=True):
+            assert np.array_equal(got, want)
