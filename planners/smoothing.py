@@ -771,10 +771,16 @@ def _room_ok(xy, caps, w_lo, w_hi, peak, da, k_max):  # pragma: no cover - compi
     """:meth:`_Ctx.room_ok` for ``which = range(w_lo, w_hi)`` (not empty), compiled: the same
     operations in the same order (``math.hypot`` as :func:`_py_hypot`), so the same answer."""
     n = xy.shape[0]
-    seg = np.empty(n - 1)
+    return _room_ok_into(xy, caps, n, w_lo, w_hi, peak, da, k_max, np.empty(n), np.empty(n))
+
+
+@njit(cache=True)
+def _room_ok_into(xy, caps, n, w_lo, w_hi, peak, da, k_max, seg, need):  # pragma: no cover - compiled
+    """:func:`_room_ok` on the first ``n`` rows of ``xy`` and ``caps``, with scratch arrays ``seg``
+    and ``need`` (n rows at least) instead of new ones."""
     for k in range(n - 1):
         seg[k] = _py_hypot(xy[k + 1, 0] - xy[k, 0], xy[k + 1, 1] - xy[k, 1])
-    need = np.zeros(n)
+    need[:n] = 0.0
     lo = max(1, w_lo - 1)
     hi = min(n - 2, w_hi)  # max(which) + 1
     n_peak = peak.shape[0]
@@ -804,6 +810,10 @@ def _quick_pass(pts, caps, cand_a, cand_b, cand_mid, cand_nm, j, checks, max_che
     ones), counting each candidate tried in ``checks`` and stopping once it exceeds
     ``max_checks``. Returns (that candidate or -1, checks)."""
     n_v = pts.shape[0]
+    local = np.empty((8, 2))  # at most 3 anchors before, 2 new vertices, 3 after
+    local_caps = np.empty(8)
+    seg = np.empty(8)
+    need = np.empty(8)
     while j < cand_a.shape[0]:
         checks += 1
         if checks > max_checks:
@@ -816,8 +826,6 @@ def _quick_pass(pts, caps, cand_a, cand_b, cand_mid, cand_nm, j, checks, max_che
         k0 = max(0, a - 3)
         tail = min(b + 4, n_v) - (b + 1)
         n_loc = (a - k0) + nm + tail
-        local = np.empty((n_loc, 2))
-        local_caps = np.empty(n_loc)
         for k in range(a - k0):
             local[k] = pts[k0 + k]
             local_caps[k] = caps[k0 + k]
@@ -829,13 +837,23 @@ def _quick_pass(pts, caps, cand_a, cand_b, cand_mid, cand_nm, j, checks, max_che
             local_caps[a - k0 + nm + k] = caps[b + 1 + k]
         n_new = n_v - (b - a + 1) + nm
         # quick necessary test on the neighbourhood (its cut ends count as ends: lenient)
-        if _room_ok(local, local_caps, max(1, lo) - k0, min(hi + 1, n_new - 1) - k0, peak, da, k_max):
-            old = _links_min(c, nx, ny, ox, oy, inv, pts[lo:b + 1], pts[lo + 1:b + 2], step).min()
+        if _room_ok_into(local, local_caps, n_loc, max(1, lo) - k0, min(hi + 1, n_new - 1) - k0, peak, da, k_max,
+                         seg, need):
+            old = np.inf  # the least clearance of the links replaced
+            for k in range(lo, b + 1):
+                v = _link_min(c, nx, ny, ox, oy, inv, pts[k, 0], pts[k, 1], pts[k + 1, 0], pts[k + 1, 1], step)
+                if v < old:
+                    old = v
             need_clear = min(target, old)
             if r_fp > need_clear:
                 need_clear = r_fp
-            link = _links_min(c, nx, ny, ox, oy, inv, local[lo - k0:hi - k0], local[lo - k0 + 1:hi - k0 + 1], step)
-            if not link.min() < need_clear:
+            ok = True
+            for k in range(lo - k0, hi - k0):
+                if _link_min(c, nx, ny, ox, oy, inv, local[k, 0], local[k, 1], local[k + 1, 0], local[k + 1, 1],
+                             step) < need_clear:
+                    ok = False
+                    break
+            if ok:
                 return j, checks
         j += 1
     return -1, checks
