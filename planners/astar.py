@@ -418,21 +418,18 @@ def _search_indices(
     W = space.width
     res = space.grid.resolution_m
     improved = config.method == "improved"
-    all8 = np.arange(8, dtype=np.int64)[None, :]
+    all8, none = _SECTOR_ARRAYS["all"]
     if improved:
-        sectors = _NEAREST_SECTORS if config.sectors == "nearest" else _TABLE1_SECTORS
-        sec_width = 360.0 / len(sectors)
+        kept, dropped = _SECTOR_ARRAYS[config.sectors]
+        sec_width = 360.0 / len(kept)
         sec_shift = 0.5 * sec_width if config.sectors == "nearest" else 30.0
-        kept = np.array(sectors, dtype=np.int64)
     else:
-        kept, sec_width, sec_shift = all8, 360.0, 0.0
+        kept, dropped, sec_width, sec_shift = all8, none, 360.0, 0.0
     gx, gy = g_idx % W, g_idx // W
     d0 = res * math.hypot(s_idx % W - gx, s_idx // W - gy)
     d_scale = res / d0 if (config.weight_mode == "normalised" and d0 > 0) else res
     pen = (config.clearance_penalty_weight, config.clearance_penalty_ref_m)
     fb_on = improved and config.completeness_fallback
-    dropped = (np.array([[k for k in range(8) if k not in sec] for sec in sectors], dtype=np.int64)
-               if improved else np.zeros((1, 0), dtype=np.int64))
     path, expanded, fallback, cost, found = _kernel(
         space.free_u8, space.clearance_f8, W, s_idx, g_idx, res, _MOVE_DX, _MOVE_DY, kept, dropped,
         sec_width, sec_shift, improved, fb_on, improved and config.dynamic_weight, d_scale,
@@ -442,7 +439,7 @@ def _search_indices(
         # the fallback ran: check its path against a near-shortest one (ours, see the module doc)
         alt, alt_n, _, alt_cost, _ = _kernel(
             space.free_u8, space.clearance_f8, W, s_idx, g_idx, res, _MOVE_DX, _MOVE_DY, all8,
-            np.zeros((1, 0), dtype=np.int64), 360.0, 0.0, False, False, False, d_scale, 0.0, pen[0], pen[1],
+            none, 360.0, 0.0, False, False, False, d_scale, 0.0, pen[0], pen[1],
             1.0 + config.fallback_suboptimality,
         )
         fallback += alt_n
@@ -456,6 +453,18 @@ def _search_indices(
     return path, int(expanded), int(fallback), float(cost)
 
 
+def _sector_arrays(sectors: tuple[tuple[int, ...], ...]) -> tuple[np.ndarray, np.ndarray]:
+    """The kernel's arrays of a sector table: the directions kept and those dropped, per sector."""
+    kept = np.array(sectors, dtype=np.int64)
+    dropped = np.array([[k for k in range(8) if k not in sec] for sec in sectors], dtype=np.int64)
+    kept.setflags(write=False)
+    dropped.setflags(write=False)
+    return kept, dropped
+
+
+#: per sector table, (kept, dropped) for the kernel; "all": the eight directions, nothing dropped
+_SECTOR_ARRAYS = {"nearest": _sector_arrays(_NEAREST_SECTORS), "table1": _sector_arrays(_TABLE1_SECTORS),
+                  "all": _sector_arrays(((0, 1, 2, 3, 4, 5, 6, 7),))}
 _MOVE_DX = np.array([d[0] for d in _DIRS], dtype=np.int64)
 _MOVE_DY = np.array([d[1] for d in _DIRS], dtype=np.int64)
 
