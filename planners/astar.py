@@ -43,7 +43,7 @@ and how many nodes are expanded).
 
 Implementation (ours): the loop runs as a numba kernel (:func:`_kernel`, over preallocated
 arrays of the padded grid, its open list a binary heap on three arrays in the order of the
-``(f, h, index)`` tuples), about twenty times faster than Python; :func:`_search_reference` is
+``(f, h, index)`` tuples), about ten times faster than Python; :func:`_search_reference` is
 the same loop in plain Python with ``heapq`` on the tuples, kept as the readable statement of the
 algorithm, and the tests check that both give the same path, counts and cost.
 """
@@ -405,7 +405,7 @@ def _search(
     five-direction search dead-ends, the completeness fallback (a second, eight-direction search).
 
     Same algorithm, same heap order ``(f, h, index)`` and so the same tie-breaking, the same
-    path, counts and cost as :func:`_search_reference` (numba, ours: about 20x faster).
+    path, counts and cost as :func:`_search_reference` (numba, ours: about 10x faster).
     """
     path, expanded, fallback, cost = _search_indices(space, s_idx, g_idx, config)
     return path.tolist(), expanded, fallback, cost
