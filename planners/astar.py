@@ -532,12 +532,13 @@ def _heap_grow(hf, hh, hi, n):  # pragma: no cover - compiled
 
 
 @njit(cache=True, inline="always")
-def _relax(cur, gc, dirs, free, clear, closed, g, parent, hf, hh, hi, n_heap, offs, step, ox, oy, W, gx, gy, res,
+def _relax(cur, gc, table, row, free, clear, closed, g, parent, hf, hh, hi, n_heap, offs, step, ox, oy, W, gx, gy, res,
            dyn, d_scale, beta2, pen_w, pen_ref, h_weight):  # pragma: no cover - compiled
-    """Relax the moves ``dirs`` (indices into the eight) out of ``cur``; pushes onto the heap
+    """Relax the moves ``table[row]`` (indices into the eight) out of ``cur``; pushes onto the heap
     ``hf, hh, hi[:n_heap]`` and returns its new size."""
     k_oct = SQRT2 - 2.0
-    for k in dirs:
+    for q in range(table.shape[1]):
+        k = table[row, q]
         nb = cur + offs[k]
         if free[nb] == 0 or closed[nb]:
             continue
@@ -617,7 +618,7 @@ def _kernel(free, clear, W, s_idx, g_idx, res, mdx, mdy, kept, dropped, sec_widt
                 sec = _sector(cur, W, gx, gy, sec_width, sec_shift, n_sec)
                 if n_heap + 8 > heap_f.shape[0]:
                     heap_f, heap_h, heap_i = _heap_grow(heap_f, heap_h, heap_i, n_heap)
-                n_heap = _relax(cur, g[cur], dropped[sec], free, clear, closed, g, parent, heap_f, heap_h, heap_i,
+                n_heap = _relax(cur, g[cur], dropped, sec, free, clear, closed, g, parent, heap_f, heap_h, heap_i,
                                 n_heap, offs, step, ox, oy, W, gx, gy, res, dyn, d_scale, beta2, pen_w, pen_ref,
                                 h_weight)
             continue
@@ -630,15 +631,14 @@ def _kernel(free, clear, W, s_idx, g_idx, res, mdx, mdy, kept, dropped, sec_widt
         if cur == g_idx:
             found = True
             break
+        sec = 0
         if improved:
-            dirs = kept[_sector(cur, W, gx, gy, sec_width, sec_shift, n_sec)]
+            sec = _sector(cur, W, gx, gy, sec_width, sec_shift, n_sec)
             pruned[p_hi] = cur
             p_hi += 1
-        else:
-            dirs = kept[0]
         if n_heap + 8 > heap_f.shape[0]:  # a relaxation pushes at most 8
             heap_f, heap_h, heap_i = _heap_grow(heap_f, heap_h, heap_i, n_heap)
-        n_heap = _relax(cur, g[cur], dirs, free, clear, closed, g, parent, heap_f, heap_h, heap_i, n_heap, offs,
+        n_heap = _relax(cur, g[cur], kept, sec, free, clear, closed, g, parent, heap_f, heap_h, heap_i, n_heap, offs,
                         step, ox, oy, W, gx, gy, res, dyn, d_scale, beta2, pen_w, pen_ref, h_weight)
     n = 0
     if found:
