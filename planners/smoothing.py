@@ -932,15 +932,28 @@ class _Ctx:
         which = list(which)
         if not which:
             return {}
+        ctrl, peak, ok, _ = self._kernel(pts, caps, which, np.zeros(len(which), dtype=np.bool_))
+        return {i: _Corner(ctrl[q], float(peak[q]), bool(ok[q])) for q, i in enumerate(which)}
+
+    def all_feasible(self, pts: np.ndarray, caps: np.ndarray, which, tolerated: set[int]) -> bool:
+        """Whether :meth:`corners` would find every corner in ``which`` feasible, those in
+        ``tolerated`` apart; the corners are chosen in order and the first that is not settles it."""
+        which = list(which)
+        if not which:
+            return True
+        must = np.array([i not in tolerated for i in which], dtype=np.bool_)
+        _, _, ok, done = self._kernel(pts, caps, which, must)
+        return done == len(which) and bool(np.all(ok[must]))
+
+    def _kernel(self, pts: np.ndarray, caps: np.ndarray, which: list[int], must: np.ndarray) -> tuple:
         grid_a, peak_tab = _unit_peak_table(tuple(self.config.handle_ratios), self.config.curve_samples)
         tau, t_in, t_out, offsets, radius = _corner_samples(self.vehicle, self.config)
         cl, cfg = self.clear, self.config
-        ctrl, peak, ok = _corners_kernel(
+        return _corners_kernel(
             cl.flat, cl.nx, cl.ny, cl.ox, cl.oy, cl.inv, np.ascontiguousarray(pts, dtype=float),
-            np.ascontiguousarray(caps, dtype=float), np.array(which, dtype=np.int64), grid_a, peak_tab,
+            np.ascontiguousarray(caps, dtype=float), np.array(which, dtype=np.int64), must, grid_a, peak_tab,
             float(self.k_max), float(self.target), float(self.step), _COS_REVERSAL, cfg.n_spreads,
             float(cfg.spread_ratio), self._lam, tau, t_in, t_out, offsets, radius)
-        return {i: _Corner(ctrl[q], float(peak[q]), bool(ok[q])) for q, i in enumerate(which)}
 
 
 @njit(cache=True)
@@ -996,11 +1009,12 @@ def _geometry_kernel(pts, caps, grid_a, peak_tab, k_max):  # pragma: no cover - 
 
 
 @njit(cache=True)
-def _corners_kernel(c, nx, ny, ox, oy, inv, pts, caps, which, grid_a, peak_tab, k_max, target, step, cos_reversal,
-                    n_spreads, ratio, lam, tau, t_in, t_out, offsets, radius):  # pragma: no cover - compiled
+def _corners_kernel(c, nx, ny, ox, oy, inv, pts, caps, which, must, grid_a, peak_tab, k_max, target, step,
+                    cos_reversal, n_spreads, ratio, lam, tau, t_in, t_out, offsets,
+                    radius):  # pragma: no cover - compiled
     """:meth:`_Ctx.corners`: the geometry (:func:`_geometry_kernel`), the least clearance of the
     links the corners touch (the reference clearance of each corner: of its two links, at most
-    ``target``), then the choice (:func:`_choose_corners`)."""
+    ``target``), then the choice (:func:`_choose_corners`, stopping as ``must`` says)."""
     u, d_max, need = _geometry_kernel(pts, caps, grid_a, peak_tab, k_max)
     m = which.shape[0]
     lo = which.min() - 1
@@ -1014,17 +1028,18 @@ def _corners_kernel(c, nx, ny, ox, oy, inv, pts, caps, which, grid_a, peak_tab, 
         i = which[q]
         refs[q] = min(target, min(link[i - 1], link[i]))
         dots[q] = u[i - 1, 0] * u[i, 0] + u[i - 1, 1] * u[i, 1]
-    return _choose_corners(c, nx, ny, ox, oy, inv, pts, u, d_max, need, refs, dots, which, k_max, cos_reversal,
-                           n_spreads, ratio, lam, tau, t_in, t_out, offsets, radius)
+    return _choose_corners(c, nx, ny, ox, oy, inv, pts, u, d_max, need, refs, dots, which, must, k_max,
+                           cos_reversal, n_spreads, ratio, lam, tau, t_in, t_out, offsets, radius)
 
 
 @njit(cache=True)
-def _choose_corners(c, nx, ny, ox, oy, inv, pts, u, d_max, need, refs, dots, which, k_max, cos_reversal, n_spreads,
-                    ratio, lam, tau, t_in, t_out, offsets, radius):  # pragma: no cover - compiled
+def _choose_corners(c, nx, ny, ox, oy, inv, pts, u, d_max, need, refs, dots, which, must, k_max, cos_reversal,
+                    n_spreads, ratio, lam, tau, t_in, t_out, offsets, radius):  # pragma: no cover - compiled
     """:func:`_choose_corner` at each vertex ``which[q]`` (its reference clearance ``refs[q]``, its
     ``u1 @ u2`` in ``dots[q]``), compiled: the same candidates (:func:`_corner_candidates`, the
     spreads as numpy's ``ratio ** arange(n)``, i.e. ``pow``) and the same choice
-    (:func:`_corner_kernel`). Returns (control polygons (m, 4, 2), peak curvatures, feasible)."""
+    (:func:`_corner_kernel`). Stops after the first corner that comes out infeasible where
+    ``must[q]``. Returns (control polygons (m, 4, 2), peak curvatures, feasible, corners done)."""
     m = which.shape[0]
     out_ctrl = np.empty((m, 4, 2))
     out_peak = np.empty(m)
@@ -1055,7 +1070,9 @@ def _choose_corners(c, nx, ny, ox, oy, inv, pts, u, d_max, need, refs, dots, whi
             for k in range(4):
                 out_ctrl[q, k] = pts[i]
             out_peak[q] = np.inf
-    return out_ctrl, out_peak, out_ok
+        if must[q] and not out_ok[q]:
+            return out_ctrl, out_peak, out_ok, q + 1
+    return out_ctrl, out_peak, out_ok, m
 
 
 def _repair(
@@ -1125,8 +1142,7 @@ def _repair(
             # further (their shares change) must not get worse
             was_bad = {lo - 1: lo - 1 in corners and not corners[lo - 1].feasible,
                        hi + 1: b + 2 in corners and not corners[b + 2].feasible}
-            got = ctx.corners(new_pts, new_caps, which)
-            if all(c.feasible or was_bad.get(k, False) for k, c in got.items()):
+            if ctx.all_feasible(new_pts, new_caps, which, {k for k, bad_before in was_bad.items() if bad_before}):
                 found = (new_pts, new_caps)
                 break
             n_eval += 1

@@ -339,7 +339,8 @@ def test_compiled_turning_points_and_straight_vertices_equal_numpy():
 def test_corners_chosen_at_once_equal_the_one_by_one_choice():
     """_Ctx.corners (all corners in one compiled call) chooses as _choose_corner does corner by
     corner: the same control polygon, peak curvature and verdict, reversals and blocked corners
-    (the sharp vertex kept) included."""
+    (the sharp vertex kept) included; _Ctx.all_feasible (stopping at the first infeasible corner)
+    answers as the full set of corners does."""
     from planners.smoothing import _choose_corner, _Ctx, _drop_collinear
 
     g = OccupancyGrid.from_polygons([box(4.0, 3.0, 6.0, 5.0), box(8.0, 1.0, 8.6, 6.0)], (0, 0, 12, 8), 0.1)
@@ -347,6 +348,7 @@ def test_corners_chosen_at_once_equal_the_one_by_one_choice():
     ctx = _Ctx(g, V, cfg)
     rng = np.random.default_rng(9)
     kinds = {"feasible": 0, "infeasible": 0, "sharp": 0}
+    verdicts = set()
     for trial in range(80):
         n = int(rng.integers(3, 7))
         pts = np.clip(np.cumsum(rng.uniform(-3.0, 3.0, size=(n, 2)), axis=0) + (6.0, 4.0), 0.4, [11.6, 7.6])
@@ -363,7 +365,14 @@ def test_corners_chosen_at_once_equal_the_one_by_one_choice():
             want = _choose_corner(ctx.clear, pts[i], u[i - 1], u[i], d_max[i], ref, ctx.k_max, V, cfg, need[i])
             assert np.array_equal(c.ctrl, want.ctrl) and c.peak_k == want.peak_k and c.feasible == want.feasible
             kinds["sharp" if not np.isfinite(c.peak_k) else "feasible" if c.feasible else "infeasible"] += 1
+        # the repair's test: every corner feasible but the tolerated ones, decided as soon as one is not
+        which = list(range(1, len(pts) - 1))
+        for tolerated in (set(), {which[0]}, {which[-1]}, set(which)):
+            want = all(c.feasible or i in tolerated for i, c in got.items())
+            assert ctx.all_feasible(pts, caps, which, tolerated) == want
+            verdicts.add(want)
     assert all(v > 0 for v in kinds.values()), kinds
+    assert verdicts == {True, False}
 
 
 def test_compiled_interp_and_geometry_equal_numpy():
