@@ -39,8 +39,10 @@ their clearance wins (:func:`_repair`). Only what still fails is counted infeasi
 Collision checks use the footprint as circles along the cart's axis (paper Fig 8,
 ``VehicleGeometry.footprint_circles``) at the sampled pose, plus the reference-point clearance
 ``half_width + safety_margin`` (relaxed to the adjacent links' own clearance in narrow spaces).
-The clearance lookups along links and the candidate evaluation of a corner run as numba kernels
-(ours, for speed: the same bilinear lookup and the same choice as the numpy formulation).
+The clearance lookups along links, the candidate evaluation of a corner and the repair's quick
+tests of its candidates run as numba kernels (ours, for speed: the same bilinear lookup, the same
+choice as the numpy formulation and the same answers as :meth:`_Ctx.room_ok`, the Python
+statement of the room test, which the tests compare them with).
 """
 
 from __future__ import annotations
@@ -169,16 +171,33 @@ def path_footprint_margin(
 def turning_point_indices(xy: np.ndarray) -> np.ndarray:
     """Indices of the vertices where the discrete second difference is non-zero (Fig 2).
 
-    For a grid path the step vectors are compared exactly after rounding to 1e-9 m.
+    For a grid path the step vectors are compared exactly after rounding to 1e-9 m: a vertex
+    turns where the unit steps before and after it differ by more than that (summed over x and y;
+    a zero step counts as the zero vector). Compiled (:func:`_turning_mask`, ours).
     """
     xy = np.asarray(xy, dtype=float)
     if len(xy) < 3:
         return np.zeros(0, dtype=np.intp)
-    d = np.diff(xy, axis=0)
-    n = np.hypot(d[:, 0], d[:, 1])[:, None]
-    u = np.divide(d, n, out=np.zeros_like(d), where=n > 0)
-    second = np.abs(np.diff(u, axis=0)).sum(axis=1)
-    return np.flatnonzero(second > 1e-9) + 1
+    return np.flatnonzero(_turning_mask(np.ascontiguousarray(xy))) + 1
+
+
+@njit(cache=True)
+def _turning_mask(xy):  # pragma: no cover - compiled
+    """Per inner vertex of ``xy`` (N >= 3), whether it turns (see :func:`turning_point_indices`):
+    numpy's ``np.abs(np.diff(u, axis=0)).sum(axis=1) > 1e-9`` on the unit steps ``u``."""
+    n = xy.shape[0]
+    u = np.zeros((n - 1, 2))
+    for k in range(n - 1):
+        dx = xy[k + 1, 0] - xy[k, 0]
+        dy = xy[k + 1, 1] - xy[k, 1]
+        h = math.hypot(dx, dy)
+        if h > 0:
+            u[k, 0] = dx / h
+            u[k, 1] = dy / h
+    out = np.empty(n - 2, dtype=np.bool_)
+    for k in range(n - 2):
+        out[k] = abs(u[k + 1, 0] - u[k, 0]) + abs(u[k + 1, 1] - u[k, 1]) > 1e-9
+    return out
 
 
 class _Clearance:
@@ -233,20 +252,148 @@ def _bilinear(c, nx, ny, ox, oy, inv, x, y):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
+def _link_min(c, nx, ny, ox, oy, inv, ax, ay, bx, by, step):  # pragma: no cover - compiled
+    """Least clearance along the straight link ``(ax, ay) -> (bx, by)``, sampled at most ``step``
+    apart, its ends included."""
+    dx = bx - ax
+    dy = by - ay
+    n = max(2, int(math.ceil(math.hypot(dx, dy) / step)) + 1)
+    m = np.inf
+    for j in range(n):
+        t = j / (n - 1)
+        v = _bilinear(c, nx, ny, ox, oy, inv, ax + dx * t, ay + dy * t)
+        if v < m:
+            m = v
+    return m
+
+
+@njit(cache=True)
 def _links_min(c, nx, ny, ox, oy, inv, a, b, step):  # pragma: no cover - compiled
     out = np.empty(a.shape[0])
     for k in range(a.shape[0]):
-        dx = b[k, 0] - a[k, 0]
-        dy = b[k, 1] - a[k, 1]
-        n = max(2, int(math.ceil(math.hypot(dx, dy) / step)) + 1)
-        m = np.inf
-        for j in range(n):
-            t = j / (n - 1)
-            v = _bilinear(c, nx, ny, ox, oy, inv, a[k, 0] + dx * t, a[k, 1] + dy * t)
-            if v < m:
-                m = v
-        out[k] = m
+        out[k] = _link_min(c, nx, ny, ox, oy, inv, a[k, 0], a[k, 1], b[k, 0], b[k, 1], step)
     return out
+
+
+@njit(cache=True)
+def _reduce_anchors(xy, cand, levels, target, c, nx, ny, ox, oy, inv, step):  # pragma: no cover - compiled
+    """:func:`remove_redundant_turning_points`'s two passes over the raw polyline ``xy`` and its
+    candidate indices ``cand`` (the turning points and the last point), compiled: the greedy
+    links at the first of ``levels`` that reaches past the next candidate, then the second pass
+    at ``target``. Returns the anchors (K, 2)."""
+    anchors = np.empty(cand.shape[0] + 1, dtype=np.int64)
+    anchors[0] = 0
+    n_a = 1
+    i = 0  # position in cand of the next candidate
+    while i < cand.shape[0]:
+        ax = xy[anchors[n_a - 1], 0]
+        ay = xy[anchors[n_a - 1], 1]
+        best = i  # if nothing links, the raw path is straight up to the next turning point
+        for level in levels:
+            j = i
+            while j < cand.shape[0] and _link_min(c, nx, ny, ox, oy, inv, ax, ay, xy[cand[j], 0], xy[cand[j], 1],
+                                                  step) >= level:
+                j += 1
+            if j > i:
+                best = j - 1
+                break
+        anchors[n_a] = cand[best]
+        n_a += 1
+        i = best + 1
+    pts = np.empty((n_a, 2))
+    for k in range(n_a):
+        pts[k] = xy[anchors[k]]
+    # second pass: drop anchors whose neighbours see each other at least as safely
+    n = n_a
+    link = np.empty(max(n - 1, 0))
+    changed = True
+    while changed and n > 2:
+        changed = False
+        for k in range(n - 1):
+            link[k] = _link_min(c, nx, ny, ox, oy, inv, pts[k, 0], pts[k, 1], pts[k + 1, 0], pts[k + 1, 1], step)
+        k = 1
+        while k < n - 1:
+            need = min(target, min(link[k - 1], link[k]))
+            skip = _link_min(c, nx, ny, ox, oy, inv, pts[k - 1, 0], pts[k - 1, 1], pts[k + 1, 0], pts[k + 1, 1], step)
+            if skip >= need:
+                for q in range(k, n - 1):  # drop anchor k: the link k-1 -> k+1 replaces two
+                    pts[q] = pts[q + 1]
+                for q in range(k, n - 2):
+                    link[q] = link[q + 1]
+                link[k - 1] = skip
+                n -= 1
+                changed = True
+            else:
+                k += 1
+    return pts[:n].copy()
+
+
+@njit(cache=True)
+def _py_hypot(x, y):  # pragma: no cover - compiled
+    """``math.hypot(x, y)`` as CPython 3.11 computes it (``vector_norm`` in its mathmodule.c:
+    power-of-two scaling, Veltkamp splits, compensated sums, one correction step), bit for bit.
+    Ours: libm's ``hypot`` (numba's, numpy's) differs from it in the last bit for a few inputs in
+    a thousand, and the compiled repair test (:func:`_quick_pass`) must decide as its Python
+    statement (:meth:`_Ctx.room_ok`) does."""
+    ax = abs(x)
+    ay = abs(y)
+    mx = 0.0  # the largest, NaNs passed over
+    if ax > mx:
+        mx = ax
+    if ay > mx:
+        mx = ay
+    if math.isinf(mx):
+        return mx
+    if math.isnan(ax) or math.isnan(ay):
+        return math.nan
+    if mx == 0.0:
+        return mx
+    csum = 1.0
+    frac1 = 0.0
+    frac2 = 0.0
+    frac3 = 0.0
+    _, max_e = math.frexp(mx)
+    if max_e < -1023:  # a subnormal largest component: divide by it instead of scaling
+        for v in (ax, ay):
+            v = v / mx
+            v = v * v
+            old = csum
+            csum += v
+            frac1 += (old - csum) + v
+        return mx * math.sqrt(csum - 1.0 + frac1)
+    scale = math.ldexp(1.0, -max_e)
+    for v in (ax, ay):
+        v *= scale
+        t = v * 134217729.0  # 2 ** 27 + 1
+        hi = t - (t - v)
+        lo = v - hi
+        v = hi * hi
+        old = csum
+        csum += v
+        frac1 += (old - csum) + v
+        v = 2.0 * hi * lo
+        old = csum
+        csum += v
+        frac2 += (old - csum) + v
+        frac3 += lo * lo
+    h = math.sqrt(csum - 1.0 + (frac1 + frac2 + frac3))
+    t = h * 134217729.0
+    hi = t - (t - h)
+    lo = h - hi
+    v = -hi * hi
+    old = csum
+    csum += v
+    frac1 += (old - csum) + v
+    v = -2.0 * hi * lo
+    old = csum
+    csum += v
+    frac2 += (old - csum) + v
+    v = -lo * lo
+    old = csum
+    csum += v
+    frac3 += (old - csum) + v
+    v = csum - 1.0 + (frac1 + frac2 + frac3)
+    return (h + v / (2.0 * h)) / scale
 
 
 def remove_redundant_turning_points(
@@ -260,7 +407,33 @@ def remove_redundant_turning_points(
     After the paper's greedy pass, a second pass (ours) drops any anchor whose two neighbours
     see each other with at least the clearance of the two links it replaces (or the middle
     relaxation level): it removes the short zig-zags a greedy pass leaves near corners.
+    Both passes run compiled (:func:`_reduce_anchors`, ours); the same in plain Python is
+    :func:`_remove_redundant_turning_points_reference`, and the tests check both give the same anchors.
     """
+    xy = np.asarray(xy, dtype=float)
+    if len(xy) < 3:
+        return xy.copy()
+    clear = _Clearance(grid)
+    step = config.check_step_m or 0.5 * grid.resolution_m
+    hw = vehicle.half_width_m
+    extra = config.safety_margin_m + config.corner_allowance_m
+    _, r_fp = vehicle.footprint_circles(config.footprint_circles)
+    levels = [max(hw + f * extra, r_fp) for f in config.relax_fractions]
+    cand = np.r_[turning_point_indices(xy), len(xy) - 1].astype(np.int64)
+    target = levels[len(levels) // 2]
+    pts = _reduce_anchors(np.ascontiguousarray(xy), cand, np.array(levels, dtype=float), float(target), clear.flat,
+                          clear.nx, clear.ny, clear.ox, clear.oy, clear.inv, float(step))
+    return pts
+
+
+def _remove_redundant_turning_points_reference(
+    grid: OccupancyGrid,
+    xy: np.ndarray,
+    vehicle: VehicleGeometry = _VEHICLE,
+    config: SmoothingConfig = SmoothingConfig(),
+) -> np.ndarray:
+    """:func:`remove_redundant_turning_points` in plain Python with numpy: the readable statement
+    of its two passes (the tests check that the compiled one gives the same anchors)."""
     xy = np.asarray(xy, dtype=float)
     if len(xy) < 3:
         return xy.copy()
@@ -273,20 +446,12 @@ def remove_redundant_turning_points(
     cand = np.r_[turning_point_indices(xy), len(xy) - 1]
     anchors = [0]
     i = 0  # position in cand of the next candidate
-    chunk = 8
     while i < len(cand):
         a = xy[anchors[-1]]
         best = i  # if nothing links, the raw path is straight up to the next turning point
         for level in levels:
-            j = i
-            while j < len(cand):
-                block = cand[j : j + chunk]
-                ok = clear.links_min(a, xy[block], step) >= level
-                if ok.all():
-                    j += len(block)
-                    continue
-                j += int(np.argmin(ok))
-                break
+            ok = clear.links_min(a, xy[cand[i:]], step) >= level
+            j = i + (len(ok) if ok.all() else int(np.argmin(ok)))  # up to the first blocked link
             if j > i:
                 best = j - 1
                 break
@@ -378,6 +543,9 @@ def _fill_ctrl(ctrl, b, u1, u2, d, lam):  # pragma: no cover - compiled
             k += 1
 
 
+_COS_REVERSAL = math.cos(math.radians(170.0))  # a corner turning by more is (nearly) a reversal
+
+
 def _choose_corner(
     clear: _Clearance,
     b: np.ndarray,
@@ -396,8 +564,10 @@ def _choose_corner(
     collision-free curve, reported infeasible. Checked along each candidate: the footprint
     circles at the sampled poses, the reference point's clearance, and the straight approach to
     P0 and departure from P3, where the body sticks out over the corner (front on the way in,
-    rear on the way out); they move with the spread (ours). Compiled (:func:`_corner_kernel`)."""
-    if float(u1 @ u2) < math.cos(math.radians(170.0)):
+    rear on the way out); they move with the spread (ours). Compiled (:func:`_corner_kernel`);
+    :meth:`_Ctx.corners` runs it for all its corners in one compiled call (:func:`_choose_corners`),
+    and the tests check that both choose alike."""
+    if float(u1 @ u2) < _COS_REVERSAL:
         # (nearly) a reversal: the candidates fold back into a cusp (a spread of tens of metres
         # would be needed for the curvature limit); a U-turn needs two corners (see _repair)
         return _Corner(np.repeat(b[None, :], 4, axis=0), math.inf, False)
@@ -428,23 +598,27 @@ def _corner_samples(vehicle: VehicleGeometry, config: SmoothingConfig) -> tuple:
 
 
 @njit(cache=True)
-def _corner_margin(c, nx, ny, ox, oy, inv, x, y, h, offsets, radius, ref):  # pragma: no cover - compiled
-    """Least of (footprint circles' clearance - radius) and (reference clearance - ref) at a pose."""
+def _pose_clear(c, nx, ny, ox, oy, inv, x, y, h, offsets, radius, ref):  # pragma: no cover - compiled
+    """Whether the pose keeps the reference clearance ``ref`` (less 1e-9) at its point and every
+    footprint circle clear (clearance >= radius); stops at the first that does not."""
+    if _bilinear(c, nx, ny, ox, oy, inv, x, y) - ref + 1e-9 < 0.0:
+        return False
     ch = math.cos(h)
     sh = math.sin(h)
-    m = _bilinear(c, nx, ny, ox, oy, inv, x, y) - ref + 1e-9
     for o in offsets:
-        v = _bilinear(c, nx, ny, ox, oy, inv, x + o * ch, y + o * sh) - radius
-        if v < m:
-            m = v
-    return m
+        if _bilinear(c, nx, ny, ox, oy, inv, x + o * ch, y + o * sh) - radius < 0.0:
+            return False
+    return True
 
 
 @njit(cache=True)
 def _corner_kernel(c, nx, ny, ox, oy, inv, ctrl, tau, t_in, t_out, u1, u2, offsets, radius, ref,
                    peak):  # pragma: no cover - compiled
     """Fill ``peak`` (sampled Eq. 6) per candidate; return the index of the least curved
-    collision-free candidate (stable order), or -1."""
+    collision-free candidate (stable order), or -1. A candidate is collision-free when every pose
+    along it is clear (:func:`_pose_clear`): the curve's, checked from its middle outwards (where
+    a corner that cuts too deep meets the obstacle first: the answer is the same in any order,
+    only found sooner), then the approach and the departure."""
     n_c = ctrl.shape[0]
     for k in range(n_c):
         pk = 0.0
@@ -463,33 +637,35 @@ def _corner_kernel(c, nx, ny, ox, oy, inv, ctrl, tau, t_in, t_out, u1, u2, offse
                 pk = kk
         peak[k] = pk
     order = np.argsort(peak, kind="mergesort")
+    middle_out = np.argsort(np.abs(tau - 0.5), kind="mergesort")
     h_in = math.atan2(u1[1], u1[0])
     h_out = math.atan2(u2[1], u2[0])
     for k in order:
         ok = True
-        for t in t_in:
-            if _corner_margin(c, nx, ny, ox, oy, inv, ctrl[k, 0, 0] - t * u1[0], ctrl[k, 0, 1] - t * u1[1],
-                              h_in, offsets, radius, ref) < 0.0:
+        for q in middle_out:
+            t = tau[q]
+            u = 1.0 - t
+            x = u**3 * ctrl[k, 0, 0] + 3 * t * u**2 * ctrl[k, 1, 0] + 3 * t**2 * u * ctrl[k, 2, 0] \
+                + t**3 * ctrl[k, 3, 0]
+            y = u**3 * ctrl[k, 0, 1] + 3 * t * u**2 * ctrl[k, 1, 1] + 3 * t**2 * u * ctrl[k, 2, 1] \
+                + t**3 * ctrl[k, 3, 1]
+            d1x = 3 * u**2 * (ctrl[k, 1, 0] - ctrl[k, 0, 0]) + 6 * u * t * (ctrl[k, 2, 0] - ctrl[k, 1, 0]) \
+                + 3 * t**2 * (ctrl[k, 3, 0] - ctrl[k, 2, 0])
+            d1y = 3 * u**2 * (ctrl[k, 1, 1] - ctrl[k, 0, 1]) + 6 * u * t * (ctrl[k, 2, 1] - ctrl[k, 1, 1]) \
+                + 3 * t**2 * (ctrl[k, 3, 1] - ctrl[k, 2, 1])
+            if not _pose_clear(c, nx, ny, ox, oy, inv, x, y, math.atan2(d1y, d1x), offsets, radius, ref):
                 ok = False
                 break
         if ok:
-            for t in tau:
-                u = 1.0 - t
-                x = u**3 * ctrl[k, 0, 0] + 3 * t * u**2 * ctrl[k, 1, 0] + 3 * t**2 * u * ctrl[k, 2, 0] \
-                    + t**3 * ctrl[k, 3, 0]
-                y = u**3 * ctrl[k, 0, 1] + 3 * t * u**2 * ctrl[k, 1, 1] + 3 * t**2 * u * ctrl[k, 2, 1] \
-                    + t**3 * ctrl[k, 3, 1]
-                d1x = 3 * u**2 * (ctrl[k, 1, 0] - ctrl[k, 0, 0]) + 6 * u * t * (ctrl[k, 2, 0] - ctrl[k, 1, 0]) \
-                    + 3 * t**2 * (ctrl[k, 3, 0] - ctrl[k, 2, 0])
-                d1y = 3 * u**2 * (ctrl[k, 1, 1] - ctrl[k, 0, 1]) + 6 * u * t * (ctrl[k, 2, 1] - ctrl[k, 1, 1]) \
-                    + 3 * t**2 * (ctrl[k, 3, 1] - ctrl[k, 2, 1])
-                if _corner_margin(c, nx, ny, ox, oy, inv, x, y, math.atan2(d1y, d1x), offsets, radius, ref) < 0.0:
+            for t in t_in:
+                if not _pose_clear(c, nx, ny, ox, oy, inv, ctrl[k, 0, 0] - t * u1[0], ctrl[k, 0, 1] - t * u1[1],
+                                   h_in, offsets, radius, ref):
                     ok = False
                     break
         if ok:
             for t in t_out:
-                if _corner_margin(c, nx, ny, ox, oy, inv, ctrl[k, 3, 0] + t * u2[0], ctrl[k, 3, 1] + t * u2[1],
-                                  h_out, offsets, radius, ref) < 0.0:
+                if not _pose_clear(c, nx, ny, ox, oy, inv, ctrl[k, 3, 0] + t * u2[0], ctrl[k, 3, 1] + t * u2[1],
+                                   h_out, offsets, radius, ref):
                     ok = False
                     break
         if ok:
@@ -532,14 +708,32 @@ def smooth_corners(
 
 
 def _drop_collinear(pts: np.ndarray, caps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``pts`` and ``caps`` without the inner vertices where the path runs straight on (unit
+    steps before and after with a cross product under 1e-9 and a positive dot product)."""
     if len(pts) <= 2:
         return pts, caps
-    d = np.diff(pts, axis=0)
-    u = d / np.hypot(d[:, 0], d[:, 1])[:, None]
-    cross = u[:-1, 0] * u[1:, 1] - u[:-1, 1] * u[1:, 0]
-    dot = np.sum(u[:-1] * u[1:], axis=1)
-    straight = np.r_[False, (np.abs(cross) < 1e-9) & (dot > 0), False]
-    return pts[~straight], caps[~straight]
+    keep = _not_straight(np.ascontiguousarray(pts, dtype=float))
+    return pts[keep], caps[keep]
+
+
+@njit(cache=True, error_model="numpy")
+def _not_straight(pts):  # pragma: no cover - compiled
+    """:func:`_drop_collinear`'s mask: False at the inner vertices where the path runs straight on
+    (numpy's error model: a repeated point gives NaN directions and is kept, as with numpy)."""
+    n = pts.shape[0]
+    u = np.empty((n - 1, 2))
+    for k in range(n - 1):
+        dx = pts[k + 1, 0] - pts[k, 0]
+        dy = pts[k + 1, 1] - pts[k, 1]
+        h = math.hypot(dx, dy)
+        u[k, 0] = dx / h
+        u[k, 1] = dy / h
+    keep = np.ones(n, dtype=np.bool_)
+    for k in range(n - 2):
+        cross = u[k, 0] * u[k + 1, 1] - u[k, 1] * u[k + 1, 0]
+        dot = u[k, 0] * u[k + 1, 0] + u[k, 1] * u[k + 1, 1]
+        keep[k + 1] = not (abs(cross) < 1e-9 and dot > 0)
+    return keep
 
 
 _PEAK_TABLES: dict[tuple[tuple[float, ...], int], tuple[np.ndarray, np.ndarray]] = {}
@@ -561,6 +755,108 @@ def _unit_peak_table(handle_ratios: tuple[float, ...], samples: int) -> tuple[np
         peak = np.abs(_curvature(d1, d2)).max(axis=1).reshape(len(lam), len(ang)).min(axis=0)
         _PEAK_TABLES[key] = (ang, peak)
     return _PEAK_TABLES[key]
+
+
+@njit(cache=True, inline="always")
+def _share_c(length, mine, other, other_is_end):  # pragma: no cover - compiled
+    """:func:`_share`, compiled."""
+    if other_is_end:
+        return length
+    total = mine + other
+    return length * (0.5 if total <= 0 else mine / total)
+
+
+@njit(cache=True)
+def _room_ok(xy, caps, w_lo, w_hi, peak, da, k_max):  # pragma: no cover - compiled
+    """:meth:`_Ctx.room_ok` for ``which = range(w_lo, w_hi)`` (not empty), compiled: the same
+    operations in the same order (``math.hypot`` as :func:`_py_hypot`), so the same answer."""
+    n = xy.shape[0]
+    return _room_ok_into(xy, caps, n, w_lo, w_hi, peak, da, k_max, np.empty(n), np.empty(n))
+
+
+@njit(cache=True)
+def _room_ok_into(xy, caps, n, w_lo, w_hi, peak, da, k_max, seg, need):  # pragma: no cover - compiled
+    """:func:`_room_ok` on the first ``n`` rows of ``xy`` and ``caps``, with scratch arrays ``seg``
+    and ``need`` (n rows at least) instead of new ones."""
+    for k in range(n - 1):
+        seg[k] = _py_hypot(xy[k + 1, 0] - xy[k, 0], xy[k + 1, 1] - xy[k, 1])
+    need[:n] = 0.0
+    lo = max(1, w_lo - 1)
+    hi = min(n - 2, w_hi)  # max(which) + 1
+    n_peak = peak.shape[0]
+    for k in range(lo, hi + 1):
+        ax = xy[k, 0] - xy[k - 1, 0]
+        ay = xy[k, 1] - xy[k - 1, 1]
+        bx = xy[k + 1, 0] - xy[k, 0]
+        by = xy[k + 1, 1] - xy[k, 1]
+        f = abs(math.atan2(ax * by - ay * bx, ax * bx + ay * by)) / da
+        j = min(int(f), n_peak - 2)
+        need[k] = (peak[j] + (peak[j + 1] - peak[j]) * (f - j)) / k_max
+    for k in range(w_lo, w_hi):
+        room = min(_share_c(seg[k - 1], need[k], need[k - 1], k - 1 == 0),
+                   _share_c(seg[k], need[k], need[k + 1], k + 1 == n - 1))
+        if caps[k] < room:
+            room = caps[k]
+        if room * (1.0 - 1e-6) < need[k]:
+            return False
+    return True
+
+
+@njit(cache=True)
+def _quick_pass(pts, caps, cand_a, cand_b, cand_mid, cand_nm, j, checks, max_checks, peak, da, k_max,
+                c, nx, ny, ox, oy, inv, step, r_fp, target):  # pragma: no cover - compiled
+    """The first repair candidate from ``j`` on that passes :func:`_repair`'s quick tests (the
+    room each new corner needs, :func:`_room_ok`; the clearance of the new links against the old
+    ones), counting each candidate tried in ``checks`` and stopping once it exceeds
+    ``max_checks``. Returns (that candidate or -1, checks)."""
+    n_v = pts.shape[0]
+    local = np.empty((8, 2))  # at most 3 anchors before, 2 new vertices, 3 after
+    local_caps = np.empty(8)
+    seg = np.empty(8)
+    need = np.empty(8)
+    while j < cand_a.shape[0]:
+        checks += 1
+        if checks > max_checks:
+            return -1, checks
+        a = cand_a[j]
+        b = cand_b[j]
+        nm = cand_nm[j]
+        lo = a - 1
+        hi = a + nm  # the new links are lo .. hi (new indices)
+        k0 = max(0, a - 3)
+        tail = min(b + 4, n_v) - (b + 1)
+        n_loc = (a - k0) + nm + tail
+        for k in range(a - k0):
+            local[k] = pts[k0 + k]
+            local_caps[k] = caps[k0 + k]
+        for k in range(nm):
+            local[a - k0 + k] = cand_mid[j, k]
+            local_caps[a - k0 + k] = np.inf
+        for k in range(tail):
+            local[a - k0 + nm + k] = pts[b + 1 + k]
+            local_caps[a - k0 + nm + k] = caps[b + 1 + k]
+        n_new = n_v - (b - a + 1) + nm
+        # quick necessary test on the neighbourhood (its cut ends count as ends: lenient)
+        if _room_ok_into(local, local_caps, n_loc, max(1, lo) - k0, min(hi + 1, n_new - 1) - k0, peak, da, k_max,
+                         seg, need):
+            old = np.inf  # the least clearance of the links replaced
+            for k in range(lo, b + 1):
+                v = _link_min(c, nx, ny, ox, oy, inv, pts[k, 0], pts[k, 1], pts[k + 1, 0], pts[k + 1, 1], step)
+                if v < old:
+                    old = v
+            need_clear = min(target, old)
+            if r_fp > need_clear:
+                need_clear = r_fp
+            ok = True
+            for k in range(lo - k0, hi - k0):
+                if _link_min(c, nx, ny, ox, oy, inv, local[k, 0], local[k, 1], local[k + 1, 0], local[k + 1, 1],
+                             step) < need_clear:
+                    ok = False
+                    break
+            if ok:
+                return j, checks
+        j += 1
+    return -1, checks
 
 
 class _Ctx:
@@ -591,7 +887,9 @@ class _Ctx:
 
     def room_ok(self, pts: np.ndarray, caps: np.ndarray, which) -> bool:
         """Whether each vertex in ``which`` has at least the spread its curvature needs: the same
-        shares as :meth:`geometry`, in plain Python for the few points of a neighbourhood."""
+        shares as :meth:`geometry`, in plain Python for the few points of a neighbourhood. The
+        readable statement of :func:`_room_ok`, which :func:`_repair` runs (compiled, within
+        :func:`_quick_pass`); the tests check that both answer alike."""
         grid_a, peak = _unit_peak_table(tuple(self.config.handle_ratios), self.config.curve_samples)
         xy = pts.tolist()
         n = len(xy)
@@ -614,7 +912,8 @@ class _Ctx:
 
     def geometry(self, pts: np.ndarray, caps: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Unit directions, the largest spread at each vertex, and the needs (ours: shares of a
-        segment in proportion to the needs of the corners at its two ends)."""
+        segment in proportion to the needs of the corners at its two ends). The readable statement
+        of :func:`_geometry_kernel`, which :meth:`corners` runs (the tests compare the two)."""
         seg = np.diff(pts, axis=0)
         seg_len = np.hypot(seg[:, 0], seg[:, 1])
         u = seg / seg_len[:, None]
@@ -626,23 +925,154 @@ class _Ctx:
                            _share(seg_len[i], need[i], need[i + 1], i + 1 == n_v - 1), caps[i]) * (1.0 - 1e-6)
         return u, d_max, need
 
-    def corners(self, pts: np.ndarray, caps: np.ndarray, which, stop_at_bad: bool = False) -> dict[int, _Corner]:
+    def corners(self, pts: np.ndarray, caps: np.ndarray, which) -> dict[int, _Corner]:
+        """The corner chosen at each vertex in ``which``: :meth:`geometry`'s spreads and needs, the
+        reference clearance of the links each touches, then :func:`_choose_corner`'s choice, all in
+        one compiled call (:func:`_corners_kernel`; the tests compare it with those)."""
         which = list(which)
-        out: dict[int, _Corner] = {}
         if not which:
-            return out
-        u, d_max, need = self.geometry(pts, caps)
-        lo, hi = min(which) - 1, max(which) + 1  # only the links these corners touch
-        link_clear = np.full(len(pts) - 1, np.inf)
-        link_clear[lo:hi] = self.clear.links_min(pts[lo:hi], pts[lo + 1 : hi + 1], self.step)
-        for i in which:
-            ref = min(self.target, link_clear[i - 1], link_clear[i])
-            c = _choose_corner(self.clear, pts[i], u[i - 1], u[i], d_max[i], ref, self.k_max, self.vehicle,
-                               self.config, need[i])
-            out[i] = c
-            if stop_at_bad and not c.feasible:
-                break
-        return out
+            return {}
+        ctrl, peak, ok, _ = self._kernel(pts, caps, which, np.zeros(len(which), dtype=np.bool_))
+        return {i: _Corner(ctrl[q], float(peak[q]), bool(ok[q])) for q, i in enumerate(which)}
+
+    def all_feasible(self, pts: np.ndarray, caps: np.ndarray, which, tolerated: set[int]) -> bool:
+        """Whether :meth:`corners` would find every corner in ``which`` feasible, those in
+        ``tolerated`` apart; the corners are chosen in order and the first that is not settles it."""
+        which = list(which)
+        if not which:
+            return True
+        must = np.array([i not in tolerated for i in which], dtype=np.bool_)
+        _, _, ok, done = self._kernel(pts, caps, which, must)
+        return done == len(which) and bool(np.all(ok[must]))
+
+    def _kernel(self, pts: np.ndarray, caps: np.ndarray, which: list[int], must: np.ndarray) -> tuple:
+        grid_a, peak_tab = _unit_peak_table(tuple(self.config.handle_ratios), self.config.curve_samples)
+        tau, t_in, t_out, offsets, radius = _corner_samples(self.vehicle, self.config)
+        cl, cfg = self.clear, self.config
+        return _corners_kernel(
+            cl.flat, cl.nx, cl.ny, cl.ox, cl.oy, cl.inv, np.ascontiguousarray(pts, dtype=float),
+            np.ascontiguousarray(caps, dtype=float), np.array(which, dtype=np.int64), must, grid_a, peak_tab,
+            float(self.k_max), float(self.target), float(self.step), _COS_REVERSAL, cfg.n_spreads,
+            float(cfg.spread_ratio), self._lam, tau, t_in, t_out, offsets, radius)
+
+
+@njit(cache=True)
+def _interp(x, xp, fp):  # pragma: no cover - compiled
+    """``np.interp(x, xp, fp)`` for one ``x`` and an increasing ``xp``, as numpy computes it."""
+    n = xp.shape[0]
+    if x < xp[0]:
+        return fp[0]
+    if x > xp[n - 1]:
+        return fp[n - 1]
+    lo = 0
+    hi = n
+    while lo < hi:  # j: the last index with xp[j] <= x
+        mid = (lo + hi) >> 1
+        if xp[mid] > x:
+            hi = mid
+        else:
+            lo = mid + 1
+    j = lo - 1
+    if j == n - 1 or xp[j] == x:
+        return fp[j]
+    slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
+    return slope * (x - xp[j]) + fp[j]
+
+
+@njit(cache=True, error_model="numpy")
+def _geometry_kernel(pts, caps, grid_a, peak_tab, k_max):  # pragma: no cover - compiled
+    """:meth:`_Ctx.geometry`, compiled: unit directions, largest spreads and needs, with numpy's
+    arithmetic element by element (``u1 @ u2`` and ``np.sum(u1 * u2)`` are both the two products'
+    sum, ``np.interp`` as :func:`_interp`; numpy's error model, as with the arrays)."""
+    n_v = pts.shape[0]
+    seg_len = np.empty(n_v - 1)
+    u = np.empty((n_v - 1, 2))
+    for k in range(n_v - 1):
+        dx = pts[k + 1, 0] - pts[k, 0]
+        dy = pts[k + 1, 1] - pts[k, 1]
+        seg_len[k] = math.hypot(dx, dy)
+        u[k, 0] = dx / seg_len[k]
+        u[k, 1] = dy / seg_len[k]
+    need = np.zeros(n_v)
+    for i in range(1, n_v - 1):
+        cross = u[i - 1, 0] * u[i, 1] - u[i - 1, 1] * u[i, 0]
+        dot = u[i - 1, 0] * u[i, 0] + u[i - 1, 1] * u[i, 1]
+        need[i] = _interp(abs(math.atan2(cross, dot)), grid_a, peak_tab) / k_max
+    d_max = np.zeros(n_v)
+    for i in range(1, n_v - 1):
+        room = min(_share_c(seg_len[i - 1], need[i], need[i - 1], i - 1 == 0),
+                   _share_c(seg_len[i], need[i], need[i + 1], i + 1 == n_v - 1))
+        if caps[i] < room:
+            room = caps[i]
+        d_max[i] = room * (1.0 - 1e-6)
+    return u, d_max, need
+
+
+@njit(cache=True)
+def _corners_kernel(c, nx, ny, ox, oy, inv, pts, caps, which, must, grid_a, peak_tab, k_max, target, step,
+                    cos_reversal, n_spreads, ratio, lam, tau, t_in, t_out, offsets,
+                    radius):  # pragma: no cover - compiled
+    """:meth:`_Ctx.corners`: the geometry (:func:`_geometry_kernel`), the least clearance of the
+    links the corners touch (the reference clearance of each corner: of its two links, at most
+    ``target``), then the choice (:func:`_choose_corners`, stopping as ``must`` says)."""
+    u, d_max, need = _geometry_kernel(pts, caps, grid_a, peak_tab, k_max)
+    m = which.shape[0]
+    lo = which.min() - 1
+    hi = which.max() + 1
+    link = np.full(pts.shape[0] - 1, np.inf)
+    for k in range(lo, hi):
+        link[k] = _link_min(c, nx, ny, ox, oy, inv, pts[k, 0], pts[k, 1], pts[k + 1, 0], pts[k + 1, 1], step)
+    refs = np.empty(m)
+    dots = np.empty(m)
+    for q in range(m):
+        i = which[q]
+        refs[q] = min(target, min(link[i - 1], link[i]))
+        dots[q] = u[i - 1, 0] * u[i, 0] + u[i - 1, 1] * u[i, 1]
+    return _choose_corners(c, nx, ny, ox, oy, inv, pts, u, d_max, need, refs, dots, which, must, k_max,
+                           cos_reversal, n_spreads, ratio, lam, tau, t_in, t_out, offsets, radius)
+
+
+@njit(cache=True)
+def _choose_corners(c, nx, ny, ox, oy, inv, pts, u, d_max, need, refs, dots, which, must, k_max, cos_reversal,
+                    n_spreads, ratio, lam, tau, t_in, t_out, offsets, radius):  # pragma: no cover - compiled
+    """:func:`_choose_corner` at each vertex ``which[q]`` (its reference clearance ``refs[q]``, its
+    ``u1 @ u2`` in ``dots[q]``), compiled: the same candidates (:func:`_corner_candidates`, the
+    spreads as numpy's ``ratio ** arange(n)``, i.e. ``pow``) and the same choice
+    (:func:`_corner_kernel`). Stops after the first corner that comes out infeasible where
+    ``must[q]``. Returns (control polygons (m, 4, 2), peak curvatures, feasible, corners done)."""
+    m = which.shape[0]
+    out_ctrl = np.empty((m, 4, 2))
+    out_peak = np.empty(m)
+    out_ok = np.zeros(m, dtype=np.bool_)
+    n_lam = lam.shape[0]
+    for q in range(m):
+        i = which[q]
+        best = -1
+        if not dots[q] < cos_reversal:
+            dm = d_max[i]
+            nd = need[i]
+            n = n_spreads
+            if dm > 0 and nd > 0 and 0.7 * nd < dm:
+                n = max(n, min(60, int(math.ceil(math.log(0.7 * nd / dm) / math.log(ratio))) + 1))
+            d = np.empty(n)
+            for k in range(n):
+                d[k] = dm * math.pow(ratio, float(k))
+            ctrl = np.empty((n * n_lam, 4, 2))
+            _fill_ctrl(ctrl, pts[i], u[i - 1], u[i], d, lam)
+            peak = np.empty(n * n_lam)
+            best = _corner_kernel(c, nx, ny, ox, oy, inv, ctrl, tau, t_in, t_out, u[i - 1], u[i], offsets, radius,
+                                  refs[q], peak)
+        if best >= 0:
+            out_ctrl[q] = ctrl[best]
+            out_peak[q] = peak[best]
+            out_ok[q] = peak[best] <= k_max
+        else:  # a reversal, or nothing collision-free: the sharp vertex
+            for k in range(4):
+                out_ctrl[q, k] = pts[i]
+            out_peak[q] = np.inf
+        if must[q] and not out_ok[q]:
+            return out_ctrl, out_peak, out_ok, q + 1
+    return out_ctrl, out_peak, out_ok, m
 
 
 def _repair(
@@ -673,10 +1103,16 @@ def _repair(
     spread cap (the coverage route's run ends) are never replaced. Repeats while corners get
     repaired, within a budget of candidates (``repair_max_checks``, ``repair_max_evaluations``
     per corner, ``repair_max_total_evaluations``); what is left is reported as before.
+    Implementation (ours): the candidates come as arrays (:func:`_repair_candidates`), the quick
+    tests (room, link clearance) run compiled over them (:func:`_quick_pass`), and only those
+    that pass have their curves evaluated here.
     """
     cfg = ctx.config
     skip = 0
     checks = evals = 0
+    grid_a, peak = _unit_peak_table(tuple(cfg.handle_ratios), cfg.curve_samples)
+    da = float(grid_a[1] - grid_a[0])
+    cl = ctx.clear
     for _ in range(4 * len(pts)):
         if checks >= cfg.repair_max_checks or evals >= cfg.repair_max_total_evaluations:
             break  # the time budget is spent: what is left stays reported
@@ -686,35 +1122,27 @@ def _repair(
         i = bad[skip]
         found = None
         n_eval = 0
-        old_links: dict[tuple[int, int], float] = {}
-        for _, a, b, mid in _repair_candidates(ctx, pts, caps, i):
-            checks += 1
-            if checks > cfg.repair_max_checks:
+        cand = _repair_candidates(ctx, pts, caps, i)
+        j = 0
+        while True:
+            # the quick tests (room for each new corner, clearance of the new links), compiled
+            j, checks = _quick_pass(pts, caps, cand.a, cand.b, cand.mid, cand.nm, j, checks, cfg.repair_max_checks,
+                                    peak, da, ctx.k_max, cl.flat, cl.nx, cl.ny, cl.ox, cl.oy, cl.inv, ctx.step,
+                                    ctx.r_fp, ctx.target)
+            if j < 0:
                 break
+            a, b, mid = int(cand.a[j]), int(cand.b[j]), cand.mid[j, : cand.nm[j]]
+            j += 1
             lo, hi = a - 1, a + len(mid)  # the new links are lo .. hi (new indices)
-            k0 = max(0, a - 3)
-            local = np.vstack([pts[k0:a], mid, pts[b + 1 : b + 4]])
-            local_caps = np.concatenate([caps[k0:a], np.full(len(mid), np.inf), caps[b + 1 : b + 4]])
             n_new = len(pts) - (b - a + 1) + len(mid)
             which = list(range(max(1, lo - 1), min(hi + 2, n_new - 1)))  # shares reach one further
-            # quick necessary test on the neighbourhood (its cut ends count as ends: lenient)
-            strict = range(max(1, lo), min(hi + 1, n_new - 1))
-            if not ctx.room_ok(local, local_caps, [k - k0 for k in strict]):
-                continue
-            if (lo, b) not in old_links:
-                old_links[lo, b] = float(ctx.clear.links_min(pts[lo : b + 1], pts[lo + 1 : b + 2], ctx.step).min())
-            need_clear = max(ctx.r_fp, min(ctx.target, old_links[lo, b]))
-            link = ctx.clear.links_min(local[lo - k0 : hi - k0], local[lo - k0 + 1 : hi - k0 + 1], ctx.step)
-            if link.min() < need_clear:
-                continue
             new_pts = np.vstack([pts[:a], mid, pts[b + 1 :]])
             new_caps = np.concatenate([caps[:a], np.full(len(mid), np.inf), caps[b + 1 :]])
             # the window's own corners and its two ends must come out feasible; the corners one
             # further (their shares change) must not get worse
             was_bad = {lo - 1: lo - 1 in corners and not corners[lo - 1].feasible,
                        hi + 1: b + 2 in corners and not corners[b + 2].feasible}
-            got = ctx.corners(new_pts, new_caps, which)
-            if all(c.feasible or was_bad.get(k, False) for k, c in got.items()):
+            if ctx.all_feasible(new_pts, new_caps, which, {k for k, bad_before in was_bad.items() if bad_before}):
                 found = (new_pts, new_caps)
                 break
             n_eval += 1
@@ -729,50 +1157,102 @@ def _repair(
     return pts, caps, corners
 
 
-def _repair_candidates(ctx: _Ctx, pts: np.ndarray, caps: np.ndarray, i: int) -> list:
-    """(polyline length, a, b, new vertices) of each repair of vertex ``i`` that replaces the
-    vertices ``a .. b``, shortest first."""
+@dataclass(frozen=True, eq=False)
+class _Candidates:
+    """Repairs of one vertex, shortest polyline first: each replaces the vertices ``a .. b`` by
+    the first ``nm`` (1 or 2) rows of ``mid``."""
+
+    length: np.ndarray  # (C,) polyline length after the repair
+    a: np.ndarray  # (C,) int
+    b: np.ndarray  # (C,) int
+    mid: np.ndarray  # (C, 2, 2) new vertices
+    nm: np.ndarray  # (C,) int: how many of them
+
+
+def _repair_candidates(ctx: _Ctx, pts: np.ndarray, caps: np.ndarray, i: int) -> _Candidates:
+    """Each repair of vertex ``i`` that replaces the vertices ``a .. b`` (:class:`_Candidates`),
+    shortest polyline first (stable: options of equal length in the order generated)."""
     cfg = ctx.config
     n_v = len(pts)
     seg = np.diff(pts, axis=0)
     seg_len = np.hypot(seg[:, 0], seg[:, 1])
     u = seg / seg_len[:, None]
     turn = np.arctan2(u[:-1, 0] * u[1:, 1] - u[:-1, 1] * u[1:, 0], np.sum(u[:-1] * u[1:], axis=1))
-    out = []
+    total = seg_len.sum()
+    parts: list[tuple[np.ndarray, int, int, np.ndarray, np.ndarray]] = []
     for a in range(max(1, i - cfg.repair_max_window + 1), i + 1):
         for b in range(i, min(n_v - 2, a + cfg.repair_max_window - 1) + 1):
             if np.isfinite(caps[a : b + 1]).any():
                 continue  # a capped vertex (a coverage run's end) stays where it is
             swept = float(turn[a - 1 : b].sum())  # signed turn over the window's vertices
-            mids = _window_options(pts, u, seg_len, a, b, swept, cfg, ctx.keep_start_heading and a == 1)
-            if not mids:
+            mid, nm = _window_options(pts, u, seg_len, a, b, swept, cfg, ctx.keep_start_heading and a == 1)
+            if not len(nm):
                 continue
-            (xi, yi), (xo, yo) = pts[a - 1].tolist(), pts[b + 1].tolist()
-            base = float(seg_len.sum() - seg_len[a - 1 : b + 1].sum())
-            for mid in mids:
-                q = mid.tolist()
-                legs = [math.hypot(q[0][0] - xi, q[0][1] - yi), math.hypot(xo - q[-1][0], yo - q[-1][1])]
-                if len(q) == 2:
-                    legs.append(math.hypot(q[1][0] - q[0][0], q[1][1] - q[0][1]))
-                if min(legs) < 1e-6:
-                    continue  # a degenerate option (two vertices in one place)
-                out.append((base + sum(legs), a, b, mid))
-    out.sort(key=lambda r: r[0])
-    return out
+            base = float(total - seg_len[a - 1 : b + 1].sum())
+            length, ok = _option_lengths(mid, nm, pts[a - 1], pts[b + 1], base)
+            parts.append((length[ok], a, b, mid[ok], nm[ok]))
+    if not parts:
+        return _Candidates(np.zeros(0), np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 2, 2)),
+                           np.zeros(0, np.int64))
+    length = np.concatenate([p[0] for p in parts])
+    order = np.argsort(length, kind="stable")
+    return _Candidates(
+        length[order],
+        np.concatenate([np.full(len(p[0]), p[1], dtype=np.int64) for p in parts])[order],
+        np.concatenate([np.full(len(p[0]), p[2], dtype=np.int64) for p in parts])[order],
+        np.ascontiguousarray(np.concatenate([p[3] for p in parts])[order]),
+        np.concatenate([p[4] for p in parts])[order],
+    )
+
+
+@njit(cache=True)
+def _option_lengths(mid, nm, p_in, p_out, base):  # pragma: no cover - compiled
+    """Per option, the polyline's length with it (``base`` plus its legs, summed as Python sums
+    the list of legs; ``math.hypot`` as :func:`_py_hypot`) and whether no leg is degenerate (two
+    vertices in one place)."""
+    n = nm.shape[0]
+    length = np.empty(n)
+    ok = np.empty(n, dtype=np.bool_)
+    for k in range(n):
+        last = nm[k] - 1
+        l0 = _py_hypot(mid[k, 0, 0] - p_in[0], mid[k, 0, 1] - p_in[1])
+        l1 = _py_hypot(p_out[0] - mid[k, last, 0], p_out[1] - mid[k, last, 1])
+        legs = l0 + l1
+        shortest = min(l0, l1)
+        if nm[k] == 2:
+            l2 = _py_hypot(mid[k, 1, 0] - mid[k, 0, 0], mid[k, 1, 1] - mid[k, 0, 1])
+            legs += l2
+            shortest = min(shortest, l2)
+        length[k] = base + legs
+        ok[k] = not shortest < 1e-6
+    return length, ok
 
 
 def _window_options(pts: np.ndarray, u: np.ndarray, seg_len: np.ndarray, a: int, b: int, swept: float,
-                    cfg: SmoothingConfig, on_entry_line: bool = False) -> list[np.ndarray]:
-    """New vertices ((1, 2) or (2, 2) arrays) for the window ``a .. b`` (see :func:`_repair`);
-    ``on_entry_line``: only single vertices on the line into the window (a kept start heading)."""
-    options: list[np.ndarray] = []
+                    cfg: SmoothingConfig, on_entry_line: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """New vertices for the window ``a .. b`` (see :func:`_repair`): (C, 2, 2) with the number
+    of vertices of each, 1 or 2; ``on_entry_line``: only single vertices on the line into the
+    window (a kept start heading)."""
+    singles: list[np.ndarray] = []  # (m, 2) each
+    pairs: list[np.ndarray] = []  # (m, 2, 2) each, after the singles
     if abs(swept) < math.radians(150.0) or on_entry_line:
-        options += _vertex_options(pts, u, seg_len, a, b, cfg, on_entry_line)
+        singles += _vertex_options(pts, u, seg_len, a, b, cfg, on_entry_line)
     if abs(swept) > math.radians(100.0):
-        options += _uturn_options(pts, u, a, b, cfg, on_entry_line)
+        pairs += _uturn_options(pts, u, a, b, cfg, on_entry_line)
     if abs(swept) < math.radians(30.0) and a < b:
-        options += _jog_options(pts, u, a, b, cfg, on_entry_line)
-    return options
+        pairs += _jog_options(pts, u, a, b, cfg, on_entry_line)
+    one = np.concatenate(singles) if singles else np.zeros((0, 2))
+    two = np.concatenate(pairs) if pairs else np.zeros((0, 2, 2))
+    mid = np.zeros((len(one) + len(two), 2, 2))
+    mid[: len(one), 0] = one
+    mid[len(one) :] = two
+    return mid, np.r_[np.ones(len(one), dtype=np.int64), np.full(len(two), 2, dtype=np.int64)]
+
+
+def _pairs_at(p_in: np.ndarray, p_out: np.ndarray, ax: np.ndarray, depths: np.ndarray) -> np.ndarray:
+    """Vertex pairs at each depth along ``ax``, one on the line through ``p_in``, one on the line
+    through ``p_out`` (both across ``ax``): (m, 2, 2)."""
+    return np.stack([p_in + (depths - p_in @ ax)[:, None] * ax, p_out + (depths - p_out @ ax)[:, None] * ax], axis=1)
 
 
 def _jog_options(pts: np.ndarray, u: np.ndarray, a: int, b: int, cfg: SmoothingConfig,
@@ -787,8 +1267,7 @@ def _jog_options(pts: np.ndarray, u: np.ndarray, a: int, b: int, cfg: SmoothingC
             continue
         lo, hi = float((pts[a : b + 1] @ ax).min()), float((pts[a : b + 1] @ ax).max())
         c_lo, c_hi = max(p_in @ ax + step, lo - reach), min(p_out @ ax - step, hi + reach)
-        for c in np.arange(c_lo, c_hi + 1e-9, step):
-            options.append(np.array([p_in + (c - p_in @ ax) * ax, p_out + (c - p_out @ ax) * ax]))
+        options.append(_pairs_at(p_in, p_out, ax, np.arange(c_lo, c_hi + 1e-9, step)))
     return options
 
 
@@ -807,11 +1286,11 @@ def _vertex_options(pts: np.ndarray, u: np.ndarray, seg_len: np.ndarray, a: int,
         if t > 1e-3 and s_ > 1e-3:
             options.append((p_in + t * u_in)[None])
     if not on_entry_line:
-        for d in np.arange(max(step, seg_len[b] - reach), seg_len[b] + reach + 1e-9, step):
-            options.append((p_out - d * u_out)[None])
+        d = np.arange(max(step, seg_len[b] - reach), seg_len[b] + reach + 1e-9, step)
+        options.append(p_out - d[:, None] * u_out)
     lo = step if on_entry_line else max(step, seg_len[a - 1] - reach)
-    for d in np.arange(lo, seg_len[a - 1] + reach + 1e-9, step):
-        options.append((p_in + d * u_in)[None])
+    d = np.arange(lo, seg_len[a - 1] + reach + 1e-9, step)
+    options.append(p_in + d[:, None] * u_in)
     return options
 
 
@@ -824,7 +1303,7 @@ def _uturn_options(pts: np.ndarray, u: np.ndarray, a: int, b: int, cfg: Smoothin
     u_in, u_out = u[a - 1], u[b]
     step, reach = cfg.uturn_step_m, cfg.uturn_reach_m
     if on_entry_line:
-        return _depths(pts, u_in, a, b, p_in, p_out, step, reach)
+        return [_depths(pts, u_in, a, b, p_in, p_out, step, reach)]
     axes = []
     v = p_out - p_in
     if np.hypot(*v) > 1e-9:
@@ -843,17 +1322,16 @@ def _uturn_options(pts: np.ndarray, u: np.ndarray, a: int, b: int, cfg: Smoothin
     for ax in axes:
         if ax @ u_in <= 0.0 or ax @ u_out >= 0.0:
             continue
-        options += _depths(pts, ax, a, b, p_in, p_out, step, reach)
+        options.append(_depths(pts, ax, a, b, p_in, p_out, step, reach))
     return options
 
 
 def _depths(pts: np.ndarray, ax: np.ndarray, a: int, b: int, p_in: np.ndarray, p_out: np.ndarray, step: float,
-            reach: float) -> list[np.ndarray]:
+            reach: float) -> np.ndarray:
     """Vertex pairs at each depth along ``ax`` within ``reach`` of the window's farthest anchor."""
     far = float((pts[a : b + 1] @ ax).max())
     c_lo = max(p_in @ ax + step, p_out @ ax + step, far - reach)
-    return [np.array([p_in + (c - p_in @ ax) * ax, p_out + (c - p_out @ ax) * ax])
-            for c in np.arange(c_lo, far + reach + 1e-9, step)]
+    return _pairs_at(p_in, p_out, ax, np.arange(c_lo, far + reach + 1e-9, step))
 
 
 def _share(length: float, mine: float, other: float, other_is_end: bool) -> float:
@@ -866,7 +1344,122 @@ def _share(length: float, mine: float, other: float, other_is_end: bool) -> floa
 
 
 def _sample(pts: np.ndarray, corners: list[_Corner | None], ds: float) -> Path:
-    """Straight runs and corner curves sampled at about ``ds``, with analytic heading/curvature."""
+    """Straight runs and corner curves sampled at about ``ds``, with analytic heading/curvature:
+    from each vertex's corner start, the curve (Eq. 3, tau = k / n, n from the control polygon's
+    length) with its heading and Eq. 6 curvature, then the straight run to the next corner start;
+    the goal closes it. Compiled (:func:`_sample_kernel`, ours); :func:`_sample_reference` is the
+    same with numpy, piece by piece."""
+    n_v = len(pts)
+    ctrl = np.zeros((n_v, 4, 2))
+    has = np.zeros(n_v, dtype=np.bool_)
+    for i in range(1, n_v - 1):
+        c = corners[i]
+        if c is not None:
+            ctrl[i] = c.ctrl
+            has[i] = True
+    x, y, heading, curv, s = _sample_kernel(np.ascontiguousarray(pts, dtype=float), ctrl, has, float(ds))
+    return Path(x, y, heading, curv, s)
+
+
+@njit(cache=True)
+def _sample_pieces(pts, ctrl, has, ds, out_xy, out_h, out_k):  # pragma: no cover - compiled
+    """The samples of :func:`_sample` before duplicates are dropped; with ``out_xy`` of size 0
+    only counted. Returns their number. The arithmetic is numpy's in :func:`_bezier` and
+    :func:`_curvature`, element by element (``x ** 3`` as ``pow``, ``math.hypot`` as CPython's)."""
+    n_v = pts.shape[0]
+    fill = out_xy.shape[0] > 0
+    m = 0
+    cx = pts[0, 0]
+    cy = pts[0, 1]
+    for i in range(1, n_v):
+        curve = False
+        if i < n_v - 1 and has[i]:
+            curve = _py_hypot(ctrl[i, 3, 0] - ctrl[i, 0, 0], ctrl[i, 3, 1] - ctrl[i, 0, 1]) >= 1e-9
+        ex = ctrl[i, 0, 0] if curve else pts[i, 0]
+        ey = ctrl[i, 0, 1] if curve else pts[i, 1]
+        sx = ex - cx
+        sy = ey - cy
+        length = _py_hypot(sx, sy)
+        if length > 1e-9:
+            n = max(1, int(math.ceil(length / ds)))
+            if fill:
+                h = math.atan2(sy, sx)
+                for k in range(n):
+                    t = k / n  # excludes the end (the next piece starts there)
+                    out_xy[m + k, 0] = cx + t * sx
+                    out_xy[m + k, 1] = cy + t * sy
+                    out_h[m + k] = h
+                    out_k[m + k] = 0.0
+            m += n
+        if curve:
+            approx = 0.0
+            for j in range(3):
+                approx += math.hypot(ctrl[i, j + 1, 0] - ctrl[i, j, 0], ctrl[i, j + 1, 1] - ctrl[i, j, 1])
+            n = max(4, int(math.ceil(approx / ds)))
+            if fill:
+                p = ctrl[i]
+                d = np.empty(4)  # first and second derivative
+                for k in range(n):
+                    t = k / n
+                    u = 1.0 - t
+                    for j in range(2):
+                        out_xy[m + k, j] = math.pow(u, 3.0) * p[0, j] + 3 * t * u**2 * p[1, j] \
+                            + 3 * t**2 * u * p[2, j] + math.pow(t, 3.0) * p[3, j]
+                        d[j] = 3 * u**2 * (p[1, j] - p[0, j]) + 6 * u * t * (p[2, j] - p[1, j]) \
+                            + 3 * t**2 * (p[3, j] - p[2, j])
+                        d[2 + j] = 6 * u * (p[2, j] - 2 * p[1, j] + p[0, j]) + 6 * t * (p[3, j] - 2 * p[2, j] + p[1, j])
+                    out_h[m + k] = math.atan2(d[1], d[0])
+                    out_k[m + k] = (d[0] * d[3] - d[1] * d[2]) / math.pow(max(math.hypot(d[0], d[1]), 1e-12), 3.0)
+            m += n
+            cx = ctrl[i, 3, 0]
+            cy = ctrl[i, 3, 1]
+        else:
+            cx = pts[i, 0]
+            cy = pts[i, 1]
+    if fill:
+        # the goal, heading from the last sample (or the one before where they coincide)
+        dx = pts[n_v - 1, 0] - out_xy[m - 1, 0]
+        dy = pts[n_v - 1, 1] - out_xy[m - 1, 1]
+        out_xy[m] = pts[n_v - 1]
+        out_h[m] = math.atan2(dy, dx) if _py_hypot(dx, dy) > 1e-12 else out_h[m - 1]
+        out_k[m] = 0.0
+    return m + 1
+
+
+@njit(cache=True)
+def _sample_kernel(pts, ctrl, has, ds):  # pragma: no cover - compiled
+    """:func:`_sample`'s arrays: x, y, heading, curvature and arc length, duplicates dropped."""
+    n = _sample_pieces(pts, ctrl, has, ds, np.zeros((0, 2)), np.zeros(0), np.zeros(0))
+    xy = np.empty((n, 2))
+    h = np.empty(n)
+    k = np.empty(n)
+    _sample_pieces(pts, ctrl, has, ds, xy, h, k)
+    keep = np.empty(n, dtype=np.bool_)
+    keep[0] = True
+    n_keep = 1
+    for j in range(1, n):
+        keep[j] = math.hypot(xy[j, 0] - xy[j - 1, 0], xy[j, 1] - xy[j - 1, 1]) > 1e-12
+        n_keep += keep[j]
+    x = np.empty(n_keep)
+    y = np.empty(n_keep)
+    hh = np.empty(n_keep)
+    kk = np.empty(n_keep)
+    s = np.empty(n_keep)
+    q = 0
+    for j in range(n):
+        if keep[j]:
+            x[q] = xy[j, 0]
+            y[q] = xy[j, 1]
+            hh[q] = h[j]
+            kk[q] = k[j]
+            s[q] = 0.0 if q == 0 else s[q - 1] + math.hypot(x[q] - x[q - 1], y[q] - y[q - 1])
+            q += 1
+    return x, y, hh, kk, s
+
+
+def _sample_reference(pts: np.ndarray, corners: list[_Corner | None], ds: float) -> Path:
+    """:func:`_sample` with numpy, piece by piece: its readable statement (the tests check that
+    both give the same samples)."""
     xs: list[np.ndarray] = []
     hs: list[np.ndarray] = []
     ks: list[np.ndarray] = []

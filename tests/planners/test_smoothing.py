@@ -105,3 +105,294 @@ def test_bad_inputs():
     with pytest.raises(ValueError):
         SmoothingConfig(spread_ratio=1.5)
     assert math.isfinite(SmoothingConfig().safety_margin_m)
+
+
+# ---------------------------------------------------------------------------- compiled repair tests
+def _serpentine_case():
+    """A U-turn round a bed end: the raw A* path's anchors and corners, and a vertex to repair."""
+    from planners.astar import AStarConfig, astar
+    from planners.smoothing import _Ctx, _drop_collinear
+
+    from .house_layouts import house
+
+    g = OccupancyGrid.from_layout(house())
+    r = astar(g, (16.0, 0.8), (16.0, 3.4), AStarConfig())  # aisle 0 to aisle 1 round the west bed end
+    cfg = SmoothingConfig()
+    anchors = remove_redundant_turning_points(g, r.xy_m, V, cfg)
+    pts, caps = _drop_collinear(anchors, np.full(len(anchors), np.inf))
+    ctx = _Ctx(g, V, cfg)
+    corners = ctx.corners(pts, caps, range(1, len(pts) - 1))
+    bad = [i for i in sorted(corners) if not corners[i].feasible]
+    return g, ctx, pts, caps, bad
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.floats(allow_nan=True, allow_infinity=True), st.floats(allow_nan=True, allow_infinity=True))
+def test_compiled_hypot_is_pythons(x, y):
+    """The repair test's compiled hypot is CPython's math.hypot bit for bit (libm's is not)."""
+    from planners.smoothing import _py_hypot
+
+    got, want = _py_hypot(x, y), math.hypot(x, y)
+    assert (math.isnan(got) and math.isnan(want)) or got.hex() == want.hex()
+
+
+def test_compiled_hypot_on_many_lengths():
+    from numba import njit
+
+    from planners.smoothing import _py_hypot
+
+    @njit
+    def many(x, y):
+        out = np.empty_like(x)
+        for k in range(x.shape[0]):
+            out[k] = _py_hypot(x[k], y[k])
+        return out
+
+    rng = np.random.default_rng(3)
+    x = rng.normal(size=50000) * rng.choice([1e-310, 1e-3, 0.1, 1.0, 30.0, 1e200], 50000)
+    y = rng.normal(size=50000) * rng.choice([1e-310, 1e-3, 0.1, 1.0, 30.0], 50000)
+    x[:20000], y[:20000] = np.round(x[:20000], 1), np.round(y[:20000], 2)  # grid-like steps
+    want = np.array([math.hypot(a, b) for a, b in zip(x.tolist(), y.tolist(), strict=True)])
+    assert np.array_equal(many(x, y), want)
+    assert not np.array_equal(np.hypot(x, y), want)  # why it is needed: libm rounds some otherwise
+
+
+def test_compiled_room_test_equals_the_reference():
+    """_room_ok (compiled) answers as _Ctx.room_ok (Python) on random neighbourhoods, both ways."""
+    from planners.smoothing import _Ctx, _room_ok, _unit_peak_table
+
+    g = OccupancyGrid.from_polygons([], (0, 0, 10, 10), 0.1)
+    cfg = SmoothingConfig()
+    ctx = _Ctx(g, V, cfg)
+    grid_a, peak = _unit_peak_table(tuple(cfg.handle_ratios), cfg.curve_samples)
+    da = float(grid_a[1] - grid_a[0])
+    rng = np.random.default_rng(7)
+    answers = []
+    for _ in range(3000):
+        n = int(rng.integers(3, 9))
+        xy = np.cumsum(rng.normal(size=(n, 2)) * rng.choice([0.3, 1.0, 3.0]), axis=0)
+        if rng.random() < 0.5:
+            xy = np.round(xy, 1)  # grid-like coordinates
+        if np.any(np.hypot(*np.diff(xy, axis=0).T) < 1e-6):
+            continue
+        caps = np.where(rng.random(n) < 0.2, rng.uniform(0.1, 3.0, n), np.inf)
+        w_lo = int(rng.integers(1, n - 1))
+        w_hi = int(rng.integers(w_lo + 1, n))
+        want = ctx.room_ok(xy, caps, list(range(w_lo, w_hi)))
+        assert _room_ok(xy, caps, w_lo, w_hi, peak, da, ctx.k_max) == want
+        answers.append(want)
+    assert any(answers) and not all(answers)
+
+
+def test_compiled_quick_tests_pass_what_the_python_tests_pass():
+    """_quick_pass yields, in order, exactly the candidates the quick tests written in Python pass
+    (room for the new corners, new links as clear as the old), and counts every one it tries."""
+    from planners.smoothing import _quick_pass, _repair_candidates, _unit_peak_table
+
+    g, ctx, pts, caps, bad = _serpentine_case()
+    assert bad
+    cfg, cl = ctx.config, ctx.clear
+    grid_a, peak = _unit_peak_table(tuple(cfg.handle_ratios), cfg.curve_samples)
+    da = float(grid_a[1] - grid_a[0])
+    for i in bad:
+        cand = _repair_candidates(ctx, pts, caps, i)
+        assert len(cand.a) > 10 and np.all(np.diff(cand.length) >= 0)
+        want = []
+        for j in range(len(cand.a)):
+            a, b, mid = int(cand.a[j]), int(cand.b[j]), cand.mid[j, : cand.nm[j]]
+            lo, hi, k0 = a - 1, a + len(mid), max(0, a - 3)
+            local = np.vstack([pts[k0:a], mid, pts[b + 1 : b + 4]])
+            local_caps = np.concatenate([caps[k0:a], np.full(len(mid), np.inf), caps[b + 1 : b + 4]])
+            n_new = len(pts) - (b - a + 1) + len(mid)
+            if not ctx.room_ok(local, local_caps, [k - k0 for k in range(max(1, lo), min(hi + 1, n_new - 1))]):
+                continue
+            old = float(cl.links_min(pts[lo : b + 1], pts[lo + 1 : b + 2], ctx.step).min())
+            link = cl.links_min(local[lo - k0 : hi - k0], local[lo - k0 + 1 : hi - k0 + 1], ctx.step)
+            if link.min() >= max(ctx.r_fp, min(ctx.target, old)):
+                want.append(j)
+        got, j, checks = [], 0, 0
+        while True:
+            j, checks = _quick_pass(pts, caps, cand.a, cand.b, cand.mid, cand.nm, j, checks, 10**9, peak, da,
+                                    ctx.k_max, cl.flat, cl.nx, cl.ny, cl.ox, cl.oy, cl.inv, ctx.step, ctx.r_fp,
+                                    ctx.target)
+            if j < 0:
+                break
+            got.append(j)
+            j += 1
+        assert got == want and checks == len(cand.a)
+        assert 0 < len(want) < len(cand.a)  # the tests decide both ways here
+        # the budget: it stops after max_checks candidates, however many pass
+        j, checks = _quick_pass(pts, caps, cand.a, cand.b, cand.mid, cand.nm, 0, 0, 3, peak, da, ctx.k_max,
+                                cl.flat, cl.nx, cl.ny, cl.ox, cl.oy, cl.inv, ctx.step, ctx.r_fp, ctx.target)
+        assert (j, checks) == ((want[0], want[0] + 1) if want[0] < 3 else (-1, 4))
+
+
+def test_repair_candidates_are_the_polylines_shortest_first():
+    """Each candidate's length is its new polyline's length (to rounding), and they come sorted."""
+    from planners.smoothing import _repair_candidates
+
+    g, ctx, pts, caps, bad = _serpentine_case()
+    cand = _repair_candidates(ctx, pts, caps, bad[0])
+    assert set(cand.nm.tolist()) == {1, 2}
+    for j in range(0, len(cand.a), 7):
+        a, b, mid = int(cand.a[j]), int(cand.b[j]), cand.mid[j, : cand.nm[j]]
+        new = np.vstack([pts[:a], mid, pts[b + 1 :]])
+        assert cand.length[j] == pytest.approx(np.hypot(*np.diff(new, axis=0).T).sum(), abs=1e-9)
+    assert np.all(np.diff(cand.length) >= 0)
+
+
+def test_compiled_turning_point_removal_equals_the_reference():
+    """remove_redundant_turning_points (compiled) gives the reference's anchors bit for bit on
+    A* paths through random clutter (tight places relax the level) and on raw zig-zags."""
+    from planners.astar import AStarConfig, PlanningError, astar
+    from planners.smoothing import _remove_redundant_turning_points_reference
+
+    rng = np.random.default_rng(11)
+    cfg = SmoothingConfig()
+    n_removed = n_kept = 0
+    for _ in range(25):
+        boxes = []
+        for _ in range(int(rng.integers(2, 9))):
+            x, y = rng.uniform(1.0, 11.0), rng.uniform(1.0, 7.0)
+            boxes.append(box(x, y, x + rng.uniform(0.2, 2.5), y + rng.uniform(0.2, 2.5)))
+        g = OccupancyGrid.from_polygons(boxes, (0, 0, 12, 8), 0.1)
+        start, goal = (0.6, rng.uniform(0.6, 7.4)), (11.4, rng.uniform(0.6, 7.4))
+        for method in ("improved", "traditional"):
+            try:
+                xy = astar(g, start, goal, AStarConfig(method=method), V).xy_m
+            except PlanningError:
+                continue
+            for raw in (xy, xy + rng.normal(scale=0.02, size=xy.shape)):  # on and off the cell centres
+                got = remove_redundant_turning_points(g, raw, V, cfg)
+                want = _remove_redundant_turning_points_reference(g, raw, V, cfg)
+                assert got.shape == want.shape and np.array_equal(got, want)
+                n_removed += len(raw) - len(got)
+                n_kept += len(got) > 2
+    assert n_removed > 0 and n_kept > 0
+
+
+def test_compiled_sampling_equals_the_reference():
+    """_sample (compiled) gives _sample_reference's samples bit for bit: straight runs, curves of
+    every handle ratio, kept sharp vertices (zero spread) and corners that end on the goal."""
+    from planners.smoothing import _Ctx, _drop_collinear, _sample, _sample_reference
+
+    g = OccupancyGrid.from_polygons([box(4.0, 3.0, 6.0, 5.0)], (0, 0, 12, 8), 0.1)
+    rng = np.random.default_rng(5)
+    n_curves = n_sharp = 0
+    for trial in range(60):
+        n = int(rng.integers(2, 7))
+        pts = np.cumsum(rng.uniform(-2.5, 2.5, size=(n, 2)), axis=0) + (6.0, 4.0)
+        pts = np.clip(pts, 0.5, [11.5, 7.5])
+        if trial % 3 == 0:
+            pts = np.round(pts, 1)
+        pts, caps = _drop_collinear(pts, np.full(len(pts), np.inf))
+        if len(pts) < 2 or np.any(np.hypot(*np.diff(pts, axis=0).T) < 1e-6):
+            continue
+        cfg = SmoothingConfig(sample_spacing_m=float(rng.choice([0.05, 0.1, 0.37])))
+        ctx = _Ctx(g, V, cfg)
+        corners = ctx.corners(pts, caps, range(1, len(pts) - 1))
+        listed = [corners.get(i) for i in range(len(pts))]
+        if trial % 4 == 1 and len(pts) > 2:
+            listed[1] = None  # a vertex without a corner
+        got, want = _sample(pts, listed, cfg.sample_spacing_m), _sample_reference(pts, listed, cfg.sample_spacing_m)
+        for f in ("x_m", "y_m", "heading_rad", "curvature_per_m", "s_m"):
+            assert np.array_equal(getattr(got, f), getattr(want, f)), f
+        n_curves += sum(c is not None and np.isfinite(c.peak_k) for c in listed)
+        n_sharp += sum(c is not None and not np.isfinite(c.peak_k) for c in listed)
+    assert n_curves > 20 and n_sharp > 0
+
+
+def test_compiled_turning_points_and_straight_vertices_equal_numpy():
+    """turning_point_indices and _drop_collinear (compiled masks) against their numpy formulas on
+    grid paths (exact steps, repeated points) and on jittered polylines."""
+    from planners.smoothing import _drop_collinear
+
+    rng = np.random.default_rng(2)
+    n_turns = n_dropped = 0
+    for trial in range(300):
+        n = int(rng.integers(3, 40))
+        steps = rng.integers(-1, 2, size=(n - 1, 2)) * 0.1
+        if trial % 3 == 0:
+            steps = steps + rng.normal(scale=1e-10 if trial % 2 else 1e-3, size=steps.shape)
+        xy = np.vstack([[1.05, 2.05], 1.05 + np.cumsum(steps, axis=0)])
+        d = np.diff(xy, axis=0)
+        nn = np.hypot(d[:, 0], d[:, 1])[:, None]
+        u = np.divide(d, nn, out=np.zeros_like(d), where=nn > 0)
+        want = np.flatnonzero(np.abs(np.diff(u, axis=0)).sum(axis=1) > 1e-9) + 1
+        got = turning_point_indices(xy)
+        assert np.array_equal(got, want)
+        n_turns += len(got)
+        pts = xy[np.r_[True, nn[:, 0] > 1e-9]]  # as smooth_corners passes them: no repeated points
+        if len(pts) < 3:
+            continue
+        caps = rng.uniform(0.5, 2.0, len(pts))
+        d = np.diff(pts, axis=0)
+        u = d / np.hypot(d[:, 0], d[:, 1])[:, None]
+        cross = u[:-1, 0] * u[1:, 1] - u[:-1, 1] * u[1:, 0]
+        straight = np.r_[False, (np.abs(cross) < 1e-9) & (np.sum(u[:-1] * u[1:], axis=1) > 0), False]
+        got_p, got_c = _drop_collinear(pts, caps)
+        assert np.array_equal(got_p, pts[~straight]) and np.array_equal(got_c, caps[~straight])
+        n_dropped += int(straight.sum())
+    assert n_turns > 100 and n_dropped > 100
+
+
+def test_corners_chosen_at_once_equal_the_one_by_one_choice():
+    """_Ctx.corners (all corners in one compiled call) chooses as _choose_corner does corner by
+    corner: the same control polygon, peak curvature and verdict, reversals and blocked corners
+    (the sharp vertex kept) included; _Ctx.all_feasible (stopping at the first infeasible corner)
+    answers as the full set of corners does."""
+    from planners.smoothing import _choose_corner, _Ctx, _drop_collinear
+
+    g = OccupancyGrid.from_polygons([box(4.0, 3.0, 6.0, 5.0), box(8.0, 1.0, 8.6, 6.0)], (0, 0, 12, 8), 0.1)
+    cfg = SmoothingConfig()
+    ctx = _Ctx(g, V, cfg)
+    rng = np.random.default_rng(9)
+    kinds = {"feasible": 0, "infeasible": 0, "sharp": 0}
+    verdicts = set()
+    for trial in range(80):
+        n = int(rng.integers(3, 7))
+        pts = np.clip(np.cumsum(rng.uniform(-3.0, 3.0, size=(n, 2)), axis=0) + (6.0, 4.0), 0.4, [11.6, 7.6])
+        if trial % 5 == 0:  # a reversal
+            pts[2] = pts[0] + (pts[1] - pts[0]) * 0.3
+        pts, caps = _drop_collinear(pts, np.where(rng.random(len(pts)) < 0.2, 0.8, np.inf))
+        if len(pts) < 3 or np.any(np.hypot(*np.diff(pts, axis=0).T) < 1e-3):
+            continue
+        got = ctx.corners(pts, caps, range(1, len(pts) - 1))
+        u, d_max, need = ctx.geometry(pts, caps)
+        link = ctx.clear.links_min(pts[:-1], pts[1:], ctx.step)
+        for i, c in got.items():
+            ref = min(ctx.target, link[i - 1], link[i])
+            want = _choose_corner(ctx.clear, pts[i], u[i - 1], u[i], d_max[i], ref, ctx.k_max, V, cfg, need[i])
+            assert np.array_equal(c.ctrl, want.ctrl) and c.peak_k == want.peak_k and c.feasible == want.feasible
+            kinds["sharp" if not np.isfinite(c.peak_k) else "feasible" if c.feasible else "infeasible"] += 1
+        # the repair's test: every corner feasible but the tolerated ones, decided as soon as one is not
+        which = list(range(1, len(pts) - 1))
+        for tolerated in (set(), {which[0]}, {which[-1]}, set(which)):
+            want = all(c.feasible or i in tolerated for i, c in got.items())
+            assert ctx.all_feasible(pts, caps, which, tolerated) == want
+            verdicts.add(want)
+    assert all(v > 0 for v in kinds.values()), kinds
+    assert verdicts == {True, False}
+
+
+def test_compiled_interp_and_geometry_equal_numpy():
+    """_interp is np.interp on the peak table (inside, on its knots, beyond both ends) and
+    _geometry_kernel is _Ctx.geometry, bit for bit, on random polylines with capped vertices."""
+    from planners.smoothing import _Ctx, _geometry_kernel, _interp, _unit_peak_table
+
+    cfg = SmoothingConfig()
+    grid_a, peak = _unit_peak_table(tuple(cfg.handle_ratios), cfg.curve_samples)
+    rng = np.random.default_rng(8)
+    x = np.r_[rng.uniform(-0.1, math.pi + 0.1, 3000), grid_a[::97], 0.0, math.pi, grid_a[-1]]
+    assert np.array_equal([_interp(v, grid_a, peak) for v in x], np.interp(x, grid_a, peak))
+    ctx = _Ctx(OccupancyGrid.from_polygons([], (0, 0, 10, 10), 0.1), V, cfg)
+    for _ in range(200):
+        pts = np.cumsum(rng.normal(size=(int(rng.integers(2, 9)), 2)) * rng.choice([0.2, 1.0, 4.0]), axis=0)
+        if rng.random() < 0.5:
+            pts = np.round(pts, 1)
+        if np.any(np.hypot(*np.diff(pts, axis=0).T) < 1e-6):
+            continue
+        caps = np.where(rng.random(len(pts)) < 0.3, rng.uniform(0.1, 2.0, len(pts)), np.inf)
+        for got, want in zip(_geometry_kernel(pts, caps, grid_a, peak, ctx.k_max), ctx.geometry(pts, caps),
+                             strict=True):
+            assert np.array_equal(got, want)
