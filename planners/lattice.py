@@ -308,6 +308,8 @@ class LatticePlanner:
         self._grid: OccupancyGrid | None = None
         self._exact_grid: OccupancyGrid | None = None
         self._exact_tree = None
+        self._narrow_of: tuple | None = None
+        self._narrow = np.zeros(0, dtype=bool)
 
     # ------------------------------------------------------------------ reference helpers
     def _use_reference(self, ref: Path) -> np.ndarray:
@@ -596,9 +598,13 @@ class LatticePlanner:
         centre = offsets == 0.0
         if cfg.narrow_lookahead_m is None or grid is None or not feasible[centre].any() or not feasible[~centre].any():
             return cost
-        sq = s0 + np.arange(0.0, min(float(cfg.narrow_lookahead_m), remaining) + 1e-9, 0.2)
-        x, y, _h, _k = self._interp(sq)
-        if 2.0 * self._clearance(grid, x, y).min() < cfg.geometry.width_m + 2.0 * cfg.narrow_slack_m:
+        if self._narrow_of is None or self._narrow_of[0] is not self._ref or self._narrow_of[1] is not grid:
+            # per reference sample: is the reference narrow there (cached per reference and grid)
+            self._narrow_of = (self._ref, grid)
+            width = 2.0 * self._clearance(grid, self._ref_table[:, 0], self._ref_table[:, 1])
+            self._narrow = width < cfg.geometry.width_m + 2.0 * cfg.narrow_slack_m
+        i0, i1 = np.searchsorted(self._ref_s, (s0, s0 + min(float(cfg.narrow_lookahead_m), remaining)))
+        if self._narrow[max(i0 - 1, 0):i1 + 1].any():
             return np.where(centre, cost, np.inf)
         return cost
 
