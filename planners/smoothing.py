@@ -413,17 +413,22 @@ def remove_redundant_turning_points(
     xy = np.asarray(xy, dtype=float)
     if len(xy) < 3:
         return xy.copy()
+    clear, step, levels, cand = _turning_setup(grid, xy, vehicle, config)
+    target = levels[len(levels) // 2]
+    pts = _reduce_anchors(np.ascontiguousarray(xy), cand.astype(np.int64), np.array(levels, dtype=float),
+                          float(target), clear.flat, clear.nx, clear.ny, clear.ox, clear.oy, clear.inv, float(step))
+    return pts
+
+
+def _turning_setup(grid: OccupancyGrid, xy: np.ndarray, vehicle: VehicleGeometry, config: SmoothingConfig):
+    """Turning-point removal's clearance lookup, check step, clearance levels (the half-width plus
+    each relaxation of the margins, at least the footprint circle's radius) and candidate vertices."""
     clear = _Clearance(grid)
     step = config.check_step_m or 0.5 * grid.resolution_m
-    hw = vehicle.half_width_m
     extra = config.safety_margin_m + config.corner_allowance_m
     _, r_fp = vehicle.footprint_circles(config.footprint_circles)
-    levels = [max(hw + f * extra, r_fp) for f in config.relax_fractions]
-    cand = np.r_[turning_point_indices(xy), len(xy) - 1].astype(np.int64)
-    target = levels[len(levels) // 2]
-    pts = _reduce_anchors(np.ascontiguousarray(xy), cand, np.array(levels, dtype=float), float(target), clear.flat,
-                          clear.nx, clear.ny, clear.ox, clear.oy, clear.inv, float(step))
-    return pts
+    levels = [max(vehicle.half_width_m + f * extra, r_fp) for f in config.relax_fractions]
+    return clear, step, levels, np.r_[turning_point_indices(xy), len(xy) - 1]
 
 
 def _remove_redundant_turning_points_reference(
@@ -437,13 +442,7 @@ def _remove_redundant_turning_points_reference(
     xy = np.asarray(xy, dtype=float)
     if len(xy) < 3:
         return xy.copy()
-    clear = _Clearance(grid)
-    step = config.check_step_m or 0.5 * grid.resolution_m
-    hw = vehicle.half_width_m
-    extra = config.safety_margin_m + config.corner_allowance_m
-    _, r_fp = vehicle.footprint_circles(config.footprint_circles)
-    levels = [max(hw + f * extra, r_fp) for f in config.relax_fractions]
-    cand = np.r_[turning_point_indices(xy), len(xy) - 1]
+    clear, step, levels, cand = _turning_setup(grid, xy, vehicle, config)
     anchors = [0]
     i = 0  # position in cand of the next candidate
     while i < len(cand):
