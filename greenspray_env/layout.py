@@ -39,7 +39,11 @@ class LayoutError(ValueError):
 
     def __init__(self, problems: Sequence[str], where: str = "layout") -> None:
         self.problems = list(problems)
+        self.where = where
         super().__init__(f"invalid {where}:\n  - " + "\n  - ".join(self.problems))
+
+    def __reduce__(self):  # picklable: a worker process (a vector env's, a sweep's) hands it back
+        return (type(self), (self.problems, self.where))
 
 
 @dataclass(frozen=True)

@@ -50,6 +50,9 @@ class LayoutSpecError(ValueError):
         self.fields = list(fields_)
         super().__init__("impossible LayoutSpec:\n  - " + "\n  - ".join(self.problems))
 
+    def __reduce__(self):  # picklable: a worker process (a vector env's, a sweep's) hands it back
+        return (type(self), (self.problems, self.fields))
+
 
 @dataclass(frozen=True)
 class LayoutSpec:

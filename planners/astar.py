@@ -136,6 +136,9 @@ class NarrowPassageError(NoPathError):
         self.width_m = width_m
         self.needed_m = needed_m
 
+    def __reduce__(self):  # picklable: a sweep's worker process hands it back
+        return (type(self), (str(self), self.xy_m, self.width_m, self.needed_m))
+
 
 # ---------------------------------------------------------------------------- config / result
 @dataclass(frozen=True)

@@ -63,6 +63,7 @@ class SpeedReason(str, Enum):
     STOP = "stop"  # the braking-distance limit is zero: hold
     END = "end of reference"  # braking to stop at the end of the reference path
     TIGHT = "tight"  # the lattice's exact body check decides (a tight spot): creep
+    GIVE_WAY = "give way"  # the stack pulls aside for an oncoming vehicle and waits (ours)
     EMERGENCY = "emergency"  # service braking is not enough, or nothing is feasible and contact is near
 
 

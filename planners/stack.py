@@ -29,7 +29,7 @@ import numpy as np
 from planners.astar import prepare
 from planners.control import PurePursuitConfig, TrackerConfig, make_tracker
 from planners.coverage import coverage_route
-from planners.fillets import fit_fillets
+from planners.fillets import BodyClearance, fit_fillets
 from planners.global_planner import (
     GlobalPlannerConfig,
     LeadInError,
@@ -93,13 +93,32 @@ class StackConfig:
     #: cuts the end of a turn into a 1.2 m aisle by a few degrees, and the nose meets the far bed's
     #: corner. None: the one look-ahead everywhere (and for the other trackers)
     tight_lookahead_m: float | None = 0.4
+    #: (ours) give way to an oncoming vehicle: a moving object (>= 0.2 m/s) coming at the cart along
+    #: its lane (heading within give_way_heading_deg of the opposite, passing closer than
+    #: give_way_gap_m) within give_way_range_m, far enough ahead that the manoeuvre is done before it
+    #: arrives: the cart shifts aside by what the gap needs (after a straight run from
+    #: give_way_delays_m, a quintic lane change over one of give_way_shift_m, the shortest whose body's
+    #: rectangle clears the map by the lattice's margin rule and whose curvature stays within 90 % of
+    #: the steering limit; the side with more room), at up to give_way_speed_mps with pure pursuit's
+    #: tight look-ahead, stops 1 m into the offset lane and waits until the vehicle has passed its
+    #: rear; then the lattice takes it back to its path. Where no shift fits, it brakes and waits as
+    #: before. The lattice's candidates cannot do this: their 1/8 m^-1 bound reaches the offset only
+    #: over 8.8 m, where the vehicle is met (issue 14). None of this is the paper's.
+    give_way: bool = True
+    give_way_gap_m: float = 0.52
+    give_way_shift_m: tuple[float, ...] = (3.0, 3.25, 3.5, 3.75, 4.0, 4.5, 5.0, 6.0)  # tried shortest first
+    give_way_delays_m: tuple[float, ...] = (0.0, 0.25, 0.5, 0.75, 1.0, 1.5)  # straight run before the shift
+    give_way_speed_mps: float = 2.0 / 3.6  # Table 4 v_max, the cautious speed the limiter holds it to in the shift
+    give_way_heading_deg: float = 30.0
+    give_way_range_m: float = 15.0
 
     def __post_init__(self) -> None:
         check_fields(
             self,
             positive=("grid_resolution_m", "reference_spacing_m", "control_period_s", "speed_gain_per_s",
-                      "route_deviation_m", "goal_tolerance_m", "tight_lookahead_m"),
-            ranges={"planned_curvature_fraction": (1e-6, 1.0)},
+                      "route_deviation_m", "goal_tolerance_m", "tight_lookahead_m", "give_way_gap_m",
+                      "give_way_shift_m", "give_way_speed_mps", "give_way_range_m"),
+            ranges={"planned_curvature_fraction": (1e-6, 1.0), "give_way_heading_deg": (0.0, 90.0)},
         )
 
 
@@ -134,6 +153,48 @@ def _max_distance_to(path: Path, xy: np.ndarray) -> float:
     t = np.clip(((p - a) * ab).sum(axis=2) / ab2, 0.0, 1.0)
     d = np.hypot(*(p - (a + t[..., None] * ab)).transpose(2, 0, 1))
     return float(d.min(axis=1).max())
+
+
+@dataclass(eq=False)
+class GiveWay:
+    """A give-way manoeuvre (ours): the path aside, where its shift ends, the vehicle it waits for."""
+
+    path: Path
+    shift_end_s_m: float
+    target: PerceivedObject
+    why: str
+
+
+def _same_object(prev: PerceivedObject, objects: list[PerceivedObject]) -> PerceivedObject | None:
+    """``prev`` in this cycle's perception: the same track, else the nearest within 1 m of it."""
+    if prev.track_id >= 0:
+        return next((o for o in objects if o.track_id == prev.track_id), None)
+    near = min(objects, key=lambda o: math.hypot(o.x_m - prev.x_m, o.y_m - prev.y_m), default=None)
+    return near if near is not None and math.hypot(near.x_m - prev.x_m, near.y_m - prev.y_m) < 1.0 else None
+
+
+def _arc_position(path: Path, state: CartState) -> float:
+    """Arc length of the point of ``path`` nearest the cart's rear axle."""
+    i = int(np.argmin((path.x_m - state.x_m) ** 2 + (path.y_m - state.y_m) ** 2))
+    return float(path.s_m[i])
+
+
+def _shift_path(ref: Path, s0: float, state: CartState, offset_m: float, shift_m: float, hold_m: float,
+                delay_m: float = 0.0) -> Path | None:
+    """From the cart, ``delay_m`` along ``ref``, a quintic lane change to ``offset_m`` beside it over
+    ``shift_m``, then ``hold_m`` along it (ours; None where the reference ends first)."""
+    if s0 + delay_m + shift_m + hold_m > ref.s_m[-1]:
+        return None
+    u = np.arange(0.0, delay_m + shift_m + hold_m + 1e-9, 0.05)
+    s = s0 + u
+    x, y = np.interp(s, ref.s_m, ref.x_m), np.interp(s, ref.s_m, ref.y_m)
+    h = np.interp(s, ref.s_m, np.unwrap(ref.heading_rad))
+    nx, ny = -np.sin(h), np.cos(h)
+    lat0 = (state.x_m - x[0]) * nx[0] + (state.y_m - y[0]) * ny[0]
+    t = np.clip((u - delay_m) / shift_m, 0.0, 1.0)
+    blend = t**3 * (10.0 - 15.0 * t + 6.0 * t * t)
+    e = lat0 + (offset_m - lat0) * blend
+    return Path.from_xy(np.column_stack([x + e * nx, y + e * ny]))
 
 
 def _fillet_radius(route: Path) -> float:
@@ -276,6 +337,9 @@ class PaperStack:
                 lookahead_min_m=L, lookahead_max_m=L))
         self.global_plan_ms = (time.perf_counter() - t0) * 1e3
         self.last_plan = None
+        self.give_way: GiveWay | None = None
+        self.give_ways: list[str] = []  # each manoeuvre, in words
+        self._body = BodyClearance(self.grid, self.vehicle) if self.grid.named_obstacles else None
 
     def _global_config(self) -> GlobalPlannerConfig:
         """The global pipeline's config, its drivability check with the lattice's footprint circles."""
@@ -327,9 +391,12 @@ class PaperStack:
         t1 = time.perf_counter()
         self.last_plan = local
         self._t = float(info.get("time_s", self._t + cfg.control_period_s))
+        give_way = (self._give_way(state, objects, local.reference_s_m) if cfg.give_way and self._body is not None
+                    else None)
         # stuck: blocked by the map at a standstill (a cart still rolling on its last trajectory
-        # while the lattice finds no new one is not stuck: the next cycles usually free it)
-        if abs(state.speed_mps) < 0.05 and self._blocked_by_geometry(state, local, objects):
+        # while the lattice finds no new one is not stuck: the next cycles usually free it; a cart
+        # waiting aside for a vehicle to pass is not stuck either)
+        if give_way is None and abs(state.speed_mps) < 0.05 and self._blocked_by_geometry(state, local, objects):
             if self._stuck_since is None:
                 self._stuck_since = self._t
             elif self._t - self._stuck_since > cfg.stuck_replan_s:
@@ -340,7 +407,18 @@ class PaperStack:
                 self.last_plan = local
         else:
             self._stuck_since = None
-        if local.trajectory is not None:
+        if give_way is not None:
+            path = give_way.path
+            lim = self.lattice.speed_limiter.limit(state, path, [o for o in objects if o is not give_way.target])
+            s_now = float(np.clip(_arc_position(path, state), 0.0, path.length_m))
+            to_end = give_way.shift_end_s_m + 1.0 - s_now  # stop 1 m into the hold: aligned beside the lane
+            v_lim = min(cfg.give_way_speed_mps, math.sqrt(2.0 * veh.service_brake_mps2 * max(to_end, 0.0)),
+                        lim.limit_mps)
+            decel = max(veh.service_brake_mps2, lim.decel_mps2)
+            local = replace(local, trajectory=path, speed=SpeedLimit(
+                v_lim, SpeedReason.GIVE_WAY, give_way.why, lim.gap_m, decel, lim.object_index), tight=False)
+            self.last_plan = local
+        elif local.trajectory is not None:
             path = local.trajectory
             v_lim, decel = local.speed.limit_mps, local.speed.decel_mps2
         else:  # end of the reference: creep onto the goal along the global path
@@ -360,7 +438,7 @@ class PaperStack:
             local_reason = emergency.reason.value
         else:
             local_reason = local.speed.reason.value
-        tight = self.tight_tracker is not None and local.tight
+        tight = self.tight_tracker is not None and (local.tight or give_way is not None)
         steer = (self.tight_tracker if tight else self.tracker).steer(state, path)
         t2 = time.perf_counter()
         v = state.speed_mps
@@ -375,6 +453,83 @@ class PaperStack:
             "speed_reason": local_reason,
         }
         return to_action(accel, steer, veh)
+
+    # ------------------------------------------------------------------ give way (ours)
+    def _give_way(self, state: CartState, objects: list[PerceivedObject], s0: float) -> GiveWay | None:
+        """The give-way manoeuvre in progress (StackConfig.give_way): started where an oncoming
+        vehicle and the room beside the lane call for it (``s0``: the cart's projection on its
+        reference), ended once the vehicle has passed the cart's rear or is no longer perceived."""
+        ref = self.reference
+        h = float(np.interp(s0, ref.s_m, np.unwrap(ref.heading_rad)))
+        u = np.array([math.cos(h), math.sin(h)])
+        nrm = np.array([-u[1], u[0]])
+        if self.give_way is not None:
+            gw = self.give_way
+            tgt = _same_object(gw.target, objects)
+            if tgt is not None:
+                gw.target = tgt
+                rel = np.array([tgt.x_m - state.x_m, tgt.y_m - state.y_m])
+                if float(rel @ u) >= -(self.vehicle.rear_overhang_m + tgt.bounding_radius_m + 0.3):
+                    return gw
+            if _arc_position(gw.path, state) < gw.shift_end_s_m:
+                return gw  # passed already: the shift is finished all the same, the cart aligned in its lane
+            self.give_ways[-1] += f"; done at t = {self._t:.1f} s"
+            self.give_way = None
+            return None
+        cfg, veh = self.config, self.vehicle
+        for o in sorted(objects, key=lambda o: math.hypot(o.x_m - state.x_m, o.y_m - state.y_m)):
+            v = np.array([o.vx_mps, o.vy_mps])
+            speed = float(np.hypot(*v))
+            if speed < 0.2 or float(v @ -u) < speed * math.cos(math.radians(cfg.give_way_heading_deg)):
+                continue  # not coming at the cart along its lane
+            rel = np.array([o.x_m - state.x_m, o.y_m - state.y_m])
+            along, lat = float(rel @ u), float(rel @ nrm)
+            o_half = 0.5 * o.width_m if o.radius_m is None else o.radius_m
+            if not 0.0 < along < cfg.give_way_range_m or abs(lat) > veh.half_width_m + o_half + cfg.give_way_gap_m:
+                continue
+            best = self._give_way_shift(state, s0, o, along, lat, speed)
+            if best is None:
+                continue
+            room, side, d, path, shift = best
+            why = (f"give way: an oncoming {o.kind} {along:.1f} m ahead, {d:.2f} m to the "
+                   f"{'left' if side > 0 else 'right'} ({room:.2f} m of room)")
+            self.give_ways.append(f"t = {self._t:.1f} s: {why}")
+            self.give_way = GiveWay(path, shift, o, why)
+            return self.give_way
+        return None
+
+
+    def _give_way_shift(self, state: CartState, s0: float, o: PerceivedObject, along: float, lat: float,
+                        speed: float) -> tuple | None:
+        """The give-way shift for object ``o`` (``along`` ahead, ``lat`` beside the lane, at ``speed``):
+        (room, side, offset, path, run) of the shortest run that is done before it arrives and clears
+        the map, on the side with more room; None where none does."""
+        cfg, veh, ref = self.config, self.vehicle, self.reference
+        o_half = 0.5 * o.width_m if o.radius_m is None else o.radius_m
+        o_len = 0.5 * o.length_m if o.radius_m is None else o.radius_m
+        best = None
+        lat_cfg = self.lattice.config  # the lattice's margin rule: the margin, less its tolerance
+        for shift in cfg.give_way_shift_m:
+            for delay in cfg.give_way_delays_m:
+                # the shift done before it arrives: at the manoeuvre's speed, while it closes
+                run = delay + shift
+                if along - veh.front_from_rear_axle_m - o_len < run + speed * run / cfg.give_way_speed_mps + 0.5:
+                    break
+                for side in (1.0, -1.0):
+                    d = veh.half_width_m + o_half + cfg.give_way_gap_m + max(0.0, side * lat)
+                    path = _shift_path(ref, s0, state, side * d, shift, 2.0, delay)
+                    if path is None:
+                        continue
+                    k_ok = float(np.abs(path.curvature_per_m).max()) <= 0.9 * veh.max_curvature_per_m
+                    room = float(self._body(path.x_m, path.y_m, path.heading_rad).min())
+                    if k_ok and room >= lat_cfg.static_margin_m - lat_cfg.margin_tolerance_m and (
+                            best is None or room > best[0]):
+                        best = (room, side, d, path, run)
+                if best is not None:
+                    break
+            if best is not None:
+                break
+        return best
 
     def _blocked_by_geometry(self, state: CartState, local: LocalPlan, objects: list[PerceivedObject]) -> bool:
         """No free candidate because of the map alone: every valid candidate collides with the map

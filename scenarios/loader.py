@@ -80,6 +80,9 @@ class ScenarioError(ValueError):
         self.problems = list(problems)
         super().__init__(f"invalid scenario file {source}:\n  - " + "\n  - ".join(self.problems))
 
+    def __reduce__(self):  # picklable: a worker process hands it back to the sweep that ran it
+        return (type(self), (self.source, self.problems))
+
 
 # ---------------------------------------------------------------------- typed parts
 @dataclass(frozen=True)

@@ -139,21 +139,13 @@ def test_standing_person_beside_the_line_of_a_2_6_m_aisle_is_overtaken_with_half
     assert beside and min(r["gap_person_m"] for r in beside if r["gap_person_m"] is not None) >= 0.5
 
 
-@pytest.mark.xfail(strict=True, reason="issue 14, open: the headland's free width between the pillars' faces "
-                   "(x = 0.65) and the bed ends (4.0) is 3.35 m; with the AGV on x = 2.2 (1.85-2.55) the cart's "
-                   "0.85 m plus the 0.5 m gap leave 0.10 m of slack, east only. The AGV is perceived 8.9 m ahead "
-                   "(7.2 m from the cart's front to its near end): a 1.3 m shift done before they meet is at most "
-                   "~4.5 m long at 1.11 m/s against its 0.5 m/s, and over <= 5 m a quintic shift sweeps the front "
-                   "corner up to 0.09 m past its final line, onto the bed ends (body clearance 0.0); a 6 m shift "
-                   "clears by 0.06 m but needs 9.2 m. Tried and not kept: a give-way manoeuvre (quintic shift "
-                   "checked with the body's rectangle, stop aside, wait); earlier: a 6 s prediction for head-on "
-                   "objects with candidates to 0.4-0.6 m^-1 and 13 offsets (every candidate meets the AGV or the "
-                   "margin; the chosen side flips cycle to cycle), and the 1/8 m^-1 lattice (only its 8.8 m horizon "
-                   "reaches 1.3 m aside, met half way)")
 def test_an_oncoming_agv_that_does_not_turn_away_in_a_4_m_headland_is_evaded_with_half_a_metre(tmp_path):
     """An AGV drives south along the cart's line in the 4 m west headland and never turns into an
-    aisle: the lattice's check over time (the candidate's pose at t against the AGV's predicted pose
-    at t) finds the sideways candidates free, and the cart passes with >= 0.5 m of footprint gap."""
+    aisle. The lattice cannot get the cart 1.3 m aside in time (its 1/8 m^-1 bound reaches that only
+    over 8.8 m, where the AGV is met), so the stack gives way (StackConfig.give_way, ours): a quintic
+    shift checked with the body's rectangle (0.10 m of slack between the AGV and the bed ends), a stop
+    1 m into the offset lane, a wait until the AGV has passed, then back to the route; >= 0.5 m of
+    footprint gap throughout."""
     f = tmp_path / "head-on.toml"
     f.write_text('''name = "head-on"
 title = "AGV head-on in a headland"
@@ -187,3 +179,33 @@ start_time_s = 0.0
     assert not rec["collision"], rec["reasons"]
     assert rec["success"], rec["reasons"]
     assert rec["min_gap_agv_m"] >= 0.5, rec["min_gap_agv_m"]
+    assert "give way" in {row["speed_reason"] for row in trace}
+    # the judge's 0.5 m corridor round the task's route: stepping 1.3 m aside leaves it, by design
+    assert rec["failure_types"] == ["off-route"], rec["failure_types"]
+
+
+def test_the_paper_s_oncoming_scenario_brakes_and_does_not_give_way():
+    """Section 5.4's oncoming AGV starts 3.5 m from the cart's front and turns away into an aisle: too
+    close for a shift done before it arrives, so the stack brakes as the paper's does (Fig 15)."""
+    from harness.runner import make_env
+    from planners.stack import PaperStack
+
+    env = make_env("oncoming")
+    obs, info = env.reset(seed=0)
+    stack = PaperStack()
+    stack.reset(obs, info)
+    done = False
+    while not done:
+        obs, _r, term, trunc, info = env.step(stack.act(obs, info))
+        done = term or trunc or info["time_s"] > 6.0
+    assert stack.give_ways == []
+    assert not info.get("contact")
+
+
+def test_give_way_settings_are_checked():
+    from planners.stack import StackConfig
+
+    for bad in ({"give_way_shift_m": (0.0,)}, {"give_way_delays_m": (-0.5,)}, {"give_way_heading_deg": 120.0},
+                {"give_way_gap_m": -0.1}):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            StackConfig(**bad)
