@@ -292,6 +292,7 @@ class LatticePlanner:
         j = np.arange(cfg.n_offsets)
         sig = cfg.safety_sigma_candidates
         self._gauss = np.exp(-((j[:, None] - j[None, :]) ** 2) / (2 * sig * sig)) / (math.sqrt(2 * math.pi) * sig)
+        self._gauss_top = float(self._gauss.sum(axis=1).max())  # Cs's scale: the largest Gaussian sum
         self._unit_offsets = (
             np.zeros(1) if cfg.n_offsets == 1 else -0.5 + j / (cfg.n_offsets - 1)
         )  # times (L_width - V_width)
@@ -369,6 +370,44 @@ class LatticePlanner:
         v = lo + (self._ref_table[idx] - lo) * t
         return v[..., 0], v[..., 1], v[..., 2], v[..., 3]
 
+    @staticmethod
+    def _end_states_reference(cx, cy, ch, ck, offsets):
+        """:func:`_end_state_kernel` in numpy (the readable form): end states (N, 4) of Algorithm 1,
+        lines 6-9, from the centre states (H,) and the offsets (H, L), and where the offset stays
+        well inside the reference's centre of curvature (H, L)."""
+        sin_c, cos_c = np.sin(ch)[:, None], np.cos(ch)[:, None]
+        ex = cx[:, None] - offsets * sin_c
+        ey = cy[:, None] + offsets * cos_c
+        eh = np.broadcast_to(ch[:, None], offsets.shape)
+        denom = 1.0 - ck[:, None] * offsets
+        curv_ok = denom > 0.2
+        ek = ck[:, None] / np.where(curv_ok, denom, 1.0)
+        return np.column_stack([ex.ravel(), ey.ravel(), _wrap(eh.ravel()), ek.ravel()]), curv_ok
+
+    @staticmethod
+    def _candidates_reference(spirals: SpiralSet, conv, sx, sy, sh, sk, offsets, se, s_c):
+        """:func:`_candidate_kernel` in numpy (the readable form): the candidates' X, Y, heading,
+        curvature and arc length (N, M + E), each spiral's samples followed by its extension along
+        the offset reference (samples ``sx .. sk`` (H, E) at arc lengths ``se``, the centres at
+        ``s_c``); NaN rows where the spiral did not converge."""
+        n_h, n_l = offsets.shape
+        off3 = offsets[:, :, None]
+        ext_x = (sx[:, None, :] - off3 * np.sin(sh)[:, None, :]).reshape(n_h * n_l, -1)
+        ext_y = (sy[:, None, :] + off3 * np.cos(sh)[:, None, :]).reshape(n_h * n_l, -1)
+        ext_h = np.broadcast_to(sh[:, None, :], (n_h, n_l, sh.shape[1])).reshape(n_h * n_l, -1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ext_k = (sk[:, None, :] / (1.0 - sk[:, None, :] * off3)).reshape(n_h * n_l, -1)
+        ext_len = np.maximum(se - s_c[:, None], 0.0)
+        ext_s_off = np.broadcast_to(ext_len[:, None, :], (n_h, n_l, ext_len.shape[1])).reshape(n_h * n_l, -1)
+        X = np.concatenate([spirals.x_m, ext_x], axis=1)
+        Y = np.concatenate([spirals.y_m, ext_y], axis=1)
+        Hd = np.concatenate([spirals.heading_rad, _wrap(ext_h)], axis=1)
+        K = np.concatenate([spirals.curvature_per_m, np.where(np.isfinite(ext_k), ext_k, 0.0)], axis=1)
+        S = np.concatenate([spirals.s_m, spirals.s_f_m[:, None] + ext_s_off], axis=1)
+        bad = ~conv
+        X[bad] = Y[bad] = Hd[bad] = K[bad] = S[bad] = np.nan
+        return X, Y, Hd, K, S
+
     def _turn_horizon(self, s0: float, d_max: float) -> float:
         """The longest d <= d_max over which the reference's heading stays within
         ``max_horizon_turn_rad`` of its heading at ``s0``, where the reference turns tighter than
@@ -445,14 +484,7 @@ class LatticePlanner:
         offsets = (lane - v_width)[:, None] * self._unit_offsets[None, :]  # (H, L)
 
         # end states (Algorithm 1, lines 6-9)
-        sin_c, cos_c = np.sin(ch)[:, None], np.cos(ch)[:, None]
-        ex = cx[:, None] - offsets * sin_c
-        ey = cy[:, None] + offsets * cos_c
-        eh = np.broadcast_to(ch[:, None], offsets.shape)
-        denom = 1.0 - ck[:, None] * offsets
-        curv_ok = denom > 0.2  # the offset stays well inside the reference's centre of curvature
-        ek = ck[:, None] / np.where(curv_ok, denom, 1.0)
-        goals = np.column_stack([ex.ravel(), ey.ravel(), _wrap(eh.ravel()), ek.ravel()])
+        goals, curv_ok = _end_state_kernel(cx, cy, ch, ck, offsets)
 
         k_steer = geo.max_curvature_per_m
         k_start = float(np.clip(state.curvature_per_m(geo.wheelbase_m), -k_steer, k_steer))
@@ -467,21 +499,8 @@ class LatticePlanner:
         conv = spirals.converged
 
         # candidates: spiral samples then the extension along the offset reference
-        off3 = offsets[:, :, None]
-        ext_x = (sx[:, None, :] - off3 * np.sin(sh)[:, None, :]).reshape(n_h * n_l, -1)
-        ext_y = (sy[:, None, :] + off3 * np.cos(sh)[:, None, :]).reshape(n_h * n_l, -1)
-        ext_h = np.broadcast_to(sh[:, None, :], (n_h, n_l, sh.shape[1])).reshape(n_h * n_l, -1)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ext_k = (sk[:, None, :] / (1.0 - sk[:, None, :] * off3)).reshape(n_h * n_l, -1)
-        ext_len = np.maximum(se - s_c[:, None], 0.0)
-        ext_s_off = np.broadcast_to(ext_len[:, None, :], (n_h, n_l, ext_len.shape[1])).reshape(n_h * n_l, -1)
-        X = np.concatenate([spirals.x_m, ext_x], axis=1)
-        Y = np.concatenate([spirals.y_m, ext_y], axis=1)
-        Hd = np.concatenate([spirals.heading_rad, _wrap(ext_h)], axis=1)
-        K = np.concatenate([spirals.curvature_per_m, np.where(np.isfinite(ext_k), ext_k, 0.0)], axis=1)
-        S = np.concatenate([spirals.s_m, spirals.s_f_m[:, None] + ext_s_off], axis=1)
-        bad = ~conv
-        X[bad] = Y[bad] = Hd[bad] = K[bad] = S[bad] = np.nan
+        X, Y, Hd, K, S = _candidate_kernel(spirals.x_m, spirals.y_m, spirals.heading_rad, spirals.curvature_per_m,
+                                           spirals.s_m, spirals.s_f_m, conv, sx, sy, sh, sk, offsets, se, s_c)
 
         # collision check (Fig 8), on the valid candidates only: the others are not candidates
         valid = conv & within
@@ -820,31 +839,22 @@ class LatticePlanner:
         cs = (fd @ self._gauss.T).ravel()
         # Cr: int k^2 ds, exact from the polynomial (+ optional int (dk/ds)^2 ds on the samples)
         cr = np.where(valid, spirals.curvature_integral, 0.0)
-        s = np.where(valid[:, None], spirals.s_m, 0.0)
-        ds = np.diff(s, axis=1)
         if cfg.curvature_rate_weight > 0:
+            s = np.where(valid[:, None], spirals.s_m, 0.0)
+            ds = np.diff(s, axis=1)
             k = np.where(valid[:, None], spirals.curvature_per_m, 0.0)
             with np.errstate(divide="ignore", invalid="ignore"):
                 dk = np.where(ds > 0, np.diff(k, axis=1) / ds, 0.0)
             cr = cr + cfg.curvature_rate_weight * (dk * dk * ds).sum(axis=1)
         # Ce: int e^2 ds, e the lateral offset from the reference (one Newton step of projection)
-        # (on every other sample: e^2 is smooth, the trapezoid does not need them all)
-        sub = slice(None, None, 2) if spirals.s_m.shape[1] % 2 else slice(None)
-        x = np.where(valid[:, None], spirals.x_m[:, sub], 0.0)
-        y = np.where(valid[:, None], spirals.y_m[:, sub], 0.0)
-        s_sub = s[:, sub]
         h_of = np.repeat(horizons, n_l)
-        u = s_sub / np.where(valid, spirals.s_f_m, 1.0)[:, None]
-        sq = s0 + u * h_of[:, None]
         if straight_ref:  # exact for a straight reference: offsets in its frame at the cart
             rx, ry, rh, _rk = self._interp(np.array([s0]))
-            e = -(x - rx[0]) * math.sin(rh[0]) + (y - ry[0]) * math.cos(rh[0])
+            frame = (float(rx[0]), float(ry[0]), math.sin(rh[0]), math.cos(rh[0]))
         else:
-            rx, ry, rh, _rk = self._interp(sq)
-            along = (x - rx) * np.cos(rh) + (y - ry) * np.sin(rh)
-            rx, ry, rh, _rk = self._interp(sq + along)
-            e = -(x - rx) * np.sin(rh) + (y - ry) * np.cos(rh)
-        ce = (0.5 * (e[:, 1:] ** 2 + e[:, :-1] ** 2) * np.diff(s_sub, axis=1)).sum(axis=1)
+            frame = (0.0, 0.0, 0.0, 0.0)
+        ce = _offset_integrand(spirals.x_m, spirals.y_m, spirals.s_m, spirals.s_f_m, valid, h_of, s0, straight_ref,
+                               *frame, self._ref_s, self._ref_table).sum(axis=1)
         # the same stretch for all (ours): shorter candidates continue along their offset lane
         rest = horizons.max() - h_of
         cr = cr + end_k * end_k * rest
@@ -855,10 +865,32 @@ class LatticePlanner:
         else:  # "scale": each term over its natural scale on this set's stretch and lane
             h_max = float(horizons.max())
             half_range = max(float(np.abs(offsets).max()), 0.1)
-            tops = [float(self._gauss.sum(axis=1).max()),
+            tops = [self._gauss_top,
                     cfg.max_lattice_curvature_per_m**2 * h_max,
                     half_range**2 * h_max]
         return tuple(t / top if top > 0 else t for t, top in zip(terms, tops, strict=True))
+
+    def _offset_integrand_reference(self, spirals: SpiralSet, valid, h_of, s0, straight_ref):
+        """:func:`_offset_integrand` in numpy (the readable form): the trapezoid terms of Ce's
+        ``int e^2 ds`` (N, M' - 1), ``e`` the lateral offset from the reference by one Newton step
+        of projection from where the candidate's fraction of its length puts it on the horizon; on
+        every other sample (e^2 is smooth, the trapezoid does not need them all)."""
+        s = np.where(valid[:, None], spirals.s_m, 0.0)
+        sub = slice(None, None, 2) if spirals.s_m.shape[1] % 2 else slice(None)
+        x = np.where(valid[:, None], spirals.x_m[:, sub], 0.0)
+        y = np.where(valid[:, None], spirals.y_m[:, sub], 0.0)
+        s_sub = s[:, sub]
+        u = s_sub / np.where(valid, spirals.s_f_m, 1.0)[:, None]
+        sq = s0 + u * h_of[:, None]
+        if straight_ref:  # exact for a straight reference: offsets in its frame at the cart
+            rx, ry, rh, _rk = self._interp(np.array([s0]))
+            e = -(x - rx[0]) * math.sin(rh[0]) + (y - ry[0]) * math.cos(rh[0])
+        else:
+            rx, ry, rh, _rk = self._interp(sq)
+            along = (x - rx) * np.cos(rh) + (y - ry) * np.sin(rh)
+            rx, ry, rh, _rk = self._interp(sq + along)
+            e = -(x - rx) * np.sin(rh) + (y - ry) * np.cos(rh)
+        return 0.5 * (e[:, 1:] ** 2 + e[:, :-1] ** 2) * np.diff(s_sub, axis=1)
 
     @staticmethod
     def _reference_tail(ref: Path, heading_u: np.ndarray, s0: float, length: float) -> Path:
@@ -874,19 +906,121 @@ class LatticePlanner:
 
 
 @njit(cache=True)
+def _interp_at(s_ref, q):  # pragma: no cover - compiled
+    """The reference interval ``k`` (samples k - 1, k) and the fraction ``t`` along it of arc length
+    ``q``, clamped to the ends: ``table[k - 1] + (table[k] - table[k - 1]) * t`` interpolates."""
+    n = s_ref.shape[0]
+    k = np.searchsorted(s_ref, q, side="right")
+    k = min(max(k, 1), n - 1)
+    s_lo = s_ref[k - 1]
+    ds = s_ref[k] - s_lo
+    t = (q - s_lo) / (ds if ds > 0 else 1.0)
+    return k, min(max(t, 0.0), 1.0)
+
+
+@njit(cache=True)
 def _interp_table(s_ref, table, sq):  # pragma: no cover - compiled
     """Rows of ``table`` (one per reference sample at arc lengths ``s_ref``) linearly interpolated at
     ``sq``, clamped to the ends: as ``LatticePlanner._interp_reference``."""
-    n = s_ref.shape[0]
     out = np.empty((sq.shape[0], table.shape[1]))
     for i in range(sq.shape[0]):
-        q = sq[i]
-        k = np.searchsorted(s_ref, q, side="right")
-        k = min(max(k, 1), n - 1)
-        s_lo = s_ref[k - 1]
-        ds = s_ref[k] - s_lo
-        t = (q - s_lo) / (ds if ds > 0 else 1.0)
-        t = min(max(t, 0.0), 1.0)
+        k, t = _interp_at(s_ref, sq[i])
         for c in range(table.shape[1]):
             out[i, c] = table[k - 1, c] + (table[k, c] - table[k - 1, c]) * t
     return out
+
+
+@njit(cache=True)
+def _offset_integrand(x, y, s, s_f, valid, h_of, s0, straight, fx, fy, f_sin, f_cos, s_ref, table):  # pragma: no cover
+    """Ce's trapezoid terms, as :meth:`LatticePlanner._offset_integrand_reference`; on a straight
+    reference the offsets are taken in its frame at the cart (``fx, fy``, heading's sin and cos)."""
+    n, m = x.shape
+    step = 2 if m % 2 else 1
+    ms = (m + step - 1) // step
+    out = np.empty((n, ms - 1))
+    e_prev = s_prev = 0.0
+    for i in range(n):
+        ok = valid[i]
+        sf = s_f[i] if ok else 1.0
+        for a in range(ms):
+            xi = x[i, a * step] if ok else 0.0
+            yi = y[i, a * step] if ok else 0.0
+            si = s[i, a * step] if ok else 0.0
+            if straight:
+                e = -(xi - fx) * f_sin + (yi - fy) * f_cos
+            else:
+                sq = s0 + si / sf * h_of[i]
+                k, t = _interp_at(s_ref, sq)
+                rx = table[k - 1, 0] + (table[k, 0] - table[k - 1, 0]) * t
+                ry = table[k - 1, 1] + (table[k, 1] - table[k - 1, 1]) * t
+                rh = table[k - 1, 2] + (table[k, 2] - table[k - 1, 2]) * t
+                along = (xi - rx) * math.cos(rh) + (yi - ry) * math.sin(rh)
+                k, t = _interp_at(s_ref, sq + along)
+                rx = table[k - 1, 0] + (table[k, 0] - table[k - 1, 0]) * t
+                ry = table[k - 1, 1] + (table[k, 1] - table[k - 1, 1]) * t
+                rh = table[k - 1, 2] + (table[k, 2] - table[k - 1, 2]) * t
+                e = -(xi - rx) * math.sin(rh) + (yi - ry) * math.cos(rh)
+            if a > 0:
+                out[i, a - 1] = 0.5 * (e * e + e_prev * e_prev) * (si - s_prev)
+            e_prev, s_prev = e, si
+    return out
+
+
+@njit(cache=True)
+def _wrap1(a):  # pragma: no cover - compiled
+    """:func:`_wrap` of one number (the same floating-point steps as numpy's)."""
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+@njit(cache=True)
+def _end_state_kernel(cx, cy, ch, ck, offsets):  # pragma: no cover - compiled
+    """End states (N, 4) and the curvature test (H, L), as :meth:`LatticePlanner._end_states_reference`."""
+    n_h, n_l = offsets.shape
+    goals = np.empty((n_h * n_l, 4))
+    ok = np.empty((n_h, n_l), dtype=np.bool_)
+    for h in range(n_h):
+        sin_c, cos_c, head = math.sin(ch[h]), math.cos(ch[h]), _wrap1(ch[h])
+        for j in range(n_l):
+            o = offsets[h, j]
+            i = h * n_l + j
+            goals[i, 0] = cx[h] - o * sin_c
+            goals[i, 1] = cy[h] + o * cos_c
+            goals[i, 2] = head
+            denom = 1.0 - ck[h] * o
+            ok[h, j] = denom > 0.2
+            goals[i, 3] = ck[h] / (denom if denom > 0.2 else 1.0)
+    return goals, ok
+
+
+@njit(cache=True, error_model="numpy")
+def _candidate_kernel(sp_x, sp_y, sp_h, sp_k, sp_s, s_f, conv, sx, sy, sh, sk, offsets, se, s_c):  # pragma: no cover
+    """The candidates' arrays, as :meth:`LatticePlanner._candidates_reference`, in one pass."""
+    n, m = sp_x.shape
+    n_h, n_l = offsets.shape
+    ne = sx.shape[1]
+    X = np.empty((n, m + ne))
+    Y = np.empty((n, m + ne))
+    Hd = np.empty((n, m + ne))
+    K = np.empty((n, m + ne))
+    S = np.empty((n, m + ne))
+    for h in range(n_h):
+        for j in range(n_l):
+            i = h * n_l + j
+            if not conv[i]:
+                X[i, :] = Y[i, :] = Hd[i, :] = K[i, :] = S[i, :] = np.nan
+                continue
+            X[i, :m] = sp_x[i]
+            Y[i, :m] = sp_y[i]
+            Hd[i, :m] = sp_h[i]
+            K[i, :m] = sp_k[i]
+            S[i, :m] = sp_s[i]
+            o = offsets[h, j]
+            for e in range(ne):
+                c = m + e
+                X[i, c] = sx[h, e] - o * math.sin(sh[h, e])
+                Y[i, c] = sy[h, e] + o * math.cos(sh[h, e])
+                Hd[i, c] = _wrap1(sh[h, e])
+                k = sk[h, e] / (1.0 - sk[h, e] * o)
+                K[i, c] = k if math.isfinite(k) else 0.0
+                S[i, c] = s_f[i] + max(se[h, e] - s_c[h], 0.0)
+    return X, Y, Hd, K, S

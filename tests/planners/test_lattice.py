@@ -352,3 +352,70 @@ def test_the_rectangle_check_keeps_the_circles_margin_rule():
     assert not stay[0][0]
     closer = planner._exact_static(grid, X, np.array([[y0, y0, y0 + 0.04, y0 + 0.04]]), np.zeros_like(H), S)
     assert closer[0][0] and closer[1][0] == pytest.approx(1.02)
+
+
+def _curved_planner_and_spirals(seed):
+    """A planner on a curved reference and a spiral set with some candidates that did not converge."""
+    t = np.linspace(0.0, 1.5 * np.pi, 200)
+    ref = Path.from_xy(np.column_stack([5 * np.cos(t), 5 * np.sin(t)]))
+    planner = LatticePlanner()
+    planner._use_reference(ref)
+    rng = np.random.default_rng(seed)
+    n_h, n_l = 3, LatticeConfig().n_offsets
+    s_c = np.sort(rng.uniform(2.0, ref.length_m - 3.0, n_h))
+    cx, cy, ch, ck = planner._interp(s_c)
+    offsets = rng.uniform(-0.6, 0.6, (n_h, n_l))
+    offsets[0, 3] = 0.0
+    goals, _ok = planner._end_states_reference(cx, cy, ch, ck, offsets)
+    goals[::5, 0] += 40.0  # far loops: some do not converge
+    spirals = planner.solver.solve((5.0, -0.3, 1.6, 0.1), goals)
+    return planner, ref, rng, spirals, offsets, s_c
+
+
+def test_compiled_end_states_and_candidate_arrays_equal_numpy():
+    """planners.lattice._end_state_kernel and _candidate_kernel against their numpy forms
+    (LatticePlanner._end_states_reference, _candidates_reference), bit for bit, with end
+    curvatures near the reference's centre of curvature and non-converged spirals."""
+    from planners.lattice import _candidate_kernel, _end_state_kernel
+
+    planner, ref, rng, spirals, offsets, s_c = _curved_planner_and_spirals(1)
+    cx, cy, ch, ck = rng.uniform(-5, 5, 3), rng.uniform(-5, 5, 3), rng.uniform(-7, 7, 3), np.array([0.1, 2.0, -3.0])
+    for got, want in zip(_end_state_kernel(cx, cy, ch, ck, offsets),
+                         planner._end_states_reference(cx, cy, ch, ck, offsets), strict=True):
+        np.testing.assert_array_equal(got, want)
+    assert not _end_state_kernel(cx, cy, ch, ck, offsets)[1].all()  # the curvature test does reject some
+    conv = spirals.converged
+    assert 0 < conv.sum() < len(conv)
+    se = s_c[:, None] + np.linspace(0.0, 2.0, 6)[None, 1:]
+    sx, sy, sh, sk = planner._interp(se)
+    sk = sk.copy()
+    sk[1, 2] = 1.0 / offsets[1, 4]  # 1 - k delta = 0: the extension's curvature is 0 there
+    sk[2, 0] = np.inf
+    got = _candidate_kernel(spirals.x_m, spirals.y_m, spirals.heading_rad, spirals.curvature_per_m,
+                            spirals.s_m, spirals.s_f_m, conv, sx, sy, sh, sk, offsets, se, s_c)
+    want = planner._candidates_reference(spirals, conv, sx, sy, sh, sk, offsets, se, s_c)
+    for g, w in zip(got, want, strict=True):
+        np.testing.assert_array_equal(g, w)
+    assert np.isnan(got[0][~conv]).all() and np.isfinite(got[3][conv]).all()
+
+
+def test_compiled_offset_cost_equals_numpy():
+    """planners.lattice._offset_integrand (Ce's trapezoid terms) against
+    LatticePlanner._offset_integrand_reference, bit for bit, on a curved and on a straight reference
+    frame, with invalid candidates among them."""
+    from planners.lattice import _offset_integrand
+
+    planner, ref, rng, spirals, _offsets, _s_c = _curved_planner_and_spirals(2)
+    n = len(spirals)
+    valid = spirals.converged & (rng.random(n) < 0.8)
+    h_of = np.repeat(rng.uniform(1.0, 8.0, 3), n // 3)
+    s0 = 3.0
+    rx, ry, rh, _ = planner._interp(np.array([s0]))
+    for straight in (False, True):
+        frame = (float(rx[0]), float(ry[0]), math.sin(rh[0]), math.cos(rh[0])) if straight else (0.0,) * 4
+        got = _offset_integrand(spirals.x_m, spirals.y_m, spirals.s_m, spirals.s_f_m, valid, h_of, s0, straight,
+                                *frame, planner._ref_s, planner._ref_table)
+        want = planner._offset_integrand_reference(spirals, valid, h_of, s0, straight)
+        assert got.shape == (n, 15)
+        np.testing.assert_array_equal(got, want)
+        assert (got[valid] > 0).any() and (got[~valid] == 0).all()
