@@ -395,13 +395,7 @@ class SpiralSolver:
         cfg = self.config
         n = len(goals)
         x0, y0, h0, k_start = start
-        ch, sh = math.cos(h0), math.sin(h0)
-        dx = goals[:, 0] - x0
-        dy = goals[:, 1] - y0
-        target = np.column_stack(
-            [ch * dx + sh * dy, -sh * dx + ch * dy, _wrap(goals[:, 2] - h0), goals[:, 3]]
-        )
-        chord = np.hypot(target[:, 0], target[:, 1])
+        target, chord = _start_frame_kernel(float(x0), float(y0), float(h0), goals)
         k0 = np.full(n, k_start)
 
         q = np.full((n, 3), np.nan)
@@ -421,11 +415,8 @@ class SpiralSolver:
                 q[close] = guess[close]
                 need_table = ~close
         if need_table.any():
-            idx = np.flatnonzero(need_table)
-            qt = self._table_guess(k0[idx], target[idx])
-            table_ok = np.all(np.isfinite(qt), axis=1)
-            qt[~table_ok] = self._arc_guess(target[idx[~table_ok]])
-            q[idx] = qt
+            _table_guess_kernel(k0, target, need_table, self._table, cfg.table_max_bearing_rad,
+                                cfg.table_max_heading_rad, cfg.table_bearings - 1, cfg.table_headings - 1, q)
 
         p, sf, done, iters, _ = self._newton(k0, target, q)
         fail = ~done | ~(sf > 0) | (sf > cfg.max_length_ratio * chord)
@@ -446,14 +437,11 @@ class SpiralSolver:
         sf_safe = np.where(ok, sf, 1.0)
         # samples (composite Gauss-Legendre between sample points), in the world frame; start-frame
         # end point and heading for the acceptance test
-        wx, wy, ths, ks, ss, end_xy, peak = _sample_kernel(
+        wx, wy, wh, ks, ss, end_err, head_err, peak = _sample_kernel(
             np.ascontiguousarray(p), sf_safe, self._sub_phi_b, self._sub_w, self._sub_shape[1], self._samp_phi_b,
-            self._samp_k_b, self._us, self._peak_k_b, float(x0), float(y0), float(h0),
+            self._samp_k_b, self._us, self._peak_k_b, float(x0), float(y0), float(h0), target,
         )
-        end_err = np.hypot(end_xy[:, 0] - target[:, 0], end_xy[:, 1] - target[:, 1])
-        head_err = np.abs(_wrap(ths[:, -1] - target[:, 2]))
         ok &= (end_err < cfg.accept_position_tol_m) & (head_err < cfg.accept_heading_tol_rad)
-        wh = _wrap(ths + h0)
         # (b, c, d) from the knots
         b = (p @ _B) / sf_safe
         c = (p @ _C) / sf_safe**2
@@ -570,17 +558,19 @@ def _newton_kernel(k0, target, q, phi_b, w, phi_end, max_iter, bt_steps, tol_p2,
 
 
 @njit(cache=True)
-def _sample_kernel(p, sf, sub_phi_b, sub_w, n_sub, samp_phi_b, samp_k_b, us, peak_k_b, x0, y0, h0):  # pragma: no cover
-    """Samples of each spiral: world x, y; start-frame heading; curvature; arc length; the
-    start-frame end point (N, 2); and the peak |k| over ``peak_k_b``'s points."""
+def _sample_kernel(p, sf, sub_phi_b, sub_w, n_sub, samp_phi_b, samp_k_b, us, peak_k_b, x0, y0, h0, target):  # pragma: no cover
+    """Samples of each spiral: world x, y, heading (wrapped); curvature; arc length; the distance
+    and the heading difference (absolute, wrapped) of the start-frame end point from ``target``'s
+    (N, 4); and the peak |k| over ``peak_k_b``'s points."""
     n = p.shape[0]
     m = us.shape[0]
     wx = np.empty((n, m))
     wy = np.empty((n, m))
-    ths = np.empty((n, m))
+    wh = np.empty((n, m))
     ks = np.empty((n, m))
     ss = np.empty((n, m))
-    end_xy = np.empty((n, 2))
+    end_err = np.empty(n)
+    head_err = np.empty(n)
     peak = np.empty(n)
     ch, sh = math.cos(h0), math.sin(h0)
     for i in range(n):
@@ -599,15 +589,62 @@ def _sample_kernel(p, sf, sub_phi_b, sub_w, n_sub, samp_phi_b, samp_k_b, us, pea
                 zy += dy * f
             wx[i, j] = x0 + ch * zx - sh * zy
             wy[i, j] = y0 + sh * zx + ch * zy
-            ths[i, j] = f * (p0 * samp_phi_b[j, 0] + p1 * samp_phi_b[j, 1] + p2 * samp_phi_b[j, 2]
-                             + p3 * samp_phi_b[j, 3])
+            th = f * (p0 * samp_phi_b[j, 0] + p1 * samp_phi_b[j, 1] + p2 * samp_phi_b[j, 2] + p3 * samp_phi_b[j, 3])
+            wh[i, j] = _wrap1(th + h0)
             ks[i, j] = p0 * samp_k_b[j, 0] + p1 * samp_k_b[j, 1] + p2 * samp_k_b[j, 2] + p3 * samp_k_b[j, 3]
             ss[i, j] = f * us[j]
-        end_xy[i, 0], end_xy[i, 1] = zx, zy
+        end_err[i] = math.hypot(zx - target[i, 0], zy - target[i, 1])
+        head_err[i] = abs(_wrap1(th - target[i, 2]))
         top = 0.0
         for j in range(peak_k_b.shape[0]):
             k = abs(p0 * peak_k_b[j, 0] + p1 * peak_k_b[j, 1] + p2 * peak_k_b[j, 2] + p3 * peak_k_b[j, 3])
             if k > top:
                 top = k
         peak[i] = top
-    return wx, wy, ths, ks, ss, end_xy, peak
+    return wx, wy, wh, ks, ss, end_err, head_err, peak
+
+
+@njit(cache=True)
+def _wrap1(a):  # pragma: no cover - compiled
+    """:func:`_wrap` of one number (the same floating-point steps as numpy's)."""
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+@njit(cache=True)
+def _start_frame_kernel(x0, y0, h0, goals):  # pragma: no cover - compiled
+    """The goals (N, 4) in the start frame (x, y, heading wrapped, curvature) and their chords."""
+    n = goals.shape[0]
+    target = np.empty((n, 4))
+    chord = np.empty(n)
+    ch, sh = math.cos(h0), math.sin(h0)
+    for i in range(n):
+        dx = goals[i, 0] - x0
+        dy = goals[i, 1] - y0
+        target[i, 0] = ch * dx + sh * dy
+        target[i, 1] = -sh * dx + ch * dy
+        target[i, 2] = _wrap1(goals[i, 2] - h0)
+        target[i, 3] = goals[i, 3]
+        chord[i] = math.hypot(target[i, 0], target[i, 1])
+    return target, chord
+
+
+@njit(cache=True)
+def _table_guess_kernel(k0, target, need, table, max_bearing, max_heading, nb, nh, q):  # pragma: no cover
+    """Rows ``need`` of ``q`` (N, 3): :meth:`SpiralSolver._table_guess`, and
+    :meth:`SpiralSolver._arc_guess` where the table has no entry (NaN)."""
+    for i in range(target.shape[0]):
+        if not need[i]:
+            continue
+        tx, ty, th, tk = target[i, 0], target[i, 1], target[i, 2], target[i, 3]
+        chord = max(math.hypot(tx, ty), 1e-6)
+        ib = int(min(max(np.rint((math.atan2(ty, tx) + max_bearing) / (2 * max_bearing) * nb), 0.0), nb))
+        ih = int(min(max(np.rint((th + max_heading) / (2 * max_heading) * nh), 0.0), nh))
+        g0, g1, g2 = table[ib, ih, 0] / chord, table[ib, ih, 1] / chord, table[ib, ih, 2] * chord
+        shift = (k0[i] + tk) / 6.0
+        g0 -= shift
+        g1 -= shift
+        if math.isfinite(g0) and math.isfinite(g1) and math.isfinite(g2):
+            q[i, 0], q[i, 1], q[i, 2] = g0, g1, g2
+        else:  # the plain circular arc
+            sf = max(math.hypot(tx, ty) * (1.0 + th * th / 5.0), 1e-3)
+            q[i, 0], q[i, 1], q[i, 2] = th / sf, th / sf, sf

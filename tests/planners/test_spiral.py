@@ -177,3 +177,52 @@ def test_compiled_newton_agrees_with_the_vectorised_reference(solver):
     np.testing.assert_array_equal(done, done_ref)
     np.testing.assert_allclose(sf[done], sf_ref[done], rtol=0, atol=1e-6)
     np.testing.assert_allclose(p[done], p_ref[done], rtol=0, atol=1e-5)
+
+
+def test_compiled_table_guess_equals_numpy(solver):
+    """The compiled start guess (planners.spiral._table_guess_kernel) against _table_guess with
+    _arc_guess where the table has no entry, bit for bit: rows asked for only, with table holes."""
+    from planners.spiral import _table_guess_kernel
+
+    rng = np.random.default_rng(5)
+    n = 500
+    target = np.column_stack([rng.uniform(-3, 10, n), rng.uniform(-6, 6, n), rng.uniform(-3.1, 3.1, n),
+                              rng.uniform(-0.3, 0.3, n)])
+    k0 = rng.uniform(-0.5, 0.5, n)
+    cfg = solver.config
+    table = solver._table.copy()
+    table[rng.random(table.shape[:2]) < 0.2] = np.nan  # holes: the arc guess there
+    holed = SpiralSolver.__new__(SpiralSolver)
+    holed.config, holed._table = cfg, table
+    need = rng.random(n) < 0.8
+    got = np.full((n, 3), -7.0)
+    _table_guess_kernel(k0, target, need, table, cfg.table_max_bearing_rad, cfg.table_max_heading_rad,
+                        cfg.table_bearings - 1, cfg.table_headings - 1, got)
+    want = holed._table_guess(k0, target)
+    fallback = ~np.all(np.isfinite(want), axis=1)
+    want[fallback] = SpiralSolver._arc_guess(target[fallback])
+    want[~need] = -7.0
+    assert (fallback & need).sum() > 20  # the arc guess is exercised
+    np.testing.assert_array_equal(got, want)
+
+
+def test_sampled_headings_and_acceptance_errors(solver):
+    """The compiled sampler's wrapped world headings and end errors against their numpy definitions
+    (from the start-frame samples, recomputed here in numpy)."""
+    rng = np.random.default_rng(6)
+    start = (1.0, -2.0, 2.9, 0.1)
+    goals = np.column_stack([1.0 + rng.uniform(-8, -2, 60), -2.0 + rng.uniform(-3, 3, 60),
+                             rng.uniform(-np.pi, np.pi, 60), rng.uniform(-0.2, 0.2, 60)])
+    sp = solver.solve(start, goals)
+    ok = sp.converged
+    assert ok.sum() > 10
+    ch, sh = math.cos(start[2]), math.sin(start[2])
+    dx, dy = goals[:, 0] - start[0], goals[:, 1] - start[1]
+    tx, ty = ch * dx + sh * dy, -sh * dx + ch * dy
+    th = (goals[:, 2] - start[2] + np.pi) % (2 * np.pi) - np.pi
+    ex, ey = sp.x_m[:, -1] - start[0], sp.y_m[:, -1] - start[1]
+    np.testing.assert_allclose(np.hypot(ch * ex + sh * ey - tx, -sh * ex + ch * ey - ty)[ok], sp.end_error_m[ok],
+                               atol=1e-12)
+    dh = (sp.heading_rad[:, -1] - start[2] - th + np.pi) % (2 * np.pi) - np.pi
+    np.testing.assert_allclose(np.abs(dh)[ok], sp.heading_error_rad[ok], atol=1e-9)
+    assert np.all(np.abs(sp.heading_rad[ok]) <= np.pi)
