@@ -86,7 +86,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-from planners.collision import candidate_collisions
+from planners.collision import _bilinear, candidate_collisions
 from planners.grid import OccupancyGrid
 from planners.speed import (
     SpeedConfig,
@@ -298,6 +298,8 @@ class LatticePlanner:
         )  # times (L_width - V_width)
         self._ext_u = np.linspace(0.0, 1.0, cfg.extension_samples)[1:]
         self._span_u = np.linspace(0.0, 1.0, 12)[None, :]
+        self._turn_u = np.arange(41.0)  # the turn's 41 samples (see _turn_horizon)
+        self._ahead_s = np.linspace(0.0, cfg.speed.turn_lookahead_m, 9)  # the curvature ahead's
         self.reset()
 
     def reset(self) -> None:
@@ -416,7 +418,9 @@ class LatticePlanner:
         lim = self.config.max_horizon_turn_rad
         if lim is None:
             return d_max
-        sq = s0 + np.linspace(0.0, d_max, 41)
+        sq = self._turn_u * (d_max / 40.0)  # np.linspace(0, d_max, 41), its steps exactly
+        sq[-1] = d_max
+        sq = s0 + sq
         _x, _y, h, k = self._interp(sq)
         tight = np.flatnonzero(np.abs(k) > self.config.speed.turning_curvature_per_m)
         if not len(tight):
@@ -592,7 +596,7 @@ class LatticePlanner:
             contact_s = math.inf
             gaps = longitudinal_gaps(traj, objects, geo, cfg.speed)
         k_ahead = float(np.max(np.abs(np.interp(
-            s0 + np.linspace(0.0, cfg.speed.turn_lookahead_m, 9), ref.s_m, ref.curvature_per_m))))
+            s0 + self._ahead_s, ref.s_m, ref.curvature_per_m))))
         speed = self.speed_limiter.limit(
             state, traj, objects, gaps=gaps, contact_s_m=contact_s, blocked=not feasible.any() and on_reference is None,
             lateral_offset_m=offset if abs(offset) >= abs(lat0) else lat0,
@@ -673,8 +677,18 @@ class LatticePlanner:
         return centres[near], vel[near], radii[near], owner[near], margin[near]
 
     def _clearance(self, grid: OccupancyGrid, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """Bilinear clearance like :meth:`OccupancyGrid.clearance_at` (0 off the map), with fewer
-        array operations: the map is padded once per grid with a ring of zeros (cached)."""
+        """Bilinear clearance like :meth:`OccupancyGrid.clearance_at` (0 off the map) at points
+        ``x``, ``y`` of one shape, compiled (:func:`planners.collision._bilinear` at each point, on the
+        map padded once per grid with a ring of zeros); :meth:`_clearance_reference` is the numpy form."""
+        self._use_grid(grid)
+        ny2, nx2 = self._pad_shape
+        x = np.asarray(x, dtype=float)
+        flat = _clearance_kernel(self._padded, nx2, ny2, grid.resolution_m, float(grid.origin_m[0]),
+                                 float(grid.origin_m[1]), x.ravel(), np.asarray(y, dtype=float).ravel())
+        return flat.reshape(x.shape)
+
+    def _clearance_reference(self, grid: OccupancyGrid, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """:meth:`_clearance` in numpy (the readable form)."""
         self._use_grid(grid)
         ny2, nx2 = self._pad_shape
         res = grid.resolution_m
@@ -786,7 +800,7 @@ class LatticePlanner:
         s_safe = np.where(conv[:, None], S, np.inf)
         inf = np.full(n, np.inf)
         if grid is not None:
-            clear = self._clearance(grid, fx, fy)
+            clear = self._clearance_reference(grid, fx, fy)
             # into the margin: only deeper than where the cart already is (ours); contact always
             depth = (r + cfg.static_margin_m) - clear  # (N, P, C)
             start_depth = depth[:, :1, :].max(axis=2, keepdims=True)
@@ -1024,3 +1038,12 @@ def _candidate_kernel(sp_x, sp_y, sp_h, sp_k, sp_s, s_f, conv, sx, sy, sh, sk, o
                 K[i, c] = k if math.isfinite(k) else 0.0
                 S[i, c] = s_f[i] + max(se[h, e] - s_c[h], 0.0)
     return X, Y, Hd, K, S
+
+
+@njit(cache=True)
+def _clearance_kernel(clear, nx2, ny2, res, ox, oy, x, y):  # pragma: no cover - compiled
+    """Bilinear clearance at each point (x, y), as :meth:`LatticePlanner._clearance_reference`."""
+    out = np.empty(x.shape[0])
+    for i in range(x.shape[0]):
+        out[i] = _bilinear(clear, nx2, ny2, res, ox, oy, x[i], y[i])
+    return out

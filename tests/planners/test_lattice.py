@@ -419,3 +419,24 @@ def test_compiled_offset_cost_equals_numpy():
         assert got.shape == (n, 15)
         np.testing.assert_array_equal(got, want)
         assert (got[valid] > 0).any() and (got[~valid] == 0).all()
+
+
+def test_compiled_clearance_and_turn_samples_equal_numpy():
+    """LatticePlanner._clearance (compiled) against _clearance_reference, bit for bit, on and off the
+    map and in several shapes; the turn's samples are numpy's linspace."""
+    walls, bounds = headland()
+    grid = OccupancyGrid.from_polygons(walls + [box(11.75, 1.75, 12.25, 2.25)], bounds, 0.1)
+    planner = LatticePlanner()
+    rng = np.random.default_rng(4)
+    x0, y0, x1, y1 = grid.bounds_m
+    for shape in ((7,), (3, 12), (5, 4, 3)):
+        x = rng.uniform(x0 - 1.0, x1 + 1.0, shape)
+        y = rng.uniform(y0 - 1.0, y1 + 1.0, shape)
+        got, want = planner._clearance(grid, x, y), planner._clearance_reference(grid, x, y)
+        assert got.shape == shape
+        np.testing.assert_array_equal(got, want)
+        assert (got == 0).any() and (got > 0.5).any()
+    for d in (0.0, 1e-3, 4.0, 10.0 / 3.0, 20.0):
+        sq = planner._turn_u * (d / 40.0)
+        sq[-1] = d
+        np.testing.assert_array_equal(sq, np.linspace(0.0, d, 41))
