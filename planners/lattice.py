@@ -298,6 +298,7 @@ class LatticePlanner:
         )  # times (L_width - V_width)
         self._ext_u = np.linspace(0.0, 1.0, cfg.extension_samples)[1:]
         self._span_u = np.linspace(0.0, 1.0, 12)[None, :]
+        self._factors = np.asarray(cfg.horizon_factors, dtype=float)
         self._turn_u = np.arange(41.0)  # the turn's 41 samples (see _turn_horizon)
         self._ahead_s = np.linspace(0.0, cfg.speed.turn_lookahead_m, 9)  # the curvature ahead's
         self.reset()
@@ -337,13 +338,9 @@ class LatticePlanner:
             hi = int(np.searchsorted(s, self._last_s + cfg.projection_window_m[1] + state.speed_mps)) + 1
             lo, hi = max(lo, 0), min(max(hi, lo + 2), len(s))
         for attempt in range(2):
-            dx = state.x_m - ref.x_m[lo:hi]
-            dy = state.y_m - ref.y_m[lo:hi]
-            dh = np.abs(_wrap(state.heading_rad - ref.heading_rad[lo:hi]))
-            # prefer the stretch heading the cart's way (a U-turn brings the reference back nearby)
-            score = dx * dx + dy * dy + np.where(dh > 0.5 * np.pi, 4.0, 0.0)
-            i = lo + int(np.argmin(score))
-            d2 = score[i - lo]
+            # the nearest sample, preferring the stretch heading the cart's way (a U-turn brings the
+            # reference back nearby); compiled, :meth:`_nearest_sample_reference` is the numpy form
+            i, d2 = _nearest_sample(ref.x_m, ref.y_m, ref.heading_rad, state.x_m, state.y_m, state.heading_rad, lo, hi)
             if d2 < 1.0 or attempt == 1:
                 break
             lo, hi = 0, len(s)
@@ -353,6 +350,18 @@ class LatticePlanner:
         lat = -ex * math.sin(h) + ey * math.cos(h)
         s_proj = float(np.clip(s[i] + along, 0.0, s[-1]))
         return s_proj, float(lat)
+
+    @staticmethod
+    def _nearest_sample_reference(ref: Path, x: float, y: float, heading: float, lo: int, hi: int) -> tuple[int, float]:
+        """:func:`_nearest_sample` in numpy (the readable form): the sample in ``lo:hi`` of least
+        squared distance plus 4 m^2 where the reference heads more than 90 degrees off the cart's,
+        and that score."""
+        dx = x - ref.x_m[lo:hi]
+        dy = y - ref.y_m[lo:hi]
+        dh = np.abs(_wrap(heading - ref.heading_rad[lo:hi]))
+        score = dx * dx + dy * dy + np.where(dh > 0.5 * np.pi, 4.0, 0.0)
+        i = lo + int(np.argmin(score))
+        return i, float(score[i - lo])
 
     def _interp(self, sq: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Reference x, y, unwrapped heading and curvature at arc lengths ``sq`` (linear, clamped)."""
@@ -460,7 +469,7 @@ class LatticePlanner:
             return LocalPlan(None, None, speed, Candidates.empty(), False, "end of reference reached",
                              0.0, s0, d_h)
 
-        factors = np.asarray(cfg.horizon_factors, dtype=float)
+        factors = self._factors
         d_turn = self._turn_horizon(s0, float(d_h * factors.max()))
         if d_turn < d_h * factors.max():  # the reference turns: shrink every horizon alike (ours)
             d_h = max(d_turn / factors.max(), cfg.min_turn_horizon_m)
@@ -491,7 +500,7 @@ class LatticePlanner:
         goals, curv_ok = _end_state_kernel(cx, cy, ch, ck, offsets)
 
         k_steer = geo.max_curvature_per_m
-        k_start = float(np.clip(state.curvature_per_m(geo.wheelbase_m), -k_steer, k_steer))
+        k_start = float(min(max(state.curvature_per_m(geo.wheelbase_m), -k_steer), k_steer))  # finite
         guess = self._guess if self._guess is not None and len(self._guess) == len(goals) else None
         spirals = self.solver.solve((state.x_m, state.y_m, state.heading_rad, k_start), goals, guess)
         self._guess = spirals.guess
@@ -520,10 +529,13 @@ class LatticePlanner:
             cst, fst, cob, fob, (fsk, owner_k) = self._collisions(
                 X[sub], Y[sub], Hd[sub], S[sub], np.ones(len(idx), dtype=bool), v, objects, grid,
                 (state.x_m, state.y_m))
-            col_static[idx], first_static[idx], col_obj[idx], first_obj[idx] = cst, fst, cob, fob
-            fs_all = np.full((n_all, fsk.shape[1]), np.inf)
-            fs_all[idx] = fsk
-            first_standing = (fs_all, owner_k)
+            if len(idx) == n_all:  # every candidate checked: the check's own (new) arrays
+                col_static, first_static, col_obj, first_obj, first_standing = cst, fst, cob, fob, (fsk, owner_k)
+            else:
+                col_static[idx], first_static[idx], col_obj[idx], first_obj[idx] = cst, fst, cob, fob
+                fs_all = np.full((n_all, fsk.shape[1]), np.inf)
+                fs_all[idx] = fsk
+                first_standing = (fs_all, owner_k)
         # tight spots (ours): where no candidate's circles are clear, or the cart's own circles are
         # already inside the static margin, the body's rectangle on the named geometry decides, for
         # every candidate; a cart on a candidate only the rectangle clears creeps (cfg.tight_speed_mps)
@@ -1047,3 +1059,17 @@ def _clearance_kernel(clear, nx2, ny2, res, ox, oy, x, y):  # pragma: no cover -
     for i in range(x.shape[0]):
         out[i] = _bilinear(clear, nx2, ny2, res, ox, oy, x[i], y[i])
     return out
+
+
+@njit(cache=True)
+def _nearest_sample(rx, ry, rh, x, y, heading, lo, hi):  # pragma: no cover - compiled
+    """As :meth:`LatticePlanner._nearest_sample_reference` (the first of equal scores)."""
+    best_i = lo
+    best = np.inf
+    for i in range(lo, hi):
+        dx = x - rx[i]
+        dy = y - ry[i]
+        score = dx * dx + dy * dy + (4.0 if abs(_wrap1(heading - rh[i])) > 0.5 * np.pi else 0.0)
+        if score < best or i == lo:
+            best_i, best = i, score
+    return best_i, best

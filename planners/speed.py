@@ -345,7 +345,16 @@ def longitudinal_gaps_reference(
 
 def braking_speed(dist_m: np.ndarray | float, closing_mps: np.ndarray | float, decel_mps2: float,
                   reaction_s: float) -> np.ndarray:
-    """Largest v that stops within ``dist_m`` of an object closing at ``closing_mps`` (module doc)."""
+    """Largest v that stops within ``dist_m`` of an object closing at ``closing_mps`` (module doc).
+
+    Two numbers give a float: the same steps in :mod:`math` (a cycle's stop and end-of-reference
+    limits; sqrt is correctly rounded in both, the tests check the two forms agree bit for bit)."""
+    if isinstance(dist_m, float) and isinstance(closing_mps, float):
+        c_s = max(closing_mps, 0.0)
+        h_s = c_s + decel_mps2 * reaction_s
+        room = dist_m - c_s * reaction_s
+        v_s = -h_s + math.sqrt(max(h_s * h_s + 2.0 * decel_mps2 * room, 0.0))
+        return max(v_s, 0.0) if room > 0.0 else 0.0
     dist = np.asarray(dist_m, dtype=float)
     c = np.maximum(np.asarray(closing_mps, dtype=float), 0.0)
     b = decel_mps2

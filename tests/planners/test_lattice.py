@@ -440,3 +440,30 @@ def test_compiled_clearance_and_turn_samples_equal_numpy():
         sq = planner._turn_u * (d / 40.0)
         sq[-1] = d
         np.testing.assert_array_equal(sq, np.linspace(0.0, d, 41))
+
+
+def test_compiled_projection_sample_equals_numpy():
+    """planners.lattice._nearest_sample against LatticePlanner._nearest_sample_reference on a
+    U-turn reference (the far leg nearby, heading the other way), windows and ties included."""
+    from planners.lattice import _nearest_sample
+
+    t = np.linspace(0.0, np.pi, 60)
+    leg = np.linspace(0.0, 10.0, 50)
+    xy = np.concatenate([np.column_stack([leg, np.zeros(50)]),
+                         np.column_stack([10.0 + 1.5 * np.sin(t[1:]), 1.5 - 1.5 * np.cos(t[1:])]),
+                         np.column_stack([leg[::-1][1:], np.full(49, 3.0)])])
+    ref = Path.from_xy(xy)
+    rng = np.random.default_rng(9)
+    flips = 0
+    for _ in range(400):
+        x, y, h = rng.uniform(-1, 12), rng.uniform(-1, 4), rng.uniform(-np.pi, np.pi)
+        lo = int(rng.integers(0, len(ref.x_m) - 2))
+        hi = int(rng.integers(lo + 1, len(ref.x_m) + 1))
+        got = _nearest_sample(ref.x_m, ref.y_m, ref.heading_rad, x, y, h, lo, hi)
+        want = LatticePlanner._nearest_sample_reference(ref, x, y, h, lo, hi)
+        assert got[0] == want[0] and got[1] == want[1]
+        flips += got[1] >= 4.0
+    assert flips > 10  # the heading term decides some
+    tie = Path.from_xy(np.array([[0.0, 1.0], [1.0, 0.0], [2.0, 1.0]]))  # equal distances: the first
+    assert _nearest_sample(tie.x_m, tie.y_m, tie.heading_rad, 1.0, 1.0, 0.0, 0, 3)[0] == \
+        LatticePlanner._nearest_sample_reference(tie, 1.0, 1.0, 0.0, 0, 3)[0]

@@ -214,3 +214,18 @@ def test_compiled_corridor_test_equals_the_numpy_reference():
             np.testing.assert_allclose(getattr(got, name), getattr(want, name), rtol=0, atol=1e-12, err_msg=name)
         finite += int(np.isfinite(got.gap_m).sum())
     assert finite > 50  # plenty of objects are in the corridor
+
+
+def test_braking_speed_of_numbers_equals_the_array_form():
+    """braking_speed's float path (math) against its array path, bit for bit, over distances
+    behind and ahead, closing and receding objects and reaction times, zero included."""
+    rng = np.random.default_rng(8)
+    d = np.concatenate([rng.uniform(-2.0, 30.0, 3000), [0.0, 1e-9, -1e-9]])
+    c = np.concatenate([rng.uniform(-2.0, 3.0, 3000), [0.0, 0.0, 0.0]])
+    c[::7] = 0.0
+    for b, tr in ((1.0, 0.0), (1.5, 0.3), (4.0, 0.25)):
+        want = braking_speed(d, c, b, tr)
+        got = np.array([braking_speed(float(di), float(ci), b, tr) for di, ci in zip(d, c, strict=True)])
+        assert all(isinstance(braking_speed(float(di), 0.0, b, tr), float) for di in d[:5])
+        np.testing.assert_array_equal(got, want)
+        assert (got == 0).any() and (got > 1.0).any()
