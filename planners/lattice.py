@@ -299,6 +299,7 @@ class LatticePlanner:
         self._ext_u = np.linspace(0.0, 1.0, cfg.extension_samples)[1:]
         self._span_u = np.linspace(0.0, 1.0, 12)[None, :]
         self._factors = np.asarray(cfg.horizon_factors, dtype=float)
+        self._factor_max = self._factors.max()  # a numpy float, as the horizons were
         self._turn_u = np.arange(41.0)  # the turn's 41 samples (see _turn_horizon)
         self._ahead_s = np.linspace(0.0, cfg.speed.turn_lookahead_m, 9)  # the curvature ahead's
         self.reset()
@@ -462,17 +463,17 @@ class LatticePlanner:
         self._last_s = s0
         remaining = float(ref.s_m[-1] - s0)
         v = max(state.speed_mps, 0.0)
-        d_h = float(np.clip(v * cfg.horizon_time_s, cfg.min_horizon_m, cfg.max_horizon_m))
+        d_h = float(min(max(v * cfg.horizon_time_s, cfg.min_horizon_m), cfg.max_horizon_m))  # finite
         if remaining < cfg.min_plan_length_m:
             speed = SpeedLimit(0.0, SpeedReason.END, f"end of reference in {remaining:.2f} m", math.inf,
                                geo.service_brake_mps2)
             return LocalPlan(None, None, speed, Candidates.empty(), False, "end of reference reached",
                              0.0, s0, d_h)
 
-        factors = self._factors
-        d_turn = self._turn_horizon(s0, float(d_h * factors.max()))
-        if d_turn < d_h * factors.max():  # the reference turns: shrink every horizon alike (ours)
-            d_h = max(d_turn / factors.max(), cfg.min_turn_horizon_m)
+        factors, f_max = self._factors, self._factor_max
+        d_turn = self._turn_horizon(s0, float(d_h * f_max))
+        if d_turn < d_h * f_max:  # the reference turns: shrink every horizon alike (ours)
+            d_h = max(d_turn / f_max, cfg.min_turn_horizon_m)
         horizons = np.minimum(np.minimum(d_h * factors, max(d_turn, cfg.min_turn_horizon_m)), remaining)
         n_h, n_l = len(horizons), cfg.n_offsets
         s_c = s0 + horizons
@@ -599,8 +600,10 @@ class LatticePlanner:
             # not see (beside the corridor, inside the margin); the corridor gap, which has the exact
             # geometry and brakes with predicted motion, handles every object in the corridor
             first_k, owner_k = first_standing
-            unseen = ~np.isfinite(gaps.gap_m[owner_k]) if len(owner_k) else np.zeros(0, dtype=bool)
-            contact_obj = float(first_k[chosen, unseen].min()) if unseen.any() else math.inf
+            contact_obj = math.inf
+            if len(owner_k):
+                unseen = ~np.isfinite(gaps.gap_m[owner_k])
+                contact_obj = float(first_k[chosen, unseen].min()) if unseen.any() else math.inf
             contact_s = float(min(first_static[chosen], contact_obj))
         else:
             traj = self._reference_tail(ref, heading_u, s0, float(horizons.max()))

@@ -409,9 +409,9 @@ class SpiralSolver:
                 # a warm start close enough to its target is kept; the others get the table's
                 pp = np.column_stack([k0, guess[:, 0], guess[:, 1], target[:, 3]])
                 x, y, phi, _ = self._eval(pp, np.where(usable, guess[:, 2], 1.0), False)
-                res = self._residual(x, y, phi, target)
-                close = usable & (np.hypot(res[:, 0], res[:, 1]) < cfg.warm_start_radius_m * np.maximum(chord, 1.0))
-                close &= np.abs(res[:, 2]) < cfg.warm_start_heading_rad
+                close = usable & (np.hypot(x - target[:, 0], y - target[:, 1])
+                                  < cfg.warm_start_radius_m * np.maximum(chord, 1.0))
+                close &= np.abs(phi - target[:, 2]) < cfg.warm_start_heading_rad
                 q[close] = guess[close]
                 need_table = ~close
         if need_table.any():

@@ -164,7 +164,7 @@ class Path:
         n = len(self.x_m)
         if n < 2 or any(len(a) != n for a in arrays):
             raise ValueError(f"Path needs >= 2 samples in arrays of equal length, got {[len(a) for a in arrays]}")
-        if not all(np.all(np.isfinite(a)) for a in arrays):
+        if not all(np.isfinite(a).all() for a in arrays):
             raise ValueError("Path contains non-finite values")
 
     @classmethod
