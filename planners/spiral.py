@@ -386,11 +386,11 @@ class SpiralSolver:
         """
         start = np.asarray(start, dtype=float).reshape(-1)
         goals = np.atleast_2d(np.asarray(goals, dtype=float))
-        if start.shape != (4,) or not np.all(np.isfinite(start)):
+        if start.shape != (4,) or not np.isfinite(start).all():
             raise ValueError(f"spiral start must be four finite numbers (x, y, heading, k), got {start}")
         if goals.ndim != 2 or goals.shape[1] != 4 or len(goals) == 0:
             raise ValueError(f"spiral goals must be a non-empty (N, 4) array, got shape {goals.shape}")
-        if not np.all(np.isfinite(goals)):
+        if not np.isfinite(goals).all():
             raise ValueError("spiral goals contain non-finite values")
         cfg = self.config
         n = len(goals)
@@ -404,7 +404,7 @@ class SpiralSolver:
             guess = np.asarray(guess, dtype=float)
             if guess.shape != (n, 3):
                 raise ValueError(f"spiral guess must have shape ({n}, 3), got {guess.shape}")
-            usable = np.all(np.isfinite(guess), axis=1) & (guess[:, 2] > 0)
+            usable = np.isfinite(guess).all(axis=1) & (guess[:, 2] > 0)
             if usable.any():
                 # a warm start close enough to its target is kept; the others get the table's
                 pp = np.column_stack([k0, guess[:, 0], guess[:, 1], target[:, 3]])
@@ -433,24 +433,21 @@ class SpiralSolver:
     def _finish(self, start, goals, target, chord, p, sf, done, iters) -> SpiralSet:
         cfg = self.config
         x0, y0, h0, _ = start
-        ok = done & (sf > 0) & (sf <= cfg.max_length_ratio * chord)
-        sf_safe = np.where(ok, sf, 1.0)
-        # samples (composite Gauss-Legendre between sample points), in the world frame; start-frame
-        # end point and heading for the acceptance test
-        wx, wy, wh, ks, ss, end_err, head_err, peak = _sample_kernel(
-            np.ascontiguousarray(p), sf_safe, self._sub_phi_b, self._sub_w, self._sub_shape[1], self._samp_phi_b,
+        # samples (composite Gauss-Legendre between sample points), in the world frame, of the spirals
+        # that met the tolerances with 0 < s_f <= max_length_ratio chord (s_f = 1 for the others); the
+        # acceptance test on the start-frame end point and heading; NaN rows where it fails
+        ok, sf_safe, wx, wy, wh, ks, ss, end_err, head_err, peak = _sample_kernel(
+            np.ascontiguousarray(p), sf, done, chord, cfg.max_length_ratio, cfg.accept_position_tol_m,
+            cfg.accept_heading_tol_rad, self._sub_phi_b, self._sub_w, self._sub_shape[1], self._samp_phi_b,
             self._samp_k_b, self._us, self._peak_k_b, float(x0), float(y0), float(h0), target,
         )
-        ok &= (end_err < cfg.accept_position_tol_m) & (head_err < cfg.accept_heading_tol_rad)
         # (b, c, d) from the knots
         b = (p @ _B) / sf_safe
         c = (p @ _C) / sf_safe**2
         d = (p @ _D) / sf_safe**3
         bad = ~ok
         if bad.any():
-            for arr in (wx, wy, wh, ks, ss):
-                arr[bad] = np.nan
-            for arr in (b, c, d, end_err, head_err, peak):
+            for arr in (b, c, d):
                 arr[bad] = np.nan
         sf_out = np.where(bad, np.nan, sf)
         return SpiralSet(
@@ -558,12 +555,20 @@ def _newton_kernel(k0, target, q, phi_b, w, phi_end, max_iter, bt_steps, tol_p2,
 
 
 @njit(cache=True)
-def _sample_kernel(p, sf, sub_phi_b, sub_w, n_sub, samp_phi_b, samp_k_b, us, peak_k_b, x0, y0, h0, target):  # pragma: no cover
-    """Samples of each spiral: world x, y, heading (wrapped); curvature; arc length; the distance
-    and the heading difference (absolute, wrapped) of the start-frame end point from ``target``'s
-    (N, 4); and the peak |k| over ``peak_k_b``'s points."""
+def _sample_kernel(p, sf_in, done, chord, max_ratio, tol_pos, tol_head,  # noqa: C901 - one pass per spiral
+                   sub_phi_b, sub_w, n_sub, samp_phi_b, samp_k_b, us, peak_k_b, x0, y0, h0, target):  # pragma: no cover
+    """Which spirals are accepted (Newton ``done``, ``0 < s_f <= max_ratio chord`` and the sampled end
+    within ``tol_pos`` and ``tol_head`` of ``target`` (N, 4)), their lengths with 1 for those refused
+    before sampling, and the samples of each: world x, y, heading (wrapped); curvature; arc length;
+    the distance and the heading difference (absolute, wrapped) of the start-frame end point from the
+    target's; and the peak |k| over ``peak_k_b``'s points; NaN where not accepted."""
     n = p.shape[0]
     m = us.shape[0]
+    ok = np.empty(n, dtype=np.bool_)
+    sf = np.empty(n)
+    for i in range(n):
+        ok[i] = done[i] and sf_in[i] > 0 and sf_in[i] <= max_ratio * chord[i]
+        sf[i] = sf_in[i] if ok[i] else 1.0
     wx = np.empty((n, m))
     wy = np.empty((n, m))
     wh = np.empty((n, m))
@@ -595,13 +600,17 @@ def _sample_kernel(p, sf, sub_phi_b, sub_w, n_sub, samp_phi_b, samp_k_b, us, pea
             ss[i, j] = f * us[j]
         end_err[i] = math.hypot(zx - target[i, 0], zy - target[i, 1])
         head_err[i] = abs(_wrap1(th - target[i, 2]))
+        ok[i] = ok[i] and end_err[i] < tol_pos and head_err[i] < tol_head
         top = 0.0
         for j in range(peak_k_b.shape[0]):
             k = abs(p0 * peak_k_b[j, 0] + p1 * peak_k_b[j, 1] + p2 * peak_k_b[j, 2] + p3 * peak_k_b[j, 3])
             if k > top:
                 top = k
         peak[i] = top
-    return wx, wy, wh, ks, ss, end_err, head_err, peak
+        if not ok[i]:
+            wx[i, :] = wy[i, :] = wh[i, :] = ks[i, :] = ss[i, :] = np.nan
+            end_err[i] = head_err[i] = peak[i] = np.nan
+    return ok, sf, wx, wy, wh, ks, ss, end_err, head_err, peak
 
 
 @njit(cache=True)
