@@ -518,25 +518,9 @@ class LatticePlanner:
 
         # collision check (Fig 8), on the valid candidates only: the others are not candidates
         valid = conv & within
-        n_all = len(goals)
-        col_static = np.zeros(n_all, dtype=bool)
-        col_obj = np.zeros(n_all, dtype=bool)
-        first_static = np.full(n_all, np.inf)
-        first_obj = np.full(n_all, np.inf)
-        first_standing = (np.zeros((n_all, 0)), np.zeros(0, dtype=np.intp))
         idx = np.flatnonzero(valid)
-        if len(idx):
-            sub = slice(None) if len(idx) == n_all else idx
-            cst, fst, cob, fob, (fsk, owner_k) = self._collisions(
-                X[sub], Y[sub], Hd[sub], S[sub], np.ones(len(idx), dtype=bool), v, objects, grid,
-                (state.x_m, state.y_m))
-            if len(idx) == n_all:  # every candidate checked: the check's own (new) arrays
-                col_static, first_static, col_obj, first_obj, first_standing = cst, fst, cob, fob, (fsk, owner_k)
-            else:
-                col_static[idx], first_static[idx], col_obj[idx], first_obj[idx] = cst, fst, cob, fob
-                fs_all = np.full((n_all, fsk.shape[1]), np.inf)
-                fs_all[idx] = fsk
-                first_standing = (fs_all, owner_k)
+        col_static, first_static, col_obj, first_obj, first_standing = self._check_valid(
+            X, Y, Hd, S, idx, v, objects, grid, state)
         # tight spots (ours): where no candidate's circles are clear, or the cart's own circles are
         # already inside the static margin, the body's rectangle on the named geometry decides, for
         # every candidate; a cart on a candidate only the rectangle clears creeps (cfg.tight_speed_mps)
@@ -596,15 +580,7 @@ class LatticePlanner:
             traj = Path(X[chosen].copy(), Y[chosen].copy(), Hd[chosen].copy(), K[chosen].copy(), S[chosen].copy())
             offset = float(offsets.ravel()[chosen])
             gaps = longitudinal_gaps(traj, objects, geo, cfg.speed)
-            # where the footprint meets the grid, or a standing object that the corridor test does
-            # not see (beside the corridor, inside the margin); the corridor gap, which has the exact
-            # geometry and brakes with predicted motion, handles every object in the corridor
-            first_k, owner_k = first_standing
-            contact_obj = math.inf
-            if len(owner_k):
-                unseen = ~np.isfinite(gaps.gap_m[owner_k])
-                contact_obj = float(first_k[chosen, unseen].min()) if unseen.any() else math.inf
-            contact_s = float(min(first_static[chosen], contact_obj))
+            contact_s = self._contact_ahead(first_static[chosen], first_standing, gaps, chosen)
         else:
             traj = self._reference_tail(ref, heading_u, s0, float(horizons.max()))
             offset = 0.0
@@ -627,6 +603,42 @@ class LatticePlanner:
                          infeasible_reason, offset, s0, d_h, tight or on_reference is not None)
 
     # ------------------------------------------------------------------ pieces
+    def _check_valid(self, X, Y, Hd, S, idx, v, objects, grid, state):
+        """:meth:`_collisions` of the candidates in rows ``idx``, spread over all rows (clear, contact
+        at inf, where not checked)."""
+        n_all = len(X)
+        if len(idx) == n_all:  # every candidate checked: the check's own (new) arrays
+            cst, fst, cob, fob, first_standing = self._collisions(
+                X, Y, Hd, S, np.ones(n_all, dtype=bool), v, objects, grid, (state.x_m, state.y_m))
+            return cst, fst, cob, fob, first_standing
+        col_static = np.zeros(n_all, dtype=bool)
+        col_obj = np.zeros(n_all, dtype=bool)
+        first_static = np.full(n_all, np.inf)
+        first_obj = np.full(n_all, np.inf)
+        first_standing = (np.zeros((n_all, 0)), np.zeros(0, dtype=np.intp))
+        if len(idx):
+            cst, fst, cob, fob, (fsk, owner_k) = self._collisions(
+                X[idx], Y[idx], Hd[idx], S[idx], np.ones(len(idx), dtype=bool), v, objects, grid,
+                (state.x_m, state.y_m))
+            col_static[idx], first_static[idx], col_obj[idx], first_obj[idx] = cst, fst, cob, fob
+            fs_all = np.full((n_all, fsk.shape[1]), np.inf)
+            fs_all[idx] = fsk
+            first_standing = (fs_all, owner_k)
+        return col_static, first_static, col_obj, first_obj, first_standing
+
+    @staticmethod
+    def _contact_ahead(first_static_m: float, first_standing: tuple[np.ndarray, np.ndarray], gaps,
+                       chosen: int) -> float:
+        """Where the chosen footprint meets the grid, or a standing object that the corridor test does
+        not see (beside the corridor, inside the margin); the corridor gap, which has the exact
+        geometry and brakes with predicted motion, handles every object in the corridor."""
+        first_k, owner_k = first_standing
+        contact_obj = math.inf
+        if len(owner_k):
+            unseen = ~np.isfinite(gaps.gap_m[owner_k])
+            contact_obj = float(first_k[chosen, unseen].min()) if unseen.any() else math.inf
+        return float(min(first_static_m, contact_obj))
+
     def _keep_lane(self, cost: np.ndarray, feasible: np.ndarray, offsets: np.ndarray, grid: OccupancyGrid | None,
                    s0: float, remaining: float) -> np.ndarray:
         """The costs with every offset candidate ruled out where the reference passes a place
