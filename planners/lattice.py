@@ -86,7 +86,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-from planners.collision import candidate_collisions
+from planners.collision import _bilinear, candidate_collisions
 from planners.grid import OccupancyGrid
 from planners.speed import (
     SpeedConfig,
@@ -292,11 +292,16 @@ class LatticePlanner:
         j = np.arange(cfg.n_offsets)
         sig = cfg.safety_sigma_candidates
         self._gauss = np.exp(-((j[:, None] - j[None, :]) ** 2) / (2 * sig * sig)) / (math.sqrt(2 * math.pi) * sig)
+        self._gauss_top = float(self._gauss.sum(axis=1).max())  # Cs's scale: the largest Gaussian sum
         self._unit_offsets = (
             np.zeros(1) if cfg.n_offsets == 1 else -0.5 + j / (cfg.n_offsets - 1)
         )  # times (L_width - V_width)
         self._ext_u = np.linspace(0.0, 1.0, cfg.extension_samples)[1:]
         self._span_u = np.linspace(0.0, 1.0, 12)[None, :]
+        self._factors = np.asarray(cfg.horizon_factors, dtype=float)
+        self._factor_max = self._factors.max()  # a numpy float, as the horizons were
+        self._turn_u = np.arange(41.0)  # the turn's 41 samples (see _turn_horizon)
+        self._ahead_s = np.linspace(0.0, cfg.speed.turn_lookahead_m, 9)  # the curvature ahead's
         self.reset()
 
     def reset(self) -> None:
@@ -334,13 +339,9 @@ class LatticePlanner:
             hi = int(np.searchsorted(s, self._last_s + cfg.projection_window_m[1] + state.speed_mps)) + 1
             lo, hi = max(lo, 0), min(max(hi, lo + 2), len(s))
         for attempt in range(2):
-            dx = state.x_m - ref.x_m[lo:hi]
-            dy = state.y_m - ref.y_m[lo:hi]
-            dh = np.abs(_wrap(state.heading_rad - ref.heading_rad[lo:hi]))
-            # prefer the stretch heading the cart's way (a U-turn brings the reference back nearby)
-            score = dx * dx + dy * dy + np.where(dh > 0.5 * np.pi, 4.0, 0.0)
-            i = lo + int(np.argmin(score))
-            d2 = score[i - lo]
+            # the nearest sample, preferring the stretch heading the cart's way (a U-turn brings the
+            # reference back nearby); compiled, :meth:`_nearest_sample_reference` is the numpy form
+            i, d2 = _nearest_sample(ref.x_m, ref.y_m, ref.heading_rad, state.x_m, state.y_m, state.heading_rad, lo, hi)
             if d2 < 1.0 or attempt == 1:
                 break
             lo, hi = 0, len(s)
@@ -350,6 +351,18 @@ class LatticePlanner:
         lat = -ex * math.sin(h) + ey * math.cos(h)
         s_proj = float(np.clip(s[i] + along, 0.0, s[-1]))
         return s_proj, float(lat)
+
+    @staticmethod
+    def _nearest_sample_reference(ref: Path, x: float, y: float, heading: float, lo: int, hi: int) -> tuple[int, float]:
+        """:func:`_nearest_sample` in numpy (the readable form): the sample in ``lo:hi`` of least
+        squared distance plus 4 m^2 where the reference heads more than 90 degrees off the cart's,
+        and that score."""
+        dx = x - ref.x_m[lo:hi]
+        dy = y - ref.y_m[lo:hi]
+        dh = np.abs(_wrap(heading - ref.heading_rad[lo:hi]))
+        score = dx * dx + dy * dy + np.where(dh > 0.5 * np.pi, 4.0, 0.0)
+        i = lo + int(np.argmin(score))
+        return i, float(score[i - lo])
 
     def _interp(self, sq: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Reference x, y, unwrapped heading and curvature at arc lengths ``sq`` (linear, clamped)."""
@@ -369,6 +382,44 @@ class LatticePlanner:
         v = lo + (self._ref_table[idx] - lo) * t
         return v[..., 0], v[..., 1], v[..., 2], v[..., 3]
 
+    @staticmethod
+    def _end_states_reference(cx, cy, ch, ck, offsets):
+        """:func:`_end_state_kernel` in numpy (the readable form): end states (N, 4) of Algorithm 1,
+        lines 6-9, from the centre states (H,) and the offsets (H, L), and where the offset stays
+        well inside the reference's centre of curvature (H, L)."""
+        sin_c, cos_c = np.sin(ch)[:, None], np.cos(ch)[:, None]
+        ex = cx[:, None] - offsets * sin_c
+        ey = cy[:, None] + offsets * cos_c
+        eh = np.broadcast_to(ch[:, None], offsets.shape)
+        denom = 1.0 - ck[:, None] * offsets
+        curv_ok = denom > 0.2
+        ek = ck[:, None] / np.where(curv_ok, denom, 1.0)
+        return np.column_stack([ex.ravel(), ey.ravel(), _wrap(eh.ravel()), ek.ravel()]), curv_ok
+
+    @staticmethod
+    def _candidates_reference(spirals: SpiralSet, conv, sx, sy, sh, sk, offsets, se, s_c):
+        """:func:`_candidate_kernel` in numpy (the readable form): the candidates' X, Y, heading,
+        curvature and arc length (N, M + E), each spiral's samples followed by its extension along
+        the offset reference (samples ``sx .. sk`` (H, E) at arc lengths ``se``, the centres at
+        ``s_c``); NaN rows where the spiral did not converge."""
+        n_h, n_l = offsets.shape
+        off3 = offsets[:, :, None]
+        ext_x = (sx[:, None, :] - off3 * np.sin(sh)[:, None, :]).reshape(n_h * n_l, -1)
+        ext_y = (sy[:, None, :] + off3 * np.cos(sh)[:, None, :]).reshape(n_h * n_l, -1)
+        ext_h = np.broadcast_to(sh[:, None, :], (n_h, n_l, sh.shape[1])).reshape(n_h * n_l, -1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ext_k = (sk[:, None, :] / (1.0 - sk[:, None, :] * off3)).reshape(n_h * n_l, -1)
+        ext_len = np.maximum(se - s_c[:, None], 0.0)
+        ext_s_off = np.broadcast_to(ext_len[:, None, :], (n_h, n_l, ext_len.shape[1])).reshape(n_h * n_l, -1)
+        X = np.concatenate([spirals.x_m, ext_x], axis=1)
+        Y = np.concatenate([spirals.y_m, ext_y], axis=1)
+        Hd = np.concatenate([spirals.heading_rad, _wrap(ext_h)], axis=1)
+        K = np.concatenate([spirals.curvature_per_m, np.where(np.isfinite(ext_k), ext_k, 0.0)], axis=1)
+        S = np.concatenate([spirals.s_m, spirals.s_f_m[:, None] + ext_s_off], axis=1)
+        bad = ~conv
+        X[bad] = Y[bad] = Hd[bad] = K[bad] = S[bad] = np.nan
+        return X, Y, Hd, K, S
+
     def _turn_horizon(self, s0: float, d_max: float) -> float:
         """The longest d <= d_max over which the reference's heading stays within
         ``max_horizon_turn_rad`` of its heading at ``s0``, where the reference turns tighter than
@@ -377,7 +428,9 @@ class LatticePlanner:
         lim = self.config.max_horizon_turn_rad
         if lim is None:
             return d_max
-        sq = s0 + np.linspace(0.0, d_max, 41)
+        sq = self._turn_u * (d_max / 40.0)  # np.linspace(0, d_max, 41), its steps exactly
+        sq[-1] = d_max
+        sq = s0 + sq
         _x, _y, h, k = self._interp(sq)
         tight = np.flatnonzero(np.abs(k) > self.config.speed.turning_curvature_per_m)
         if not len(tight):
@@ -410,17 +463,17 @@ class LatticePlanner:
         self._last_s = s0
         remaining = float(ref.s_m[-1] - s0)
         v = max(state.speed_mps, 0.0)
-        d_h = float(np.clip(v * cfg.horizon_time_s, cfg.min_horizon_m, cfg.max_horizon_m))
+        d_h = float(min(max(v * cfg.horizon_time_s, cfg.min_horizon_m), cfg.max_horizon_m))  # finite
         if remaining < cfg.min_plan_length_m:
             speed = SpeedLimit(0.0, SpeedReason.END, f"end of reference in {remaining:.2f} m", math.inf,
                                geo.service_brake_mps2)
             return LocalPlan(None, None, speed, Candidates.empty(), False, "end of reference reached",
                              0.0, s0, d_h)
 
-        factors = np.asarray(cfg.horizon_factors, dtype=float)
-        d_turn = self._turn_horizon(s0, float(d_h * factors.max()))
-        if d_turn < d_h * factors.max():  # the reference turns: shrink every horizon alike (ours)
-            d_h = max(d_turn / factors.max(), cfg.min_turn_horizon_m)
+        factors, f_max = self._factors, self._factor_max
+        d_turn = self._turn_horizon(s0, float(d_h * f_max))
+        if d_turn < d_h * f_max:  # the reference turns: shrink every horizon alike (ours)
+            d_h = max(d_turn / f_max, cfg.min_turn_horizon_m)
         horizons = np.minimum(np.minimum(d_h * factors, max(d_turn, cfg.min_turn_horizon_m)), remaining)
         n_h, n_l = len(horizons), cfg.n_offsets
         s_c = s0 + horizons
@@ -445,17 +498,10 @@ class LatticePlanner:
         offsets = (lane - v_width)[:, None] * self._unit_offsets[None, :]  # (H, L)
 
         # end states (Algorithm 1, lines 6-9)
-        sin_c, cos_c = np.sin(ch)[:, None], np.cos(ch)[:, None]
-        ex = cx[:, None] - offsets * sin_c
-        ey = cy[:, None] + offsets * cos_c
-        eh = np.broadcast_to(ch[:, None], offsets.shape)
-        denom = 1.0 - ck[:, None] * offsets
-        curv_ok = denom > 0.2  # the offset stays well inside the reference's centre of curvature
-        ek = ck[:, None] / np.where(curv_ok, denom, 1.0)
-        goals = np.column_stack([ex.ravel(), ey.ravel(), _wrap(eh.ravel()), ek.ravel()])
+        goals, curv_ok = _end_state_kernel(cx, cy, ch, ck, offsets)
 
         k_steer = geo.max_curvature_per_m
-        k_start = float(np.clip(state.curvature_per_m(geo.wheelbase_m), -k_steer, k_steer))
+        k_start = float(min(max(state.curvature_per_m(geo.wheelbase_m), -k_steer), k_steer))  # finite
         guess = self._guess if self._guess is not None and len(self._guess) == len(goals) else None
         spirals = self.solver.solve((state.x_m, state.y_m, state.heading_rad, k_start), goals, guess)
         self._guess = spirals.guess
@@ -467,40 +513,14 @@ class LatticePlanner:
         conv = spirals.converged
 
         # candidates: spiral samples then the extension along the offset reference
-        off3 = offsets[:, :, None]
-        ext_x = (sx[:, None, :] - off3 * np.sin(sh)[:, None, :]).reshape(n_h * n_l, -1)
-        ext_y = (sy[:, None, :] + off3 * np.cos(sh)[:, None, :]).reshape(n_h * n_l, -1)
-        ext_h = np.broadcast_to(sh[:, None, :], (n_h, n_l, sh.shape[1])).reshape(n_h * n_l, -1)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ext_k = (sk[:, None, :] / (1.0 - sk[:, None, :] * off3)).reshape(n_h * n_l, -1)
-        ext_len = np.maximum(se - s_c[:, None], 0.0)
-        ext_s_off = np.broadcast_to(ext_len[:, None, :], (n_h, n_l, ext_len.shape[1])).reshape(n_h * n_l, -1)
-        X = np.concatenate([spirals.x_m, ext_x], axis=1)
-        Y = np.concatenate([spirals.y_m, ext_y], axis=1)
-        Hd = np.concatenate([spirals.heading_rad, _wrap(ext_h)], axis=1)
-        K = np.concatenate([spirals.curvature_per_m, np.where(np.isfinite(ext_k), ext_k, 0.0)], axis=1)
-        S = np.concatenate([spirals.s_m, spirals.s_f_m[:, None] + ext_s_off], axis=1)
-        bad = ~conv
-        X[bad] = Y[bad] = Hd[bad] = K[bad] = S[bad] = np.nan
+        X, Y, Hd, K, S = _candidate_kernel(spirals.x_m, spirals.y_m, spirals.heading_rad, spirals.curvature_per_m,
+                                           spirals.s_m, spirals.s_f_m, conv, sx, sy, sh, sk, offsets, se, s_c)
 
         # collision check (Fig 8), on the valid candidates only: the others are not candidates
         valid = conv & within
-        n_all = len(goals)
-        col_static = np.zeros(n_all, dtype=bool)
-        col_obj = np.zeros(n_all, dtype=bool)
-        first_static = np.full(n_all, np.inf)
-        first_obj = np.full(n_all, np.inf)
-        first_standing = (np.zeros((n_all, 0)), np.zeros(0, dtype=np.intp))
         idx = np.flatnonzero(valid)
-        if len(idx):
-            sub = slice(None) if len(idx) == n_all else idx
-            cst, fst, cob, fob, (fsk, owner_k) = self._collisions(
-                X[sub], Y[sub], Hd[sub], S[sub], np.ones(len(idx), dtype=bool), v, objects, grid,
-                (state.x_m, state.y_m))
-            col_static[idx], first_static[idx], col_obj[idx], first_obj[idx] = cst, fst, cob, fob
-            fs_all = np.full((n_all, fsk.shape[1]), np.inf)
-            fs_all[idx] = fsk
-            first_standing = (fs_all, owner_k)
+        col_static, first_static, col_obj, first_obj, first_standing = self._check_valid(
+            X, Y, Hd, S, idx, v, objects, grid, state)
         # tight spots (ours): where no candidate's circles are clear, or the cart's own circles are
         # already inside the static margin, the body's rectangle on the named geometry decides, for
         # every candidate; a cart on a candidate only the rectangle clears creeps (cfg.tight_speed_mps)
@@ -560,20 +580,14 @@ class LatticePlanner:
             traj = Path(X[chosen].copy(), Y[chosen].copy(), Hd[chosen].copy(), K[chosen].copy(), S[chosen].copy())
             offset = float(offsets.ravel()[chosen])
             gaps = longitudinal_gaps(traj, objects, geo, cfg.speed)
-            # where the footprint meets the grid, or a standing object that the corridor test does
-            # not see (beside the corridor, inside the margin); the corridor gap, which has the exact
-            # geometry and brakes with predicted motion, handles every object in the corridor
-            first_k, owner_k = first_standing
-            unseen = ~np.isfinite(gaps.gap_m[owner_k]) if len(owner_k) else np.zeros(0, dtype=bool)
-            contact_obj = float(first_k[chosen, unseen].min()) if unseen.any() else math.inf
-            contact_s = float(min(first_static[chosen], contact_obj))
+            contact_s = self._contact_ahead(first_static[chosen], first_standing, gaps, chosen)
         else:
             traj = self._reference_tail(ref, heading_u, s0, float(horizons.max()))
             offset = 0.0
             contact_s = math.inf
             gaps = longitudinal_gaps(traj, objects, geo, cfg.speed)
         k_ahead = float(np.max(np.abs(np.interp(
-            s0 + np.linspace(0.0, cfg.speed.turn_lookahead_m, 9), ref.s_m, ref.curvature_per_m))))
+            s0 + self._ahead_s, ref.s_m, ref.curvature_per_m))))
         speed = self.speed_limiter.limit(
             state, traj, objects, gaps=gaps, contact_s_m=contact_s, blocked=not feasible.any() and on_reference is None,
             lateral_offset_m=offset if abs(offset) >= abs(lat0) else lat0,
@@ -589,6 +603,42 @@ class LatticePlanner:
                          infeasible_reason, offset, s0, d_h, tight or on_reference is not None)
 
     # ------------------------------------------------------------------ pieces
+    def _check_valid(self, X, Y, Hd, S, idx, v, objects, grid, state):
+        """:meth:`_collisions` of the candidates in rows ``idx``, spread over all rows (clear, contact
+        at inf, where not checked)."""
+        n_all = len(X)
+        if len(idx) == n_all:  # every candidate checked: the check's own (new) arrays
+            cst, fst, cob, fob, first_standing = self._collisions(
+                X, Y, Hd, S, np.ones(n_all, dtype=bool), v, objects, grid, (state.x_m, state.y_m))
+            return cst, fst, cob, fob, first_standing
+        col_static = np.zeros(n_all, dtype=bool)
+        col_obj = np.zeros(n_all, dtype=bool)
+        first_static = np.full(n_all, np.inf)
+        first_obj = np.full(n_all, np.inf)
+        first_standing = (np.zeros((n_all, 0)), np.zeros(0, dtype=np.intp))
+        if len(idx):
+            cst, fst, cob, fob, (fsk, owner_k) = self._collisions(
+                X[idx], Y[idx], Hd[idx], S[idx], np.ones(len(idx), dtype=bool), v, objects, grid,
+                (state.x_m, state.y_m))
+            col_static[idx], first_static[idx], col_obj[idx], first_obj[idx] = cst, fst, cob, fob
+            fs_all = np.full((n_all, fsk.shape[1]), np.inf)
+            fs_all[idx] = fsk
+            first_standing = (fs_all, owner_k)
+        return col_static, first_static, col_obj, first_obj, first_standing
+
+    @staticmethod
+    def _contact_ahead(first_static_m: float, first_standing: tuple[np.ndarray, np.ndarray], gaps,
+                       chosen: int) -> float:
+        """Where the chosen footprint meets the grid, or a standing object that the corridor test does
+        not see (beside the corridor, inside the margin); the corridor gap, which has the exact
+        geometry and brakes with predicted motion, handles every object in the corridor."""
+        first_k, owner_k = first_standing
+        contact_obj = math.inf
+        if len(owner_k):
+            unseen = ~np.isfinite(gaps.gap_m[owner_k])
+            contact_obj = float(first_k[chosen, unseen].min()) if unseen.any() else math.inf
+        return float(min(first_static_m, contact_obj))
+
     def _keep_lane(self, cost: np.ndarray, feasible: np.ndarray, offsets: np.ndarray, grid: OccupancyGrid | None,
                    s0: float, remaining: float) -> np.ndarray:
         """The costs with every offset candidate ruled out where the reference passes a place
@@ -654,8 +704,18 @@ class LatticePlanner:
         return centres[near], vel[near], radii[near], owner[near], margin[near]
 
     def _clearance(self, grid: OccupancyGrid, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """Bilinear clearance like :meth:`OccupancyGrid.clearance_at` (0 off the map), with fewer
-        array operations: the map is padded once per grid with a ring of zeros (cached)."""
+        """Bilinear clearance like :meth:`OccupancyGrid.clearance_at` (0 off the map) at points
+        ``x``, ``y`` of one shape, compiled (:func:`planners.collision._bilinear` at each point, on the
+        map padded once per grid with a ring of zeros); :meth:`_clearance_reference` is the numpy form."""
+        self._use_grid(grid)
+        ny2, nx2 = self._pad_shape
+        x = np.asarray(x, dtype=float)
+        flat = _clearance_kernel(self._padded, nx2, ny2, grid.resolution_m, float(grid.origin_m[0]),
+                                 float(grid.origin_m[1]), x.ravel(), np.asarray(y, dtype=float).ravel())
+        return flat.reshape(x.shape)
+
+    def _clearance_reference(self, grid: OccupancyGrid, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """:meth:`_clearance` in numpy (the readable form)."""
         self._use_grid(grid)
         ny2, nx2 = self._pad_shape
         res = grid.resolution_m
@@ -767,7 +827,7 @@ class LatticePlanner:
         s_safe = np.where(conv[:, None], S, np.inf)
         inf = np.full(n, np.inf)
         if grid is not None:
-            clear = self._clearance(grid, fx, fy)
+            clear = self._clearance_reference(grid, fx, fy)
             # into the margin: only deeper than where the cart already is (ours); contact always
             depth = (r + cfg.static_margin_m) - clear  # (N, P, C)
             start_depth = depth[:, :1, :].max(axis=2, keepdims=True)
@@ -820,31 +880,22 @@ class LatticePlanner:
         cs = (fd @ self._gauss.T).ravel()
         # Cr: int k^2 ds, exact from the polynomial (+ optional int (dk/ds)^2 ds on the samples)
         cr = np.where(valid, spirals.curvature_integral, 0.0)
-        s = np.where(valid[:, None], spirals.s_m, 0.0)
-        ds = np.diff(s, axis=1)
         if cfg.curvature_rate_weight > 0:
+            s = np.where(valid[:, None], spirals.s_m, 0.0)
+            ds = np.diff(s, axis=1)
             k = np.where(valid[:, None], spirals.curvature_per_m, 0.0)
             with np.errstate(divide="ignore", invalid="ignore"):
                 dk = np.where(ds > 0, np.diff(k, axis=1) / ds, 0.0)
             cr = cr + cfg.curvature_rate_weight * (dk * dk * ds).sum(axis=1)
         # Ce: int e^2 ds, e the lateral offset from the reference (one Newton step of projection)
-        # (on every other sample: e^2 is smooth, the trapezoid does not need them all)
-        sub = slice(None, None, 2) if spirals.s_m.shape[1] % 2 else slice(None)
-        x = np.where(valid[:, None], spirals.x_m[:, sub], 0.0)
-        y = np.where(valid[:, None], spirals.y_m[:, sub], 0.0)
-        s_sub = s[:, sub]
         h_of = np.repeat(horizons, n_l)
-        u = s_sub / np.where(valid, spirals.s_f_m, 1.0)[:, None]
-        sq = s0 + u * h_of[:, None]
         if straight_ref:  # exact for a straight reference: offsets in its frame at the cart
             rx, ry, rh, _rk = self._interp(np.array([s0]))
-            e = -(x - rx[0]) * math.sin(rh[0]) + (y - ry[0]) * math.cos(rh[0])
+            frame = (float(rx[0]), float(ry[0]), math.sin(rh[0]), math.cos(rh[0]))
         else:
-            rx, ry, rh, _rk = self._interp(sq)
-            along = (x - rx) * np.cos(rh) + (y - ry) * np.sin(rh)
-            rx, ry, rh, _rk = self._interp(sq + along)
-            e = -(x - rx) * np.sin(rh) + (y - ry) * np.cos(rh)
-        ce = (0.5 * (e[:, 1:] ** 2 + e[:, :-1] ** 2) * np.diff(s_sub, axis=1)).sum(axis=1)
+            frame = (0.0, 0.0, 0.0, 0.0)
+        ce = _offset_integrand(spirals.x_m, spirals.y_m, spirals.s_m, spirals.s_f_m, valid, h_of, s0, straight_ref,
+                               *frame, self._ref_s, self._ref_table).sum(axis=1)
         # the same stretch for all (ours): shorter candidates continue along their offset lane
         rest = horizons.max() - h_of
         cr = cr + end_k * end_k * rest
@@ -855,10 +906,32 @@ class LatticePlanner:
         else:  # "scale": each term over its natural scale on this set's stretch and lane
             h_max = float(horizons.max())
             half_range = max(float(np.abs(offsets).max()), 0.1)
-            tops = [float(self._gauss.sum(axis=1).max()),
+            tops = [self._gauss_top,
                     cfg.max_lattice_curvature_per_m**2 * h_max,
                     half_range**2 * h_max]
         return tuple(t / top if top > 0 else t for t, top in zip(terms, tops, strict=True))
+
+    def _offset_integrand_reference(self, spirals: SpiralSet, valid, h_of, s0, straight_ref):
+        """:func:`_offset_integrand` in numpy (the readable form): the trapezoid terms of Ce's
+        ``int e^2 ds`` (N, M' - 1), ``e`` the lateral offset from the reference by one Newton step
+        of projection from where the candidate's fraction of its length puts it on the horizon; on
+        every other sample (e^2 is smooth, the trapezoid does not need them all)."""
+        s = np.where(valid[:, None], spirals.s_m, 0.0)
+        sub = slice(None, None, 2) if spirals.s_m.shape[1] % 2 else slice(None)
+        x = np.where(valid[:, None], spirals.x_m[:, sub], 0.0)
+        y = np.where(valid[:, None], spirals.y_m[:, sub], 0.0)
+        s_sub = s[:, sub]
+        u = s_sub / np.where(valid, spirals.s_f_m, 1.0)[:, None]
+        sq = s0 + u * h_of[:, None]
+        if straight_ref:  # exact for a straight reference: offsets in its frame at the cart
+            rx, ry, rh, _rk = self._interp(np.array([s0]))
+            e = -(x - rx[0]) * math.sin(rh[0]) + (y - ry[0]) * math.cos(rh[0])
+        else:
+            rx, ry, rh, _rk = self._interp(sq)
+            along = (x - rx) * np.cos(rh) + (y - ry) * np.sin(rh)
+            rx, ry, rh, _rk = self._interp(sq + along)
+            e = -(x - rx) * np.sin(rh) + (y - ry) * np.cos(rh)
+        return 0.5 * (e[:, 1:] ** 2 + e[:, :-1] ** 2) * np.diff(s_sub, axis=1)
 
     @staticmethod
     def _reference_tail(ref: Path, heading_u: np.ndarray, s0: float, length: float) -> Path:
@@ -874,19 +947,144 @@ class LatticePlanner:
 
 
 @njit(cache=True)
+def _interp_at(s_ref, q):  # pragma: no cover - compiled
+    """The reference interval ``k`` (samples k - 1, k) and the fraction ``t`` along it of arc length
+    ``q``, clamped to the ends: ``table[k - 1] + (table[k] - table[k - 1]) * t`` interpolates."""
+    n = s_ref.shape[0]
+    k = np.searchsorted(s_ref, q, side="right")
+    k = min(max(k, 1), n - 1)
+    s_lo = s_ref[k - 1]
+    ds = s_ref[k] - s_lo
+    t = (q - s_lo) / (ds if ds > 0 else 1.0)
+    return k, min(max(t, 0.0), 1.0)
+
+
+@njit(cache=True)
 def _interp_table(s_ref, table, sq):  # pragma: no cover - compiled
     """Rows of ``table`` (one per reference sample at arc lengths ``s_ref``) linearly interpolated at
     ``sq``, clamped to the ends: as ``LatticePlanner._interp_reference``."""
-    n = s_ref.shape[0]
     out = np.empty((sq.shape[0], table.shape[1]))
     for i in range(sq.shape[0]):
-        q = sq[i]
-        k = np.searchsorted(s_ref, q, side="right")
-        k = min(max(k, 1), n - 1)
-        s_lo = s_ref[k - 1]
-        ds = s_ref[k] - s_lo
-        t = (q - s_lo) / (ds if ds > 0 else 1.0)
-        t = min(max(t, 0.0), 1.0)
+        k, t = _interp_at(s_ref, sq[i])
         for c in range(table.shape[1]):
             out[i, c] = table[k - 1, c] + (table[k, c] - table[k - 1, c]) * t
     return out
+
+
+@njit(cache=True)
+def _offset_integrand(x, y, s, s_f, valid, h_of, s0, straight, fx, fy, f_sin, f_cos, s_ref, table):  # pragma: no cover
+    """Ce's trapezoid terms, as :meth:`LatticePlanner._offset_integrand_reference`; on a straight
+    reference the offsets are taken in its frame at the cart (``fx, fy``, heading's sin and cos)."""
+    n, m = x.shape
+    step = 2 if m % 2 else 1
+    ms = (m + step - 1) // step
+    out = np.empty((n, ms - 1))
+    e_prev = s_prev = 0.0
+    for i in range(n):
+        ok = valid[i]
+        sf = s_f[i] if ok else 1.0
+        for a in range(ms):
+            xi = x[i, a * step] if ok else 0.0
+            yi = y[i, a * step] if ok else 0.0
+            si = s[i, a * step] if ok else 0.0
+            if straight:
+                e = -(xi - fx) * f_sin + (yi - fy) * f_cos
+            else:
+                sq = s0 + si / sf * h_of[i]
+                k, t = _interp_at(s_ref, sq)
+                rx = table[k - 1, 0] + (table[k, 0] - table[k - 1, 0]) * t
+                ry = table[k - 1, 1] + (table[k, 1] - table[k - 1, 1]) * t
+                rh = table[k - 1, 2] + (table[k, 2] - table[k - 1, 2]) * t
+                along = (xi - rx) * math.cos(rh) + (yi - ry) * math.sin(rh)
+                k, t = _interp_at(s_ref, sq + along)
+                rx = table[k - 1, 0] + (table[k, 0] - table[k - 1, 0]) * t
+                ry = table[k - 1, 1] + (table[k, 1] - table[k - 1, 1]) * t
+                rh = table[k - 1, 2] + (table[k, 2] - table[k - 1, 2]) * t
+                e = -(xi - rx) * math.sin(rh) + (yi - ry) * math.cos(rh)
+            if a > 0:
+                out[i, a - 1] = 0.5 * (e * e + e_prev * e_prev) * (si - s_prev)
+            e_prev, s_prev = e, si
+    return out
+
+
+@njit(cache=True)
+def _wrap1(a):  # pragma: no cover - compiled
+    """:func:`_wrap` of one number (the same floating-point steps as numpy's)."""
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+@njit(cache=True)
+def _end_state_kernel(cx, cy, ch, ck, offsets):  # pragma: no cover - compiled
+    """End states (N, 4) and the curvature test (H, L), as :meth:`LatticePlanner._end_states_reference`."""
+    n_h, n_l = offsets.shape
+    goals = np.empty((n_h * n_l, 4))
+    ok = np.empty((n_h, n_l), dtype=np.bool_)
+    for h in range(n_h):
+        sin_c, cos_c, head = math.sin(ch[h]), math.cos(ch[h]), _wrap1(ch[h])
+        for j in range(n_l):
+            o = offsets[h, j]
+            i = h * n_l + j
+            goals[i, 0] = cx[h] - o * sin_c
+            goals[i, 1] = cy[h] + o * cos_c
+            goals[i, 2] = head
+            denom = 1.0 - ck[h] * o
+            ok[h, j] = denom > 0.2
+            goals[i, 3] = ck[h] / (denom if denom > 0.2 else 1.0)
+    return goals, ok
+
+
+@njit(cache=True, error_model="numpy")
+def _candidate_kernel(sp_x, sp_y, sp_h, sp_k, sp_s, s_f, conv, sx, sy, sh, sk, offsets, se, s_c):  # pragma: no cover
+    """The candidates' arrays, as :meth:`LatticePlanner._candidates_reference`, in one pass."""
+    n, m = sp_x.shape
+    n_h, n_l = offsets.shape
+    ne = sx.shape[1]
+    X = np.empty((n, m + ne))
+    Y = np.empty((n, m + ne))
+    Hd = np.empty((n, m + ne))
+    K = np.empty((n, m + ne))
+    S = np.empty((n, m + ne))
+    for h in range(n_h):
+        for j in range(n_l):
+            i = h * n_l + j
+            if not conv[i]:
+                X[i, :] = Y[i, :] = Hd[i, :] = K[i, :] = S[i, :] = np.nan
+                continue
+            X[i, :m] = sp_x[i]
+            Y[i, :m] = sp_y[i]
+            Hd[i, :m] = sp_h[i]
+            K[i, :m] = sp_k[i]
+            S[i, :m] = sp_s[i]
+            o = offsets[h, j]
+            for e in range(ne):
+                c = m + e
+                X[i, c] = sx[h, e] - o * math.sin(sh[h, e])
+                Y[i, c] = sy[h, e] + o * math.cos(sh[h, e])
+                Hd[i, c] = _wrap1(sh[h, e])
+                k = sk[h, e] / (1.0 - sk[h, e] * o)
+                K[i, c] = k if math.isfinite(k) else 0.0
+                S[i, c] = s_f[i] + max(se[h, e] - s_c[h], 0.0)
+    return X, Y, Hd, K, S
+
+
+@njit(cache=True)
+def _clearance_kernel(clear, nx2, ny2, res, ox, oy, x, y):  # pragma: no cover - compiled
+    """Bilinear clearance at each point (x, y), as :meth:`LatticePlanner._clearance_reference`."""
+    out = np.empty(x.shape[0])
+    for i in range(x.shape[0]):
+        out[i] = _bilinear(clear, nx2, ny2, res, ox, oy, x[i], y[i])
+    return out
+
+
+@njit(cache=True)
+def _nearest_sample(rx, ry, rh, x, y, heading, lo, hi):  # pragma: no cover - compiled
+    """As :meth:`LatticePlanner._nearest_sample_reference` (the first of equal scores)."""
+    best_i = lo
+    best = np.inf
+    for i in range(lo, hi):
+        dx = x - rx[i]
+        dy = y - ry[i]
+        score = dx * dx + dy * dy + (4.0 if abs(_wrap1(heading - rh[i])) > 0.5 * np.pi else 0.0)
+        if score < best or i == lo:
+            best_i, best = i, score
+    return best_i, best

@@ -386,22 +386,16 @@ class SpiralSolver:
         """
         start = np.asarray(start, dtype=float).reshape(-1)
         goals = np.atleast_2d(np.asarray(goals, dtype=float))
-        if start.shape != (4,) or not np.all(np.isfinite(start)):
+        if start.shape != (4,) or not np.isfinite(start).all():
             raise ValueError(f"spiral start must be four finite numbers (x, y, heading, k), got {start}")
         if goals.ndim != 2 or goals.shape[1] != 4 or len(goals) == 0:
             raise ValueError(f"spiral goals must be a non-empty (N, 4) array, got shape {goals.shape}")
-        if not np.all(np.isfinite(goals)):
+        if not np.isfinite(goals).all():
             raise ValueError("spiral goals contain non-finite values")
         cfg = self.config
         n = len(goals)
         x0, y0, h0, k_start = start
-        ch, sh = math.cos(h0), math.sin(h0)
-        dx = goals[:, 0] - x0
-        dy = goals[:, 1] - y0
-        target = np.column_stack(
-            [ch * dx + sh * dy, -sh * dx + ch * dy, _wrap(goals[:, 2] - h0), goals[:, 3]]
-        )
-        chord = np.hypot(target[:, 0], target[:, 1])
+        target, chord = _start_frame_kernel(float(x0), float(y0), float(h0), goals)
         k0 = np.full(n, k_start)
 
         q = np.full((n, 3), np.nan)
@@ -410,22 +404,19 @@ class SpiralSolver:
             guess = np.asarray(guess, dtype=float)
             if guess.shape != (n, 3):
                 raise ValueError(f"spiral guess must have shape ({n}, 3), got {guess.shape}")
-            usable = np.all(np.isfinite(guess), axis=1) & (guess[:, 2] > 0)
+            usable = np.isfinite(guess).all(axis=1) & (guess[:, 2] > 0)
             if usable.any():
                 # a warm start close enough to its target is kept; the others get the table's
                 pp = np.column_stack([k0, guess[:, 0], guess[:, 1], target[:, 3]])
                 x, y, phi, _ = self._eval(pp, np.where(usable, guess[:, 2], 1.0), False)
-                res = self._residual(x, y, phi, target)
-                close = usable & (np.hypot(res[:, 0], res[:, 1]) < cfg.warm_start_radius_m * np.maximum(chord, 1.0))
-                close &= np.abs(res[:, 2]) < cfg.warm_start_heading_rad
+                close = usable & (np.hypot(x - target[:, 0], y - target[:, 1])
+                                  < cfg.warm_start_radius_m * np.maximum(chord, 1.0))
+                close &= np.abs(phi - target[:, 2]) < cfg.warm_start_heading_rad
                 q[close] = guess[close]
                 need_table = ~close
         if need_table.any():
-            idx = np.flatnonzero(need_table)
-            qt = self._table_guess(k0[idx], target[idx])
-            table_ok = np.all(np.isfinite(qt), axis=1)
-            qt[~table_ok] = self._arc_guess(target[idx[~table_ok]])
-            q[idx] = qt
+            _table_guess_kernel(k0, target, need_table, self._table, cfg.table_max_bearing_rad,
+                                cfg.table_max_heading_rad, cfg.table_bearings - 1, cfg.table_headings - 1, q)
 
         p, sf, done, iters, _ = self._newton(k0, target, q)
         fail = ~done | ~(sf > 0) | (sf > cfg.max_length_ratio * chord)
@@ -442,27 +433,21 @@ class SpiralSolver:
     def _finish(self, start, goals, target, chord, p, sf, done, iters) -> SpiralSet:
         cfg = self.config
         x0, y0, h0, _ = start
-        ok = done & (sf > 0) & (sf <= cfg.max_length_ratio * chord)
-        sf_safe = np.where(ok, sf, 1.0)
-        # samples (composite Gauss-Legendre between sample points), in the world frame; start-frame
-        # end point and heading for the acceptance test
-        wx, wy, ths, ks, ss, end_xy, peak = _sample_kernel(
-            np.ascontiguousarray(p), sf_safe, self._sub_phi_b, self._sub_w, self._sub_shape[1], self._samp_phi_b,
-            self._samp_k_b, self._us, self._peak_k_b, float(x0), float(y0), float(h0),
+        # samples (composite Gauss-Legendre between sample points), in the world frame, of the spirals
+        # that met the tolerances with 0 < s_f <= max_length_ratio chord (s_f = 1 for the others); the
+        # acceptance test on the start-frame end point and heading; NaN rows where it fails
+        ok, sf_safe, wx, wy, wh, ks, ss, end_err, head_err, peak = _sample_kernel(
+            np.ascontiguousarray(p), sf, done, chord, cfg.max_length_ratio, cfg.accept_position_tol_m,
+            cfg.accept_heading_tol_rad, self._sub_phi_b, self._sub_w, self._sub_shape[1], self._samp_phi_b,
+            self._samp_k_b, self._us, self._peak_k_b, float(x0), float(y0), float(h0), target,
         )
-        end_err = np.hypot(end_xy[:, 0] - target[:, 0], end_xy[:, 1] - target[:, 1])
-        head_err = np.abs(_wrap(ths[:, -1] - target[:, 2]))
-        ok &= (end_err < cfg.accept_position_tol_m) & (head_err < cfg.accept_heading_tol_rad)
-        wh = _wrap(ths + h0)
         # (b, c, d) from the knots
         b = (p @ _B) / sf_safe
         c = (p @ _C) / sf_safe**2
         d = (p @ _D) / sf_safe**3
         bad = ~ok
         if bad.any():
-            for arr in (wx, wy, wh, ks, ss):
-                arr[bad] = np.nan
-            for arr in (b, c, d, end_err, head_err, peak):
+            for arr in (b, c, d):
                 arr[bad] = np.nan
         sf_out = np.where(bad, np.nan, sf)
         return SpiralSet(
@@ -570,17 +555,27 @@ def _newton_kernel(k0, target, q, phi_b, w, phi_end, max_iter, bt_steps, tol_p2,
 
 
 @njit(cache=True)
-def _sample_kernel(p, sf, sub_phi_b, sub_w, n_sub, samp_phi_b, samp_k_b, us, peak_k_b, x0, y0, h0):  # pragma: no cover
-    """Samples of each spiral: world x, y; start-frame heading; curvature; arc length; the
-    start-frame end point (N, 2); and the peak |k| over ``peak_k_b``'s points."""
+def _sample_kernel(p, sf_in, done, chord, max_ratio, tol_pos, tol_head,  # noqa: C901 - one pass per spiral
+                   sub_phi_b, sub_w, n_sub, samp_phi_b, samp_k_b, us, peak_k_b, x0, y0, h0, target):  # pragma: no cover
+    """Which spirals are accepted (Newton ``done``, ``0 < s_f <= max_ratio chord`` and the sampled end
+    within ``tol_pos`` and ``tol_head`` of ``target`` (N, 4)), their lengths with 1 for those refused
+    before sampling, and the samples of each: world x, y, heading (wrapped); curvature; arc length;
+    the distance and the heading difference (absolute, wrapped) of the start-frame end point from the
+    target's; and the peak |k| over ``peak_k_b``'s points; NaN where not accepted."""
     n = p.shape[0]
     m = us.shape[0]
+    ok = np.empty(n, dtype=np.bool_)
+    sf = np.empty(n)
+    for i in range(n):
+        ok[i] = done[i] and sf_in[i] > 0 and sf_in[i] <= max_ratio * chord[i]
+        sf[i] = sf_in[i] if ok[i] else 1.0
     wx = np.empty((n, m))
     wy = np.empty((n, m))
-    ths = np.empty((n, m))
+    wh = np.empty((n, m))
     ks = np.empty((n, m))
     ss = np.empty((n, m))
-    end_xy = np.empty((n, 2))
+    end_err = np.empty(n)
+    head_err = np.empty(n)
     peak = np.empty(n)
     ch, sh = math.cos(h0), math.sin(h0)
     for i in range(n):
@@ -599,15 +594,66 @@ def _sample_kernel(p, sf, sub_phi_b, sub_w, n_sub, samp_phi_b, samp_k_b, us, pea
                 zy += dy * f
             wx[i, j] = x0 + ch * zx - sh * zy
             wy[i, j] = y0 + sh * zx + ch * zy
-            ths[i, j] = f * (p0 * samp_phi_b[j, 0] + p1 * samp_phi_b[j, 1] + p2 * samp_phi_b[j, 2]
-                             + p3 * samp_phi_b[j, 3])
+            th = f * (p0 * samp_phi_b[j, 0] + p1 * samp_phi_b[j, 1] + p2 * samp_phi_b[j, 2] + p3 * samp_phi_b[j, 3])
+            wh[i, j] = _wrap1(th + h0)
             ks[i, j] = p0 * samp_k_b[j, 0] + p1 * samp_k_b[j, 1] + p2 * samp_k_b[j, 2] + p3 * samp_k_b[j, 3]
             ss[i, j] = f * us[j]
-        end_xy[i, 0], end_xy[i, 1] = zx, zy
+        end_err[i] = math.hypot(zx - target[i, 0], zy - target[i, 1])
+        head_err[i] = abs(_wrap1(th - target[i, 2]))
+        ok[i] = ok[i] and end_err[i] < tol_pos and head_err[i] < tol_head
         top = 0.0
         for j in range(peak_k_b.shape[0]):
             k = abs(p0 * peak_k_b[j, 0] + p1 * peak_k_b[j, 1] + p2 * peak_k_b[j, 2] + p3 * peak_k_b[j, 3])
             if k > top:
                 top = k
         peak[i] = top
-    return wx, wy, ths, ks, ss, end_xy, peak
+        if not ok[i]:
+            wx[i, :] = wy[i, :] = wh[i, :] = ks[i, :] = ss[i, :] = np.nan
+            end_err[i] = head_err[i] = peak[i] = np.nan
+    return ok, sf, wx, wy, wh, ks, ss, end_err, head_err, peak
+
+
+@njit(cache=True)
+def _wrap1(a):  # pragma: no cover - compiled
+    """:func:`_wrap` of one number (the same floating-point steps as numpy's)."""
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+@njit(cache=True)
+def _start_frame_kernel(x0, y0, h0, goals):  # pragma: no cover - compiled
+    """The goals (N, 4) in the start frame (x, y, heading wrapped, curvature) and their chords."""
+    n = goals.shape[0]
+    target = np.empty((n, 4))
+    chord = np.empty(n)
+    ch, sh = math.cos(h0), math.sin(h0)
+    for i in range(n):
+        dx = goals[i, 0] - x0
+        dy = goals[i, 1] - y0
+        target[i, 0] = ch * dx + sh * dy
+        target[i, 1] = -sh * dx + ch * dy
+        target[i, 2] = _wrap1(goals[i, 2] - h0)
+        target[i, 3] = goals[i, 3]
+        chord[i] = math.hypot(target[i, 0], target[i, 1])
+    return target, chord
+
+
+@njit(cache=True)
+def _table_guess_kernel(k0, target, need, table, max_bearing, max_heading, nb, nh, q):  # pragma: no cover
+    """Rows ``need`` of ``q`` (N, 3): :meth:`SpiralSolver._table_guess`, and
+    :meth:`SpiralSolver._arc_guess` where the table has no entry (NaN)."""
+    for i in range(target.shape[0]):
+        if not need[i]:
+            continue
+        tx, ty, th, tk = target[i, 0], target[i, 1], target[i, 2], target[i, 3]
+        chord = max(math.hypot(tx, ty), 1e-6)
+        ib = int(min(max(np.rint((math.atan2(ty, tx) + max_bearing) / (2 * max_bearing) * nb), 0.0), nb))
+        ih = int(min(max(np.rint((th + max_heading) / (2 * max_heading) * nh), 0.0), nh))
+        g0, g1, g2 = table[ib, ih, 0] / chord, table[ib, ih, 1] / chord, table[ib, ih, 2] * chord
+        shift = (k0[i] + tk) / 6.0
+        g0 -= shift
+        g1 -= shift
+        if math.isfinite(g0) and math.isfinite(g1) and math.isfinite(g2):
+            q[i, 0], q[i, 1], q[i, 2] = g0, g1, g2
+        else:  # the plain circular arc
+            sf = max(math.hypot(tx, ty) * (1.0 + th * th / 5.0), 1e-3)
+            q[i, 0], q[i, 1], q[i, 2] = th / sf, th / sf, sf

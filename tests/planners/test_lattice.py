@@ -352,3 +352,118 @@ def test_the_rectangle_check_keeps_the_circles_margin_rule():
     assert not stay[0][0]
     closer = planner._exact_static(grid, X, np.array([[y0, y0, y0 + 0.04, y0 + 0.04]]), np.zeros_like(H), S)
     assert closer[0][0] and closer[1][0] == pytest.approx(1.02)
+
+
+def _curved_planner_and_spirals(seed):
+    """A planner on a curved reference and a spiral set with some candidates that did not converge."""
+    t = np.linspace(0.0, 1.5 * np.pi, 200)
+    ref = Path.from_xy(np.column_stack([5 * np.cos(t), 5 * np.sin(t)]))
+    planner = LatticePlanner()
+    planner._use_reference(ref)
+    rng = np.random.default_rng(seed)
+    n_h, n_l = 3, LatticeConfig().n_offsets
+    s_c = np.sort(rng.uniform(2.0, ref.length_m - 3.0, n_h))
+    cx, cy, ch, ck = planner._interp(s_c)
+    offsets = rng.uniform(-0.6, 0.6, (n_h, n_l))
+    offsets[0, 3] = 0.0
+    goals, _ok = planner._end_states_reference(cx, cy, ch, ck, offsets)
+    goals[::5, 0] += 40.0  # far loops: some do not converge
+    spirals = planner.solver.solve((5.0, -0.3, 1.6, 0.1), goals)
+    return planner, ref, rng, spirals, offsets, s_c
+
+
+def test_compiled_end_states_and_candidate_arrays_equal_numpy():
+    """planners.lattice._end_state_kernel and _candidate_kernel against their numpy forms
+    (LatticePlanner._end_states_reference, _candidates_reference), bit for bit, with end
+    curvatures near the reference's centre of curvature and non-converged spirals."""
+    from planners.lattice import _candidate_kernel, _end_state_kernel
+
+    planner, ref, rng, spirals, offsets, s_c = _curved_planner_and_spirals(1)
+    cx, cy, ch, ck = rng.uniform(-5, 5, 3), rng.uniform(-5, 5, 3), rng.uniform(-7, 7, 3), np.array([0.1, 2.0, -3.0])
+    for got, want in zip(_end_state_kernel(cx, cy, ch, ck, offsets),
+                         planner._end_states_reference(cx, cy, ch, ck, offsets), strict=True):
+        np.testing.assert_array_equal(got, want)
+    assert not _end_state_kernel(cx, cy, ch, ck, offsets)[1].all()  # the curvature test does reject some
+    conv = spirals.converged
+    assert 0 < conv.sum() < len(conv)
+    se = s_c[:, None] + np.linspace(0.0, 2.0, 6)[None, 1:]
+    sx, sy, sh, sk = planner._interp(se)
+    sk = sk.copy()
+    sk[1, 2] = 1.0 / offsets[1, 4]  # 1 - k delta = 0: the extension's curvature is 0 there
+    sk[2, 0] = np.inf
+    got = _candidate_kernel(spirals.x_m, spirals.y_m, spirals.heading_rad, spirals.curvature_per_m,
+                            spirals.s_m, spirals.s_f_m, conv, sx, sy, sh, sk, offsets, se, s_c)
+    want = planner._candidates_reference(spirals, conv, sx, sy, sh, sk, offsets, se, s_c)
+    for g, w in zip(got, want, strict=True):
+        np.testing.assert_array_equal(g, w)
+    assert np.isnan(got[0][~conv]).all() and np.isfinite(got[3][conv]).all()
+
+
+def test_compiled_offset_cost_equals_numpy():
+    """planners.lattice._offset_integrand (Ce's trapezoid terms) against
+    LatticePlanner._offset_integrand_reference, bit for bit, on a curved and on a straight reference
+    frame, with invalid candidates among them."""
+    from planners.lattice import _offset_integrand
+
+    planner, ref, rng, spirals, _offsets, _s_c = _curved_planner_and_spirals(2)
+    n = len(spirals)
+    valid = spirals.converged & (rng.random(n) < 0.8)
+    h_of = np.repeat(rng.uniform(1.0, 8.0, 3), n // 3)
+    s0 = 3.0
+    rx, ry, rh, _ = planner._interp(np.array([s0]))
+    for straight in (False, True):
+        frame = (float(rx[0]), float(ry[0]), math.sin(rh[0]), math.cos(rh[0])) if straight else (0.0,) * 4
+        got = _offset_integrand(spirals.x_m, spirals.y_m, spirals.s_m, spirals.s_f_m, valid, h_of, s0, straight,
+                                *frame, planner._ref_s, planner._ref_table)
+        want = planner._offset_integrand_reference(spirals, valid, h_of, s0, straight)
+        assert got.shape == (n, 15)
+        np.testing.assert_array_equal(got, want)
+        assert (got[valid] > 0).any() and (got[~valid] == 0).all()
+
+
+def test_compiled_clearance_and_turn_samples_equal_numpy():
+    """LatticePlanner._clearance (compiled) against _clearance_reference, bit for bit, on and off the
+    map and in several shapes; the turn's samples are numpy's linspace."""
+    walls, bounds = headland()
+    grid = OccupancyGrid.from_polygons(walls + [box(11.75, 1.75, 12.25, 2.25)], bounds, 0.1)
+    planner = LatticePlanner()
+    rng = np.random.default_rng(4)
+    x0, y0, x1, y1 = grid.bounds_m
+    for shape in ((7,), (3, 12), (5, 4, 3)):
+        x = rng.uniform(x0 - 1.0, x1 + 1.0, shape)
+        y = rng.uniform(y0 - 1.0, y1 + 1.0, shape)
+        got, want = planner._clearance(grid, x, y), planner._clearance_reference(grid, x, y)
+        assert got.shape == shape
+        np.testing.assert_array_equal(got, want)
+        assert (got == 0).any() and (got > 0.5).any()
+    for d in (0.0, 1e-3, 4.0, 10.0 / 3.0, 20.0):
+        sq = planner._turn_u * (d / 40.0)
+        sq[-1] = d
+        np.testing.assert_array_equal(sq, np.linspace(0.0, d, 41))
+
+
+def test_compiled_projection_sample_equals_numpy():
+    """planners.lattice._nearest_sample against LatticePlanner._nearest_sample_reference on a
+    U-turn reference (the far leg nearby, heading the other way), windows and ties included."""
+    from planners.lattice import _nearest_sample
+
+    t = np.linspace(0.0, np.pi, 60)
+    leg = np.linspace(0.0, 10.0, 50)
+    xy = np.concatenate([np.column_stack([leg, np.zeros(50)]),
+                         np.column_stack([10.0 + 1.5 * np.sin(t[1:]), 1.5 - 1.5 * np.cos(t[1:])]),
+                         np.column_stack([leg[::-1][1:], np.full(49, 3.0)])])
+    ref = Path.from_xy(xy)
+    rng = np.random.default_rng(9)
+    flips = 0
+    for _ in range(400):
+        x, y, h = rng.uniform(-1, 12), rng.uniform(-1, 4), rng.uniform(-np.pi, np.pi)
+        lo = int(rng.integers(0, len(ref.x_m) - 2))
+        hi = int(rng.integers(lo + 1, len(ref.x_m) + 1))
+        got = _nearest_sample(ref.x_m, ref.y_m, ref.heading_rad, x, y, h, lo, hi)
+        want = LatticePlanner._nearest_sample_reference(ref, x, y, h, lo, hi)
+        assert got[0] == want[0] and got[1] == want[1]
+        flips += got[1] >= 4.0
+    assert flips > 10  # the heading term decides some
+    tie = Path.from_xy(np.array([[0.0, 1.0], [1.0, 0.0], [2.0, 1.0]]))  # equal distances: the first
+    assert _nearest_sample(tie.x_m, tie.y_m, tie.heading_rad, 1.0, 1.0, 0.0, 0, 3)[0] == \
+        LatticePlanner._nearest_sample_reference(tie, 1.0, 1.0, 0.0, 0, 3)[0]
