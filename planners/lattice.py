@@ -317,6 +317,10 @@ class LatticePlanner:
         self._narrow = np.zeros(0, dtype=bool)
 
     # ------------------------------------------------------------------ reference helpers
+    def reference_heading(self, ref: Path) -> np.ndarray:
+        """``ref``'s heading unwrapped: the cycle's cached copy where ``ref`` is the last reference planned on."""
+        return self._ref_heading if ref is self._ref and self._ref_heading is not None else np.unwrap(ref.heading_rad)
+
     def _use_reference(self, ref: Path) -> np.ndarray:
         if ref is not self._ref:
             self._ref = ref

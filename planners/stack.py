@@ -459,8 +459,10 @@ class PaperStack:
         """The give-way manoeuvre in progress (StackConfig.give_way): started where an oncoming
         vehicle and the room beside the lane call for it (``s0``: the cart's projection on its
         reference), ended once the vehicle has passed the cart's rear or is no longer perceived."""
+        if self.give_way is None and not objects:
+            return None
         ref = self.reference
-        h = float(np.interp(s0, ref.s_m, np.unwrap(ref.heading_rad)))
+        h = float(np.interp(s0, ref.s_m, self.lattice.reference_heading(ref)))
         u = np.array([math.cos(h), math.sin(h)])
         nrm = np.array([-u[1], u[0]])
         if self.give_way is not None:
