@@ -13,38 +13,13 @@ from __future__ import annotations
 
 import argparse
 import itertools
+import re
 import tempfile
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-SCENARIO = '''name = "head-on"
-title = "AGV head-on in a headland"
-paper_section = "ours"
-description = "an AGV drives straight at the cart along the west headland and does not turn away"
-criteria = "route"
-episode_length_s = 30.0
-
-[cart]
-start_x_m = 2.2
-start_y_m = 1.605
-start_heading_deg = 90.0
-start_speed_kmh = 4.0
-cruise_speed_kmh = 4.0
-
-[route]
-waypoints = [[2.2, 1.0], [2.2, 13.0]]
-corner_radius_m = 0.0
-
-[[actors]]
-name = "agv"
-kind = "agv"
-length_m = 1.0
-width_m = 0.7
-accel_mps2 = 1.0
-route = [[{x}, {y0}], [{x}, 0.6]]
-speed_mps = {v}
-start_time_s = 0.0
-'''
+#: the test's scenario file; each variant rewrites its AGV's route and speed
+SCENARIO = Path(__file__).resolve().parents[1] / "tests" / "planners" / "data" / "head_on.toml"
 
 SPEEDS = (0.3, 0.5, 0.7, 1.0)
 STARTS = (9.0, 11.0, 13.0)
@@ -57,8 +32,13 @@ def episode(args: tuple[float, float, float, bool, str]) -> tuple:
     from planners.stack import PaperStack, StackConfig
 
     v, y0, dx, give_way, folder = args
+    text, n_route = re.subn(r"route = \[\[2\.2, 12\.0\], \[2\.2, 0\.6\]\]",
+                            f"route = [[{2.2 + dx}, {y0}], [{2.2 + dx}, 0.6]]", SCENARIO.read_text())
+    text, n_speed = re.subn(r"speed_mps = 0\.5", f"speed_mps = {v}", text)
+    if (n_route, n_speed) != (1, 1):
+        raise RuntimeError(f"{SCENARIO} no longer has the AGV's route and speed this script varies")
     f = Path(folder) / f"head-on_{v}_{y0}_{dx}.toml"
-    f.write_text(SCENARIO.format(x=2.2 + dx, y0=y0, v=v))
+    f.write_text(text)
     if not give_way:  # the comparison: the harness' stack with the manoeuvre switched off
         runner.make_policy = lambda spec: PaperStack(StackConfig(give_way=False))
     rec, _ = runner.run_episode(runner.Job("stack", str(f), 0))

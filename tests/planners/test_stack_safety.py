@@ -5,6 +5,7 @@ standing in a 1.6 m aisle (waited for, never squeezed past). Scenario files are 
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import pytest
 
@@ -139,42 +140,14 @@ def test_standing_person_beside_the_line_of_a_2_6_m_aisle_is_overtaken_with_half
     assert beside and min(r["gap_person_m"] for r in beside if r["gap_person_m"] is not None) >= 0.5
 
 
-def test_an_oncoming_agv_that_does_not_turn_away_in_a_4_m_headland_is_evaded_with_half_a_metre(tmp_path):
+def test_an_oncoming_agv_that_does_not_turn_away_in_a_4_m_headland_is_evaded_with_half_a_metre():
     """An AGV drives south along the cart's line in the 4 m west headland and never turns into an
     aisle. The lattice cannot get the cart 1.3 m aside in time (its 1/8 m^-1 bound reaches that only
     over 8.8 m, where the AGV is met), so the stack gives way (StackConfig.give_way, ours): a quintic
     shift checked with the body's rectangle (0.10 m of slack between the AGV and the bed ends), a stop
     1 m into the offset lane, a wait until the AGV has passed, then back to the route; >= 0.5 m of
     footprint gap throughout."""
-    f = tmp_path / "head-on.toml"
-    f.write_text('''name = "head-on"
-title = "AGV head-on in a headland"
-paper_section = "ours"
-description = "an AGV drives straight at the cart along the west headland and does not turn away"
-criteria = "route"
-episode_length_s = 30.0
-
-[cart]
-start_x_m = 2.2
-start_y_m = 1.605
-start_heading_deg = 90.0
-start_speed_kmh = 4.0
-cruise_speed_kmh = 4.0
-
-[route]
-waypoints = [[2.2, 1.0], [2.2, 13.0]]
-corner_radius_m = 0.0
-
-[[actors]]
-name = "agv"
-kind = "agv"
-length_m = 1.0
-width_m = 0.7
-accel_mps2 = 1.0
-route = [[2.2, 12.0], [2.2, 0.6]]
-speed_mps = 0.5
-start_time_s = 0.0
-''')
+    f = Path(__file__).parent / "data" / "head_on.toml"
     rec, trace = run_episode(Job("stack", str(f), 0))
     assert not rec["collision"], rec["reasons"]
     assert rec["success"], rec["reasons"]
