@@ -87,6 +87,7 @@ import numpy as np
 from numba import njit
 
 from planners.collision import _bilinear, candidate_collisions
+from planners.fillets import BodyClearance
 from planners.grid import OccupancyGrid
 from planners.speed import (
     SpeedConfig,
@@ -311,8 +312,7 @@ class LatticePlanner:
         self._ref: Path | None = None
         self._ref_heading: np.ndarray | None = None
         self._grid: OccupancyGrid | None = None
-        self._exact_grid: OccupancyGrid | None = None
-        self._exact_tree = None
+        self._exact: BodyClearance | None = None
         self._narrow_of: tuple | None = None
         self._narrow = np.zeros(0, dtype=bool)
 
@@ -784,27 +784,10 @@ class LatticePlanner:
         """Static collisions (rows, first contact s) of candidates on the grid's named geometry and
         hall walls, with the body's rectangle at every sample; the margin rule of the circles: contact
         always counts, the static margin only deeper than where the cart already is (ours)."""
-        import shapely
-
         cfg = self.config
-        geo = cfg.geometry
-        if self._exact_grid is not grid:
-            self._exact_grid = grid
-            self._exact_tree = shapely.STRtree([g for _, g in grid.named_obstacles])
-        rb, fr, hw = geo.rear_overhang_m, geo.front_from_rear_axle_m, geo.half_width_m
-        a = np.array([-rb, fr, fr, -rb])
-        b = np.array([-hw, -hw, hw, hw])
-        c, s_ = np.cos(Hd)[..., None], np.sin(Hd)[..., None]
-        cx = X[..., None] + c * a - s_ * b  # (N, P, 4) corners
-        cy = Y[..., None] + s_ * a + c * b
-        rects = shapely.polygons(np.stack([cx, cy], axis=-1).reshape(-1, 4, 2))
-        near, dist = self._exact_tree.query_nearest(rects, return_distance=True, all_matches=False)
-        clear = np.full(len(rects), np.inf)
-        clear[near[0]] = dist
-        x0, y0, x1, y1 = grid.bounds_m
-        wall = np.minimum(np.minimum(cx.min(axis=2) - x0, x1 - cx.max(axis=2)),
-                          np.minimum(cy.min(axis=2) - y0, y1 - cy.max(axis=2)))
-        clear = np.minimum(clear.reshape(X.shape), wall)  # (N, P)
+        if self._exact is None or self._exact.grid is not grid:
+            self._exact = BodyClearance(grid, cfg.geometry)
+        clear = self._exact(X, Y, Hd)  # (N, P)
         depth = cfg.static_margin_m - clear
         start_depth = depth[:, :1]
         allowed = np.maximum(start_depth, 0.0) + cfg.margin_tolerance_m

@@ -179,16 +179,17 @@ def _arc_position(path: Path, state: CartState) -> float:
     return float(path.s_m[i])
 
 
-def _shift_path(ref: Path, s0: float, state: CartState, offset_m: float, shift_m: float, hold_m: float,
-                delay_m: float = 0.0) -> Path | None:
-    """From the cart, ``delay_m`` along ``ref``, a quintic lane change to ``offset_m`` beside it over
-    ``shift_m``, then ``hold_m`` along it (ours; None where the reference ends first)."""
+def _shift_path(ref: Path, heading_u: np.ndarray, s0: float, state: CartState, offset_m: float, shift_m: float,
+                hold_m: float, delay_m: float = 0.0) -> Path | None:
+    """From the cart, ``delay_m`` along ``ref`` (``heading_u``: its heading unwrapped), a quintic lane
+    change to ``offset_m`` beside it over ``shift_m``, then ``hold_m`` along it (ours; None where the
+    reference ends first)."""
     if s0 + delay_m + shift_m + hold_m > ref.s_m[-1]:
         return None
     u = np.arange(0.0, delay_m + shift_m + hold_m + 1e-9, 0.05)
     s = s0 + u
     x, y = np.interp(s, ref.s_m, ref.x_m), np.interp(s, ref.s_m, ref.y_m)
-    h = np.interp(s, ref.s_m, np.unwrap(ref.heading_rad))
+    h = np.interp(s, ref.s_m, heading_u)
     nx, ny = -np.sin(h), np.cos(h)
     lat0 = (state.x_m - x[0]) * nx[0] + (state.y_m - y[0]) * ny[0]
     t = np.clip((u - delay_m) / shift_m, 0.0, 1.0)
@@ -510,6 +511,7 @@ class PaperStack:
         o_half = 0.5 * o.width_m if o.radius_m is None else o.radius_m
         o_len = 0.5 * o.length_m if o.radius_m is None else o.radius_m
         best = None
+        heading_u = self.lattice.reference_heading(ref)
         lat_cfg = self.lattice.config  # the lattice's margin rule: the margin, less its tolerance
         for shift in cfg.give_way_shift_m:
             for delay in cfg.give_way_delays_m:
@@ -519,7 +521,7 @@ class PaperStack:
                     break
                 for side in (1.0, -1.0):
                     d = veh.half_width_m + o_half + cfg.give_way_gap_m + max(0.0, side * lat)
-                    path = _shift_path(ref, s0, state, side * d, shift, 2.0, delay)
+                    path = _shift_path(ref, heading_u, s0, state, side * d, shift, 2.0, delay)
                     if path is None:
                         continue
                     k_ok = float(np.abs(path.curvature_per_m).max()) <= 0.9 * veh.max_curvature_per_m
