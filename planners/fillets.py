@@ -12,7 +12,10 @@ independent: a fillet never takes more than half of a leg it shares with the nex
 
 :class:`BodyClearance` is the exact body check shared with the lattice's tight spots
 (:meth:`planners.lattice.LatticePlanner._exact_static`): the rectangle's distance to the grid's
-named geometry and to the hall's walls at each pose, vectorised with shapely.
+named geometry and to the hall's walls at each pose. It runs as a numba kernel over the polygons'
+rings (:func:`_rect_clearance`, GEOS's distance formulas, bounding boxes to skip far polygons);
+:meth:`BodyClearance.reference` is the same with shapely's STRtree (the tests check that both give
+the same floats).
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from planners.grid import OccupancyGrid
 from planners.types import Path, PlanningError, VehicleGeometry
@@ -34,32 +38,246 @@ class BodyClearance:
     hall's walls: the clearance in metres at each pose (<= 0: touching or overlapping)."""
 
     def __init__(self, grid: OccupancyGrid, vehicle: VehicleGeometry = _VEHICLE) -> None:
-        import shapely
-
         if not grid.named_obstacles:
             raise PlanningError("BodyClearance needs a grid with its named geometry (OccupancyGrid.from_layout "
                                 "or from_polygons with names)")
         self.grid = grid
-        self.tree = shapely.STRtree([g for _, g in grid.named_obstacles])
+        self._tree = None  # shapely's STRtree, built for the reference or geometry the kernel does not take
+        self._rings = _flat_rings([g for _, g in grid.named_obstacles])
         rb, fr, hw = vehicle.rear_overhang_m, vehicle.front_from_rear_axle_m, vehicle.half_width_m
         self._a = np.array([-rb, fr, fr, -rb])
         self._b = np.array([-hw, -hw, hw, hw])
 
-    def __call__(self, x: np.ndarray, y: np.ndarray, heading_rad: np.ndarray) -> np.ndarray:
-        import shapely
-
+    def _corners(self, x, y, heading_rad):
         x, y, h = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float), np.asarray(heading_rad, float))
         c, s_ = np.cos(h)[..., None], np.sin(h)[..., None]
         cx = x[..., None] + c * self._a - s_ * self._b  # (..., 4) corners
         cy = y[..., None] + s_ * self._a + c * self._b
+        return x.shape, cx, cy
+
+    def _walls(self, cx, cy) -> np.ndarray:
+        x0, y0, x1, y1 = self.grid.bounds_m
+        return np.minimum(np.minimum(cx.min(axis=-1) - x0, x1 - cx.max(axis=-1)),
+                          np.minimum(cy.min(axis=-1) - y0, y1 - cy.max(axis=-1)))
+
+    def __call__(self, x: np.ndarray, y: np.ndarray, heading_rad: np.ndarray) -> np.ndarray:
+        if self._rings is None:  # geometry other than polygons: shapely
+            return self.reference(x, y, heading_rad)
+        shape, cx, cy = self._corners(x, y, heading_rad)
+        fx = np.ascontiguousarray(cx.reshape(-1, 4))
+        fy = np.ascontiguousarray(cy.reshape(-1, 4))
+        clear = _rect_clearance(fx, fy, *self._rings)
+        return np.minimum(clear.reshape(shape), self._walls(cx, cy))
+
+    def reference(self, x: np.ndarray, y: np.ndarray, heading_rad: np.ndarray) -> np.ndarray:
+        """:meth:`__call__` with shapely: the rectangles' distance to the nearest named geometry by
+        its STRtree (GEOS), then the walls."""
+        import shapely
+
+        if self._tree is None:
+            self._tree = shapely.STRtree([g for _, g in self.grid.named_obstacles])
+        shape, cx, cy = self._corners(x, y, heading_rad)
         rects = shapely.polygons(np.stack([cx, cy], axis=-1).reshape(-1, 4, 2))
-        near, dist = self.tree.query_nearest(rects, return_distance=True, all_matches=False)
+        near, dist = self._tree.query_nearest(rects, return_distance=True, all_matches=False)
         clear = np.full(len(rects), np.inf)
         clear[near[0]] = dist
-        x0, y0, x1, y1 = self.grid.bounds_m
-        wall = np.minimum(np.minimum(cx.min(axis=-1) - x0, x1 - cx.max(axis=-1)),
-                          np.minimum(cy.min(axis=-1) - y0, y1 - cy.max(axis=-1)))
-        return np.minimum(clear.reshape(x.shape), wall)
+        return np.minimum(clear.reshape(shape), self._walls(cx, cy))
+
+
+def _flat_rings(geoms) -> tuple[np.ndarray, ...] | None:
+    """The geometries' rings as flat arrays for :func:`_rect_clearance`: vertex x and y (each ring
+    closed, as shapely stores it); per ring its first and one-past-last vertex and its bounding box;
+    per polygon part its rings (the shell first); per geometry its parts and bounding box. None where
+    a geometry is not a (multi)polygon."""
+    import shapely
+
+    vx, vy, r_lo, r_hi, r_box, p_lo, p_hi, g_lo, g_hi, g_box = [], [], [], [], [], [], [], [], [], []
+    n = 0
+    for g in geoms:
+        parts = list(g.geoms) if g.geom_type == "MultiPolygon" else [g] if g.geom_type == "Polygon" else None
+        if parts is None:
+            return None
+        parts = [q for q in parts if not q.is_empty]
+        if not parts:
+            continue
+        g_lo.append(len(p_lo))
+        for part in parts:
+            p_lo.append(len(r_lo))
+            for ring in [part.exterior, *part.interiors]:
+                xy = shapely.get_coordinates(ring)
+                vx.append(xy[:, 0])
+                vy.append(xy[:, 1])
+                r_lo.append(n)
+                n += len(xy)
+                r_hi.append(n)
+                r_box.append(ring.bounds)
+            p_hi.append(len(r_lo))
+        g_hi.append(len(p_lo))
+        g_box.append(g.bounds)
+    if not g_box:
+        return None
+    i8 = np.int64
+    return (np.concatenate(vx), np.concatenate(vy), np.array(r_lo, i8), np.array(r_hi, i8),
+            np.array(r_box, dtype=float), np.array(p_lo, i8), np.array(p_hi, i8), np.array(g_lo, i8),
+            np.array(g_hi, i8), np.array(g_box, dtype=float))
+
+
+@njit(cache=True, inline="always")
+def _pt_dist(px, py, qx, qy):  # pragma: no cover - compiled
+    dx = px - qx
+    dy = py - qy
+    return math.sqrt(dx * dx + dy * dy)
+
+
+@njit(cache=True)
+def _pt_seg(px, py, ax, ay, bx, by):  # pragma: no cover - compiled
+    """Distance from p to the segment ab, as GEOS computes it (algorithm::Distance::pointToSegment)."""
+    if ax == bx and ay == by:
+        return _pt_dist(px, py, ax, ay)
+    len2 = (bx - ax) * (bx - ax) + (by - ay) * (by - ay)
+    r = ((px - ax) * (bx - ax) + (py - ay) * (by - ay)) / len2
+    if r <= 0.0:
+        return _pt_dist(px, py, ax, ay)
+    if r >= 1.0:
+        return _pt_dist(px, py, bx, by)
+    s = ((ay - py) * (bx - ax) - (ax - px) * (by - ay)) / len2
+    return abs(s) * math.sqrt(len2)
+
+
+@njit(cache=True)
+def _seg_seg(ax, ay, bx, by, cx, cy, dx, dy):  # pragma: no cover - compiled
+    """Distance between the segments ab and cd, as GEOS computes it (Distance::segmentToSegment):
+    0 where they cross, else the least of the four end-to-segment distances."""
+    if ax == bx and ay == by:
+        return _pt_seg(ax, ay, cx, cy, dx, dy)
+    if cx == dx and cy == dy:
+        return _pt_seg(dx, dy, ax, ay, bx, by)
+    crossing = False
+    if not (max(ax, bx) < min(cx, dx) or min(ax, bx) > max(cx, dx)
+            or max(ay, by) < min(cy, dy) or min(ay, by) > max(cy, dy)):
+        denom = (bx - ax) * (dy - cy) - (by - ay) * (dx - cx)
+        if denom != 0.0:
+            r = ((ay - cy) * (dx - cx) - (ax - cx) * (dy - cy)) / denom
+            s = ((ay - cy) * (bx - ax) - (ax - cx) * (by - ay)) / denom
+            crossing = 0.0 <= r <= 1.0 and 0.0 <= s <= 1.0
+    if crossing:
+        return 0.0
+    return min(min(_pt_seg(ax, ay, cx, cy, dx, dy), _pt_seg(bx, by, cx, cy, dx, dy)),
+               min(_pt_seg(cx, cy, ax, ay, bx, by), _pt_seg(dx, dy, ax, ay, bx, by)))
+
+
+@njit(cache=True)
+def _in_ring(px, py, vx, vy, lo, hi):  # pragma: no cover - compiled
+    """Whether p lies inside the closed ring vx, vy[lo:hi] (crossing number)."""
+    inside = False
+    for k in range(lo, hi - 1):
+        x0, y0, x1, y1 = vx[k], vy[k], vx[k + 1], vy[k + 1]
+        if (y0 > py) != (y1 > py) and px < x0 + (py - y0) * (x1 - x0) / (y1 - y0):
+            inside = not inside
+    return inside
+
+
+@njit(cache=True, inline="always")
+def _box_dist2(ax0, ay0, ax1, ay1, bx0, by0, bx1, by1):  # pragma: no cover - compiled
+    """Squared distance between two bounding boxes, as GEOS's Envelope::distanceSquared computes it
+    (its rounding decides which segment pairs DistanceOp skips, and so the last bit of the result)."""
+    dx = max(0.0, max(ax1, bx1) - min(ax0, bx0) - (ax1 - ax0) - (bx1 - bx0))
+    dy = max(0.0, max(ay1, by1) - min(ay0, by0) - (ay1 - ay0) - (by1 - by0))
+    return dx * dx + dy * dy
+
+
+@njit(cache=True)
+def _in_polygon(px, py, vx, vy, r_lo, r_hi, p):  # pragma: no cover - compiled
+    """Whether p lies in polygon part ``p``: inside its shell and in none of its holes."""
+    if not _in_ring(px, py, vx, vy, r_lo[p[0]], r_hi[p[0]]):
+        return False
+    for h in range(p[0] + 1, p[1]):
+        if _in_ring(px, py, vx, vy, r_lo[h], r_hi[h]):
+            return False
+    return True
+
+
+@njit(cache=True)
+def _touches(cx, cy, i, vx, vy, r_lo, r_hi, p_lo, p_hi, lo, hi):  # pragma: no cover - compiled
+    """GEOS's containment test of rectangle ``i`` against the parts ``lo:hi`` of one geometry: the
+    rectangle's first corner in a part, or a part's first vertex in the rectangle."""
+    pp = np.empty(2, dtype=np.int64)
+    for p in range(lo, hi):
+        pp[0] = p_lo[p]
+        pp[1] = p_hi[p]
+        if _in_polygon(cx[i, 0], cy[i, 0], vx, vy, r_lo, r_hi, pp):
+            return True
+    for p in range(lo, hi):
+        qx, qy = vx[r_lo[p_lo[p]]], vy[r_lo[p_lo[p]]]
+        inside = False
+        for k in range(4):
+            k1 = (k + 1) % 4
+            x0, y0, x1, y1 = cx[i, k], cy[i, k], cx[i, k1], cy[i, k1]
+            if (y0 > qy) != (y1 > qy) and qx < x0 + (qy - y0) * (x1 - x0) / (y1 - y0):
+                inside = not inside
+        if inside:
+            return True
+    return False
+
+
+@njit(cache=True)
+def _facet_distance(cx, cy, i, box, vx, vy, r_lo, r_hi, r_box, lo, hi):  # pragma: no cover - compiled
+    """GEOS's facet distance (DistanceOp::computeMinDistance over lines) of rectangle ``i`` (its
+    bounding box ``box``) to the rings ``lo:hi``: its edges against theirs in GEOS's order, with
+    GEOS's bounding-box skips against the least so far; 0 at the first crossing."""
+    d = np.inf
+    for r in range(lo, hi):
+        rb = r_box[r]
+        if math.sqrt(_box_dist2(box[0], box[1], box[2], box[3], rb[0], rb[1], rb[2], rb[3])) > d:
+            continue
+        for k in range(4):
+            k1 = (k + 1) % 4
+            ax, ay, ex, ey = cx[i, k], cy[i, k], cx[i, k1], cy[i, k1]
+            sx0, sx1 = min(ax, ex), max(ax, ex)
+            sy0, sy1 = min(ay, ey), max(ay, ey)
+            if _box_dist2(sx0, sy0, sx1, sy1, rb[0], rb[1], rb[2], rb[3]) > d * d:
+                continue
+            for m in range(r_lo[r], r_hi[r] - 1):
+                ux, uy, wx, wy = vx[m], vy[m], vx[m + 1], vy[m + 1]
+                if _box_dist2(sx0, sy0, sx1, sy1, min(ux, wx), min(uy, wy), max(ux, wx), max(uy, wy)) > d * d:
+                    continue
+                e = _seg_seg(ax, ay, ex, ey, ux, uy, wx, wy)
+                if e < d:
+                    d = e
+                if d <= 0.0:
+                    return 0.0
+    return d
+
+
+@njit(cache=True)
+def _rect_clearance(cx, cy, vx, vy, r_lo, r_hi, r_box, p_lo, p_hi, g_lo, g_hi, g_box):  # pragma: no cover
+    """Each rectangle's (corners ``cx, cy[i]``, (R, 4)) distance to the nearest geometry, as GEOS's
+    DistanceOp(rectangle, geometry) computes it: 0 where one holds the other's first vertex
+    (:func:`_touches`), else the facet distance (:func:`_facet_distance`). A geometry whose bounding
+    box lies farther than the best so far is skipped (its distance cannot be less)."""
+    n = cx.shape[0]
+    out = np.full(n, np.inf)
+    box = np.empty(4)
+    for i in range(n):
+        box[0] = min(min(cx[i, 0], cx[i, 1]), min(cx[i, 2], cx[i, 3]))
+        box[1] = min(min(cy[i, 0], cy[i, 1]), min(cy[i, 2], cy[i, 3]))
+        box[2] = max(max(cx[i, 0], cx[i, 1]), max(cx[i, 2], cx[i, 3]))
+        box[3] = max(max(cy[i, 0], cy[i, 1]), max(cy[i, 2], cy[i, 3]))
+        best = np.inf
+        for q in range(g_lo.shape[0]):
+            gb = g_box[q]
+            if math.sqrt(_box_dist2(box[0], box[1], box[2], box[3], gb[0], gb[1], gb[2], gb[3])) > best:
+                continue
+            if _touches(cx, cy, i, vx, vy, r_lo, r_hi, p_lo, p_hi, g_lo[q], g_hi[q]):
+                best = 0.0
+                break
+            d = _facet_distance(cx, cy, i, box, vx, vy, r_lo, r_hi, r_box, p_lo[g_lo[q]], p_hi[g_hi[q] - 1])
+            if d < best:
+                best = d
+            if best == 0.0:
+                break
+        out[i] = best
+    return out
 
 
 @dataclass(frozen=True)

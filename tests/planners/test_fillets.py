@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 import shapely
-from shapely.geometry import box
+from shapely.geometry import LineString, MultiPolygon, Polygon, box
 
-from planners.fillets import BodyClearance, FilletConfig, fillet_path, fit_fillets
+from planners.fillets import BodyClearance, FilletConfig, _flat_rings, fillet_path, fit_fillets
 from planners.grid import OccupancyGrid
 from planners.types import PlanningError, VehicleGeometry
 
@@ -63,6 +63,48 @@ def test_body_clearance_is_the_rectangle_distance_to_named_geometry_and_walls():
     assert bc(np.array([5.5]), np.array([5.0]), np.array([0.0]))[0] == 0.0  # overlapping the bed
     with pytest.raises(PlanningError, match="named geometry"):
         BodyClearance(OccupancyGrid(np.zeros((10, 10), dtype=bool), 0.1, (0.0, 0.0)), VEH)
+
+
+def _odd_grid():
+    """A triangle, a square with a square hole, a two-part multipolygon and a rotated box."""
+    odd = [Polygon([(3, 3), (6, 3.5), (4, 6)]),
+           Polygon([(8, 2), (14, 2), (14, 8), (8, 8)], [[(10, 4), (12, 4), (12, 6), (10, 6)]]),
+           MultiPolygon([box(16, 1, 17, 2), box(18, 5, 19.5, 9)]), Polygon([(3, 9), (4, 8), (6, 10), (5, 11)])]
+    return _grid(odd, [f"odd {i}" for i in range(len(odd))], bounds=(0.0, 0.0, 22.0, 13.0))
+
+
+@pytest.mark.parametrize("house", ["default", "procedural 3", "procedural 17", "odd shapes"])
+def test_the_compiled_body_clearance_gives_shapelys_floats_bit_for_bit(house):
+    """The kernel against the STRtree (GEOS) form on poses near every edge and at random, headings
+    on the axes (parallel edges: where GEOS's bounding-box skips decide the last bit) and anywhere."""
+    from greenspray_env.layout import build_layout
+    from greenspray_env.procedural import generate_layout
+
+    if house == "odd shapes":
+        g = _odd_grid()
+    else:
+        g = OccupancyGrid.from_layout(build_layout() if house == "default" else generate_layout(int(house.split()[1])))
+    bc = BodyClearance(g, VEH)
+    rng = np.random.default_rng(7)
+    near = np.array([(p.x, p.y) for _, o in g.named_obstacles
+                     for p in (o.boundary.interpolate(t, normalized=True) for t in rng.uniform(0, 1, 60))])
+    x0, y0, x1, y1 = g.bounds_m
+    n_rand = 3000
+    x = np.r_[near[:, 0] + rng.normal(0, 0.9, len(near)), rng.uniform(x0, x1, n_rand)]
+    y = np.r_[near[:, 1] + rng.normal(0, 0.9, len(near)), rng.uniform(y0, y1, n_rand)]
+    h = np.where(rng.uniform(size=len(x)) < 0.5, rng.choice([0.0, np.pi / 2, np.pi, -np.pi / 2], len(x)),
+                 rng.uniform(-np.pi, np.pi, len(x)))
+    got, want = bc(x, y, h), bc.reference(x, y, h)
+    assert ((want > 0) & (want < 0.5)).sum() > 200  # the near misses that matter are there
+    assert (want <= 0).sum() > 100
+    np.testing.assert_array_equal(got, want)
+    # shapes are kept: (N, P) in, (N, P) out
+    assert bc(x[:12].reshape(3, 4), y[:12].reshape(3, 4), h[:12].reshape(3, 4)).shape == (3, 4)
+
+
+def test_geometry_other_than_polygons_is_measured_by_shapely():
+    assert _flat_rings([box(0, 0, 1, 1), LineString([(0, 0), (1, 1)])]) is None
+    assert _flat_rings([box(0, 0, 1, 1)]) is not None
 
 
 def _mouth_house():
