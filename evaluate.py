@@ -104,7 +104,7 @@ def placed_scenarios(scenario: str, layouts: str, notice=None) -> list[str]:
     """``--scenario`` templates x ``--layouts SPLIT:A:B`` as ``TEMPLATE@SPLIT:INDEX`` scenario names:
     each template on every layout of A..B-1 it places on, each layout once (``notice`` is told how
     many it skips); a template that places on none of them is an error."""
-    from scenarios.procedural import SPLITS, places
+    from scenarios.procedural import SPLIT_SIZE, SPLITS, placeable
     from scenarios.templates import TEMPLATES
 
     parts = layouts.split(":")
@@ -115,18 +115,25 @@ def placed_scenarios(scenario: str, layouts: str, notice=None) -> list[str]:
     a, b = int(parts[1]), int(parts[2])
     if b <= a:
         raise ValueError(f"--layouts {layouts!r} selects no layout")
+    if b > SPLIT_SIZE:
+        raise ValueError(f"--layouts {layouts!r}: a split has layouts 0 .. {SPLIT_SIZE - 1}, "
+                         f"so B is at most {SPLIT_SIZE}")
     names = list(TEMPLATES) if scenario == "all" else [s.strip() for s in scenario.split(",") if s.strip()]
     bad = [s for s in names if s not in TEMPLATES]
     if bad:
         raise ValueError(f"--layouts runs templates; {bad} are not (valid: {', '.join(TEMPLATES)})")
+    progress = None
+    if notice is not None and b - a > 25:
+        notice(f"placing {len(names)} template(s) on {b - a} layouts (about {0.05 + 0.04 * len(names):.2f} s each)")
+        progress = lambda done, total: notice(f"placed on {done} of {total} layouts")  # noqa: E731
+    fits = placeable(names, parts[0], a, b, progress=progress)
     out = []
     for t in names:
-        fits = [k for k in range(a, b) if places(t, parts[0], k)]
-        if not fits:
+        if not fits[t]:
             raise ValueError(f"--layouts {layouts!r}: template {t!r} places on none of these layouts")
-        if notice is not None and len(fits) < b - a:
-            notice(f"{t}: {len(fits)} of the {b - a} layouts {layouts} (the others cannot host it)")
-        out.extend(f"{t}@{parts[0]}:{k}" for k in fits)
+        if notice is not None and len(fits[t]) < b - a:
+            notice(f"{t}: {len(fits[t])} of the {b - a} layouts {layouts} (the others cannot host it)")
+        out.extend(f"{t}@{parts[0]}:{k}" for k in fits[t])
     return out
 
 

@@ -367,7 +367,8 @@ def run_sweep(
     ]
     todo = [j for j in jobs if j.key not in done]
     tdir = out_dir / "traces"
-    _resume_notice(out_dir, tdir, previous, cut, done, len(jobs), len(todo), say)
+    outside = len({(r["policy"], r["scenario"], r["seed"]) for r in previous} - {j.key for j in jobs})
+    _resume_notice(out_dir, tdir, previous, cut, done, len(jobs), len(todo), say, outside)
     workers = max(1, min(workers or os.cpu_count() or 1, len(todo) or 1))
     bar = _progress(len(jobs), len(jobs) - len(todo), progress)
     rec_path = out_dir / "records.jsonl"
@@ -419,9 +420,10 @@ def _end_line(rec_path: Path) -> None:
 
 
 def _resume_notice(out_dir: Path, tdir: Path, previous: list[dict], cut: int, done: set, n_jobs: int, n_todo: int,
-                   say: Callable[[str], None]) -> None:
+                   say: Callable[[str], None], outside: int = 0) -> None:
     """Finish the traces whose record a kill left written (it came between the record and the
-    trace's rename), remove those without one, and say what a resumed sweep found."""
+    trace's rename), remove those without one, and say what a resumed sweep found (``outside``:
+    recorded episodes this sweep does not select; they stay in the file, not in its tables)."""
     named = {r["trace"] for r in previous if r.get("trace")}
     stale, finished = [], 0
     for p in sorted(tdir.glob("*.tmp")) if tdir.is_dir() else []:
@@ -439,6 +441,8 @@ def _resume_notice(out_dir: Path, tdir: Path, previous: list[dict], cut: int, do
     extra += [f"{cut} cut line(s) skipped"] if cut else []
     extra += [f"{len(stale)} unrecorded trace(s) removed"] if stale else []
     extra += [f"{finished} recorded trace(s) put in place"] if finished else []
+    extra += [f"{outside} recorded episode(s) outside this selection kept in the file but not in this sweep's "
+              "summary tables"] if outside else []
     say(
         f"resuming {out_dir / 'records.jsonl'}: {n_jobs - n_todo} of {n_jobs} episodes already recorded, "
         f"{n_todo} to run" + ("; " + ", ".join(extra) if extra else "")

@@ -1029,6 +1029,16 @@ def _check_geometry(
                 return
 
 
+def _episode_length(rd: _Reader, data: Mapping[str, Any], lim: Limits) -> float | None:
+    """``episode_length_s``: positive, within the limits, and at least one control step long."""
+    v = rd.number(data, "episode_length_s", "", positive=True, maximum=lim.max_episode_s, why="greenspray_env.limits")
+    if v is not None and int(round(v * CONTROL_HZ)) < 1:
+        rd.bad("episode_length_s", f"must last at least one control step ({1.0 / CONTROL_HZ:g} s at "
+               f"{CONTROL_HZ:g} Hz), got {_short(v)}")
+        return None
+    return v
+
+
 # ---------------------------------------------------------------------- public API
 def parse(
     data: Mapping[str, Any],
@@ -1076,8 +1086,7 @@ def parse(
     task = rd.string(data, "task", "", default="goal")
     if task is not None and task not in TASKS:
         rd.bad("task", f"must be one of {', '.join(TASKS)}, got {_short(task)}")
-    ep_why = "greenspray_env.limits"
-    episode_s = rd.number(data, "episode_length_s", "", positive=True, maximum=lim.max_episode_s, why=ep_why)
+    episode_s = _episode_length(rd, data, lim)
     if layout is None:
         layout, overrides = _read_layout(rd, data, lim)
     else:
@@ -1197,7 +1206,7 @@ def loads(
             source, [f"file: {len(raw):,} bytes, at most {lim.max_file_bytes:,} (greenspray_env.limits)"]
         )
     try:
-        data = tomllib.loads(raw.decode("utf-8"))
+        data = tomllib.loads(raw.decode("utf-8-sig"))  # a byte-order mark (Windows editors) is read past
     except (tomllib.TOMLDecodeError, UnicodeDecodeError, RecursionError) as e:
         raise ScenarioError(source, [f"not valid TOML: {e}"]) from e
     return parse(data, source=source, cart_config=cart_config, limits=limits)

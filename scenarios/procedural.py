@@ -75,6 +75,29 @@ def places(template: str, split: str, index: int, spec: LayoutSpec | None = None
     return True
 
 
+def placeable(templates, split: str, start: int, stop: int, spec: LayoutSpec | None = None,
+              progress=None) -> dict[str, list[int]]:
+    """Per template, the layouts ``start .. stop - 1`` of ``split`` it places on (each layout
+    generated once for all the templates). ``progress(done, total)`` is told every 25 layouts."""
+    from scenarios.templates import TemplateError, place
+
+    split_seed(split, start)  # the split and the bounds, checked before any work
+    if stop <= start or stop > SPLIT_SIZE:
+        raise ValueError(f"layouts {start}..{stop - 1} of {split!r}: expected 0 <= start < stop <= {SPLIT_SIZE}")
+    out: dict[str, list[int]] = {t: [] for t in templates}
+    for k in range(start, stop):
+        layout = generate_layout(split_seed(split, k), spec)
+        for t in out:
+            try:
+                place(t, layout)
+            except TemplateError:
+                continue
+            out[t].append(k)
+        if progress is not None and (k - start + 1) % 25 == 0 and k + 1 < stop:
+            progress(k - start + 1, stop - start)
+    return out
+
+
 def parse_placed_name(name: str) -> tuple[str, str, int] | None:
     """``"oncoming@test:12"`` -> ("oncoming", "test", 12); None for any other name."""
     if "@" not in name:

@@ -151,3 +151,14 @@ def test_an_episode_that_errored_once_is_reported_by_its_later_run(tmp_path):
     assert len(records) == 1 and "error" not in records[0]
     assert len(load_records(tmp_path)) == 2
     assert _latest([err], [key]) == [err]  # an episode that only ever failed is still reported
+
+
+def test_a_smaller_resumed_selection_says_the_file_holds_more_than_its_tables(sweep):
+    """Resumed into the module's sweep with one policy and one seed: nothing to run, and the notice
+    says the other episodes stay in records.jsonl but not in this sweep's summary tables."""
+    out, _ = sweep
+    said = []
+    records = run_sweep(["blind"], ["oncoming"], "0:1", out, workers=1, progress=False, notice=said.append)
+    assert len(records) == 1
+    assert len(load_records(out)) >= 8
+    assert any("7 recorded episode(s) outside this selection" in s for s in said), said

@@ -177,3 +177,17 @@ def test_layout_override_errors_are_reported_under_layout(tmp_path):
     text = GOOD.replace("[cart]\n", "[layout]\naisle_width_m = 0.9\n\n[cart]\n", 1)
     err = _refused(tmp_path, text)
     assert any(p.startswith("layout: aisle at y=") for p in err.problems), err.problems
+
+
+@pytest.mark.parametrize("length", ["0.01", "0.04"])
+def test_an_episode_shorter_than_one_control_step_is_refused(tmp_path, length):
+    """It loaded, then every episode failed inside gymnasium's TimeLimit (max_episode_steps 0)."""
+    err = _refused(tmp_path, GOOD.replace("episode_length_s = 16.0", f"episode_length_s = {length}"))
+    assert any(p.startswith("episode_length_s: must last at least one control step (0.1 s") for p in err.problems)
+    assert not any("max_episode_steps" in p for p in err.problems)
+
+
+def test_a_byte_order_mark_is_read_past(tmp_path):
+    p = tmp_path / "bom.toml"
+    p.write_bytes(b"\xef\xbb\xbf" + GOOD.encode("utf-8"))
+    assert scenarios.load(p).name == "operator-following"

@@ -3,6 +3,7 @@ option, pickling, and evaluate.py --layouts."""
 
 import json
 import pickle
+import time
 
 import gymnasium as gym
 import numpy as np
@@ -109,6 +110,11 @@ def test_evaluate_layouts_runs_templates_on_test_layouts(tmp_path):
         evaluate.placed_scenarios("all", "test:0")
     with pytest.raises(ValueError, match="runs templates"):
         evaluate.placed_scenarios("my.toml", "test:0:2")
+    # an end past the split's last layout is refused at once (it once ran for hours, silent)
+    t0 = time.perf_counter()
+    with pytest.raises(ValueError, match="at most 1000000"):
+        evaluate.placed_scenarios("oncoming", "test:0:2000000")
+    assert time.perf_counter() - t0 < 1.0
     out = tmp_path / "ev"
     rc = evaluate.main(["--policy", "blind", "--layouts", "test:0:2", "--scenario", "oncoming", "--seeds", "0:1",
                         "--out", str(out), "--workers", "1", "--no-figures", "--quiet"])
@@ -119,3 +125,21 @@ def test_evaluate_layouts_runs_templates_on_test_layouts(tmp_path):
                for r in recs)
     summary = (out / "summary.md").read_text()
     assert "| oncoming | blind | 2 |" in summary  # grouped by template
+
+
+def test_placeable_generates_each_layout_once_for_all_templates(monkeypatch):
+    """The templates' layouts as places() finds them one by one, from one generation per layout."""
+    import scenarios.procedural as sp
+
+    calls = []
+    real = sp.generate_layout
+    monkeypatch.setattr(sp, "generate_layout", lambda seed, spec=None: calls.append(seed) or real(seed, spec))
+    fits = sp.placeable(["coverage", "oncoming"], "test", 0, 4)
+    assert len(calls) == 4
+    monkeypatch.setattr(sp, "generate_layout", real)
+    assert fits == {t: [k for k in range(4) if places(t, "test", k)] for t in ("coverage", "oncoming")}
+    told = []
+    sp.placeable(["route"], "test", 0, 30, progress=lambda d, n: told.append((d, n)))
+    assert told == [(25, 30)]
+    with pytest.raises(ValueError, match="stop <= 1000000"):
+        sp.placeable(["route"], "test", 5, 1_000_001)
