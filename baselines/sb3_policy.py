@@ -27,6 +27,7 @@ from __future__ import annotations
 import json
 import pickle
 import re
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -132,6 +133,55 @@ def find_obs_norm(model_path: Path) -> ObsNorm | None:
     return None
 
 
+#: the module of a saved model's policy class -> the algorithm that saves it
+_POLICY_MODULE_ALGOS = {"stable_baselines3.sac.policies": "sac", "stable_baselines3.td3.policies": "td3"}
+
+
+def saved_algo(path: str | Path) -> tuple[str | None, str]:
+    """The algorithm (``ppo``, ``sac``, ``td3``, ``a2c``; None if not one of SB3's) and the policy
+    class name a saved SB3 zip records, read from its ``data`` entry without loading any weights
+    (the class is a pickle there: its opcodes are read, never run). ``ValueError`` if it is no SB3 zip."""
+    import base64
+    import pickletools
+
+    try:
+        with zipfile.ZipFile(path) as z:
+            data = json.loads(z.read("data"))
+        cls = data["policy_class"]
+    except (zipfile.BadZipFile, KeyError, json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise ValueError(f"{path} is not a saved stable-baselines3 model (a zip with its 'data'): {e}") from None
+    if isinstance(cls, str):  # (not serialised: a name)
+        module, name = "", cls
+    else:
+        module, name = cls.get("__module__", ""), "?"
+        try:
+            strings: list[str] = []
+            for op, arg, _ in pickletools.genops(base64.b64decode(cls.get(":serialized:", ""))):
+                if isinstance(arg, str):
+                    strings.append(arg)
+                if op.name == "STACK_GLOBAL" and len(strings) >= 2:
+                    module, name = strings[-2], strings[-1]
+                    break
+                if op.name == "GLOBAL":
+                    module, _, name = arg.partition(" ")
+                    break
+        except (ValueError, TypeError):  # (binascii.Error is a ValueError)
+            pass
+    algo = _POLICY_MODULE_ALGOS.get(module)
+    if module == "stable_baselines3.common.policies":  # ActorCriticPolicy and kin: PPO's, or A2C's
+        algo = "ppo" if "clip_range" in data else "a2c"
+    return algo, name
+
+
+def check_saved_algo(algo: str, path: str | Path) -> None:
+    """``ValueError`` in one line if the zip at ``path`` holds another algorithm's model than ``algo``
+    (SB3 would load it anyway and fail in torch, e.g. "'ActorCriticPolicy' object has no attribute 'actor'")."""
+    found, cls = saved_algo(path)
+    if found is not None and found != algo:
+        hint = f"use --policy {found}:{path}" if found in ("ppo", "sac", "td3") else "ppo, sac and td3 models load here"
+        raise ValueError(f"{path} holds a {found.upper()} model ({cls}), not {algo.upper()}: {hint}")
+
+
 class SB3Policy:
     """A deterministic policy from a saved SB3 model; ``info`` is not used (the model sees only ``obs``)."""
 
@@ -156,6 +206,7 @@ class SB3Policy:
             p = p.with_suffix(".zip")
         if not p.is_file():
             raise FileNotFoundError(f"no saved model at {path}")
+        check_saved_algo(algo, p)
         import torch
 
         # one intra-op thread: a small MLP per step gains nothing from more, and on a loaded machine

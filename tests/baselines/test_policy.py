@@ -95,3 +95,35 @@ def test_a_model_copied_without_its_env_options_says_so(tmp_path):
     obs, info = env.reset(seed=0)
     with pytest.raises(ValueError, match="needs its env options beside it"):
         policy.reset(obs, info)
+
+
+@pytest.mark.parametrize(
+    ("spec", "says"),
+    [
+        ("ppo:baselines/models/sac_mix_seed0.zip", "holds a SAC model (SACPolicy), not PPO: use --policy sac:"),
+        ("sac:baselines/models/ppo_mix_seed0.zip", "holds a PPO model (ActorCriticPolicy), not SAC: use --policy ppo:"),
+        ("td3:baselines/models/sac_mix_seed0.zip", "holds a SAC model (SACPolicy), not TD3: use --policy sac:"),
+        ("ppo:README.md", "README.md is not a saved stable-baselines3 model"),
+    ],
+)
+def test_a_model_under_another_algorithms_prefix_is_one_line_before_the_sweep(
+    tmp_path, capsys, monkeypatch, spec, says
+):
+    # SB3 loaded these anyway and failed in torch: "'ActorCriticPolicy' object has no attribute 'actor'",
+    # "SACPolicy() got multiple values for keyword argument 'use_sde'"
+    import evaluate
+
+    monkeypatch.chdir(MODELS.parents[1])
+    out = tmp_path / "out"
+    assert evaluate.main(["--policy", spec, "--scenario", "oncoming", "--seeds", "0:1", "--out", str(out),
+                          "--no-figures", "--quiet"]) == 2  # fmt: skip
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("evaluate.py: error: ") and says in err[0], err
+    assert not out.exists()  # refused before any episode
+
+
+def test_saved_algo_reads_the_zip_without_loading_it():
+    from baselines.sb3_policy import saved_algo
+
+    assert saved_algo(MODELS / "ppo_mix_seed0.zip") == ("ppo", "ActorCriticPolicy")
+    assert saved_algo(MODELS / "sac_mix_seed0.zip") == ("sac", "SACPolicy")
