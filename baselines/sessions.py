@@ -4,13 +4,14 @@ Monitor files of a session that was killed after its last checkpoint.
 
 * **Inputs.** :func:`input_problems` checks every hyperparameter (a key the algorithm or the
   meta keys know; the type of its default; the range its meaning allows: ``gamma`` in (0, 1],
-  ``batch_size`` >= 1, ...) and the run's counts, and returns one line per problem; ``env_kwargs``
-  are checked by building the env once. Nothing is written before they pass.
+  ``batch_size`` >= 1, ...) and the run's counts, and returns one line per problem; the env id and
+  ``env_kwargs`` are checked by building the env once. Nothing is written before they pass.
 * **Journal.** Each session appends itself to ``train_record.json``'s ``sessions`` as ``running``
   when it starts and updates its step count every :data:`HEARTBEAT_STEPS` steps. A session that
   finds an earlier one still ``running`` knows it was killed (SIGKILL, a lost machine): it marks it
   ``killed`` with ``reached_timesteps`` (its last heartbeat) and ``steps_lost`` (those past the
-  checkpoint this session resumes from, at least).
+  checkpoint this session resumes from, at least). A session that raises after its folder is made
+  is marked ``failed``, with its ``error``.
 * **Monitor files.** A session resumed from checkpoint C writes ``monitor/from_C/``. The episodes
   earlier sessions logged past C are moved out of ``monitor/from_*`` (into ``*.monitor.csv.lost``
   beside them, or a whole ``lost_from_*`` folder), so the monitor files of a run never overlap.

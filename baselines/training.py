@@ -410,24 +410,29 @@ def _interrupt_signals():
 
 
 def _check_inputs(args: TrainArgs, hp: dict[str, Any]) -> None:
-    """``ValueError`` with one line per bad hyperparameter, count or env option (nothing written yet)."""
+    """``ValueError`` with one line per bad hyperparameter, count, env id or env option (nothing written yet):
+    the env is built once, so an id that needs options (``GreenSpray/Procedural-v0``) says so here."""
     counts = {k: getattr(args, k) for k in ("n_timesteps", "n_envs", "eval_every", "n_eval_episodes",
                                             "checkpoint_every", "torch_threads")}  # fmt: skip
     problems = input_problems(algo_class(args.algo), hp, counts)
     env_kwargs = hp.get("env_kwargs")
-    if not problems and isinstance(env_kwargs, dict):
-        try:  # a wrong env option fails here, in this process, not in a subprocess after the folder is made
-            make_env(args.env, **env_kwargs).close()
-        except (TypeError, ValueError) as e:
-            problems.append(f"env_kwargs: {' '.join(str(e).split())}")
+    if args.env != MIX_NAME and not (args.env.startswith("GreenSpray/") and args.env in gym.registry):
+        valid = sorted(i for i in gym.registry if i.startswith("GreenSpray/"))
+        what = "is not a GreenSpray env" if args.env in gym.registry else "is not a registered env"
+        problems.append(f"--env {args.env} {what}; valid: {MIX_NAME}, {', '.join(valid)}")
+    elif env_kwargs is None or isinstance(env_kwargs, dict):
+        try:  # a wrong env id or option fails here, in this process, not in a subprocess after the folder is made
+            make_env(args.env, **(env_kwargs or {})).close()
+        except (TypeError, ValueError) as e:  # (gymnasium appends "was raised from the environment creator ...")
+            msg = " ".join(str(e).split()).split(" was raised from the environment creator")[0]
+            problems.append(f"env_kwargs: {msg}" if env_kwargs else f"--env {args.env}: {msg}")
     if problems:
         raise ValueError("\n".join(problems))
 
 
 def train(args: TrainArgs, extra_callbacks: list | None = None) -> Path:
-    """Run (or resume) one training; returns the run folder. Ctrl-C saves a checkpoint and the final model."""
-    from stable_baselines3.common.vec_env import VecNormalize
-
+    """Run (or resume) one training; returns the run folder. Ctrl-C saves a checkpoint and the final model;
+    a session that fails after its folder is made is journalled ``failed`` (with its error)."""
     if args.algo not in ALGOS:
         raise ValueError(f"unknown algo {args.algo!r}; valid: {', '.join(ALGOS)}")
     hp = load_hyperparams(args.algo, args.env, args.hyperparams) | dict(args.extra)
@@ -450,6 +455,22 @@ def train(args: TrainArgs, extra_callbacks: list | None = None) -> Path:
     command = " ".join(["python", "train.py", *sys.argv[1:]]) if sys.argv[0].endswith("train.py") else None
     trim_monitors(run_dir, found[1] if found else 0, n_envs)  # no episode past the checkpoint stays logged
     journal = open_session(run_dir, command, found[1] if found else 0, n_envs)
+    try:
+        return _run_session(args, hp, run_dir, found, journal, command, n_timesteps, n_envs, extra_callbacks)
+    except BaseException as e:  # the journal must not say "running" of a session that ended here
+        session = journal["sessions"][-1]
+        if session.get("status") == "running":
+            session["status"] = journal["status"] = "failed"
+            session["error"] = f"{type(e).__name__}: {' '.join(str(e).split())}"[:500]
+            write_record(run_dir, journal)
+        raise
+
+
+def _run_session(args: TrainArgs, hp: dict[str, Any], run_dir: Path, found: tuple[Path, int] | None,
+                 journal: dict[str, Any], command: str | None, n_timesteps: int, n_envs: int,
+                 extra_callbacks: list | None) -> Path:  # fmt: skip
+    """The session :func:`train` opened in ``journal``: the envs, the model, learning, saving, the record."""
+    from stable_baselines3.common.vec_env import VecNormalize
 
     seed_everything(args.seed, args.torch_threads)
     gamma = float(hp.get("gamma", 0.99))

@@ -63,6 +63,32 @@ def test_every_bad_value_gets_its_own_line(tmp_path, capsys):
     assert not runs.exists()
 
 
+@pytest.mark.parametrize(
+    ("env", "says"),
+    [
+        ("GreenSpray/Nope-v0", "--env GreenSpray/Nope-v0 is not a registered env; valid: mix, GreenSpray/"),
+        ("CartPole-v1", "--env CartPole-v1 is not a GreenSpray env; valid: mix, GreenSpray/"),  # (was gSDE's error)
+        ("GreenSpray/Procedural-v0", "--env GreenSpray/Procedural-v0: GreenSpray/Procedural-v0 needs template="),
+    ],
+)
+def test_a_bad_env_id_is_one_line_before_any_folder(tmp_path, capsys, env, says):
+    runs = tmp_path / "runs"  # (each once left runs/<env>__ppo__4__<t>/ journalled "running" forever)
+    cli = [a if a != ENV else env for a in _cli(runs, "--n-timesteps", "256")]
+    assert train.main(cli) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("train.py: error: " + says), err
+    assert not runs.exists()
+
+
+def test_a_session_that_fails_after_its_folder_is_made_is_journalled_failed(tmp_path):
+    runs = tmp_path / "runs"  # an option the checks let through and the policy refuses
+    with pytest.raises(TypeError, match="bogus"):
+        train.main(_cli(runs, "--n-timesteps", "256", "--run-name", "bad", "--set", 'policy_kwargs={"bogus": 1}'))
+    rec = json.loads((runs / "bad" / "train_record.json").read_text())
+    assert rec["status"] == "failed" and [s["status"] for s in rec["sessions"]] == ["failed"]
+    assert rec["sessions"][0]["error"].startswith("TypeError: ") and "bogus" in rec["sessions"][0]["error"]
+
+
 @pytest.mark.parametrize("algo", ["ppo", "sac"])
 def test_the_shipped_hyperparameter_files_pass_the_checks(algo):
     import yaml
