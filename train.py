@@ -29,7 +29,7 @@ import sys
 from dataclasses import replace
 
 from baselines.ray_training import ClusterArgs
-from baselines.training import ALGOS, VEC_ENV_KINDS, TrainArgs, train
+from baselines.training import TRAINABLE_ALGOS, VEC_ENV_KINDS, TrainArgs, train
 from baselines.wrappers import MIX_NAME
 
 
@@ -41,7 +41,12 @@ def parse_cli(argv: list[str] | None = None) -> tuple[TrainArgs, ClusterArgs]:
     """The run's arguments and the cluster flags (``--backend``, ``--seeds``, ``--tune``, ...)."""
     d = TrainArgs()
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--algo", choices=ALGOS, default=d.algo, help="the SB3 algorithm")
+    ap.add_argument(
+        "--algo",
+        choices=TRAINABLE_ALGOS,
+        default=d.algo,
+        help="the SB3 algorithm (those with a baselines/hyperparams file)",
+    )
     ap.add_argument("--env", default=d.env, help=f"a registered GreenSpray id, or '{MIX_NAME}' for every scenario")
     ap.add_argument("--seed", type=int, default=d.seed, help="seeds python, numpy, torch and the training envs")
     ap.add_argument("--n-timesteps", type=int, default=None, help="total env steps (default: the hyperparameter file)")

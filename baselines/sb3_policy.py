@@ -54,6 +54,13 @@ def shipped_model(algo: str) -> Path:
     entry = _shipped_index().get(algo)
     path = MODELS_DIR / (entry["best"] if entry else f"{algo}_mix_seed0.zip")
     if not path.is_file():
+        from baselines.training import TRAINABLE_ALGOS
+
+        if algo not in TRAINABLE_ALGOS:  # (td3: SB3Policy loads its models; train.py has no recipe for it)
+            raise FileNotFoundError(
+                f"no shipped {algo} model, and train.py trains {', '.join(TRAINABLE_ALGOS)} "
+                f"only; pass a saved {algo.upper()} model: {algo}:path/to/model.zip"
+            )
         raise FileNotFoundError(f"no shipped {algo} model at {path}; train one with train.py --algo {algo} --env mix")
     return path
 

@@ -50,6 +50,8 @@ from baselines.wrappers import MIX_NAME, EpisodeList, env_slug, eval_episodes, m
 ALGOS = ("ppo", "sac", "td3")
 OFF_POLICY = ("sac", "td3")
 HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
+#: what ``train.py --algo`` offers: the algorithms with a hyperparameter file (``ALGOS`` all load)
+TRAINABLE_ALGOS = tuple(a for a in ALGOS if (HYPERPARAMS_DIR / f"{a}.yaml").is_file())
 TRAIN_SEED_BASE = 100_000
 EVAL_SEED_BASE = 900_000
 EARLY_CHECKPOINT_STEPS = 10_000  # the first checkpoint: at 10% of the session's steps or this, whichever first

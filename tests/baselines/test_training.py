@@ -142,6 +142,25 @@ def test_help_documents_every_option(capsys):
         assert opt in out
 
 
+def test_only_algorithms_with_a_hyperparameter_file_are_offered(capsys):
+    # --algo once offered td3, which has no baselines/hyperparams/td3.yaml (and no shipped model)
+    from baselines.training import ALGOS, HYPERPARAMS_DIR, TRAINABLE_ALGOS
+    from harness.policy import make_policy
+
+    assert TRAINABLE_ALGOS == tuple(a for a in ALGOS if (HYPERPARAMS_DIR / f"{a}.yaml").is_file())
+    assert {"ppo", "sac"} <= set(TRAINABLE_ALGOS)
+    with pytest.raises(SystemExit):
+        train.parse_args(["--help"])
+    assert f"--algo {{{','.join(TRAINABLE_ALGOS)}}}" in capsys.readouterr().out
+    if "td3" not in TRAINABLE_ALGOS:
+        with pytest.raises(SystemExit) as e:
+            train.parse_args(["--algo", "td3"])
+        assert e.value.code == 2 and "invalid choice: 'td3'" in capsys.readouterr().err
+        with pytest.raises(ValueError, match=r"^no shipped td3 model, and train.py trains ppo, sac only; pass a saved "
+                                             r"TD3 model: td3:path/to/model.zip$"):  # fmt: skip
+            make_policy("td3:shipped")
+
+
 def test_trained_model_runs_an_episode_through_the_harness(ppo_run):
     from harness.runner import Job, run_episode
 
