@@ -10,7 +10,9 @@ One run lives in ``runs/{env}__{algo}__{seed}__{time}/``:
 - ``best_model.zip`` (+ ``best_model.obs_norm.json``): the best policy by the periodic evaluation
   on held-out episodes; ``eval/evaluations.npz``: every evaluation (SB3's format, with successes);
 - ``final_model.zip`` (+ ``.obs_norm.json``), ``config.json`` (arguments and hyperparameters) and
-  ``train_record.json`` (command, steps, wall time, final and best evaluation).
+  ``train_record.json`` (command, steps, wall time, the best evaluation and the final model's: a run
+  ends with one unless the last periodic evaluation fell on its last step; an interrupted run
+  records its ``last`` instead, with its step).
 
 Hyperparameters: the ``{algo}.yaml`` entry of the env id (or ``default``), rl-zoo style; keys other
 than ``n_timesteps``, ``n_envs``, ``policy``, ``normalize`` and ``env_kwargs`` go to the algorithm.
@@ -329,6 +331,17 @@ def _callbacks(args: TrainArgs, run_dir: Path, eval_env, n_envs: int, resuming: 
                 self.eval_env.env_method("rewind")
             return super()._on_step()
 
+        def evaluate_final(self) -> None:
+            """An evaluation of the model as training left it, unless the last one was at its step."""
+            if self.evaluations_timesteps and self.evaluations_timesteps[-1] == self.model.num_timesteps:
+                return
+            self.num_timesteps = self.model.num_timesteps
+            freq, self.eval_freq = self.eval_freq, 1  # (n_calls % 1 == 0: the next _on_step evaluates)
+            try:
+                self._on_step()
+            finally:
+                self.eval_freq = freq
+
     class Checkpoint(CheckpointCallback):
         """CheckpointCallback that keeps only the newest replay buffer (:func:`prune_replay_buffers`)."""
 
@@ -371,7 +384,9 @@ def _normalize(venv, norm: dict[str, Any] | bool | None, gamma: float, training:
     return VecNormalize(venv, training=training, gamma=gamma, **kw)
 
 
-def _eval_summary(ev) -> dict[str, Any]:
+def _eval_summary(ev, timesteps: int) -> dict[str, Any]:
+    """The ``best`` evaluation and the last: ``final`` if it was of the model at ``timesteps``, else
+    ``last`` (a run interrupted before its final evaluation), each with the step it was taken at."""
     if not ev.evaluations_timesteps:
         return {}
 
@@ -384,7 +399,8 @@ def _eval_summary(ev) -> dict[str, Any]:
 
     best = int(np.argmax([np.mean(r) for r in ev.evaluations_results]))
     n = len(ev.evaluations_timesteps)
-    return {"final": one(n - 1), "best": one(best), "n_evaluations": n}
+    last = one(n - 1)
+    return {"final" if last["timesteps"] == timesteps else "last": last, "best": one(best), "n_evaluations": n}
 
 
 def _interrupt_signals():
@@ -538,6 +554,7 @@ def _run_session(args: TrainArgs, hp: dict[str, Any], run_dir: Path, found: tupl
             reset_num_timesteps=False,
             progress_bar=args.progress_bar,
         )
+        ev.evaluate_final()  # the final model's own evaluation (the periodic ones need not fall on the last step)
     except KeyboardInterrupt:
         interrupted = True
         p = save_checkpoint(model, run_dir, args.algo)
@@ -560,7 +577,7 @@ def _run_session(args: TrainArgs, hp: dict[str, Any], run_dir: Path, found: tupl
         "wall_s_this_session": round(wall_s, 1),
         "steps_per_s": round((model.num_timesteps - start_steps) / max(wall_s, 1e-9), 1),
         "interrupted": interrupted,
-        "eval": _eval_summary(ev),
+        "eval": _eval_summary(ev, int(model.num_timesteps)),
         "eval_seeds": f"{EVAL_SEED_BASE}..{EVAL_SEED_BASE + args.n_eval_episodes - 1}",
     }
     session = journal["sessions"][-1]  # this session in the journal (earlier ones, killed ones marked, before it)

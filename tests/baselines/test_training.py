@@ -126,6 +126,22 @@ def test_interrupt_saves_and_sac_resumes_with_its_replay_buffer(tmp_path):
     assert rec["timesteps_this_session"] == rec["timesteps"] - 300
 
 
+def test_the_final_evaluation_is_of_the_final_model(tmp_path):
+    # the evaluation at 512 steps was once recorded as eval.final of a model trained on to 768
+    cli = [a if a != "1024" else "512" for a in _cli(tmp_path)]  # evaluate every 512 steps
+    assert train.main([*cli, "--n-timesteps", "768", "--n-envs", "1", "--vec-env", "dummy", "--run-name", "r"]) == 0
+    rec = json.loads((tmp_path / "r" / "train_record.json").read_text())
+    assert rec["timesteps"] == 768 and rec["eval"]["final"]["timesteps"] == 768 and rec["eval"]["n_evaluations"] == 2
+    assert list(np.load(tmp_path / "r" / "eval" / "evaluations.npz")["timesteps"]) == [512, 768]
+    # a run interrupted before its final evaluation names its last one so, with its step
+    args = TrainArgs(**{**vars(train.parse_args([*cli, "--n-envs", "1", "--vec-env", "dummy"])),
+                        "n_timesteps": 2048, "run_name": "i"})  # fmt: skip
+    train.train(args, extra_callbacks=[_Interrupt(768, signal.SIGTERM)])
+    rec = json.loads((tmp_path / "i" / "train_record.json").read_text())
+    assert rec["interrupted"] and rec["timesteps"] == 768 and "final" not in rec["eval"]
+    assert rec["eval"]["last"]["timesteps"] == 512
+
+
 def test_hyperparams_are_keyed_by_env_id_with_a_default():
     for algo in ("ppo", "sac"):
         mix = load_hyperparams(algo, "mix")
