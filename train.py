@@ -18,17 +18,21 @@ baselines/hyperparams/{algo}_search.yaml and writes the best trial's best_hyperp
 
 The run folder is runs/{env}__{algo}__{seed}__{time}/ (TensorBoard logs, checkpoints, the best
 model by evaluation on held-out seeds, the final model, train_record.json); see
-baselines/training.py. Ctrl-C saves a checkpoint and the model before exiting.
+baselines/training.py. Ctrl-C or SIGTERM saves a checkpoint and the model, journals the session
+`interrupted` and exits with 128 + the signal's number (130 for Ctrl-C, 143 for SIGTERM), so a
+scheduler sees the run did not finish: continue it with --resume.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 from dataclasses import replace
 
 from baselines.ray_training import ClusterArgs
+from baselines.sessions import read_record
 from baselines.training import TRAINABLE_ALGOS, VEC_ENV_KINDS, TrainArgs, train
 from baselines.wrappers import MIX_NAME
 
@@ -111,6 +115,15 @@ def parse_cli(argv: list[str] | None = None) -> tuple[TrainArgs, ClusterArgs]:
     return TrainArgs(**vars(ns)), cluster
 
 
+def exit_status(run_dir) -> int:
+    """0 for a run that finished; 128 + the signal's number for one a signal interrupted (130 for
+    Ctrl-C, 143 for SIGTERM: it saved a checkpoint, but did not finish)."""
+    record = read_record(run_dir)
+    if record.get("status") != "interrupted":
+        return 0
+    return 128 + signal.Signals[record.get("signal") or "SIGINT"].value
+
+
 def main(argv: list[str] | None = None) -> int:
     args, cluster = parse_cli(argv)
     try:
@@ -120,8 +133,9 @@ def main(argv: list[str] | None = None) -> int:
             print(f"best configuration: {tune_search(args, cluster.tune, cluster)}")
             return 0
         if cluster.seeds is None and cluster.backend == "local":
-            print(f"run folder: {train(args)}")
-            return 0
+            run_dir = train(args)
+            print(f"run folder: {run_dir}")
+            return exit_status(run_dir)
         from harness.runner import parse_seeds
 
         seeds = parse_seeds(cluster.seeds if cluster.seeds is not None else [args.seed])
@@ -137,7 +151,10 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"train.py: error: {e}", file=sys.stderr)
             return 1 if errors else 0
         for s in seeds:
-            print(f"run folder: {train(replace(args, seed=s))}")
+            run_dir = train(replace(args, seed=s))
+            print(f"run folder: {run_dir}")
+            if exit_status(run_dir):  # interrupted: the seeds after it are not started
+                return exit_status(run_dir)
     except (ValueError, KeyError, FileNotFoundError, FileExistsError) as e:  # bad input: a line each, no traceback
         for line in str(e.args[0] if isinstance(e, KeyError) and e.args else e).splitlines():
             print(f"train.py: error: {line}", file=sys.stderr)

@@ -403,8 +403,9 @@ def _eval_summary(ev, timesteps: int) -> dict[str, Any]:
     return {"final" if last["timesteps"] == timesteps else "last": last, "best": one(best), "n_evaluations": n}
 
 
-def _interrupt_signals():
-    """Ctrl-C (SIGINT) and SIGTERM both raise KeyboardInterrupt during learning, so either saves the run.
+def _interrupt_signals(caught: dict[str, str] | None = None):
+    """Ctrl-C (SIGINT) and SIGTERM both raise KeyboardInterrupt during learning, so either saves the run;
+    ``caught["signal"]`` names the signal (``SIGTERM``), for the record and train.py's exit status.
 
     A shell starts background jobs with SIGINT ignored (``python train.py ... &``), which would make
     ``kill -INT`` do nothing; this re-enables it. Returns the function that restores the old handlers.
@@ -416,6 +417,8 @@ def _interrupt_signals():
         return lambda: None
 
     def stop(signum, frame):
+        if caught is not None:
+            caught["signal"] = signal.Signals(signum).name
         raise KeyboardInterrupt
 
     old = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
@@ -545,7 +548,8 @@ def _run_session(args: TrainArgs, hp: dict[str, Any], run_dir: Path, found: tupl
         callbacks.append(early_checkpoint_callback(lambda m: save_checkpoint(m, run_dir, args.algo), early))
     callbacks.append(heartbeat_callback(run_dir, journal, t0))
     interrupted = False
-    restore = _interrupt_signals()
+    caught: dict[str, str] = {}
+    restore = _interrupt_signals(caught)
     try:
         model.learn(
             total_timesteps=remaining,
@@ -586,6 +590,8 @@ def _run_session(args: TrainArgs, hp: dict[str, Any], run_dir: Path, found: tupl
         timesteps=record["timesteps"],
         wall_s_this_session=record["wall_s_this_session"],
     )
+    if interrupted:  # (a KeyboardInterrupt with no handler of ours: Ctrl-C)
+        session["signal"] = record["signal"] = caught.get("signal", "SIGINT")
     record["sessions"] = journal["sessions"]
     record["status"] = session["status"]
     record["wall_s_total"] = round(sum(s.get("wall_s_this_session", 0.0) for s in record["sessions"]), 1)

@@ -153,6 +153,25 @@ def test_a_sigkill_after_a_checkpoint_is_recorded_with_the_steps_lost(tmp_path):
     assert len(first) and len(steps) > len(first)
 
 
+@pytest.mark.parametrize(("sig", "rc"), [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+def test_an_interrupted_run_saves_and_exits_non_zero(tmp_path, sig, rc):
+    # a SIGTERM'd run once exited 0, so a scheduler took it for finished
+    runs = tmp_path / "runs"
+    cli = _cli(runs, "--n-timesteps", "20000", "--run-name", "stopped")
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.Popen([sys.executable, "train.py", *cli], cwd=ROOT, env=env, stdout=subprocess.PIPE)
+    run_dir = runs / "stopped"
+    try:
+        _wait_for(lambda: _session_steps(run_dir) >= 500 or proc.poll() is not None)
+    finally:
+        proc.send_signal(sig)
+        out, _ = proc.communicate(timeout=300)
+    assert proc.returncode == rc, out
+    rec = json.loads((run_dir / "train_record.json").read_text())
+    assert rec["status"] == "interrupted" and rec["signal"] == signal.Signals(sig).name
+    assert latest_checkpoint(run_dir)[1] == rec["timesteps"] >= 500 and b"continue with --resume" in out
+
+
 def test_a_folder_killed_before_its_first_checkpoint_restarts_in_place(tmp_path, capsys):
     runs = tmp_path / "runs"
     run_dir = runs / "early"
