@@ -74,7 +74,8 @@ def parse_cli(argv: list[str] | None = None) -> tuple[TrainArgs, ClusterArgs]:
         "--vec-env",
         choices=VEC_ENV_KINDS,
         default=d.vec_env,
-        help="auto: subproc when n_envs > 1; native: every env in this process, stepped together "
+        help="auto: subproc where the machine has a core per env and one more for the learner "
+        "(1 < n_envs < cores), else native; native: every env in this process, stepped together "
         "(greenspray_env.vector)",
     )
     ap.add_argument("--torch-threads", type=int, default=d.torch_threads, help="torch intra-op threads")

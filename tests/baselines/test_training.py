@@ -158,6 +158,18 @@ def test_help_documents_every_option(capsys):
         assert opt in out
 
 
+def test_help_says_what_vec_env_auto_picks(capsys):
+    # the help once said "auto: subproc when n_envs > 1"; auto picks native without a core per env and one more
+    from baselines.training import vec_env_kind
+
+    with pytest.raises(SystemExit):
+        train.parse_args(["--help"])
+    out = " ".join(capsys.readouterr().out.split())
+    assert "auto: subproc where the machine has a core per env and one more for the learner (1 < n_envs < cores), " \
+           "else native;" in out  # fmt: skip
+    assert [vec_env_kind("auto", n, cores=4) for n in (1, 2, 3, 4)] == ["native", "subproc", "subproc", "native"]
+
+
 def test_only_algorithms_with_a_hyperparameter_file_are_offered(capsys):
     # --algo once offered td3, which has no baselines/hyperparams/td3.yaml (and no shipped model)
     from baselines.training import ALGOS, HYPERPARAMS_DIR, TRAINABLE_ALGOS
