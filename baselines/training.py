@@ -10,7 +10,9 @@ One run lives in ``runs/{env}__{algo}__{seed}__{time}/``:
 - ``best_model.zip`` (+ ``best_model.obs_norm.json``): the best policy by the periodic evaluation
   on held-out episodes; ``eval/evaluations.npz``: every evaluation (SB3's format, with successes);
 - ``final_model.zip`` (+ ``.obs_norm.json``), ``config.json`` (arguments and hyperparameters) and
-  ``train_record.json`` (command, steps, wall time, final and best evaluation).
+  ``train_record.json`` (command, steps, wall time, the best evaluation and the final model's: a run
+  ends with one unless the last periodic evaluation fell on its last step; an interrupted run
+  records its ``last`` instead, with its step).
 
 Hyperparameters: the ``{algo}.yaml`` entry of the env id (or ``default``), rl-zoo style; keys other
 than ``n_timesteps``, ``n_envs``, ``policy``, ``normalize`` and ``env_kwargs`` go to the algorithm.
@@ -50,6 +52,8 @@ from baselines.wrappers import MIX_NAME, EpisodeList, env_slug, eval_episodes, m
 ALGOS = ("ppo", "sac", "td3")
 OFF_POLICY = ("sac", "td3")
 HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
+#: what ``train.py --algo`` offers: the algorithms with a hyperparameter file (``ALGOS`` all load)
+TRAINABLE_ALGOS = tuple(a for a in ALGOS if (HYPERPARAMS_DIR / f"{a}.yaml").is_file())
 TRAIN_SEED_BASE = 100_000
 EVAL_SEED_BASE = 900_000
 EARLY_CHECKPOINT_STEPS = 10_000  # the first checkpoint: at 10% of the session's steps or this, whichever first
@@ -327,6 +331,17 @@ def _callbacks(args: TrainArgs, run_dir: Path, eval_env, n_envs: int, resuming: 
                 self.eval_env.env_method("rewind")
             return super()._on_step()
 
+        def evaluate_final(self) -> None:
+            """An evaluation of the model as training left it, unless the last one was at its step."""
+            if self.evaluations_timesteps and self.evaluations_timesteps[-1] == self.model.num_timesteps:
+                return
+            self.num_timesteps = self.model.num_timesteps
+            freq, self.eval_freq = self.eval_freq, 1  # (n_calls % 1 == 0: the next _on_step evaluates)
+            try:
+                self._on_step()
+            finally:
+                self.eval_freq = freq
+
     class Checkpoint(CheckpointCallback):
         """CheckpointCallback that keeps only the newest replay buffer (:func:`prune_replay_buffers`)."""
 
@@ -369,7 +384,9 @@ def _normalize(venv, norm: dict[str, Any] | bool | None, gamma: float, training:
     return VecNormalize(venv, training=training, gamma=gamma, **kw)
 
 
-def _eval_summary(ev) -> dict[str, Any]:
+def _eval_summary(ev, timesteps: int) -> dict[str, Any]:
+    """The ``best`` evaluation and the last: ``final`` if it was of the model at ``timesteps``, else
+    ``last`` (a run interrupted before its final evaluation), each with the step it was taken at."""
     if not ev.evaluations_timesteps:
         return {}
 
@@ -382,11 +399,13 @@ def _eval_summary(ev) -> dict[str, Any]:
 
     best = int(np.argmax([np.mean(r) for r in ev.evaluations_results]))
     n = len(ev.evaluations_timesteps)
-    return {"final": one(n - 1), "best": one(best), "n_evaluations": n}
+    last = one(n - 1)
+    return {"final" if last["timesteps"] == timesteps else "last": last, "best": one(best), "n_evaluations": n}
 
 
-def _interrupt_signals():
-    """Ctrl-C (SIGINT) and SIGTERM both raise KeyboardInterrupt during learning, so either saves the run.
+def _interrupt_signals(caught: dict[str, str] | None = None):
+    """Ctrl-C (SIGINT) and SIGTERM both raise KeyboardInterrupt during learning, so either saves the run;
+    ``caught["signal"]`` names the signal (``SIGTERM``), for the record and train.py's exit status.
 
     A shell starts background jobs with SIGINT ignored (``python train.py ... &``), which would make
     ``kill -INT`` do nothing; this re-enables it. Returns the function that restores the old handlers.
@@ -398,6 +417,8 @@ def _interrupt_signals():
         return lambda: None
 
     def stop(signum, frame):
+        if caught is not None:
+            caught["signal"] = signal.Signals(signum).name
         raise KeyboardInterrupt
 
     old = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
@@ -410,24 +431,29 @@ def _interrupt_signals():
 
 
 def _check_inputs(args: TrainArgs, hp: dict[str, Any]) -> None:
-    """``ValueError`` with one line per bad hyperparameter, count or env option (nothing written yet)."""
+    """``ValueError`` with one line per bad hyperparameter, count, env id or env option (nothing written yet):
+    the env is built once, so an id that needs options (``GreenSpray/Procedural-v0``) says so here."""
     counts = {k: getattr(args, k) for k in ("n_timesteps", "n_envs", "eval_every", "n_eval_episodes",
                                             "checkpoint_every", "torch_threads")}  # fmt: skip
     problems = input_problems(algo_class(args.algo), hp, counts)
     env_kwargs = hp.get("env_kwargs")
-    if not problems and isinstance(env_kwargs, dict):
-        try:  # a wrong env option fails here, in this process, not in a subprocess after the folder is made
-            make_env(args.env, **env_kwargs).close()
-        except (TypeError, ValueError) as e:
-            problems.append(f"env_kwargs: {' '.join(str(e).split())}")
+    if args.env != MIX_NAME and not (args.env.startswith("GreenSpray/") and args.env in gym.registry):
+        valid = sorted(i for i in gym.registry if i.startswith("GreenSpray/"))
+        what = "is not a GreenSpray env" if args.env in gym.registry else "is not a registered env"
+        problems.append(f"--env {args.env} {what}; valid: {MIX_NAME}, {', '.join(valid)}")
+    elif env_kwargs is None or isinstance(env_kwargs, dict):
+        try:  # a wrong env id or option fails here, in this process, not in a subprocess after the folder is made
+            make_env(args.env, **(env_kwargs or {})).close()
+        except (TypeError, ValueError) as e:  # (gymnasium appends "was raised from the environment creator ...")
+            msg = " ".join(str(e).split()).split(" was raised from the environment creator")[0]
+            problems.append(f"env_kwargs: {msg}" if env_kwargs else f"--env {args.env}: {msg}")
     if problems:
         raise ValueError("\n".join(problems))
 
 
 def train(args: TrainArgs, extra_callbacks: list | None = None) -> Path:
-    """Run (or resume) one training; returns the run folder. Ctrl-C saves a checkpoint and the final model."""
-    from stable_baselines3.common.vec_env import VecNormalize
-
+    """Run (or resume) one training; returns the run folder. Ctrl-C saves a checkpoint and the final model;
+    a session that fails after its folder is made is journalled ``failed`` (with its error)."""
     if args.algo not in ALGOS:
         raise ValueError(f"unknown algo {args.algo!r}; valid: {', '.join(ALGOS)}")
     hp = load_hyperparams(args.algo, args.env, args.hyperparams) | dict(args.extra)
@@ -450,6 +476,22 @@ def train(args: TrainArgs, extra_callbacks: list | None = None) -> Path:
     command = " ".join(["python", "train.py", *sys.argv[1:]]) if sys.argv[0].endswith("train.py") else None
     trim_monitors(run_dir, found[1] if found else 0, n_envs)  # no episode past the checkpoint stays logged
     journal = open_session(run_dir, command, found[1] if found else 0, n_envs)
+    try:
+        return _run_session(args, hp, run_dir, found, journal, command, n_timesteps, n_envs, extra_callbacks)
+    except BaseException as e:  # the journal must not say "running" of a session that ended here
+        session = journal["sessions"][-1]
+        if session.get("status") == "running":
+            session["status"] = journal["status"] = "failed"
+            session["error"] = f"{type(e).__name__}: {' '.join(str(e).split())}"[:500]
+            write_record(run_dir, journal)
+        raise
+
+
+def _run_session(args: TrainArgs, hp: dict[str, Any], run_dir: Path, found: tuple[Path, int] | None,
+                 journal: dict[str, Any], command: str | None, n_timesteps: int, n_envs: int,
+                 extra_callbacks: list | None) -> Path:  # fmt: skip
+    """The session :func:`train` opened in ``journal``: the envs, the model, learning, saving, the record."""
+    from stable_baselines3.common.vec_env import VecNormalize
 
     seed_everything(args.seed, args.torch_threads)
     gamma = float(hp.get("gamma", 0.99))
@@ -506,7 +548,8 @@ def train(args: TrainArgs, extra_callbacks: list | None = None) -> Path:
         callbacks.append(early_checkpoint_callback(lambda m: save_checkpoint(m, run_dir, args.algo), early))
     callbacks.append(heartbeat_callback(run_dir, journal, t0))
     interrupted = False
-    restore = _interrupt_signals()
+    caught: dict[str, str] = {}
+    restore = _interrupt_signals(caught)
     try:
         model.learn(
             total_timesteps=remaining,
@@ -515,6 +558,7 @@ def train(args: TrainArgs, extra_callbacks: list | None = None) -> Path:
             reset_num_timesteps=False,
             progress_bar=args.progress_bar,
         )
+        ev.evaluate_final()  # the final model's own evaluation (the periodic ones need not fall on the last step)
     except KeyboardInterrupt:
         interrupted = True
         p = save_checkpoint(model, run_dir, args.algo)
@@ -537,7 +581,7 @@ def train(args: TrainArgs, extra_callbacks: list | None = None) -> Path:
         "wall_s_this_session": round(wall_s, 1),
         "steps_per_s": round((model.num_timesteps - start_steps) / max(wall_s, 1e-9), 1),
         "interrupted": interrupted,
-        "eval": _eval_summary(ev),
+        "eval": _eval_summary(ev, int(model.num_timesteps)),
         "eval_seeds": f"{EVAL_SEED_BASE}..{EVAL_SEED_BASE + args.n_eval_episodes - 1}",
     }
     session = journal["sessions"][-1]  # this session in the journal (earlier ones, killed ones marked, before it)
@@ -546,6 +590,8 @@ def train(args: TrainArgs, extra_callbacks: list | None = None) -> Path:
         timesteps=record["timesteps"],
         wall_s_this_session=record["wall_s_this_session"],
     )
+    if interrupted:  # (a KeyboardInterrupt with no handler of ours: Ctrl-C)
+        session["signal"] = record["signal"] = caught.get("signal", "SIGINT")
     record["sessions"] = journal["sessions"]
     record["status"] = session["status"]
     record["wall_s_total"] = round(sum(s.get("wall_s_this_session", 0.0) for s in record["sessions"]), 1)

@@ -126,6 +126,22 @@ def test_interrupt_saves_and_sac_resumes_with_its_replay_buffer(tmp_path):
     assert rec["timesteps_this_session"] == rec["timesteps"] - 300
 
 
+def test_the_final_evaluation_is_of_the_final_model(tmp_path):
+    # the evaluation at 512 steps was once recorded as eval.final of a model trained on to 768
+    cli = [a if a != "1024" else "512" for a in _cli(tmp_path)]  # evaluate every 512 steps
+    assert train.main([*cli, "--n-timesteps", "768", "--n-envs", "1", "--vec-env", "dummy", "--run-name", "r"]) == 0
+    rec = json.loads((tmp_path / "r" / "train_record.json").read_text())
+    assert rec["timesteps"] == 768 and rec["eval"]["final"]["timesteps"] == 768 and rec["eval"]["n_evaluations"] == 2
+    assert list(np.load(tmp_path / "r" / "eval" / "evaluations.npz")["timesteps"]) == [512, 768]
+    # a run interrupted before its final evaluation names its last one so, with its step
+    args = TrainArgs(**{**vars(train.parse_args([*cli, "--n-envs", "1", "--vec-env", "dummy"])),
+                        "n_timesteps": 2048, "run_name": "i"})  # fmt: skip
+    train.train(args, extra_callbacks=[_Interrupt(768, signal.SIGTERM)])
+    rec = json.loads((tmp_path / "i" / "train_record.json").read_text())
+    assert rec["interrupted"] and rec["timesteps"] == 768 and "final" not in rec["eval"]
+    assert rec["eval"]["last"]["timesteps"] == 512
+
+
 def test_hyperparams_are_keyed_by_env_id_with_a_default():
     for algo in ("ppo", "sac"):
         mix = load_hyperparams(algo, "mix")
@@ -140,6 +156,37 @@ def test_help_documents_every_option(capsys):
     for opt in ("--algo", "--env", "--seed", "--n-timesteps", "--n-envs", "--resume", "--eval-every",
                 "--checkpoint-every", "--vec-env", "--progress-bar", "--set"):  # fmt: skip
         assert opt in out
+
+
+def test_help_says_what_vec_env_auto_picks(capsys):
+    # the help once said "auto: subproc when n_envs > 1"; auto picks native without a core per env and one more
+    from baselines.training import vec_env_kind
+
+    with pytest.raises(SystemExit):
+        train.parse_args(["--help"])
+    out = " ".join(capsys.readouterr().out.split())
+    assert "auto: subproc where the machine has a core per env and one more for the learner (1 < n_envs < cores), " \
+           "else native;" in out  # fmt: skip
+    assert [vec_env_kind("auto", n, cores=4) for n in (1, 2, 3, 4)] == ["native", "subproc", "subproc", "native"]
+
+
+def test_only_algorithms_with_a_hyperparameter_file_are_offered(capsys):
+    # --algo once offered td3, which has no baselines/hyperparams/td3.yaml (and no shipped model)
+    from baselines.training import ALGOS, HYPERPARAMS_DIR, TRAINABLE_ALGOS
+    from harness.policy import make_policy
+
+    assert TRAINABLE_ALGOS == tuple(a for a in ALGOS if (HYPERPARAMS_DIR / f"{a}.yaml").is_file())
+    assert {"ppo", "sac"} <= set(TRAINABLE_ALGOS)
+    with pytest.raises(SystemExit):
+        train.parse_args(["--help"])
+    assert f"--algo {{{','.join(TRAINABLE_ALGOS)}}}" in capsys.readouterr().out
+    if "td3" not in TRAINABLE_ALGOS:
+        with pytest.raises(SystemExit) as e:
+            train.parse_args(["--algo", "td3"])
+        assert e.value.code == 2 and "invalid choice: 'td3'" in capsys.readouterr().err
+        with pytest.raises(ValueError, match=r"^no shipped td3 model, and train.py trains ppo, sac only; pass a saved "
+                                             r"TD3 model: td3:path/to/model.zip$"):  # fmt: skip
+            make_policy("td3:shipped")
 
 
 def test_trained_model_runs_an_episode_through_the_harness(ppo_run):
