@@ -118,6 +118,11 @@ class LatticeConfig:
     # within the longest horizon; None: no bound (see the module docstring, step 2)
     min_turn_horizon_m: float = 1.0  # (ours) no horizon shorter than this, however sharp the turn
     max_lattice_curvature_per_m: float = 1.0 / 8.0  # Table 4 k_max
+    avoid_lateral_accel: bool = True  # (ours) avoiding a perceived object, a candidate off the reference
+    # by more than the avoid offset (so driven at the cautious cap at most) is bounded by k_max read as
+    # a lateral acceleration at cruise, k_max v_cruise^2 (0.154 m/s^2), at the larger of the cart's speed
+    # and the cautious one: up to 0.5 m^-1 at 0.56 m/s, k_max at cruise (with 1/8 m^-1 a cart stopped
+    # 2.5 m short of a person standing 1.1 m beside its line had no candidate past with 0.5 m)
     lane_width_m: float | None = None  # fixed L_width; None: measured from the clearance map (ours)
     offset_vehicle_width_m: float | None = None  # V_width of Algorithm 1; None: the collision check's
     # width, 2 (circle radius + static margin) (ours); geometry.width_m is the literal reading
@@ -148,6 +153,10 @@ class LatticeConfig:
     # leave the reference by a few centimetres, which in a 1.2 m aisle mouth is the margin)
     reference_fallback_offset_m: float = 0.15  # (ours) the most the cart may be off the reference
     reference_fallback_heading_deg: float = 8.0  # (ours) and off its heading
+    return_clear_m: float | None = 3.0  # (ours) off the reference by more than the avoid offset with a
+    # candidate back onto it chosen, the cart keeps the avoiding cap only while a perceived object is
+    # within this of it and not behind its rear bumper; past them, the return runs at the task's speed
+    # (from 0.2 m off, the gentle return took 10 s at the cautious speed); None: the cap until back on
     extension_m: float = 2.0  # (ours) candidates continue this far along the offset reference
     extension_samples: int = 6  # (ours)
     min_prediction_speed_mps: float = 0.3  # (ours) v_min of the candidate's time
@@ -510,8 +519,16 @@ class LatticePlanner:
         spirals = self.solver.solve((state.x_m, state.y_m, state.heading_rad, k_start), goals, guess)
         self._guess = spirals.guess
 
-        bound_h = np.minimum(np.abs(rk).max(axis=1) + cfg.max_lattice_curvature_per_m, k_steer)
+        k_ref = np.abs(rk).max(axis=1)
+        bound_h = np.minimum(k_ref + cfg.max_lattice_curvature_per_m, k_steer)
         bound = np.maximum(np.repeat(bound_h, n_l), abs(k_start)) + 1e-6
+        if cfg.avoid_lateral_accel and objects:
+            sc = cfg.speed
+            k_avoid = cfg.max_lattice_curvature_per_m * (sc.cruise_speed_mps / max(v, sc.cautious_speed_mps)) ** 2
+            wide = np.abs(offsets.ravel()) > sc.avoid_offset_m
+            relaxed = np.maximum(np.repeat(np.minimum(k_ref + max(k_avoid, cfg.max_lattice_curvature_per_m), k_steer),
+                                           n_l), abs(k_start)) + 1e-6
+            bound = np.where(wide, relaxed, bound)
         with np.errstate(invalid="ignore"):
             within = curv_ok.ravel() & (spirals.max_abs_curvature_per_m <= bound)
         conv = spirals.converged
@@ -594,7 +611,7 @@ class LatticePlanner:
             s0 + self._ahead_s, ref.s_m, ref.curvature_per_m))))
         speed = self.speed_limiter.limit(
             state, traj, objects, gaps=gaps, contact_s_m=contact_s, blocked=not feasible.any() and on_reference is None,
-            lateral_offset_m=offset if abs(offset) >= abs(lat0) else lat0,
+            lateral_offset_m=self._avoid_offset(state, objects, offset, lat0),
             distance_to_end_m=remaining - cfg.min_plan_length_m, curvature_ahead_per_m=k_ahead,
         )
         tight = circles_static is not None and chosen is not None and bool(feasible[chosen] and circles_static[chosen])
@@ -661,6 +678,23 @@ class LatticePlanner:
         if self._narrow[max(i0 - 1, 0):i1 + 1].any():
             return np.where(centre, cost, np.inf)
         return cost
+
+    def _avoid_offset(self, state: CartState, objects: list[PerceivedObject], offset: float, lat0: float) -> float:
+        """The offset the speed limit's avoiding cap reads: the chosen candidate's, or the cart's own
+        where larger, the latter only while an object is near and not yet behind (``return_clear_m``)."""
+        cfg = self.config
+        if abs(offset) >= abs(lat0):
+            return offset
+        if cfg.return_clear_m is None or abs(offset) > cfg.speed.avoid_offset_m:
+            return lat0
+        c, s_ = math.cos(state.heading_rad), math.sin(state.heading_rad)
+        rear = cfg.geometry.rear_overhang_m
+        for o in objects:
+            dx, dy = o.x_m - state.x_m, o.y_m - state.y_m
+            r = o.bounding_radius_m
+            if dx * c + dy * s_ >= -(rear + r) and math.hypot(dx, dy) - r <= cfg.return_clear_m:
+                return lat0
+        return offset
 
     def _reference_if_clear(self, ref: Path, heading_u: np.ndarray, state: CartState, s0: float, lat0: float,
                             length: float, objects, grid: OccupancyGrid) -> Path | None:
