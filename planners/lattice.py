@@ -324,6 +324,7 @@ class LatticePlanner:
         self._exact: BodyClearance | None = None
         self._narrow_of: tuple | None = None
         self._narrow = np.zeros(0, dtype=bool)
+        self._avoided = False  # off the reference after choosing to avoid a perceived object (return_clear_m)
 
     # ------------------------------------------------------------------ reference helpers
     def reference_heading(self, ref: Path) -> np.ndarray:
@@ -681,11 +682,18 @@ class LatticePlanner:
 
     def _avoid_offset(self, state: CartState, objects: list[PerceivedObject], offset: float, lat0: float) -> float:
         """The offset the speed limit's avoiding cap reads: the chosen candidate's, or the cart's own
-        where larger, the latter only while an object is near and not yet behind (``return_clear_m``)."""
+        where larger; the latter, once the cart is off the line because it avoided a perceived object,
+        only while an object is near and not yet behind (``return_clear_m``). Off the line for any
+        other reason (a turn's tracking error) the cart's own offset keeps the cap."""
         cfg = self.config
+        avoid = cfg.speed.avoid_offset_m
+        if abs(lat0) <= 0.5 * avoid and abs(offset) <= avoid:  # back on the line (the cart may still be
+            self._avoided = False  # drifting out past the avoid offset when the return is first chosen)
+        if abs(offset) > avoid and objects:
+            self._avoided = True
         if abs(offset) >= abs(lat0):
             return offset
-        if cfg.return_clear_m is None or abs(offset) > cfg.speed.avoid_offset_m:
+        if cfg.return_clear_m is None or abs(offset) > avoid or not self._avoided:
             return lat0
         c, s_ = math.cos(state.heading_rad), math.sin(state.heading_rad)
         rear = cfg.geometry.rear_overhang_m

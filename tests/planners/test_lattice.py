@@ -499,8 +499,13 @@ def test_back_on_line_past_the_objects_the_return_runs_at_the_tasks_speed():
     behind = PerceivedObject(x_m=8.5, y_m=0.9, radius_m=0.3)
     beside = PerceivedObject(x_m=10.5, y_m=0.9, radius_m=0.3)
     for obj, avoiding in ((behind, False), (beside, True)):
-        plan = LatticePlanner().plan(st, ref, [obj], grid)
+        planner = LatticePlanner()
+        planner._avoided = True  # it swerved for the object (as the closed loop in test_stack sets it)
+        plan = planner.plan(st, ref, [obj], grid)
         assert abs(plan.lateral_offset_m) <= 0.1
         assert (plan.speed.reason is SpeedReason.AVOIDING) == avoiding, (obj, plan.speed)
-    plan = LatticePlanner(LatticeConfig(return_clear_m=None)).plan(st, ref, [behind], grid)
-    assert plan.speed.reason is SpeedReason.AVOIDING
+    # off the line for another reason (a turn's tracking error), or with return_clear_m off: the cap
+    for cfg, avoided in ((LatticeConfig(), False), (LatticeConfig(return_clear_m=None), True)):
+        planner = LatticePlanner(cfg)
+        planner._avoided = avoided
+        assert planner.plan(st, ref, [behind], grid).speed.reason is SpeedReason.AVOIDING
