@@ -43,7 +43,9 @@ and how many nodes are expanded).
 
 Implementation (ours): the loop runs as a numba kernel (:func:`_kernel`, over preallocated
 arrays of the padded grid, its open list a binary heap on three arrays in the order of the
-``(f, h, index)`` tuples), about ten times faster than Python; :func:`_search_reference` is
+``(f, h, index)`` tuples), about ten times faster than Python; a search space keeps the
+kernel's arrays from one search to the next (:func:`_run_kernel`, each search resets the cells
+it touched); :func:`_search_reference` is
 the same loop in plain Python with ``heapq`` on the tuples, kept as the readable statement of the
 algorithm, and the tests check that both give the same path, counts and cost.
 """
@@ -54,7 +56,7 @@ import heapq
 import math
 import time
 from array import array
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
@@ -222,9 +224,17 @@ class SearchSpace:
     width: int  # nx + 2
     free_u8: np.ndarray  # ``free`` as a uint8 array (for the compiled kernel)
     clearance_f8: np.ndarray  # ``clearance`` as a float64 array (for the compiled kernel)
+    #: the kernel's arrays, kept from one search to the next (ours: :func:`_run_kernel`)
+    buffers: dict = field(default_factory=dict, repr=False, compare=False)
 
     def index(self, ix: int, iy: int) -> int:
         return (iy + 1) * self.width + (ix + 1)
+
+    def __getstate__(self) -> dict:  # pickled without the kernel's arrays
+        return {k: v for k, v in self.__dict__.items() if k != "buffers"}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state, buffers={})
 
 
 def prepare(grid: OccupancyGrid, inflation_m: float) -> SearchSpace:
@@ -433,16 +443,14 @@ def _search_indices(
     d_scale = res / d0 if (config.weight_mode == "normalised" and d0 > 0) else res
     pen = (config.clearance_penalty_weight, config.clearance_penalty_ref_m)
     fb_on = improved and config.completeness_fallback
-    path, expanded, fallback, cost, found = _kernel(
-        space.free_u8, space.clearance_f8, W, s_idx, g_idx, res, _MOVE_DX, _MOVE_DY, kept, dropped,
-        sec_width, sec_shift, improved, fb_on, improved and config.dynamic_weight, d_scale,
-        2.0 * config.beta_per_m, pen[0], pen[1], 1.0,
+    path, expanded, fallback, cost, found = _run_kernel(
+        space, s_idx, g_idx, res, kept, dropped, sec_width, sec_shift, improved, fb_on,
+        improved and config.dynamic_weight, d_scale, 2.0 * config.beta_per_m, pen[0], pen[1], 1.0,
     )
     if found and fallback > 0:
         # the fallback ran: check its path against a near-shortest one (ours, see the module doc)
-        alt, alt_n, _, alt_cost, _ = _kernel(
-            space.free_u8, space.clearance_f8, W, s_idx, g_idx, res, _MOVE_DX, _MOVE_DY, all8,
-            none, 360.0, 0.0, False, False, False, d_scale, 0.0, pen[0], pen[1],
+        alt, alt_n, _, alt_cost, _ = _run_kernel(
+            space, s_idx, g_idx, res, all8, none, 360.0, 0.0, False, False, False, d_scale, 0.0, pen[0], pen[1],
             1.0 + config.fallback_suboptimality,
         )
         fallback += alt_n
@@ -454,6 +462,32 @@ def _search_indices(
             f"({expanded} nodes expanded, {fallback} by the fallback)"
         )
     return path, int(expanded), int(fallback), float(cost)
+
+
+def _run_kernel(space: SearchSpace, s_idx: int, g_idx: int, res: float, kept: np.ndarray, dropped: np.ndarray,
+                sec_width: float, sec_shift: float, improved: bool, fallback_on: bool, dyn: bool, d_scale: float,
+                beta2: float, pen_w: float, pen_ref: float, h_weight: float) -> tuple:
+    """:func:`_kernel` on the space's own arrays (:func:`_kernel_into`; ours: made on its first
+    search, reset by each search to what they were, so a search gives what :func:`_kernel` gives
+    with fresh ones). Returns (path indices, expanded, fallback, cost, found)."""
+    b = space.buffers
+    if not b:
+        n = len(space.free_u8)
+        b.update(state=np.array(space.free_u8, dtype=np.uint8), g=np.full(n, np.inf),
+                 parent=np.full(n, -1, dtype=np.int64), order=np.empty(n, dtype=np.int64),
+                 touched=np.empty(n, dtype=np.int64),
+                 heap=(np.empty(4096), np.empty(4096), np.empty(4096, dtype=np.int64)))
+    hf, hh, hi = b["heap"]
+    try:
+        path, expanded, fallback, cost, found, hf, hh, hi = _kernel_into(
+            space.free_u8, space.clearance_f8, space.width, s_idx, g_idx, res, _MOVE_DX, _MOVE_DY, kept, dropped,
+            sec_width, sec_shift, improved, fallback_on, dyn, d_scale, beta2, pen_w, pen_ref, h_weight,
+            b["state"], b["g"], b["parent"], b["order"], b["touched"], hf, hh, hi)
+    except BaseException:  # pragma: no cover - the kernel raises nothing it can leave half done
+        b.clear()  # the next search makes them afresh
+        raise
+    b["heap"] = (hf, hh, hi)
+    return path, expanded, fallback, cost, found
 
 
 def _sector_arrays(sectors: tuple[tuple[int, ...], ...]) -> tuple[np.ndarray, np.ndarray]:
@@ -497,7 +531,10 @@ def _heap_push(hf, hh, hi, n, f, h, i):  # pragma: no cover - compiled
 
 @njit(cache=True, inline="always")
 def _heap_pop(hf, hh, hi, n):  # pragma: no cover - compiled
-    """Remove the least entry (at the root) of the heap ``hf, hh, hi[:n]``; returns the new size."""
+    """Remove the least entry (at the root) of the heap ``hf, hh, hi[:n]``; returns the new size.
+
+    The smaller child is picked without a branch on f where the children's f differ (ours: the
+    pick is the one unpredictable branch of the loop); the order is the same total order."""
     n -= 1
     f, h, i = hf[n], hh[n], hi[n]
     pos = 0
@@ -506,8 +543,13 @@ def _heap_pop(hf, hh, hi, n):  # pragma: no cover - compiled
         if c >= n:
             break
         r = c + 1
-        if r < n and (hf[r] < hf[c] or (hf[r] == hf[c] and (hh[r] < hh[c] or (hh[r] == hh[c] and hi[r] < hi[c])))):
-            c = r
+        if r < n:
+            fc = hf[c]
+            fr = hf[r]
+            right = fr < fc
+            if fr == fc:
+                right = hh[r] < hh[c] or (hh[r] == hh[c] and hi[r] < hi[c])
+            c += right
         cf = hf[c]
         if cf < f or (cf == f and (hh[c] < h or (hh[c] == h and hi[c] < i))):
             hf[pos] = cf
@@ -525,9 +567,15 @@ def _heap_pop(hf, hh, hi, n):  # pragma: no cover - compiled
 @njit(cache=True)
 def _heap_grow(hf, hh, hi, n):  # pragma: no cover - compiled
     """The heap's arrays at twice the size, the first ``n`` entries copied."""
-    f = np.empty(2 * hf.shape[0])
-    h = np.empty(2 * hf.shape[0])
-    i = np.empty(2 * hf.shape[0], dtype=np.int64)
+    return _heap_grow_to(hf, hh, hi, n, 2 * hf.shape[0])
+
+
+@njit(cache=True)
+def _heap_grow_to(hf, hh, hi, n, size):  # pragma: no cover - compiled
+    """The heap's arrays at ``size`` entries, the first ``n`` copied."""
+    f = np.empty(size)
+    h = np.empty(size)
+    i = np.empty(size, dtype=np.int64)
     f[:n] = hf[:n]
     h[:n] = hh[:n]
     i[:n] = hi[:n]
@@ -535,114 +583,73 @@ def _heap_grow(hf, hh, hi, n):  # pragma: no cover - compiled
 
 
 @njit(cache=True, inline="always")
-def _relax(cur, gc, table, row, free, clear, closed, g, parent, hf, hh, hi, n_heap, offs, step, ox, oy, W, gx, gy, res,
-           dyn, d_scale, beta2, pen_w, pen_ref, h_weight):  # pragma: no cover - compiled
-    """Relax the moves ``table[row]`` (indices into the eight) out of ``cur``; pushes onto the heap
-    ``hf, hh, hi[:n_heap]`` and returns its new size."""
-    k_oct = SQRT2 - 2.0
-    for q in range(table.shape[1]):
-        k = table[row, q]
-        nb = cur + offs[k]
-        if free[nb] == 0 or closed[nb]:
-            continue
-        if ox[k] != 0 and not (free[cur + ox[k]] and free[cur + oy[k]]):
-            continue
-        c = step[k]
-        if pen_w != 0.0:
-            c *= 1.0 + pen_w * max(0.0, 1.0 - clear[nb] / pen_ref)
-        ng = gc + c
-        if ng < g[nb]:
-            g[nb] = ng
-            parent[nb] = cur
-            dx = abs(nb % W - gx)
-            dy = abs(nb // W - gy)
-            h = res * (dx + dy + k_oct * (dx if dx < dy else dy))
-            if dyn:
-                f = ng + (1.0 + d_scale * math.hypot(dx, dy) / (1.0 + beta2 * clear[nb])) * h
-            elif h_weight != 1.0:
-                f = ng + h_weight * h
-            else:
-                f = ng + h
-            n_heap = _heap_push(hf, hh, hi, n_heap, f, h, nb)
-    return n_heap
+def _sector(cx, cy, gx, gy, sec_width, sec_shift, n_sec):  # pragma: no cover - compiled
+    """The sector of the bearing from cell ``(cx, cy)`` to the goal ``(gx, gy)``:
+    ``int(((degrees(atan2(gx - cx, gy - cy)) % 360 + sec_shift) % 360) // sec_width) % n_sec``.
 
-
-@njit(cache=True, inline="always")
-def _sector(cur, W, gx, gy, sec_width, sec_shift, n_sec):  # pragma: no cover - compiled
-    a = math.degrees(math.atan2(gx - cur % W, gy - cur // W)) % 360.0
-    return int(((a + sec_shift) % 360.0) // sec_width) % n_sec
+    For the tables' widths (45 and 60 degrees) and shifts below 360, without the float modulo and
+    floor division (ours, for speed; the same value, bit for bit): the bearing is within
+    [-180, 180], so ``% 360`` adds 360 where it is negative (fmod is exact and returns it as it is)
+    and, after the shift, subtracts 360 where it reaches 360 (exact there: Sterbenz); and ``//``
+    is the floor of the exact quotient (fmod is exact, ``v - fmod(v, w)`` is ``k w``, a small
+    whole number, exactly), which ``int(v / w)`` corrected by the exact products ``k w`` gives."""
+    a = math.degrees(math.atan2(gx - cx, gy - cy))
+    if not (sec_width == 45.0 or sec_width == 60.0) or not 0.0 <= sec_shift < 360.0:
+        return int(((a % 360.0 + sec_shift) % 360.0) // sec_width) % n_sec
+    if a < 0.0:
+        a += 360.0
+    v = a + sec_shift
+    if v >= 360.0:
+        v -= 360.0
+    k = int(v / sec_width)
+    if k * sec_width > v:
+        k -= 1
+    elif (k + 1) * sec_width <= v:
+        k += 1
+    return k % n_sec
 
 
 @njit(cache=True)
 def _kernel(free, clear, W, s_idx, g_idx, res, mdx, mdy, kept, dropped, sec_width, sec_shift,
             improved, fallback_on, dyn, d_scale, beta2, pen_w, pen_ref, h_weight):  # pragma: no cover - compiled
-    """:func:`_search_reference` in numba over preallocated arrays; the open list is a binary
-    heap on three arrays (:func:`_heap_push`, :func:`_heap_pop`) in ``heapq``'s order.
+    """:func:`_search_reference` in numba; the open list is a binary heap on three arrays
+    (:func:`_heap_push`, :func:`_heap_pop`) in ``heapq``'s order. Allocates its arrays
+    (:func:`_kernel_into` with fresh ones; :func:`_search_indices` passes a search space's).
 
     Returns (path indices, expanded, fallback, cost, found).
     """
-    n_cells = free.shape[0]
-    offs = mdx + mdy * W
-    step = np.empty(8)
-    ox = np.zeros(8, dtype=np.int64)
-    oy = np.zeros(8, dtype=np.int64)
-    for k in range(8):
-        diag = mdx[k] != 0 and mdy[k] != 0
-        step[k] = res * (SQRT2 if diag else 1.0)
-        if diag:
-            ox[k] = mdx[k]
-            oy[k] = mdy[k] * W
-    gx, gy = g_idx % W, g_idx // W
-    n_sec = kept.shape[0]
-    g = np.full(n_cells, np.inf)
-    parent = np.full(n_cells, -1, dtype=np.int64)
-    closed = np.zeros(n_cells, dtype=np.bool_)
-    pruned = np.empty(n_cells, dtype=np.int64)  # expanded with some directions dropped
-    p_lo = 0
-    p_hi = 0
+    n = free.shape[0]
+    hf = np.empty(4096)
+    path, expanded, fallback, cost, found, _, _, _ = _kernel_into(
+        free, clear, W, s_idx, g_idx, res, mdx, mdy, kept, dropped, sec_width, sec_shift, improved, fallback_on,
+        dyn, d_scale, beta2, pen_w, pen_ref, h_weight, free.copy(), np.full(n, np.inf), np.full(n, -1, dtype=np.int64),
+        np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64), hf, np.empty(4096), np.empty(4096, dtype=np.int64))
+    return path, expanded, fallback, cost, found
+
+
+@njit(cache=True)
+def _kernel_into(free, clear, W, s_idx, g_idx, res, mdx, mdy, kept, dropped, sec_width, sec_shift, improved,
+                 fallback_on, dyn, d_scale, beta2, pen_w, pen_ref, h_weight, state, g, parent, order, touched,
+                 hf, hh, hi):  # pragma: no cover - compiled
+    """:func:`_kernel` on given arrays (ours: a search space keeps them from one search to the next):
+    ``state`` a copy of ``free`` (2 marks a closed cell), ``g`` all infinite, ``parent`` all -1,
+    ``order`` and ``touched`` scratch of the grid's size, the heap ``hf, hh, hi`` of any size.
+    They are left as they came (the cells the search touched reset), the heap apart: it is
+    returned, grown where the search needed more. Returns (path, expanded, fallback, cost,
+    found, hf, hh, hi)."""
+    st = np.zeros(7, dtype=np.int64)  # the loop's state: heap size, counts, pruned range, found, touched
     g[s_idx] = 0.0
-    heap_f = np.empty(4096)
-    heap_h = np.empty(4096)
-    heap_i = np.empty(4096, dtype=np.int64)
-    n_heap = _heap_push(heap_f, heap_h, heap_i, 0, 0.0, 0.0, s_idx)
-    expanded = 0
-    fallback = 0
-    found = False
+    touched[0] = s_idx
+    st[6] = 1
+    st[0] = _heap_push(hf, hh, hi, 0, 0.0, 0.0, s_idx)
     while True:
-        if n_heap == 0:
-            if not (fallback_on and p_hi > p_lo):
-                break
-            # completeness fallback (ours): admit the dropped neighbours of pruned nodes
-            lo, hi = p_lo, p_hi
-            p_lo = p_hi
-            for j in range(lo, hi):
-                cur = pruned[j]
-                fallback += 1
-                sec = _sector(cur, W, gx, gy, sec_width, sec_shift, n_sec)
-                if n_heap + 8 > heap_f.shape[0]:
-                    heap_f, heap_h, heap_i = _heap_grow(heap_f, heap_h, heap_i, n_heap)
-                n_heap = _relax(cur, g[cur], dropped, sec, free, clear, closed, g, parent, heap_f, heap_h, heap_i,
-                                n_heap, offs, step, ox, oy, W, gx, gy, res, dyn, d_scale, beta2, pen_w, pen_ref,
-                                h_weight)
-            continue
-        cur = heap_i[0]
-        n_heap = _heap_pop(heap_f, heap_h, heap_i, n_heap)
-        if closed[cur]:
-            continue
-        closed[cur] = True
-        expanded += 1
-        if cur == g_idx:
-            found = True
+        need = _loop(state, clear, W, g_idx, res, mdx, mdy, kept, dropped, sec_width, sec_shift, improved,
+                     fallback_on, dyn, d_scale, beta2, pen_w, pen_ref, h_weight, g, parent, order, touched,
+                     hf, hh, hi, st)
+        if need == 0:
             break
-        sec = 0
-        if improved:
-            sec = _sector(cur, W, gx, gy, sec_width, sec_shift, n_sec)
-            pruned[p_hi] = cur
-            p_hi += 1
-        if n_heap + 8 > heap_f.shape[0]:  # a relaxation pushes at most 8
-            heap_f, heap_h, heap_i = _heap_grow(heap_f, heap_h, heap_i, n_heap)
-        n_heap = _relax(cur, g[cur], kept, sec, free, clear, closed, g, parent, heap_f, heap_h, heap_i, n_heap, offs,
-                        step, ox, oy, W, gx, gy, res, dyn, d_scale, beta2, pen_w, pen_ref, h_weight)
+        hf, hh, hi = _heap_grow_to(hf, hh, hi, st[0], max(2 * hf.shape[0], need))
+    found = st[5] == 1
     n = 0
     if found:
         k = g_idx
@@ -654,7 +661,112 @@ def _kernel(free, clear, W, s_idx, g_idx, res, mdx, mdy, kept, dropped, sec_widt
     for j in range(n - 1, -1, -1):
         path[j] = k
         k = parent[k]
-    return path, expanded, fallback, g[g_idx], found
+    cost = g[g_idx]
+    for j in range(st[6]):  # leave the arrays as they came
+        k = touched[j]
+        g[k] = np.inf
+        parent[k] = -1
+        state[k] = free[k]
+    return path, st[1], st[2], cost, found, hf, hh, hi
+
+
+@njit(cache=True)
+def _loop(state, clear, W, g_idx, res, mdx, mdy, kept, dropped, sec_width, sec_shift, improved, fallback_on,  # noqa: C901 - one flat loop, on purpose (its doc)
+          dyn, d_scale, beta2, pen_w, pen_ref, h_weight, g, parent, order, touched, hf, hh, hi,
+          st):  # pragma: no cover - compiled
+    """The search loop of :func:`_kernel_into`, from and back to the state in ``st``. Returns 0 when
+    the search is over, else the heap size it needs to go on (the caller grows the heap and calls
+    again). One flat loop over arrays it never rebinds (ours: numba counts references to arrays
+    rebound or handed to inlined functions in a loop, and that was a third of its time)."""
+    n_heap, expanded, fallback, p_lo, p_hi, found, n_touched = st[0], st[1], st[2], st[3], st[4], st[5], st[6]
+    cap = hf.shape[0]
+    gx = g_idx % W
+    gy = g_idx // W
+    n_sec = kept.shape[0]
+    k_oct = SQRT2 - 2.0
+    step = np.empty(8)
+    offs = np.empty(8, dtype=np.int64)
+    ox = np.zeros(8, dtype=np.int64)
+    oy = np.zeros(8, dtype=np.int64)
+    for k in range(8):
+        offs[k] = mdx[k] + mdy[k] * W
+        diag = mdx[k] != 0 and mdy[k] != 0
+        step[k] = res * (SQRT2 if diag else 1.0)
+        if diag:
+            ox[k] = mdx[k]
+            oy[k] = mdy[k] * W
+    need = 0
+    cur = 0
+    while True:
+        if n_heap == 0:
+            if not (fallback_on and p_hi > p_lo):
+                break
+            # completeness fallback (ours): admit the dropped neighbours of pruned nodes
+            if 8 * (p_hi - p_lo) + 8 > cap:
+                need = 8 * (p_hi - p_lo) + 8
+                break
+            lo, hi_ = p_lo, p_hi
+            p_lo = p_hi
+            batch = True
+        else:
+            if n_heap + 8 > cap:  # a relaxation pushes at most 8
+                need = n_heap + 8
+                break
+            cur = hi[0]
+            n_heap = _heap_pop(hf, hh, hi, n_heap)
+            if state[cur] == 2:
+                continue
+            state[cur] = 2
+            expanded += 1
+            if cur == g_idx:
+                found = 1
+                break
+            lo, hi_ = 0, 1
+            batch = False
+        for j in range(lo, hi_):  # one node, or the fallback's batch
+            if batch:
+                cur = order[j]
+                fallback += 1
+            cx = cur % W
+            cy = cur // W
+            row = 0
+            if improved:
+                row = _sector(cx, cy, gx, gy, sec_width, sec_shift, n_sec)
+                if not batch:
+                    order[p_hi] = cur
+                    p_hi += 1
+            gc = g[cur]
+            n_q = dropped.shape[1] if batch else kept.shape[1]
+            for q in range(n_q):
+                k = dropped[row, q] if batch else kept[row, q]
+                nb = cur + offs[k]
+                if state[nb] != 1:  # blocked or closed
+                    continue
+                if ox[k] != 0 and (state[cur + ox[k]] == 0 or state[cur + oy[k]] == 0):
+                    continue
+                c = step[k]
+                if pen_w != 0.0:
+                    c *= 1.0 + pen_w * max(0.0, 1.0 - clear[nb] / pen_ref)
+                ng = gc + c
+                g_nb = g[nb]
+                if ng < g_nb:
+                    if g_nb == np.inf:
+                        touched[n_touched] = nb
+                        n_touched += 1
+                    g[nb] = ng
+                    parent[nb] = cur
+                    dx = abs(cx + mdx[k] - gx)
+                    dy = abs(cy + mdy[k] - gy)
+                    h = res * (dx + dy + k_oct * (dx if dx < dy else dy))
+                    if dyn:
+                        f = ng + (1.0 + d_scale * math.hypot(dx, dy) / (1.0 + beta2 * clear[nb])) * h
+                    elif h_weight != 1.0:
+                        f = ng + h_weight * h
+                    else:
+                        f = ng + h
+                    n_heap = _heap_push(hf, hh, hi, n_heap, f, h, nb)
+    st[0], st[1], st[2], st[3], st[4], st[5], st[6] = n_heap, expanded, fallback, p_lo, p_hi, found, n_touched
+    return need
 
 
 def _search_reference(

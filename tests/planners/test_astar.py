@@ -284,3 +284,102 @@ def test_compiled_kernel_matches_on_the_house():
         g_idx = space.index(*(int(v) for v in g.world_to_cell(np.array((gx, gy)))))
         for cfg in (TRAD, IMPR, AStarConfig(sectors="table1"), AStarConfig(weight_mode="normalised")):
             assert _search(space, s_idx, g_idx, cfg) == _search_reference(space, s_idx, g_idx, cfg)
+
+
+def _indices(space, g, xy):
+    return space.index(*(int(v) for v in g.world_to_cell(np.array(xy))))
+
+
+def _buffers_clean(space):
+    b = space.buffers
+    return (np.all(np.isinf(b["g"])) and np.all(b["parent"] == -1)
+            and np.array_equal(b["state"], space.free_u8))
+
+
+def test_a_search_space_reuses_its_arrays_and_gives_what_fresh_ones_give():
+    """(ours) ``_search`` runs the kernel on the space's own arrays, reset by each search to what
+    they were: many searches on one space, dead ends (the fallback), failed searches and searches
+    that grow the heap from a tiny one among them, give what a fresh space gives, and what the
+    kernel gives with arrays of its own."""
+    from planners.astar import _MOVE_DX, _MOVE_DY, _SECTOR_ARRAYS, _kernel
+
+    g = OccupancyGrid.from_layout(house())
+    walled = OccupancyGrid.from_polygons([box(3.0, 0.0, 3.4, 5.0), box(6.0, 1.0, 6.4, 6.0), box(0.0, 3.0, 1.5, 3.2)],
+                                         (0, 0, 10, 6), 0.1)
+    cases = [(g, (2.0, 0.8), (27.0, 13.8)), (g, (16.0, 3.4), (16.0, 6.0)), (g, (27.0, 13.8), (2.0, 0.8)),
+             (walled, (1.0, 1.0), (9.0, 1.0)), (walled, (1.0, 5.5), (9.0, 5.5)), (walled, (8.0, 5.5), (1.0, 1.0))]
+    # a closed pocket: no path from outside it
+    pocket = OccupancyGrid.from_polygons([box(4.0, 2.0, 6.0, 2.2), box(4.0, 3.8, 6.0, 4.0), box(4.0, 2.0, 4.2, 4.0),
+                                          box(5.8, 2.0, 6.0, 4.0)], (0, 0, 10, 6), 0.1)
+    cases += [(pocket, (1.0, 1.0), (5.0, 3.0)), (pocket, (1.0, 1.0), (9.0, 5.0))]
+    configs = (TRAD, IMPR, AStarConfig(sectors="table1"), AStarConfig(weight_mode="normalised"),
+               AStarConfig(clearance_penalty_weight=2.0), AStarConfig(completeness_fallback=False))
+    spaces = {}
+    for tiny in (False, True):
+        for grid, s, t in cases * 2:  # twice: the second round on arrays used by all the others
+            space = spaces.setdefault(id(grid), prepare(grid, V.half_width_m))
+            s_idx, g_idx = _indices(space, grid, s), _indices(space, grid, t)
+            for cfg in configs:
+                if tiny and space.buffers:  # a heap of 2 entries: the search grows it as it goes
+                    space.buffers["heap"] = (np.empty(2), np.empty(2), np.empty(2, dtype=np.int64))
+                fresh = prepare(grid, V.half_width_m)
+                try:
+                    want = _search(fresh, s_idx, g_idx, cfg)
+                except NoPathError:
+                    with pytest.raises(NoPathError):
+                        _search(space, s_idx, g_idx, cfg)
+                else:
+                    assert _search(space, s_idx, g_idx, cfg) == want
+                assert _buffers_clean(space)
+                kept, dropped = _SECTOR_ARRAYS[cfg.sectors if cfg.method == "improved" else "all"]
+                if cfg == IMPR:  # the kernel with arrays of its own: the first search alone
+                    own = _kernel(space.free_u8, space.clearance_f8, space.width, s_idx, g_idx, 0.1, _MOVE_DX,
+                                  _MOVE_DY, kept, dropped, 45.0, 22.5, True, True, True, 0.1, 2.0, 0.0, 0.8, 1.0)
+                    if own[4]:
+                        path = _search(space, s_idx, g_idx, AStarConfig(fallback_suboptimality=0.0,
+                                                                         fallback_keep_ratio=1e9))
+                        assert path[0] == own[0].tolist() and path[1] == own[1]
+    assert all(s.buffers for s in spaces.values())
+
+
+def test_a_search_space_pickles_without_its_arrays():
+    import pickle
+
+    g = _open()
+    space = prepare(g, V.half_width_m)
+    astar(g, (1.0, 1.0), (8.0, 4.0), IMPR, space=space)
+    assert space.buffers
+    back = pickle.loads(pickle.dumps(space))
+    assert back.buffers == {} and back.width == space.width and bytes(back.free) == bytes(space.free)
+    assert astar(g, (1.0, 1.0), (8.0, 4.0), IMPR, space=back).cells.tolist() == \
+        astar(g, (1.0, 1.0), (8.0, 4.0), IMPR, space=space).cells.tolist()
+
+
+def test_the_kernels_sector_is_the_float_formulas():
+    """(ours) the kernel's sector without the float modulo and floor division is the formula's
+    (``int(((degrees(atan2(dx, dy)) % 360 + shift) % 360) // width) % n``), for every whole
+    offset within 600 cells and random ones up to a million, for both sector tables."""
+    from numba import njit
+
+    from planners.astar import _sector
+
+    @njit(cache=False)
+    def mismatches(offsets, width, shift, n_sec):
+        bad = 0
+        for q in range(offsets.shape[0]):
+            dx = offsets[q, 0]
+            dy = offsets[q, 1]
+            if dx == 0 and dy == 0:
+                continue
+            a = math.degrees(math.atan2(dx, dy)) % 360.0
+            want = int(((a + shift) % 360.0) // width) % n_sec
+            if _sector(0, 0, dx, dy, width, shift, n_sec) != want:
+                bad += 1
+        return bad
+
+    r = np.arange(-600, 601)
+    grid = np.stack(np.meshgrid(r, r), axis=-1).reshape(-1, 2).astype(np.int64)
+    rnd = np.random.default_rng(0).integers(-10**6, 10**6, size=(200_000, 2))
+    for width, shift, n_sec in ((45.0, 22.5, 8), (60.0, 30.0, 6)):
+        assert mismatches(grid, width, shift, n_sec) == 0
+        assert mismatches(rnd, width, shift, n_sec) == 0
