@@ -807,7 +807,18 @@ def _quick_pass(pts, caps, cand_a, cand_b, cand_mid, cand_nm, j, checks, max_che
     """The first repair candidate from ``j`` on that passes :func:`_repair`'s quick tests (the
     room each new corner needs, :func:`_room_ok`; the clearance of the new links against the old
     ones), counting each candidate tried in ``checks`` and stopping once it exceeds
-    ``max_checks``. Returns (that candidate or -1, checks)."""
+    ``max_checks``. Returns (that candidate or -1, checks). (:func:`_quick_pass_into` with a fresh
+    cache of the old links' clearance.)"""
+    return _quick_pass_into(pts, caps, cand_a, cand_b, cand_mid, cand_nm, j, checks, max_checks, peak, da, k_max,
+                            c, nx, ny, ox, oy, inv, step, r_fp, target, np.full(max(pts.shape[0] - 1, 0), np.nan))
+
+
+@njit(cache=True)
+def _quick_pass_into(pts, caps, cand_a, cand_b, cand_mid, cand_nm, j, checks, max_checks, peak, da, k_max,
+                     c, nx, ny, ox, oy, inv, step, r_fp, target, old_link):  # pragma: no cover - compiled
+    """:func:`_quick_pass` with ``old_link``, the least clearance of each link of ``pts`` (NaN where
+    not yet computed; filled as it goes: the candidates of one vertex share the links they
+    replace, so :func:`_repair` keeps it from one call to the next for the same ``pts``)."""
     n_v = pts.shape[0]
     local = np.empty((8, 2))  # at most 3 anchors before, 2 new vertices, 3 after
     local_caps = np.empty(8)
@@ -840,7 +851,10 @@ def _quick_pass(pts, caps, cand_a, cand_b, cand_mid, cand_nm, j, checks, max_che
                          seg, need):
             old = np.inf  # the least clearance of the links replaced
             for k in range(lo, b + 1):
-                v = _link_min(c, nx, ny, ox, oy, inv, pts[k, 0], pts[k, 1], pts[k + 1, 0], pts[k + 1, 1], step)
+                v = old_link[k]
+                if v != v:  # not yet computed
+                    v = _link_min(c, nx, ny, ox, oy, inv, pts[k, 0], pts[k, 1], pts[k + 1, 0], pts[k + 1, 1], step)
+                    old_link[k] = v
                 if v < old:
                     old = v
             need_clear = min(target, old)
@@ -871,6 +885,10 @@ class _Ctx:
         self.r_fp = vehicle.footprint_circles(config.footprint_circles)[1]
         self.keep_start_heading = False
         self._lam = np.asarray(config.handle_ratios)
+        # the corners chosen so far, by their inputs (ours: a repair asks for the same corners
+        # again and again; :func:`_choose_corners` looks them up before it evaluates one)
+        self._memo = (np.empty((_MEMO_SIZE, 9), dtype=np.int64), np.empty((_MEMO_SIZE, 4, 2)), np.empty(_MEMO_SIZE),
+                      np.empty(_MEMO_SIZE, dtype=np.bool_), np.zeros(1, dtype=np.int64))
 
     def needs(self, u: np.ndarray) -> np.ndarray:
         """Spread each interior vertex needs for the curvature limit (scale-free peak curvature
@@ -952,7 +970,11 @@ class _Ctx:
             cl.flat, cl.nx, cl.ny, cl.ox, cl.oy, cl.inv, np.ascontiguousarray(pts, dtype=float),
             np.ascontiguousarray(caps, dtype=float), np.array(which, dtype=np.int64), must, grid_a, peak_tab,
             float(self.k_max), float(self.target), float(self.step), _COS_REVERSAL, cfg.n_spreads,
-            float(cfg.spread_ratio), self._lam, tau, t_in, t_out, offsets, radius)
+            float(cfg.spread_ratio), self._lam, tau, t_in, t_out, offsets, radius, *self._memo)
+
+
+#: corners a :class:`_Ctx` remembers (:func:`_choose_corners`; past that it evaluates the others)
+_MEMO_SIZE = 512
 
 
 @njit(cache=True)
@@ -1009,8 +1031,8 @@ def _geometry_kernel(pts, caps, grid_a, peak_tab, k_max):  # pragma: no cover - 
 
 @njit(cache=True)
 def _corners_kernel(c, nx, ny, ox, oy, inv, pts, caps, which, must, grid_a, peak_tab, k_max, target, step,
-                    cos_reversal, n_spreads, ratio, lam, tau, t_in, t_out, offsets,
-                    radius):  # pragma: no cover - compiled
+                    cos_reversal, n_spreads, ratio, lam, tau, t_in, t_out, offsets, radius, memo_keys, memo_ctrl,
+                    memo_peak, memo_ok, memo_n):  # pragma: no cover - compiled
     """:meth:`_Ctx.corners`: the geometry (:func:`_geometry_kernel`), the least clearance of the
     links the corners touch (the reference clearance of each corner: of its two links, at most
     ``target``), then the choice (:func:`_choose_corners`, stopping as ``must`` says)."""
@@ -1028,24 +1050,60 @@ def _corners_kernel(c, nx, ny, ox, oy, inv, pts, caps, which, must, grid_a, peak
         refs[q] = min(target, min(link[i - 1], link[i]))
         dots[q] = u[i - 1, 0] * u[i, 0] + u[i - 1, 1] * u[i, 1]
     return _choose_corners(c, nx, ny, ox, oy, inv, pts, u, d_max, need, refs, dots, which, must, k_max,
-                           cos_reversal, n_spreads, ratio, lam, tau, t_in, t_out, offsets, radius)
+                           cos_reversal, n_spreads, ratio, lam, tau, t_in, t_out, offsets, radius, memo_keys,
+                           memo_ctrl, memo_peak, memo_ok, memo_n)
 
 
 @njit(cache=True)
 def _choose_corners(c, nx, ny, ox, oy, inv, pts, u, d_max, need, refs, dots, which, must, k_max, cos_reversal,
-                    n_spreads, ratio, lam, tau, t_in, t_out, offsets, radius):  # pragma: no cover - compiled
+                    n_spreads, ratio, lam, tau, t_in, t_out, offsets, radius, memo_keys, memo_ctrl, memo_peak,
+                    memo_ok, memo_n):  # pragma: no cover - compiled
     """:func:`_choose_corner` at each vertex ``which[q]`` (its reference clearance ``refs[q]``, its
     ``u1 @ u2`` in ``dots[q]``), compiled: the same candidates (:func:`_corner_candidates`, the
     spreads as numpy's ``ratio ** arange(n)``, i.e. ``pow``) and the same choice
     (:func:`_corner_kernel`). Stops after the first corner that comes out infeasible where
-    ``must[q]``. Returns (control polygons (m, 4, 2), peak curvatures, feasible, corners done)."""
+    ``must[q]``. Returns (control polygons (m, 4, 2), peak curvatures, feasible, corners done).
+
+    The memo (ours): the choice is a function of the vertex, its two directions, its largest
+    spread, its need and its reference clearance (``dots[q]`` follows from the directions), the
+    context's settings apart; ``memo_keys[:memo_n[0]]`` holds those nine numbers' bits for the
+    corners chosen so far, ``memo_ctrl``, ``memo_peak``, ``memo_ok`` the choices. A corner found
+    there is taken from it, else chosen and added while there is room."""
     m = which.shape[0]
     out_ctrl = np.empty((m, 4, 2))
     out_peak = np.empty(m)
     out_ok = np.zeros(m, dtype=np.bool_)
     n_lam = lam.shape[0]
+    key = np.empty(9)
+    key_bits = key.view(np.int64)
     for q in range(m):
         i = which[q]
+        key[0] = pts[i, 0]
+        key[1] = pts[i, 1]
+        key[2] = u[i - 1, 0]
+        key[3] = u[i - 1, 1]
+        key[4] = u[i, 0]
+        key[5] = u[i, 1]
+        key[6] = d_max[i]
+        key[7] = need[i]
+        key[8] = refs[q]
+        hit = -1
+        for e in range(memo_n[0]):
+            same = True
+            for t in range(9):
+                if memo_keys[e, t] != key_bits[t]:
+                    same = False
+                    break
+            if same:
+                hit = e
+                break
+        if hit >= 0:
+            out_ctrl[q] = memo_ctrl[hit]
+            out_peak[q] = memo_peak[hit]
+            out_ok[q] = memo_ok[hit]
+            if must[q] and not out_ok[q]:
+                return out_ctrl, out_peak, out_ok, q + 1
+            continue
         best = -1
         if not dots[q] < cos_reversal:
             dm = d_max[i]
@@ -1069,6 +1127,13 @@ def _choose_corners(c, nx, ny, ox, oy, inv, pts, u, d_max, need, refs, dots, whi
             for k in range(4):
                 out_ctrl[q, k] = pts[i]
             out_peak[q] = np.inf
+        e = memo_n[0]
+        if e < memo_keys.shape[0]:
+            memo_keys[e] = key_bits
+            memo_ctrl[e] = out_ctrl[q]
+            memo_peak[e] = out_peak[q]
+            memo_ok[e] = out_ok[q]
+            memo_n[0] = e + 1
         if must[q] and not out_ok[q]:
             return out_ctrl, out_peak, out_ok, q + 1
     return out_ctrl, out_peak, out_ok, m
@@ -1122,12 +1187,13 @@ def _repair(
         found = None
         n_eval = 0
         cand = _repair_candidates(ctx, pts, caps, i)
+        old_link = np.full(len(pts) - 1, np.nan)  # the quick tests' cache for this pts
         j = 0
         while True:
             # the quick tests (room for each new corner, clearance of the new links), compiled
-            j, checks = _quick_pass(pts, caps, cand.a, cand.b, cand.mid, cand.nm, j, checks, cfg.repair_max_checks,
-                                    peak, da, ctx.k_max, cl.flat, cl.nx, cl.ny, cl.ox, cl.oy, cl.inv, ctx.step,
-                                    ctx.r_fp, ctx.target)
+            j, checks = _quick_pass_into(pts, caps, cand.a, cand.b, cand.mid, cand.nm, j, checks,
+                                         cfg.repair_max_checks, peak, da, ctx.k_max, cl.flat, cl.nx, cl.ny, cl.ox,
+                                         cl.oy, cl.inv, ctx.step, ctx.r_fp, ctx.target, old_link)
             if j < 0:
                 break
             a, b, mid = int(cand.a[j]), int(cand.b[j]), cand.mid[j, : cand.nm[j]]

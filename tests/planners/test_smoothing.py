@@ -396,3 +396,82 @@ def test_compiled_interp_and_geometry_equal_numpy():
         for got, want in zip(_geometry_kernel(pts, caps, grid_a, peak, ctx.k_max), ctx.geometry(pts, caps),
                              strict=True):
             assert np.array_equal(got, want)
+
+
+def test_the_quick_tests_with_the_repairs_cache_pass_what_they_pass_without():
+    """(ours) _repair keeps the old links' clearance from one _quick_pass_into call to the next for
+    one pts: the same candidates pass, in the same order, with the same counts, as with a fresh
+    cache each call (_quick_pass)."""
+    from planners.smoothing import _quick_pass, _quick_pass_into, _repair_candidates, _unit_peak_table
+
+    g, ctx, pts, caps, bad = _serpentine_case()
+    cfg, cl = ctx.config, ctx.clear
+    grid_a, peak = _unit_peak_table(tuple(cfg.handle_ratios), cfg.curve_samples)
+    da = float(grid_a[1] - grid_a[0])
+    args = (peak, da, ctx.k_max, cl.flat, cl.nx, cl.ny, cl.ox, cl.oy, cl.inv, ctx.step, ctx.r_fp, ctx.target)
+    for i in bad:
+        cand = _repair_candidates(ctx, pts, caps, i)
+        old_link = np.full(len(pts) - 1, np.nan)
+        for budget in (10**9, 40):
+            j = k = checks = checks2 = 0
+            while True:
+                j, checks = _quick_pass(pts, caps, cand.a, cand.b, cand.mid, cand.nm, j, checks, budget, *args)
+                k, checks2 = _quick_pass_into(pts, caps, cand.a, cand.b, cand.mid, cand.nm, k, checks2, budget, *args,
+                                              old_link)
+                assert (j, checks) == (k, checks2)
+                if j < 0:
+                    break
+                j, k = j + 1, k + 1
+        filled = ~np.isnan(old_link)
+        assert filled.any()
+        assert np.array_equal(old_link[filled], cl.links_min(pts[:-1], pts[1:], ctx.step)[filled])
+
+
+def test_a_contexts_memo_of_corners_chooses_as_a_fresh_context(monkeypatch):
+    """(ours) _Ctx remembers the corners it chose (by their inputs' bits): asking again, for the
+    same, moved or other vertices, in any order, stopping early or not, answers as a fresh context
+    does, with a memo of the default size, of 2 (full at once) and of 0; and smooth() gives the same
+    path with a memo of 1 as with the default on the U-turns a repair works on."""
+    import planners.smoothing as sm
+    from planners.smoothing import _Ctx, _drop_collinear
+
+    g = OccupancyGrid.from_polygons([box(4.0, 3.0, 6.0, 5.0), box(8.0, 1.0, 8.6, 6.0)], (0, 0, 12, 8), 0.1)
+    cfg = SmoothingConfig()
+    rng = np.random.default_rng(3)
+    polylines = []
+    while len(polylines) < 25:
+        n = int(rng.integers(3, 7))
+        pts = np.clip(np.cumsum(rng.uniform(-3.0, 3.0, size=(n, 2)), axis=0) + (6.0, 4.0), 0.4, [11.6, 7.6])
+        pts, caps = _drop_collinear(pts, np.full(len(pts), np.inf))
+        if len(pts) >= 3 and not np.any(np.hypot(*np.diff(pts, axis=0).T) < 1e-3):
+            polylines.append((pts, caps))
+    for size in (sm._MEMO_SIZE, 2, 0):
+        monkeypatch.setattr(sm, "_MEMO_SIZE", size)
+        ctx = _Ctx(g, V, cfg)
+        for _ in range(3):
+            for q in rng.permutation(len(polylines)):
+                pts, caps = polylines[q]
+                if rng.random() < 0.3:  # one vertex moved a little: some corners the same, some not
+                    pts = pts.copy()
+                    pts[int(rng.integers(0, len(pts)))] += rng.uniform(-0.05, 0.05, 2)
+                which = list(range(1, len(pts) - 1))
+                fresh = _Ctx(g, V, cfg)
+                got, want = ctx.corners(pts, caps, which), fresh.corners(pts, caps, which)
+                for i in which:
+                    assert np.array_equal(got[i].ctrl, want[i].ctrl) and got[i].peak_k == want[i].peak_k
+                    assert got[i].feasible == want[i].feasible
+                for tolerated in (set(), {which[0]}):
+                    assert ctx.all_feasible(pts, caps, which, tolerated) == _Ctx(g, V, cfg).all_feasible(
+                        pts, caps, which, tolerated)
+        assert int(ctx._memo[4][0]) <= size
+    monkeypatch.setattr(sm, "_MEMO_SIZE", 512)
+    from planners.astar import AStarConfig, astar
+
+    g, ctx, pts, caps, bad = _serpentine_case()
+    raw = astar(g, (16.0, 0.8), (16.0, 3.4), AStarConfig()).xy_m
+    want = [smooth(g, xy, V) for xy in (raw, pts)]
+    monkeypatch.setattr(sm, "_MEMO_SIZE", 1)
+    for w, xy in zip(want, (raw, pts), strict=True):
+        got = smooth(g, xy, V)
+        assert np.array_equal(got.path.xy, w.path.xy) and np.array_equal(got.path.heading_rad, w.path.heading_rad)
+        assert got.infeasible_corners == w.infeasible_corners
