@@ -889,6 +889,14 @@ class _Ctx:
         # again and again; :func:`_choose_corners` looks them up before it evaluates one)
         self._memo = (np.empty((_MEMO_SIZE, 9), dtype=np.int64), np.empty((_MEMO_SIZE, 4, 2)), np.empty(_MEMO_SIZE),
                       np.empty(_MEMO_SIZE, dtype=np.bool_), np.zeros(1, dtype=np.int64))
+        # what every compiled corner call takes, looked up once per context
+        grid_a, peak_tab = _unit_peak_table(tuple(config.handle_ratios), config.curve_samples)
+        tau, t_in, t_out, offsets, radius = _corner_samples(vehicle, config)
+        self._peak = peak_tab
+        self._da = float(grid_a[1] - grid_a[0])
+        self._corner_args = (grid_a, peak_tab, float(self.k_max), float(self.target), float(self.step), _COS_REVERSAL,
+                             config.n_spreads, float(config.spread_ratio), self._lam, tau, t_in, t_out, offsets,
+                             radius)
 
     def needs(self, u: np.ndarray) -> np.ndarray:
         """Spread each interior vertex needs for the curvature limit (scale-free peak curvature
@@ -963,14 +971,57 @@ class _Ctx:
         return done == len(which) and bool(np.all(ok[must]))
 
     def _kernel(self, pts: np.ndarray, caps: np.ndarray, which: list[int], must: np.ndarray) -> tuple:
-        grid_a, peak_tab = _unit_peak_table(tuple(self.config.handle_ratios), self.config.curve_samples)
-        tau, t_in, t_out, offsets, radius = _corner_samples(self.vehicle, self.config)
-        cl, cfg = self.clear, self.config
+        cl = self.clear
         return _corners_kernel(
             cl.flat, cl.nx, cl.ny, cl.ox, cl.oy, cl.inv, np.ascontiguousarray(pts, dtype=float),
-            np.ascontiguousarray(caps, dtype=float), np.array(which, dtype=np.int64), must, grid_a, peak_tab,
-            float(self.k_max), float(self.target), float(self.step), _COS_REVERSAL, cfg.n_spreads,
-            float(cfg.spread_ratio), self._lam, tau, t_in, t_out, offsets, radius, *self._memo)
+            np.ascontiguousarray(caps, dtype=float), np.array(which, dtype=np.int64), must, *self._corner_args,
+            *self._memo)
+
+    def try_repairs(self, pts: np.ndarray, caps: np.ndarray, cand: _Candidates, was_bad: np.ndarray, checks: int,
+                    evals: int) -> tuple[int, int, int]:
+        """The first of the candidate repairs ``cand`` of ``pts`` that passes the quick tests and whose
+        corners all come out feasible (``was_bad``: the corners infeasible before, per vertex), within
+        the budgets: (its index or -1, checks, evaluations), the counts carried on. Compiled
+        (:func:`_try_repairs`); the same in Python is :meth:`try_repairs_reference`."""
+        cl, cfg = self.clear, self.config
+        j, checks, evals = _try_repairs(
+            np.ascontiguousarray(pts, dtype=float), np.ascontiguousarray(caps, dtype=float), cand.a, cand.b, cand.mid,
+            cand.nm, was_bad, checks, cfg.repair_max_checks, evals, cfg.repair_max_evaluations,
+            cfg.repair_max_total_evaluations, self._peak, self._da, cl.flat, cl.nx, cl.ny, cl.ox, cl.oy, cl.inv,
+            float(self.r_fp), *self._corner_args, *self._memo)
+        return int(j), int(checks), int(evals)
+
+    def try_repairs_reference(self, pts: np.ndarray, caps: np.ndarray, cand: _Candidates, was_bad: np.ndarray,
+                              checks: int, evals: int) -> tuple[int, int, int]:
+        """:meth:`try_repairs` as a Python loop over the compiled quick tests and :meth:`all_feasible`:
+        its readable statement (the tests check that both answer alike)."""
+        cfg, cl = self.config, self.clear
+        old_link = np.full(len(pts) - 1, np.nan)  # the quick tests' cache for this pts
+        n_eval, j = 0, 0
+        while True:
+            # the quick tests (room for each new corner, clearance of the new links), compiled
+            j, checks = _quick_pass_into(pts, caps, cand.a, cand.b, cand.mid, cand.nm, j, checks,
+                                         cfg.repair_max_checks, self._peak, self._da, self.k_max, cl.flat, cl.nx,
+                                         cl.ny, cl.ox, cl.oy, cl.inv, self.step, self.r_fp, self.target, old_link)
+            if j < 0:
+                return -1, checks, evals
+            a, b, mid = int(cand.a[j]), int(cand.b[j]), cand.mid[j, : cand.nm[j]]
+            lo, hi = a - 1, a + len(mid)  # the new links are lo .. hi (new indices)
+            n_new = len(pts) - (b - a + 1) + len(mid)
+            which = list(range(max(1, lo - 1), min(hi + 2, n_new - 1)))  # shares reach one further
+            new_pts = np.vstack([pts[:a], mid, pts[b + 1 :]])
+            new_caps = np.concatenate([caps[:a], np.full(len(mid), np.inf), caps[b + 1 :]])
+            # the window's own corners and its two ends must come out feasible; the corners one
+            # further (their shares change) must not get worse
+            tolerated = {k for k, bad_before in ((lo - 1, lo - 1 >= 0 and was_bad[lo - 1]),
+                                                 (hi + 1, b + 2 < len(pts) and was_bad[b + 2])) if bad_before}
+            if self.all_feasible(new_pts, new_caps, which, tolerated):
+                return j, checks, evals
+            j += 1
+            n_eval += 1
+            evals += 1
+            if n_eval >= cfg.repair_max_evaluations or evals >= cfg.repair_max_total_evaluations:
+                return -1, checks, evals
 
 
 #: corners a :class:`_Ctx` remembers (:func:`_choose_corners`; past that it evaluates the others)
@@ -1139,6 +1190,68 @@ def _choose_corners(c, nx, ny, ox, oy, inv, pts, u, d_max, need, refs, dots, whi
     return out_ctrl, out_peak, out_ok, m
 
 
+@njit(cache=True)
+def _try_repairs(pts, caps, cand_a, cand_b, cand_mid, cand_nm, was_bad, checks, max_checks, evals, max_evals,
+                 max_total, peak, da, c, nx, ny, ox, oy, inv, r_fp, grid_a, peak_tab, k_max, target, step, cos_reversal,
+                 n_spreads, ratio, lam, tau, t_in, t_out, offsets, radius, memo_keys, memo_ctrl, memo_peak, memo_ok,
+                 memo_n):  # pragma: no cover - compiled
+    """:meth:`_Ctx.try_repairs_reference`, compiled: the same quick tests (:func:`_quick_pass_into`),
+    the same new polylines and the same corners (:func:`_corners_kernel`, stopping at the first
+    infeasible one that must not be), so the same answer. Returns (candidate or -1, checks, evals)."""
+    n_v = pts.shape[0]
+    old_link = np.full(n_v - 1, np.nan)
+    n_eval = 0
+    j = 0
+    while True:
+        j, checks = _quick_pass_into(pts, caps, cand_a, cand_b, cand_mid, cand_nm, j, checks, max_checks, peak, da,
+                                     k_max, c, nx, ny, ox, oy, inv, step, r_fp, target, old_link)
+        if j < 0:
+            return -1, checks, evals
+        a = cand_a[j]
+        b = cand_b[j]
+        nm = cand_nm[j]
+        lo = a - 1
+        hi = a + nm  # the new links are lo .. hi (new indices)
+        n_new = n_v - (b - a + 1) + nm
+        w_lo = max(1, lo - 1)
+        w_hi = min(hi + 2, n_new - 1)  # shares reach one further
+        m = max(w_hi - w_lo, 0)
+        ok_all = True
+        if m > 0:
+            new_pts = np.empty((n_new, 2))
+            new_caps = np.empty(n_new)
+            for k in range(a):
+                new_pts[k] = pts[k]
+                new_caps[k] = caps[k]
+            for k in range(nm):
+                new_pts[a + k] = cand_mid[j, k]
+                new_caps[a + k] = np.inf
+            for k in range(b + 1, n_v):
+                new_pts[k - b - 1 + a + nm] = pts[k]
+                new_caps[k - b - 1 + a + nm] = caps[k]
+            tol_lo = lo - 1 >= 0 and was_bad[lo - 1]
+            tol_hi = b + 2 < n_v and was_bad[b + 2]
+            which = np.arange(w_lo, w_hi)
+            must = np.ones(m, dtype=np.bool_)
+            for q in range(m):
+                if (which[q] == lo - 1 and tol_lo) or (which[q] == hi + 1 and tol_hi):
+                    must[q] = False
+            _, _, ok, done = _corners_kernel(c, nx, ny, ox, oy, inv, new_pts, new_caps, which, must, grid_a, peak_tab,
+                                             k_max, target, step, cos_reversal, n_spreads, ratio, lam, tau, t_in,
+                                             t_out, offsets, radius, memo_keys, memo_ctrl, memo_peak, memo_ok, memo_n)
+            ok_all = done == m
+            for q in range(m):
+                if must[q] and not ok[q]:
+                    ok_all = False
+        if ok_all:
+            return j, checks, evals
+        j += 1
+        n_eval += 1
+        evals += 1
+        if n_eval >= max_evals or evals >= max_total:
+            return -1, checks, evals
+
+
 def _repair(
     ctx: _Ctx, pts: np.ndarray, caps: np.ndarray, corners: dict[int, _Corner]
 ) -> tuple[np.ndarray, np.ndarray, dict[int, _Corner]]:
@@ -1167,16 +1280,14 @@ def _repair(
     spread cap (the coverage route's run ends) are never replaced. Repeats while corners get
     repaired, within a budget of candidates (``repair_max_checks``, ``repair_max_evaluations``
     per corner, ``repair_max_total_evaluations``); what is left is reported as before.
-    Implementation (ours): the candidates come as arrays (:func:`_repair_candidates`), the quick
-    tests (room, link clearance) run compiled over them (:func:`_quick_pass`), and only those
-    that pass have their curves evaluated here.
+    Implementation (ours): the candidates come as arrays (:func:`_repair_candidates`); the quick
+    tests (room, link clearance, :func:`_quick_pass`) and the curves of those that pass
+    (:func:`_corners_kernel`) run in one compiled call per vertex (:meth:`_Ctx.try_repairs`, the
+    loop of :meth:`_Ctx.try_repairs_reference`, which the tests compare it with).
     """
     cfg = ctx.config
     skip = 0
     checks = evals = 0
-    grid_a, peak = _unit_peak_table(tuple(cfg.handle_ratios), cfg.curve_samples)
-    da = float(grid_a[1] - grid_a[0])
-    cl = ctx.clear
     for _ in range(4 * len(pts)):
         if checks >= cfg.repair_max_checks or evals >= cfg.repair_max_total_evaluations:
             break  # the time budget is spent: what is left stays reported
@@ -1184,40 +1295,17 @@ def _repair(
         if len(bad) <= skip:
             break
         i = bad[skip]
-        found = None
-        n_eval = 0
         cand = _repair_candidates(ctx, pts, caps, i)
-        old_link = np.full(len(pts) - 1, np.nan)  # the quick tests' cache for this pts
-        j = 0
-        while True:
-            # the quick tests (room for each new corner, clearance of the new links), compiled
-            j, checks = _quick_pass_into(pts, caps, cand.a, cand.b, cand.mid, cand.nm, j, checks,
-                                         cfg.repair_max_checks, peak, da, ctx.k_max, cl.flat, cl.nx, cl.ny, cl.ox,
-                                         cl.oy, cl.inv, ctx.step, ctx.r_fp, ctx.target, old_link)
-            if j < 0:
-                break
-            a, b, mid = int(cand.a[j]), int(cand.b[j]), cand.mid[j, : cand.nm[j]]
-            j += 1
-            lo, hi = a - 1, a + len(mid)  # the new links are lo .. hi (new indices)
-            n_new = len(pts) - (b - a + 1) + len(mid)
-            which = list(range(max(1, lo - 1), min(hi + 2, n_new - 1)))  # shares reach one further
-            new_pts = np.vstack([pts[:a], mid, pts[b + 1 :]])
-            new_caps = np.concatenate([caps[:a], np.full(len(mid), np.inf), caps[b + 1 :]])
-            # the window's own corners and its two ends must come out feasible; the corners one
-            # further (their shares change) must not get worse
-            was_bad = {lo - 1: lo - 1 in corners and not corners[lo - 1].feasible,
-                       hi + 1: b + 2 in corners and not corners[b + 2].feasible}
-            if ctx.all_feasible(new_pts, new_caps, which, {k for k, bad_before in was_bad.items() if bad_before}):
-                found = (new_pts, new_caps)
-                break
-            n_eval += 1
-            evals += 1
-            if n_eval >= cfg.repair_max_evaluations or evals >= cfg.repair_max_total_evaluations:
-                break
-        if found is None:
+        was_bad = np.zeros(len(pts), dtype=np.bool_)  # the corners infeasible before
+        for k, c in corners.items():
+            was_bad[k] = not c.feasible
+        j, checks, evals = ctx.try_repairs(pts, caps, cand, was_bad, checks, evals)
+        if j < 0:
             skip += 1  # leave this one, try the next
             continue
-        pts, caps = found
+        a, b, mid = int(cand.a[j]), int(cand.b[j]), cand.mid[j, : cand.nm[j]]
+        pts, caps = np.vstack([pts[:a], mid, pts[b + 1 :]]), np.concatenate([caps[:a], np.full(len(mid), np.inf),
+                                                                             caps[b + 1 :]])
         corners = ctx.corners(pts, caps, range(1, len(pts) - 1))
     return pts, caps, corners
 

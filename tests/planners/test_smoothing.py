@@ -475,3 +475,33 @@ def test_a_contexts_memo_of_corners_chooses_as_a_fresh_context(monkeypatch):
         got = smooth(g, xy, V)
         assert np.array_equal(got.path.xy, w.path.xy) and np.array_equal(got.path.heading_rad, w.path.heading_rad)
         assert got.infeasible_corners == w.infeasible_corners
+
+
+def test_compiled_repair_tries_answer_as_the_python_loop():
+    """(ours) _Ctx.try_repairs (the quick tests and the corners of each candidate in one compiled
+    call) answers as try_repairs_reference (the Python loop over the compiled quick tests and
+    all_feasible): the same candidate, checks and evaluations, for every infeasible vertex of the
+    house's U-turn, with ample and with tight budgets, tolerated corners (infeasible before) included."""
+    from dataclasses import replace
+
+    from planners.smoothing import _Ctx, _repair_candidates
+
+    g, ctx0, pts, caps, bad = _serpentine_case()
+    assert bad
+    corners = ctx0.corners(pts, caps, range(1, len(pts) - 1))
+    seen = set()
+    base = SmoothingConfig()
+    for cfg in (base, replace(base, repair_max_checks=5), replace(base, repair_max_evaluations=1),
+                replace(base, repair_max_total_evaluations=2)):
+        for was_bad in ({k: not c.feasible for k, c in corners.items()}, {k: True for k in corners}):
+            flags = np.zeros(len(pts), dtype=np.bool_)
+            for k, v in was_bad.items():
+                flags[k] = v
+            for i in bad:
+                cand = _repair_candidates(ctx0, pts, caps, i)
+                for checks, evals in ((0, 0), (3, 1)):
+                    got = _Ctx(g, V, cfg).try_repairs(pts, caps, cand, flags, checks, evals)
+                    want = _Ctx(g, V, cfg).try_repairs_reference(pts, caps, cand, flags, checks, evals)
+                    assert got == want
+                    seen.add(got[0] >= 0)
+    assert seen == {True, False}
