@@ -1332,30 +1332,53 @@ def _repair_candidates(ctx: _Ctx, pts: np.ndarray, caps: np.ndarray, i: int) -> 
     u = seg / seg_len[:, None]
     turn = np.arctan2(u[:-1, 0] * u[1:, 1] - u[:-1, 1] * u[1:, 0], np.sum(u[:-1] * u[1:], axis=1))
     total = seg_len.sum()
-    parts: list[tuple[np.ndarray, int, int, np.ndarray, np.ndarray]] = []
+    capped = np.isfinite(caps).tolist()
+    parts: list[tuple[np.ndarray, np.ndarray, int, int, float]] = []
     for a in range(max(1, i - cfg.repair_max_window + 1), i + 1):
         for b in range(i, min(n_v - 2, a + cfg.repair_max_window - 1) + 1):
-            if np.isfinite(caps[a : b + 1]).any():
+            if any(capped[a : b + 1]):
                 continue  # a capped vertex (a coverage run's end) stays where it is
             swept = float(turn[a - 1 : b].sum())  # signed turn over the window's vertices
             mid, nm = _window_options(pts, u, seg_len, a, b, swept, cfg, ctx.keep_start_heading and a == 1)
             if not len(nm):
                 continue
-            base = float(total - seg_len[a - 1 : b + 1].sum())
-            length, ok = _option_lengths(mid, nm, pts[a - 1], pts[b + 1], base)
-            parts.append((length[ok], a, b, mid[ok], nm[ok]))
+            parts.append((mid, nm, a, b, float(total - seg_len[a - 1 : b + 1].sum())))
     if not parts:
         return _Candidates(np.zeros(0), np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 2, 2)),
                            np.zeros(0, np.int64))
-    length = np.concatenate([p[0] for p in parts])
-    order = np.argsort(length, kind="stable")
-    return _Candidates(
-        length[order],
-        np.concatenate([np.full(len(p[0]), p[1], dtype=np.int64) for p in parts])[order],
-        np.concatenate([np.full(len(p[0]), p[2], dtype=np.int64) for p in parts])[order],
-        np.ascontiguousarray(np.concatenate([p[3] for p in parts])[order]),
-        np.concatenate([p[4] for p in parts])[order],
-    )
+    # the options of all windows at once (ours: one compiled call; each option's length as before)
+    mid = np.concatenate([p[0] for p in parts])
+    nm = np.concatenate([p[1] for p in parts])
+    a_of = np.concatenate([np.full(len(p[1]), p[2], dtype=np.int64) for p in parts])
+    b_of = np.concatenate([np.full(len(p[1]), p[3], dtype=np.int64) for p in parts])
+    base = np.concatenate([np.full(len(p[1]), p[4]) for p in parts])
+    length, ok = _option_lengths_of(mid, nm, pts, a_of, b_of, base)
+    order = np.flatnonzero(ok)[np.argsort(length[ok], kind="stable")]
+    return _Candidates(length[order], a_of[order], b_of[order], np.ascontiguousarray(mid[order]), nm[order])
+
+
+@njit(cache=True)
+def _option_lengths_of(mid, nm, pts, a_of, b_of, base):  # pragma: no cover - compiled
+    """:func:`_option_lengths` of options from several windows: option ``k`` replaces the vertices
+    ``a_of[k] .. b_of[k]`` of ``pts``, the rest of the polyline measuring ``base[k]``."""
+    n = nm.shape[0]
+    length = np.empty(n)
+    ok = np.empty(n, dtype=np.bool_)
+    for k in range(n):
+        p_in = pts[a_of[k] - 1]
+        p_out = pts[b_of[k] + 1]
+        last = nm[k] - 1
+        l0 = _py_hypot(mid[k, 0, 0] - p_in[0], mid[k, 0, 1] - p_in[1])
+        l1 = _py_hypot(p_out[0] - mid[k, last, 0], p_out[1] - mid[k, last, 1])
+        legs = l0 + l1
+        shortest = min(l0, l1)
+        if nm[k] == 2:
+            l2 = _py_hypot(mid[k, 1, 0] - mid[k, 0, 0], mid[k, 1, 1] - mid[k, 0, 1])
+            legs += l2
+            shortest = min(shortest, l2)
+        length[k] = base[k] + legs
+        ok[k] = not shortest < 1e-6
+    return length, ok
 
 
 @njit(cache=True)
@@ -1399,13 +1422,22 @@ def _window_options(pts: np.ndarray, u: np.ndarray, seg_len: np.ndarray, a: int,
     mid = np.zeros((len(one) + len(two), 2, 2))
     mid[: len(one), 0] = one
     mid[len(one) :] = two
-    return mid, np.r_[np.ones(len(one), dtype=np.int64), np.full(len(two), 2, dtype=np.int64)]
+    nm = np.full(len(mid), 2, dtype=np.int64)
+    nm[: len(one)] = 1
+    return mid, nm
 
 
-def _pairs_at(p_in: np.ndarray, p_out: np.ndarray, ax: np.ndarray, depths: np.ndarray) -> np.ndarray:
+def _pairs_at(p_in: np.ndarray, p_out: np.ndarray, ax: np.ndarray, depths: np.ndarray, in_ax=None,
+              out_ax=None) -> np.ndarray:
     """Vertex pairs at each depth along ``ax``, one on the line through ``p_in``, one on the line
-    through ``p_out`` (both across ``ax``): (m, 2, 2)."""
-    return np.stack([p_in + (depths - p_in @ ax)[:, None] * ax, p_out + (depths - p_out @ ax)[:, None] * ax], axis=1)
+    through ``p_out`` (both across ``ax``): (m, 2, 2). ``in_ax``, ``out_ax``: ``p_in @ ax`` and
+    ``p_out @ ax`` where the caller has them."""
+    in_ax = p_in @ ax if in_ax is None else in_ax
+    out_ax = p_out @ ax if out_ax is None else out_ax
+    out = np.empty((len(depths), 2, 2))
+    out[:, 0] = p_in + (depths - in_ax)[:, None] * ax
+    out[:, 1] = p_out + (depths - out_ax)[:, None] * ax
+    return out
 
 
 def _jog_options(pts: np.ndarray, u: np.ndarray, a: int, b: int, cfg: SmoothingConfig,
@@ -1416,11 +1448,13 @@ def _jog_options(pts: np.ndarray, u: np.ndarray, a: int, b: int, cfg: SmoothingC
     step, reach = cfg.uturn_step_m, cfg.uturn_reach_m
     options: list[np.ndarray] = []
     for ax in ((u[a - 1],) if on_entry_line else (u[a - 1], u[b])):
-        if p_out @ ax - p_in @ ax < 2 * step:
+        in_ax, out_ax = p_in @ ax, p_out @ ax
+        if out_ax - in_ax < 2 * step:
             continue
-        lo, hi = float((pts[a : b + 1] @ ax).min()), float((pts[a : b + 1] @ ax).max())
-        c_lo, c_hi = max(p_in @ ax + step, lo - reach), min(p_out @ ax - step, hi + reach)
-        options.append(_pairs_at(p_in, p_out, ax, np.arange(c_lo, c_hi + 1e-9, step)))
+        along = pts[a : b + 1] @ ax
+        lo, hi = float(along.min()), float(along.max())
+        c_lo, c_hi = max(in_ax + step, lo - reach), min(out_ax - step, hi + reach)
+        options.append(_pairs_at(p_in, p_out, ax, np.arange(c_lo, c_hi + 1e-9, step), in_ax, out_ax))
     return options
 
 
@@ -1457,23 +1491,28 @@ def _uturn_options(pts: np.ndarray, u: np.ndarray, a: int, b: int, cfg: Smoothin
     step, reach = cfg.uturn_step_m, cfg.uturn_reach_m
     if on_entry_line:
         return [_depths(pts, u_in, a, b, p_in, p_out, step, reach)]
-    axes = []
+    axes = []  # (axis, its ``@ u_in`` where known)
     v = p_out - p_in
-    if np.hypot(*v) > 1e-9:
-        ax = np.array([v[1], -v[0]]) / np.hypot(*v)
-        ax = ax if ax @ u_in > 0 else -ax
-        if ax @ u_in > 0.7:
-            axes.append(ax)
+    v_len = np.hypot(*v)
+    if v_len > 1e-9:
+        ax = np.array([v[1], -v[0]]) / v_len
+        along_in = ax @ u_in
+        if not along_in > 0:
+            ax = -ax
+            along_in = ax @ u_in
+        if along_in > 0.7:
+            axes.append((ax, along_in))
     bis = u_in - u_out
-    if np.hypot(*bis) > 1e-9:
-        axes.append(bis / np.hypot(*bis))
+    bis_len = np.hypot(*bis)
+    if bis_len > 1e-9:
+        axes.append((bis / bis_len, None))
     if a >= 2:
-        axes.append(u[a - 2])
+        axes.append((u[a - 2], None))
     if b + 1 < len(u):
-        axes.append(-u[b + 1])
+        axes.append((-u[b + 1], None))
     options: list[np.ndarray] = []
-    for ax in axes:
-        if ax @ u_in <= 0.0 or ax @ u_out >= 0.0:
+    for ax, along_in in axes:
+        if (ax @ u_in if along_in is None else along_in) <= 0.0 or ax @ u_out >= 0.0:
             continue
         options.append(_depths(pts, ax, a, b, p_in, p_out, step, reach))
     return options
@@ -1483,8 +1522,9 @@ def _depths(pts: np.ndarray, ax: np.ndarray, a: int, b: int, p_in: np.ndarray, p
             reach: float) -> np.ndarray:
     """Vertex pairs at each depth along ``ax`` within ``reach`` of the window's farthest anchor."""
     far = float((pts[a : b + 1] @ ax).max())
-    c_lo = max(p_in @ ax + step, p_out @ ax + step, far - reach)
-    return _pairs_at(p_in, p_out, ax, np.arange(c_lo, far + reach + 1e-9, step))
+    in_ax, out_ax = p_in @ ax, p_out @ ax
+    c_lo = max(in_ax + step, out_ax + step, far - reach)
+    return _pairs_at(p_in, p_out, ax, np.arange(c_lo, far + reach + 1e-9, step), in_ax, out_ax)
 
 
 def _share(length: float, mine: float, other: float, other_is_end: bool) -> float:
