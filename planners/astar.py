@@ -582,6 +582,44 @@ def _heap_grow_to(hf, hh, hi, n, size):  # pragma: no cover - compiled
     return f, h, i
 
 
+#: offsets (cells) within which :func:`_sector` decides by whole numbers (the tests check every one)
+_SECTOR_EXACT = 2048
+
+
+@njit(cache=True, inline="always")
+def _sector_nearest(dx, dy):  # pragma: no cover - compiled
+    """``sectors="nearest"``'s sector of the bearing ``atan2(dx, dy)`` (both non-zero) by whole
+    numbers (ours): near the y axis where ``|dx| < tan(22.5) |dy|``, i.e. ``(|dx| + |dy|)^2 < 2 dy^2``,
+    near the x axis likewise, else on a diagonal (no whole offset lies on a boundary: tan 22.5 is
+    irrational; the float formula decides as these do for every offset within ``_SECTOR_EXACT``,
+    which the tests check one by one)."""
+    ax = abs(dx)
+    ay = abs(dy)
+    t = (ax + ay) * (ax + ay)
+    if t < 2 * ay * ay:
+        return 0 if dy > 0 else 4
+    if t < 2 * ax * ax:
+        return 2 if dx > 0 else 6
+    if dx > 0:
+        return 1 if dy > 0 else 3
+    return 7 if dy > 0 else 5
+
+
+@njit(cache=True, inline="always")
+def _sector_table1(dx, dy):  # pragma: no cover - compiled
+    """``sectors="table1"``'s sector (60 degrees from 330) of the bearing ``atan2(dx, dy)`` (both
+    non-zero) by whole numbers (ours): the bearing is within 30 degrees of the y axis where
+    ``3 dx^2 < dy^2`` (never equal: sqrt 3 is irrational); see :func:`_sector_nearest`."""
+    near_y = 3 * dx * dx < dy * dy
+    if dx > 0:
+        if dy > 0:
+            return 0 if near_y else 1
+        return 3 if near_y else 2
+    if dy < 0:
+        return 3 if near_y else 4
+    return 0 if near_y else 5
+
+
 @njit(cache=True, inline="always")
 def _sector(cx, cy, gx, gy, sec_width, sec_shift, n_sec):  # pragma: no cover - compiled
     """The sector of the bearing from cell ``(cx, cy)`` to the goal ``(gx, gy)``:
@@ -593,7 +631,14 @@ def _sector(cx, cy, gx, gy, sec_width, sec_shift, n_sec):  # pragma: no cover - 
     and, after the shift, subtracts 360 where it reaches 360 (exact there: Sterbenz); and ``//``
     is the floor of the exact quotient (fmod is exact, ``v - fmod(v, w)`` is ``k w``, a small
     whole number, exactly), which ``int(v / w)`` corrected by the exact products ``k w`` gives."""
-    a = math.degrees(math.atan2(gx - cx, gy - cy))
+    dx = gx - cx
+    dy = gy - cy
+    if dx != 0 and dy != 0 and -_SECTOR_EXACT <= dx <= _SECTOR_EXACT and -_SECTOR_EXACT <= dy <= _SECTOR_EXACT:
+        if sec_width == 45.0 and sec_shift == 22.5 and n_sec == 8:
+            return _sector_nearest(dx, dy)
+        if sec_width == 60.0 and sec_shift == 30.0 and n_sec == 6:
+            return _sector_table1(dx, dy)
+    a = math.degrees(math.atan2(dx, dy))
     if not (sec_width == 45.0 or sec_width == 60.0) or not 0.0 <= sec_shift < 360.0:
         return int(((a % 360.0 + sec_shift) % 360.0) // sec_width) % n_sec
     if a < 0.0:

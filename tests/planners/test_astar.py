@@ -356,30 +356,40 @@ def test_a_search_space_pickles_without_its_arrays():
 
 
 def test_the_kernels_sector_is_the_float_formulas():
-    """(ours) the kernel's sector without the float modulo and floor division is the formula's
-    (``int(((degrees(atan2(dx, dy)) % 360 + shift) % 360) // width) % n``), for every whole
-    offset within 600 cells and random ones up to a million, for both sector tables."""
+    """(ours) the kernel's sector, by whole numbers within ``_SECTOR_EXACT`` cells and without the
+    float modulo and floor division beyond, is the formula's
+    (``int(((degrees(atan2(dx, dy)) % 360 + shift) % 360) // width) % n``) for every whole offset
+    within a few cells more than ``_SECTOR_EXACT`` and random ones up to a million, for both tables."""
     from numba import njit
 
-    from planners.astar import _sector
+    from planners.astar import _SECTOR_EXACT, _sector
+
+    @njit(cache=False)
+    def formula(dx, dy, width, shift, n_sec):
+        a = math.degrees(math.atan2(dx, dy)) % 360.0
+        return int(((a + shift) % 360.0) // width) % n_sec
+
+    @njit(cache=False)
+    def box_mismatches(r, width, shift, n_sec):
+        bad = 0
+        for dx in range(-r, r + 1):
+            for dy in range(-r, r + 1):
+                if (dx != 0 or dy != 0) and _sector(0, 0, dx, dy, width, shift, n_sec) != formula(
+                        dx, dy, width, shift, n_sec):
+                    bad += 1
+        return bad
 
     @njit(cache=False)
     def mismatches(offsets, width, shift, n_sec):
         bad = 0
         for q in range(offsets.shape[0]):
-            dx = offsets[q, 0]
-            dy = offsets[q, 1]
-            if dx == 0 and dy == 0:
-                continue
-            a = math.degrees(math.atan2(dx, dy)) % 360.0
-            want = int(((a + shift) % 360.0) // width) % n_sec
-            if _sector(0, 0, dx, dy, width, shift, n_sec) != want:
+            dx, dy = offsets[q, 0], offsets[q, 1]
+            if (dx != 0 or dy != 0) and _sector(3, -7, dx + 3, dy - 7, width, shift, n_sec) != formula(
+                    dx, dy, width, shift, n_sec):
                 bad += 1
         return bad
 
-    r = np.arange(-600, 601)
-    grid = np.stack(np.meshgrid(r, r), axis=-1).reshape(-1, 2).astype(np.int64)
     rnd = np.random.default_rng(0).integers(-10**6, 10**6, size=(200_000, 2))
     for width, shift, n_sec in ((45.0, 22.5, 8), (60.0, 30.0, 6)):
-        assert mismatches(grid, width, shift, n_sec) == 0
+        assert box_mismatches(_SECTOR_EXACT + 4, width, shift, n_sec) == 0
         assert mismatches(rnd, width, shift, n_sec) == 0
