@@ -471,23 +471,31 @@ def _run_kernel(space: SearchSpace, s_idx: int, g_idx: int, res: float, kept: np
     search, reset by each search to what they were, so a search gives what :func:`_kernel` gives
     with fresh ones). Returns (path indices, expanded, fallback, cost, found)."""
     b = space.buffers
-    if not b:
+    if "state" not in b:
         n = len(space.free_u8)
         b.update(state=np.array(space.free_u8, dtype=np.uint8), g=np.full(n, np.inf),
                  parent=np.full(n, -1, dtype=np.int64), order=np.empty(n, dtype=np.int64),
                  touched=np.empty(n, dtype=np.int64),
                  heap=(np.empty(4096), np.empty(4096), np.empty(4096, dtype=np.int64)))
+    hypot_table(space)
     hf, hh, hi = b["heap"]
     try:
         path, expanded, fallback, cost, found, hf, hh, hi = _kernel_into(
             space.free_u8, space.clearance_f8, space.width, s_idx, g_idx, res, _MOVE_DX, _MOVE_DY, kept, dropped,
             sec_width, sec_shift, improved, fallback_on, dyn, d_scale, beta2, pen_w, pen_ref, h_weight,
-            b["state"], b["g"], b["parent"], b["order"], b["touched"], hf, hh, hi)
+            b["state"], b["g"], b["parent"], b["order"], b["touched"], b["hypot"], hf, hh, hi)
     except BaseException:  # pragma: no cover - the kernel raises nothing it can leave half done
         b.clear()  # the next search makes them afresh
         raise
     b["heap"] = (hf, hh, hi)
     return path, expanded, fallback, cost, found
+
+
+def hypot_table(space: SearchSpace) -> np.ndarray:
+    """The space's table of ``math.hypot(dx, dy)`` by cell offset (``dy * width + dx``; NaN until a
+    search needs it), made on first use. It depends on the grid's shape alone: a space made from
+    another (:func:`planners.global_planner._forward_space`) shares it (ours)."""
+    return space.buffers.setdefault("hypot", np.full(len(space.free_u8), np.nan))
 
 
 def _sector_arrays(sectors: tuple[tuple[int, ...], ...]) -> tuple[np.ndarray, np.ndarray]:
@@ -668,17 +676,20 @@ def _kernel(free, clear, W, s_idx, g_idx, res, mdx, mdy, kept, dropped, sec_widt
     path, expanded, fallback, cost, found, _, _, _ = _kernel_into(
         free, clear, W, s_idx, g_idx, res, mdx, mdy, kept, dropped, sec_width, sec_shift, improved, fallback_on,
         dyn, d_scale, beta2, pen_w, pen_ref, h_weight, free.copy(), np.full(n, np.inf), np.full(n, -1, dtype=np.int64),
-        np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64), hf, np.empty(4096), np.empty(4096, dtype=np.int64))
+        np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64), np.empty(0), hf, np.empty(4096),
+        np.empty(4096, dtype=np.int64))
     return path, expanded, fallback, cost, found
 
 
 @njit(cache=True)
 def _kernel_into(free, clear, W, s_idx, g_idx, res, mdx, mdy, kept, dropped, sec_width, sec_shift, improved,
                  fallback_on, dyn, d_scale, beta2, pen_w, pen_ref, h_weight, state, g, parent, order, touched,
-                 hf, hh, hi):  # pragma: no cover - compiled
+                 hyp, hf, hh, hi):  # pragma: no cover - compiled
     """:func:`_kernel` on given arrays (ours: a search space keeps them from one search to the next):
     ``state`` a copy of ``free`` (2 marks a closed cell), ``g`` all infinite, ``parent`` all -1,
-    ``order`` and ``touched`` scratch of the grid's size, the heap ``hf, hh, hi`` of any size.
+    ``order`` and ``touched`` scratch of the grid's size, ``hyp`` the Euclidean distances by offset
+    (``math.hypot(dx, dy)`` at ``dy * W + dx``, NaN where not yet computed: filled as the search
+    goes and kept; of size 0, none), the heap ``hf, hh, hi`` of any size.
     They are left as they came (the cells the search touched reset), the heap apart: it is
     returned, grown where the search needed more. Returns (path, expanded, fallback, cost,
     found, hf, hh, hi)."""
@@ -689,7 +700,7 @@ def _kernel_into(free, clear, W, s_idx, g_idx, res, mdx, mdy, kept, dropped, sec
     st[0] = _heap_push(hf, hh, hi, 0, 0.0, 0.0, s_idx)
     while True:
         need = _loop(state, clear, W, g_idx, res, mdx, mdy, kept, dropped, sec_width, sec_shift, improved,
-                     fallback_on, dyn, d_scale, beta2, pen_w, pen_ref, h_weight, g, parent, order, touched,
+                     fallback_on, dyn, d_scale, beta2, pen_w, pen_ref, h_weight, g, parent, order, touched, hyp,
                      hf, hh, hi, st)
         if need == 0:
             break
@@ -717,7 +728,7 @@ def _kernel_into(free, clear, W, s_idx, g_idx, res, mdx, mdy, kept, dropped, sec
 
 @njit(cache=True)
 def _loop(state, clear, W, g_idx, res, mdx, mdy, kept, dropped, sec_width, sec_shift, improved, fallback_on,  # noqa: C901 - one flat loop, on purpose (its doc)
-          dyn, d_scale, beta2, pen_w, pen_ref, h_weight, g, parent, order, touched, hf, hh, hi,
+          dyn, d_scale, beta2, pen_w, pen_ref, h_weight, g, parent, order, touched, hyp, hf, hh, hi,
           st):  # pragma: no cover - compiled
     """The search loop of :func:`_kernel_into`, from and back to the state in ``st``. Returns 0 when
     the search is over, else the heap size it needs to go on (the caller grows the heap and calls
@@ -725,6 +736,7 @@ def _loop(state, clear, W, g_idx, res, mdx, mdy, kept, dropped, sec_width, sec_s
     rebound or handed to inlined functions in a loop, and that was a third of its time)."""
     n_heap, expanded, fallback, p_lo, p_hi, found, n_touched = st[0], st[1], st[2], st[3], st[4], st[5], st[6]
     cap = hf.shape[0]
+    use_tab = hyp.shape[0] > 0
     gx = g_idx % W
     gy = g_idx // W
     n_sec = kept.shape[0]
@@ -804,7 +816,15 @@ def _loop(state, clear, W, g_idx, res, mdx, mdy, kept, dropped, sec_width, sec_s
                     dy = abs(cy + mdy[k] - gy)
                     h = res * (dx + dy + k_oct * (dx if dx < dy else dy))
                     if dyn:
-                        f = ng + (1.0 + d_scale * math.hypot(dx, dy) / (1.0 + beta2 * clear[nb])) * h
+                        if use_tab:  # hypot(dx, dy) looked up (filled on first use)
+                            t = dy * W + dx
+                            dist = hyp[t]
+                            if dist != dist:
+                                dist = math.hypot(dx, dy)
+                                hyp[t] = dist
+                        else:
+                            dist = math.hypot(dx, dy)
+                        f = ng + (1.0 + d_scale * dist / (1.0 + beta2 * clear[nb])) * h
                     elif h_weight != 1.0:
                         f = ng + h_weight * h
                     else:

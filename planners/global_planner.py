@@ -38,7 +38,7 @@ from typing import Literal
 
 import numpy as np
 
-from planners.astar import AStarConfig, AStarResult, SearchSpace, astar, prepare
+from planners.astar import AStarConfig, AStarResult, SearchSpace, astar, hypot_table, prepare
 from planners.grid import OccupancyGrid
 from planners.smoothing import (
     SmoothingConfig,
@@ -450,7 +450,7 @@ def _forward_space(space: SearchSpace, p0: np.ndarray, origin: np.ndarray, headi
     free_u8 = np.ascontiguousarray(free.reshape(-1))
     free_u8.setflags(write=False)
     return SearchSpace(grid, space.inflation_m, free_u8.tobytes(), space.clearance, space.width, free_u8,
-                       space.clearance_f8)
+                       space.clearance_f8, {"hypot": hypot_table(space)})
 
 
 def _join(legs: list[AStarResult]) -> AStarResult:

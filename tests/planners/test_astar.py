@@ -340,6 +340,25 @@ def test_a_search_space_reuses_its_arrays_and_gives_what_fresh_ones_give():
                                                                          fallback_keep_ratio=1e9))
                         assert path[0] == own[0].tolist() and path[1] == own[1]
     assert all(s.buffers for s in spaces.values())
+    # a space made from another shares its hypot table and makes the rest itself (as plan()'s
+    # forward spaces do): the same searches again
+    from planners.astar import SearchSpace, hypot_table
+
+    for grid, s, t in cases:
+        space = spaces[id(grid)]
+        table = hypot_table(space)
+        known = np.flatnonzero(~np.isnan(table))
+        assert len(known) and np.array_equal(table[known], np.hypot(known % space.width, known // space.width))
+        twin = SearchSpace(grid, space.inflation_m, space.free, space.clearance, space.width, space.free_u8,
+                           space.clearance_f8, {"hypot": table})
+        s_idx, g_idx = _indices(space, grid, s), _indices(space, grid, t)
+        for cfg in configs:
+            try:
+                want = _search(prepare(grid, V.half_width_m), s_idx, g_idx, cfg)
+            except NoPathError:
+                continue
+            assert _search(twin, s_idx, g_idx, cfg) == want
+        assert hypot_table(twin) is table
 
 
 def test_a_search_space_pickles_without_its_arrays():
