@@ -610,11 +610,151 @@ def _pose_clear(c, nx, ny, ox, oy, inv, x, y, h, offsets, radius, ref):  # pragm
     return True
 
 
+@njit(cache=True, inline="always")
+def _curvature_at(ctrl, k, t):  # pragma: no cover - compiled
+    """|Eq. 6| of candidate ``k`` at ``tau = t`` (the expression :func:`_corner_kernel_reference`
+    samples)."""
+    u = 1.0 - t
+    d1x = 3 * u**2 * (ctrl[k, 1, 0] - ctrl[k, 0, 0]) + 6 * u * t * (ctrl[k, 2, 0] - ctrl[k, 1, 0]) \
+        + 3 * t**2 * (ctrl[k, 3, 0] - ctrl[k, 2, 0])
+    d1y = 3 * u**2 * (ctrl[k, 1, 1] - ctrl[k, 0, 1]) + 6 * u * t * (ctrl[k, 2, 1] - ctrl[k, 1, 1]) \
+        + 3 * t**2 * (ctrl[k, 3, 1] - ctrl[k, 2, 1])
+    d2x = 6 * u * (ctrl[k, 2, 0] - 2 * ctrl[k, 1, 0] + ctrl[k, 0, 0]) \
+        + 6 * t * (ctrl[k, 3, 0] - 2 * ctrl[k, 2, 0] + ctrl[k, 1, 0])
+    d2y = 6 * u * (ctrl[k, 2, 1] - 2 * ctrl[k, 1, 1] + ctrl[k, 0, 1]) \
+        + 6 * t * (ctrl[k, 3, 1] - 2 * ctrl[k, 2, 1] + ctrl[k, 1, 1])
+    return abs(d1x * d2y - d1y * d2x) / max(math.hypot(d1x, d1y), 1e-12) ** 3
+
+
+@njit(cache=True, inline="always")
+def _peak_of(ctrl, k, tau):  # pragma: no cover - compiled
+    """The sampled peak of |Eq. 6| of candidate ``k`` (as :func:`_corner_kernel_reference` takes it)."""
+    pk = 0.0
+    for t in tau:
+        kk = _curvature_at(ctrl, k, t)
+        if kk > pk:
+            pk = kk
+    return pk
+
+
 @njit(cache=True)
 def _corner_kernel(c, nx, ny, ox, oy, inv, ctrl, tau, t_in, t_out, u1, u2, offsets, radius, ref,
                    peak):  # pragma: no cover - compiled
-    """Fill ``peak`` (sampled Eq. 6) per candidate; return the index of the least curved
-    collision-free candidate (stable order), or -1. A candidate is collision-free when every pose
+    """The index of the least curved collision-free candidate (stable order: the least
+    ``(peak, index)``), or -1; ``peak`` (sampled Eq. 6) filled for the candidates it looked at, the
+    chosen one among them. A candidate is collision-free when every pose along it is clear
+    (:func:`_pose_clear`): the curve's, checked from its middle outwards (where a corner that cuts
+    too deep meets the obstacle first: the answer is the same in any order, only found sooner),
+    then the approach and the departure.
+
+    The same choice as :func:`_corner_kernel_reference` (all peaks, sorted, checked in order) with
+    fewer peaks (ours): each candidate's curvature at three of the samples (the ends and the
+    middle) bounds its peak from below; the candidates are taken in the order of those bounds,
+    their peaks computed as they come, and the least ``(peak, index)`` so far is checked once no
+    candidate left can come before it (its bound above that peak). That is the sorted order, so
+    the first collision-free one is the reference's; the peaks of the candidates after it are
+    never needed."""
+    n_c = ctrl.shape[0]
+    n_t = tau.shape[0]
+    middle_out = np.argsort(np.abs(tau - 0.5), kind="mergesort")
+    lb = np.empty(n_c)
+    for k in range(n_c):
+        v = 0.0
+        for q in (0, n_t - 1, middle_out[0]):
+            kk = _curvature_at(ctrl, k, tau[q])
+            if kk > v:
+                v = kk
+        lb[k] = v
+    by_bound = np.argsort(lb, kind="mergesort")
+    hp = np.empty(n_c)  # a binary heap of the candidates whose peak is known, by (peak, index)
+    hk = np.empty(n_c, dtype=np.int64)
+    n_h = 0
+    nxt = 0
+    h_in = math.atan2(u1[1], u1[0])
+    h_out = math.atan2(u2[1], u2[0])
+    while True:
+        while nxt < n_c and (n_h == 0 or not lb[by_bound[nxt]] > hp[0]):
+            k = by_bound[nxt]
+            nxt += 1
+            pk = _peak_of(ctrl, k, tau)
+            peak[k] = pk
+            pos = n_h  # push (pk, k)
+            while pos > 0:
+                par = (pos - 1) >> 1
+                if pk < hp[par] or (pk == hp[par] and k < hk[par]):
+                    hp[pos] = hp[par]
+                    hk[pos] = hk[par]
+                    pos = par
+                else:
+                    break
+            hp[pos] = pk
+            hk[pos] = k
+            n_h += 1
+        if n_h == 0:
+            return -1
+        k = hk[0]
+        n_h -= 1  # pop the least (peak, index)
+        f, i = hp[n_h], hk[n_h]
+        pos = 0
+        while True:
+            ch = 2 * pos + 1
+            if ch >= n_h:
+                break
+            if ch + 1 < n_h and (hp[ch + 1] < hp[ch] or (hp[ch + 1] == hp[ch] and hk[ch + 1] < hk[ch])):
+                ch += 1
+            if hp[ch] < f or (hp[ch] == f and hk[ch] < i):
+                hp[pos] = hp[ch]
+                hk[pos] = hk[ch]
+                pos = ch
+            else:
+                break
+        hp[pos] = f
+        hk[pos] = i
+        if _candidate_clear(c, nx, ny, ox, oy, inv, ctrl, k, tau, middle_out, t_in, t_out, u1, u2, h_in, h_out,
+                            offsets, radius, ref):
+            return k
+
+
+@njit(cache=True)
+def _candidate_clear(c, nx, ny, ox, oy, inv, ctrl, k, tau, middle_out, t_in, t_out, u1, u2, h_in, h_out, offsets,
+                     radius, ref):  # pragma: no cover - compiled
+    """Whether candidate ``k`` is collision-free (:func:`_corner_kernel`'s test, as the reference's)."""
+    ok = True
+    for q in middle_out:
+        t = tau[q]
+        u = 1.0 - t
+        x = u**3 * ctrl[k, 0, 0] + 3 * t * u**2 * ctrl[k, 1, 0] + 3 * t**2 * u * ctrl[k, 2, 0] \
+            + t**3 * ctrl[k, 3, 0]
+        y = u**3 * ctrl[k, 0, 1] + 3 * t * u**2 * ctrl[k, 1, 1] + 3 * t**2 * u * ctrl[k, 2, 1] \
+            + t**3 * ctrl[k, 3, 1]
+        d1x = 3 * u**2 * (ctrl[k, 1, 0] - ctrl[k, 0, 0]) + 6 * u * t * (ctrl[k, 2, 0] - ctrl[k, 1, 0]) \
+            + 3 * t**2 * (ctrl[k, 3, 0] - ctrl[k, 2, 0])
+        d1y = 3 * u**2 * (ctrl[k, 1, 1] - ctrl[k, 0, 1]) + 6 * u * t * (ctrl[k, 2, 1] - ctrl[k, 1, 1]) \
+            + 3 * t**2 * (ctrl[k, 3, 1] - ctrl[k, 2, 1])
+        if not _pose_clear(c, nx, ny, ox, oy, inv, x, y, math.atan2(d1y, d1x), offsets, radius, ref):
+            ok = False
+            break
+    if ok:
+        for t in t_in:
+            if not _pose_clear(c, nx, ny, ox, oy, inv, ctrl[k, 0, 0] - t * u1[0], ctrl[k, 0, 1] - t * u1[1],
+                               h_in, offsets, radius, ref):
+                ok = False
+                break
+    if ok:
+        for t in t_out:
+            if not _pose_clear(c, nx, ny, ox, oy, inv, ctrl[k, 3, 0] + t * u2[0], ctrl[k, 3, 1] + t * u2[1],
+                               h_out, offsets, radius, ref):
+                ok = False
+                break
+    return ok
+
+
+@njit(cache=True)
+def _corner_kernel_reference(c, nx, ny, ox, oy, inv, ctrl, tau, t_in, t_out, u1, u2, offsets, radius, ref,
+                   peak):  # pragma: no cover - compiled
+    """:func:`_corner_kernel` as first written (ours: kept as its reference; the tests check that
+    both choose alike): fill ``peak`` (sampled Eq. 6) per candidate; return the index of the least
+    curved collision-free candidate (stable order), or -1. A candidate is collision-free when every pose
     along it is clear (:func:`_pose_clear`): the curve's, checked from its middle outwards (where
     a corner that cuts too deep meets the obstacle first: the answer is the same in any order,
     only found sooner), then the approach and the departure."""

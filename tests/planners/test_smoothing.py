@@ -505,3 +505,44 @@ def test_compiled_repair_tries_answer_as_the_python_loop():
                     assert got == want
                     seen.add(got[0] >= 0)
     assert seen == {True, False}
+
+
+def test_the_corner_kernel_chooses_as_its_reference():
+    """(ours) _corner_kernel (peaks computed as the candidates' lower bounds call for them) chooses
+    the candidate _corner_kernel_reference (all peaks, sorted, checked in order) chooses, with the
+    same peak, on random corners near obstacles: clear, blocked and partly blocked ones, ties of
+    peak among them (the same candidate twice)."""
+    from planners.smoothing import (
+        _Clearance,
+        _corner_candidates,
+        _corner_kernel,
+        _corner_kernel_reference,
+        _corner_samples,
+    )
+
+    g = OccupancyGrid.from_polygons([box(4.0, 3.0, 6.0, 5.0), box(8.0, 1.0, 8.6, 6.0), box(1.0, 6.0, 3.0, 6.4)],
+                                    (0, 0, 12, 8), 0.1)
+    cl, cfg = _Clearance(g), SmoothingConfig()
+    tau, t_in, t_out, offsets, radius = _corner_samples(V, cfg)
+    rng = np.random.default_rng(5)
+    outcomes = set()
+    for trial in range(400):
+        b = rng.uniform((0.5, 0.5), (11.5, 7.5))
+        a1, a2 = rng.uniform(0, 2 * np.pi, 2)
+        u1, u2 = np.array([np.cos(a1), np.sin(a1)]), np.array([np.cos(a2), np.sin(a2)])
+        ctrl, _ = _corner_candidates(b, u1, u2, float(rng.uniform(0.2, 4.0)), cfg, float(rng.uniform(0.0, 6.0)))
+        if trial % 7 == 0:  # duplicated candidates: ties of peak, decided by index
+            ctrl = np.ascontiguousarray(np.concatenate([ctrl, ctrl[::-1]]))
+        ref = float(rng.uniform(0.3, 0.6))
+        p_ref, p_new = np.full(len(ctrl), -1.0), np.full(len(ctrl), -1.0)
+        want = _corner_kernel_reference(cl.flat, cl.nx, cl.ny, cl.ox, cl.oy, cl.inv, ctrl, tau, t_in, t_out, u1, u2,
+                                        offsets, radius, ref, p_ref)
+        got = _corner_kernel(cl.flat, cl.nx, cl.ny, cl.ox, cl.oy, cl.inv, ctrl, tau, t_in, t_out, u1, u2, offsets,
+                             radius, ref, p_new)
+        assert got == want
+        if want >= 0:
+            assert p_new[got] == p_ref[want]
+        seen = p_new >= 0
+        assert np.array_equal(p_new[seen], p_ref[seen])  # the peaks it computed are the reference's
+        outcomes.add("none" if want < 0 else "first" if want == int(np.argmin(p_ref)) else "later")
+    assert outcomes == {"none", "first", "later"}, outcomes
