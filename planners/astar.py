@@ -495,7 +495,10 @@ def hypot_table(space: SearchSpace) -> np.ndarray:
     """The space's table of ``math.hypot(dx, dy)`` by cell offset (``dy * width + dx``; NaN until a
     search needs it), made on first use. It depends on the grid's shape alone: a space made from
     another (:func:`planners.global_planner._forward_space`) shares it (ours)."""
-    return space.buffers.setdefault("hypot", np.full(len(space.free_u8), np.nan))
+    table = space.buffers.get("hypot")
+    if table is None:
+        table = space.buffers["hypot"] = np.full(len(space.free_u8), np.nan)
+    return table
 
 
 def _sector_arrays(sectors: tuple[tuple[int, ...], ...]) -> tuple[np.ndarray, np.ndarray]:
