@@ -610,11 +610,151 @@ def _pose_clear(c, nx, ny, ox, oy, inv, x, y, h, offsets, radius, ref):  # pragm
     return True
 
 
+@njit(cache=True, inline="always")
+def _curvature_at(ctrl, k, t):  # pragma: no cover - compiled
+    """|Eq. 6| of candidate ``k`` at ``tau = t`` (the expression :func:`_corner_kernel_reference`
+    samples)."""
+    u = 1.0 - t
+    d1x = 3 * u**2 * (ctrl[k, 1, 0] - ctrl[k, 0, 0]) + 6 * u * t * (ctrl[k, 2, 0] - ctrl[k, 1, 0]) \
+        + 3 * t**2 * (ctrl[k, 3, 0] - ctrl[k, 2, 0])
+    d1y = 3 * u**2 * (ctrl[k, 1, 1] - ctrl[k, 0, 1]) + 6 * u * t * (ctrl[k, 2, 1] - ctrl[k, 1, 1]) \
+        + 3 * t**2 * (ctrl[k, 3, 1] - ctrl[k, 2, 1])
+    d2x = 6 * u * (ctrl[k, 2, 0] - 2 * ctrl[k, 1, 0] + ctrl[k, 0, 0]) \
+        + 6 * t * (ctrl[k, 3, 0] - 2 * ctrl[k, 2, 0] + ctrl[k, 1, 0])
+    d2y = 6 * u * (ctrl[k, 2, 1] - 2 * ctrl[k, 1, 1] + ctrl[k, 0, 1]) \
+        + 6 * t * (ctrl[k, 3, 1] - 2 * ctrl[k, 2, 1] + ctrl[k, 1, 1])
+    return abs(d1x * d2y - d1y * d2x) / max(math.hypot(d1x, d1y), 1e-12) ** 3
+
+
+@njit(cache=True, inline="always")
+def _peak_of(ctrl, k, tau):  # pragma: no cover - compiled
+    """The sampled peak of |Eq. 6| of candidate ``k`` (as :func:`_corner_kernel_reference` takes it)."""
+    pk = 0.0
+    for t in tau:
+        kk = _curvature_at(ctrl, k, t)
+        if kk > pk:
+            pk = kk
+    return pk
+
+
 @njit(cache=True)
 def _corner_kernel(c, nx, ny, ox, oy, inv, ctrl, tau, t_in, t_out, u1, u2, offsets, radius, ref,
                    peak):  # pragma: no cover - compiled
-    """Fill ``peak`` (sampled Eq. 6) per candidate; return the index of the least curved
-    collision-free candidate (stable order), or -1. A candidate is collision-free when every pose
+    """The index of the least curved collision-free candidate (stable order: the least
+    ``(peak, index)``), or -1; ``peak`` (sampled Eq. 6) filled for the candidates it looked at, the
+    chosen one among them. A candidate is collision-free when every pose along it is clear
+    (:func:`_pose_clear`): the curve's, checked from its middle outwards (where a corner that cuts
+    too deep meets the obstacle first: the answer is the same in any order, only found sooner),
+    then the approach and the departure.
+
+    The same choice as :func:`_corner_kernel_reference` (all peaks, sorted, checked in order) with
+    fewer peaks (ours): each candidate's curvature at three of the samples (the ends and the
+    middle) bounds its peak from below; the candidates are taken in the order of those bounds,
+    their peaks computed as they come, and the least ``(peak, index)`` so far is checked once no
+    candidate left can come before it (its bound above that peak). That is the sorted order, so
+    the first collision-free one is the reference's; the peaks of the candidates after it are
+    never needed."""
+    n_c = ctrl.shape[0]
+    n_t = tau.shape[0]
+    middle_out = np.argsort(np.abs(tau - 0.5), kind="mergesort")
+    lb = np.empty(n_c)
+    for k in range(n_c):
+        v = 0.0
+        for q in (0, n_t - 1, middle_out[0]):
+            kk = _curvature_at(ctrl, k, tau[q])
+            if kk > v:
+                v = kk
+        lb[k] = v
+    by_bound = np.argsort(lb, kind="mergesort")
+    hp = np.empty(n_c)  # a binary heap of the candidates whose peak is known, by (peak, index)
+    hk = np.empty(n_c, dtype=np.int64)
+    n_h = 0
+    nxt = 0
+    h_in = math.atan2(u1[1], u1[0])
+    h_out = math.atan2(u2[1], u2[0])
+    while True:
+        while nxt < n_c and (n_h == 0 or not lb[by_bound[nxt]] > hp[0]):
+            k = by_bound[nxt]
+            nxt += 1
+            pk = _peak_of(ctrl, k, tau)
+            peak[k] = pk
+            pos = n_h  # push (pk, k)
+            while pos > 0:
+                par = (pos - 1) >> 1
+                if pk < hp[par] or (pk == hp[par] and k < hk[par]):
+                    hp[pos] = hp[par]
+                    hk[pos] = hk[par]
+                    pos = par
+                else:
+                    break
+            hp[pos] = pk
+            hk[pos] = k
+            n_h += 1
+        if n_h == 0:
+            return -1
+        k = hk[0]
+        n_h -= 1  # pop the least (peak, index)
+        f, i = hp[n_h], hk[n_h]
+        pos = 0
+        while True:
+            ch = 2 * pos + 1
+            if ch >= n_h:
+                break
+            if ch + 1 < n_h and (hp[ch + 1] < hp[ch] or (hp[ch + 1] == hp[ch] and hk[ch + 1] < hk[ch])):
+                ch += 1
+            if hp[ch] < f or (hp[ch] == f and hk[ch] < i):
+                hp[pos] = hp[ch]
+                hk[pos] = hk[ch]
+                pos = ch
+            else:
+                break
+        hp[pos] = f
+        hk[pos] = i
+        if _candidate_clear(c, nx, ny, ox, oy, inv, ctrl, k, tau, middle_out, t_in, t_out, u1, u2, h_in, h_out,
+                            offsets, radius, ref):
+            return k
+
+
+@njit(cache=True)
+def _candidate_clear(c, nx, ny, ox, oy, inv, ctrl, k, tau, middle_out, t_in, t_out, u1, u2, h_in, h_out, offsets,
+                     radius, ref):  # pragma: no cover - compiled
+    """Whether candidate ``k`` is collision-free (:func:`_corner_kernel`'s test, as the reference's)."""
+    ok = True
+    for q in middle_out:
+        t = tau[q]
+        u = 1.0 - t
+        x = u**3 * ctrl[k, 0, 0] + 3 * t * u**2 * ctrl[k, 1, 0] + 3 * t**2 * u * ctrl[k, 2, 0] \
+            + t**3 * ctrl[k, 3, 0]
+        y = u**3 * ctrl[k, 0, 1] + 3 * t * u**2 * ctrl[k, 1, 1] + 3 * t**2 * u * ctrl[k, 2, 1] \
+            + t**3 * ctrl[k, 3, 1]
+        d1x = 3 * u**2 * (ctrl[k, 1, 0] - ctrl[k, 0, 0]) + 6 * u * t * (ctrl[k, 2, 0] - ctrl[k, 1, 0]) \
+            + 3 * t**2 * (ctrl[k, 3, 0] - ctrl[k, 2, 0])
+        d1y = 3 * u**2 * (ctrl[k, 1, 1] - ctrl[k, 0, 1]) + 6 * u * t * (ctrl[k, 2, 1] - ctrl[k, 1, 1]) \
+            + 3 * t**2 * (ctrl[k, 3, 1] - ctrl[k, 2, 1])
+        if not _pose_clear(c, nx, ny, ox, oy, inv, x, y, math.atan2(d1y, d1x), offsets, radius, ref):
+            ok = False
+            break
+    if ok:
+        for t in t_in:
+            if not _pose_clear(c, nx, ny, ox, oy, inv, ctrl[k, 0, 0] - t * u1[0], ctrl[k, 0, 1] - t * u1[1],
+                               h_in, offsets, radius, ref):
+                ok = False
+                break
+    if ok:
+        for t in t_out:
+            if not _pose_clear(c, nx, ny, ox, oy, inv, ctrl[k, 3, 0] + t * u2[0], ctrl[k, 3, 1] + t * u2[1],
+                               h_out, offsets, radius, ref):
+                ok = False
+                break
+    return ok
+
+
+@njit(cache=True)
+def _corner_kernel_reference(c, nx, ny, ox, oy, inv, ctrl, tau, t_in, t_out, u1, u2, offsets, radius, ref,
+                   peak):  # pragma: no cover - compiled
+    """:func:`_corner_kernel` as first written (ours: kept as its reference; the tests check that
+    both choose alike): fill ``peak`` (sampled Eq. 6) per candidate; return the index of the least
+    curved collision-free candidate (stable order), or -1. A candidate is collision-free when every pose
     along it is clear (:func:`_pose_clear`): the curve's, checked from its middle outwards (where
     a corner that cuts too deep meets the obstacle first: the answer is the same in any order,
     only found sooner), then the approach and the departure."""
@@ -807,7 +947,18 @@ def _quick_pass(pts, caps, cand_a, cand_b, cand_mid, cand_nm, j, checks, max_che
     """The first repair candidate from ``j`` on that passes :func:`_repair`'s quick tests (the
     room each new corner needs, :func:`_room_ok`; the clearance of the new links against the old
     ones), counting each candidate tried in ``checks`` and stopping once it exceeds
-    ``max_checks``. Returns (that candidate or -1, checks)."""
+    ``max_checks``. Returns (that candidate or -1, checks). (:func:`_quick_pass_into` with a fresh
+    cache of the old links' clearance.)"""
+    return _quick_pass_into(pts, caps, cand_a, cand_b, cand_mid, cand_nm, j, checks, max_checks, peak, da, k_max,
+                            c, nx, ny, ox, oy, inv, step, r_fp, target, np.full(max(pts.shape[0] - 1, 0), np.nan))
+
+
+@njit(cache=True)
+def _quick_pass_into(pts, caps, cand_a, cand_b, cand_mid, cand_nm, j, checks, max_checks, peak, da, k_max,
+                     c, nx, ny, ox, oy, inv, step, r_fp, target, old_link):  # pragma: no cover - compiled
+    """:func:`_quick_pass` with ``old_link``, the least clearance of each link of ``pts`` (NaN where
+    not yet computed; filled as it goes: the candidates of one vertex share the links they
+    replace, so :func:`_repair` keeps it from one call to the next for the same ``pts``)."""
     n_v = pts.shape[0]
     local = np.empty((8, 2))  # at most 3 anchors before, 2 new vertices, 3 after
     local_caps = np.empty(8)
@@ -840,7 +991,10 @@ def _quick_pass(pts, caps, cand_a, cand_b, cand_mid, cand_nm, j, checks, max_che
                          seg, need):
             old = np.inf  # the least clearance of the links replaced
             for k in range(lo, b + 1):
-                v = _link_min(c, nx, ny, ox, oy, inv, pts[k, 0], pts[k, 1], pts[k + 1, 0], pts[k + 1, 1], step)
+                v = old_link[k]
+                if v != v:  # not yet computed
+                    v = _link_min(c, nx, ny, ox, oy, inv, pts[k, 0], pts[k, 1], pts[k + 1, 0], pts[k + 1, 1], step)
+                    old_link[k] = v
                 if v < old:
                     old = v
             need_clear = min(target, old)
@@ -871,6 +1025,18 @@ class _Ctx:
         self.r_fp = vehicle.footprint_circles(config.footprint_circles)[1]
         self.keep_start_heading = False
         self._lam = np.asarray(config.handle_ratios)
+        # the corners chosen so far, by their inputs (ours: a repair asks for the same corners
+        # again and again; :func:`_choose_corners` looks them up before it evaluates one)
+        self._memo = (np.empty((_MEMO_SIZE, 9), dtype=np.int64), np.empty((_MEMO_SIZE, 4, 2)), np.empty(_MEMO_SIZE),
+                      np.empty(_MEMO_SIZE, dtype=np.bool_), np.zeros(1, dtype=np.int64))
+        # what every compiled corner call takes, looked up once per context
+        grid_a, peak_tab = _unit_peak_table(tuple(config.handle_ratios), config.curve_samples)
+        tau, t_in, t_out, offsets, radius = _corner_samples(vehicle, config)
+        self._peak = peak_tab
+        self._da = float(grid_a[1] - grid_a[0])
+        self._corner_args = (grid_a, peak_tab, float(self.k_max), float(self.target), float(self.step), _COS_REVERSAL,
+                             config.n_spreads, float(config.spread_ratio), self._lam, tau, t_in, t_out, offsets,
+                             radius)
 
     def needs(self, u: np.ndarray) -> np.ndarray:
         """Spread each interior vertex needs for the curvature limit (scale-free peak curvature
@@ -945,14 +1111,61 @@ class _Ctx:
         return done == len(which) and bool(np.all(ok[must]))
 
     def _kernel(self, pts: np.ndarray, caps: np.ndarray, which: list[int], must: np.ndarray) -> tuple:
-        grid_a, peak_tab = _unit_peak_table(tuple(self.config.handle_ratios), self.config.curve_samples)
-        tau, t_in, t_out, offsets, radius = _corner_samples(self.vehicle, self.config)
-        cl, cfg = self.clear, self.config
+        cl = self.clear
         return _corners_kernel(
             cl.flat, cl.nx, cl.ny, cl.ox, cl.oy, cl.inv, np.ascontiguousarray(pts, dtype=float),
-            np.ascontiguousarray(caps, dtype=float), np.array(which, dtype=np.int64), must, grid_a, peak_tab,
-            float(self.k_max), float(self.target), float(self.step), _COS_REVERSAL, cfg.n_spreads,
-            float(cfg.spread_ratio), self._lam, tau, t_in, t_out, offsets, radius)
+            np.ascontiguousarray(caps, dtype=float), np.array(which, dtype=np.int64), must, *self._corner_args,
+            *self._memo)
+
+    def try_repairs(self, pts: np.ndarray, caps: np.ndarray, cand: _Candidates, was_bad: np.ndarray, checks: int,
+                    evals: int) -> tuple[int, int, int]:
+        """The first of the candidate repairs ``cand`` of ``pts`` that passes the quick tests and whose
+        corners all come out feasible (``was_bad``: the corners infeasible before, per vertex), within
+        the budgets: (its index or -1, checks, evaluations), the counts carried on. Compiled
+        (:func:`_try_repairs`); the same in Python is :meth:`try_repairs_reference`."""
+        cl, cfg = self.clear, self.config
+        j, checks, evals = _try_repairs(
+            np.ascontiguousarray(pts, dtype=float), np.ascontiguousarray(caps, dtype=float), cand.a, cand.b, cand.mid,
+            cand.nm, was_bad, checks, cfg.repair_max_checks, evals, cfg.repair_max_evaluations,
+            cfg.repair_max_total_evaluations, self._peak, self._da, cl.flat, cl.nx, cl.ny, cl.ox, cl.oy, cl.inv,
+            float(self.r_fp), *self._corner_args, *self._memo)
+        return int(j), int(checks), int(evals)
+
+    def try_repairs_reference(self, pts: np.ndarray, caps: np.ndarray, cand: _Candidates, was_bad: np.ndarray,
+                              checks: int, evals: int) -> tuple[int, int, int]:
+        """:meth:`try_repairs` as a Python loop over the compiled quick tests and :meth:`all_feasible`:
+        its readable statement (the tests check that both answer alike)."""
+        cfg, cl = self.config, self.clear
+        old_link = np.full(len(pts) - 1, np.nan)  # the quick tests' cache for this pts
+        n_eval, j = 0, 0
+        while True:
+            # the quick tests (room for each new corner, clearance of the new links), compiled
+            j, checks = _quick_pass_into(pts, caps, cand.a, cand.b, cand.mid, cand.nm, j, checks,
+                                         cfg.repair_max_checks, self._peak, self._da, self.k_max, cl.flat, cl.nx,
+                                         cl.ny, cl.ox, cl.oy, cl.inv, self.step, self.r_fp, self.target, old_link)
+            if j < 0:
+                return -1, checks, evals
+            a, b, mid = int(cand.a[j]), int(cand.b[j]), cand.mid[j, : cand.nm[j]]
+            lo, hi = a - 1, a + len(mid)  # the new links are lo .. hi (new indices)
+            n_new = len(pts) - (b - a + 1) + len(mid)
+            which = list(range(max(1, lo - 1), min(hi + 2, n_new - 1)))  # shares reach one further
+            new_pts = np.vstack([pts[:a], mid, pts[b + 1 :]])
+            new_caps = np.concatenate([caps[:a], np.full(len(mid), np.inf), caps[b + 1 :]])
+            # the window's own corners and its two ends must come out feasible; the corners one
+            # further (their shares change) must not get worse
+            tolerated = {k for k, bad_before in ((lo - 1, lo - 1 >= 0 and was_bad[lo - 1]),
+                                                 (hi + 1, b + 2 < len(pts) and was_bad[b + 2])) if bad_before}
+            if self.all_feasible(new_pts, new_caps, which, tolerated):
+                return j, checks, evals
+            j += 1
+            n_eval += 1
+            evals += 1
+            if n_eval >= cfg.repair_max_evaluations or evals >= cfg.repair_max_total_evaluations:
+                return -1, checks, evals
+
+
+#: corners a :class:`_Ctx` remembers (:func:`_choose_corners`; past that it evaluates the others)
+_MEMO_SIZE = 512
 
 
 @njit(cache=True)
@@ -1009,8 +1222,8 @@ def _geometry_kernel(pts, caps, grid_a, peak_tab, k_max):  # pragma: no cover - 
 
 @njit(cache=True)
 def _corners_kernel(c, nx, ny, ox, oy, inv, pts, caps, which, must, grid_a, peak_tab, k_max, target, step,
-                    cos_reversal, n_spreads, ratio, lam, tau, t_in, t_out, offsets,
-                    radius):  # pragma: no cover - compiled
+                    cos_reversal, n_spreads, ratio, lam, tau, t_in, t_out, offsets, radius, memo_keys, memo_ctrl,
+                    memo_peak, memo_ok, memo_n):  # pragma: no cover - compiled
     """:meth:`_Ctx.corners`: the geometry (:func:`_geometry_kernel`), the least clearance of the
     links the corners touch (the reference clearance of each corner: of its two links, at most
     ``target``), then the choice (:func:`_choose_corners`, stopping as ``must`` says)."""
@@ -1028,24 +1241,60 @@ def _corners_kernel(c, nx, ny, ox, oy, inv, pts, caps, which, must, grid_a, peak
         refs[q] = min(target, min(link[i - 1], link[i]))
         dots[q] = u[i - 1, 0] * u[i, 0] + u[i - 1, 1] * u[i, 1]
     return _choose_corners(c, nx, ny, ox, oy, inv, pts, u, d_max, need, refs, dots, which, must, k_max,
-                           cos_reversal, n_spreads, ratio, lam, tau, t_in, t_out, offsets, radius)
+                           cos_reversal, n_spreads, ratio, lam, tau, t_in, t_out, offsets, radius, memo_keys,
+                           memo_ctrl, memo_peak, memo_ok, memo_n)
 
 
 @njit(cache=True)
 def _choose_corners(c, nx, ny, ox, oy, inv, pts, u, d_max, need, refs, dots, which, must, k_max, cos_reversal,
-                    n_spreads, ratio, lam, tau, t_in, t_out, offsets, radius):  # pragma: no cover - compiled
+                    n_spreads, ratio, lam, tau, t_in, t_out, offsets, radius, memo_keys, memo_ctrl, memo_peak,
+                    memo_ok, memo_n):  # pragma: no cover - compiled
     """:func:`_choose_corner` at each vertex ``which[q]`` (its reference clearance ``refs[q]``, its
     ``u1 @ u2`` in ``dots[q]``), compiled: the same candidates (:func:`_corner_candidates`, the
     spreads as numpy's ``ratio ** arange(n)``, i.e. ``pow``) and the same choice
     (:func:`_corner_kernel`). Stops after the first corner that comes out infeasible where
-    ``must[q]``. Returns (control polygons (m, 4, 2), peak curvatures, feasible, corners done)."""
+    ``must[q]``. Returns (control polygons (m, 4, 2), peak curvatures, feasible, corners done).
+
+    The memo (ours): the choice is a function of the vertex, its two directions, its largest
+    spread, its need and its reference clearance (``dots[q]`` follows from the directions), the
+    context's settings apart; ``memo_keys[:memo_n[0]]`` holds those nine numbers' bits for the
+    corners chosen so far, ``memo_ctrl``, ``memo_peak``, ``memo_ok`` the choices. A corner found
+    there is taken from it, else chosen and added while there is room."""
     m = which.shape[0]
     out_ctrl = np.empty((m, 4, 2))
     out_peak = np.empty(m)
     out_ok = np.zeros(m, dtype=np.bool_)
     n_lam = lam.shape[0]
+    key = np.empty(9)
+    key_bits = key.view(np.int64)
     for q in range(m):
         i = which[q]
+        key[0] = pts[i, 0]
+        key[1] = pts[i, 1]
+        key[2] = u[i - 1, 0]
+        key[3] = u[i - 1, 1]
+        key[4] = u[i, 0]
+        key[5] = u[i, 1]
+        key[6] = d_max[i]
+        key[7] = need[i]
+        key[8] = refs[q]
+        hit = -1
+        for e in range(memo_n[0]):
+            same = True
+            for t in range(9):
+                if memo_keys[e, t] != key_bits[t]:
+                    same = False
+                    break
+            if same:
+                hit = e
+                break
+        if hit >= 0:
+            out_ctrl[q] = memo_ctrl[hit]
+            out_peak[q] = memo_peak[hit]
+            out_ok[q] = memo_ok[hit]
+            if must[q] and not out_ok[q]:
+                return out_ctrl, out_peak, out_ok, q + 1
+            continue
         best = -1
         if not dots[q] < cos_reversal:
             dm = d_max[i]
@@ -1069,9 +1318,78 @@ def _choose_corners(c, nx, ny, ox, oy, inv, pts, u, d_max, need, refs, dots, whi
             for k in range(4):
                 out_ctrl[q, k] = pts[i]
             out_peak[q] = np.inf
+        e = memo_n[0]
+        if e < memo_keys.shape[0]:
+            memo_keys[e] = key_bits
+            memo_ctrl[e] = out_ctrl[q]
+            memo_peak[e] = out_peak[q]
+            memo_ok[e] = out_ok[q]
+            memo_n[0] = e + 1
         if must[q] and not out_ok[q]:
             return out_ctrl, out_peak, out_ok, q + 1
     return out_ctrl, out_peak, out_ok, m
+
+
+@njit(cache=True)
+def _try_repairs(pts, caps, cand_a, cand_b, cand_mid, cand_nm, was_bad, checks, max_checks, evals, max_evals,
+                 max_total, peak, da, c, nx, ny, ox, oy, inv, r_fp, grid_a, peak_tab, k_max, target, step, cos_reversal,
+                 n_spreads, ratio, lam, tau, t_in, t_out, offsets, radius, memo_keys, memo_ctrl, memo_peak, memo_ok,
+                 memo_n):  # pragma: no cover - compiled
+    """:meth:`_Ctx.try_repairs_reference`, compiled: the same quick tests (:func:`_quick_pass_into`),
+    the same new polylines and the same corners (:func:`_corners_kernel`, stopping at the first
+    infeasible one that must not be), so the same answer. Returns (candidate or -1, checks, evals)."""
+    n_v = pts.shape[0]
+    old_link = np.full(n_v - 1, np.nan)
+    n_eval = 0
+    j = 0
+    while True:
+        j, checks = _quick_pass_into(pts, caps, cand_a, cand_b, cand_mid, cand_nm, j, checks, max_checks, peak, da,
+                                     k_max, c, nx, ny, ox, oy, inv, step, r_fp, target, old_link)
+        if j < 0:
+            return -1, checks, evals
+        a = cand_a[j]
+        b = cand_b[j]
+        nm = cand_nm[j]
+        lo = a - 1
+        hi = a + nm  # the new links are lo .. hi (new indices)
+        n_new = n_v - (b - a + 1) + nm
+        w_lo = max(1, lo - 1)
+        w_hi = min(hi + 2, n_new - 1)  # shares reach one further
+        m = max(w_hi - w_lo, 0)
+        ok_all = True
+        if m > 0:
+            new_pts = np.empty((n_new, 2))
+            new_caps = np.empty(n_new)
+            for k in range(a):
+                new_pts[k] = pts[k]
+                new_caps[k] = caps[k]
+            for k in range(nm):
+                new_pts[a + k] = cand_mid[j, k]
+                new_caps[a + k] = np.inf
+            for k in range(b + 1, n_v):
+                new_pts[k - b - 1 + a + nm] = pts[k]
+                new_caps[k - b - 1 + a + nm] = caps[k]
+            tol_lo = lo - 1 >= 0 and was_bad[lo - 1]
+            tol_hi = b + 2 < n_v and was_bad[b + 2]
+            which = np.arange(w_lo, w_hi)
+            must = np.ones(m, dtype=np.bool_)
+            for q in range(m):
+                if (which[q] == lo - 1 and tol_lo) or (which[q] == hi + 1 and tol_hi):
+                    must[q] = False
+            _, _, ok, done = _corners_kernel(c, nx, ny, ox, oy, inv, new_pts, new_caps, which, must, grid_a, peak_tab,
+                                             k_max, target, step, cos_reversal, n_spreads, ratio, lam, tau, t_in,
+                                             t_out, offsets, radius, memo_keys, memo_ctrl, memo_peak, memo_ok, memo_n)
+            ok_all = done == m
+            for q in range(m):
+                if must[q] and not ok[q]:
+                    ok_all = False
+        if ok_all:
+            return j, checks, evals
+        j += 1
+        n_eval += 1
+        evals += 1
+        if n_eval >= max_evals or evals >= max_total:
+            return -1, checks, evals
 
 
 def _repair(
@@ -1102,16 +1420,14 @@ def _repair(
     spread cap (the coverage route's run ends) are never replaced. Repeats while corners get
     repaired, within a budget of candidates (``repair_max_checks``, ``repair_max_evaluations``
     per corner, ``repair_max_total_evaluations``); what is left is reported as before.
-    Implementation (ours): the candidates come as arrays (:func:`_repair_candidates`), the quick
-    tests (room, link clearance) run compiled over them (:func:`_quick_pass`), and only those
-    that pass have their curves evaluated here.
+    Implementation (ours): the candidates come as arrays (:func:`_repair_candidates`); the quick
+    tests (room, link clearance, :func:`_quick_pass`) and the curves of those that pass
+    (:func:`_corners_kernel`) run in one compiled call per vertex (:meth:`_Ctx.try_repairs`, the
+    loop of :meth:`_Ctx.try_repairs_reference`, which the tests compare it with).
     """
     cfg = ctx.config
     skip = 0
     checks = evals = 0
-    grid_a, peak = _unit_peak_table(tuple(cfg.handle_ratios), cfg.curve_samples)
-    da = float(grid_a[1] - grid_a[0])
-    cl = ctx.clear
     for _ in range(4 * len(pts)):
         if checks >= cfg.repair_max_checks or evals >= cfg.repair_max_total_evaluations:
             break  # the time budget is spent: what is left stays reported
@@ -1119,39 +1435,17 @@ def _repair(
         if len(bad) <= skip:
             break
         i = bad[skip]
-        found = None
-        n_eval = 0
         cand = _repair_candidates(ctx, pts, caps, i)
-        j = 0
-        while True:
-            # the quick tests (room for each new corner, clearance of the new links), compiled
-            j, checks = _quick_pass(pts, caps, cand.a, cand.b, cand.mid, cand.nm, j, checks, cfg.repair_max_checks,
-                                    peak, da, ctx.k_max, cl.flat, cl.nx, cl.ny, cl.ox, cl.oy, cl.inv, ctx.step,
-                                    ctx.r_fp, ctx.target)
-            if j < 0:
-                break
-            a, b, mid = int(cand.a[j]), int(cand.b[j]), cand.mid[j, : cand.nm[j]]
-            j += 1
-            lo, hi = a - 1, a + len(mid)  # the new links are lo .. hi (new indices)
-            n_new = len(pts) - (b - a + 1) + len(mid)
-            which = list(range(max(1, lo - 1), min(hi + 2, n_new - 1)))  # shares reach one further
-            new_pts = np.vstack([pts[:a], mid, pts[b + 1 :]])
-            new_caps = np.concatenate([caps[:a], np.full(len(mid), np.inf), caps[b + 1 :]])
-            # the window's own corners and its two ends must come out feasible; the corners one
-            # further (their shares change) must not get worse
-            was_bad = {lo - 1: lo - 1 in corners and not corners[lo - 1].feasible,
-                       hi + 1: b + 2 in corners and not corners[b + 2].feasible}
-            if ctx.all_feasible(new_pts, new_caps, which, {k for k, bad_before in was_bad.items() if bad_before}):
-                found = (new_pts, new_caps)
-                break
-            n_eval += 1
-            evals += 1
-            if n_eval >= cfg.repair_max_evaluations or evals >= cfg.repair_max_total_evaluations:
-                break
-        if found is None:
+        was_bad = np.zeros(len(pts), dtype=np.bool_)  # the corners infeasible before
+        for k, c in corners.items():
+            was_bad[k] = not c.feasible
+        j, checks, evals = ctx.try_repairs(pts, caps, cand, was_bad, checks, evals)
+        if j < 0:
             skip += 1  # leave this one, try the next
             continue
-        pts, caps = found
+        a, b, mid = int(cand.a[j]), int(cand.b[j]), cand.mid[j, : cand.nm[j]]
+        pts, caps = np.vstack([pts[:a], mid, pts[b + 1 :]]), np.concatenate([caps[:a], np.full(len(mid), np.inf),
+                                                                             caps[b + 1 :]])
         corners = ctx.corners(pts, caps, range(1, len(pts) - 1))
     return pts, caps, corners
 
@@ -1178,30 +1472,53 @@ def _repair_candidates(ctx: _Ctx, pts: np.ndarray, caps: np.ndarray, i: int) -> 
     u = seg / seg_len[:, None]
     turn = np.arctan2(u[:-1, 0] * u[1:, 1] - u[:-1, 1] * u[1:, 0], np.sum(u[:-1] * u[1:], axis=1))
     total = seg_len.sum()
-    parts: list[tuple[np.ndarray, int, int, np.ndarray, np.ndarray]] = []
+    capped = np.isfinite(caps).tolist()
+    parts: list[tuple[np.ndarray, np.ndarray, int, int, float]] = []
     for a in range(max(1, i - cfg.repair_max_window + 1), i + 1):
         for b in range(i, min(n_v - 2, a + cfg.repair_max_window - 1) + 1):
-            if np.isfinite(caps[a : b + 1]).any():
+            if any(capped[a : b + 1]):
                 continue  # a capped vertex (a coverage run's end) stays where it is
             swept = float(turn[a - 1 : b].sum())  # signed turn over the window's vertices
             mid, nm = _window_options(pts, u, seg_len, a, b, swept, cfg, ctx.keep_start_heading and a == 1)
             if not len(nm):
                 continue
-            base = float(total - seg_len[a - 1 : b + 1].sum())
-            length, ok = _option_lengths(mid, nm, pts[a - 1], pts[b + 1], base)
-            parts.append((length[ok], a, b, mid[ok], nm[ok]))
+            parts.append((mid, nm, a, b, float(total - seg_len[a - 1 : b + 1].sum())))
     if not parts:
         return _Candidates(np.zeros(0), np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 2, 2)),
                            np.zeros(0, np.int64))
-    length = np.concatenate([p[0] for p in parts])
-    order = np.argsort(length, kind="stable")
-    return _Candidates(
-        length[order],
-        np.concatenate([np.full(len(p[0]), p[1], dtype=np.int64) for p in parts])[order],
-        np.concatenate([np.full(len(p[0]), p[2], dtype=np.int64) for p in parts])[order],
-        np.ascontiguousarray(np.concatenate([p[3] for p in parts])[order]),
-        np.concatenate([p[4] for p in parts])[order],
-    )
+    # the options of all windows at once (ours: one compiled call; each option's length as before)
+    mid = np.concatenate([p[0] for p in parts])
+    nm = np.concatenate([p[1] for p in parts])
+    a_of = np.concatenate([np.full(len(p[1]), p[2], dtype=np.int64) for p in parts])
+    b_of = np.concatenate([np.full(len(p[1]), p[3], dtype=np.int64) for p in parts])
+    base = np.concatenate([np.full(len(p[1]), p[4]) for p in parts])
+    length, ok = _option_lengths_of(mid, nm, pts, a_of, b_of, base)
+    order = np.flatnonzero(ok)[np.argsort(length[ok], kind="stable")]
+    return _Candidates(length[order], a_of[order], b_of[order], np.ascontiguousarray(mid[order]), nm[order])
+
+
+@njit(cache=True)
+def _option_lengths_of(mid, nm, pts, a_of, b_of, base):  # pragma: no cover - compiled
+    """:func:`_option_lengths` of options from several windows: option ``k`` replaces the vertices
+    ``a_of[k] .. b_of[k]`` of ``pts``, the rest of the polyline measuring ``base[k]``."""
+    n = nm.shape[0]
+    length = np.empty(n)
+    ok = np.empty(n, dtype=np.bool_)
+    for k in range(n):
+        p_in = pts[a_of[k] - 1]
+        p_out = pts[b_of[k] + 1]
+        last = nm[k] - 1
+        l0 = _py_hypot(mid[k, 0, 0] - p_in[0], mid[k, 0, 1] - p_in[1])
+        l1 = _py_hypot(p_out[0] - mid[k, last, 0], p_out[1] - mid[k, last, 1])
+        legs = l0 + l1
+        shortest = min(l0, l1)
+        if nm[k] == 2:
+            l2 = _py_hypot(mid[k, 1, 0] - mid[k, 0, 0], mid[k, 1, 1] - mid[k, 0, 1])
+            legs += l2
+            shortest = min(shortest, l2)
+        length[k] = base[k] + legs
+        ok[k] = not shortest < 1e-6
+    return length, ok
 
 
 @njit(cache=True)
@@ -1245,13 +1562,22 @@ def _window_options(pts: np.ndarray, u: np.ndarray, seg_len: np.ndarray, a: int,
     mid = np.zeros((len(one) + len(two), 2, 2))
     mid[: len(one), 0] = one
     mid[len(one) :] = two
-    return mid, np.r_[np.ones(len(one), dtype=np.int64), np.full(len(two), 2, dtype=np.int64)]
+    nm = np.full(len(mid), 2, dtype=np.int64)
+    nm[: len(one)] = 1
+    return mid, nm
 
 
-def _pairs_at(p_in: np.ndarray, p_out: np.ndarray, ax: np.ndarray, depths: np.ndarray) -> np.ndarray:
+def _pairs_at(p_in: np.ndarray, p_out: np.ndarray, ax: np.ndarray, depths: np.ndarray, in_ax=None,
+              out_ax=None) -> np.ndarray:
     """Vertex pairs at each depth along ``ax``, one on the line through ``p_in``, one on the line
-    through ``p_out`` (both across ``ax``): (m, 2, 2)."""
-    return np.stack([p_in + (depths - p_in @ ax)[:, None] * ax, p_out + (depths - p_out @ ax)[:, None] * ax], axis=1)
+    through ``p_out`` (both across ``ax``): (m, 2, 2). ``in_ax``, ``out_ax``: ``p_in @ ax`` and
+    ``p_out @ ax`` where the caller has them."""
+    in_ax = p_in @ ax if in_ax is None else in_ax
+    out_ax = p_out @ ax if out_ax is None else out_ax
+    out = np.empty((len(depths), 2, 2))
+    out[:, 0] = p_in + (depths - in_ax)[:, None] * ax
+    out[:, 1] = p_out + (depths - out_ax)[:, None] * ax
+    return out
 
 
 def _jog_options(pts: np.ndarray, u: np.ndarray, a: int, b: int, cfg: SmoothingConfig,
@@ -1262,11 +1588,13 @@ def _jog_options(pts: np.ndarray, u: np.ndarray, a: int, b: int, cfg: SmoothingC
     step, reach = cfg.uturn_step_m, cfg.uturn_reach_m
     options: list[np.ndarray] = []
     for ax in ((u[a - 1],) if on_entry_line else (u[a - 1], u[b])):
-        if p_out @ ax - p_in @ ax < 2 * step:
+        in_ax, out_ax = p_in @ ax, p_out @ ax
+        if out_ax - in_ax < 2 * step:
             continue
-        lo, hi = float((pts[a : b + 1] @ ax).min()), float((pts[a : b + 1] @ ax).max())
-        c_lo, c_hi = max(p_in @ ax + step, lo - reach), min(p_out @ ax - step, hi + reach)
-        options.append(_pairs_at(p_in, p_out, ax, np.arange(c_lo, c_hi + 1e-9, step)))
+        along = pts[a : b + 1] @ ax
+        lo, hi = float(along.min()), float(along.max())
+        c_lo, c_hi = max(in_ax + step, lo - reach), min(out_ax - step, hi + reach)
+        options.append(_pairs_at(p_in, p_out, ax, np.arange(c_lo, c_hi + 1e-9, step), in_ax, out_ax))
     return options
 
 
@@ -1303,23 +1631,28 @@ def _uturn_options(pts: np.ndarray, u: np.ndarray, a: int, b: int, cfg: Smoothin
     step, reach = cfg.uturn_step_m, cfg.uturn_reach_m
     if on_entry_line:
         return [_depths(pts, u_in, a, b, p_in, p_out, step, reach)]
-    axes = []
+    axes = []  # (axis, its ``@ u_in`` where known)
     v = p_out - p_in
-    if np.hypot(*v) > 1e-9:
-        ax = np.array([v[1], -v[0]]) / np.hypot(*v)
-        ax = ax if ax @ u_in > 0 else -ax
-        if ax @ u_in > 0.7:
-            axes.append(ax)
+    v_len = np.hypot(*v)
+    if v_len > 1e-9:
+        ax = np.array([v[1], -v[0]]) / v_len
+        along_in = ax @ u_in
+        if not along_in > 0:
+            ax = -ax
+            along_in = ax @ u_in
+        if along_in > 0.7:
+            axes.append((ax, along_in))
     bis = u_in - u_out
-    if np.hypot(*bis) > 1e-9:
-        axes.append(bis / np.hypot(*bis))
+    bis_len = np.hypot(*bis)
+    if bis_len > 1e-9:
+        axes.append((bis / bis_len, None))
     if a >= 2:
-        axes.append(u[a - 2])
+        axes.append((u[a - 2], None))
     if b + 1 < len(u):
-        axes.append(-u[b + 1])
+        axes.append((-u[b + 1], None))
     options: list[np.ndarray] = []
-    for ax in axes:
-        if ax @ u_in <= 0.0 or ax @ u_out >= 0.0:
+    for ax, along_in in axes:
+        if (ax @ u_in if along_in is None else along_in) <= 0.0 or ax @ u_out >= 0.0:
             continue
         options.append(_depths(pts, ax, a, b, p_in, p_out, step, reach))
     return options
@@ -1329,8 +1662,9 @@ def _depths(pts: np.ndarray, ax: np.ndarray, a: int, b: int, p_in: np.ndarray, p
             reach: float) -> np.ndarray:
     """Vertex pairs at each depth along ``ax`` within ``reach`` of the window's farthest anchor."""
     far = float((pts[a : b + 1] @ ax).max())
-    c_lo = max(p_in @ ax + step, p_out @ ax + step, far - reach)
-    return _pairs_at(p_in, p_out, ax, np.arange(c_lo, far + reach + 1e-9, step))
+    in_ax, out_ax = p_in @ ax, p_out @ ax
+    c_lo = max(in_ax + step, out_ax + step, far - reach)
+    return _pairs_at(p_in, p_out, ax, np.arange(c_lo, far + reach + 1e-9, step), in_ax, out_ax)
 
 
 def _share(length: float, mine: float, other: float, other_is_end: bool) -> float:
