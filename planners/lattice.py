@@ -118,11 +118,6 @@ class LatticeConfig:
     # within the longest horizon; None: no bound (see the module docstring, step 2)
     min_turn_horizon_m: float = 1.0  # (ours) no horizon shorter than this, however sharp the turn
     max_lattice_curvature_per_m: float = 1.0 / 8.0  # Table 4 k_max
-    avoid_lateral_accel: bool = True  # (ours) avoiding a perceived object, a candidate off the reference
-    # by more than the avoid offset (so driven at the cautious cap at most) is bounded by k_max read as
-    # a lateral acceleration at cruise, k_max v_cruise^2 (0.154 m/s^2), at the larger of the cart's speed
-    # and the cautious one: up to 0.5 m^-1 at 0.56 m/s, k_max at cruise (with 1/8 m^-1 a cart stopped
-    # 2.5 m short of a person standing 1.1 m beside its line had no candidate past with 0.5 m)
     lane_width_m: float | None = None  # fixed L_width; None: measured from the clearance map (ours)
     offset_vehicle_width_m: float | None = None  # V_width of Algorithm 1; None: the collision check's
     # width, 2 (circle radius + static margin) (ours); geometry.width_m is the literal reading
@@ -520,16 +515,8 @@ class LatticePlanner:
         spirals = self.solver.solve((state.x_m, state.y_m, state.heading_rad, k_start), goals, guess)
         self._guess = spirals.guess
 
-        k_ref = np.abs(rk).max(axis=1)
-        bound_h = np.minimum(k_ref + cfg.max_lattice_curvature_per_m, k_steer)
+        bound_h = np.minimum(np.abs(rk).max(axis=1) + cfg.max_lattice_curvature_per_m, k_steer)
         bound = np.maximum(np.repeat(bound_h, n_l), abs(k_start)) + 1e-6
-        if cfg.avoid_lateral_accel and objects:
-            sc = cfg.speed
-            k_avoid = cfg.max_lattice_curvature_per_m * (sc.cruise_speed_mps / max(v, sc.cautious_speed_mps)) ** 2
-            wide = np.abs(offsets.ravel()) > sc.avoid_offset_m
-            relaxed = np.maximum(np.repeat(np.minimum(k_ref + max(k_avoid, cfg.max_lattice_curvature_per_m), k_steer),
-                                           n_l), abs(k_start)) + 1e-6
-            bound = np.where(wide, relaxed, bound)
         with np.errstate(invalid="ignore"):
             within = curv_ok.ravel() & (spirals.max_abs_curvature_per_m <= bound)
         conv = spirals.converged

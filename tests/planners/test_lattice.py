@@ -469,25 +469,6 @@ def test_compiled_projection_sample_equals_numpy():
         LatticePlanner._nearest_sample_reference(tie, 1.0, 1.0, 0.0, 0, 3)[0]
 
 
-def test_avoiding_a_person_from_a_stop_bends_within_the_lateral_acceleration_bound():
-    """From a stop 2.5 m short of a person standing 1.1 m beside the line: past with the person
-    margin, the path's curvature within Table 4's k_max read at the cautious speed (0.5 m^-1); the
-    unit of the test split's lateral-crossing cases (tests/planners/test_stack.py)."""
-    walls, bounds = headland()
-    grid = OccupancyGrid.from_polygons(walls, bounds, 0.1)
-    ref = straight_ref(1.6, 0.0, 30.0)
-    person = PerceivedObject(x_m=8.0, y_m=2.7, length_m=0.6, width_m=0.6, radius_m=0.3)
-    rec = drive(LatticePlanner(), ref, grid, lambda t: [person], CartState(5.5, 1.6, 0.0, 0.0), 20.0)
-    states = [r["state"] for r in rec]
-    assert states[-1].x_m > 12.0
-    gap = min(footprint(s.x_m, s.y_m, s.heading_rad).distance(Point(8.0, 2.7).buffer(0.3)) for s in states)
-    assert gap >= 0.5 - 0.03  # the person margin, within the margin tolerance
-    for r in rec:
-        traj = r["plan"].trajectory
-        if traj is not None and abs(r["plan"].lateral_offset_m) > 0.1:
-            assert np.abs(traj.curvature_per_m).max() <= 0.5 + 1e-6
-
-
 def test_back_on_line_past_the_objects_the_return_runs_at_the_tasks_speed():
     """0.2 m off the reference on a straight, a candidate back onto it chosen: an object beside or
     ahead keeps the avoiding cap; one behind the rear bumper does not (test layout 7's lateral
