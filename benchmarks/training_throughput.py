@@ -92,6 +92,7 @@ def ppo_native_vs_dummy(env_id: str, learn_steps: int, native_envs: list[int]) -
     from baselines.training import load_hyperparams
 
     n_steps = int(load_hyperparams("ppo", env_id).get("n_steps", 2048))
+    _warm_native(env_id)
     print(f"\n| PPO ({env_id}) | n envs | training steps/s | CPU-time steps/s | vs DummyVecEnv 8 |")
     print("| --- | --- | --- | --- | --- |")
     base = None
@@ -102,6 +103,21 @@ def ppo_native_vs_dummy(env_id: str, learn_steps: int, native_envs: list[int]) -
         base = base or (wall, cpu)
         print(f"| {kind} | {n} | {wall:,.0f} | {cpu:,.0f} | {wall / base[0]:.2f}x (CPU time {cpu / base[1]:.2f}x) |",
               flush=True)
+
+
+def _warm_native(env_id: str) -> None:
+    """Step the single env and the native vector env a few times, untimed: their kernels compile (or
+    load from numba's cache) on first use, which a fresh checkout's first timed row of each would
+    otherwise pay (the native 8 row read 0.41x instead of 1.59x)."""
+    from baselines.training import load_hyperparams, make_vec_env
+
+    for kind in ("dummy", "native"):
+        venv = make_vec_env(env_id, 2, kind, env_kwargs=load_hyperparams("ppo", env_id).get("env_kwargs"))
+        venv.seed(0)
+        venv.reset()
+        for _ in range(3):
+            venv.step(np.zeros((2, 2), dtype=np.float32))
+        venv.close()
 
 
 def zero_cost_vec_env(like, n_envs: int, episode_steps: int = 500):
