@@ -779,35 +779,9 @@ def _corner_kernel_reference(c, nx, ny, ox, oy, inv, ctrl, tau, t_in, t_out, u1,
     middle_out = np.argsort(np.abs(tau - 0.5), kind="mergesort")
     h_in = math.atan2(u1[1], u1[0])
     h_out = math.atan2(u2[1], u2[0])
-    for k in order:
-        ok = True
-        for q in middle_out:
-            t = tau[q]
-            u = 1.0 - t
-            x = u**3 * ctrl[k, 0, 0] + 3 * t * u**2 * ctrl[k, 1, 0] + 3 * t**2 * u * ctrl[k, 2, 0] \
-                + t**3 * ctrl[k, 3, 0]
-            y = u**3 * ctrl[k, 0, 1] + 3 * t * u**2 * ctrl[k, 1, 1] + 3 * t**2 * u * ctrl[k, 2, 1] \
-                + t**3 * ctrl[k, 3, 1]
-            d1x = 3 * u**2 * (ctrl[k, 1, 0] - ctrl[k, 0, 0]) + 6 * u * t * (ctrl[k, 2, 0] - ctrl[k, 1, 0]) \
-                + 3 * t**2 * (ctrl[k, 3, 0] - ctrl[k, 2, 0])
-            d1y = 3 * u**2 * (ctrl[k, 1, 1] - ctrl[k, 0, 1]) + 6 * u * t * (ctrl[k, 2, 1] - ctrl[k, 1, 1]) \
-                + 3 * t**2 * (ctrl[k, 3, 1] - ctrl[k, 2, 1])
-            if not _pose_clear(c, nx, ny, ox, oy, inv, x, y, math.atan2(d1y, d1x), offsets, radius, ref):
-                ok = False
-                break
-        if ok:
-            for t in t_in:
-                if not _pose_clear(c, nx, ny, ox, oy, inv, ctrl[k, 0, 0] - t * u1[0], ctrl[k, 0, 1] - t * u1[1],
-                                   h_in, offsets, radius, ref):
-                    ok = False
-                    break
-        if ok:
-            for t in t_out:
-                if not _pose_clear(c, nx, ny, ox, oy, inv, ctrl[k, 3, 0] + t * u2[0], ctrl[k, 3, 1] + t * u2[1],
-                                   h_out, offsets, radius, ref):
-                    ok = False
-                    break
-        if ok:
+    for k in order:  # the collision test is the kernel's own (:func:`_candidate_clear`)
+        if _candidate_clear(c, nx, ny, ox, oy, inv, ctrl, k, tau, middle_out, t_in, t_out, u1, u2, h_in, h_out,
+                            offsets, radius, ref):
             return k
     return -1
 
