@@ -758,23 +758,8 @@ def _corner_kernel_reference(c, nx, ny, ox, oy, inv, ctrl, tau, t_in, t_out, u1,
     along it is clear (:func:`_pose_clear`): the curve's, checked from its middle outwards (where
     a corner that cuts too deep meets the obstacle first: the answer is the same in any order,
     only found sooner), then the approach and the departure."""
-    n_c = ctrl.shape[0]
-    for k in range(n_c):
-        pk = 0.0
-        for t in tau:
-            u = 1.0 - t
-            d1x = 3 * u**2 * (ctrl[k, 1, 0] - ctrl[k, 0, 0]) + 6 * u * t * (ctrl[k, 2, 0] - ctrl[k, 1, 0]) \
-                + 3 * t**2 * (ctrl[k, 3, 0] - ctrl[k, 2, 0])
-            d1y = 3 * u**2 * (ctrl[k, 1, 1] - ctrl[k, 0, 1]) + 6 * u * t * (ctrl[k, 2, 1] - ctrl[k, 1, 1]) \
-                + 3 * t**2 * (ctrl[k, 3, 1] - ctrl[k, 2, 1])
-            d2x = 6 * u * (ctrl[k, 2, 0] - 2 * ctrl[k, 1, 0] + ctrl[k, 0, 0]) \
-                + 6 * t * (ctrl[k, 3, 0] - 2 * ctrl[k, 2, 0] + ctrl[k, 1, 0])
-            d2y = 6 * u * (ctrl[k, 2, 1] - 2 * ctrl[k, 1, 1] + ctrl[k, 0, 1]) \
-                + 6 * t * (ctrl[k, 3, 1] - 2 * ctrl[k, 2, 1] + ctrl[k, 1, 1])
-            kk = abs(d1x * d2y - d1y * d2x) / max(math.hypot(d1x, d1y), 1e-12) ** 3
-            if kk > pk:
-                pk = kk
-        peak[k] = pk
+    for k in range(ctrl.shape[0]):
+        peak[k] = _peak_of(ctrl, k, tau)
     order = np.argsort(peak, kind="mergesort")
     middle_out = np.argsort(np.abs(tau - 0.5), kind="mergesort")
     h_in = math.atan2(u1[1], u1[0])
