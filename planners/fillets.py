@@ -187,11 +187,12 @@ def _box_dist2(ax0, ay0, ax1, ay1, bx0, by0, bx1, by1):  # pragma: no cover - co
 
 
 @njit(cache=True)
-def _in_polygon(px, py, vx, vy, r_lo, r_hi, p):  # pragma: no cover - compiled
-    """Whether p lies in polygon part ``p``: inside its shell and in none of its holes."""
-    if not _in_ring(px, py, vx, vy, r_lo[p[0]], r_hi[p[0]]):
+def _in_polygon(px, py, vx, vy, r_lo, r_hi, first, last):  # pragma: no cover - compiled
+    """Whether p lies in the polygon part of rings ``first:last``: inside its shell (the first) and
+    in none of its holes."""
+    if not _in_ring(px, py, vx, vy, r_lo[first], r_hi[first]):
         return False
-    for h in range(p[0] + 1, p[1]):
+    for h in range(first + 1, last):
         if _in_ring(px, py, vx, vy, r_lo[h], r_hi[h]):
             return False
     return True
@@ -201,11 +202,8 @@ def _in_polygon(px, py, vx, vy, r_lo, r_hi, p):  # pragma: no cover - compiled
 def _touches(cx, cy, i, vx, vy, r_lo, r_hi, p_lo, p_hi, lo, hi):  # pragma: no cover - compiled
     """GEOS's containment test of rectangle ``i`` against the parts ``lo:hi`` of one geometry: the
     rectangle's first corner in a part, or a part's first vertex in the rectangle."""
-    pp = np.empty(2, dtype=np.int64)
     for p in range(lo, hi):
-        pp[0] = p_lo[p]
-        pp[1] = p_hi[p]
-        if _in_polygon(cx[i, 0], cy[i, 0], vx, vy, r_lo, r_hi, pp):
+        if _in_polygon(cx[i, 0], cy[i, 0], vx, vy, r_lo, r_hi, p_lo[p], p_hi[p]):
             return True
     for p in range(lo, hi):
         qx, qy = vx[r_lo[p_lo[p]]], vy[r_lo[p_lo[p]]]
