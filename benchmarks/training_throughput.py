@@ -16,8 +16,8 @@ depend on what else runs on the cores; the script prints the load average beside
 Then (issue 17) PPO on the native vector env (``train.py --vec-env native``: every env in this
 process, stepped together by ``greenspray_env.vector``) against 8 DummyVecEnv envs, the same
 hyperparameters but ``n_envs``; target >= 2x the training steps/s. Each is timed over whole
-rollouts (a multiple of ``n_steps x n_envs``), wall clock and this process's CPU time. A last row runs
-the same PPO on a zero-cost vector env: the ceiling no env speed-up can pass.
+rollouts (a multiple of ``n_steps x n_envs``), wall clock and this process's CPU time. The last rows run
+the same PPO on a zero-cost vector env of as many envs: the ceiling no env speed-up can pass.
 
     .venv/bin/python benchmarks/training_throughput.py [--env mix] [--steps 6000] [--learn-steps 8192]
     .venv/bin/python benchmarks/training_throughput.py --compare-only --learn-steps 8192 --repeats 3
@@ -87,8 +87,10 @@ def learn_rates(
 def ppo_native_vs_dummy(env_id: str, learn_steps: int, native_envs: list[int]) -> None:
     """PPO training steps/s: DummyVecEnv with 8 envs against the native vector env, and the ceiling:
     PPO with the same hyperparameters on a vector env that costs nothing (``zero-cost``: the same
-    spaces, zeros for observations and rewards, an episode end every 500 steps). No env, however fast,
-    trains faster than that row; its ratio to DummyVecEnv is the most any env speed-up can give."""
+    spaces, zeros for observations and rewards, an episode end every 500 steps), with as many envs as
+    each native row. No env of n sub-envs, however fast, trains faster than the zero-cost row of n:
+    its ratio to DummyVecEnv is the most any env speed-up can give there (PPO's own per-step work, the
+    policy's forward pass per vector step and the updates, stays)."""
     from baselines.training import load_hyperparams
 
     n_steps = int(load_hyperparams("ppo", env_id).get("n_steps", 2048))
@@ -96,7 +98,8 @@ def ppo_native_vs_dummy(env_id: str, learn_steps: int, native_envs: list[int]) -
     print(f"\n| PPO ({env_id}) | n envs | training steps/s | CPU-time steps/s | vs DummyVecEnv 8 |")
     print("| --- | --- | --- | --- | --- |")
     base = None
-    for kind, n in [("dummy", 8)] + [("native", k) for k in native_envs] + [("zero-cost", 8)]:
+    ceilings = [("zero-cost", k) for k in sorted({8, *native_envs})]
+    for kind, n in [("dummy", 8)] + [("native", k) for k in native_envs] + ceilings:
         rollout = n_steps * n
         steps = max(1, -(-learn_steps // rollout)) * rollout  # whole rollouts
         wall, cpu, _ = learn_rates(env_id, "ppo", steps, kind, n)

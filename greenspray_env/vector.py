@@ -94,6 +94,27 @@ def _mix_of(env):
         env = getattr(env, "env", None)
     return None
 
+def _perceived_rows(core: GreenhouseEnv, x: float, y: float) -> list[tuple]:
+    """The sub-env's perceived objects (``sensors.perceive``'s test, in its order) as rows of the
+    ``objects`` block's inputs, nearest first as ``ObservationBlocks.fill`` sorts them (by Python's
+    ``math.hypot``, ties in perception order): (distance, dx, dy, vx, vy, length, width, is person,
+    is AGV)."""
+    c = core._cart
+    ox, oy = core._lidar.mount(c.x, c.y, c.heading)
+    reach = core.sensor_config.perception_range_m
+    rows = []
+    for a in core._actors:
+        spec = a.spec
+        if math.hypot(a.x - ox, a.y - oy) - spec.bounding_radius_m <= reach:
+            dx, dy = a.x - x, a.y - y
+            person = spec.kind == "person"
+            rows.append((math.hypot(dx, dy), dx, dy, a.vx, a.vy,
+                         2 * spec.radius_m if person else spec.length_m, 2 * spec.radius_m if person else spec.width_m,
+                         1.0 if person else 0.0, 1.0 if spec.kind == "agv" else 0.0))
+    rows.sort(key=lambda r: r[0])
+    return rows
+
+
 class GreenhouseVectorEnv(VectorEnv):
     """``num_envs`` greenhouse carts stepped together (see the module docstring).
 
@@ -247,7 +268,39 @@ class GreenhouseVectorEnv(VectorEnv):
         for i in range(n):
             if self._fast[i]:
                 self._cores[i].world.actor_table = self._acts[ao[i]:ao[i + 1]]
+        self._rebuild_blocks()
         self._dirty = False
+
+    def _rebuild_blocks(self) -> None:
+        """The observation blocks' route tables of the fast sub-envs whose blocks the kernels write
+        (``_batched``): those with blocks of the first such sub-env's config on a route whose arc
+        lengths strictly increase (where numpy's interpolation has one interval per point); the others
+        fill their blocks with the env's own ``ObservationBlocks.fill``."""
+        n = self.num_envs
+        self._batched = np.zeros(n, dtype=bool)
+        cfg = None
+        rs, rx, ry, rh, off = [], [], [], [], [0]
+        for i in range(n):
+            core = self._cores[i]
+            b = core._blocks if self._fast[i] else None
+            if b is not None and b.size and (cfg is None or b.config == cfg) and bool(np.all(np.diff(b._rs) > 0)):
+                cfg = b.config
+                self._batched[i] = True
+                rs.append(b._rs), rx.append(b._rx), ry.append(b._ry), rh.append(b._rh)
+                off.append(off[-1] + len(b._rs))
+            else:
+                off.append(off[-1])
+        # what the env's own modules still add in Python: blocks not batched, the criteria reward
+        self._extras = [bool(self._fast[i] and ((self._cores[i]._blocks.size and not self._batched[i])
+                                                or self._cores[i]._criteria is not None)) for i in range(n)]
+        if cfg is None:
+            return
+        self._bk_cfg = cfg
+        self._bk_codes = np.array([K.BLOCK_CODES[b] for b in cfg.blocks], dtype=np.int64)
+        self._bk_d = np.asarray(cfg.lookahead_m, dtype=float)
+        self._bk_rs, self._bk_rx, self._bk_ry, self._bk_rh = (np.ascontiguousarray(np.concatenate(t))
+                                                              for t in (rs, rx, ry, rh))
+        self._bk_off = np.array(off, dtype=np.int64)
 
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None):
@@ -393,6 +446,7 @@ class GreenhouseVectorEnv(VectorEnv):
         goal_max = sim.goal_max_offset_m
         limits = self._limits
         render = self.render_mode is not None
+        batched, extras = self._batched, self._extras
         for j in range(m):
             core, c, e = cores[j], carts[j], idx[j]
             core._route_idx, core._s = i_l[j], s_l[j]
@@ -407,15 +461,52 @@ class GreenhouseVectorEnv(VectorEnv):
                 for v in terms[j].tolist():  # GreenhouseEnv.step's float(sum(terms.values()))
                     total = total + v
                 rewards[e] = total
-            if core._blocks.size or core._criteria is not None:
-                self._own_extras(core, e, out[j].tolist(), s_before[j], rewards, term, trunc, success, new_contact[j])
+            if extras[e]:
+                self._own_extras(core, e, out[j].tolist(), s_before[j], rewards, term, trunc, success, new_contact[j],
+                                 blocks=not batched[e])
             limit = limits[e]
             if limit is not None and core._steps >= limit:
                 trunc[e] = True
             if render:
                 core._last_scan = self._obs[e, : len(self._angles)].astype(float) * self._params[0]
+        self._fill_blocks(idx[batched[idx]])
         if infos is not None:
             self._full_info(idx, out, terms, infos)
+
+    def _fill_blocks(self, envs: np.ndarray) -> None:
+        """The observation blocks of sub-envs ``envs`` (``_batched``), written by the kernels as
+        ``ObservationBlocks.fill`` writes them from the same info: the cart's pose and speed, its arc
+        length on the route, the perception list (nearest objects first) and the previous action."""
+        if not len(envs):
+            return
+        cfg = self._bk_cfg
+        m, n_obj = len(envs), cfg.n_objects
+        pose = np.empty((m, 3))
+        speed = np.empty(m)
+        s_m = np.empty(m)
+        prev = np.empty((m, 2))
+        cruise = np.empty(m)
+        objects = np.zeros((m, n_obj, 8))
+        n_seen = np.zeros(m, dtype=np.int64)
+        sub = self._bk_off
+        for j, e in enumerate(envs.tolist()):
+            core = self._cores[e]
+            c = core._cart
+            x, y = c.x, c.y
+            pose[j] = (x, y, (c.heading + math.pi) % (2 * math.pi) - math.pi)
+            speed[j], s_m[j], prev[j] = c.speed, core._s, core._prev_action
+            b = core._blocks
+            cruise[j] = min(max(b._cruise / b.max_speed_mps, 0.0), 1.0)
+            if core._actors:
+                rows = _perceived_rows(core, x, y)
+                n_seen[j] = min(len(rows), n_obj)
+                for i, r in enumerate(rows[:n_obj]):
+                    objects[j, i] = r[1:]
+        look, head = K.lookahead_batch(pose, s_m, self._bk_d, self._bk_rs, self._bk_rx, self._bk_ry, self._bk_rh,
+                                 sub[envs], sub[envs + 1], cfg.lookahead_scale_m)
+        K.blocks_batch(self._obs, envs, self._cores[int(envs[0])]._n_base, self._bk_codes, pose, speed, look,
+                       np.sin(head), np.cos(head), objects, n_seen, prev, cruise, n_obj, cfg.object_scale_m,
+                       cfg.object_speed_scale_mps, cfg.object_size_scale_m)
 
     @staticmethod
     def _arrived(core: GreenhouseEnv, goal_max: float) -> bool:
@@ -442,11 +533,12 @@ class GreenhouseVectorEnv(VectorEnv):
         cmds[:, 1] = u[:, 1] * steer_max
         return cmds
 
-    def _own_extras(self, core, e, o, s_before, rewards, term, trunc, success, contact) -> None:
+    def _own_extras(self, core, e, o, s_before, rewards, term, trunc, success, contact, blocks=True) -> None:
         """What the env's own modules add to a step, called as its step calls them: the extra
-        observation blocks (observation.py) and the criteria reward (reward.py)."""
+        observation blocks (observation.py; ``blocks=False`` where the kernels write them) and the
+        criteria reward (reward.py)."""
         c = core._cart
-        if core._blocks.size:
+        if blocks and core._blocks.size:
             cart = {"x_m": c.x, "y_m": c.y, "heading_rad": (c.heading + math.pi) % (2 * math.pi) - math.pi,
                     "speed_mps": c.speed, "steer_rad": c.steer, "accel_mps2": c.accel, "odometer_m": c.odometer_m}
             perception = perceive(core.sensor_config, core._lidar.mount(c.x, c.y, c.heading), core._actors)

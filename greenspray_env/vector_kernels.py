@@ -459,3 +459,114 @@ def observe_batch(
         o[OUT_CLEARANCE] = clearance(corners, boxes[box_off[e]:box_off[e + 1]], walls[wall_off[e]:wall_off[e + 1]],
                                      act, cap)
     return out, terms
+
+
+# ---------------------------------------------------------------------------- observation blocks
+#: codes of ``observation.OBS_BLOCKS`` in :func:`blocks_batch`'s ``blocks`` argument
+BLOCK_CODES = {"lookahead": 0, "objects": 1, "prev_action": 2, "cruise": 3}
+#: columns of :func:`blocks_batch`'s ``objects`` rows: offsets from the cart (dx, dy), velocity,
+#: footprint length and width, is person, is AGV
+OBJ_DX, OBJ_DY, OBJ_VX, OBJ_VY, OBJ_LEN, OBJ_WID, OBJ_PERSON, OBJ_AGV = range(8)
+
+
+@njit(cache=True)
+def np_interp1(x, xp, fp, lo, hi):  # pragma: no cover - compiled
+    """``numpy.interp(x, xp[lo:hi], fp[lo:hi])`` at one finite ``x``, for strictly increasing
+    ``xp``: numpy's own cases and formula (compiled_base.c's ``arr_interp``), so the same float:
+    the end values outside, the table's value on a knot, else ``slope * (x - xp[j]) + fp[j]``
+    (the other end's form where that is NaN)."""
+    if x <= xp[lo]:
+        return fp[lo]  # left of the table (lval) or on its first knot
+    if x >= xp[hi - 1]:
+        return fp[hi - 1]  # right of it (rval) or on its last knot
+    j = lo + np.searchsorted(xp[lo:hi], x, side="right") - 1  # xp[j] <= x < xp[j + 1]
+    if xp[j] == x:
+        return fp[j]
+    slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
+    r = slope * (x - xp[j]) + fp[j]
+    if math.isnan(r):
+        r = slope * (x - xp[j + 1]) + fp[j + 1]
+        if math.isnan(r) and fp[j] == fp[j + 1]:
+            r = fp[j]
+    return r
+
+
+@njit(cache=True)
+def lookahead_batch(pose, s_m, d, rs, rx, ry, rh, lo, hi, scale):  # pragma: no cover - compiled
+    """The ``lookahead`` block's route points of every sub-env (rows of ``pose``: x, y, wrapped
+    heading; ``s_m`` its arc length on the route; the routes' tables concatenated, sub-env ``j``'s at
+    ``lo[j]:hi[j]``): (m, D, 2) of the point's x and y in the cart's frame over ``scale``, and
+    (m, D) of the route's heading there minus the cart's, as ``ObservationBlocks.fill`` computes
+    them, before the sines, cosines and clipping."""
+    m, nd = pose.shape[0], d.shape[0]
+    out = np.empty((m, nd, 2))
+    dh = np.empty((m, nd))
+    for j in range(m):
+        x, y, h = pose[j, 0], pose[j, 1], pose[j, 2]
+        c, s = math.cos(h), math.sin(h)
+        a, b = lo[j], hi[j]
+        end = rs[b - 1]
+        for i in range(nd):
+            sq = min(s_m[j] + d[i], end)  # np.minimum (no NaN here)
+            px = np_interp1(sq, rs, rx, a, b) - x
+            py = np_interp1(sq, rs, ry, a, b) - y
+            out[j, i, 0] = (c * px + s * py) / scale
+            out[j, i, 1] = (-s * px + c * py) / scale
+            dh[j, i] = np_interp1(sq, rs, rh, a, b) - h
+    return out, dh
+
+
+@njit(cache=True)
+def _clip(v, lo, hi):  # pragma: no cover - compiled
+    return min(max(v, lo), hi)  # np.clip on finite values
+
+
+@njit(cache=True)
+def blocks_batch(obs, envs, col, blocks, pose, speed, look, look_sin, look_cos, objects, n_seen, prev_action, cruise,
+                 n_objects, obj_scale, speed_scale, size_scale):  # pragma: no cover - compiled
+    """Write the observation blocks of sub-envs ``envs`` into ``obs`` (float32 rows, from column
+    ``col``), in the order of ``blocks`` (:data:`BLOCK_CODES`): what ``ObservationBlocks.fill`` writes,
+    value for value. ``look``: :func:`lookahead_batch`'s, with the sines and cosines of its headings
+    taken by numpy (``look_sin``, ``look_cos``: numpy's and the single env's own functions);
+    ``objects`` (m, n_objects, 8): the nearest perceived objects, nearest first, as :data:`OBJ_DX`...
+    (``n_seen`` of them real); ``prev_action`` (m, 2) and ``cruise`` (m,): the values to write."""
+    for j in range(envs.shape[0]):
+        e = envs[j]
+        h, v = pose[j, 2], speed[j]
+        c, s = math.cos(h), math.sin(h)
+        k = col
+        for b in blocks:
+            if b == 0:
+                for i in range(look.shape[1]):
+                    obs[e, k] = _clip(look[j, i, 0], -1.0, 1.0)
+                    obs[e, k + 1] = _clip(look[j, i, 1], -1.0, 1.0)
+                    obs[e, k + 2] = _clip(look_sin[j, i], -1.0, 1.0)
+                    obs[e, k + 3] = _clip(look_cos[j, i], -1.0, 1.0)
+                    k += 4
+            elif b == 1:
+                vcx, vcy = v * c, v * s
+                for i in range(n_objects):
+                    if i < n_seen[j]:
+                        o = objects[j, i]
+                        dx, dy = o[OBJ_DX], o[OBJ_DY]
+                        rvx, rvy = o[OBJ_VX] - vcx, o[OBJ_VY] - vcy
+                        obs[e, k] = 1.0
+                        obs[e, k + 1] = _clip((c * dx + s * dy) / obj_scale, -1.0, 1.0)
+                        obs[e, k + 2] = _clip((-s * dx + c * dy) / obj_scale, -1.0, 1.0)
+                        obs[e, k + 3] = _clip((c * rvx + s * rvy) / speed_scale, -1.0, 1.0)
+                        obs[e, k + 4] = _clip((-s * rvx + c * rvy) / speed_scale, -1.0, 1.0)
+                        obs[e, k + 5] = _clip(o[OBJ_LEN] / size_scale, 0.0, 1.0)
+                        obs[e, k + 6] = _clip(o[OBJ_WID] / size_scale, 0.0, 1.0)
+                        obs[e, k + 7] = o[OBJ_PERSON]
+                        obs[e, k + 8] = o[OBJ_AGV]
+                    else:
+                        for q in range(9):
+                            obs[e, k + q] = 0.0
+                    k += 9
+            elif b == 2:
+                obs[e, k] = prev_action[j, 0]
+                obs[e, k + 1] = prev_action[j, 1]
+                k += 2
+            else:
+                obs[e, k] = cruise[j]
+                k += 1

@@ -1,5 +1,7 @@
 """The native vector env: every sub-env is the single env with the same seed, bit for bit."""
 
+import math
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -105,6 +107,89 @@ def test_bit_for_bit_with_the_training_options(env_id):
     for i in range(n):
         single = single_trajectory(lambda: gym.make(env_id, **TRAINING_OPTIONS), seed + i, actions[:, i])
         assert_same(single, vec[i], f"{env_id} sub-env {i}")
+
+
+def test_the_kernels_write_the_blocks_with_more_objects_than_slots_and_block_orders():
+    """The crowd (three actors, two slots for objects), the blocks in another order and fewer
+    lookahead distances: the kernels write every block (no sub-env falls back to the env's own
+    fill), and the numbers stay the single env's."""
+    kw = dict(TRAINING_OPTIONS, actors=CROWD, sim={"terminate_on_contact": False},
+              observation={"blocks": ["cruise", "objects", "lookahead", "prev_action"], "n_objects": 2,
+                           "lookahead_m": [0.3, 2.0, 40.0]})
+    n, steps, seed = 3, 260, 5
+    actions = _actions(steps, n, seed=7)
+    venv = GreenhouseVectorEnv(n, max_episode_steps=200, **kw)
+    vec = vector_trajectories(venv, seed, actions)
+    assert venv.step_counts["own_step"] == 0 and venv._batched.all()
+    for i in range(n):
+        single = single_trajectory(
+            lambda: gym.wrappers.TimeLimit(greenspray_env.GreenhouseEnv(**kw), 200), seed + i, actions[:, i]
+        )
+        assert_same(single, vec[i], f"sub-env {i}")
+
+
+def test_np_interp1_is_numpys_interp():
+    from greenspray_env.vector_kernels import np_interp1
+
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        n = int(rng.integers(2, 40))
+        xp = np.cumsum(rng.uniform(1e-3, 2.0, n)) - rng.uniform(0, 5)
+        fp = rng.normal(0, 10, n)
+        x = np.concatenate([rng.uniform(xp[0] - 1, xp[-1] + 1, 30), xp, [xp[0], xp[-1]]])
+        lo = 3
+        pad_xp, pad_fp = np.r_[np.zeros(lo), xp, np.zeros(2)], np.r_[np.ones(lo), fp, np.ones(2)]
+        got = np.array([np_interp1(v, pad_xp, pad_fp, lo, lo + n) for v in x])
+        assert got.tobytes() == np.interp(x, xp, fp).tobytes()
+
+
+def test_blocks_kernels_are_observation_blocks_fill():
+    """``vector_kernels.lookahead_batch`` and ``blocks_batch`` against ``ObservationBlocks.fill`` on
+    random routes, poses and perception lists (ties in distance, more objects than slots, the cart
+    past the route's end, headings across +-pi)."""
+    from greenspray_env import vector_kernels as K
+    from greenspray_env.observation import ObservationBlocks, ObservationConfig
+
+    rng = np.random.default_rng(1)
+    for trial in range(120):
+        order = list(rng.permutation(["lookahead", "objects", "prev_action", "cruise"])[: rng.integers(1, 5)])
+        cfg = ObservationConfig(blocks=tuple(order), n_objects=int(rng.integers(1, 5)),
+                                lookahead_m=tuple(np.sort(rng.choice(np.linspace(0.1, 30, 300), 4, replace=False))))
+        blocks = ObservationBlocks(cfg, 1.5)
+        route = np.cumsum(rng.normal(0, 1, (int(rng.integers(2, 30)), 2)), axis=0)
+        blocks.reset(route, float(rng.uniform(0, 2)))
+        x, y = rng.normal(0, 5, 2)
+        h = float(rng.uniform(-np.pi, np.pi))
+        v = float(rng.uniform(-0.5, 1.5))
+        s = float(rng.uniform(0, blocks._rs[-1] + 5.0))
+        prev = (float(rng.uniform(-1, 1)), float(rng.uniform(-1, 1)))
+        perception = []
+        for k in range(int(rng.integers(0, 7))):
+            ox, oy = (x + 2.0, y) if k < 2 else (x + rng.normal(0, 6), y + rng.normal(0, 6))  # two tie
+            kind = str(rng.choice(["person", "agv"]))
+            perception.append({"x_m": float(ox), "y_m": float(oy), "vx_mps": float(rng.normal()),
+                               "vy_mps": float(rng.normal()), "length_m": float(rng.uniform(0.2, 6)),
+                               "width_m": float(rng.uniform(0.2, 6)), "kind": kind})
+        want = np.zeros(blocks.size, dtype=np.float32)
+        cart = {"x_m": float(x), "y_m": float(y), "heading_rad": h, "speed_mps": v}
+        blocks.fill(want, cart, s, perception, prev)
+
+        rows = sorted(((math.hypot(o["x_m"] - x, o["y_m"] - y), o) for o in perception), key=lambda r: r[0])
+        objects = np.zeros((1, cfg.n_objects, 8))
+        for i, (_, o) in enumerate(rows[: cfg.n_objects]):
+            objects[0, i] = (o["x_m"] - x, o["y_m"] - y, o["vx_mps"], o["vy_mps"], o["length_m"], o["width_m"],
+                             o["kind"] == "person", o["kind"] == "agv")
+        pose = np.array([[x, y, h]])
+        n_r = len(blocks._rs)
+        look, head = K.lookahead_batch(pose, np.array([s]), np.asarray(cfg.lookahead_m), blocks._rs, blocks._rx,
+                                       blocks._ry, blocks._rh, np.array([0]), np.array([n_r]), cfg.lookahead_scale_m)
+        obs = np.full((2, 3 + blocks.size), 7.0, dtype=np.float32)
+        K.blocks_batch(obs, np.array([1]), 3, np.array([K.BLOCK_CODES[b] for b in order]), pose, np.array([v]), look,
+                       np.sin(head), np.cos(head), objects, np.array([min(len(rows), cfg.n_objects)]),
+                       np.array([prev]), np.array([min(max(blocks._cruise / 1.5, 0.0), 1.0)]), cfg.n_objects,
+                       cfg.object_scale_m, cfg.object_speed_scale_mps, cfg.object_size_scale_m)
+        assert obs[1, 3:].tobytes() == want.tobytes(), f"trial {trial}: {order}"
+        assert (obs[0] == 7.0).all() and (obs[1, :3] == 7.0).all()  # nothing else written
 
 
 def test_bit_for_bit_through_contacts_and_long_episodes_with_actors():
