@@ -375,8 +375,9 @@ class GreenhouseEnv(gym.Env):
         footprint = shapely.Polygon(corners)
         if not ep.layout.in_hall(footprint):
             problems.append(f"start pose ({x:.2f}, {y:.2f}, {math.degrees(h):.0f} deg) puts the cart outside the hall")
+        bounds = footprint.bounds
         for kind, b in ep.layout.obstacles():
-            if b.polygon().intersects(footprint):
+            if b.may_touch(bounds) and b.polygon().intersects(footprint):
                 problems.append(f"start pose ({x:.2f}, {y:.2f}) puts the cart inside {kind} '{b.name}'")
         for a in ep.actors:
             p = ep.layout.point_problem(*a.route[0], radius_m=0.0)

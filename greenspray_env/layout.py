@@ -68,6 +68,13 @@ class Box:
         pts = [(-hl, -hw), (hl, -hw), (hl, hw), (-hl, hw)]
         return [(self.x_m + c * px - s * py, self.y_m + s * px + c * py) for px, py in pts]
 
+    def may_touch(self, bounds: Sequence[float]) -> bool:
+        """Whether the box's bounding box meets ``bounds`` (minx, miny, maxx, maxy), edges included:
+        where it does not, the box and any geometry within ``bounds`` do not intersect (a test
+        without shapely, before the exact one)."""
+        xs, ys = zip(*self.corners(), strict=True)
+        return min(xs) <= bounds[2] and bounds[0] <= max(xs) and min(ys) <= bounds[3] and bounds[1] <= max(ys)
+
 
 @dataclass(frozen=True)
 class Aisle:
@@ -241,8 +248,9 @@ class Layout:
         disc = p.buffer(radius_m) if radius_m > 0 else p
         if not self.in_hall(disc):
             return f"({x_m:.2f}, {y_m:.2f}) is outside the hall (0..{self.hall_length_m} x 0..{self.hall_width_m} m)"
+        bounds = disc.bounds
         for kind, b in self.obstacles():
-            if b.polygon().intersects(disc):
+            if b.may_touch(bounds) and b.polygon().intersects(disc):
                 return f"({x_m:.2f}, {y_m:.2f}) is inside {kind} '{b.name}'"
         return None
 
@@ -252,8 +260,9 @@ class Layout:
         swept = line.buffer(radius_m) if radius_m > 0 else line
         if not self.in_hall(swept):
             return f"segment {tuple(p0)} -> {tuple(p1)} leaves the hall"
+        bounds = swept.bounds
         for kind, b in self.obstacles():
-            if b.polygon().intersects(swept):
+            if b.may_touch(bounds) and b.polygon().intersects(swept):
                 return f"segment {tuple(p0)} -> {tuple(p1)} passes through {kind} '{b.name}'"
         return None
 

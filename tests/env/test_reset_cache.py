@@ -57,3 +57,31 @@ def test_static_geometry_is_cached_per_layout_object_and_matches_the_layout():
         assert np.allclose(corners, list(b.polygon().exterior.coords)[:4])
     other = build_layout(n_beds=3)
     assert static_geometry(other) is not g and len(static_geometry(other).boxes) == len(other.obstacles())
+
+
+def test_the_bounding_box_test_never_skips_a_box_that_intersects():
+    """``Box.may_touch`` (the reset's episode check and the layout's point and segment checks skip
+    shapely where the bounding boxes are apart) is never False where shapely finds an intersection:
+    rotated boxes against footprints, discs and segments near, touching and apart."""
+    import shapely
+    import shapely.affinity
+
+    rng = np.random.default_rng(4)
+    hits = 0
+    for _ in range(3000):
+        b = Box(*rng.uniform(0, 4, 2), *rng.uniform(0.05, 3, 2), heading_rad=float(rng.uniform(-4, 4)))
+        kind = rng.integers(3)
+        if kind == 0:
+            g = Box(*rng.uniform(0, 4, 2), *rng.uniform(0.05, 3, 2), heading_rad=float(rng.uniform(-4, 4))).polygon()
+        elif kind == 1:
+            g = shapely.Point(*rng.uniform(-1, 5, 2)).buffer(float(rng.uniform(0, 1)))
+        else:
+            g = shapely.LineString(rng.uniform(-1, 5, (2, 2))).buffer(float(rng.uniform(0, 0.5)))
+        if rng.random() < 0.2:  # touching: the geometry shifted onto a corner of the box
+            cx, cy = b.corners()[int(rng.integers(4))]
+            gx, gy = g.exterior.coords[0]
+            g = shapely.affinity.translate(g, cx - gx, cy - gy)
+        inter = b.polygon().intersects(g)
+        hits += inter
+        assert b.may_touch(g.bounds) or not inter
+    assert hits > 300  # the case that matters was tried
