@@ -15,8 +15,8 @@ depend on what else runs on the cores; the script prints the load average beside
 
 Then (issue 17) PPO on the native vector env (``train.py --vec-env native``: every env in this
 process, stepped together by ``greenspray_env.vector``) against 8 DummyVecEnv envs, the same
-hyperparameters but ``n_envs``; target >= 2x the training steps/s. Each is timed over whole
-rollouts (a multiple of ``n_steps x n_envs``), wall clock and this process's CPU time. The last rows run
+hyperparameters but ``n_envs``; target >= 2x the training steps/s. Each is timed, after one untimed
+rollout and update (the sub-envs' first resets build their worlds), over whole rollouts (a multiple of ``n_steps x n_envs``), wall clock and this process's CPU time. The last rows run
 the same PPO on a zero-cost vector env of as many envs: the ceiling no env speed-up can pass.
 
     .venv/bin/python benchmarks/training_throughput.py [--env mix] [--steps 6000] [--learn-steps 8192]
@@ -58,9 +58,12 @@ def learn_rate(env_id: str, algo: str, learn_steps: int, kind: str = "auto") -> 
 
 
 def learn_rates(
-    env_id: str, algo: str, learn_steps: int, kind: str = "auto", n_envs: int | None = None
+    env_id: str, algo: str, learn_steps: int, kind: str = "auto", n_envs: int | None = None, warm: bool = False
 ) -> tuple[float, float, int]:
-    """Training steps/s by the wall clock and by this process's CPU time, and the envs used."""
+    """Training steps/s by the wall clock and by this process's CPU time, and the envs used. ``warm``
+    (PPO): one rollout and update first, untimed (the first reset of each sub-env's scenario envs
+    builds their worlds: 5-45 ms each, paid once per env in a training run, but a large share of a
+    short timed one, and more of it the more envs)."""
     from baselines.training import _META_KEYS, _normalize, _policy_kwargs, algo_class, load_hyperparams, make_vec_env
 
     hp = load_hyperparams(algo, env_id)
@@ -77,11 +80,15 @@ def learn_rates(
     if algo != "ppo":
         kw["learning_starts"] = min(int(kw.get("learning_starts", 100)), learn_steps // 4)
     model = algo_class(algo)(hp.get("policy", "MlpPolicy"), venv, device="cpu", verbose=0, seed=0, **kw)
+    n0 = 0
+    if warm:
+        model.learn(model.n_steps * n_envs)
+        n0 = model.num_timesteps
     t0, c0 = time.perf_counter(), time.process_time()
-    model.learn(learn_steps)
+    model.learn(learn_steps, reset_num_timesteps=not warm)
     dt, cpu = time.perf_counter() - t0, time.process_time() - c0
     venv.close()
-    return model.num_timesteps / dt, model.num_timesteps / cpu, n_envs
+    return (model.num_timesteps - n0) / dt, (model.num_timesteps - n0) / cpu, n_envs
 
 
 def ppo_native_vs_dummy(env_id: str, learn_steps: int, native_envs: list[int]) -> None:
@@ -102,7 +109,7 @@ def ppo_native_vs_dummy(env_id: str, learn_steps: int, native_envs: list[int]) -
     for kind, n in [("dummy", 8)] + [("native", k) for k in native_envs] + ceilings:
         rollout = n_steps * n
         steps = max(1, -(-learn_steps // rollout)) * rollout  # whole rollouts
-        wall, cpu, _ = learn_rates(env_id, "ppo", steps, kind, n)
+        wall, cpu, _ = learn_rates(env_id, "ppo", steps, kind, n, warm=True)
         base = base or (wall, cpu)
         print(f"| {kind} | {n} | {wall:,.0f} | {cpu:,.0f} | {wall / base[0]:.2f}x (CPU time {cpu / base[1]:.2f}x) |",
               flush=True)
