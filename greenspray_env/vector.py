@@ -12,7 +12,9 @@ step of all N is
    pymunk's integration repeated exactly and pymunk is not called; where it can, pymunk steps
    the sub-env's space as the single env does (``World.run_substeps``), so contacts are exact;
 3. one compiled call for the lidar, the route projection, the gaps, the observation and the
-   reward of every sub-env (``vector_kernels.observe_batch``).
+   reward of every sub-env (``vector_kernels.observe_batch``), and, where the env has observation
+   blocks (observation.py), two for the blocks of every sub-env (``vector_kernels.lookahead_batch``,
+   ``blocks_batch``); the criteria reward (reward.py) stays the env's own, in Python.
 
 Every sub-env's trajectory (observations, rewards, terminations, truncations) is the single env's
 with the same seed, bit for bit; ``tests/env/test_vector.py`` checks it on every registered id.
