@@ -174,6 +174,16 @@ def _config(cls, value, name: str):
     raise TypeError(f"{name} must be a {cls.__name__} or a mapping of its fields, got {type(value).__name__}")
 
 
+def sum_terms(terms: dict[str, float]) -> float:
+    """A step's reward: its terms added one after the other, in order (Python 3.11's ``sum`` of
+    floats; from 3.12 ``sum`` compensates, which the native vector env's kernels, adding in order,
+    would not match)."""
+    total = 0.0
+    for v in terms.values():
+        total += v
+    return total
+
+
 class GreenhouseEnv(gym.Env):
     """
     ## Description
@@ -544,7 +554,7 @@ class GreenhouseEnv(gym.Env):
             "harsh_steer": -rc.harsh_steer * (steer_rate / self.cart_config.max_steer_rate_radps) ** 2 * dtc,
             "time": -rc.time * dtc,
         }
-        reward = float(sum(terms.values()))
+        reward = sum_terms(terms)
         info["reward_terms"] = terms
         info["is_success"] = success
         terminated = success or (contact and sim.terminate_on_contact)
@@ -573,7 +583,7 @@ class GreenhouseEnv(gym.Env):
             self.render()
         if self.info_level == "minimal":
             info = {k: info[k] for k in MINIMAL_INFO_KEYS if k in info} | ({"stalled": True} if truncated else {})
-        return obs, float(sum(terms.values())), terminated, truncated, info
+        return obs, sum_terms(terms), terminated, truncated, info
 
     # ------------------------------------------------------------------ observation & info
     def _arrived(self) -> bool:

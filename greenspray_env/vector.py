@@ -50,7 +50,7 @@ from gymnasium.vector.utils import batch_space
 from greenspray_env import vector_kernels as K
 from greenspray_env.actions import speed_to_accel_action
 from greenspray_env.actors import update_actor_table
-from greenspray_env.env import GreenhouseEnv, RewardConfig
+from greenspray_env.env import GreenhouseEnv, RewardConfig, sum_terms
 from greenspray_env.sensors import perceive
 
 _PASSIVE_WRAPPERS = (gym.wrappers.OrderEnforcing, gym.wrappers.PassiveEnvChecker)
@@ -292,9 +292,11 @@ class GreenhouseVectorEnv(VectorEnv):
                 off.append(off[-1] + len(b._rs))
             else:
                 off.append(off[-1])
-        # what the env's own modules still add in Python: blocks not batched, the criteria reward
+        self._rebuild_criteria()
+        # what the env's own modules still add in Python: blocks or a criteria reward not batched
         self._extras = [bool(self._fast[i] and ((self._cores[i]._blocks.size and not self._batched[i])
-                                                or self._cores[i]._criteria is not None)) for i in range(n)]
+                                                or (self._cores[i]._criteria is not None and not self._crit[i])))
+                        for i in range(n)]
         if cfg is None:
             return
         self._bk_cfg = cfg
@@ -448,7 +450,7 @@ class GreenhouseVectorEnv(VectorEnv):
         goal_max = sim.goal_max_offset_m
         limits = self._limits
         render = self.render_mode is not None
-        batched, extras = self._batched, self._extras
+        batched, crit, extras = self._batched, self._crit, self._extras
         for j in range(m):
             core, c, e = cores[j], carts[j], idx[j]
             core._route_idx, core._s = i_l[j], s_l[j]
@@ -460,20 +462,66 @@ class GreenhouseVectorEnv(VectorEnv):
                 success[e] = term[e] = True
                 terms[j, 1] = getattr(core.reward_config, "goal", 0.0)
                 total = 0
-                for v in terms[j].tolist():  # GreenhouseEnv.step's float(sum(terms.values()))
+                for v in terms[j].tolist():  # GreenhouseEnv.step's env.sum_terms
                     total = total + v
                 rewards[e] = total
             if extras[e]:
                 self._own_extras(core, e, out[j].tolist(), s_before[j], rewards, term, trunc, success, new_contact[j],
-                                 blocks=not batched[e])
+                                 not batched[e], not crit[e])
             limit = limits[e]
             if limit is not None and core._steps >= limit:
                 trunc[e] = True
             if render:
                 core._last_scan = self._obs[e, : len(self._angles)].astype(float) * self._params[0]
         self._fill_blocks(idx[batched[idx]])
+        self._criteria_rewards(idx, np.flatnonzero(crit[idx]), out, s_l, s_before, rewards, term, trunc, success,
+                               new_contact, cores, stop)
         if infos is not None:
             self._full_info(idx, out, terms, infos)
+
+    def _rebuild_criteria(self) -> None:
+        """The fast sub-envs whose criteria reward the kernel computes (``_crit``): those with the
+        first such sub-env's reward config, steering rate and control step."""
+        self._crit = np.zeros(self.num_envs, dtype=bool)
+        key = None
+        for i in range(self.num_envs):
+            core = self._cores[i]
+            rc = core._criteria if self._fast[i] else None
+            if rc is None:
+                continue
+            k = (rc.config, rc.max_steer_rate, rc.dt)
+            if key is None:
+                key = k
+                self._crit_params = np.array([float(getattr(rc.config, f)) for f in K.CRITERIA_PARAMS])
+                self._crit_consts = (float(rc.max_steer_rate), float(rc.dt))
+            self._crit[i] = k == key
+
+    def _criteria_rewards(self, idx, sel, out, s_l, s_before, rewards, term, trunc, success, contact, cores,
+                          stop) -> None:
+        """The criteria reward, termination and stall truncation of the sub-envs ``idx[sel]`` (``_crit``;
+        ``sel``: their rows in this step's arrays), by :func:`vector_kernels.criteria_batch`, as
+        ``GreenhouseEnv._step_criteria`` (reward.py) does them."""
+        if not len(sel):
+            return
+        envs = idx[sel]
+        sel_l = sel.tolist()
+        crits = [cores[j]._criteria for j in sel_l]
+        ds = np.array([s_l[j] - s_before[j] for j in sel_l])
+        speed = np.array([cores[j]._cart.speed for j in sel_l])
+        cruise = np.array([cores[j].episode.cruise_speed_mps for j in sel_l], dtype=float)
+        stood = np.array([c.stood_s for c in crits], dtype=float)
+        o = out[sel]
+        reward, ended, stalled = K.criteria_batch(
+            ds, speed, cruise, o[:, K.OUT_LATERAL], o[:, K.OUT_LONG], o[:, K.OUT_COST], o[:, K.OUT_JERK],
+            o[:, K.OUT_STEER_RATE], success[envs], contact[sel], stood, self._crit_params, *self._crit_consts, 2.0,
+            bool(stop),
+        )
+        rewards[envs], term[envs] = reward, ended
+        for c, v in zip(crits, stood.tolist(), strict=True):
+            c.stood_s = v
+        if stalled.any():
+            trunc[envs[stalled]] = True
+            self._stalled[envs[stalled]] = True
 
     def _fill_blocks(self, envs: np.ndarray) -> None:
         """The observation blocks of sub-envs ``envs`` (``_batched``), written by the kernels as
@@ -535,23 +583,23 @@ class GreenhouseVectorEnv(VectorEnv):
         cmds[:, 1] = u[:, 1] * steer_max
         return cmds
 
-    def _own_extras(self, core, e, o, s_before, rewards, term, trunc, success, contact, blocks=True) -> None:
-        """What the env's own modules add to a step, called as its step calls them: the extra
-        observation blocks (observation.py; ``blocks=False`` where the kernels write them) and the
-        criteria reward (reward.py)."""
+    def _own_extras(self, core, e, o, s_before, rewards, term, trunc, success, contact, blocks, criteria) -> None:
+        """What the env's own modules add to a step, called as its step calls them, where the kernels
+        do not (``blocks``, ``criteria``: for this sub-env): the extra observation blocks
+        (observation.py) and the criteria reward (reward.py)."""
         c = core._cart
         if blocks and core._blocks.size:
             cart = {"x_m": c.x, "y_m": c.y, "heading_rad": (c.heading + math.pi) % (2 * math.pi) - math.pi,
                     "speed_mps": c.speed, "steer_rad": c.steer, "accel_mps2": c.accel, "odometer_m": c.odometer_m}
             perception = perceive(core.sensor_config, core._lidar.mount(c.x, c.y, c.heading), core._actors)
             core._blocks.fill(self._obs[e, core._n_base :], cart, core._s, perception, core._prev_action)
-        if core._criteria is not None:
+        if criteria and core._criteria is not None:
             gap = o[K.OUT_LONG]
             terms = core._criteria.terms(
                 core._s - s_before, c.speed, core.episode.cruise_speed_mps, o[K.OUT_LATERAL], gap, o[K.OUT_COST],
                 o[K.OUT_JERK], o[K.OUT_STEER_RATE], bool(success[e]), bool(contact),
             )  # fmt: skip
-            rewards[e] = float(sum(terms.values()))
+            rewards[e] = sum_terms(terms)
             terminated = bool(success[e]) or (bool(contact) and core.sim_config.terminate_on_contact)
             term[e] = terminated
             if not terminated and core._criteria.stalled(c.speed, gap):

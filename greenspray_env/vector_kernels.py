@@ -570,3 +570,60 @@ def blocks_batch(obs, envs, col, blocks, pose, speed, look, look_sin, look_cos, 
             else:
                 obs[e, k] = cruise[j]
                 k += 1
+
+
+# ---------------------------------------------------------------------------- the criteria reward
+#: the order of :func:`criteria_batch`'s ``params`` (``CriteriaRewardConfig`` fields, then the
+#: cart's max steering rate and the control step)
+CRITERIA_PARAMS = ("progress_per_m", "tracking_per_m", "tracking_scale_m", "overspeed_per_mps", "stop_gap_m",
+                   "slow_gap_m", "goal", "contact", "violation", "harsh_accel", "harsh_steer", "time",
+                   "stall_truncate_s", "stall_speed_mps")
+
+
+@njit(cache=True)
+def criteria_batch(ds_m, speed, cruise, lateral, gap, cost, jerk, rate, success, contact, stood, params, max_rate,
+                   dt, two, stop_on_contact):  # pragma: no cover - compiled
+    """``CriteriaReward.terms`` summed as ``GreenhouseEnv.step`` sums them, the termination and the
+    stall clock (``stood``, advanced in place as ``CriteriaReward.stalled`` advances it) of every
+    sub-env, operation for operation (Python's ``min``/``max`` keep their first argument on ties;
+    ``** 2`` is libm's ``pow`` through ``two``). Returns (reward, terminated, stalled)."""
+    (progress_w, tracking_w, scale, over_w, stop_gap, slow_gap, goal_w, contact_w, violation_w, accel_w, steer_w,
+     time_w, stall_s, stall_v) = (params[0], params[1], params[2], params[3], params[4], params[5], params[6],
+                                  params[7], params[8], params[9], params[10], params[11], params[12], params[13])
+    m = ds_m.shape[0]
+    reward = np.empty(m)
+    term = np.zeros(m, dtype=np.bool_)
+    stalled = np.zeros(m, dtype=np.bool_)
+    for j in range(m):
+        c = cruise[j]
+        cap = c * dt
+        ds = cap if cap < ds_m[j] else ds_m[j]  # min(ds_m, cruise dt)
+        g = gap[j]
+        if g >= slow_gap:  # gap_speed_limit
+            lim = c
+        elif g <= stop_gap:
+            lim = 0.0
+        else:
+            lim = c * (g - stop_gap) / (slow_gap - stop_gap)
+        over = speed[j] - lim
+        excess = over if over > 0.0 else 0.0  # max(0.0, ...)
+        e = lateral[j] / scale
+        total = 0.0
+        total += progress_w * ds
+        total += tracking_w * math.exp(-e * e) * (0.0 if 0.0 > ds else ds)
+        total += -over_w * excess * dt
+        total += goal_w if success[j] else 0.0
+        total += -contact_w if contact[j] else 0.0
+        total += -violation_w * cost[j] * dt
+        total += -accel_w * jerk[j] * jerk[j] * dt
+        total += -steer_w * (rate[j] / max_rate) ** two * dt
+        total += -time_w * dt
+        reward[j] = total
+        term[j] = success[j] or (contact[j] and stop_on_contact)
+        if not term[j] and stall_s > 0:
+            if speed[j] < stall_v and g >= slow_gap:
+                stood[j] += dt
+            else:
+                stood[j] = 0.0
+            stalled[j] = stood[j] >= stall_s - 1e-9
+    return reward, term, stalled

@@ -120,7 +120,7 @@ def test_the_kernels_write_the_blocks_with_more_objects_than_slots_and_block_ord
     actions = _actions(steps, n, seed=7)
     venv = GreenhouseVectorEnv(n, max_episode_steps=200, **kw)
     vec = vector_trajectories(venv, seed, actions)
-    assert venv.step_counts["own_step"] == 0 and venv._batched.all()
+    assert venv.step_counts["own_step"] == 0 and venv._batched.all() and venv._crit.all()
     for i in range(n):
         single = single_trajectory(
             lambda: gym.wrappers.TimeLimit(greenspray_env.GreenhouseEnv(**kw), 200), seed + i, actions[:, i]
@@ -263,3 +263,14 @@ def test_bad_actions_and_arguments_are_refused():
         GreenhouseVectorEnv(2, info_level="all")
     with pytest.raises(ValueError, match="num_envs"):
         GreenhouseVectorEnv(0)
+
+
+def test_rewards_add_their_terms_in_order_on_every_python():
+    """The env adds a step's reward terms one after the other (``env.sum_terms``), as the kernels
+    do: Python 3.12's ``sum`` of floats compensates, and with it the native vector env's rewards
+    differed from the single env's (found on 3.12: the bit-for-bit tests failed there)."""
+    from greenspray_env.env import sum_terms
+
+    terms = {"a": 1e16, "b": 1.0, "c": -1e16}
+    assert sum_terms(terms) == 0.0  # (1e16 + 1) rounds to 1e16; a compensated sum gives 1.0
+    assert sum_terms({"progress": -0.0}) == 0.0 and math.copysign(1.0, sum_terms({"progress": -0.0})) == 1.0
