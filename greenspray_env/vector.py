@@ -14,7 +14,7 @@ step of all N is
 3. one compiled call for the lidar, the route projection, the gaps, the observation and the
    reward of every sub-env (``vector_kernels.observe_batch``), and, where the env has observation
    blocks (observation.py), two for the blocks of every sub-env (``vector_kernels.lookahead_batch``,
-   ``blocks_batch``); the criteria reward (reward.py) stays the env's own, in Python.
+   ``blocks_batch``), and one for the criteria reward (reward.py; ``vector_kernels.criteria_batch``).
 
 Every sub-env's trajectory (observations, rewards, terminations, truncations) is the single env's
 with the same seed, bit for bit; ``tests/env/test_vector.py`` checks it on every registered id.
@@ -95,6 +95,7 @@ def _mix_of(env):
             return env
         env = getattr(env, "env", None)
     return None
+
 
 def _perceived_rows(core: GreenhouseEnv, x: float, y: float) -> list[tuple]:
     """The sub-env's perceived objects (``sensors.perceive``'s test, in its order) as rows of the
@@ -270,14 +271,15 @@ class GreenhouseVectorEnv(VectorEnv):
         for i in range(n):
             if self._fast[i]:
                 self._cores[i].world.actor_table = self._acts[ao[i]:ao[i + 1]]
-        self._rebuild_blocks()
+        self._rebuild_extras()
         self._dirty = False
 
-    def _rebuild_blocks(self) -> None:
+    def _rebuild_extras(self) -> None:
         """The observation blocks' route tables of the fast sub-envs whose blocks the kernels write
         (``_batched``): those with blocks of the first such sub-env's config on a route whose arc
         lengths strictly increase (where numpy's interpolation has one interval per point); the others
-        fill their blocks with the env's own ``ObservationBlocks.fill``."""
+        fill their blocks with the env's own ``ObservationBlocks.fill``. Then the same for the
+        criteria reward (:meth:`_rebuild_criteria`)."""
         n = self.num_envs
         self._batched = np.zeros(n, dtype=bool)
         cfg = None
