@@ -334,7 +334,9 @@ def _py_hypot(x, y):  # pragma: no cover - compiled
     power-of-two scaling, Veltkamp splits, compensated sums, one correction step), bit for bit.
     Ours: libm's ``hypot`` (numba's, numpy's) differs from it in the last bit for a few inputs in
     a thousand, and the compiled repair test (:func:`_quick_pass`) must decide as its Python
-    statement (:meth:`_Ctx.room_ok`) does."""
+    statement (:meth:`_Ctx.room_ok`) does. CPython 3.12 changed ``math.hypot``'s rounding in a few
+    cases; this stays 3.11's on every Python (so do the kernels that call it), while a Python form
+    that calls ``math.hypot`` may differ from them there in the last bit (the suite passes on 3.12.1)."""
     ax = abs(x)
     ay = abs(y)
     mx = 0.0  # the largest, NaNs passed over
