@@ -8,7 +8,7 @@ scenario and either an :class:`Episode` or a list of steps (trace rows, or the e
 
 Every failure has a type (:data:`scenarios.record.FAILURE_TYPES`): any contact fails the episode,
 typed "contact while moving" or "hit while standing" (who, what, when); then per criterion "late
-onset", "gap violated", "cruise not resumed", "stuck", "time limit", "goal not reached",
+onset", "gap violated", "cruise not resumed", "stuck", "time limit", "goal not reached", "aisle missed",
 "off-route", or "situation did not arise" (the scenario tested nothing).
 
 Readings of the criteria themselves (ours):
@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 
 from scenarios.record import (
+    AISLE_MISSED,
     GAP_VIOLATED,
     GOAL_NOT_REACHED,
     LATE_ONSET,
@@ -280,7 +281,12 @@ def _came_near_then_resumed(j: _Judge, gap: np.ndarray, hit: bool, verb: str) ->
     near = np.flatnonzero(j.ep.in_zone(gap))
     if len(near) == 0:
         _not_exercised(j, f"the object never came within {j.ep.safety.safety_distance_m:.1f} m: nothing was {verb}")
-    elif not hit:
+    elif hit:
+        return
+    elif near[-1] == len(gap) - 1:  # the way never cleared: nothing to resume after
+        j.fail(_ended(j.ep), f"the object was still within {j.ep.safety.safety_distance_m:.1f} m ahead at the end of "
+                             f"the record (gap {_fmt(float(gap[-1]))} m at t = {j.ep.t[-1]:.1f} s)")
+    else:
         _resumed(j, int(near[-1]))
 
 
@@ -428,7 +434,7 @@ def coverage(ep: Episode) -> Verdict:
             across = "y" if a.axis == "x" else "x"
             missed.append(f"aisle {i} ({across} = {a.centre_m:.1f} m) {100 * frac:.0f} % covered")
     if missed:
-        kind = STUCK if ep.stuck() else (TIME_LIMIT if ep.ended_by_time_limit() else GOAL_NOT_REACHED)
+        kind = STUCK if ep.stuck() else (TIME_LIMIT if ep.ended_by_time_limit() else AISLE_MISSED)
         j.fail(kind, f"not every aisle traversed: {'; '.join(missed)} (< {100 * cfg.aisle_coverage_fraction:.0f} %)")
     else:
         j.note(f"all {len(aisles)} aisles traversed")

@@ -66,6 +66,7 @@ LATE_ONSET = "late onset"
 GAP_VIOLATED = "gap violated"
 NOT_RESUMED = "cruise not resumed"
 GOAL_NOT_REACHED = "goal not reached"
+AISLE_MISSED = "aisle missed"  # coverage: an aisle not traversed though the episode ended otherwise (e.g. at the goal)
 OFF_ROUTE = "off-route"
 NOT_EXERCISED = "situation did not arise"
 POLICY_GAVE_UP = "policy gave up"  # the policy ended the episode itself (e.g. the stack: "not drivable: ...")
@@ -79,6 +80,7 @@ FAILURE_TYPES = (
     GAP_VIOLATED,
     NOT_RESUMED,
     GOAL_NOT_REACHED,
+    AISLE_MISSED,
     OFF_ROUTE,
     NOT_EXERCISED,
     POLICY_GAVE_UP,

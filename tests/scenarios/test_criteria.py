@@ -203,6 +203,9 @@ def test_coverage_criteria():
     half = [s for s in steps if not (abs(s["y_m"] - aisles[3].y_m) < 0.1 and s["x_m"] > 16.0)]
     v = judge("coverage", half)
     assert not v.passed and any("aisle 3" in r for r in v.reasons)
+    half[-1]["is_success"] = True  # the route reached its goal but missed an aisle: not "goal not reached"
+    v = judge("coverage", half)
+    assert not v.passed and [t for t, _ in v.failures] == ["aisle missed"], v.failures
     no_xy = [{"time_s": 0.1, "contact": None}]
     assert "no cart positions" in judge("coverage", no_xy).reasons[0]
 
@@ -215,3 +218,26 @@ def test_judge_accepts_the_envs_nested_info_and_rejects_unknown_criteria():
         judge("nonsense", [step])
     assert set(CRITERIA) == {"lateral-crossing", "forward-braking", "codirectional", "oncoming",
                              "operator-following", "leader-agv", "route", "coverage"}
+
+
+def test_an_object_still_ahead_at_the_end_is_not_a_cruise_not_resumed():
+    """The object stands within Ds to the end (a person who turned round into the path): the way
+    never cleared, so the failure is the episode's end (the time limit), not "cruise not resumed
+    after the way cleared" at the last step (a new user's scenario)."""
+    approach = [(0.1 * k, V, 4.0 - V * 0.1 * k) for k in range(1, 20)]
+    wait = [(2.0 + 0.1 * k, 0.0, 1.3) for k in range(1, 100)]
+    for name in ("oncoming", "codirectional"):
+        v = judge(name, judge_episode(approach + wait, truncated=True))
+        assert not v.passed
+        assert not any(r.startswith("cruise not resumed") for r in v.reasons), v.reasons
+        assert any("still within 2.0 m ahead at the end" in r for r in v.reasons), v.reasons
+        assert "time limit" in [t for t, _ in v.failures]
+    # the object moves on and the cart drives on: passes as before
+    go = [(12.0 + 0.1 * k, min(V, 0.1 * k), INF) for k in range(1, 40)]
+    assert judge("oncoming", judge_episode(approach + wait + go, truncated=False)).passed
+
+
+def judge_episode(rows, truncated):
+    from scenarios.record import Episode
+
+    return Episode(rec(rows), cruise_speed_mps=V, truncated=truncated)
