@@ -8,6 +8,7 @@ sweep loses nothing and resumes.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -358,7 +359,9 @@ def run_sweep(
     out_dir = Path(out)
     _check_out(out_dir)
     previous, cut = _read_records(out_dir)
-    done = {(r["policy"], r["scenario"], r["seed"]) for r in previous if "error" not in r}
+    inputs = inputs_fingerprints(policies, names)
+    current = [r for r in previous if r.get("inputs") == inputs.get((r["policy"], r["scenario"]))]
+    done = {(r["policy"], r["scenario"], r["seed"]) for r in current if "error" not in r}
     jobs = [
         Job(p, s, seed, keep_trace=(trace == "all" or (trace == "first" and seed == seed_list[0])))
         for s in names
@@ -367,8 +370,11 @@ def run_sweep(
     ]
     todo = [j for j in jobs if j.key not in done]
     tdir = out_dir / "traces"
-    outside = len({(r["policy"], r["scenario"], r["seed"]) for r in previous} - {j.key for j in jobs})
-    _resume_notice(out_dir, tdir, previous, cut, done, len(jobs), len(todo), say, outside)
+    keys = {j.key for j in jobs}
+    outside = len({(r["policy"], r["scenario"], r["seed"]) for r in previous} - keys)
+    stale = len(({(r["policy"], r["scenario"], r["seed"]) for r in previous}
+                 - {(r["policy"], r["scenario"], r["seed"]) for r in current}) & keys)
+    _resume_notice(out_dir, tdir, previous, cut, done, len(jobs), len(todo), say, outside, stale, current)
     workers = max(1, min(workers or os.cpu_count() or 1, len(todo) or 1))
     bar = _progress(len(jobs), len(jobs) - len(todo), progress)
     rec_path = out_dir / "records.jsonl"
@@ -386,6 +392,7 @@ def run_sweep(
                 tmp = final.with_name(final.name + ".tmp")
                 tmp.write_text(json.dumps(tr))
                 rec = {**rec, "trace": str(final.relative_to(out_dir))}
+            rec = {**rec, "inputs": inputs[(rec["policy"], rec["scenario"])]}
             f.write(json.dumps(rec) + "\n")
             f.flush()
             os.fsync(f.fileno())
@@ -407,7 +414,51 @@ def run_sweep(
             raise SweepInterrupted(caught.get("name", "SIGINT"), len(jobs) - len(todo) + recorded, len(jobs),
                                    out_dir) from None
     bar.close()
-    return _latest(load_records(out_dir), [j.key for j in jobs])
+    now = [r for r in load_records(out_dir) if r.get("inputs") == inputs.get((r["policy"], r["scenario"]))]
+    return _latest(now, [j.key for j in jobs])
+
+
+#: what an episode's record depends on besides its (policy, scenario, seed): the code and data of
+#: these packages (their Python, scenario files, recipes and shipped models)
+_INPUT_PACKAGES = ("greenspray_env", "planners", "scenarios", "harness", "baselines")
+_INPUT_SUFFIXES = (".py", ".toml", ".yaml", ".yml", ".json", ".zip")
+
+
+def _hash_files(paths: Iterable[Path], h: Any) -> None:
+    for f in paths:
+        h.update(str(f).encode())
+        h.update(f.read_bytes())
+
+
+def code_fingerprint() -> str:
+    """A hash of the code and data every episode runs on (:data:`_INPUT_PACKAGES`): a sweep resumed
+    after any change there redoes its episodes instead of keeping records made by other code."""
+    root = Path(__file__).resolve().parents[1]
+    h = hashlib.sha256()
+    for pkg in _INPUT_PACKAGES:
+        files = sorted(f for f in (root / pkg).rglob("*") if f.suffix in _INPUT_SUFFIXES and f.is_file()
+                       and "__pycache__" not in f.parts)
+        for f in files:
+            h.update(str(f.relative_to(root)).encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def inputs_fingerprints(policies: Sequence[str], names: Sequence[str]) -> dict[tuple[str, str], str]:
+    """Per (policy, scenario): a hash of the code (:func:`code_fingerprint`), the scenario's file
+    (where it is not bundled) and the policy's model files (where it names some). A record keeps it
+    (``inputs``); a sweep resumes only the records whose inputs are today's."""
+    code = code_fingerprint()
+    out = {}
+    for p in policies:
+        model = hashlib.sha256()
+        _hash_files((Path(f) for f in _shipped_files([p], [])), model)
+        for name in names:
+            h = hashlib.sha256(code.encode())
+            h.update(model.digest())
+            _hash_files((Path(f) for f in _shipped_files([], [name])), h)
+            out[(p, name)] = h.hexdigest()[:16]
+    return out
 
 
 def _end_line(rec_path: Path) -> None:
@@ -420,10 +471,13 @@ def _end_line(rec_path: Path) -> None:
 
 
 def _resume_notice(out_dir: Path, tdir: Path, previous: list[dict], cut: int, done: set, n_jobs: int, n_todo: int,
-                   say: Callable[[str], None], outside: int = 0) -> None:
+                   say: Callable[[str], None], outside: int = 0, redone: int = 0,
+                   current: list[dict] | None = None) -> None:
     """Finish the traces whose record a kill left written (it came between the record and the
     trace's rename), remove those without one, and say what a resumed sweep found (``outside``:
-    recorded episodes this sweep does not select; they stay in the file, not in its tables)."""
+    recorded episodes this sweep does not select; they stay in the file, not in its tables;
+    ``redone``: selected episodes recorded only with other inputs, redone; ``current``: the records
+    with today's inputs)."""
     named = {r["trace"] for r in previous if r.get("trace")}
     stale, finished = [], 0
     for p in sorted(tdir.glob("*.tmp")) if tdir.is_dir() else []:
@@ -434,10 +488,13 @@ def _resume_notice(out_dir: Path, tdir: Path, previous: list[dict], cut: int, do
         else:
             p.unlink()
             stale.append(p)
-    if not (previous or cut or stale):
+    if not (previous or cut or stale or redone):
         return
-    errs = len({(r["policy"], r["scenario"], r["seed"]) for r in previous if "error" in r} - done)
-    extra = [f"{errs} errored episode(s) to redo"] if errs else []
+    errs = len({(r["policy"], r["scenario"], r["seed"]) for r in (previous if current is None else current)
+                if "error" in r} - done)
+    extra = [f"{redone} recorded with other code, scenario files or models (or before records kept their "
+             "inputs): redone"] if redone else []
+    extra += [f"{errs} errored episode(s) to redo"] if errs else []
     extra += [f"{cut} cut line(s) skipped"] if cut else []
     extra += [f"{len(stale)} unrecorded trace(s) removed"] if stale else []
     extra += [f"{finished} recorded trace(s) put in place"] if finished else []

@@ -1,6 +1,7 @@
 """The evaluate library on a tiny sweep: records, tables, figures, resume, clear errors."""
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -162,3 +163,34 @@ def test_a_smaller_resumed_selection_says_the_file_holds_more_than_its_tables(sw
     assert len(records) == 1
     assert len(load_records(out)) >= 8
     assert any("7 recorded episode(s) outside this selection" in s for s in said), said
+
+
+def test_records_made_with_other_inputs_are_redone_not_reused(tmp_path, sweep):
+    """Re-running into the same ``--out`` after a change: a record keeps a hash of what it ran on
+    (code, scenario file, model files); records with other inputs, or from before records kept
+    them, are redone with a notice, and the sweep reports the new ones (a new user's trial: an
+    edited scenario file and a second ``make run`` after a change both showed old results)."""
+    out, records = sweep
+    lines = (out / "records.jsonl").read_text().splitlines()
+    old = [json.loads(x) for x in lines[:4]]
+    old[0]["inputs"] = "0" * 16  # made by other code
+    del old[1]["inputs"]  # from before records kept their inputs
+    (tmp_path / "records.jsonl").write_text("".join(json.dumps(r) + "\n" for r in old))
+    said, seen = [], []
+    again = run_sweep(["stack", "blind"], SCENARIOS, "0:2", tmp_path, workers=1, progress=False, trace="none",
+                      on_record=seen.append, notice=said.append)
+    key = lambda r: (r["policy"], r["scenario"], r["seed"])  # noqa: E731
+    assert {key(r) for r in seen} == {key(r) for r in records} - {key(r) for r in old[2:4]}
+    assert any("2 recorded with other code, scenario files or models" in s for s in said), said
+    assert all(r["inputs"] == old[2]["inputs"] for r in again)
+
+    # an edited scenario file: its episodes are redone, the others kept
+    src = tmp_path / "mine.toml"
+    src.write_text((Path(__file__).parents[2] / "scenarios" / "data" / "oncoming.toml").read_text())
+    run_sweep(["blind"], [str(src)], "0:1", tmp_path, workers=1, progress=False, trace="none")
+    seen.clear()
+    run_sweep(["blind"], [str(src)], "0:1", tmp_path, workers=1, progress=False, trace="none", on_record=seen.append)
+    assert seen == []  # the same file: resumed
+    src.write_text(src.read_text() + "\n# edited\n")
+    run_sweep(["blind"], [str(src)], "0:1", tmp_path, workers=1, progress=False, trace="none", on_record=seen.append)
+    assert len(seen) == 1
