@@ -39,6 +39,7 @@ Frames: world frame; paths start at the cart's rear-axle centre (the reference p
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -130,13 +131,13 @@ class ObjectGaps:
     closing_speed_mps: np.ndarray  # its speed toward the cart along the path at the entry point
     along_speed_mps: np.ndarray  # its speed along the path direction (positive: same way as the cart)
 
-    @property
-    def nearest(self) -> int | None:
+    @functools.cached_property
+    def nearest(self) -> int | None:  # cached: the limit asks for it several times a cycle
         if len(self.gap_m) == 0 or not np.isfinite(self.gap_m).any():
             return None
         return int(np.argmin(self.gap_m))
 
-    @property
+    @functools.cached_property
     def nearest_gap_m(self) -> float:
         i = self.nearest
         return math.inf if i is None else float(self.gap_m[i])
@@ -147,7 +148,34 @@ def object_circles(objects: Sequence[PerceivedObject]) -> tuple[np.ndarray, np.n
 
     A person (``radius_m`` set) is one circle; a box of length l >= width w is a row of
     ``ceil(l / w) + 1`` circles of radius w/2 whose ends reach +/- l/2 (ours).
+
+    The arrays are read-only: a control cycle asks for the circles of the same perception list
+    several times (the lattice's collision check, the corridor gaps of its trajectory, the stack's
+    emergency check), and the last call's answer is given again while the objects are the same
+    :class:`PerceivedObject` instances (frozen, so their circles cannot have changed).
     """
+    key = tuple(objects)
+    last = _last_circles[0]
+    if last is not None and _same_objects(last[0], key):
+        return last[1]
+    circles = _object_circles(key)
+    for a in circles:
+        a.flags.writeable = False
+    if all(type(o) is PerceivedObject for o in key):
+        _last_circles[0] = (key, circles)
+    return circles
+
+
+#: the last (objects, circles) of :func:`object_circles` (its memo of one call)
+_last_circles: list[tuple[tuple, tuple] | None] = [None]
+
+
+def _same_objects(a: tuple, b: tuple) -> bool:
+    return len(a) == len(b) and all(x is y for x, y in zip(a, b, strict=True))
+
+
+def _object_circles(objects: Sequence[PerceivedObject]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`object_circles` computed (no memo)."""
     cx: list[float] = []
     cy: list[float] = []
     vx: list[float] = []
@@ -166,7 +194,7 @@ def object_circles(objects: Sequence[PerceivedObject]) -> tuple[np.ndarray, np.n
             r = 0.5 * short_side
             n = 1 if long_side <= short_side + 1e-9 else int(math.ceil(long_side / short_side)) + 1
             half = 0.5 * long_side - r
-            offs = list(np.linspace(-half, half, n)) if n > 1 else [0.0]
+            offs = _linspace(-half, half, n) if n > 1 else [0.0]
         ca, sa = math.cos(ang), math.sin(ang)
         for off in offs:
             cx.append(o.x_m + off * ca)
@@ -175,12 +203,29 @@ def object_circles(objects: Sequence[PerceivedObject]) -> tuple[np.ndarray, np.n
             vy.append(o.vy_mps)
             rr.append(r)
             owner.append(i)
+    if not cx:
+        return np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), np.zeros(0, dtype=np.intp)
     return (
-        np.column_stack([cx, cy]) if cx else np.zeros((0, 2)),
-        np.column_stack([vx, vy]) if vx else np.zeros((0, 2)),
-        np.asarray(rr, dtype=float),
-        np.asarray(owner, dtype=np.intp),
+        np.array([cx, cy]).T.copy(),  # (K, 2), C order, as np.column_stack made it
+        np.array([vx, vy]).T.copy(),
+        np.array(rr, dtype=float),
+        np.array(owner, dtype=np.intp),
     )
+
+
+def _linspace(start: float, stop: float, num: int) -> list[float]:
+    """``list(np.linspace(start, stop, num))`` (num >= 2) in floats, numpy's steps: ``i * step +
+    start`` with ``step = (stop - start) / (num - 1)`` (``i / (num - 1) * delta + start`` where the
+    step underflows to 0), and ``stop`` itself last."""
+    delta = stop - start
+    div = num - 1
+    step = delta / div
+    if step == 0:
+        out = [float(i) / div * delta + start for i in range(num)]
+    else:
+        out = [float(i) * step + start for i in range(num)]
+    out[-1] = stop
+    return out
 
 
 def longitudinal_gaps(
@@ -344,6 +389,29 @@ def longitudinal_gaps_reference(
     return ObjectGaps(gap, t_first, np.maximum(-along_v, 0.0), along_v)
 
 
+def _peak_curvature_within(s: np.ndarray, k: np.ndarray, lookahead_m: float) -> float:
+    """``max |k|`` over the samples with ``s <= lookahead_m`` (compiled, :func:`_peak_within_kernel`;
+    a maximum, exact in any order); as numpy, an error where there are none."""
+    found, peak = _peak_within_kernel(s, k, lookahead_m)
+    return peak if found else float(np.max(np.abs(k[s <= lookahead_m])))
+
+
+@njit(cache=True)
+def _peak_within_kernel(s, k, lookahead_m):  # pragma: no cover - compiled
+    """Whether any sample has ``s <= lookahead_m``, and the largest ``|k|`` there (NaN wins, as in numpy)."""
+    found = False
+    peak = 0.0
+    for i in range(s.shape[0]):
+        if s[i] <= lookahead_m:
+            a = abs(k[i])
+            if not found or a > peak or math.isnan(a):
+                peak = a
+                found = True
+                if math.isnan(a):
+                    return True, a
+    return found, peak
+
+
 def braking_speed(dist_m: np.ndarray | float, closing_mps: np.ndarray | float, decel_mps2: float,
                   reaction_s: float) -> np.ndarray:
     """Largest v that stops within ``dist_m`` of an object closing at ``closing_mps`` (module doc).
@@ -405,8 +473,7 @@ class SpeedLimiter:
         b = geo.service_brake_mps2
         k_ahead = abs(curvature_ahead_per_m)
         if path is not None:
-            near = path.s_m <= cfg.turn_lookahead_m
-            k_ahead = max(k_ahead, float(np.max(np.abs(path.curvature_per_m[near]))))
+            k_ahead = max(k_ahead, _peak_curvature_within(path.s_m, path.curvature_per_m, cfg.turn_lookahead_m))
         terms = [self._task_cap(gaps, k_ahead, lateral_offset_m, v_c)]
         if k_ahead > 1e-9:  # the yaw-rate cap (ours)
             terms.append((cfg.max_yaw_rate_radps / k_ahead, SpeedReason.TURNING, "turning: yaw-rate cap",
@@ -459,19 +526,26 @@ class SpeedLimiter:
         """v_length: stop before each object (with its predicted motion), static contact, path end."""
         cfg, b = self.config, self.geometry.service_brake_mps2
         terms: list[_Term] = []
-        finite = np.isfinite(gaps.gap_m)
-        if finite.any():
-            leader = (gaps.along_speed_mps > cfg.leader_speed_mps) & (gaps.entry_time_s == 0)
-            margin = np.where(leader, cfg.following_margin_m, cfg.stop_margin_m) + cfg.stop_buffer_m
-            dist = np.where(finite, gaps.gap_m - margin, 1e9)
-            v_obj = np.where(finite, braking_speed(dist, gaps.closing_speed_mps, b, cfg.reaction_time_s), np.inf)
-            j = int(np.argmin(v_obj))
+        # the object that needs the lowest stopping speed (the first of equals): braking_speed's
+        # float path per object, bit for bit its array path (a few objects: no arrays)
+        j, v_j = -1, math.inf
+        closing = gaps.closing_speed_mps.tolist()
+        for i, (gap, along, entry) in enumerate(zip(gaps.gap_m.tolist(), gaps.along_speed_mps.tolist(),
+                                                    gaps.entry_time_s.tolist(), strict=True)):
+            if not math.isfinite(gap):
+                continue
+            leader = along > cfg.leader_speed_mps and entry == 0
+            margin = (cfg.following_margin_m if leader else cfg.stop_margin_m) + cfg.stop_buffer_m
+            v_i = braking_speed(gap - margin, closing[i], b, cfg.reaction_time_s)
+            if j < 0 or v_i < v_j:
+                j, v_j = i, v_i
+        if j >= 0:
             g = float(gaps.gap_m[j])
-            if v_obj[j] <= 0.0:
+            if v_j <= 0.0:
                 terms.append((0.0, SpeedReason.STOP, f"stop: object at {g:.2f} m", g, j))
             else:
-                what = "closing object" if gaps.closing_speed_mps[j] > 0 else "object"
-                terms.append((float(v_obj[j]), SpeedReason.BRAKE, f"brake: {what} at {g:.2f} m", g, j))
+                what = "closing object" if closing[j] > 0 else "object"
+                terms.append((v_j, SpeedReason.BRAKE, f"brake: {what} at {g:.2f} m", g, j))
         if math.isfinite(contact_s_m):
             g = max(contact_s_m, 0.0)
             v_s = float(braking_speed(g - cfg.stop_margin_m - cfg.stop_buffer_m, 0.0, b, cfg.reaction_time_s))

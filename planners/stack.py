@@ -25,6 +25,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from planners.astar import prepare
 from planners.control import PurePursuitConfig, TrackerConfig, make_tracker
@@ -593,21 +594,28 @@ class PaperStack:
         veh, sc = self.vehicle, self.lattice.config.speed
         v = state.speed_mps
         length = v * sc.reaction_time_s + v * v / (2.0 * veh.service_brake_mps2) + sc.stop_margin_m + 1.0
-        s = np.linspace(0.0, length, max(3, int(math.ceil(length / 0.1)) + 1))
+        n = max(3, int(math.ceil(length / 0.1)) + 1)
         k = state.curvature_per_m(veh.wheelbase_m)
-        h = state.heading_rad + k * s
-        if abs(k) > 1e-9:
-            x = state.x_m + (np.sin(h) - math.sin(state.heading_rad)) / k
-            y = state.y_m - (np.cos(h) - math.cos(state.heading_rad)) / k
-        else:
-            x = state.x_m + s * math.cos(state.heading_rad)
-            y = state.y_m + s * math.sin(state.heading_rad)
-        arc = Path(x, y, (h + math.pi) % (2 * math.pi) - math.pi, np.full(len(s), k), s)
+        arc = Path(*_motion_arc_kernel(state.x_m, state.y_m, state.heading_rad, k, length, n))
         gaps = longitudinal_gaps(arc, objects, veh, sc)
         if not np.isfinite(gaps.gap_m).any():
             return None
         lim = self.lattice.speed_limiter.limit(state, arc, objects, gaps=gaps)
         return lim if lim.reason == SpeedReason.EMERGENCY else None
+
+    @staticmethod
+    def _motion_arc_reference(x0: float, y0: float, h0: float, k: float, length: float, n: int):
+        """:func:`_motion_arc_kernel` in numpy (the readable form): the arc of curvature ``k`` from
+        the pose ``(x0, y0, h0)``, ``n`` samples over ``length``, as :class:`Path`'s arrays."""
+        s = np.linspace(0.0, length, n)
+        h = h0 + k * s
+        if abs(k) > 1e-9:
+            x = x0 + (np.sin(h) - math.sin(h0)) / k
+            y = y0 - (np.cos(h) - math.cos(h0)) / k
+        else:
+            x = x0 + s * math.cos(h0)
+            y = y0 + s * math.sin(h0)
+        return x, y, (h + math.pi) % (2 * math.pi) - math.pi, np.full(len(s), k), s
 
     @property
     def reference_xy(self) -> np.ndarray | None:
@@ -627,3 +635,33 @@ class PaperStack:
 
 
 __all__ = ["PaperStack", "PlanningError", "StackConfig", "cart_state", "to_action", "vehicle_from_config"]
+
+
+@njit(cache=True)
+def _motion_arc_kernel(x0, y0, h0, k, length, n):  # pragma: no cover - compiled
+    """The cart's present motion as an arc, as :meth:`PaperStack._motion_arc_reference`: x, y,
+    heading (wrapped), curvature and arc length at ``np.linspace(0, length, n)``'s points."""
+    x = np.empty(n)
+    y = np.empty(n)
+    hw = np.empty(n)
+    kk = np.full(n, k)
+    s = np.empty(n)
+    step = length / (n - 1)
+    sin0, cos0 = math.sin(h0), math.cos(h0)
+    for i in range(n):
+        if i == n - 1:
+            si = length
+        elif step == 0:
+            si = i / (n - 1) * length + 0.0
+        else:
+            si = i * step + 0.0
+        s[i] = si
+        h = h0 + k * si
+        if abs(k) > 1e-9:
+            x[i] = x0 + (math.sin(h) - sin0) / k
+            y[i] = y0 - (math.cos(h) - cos0) / k
+        else:
+            x[i] = x0 + si * cos0
+            y[i] = y0 + si * sin0
+        hw[i] = (h + math.pi) % (2 * math.pi) - math.pi
+    return x, y, hw, kk, s

@@ -229,3 +229,46 @@ def test_braking_speed_of_numbers_equals_the_array_form():
         assert all(isinstance(braking_speed(float(di), 0.0, b, tr), float) for di in d[:5])
         np.testing.assert_array_equal(got, want)
         assert (got == 0).any() and (got > 1.0).any()
+
+
+def test_object_circles_memo_and_linspace_equal_numpy():
+    """object_circles answers the same objects again from its memo (read-only arrays), equal bit
+    for bit to a fresh computation and to np.linspace's spacing of a box's circles."""
+    from planners.speed import _linspace, _object_circles, object_circles
+
+    rng = np.random.default_rng(5)
+    for _ in range(300):
+        a, b = rng.uniform(-5, 5, 2)
+        n = int(rng.integers(2, 9))
+        half = abs(a) * 10.0 ** rng.integers(-12, 2)
+        for lo, hi in ((a, b), (-half, half), (a, a)):
+            assert np.array_equal(np.array(_linspace(lo, hi, n)), np.linspace(lo, hi, n))
+    objs = [PerceivedObject(x_m=1.0, y_m=2.0, radius_m=0.3),
+            PerceivedObject(x_m=4.0, y_m=-1.0, vx_mps=0.5, heading_rad=0.7, length_m=1.7, width_m=0.5),
+            PerceivedObject(x_m=0.0, y_m=0.0, heading_rad=-2.0, length_m=0.4, width_m=1.3)]
+    first = object_circles(objs)
+    again = object_circles(list(objs))  # a new list of the same objects: the memo's answer
+    assert all(x is y for x, y in zip(first, again, strict=True))
+    assert not first[0].flags.writeable
+    fresh = _object_circles(objs)
+    assert all(np.array_equal(x, y) and x.dtype == y.dtype and x.flags.c_contiguous
+               for x, y in zip(first, fresh, strict=True))
+    moved = [objs[0], PerceivedObject(x_m=4.5, y_m=-1.0, length_m=1.7, width_m=0.5)]
+    other = object_circles(moved)
+    assert other[0].shape == (1 + 5, 2) and np.array_equal(other[0], _object_circles(moved)[0])
+    assert object_circles([])[0].shape == (0, 2)
+
+
+def test_peak_curvature_within_equals_numpy():
+    from planners.speed import _peak_curvature_within
+
+    rng = np.random.default_rng(2)
+    for _ in range(500):
+        n = int(rng.integers(2, 40))
+        s = np.sort(rng.uniform(0, 5, n))
+        s[0] = 0.0
+        k = rng.normal(0, 0.3, n)
+        lim = float(rng.uniform(0, 5))
+        assert _peak_curvature_within(s, k, lim) == float(np.max(np.abs(k[s <= lim])))
+    with pytest.raises(ValueError):
+        _peak_curvature_within(np.array([1.0, 2.0]), np.array([0.1, 0.2]), 0.5)

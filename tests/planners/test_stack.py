@@ -114,3 +114,21 @@ def test_the_test_splits_lateral_crossings_on_layout_7_resume_cruise(case):
     rec, _ = run_episode(Job("stack", name, int(seed)))
     assert rec["passed"], rec["reasons"]
     assert not rec["contact"]
+
+
+def test_motion_arc_kernel_equals_the_numpy_form():
+    """The emergency check's arc of the cart's present motion, compiled against its numpy form, bit
+    for bit, over poses, curvatures (straight included) and lengths."""
+    from planners.stack import PaperStack, _motion_arc_kernel
+
+    rng = np.random.default_rng(4)
+    for _ in range(500):
+        x0, y0 = rng.uniform(-20, 20, 2)
+        h0 = float(rng.uniform(-4, 4))
+        k = float(rng.choice([0.0, 1e-10, rng.normal(0, 0.5)]))
+        length = float(rng.uniform(2.0, 5.0))
+        n = max(3, int(np.ceil(length / 0.1)) + 1)
+        got = _motion_arc_kernel(x0, y0, h0, k, length, n)
+        want = PaperStack._motion_arc_reference(x0, y0, h0, k, length, n)
+        for g, w in zip(got, want, strict=True):
+            assert g.tobytes() == np.asarray(w, dtype=float).tobytes()
