@@ -36,6 +36,7 @@ def _bilinear(clear, nx2, ny2, res, ox, oy, x, y):  # pragma: no cover - compile
 @njit(cache=True)
 def candidate_collisions(  # noqa: C901 - one pass over candidates, kept in one piece
     X, Y, H, S,  # (N, P) candidate poses and arc lengths
+    check,  # (N,) bool: the rows to check (the others: clear, contact at inf)
     foot_off, foot_r,  # footprint circle offsets along the axis (C,), their radius
     clear, nx2, ny2, res, ox, oy,  # zero-padded clearance map, flattened; padded shape; resolution; origin
     use_grid, static_margin, tolerance,
@@ -44,7 +45,8 @@ def candidate_collisions(  # noqa: C901 - one pass over candidates, kept in one 
 ):  # pragma: no cover - compiled
     """``(col_static, first_static, col_obj, first_obj, first_by_circle)``: per candidate, whether and
     where (arc length) it first meets the map, and the objects; per candidate and object circle, the
-    first arc length where it meets that circle (inf where never)."""
+    first arc length where it meets that circle (inf where never). Rows not in ``check`` are left
+    clear with contact at inf (and may hold NaN)."""
     n, p = X.shape
     nc = foot_off.shape[0]
     nk = radii.shape[0]
@@ -57,6 +59,8 @@ def candidate_collisions(  # noqa: C901 - one pass over candidates, kept in one 
     fy = np.empty(nc)
     allowed_k = np.empty(nk)
     for i in range(n):
+        if not check[i]:
+            continue
         start_depth = -np.inf
         allowed = 0.0
         for j in range(p):

@@ -280,6 +280,7 @@ def _wrap(a):
 
 
 _NO_CIRCLES = (np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), np.zeros(0, dtype=np.intp), np.zeros(0))
+_NO_MOVING = np.zeros(0, dtype=bool)
 
 
 class LatticePlanner:
@@ -358,7 +359,7 @@ class LatticePlanner:
         ex, ey = state.x_m - ref.x_m[i], state.y_m - ref.y_m[i]
         along = ex * math.cos(h) + ey * math.sin(h)
         lat = -ex * math.sin(h) + ey * math.cos(h)
-        s_proj = float(np.clip(s[i] + along, 0.0, s[-1]))
+        s_proj = float(min(max(s[i] + along, 0.0), s[-1]))  # np.clip's steps
         return s_proj, float(lat)
 
     @staticmethod
@@ -433,7 +434,16 @@ class LatticePlanner:
         """The longest d <= d_max over which the reference's heading stays within
         ``max_horizon_turn_rad`` of its heading at ``s0``, where the reference turns tighter than
         the speed limiter's turning curvature, and no more than ``min_turn_horizon_m`` beyond the end
-        of such a turn (ours; d_max otherwise or when unbounded)."""
+        of such a turn (ours; d_max otherwise or when unbounded). Compiled (:func:`_turn_kernel`);
+        :meth:`_turn_horizon_reference` is the numpy form."""
+        lim = self.config.max_horizon_turn_rad
+        if lim is None:
+            return d_max
+        return _turn_kernel(self._ref_s, self._ref_table, s0, d_max, lim, self.config.speed.turning_curvature_per_m,
+                            self.config.min_turn_horizon_m)
+
+    def _turn_horizon_reference(self, s0: float, d_max: float) -> float:
+        """:meth:`_turn_horizon` in numpy (the readable form)."""
         lim = self.config.max_horizon_turn_rad
         if lim is None:
             return d_max
@@ -515,21 +525,18 @@ class LatticePlanner:
         spirals = self.solver.solve((state.x_m, state.y_m, state.heading_rad, k_start), goals, guess)
         self._guess = spirals.guess
 
-        bound_h = np.minimum(np.abs(rk).max(axis=1) + cfg.max_lattice_curvature_per_m, k_steer)
-        bound = np.maximum(np.repeat(bound_h, n_l), abs(k_start)) + 1e-6
-        with np.errstate(invalid="ignore"):
-            within = curv_ok.ravel() & (spirals.max_abs_curvature_per_m <= bound)
         conv = spirals.converged
+        within, valid, straight = _bound_kernel(rk, qh, cfg.max_lattice_curvature_per_m, k_steer, k_start, curv_ok,
+                                                spirals.max_abs_curvature_per_m, conv)
 
         # candidates: spiral samples then the extension along the offset reference
         X, Y, Hd, K, S = _candidate_kernel(spirals.x_m, spirals.y_m, spirals.heading_rad, spirals.curvature_per_m,
                                            spirals.s_m, spirals.s_f_m, conv, sx, sy, sh, sk, offsets, se, s_c)
 
         # collision check (Fig 8), on the valid candidates only: the others are not candidates
-        valid = conv & within
         idx = np.flatnonzero(valid)
         col_static, first_static, col_obj, first_obj, first_standing = self._check_valid(
-            X, Y, Hd, S, idx, v, objects, grid, state)
+            X, Y, Hd, S, valid, v, objects, grid, state)
         # tight spots (ours): where no candidate's circles are clear, or the cart's own circles are
         # already inside the static margin, the body's rectangle on the named geometry decides, for
         # every candidate; a cart on a candidate only the rectangle clears creeps (cfg.tight_speed_mps)
@@ -546,11 +553,9 @@ class LatticePlanner:
         first_contact = np.minimum(first_static, first_obj)
 
         # cost (Eq. 15-18)
-        straight = bool(np.abs(rk).max() < 1e-4 and np.abs(qh - ch[0]).max() < 1e-4)
-        cs, cr, ce = self._costs(spirals, collides, valid, offsets.ravel(), goals[:, 3], s0, horizons, n_h, n_l,
-                                 straight)
-        cost = cfg.weight_safety * cs + cfg.weight_smoothness * cr + cfg.weight_offset * ce
-        cost = np.where(feasible, cost, np.inf)
+        h_of = np.repeat(horizons, n_l)
+        cs, cr, ce, j_cost, cost = self._costs(spirals, collides, valid, feasible, offsets.ravel(), goals[:, 3], s0,
+                                               horizons, h_of, n_h, n_l, straight)
 
         cost = self._keep_lane(cost, feasible, offsets.ravel(), grid, s0, remaining)
 
@@ -561,7 +566,6 @@ class LatticePlanner:
         elif valid.any():
             # every candidate collides: the one whose contact is farthest, ties by cost
             far = np.where(valid, first_contact, -np.inf)
-            j_cost = cfg.weight_safety * cs + cfg.weight_smoothness * cr + cfg.weight_offset * ce
             best = np.flatnonzero(far >= far.max() - cfg.fallback_contact_slack_m)
             chosen = int(best[np.argmin(j_cost[best])])
             infeasible_reason = f"every candidate collides (first contact {first_contact[chosen]:.2f} m ahead)"
@@ -575,7 +579,7 @@ class LatticePlanner:
             infeasible_reason = "no candidate converged within the curvature bound"
 
         candidates = Candidates(
-            offsets_m=offsets.ravel(), horizons_m=np.repeat(horizons, n_l), end_states=goals,
+            offsets_m=offsets.ravel(), horizons_m=h_of, end_states=goals,
             converged=conv, within_bound=within, collides_static=col_static, collides_objects=col_obj,
             first_contact_s_m=first_contact, first_static_contact_s_m=first_static,
             cost_safety=cs, cost_smoothness=cr, cost_offset=ce, cost=cost,
@@ -612,28 +616,10 @@ class LatticePlanner:
                          infeasible_reason, offset, s0, d_h, tight or on_reference is not None)
 
     # ------------------------------------------------------------------ pieces
-    def _check_valid(self, X, Y, Hd, S, idx, v, objects, grid, state):
-        """:meth:`_collisions` of the candidates in rows ``idx``, spread over all rows (clear, contact
+    def _check_valid(self, X, Y, Hd, S, valid, v, objects, grid, state):
+        """:meth:`_collisions` of the candidates in rows ``valid``, spread over all rows (clear, contact
         at inf, where not checked)."""
-        n_all = len(X)
-        if len(idx) == n_all:  # every candidate checked: the check's own (new) arrays
-            cst, fst, cob, fob, first_standing = self._collisions(
-                X, Y, Hd, S, np.ones(n_all, dtype=bool), v, objects, grid, (state.x_m, state.y_m))
-            return cst, fst, cob, fob, first_standing
-        col_static = np.zeros(n_all, dtype=bool)
-        col_obj = np.zeros(n_all, dtype=bool)
-        first_static = np.full(n_all, np.inf)
-        first_obj = np.full(n_all, np.inf)
-        first_standing = (np.zeros((n_all, 0)), np.zeros(0, dtype=np.intp))
-        if len(idx):
-            cst, fst, cob, fob, (fsk, owner_k) = self._collisions(
-                X[idx], Y[idx], Hd[idx], S[idx], np.ones(len(idx), dtype=bool), v, objects, grid,
-                (state.x_m, state.y_m))
-            col_static[idx], first_static[idx], col_obj[idx], first_obj[idx] = cst, fst, cob, fob
-            fs_all = np.full((n_all, fsk.shape[1]), np.inf)
-            fs_all[idx] = fsk
-            first_standing = (fs_all, owner_k)
-        return col_static, first_static, col_obj, first_obj, first_standing
+        return self._collisions(X, Y, Hd, S, valid, v, objects, grid, (state.x_m, state.y_m))
 
     @staticmethod
     def _contact_ahead(first_static_m: float, first_standing: tuple[np.ndarray, np.ndarray], gaps,
@@ -785,11 +771,10 @@ class LatticePlanner:
         return state, ref, objs
 
     def _collisions(self, X, Y, Hd, S, conv, v, objects, grid, start_xy):
-        """Static and object collisions of the candidates (rows of X, Y, Hd, S), compiled
-        (:func:`planners.collision.candidate_collisions`); :meth:`_collisions_reference` is the
-        array form, kept as the readable definition and checked equal in the tests."""
-        if not conv.all():
-            return self._collisions_reference(X, Y, Hd, S, conv, v, objects, grid, start_xy)
+        """Static and object collisions of the candidates in rows ``conv`` of X, Y, Hd, S (the others:
+        clear, contact at inf), compiled (:func:`planners.collision.candidate_collisions`);
+        :meth:`_collisions_reference` is the array form, kept as the readable definition and checked
+        equal in the tests."""
         cfg = self.config
         off, r = self._foot_off, self._foot_r
         if grid is not None:
@@ -798,15 +783,21 @@ class LatticePlanner:
             clear, res, ox, oy = self._padded, grid.resolution_m, grid.origin_m[0], grid.origin_m[1]
         else:
             clear, nx2, ny2, res, ox, oy = np.zeros(4), 2, 2, 1.0, 0.0, 0.0
-        centres, vel, radii, owner, margin = (self._near_circles(objects, float(np.max(S)), start_xy) if objects
-                                              else _NO_CIRCLES)
-        moving = np.hypot(vel[:, 0], vel[:, 1]) > 0.05
+        if objects:  # the reach of the checked rows (arc lengths are >= 0: as the reference's max)
+            s_max = float(np.max(S, where=conv[:, None], initial=0.0))
+            centres, vel, radii, owner, margin = self._near_circles(objects, s_max, start_xy)
+            moving = np.hypot(vel[:, 0], vel[:, 1]) > 0.05
+        else:
+            centres, vel, radii, owner, margin = _NO_CIRCLES
+            moving = _NO_MOVING
         col_static, first_static, col_obj, first_obj, first_k = candidate_collisions(
-            X, Y, Hd, S, off, r, clear, nx2, ny2, res, ox, oy, grid is not None, cfg.static_margin_m,
+            X, Y, Hd, S, conv, off, r, clear, nx2, ny2, res, ox, oy, grid is not None, cfg.static_margin_m,
             cfg.margin_tolerance_m, np.ascontiguousarray(centres), np.ascontiguousarray(vel), radii, moving,
             np.ascontiguousarray(margin, dtype=float), max(v, cfg.min_prediction_speed_mps),
             cfg.speed.prediction_horizon_s,
         )
+        if not len(moving):
+            return col_static, first_static, col_obj, first_obj, (first_k, owner)
         return col_static, first_static, col_obj, first_obj, (first_k[:, ~moving], owner[~moving])
 
     def _exact_static(self, grid: OccupancyGrid, X, Y, Hd, S) -> tuple[np.ndarray, np.ndarray]:
@@ -888,15 +879,18 @@ class LatticePlanner:
             standing_owner = np.zeros(0, dtype=np.intp)
         return col_static, first_static, col_obj, first_obj, (first_standing, standing_owner)
 
-    def _costs(self, spirals, collides, valid, offsets, end_k, s0, horizons, n_h, n_l, straight_ref):
-        """Cs, Cr, Ce of Eq. 16-18, each normalised (see the module docstring)."""
+    def _costs(self, spirals, collides, valid, feasible, offsets, end_k, s0, horizons, h_of, n_h, n_l, straight_ref):
+        """Cs, Cr, Ce of Eq. 16-18, each normalised (see the module docstring), J of Eq. 15 and J where
+        feasible (inf elsewhere); the sums and products are numpy's, the rest one pass
+        (:func:`_cost_kernel`, :meth:`_cost_terms_reference` its numpy form)."""
         cfg = self.config
         # Cs: Gaussian-smoothed collision flags over the candidates of each horizon
         fd = collides.reshape(n_h, n_l).astype(float)
         cs = (fd @ self._gauss.T).ravel()
         # Cr: int k^2 ds, exact from the polynomial (+ optional int (dk/ds)^2 ds on the samples)
-        cr = np.where(valid, spirals.curvature_integral, 0.0)
+        cr = spirals.curvature_integral  # (read where valid only)
         if cfg.curvature_rate_weight > 0:
+            cr = np.where(valid, cr, 0.0)
             s = np.where(valid[:, None], spirals.s_m, 0.0)
             ds = np.diff(s, axis=1)
             k = np.where(valid[:, None], spirals.curvature_per_m, 0.0)
@@ -904,28 +898,52 @@ class LatticePlanner:
                 dk = np.where(ds > 0, np.diff(k, axis=1) / ds, 0.0)
             cr = cr + cfg.curvature_rate_weight * (dk * dk * ds).sum(axis=1)
         # Ce: int e^2 ds, e the lateral offset from the reference (one Newton step of projection)
-        h_of = np.repeat(horizons, n_l)
         if straight_ref:  # exact for a straight reference: offsets in its frame at the cart
-            rx, ry, rh, _rk = self._interp(np.array([s0]))
-            frame = (float(rx[0]), float(ry[0]), math.sin(rh[0]), math.cos(rh[0]))
+            rx, ry, rh, _rk = _interp_table(self._ref_s, self._ref_table, np.array([s0]))[0]
+            frame = (float(rx), float(ry), math.sin(rh), math.cos(rh))
         else:
             frame = (0.0, 0.0, 0.0, 0.0)
         ce = _offset_integrand(spirals.x_m, spirals.y_m, spirals.s_m, spirals.s_f_m, valid, h_of, s0, straight_ref,
                                *frame, self._ref_s, self._ref_table).sum(axis=1)
-        # the same stretch for all (ours): shorter candidates continue along their offset lane
-        rest = horizons.max() - h_of
+        h_max = max(horizons.tolist())
+        set_max = cfg.cost_normalisation == "set_max"
+        if set_max:
+            tops = (0.0, 0.0, 0.0)  # the kernel takes each term's largest value
+        else:  # "scale": each term over its natural scale on this set's stretch and lane
+            half_range = max(float(np.abs(offsets).max()), 0.1)
+            tops = (self._gauss_top, cfg.max_lattice_curvature_per_m**2 * h_max, half_range**2 * h_max)
+        return _cost_kernel(cs, cr, ce, valid, feasible, end_k, offsets, h_of, h_max, set_max, *tops,
+                            cfg.weight_safety, cfg.weight_smoothness, cfg.weight_offset)
+
+    @staticmethod
+    def _cost_terms_reference(cs, cr, ce, valid, feasible, end_k, offsets, h_of, h_max, set_max, top_s, top_r, top_e,
+                              w_s, w_r, w_e):
+        """:func:`_cost_kernel` in numpy (the readable form): Cr and Ce over the same stretch for all
+        (ours: shorter candidates continue along their offset lane, ``k_end^2`` and ``delta^2``
+        times the rest), the three terms zero where not valid and each over its top (``"set_max"``:
+        its largest value), J and J where feasible."""
+        rest = h_max - h_of
         cr = cr + end_k * end_k * rest
         ce = ce + offsets * offsets * rest
         terms = [np.where(valid, t, 0.0) for t in (cs, cr, ce)]
-        if cfg.cost_normalisation == "set_max":
-            tops = [t.max() if t.size else 0.0 for t in terms]
-        else:  # "scale": each term over its natural scale on this set's stretch and lane
-            h_max = float(horizons.max())
-            half_range = max(float(np.abs(offsets).max()), 0.1)
-            tops = [self._gauss_top,
-                    cfg.max_lattice_curvature_per_m**2 * h_max,
-                    half_range**2 * h_max]
-        return tuple(t / top if top > 0 else t for t, top in zip(terms, tops, strict=True))
+        tops = [t.max() for t in terms] if set_max else [top_s, top_r, top_e]
+        cs, cr, ce = (t / top if top > 0 else t for t, top in zip(terms, tops, strict=True))
+        j = w_s * cs + w_r * cr + w_e * ce
+        return cs, cr, ce, j, np.where(feasible, j, np.inf)
+
+    @staticmethod
+    def _bound_reference(rk, qh, k_lat, k_steer, k_start, curv_ok, peak, conv):
+        """:func:`_bound_kernel` in numpy (the readable form): within the curvature bound (the
+        lattice's ``k_lat`` beyond the peak |k_ref| over each horizon's span ``rk``, never above the
+        steering limit, or the cart's own ``k_start``), valid (also converged), and whether the
+        reference is straight (``rk`` and every heading ``qh`` the first's, within 1e-4)."""
+        n_l = curv_ok.shape[1]
+        bound_h = np.minimum(np.abs(rk).max(axis=1) + k_lat, k_steer)
+        bound = np.maximum(np.repeat(bound_h, n_l), abs(k_start)) + 1e-6
+        with np.errstate(invalid="ignore"):
+            within = curv_ok.ravel() & (peak <= bound)
+        straight = bool(np.abs(rk).max() < 1e-4 and np.abs(qh - qh[0, 0]).max() < 1e-4)
+        return within, conv & within, straight
 
     def _offset_integrand_reference(self, spirals: SpiralSet, valid, h_of, s0, straight_ref):
         """:func:`_offset_integrand` in numpy (the readable form): the trapezoid terms of Ce's
@@ -1104,3 +1122,97 @@ def _nearest_sample(rx, ry, rh, x, y, heading, lo, hi):  # pragma: no cover - co
         if score < best or i == lo:
             best_i, best = i, score
     return best_i, best
+
+
+@njit(cache=True)
+def _bound_kernel(rk, qh, k_lat, k_steer, k_start, curv_ok, peak, conv):  # pragma: no cover - compiled
+    """Within the curvature bound, valid, and a straight reference: as :meth:`LatticePlanner._bound_reference`."""
+    n_h, n_sp = rk.shape
+    n_l = curv_ok.shape[1]
+    within = np.empty(n_h * n_l, dtype=np.bool_)
+    valid = np.empty(n_h * n_l, dtype=np.bool_)
+    k_top = 0.0
+    for h in range(n_h):
+        top = abs(rk[h, 0])
+        for j in range(1, n_sp):
+            top = max(top, abs(rk[h, j]))
+        k_top = max(k_top, top)
+        b = top + k_lat
+        b = b if b < k_steer else k_steer
+        b = (b if b > abs(k_start) else abs(k_start)) + 1e-6
+        for j in range(n_l):
+            i = h * n_l + j
+            within[i] = curv_ok[h, j] and peak[i] <= b
+            valid[i] = conv[i] and within[i]
+    h_top = 0.0
+    for h in range(qh.shape[0]):
+        for j in range(qh.shape[1]):
+            h_top = max(h_top, abs(qh[h, j] - qh[0, 0]))
+    return within, valid, k_top < 1e-4 and h_top < 1e-4
+
+
+@njit(cache=True)
+def _cost_kernel(cs, cr, ce, valid, feasible, end_k, offsets, h_of, h_max, set_max, top_s, top_r, top_e,
+                 w_s, w_r, w_e):  # pragma: no cover - compiled
+    """Cs, Cr, Ce normalised, J and J where feasible: as :meth:`LatticePlanner._cost_terms_reference`."""
+    n = cs.shape[0]
+    t_s = np.empty(n)
+    t_r = np.empty(n)
+    t_e = np.empty(n)
+    for i in range(n):
+        rest = h_max - h_of[i]
+        ok = valid[i]
+        t_s[i] = cs[i] if ok else 0.0
+        t_r[i] = cr[i] + end_k[i] * end_k[i] * rest if ok else 0.0
+        t_e[i] = ce[i] + offsets[i] * offsets[i] * rest if ok else 0.0
+    if set_max:
+        top_s, top_r, top_e = _nan_max(t_s), _nan_max(t_r), _nan_max(t_e)
+    j = np.empty(n)
+    cost = np.empty(n)
+    for i in range(n):
+        if top_s > 0:
+            t_s[i] = t_s[i] / top_s
+        if top_r > 0:
+            t_r[i] = t_r[i] / top_r
+        if top_e > 0:
+            t_e[i] = t_e[i] / top_e
+        j[i] = w_s * t_s[i] + w_r * t_r[i] + w_e * t_e[i]
+        cost[i] = j[i] if feasible[i] else np.inf
+    return t_s, t_r, t_e, j, cost
+
+
+@njit(cache=True)
+def _nan_max(a):  # pragma: no cover - compiled
+    """``a.max()`` as numpy: NaN where any is NaN (a maximum is exact in any order)."""
+    top = a[0]
+    for i in range(a.shape[0]):
+        if math.isnan(a[i]):
+            return a[i]
+        top = max(top, a[i])
+    return top
+
+
+@njit(cache=True)
+def _turn_kernel(s_ref, table, s0, d_max, lim, k_turn, min_turn):  # pragma: no cover - compiled
+    """:meth:`LatticePlanner._turn_horizon_reference` on the reference table (x, y, unwrapped heading,
+    curvature at ``s_ref``): the turn's 41 samples over ``d_max`` ahead of ``s0``."""
+    sq = np.empty(41)
+    h = np.empty(41)
+    last_tight = -1
+    for i in range(41):
+        sq[i] = s0 + (d_max if i == 40 else i * (d_max / 40.0))
+        k, t = _interp_at(s_ref, sq[i])
+        h[i] = table[k - 1, 2] + (table[k, 2] - table[k - 1, 2]) * t
+        kk = table[k - 1, 3] + (table[k, 3] - table[k - 1, 3]) * t
+        if abs(kk) > k_turn:
+            last_tight = i
+    if last_tight < 0:
+        return d_max
+    d_exit = (sq[last_tight] - s0) + min_turn
+    for i in range(41):
+        if abs(h[i] - h[0]) > lim:
+            h0, h1 = abs(h[i - 1] - h[0]), abs(h[i] - h[0])
+            u = (lim - h0) / (h1 - h0) if h1 > h0 else 0.0
+            d = sq[i - 1] + u * (sq[i] - sq[i - 1]) - s0
+            return d_exit if d_exit < d else d
+    return d_exit if d_exit < d_max else d_max

@@ -490,3 +490,87 @@ def test_back_on_line_past_the_objects_the_return_runs_at_the_tasks_speed():
         planner = LatticePlanner(cfg)
         planner._avoided = avoided
         assert planner.plan(st, ref, [behind], grid).speed.reason is SpeedReason.AVOIDING
+
+
+def test_compiled_bound_and_costs_equal_numpy():
+    """planners.lattice._bound_kernel and _cost_kernel against their numpy forms
+    (LatticePlanner._bound_reference, _cost_terms_reference), bit for bit, with invalid and
+    infeasible candidates, both normalisations, a straight and a curved reference."""
+    from planners.lattice import _bound_kernel, _cost_kernel
+
+    rng = np.random.default_rng(6)
+    n_h, n_l = 3, 7
+    for trial in range(300):
+        rk = rng.normal(0, 0.3, (n_h, 12)) * (trial % 3 != 0)
+        qh = rng.normal(0, 1e-3, (n_h, 18)) * (trial % 2) + 0.4
+        peak = np.abs(rng.normal(0, 0.4, n_h * n_l))
+        peak[rng.random(n_h * n_l) < 0.1] = np.nan
+        curv_ok = rng.random((n_h, n_l)) < 0.9
+        conv = rng.random(n_h * n_l) < 0.8
+        k_start = float(rng.normal(0, 0.3))
+        args = (rk, qh, 0.125, 0.886, k_start, curv_ok, peak, conv)
+        got, want = _bound_kernel(*args), LatticePlanner._bound_reference(*args)
+        for g, w in zip(got, want, strict=True):
+            np.testing.assert_array_equal(g, w)
+        valid = got[1]
+        feasible = valid & (rng.random(n_h * n_l) < 0.7)
+        h_of = np.repeat(np.sort(rng.uniform(1, 10, n_h)), n_l)
+        cs, cr, ce = rng.random(n_h * n_l), rng.random(n_h * n_l), rng.random(n_h * n_l)
+        cr[~conv] = np.nan
+        end_k, offsets = rng.normal(0, 0.2, n_h * n_l), rng.uniform(-0.7, 0.7, n_h * n_l)
+        for set_max in (False, True):
+            targs = (cs, cr, ce, valid, feasible, end_k, offsets, h_of, float(h_of.max()), set_max,
+                     2.1, 0.4 * (trial % 4 != 1), 0.6, 0.3, 0.3, 0.4)
+            got, want = _cost_kernel(*targs), LatticePlanner._cost_terms_reference(*targs)
+            for g, w in zip(got, want, strict=True):
+                assert g.tobytes() == w.tobytes()
+
+
+def test_compiled_turn_horizon_equals_numpy():
+    """LatticePlanner._turn_horizon (compiled) against _turn_horizon_reference, exactly, along a
+    reference of straights, a U-turn and a corner."""
+    t = np.linspace(0.0, np.pi, 60)
+    leg = np.linspace(0.0, 10.0, 101)
+    xy = np.concatenate([np.column_stack([leg, np.zeros(101)]),
+                         np.column_stack([10.0 + 1.5 * np.sin(t[1:]), 1.5 - 1.5 * np.cos(t[1:])]),
+                         np.column_stack([leg[::-1][1:], np.full(100, 3.0)]),
+                         np.column_stack([np.zeros(30), 3.0 + np.linspace(0.1, 3.0, 30)])])
+    ref = Path.from_xy(xy).resample(0.1)
+    planner = LatticePlanner()
+    planner._use_reference(ref)
+    rng = np.random.default_rng(3)
+    shorter = 0
+    for _ in range(2000):
+        s0, d_max = float(rng.uniform(-1.0, ref.length_m + 1.0)), float(rng.choice([rng.uniform(0.0, 20.0), 20.0]))
+        got, want = planner._turn_horizon(s0, d_max), planner._turn_horizon_reference(s0, d_max)
+        assert got == want and type(got) is float
+        shorter += got < d_max
+    assert shorter > 200
+
+
+def test_compiled_collision_check_of_some_rows_equals_the_array_reference():
+    """candidate_collisions with only some rows checked (the others NaN) against
+    LatticePlanner._collisions_reference with the same rows, objects near and far."""
+    walls, bounds = headland()
+    grid = OccupancyGrid.from_polygons(walls + [box(11.75, 1.75, 12.25, 2.25)], bounds, 0.1)
+    ref = straight_ref(2.0)
+    planner = LatticePlanner()
+    rng = np.random.default_rng(12)
+    compared = 0
+    for trial in range(60):
+        state = CartState(float(rng.uniform(2, 14)), float(rng.uniform(1.0, 3.0)), float(rng.normal(0, 0.2)), CRUISE)
+        objs = [PerceivedObject(x_m=state.x_m + float(rng.uniform(1, 9)), y_m=float(rng.uniform(0.5, 3.5)),
+                                vx_mps=float(rng.normal(0, 0.5)), vy_mps=float(rng.normal(0, 0.5)), radius_m=0.3),
+                PerceivedObject(x_m=state.x_m + float(rng.uniform(2, 12)), y_m=float(rng.uniform(0.5, 3.5)),
+                                length_m=1.2, width_m=0.5, heading_rad=float(rng.uniform(-3, 3)), kind="clutter")]
+        c = planner.plan(state, ref, objs[: trial % 3], grid).candidates
+        mask = c.converged & (rng.random(len(c)) < 0.6)
+        args = (c.x_m, c.y_m, c.heading_rad, c.s_m, mask, state.speed_mps, objs[: trial % 3], grid,
+                (state.x_m, state.y_m))
+        got, want = planner._collisions(*args), planner._collisions_reference(*args)
+        for g, w in zip(got[:4], want[:4], strict=True):
+            np.testing.assert_array_equal(g, w)
+        np.testing.assert_array_equal(got[4][0], want[4][0])
+        np.testing.assert_array_equal(got[4][1], want[4][1])
+        compared += int(mask.any() and not mask.all())
+    assert compared > 30
