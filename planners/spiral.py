@@ -151,9 +151,7 @@ class SpiralSet:
     @property
     def guess(self) -> np.ndarray:
         """(N, 3) warm start for a later solve: (p1, p2, s_f), NaN where not converged."""
-        g = np.column_stack([self.knots_per_m[:, 1], self.knots_per_m[:, 2], self.s_f_m])
-        g[~self.converged] = np.nan
-        return g
+        return _guess_kernel(self.knots_per_m, self.s_f_m, self.converged)
 
     def path(self, i: int) -> Path:
         """Candidate ``i`` as a :class:`Path`; raises :class:`PlanningError` if it did not converge."""
@@ -386,7 +384,7 @@ class SpiralSolver:
         """
         start = np.asarray(start, dtype=float).reshape(-1)
         goals = np.atleast_2d(np.asarray(goals, dtype=float))
-        if start.shape != (4,) or not np.isfinite(start).all():
+        if start.shape != (4,) or not all(math.isfinite(v) for v in start.tolist()):
             raise ValueError(f"spiral start must be four finite numbers (x, y, heading, k), got {start}")
         if goals.ndim != 2 or goals.shape[1] != 4 or len(goals) == 0:
             raise ValueError(f"spiral goals must be a non-empty (N, 4) array, got shape {goals.shape}")
@@ -394,8 +392,8 @@ class SpiralSolver:
             raise ValueError("spiral goals contain non-finite values")
         cfg = self.config
         n = len(goals)
-        x0, y0, h0, k_start = start
-        target, chord = _start_frame_kernel(float(x0), float(y0), float(h0), goals)
+        x0, y0, h0, k_start = start.tolist()
+        target, chord = _start_frame_kernel(x0, y0, h0, goals)
         k0 = np.full(n, k_start)
 
         q = np.full((n, 3), np.nan)
@@ -404,22 +402,19 @@ class SpiralSolver:
             guess = np.asarray(guess, dtype=float)
             if guess.shape != (n, 3):
                 raise ValueError(f"spiral guess must have shape ({n}, 3), got {guess.shape}")
-            usable = np.isfinite(guess).all(axis=1) & (guess[:, 2] > 0)
+            # a warm start close enough to its target is kept; the others get the table's (the
+            # rows to try and where they land: compiled, :meth:`_warm_start_reference` the numpy form)
+            usable, pp, sf_try = _warm_rows_kernel(k_start, guess, target)
             if usable.any():
-                # a warm start close enough to its target is kept; the others get the table's
-                pp = np.column_stack([k0, guess[:, 0], guess[:, 1], target[:, 3]])
-                x, y, phi, _ = self._eval(pp, np.where(usable, guess[:, 2], 1.0), False)
-                close = usable & (np.hypot(x - target[:, 0], y - target[:, 1])
-                                  < cfg.warm_start_radius_m * np.maximum(chord, 1.0))
-                close &= np.abs(phi - target[:, 2]) < cfg.warm_start_heading_rad
-                q[close] = guess[close]
-                need_table = ~close
+                x, y, phi, _ = self._eval(pp, sf_try, False)
+                need_table = _warm_keep_kernel(x, y, phi, target, chord, usable, guess, cfg.warm_start_radius_m,
+                                               cfg.warm_start_heading_rad, q)
         if need_table.any():
             _table_guess_kernel(k0, target, need_table, self._table, cfg.table_max_bearing_rad,
                                 cfg.table_max_heading_rad, cfg.table_bearings - 1, cfg.table_headings - 1, q)
 
         p, sf, done, iters, _ = self._newton(k0, target, q)
-        fail = ~done | ~(sf > 0) | (sf > cfg.max_length_ratio * chord)
+        fail = _failed_kernel(done, sf, chord, cfg.max_length_ratio)
         if fail.any():
             idx = np.flatnonzero(fail)
             p2, sf2, done2, it2, _ = self._newton(k0[idx], target[idx], self._arc_guess(target[idx]))
@@ -430,16 +425,33 @@ class SpiralSolver:
             iters[idx] += it2
         return self._finish(start, goals, target, chord, p, sf, done, iters)
 
+    def _warm_start_reference(self, k0, guess, target, chord, q):
+        """The warm-start rows of :meth:`solve` in numpy (the readable form of :func:`_warm_rows_kernel`
+        and :func:`_warm_keep_kernel`): the caller's guesses (N, 3) that are finite with s_f > 0 and
+        land within the warm-start radius and heading of their targets are written into ``q``; returns
+        the rows that still need the table's guess."""
+        cfg = self.config
+        usable = np.isfinite(guess).all(axis=1) & (guess[:, 2] > 0)
+        if not usable.any():
+            return np.ones(len(guess), dtype=bool)
+        pp = np.column_stack([k0, guess[:, 0], guess[:, 1], target[:, 3]])
+        x, y, phi, _ = self._eval(pp, np.where(usable, guess[:, 2], 1.0), False)
+        close = usable & (np.hypot(x - target[:, 0], y - target[:, 1])
+                          < cfg.warm_start_radius_m * np.maximum(chord, 1.0))
+        close &= np.abs(phi - target[:, 2]) < cfg.warm_start_heading_rad
+        q[close] = guess[close]
+        return ~close
+
     def _finish(self, start, goals, target, chord, p, sf, done, iters) -> SpiralSet:
         cfg = self.config
-        x0, y0, h0, _ = start
+        x0, y0, h0, _ = start.tolist()
         # samples (composite Gauss-Legendre between sample points), in the world frame, of the spirals
         # that met the tolerances with 0 < s_f <= max_length_ratio chord (s_f = 1 for the others); the
         # acceptance test on the start-frame end point and heading; NaN rows where it fails
         ok, sf_safe, wx, wy, wh, ks, ss, end_err, head_err, peak = _sample_kernel(
             np.ascontiguousarray(p), sf, done, chord, cfg.max_length_ratio, cfg.accept_position_tol_m,
             cfg.accept_heading_tol_rad, self._sub_phi_b, self._sub_w, self._sub_shape[1], self._samp_phi_b,
-            self._samp_k_b, self._us, self._peak_k_b, float(x0), float(y0), float(h0), target,
+            self._samp_k_b, self._us, self._peak_k_b, x0, y0, h0, target,
         )
         # (b, c, d) from the knots
         b = (p @ _B) / sf_safe
@@ -657,3 +669,57 @@ def _table_guess_kernel(k0, target, need, table, max_bearing, max_heading, nb, n
         else:  # the plain circular arc
             sf = max(math.hypot(tx, ty) * (1.0 + th * th / 5.0), 1e-3)
             q[i, 0], q[i, 1], q[i, 2] = th / sf, th / sf, sf
+
+
+@njit(cache=True)
+def _guess_kernel(knots, s_f, converged):  # pragma: no cover - compiled
+    """:attr:`SpiralSet.guess`: (p1, p2, s_f) per spiral, NaN rows where not converged."""
+    n = knots.shape[0]
+    g = np.empty((n, 3))
+    for i in range(n):
+        if converged[i]:
+            g[i, 0], g[i, 1], g[i, 2] = knots[i, 1], knots[i, 2], s_f[i]
+        else:
+            g[i, 0] = g[i, 1] = g[i, 2] = np.nan
+    return g
+
+
+@njit(cache=True)
+def _warm_rows_kernel(k0, guess, target):  # pragma: no cover - compiled
+    """The caller's guesses (N, 3) that can be tried (finite, s_f > 0), their knots (k0, p1, p2, k_f)
+    and lengths (1 where not usable): as :meth:`SpiralSolver._warm_start_reference`."""
+    n = guess.shape[0]
+    usable = np.empty(n, dtype=np.bool_)
+    pp = np.empty((n, 4))
+    sf = np.empty(n)
+    for i in range(n):
+        g0, g1, g2 = guess[i, 0], guess[i, 1], guess[i, 2]
+        usable[i] = math.isfinite(g0) and math.isfinite(g1) and math.isfinite(g2) and g2 > 0
+        pp[i, 0], pp[i, 1], pp[i, 2], pp[i, 3] = k0, g0, g1, target[i, 3]
+        sf[i] = g2 if usable[i] else 1.0
+    return usable, pp, sf
+
+
+@njit(cache=True)
+def _warm_keep_kernel(x, y, phi, target, chord, usable, guess, radius, heading_tol, q):  # pragma: no cover
+    """The usable guesses whose end (x, y, phi) lands close to its target go into ``q``; returns the
+    rows that need the table's guess: as :meth:`SpiralSolver._warm_start_reference`."""
+    n = x.shape[0]
+    need = np.empty(n, dtype=np.bool_)
+    for i in range(n):
+        close = (usable[i] and math.hypot(x[i] - target[i, 0], y[i] - target[i, 1]) < radius * max(chord[i], 1.0)
+                 and abs(phi[i] - target[i, 2]) < heading_tol)
+        if close:
+            q[i, 0], q[i, 1], q[i, 2] = guess[i, 0], guess[i, 1], guess[i, 2]
+        need[i] = not close
+    return need
+
+
+@njit(cache=True)
+def _failed_kernel(done, sf, chord, max_ratio):  # pragma: no cover - compiled
+    """Newton's failures: not done, or ``s_f`` not in ``(0, max_ratio * chord]``."""
+    n = done.shape[0]
+    fail = np.empty(n, dtype=np.bool_)
+    for i in range(n):
+        fail[i] = not done[i] or not sf[i] > 0 or sf[i] > max_ratio * chord[i]
+    return fail

@@ -226,3 +226,45 @@ def test_sampled_headings_and_acceptance_errors(solver):
     dh = (sp.heading_rad[:, -1] - start[2] - th + np.pi) % (2 * np.pi) - np.pi
     np.testing.assert_allclose(np.abs(dh)[ok], sp.heading_error_rad[ok], atol=1e-9)
     assert np.all(np.abs(sp.heading_rad[ok]) <= np.pi)
+
+
+def test_compiled_warm_start_rows_equal_numpy():
+    """The warm-start rows of SpiralSolver.solve (_warm_rows_kernel, _warm_keep_kernel) against
+    SpiralSolver._warm_start_reference, and _guess_kernel and _failed_kernel against their numpy
+    statements, bit for bit: guesses close and far, NaN, infinite and non-positive lengths."""
+    from planners.spiral import SpiralSolver, _failed_kernel, _guess_kernel, _warm_keep_kernel, _warm_rows_kernel
+
+    solver = SpiralSolver()
+    cfg = solver.config
+    rng = np.random.default_rng(21)
+    kept = 0
+    for _ in range(200):
+        n = 21
+        goals = np.column_stack([rng.uniform(1, 9, n), rng.uniform(-2, 2, n), rng.uniform(-1, 1, n),
+                                 rng.normal(0, 0.1, n)])
+        k_start = float(rng.normal(0, 0.2))
+        spirals = solver.solve((0.0, 0.0, 0.0, k_start), goals)
+        guess = spirals.guess
+        np.testing.assert_array_equal(guess, np.where(spirals.converged[:, None], np.column_stack(
+            [spirals.knots_per_m[:, 1], spirals.knots_per_m[:, 2], spirals.s_f_m]), np.nan))
+        guess = guess + rng.normal(0, 1e-3, guess.shape) * (rng.random((n, 1)) < 0.5)
+        guess[rng.random(n) < 0.1, 2] = rng.choice([0.0, -1.0, np.inf])
+        target, chord = goals.copy(), np.hypot(goals[:, 0], goals[:, 1])
+        k0 = np.full(n, k_start)
+        q_want = np.full((n, 3), np.nan)
+        need_want = solver._warm_start_reference(k0, guess, target, chord, q_want)
+        q_got = np.full((n, 3), np.nan)
+        usable, pp, sf_try = _warm_rows_kernel(k_start, guess, target)
+        assert usable.any()
+        x, y, phi, _ = solver._eval(pp, sf_try, False)
+        need_got = _warm_keep_kernel(x, y, phi, target, chord, usable, guess, cfg.warm_start_radius_m,
+                                     cfg.warm_start_heading_rad, q_got)
+        np.testing.assert_array_equal(need_got, need_want)
+        assert q_got.tobytes() == q_want.tobytes()
+        kept += int((~need_got).sum())
+        sf = np.where(rng.random(n) < 0.2, -rng.random(n), spirals.s_f_m * rng.uniform(0.5, 4.0, n))
+        done = rng.random(n) < 0.8
+        np.testing.assert_array_equal(_failed_kernel(done, sf, chord, cfg.max_length_ratio),
+                                      ~done | ~(sf > 0) | (sf > cfg.max_length_ratio * chord))
+    assert kept > 1000
+    assert _guess_kernel(np.zeros((0, 4)), np.zeros(0), np.zeros(0, dtype=bool)).shape == (0, 3)
