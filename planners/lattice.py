@@ -465,6 +465,27 @@ class LatticePlanner:
         u = (lim - h0) / (h1 - h0) if h1 > h0 else 0.0
         return min(float(sq[i - 1] + u * (sq[i] - sq[i - 1]) - s0), d_exit)
 
+    def _horizon_samples_reference(self, s0, d_h, cap, remaining):
+        """:func:`_horizon_kernel` in numpy (the readable form): the horizons ``min(d_h * factor, cap,
+        remaining)``, the centres' arc lengths, the extensions' and the reference's x, y, heading and
+        curvature (each (H, 1 + 12 + E)) at the centres, the spans and the extensions."""
+        cfg = self.config
+        horizons = np.minimum(np.minimum(d_h * self._factors, cap), remaining)
+        s_c = s0 + horizons
+        s_span = s0 + self._span_u * horizons[:, None]
+        se = s_c[:, None] + cfg.extension_m * self._ext_u[None, :]
+        return horizons, s_c, se, self._interp_reference(np.concatenate([s_c[:, None], s_span, se], axis=1))
+
+    def _offsets_reference(self, grid, rx, ry, lane=None):
+        """:func:`_lane_kernel` and :func:`_offsets_kernel` in numpy (the readable form): the lane
+        width of each horizon, twice the largest clearance over its span (``rx, ry``) unless given,
+        clipped to [V_width, max_lane_width_m], and the offsets (H, L) across it."""
+        if lane is None:
+            lane = 2.0 * self._clearance_reference(grid, rx, ry).max(axis=1)
+        v_width = self._offset_width
+        lane = np.clip(lane, v_width, self.config.max_lane_width_m)
+        return (lane - v_width)[:, None] * self._unit_offsets[None, :]
+
     # ------------------------------------------------------------------ the cycle
     def plan(
         self,
@@ -493,13 +514,12 @@ class LatticePlanner:
         d_turn = self._turn_horizon(s0, float(d_h * f_max))
         if d_turn < d_h * f_max:  # the reference turns: shrink every horizon alike (ours)
             d_h = max(d_turn / f_max, cfg.min_turn_horizon_m)
-        horizons = np.minimum(np.minimum(d_h * factors, max(d_turn, cfg.min_turn_horizon_m)), remaining)
+        # the horizons, and one lookup for the centres (H, 1), the spans (H, 12) and the extensions
+        # (H, E) (compiled; :meth:`_horizon_samples_reference` is the numpy form)
+        horizons, s_c, se, (qx, qy, qh, qk) = _horizon_kernel(
+            self._ref_s, self._ref_table, s0, d_h, factors, max(d_turn, cfg.min_turn_horizon_m), remaining,
+            self._span_u[0], cfg.extension_m, self._ext_u)
         n_h, n_l = len(horizons), cfg.n_offsets
-        s_c = s0 + horizons
-        # one lookup for the centres (H, 1), the spans (H, 12) and the extensions (H, E)
-        s_span = s0 + self._span_u * horizons[:, None]
-        se = s_c[:, None] + cfg.extension_m * self._ext_u[None, :]
-        qx, qy, qh, qk = self._interp(np.concatenate([s_c[:, None], s_span, se], axis=1))
         n_sp = self._span_u.shape[1]
         cx, cy, ch, ck = qx[:, 0], qy[:, 0], qh[:, 0], qk[:, 0]
         rx, ry, rk = qx[:, 1:1 + n_sp], qy[:, 1:1 + n_sp], qk[:, 1:1 + n_sp]
@@ -509,12 +529,13 @@ class LatticePlanner:
         if cfg.lane_width_m is not None:
             lane = np.full(n_h, cfg.lane_width_m)
         elif grid is not None:
-            lane = 2.0 * self._clearance(grid, rx, ry).max(axis=1)
+            self._use_grid(grid)
+            lane = _lane_kernel(self._padded, self._pad_shape[1], self._pad_shape[0], grid.resolution_m,
+                                float(grid.origin_m[0]), float(grid.origin_m[1]), rx, ry)
         else:
             lane = np.full(n_h, cfg.default_lane_width_m)
-        v_width = self._offset_width
-        lane = np.clip(lane, v_width, cfg.max_lane_width_m)
-        offsets = (lane - v_width)[:, None] * self._unit_offsets[None, :]  # (H, L)
+        # (H, L); :meth:`_offsets_reference` is the numpy form
+        offsets = _offsets_kernel(lane, self._offset_width, cfg.max_lane_width_m, self._unit_offsets)
 
         # end states (Algorithm 1, lines 6-9)
         goals, curv_ok = _end_state_kernel(cx, cy, ch, ck, offsets)
@@ -543,8 +564,11 @@ class LatticePlanner:
         circles_static = None
         if cfg.exact_static_check and grid is not None and grid.named_obstacles and len(idx):
             ch0, sh0 = math.cos(state.heading_rad), math.sin(state.heading_rad)
-            start_clear = float(self._clearance(grid, state.x_m + self._foot_off * ch0,
-                                                state.y_m + self._foot_off * sh0).min())
+            self._use_grid(grid)
+            ny2, nx2 = self._pad_shape
+            start_clear = _start_clearance_kernel(self._padded, nx2, ny2, grid.resolution_m, float(grid.origin_m[0]),
+                                                  float(grid.origin_m[1]), state.x_m, state.y_m, ch0, sh0,
+                                                  self._foot_off)
             if start_clear < self._foot_r + cfg.static_margin_m or not (valid & ~col_static & ~col_obj).any():
                 circles_static = col_static.copy()
                 col_static[idx], first_static[idx] = self._exact_static(grid, X[idx], Y[idx], Hd[idx], S[idx])
@@ -640,17 +664,15 @@ class LatticePlanner:
         narrower than the body's width plus ``narrow_slack_m`` each side within
         ``narrow_lookahead_m`` ahead and a candidate on the reference's own lane is free (ours)."""
         cfg = self.config
-        centre = offsets == 0.0
-        if cfg.narrow_lookahead_m is None or grid is None or not feasible[centre].any() or not feasible[~centre].any():
+        if cfg.narrow_lookahead_m is None or grid is None or not _centre_and_offset_free(offsets, feasible):
             return cost
         if self._narrow_of is None or self._narrow_of[0] is not self._ref or self._narrow_of[1] is not grid:
             # per reference sample: is the reference narrow there (cached per reference and grid)
             self._narrow_of = (self._ref, grid)
             width = 2.0 * self._clearance(grid, self._ref_table[:, 0], self._ref_table[:, 1])
             self._narrow = width < cfg.geometry.width_m + 2.0 * cfg.narrow_slack_m
-        i0, i1 = np.searchsorted(self._ref_s, (s0, s0 + min(float(cfg.narrow_lookahead_m), remaining)))
-        if self._narrow[max(i0 - 1, 0):i1 + 1].any():
-            return np.where(centre, cost, np.inf)
+        if _narrow_ahead(self._ref_s, self._narrow, s0, s0 + min(float(cfg.narrow_lookahead_m), remaining)):
+            return np.where(offsets == 0.0, cost, np.inf)
         return cost
 
     def _avoid_offset(self, state: CartState, objects: list[PerceivedObject], offset: float, lat0: float) -> float:
@@ -718,9 +740,20 @@ class LatticePlanner:
         standing = [o.kind == "person" and math.hypot(o.vx_mps, o.vy_mps) < cfg.standing_speed_mps for o in objects]
         margin = np.array([person if standing[i] else cfg.object_margin_m for i in owner.tolist()])
         reach = s_max + float(np.max(self._foot_off)) + self._foot_r
-        reach += margin + radii + np.hypot(vel[:, 0], vel[:, 1]) * cfg.speed.prediction_horizon_s
-        near = np.hypot(centres[:, 0] - start_xy[0], centres[:, 1] - start_xy[1]) < reach
+        # within reach: reach + margin + radius + speed * horizon, compiled (the numpy form is
+        # :meth:`_near_reference`)
+        near = _near_kernel(centres, vel, radii, margin, reach, cfg.speed.prediction_horizon_s,
+                            float(start_xy[0]), float(start_xy[1]))
+        if near.all():
+            return centres, vel, radii, owner, margin
         return centres[near], vel[near], radii[near], owner[near], margin[near]
+
+    @staticmethod
+    def _near_reference(centres, vel, radii, margin, reach, horizon_s, x, y):
+        """:func:`_near_kernel` in numpy (the readable form): the object circles that can come within
+        ``reach`` (plus their margin and radius and what they move over ``horizon_s``) of (x, y)."""
+        reach += margin + radii + np.hypot(vel[:, 0], vel[:, 1]) * horizon_s
+        return np.hypot(centres[:, 0] - x, centres[:, 1] - y) < reach
 
     def _clearance(self, grid: OccupancyGrid, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Bilinear clearance like :meth:`OccupancyGrid.clearance_at` (0 off the map) at points
@@ -1216,3 +1249,105 @@ def _turn_kernel(s_ref, table, s0, d_max, lim, k_turn, min_turn):  # pragma: no 
             d = sq[i - 1] + u * (sq[i] - sq[i - 1]) - s0
             return d_exit if d_exit < d else d
     return d_exit if d_exit < d_max else d_max
+
+
+@njit(cache=True)
+def _horizon_kernel(s_ref, table, s0, d_h, factors, cap, remaining, span_u, ext_m, ext_u):  # pragma: no cover
+    """As :meth:`LatticePlanner._horizon_samples_reference`: horizons (H,), centres' arc lengths (H,),
+    extensions' (H, E), and the reference's x, y, heading, curvature (4, H, 1 + 12 + E) there."""
+    n_h, n_sp, n_e = factors.shape[0], span_u.shape[0], ext_u.shape[0]
+    m = 1 + n_sp + n_e
+    horizons = np.empty(n_h)
+    s_c = np.empty(n_h)
+    se = np.empty((n_h, n_e))
+    q = np.empty((4, n_h, m))
+    for h in range(n_h):
+        d = d_h * factors[h]
+        d = d if d < cap else cap
+        d = d if d < remaining else remaining
+        horizons[h] = d
+        s_c[h] = s0 + d
+        for j in range(m):
+            if j == 0:
+                sq = s_c[h]
+            elif j <= n_sp:
+                sq = s0 + span_u[j - 1] * d
+            else:
+                sq = s_c[h] + ext_m * ext_u[j - 1 - n_sp]
+                se[h, j - 1 - n_sp] = sq
+            k, t = _interp_at(s_ref, sq)
+            for c in range(4):
+                q[c, h, j] = table[k - 1, c] + (table[k, c] - table[k - 1, c]) * t
+    return horizons, s_c, se, q
+
+
+@njit(cache=True)
+def _lane_kernel(clear, nx2, ny2, res, ox, oy, rx, ry):  # pragma: no cover - compiled
+    """Twice the largest clearance over each horizon's span, as :meth:`LatticePlanner._offsets_reference`."""
+    n_h, n_sp = rx.shape
+    lane = np.empty(n_h)
+    for h in range(n_h):
+        top = _bilinear(clear, nx2, ny2, res, ox, oy, rx[h, 0], ry[h, 0])
+        for j in range(1, n_sp):
+            top = max(top, _bilinear(clear, nx2, ny2, res, ox, oy, rx[h, j], ry[h, j]))
+        lane[h] = 2.0 * top
+    return lane
+
+
+@njit(cache=True)
+def _offsets_kernel(lane, v_width, max_lane, unit):  # pragma: no cover - compiled
+    """The offsets (H, L) across each lane clipped to [v_width, max_lane] (np.clip's steps), as
+    :meth:`LatticePlanner._offsets_reference`."""
+    out = np.empty((lane.shape[0], unit.shape[0]))
+    for h in range(lane.shape[0]):
+        w = lane[h]
+        w = v_width if v_width > w else w
+        w = max_lane if max_lane < w else w
+        for j in range(unit.shape[0]):
+            out[h, j] = (w - v_width) * unit[j]
+    return out
+
+
+@njit(cache=True)
+def _start_clearance_kernel(clear, nx2, ny2, res, ox, oy, x, y, c, s, foot_off):  # pragma: no cover - compiled
+    """The least clearance of the footprint circles' centres at the pose (x, y, heading's cos c and sin s),
+    as ``LatticePlanner._clearance(grid, x + foot_off * c, y + foot_off * s).min()``."""
+    top = np.inf
+    for q in range(foot_off.shape[0]):
+        top = min(top, _bilinear(clear, nx2, ny2, res, ox, oy, x + foot_off[q] * c, y + foot_off[q] * s))
+    return top
+
+
+@njit(cache=True)
+def _near_kernel(centres, vel, radii, margin, reach, horizon_s, x, y):  # pragma: no cover - compiled
+    """As :meth:`LatticePlanner._near_reference`."""
+    n = radii.shape[0]
+    near = np.empty(n, dtype=np.bool_)
+    for i in range(n):
+        r = reach + (margin[i] + radii[i] + math.hypot(vel[i, 0], vel[i, 1]) * horizon_s)
+        near[i] = math.hypot(centres[i, 0] - x, centres[i, 1] - y) < r
+    return near
+
+
+@njit(cache=True)
+def _centre_and_offset_free(offsets, feasible):  # pragma: no cover - compiled
+    """Whether a feasible candidate is on the reference's lane (offset 0) and one is off it."""
+    centre = other = False
+    for i in range(offsets.shape[0]):
+        if feasible[i]:
+            if offsets[i] == 0.0:
+                centre = True
+            else:
+                other = True
+    return centre and other
+
+
+@njit(cache=True)
+def _narrow_ahead(s_ref, narrow, s0, s1):  # pragma: no cover - compiled
+    """Whether a reference sample from the one before ``s0`` to the one after ``s1`` is narrow."""
+    i0 = np.searchsorted(s_ref, s0)
+    i1 = np.searchsorted(s_ref, s1)
+    for i in range(max(i0 - 1, 0), min(i1 + 1, narrow.shape[0])):
+        if narrow[i]:
+            return True
+    return False

@@ -574,3 +574,63 @@ def test_compiled_collision_check_of_some_rows_equals_the_array_reference():
         np.testing.assert_array_equal(got[4][1], want[4][1])
         compared += int(mask.any() and not mask.all())
     assert compared > 30
+
+
+def test_compiled_cycle_setup_equals_numpy():
+    """The cycle's set-up kernels against their numpy forms, bit for bit: _horizon_kernel
+    (horizons, extensions, reference lookups) vs _horizon_samples_reference, _lane_kernel and
+    _offsets_kernel vs _offsets_reference, _start_clearance_kernel vs _clearance's minimum,
+    _near_kernel vs _near_reference, _centre_and_offset_free and _narrow_ahead vs their statements."""
+    from planners.lattice import (
+        _centre_and_offset_free,
+        _horizon_kernel,
+        _lane_kernel,
+        _narrow_ahead,
+        _near_kernel,
+        _offsets_kernel,
+        _start_clearance_kernel,
+    )
+
+    walls, bounds = headland()
+    grid = OccupancyGrid.from_polygons(walls + [box(11.75, 1.75, 12.25, 2.25)], bounds, 0.1)
+    planner, ref, rng, _spirals, _offsets, _s_c = _curved_planner_and_spirals(3)
+    cfg = planner.config
+    planner._use_grid(grid)
+    ny2, nx2 = planner._pad_shape
+    gargs = (planner._padded, nx2, ny2, grid.resolution_m, float(grid.origin_m[0]), float(grid.origin_m[1]))
+    for _ in range(300):
+        s0 = float(rng.uniform(-1.0, ref.length_m + 1.0))
+        d_h, cap, remaining = float(rng.uniform(1, 10)), float(rng.uniform(1, 20)), float(rng.uniform(0.3, 30))
+        got = _horizon_kernel(planner._ref_s, planner._ref_table, s0, d_h, planner._factors, cap, remaining,
+                              planner._span_u[0], cfg.extension_m, planner._ext_u)
+        want = planner._horizon_samples_reference(s0, d_h, cap, remaining)
+        for g, w in zip(got[:3], want[:3], strict=True):
+            assert g.tobytes() == w.tobytes()
+        for g, w in zip(got[3], want[3], strict=True):
+            assert g.tobytes() == w.tobytes()
+        rx, ry = rng.uniform(-2, 42, (3, 12)), rng.uniform(-2, 6, (3, 12))
+        lane = _lane_kernel(*gargs, rx, ry)
+        want = planner._offsets_reference(grid, rx, ry)
+        assert _offsets_kernel(lane, planner._offset_width, cfg.max_lane_width_m, planner._unit_offsets).tobytes() \
+            == want.tobytes()
+        fixed = rng.uniform(0.0, 6.0, 3)
+        assert _offsets_kernel(fixed, planner._offset_width, cfg.max_lane_width_m, planner._unit_offsets).tobytes() \
+            == planner._offsets_reference(grid, rx, ry, fixed).tobytes()
+        x, y, h = float(rng.uniform(-2, 42)), float(rng.uniform(-2, 6)), float(rng.uniform(-4, 4))
+        c, s = math.cos(h), math.sin(h)
+        assert _start_clearance_kernel(*gargs, x, y, c, s, planner._foot_off) == float(
+            planner._clearance(grid, x + planner._foot_off * c, y + planner._foot_off * s).min())
+        k = int(rng.integers(0, 6))
+        centres, vel = rng.uniform(-10, 10, (k, 2)), rng.normal(0, 1, (k, 2))
+        radii, margin = rng.uniform(0.2, 0.6, k), rng.uniform(0.2, 0.5, k)
+        reach = float(rng.uniform(2, 12))
+        np.testing.assert_array_equal(_near_kernel(centres, vel, radii, margin, reach, 3.0, x, y),
+                                      LatticePlanner._near_reference(centres, vel, radii, margin, reach, 3.0, x, y))
+        offsets = np.where(rng.random(21) < 0.3, 0.0, rng.normal(0, 0.3, 21))
+        feasible = rng.random(21) < 0.4
+        centre = offsets == 0.0
+        assert _centre_and_offset_free(offsets, feasible) == bool(feasible[centre].any() and feasible[~centre].any())
+        narrow = rng.random(len(ref.s_m)) < 0.02
+        s1 = s0 + float(rng.uniform(0, 6))
+        i0, i1 = np.searchsorted(ref.s_m, (s0, s1))
+        assert _narrow_ahead(ref.s_m, narrow, s0, s1) == bool(narrow[max(i0 - 1, 0):i1 + 1].any())
