@@ -345,9 +345,8 @@ class LatticePlanner:
         s = ref.s_m
         lo, hi = 0, len(s)
         if self._last_s is not None:
-            lo = int(np.searchsorted(s, self._last_s - cfg.projection_window_m[0]))
-            hi = int(np.searchsorted(s, self._last_s + cfg.projection_window_m[1] + state.speed_mps)) + 1
-            lo, hi = max(lo, 0), min(max(hi, lo + 2), len(s))
+            lo, hi = _projection_window(s, self._last_s - cfg.projection_window_m[0],
+                                        self._last_s + cfg.projection_window_m[1] + state.speed_mps)
         for attempt in range(2):
             # the nearest sample, preferring the stretch heading the cart's way (a U-turn brings the
             # reference back nearby); compiled, :meth:`_nearest_sample_reference` is the numpy form
@@ -555,14 +554,13 @@ class LatticePlanner:
                                            spirals.s_m, spirals.s_f_m, conv, sx, sy, sh, sk, offsets, se, s_c)
 
         # collision check (Fig 8), on the valid candidates only: the others are not candidates
-        idx = np.flatnonzero(valid)
         col_static, first_static, col_obj, first_obj, first_standing = self._check_valid(
             X, Y, Hd, S, valid, v, objects, grid, state)
         # tight spots (ours): where no candidate's circles are clear, or the cart's own circles are
         # already inside the static margin, the body's rectangle on the named geometry decides, for
         # every candidate; a cart on a candidate only the rectangle clears creeps (cfg.tight_speed_mps)
         circles_static = None
-        if cfg.exact_static_check and grid is not None and grid.named_obstacles and len(idx):
+        if cfg.exact_static_check and grid is not None and grid.named_obstacles and valid.any():
             ch0, sh0 = math.cos(state.heading_rad), math.sin(state.heading_rad)
             self._use_grid(grid)
             ny2, nx2 = self._pad_shape
@@ -571,6 +569,7 @@ class LatticePlanner:
                                                   self._foot_off)
             if start_clear < self._foot_r + cfg.static_margin_m or not (valid & ~col_static & ~col_obj).any():
                 circles_static = col_static.copy()
+                idx = np.flatnonzero(valid)
                 col_static[idx], first_static[idx] = self._exact_static(grid, X[idx], Y[idx], Hd[idx], S[idx])
         collides = col_static | col_obj
         feasible = valid & ~collides
@@ -931,19 +930,14 @@ class LatticePlanner:
                 dk = np.where(ds > 0, np.diff(k, axis=1) / ds, 0.0)
             cr = cr + cfg.curvature_rate_weight * (dk * dk * ds).sum(axis=1)
         # Ce: int e^2 ds, e the lateral offset from the reference (one Newton step of projection)
-        if straight_ref:  # exact for a straight reference: offsets in its frame at the cart
-            rx, ry, rh, _rk = _interp_table(self._ref_s, self._ref_table, np.array([s0]))[0]
-            frame = (float(rx), float(ry), math.sin(rh), math.cos(rh))
-        else:
-            frame = (0.0, 0.0, 0.0, 0.0)
         ce = _offset_integrand(spirals.x_m, spirals.y_m, spirals.s_m, spirals.s_f_m, valid, h_of, s0, straight_ref,
-                               *frame, self._ref_s, self._ref_table).sum(axis=1)
+                               self._ref_s, self._ref_table).sum(axis=1)
         h_max = max(horizons.tolist())
         set_max = cfg.cost_normalisation == "set_max"
         if set_max:
             tops = (0.0, 0.0, 0.0)  # the kernel takes each term's largest value
         else:  # "scale": each term over its natural scale on this set's stretch and lane
-            half_range = max(float(np.abs(offsets).max()), 0.1)
+            half_range = max(max(map(abs, offsets.tolist())), 0.1)
             tops = (self._gauss_top, cfg.max_lattice_curvature_per_m**2 * h_max, half_range**2 * h_max)
         return _cost_kernel(cs, cr, ce, valid, feasible, end_k, offsets, h_of, h_max, set_max, *tops,
                             cfg.weight_safety, cfg.weight_smoothness, cfg.weight_offset)
@@ -1039,10 +1033,17 @@ def _interp_table(s_ref, table, sq):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _offset_integrand(x, y, s, s_f, valid, h_of, s0, straight, fx, fy, f_sin, f_cos, s_ref, table):  # pragma: no cover
+def _offset_integrand(x, y, s, s_f, valid, h_of, s0, straight, s_ref, table):  # pragma: no cover - compiled
     """Ce's trapezoid terms, as :meth:`LatticePlanner._offset_integrand_reference`; on a straight
-    reference the offsets are taken in its frame at the cart (``fx, fy``, heading's sin and cos)."""
+    reference the offsets are taken in its frame at the cart (the reference's pose at ``s0``)."""
     n, m = x.shape
+    fx = fy = f_sin = f_cos = 0.0
+    if straight:
+        k, t = _interp_at(s_ref, s0)
+        fx = table[k - 1, 0] + (table[k, 0] - table[k - 1, 0]) * t
+        fy = table[k - 1, 1] + (table[k, 1] - table[k - 1, 1]) * t
+        rh = table[k - 1, 2] + (table[k, 2] - table[k - 1, 2]) * t
+        f_sin, f_cos = math.sin(rh), math.cos(rh)
     step = 2 if m % 2 else 1
     ms = (m + step - 1) // step
     out = np.empty((n, ms - 1))
@@ -1351,3 +1352,13 @@ def _narrow_ahead(s_ref, narrow, s0, s1):  # pragma: no cover - compiled
         if narrow[i]:
             return True
     return False
+
+
+@njit(cache=True)
+def _projection_window(s, s_lo, s_hi):  # pragma: no cover - compiled
+    """The samples ``lo:hi`` of ``s`` from ``searchsorted(s, s_lo)`` to one past ``searchsorted(s,
+    s_hi)``, at least two, within the reference."""
+    n = s.shape[0]
+    lo = max(int(np.searchsorted(s, s_lo)), 0)
+    hi = int(np.searchsorted(s, s_hi)) + 1
+    return lo, min(max(hi, lo + 2), n)

@@ -199,9 +199,7 @@ class SpiralSolver:
     def _eval(self, p: np.ndarray, sf: np.ndarray, jacobian: bool):
         """End state (x, y, phi) in the start frame for knots p (N, 4) and lengths sf (N,)."""
         th_unit = p @ self._phi_b.T  # (N, Q): phi / s_f at the nodes
-        th = sf[:, None] * th_unit
-        cos_t = np.cos(th)
-        sin_t = np.sin(th)
+        th, cos_t, sin_t = _angles_kernel(sf, th_unit)  # sf[:, None] * th_unit, its cos and sin
         ic = cos_t @ self._w
         is_ = sin_t @ self._w
         x = sf * ic
@@ -723,3 +721,19 @@ def _failed_kernel(done, sf, chord, max_ratio):  # pragma: no cover - compiled
     for i in range(n):
         fail[i] = not done[i] or not sf[i] > 0 or sf[i] > max_ratio * chord[i]
     return fail
+
+
+@njit(cache=True)
+def _angles_kernel(sf, th_unit):  # pragma: no cover - compiled
+    """``th = sf[:, None] * th_unit``, ``np.cos(th)`` and ``np.sin(th)`` in one pass (the same libm calls)."""
+    n, q = th_unit.shape
+    th = np.empty((n, q))
+    c = np.empty((n, q))
+    s = np.empty((n, q))
+    for i in range(n):
+        for j in range(q):
+            t = sf[i] * th_unit[i, j]
+            th[i, j] = t
+            c[i, j] = math.cos(t)
+            s[i, j] = math.sin(t)
+    return th, c, s

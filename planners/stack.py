@@ -142,7 +142,9 @@ def to_action(accel_mps2: float, steer_rad: float, vehicle: VehicleGeometry) -> 
     """(acceleration, front-wheel angle) -> the env's normalised action in [-1, 1]^2."""
     ua = accel_mps2 / (vehicle.max_accel_mps2 if accel_mps2 >= 0 else vehicle.emergency_brake_mps2)
     us = steer_rad / vehicle.max_steer_rad
-    return np.clip(np.array([ua, us], dtype=np.float32), -1.0, 1.0)
+    # np.clip(np.array([ua, us], dtype=np.float32), -1.0, 1.0) in floats: each rounded to float32
+    # first, then clipped (float32 values and the bounds are exact in float64)
+    return np.array([min(max(float(np.float32(u)), -1.0), 1.0) for u in (ua, us)], dtype=np.float32)
 
 
 def _max_distance_to(path: Path, xy: np.ndarray) -> float:

@@ -410,11 +410,9 @@ def test_compiled_offset_cost_equals_numpy():
     valid = spirals.converged & (rng.random(n) < 0.8)
     h_of = np.repeat(rng.uniform(1.0, 8.0, 3), n // 3)
     s0 = 3.0
-    rx, ry, rh, _ = planner._interp(np.array([s0]))
     for straight in (False, True):
-        frame = (float(rx[0]), float(ry[0]), math.sin(rh[0]), math.cos(rh[0])) if straight else (0.0,) * 4
         got = _offset_integrand(spirals.x_m, spirals.y_m, spirals.s_m, spirals.s_f_m, valid, h_of, s0, straight,
-                                *frame, planner._ref_s, planner._ref_table)
+                                planner._ref_s, planner._ref_table)
         want = planner._offset_integrand_reference(spirals, valid, h_of, s0, straight)
         assert got.shape == (n, 15)
         np.testing.assert_array_equal(got, want)
@@ -634,3 +632,16 @@ def test_compiled_cycle_setup_equals_numpy():
         s1 = s0 + float(rng.uniform(0, 6))
         i0, i1 = np.searchsorted(ref.s_m, (s0, s1))
         assert _narrow_ahead(ref.s_m, narrow, s0, s1) == bool(narrow[max(i0 - 1, 0):i1 + 1].any())
+
+
+def test_compiled_projection_window_equals_numpy():
+    from planners.lattice import _projection_window
+
+    s = np.cumsum(np.r_[0.0, np.random.default_rng(1).uniform(0.0, 0.2, 300)])
+    rng = np.random.default_rng(2)
+    for _ in range(2000):
+        a = float(rng.uniform(-2, s[-1] + 2))
+        b = a + float(rng.uniform(0, 6))
+        lo = int(np.searchsorted(s, a))
+        hi = int(np.searchsorted(s, b)) + 1
+        assert _projection_window(s, a, b) == (max(lo, 0), min(max(hi, lo + 2), len(s)))

@@ -268,3 +268,16 @@ def test_compiled_warm_start_rows_equal_numpy():
                                       ~done | ~(sf > 0) | (sf > cfg.max_length_ratio * chord))
     assert kept > 1000
     assert _guess_kernel(np.zeros((0, 4)), np.zeros(0), np.zeros(0, dtype=bool)).shape == (0, 3)
+
+
+def test_compiled_angles_equal_numpy():
+    """_eval's angles at the quadrature nodes (_angles_kernel) against numpy's product, cos and sin."""
+    from planners.spiral import _angles_kernel
+
+    rng = np.random.default_rng(8)
+    for _ in range(200):
+        sf = rng.uniform(0.0, 30.0, 21)
+        th_unit = rng.normal(0, 2.0, (21, 16))
+        th = sf[:, None] * th_unit
+        for g, w in zip(_angles_kernel(sf, th_unit), (th, np.cos(th), np.sin(th)), strict=True):
+            assert g.tobytes() == w.tobytes()

@@ -132,3 +132,21 @@ def test_motion_arc_kernel_equals_the_numpy_form():
         want = PaperStack._motion_arc_reference(x0, y0, h0, k, length, n)
         for g, w in zip(got, want, strict=True):
             assert g.tobytes() == np.asarray(w, dtype=float).tobytes()
+
+
+def test_to_action_equals_numpys_clip():
+    """to_action's clip in floats against np.clip of the float32 pair, byte for byte, at the
+    bounds, beyond them, at signed zeros and at float32 rounding's edges."""
+    from planners.stack import to_action
+    from planners.types import VehicleGeometry
+
+    veh = VehicleGeometry()
+    rng = np.random.default_rng(0)
+    vals = np.concatenate([rng.normal(0, 1.5, 4000), [0.0, -0.0, 1.0, -1.0, 1.0 + 1e-9, -1.0 - 1e-9,
+                                                      np.nextafter(1.0, 2.0), 0.99999999, np.inf, -np.inf]])
+    for a, s in zip(vals, np.roll(vals, 7), strict=True):
+        accel, steer = float(a) * veh.max_accel_mps2, float(s) * veh.max_steer_rad
+        ua = accel / (veh.max_accel_mps2 if accel >= 0 else veh.emergency_brake_mps2)
+        want = np.clip(np.array([ua, steer / veh.max_steer_rad], dtype=np.float32), -1.0, 1.0)
+        got = to_action(accel, steer, veh)
+        assert got.dtype == want.dtype and got.tobytes() == want.tobytes()
