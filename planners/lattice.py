@@ -293,6 +293,7 @@ class LatticePlanner:
         cfg = self.config
         offsets_foot, self._foot_r = cfg.geometry.footprint_circles(cfg.footprint_circles)
         self._foot_off = offsets_foot
+        self._foot_off_max = float(np.max(offsets_foot))
         self._offset_width = (cfg.offset_vehicle_width_m if cfg.offset_vehicle_width_m is not None
                               else 2.0 * (self._foot_r + cfg.static_margin_m))
         j = np.arange(cfg.n_offsets)
@@ -738,7 +739,7 @@ class LatticePlanner:
         person = cfg.object_margin_m if cfg.person_margin_m is None else cfg.person_margin_m
         standing = [o.kind == "person" and math.hypot(o.vx_mps, o.vy_mps) < cfg.standing_speed_mps for o in objects]
         margin = np.array([person if standing[i] else cfg.object_margin_m for i in owner.tolist()])
-        reach = s_max + float(np.max(self._foot_off)) + self._foot_r
+        reach = s_max + self._foot_off_max + self._foot_r
         # within reach: reach + margin + radius + speed * horizon, compiled (the numpy form is
         # :meth:`_near_reference`)
         near = _near_kernel(centres, vel, radii, margin, reach, cfg.speed.prediction_horizon_s,
@@ -816,7 +817,7 @@ class LatticePlanner:
         else:
             clear, nx2, ny2, res, ox, oy = np.zeros(4), 2, 2, 1.0, 0.0, 0.0
         if objects:  # the reach of the checked rows (arc lengths are >= 0: as the reference's max)
-            s_max = float(np.max(S, where=conv[:, None], initial=0.0))
+            s_max = _rows_max(S, conv)
             centres, vel, radii, owner, margin = self._near_circles(objects, s_max, start_xy)
             moving = np.hypot(vel[:, 0], vel[:, 1]) > 0.05
         else:
@@ -1362,3 +1363,18 @@ def _projection_window(s, s_lo, s_hi):  # pragma: no cover - compiled
     lo = max(int(np.searchsorted(s, s_lo)), 0)
     hi = int(np.searchsorted(s, s_hi)) + 1
     return lo, min(max(hi, lo + 2), n)
+
+
+@njit(cache=True)
+def _rows_max(a, rows):  # pragma: no cover - compiled
+    """``float(np.max(a, where=rows[:, None], initial=0.0))``: the largest value in rows ``rows``,
+    at least 0 (NaN where one is NaN, as numpy)."""
+    top = 0.0
+    for i in range(a.shape[0]):
+        if rows[i]:
+            for j in range(a.shape[1]):
+                v = a[i, j]
+                if math.isnan(v):
+                    return v
+                top = max(top, v)
+    return top

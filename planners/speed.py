@@ -236,6 +236,20 @@ def longitudinal_gaps(
 ) -> ObjectGaps:
     """The corridor test of SPEC.md "Distances" for each object along ``path`` (compiled; the
     definition is :func:`longitudinal_gaps_reference`, and the tests check the two agree)."""
+    return corridor_gaps(path.x_m, path.y_m, path.heading_rad, path.s_m, objects, geometry, config)
+
+
+def corridor_gaps(
+    x_m: np.ndarray,
+    y_m: np.ndarray,
+    heading_rad: np.ndarray,
+    s_m: np.ndarray,
+    objects: Sequence[PerceivedObject],
+    geometry: VehicleGeometry | None = None,
+    config: SpeedConfig | None = None,
+) -> ObjectGaps:
+    """:func:`longitudinal_gaps` along a path given by its arrays (finite, as a :class:`Path`'s),
+    for a caller that needs no :class:`Path` unless an object is found."""
     geometry = geometry or VehicleGeometry()
     config = config or SpeedConfig()
     k = len(objects)
@@ -244,8 +258,8 @@ def longitudinal_gaps(
     centres, vel, radii, owner = object_circles(objects)
     times = np.arange(0.0, config.prediction_horizon_s + 1e-9, config.prediction_step_s)
     gap, t_first, along_v = _corridor_kernel(
-        np.ascontiguousarray(path.x_m), np.ascontiguousarray(path.y_m), np.ascontiguousarray(path.heading_rad),
-        np.ascontiguousarray(path.s_m), centres, vel, radii, owner, k, times,
+        np.ascontiguousarray(x_m), np.ascontiguousarray(y_m), np.ascontiguousarray(heading_rad),
+        np.ascontiguousarray(s_m), centres, vel, radii, owner, k, times,
         geometry.half_width_m + config.corridor_margin_m, geometry.front_from_rear_axle_m,
         config.prediction_horizon_s,
     )

@@ -40,7 +40,7 @@ from planners.global_planner import (
 )
 from planners.grid import OccupancyGrid
 from planners.lattice import LatticeConfig, LatticePlanner, LocalPlan
-from planners.speed import SpeedLimit, SpeedReason, longitudinal_gaps
+from planners.speed import SpeedLimit, SpeedReason, corridor_gaps
 from planners.types import CartState, Path, PerceivedObject, PlanningError, VehicleGeometry
 from planners.validation import check_fields
 
@@ -598,11 +598,11 @@ class PaperStack:
         length = v * sc.reaction_time_s + v * v / (2.0 * veh.service_brake_mps2) + sc.stop_margin_m + 1.0
         n = max(3, int(math.ceil(length / 0.1)) + 1)
         k = state.curvature_per_m(veh.wheelbase_m)
-        arc = Path(*_motion_arc_kernel(state.x_m, state.y_m, state.heading_rad, k, length, n))
-        gaps = longitudinal_gaps(arc, objects, veh, sc)
+        x, y, h, kk, s = _motion_arc_kernel(state.x_m, state.y_m, state.heading_rad, k, length, n)
+        gaps = corridor_gaps(x, y, h, s, objects, veh, sc)  # the arc as a Path only where an object is on it
         if not np.isfinite(gaps.gap_m).any():
             return None
-        lim = self.lattice.speed_limiter.limit(state, arc, objects, gaps=gaps)
+        lim = self.lattice.speed_limiter.limit(state, Path(x, y, h, kk, s), objects, gaps=gaps)
         return lim if lim.reason == SpeedReason.EMERGENCY else None
 
     @staticmethod

@@ -645,3 +645,14 @@ def test_compiled_projection_window_equals_numpy():
         lo = int(np.searchsorted(s, a))
         hi = int(np.searchsorted(s, b)) + 1
         assert _projection_window(s, a, b) == (max(lo, 0), min(max(hi, lo + 2), len(s)))
+
+
+def test_compiled_rows_max_equals_numpy():
+    from planners.lattice import _rows_max
+
+    rng = np.random.default_rng(5)
+    for _ in range(500):
+        a = rng.uniform(0, 12, (21, 36)) * (rng.random() < 0.9)
+        rows = rng.random(21) < 0.6
+        a[~rows & (rng.random(21) < 0.5)] = np.nan
+        assert _rows_max(a, rows) == float(np.max(a, where=rows[:, None], initial=0.0))
