@@ -280,6 +280,7 @@ def _wrap(a):
 
 
 _NO_CIRCLES = (np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), np.zeros(0, dtype=np.intp), np.zeros(0))
+_NO_MOVING = np.zeros(0, dtype=bool)
 
 
 class LatticePlanner:
@@ -292,6 +293,7 @@ class LatticePlanner:
         cfg = self.config
         offsets_foot, self._foot_r = cfg.geometry.footprint_circles(cfg.footprint_circles)
         self._foot_off = offsets_foot
+        self._foot_off_max = float(np.max(offsets_foot))
         self._offset_width = (cfg.offset_vehicle_width_m if cfg.offset_vehicle_width_m is not None
                               else 2.0 * (self._foot_r + cfg.static_margin_m))
         j = np.arange(cfg.n_offsets)
@@ -344,9 +346,8 @@ class LatticePlanner:
         s = ref.s_m
         lo, hi = 0, len(s)
         if self._last_s is not None:
-            lo = int(np.searchsorted(s, self._last_s - cfg.projection_window_m[0]))
-            hi = int(np.searchsorted(s, self._last_s + cfg.projection_window_m[1] + state.speed_mps)) + 1
-            lo, hi = max(lo, 0), min(max(hi, lo + 2), len(s))
+            lo, hi = _projection_window(s, self._last_s - cfg.projection_window_m[0],
+                                        self._last_s + cfg.projection_window_m[1] + state.speed_mps)
         for attempt in range(2):
             # the nearest sample, preferring the stretch heading the cart's way (a U-turn brings the
             # reference back nearby); compiled, :meth:`_nearest_sample_reference` is the numpy form
@@ -358,7 +359,7 @@ class LatticePlanner:
         ex, ey = state.x_m - ref.x_m[i], state.y_m - ref.y_m[i]
         along = ex * math.cos(h) + ey * math.sin(h)
         lat = -ex * math.sin(h) + ey * math.cos(h)
-        s_proj = float(np.clip(s[i] + along, 0.0, s[-1]))
+        s_proj = float(min(max(s[i] + along, 0.0), s[-1]))  # np.clip's steps
         return s_proj, float(lat)
 
     @staticmethod
@@ -433,7 +434,16 @@ class LatticePlanner:
         """The longest d <= d_max over which the reference's heading stays within
         ``max_horizon_turn_rad`` of its heading at ``s0``, where the reference turns tighter than
         the speed limiter's turning curvature, and no more than ``min_turn_horizon_m`` beyond the end
-        of such a turn (ours; d_max otherwise or when unbounded)."""
+        of such a turn (ours; d_max otherwise or when unbounded). Compiled (:func:`_turn_kernel`);
+        :meth:`_turn_horizon_reference` is the numpy form."""
+        lim = self.config.max_horizon_turn_rad
+        if lim is None:
+            return d_max
+        return _turn_kernel(self._ref_s, self._ref_table, s0, d_max, lim, self.config.speed.turning_curvature_per_m,
+                            self.config.min_turn_horizon_m)
+
+    def _turn_horizon_reference(self, s0: float, d_max: float) -> float:
+        """:meth:`_turn_horizon` in numpy (the readable form)."""
         lim = self.config.max_horizon_turn_rad
         if lim is None:
             return d_max
@@ -454,6 +464,27 @@ class LatticePlanner:
         h0, h1 = abs(h[i - 1] - h[0]), abs(h[i] - h[0])
         u = (lim - h0) / (h1 - h0) if h1 > h0 else 0.0
         return min(float(sq[i - 1] + u * (sq[i] - sq[i - 1]) - s0), d_exit)
+
+    def _horizon_samples_reference(self, s0, d_h, cap, remaining):
+        """:func:`_horizon_kernel` in numpy (the readable form): the horizons ``min(d_h * factor, cap,
+        remaining)``, the centres' arc lengths, the extensions' and the reference's x, y, heading and
+        curvature (each (H, 1 + 12 + E)) at the centres, the spans and the extensions."""
+        cfg = self.config
+        horizons = np.minimum(np.minimum(d_h * self._factors, cap), remaining)
+        s_c = s0 + horizons
+        s_span = s0 + self._span_u * horizons[:, None]
+        se = s_c[:, None] + cfg.extension_m * self._ext_u[None, :]
+        return horizons, s_c, se, self._interp_reference(np.concatenate([s_c[:, None], s_span, se], axis=1))
+
+    def _offsets_reference(self, grid, rx, ry, lane=None):
+        """:func:`_lane_kernel` and :func:`_offsets_kernel` in numpy (the readable form): the lane
+        width of each horizon, twice the largest clearance over its span (``rx, ry``) unless given,
+        clipped to [V_width, max_lane_width_m], and the offsets (H, L) across it."""
+        if lane is None:
+            lane = 2.0 * self._clearance_reference(grid, rx, ry).max(axis=1)
+        v_width = self._offset_width
+        lane = np.clip(lane, v_width, self.config.max_lane_width_m)
+        return (lane - v_width)[:, None] * self._unit_offsets[None, :]
 
     # ------------------------------------------------------------------ the cycle
     def plan(
@@ -483,13 +514,12 @@ class LatticePlanner:
         d_turn = self._turn_horizon(s0, float(d_h * f_max))
         if d_turn < d_h * f_max:  # the reference turns: shrink every horizon alike (ours)
             d_h = max(d_turn / f_max, cfg.min_turn_horizon_m)
-        horizons = np.minimum(np.minimum(d_h * factors, max(d_turn, cfg.min_turn_horizon_m)), remaining)
+        # the horizons, and one lookup for the centres (H, 1), the spans (H, 12) and the extensions
+        # (H, E) (compiled; :meth:`_horizon_samples_reference` is the numpy form)
+        horizons, s_c, se, (qx, qy, qh, qk) = _horizon_kernel(
+            self._ref_s, self._ref_table, s0, d_h, factors, max(d_turn, cfg.min_turn_horizon_m), remaining,
+            self._span_u[0], cfg.extension_m, self._ext_u)
         n_h, n_l = len(horizons), cfg.n_offsets
-        s_c = s0 + horizons
-        # one lookup for the centres (H, 1), the spans (H, 12) and the extensions (H, E)
-        s_span = s0 + self._span_u * horizons[:, None]
-        se = s_c[:, None] + cfg.extension_m * self._ext_u[None, :]
-        qx, qy, qh, qk = self._interp(np.concatenate([s_c[:, None], s_span, se], axis=1))
         n_sp = self._span_u.shape[1]
         cx, cy, ch, ck = qx[:, 0], qy[:, 0], qh[:, 0], qk[:, 0]
         rx, ry, rk = qx[:, 1:1 + n_sp], qy[:, 1:1 + n_sp], qk[:, 1:1 + n_sp]
@@ -499,12 +529,13 @@ class LatticePlanner:
         if cfg.lane_width_m is not None:
             lane = np.full(n_h, cfg.lane_width_m)
         elif grid is not None:
-            lane = 2.0 * self._clearance(grid, rx, ry).max(axis=1)
+            self._use_grid(grid)
+            lane = _lane_kernel(self._padded, self._pad_shape[1], self._pad_shape[0], grid.resolution_m,
+                                float(grid.origin_m[0]), float(grid.origin_m[1]), rx, ry)
         else:
             lane = np.full(n_h, cfg.default_lane_width_m)
-        v_width = self._offset_width
-        lane = np.clip(lane, v_width, cfg.max_lane_width_m)
-        offsets = (lane - v_width)[:, None] * self._unit_offsets[None, :]  # (H, L)
+        # (H, L); :meth:`_offsets_reference` is the numpy form
+        offsets = _offsets_kernel(lane, self._offset_width, cfg.max_lane_width_m, self._unit_offsets)
 
         # end states (Algorithm 1, lines 6-9)
         goals, curv_ok = _end_state_kernel(cx, cy, ch, ck, offsets)
@@ -515,42 +546,40 @@ class LatticePlanner:
         spirals = self.solver.solve((state.x_m, state.y_m, state.heading_rad, k_start), goals, guess)
         self._guess = spirals.guess
 
-        bound_h = np.minimum(np.abs(rk).max(axis=1) + cfg.max_lattice_curvature_per_m, k_steer)
-        bound = np.maximum(np.repeat(bound_h, n_l), abs(k_start)) + 1e-6
-        with np.errstate(invalid="ignore"):
-            within = curv_ok.ravel() & (spirals.max_abs_curvature_per_m <= bound)
         conv = spirals.converged
+        within, valid, straight = _bound_kernel(rk, qh, cfg.max_lattice_curvature_per_m, k_steer, k_start, curv_ok,
+                                                spirals.max_abs_curvature_per_m, conv)
 
         # candidates: spiral samples then the extension along the offset reference
         X, Y, Hd, K, S = _candidate_kernel(spirals.x_m, spirals.y_m, spirals.heading_rad, spirals.curvature_per_m,
                                            spirals.s_m, spirals.s_f_m, conv, sx, sy, sh, sk, offsets, se, s_c)
 
         # collision check (Fig 8), on the valid candidates only: the others are not candidates
-        valid = conv & within
-        idx = np.flatnonzero(valid)
         col_static, first_static, col_obj, first_obj, first_standing = self._check_valid(
-            X, Y, Hd, S, idx, v, objects, grid, state)
+            X, Y, Hd, S, valid, v, objects, grid, state)
         # tight spots (ours): where no candidate's circles are clear, or the cart's own circles are
         # already inside the static margin, the body's rectangle on the named geometry decides, for
         # every candidate; a cart on a candidate only the rectangle clears creeps (cfg.tight_speed_mps)
         circles_static = None
-        if cfg.exact_static_check and grid is not None and grid.named_obstacles and len(idx):
+        if cfg.exact_static_check and grid is not None and grid.named_obstacles and valid.any():
             ch0, sh0 = math.cos(state.heading_rad), math.sin(state.heading_rad)
-            start_clear = float(self._clearance(grid, state.x_m + self._foot_off * ch0,
-                                                state.y_m + self._foot_off * sh0).min())
+            self._use_grid(grid)
+            ny2, nx2 = self._pad_shape
+            start_clear = _start_clearance_kernel(self._padded, nx2, ny2, grid.resolution_m, float(grid.origin_m[0]),
+                                                  float(grid.origin_m[1]), state.x_m, state.y_m, ch0, sh0,
+                                                  self._foot_off)
             if start_clear < self._foot_r + cfg.static_margin_m or not (valid & ~col_static & ~col_obj).any():
                 circles_static = col_static.copy()
+                idx = np.flatnonzero(valid)
                 col_static[idx], first_static[idx] = self._exact_static(grid, X[idx], Y[idx], Hd[idx], S[idx])
         collides = col_static | col_obj
         feasible = valid & ~collides
         first_contact = np.minimum(first_static, first_obj)
 
         # cost (Eq. 15-18)
-        straight = bool(np.abs(rk).max() < 1e-4 and np.abs(qh - ch[0]).max() < 1e-4)
-        cs, cr, ce = self._costs(spirals, collides, valid, offsets.ravel(), goals[:, 3], s0, horizons, n_h, n_l,
-                                 straight)
-        cost = cfg.weight_safety * cs + cfg.weight_smoothness * cr + cfg.weight_offset * ce
-        cost = np.where(feasible, cost, np.inf)
+        h_of = np.repeat(horizons, n_l)
+        cs, cr, ce, j_cost, cost = self._costs(spirals, collides, valid, feasible, offsets.ravel(), goals[:, 3], s0,
+                                               horizons, h_of, n_h, n_l, straight)
 
         cost = self._keep_lane(cost, feasible, offsets.ravel(), grid, s0, remaining)
 
@@ -561,7 +590,6 @@ class LatticePlanner:
         elif valid.any():
             # every candidate collides: the one whose contact is farthest, ties by cost
             far = np.where(valid, first_contact, -np.inf)
-            j_cost = cfg.weight_safety * cs + cfg.weight_smoothness * cr + cfg.weight_offset * ce
             best = np.flatnonzero(far >= far.max() - cfg.fallback_contact_slack_m)
             chosen = int(best[np.argmin(j_cost[best])])
             infeasible_reason = f"every candidate collides (first contact {first_contact[chosen]:.2f} m ahead)"
@@ -575,7 +603,7 @@ class LatticePlanner:
             infeasible_reason = "no candidate converged within the curvature bound"
 
         candidates = Candidates(
-            offsets_m=offsets.ravel(), horizons_m=np.repeat(horizons, n_l), end_states=goals,
+            offsets_m=offsets.ravel(), horizons_m=h_of, end_states=goals,
             converged=conv, within_bound=within, collides_static=col_static, collides_objects=col_obj,
             first_contact_s_m=first_contact, first_static_contact_s_m=first_static,
             cost_safety=cs, cost_smoothness=cr, cost_offset=ce, cost=cost,
@@ -612,28 +640,10 @@ class LatticePlanner:
                          infeasible_reason, offset, s0, d_h, tight or on_reference is not None)
 
     # ------------------------------------------------------------------ pieces
-    def _check_valid(self, X, Y, Hd, S, idx, v, objects, grid, state):
-        """:meth:`_collisions` of the candidates in rows ``idx``, spread over all rows (clear, contact
+    def _check_valid(self, X, Y, Hd, S, valid, v, objects, grid, state):
+        """:meth:`_collisions` of the candidates in rows ``valid``, spread over all rows (clear, contact
         at inf, where not checked)."""
-        n_all = len(X)
-        if len(idx) == n_all:  # every candidate checked: the check's own (new) arrays
-            cst, fst, cob, fob, first_standing = self._collisions(
-                X, Y, Hd, S, np.ones(n_all, dtype=bool), v, objects, grid, (state.x_m, state.y_m))
-            return cst, fst, cob, fob, first_standing
-        col_static = np.zeros(n_all, dtype=bool)
-        col_obj = np.zeros(n_all, dtype=bool)
-        first_static = np.full(n_all, np.inf)
-        first_obj = np.full(n_all, np.inf)
-        first_standing = (np.zeros((n_all, 0)), np.zeros(0, dtype=np.intp))
-        if len(idx):
-            cst, fst, cob, fob, (fsk, owner_k) = self._collisions(
-                X[idx], Y[idx], Hd[idx], S[idx], np.ones(len(idx), dtype=bool), v, objects, grid,
-                (state.x_m, state.y_m))
-            col_static[idx], first_static[idx], col_obj[idx], first_obj[idx] = cst, fst, cob, fob
-            fs_all = np.full((n_all, fsk.shape[1]), np.inf)
-            fs_all[idx] = fsk
-            first_standing = (fs_all, owner_k)
-        return col_static, first_static, col_obj, first_obj, first_standing
+        return self._collisions(X, Y, Hd, S, valid, v, objects, grid, (state.x_m, state.y_m))
 
     @staticmethod
     def _contact_ahead(first_static_m: float, first_standing: tuple[np.ndarray, np.ndarray], gaps,
@@ -654,17 +664,15 @@ class LatticePlanner:
         narrower than the body's width plus ``narrow_slack_m`` each side within
         ``narrow_lookahead_m`` ahead and a candidate on the reference's own lane is free (ours)."""
         cfg = self.config
-        centre = offsets == 0.0
-        if cfg.narrow_lookahead_m is None or grid is None or not feasible[centre].any() or not feasible[~centre].any():
+        if cfg.narrow_lookahead_m is None or grid is None or not _centre_and_offset_free(offsets, feasible):
             return cost
         if self._narrow_of is None or self._narrow_of[0] is not self._ref or self._narrow_of[1] is not grid:
             # per reference sample: is the reference narrow there (cached per reference and grid)
             self._narrow_of = (self._ref, grid)
             width = 2.0 * self._clearance(grid, self._ref_table[:, 0], self._ref_table[:, 1])
             self._narrow = width < cfg.geometry.width_m + 2.0 * cfg.narrow_slack_m
-        i0, i1 = np.searchsorted(self._ref_s, (s0, s0 + min(float(cfg.narrow_lookahead_m), remaining)))
-        if self._narrow[max(i0 - 1, 0):i1 + 1].any():
-            return np.where(centre, cost, np.inf)
+        if _narrow_ahead(self._ref_s, self._narrow, s0, s0 + min(float(cfg.narrow_lookahead_m), remaining)):
+            return np.where(offsets == 0.0, cost, np.inf)
         return cost
 
     def _avoid_offset(self, state: CartState, objects: list[PerceivedObject], offset: float, lat0: float) -> float:
@@ -731,10 +739,21 @@ class LatticePlanner:
         person = cfg.object_margin_m if cfg.person_margin_m is None else cfg.person_margin_m
         standing = [o.kind == "person" and math.hypot(o.vx_mps, o.vy_mps) < cfg.standing_speed_mps for o in objects]
         margin = np.array([person if standing[i] else cfg.object_margin_m for i in owner.tolist()])
-        reach = s_max + float(np.max(self._foot_off)) + self._foot_r
-        reach += margin + radii + np.hypot(vel[:, 0], vel[:, 1]) * cfg.speed.prediction_horizon_s
-        near = np.hypot(centres[:, 0] - start_xy[0], centres[:, 1] - start_xy[1]) < reach
+        reach = s_max + self._foot_off_max + self._foot_r
+        # within reach: reach + margin + radius + speed * horizon, compiled (the numpy form is
+        # :meth:`_near_reference`)
+        near = _near_kernel(centres, vel, radii, margin, reach, cfg.speed.prediction_horizon_s,
+                            float(start_xy[0]), float(start_xy[1]))
+        if near.all():
+            return centres, vel, radii, owner, margin
         return centres[near], vel[near], radii[near], owner[near], margin[near]
+
+    @staticmethod
+    def _near_reference(centres, vel, radii, margin, reach, horizon_s, x, y):
+        """:func:`_near_kernel` in numpy (the readable form): the object circles that can come within
+        ``reach`` (plus their margin and radius and what they move over ``horizon_s``) of (x, y)."""
+        reach += margin + radii + np.hypot(vel[:, 0], vel[:, 1]) * horizon_s
+        return np.hypot(centres[:, 0] - x, centres[:, 1] - y) < reach
 
     def _clearance(self, grid: OccupancyGrid, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Bilinear clearance like :meth:`OccupancyGrid.clearance_at` (0 off the map) at points
@@ -785,11 +804,10 @@ class LatticePlanner:
         return state, ref, objs
 
     def _collisions(self, X, Y, Hd, S, conv, v, objects, grid, start_xy):
-        """Static and object collisions of the candidates (rows of X, Y, Hd, S), compiled
-        (:func:`planners.collision.candidate_collisions`); :meth:`_collisions_reference` is the
-        array form, kept as the readable definition and checked equal in the tests."""
-        if not conv.all():
-            return self._collisions_reference(X, Y, Hd, S, conv, v, objects, grid, start_xy)
+        """Static and object collisions of the candidates in rows ``conv`` of X, Y, Hd, S (the others:
+        clear, contact at inf), compiled (:func:`planners.collision.candidate_collisions`);
+        :meth:`_collisions_reference` is the array form, kept as the readable definition and checked
+        equal in the tests."""
         cfg = self.config
         off, r = self._foot_off, self._foot_r
         if grid is not None:
@@ -798,15 +816,21 @@ class LatticePlanner:
             clear, res, ox, oy = self._padded, grid.resolution_m, grid.origin_m[0], grid.origin_m[1]
         else:
             clear, nx2, ny2, res, ox, oy = np.zeros(4), 2, 2, 1.0, 0.0, 0.0
-        centres, vel, radii, owner, margin = (self._near_circles(objects, float(np.max(S)), start_xy) if objects
-                                              else _NO_CIRCLES)
-        moving = np.hypot(vel[:, 0], vel[:, 1]) > 0.05
+        if objects:  # the reach of the checked rows (arc lengths are >= 0: as the reference's max)
+            s_max = _rows_max(S, conv)
+            centres, vel, radii, owner, margin = self._near_circles(objects, s_max, start_xy)
+            moving = np.hypot(vel[:, 0], vel[:, 1]) > 0.05
+        else:
+            centres, vel, radii, owner, margin = _NO_CIRCLES
+            moving = _NO_MOVING
         col_static, first_static, col_obj, first_obj, first_k = candidate_collisions(
-            X, Y, Hd, S, off, r, clear, nx2, ny2, res, ox, oy, grid is not None, cfg.static_margin_m,
+            X, Y, Hd, S, conv, off, r, clear, nx2, ny2, res, ox, oy, grid is not None, cfg.static_margin_m,
             cfg.margin_tolerance_m, np.ascontiguousarray(centres), np.ascontiguousarray(vel), radii, moving,
             np.ascontiguousarray(margin, dtype=float), max(v, cfg.min_prediction_speed_mps),
             cfg.speed.prediction_horizon_s,
         )
+        if not len(moving):
+            return col_static, first_static, col_obj, first_obj, (first_k, owner)
         return col_static, first_static, col_obj, first_obj, (first_k[:, ~moving], owner[~moving])
 
     def _exact_static(self, grid: OccupancyGrid, X, Y, Hd, S) -> tuple[np.ndarray, np.ndarray]:
@@ -888,15 +912,18 @@ class LatticePlanner:
             standing_owner = np.zeros(0, dtype=np.intp)
         return col_static, first_static, col_obj, first_obj, (first_standing, standing_owner)
 
-    def _costs(self, spirals, collides, valid, offsets, end_k, s0, horizons, n_h, n_l, straight_ref):
-        """Cs, Cr, Ce of Eq. 16-18, each normalised (see the module docstring)."""
+    def _costs(self, spirals, collides, valid, feasible, offsets, end_k, s0, horizons, h_of, n_h, n_l, straight_ref):
+        """Cs, Cr, Ce of Eq. 16-18, each normalised (see the module docstring), J of Eq. 15 and J where
+        feasible (inf elsewhere); the sums and products are numpy's, the rest one pass
+        (:func:`_cost_kernel`, :meth:`_cost_terms_reference` its numpy form)."""
         cfg = self.config
         # Cs: Gaussian-smoothed collision flags over the candidates of each horizon
         fd = collides.reshape(n_h, n_l).astype(float)
         cs = (fd @ self._gauss.T).ravel()
         # Cr: int k^2 ds, exact from the polynomial (+ optional int (dk/ds)^2 ds on the samples)
-        cr = np.where(valid, spirals.curvature_integral, 0.0)
+        cr = spirals.curvature_integral  # (read where valid only)
         if cfg.curvature_rate_weight > 0:
+            cr = np.where(valid, cr, 0.0)
             s = np.where(valid[:, None], spirals.s_m, 0.0)
             ds = np.diff(s, axis=1)
             k = np.where(valid[:, None], spirals.curvature_per_m, 0.0)
@@ -904,28 +931,47 @@ class LatticePlanner:
                 dk = np.where(ds > 0, np.diff(k, axis=1) / ds, 0.0)
             cr = cr + cfg.curvature_rate_weight * (dk * dk * ds).sum(axis=1)
         # Ce: int e^2 ds, e the lateral offset from the reference (one Newton step of projection)
-        h_of = np.repeat(horizons, n_l)
-        if straight_ref:  # exact for a straight reference: offsets in its frame at the cart
-            rx, ry, rh, _rk = self._interp(np.array([s0]))
-            frame = (float(rx[0]), float(ry[0]), math.sin(rh[0]), math.cos(rh[0]))
-        else:
-            frame = (0.0, 0.0, 0.0, 0.0)
         ce = _offset_integrand(spirals.x_m, spirals.y_m, spirals.s_m, spirals.s_f_m, valid, h_of, s0, straight_ref,
-                               *frame, self._ref_s, self._ref_table).sum(axis=1)
-        # the same stretch for all (ours): shorter candidates continue along their offset lane
-        rest = horizons.max() - h_of
+                               self._ref_s, self._ref_table).sum(axis=1)
+        h_max = max(horizons.tolist())
+        set_max = cfg.cost_normalisation == "set_max"
+        if set_max:
+            tops = (0.0, 0.0, 0.0)  # the kernel takes each term's largest value
+        else:  # "scale": each term over its natural scale on this set's stretch and lane
+            half_range = max(max(map(abs, offsets.tolist())), 0.1)
+            tops = (self._gauss_top, cfg.max_lattice_curvature_per_m**2 * h_max, half_range**2 * h_max)
+        return _cost_kernel(cs, cr, ce, valid, feasible, end_k, offsets, h_of, h_max, set_max, *tops,
+                            cfg.weight_safety, cfg.weight_smoothness, cfg.weight_offset)
+
+    @staticmethod
+    def _cost_terms_reference(cs, cr, ce, valid, feasible, end_k, offsets, h_of, h_max, set_max, top_s, top_r, top_e,
+                              w_s, w_r, w_e):
+        """:func:`_cost_kernel` in numpy (the readable form): Cr and Ce over the same stretch for all
+        (ours: shorter candidates continue along their offset lane, ``k_end^2`` and ``delta^2``
+        times the rest), the three terms zero where not valid and each over its top (``"set_max"``:
+        its largest value), J and J where feasible."""
+        rest = h_max - h_of
         cr = cr + end_k * end_k * rest
         ce = ce + offsets * offsets * rest
         terms = [np.where(valid, t, 0.0) for t in (cs, cr, ce)]
-        if cfg.cost_normalisation == "set_max":
-            tops = [t.max() if t.size else 0.0 for t in terms]
-        else:  # "scale": each term over its natural scale on this set's stretch and lane
-            h_max = float(horizons.max())
-            half_range = max(float(np.abs(offsets).max()), 0.1)
-            tops = [self._gauss_top,
-                    cfg.max_lattice_curvature_per_m**2 * h_max,
-                    half_range**2 * h_max]
-        return tuple(t / top if top > 0 else t for t, top in zip(terms, tops, strict=True))
+        tops = [t.max() for t in terms] if set_max else [top_s, top_r, top_e]
+        cs, cr, ce = (t / top if top > 0 else t for t, top in zip(terms, tops, strict=True))
+        j = w_s * cs + w_r * cr + w_e * ce
+        return cs, cr, ce, j, np.where(feasible, j, np.inf)
+
+    @staticmethod
+    def _bound_reference(rk, qh, k_lat, k_steer, k_start, curv_ok, peak, conv):
+        """:func:`_bound_kernel` in numpy (the readable form): within the curvature bound (the
+        lattice's ``k_lat`` beyond the peak |k_ref| over each horizon's span ``rk``, never above the
+        steering limit, or the cart's own ``k_start``), valid (also converged), and whether the
+        reference is straight (``rk`` and every heading ``qh`` the first's, within 1e-4)."""
+        n_l = curv_ok.shape[1]
+        bound_h = np.minimum(np.abs(rk).max(axis=1) + k_lat, k_steer)
+        bound = np.maximum(np.repeat(bound_h, n_l), abs(k_start)) + 1e-6
+        with np.errstate(invalid="ignore"):
+            within = curv_ok.ravel() & (peak <= bound)
+        straight = bool(np.abs(rk).max() < 1e-4 and np.abs(qh - qh[0, 0]).max() < 1e-4)
+        return within, conv & within, straight
 
     def _offset_integrand_reference(self, spirals: SpiralSet, valid, h_of, s0, straight_ref):
         """:func:`_offset_integrand` in numpy (the readable form): the trapezoid terms of Ce's
@@ -988,10 +1034,17 @@ def _interp_table(s_ref, table, sq):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _offset_integrand(x, y, s, s_f, valid, h_of, s0, straight, fx, fy, f_sin, f_cos, s_ref, table):  # pragma: no cover
+def _offset_integrand(x, y, s, s_f, valid, h_of, s0, straight, s_ref, table):  # pragma: no cover - compiled
     """Ce's trapezoid terms, as :meth:`LatticePlanner._offset_integrand_reference`; on a straight
-    reference the offsets are taken in its frame at the cart (``fx, fy``, heading's sin and cos)."""
+    reference the offsets are taken in its frame at the cart (the reference's pose at ``s0``)."""
     n, m = x.shape
+    fx = fy = f_sin = f_cos = 0.0
+    if straight:
+        k, t = _interp_at(s_ref, s0)
+        fx = table[k - 1, 0] + (table[k, 0] - table[k - 1, 0]) * t
+        fy = table[k - 1, 1] + (table[k, 1] - table[k - 1, 1]) * t
+        rh = table[k - 1, 2] + (table[k, 2] - table[k - 1, 2]) * t
+        f_sin, f_cos = math.sin(rh), math.cos(rh)
     step = 2 if m % 2 else 1
     ms = (m + step - 1) // step
     out = np.empty((n, ms - 1))
@@ -1104,3 +1157,224 @@ def _nearest_sample(rx, ry, rh, x, y, heading, lo, hi):  # pragma: no cover - co
         if score < best or i == lo:
             best_i, best = i, score
     return best_i, best
+
+
+@njit(cache=True)
+def _bound_kernel(rk, qh, k_lat, k_steer, k_start, curv_ok, peak, conv):  # pragma: no cover - compiled
+    """Within the curvature bound, valid, and a straight reference: as :meth:`LatticePlanner._bound_reference`."""
+    n_h, n_sp = rk.shape
+    n_l = curv_ok.shape[1]
+    within = np.empty(n_h * n_l, dtype=np.bool_)
+    valid = np.empty(n_h * n_l, dtype=np.bool_)
+    k_top = 0.0
+    for h in range(n_h):
+        top = abs(rk[h, 0])
+        for j in range(1, n_sp):
+            top = max(top, abs(rk[h, j]))
+        k_top = max(k_top, top)
+        b = top + k_lat
+        b = b if b < k_steer else k_steer
+        b = (b if b > abs(k_start) else abs(k_start)) + 1e-6
+        for j in range(n_l):
+            i = h * n_l + j
+            within[i] = curv_ok[h, j] and peak[i] <= b
+            valid[i] = conv[i] and within[i]
+    h_top = 0.0
+    for h in range(qh.shape[0]):
+        for j in range(qh.shape[1]):
+            h_top = max(h_top, abs(qh[h, j] - qh[0, 0]))
+    return within, valid, k_top < 1e-4 and h_top < 1e-4
+
+
+@njit(cache=True)
+def _cost_kernel(cs, cr, ce, valid, feasible, end_k, offsets, h_of, h_max, set_max, top_s, top_r, top_e,
+                 w_s, w_r, w_e):  # pragma: no cover - compiled
+    """Cs, Cr, Ce normalised, J and J where feasible: as :meth:`LatticePlanner._cost_terms_reference`."""
+    n = cs.shape[0]
+    t_s = np.empty(n)
+    t_r = np.empty(n)
+    t_e = np.empty(n)
+    for i in range(n):
+        rest = h_max - h_of[i]
+        ok = valid[i]
+        t_s[i] = cs[i] if ok else 0.0
+        t_r[i] = cr[i] + end_k[i] * end_k[i] * rest if ok else 0.0
+        t_e[i] = ce[i] + offsets[i] * offsets[i] * rest if ok else 0.0
+    if set_max:
+        top_s, top_r, top_e = _nan_max(t_s), _nan_max(t_r), _nan_max(t_e)
+    j = np.empty(n)
+    cost = np.empty(n)
+    for i in range(n):
+        if top_s > 0:
+            t_s[i] = t_s[i] / top_s
+        if top_r > 0:
+            t_r[i] = t_r[i] / top_r
+        if top_e > 0:
+            t_e[i] = t_e[i] / top_e
+        j[i] = w_s * t_s[i] + w_r * t_r[i] + w_e * t_e[i]
+        cost[i] = j[i] if feasible[i] else np.inf
+    return t_s, t_r, t_e, j, cost
+
+
+@njit(cache=True)
+def _nan_max(a):  # pragma: no cover - compiled
+    """``a.max()`` as numpy: NaN where any is NaN (a maximum is exact in any order)."""
+    top = a[0]
+    for i in range(a.shape[0]):
+        if math.isnan(a[i]):
+            return a[i]
+        top = max(top, a[i])
+    return top
+
+
+@njit(cache=True)
+def _turn_kernel(s_ref, table, s0, d_max, lim, k_turn, min_turn):  # pragma: no cover - compiled
+    """:meth:`LatticePlanner._turn_horizon_reference` on the reference table (x, y, unwrapped heading,
+    curvature at ``s_ref``): the turn's 41 samples over ``d_max`` ahead of ``s0``."""
+    sq = np.empty(41)
+    h = np.empty(41)
+    last_tight = -1
+    for i in range(41):
+        sq[i] = s0 + (d_max if i == 40 else i * (d_max / 40.0))
+        k, t = _interp_at(s_ref, sq[i])
+        h[i] = table[k - 1, 2] + (table[k, 2] - table[k - 1, 2]) * t
+        kk = table[k - 1, 3] + (table[k, 3] - table[k - 1, 3]) * t
+        if abs(kk) > k_turn:
+            last_tight = i
+    if last_tight < 0:
+        return d_max
+    d_exit = (sq[last_tight] - s0) + min_turn
+    for i in range(41):
+        if abs(h[i] - h[0]) > lim:
+            h0, h1 = abs(h[i - 1] - h[0]), abs(h[i] - h[0])
+            u = (lim - h0) / (h1 - h0) if h1 > h0 else 0.0
+            d = sq[i - 1] + u * (sq[i] - sq[i - 1]) - s0
+            return d_exit if d_exit < d else d
+    return d_exit if d_exit < d_max else d_max
+
+
+@njit(cache=True)
+def _horizon_kernel(s_ref, table, s0, d_h, factors, cap, remaining, span_u, ext_m, ext_u):  # pragma: no cover
+    """As :meth:`LatticePlanner._horizon_samples_reference`: horizons (H,), centres' arc lengths (H,),
+    extensions' (H, E), and the reference's x, y, heading, curvature (4, H, 1 + 12 + E) there."""
+    n_h, n_sp, n_e = factors.shape[0], span_u.shape[0], ext_u.shape[0]
+    m = 1 + n_sp + n_e
+    horizons = np.empty(n_h)
+    s_c = np.empty(n_h)
+    se = np.empty((n_h, n_e))
+    q = np.empty((4, n_h, m))
+    for h in range(n_h):
+        d = d_h * factors[h]
+        d = d if d < cap else cap
+        d = d if d < remaining else remaining
+        horizons[h] = d
+        s_c[h] = s0 + d
+        for j in range(m):
+            if j == 0:
+                sq = s_c[h]
+            elif j <= n_sp:
+                sq = s0 + span_u[j - 1] * d
+            else:
+                sq = s_c[h] + ext_m * ext_u[j - 1 - n_sp]
+                se[h, j - 1 - n_sp] = sq
+            k, t = _interp_at(s_ref, sq)
+            for c in range(4):
+                q[c, h, j] = table[k - 1, c] + (table[k, c] - table[k - 1, c]) * t
+    return horizons, s_c, se, q
+
+
+@njit(cache=True)
+def _lane_kernel(clear, nx2, ny2, res, ox, oy, rx, ry):  # pragma: no cover - compiled
+    """Twice the largest clearance over each horizon's span, as :meth:`LatticePlanner._offsets_reference`."""
+    n_h, n_sp = rx.shape
+    lane = np.empty(n_h)
+    for h in range(n_h):
+        top = _bilinear(clear, nx2, ny2, res, ox, oy, rx[h, 0], ry[h, 0])
+        for j in range(1, n_sp):
+            top = max(top, _bilinear(clear, nx2, ny2, res, ox, oy, rx[h, j], ry[h, j]))
+        lane[h] = 2.0 * top
+    return lane
+
+
+@njit(cache=True)
+def _offsets_kernel(lane, v_width, max_lane, unit):  # pragma: no cover - compiled
+    """The offsets (H, L) across each lane clipped to [v_width, max_lane] (np.clip's steps), as
+    :meth:`LatticePlanner._offsets_reference`."""
+    out = np.empty((lane.shape[0], unit.shape[0]))
+    for h in range(lane.shape[0]):
+        w = lane[h]
+        w = v_width if v_width > w else w
+        w = max_lane if max_lane < w else w
+        for j in range(unit.shape[0]):
+            out[h, j] = (w - v_width) * unit[j]
+    return out
+
+
+@njit(cache=True)
+def _start_clearance_kernel(clear, nx2, ny2, res, ox, oy, x, y, c, s, foot_off):  # pragma: no cover - compiled
+    """The least clearance of the footprint circles' centres at the pose (x, y, heading's cos c and sin s),
+    as ``LatticePlanner._clearance(grid, x + foot_off * c, y + foot_off * s).min()``."""
+    top = np.inf
+    for q in range(foot_off.shape[0]):
+        top = min(top, _bilinear(clear, nx2, ny2, res, ox, oy, x + foot_off[q] * c, y + foot_off[q] * s))
+    return top
+
+
+@njit(cache=True)
+def _near_kernel(centres, vel, radii, margin, reach, horizon_s, x, y):  # pragma: no cover - compiled
+    """As :meth:`LatticePlanner._near_reference`."""
+    n = radii.shape[0]
+    near = np.empty(n, dtype=np.bool_)
+    for i in range(n):
+        r = reach + (margin[i] + radii[i] + math.hypot(vel[i, 0], vel[i, 1]) * horizon_s)
+        near[i] = math.hypot(centres[i, 0] - x, centres[i, 1] - y) < r
+    return near
+
+
+@njit(cache=True)
+def _centre_and_offset_free(offsets, feasible):  # pragma: no cover - compiled
+    """Whether a feasible candidate is on the reference's lane (offset 0) and one is off it."""
+    centre = other = False
+    for i in range(offsets.shape[0]):
+        if feasible[i]:
+            if offsets[i] == 0.0:
+                centre = True
+            else:
+                other = True
+    return centre and other
+
+
+@njit(cache=True)
+def _narrow_ahead(s_ref, narrow, s0, s1):  # pragma: no cover - compiled
+    """Whether a reference sample from the one before ``s0`` to the one after ``s1`` is narrow."""
+    i0 = np.searchsorted(s_ref, s0)
+    i1 = np.searchsorted(s_ref, s1)
+    for i in range(max(i0 - 1, 0), min(i1 + 1, narrow.shape[0])):
+        if narrow[i]:
+            return True
+    return False
+
+
+@njit(cache=True)
+def _projection_window(s, s_lo, s_hi):  # pragma: no cover - compiled
+    """The samples ``lo:hi`` of ``s`` from ``searchsorted(s, s_lo)`` to one past ``searchsorted(s,
+    s_hi)``, at least two, within the reference."""
+    n = s.shape[0]
+    lo = max(int(np.searchsorted(s, s_lo)), 0)
+    hi = int(np.searchsorted(s, s_hi)) + 1
+    return lo, min(max(hi, lo + 2), n)
+
+
+@njit(cache=True)
+def _rows_max(a, rows):  # pragma: no cover - compiled
+    """``float(np.max(a, where=rows[:, None], initial=0.0))``: the largest value in rows ``rows``,
+    at least 0 (NaN where one is NaN, as numpy)."""
+    top = 0.0
+    for i in range(a.shape[0]):
+        if rows[i]:
+            for j in range(a.shape[1]):
+                v = a[i, j]
+                if math.isnan(v):
+                    return v
+                top = max(top, v)
+    return top
