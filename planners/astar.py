@@ -250,13 +250,24 @@ def prepare(grid: OccupancyGrid, inflation_m: float) -> SearchSpace:
     return SearchSpace(grid, float(inflation_m), free_u8.tobytes(), c, free.shape[1], free_u8, clear_f8)
 
 
-def _cell_of(grid: OccupancyGrid, xy: np.ndarray | tuple[float, float], what: str) -> tuple[int, int]:
-    p = np.asarray(xy, dtype=float).reshape(-1)
-    if p.shape != (2,) or not np.all(np.isfinite(p)):
+def as_point(xy, what: str) -> np.ndarray:
+    """``xy`` as a finite (2,) array of metres, or :class:`OffMapError` naming ``what`` (a start,
+    goal or via point given as three numbers, a string or with a NaN is refused here, in words)."""
+    try:
+        p = np.asarray(xy, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        p = None
+    if p is None or p.shape != (2,) or not np.all(np.isfinite(p)):
         raise OffMapError(f"{what} must be a finite (x, y) point in metres, got {xy!r}")
+    return p
+
+
+def _cell_of(grid: OccupancyGrid, xy: np.ndarray | tuple[float, float], what: str) -> tuple[int, int]:
+    p = as_point(xy, what)
     ix, iy = grid.world_to_cell(p)
     if not bool(grid.in_bounds(ix, iy)):
-        raise OffMapError(f"{what} ({p[0]:.3f}, {p[1]:.3f}) m lies outside the grid {grid.bounds_m}")
+        b = ", ".join(f"{v:.2f}" for v in grid.bounds_m)
+        raise OffMapError(f"{what} ({p[0]:.3f}, {p[1]:.3f}) m lies outside the grid ({b}) m")
     return int(ix), int(iy)
 
 
@@ -268,8 +279,10 @@ def astar(
     config: AStarConfig = AStarConfig(),
     vehicle: VehicleGeometry = _VEHICLE,
     space: SearchSpace | None = None,
+    names: tuple[str, str] = ("start", "goal"),
 ) -> AStarResult:
-    """Plan from ``start`` to ``goal`` (world frame, metres) on the inflated grid.
+    """Plan from ``start`` to ``goal`` (world frame, metres) on the inflated grid (``names``: what
+    the errors call them, e.g. a via point of a multi-leg plan).
 
     Raises :class:`OffMapError`, :class:`StartOccupiedError`, :class:`GoalOccupiedError` or
     :class:`NoPathError` (all :class:`~planners.types.PlanningError`) instead of returning a
@@ -279,13 +292,13 @@ def astar(
     inflation = vehicle.half_width_m if config.inflation_m is None else config.inflation_m
     if space is None or space.grid is not grid or space.inflation_m != inflation:
         space = prepare(grid, inflation)
-    sx, sy = _cell_of(grid, start, "start")
-    gx, gy = _cell_of(grid, goal, "goal")
+    sx, sy = _cell_of(grid, start, names[0])
+    gx, gy = _cell_of(grid, goal, names[1])
     s_idx, g_idx = space.index(sx, sy), space.index(gx, gy)
     if not space.free[s_idx]:
-        raise StartOccupiedError(_blocked_message(grid, "start", start, (sx, sy), inflation))
+        raise StartOccupiedError(_blocked_message(grid, names[0], start, (sx, sy), inflation))
     if not space.free[g_idx]:
-        raise GoalOccupiedError(_blocked_message(grid, "goal", goal, (gx, gy), inflation))
+        raise GoalOccupiedError(_blocked_message(grid, names[1], goal, (gx, gy), inflation))
     try:
         path_idx, expanded, fallback, cost = _search_indices(space, s_idx, g_idx, config)
     except NoPathError as e:

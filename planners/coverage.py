@@ -22,7 +22,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from planners.astar import AStarConfig, SearchSpace, astar, prepare
+from planners.astar import AStarConfig, SearchSpace, as_point, astar, prepare
 from planners.grid import OccupancyGrid
 from planners.smoothing import SmoothingConfig, remove_redundant_turning_points, smooth_corners
 from planners.types import Path, PlanningError, VehicleGeometry
@@ -68,7 +68,9 @@ def aisle_order(
     seg = np.asarray(aisles, dtype=float)  # (n, 2, 2)
     mid = seg.mean(axis=1)
     across = np.argsort(mid[:, 1], kind="stable")  # ordered across the hall (by y)
-    p = np.asarray(start, dtype=float).reshape(2)
+    p = as_point(start, "coverage start")
+    if not np.isfinite(seg).all():
+        raise PlanningError(f"coverage aisles must be finite ((x0, y0), (x1, y1)) segments, got {aisles!r}")
     best: tuple[float, tuple[int, ...], tuple[bool, ...]] | None = None
     for order in (tuple(int(i) for i in across), tuple(int(i) for i in across[::-1])):
         for first_forward in (True, False):
@@ -108,7 +110,7 @@ def coverage_route(
             raise PlanningError(f"aisle {i} has zero length")
         u = u / n
         runs.append((a - config.lead_m * u, b + config.lead_m * u))
-    p0 = np.asarray(start, dtype=float).reshape(2)
+    p0 = as_point(start, "coverage start")
     pts: list[np.ndarray] = [p0]
     caps: list[float] = [math.inf]
     n_bad = 0

@@ -38,7 +38,7 @@ from typing import Literal
 
 import numpy as np
 
-from planners.astar import AStarConfig, AStarResult, SearchSpace, astar, hypot_table, prepare
+from planners.astar import AStarConfig, AStarResult, SearchSpace, as_point, astar, hypot_table, prepare
 from planners.grid import OccupancyGrid
 from planners.smoothing import (
     SmoothingConfig,
@@ -296,8 +296,11 @@ def plan(
     """
     t0 = time.perf_counter()
     a_cfg = config.astar if config.astar.method == method else replace(config.astar, method=method)
-    p0 = np.asarray(start, dtype=float).reshape(2)
-    targets = [np.asarray(v, dtype=float).reshape(2) for v in via] + [np.asarray(goal, dtype=float).reshape(2)]
+    p0 = as_point(start, "start")
+    targets = [as_point(v, f"via point {k}") for k, v in enumerate(via)] + [as_point(goal, "goal")]
+    names = ["start"] + [f"via point {k}" for k in range(len(via))] + ["goal"]
+    if start_heading_rad is not None and not math.isfinite(float(start_heading_rad)):
+        raise PlanningError(f"start_heading_rad must be a finite angle in radians (or None), got {start_heading_rad!r}")
     if np.allclose(p0, targets[-1], atol=1e-9) and len(targets) == 1:
         raise PlanningError(f"start and goal coincide at {tuple(p0.tolist())}")
     inflation = vehicle.half_width_m if a_cfg.inflation_m is None else a_cfg.inflation_m
@@ -309,7 +312,10 @@ def plan(
     head = [p0] if origin is p0 else [p0, origin]
     legs: list[AStarResult] = []
     prev = origin
-    for tgt in targets:
+    prev_name = names[0]
+    for k, tgt in enumerate(targets):
+        leg_names = (prev_name, names[k + 1])
+        prev_name = names[k + 1]
         if math.hypot(tgt[0] - prev[0], tgt[1] - prev[1]) < 1e-6:
             continue
         leg = None
@@ -320,10 +326,10 @@ def plan(
             # search runs without them
             try:
                 leg = astar(grid, prev, tgt, a_cfg, vehicle,
-                            _forward_space(space, p0, origin, float(start_heading_rad), vehicle))
+                            _forward_space(space, p0, origin, float(start_heading_rad), vehicle), leg_names)
             except PlanningError:
                 leg = None
-        legs.append(leg if leg is not None else astar(grid, prev, tgt, a_cfg, vehicle, space))
+        legs.append(leg if leg is not None else astar(grid, prev, tgt, a_cfg, vehicle, space, leg_names))
         prev = tgt
     if not legs:
         raise PlanningError(f"start and goal coincide at {tuple(p0.tolist())}")

@@ -209,9 +209,13 @@ def _fillet_radius(route: Path) -> float:
 
 
 def cart_state(info: dict[str, Any]) -> CartState:
-    c = info["cart"]
+    """The cart's state from the env's step ``info`` (its ``cart`` entry, ``info_level="full"``)."""
+    c = info.get("cart") if isinstance(info, dict) else None
+    if c is None:
+        keys = sorted(info) if isinstance(info, dict) else info
+        raise KeyError(f"the env's info has no 'cart' entry (keys: {keys!r}): the stack and the scripted policies "
+                       "read the full info; make the env with info_level='full' (the default), not 'minimal'")
     return CartState(c["x_m"], c["y_m"], c["heading_rad"], c["speed_mps"], c["steer_rad"], c["accel_mps2"])
-
 
 
 def via_ahead(ref: Path, via: np.ndarray, s_m: float, min_ahead_m: float = 0.5) -> np.ndarray:

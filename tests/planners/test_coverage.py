@@ -40,3 +40,15 @@ def test_route_covers_every_aisle(kw):
 def test_config_validation():
     with pytest.raises(ValueError):
         CoverageConfig(lead_m=-1)
+
+
+def test_a_nan_start_is_refused_not_routed_from_somewhere_else():
+    """A new user's trial: a NaN start gave a 145.7 m route from the far end of aisle 0 (an inf
+    start was refused)."""
+    lay = house()
+    g = OccupancyGrid.from_layout(lay)
+    for bad in ((np.nan, 0.75), (2.0, np.inf), (1.0, 2.0, 3.0)):
+        with pytest.raises(PlanningError, match="coverage start must be a finite"):
+            coverage_route(g, bad, lay.aisles)
+        with pytest.raises(PlanningError, match="coverage start must be a finite"):
+            aisle_order(bad, lay.aisles)

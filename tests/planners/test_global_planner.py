@@ -230,3 +230,23 @@ def test_multi_leg_plan_passes_the_via_points():
         assert np.hypot(*(r.raw.xy - np.asarray(v)).T).min() < 1e-9  # the raw path passes them
     assert r.expanded_nodes > 0 and r.collision_free, r.problems
     assert r.smoothing.anchors_xy.shape[1] == 2
+
+
+def test_bad_points_and_headings_are_refused_in_words(default_grid):
+    """A new user's trial: a start of three numbers and a string goal reached numpy's reshape and
+    float errors, a NaN heading a lead-in error about (nan, nan), and a via point off the map or in
+    a bed was called "goal", with the grid's bounds in float noise."""
+    g = default_grid
+    cases = [
+        (dict(start=(2, 0.8, 0), goal=(27, 0.8)), "start must be a finite (x, y) point"),
+        (dict(start=(2, 0.8), goal="ab"), "goal must be a finite (x, y) point"),
+        (dict(start=(2, float("nan")), goal=(27, 0.8)), "start must be a finite (x, y) point"),
+        (dict(start=(2, 0.8), goal=(27, 0.8), via=[(100, 100)]), "via point 0 (100.000, 100.000) m lies outside"),
+        (dict(start=(2, 0.8), goal=(27, 0.8), via=[(8, 0.8), (10, 1.9)]), "via point 1 (10.00, 1.90) is inside"),
+        (dict(start=(2, 0.8), goal=(27, 0.8), start_heading_rad=float("nan")), "start_heading_rad must be a finite"),
+    ]
+    for kw, text in cases:
+        with pytest.raises(PlanningError) as e:
+            plan(g, **kw)
+        assert text in str(e.value), (kw, str(e.value))
+        assert "000000000" not in str(e.value)

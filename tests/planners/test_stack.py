@@ -150,3 +150,18 @@ def test_to_action_equals_numpys_clip():
         want = np.clip(np.array([ua, steer / veh.max_steer_rad], dtype=np.float32), -1.0, 1.0)
         got = to_action(accel, steer, veh)
         assert got.dtype == want.dtype and got.tobytes() == want.tobytes()
+
+
+def test_a_minimal_info_env_is_named_not_a_bare_key_error():
+    """A new user's trial: the stack on an ``info_level="minimal"`` env failed with KeyError: 'cart'."""
+    import gymnasium as gym
+
+    import greenspray_env  # noqa: F401
+
+    env = gym.make("GreenSpray/Route-v0", info_level="minimal")
+    obs, info = env.reset(seed=0)
+    stack = PaperStack()
+    stack.reset(obs, info)
+    obs, *_, info = env.step(stack.act(obs, info))
+    with pytest.raises(KeyError, match="info_level='full'"):
+        stack.act(obs, info)
