@@ -257,7 +257,10 @@ class Candidates:
 class LocalPlan:
     """The planner's answer for one cycle (world frame)."""
 
-    trajectory: Path | None  # the chosen candidate (spiral + extension); None at the end of the reference
+    #: the chosen candidate (spiral + extension); None at the end of the reference; where no candidate
+    #: is valid, the reference ahead of the cart's projection on it (the fallback the tracker drives;
+    #: the speed limit stops a cart more than half the widest lane off it or facing away from it)
+    trajectory: Path | None
     chosen_index: int | None  # row in ``candidates``
     speed: SpeedLimit
     candidates: Candidates
@@ -630,6 +633,7 @@ class LatticePlanner:
             lateral_offset_m=self._avoid_offset(state, objects, offset, lat0),
             distance_to_end_m=remaining - cfg.min_plan_length_m, curvature_ahead_per_m=k_ahead,
         )
+        speed = self._stop_if_lost(speed, chosen is None and on_reference is None, state, ref, heading_u, s0, lat0)
         tight = circles_static is not None and chosen is not None and bool(feasible[chosen] and circles_static[chosen])
         if (tight or on_reference is not None) and speed.limit_mps > cfg.tight_speed_mps:
             what = "the body's rectangle decides" if tight else "no candidate clears, following the reference"
@@ -640,6 +644,20 @@ class LatticePlanner:
                          infeasible_reason, offset, s0, d_h, tight or on_reference is not None)
 
     # ------------------------------------------------------------------ pieces
+    def _stop_if_lost(self, speed: SpeedLimit, no_candidate: bool, state: CartState, ref: Path,
+                      heading_u: np.ndarray, s0: float, lat0: float) -> SpeedLimit:
+        """Where there is no candidate at all (ours), the reference ahead of the cart's projection is
+        driven as the fallback, but not by a cart outside any lane the lattice plans in (more than half
+        ``max_lane_width_m`` off the reference) or facing away from it (more than 90 degrees): it stops."""
+        if not no_candidate:
+            return speed
+        h_err = abs(float(_wrap(state.heading_rad - np.interp(s0, ref.s_m, heading_u))))
+        if abs(lat0) <= 0.5 * self.config.max_lane_width_m and h_err <= 0.5 * math.pi:
+            return speed
+        return SpeedLimit(0.0, SpeedReason.STOP, f"stop: no candidate, and the cart is {lat0:+.2f} m and "
+                          f"{math.degrees(h_err):.0f} deg off the reference", speed.gap_m,
+                          self.config.geometry.service_brake_mps2, speed.object_index)
+
     def _check_valid(self, X, Y, Hd, S, valid, v, objects, grid, state):
         """:meth:`_collisions` of the candidates in rows ``valid``, spread over all rows (clear, contact
         at inf, where not checked)."""

@@ -656,3 +656,16 @@ def test_compiled_rows_max_equals_numpy():
         rows = rng.random(21) < 0.6
         a[~rows & (rng.random(21) < 0.5)] = np.nan
         assert _rows_max(a, rows) == float(np.max(a, where=rows[:, None], initial=0.0))
+
+
+def test_no_candidate_far_off_or_facing_away_stops_instead_of_cruising():
+    """A new user's trial: a cart facing backwards on the reference, or 5 m off it in another aisle,
+    got no valid candidate and yet the cruise (or avoiding) speed along the reference tail."""
+    ref = Path.from_xy(np.array([[0.0, 0.8], [30.0, 0.8]]))
+    for state in (CartState(10.0, 0.8, math.pi, 1.1), CartState(3.0, 6.0, 0.0, 1.1)):
+        plan = LatticePlanner().plan(state, ref)
+        assert not plan.feasible and plan.chosen_index is None
+        assert plan.speed.limit_mps == 0.0 and plan.speed.reason == SpeedReason.STOP, plan.speed
+        assert "off the reference" in plan.speed.detail
+    on_line = LatticePlanner().plan(CartState(10.0, 0.8, 0.0, 1.1), ref)
+    assert on_line.feasible and on_line.speed.limit_mps > 1.0
