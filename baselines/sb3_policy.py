@@ -11,6 +11,12 @@ when one lies beside it, the observation normalisation it was trained with:
 It acts deterministically (the mean action, clipped to the action space): the same observation
 gives the same action, every time.
 
+``X.env.json`` (written beside every model ``train.py`` saves, or else the run's ``config.json``)
+records the model's recipe: a model trained on normalised observations whose statistics did not
+travel with it is refused at load, naming the missing file (never run un-normalised), and
+:meth:`SB3Policy.harness_problems` names the env options of its training (``cart``, ``sensors``,
+``sim``) that the harness's evaluation env does not apply.
+
 A model trained with observation blocks or ``action_mode="speed"`` (the issue-16 recipes) carries
 those env options in ``X.env.json`` (or its run's ``config.json``); the policy then rebuilds its
 observation from the default env's observation and ``info`` and turns its action into the default
@@ -24,6 +30,7 @@ same env as every other policy and it sees and does what it did in training.
 
 from __future__ import annotations
 
+import functools
 import json
 import pickle
 import re
@@ -100,16 +107,51 @@ def _env_candidates(model_path: Path) -> list[Path]:
     return [side, p.parent / "config.json", p.parent.parent / "config.json"]  # run folder, or its checkpoints/
 
 
+#: the key of ``X.env.json`` that holds the rest of the training recipe (see :func:`find_recipe`)
+RECIPE_KEY = "trained_with"
+#: env options that change what a policy sees or what its actions do, and that the harness's
+#: evaluation env (every scenario on the default cart, sensors and simulation) does not take; the
+#: adapter rebuilds ``observation`` and ``action_mode``, and the others (``reward``, ``reward_mode``,
+#: the mix's ``weights``, ``balance``, ...) shape only the training episodes or their reward
+EVAL_FIXED_ENV_KWARGS = ("cart", "sensors", "sim")
+
+
 def find_policy_env(model_path: Path) -> dict[str, Any]:
     """The env options (``observation``, ``action_mode``) the model was trained with; {} for v0's."""
     side, *configs = _env_candidates(Path(model_path))
     if side.is_file():
-        return json.loads(side.read_text())
+        return {k: v for k, v in json.loads(side.read_text()).items() if k != RECIPE_KEY}
     for cfg in configs:
         if cfg.is_file():
             kw = json.loads(cfg.read_text()).get("hyperparams", {}).get("env_kwargs") or {}
             return {k: kw[k] for k in ("observation", "action_mode") if k in kw}
     return {}
+
+
+def find_recipe(model_path: Path) -> tuple[dict[str, Any], Path] | None:
+    """What the model's training recorded beyond its observation and action options, and where:
+    ``{"norm_obs": bool, "env_kwargs": {...}}`` (every other env option it trained with) from
+    ``X.env.json``'s ``trained_with`` (``train.py`` writes it beside every model), else from its run's
+    ``config.json``; None where neither says (a model saved before the recipe was recorded)."""
+    side, *configs = _env_candidates(Path(model_path))
+    if side.is_file():
+        recipe = json.loads(side.read_text()).get(RECIPE_KEY)
+        if recipe is not None:
+            return recipe, side
+    for cfg in configs:
+        if cfg.is_file():
+            hp = json.loads(cfg.read_text()).get("hyperparams")
+            if hp is None:
+                continue
+            from baselines.training import norm_obs_of
+
+            kw = hp.get("env_kwargs") or {}
+            recipe = {
+                "norm_obs": norm_obs_of(hp.get("normalize")),
+                "env_kwargs": {k: v for k, v in kw.items() if k not in ("observation", "action_mode")},
+            }
+            return recipe, cfg
+    return None
 
 
 def _obs_norm_candidates(model_path: Path) -> list[Path]:
@@ -189,13 +231,31 @@ def check_saved_algo(algo: str, path: str | Path) -> None:
         raise ValueError(f"{path} holds a {found.upper()} model ({cls}), not {algo.upper()}: {hint}")
 
 
+@functools.cache
+def _default_obs_size() -> int:
+    """The observation size of the default env (the harness's scenarios all have it)."""
+    from greenspray_env.env import GreenhouseEnv
+
+    env = GreenhouseEnv()
+    try:
+        return int(env.observation_space.shape[0])
+    finally:
+        env.close()
+
+
 class SB3Policy:
     """A deterministic policy from a saved SB3 model; ``info`` is not used (the model sees only ``obs``)."""
 
     def __init__(
-        self, model: Any, obs_norm: ObsNorm | None = None, name: str = "sb3", env_options: dict | None = None
+        self,
+        model: Any,
+        obs_norm: ObsNorm | None = None,
+        name: str = "sb3",
+        env_options: dict | None = None,
+        path: Path | None = None,
     ) -> None:
         self.model = model
+        self.path = path  # the saved model's file (its recipe lies beside it), if loaded from one
         self.obs_norm = obs_norm
         self.name = name
         self.env_options = dict(env_options or {})
@@ -220,8 +280,37 @@ class SB3Policy:
         # two threads took 79 ms a step against 1.8 ms for one (issue 16; the harness's workers
         # run one policy each)
         torch.set_num_threads(1)
+        obs_norm = find_obs_norm(p)
+        found = find_recipe(p)
+        if obs_norm is None and found is not None and found[0].get("norm_obs"):
+            raise FileNotFoundError(
+                f"{p} was trained on normalised observations ({found[1].name} says so) but its statistics "
+                f"{_obs_norm_candidates(p)[0].name} are not beside it: copy that file with the model"
+            )
         model = algo_class(algo).load(p, device="cpu")
-        return cls(model, find_obs_norm(p), name=f"{algo}:{p}", env_options=find_policy_env(p))
+        return cls(model, obs_norm, name=f"{algo}:{p}", env_options=find_policy_env(p), path=p)
+
+    def harness_problems(self) -> list[str]:
+        """Why the harness's evaluation env (every scenario on the default cart, sensors and simulation)
+        cannot drive this model as it was trained, one line each ([] if it can): env options of its
+        training that no adapter applies there (:data:`EVAL_FIXED_ENV_KWARGS`), and an observation
+        size that differs from what the evaluation env and the model's own options give."""
+        problems = []
+        found = find_recipe(self.path) if self.path is not None else None
+        if found is not None:
+            fixed = {k: v for k, v in found[0].get("env_kwargs", {}).items() if k in EVAL_FIXED_ENV_KWARGS}
+            if fixed:
+                opts = ", ".join(f"{k}={json.dumps(v)}" for k, v in fixed.items())
+                problems.append(f"trained with env options the evaluation env does not apply ({found[1].name}): {opts}")
+        from greenspray_env.observation import observation_config
+
+        n_model = self.model.observation_space.shape[0]
+        n_base = _default_obs_size()
+        n_blocks = observation_config(self.env_options.get("observation")).size if self.env_options else 0
+        if n_model != n_base + n_blocks:
+            gives = f"{n_base} + {n_blocks} from its observation options" if n_blocks else f"{n_base}"
+            problems.append(f"the model observes {n_model} values, the evaluation env gives {gives}")
+        return problems
 
     def reset(self, obs: np.ndarray, info: dict[str, Any]) -> None:
         """The policies are feed-forward; with env options, the adapter starts the episode."""

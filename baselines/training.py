@@ -9,7 +9,8 @@ One run lives in ``runs/{env}__{algo}__{seed}__{time}/``:
   with the VecNormalize statistics (and, off-policy, the replay buffer) of the same step;
 - ``best_model.zip`` (+ ``best_model.obs_norm.json``): the best policy by the periodic evaluation
   on held-out episodes; ``eval/evaluations.npz``: every evaluation (SB3's format, with successes);
-- ``final_model.zip`` (+ ``.obs_norm.json``), ``config.json`` (arguments and hyperparameters) and
+- ``final_model.zip`` (+ ``.obs_norm.json``; and, beside each model, ``.env.json``: its env options
+  and recipe, see :func:`save_policy_env`), ``config.json`` (arguments and hyperparameters) and
   ``train_record.json`` (command, steps, wall time, the best evaluation and the final model's: a run
   ends with one unless the last periodic evaluation fell on its last step; an interrupted run
   records its ``last`` instead, with its step).
@@ -222,20 +223,31 @@ def save_obs_norm(vec_normalize, path: str | Path) -> None:
 
 
 def save_with_stats(model, path_zip: Path, env_kwargs: dict[str, Any] | None = None) -> None:
-    """``X.zip`` and, where the model's env normalises, ``X.obs_norm.json`` beside it; with
-    observation blocks or another action mode also ``X.env.json`` (what :class:`SB3Policy` reads)."""
+    """``X.zip``, where the model's env normalises ``X.obs_norm.json`` beside it, and ``X.env.json``
+    (its env options and recipe: what :class:`SB3Policy` reads)."""
     model.save(path_zip)
     vn = model.get_vec_normalize_env()
     if vn is not None:
         save_obs_norm(vn, path_zip.with_suffix(".obs_norm.json"))
-    save_policy_env(env_kwargs, path_zip.with_suffix(".env.json"))
+    save_policy_env(env_kwargs, path_zip.with_suffix(".env.json"), norm_obs=vn is not None and bool(vn.norm_obs))
 
 
-def save_policy_env(env_kwargs: dict[str, Any] | None, path: Path) -> None:
-    """The env options a policy was trained with that change what it sees or does (none: no file)."""
-    keep = {k: v for k, v in (env_kwargs or {}).items() if k in POLICY_ENV_KWARGS}
-    if keep:
-        Path(path).write_text(json.dumps(keep, indent=2))
+def norm_obs_of(norm: dict[str, Any] | bool | None) -> bool:
+    """Whether a hyperparameter file's ``normalize`` entry normalises observations (as :func:`_normalize`)."""
+    return bool(norm) and (not isinstance(norm, dict) or bool(norm.get("norm_obs", True)))
+
+
+def save_policy_env(env_kwargs: dict[str, Any] | None, path: Path, norm_obs: bool) -> None:
+    """``X.env.json``: the env options a policy was trained with that change what it sees or does
+    (``observation``, ``action_mode``: the evaluation's adapter applies them), and under
+    ``trained_with`` the rest of its recipe: whether its observations were normalised (so a model
+    copied without ``X.obs_norm.json`` is refused, not run un-normalised) and its other env options
+    (so an evaluation env that cannot apply them, e.g. another ``cart``, says so)."""
+    kw = dict(env_kwargs or {})
+    side = {k: v for k, v in kw.items() if k in POLICY_ENV_KWARGS}
+    others = {k: v for k, v in kw.items() if k not in POLICY_ENV_KWARGS}
+    side["trained_with"] = {"norm_obs": bool(norm_obs), "env_kwargs": others}
+    Path(path).write_text(json.dumps(side, indent=2))
 
 
 _CKPT = re.compile(r"^(?P<algo>[a-z0-9]+)_(?P<steps>\d+)_steps\.zip$")
@@ -537,7 +549,8 @@ def _run_session(args: TrainArgs, hp: dict[str, Any], run_dir: Path, found: tupl
     (run_dir / "config.json").write_text(
         json.dumps({"args": asdict(args), "hyperparams": hp, "n_timesteps": n_timesteps, "n_envs": n_envs}, indent=2)
     )
-    save_policy_env(env_kwargs, run_dir / "best_model.env.json")  # (the checkpoints read config.json)
+    # (the checkpoints read config.json)
+    save_policy_env(env_kwargs, run_dir / "best_model.env.json", norm_obs_of(hp.get("normalize")))
     callbacks, ev = _callbacks(args, run_dir, eval_env, n_envs, resuming=found is not None)
     start_steps = model.num_timesteps
     remaining = max(0, n_timesteps - model.num_timesteps)

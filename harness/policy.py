@@ -54,7 +54,14 @@ def _sb3(algo: str) -> Callable[..., Policy]:
             arg = str(shipped_model(algo))
         elif not Path(arg).is_file():
             raise ValueError(f"policy '{algo}:{arg}': no model file at {arg!r}")
-        return SB3Policy.load(algo, arg)
+        policy = SB3Policy.load(algo, arg)
+        problems = policy.harness_problems()  # found here, before the sweep, not in every episode's record
+        if problems:
+            raise ValueError(
+                f"policy '{algo}:{arg}': {'; '.join(problems)} (the harness drives every policy on the "
+                "default cart, sensors and simulation; evaluate this model on an env with its options instead)"
+            )
+        return policy
 
     return make
 

@@ -1,5 +1,6 @@
 """The RL policy wrapper in the harness: the scenario mix, and episodes through run_episode and a tiny sweep."""
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -127,3 +128,91 @@ def test_saved_algo_reads_the_zip_without_loading_it():
 
     assert saved_algo(MODELS / "ppo_mix_seed0.zip") == ("ppo", "ActorCriticPolicy")
     assert saved_algo(MODELS / "sac_mix_seed0.zip") == ("sac", "SACPolicy")
+
+
+def _saved_model(d: Path, env_kwargs: dict, normalize: bool) -> Path:
+    """A PPO model saved as train.py saves one (no learning: its recipe is what is checked)."""
+    import gymnasium as gym
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    from baselines.training import save_with_stats
+
+    venv = DummyVecEnv([lambda: gym.make("GreenSpray/LateralCrossing-v0", **env_kwargs)])
+    if normalize:
+        venv = VecNormalize(venv)
+    d.mkdir(parents=True, exist_ok=True)
+    save_with_stats(PPO("MlpPolicy", venv, n_steps=64, device="cpu"), d / "m.zip", env_kwargs)
+    return d / "m.zip"
+
+
+def _evaluate_err(capsys, tmp_path, spec: str) -> list[str]:
+    import evaluate
+
+    out = tmp_path / "out"
+    assert evaluate.main(["--policy", spec, "--scenario", "route", "--seeds", "0:1", "--out", str(out),
+                          "--no-figures", "--quiet"]) == 2  # fmt: skip
+    assert not out.exists()  # refused before any episode
+    return capsys.readouterr().err.strip().splitlines()
+
+
+def test_a_normalised_model_copied_without_its_statistics_is_refused_naming_the_file(tmp_path, capsys):
+    # it once ran un-normalised, "0 errors" and no warning: find_obs_norm found nothing and said nothing
+    import shutil
+
+    from baselines.sb3_policy import SB3Policy
+
+    src = _saved_model(tmp_path / "run", {}, normalize=True)
+    assert SB3Policy.load("ppo", src).obs_norm is not None
+    copied = tmp_path / "copied"
+    copied.mkdir()
+    shutil.copy(src, copied / "m.zip")
+    shutil.copy(src.with_suffix(".env.json"), copied / "m.env.json")
+    with pytest.raises(FileNotFoundError, match=r"trained on normalised observations .*m\.obs_norm\.json"):
+        SB3Policy.load("ppo", copied / "m.zip")
+    err = _evaluate_err(capsys, tmp_path, f"ppo:{copied / 'm.zip'}")
+    assert len(err) == 1 and "m.obs_norm.json are not beside it" in err[0], err
+    # a model trained without normalisation needs no statistics: nothing to say
+    plain = _saved_model(tmp_path / "plain", {}, normalize=False)
+    assert not plain.with_suffix(".obs_norm.json").exists()
+    assert SB3Policy.load("ppo", plain).obs_norm is None
+
+
+def test_a_run_folders_config_says_whether_the_model_normalised(tmp_path):
+    # a model saved before X.env.json carried the recipe: its run's config.json says it
+    from baselines.sb3_policy import SB3Policy, find_recipe
+
+    src = _saved_model(tmp_path / "run", {}, normalize=True)
+    src.with_suffix(".env.json").unlink()
+    src.with_suffix(".obs_norm.json").unlink()
+    (src.parent / "config.json").write_text(json.dumps({"hyperparams": {"normalize": {"norm_obs": True},
+                                                                        "env_kwargs": {"cart": {}}}}))
+    assert find_recipe(src) == ({"norm_obs": True, "env_kwargs": {"cart": {}}}, src.parent / "config.json")
+    with pytest.raises(FileNotFoundError, match="config.json says so"):
+        SB3Policy.load("ppo", src)
+    (src.parent / "config.json").write_text(json.dumps({"hyperparams": {"normalize": False}}))
+    assert SB3Policy.load("ppo", src).obs_norm is None
+
+
+@pytest.mark.parametrize(
+    ("env_kwargs", "says"),
+    [
+        ({"cart": {"max_speed_mps": 0.8}}, ['cart={"max_speed_mps": 0.8}']),
+        ({"sensors": {"n_beams": 32}, "reward": {"time": 0.01}},
+         ['sensors={"n_beams": 32}', "the model observes 42 values, the evaluation env gives 74"]),
+    ],
+)
+def test_env_options_the_harness_cannot_apply_are_one_line_before_the_sweep(tmp_path, capsys, env_kwargs, says):
+    # the cart was once ignored without a word, and other sensors made every episode an error
+    # record saying to copy config.json beside the model, which was there
+    from harness.policy import make_policy
+
+    model = _saved_model(tmp_path / "run", env_kwargs, normalize=False)
+    with pytest.raises(ValueError, match="the evaluation env does not apply") as e:
+        make_policy(f"ppo:{model}")
+    assert all(s in str(e.value) for s in says) and "reward" not in str(e.value), e.value
+    err = _evaluate_err(capsys, tmp_path, f"ppo:{model}")
+    assert len(err) == 1 and all(s in err[0] for s in says), err
+    # options it can apply (the reward shapes only training; observation blocks are rebuilt) pass
+    ok = _saved_model(tmp_path / "ok", {"reward": {"time": 0.01}, "observation": {"blocks": ["cruise"]}}, False)
+    assert make_policy(f"ppo:{ok}").harness_problems() == []

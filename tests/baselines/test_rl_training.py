@@ -91,7 +91,9 @@ def test_a_model_with_env_options_acts_on_the_default_env_as_in_training(tmp_pat
     train_env = gym.make(LATERAL, **opts, reward_mode="criteria")
     model = PPO("MlpPolicy", train_env, seed=0, device="cpu", n_steps=64)
     save_with_stats(model, tmp_path / "m.zip", {**opts, "reward_mode": "criteria", "balance": "steps"})
-    assert json.loads((tmp_path / "m.env.json").read_text()) == opts  # only what the policy needs
+    side = json.loads((tmp_path / "m.env.json").read_text())  # what the policy needs, and the rest of the recipe
+    assert side == {**opts, "trained_with": {"norm_obs": False, "env_kwargs": {"reward_mode": "criteria",
+                                                                             "balance": "steps"}}}
     policy = SB3Policy.load("ppo", tmp_path / "m.zip")
     env = gym.make(LATERAL)
     obs, info = env.reset(seed=2)

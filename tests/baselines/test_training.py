@@ -338,7 +338,7 @@ def test_a_checkpoint_ships_and_acts_as_it_did_in_its_run(ppo_run, tmp_path):
     ckpt, steps = latest_checkpoint(ppo_run)
     out = export_run(ppo_run, "ppo_ckpt", dest=tmp_path, which=str(steps))
     assert out.read_bytes() == ckpt.read_bytes()
-    assert out.with_suffix(".obs_norm.json").is_file()  # (no .env.json: this run used the default env options)
+    assert out.with_suffix(".obs_norm.json").is_file()
     rec = json.loads(out.with_suffix(".json").read_text())
     assert rec["shipped"].startswith(f"checkpoints/ppo_{steps}_steps.zip")
     env = make_env(ENV)
