@@ -4,7 +4,10 @@
     python -m baselines.report --budget "PPO=250k:out_s0_250k,out_s1_250k;2M:out_s0_2M,out_s1_2M"
 
 Each ``--method`` is a label and the harness output folders (``evaluate.py --out``) of its training
-seeds, one folder per seed (a baseline without training seeds: one folder). The table gives, per
+seeds, one folder per seed (a baseline without training seeds: one folder). Where a folder holds the
+records of several policies (``evaluate.py --policy stack,blind``), the label picks the policy's:
+``--method stack=out --method blind=out`` (the policy as recorded, or its name where one has it);
+a label naming none of them is an error. The table gives, per
 scenario, the pass rate pooled over every seed's episodes with its Wilson 95% interval, each seed's
 passes, contacts, and for ``route`` and ``coverage`` the goals reached; then the issue's three
 checks (goals in route and coverage >= 80 %, passes of the six actor scenarios >= 60 %, fewer
@@ -27,13 +30,32 @@ ACTOR_SCENARIOS = ("codirectional", "forward-braking", "lateral-crossing", "lead
                    "operator-following")
 
 
-def load_seeds(folders: Sequence[str | Path]) -> list[list[dict[str, Any]]]:
-    """The records of each training seed's harness folder (errors are refused: they are not verdicts)."""
+def _of_policy(recs: list[dict[str, Any]], label: str | None, folder: str | Path) -> list[dict[str, Any]]:
+    """The records of the one policy ``label`` names where ``folder`` holds several (``evaluate.py
+    --policy stack,blind``): the policy spelled as recorded (``stack:mpc``, ``ppo:m.zip``), or its
+    name (``stack``, ``ppo``) where one policy has it; ``ValueError`` asking which otherwise."""
+    policies = sorted({str(r["policy"]) for r in recs})
+    if len(policies) <= 1:
+        return recs
+    chosen = [p for p in policies if p == label] or [p for p in policies if p.partition(":")[0] == label]
+    if len(chosen) != 1:
+        which = "matches several of them" if chosen else "names none of them"
+        raise ValueError(
+            f"{folder} holds the records of {len(policies)} policies ({', '.join(policies)}) and the method "
+            f"label {label!r} {which}: label the method with the one it is (e.g. --method {policies[0]}={folder})"
+        )
+    return [r for r in recs if r["policy"] == chosen[0]]
+
+
+def load_seeds(folders: Sequence[str | Path], label: str | None = None) -> list[list[dict[str, Any]]]:
+    """The records of each training seed's harness folder (errors are refused: they are not verdicts);
+    a folder with several policies' records gives those of the policy ``label`` names (:func:`_of_policy`)."""
     out = []
     for f in folders:
         recs = load_records(f)
         if not recs:
             raise ValueError(f"{f}: no records (run evaluate.py --out {f} first)")
+        recs = _of_policy(recs, label, f)
         bad = [r for r in recs if "error" in r]
         if bad:
             raise ValueError(f"{f}: {len(bad)} episode(s) ended in an error, e.g. {bad[0]['error']!r}")
@@ -75,15 +97,18 @@ def _cell(row: Mapping[str, Any] | None, goals: bool) -> str:
 
 def checks(rows: Mapping[str, Mapping[str, Any]], blind: Mapping[str, Mapping[str, Any]] | None) -> list[str]:
     """The issue's three checks for one method, each with its figure and 'met' or 'not met'."""
+    def share(what: str, k: int, n: int, need: float) -> str:
+        if not n:  # (no such episode was run: nothing to judge, not 0%)
+            return f"{what} n/a (no episodes)"
+        return f"{what} {k}/{n} = {100 * k / n:.0f}% (>= {100 * need:.0f}%: {'met' if k >= need * n else 'not met'})"
+
     out = []
     n = sum(rows[s]["n"] for s in GOAL_SCENARIOS if s in rows)
     g = sum(rows[s]["goal"] for s in GOAL_SCENARIOS if s in rows)
-    out.append(f"goal in route and coverage {g}/{n} = {100 * g / max(n, 1):.0f}% (>= 80%: "
-               f"{'met' if n and g >= 0.8 * n else 'not met'})")
+    out.append(share("goal in route and coverage", g, n, 0.8))
     n = sum(rows[s]["n"] for s in ACTOR_SCENARIOS if s in rows)
     p = sum(rows[s]["passed"] for s in ACTOR_SCENARIOS if s in rows)
-    out.append(f"passes of the six actor scenarios {p}/{n} = {100 * p / max(n, 1):.0f}% (>= 60%: "
-               f"{'met' if n and p >= 0.6 * n else 'not met'})")
+    out.append(share("passes of the six actor scenarios", p, n, 0.6))
     if blind is not None:
         worse = [s for s in rows if s in blind
                  and rows[s]["contact"] / rows[s]["n"] >= blind[s]["contact"] / blind[s]["n"]
@@ -152,14 +177,14 @@ def main(argv: list[str] | None = None) -> int:
             methods = {}
             for spec in args.method:
                 label, folders = _parse_method(spec)
-                methods[label] = load_seeds(folders)
+                methods[label] = load_seeds(folders, label)
             print(method_table(methods))
         for spec in args.budget:
             label, _, rest = spec.partition("=")
             per = {}
             for part in rest.split(";"):
                 b, _, folders = part.partition(":")
-                per[b.strip()] = load_seeds([f for f in folders.split(",") if f.strip()])
+                per[b.strip()] = load_seeds([f for f in folders.split(",") if f.strip()], label.strip())
             print(budget_table({label.strip(): per}))
     except (ValueError, FileNotFoundError, KeyError) as e:
         print(f"baselines.report: error: {e}")

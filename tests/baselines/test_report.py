@@ -51,3 +51,24 @@ def test_the_budget_table_gives_each_budget(tmp_path, capsys):
     assert report.main(["--budget", f"PPO=250k:{a};2M:{b}"]) == 0
     out = capsys.readouterr().out
     assert "| PPO | 50% (1/2; seeds 1); goals 0/1 | 100% (2/2; seeds 2); goals 1/1 |" in out
+
+
+def test_a_folder_of_several_policies_gives_each_method_its_own_records(tmp_path, capsys):
+    # evaluate.py --policy stack,blind --out out: both rows once pooled all 8 records (50 %, 4/8)
+    out = _write(tmp_path / "out", [{**_rec("route", True, success=True, seed=s), "policy": "stack"} for s in (0, 1)]
+                 + [{**_rec("route", False, seed=s), "policy": "blind"} for s in (0, 1)]
+                 + [{**_rec("route", True, success=True, seed=s), "policy": "stack:mpc"} for s in (0, 1)])
+    assert report.main(["--method", f"stack={out}", "--method", f"blind={out}", "--method", f"stack:mpc={out}"]) == 0
+    text = capsys.readouterr().out
+    stack, blind = "100% (2/2, 34-100%); seeds 2; 0 contact; goal 2/2", "0% (0/2, 0-66%); seeds 0; 0 contact; goal 0/2"
+    assert f"| route | {stack} | {blind} | {stack} |" in text
+    # no actor scenario was run: n/a, not "0/0 = 0%"
+    assert "passes of the six actor scenarios n/a (no episodes)" in text and "0/0" not in text
+    # a label that names none of the folder's policies, or several (stack and stack:mpc by name), asks which
+    for label in ("PPO", "stack:lqr"):
+        assert report.main(["--method", f"{label}={out}"]) == 2
+        err = capsys.readouterr().out
+        assert "holds the records of 3 policies (blind, stack, stack:mpc)" in err and "names none of them" in err
+    # a folder of one policy is read whatever the label
+    one = _write(tmp_path / "one", [_rec("route", True, success=True)])
+    assert report.main(["--method", f"PPO 2M={one}"]) == 0
