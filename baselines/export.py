@@ -5,9 +5,14 @@
     python -m baselines.export --harness results/records.jsonl   # per-scenario results into NAME.json
 
 A shipped model is ``NAME.zip`` (the run's best model by the held-out evaluation), its observation
-statistics ``NAME.obs_norm.json`` and its training record ``NAME.json`` (the exact command, steps,
-wall time, seed, hyperparameters, every evaluation), so ``evaluate.py --policy ppo:NAME.zip``
-needs no training.
+statistics ``NAME.obs_norm.json``, its env options and recipe ``NAME.env.json`` (required: what it
+observes and how it acts, and whether it normalised; :mod:`baselines.sb3_policy`) and its training
+record ``NAME.json`` (the exact command, steps, wall time, seed, hyperparameters, every
+evaluation), so ``evaluate.py --policy ppo:NAME.zip`` needs no training.
+
+``--harness RECORDS`` adds the per-scenario results of the records of models in ``--dest`` (the
+``ppo:shipped`` / ``sac:shipped`` records count for the model that name stands for) to their
+``NAME.json``; it names on stderr every policy it skipped and why, and exits 1 if it changed nothing.
 """
 
 from __future__ import annotations
@@ -15,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import shutil
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -127,15 +133,52 @@ def machine() -> str:
     return f"{cpu}, torch {torch.__version__} on 1 thread; the cores shared with other jobs"
 
 
-def add_harness_eval(records_jsonl: str | Path, dest: str | Path = MODELS_DIR) -> list[Path]:
-    """Per-scenario harness results of every shipped model in ``records_jsonl`` into its ``NAME.json``."""
+def _harness_model(policy: str, dest: Path) -> tuple[Path | None, str]:
+    """The model file in ``dest`` a record's policy ran (``ppo:shipped`` is the shipped model it
+    stands for, :func:`baselines.sb3_policy.shipped_model`), or None and why it is not one."""
+    name, _, arg = policy.partition(":")
+    if name not in ("ppo", "sac", "td3") or not arg:
+        return None, "not a saved model"
+    if arg == "shipped":
+        from baselines.sb3_policy import MODELS_DIR as SHIPPED_DIR
+        from baselines.sb3_policy import shipped_model
+
+        if dest != SHIPPED_DIR.resolve():
+            return None, f"'{name}:shipped' is a model of {SHIPPED_DIR}, not of --dest {dest}"
+        try:
+            path = shipped_model(name).resolve()
+        except FileNotFoundError as e:
+            return None, str(e)
+    else:
+        path = Path(arg).resolve()
+    if path.parent != dest:
+        return None, f"not a model in {dest}"
+    if not path.with_suffix(".json").is_file():
+        return None, f"no training record {path.with_suffix('.json').name} beside it"
+    return path, ""
+
+
+def add_harness_eval(
+    records_jsonl: str | Path, dest: str | Path = MODELS_DIR, skipped: dict[str, str] | None = None
+) -> list[Path]:
+    """Per-scenario harness results of every shipped model in ``records_jsonl`` into its ``NAME.json``
+    (``ppo:shipped`` records count for the model ``ppo:shipped`` stands for now); ``skipped`` is
+    given each other policy of the records, with the reason (a planner, a model elsewhere, ...)."""
     dest = Path(dest).resolve()
     by_model: dict[Path, list[dict[str, Any]]] = {}
     for line in Path(records_jsonl).read_text().splitlines():
+        if not line.strip():
+            continue
         r = json.loads(line)
-        _, _, arg = r["policy"].partition(":")
-        if arg and Path(arg).resolve().parent == dest:
-            by_model.setdefault(Path(arg).resolve(), []).append(r)
+        if "error" in r:  # (an episode that ended in an error has no verdict to add)
+            if skipped is not None:
+                skipped.setdefault(f"{r['policy']} (error records)", "they are no verdicts")
+            continue
+        model, why = _harness_model(r["policy"], dest)
+        if model is not None:
+            by_model.setdefault(model, []).append(r)
+        elif skipped is not None:
+            skipped.setdefault(r["policy"], why)
     done = []
     for model, recs in sorted(by_model.items()):
         table: dict[str, dict[str, Any]] = {}
@@ -199,7 +242,7 @@ def plot_curves(
     return Path(out_png)
 
 
-def main(argv: list[str] | None = None) -> None:
+def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("runs", nargs="*", help="run folders")
     ap.add_argument("--name", help="shipped model name (one run): NAME.zip, NAME.json")
@@ -211,21 +254,30 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--labels", help="comma-separated legend labels, one per run (default: algo and seed)")
     args = ap.parse_args(argv)
     if args.harness:
-        for p in add_harness_eval(args.harness, args.dest):
+        skipped: dict[str, str] = {}
+        done = add_harness_eval(args.harness, args.dest, skipped)
+        for p in done:
             print(p)
-        return
+        for policy, why in skipped.items():
+            print(f"baselines.export: skipped the records of {policy}: {why}", file=sys.stderr)
+        if not done:
+            print(f"baselines.export: error: no record of {args.harness} is of a model in {args.dest}; "
+                  "nothing was changed", file=sys.stderr)
+            return 1
+        return 0
     if args.curves:
         labels = args.labels.split(",") if args.labels else None
         if labels is not None and len(labels) != len(args.runs):
             ap.error(f"--labels names {len(labels)} runs, {len(args.runs)} given")
         print(plot_curves(args.runs, args.out, labels))
-        return
+        return 0
     if len(args.runs) != 1 or not args.name:
         ap.error("export takes one run folder and --name")
     if args.which not in ("best", "final") and not args.which.isdigit():
         ap.error(f"--which takes best, final or a number of steps, got {args.which!r}")
     print(export_run(args.runs[0], args.name, args.dest, args.which))
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

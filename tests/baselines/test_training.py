@@ -285,6 +285,32 @@ def test_harness_results_go_into_the_model_note(tmp_path):
     assert route == {"seeds": [0, 1, 2], "passed": 1, "goal_reached": 2, "contact": 1, "route_completion_mean": 0.5}
 
 
+def test_harness_results_of_the_shipped_models_go_into_their_notes(tmp_path, monkeypatch, capsys):
+    # after `make run` every record is "ppo:shipped"; --harness once took "shipped" for a path,
+    # skipped them all without a word and exited 0 having changed nothing
+    from baselines import export, sb3_policy
+
+    monkeypatch.setattr(sb3_policy, "MODELS_DIR", tmp_path)
+    (tmp_path / "shipped.json").write_text(json.dumps({"ppo": {"best": "ppo_mix_seed1.zip", "models": []}}))
+    (tmp_path / "ppo_mix_seed1.zip").write_bytes(b"zip")
+    (tmp_path / "ppo_mix_seed1.json").write_text(json.dumps({"command": "python train.py"}))
+    rec = {"scenario": "route", "seed": 0, "passed": True, "success": True, "collision": False, "route_completion": 1.0}
+    records = tmp_path / "records.jsonl"
+    policies = ("ppo:shipped", "stack", "sac:shipped")
+    records.write_text("".join(json.dumps({**rec, "policy": p}) + "\n" for p in policies))
+    assert export.main(["--harness", str(records), "--dest", str(tmp_path)]) == 0
+    out, err = capsys.readouterr()
+    assert out.strip() == str(tmp_path / "ppo_mix_seed1.json")
+    got = json.loads((tmp_path / "ppo_mix_seed1.json").read_text())["harness_eval"]["per_scenario"]["route"]
+    assert got["seeds"] == [0] and got["passed"] == 1
+    assert "skipped the records of stack: not a saved model" in err
+    assert "skipped the records of sac:shipped: no shipped sac" in err
+    # records of no model in --dest: said, and a failure (exit 1), not a silent success
+    records.write_text(json.dumps({**rec, "policy": "stack"}) + "\n")
+    assert export.main(["--harness", str(records), "--dest", str(tmp_path)]) == 1
+    assert "nothing was changed" in capsys.readouterr().err
+
+
 def test_a_finished_run_resumes_and_bad_input_is_one_line(tmp_path, capsys):
     """A run shorter than --checkpoint-every still ends with a checkpoint, so --resume with more steps
     continues it; a resume of a folder with nothing to resume from is a one-line error (exit 2)."""
