@@ -89,7 +89,7 @@ def parse_cli(argv: list[str] | None = None) -> tuple[TrainArgs, ClusterArgs]:
         action="append",
         default=[],
         metavar="KEY=JSON",
-        help="override one hyperparameter, e.g. --set n_steps=256 --set learning_rate=1e-4",
+        help="override one hyperparameter, e.g. --set n_steps=256 --set learning_rate=1e-4 (not seed: that is --seed)",
     )
     c = ClusterArgs()
     ap.add_argument("--backend", choices=("local", "ray"), default=c.backend, help="where the runs go: here, or Ray")

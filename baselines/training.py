@@ -448,6 +448,10 @@ def _check_inputs(args: TrainArgs, hp: dict[str, Any]) -> None:
     counts = {k: getattr(args, k) for k in ("n_timesteps", "n_envs", "eval_every", "n_eval_episodes",
                                             "checkpoint_every", "torch_threads")}  # fmt: skip
     problems = input_problems(algo_class(args.algo), hp, counts)
+    if "seed" in hp:  # SB3 would take it while the run folder, the record and the envs used --seed
+        where = f"--set seed={args.extra['seed']}" if "seed" in args.extra else "the hyperparameter file's seed"
+        problems.append(f"{where}: the run's seed is --seed (it names the run folder and seeds python, numpy, "
+                        f"torch, the envs and SB3 together): pass --seed instead")
     env_kwargs = hp.get("env_kwargs")
     if args.env != MIX_NAME and not (args.env.startswith("GreenSpray/") and args.env in gym.registry):
         valid = sorted(i for i in gym.registry if i.startswith("GreenSpray/"))
@@ -461,6 +465,47 @@ def _check_inputs(args: TrainArgs, hp: dict[str, Any]) -> None:
             problems.append(f"env_kwargs: {msg}" if env_kwargs else f"--env {args.env}: {msg}")
     if problems:
         raise ValueError("\n".join(problems))
+
+
+def steps_per_collection(model) -> int | None:
+    """The env steps one call of SB3's collection adds: a PPO rollout (``n_steps`` x envs), an
+    off-policy ``train_freq`` in steps x envs (None for a ``train_freq`` in episodes)."""
+    from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+
+    if isinstance(model, OnPolicyAlgorithm):
+        return int(model.n_steps * model.n_envs)
+    tf = model.train_freq
+    return int(tf.frequency * model.n_envs) if tf.unit.value == "step" else None
+
+
+def session_notices(algo: str, model, target: int, env_kwargs: dict[str, Any],
+                    resuming: bool) -> tuple[list[str], list[str]]:  # fmt: skip
+    """What a session will do that its arguments do not say, before it learns: notes (the steps
+    rounded up to whole collections) and warnings (a resumed run already at its target, an
+    off-policy run ending before its first gradient step, training on the test split)."""
+    notes, warns = [], []
+    start = int(model.num_timesteps)
+    remaining = max(0, target - start)
+    per = steps_per_collection(model)
+    end = start + (-(-remaining // per) * per if per else remaining)
+    if resuming and not remaining:
+        warns.append(f"the run is at {start} steps, at or past its target of {target}: nothing to train "
+                     f"(pass --n-timesteps above {start} to continue it)")
+    elif per and end != target:
+        what = (f"whole rollouts of {per} env steps (n_steps {model.n_steps} x {model.n_envs} envs)"
+                if algo not in OFF_POLICY else
+                f"{per} env steps between updates (train_freq {model.train_freq.frequency} x {model.n_envs} envs)")
+        notes.append(f"--n-timesteps {target} runs {end} steps: {algo.upper()} collects {what}, "
+                     "so the target is rounded up")
+    if algo in OFF_POLICY and remaining and end <= model.learning_starts:
+        warns.append(f"{algo.upper()} starts learning after learning_starts={model.learning_starts} steps and this "
+                     f"run ends at {end}: no gradient step, the model stays its random initialisation "
+                     f"(more --n-timesteps, or --set learning_starts=N below {end})")
+    split = env_kwargs.get("procedural", env_kwargs.get("split"))
+    if split == "test":
+        warns.append("training on the test split (env_kwargs: 'test'): it holds the layouts kept for evaluation "
+                     "(evaluate.py --layouts test:A:B); train on 'train'")
+    return notes, warns
 
 
 def train(args: TrainArgs, extra_callbacks: list | None = None) -> Path:
@@ -554,6 +599,11 @@ def _run_session(args: TrainArgs, hp: dict[str, Any], run_dir: Path, found: tupl
     callbacks, ev = _callbacks(args, run_dir, eval_env, n_envs, resuming=found is not None)
     start_steps = model.num_timesteps
     remaining = max(0, n_timesteps - model.num_timesteps)
+    notes, warns = session_notices(args.algo, model, n_timesteps, env_kwargs, resuming=found is not None)
+    for msg in notes if args.verbose else []:
+        print(f"note: {msg}", file=sys.stderr)
+    for msg in warns:
+        print(f"warning: {msg}", file=sys.stderr)
     t0 = time.perf_counter()
     # the first checkpoint comes early (10% of the run or 10k steps, whichever first), so a kill loses little
     early = start_steps + max(1, min(remaining // 10, EARLY_CHECKPOINT_STEPS))
@@ -597,6 +647,8 @@ def _run_session(args: TrainArgs, hp: dict[str, Any], run_dir: Path, found: tupl
         "eval": _eval_summary(ev, int(model.num_timesteps)),
         "eval_seeds": f"{EVAL_SEED_BASE}..{EVAL_SEED_BASE + args.n_eval_episodes - 1}",
     }
+    if warns:  # (what the console said before learning, kept with the run)
+        record["warnings"] = warns
     session = journal["sessions"][-1]  # this session in the journal (earlier ones, killed ones marked, before it)
     session.update(
         status="interrupted" if interrupted else "finished",

@@ -325,6 +325,12 @@ def test_a_finished_run_resumes_and_bad_input_is_one_line(tmp_path, capsys):
     )
     assert latest_checkpoint(run_dir)[1] == 1024
     capsys.readouterr()
+    # a resume of a run already at its target said "resuming ... (1024 steps)" and did nothing, silently
+    assert train.main([*cli, "--n-timesteps", "1000", "--n-envs", "1", "--vec-env", "dummy", "--resume",
+                       str(run_dir)]) == 0  # fmt: skip
+    warn = "warning: the run is at 1024 steps, at or past its target of 1000: nothing to train"
+    assert warn in capsys.readouterr().err
+    assert json.loads((run_dir / "train_record.json").read_text())["warnings"][0].startswith(warn[9:])
     assert train.main([*cli, "--resume", str(tmp_path / "nothing")]) == 2
     err = capsys.readouterr().err
     assert err.startswith("train.py: error: no checkpoint in") and "Traceback" not in err
@@ -388,3 +394,40 @@ def test_an_off_policy_run_keeps_only_its_newest_replay_buffer_and_resumes(tmp_p
     rec = json.loads((run_dir / "train_record.json").read_text())
     assert rec["timesteps"] == 600 and rec["timesteps_this_session"] == 200
     assert sorted(p.name for p in ck.glob("*_replay_buffer_*")) == ["sac_replay_buffer_600_steps.pkl"]
+
+
+def _model(algo: str, **kw):
+    from stable_baselines3 import SAC
+
+    venv = DummyVecEnv([lambda: make_env(ENV)] * 2)
+    cls = {"ppo": PPO, "sac": SAC}[algo]
+    return cls("MlpPolicy", venv, device="cpu", policy_kwargs={"net_arch": [8]}, **kw)
+
+
+def test_a_session_says_what_its_arguments_do_not(tmp_path):
+    from baselines.training import session_notices
+
+    # PPO runs whole rollouts: 3000 asked of 256 steps x 2 envs runs 3072 (once without a word)
+    notes, warns = session_notices("ppo", _model("ppo", n_steps=256, batch_size=64), 3000, {}, resuming=False)
+    assert notes == ["--n-timesteps 3000 runs 3072 steps: PPO collects whole rollouts of 512 env steps "
+                     "(n_steps 256 x 2 envs), so the target is rounded up"] and warns == []  # fmt: skip
+    assert session_notices("ppo", _model("ppo", n_steps=256, batch_size=64), 3072, {}, False) == ([], [])
+    # SAC below learning_starts was recorded "finished" without one gradient step
+    notes, warns = session_notices("sac", _model("sac", learning_starts=5000), 600, {}, resuming=False)
+    assert notes == [] and len(warns) == 1 and "learning_starts=5000" in warns[0] and "no gradient step" in warns[0]
+    assert session_notices("sac", _model("sac", learning_starts=100), 600, {}, False) == ([], [])
+    # the test split is for evaluation
+    _, warns = session_notices("ppo", _model("ppo", n_steps=256, batch_size=64), 512, {"procedural": "test"}, False)
+    assert warns and "training on the test split" in warns[0]
+    _, warns = session_notices("ppo", _model("ppo", n_steps=256, batch_size=64), 512, {"split": "train"}, False)
+    assert warns == []
+
+
+def test_set_seed_is_refused_pointing_to_seed(tmp_path, capsys):
+    # --set seed=5 went to SB3 while the run folder, train_record.json and the envs used --seed 0
+    runs = tmp_path / "runs"
+    assert train.main([*_cli(runs), "--set", "seed=5"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["train.py: error: --set seed=5: the run's seed is --seed (it names the run folder and seeds "
+                   "python, numpy, torch, the envs and SB3 together): pass --seed instead"]  # fmt: skip
+    assert not runs.exists()
