@@ -37,6 +37,16 @@ from baselines.training import TRAINABLE_ALGOS, VEC_ENV_KINDS, TrainArgs, train
 from baselines.wrappers import MIX_NAME
 
 
+class HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
+    """The module docstring as written, and each option's default (where it has one its help does not give)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        d = action.default
+        if d is None or d is False or d in ("", [], argparse.SUPPRESS) or "default" in (action.help or ""):
+            return action.help or ""
+        return super()._get_help_string(action)
+
+
 def parse_args(argv: list[str] | None = None) -> TrainArgs:
     return parse_cli(argv)[0]
 
@@ -44,7 +54,7 @@ def parse_args(argv: list[str] | None = None) -> TrainArgs:
 def parse_cli(argv: list[str] | None = None) -> tuple[TrainArgs, ClusterArgs]:
     """The run's arguments and the cluster flags (``--backend``, ``--seeds``, ``--tune``, ...)."""
     d = TrainArgs()
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
     ap.add_argument(
         "--algo",
         choices=TRAINABLE_ALGOS,

@@ -27,6 +27,15 @@ class NativeVecEnv(VecEnv):
 
     def __init__(self, env_fn: Callable[[], gym.Env], n_envs: int) -> None:
         self.venv = GreenhouseVectorEnv(n_envs, env_fn=env_fn, autoreset_mode="same_step")
+        space = self.venv.single_action_space
+        if not (isinstance(space, gym.spaces.Box) and space.shape == (2,)):  # (else it fails at the first step)
+            made = self.venv.envs[0]
+            what = made.spec.id if made.spec is not None else type(made.unwrapped).__name__
+            self.venv.close()
+            raise ValueError(
+                f"NativeVecEnv steps GreenSpray envs (the greenhouse, the scenario mix: a Box action of 2 values); "
+                f"env_fn made {what} with action space {space}: use stable_baselines3's DummyVecEnv for it"
+            )
         super().__init__(n_envs, self.venv.single_observation_space, self.venv.single_action_space)
         self._actions: np.ndarray | None = None
 

@@ -86,12 +86,27 @@ POLICIES: dict[str, Callable[..., Policy]] = {
 }
 
 
+def _valid_specs() -> list[str]:
+    """The forms of every policy name, ``ALGO:shipped`` only where a shipped model exists for it."""
+    out = []
+    for name in POLICIES:
+        if name == "stack":
+            out.append("stack[:TRACKER]")
+        elif name in ("ppo", "sac", "td3"):
+            try:
+                shipped_model(name)
+                out.append(f"{name}:MODEL.zip|shipped")
+            except ValueError:
+                out.append(f"{name}:MODEL.zip")
+        else:
+            out.append(name)
+    return out
+
+
 def parse_policy(spec: str) -> tuple[str, str | None]:
     name, _, arg = spec.partition(":")
     if name not in POLICIES:
-        raise ValueError(
-            f"unknown policy {spec!r}; valid: {', '.join(sorted(POLICIES))} (e.g. stack, blind, ppo:model.zip)"
-        )
+        raise ValueError(f"unknown policy {spec!r}; valid: {', '.join(_valid_specs())}")
     return name, (arg or None)
 
 

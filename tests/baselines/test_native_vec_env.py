@@ -61,3 +61,12 @@ def test_native_vec_env_is_refused_with_different_reset_options():
     venv.set_options([{"scenario_seed": 1}, {"scenario_seed": 2}])
     with pytest.raises(ValueError, match="same options"):
         venv.reset()
+
+
+def test_an_env_it_cannot_step_is_refused_at_construction():
+    # NativeVecEnv(lambda: gym.make("CartPole-v1"), 2) was accepted and failed at its first step
+    # ("actions must have shape (2, 2)")
+    import gymnasium as gym
+
+    with pytest.raises(ValueError, match=r"env_fn made CartPole-v1 with action space Discrete\(2\): use .*DummyVecEnv"):
+        NativeVecEnv(lambda: gym.make("CartPole-v1"), 2)

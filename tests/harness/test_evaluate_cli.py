@@ -58,3 +58,35 @@ def test_negative_workers_and_an_unwritable_out_are_refused_in_one_line(tmp_path
     assert len(err) == 1
     assert err[0].startswith(f"evaluate.py: error: cannot write to the output folder '{blocker / 'out'}'")
     assert not (tmp_path / "o").exists()
+
+
+def test_the_unknown_policy_error_lists_only_what_loads():
+    # it listed td3 beside ppo and sac while td3:shipped is refused (no shipped TD3 model)
+    import pytest
+
+    from baselines import sb3_policy
+    from harness.policy import make_policy
+
+    with pytest.raises(ValueError) as e:
+        make_policy("dqn")
+    msg = str(e.value)
+    has_td3 = (ROOT / "baselines" / "models" / "td3_mix_seed0.zip").is_file() or "td3" in sb3_policy._shipped_index()
+    assert ("td3:MODEL.zip|shipped" in msg) == has_td3 and ("td3:MODEL.zip" in msg)
+    assert "ppo:MODEL.zip|shipped" in msg and "stack[:TRACKER]" in msg and "blind" in msg
+
+
+def test_help_shows_the_defaults(capsys):
+    # --help once showed no default at all
+    import pytest
+
+    import train
+
+    helps = {}
+    for name, parse in (("evaluate", evaluate.parse_args), ("train", train.parse_args)):
+        with pytest.raises(SystemExit):
+            parse(["--help"])
+        helps[name] = " ".join(capsys.readouterr().out.split())
+    assert "(default: 0:3)" in helps["evaluate"] and "(default: results)" in helps["evaluate"]
+    assert "(default: 20000)" in helps["train"] and "(default: ppo)" in helps["train"]
+    assert all("(default: None)" not in h and "(default: )" not in h for h in helps.values())
+    assert "(default: the hyperparameter file)" in helps["train"]  # (its own words, not repeated as None)
