@@ -89,7 +89,7 @@ POLICIES: dict[str, Callable[..., Policy]] = {
 def _valid_specs() -> list[str]:
     """The forms of every policy name, ``ALGO:shipped`` only where a shipped model exists for it."""
     out = []
-    for name in POLICIES:
+    for name in sorted(POLICIES):
         if name == "stack":
             out.append("stack[:TRACKER]")
         elif name in ("ppo", "sac", "td3"):
