@@ -231,6 +231,18 @@ def check_saved_algo(algo: str, path: str | Path) -> None:
         raise ValueError(f"{path} holds a {found.upper()} model ({cls}), not {algo.upper()}: {hint}")
 
 
+def _is_default(option: str, value: Any) -> bool:
+    """Whether the env option ``cart``, ``sensors`` or ``sim`` ``value`` is the default config
+    (``{}``, or every field as its default): nothing the evaluation env lacks."""
+    import greenspray_env as gs
+
+    cls = {"cart": gs.CartConfig, "sensors": gs.SensorConfig, "sim": gs.SimConfig}[option]
+    try:
+        return not value or cls(**value) == cls()
+    except (TypeError, ValueError):  # (not a valid mapping of its fields: not the default)
+        return False
+
+
 @functools.cache
 def _default_obs_size() -> int:
     """The observation size of the default env (the harness's scenarios all have it)."""
@@ -298,7 +310,8 @@ class SB3Policy:
         problems = []
         found = find_recipe(self.path) if self.path is not None else None
         if found is not None:
-            fixed = {k: v for k, v in found[0].get("env_kwargs", {}).items() if k in EVAL_FIXED_ENV_KWARGS}
+            fixed = {k: v for k, v in found[0].get("env_kwargs", {}).items()
+                     if k in EVAL_FIXED_ENV_KWARGS and not _is_default(k, v)}
             if fixed:
                 opts = ", ".join(f"{k}={json.dumps(v)}" for k, v in fixed.items())
                 problems.append(f"trained with env options the evaluation env does not apply ({found[1].name}): {opts}")
@@ -309,7 +322,9 @@ class SB3Policy:
         n_blocks = observation_config(self.env_options.get("observation")).size if self.env_options else 0
         if n_model != n_base + n_blocks:
             gives = f"{n_base} + {n_blocks} from its observation options" if n_blocks else f"{n_base}"
-            problems.append(f"the model observes {n_model} values, the evaluation env gives {gives}")
+            lost = self.path is not None and not any(c.is_file() for c in _env_candidates(self.path))
+            hint = f" (no {_env_candidates(self.path)[0].name} beside it: copy it with the model)" if lost else ""
+            problems.append(f"the model observes {n_model} values, the evaluation env gives {gives}{hint}")
         return problems
 
     def reset(self, obs: np.ndarray, info: dict[str, Any]) -> None:

@@ -96,6 +96,12 @@ def test_a_model_copied_without_its_env_options_says_so(tmp_path):
     obs, info = env.reset(seed=0)
     with pytest.raises(ValueError, match="needs its env options beside it"):
         policy.reset(obs, info)
+    # the harness says so before the sweep (only where no env options lie beside it: with its run's
+    # config.json there the hint once sent users to copy a file they had)
+    from harness.policy import make_policy
+
+    with pytest.raises(ValueError, match=r"observes 145 values, the evaluation env gives 74 \(no m\.env\.json beside"):
+        make_policy(f"ppo:{tmp_path / 'm.zip'}")
 
 
 @pytest.mark.parametrize(
@@ -214,5 +220,6 @@ def test_env_options_the_harness_cannot_apply_are_one_line_before_the_sweep(tmp_
     err = _evaluate_err(capsys, tmp_path, f"ppo:{model}")
     assert len(err) == 1 and all(s in err[0] for s in says), err
     # options it can apply (the reward shapes only training; observation blocks are rebuilt) pass
-    ok = _saved_model(tmp_path / "ok", {"reward": {"time": 0.01}, "observation": {"blocks": ["cruise"]}}, False)
+    ok = _saved_model(tmp_path / "ok", {"reward": {"time": 0.01}, "observation": {"blocks": ["cruise"]},
+                                        "cart": {}, "sensors": {"n_beams": 64}}, False)  # (the defaults)
     assert make_policy(f"ppo:{ok}").harness_problems() == []
