@@ -9,7 +9,8 @@ One run lives in ``runs/{env}__{algo}__{seed}__{time}/``:
   with the VecNormalize statistics (and, off-policy, the replay buffer) of the same step;
 - ``best_model.zip`` (+ ``best_model.obs_norm.json``): the best policy by the periodic evaluation
   on held-out episodes; ``eval/evaluations.npz``: every evaluation (SB3's format, with successes);
-- ``final_model.zip`` (+ ``.obs_norm.json``), ``config.json`` (arguments and hyperparameters) and
+- ``final_model.zip`` (+ ``.obs_norm.json``; and, beside each model, ``.env.json``: its env options
+  and recipe, see :func:`save_policy_env`), ``config.json`` (arguments and hyperparameters) and
   ``train_record.json`` (command, steps, wall time, the best evaluation and the final model's: a run
   ends with one unless the last periodic evaluation fell on its last step; an interrupted run
   records its ``last`` instead, with its step).
@@ -222,20 +223,31 @@ def save_obs_norm(vec_normalize, path: str | Path) -> None:
 
 
 def save_with_stats(model, path_zip: Path, env_kwargs: dict[str, Any] | None = None) -> None:
-    """``X.zip`` and, where the model's env normalises, ``X.obs_norm.json`` beside it; with
-    observation blocks or another action mode also ``X.env.json`` (what :class:`SB3Policy` reads)."""
+    """``X.zip``, where the model's env normalises ``X.obs_norm.json`` beside it, and ``X.env.json``
+    (its env options and recipe: what :class:`SB3Policy` reads)."""
     model.save(path_zip)
     vn = model.get_vec_normalize_env()
     if vn is not None:
         save_obs_norm(vn, path_zip.with_suffix(".obs_norm.json"))
-    save_policy_env(env_kwargs, path_zip.with_suffix(".env.json"))
+    save_policy_env(env_kwargs, path_zip.with_suffix(".env.json"), norm_obs=vn is not None and bool(vn.norm_obs))
 
 
-def save_policy_env(env_kwargs: dict[str, Any] | None, path: Path) -> None:
-    """The env options a policy was trained with that change what it sees or does (none: no file)."""
-    keep = {k: v for k, v in (env_kwargs or {}).items() if k in POLICY_ENV_KWARGS}
-    if keep:
-        Path(path).write_text(json.dumps(keep, indent=2))
+def norm_obs_of(norm: dict[str, Any] | bool | None) -> bool:
+    """Whether a hyperparameter file's ``normalize`` entry normalises observations (as :func:`_normalize`)."""
+    return bool(norm) and (not isinstance(norm, dict) or bool(norm.get("norm_obs", True)))
+
+
+def save_policy_env(env_kwargs: dict[str, Any] | None, path: Path, norm_obs: bool) -> None:
+    """``X.env.json``: the env options a policy was trained with that change what it sees or does
+    (``observation``, ``action_mode``: the evaluation's adapter applies them), and under
+    ``trained_with`` the rest of its recipe: whether its observations were normalised (so a model
+    copied without ``X.obs_norm.json`` is refused, not run un-normalised) and its other env options
+    (so an evaluation env that cannot apply them, e.g. another ``cart``, says so)."""
+    kw = dict(env_kwargs or {})
+    side = {k: v for k, v in kw.items() if k in POLICY_ENV_KWARGS}
+    others = {k: v for k, v in kw.items() if k not in POLICY_ENV_KWARGS}
+    side["trained_with"] = {"norm_obs": bool(norm_obs), "env_kwargs": others}
+    Path(path).write_text(json.dumps(side, indent=2))
 
 
 _CKPT = re.compile(r"^(?P<algo>[a-z0-9]+)_(?P<steps>\d+)_steps\.zip$")
@@ -436,6 +448,10 @@ def _check_inputs(args: TrainArgs, hp: dict[str, Any]) -> None:
     counts = {k: getattr(args, k) for k in ("n_timesteps", "n_envs", "eval_every", "n_eval_episodes",
                                             "checkpoint_every", "torch_threads")}  # fmt: skip
     problems = input_problems(algo_class(args.algo), hp, counts)
+    if "seed" in hp:  # SB3 would take it while the run folder, the record and the envs used --seed
+        where = f"--set seed={args.extra['seed']}" if "seed" in args.extra else "the hyperparameter file's seed"
+        problems.append(f"{where}: the run's seed is --seed (it names the run folder and seeds python, numpy, "
+                        f"torch, the envs and SB3 together): pass --seed instead")
     env_kwargs = hp.get("env_kwargs")
     if args.env != MIX_NAME and not (args.env.startswith("GreenSpray/") and args.env in gym.registry):
         valid = sorted(i for i in gym.registry if i.startswith("GreenSpray/"))
@@ -449,6 +465,47 @@ def _check_inputs(args: TrainArgs, hp: dict[str, Any]) -> None:
             problems.append(f"env_kwargs: {msg}" if env_kwargs else f"--env {args.env}: {msg}")
     if problems:
         raise ValueError("\n".join(problems))
+
+
+def steps_per_collection(model) -> int | None:
+    """The env steps one call of SB3's collection adds: a PPO rollout (``n_steps`` x envs), an
+    off-policy ``train_freq`` in steps x envs (None for a ``train_freq`` in episodes)."""
+    from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+
+    if isinstance(model, OnPolicyAlgorithm):
+        return int(model.n_steps * model.n_envs)
+    tf = model.train_freq
+    return int(tf.frequency * model.n_envs) if tf.unit.value == "step" else None
+
+
+def session_notices(algo: str, model, target: int, env_kwargs: dict[str, Any],
+                    resuming: bool) -> tuple[list[str], list[str]]:  # fmt: skip
+    """What a session will do that its arguments do not say, before it learns: notes (the steps
+    rounded up to whole collections) and warnings (a resumed run already at its target, an
+    off-policy run ending before its first gradient step, training on the test split)."""
+    notes, warns = [], []
+    start = int(model.num_timesteps)
+    remaining = max(0, target - start)
+    per = steps_per_collection(model)
+    end = start + (-(-remaining // per) * per if per else remaining)
+    if resuming and not remaining:
+        warns.append(f"the run is at {start} steps, at or past its target of {target}: nothing to train "
+                     f"(pass --n-timesteps above {start} to continue it)")
+    elif per and end != target:
+        what = (f"whole rollouts of {per} env steps (n_steps {model.n_steps} x {model.n_envs} envs)"
+                if algo not in OFF_POLICY else
+                f"{per} env steps between updates (train_freq {model.train_freq.frequency} x {model.n_envs} envs)")
+        notes.append(f"--n-timesteps {target} runs {end} steps: {algo.upper()} collects {what}, "
+                     "so the target is rounded up")
+    if algo in OFF_POLICY and remaining and end <= model.learning_starts:
+        warns.append(f"{algo.upper()} starts learning after learning_starts={model.learning_starts} steps and this "
+                     f"run ends at {end}: no gradient step, the model stays its random initialisation "
+                     f"(more --n-timesteps, or --set learning_starts=N below {end})")
+    split = env_kwargs.get("procedural", env_kwargs.get("split"))
+    if split == "test":
+        warns.append("training on the test split (env_kwargs: 'test'): it holds the layouts kept for evaluation "
+                     "(evaluate.py --layouts test:A:B); train on 'train'")
+    return notes, warns
 
 
 def train(args: TrainArgs, extra_callbacks: list | None = None) -> Path:
@@ -537,10 +594,16 @@ def _run_session(args: TrainArgs, hp: dict[str, Any], run_dir: Path, found: tupl
     (run_dir / "config.json").write_text(
         json.dumps({"args": asdict(args), "hyperparams": hp, "n_timesteps": n_timesteps, "n_envs": n_envs}, indent=2)
     )
-    save_policy_env(env_kwargs, run_dir / "best_model.env.json")  # (the checkpoints read config.json)
+    # (the checkpoints read config.json)
+    save_policy_env(env_kwargs, run_dir / "best_model.env.json", norm_obs_of(hp.get("normalize")))
     callbacks, ev = _callbacks(args, run_dir, eval_env, n_envs, resuming=found is not None)
     start_steps = model.num_timesteps
     remaining = max(0, n_timesteps - model.num_timesteps)
+    notes, warns = session_notices(args.algo, model, n_timesteps, env_kwargs, resuming=found is not None)
+    for msg in notes if args.verbose else []:
+        print(f"note: {msg}", file=sys.stderr)
+    for msg in warns:
+        print(f"warning: {msg}", file=sys.stderr)
     t0 = time.perf_counter()
     # the first checkpoint comes early (10% of the run or 10k steps, whichever first), so a kill loses little
     early = start_steps + max(1, min(remaining // 10, EARLY_CHECKPOINT_STEPS))
@@ -584,6 +647,8 @@ def _run_session(args: TrainArgs, hp: dict[str, Any], run_dir: Path, found: tupl
         "eval": _eval_summary(ev, int(model.num_timesteps)),
         "eval_seeds": f"{EVAL_SEED_BASE}..{EVAL_SEED_BASE + args.n_eval_episodes - 1}",
     }
+    if warns:  # (what the console said before learning, kept with the run)
+        record["warnings"] = warns
     session = journal["sessions"][-1]  # this session in the journal (earlier ones, killed ones marked, before it)
     session.update(
         status="interrupted" if interrupted else "finished",

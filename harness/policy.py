@@ -54,7 +54,14 @@ def _sb3(algo: str) -> Callable[..., Policy]:
             arg = str(shipped_model(algo))
         elif not Path(arg).is_file():
             raise ValueError(f"policy '{algo}:{arg}': no model file at {arg!r}")
-        return SB3Policy.load(algo, arg)
+        policy = SB3Policy.load(algo, arg)
+        problems = policy.harness_problems()  # found here, before the sweep, not in every episode's record
+        if problems:
+            raise ValueError(
+                f"policy '{algo}:{arg}': {'; '.join(problems)} (the harness drives every policy on the "
+                "default cart, sensors and simulation; evaluate this model on an env with its options instead)"
+            )
+        return policy
 
     return make
 
@@ -79,12 +86,27 @@ POLICIES: dict[str, Callable[..., Policy]] = {
 }
 
 
+def _valid_specs() -> list[str]:
+    """The forms of every policy name, ``ALGO:shipped`` only where a shipped model exists for it."""
+    out = []
+    for name in sorted(POLICIES):
+        if name == "stack":
+            out.append("stack[:TRACKER]")
+        elif name in ("ppo", "sac", "td3"):
+            try:
+                shipped_model(name)
+                out.append(f"{name}:MODEL.zip|shipped")
+            except ValueError:
+                out.append(f"{name}:MODEL.zip")
+        else:
+            out.append(name)
+    return out
+
+
 def parse_policy(spec: str) -> tuple[str, str | None]:
     name, _, arg = spec.partition(":")
     if name not in POLICIES:
-        raise ValueError(
-            f"unknown policy {spec!r}; valid: {', '.join(sorted(POLICIES))} (e.g. stack, blind, ppo:model.zip)"
-        )
+        raise ValueError(f"unknown policy {spec!r}; valid: {', '.join(_valid_specs())}")
     return name, (arg or None)
 
 

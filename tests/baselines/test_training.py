@@ -285,6 +285,32 @@ def test_harness_results_go_into_the_model_note(tmp_path):
     assert route == {"seeds": [0, 1, 2], "passed": 1, "goal_reached": 2, "contact": 1, "route_completion_mean": 0.5}
 
 
+def test_harness_results_of_the_shipped_models_go_into_their_notes(tmp_path, monkeypatch, capsys):
+    # after `make run` every record is "ppo:shipped"; --harness once took "shipped" for a path,
+    # skipped them all without a word and exited 0 having changed nothing
+    from baselines import export, sb3_policy
+
+    monkeypatch.setattr(sb3_policy, "MODELS_DIR", tmp_path)
+    (tmp_path / "shipped.json").write_text(json.dumps({"ppo": {"best": "ppo_mix_seed1.zip", "models": []}}))
+    (tmp_path / "ppo_mix_seed1.zip").write_bytes(b"zip")
+    (tmp_path / "ppo_mix_seed1.json").write_text(json.dumps({"command": "python train.py"}))
+    rec = {"scenario": "route", "seed": 0, "passed": True, "success": True, "collision": False, "route_completion": 1.0}
+    records = tmp_path / "records.jsonl"
+    policies = ("ppo:shipped", "stack", "sac:shipped")
+    records.write_text("".join(json.dumps({**rec, "policy": p}) + "\n" for p in policies))
+    assert export.main(["--harness", str(records), "--dest", str(tmp_path)]) == 0
+    out, err = capsys.readouterr()
+    assert out.strip() == str(tmp_path / "ppo_mix_seed1.json")
+    got = json.loads((tmp_path / "ppo_mix_seed1.json").read_text())["harness_eval"]["per_scenario"]["route"]
+    assert got["seeds"] == [0] and got["passed"] == 1
+    assert "skipped the records of stack: not a saved model" in err
+    assert "skipped the records of sac:shipped: no shipped sac" in err
+    # records of no model in --dest: said, and a failure (exit 1), not a silent success
+    records.write_text(json.dumps({**rec, "policy": "stack"}) + "\n")
+    assert export.main(["--harness", str(records), "--dest", str(tmp_path)]) == 1
+    assert "nothing was changed" in capsys.readouterr().err
+
+
 def test_a_finished_run_resumes_and_bad_input_is_one_line(tmp_path, capsys):
     """A run shorter than --checkpoint-every still ends with a checkpoint, so --resume with more steps
     continues it; a resume of a folder with nothing to resume from is a one-line error (exit 2)."""
@@ -299,6 +325,12 @@ def test_a_finished_run_resumes_and_bad_input_is_one_line(tmp_path, capsys):
     )
     assert latest_checkpoint(run_dir)[1] == 1024
     capsys.readouterr()
+    # a resume of a run already at its target said "resuming ... (1024 steps)" and did nothing, silently
+    assert train.main([*cli, "--n-timesteps", "1000", "--n-envs", "1", "--vec-env", "dummy", "--resume",
+                       str(run_dir)]) == 0  # fmt: skip
+    warn = "warning: the run is at 1024 steps, at or past its target of 1000: nothing to train"
+    assert warn in capsys.readouterr().err
+    assert json.loads((run_dir / "train_record.json").read_text())["warnings"][0].startswith(warn[9:])
     assert train.main([*cli, "--resume", str(tmp_path / "nothing")]) == 2
     err = capsys.readouterr().err
     assert err.startswith("train.py: error: no checkpoint in") and "Traceback" not in err
@@ -338,7 +370,7 @@ def test_a_checkpoint_ships_and_acts_as_it_did_in_its_run(ppo_run, tmp_path):
     ckpt, steps = latest_checkpoint(ppo_run)
     out = export_run(ppo_run, "ppo_ckpt", dest=tmp_path, which=str(steps))
     assert out.read_bytes() == ckpt.read_bytes()
-    assert out.with_suffix(".obs_norm.json").is_file()  # (no .env.json: this run used the default env options)
+    assert out.with_suffix(".obs_norm.json").is_file()
     rec = json.loads(out.with_suffix(".json").read_text())
     assert rec["shipped"].startswith(f"checkpoints/ppo_{steps}_steps.zip")
     env = make_env(ENV)
@@ -362,3 +394,40 @@ def test_an_off_policy_run_keeps_only_its_newest_replay_buffer_and_resumes(tmp_p
     rec = json.loads((run_dir / "train_record.json").read_text())
     assert rec["timesteps"] == 600 and rec["timesteps_this_session"] == 200
     assert sorted(p.name for p in ck.glob("*_replay_buffer_*")) == ["sac_replay_buffer_600_steps.pkl"]
+
+
+def _model(algo: str, **kw):
+    from stable_baselines3 import SAC
+
+    venv = DummyVecEnv([lambda: make_env(ENV)] * 2)
+    cls = {"ppo": PPO, "sac": SAC}[algo]
+    return cls("MlpPolicy", venv, device="cpu", policy_kwargs={"net_arch": [8]}, **kw)
+
+
+def test_a_session_says_what_its_arguments_do_not(tmp_path):
+    from baselines.training import session_notices
+
+    # PPO runs whole rollouts: 3000 asked of 256 steps x 2 envs runs 3072 (once without a word)
+    notes, warns = session_notices("ppo", _model("ppo", n_steps=256, batch_size=64), 3000, {}, resuming=False)
+    assert notes == ["--n-timesteps 3000 runs 3072 steps: PPO collects whole rollouts of 512 env steps "
+                     "(n_steps 256 x 2 envs), so the target is rounded up"] and warns == []  # fmt: skip
+    assert session_notices("ppo", _model("ppo", n_steps=256, batch_size=64), 3072, {}, False) == ([], [])
+    # SAC below learning_starts was recorded "finished" without one gradient step
+    notes, warns = session_notices("sac", _model("sac", learning_starts=5000), 600, {}, resuming=False)
+    assert notes == [] and len(warns) == 1 and "learning_starts=5000" in warns[0] and "no gradient step" in warns[0]
+    assert session_notices("sac", _model("sac", learning_starts=100), 600, {}, False) == ([], [])
+    # the test split is for evaluation
+    _, warns = session_notices("ppo", _model("ppo", n_steps=256, batch_size=64), 512, {"procedural": "test"}, False)
+    assert warns and "training on the test split" in warns[0]
+    _, warns = session_notices("ppo", _model("ppo", n_steps=256, batch_size=64), 512, {"split": "train"}, False)
+    assert warns == []
+
+
+def test_set_seed_is_refused_pointing_to_seed(tmp_path, capsys):
+    # --set seed=5 went to SB3 while the run folder, train_record.json and the envs used --seed 0
+    runs = tmp_path / "runs"
+    assert train.main([*_cli(runs), "--set", "seed=5"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["train.py: error: --set seed=5: the run's seed is --seed (it names the run folder and seeds "
+                   "python, numpy, torch, the envs and SB3 together): pass --seed instead"]  # fmt: skip
+    assert not runs.exists()
