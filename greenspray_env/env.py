@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
 from typing import Any
@@ -184,6 +185,12 @@ def sum_terms(terms: dict[str, float]) -> float:
     return total
 
 
+def episode_steps(length_s: float, control_hz: float) -> int:
+    """Control steps of an episode of ``length_s`` seconds at ``control_hz`` (rounded, at least one;
+    at 10 Hz the scenario loader's ``max_episode_steps``)."""
+    return max(1, int(round(length_s * control_hz)))
+
+
 class GreenhouseEnv(gym.Env):
     """
     ## Description
@@ -245,7 +252,12 @@ class GreenhouseEnv(gym.Env):
 
     ## Episode End
     ``terminated``: contact with anything (``info["contact"]``), or arrival at the route's end
-    (``info["is_success"]``). ``truncated``: the time limit (``max_episode_steps``).
+    (``info["is_success"]``). ``truncated``: the time limit. An episode that gives its own length
+    (a scenario's or a generated layout's ``meta["episode_length_s"]``) lasts
+    :attr:`episode_steps` control steps, that length at the env's control rate; the scenario ids
+    truncate there through :class:`EpisodeTimeLimit` (a ``TimeLimit`` whose limit follows the
+    episode, which the native vector env reads too). ``GreenSpray/Greenhouse-v0`` has a fixed
+    ``max_episode_steps`` (1000 steps; 100 s at the default 10 Hz).
 
     ## Info
     ``time_s``, ``cart`` (pose, speed, steer, accel), ``perception`` (tracked objects in range:
@@ -425,6 +437,16 @@ class GreenhouseEnv(gym.Env):
         return x, y, h
 
     # ------------------------------------------------------------------ read-only views for policies
+    @property
+    def episode_steps(self) -> int | None:
+        """Control steps of this episode's own length (``meta["episode_length_s"]`` at the control
+        rate, at least one), or None where the episode gives no length (or before a reset)."""
+        ep = self.episode
+        length = dict(ep.meta).get("episode_length_s") if ep is not None else None
+        if length is None:
+            return None
+        return episode_steps(float(length), self.sim_config.control_hz)
+
     @property
     def layout(self) -> Layout:
         return (self.episode or self._fixed or self._require_reset()).layout
@@ -685,3 +707,30 @@ class GreenhouseEnv(gym.Env):
         state = self.__dict__.copy()
         state["_renderer"] = None
         return state
+
+
+class EpisodeTimeLimit(gym.wrappers.TimeLimit):
+    """A ``TimeLimit`` whose limit is each episode's own length: at every reset it becomes the
+    wrapped env's :attr:`GreenhouseEnv.episode_steps` (the episode's ``episode_length_s`` at the
+    env's control rate), capped by ``max_episode_steps`` when that is given. The native vector env
+    reads the limit after each reset, as it reads a ``TimeLimit``'s, so both truncate at the same step.
+    An episode that gives no length runs to the cap (without one: until it terminates)."""
+
+    def __init__(self, env: gym.Env, max_episode_steps: int | None = None) -> None:
+        if max_episode_steps is not None and (isinstance(max_episode_steps, bool) or not isinstance(
+                max_episode_steps, int | np.integer) or max_episode_steps <= 0):
+            raise ValueError(f"max_episode_steps must be a whole number > 0 (or None), got {max_episode_steps!r}")
+        self._cap = None if max_episode_steps is None else int(max_episode_steps)
+        super().__init__(env, self._cap if self._cap is not None else sys.maxsize)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        out = super().reset(seed=seed, options=options)
+        own = getattr(self.env.unwrapped, "episode_steps", None)
+        limits = [v for v in (own, self._cap) if v is not None]
+        self._max_episode_steps = min(limits) if limits else sys.maxsize
+        return out
+
+    @property
+    def spec(self):
+        """The wrapped env's spec as it is (the limit is per episode, not one number)."""
+        return gym.Wrapper.spec.fget(self)

@@ -2,11 +2,15 @@
 
 The scenario ids come from the files: every ``*.toml`` in the ``scenarios`` package's ``data/``
 folder (the folder ``scenarios.available()`` lists) is registered as ``GreenSpray/<CamelName>-v0``
-(``lateral-crossing.toml`` -> ``GreenSpray/LateralCrossing-v0``) with the episode length the file
-gives (``episode_length_s`` at the control rate), so a file dropped into that folder is an id with
-no other edit. The folder is found without importing ``scenarios`` (the env never imports it), and
-each file is read for that one number only; the scenario itself is loaded, and checked, when the id
-is made, through the lazy entry point ``scenarios.env_factory:make_env``.
+(``lateral-crossing.toml`` -> ``GreenSpray/LateralCrossing-v0``), so a file dropped into that
+folder is an id with no other edit. The ids have no ``max_episode_steps``: the entry point wraps
+the env in :class:`~greenspray_env.env.EpisodeTimeLimit`, which truncates each episode at its own
+``episode_length_s`` at the env's control rate (a generated layout's episode is longer on a larger
+house; ``sim={"control_hz": 25}`` keeps the seconds). The steps :data:`SCENARIO_IDS` lists are the
+file's length at the default 10 Hz, for reference. The folder is found without importing
+``scenarios`` (the env never imports it), and each file is read for that one number only; the
+scenario itself is loaded, and checked, when the id is made, through the lazy entry point
+``scenarios.env_factory:make_env``.
 :func:`register_scenario_dir` registers the files of another folder the same way.
 """
 
@@ -93,21 +97,19 @@ def scenario_ids(folder: str | Path | None = None) -> dict[str, tuple[str, int |
     return out
 
 
-def _register(env_id: str, scenario: str, steps: int | None) -> None:
+def _register(env_id: str, scenario: str) -> None:
     if env_id in gym.registry:
         return
+    # the time limit is each episode's own (EpisodeTimeLimit, from the file when the env is made)
     points = {"entry_point": SCENARIO_ENTRY_POINT, "vector_entry_point": SCENARIO_VECTOR_ENTRY_POINT}
-    if steps is None:  # the length comes from the file when the env is made (or the file is refused then)
-        gym.register(id=env_id, **points, kwargs={"scenario": scenario, "time_limit": True})
-    else:
-        gym.register(id=env_id, **points, kwargs={"scenario": scenario}, max_episode_steps=steps)
+    gym.register(id=env_id, **points, kwargs={"scenario": scenario, "time_limit": True})
 
 
 def register_scenario_dir(folder: str | Path) -> list[str]:
     """Register every ``*.toml`` of ``folder`` (by path) as ``GreenSpray/<CamelName>-v0``; returns the ids."""
     ids = scenario_ids(folder)
-    for env_id, (path, steps) in ids.items():
-        _register(env_id, path, steps)
+    for env_id, (path, _steps) in ids.items():
+        _register(env_id, path)
     return list(ids)
 
 
@@ -130,25 +132,24 @@ def register_envs() -> None:
             vector_entry_point=VECTOR_ENTRY_POINT,
             max_episode_steps=GREENHOUSE_MAX_STEPS,
         )
-    for env_id, (name, steps) in SCENARIO_IDS.items():
-        _register(env_id, name, steps)
-    for env_id, (name, steps) in PROCEDURAL_IDS.items():
-        if env_id not in gym.registry:
-            kw = {"template": name} if steps is not None else {"template": name, "time_limit": True}
+    for env_id, (name, _steps) in SCENARIO_IDS.items():
+        _register(env_id, name)
+    for env_id, (name, _steps) in PROCEDURAL_IDS.items():
+        if env_id not in gym.registry:  # each generated episode's own length (scaled to its house)
             gym.register(
                 id=env_id, entry_point=PROCEDURAL_ENTRY_POINT, vector_entry_point=PROCEDURAL_VECTOR_ENTRY_POINT,
-                kwargs=kw, max_episode_steps=steps,
+                kwargs={"template": name, "time_limit": True},
             )
     if "GreenSpray/Procedural-v0" not in gym.registry:
-        # gymnasium.make("GreenSpray/Procedural-v0", template="oncoming", split="train"): the time
-        # limit comes from the template's file
+        # gymnasium.make("GreenSpray/Procedural-v0", template="oncoming", split="train"): each
+        # episode's own time limit
         gym.register(
             id="GreenSpray/Procedural-v0", entry_point=PROCEDURAL_ENTRY_POINT,
             vector_entry_point=PROCEDURAL_VECTOR_ENTRY_POINT, kwargs={"time_limit": True},
         )
     if "GreenSpray/Scenario-v0" not in gym.registry:
         # a user's own file: gymnasium.make("GreenSpray/Scenario-v0", scenario="path/to/my.toml");
-        # the time limit comes from the file's episode_length_s
+        # the time limit is the file's episode_length_s
         gym.register(
             id="GreenSpray/Scenario-v0",
             entry_point=SCENARIO_ENTRY_POINT,

@@ -1,9 +1,11 @@
 """``make_env``: the entry point the scenario ids are registered with.
 
 ``gymnasium.make("GreenSpray/Oncoming-v0")`` calls ``make_env(scenario="oncoming")``; a user's file
-goes through ``gymnasium.make("GreenSpray/Scenario-v0", scenario="path/to/my.toml")``, which is
-registered with ``time_limit=True`` so the episode length comes from the file (a bundled id has
-its limit as ``max_episode_steps`` in its registration instead).
+goes through ``gymnasium.make("GreenSpray/Scenario-v0", scenario="path/to/my.toml")``. Every
+scenario and procedural id is registered with ``time_limit=True`` and no ``max_episode_steps``:
+the env is wrapped in an :class:`~greenspray_env.env.EpisodeTimeLimit`, so each episode is
+truncated at its own length (``episode_length_s``, scaled to the house on generated layouts) at
+the env's control rate, in the single env and in the native vector env alike.
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ from typing import Any
 
 import gymnasium as gym
 
-from greenspray_env.env import GreenhouseEnv
+from greenspray_env.env import EpisodeTimeLimit, GreenhouseEnv
 from greenspray_env.vector import GreenhouseVectorEnv
 from scenarios.loader import Scenario, load
 
@@ -22,7 +24,7 @@ def make_env(scenario: str | Path | Scenario | None = None, time_limit: bool = F
     """A :class:`GreenhouseEnv` that draws its episodes from ``scenario`` (a bundled name, a file
     path or a loaded :class:`Scenario`); other keyword arguments go to the env (``cart``,
     ``sensors``, ``safety``, ``reward``, ``sim``, ``render_mode``). With ``time_limit`` the env is
-    wrapped in a ``TimeLimit`` of the scenario's episode length."""
+    wrapped in an ``EpisodeTimeLimit``: each episode truncated at its own length."""
     if scenario is None:
         raise TypeError("make_env needs scenario=<bundled name or path to a .toml file>")
     for key in ("episodes", "layout", "route", "start_pose", "actors"):
@@ -31,7 +33,7 @@ def make_env(scenario: str | Path | Scenario | None = None, time_limit: bool = F
     sc = load(scenario)
     env: gym.Env = GreenhouseEnv(episodes=sc, **env_kwargs)
     if time_limit:
-        env = gym.wrappers.TimeLimit(env, max_episode_steps=sc.max_episode_steps)
+        env = EpisodeTimeLimit(env)
     return env
 
 
@@ -70,7 +72,8 @@ def make_procedural_env(
     """A :class:`GreenhouseEnv` on generated layouts: ``template`` (a bundled scenario's name) placed on
     a layout of ``split`` ("train" or "test", see :mod:`scenarios.procedural`) drawn at each reset;
     ``options={"layout_seed": k}`` fixes the layout to index k of the split. ``spec``: a
-    :class:`~greenspray_env.procedural.LayoutSpec` (or a mapping of its fields)."""
+    :class:`~greenspray_env.procedural.LayoutSpec` (or a mapping of its fields). With ``time_limit``
+    each episode is truncated at its own length (``EpisodeTimeLimit``)."""
     from scenarios.procedural import ProceduralSource
     from scenarios.templates import TEMPLATES
 
@@ -85,10 +88,8 @@ def make_procedural_env(
         spec = spec_from_mapping(spec)
     source = ProceduralSource(template, split, spec)
     env: gym.Env = GreenhouseEnv(episodes=source, **env_kwargs)
-    if time_limit:
-        from scenarios.templates import bundled_data
-
-        env = gym.wrappers.TimeLimit(env, max_episode_steps=int(round(bundled_data(template)["episode_length_s"] * 10)))
+    if time_limit:  # each generated episode's own length (scaled to its house), not the template file's
+        env = EpisodeTimeLimit(env)
     return env
 
 

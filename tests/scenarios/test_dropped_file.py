@@ -10,6 +10,7 @@ from pathlib import Path
 import gymnasium as gym
 
 from greenspray_env.registration import register_scenario_dir, scenario_id
+from greenspray_env.vector import _core
 
 ROOT = Path(__file__).parents[2]
 DATA = ROOT / "scenarios" / "data"
@@ -20,8 +21,11 @@ import greenspray_env, scenarios
 from baselines.wrappers import SCENARIO_IDS
 from harness.runner import Job, run_episode, scenario_names
 assert scenarios.__file__.startswith(sys.argv[1]), scenarios.__file__
+from greenspray_env.vector import _core
 spec = gym.spec("GreenSpray/MyOncomingCopy-v0")
-print("steps", spec.max_episode_steps, spec.kwargs)
+made = gym.make("GreenSpray/MyOncomingCopy-v0")
+made.reset(seed=0)
+print("steps", spec.max_episode_steps, _core(made)[1], spec.kwargs)
 print("listed", "my-oncoming_copy" in scenarios.available(), "my-oncoming_copy" in scenario_names(),
       "GreenSpray/MyOncomingCopy-v0" in SCENARIO_IDS)
 rec, trace = run_episode(Job("blind", "my-oncoming_copy", 0))
@@ -41,7 +45,7 @@ def test_a_file_dropped_into_the_package_data_is_registered_mixed_and_judged(tmp
                          capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-3000:]
     lines = out.stdout.splitlines()
-    assert "steps 65 {'scenario': 'my-oncoming_copy'}" in lines
+    assert "steps None 65 {'scenario': 'my-oncoming_copy', 'time_limit': True}" in lines
     assert "listed True True True" in lines
     assert "judged oncoming False contact while moving True" in lines  # the blind cart meets the AGV
 
@@ -51,6 +55,6 @@ def test_an_explicit_folder_registers_its_files(tmp_path):
     (tmp_path / "extra_crossing.toml").write_text(text)
     assert register_scenario_dir(tmp_path) == ["GreenSpray/ExtraCrossing-v0"] == [scenario_id("extra_crossing")]
     env = gym.make("GreenSpray/ExtraCrossing-v0")
-    assert env.spec.max_episode_steps == 20
     env.reset(seed=0)
+    assert _core(env)[1] == 20  # the file's 2.0 s
     assert env.unwrapped.episode.name == "lateral-crossing"

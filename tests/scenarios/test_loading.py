@@ -14,6 +14,7 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 import greenspray_env  # noqa: F401  (registers the ids)
 import scenarios
 from greenspray_env.registration import SCENARIO_IDS, scenario_id
+from greenspray_env.vector import _core  # the time limit the native vector env reads, as TimeLimit truncates
 
 #: every file in scenarios/data/: the tests cover whatever is there
 NAMES = scenarios.available()
@@ -46,8 +47,25 @@ def test_registered_with_the_files_episode_length(name):
     env_id = ID_OF[name]
     spec = gym.spec(env_id)
     assert spec.entry_point == "scenarios.env_factory:make_env"
-    assert spec.kwargs == {"scenario": name}
-    assert spec.max_episode_steps == scenarios.load(name).max_episode_steps
+    assert spec.kwargs == {"scenario": name, "time_limit": True}
+    assert spec.max_episode_steps is None  # the limit is the episode's own (EpisodeTimeLimit)
+    env = gym.make(env_id)
+    env.reset(seed=0)
+    assert _core(env)[1] == scenarios.load(name).max_episode_steps == env.unwrapped.episode_steps
+
+
+@pytest.mark.parametrize("hz", [5.0, 25.0])
+def test_the_episode_length_in_seconds_holds_at_any_control_rate(hz):
+    """Route-v0 lasts 60 s: 300 steps at 5 Hz, 1500 at 25 Hz (a 10 Hz step count would be 120 s, 24 s)."""
+    env = gym.make("GreenSpray/Route-v0", sim={"control_hz": hz, "physics_hz": 50.0})
+    env.reset(seed=0)
+    steps = int(60 * hz)
+    assert _core(env)[1] == steps
+    brake = np.array([-1.0, 0.0], dtype=np.float32)
+    for _ in range(steps - 1):
+        assert env.step(brake)[3] is False
+    _, _, terminated, truncated, info = env.step(brake)
+    assert truncated and not terminated and info["time_s"] == pytest.approx(60.0)
 
 
 @pytest.mark.parametrize("name", NAMES)

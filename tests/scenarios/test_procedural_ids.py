@@ -23,15 +23,56 @@ def _roll(env, seed, options=None, n=5):
     return info, np.array(out)
 
 
-def test_one_id_per_template_with_the_files_time_limit():
+def test_one_id_per_template_with_each_episodes_own_time_limit():
     assert sorted(name for name, _ in PROCEDURAL_IDS.values()) == sorted(TEMPLATES)
     for env_id, (name, steps) in PROCEDURAL_IDS.items():
-        assert env_id.startswith("GreenSpray/Procedural") and gym.spec(env_id).max_episode_steps == steps
-        assert (steps == s for n, s in SCENARIO_IDS.values() if n == name)
+        assert env_id.startswith("GreenSpray/Procedural") and gym.spec(env_id).max_episode_steps is None
+        assert gym.spec(env_id).kwargs == {"template": name, "time_limit": True}
+        assert [steps] == [s for n, s in SCENARIO_IDS.values() if n == name]
     env = gym.make("GreenSpray/Procedural-v0", template="leader-agv", split="test")
     assert env.spec.id == "GreenSpray/Procedural-v0"
     env.reset(seed=0)
     assert env.unwrapped.episode.meta["template"] == "leader-agv"
+
+
+BRAKE = np.array([-1.0, 0.0], dtype=np.float32)
+
+
+def _steps_to_truncation(env, limit=5000):
+    for k in range(1, limit):
+        _, _, terminated, truncated, _ = env.step(BRAKE)
+        assert not terminated
+        if truncated:
+            return k
+    raise AssertionError("not truncated")
+
+
+@pytest.mark.parametrize("make", [
+    lambda: gym.make("GreenSpray/ProceduralRoute-v0", split="test"),
+    lambda: gym.make("GreenSpray/Procedural-v0", template="route", split="test"),
+])
+def test_a_large_house_is_truncated_at_its_own_episode_length_not_the_files(make):
+    """Test layout 49 is a large house: its route episode lasts 140 s (80.3 m), the file's 60 s."""
+    env = make()
+    env.reset(seed=0, options={"layout_seed": 49})
+    length = env.unwrapped.episode.meta["episode_length_s"]
+    assert length == 140.0 and env.unwrapped.episode_steps == 1400
+    assert _steps_to_truncation(env) == 1400
+    env.reset(seed=0, options={"layout_seed": 0})  # the limit follows each episode
+    assert env.unwrapped.episode_steps == round(env.unwrapped.episode.meta["episode_length_s"] * 10)
+    assert _steps_to_truncation(env) == env.unwrapped.episode_steps
+
+
+def test_the_native_vector_env_truncates_at_each_episodes_own_length():
+    venv = gym.make_vec("GreenSpray/ProceduralRoute-v0", num_envs=2, vectorization_mode="vector_entry_point",
+                        split="test")
+    venv.reset(seed=0, options={"layout_seed": 49})
+    own = [venv._cores[i].episode_steps for i in range(2)]
+    assert own == [1400, 1400] and venv._limits == own
+    for k in range(1, 1401):
+        _, _, terminated, truncated, _ = venv.step(np.stack([BRAKE, BRAKE]))
+        assert not terminated.any() and truncated.all() == (k == 1400), k
+    assert venv.step_counts["own_step"] == 0  # the kernels stepped it, and truncated it themselves
 
 
 def test_train_and_test_draw_from_disjoint_layout_seeds():
