@@ -191,6 +191,51 @@ def episode_steps(length_s: float, control_hz: float) -> int:
     return max(1, int(round(length_s * control_hz)))
 
 
+def _actor_problems(ep: EpisodeSpec, hits: Callable[[Any], list], cart_region: Any) -> list[str]:
+    """:meth:`GreenhouseEnv._check_task` for the actors: start, legs (touching an edge is allowed),
+    speeds (``greenspray_env.limits``), nothing on the cart's start region or on each other."""
+    import shapely
+
+    from greenspray_env.limits import LIMITS
+
+    lay, problems = ep.layout, []
+    regions = []
+    for i, a in enumerate(ep.actors):
+        w = f"actors[{i}]"
+        vmax = LIMITS.max_speed_mps(a.kind)
+        who = "an AGV" if a.kind == "agv" else "a person"
+        speeds = [("speed_mps", a.speed_mps), ("initial_speed_mps", a.initial_speed_mps)]
+        speeds += [(f"events[{j}].value", e.value) for j, e in enumerate(a.events) if e.action == "speed"]
+        speeds += [(f"events[{j}].speed_mps", e.speed_mps) for j, e in enumerate(a.events) if e.speed_mps]
+        problems += [f"{w}.{k}: {v:g} m/s is above {vmax:g} m/s, the fastest {who} moves here "
+                     "(greenspray_env.limits)" for k, v in speeds if v > vmax + 1e-9]
+        x0, y0 = a.route[0]
+        p = lay.point_problem(x0, y0, radius_m=a.bounding_radius_m)
+        if p:
+            problems.append(f"{w}.route[0]: the actor starts at an invalid place: {p}")
+        r = a.radius_m if a.kind == "person" else 0.5 * a.width_m
+        for j in range(1, len(a.route)):
+            leg = shapely.LineString([a.route[j - 1], a.route[j]]).buffer(r - 1e-6)  # touching an edge is fine
+            where = f"{w}.route[{j}]"
+            if not lay.in_hall(leg):
+                problems.append(f"{where}: the leg {a.route[j - 1]} -> {a.route[j]} runs through a wall "
+                                f"(swept {r:.2f} m either side)")
+            problems += [f"{where}: the leg {a.route[j - 1]} -> {a.route[j]} runs through {k} '{b.name}'"
+                         for k, b in hits(leg)]
+        if a.kind == "person":
+            shape = shapely.Point(x0, y0).buffer(a.radius_m)
+        else:
+            h = math.atan2(a.route[1][1] - y0, a.route[1][0] - x0) if len(a.route) > 1 else 0.0
+            shape = shapely.Polygon(rect_corners(x0, y0, h, 0.5 * a.length_m, 0.5 * a.length_m, 0.5 * a.width_m))
+        if shape.intersects(cart_region):
+            problems.append(f"{w}.route[0]: '{a.name}' stands on the cart's start footprint at t = 0 (somewhere in "
+                            "the start jitter): a contact before the first step")
+        problems += [f"{w}.route[0]: '{a.name}' overlaps actors[{k}] '{b.name}' at t = 0"
+                     for k, b, other in regions if other.intersects(shape)]
+        regions.append((i, a, shape))
+    return problems
+
+
 class GreenhouseEnv(gym.Env):
     """
     ## Description
@@ -283,6 +328,11 @@ class GreenhouseEnv(gym.Env):
     :class:`EpisodeSource`, e.g. a scenario, drawn from at each reset), ``action_mode``
     (``"accel"`` | ``"speed"``), ``observation`` (blocks), ``reward_mode`` (``"shaped"`` |
     ``"criteria"``), ``info_level`` (``"full"`` | ``"minimal"``); the defaults are v0's.
+    A task given this way gets the scenario loader's checks (route and goal in free space, the
+    start within 1 m of the route, actors' starts, legs and speeds, nothing on the cart at t = 0):
+    ``LayoutError`` naming the argument. The default route is the default house's; with another
+    ``layout`` give ``route`` too. An episode whose start or cruise speed is above the cart's
+    ``max_speed_mps`` is refused at reset.
 
     ## Version History
     * v0: first release.
@@ -349,9 +399,7 @@ class GreenhouseEnv(gym.Env):
                 tuple(actors),
                 start_jitter=tuple(float(v) for v in start_jitter),
             )
-            for corner in (-1.0, 1.0):  # the start is valid wherever the jitter puts it
-                self._check_episode(self._fixed, self._jittered(self._fixed, corner, corner, corner))
-                self._check_episode(self._fixed, self._jittered(self._fixed, corner, -corner, corner))
+            self._check_task(self._fixed, default_route=route is None)  # wherever the jitter puts the start
         else:
             self._fixed = None
         n = self.sensor_config.n_beams
@@ -387,6 +435,72 @@ class GreenhouseEnv(gym.Env):
         c, s = math.cos(h), math.sin(h)
         return (x + ua * ja * c - uc * jc * s, y + ua * ja * s + uc * jc * c, h + uh * jh)
 
+    def _check_task(self, ep: EpisodeSpec, default_route: bool) -> None:
+        """The checks the scenario loader makes on a file (scenarios/loader.py, the same wording),
+        for a task given to the constructor (``layout``, ``route``, ``start_pose``, ``actors``):
+        the route's corridor and the cart at its end in free space, the start (at every end of the
+        start jitter) within ``Limits.max_start_offset_m`` of the route, each actor's start, legs
+        and speeds (``greenspray_env.limits``), and nothing on the cart or on each other at t = 0.
+        ``LayoutError`` naming the argument of every problem."""
+        import shapely  # local: only needed for these checks
+
+        from greenspray_env.limits import LIMITS
+
+        cfg, lay, route = self.cart_config, ep.layout, ep.route
+        obstacles = lay.obstacles()
+        tree = shapely.STRtree([b.polygon() for _, b in obstacles])
+
+        def hits(geom) -> list[tuple[str, Any]]:
+            return [obstacles[i] for i in sorted(tree.query(geom, predicate="intersects").tolist())]
+
+        def footprint(x: float, y: float, h: float):
+            return shapely.Polygon(rect_corners(x, y, h, cfg.rear_overhang_m, cfg.front_from_rear_axle_m,
+                                                0.5 * cfg.width_m))
+
+        problems: list[str] = []
+        half_w = 0.5 * cfg.width_m
+        corridor = shapely.LineString(route.xy).buffer(half_w - 1e-6)
+        if not lay.in_hall(corridor):
+            problems.append(f"route: the route's corridor ({half_w:.3f} m either side) runs through a wall")
+        problems += [f"route: the route runs through {k} '{b.name}' (corridor {half_w:.3f} m either side)"
+                     for k, b in hits(corridor)]
+        xy = route.xy
+        d = xy[-1] - xy[-2]
+        gx, gy, gh = float(xy[-1, 0]), float(xy[-1, 1]), math.atan2(float(d[1]), float(d[0]))
+        goal = footprint(gx, gy, gh)
+        ends = ([] if lay.in_hall(goal) else ["the hall's wall"]) + [f"{k} '{b.name}'" for k, b in hits(goal)]
+        problems += [f"route: the route ends at ({gx:.2f}, {gy:.2f}), heading {math.degrees(gh):.0f} deg, where the "
+                     f"cart's body (front bumper {cfg.front_from_rear_axle_m:.3f} m beyond the rear axle) runs into "
+                     f"{m}: end the route farther from it" for m in ends]
+        line = shapely.LineString(xy)
+        starts = [self._jittered(ep, ua, uc, uh) for ua in (-1.0, 1.0) for uc in (-1.0, 1.0) for uh in (-1.0, 1.0)]
+        worst = max(starts, key=lambda p: line.distance(shapely.Point(p[0], p[1])))
+        off = line.distance(shapely.Point(worst[0], worst[1]))
+        if off > LIMITS.max_start_offset_m:
+            problems.append(
+                f"start_pose: the start ({worst[0]:.2f}, {worst[1]:.2f}) is {off:.2f} m from the route; the cart must "
+                f"start within {LIMITS.max_start_offset_m:g} m of it (rear axle, at every end of the start jitter; "
+                "greenspray_env.limits)")
+        cart_region = shapely.MultiPolygon([footprint(*p) for p in starts]).convex_hull.buffer(0.01)
+        problems += _actor_problems(ep, hits, cart_region)
+        seen: set[str] = set()  # the start pose where the jitter puts it (as reset() will check it)
+        for pose in starts:
+            try:
+                self._check_episode(replace(ep, actors=()), pose)
+            except LayoutError as e:
+                for m in e.problems:  # once per obstacle, at the first jittered pose that meets it
+                    key = m.split(" puts ", 1)[-1]
+                    if key not in seen:
+                        seen.add(key)
+                        problems.append(f"start_pose: {m}")
+        if default_route and any(p.startswith(("route:", "start_pose:")) for p in problems):
+            (x0, y0), (x1, y1) = DEFAULT_ROUTE
+            problems.insert(0, f"route: not given, so the default route ({x0:g}, {y0:g}) -> ({x1:g}, {y1:g}) of "
+                               "default_house() was used, which does not fit this layout: give route= (and "
+                               "start_pose=, default: the route's start) for it")
+        if problems:
+            raise LayoutError(problems, "episode")
+
     def _check_episode(self, ep: EpisodeSpec, pose: tuple[float, float, float] | None = None) -> None:
         cfg = self.cart_config
         x, y, h = pose if pose is not None else ep.start_pose
@@ -405,6 +519,11 @@ class GreenhouseEnv(gym.Env):
             p = ep.layout.point_problem(*a.route[0], radius_m=0.0)
             if p:
                 problems.append(f"actor '{a.name}' starts at an invalid place: {p}")
+        for what, v in (("start speed", ep.start_speed_mps), ("cruise speed", ep.cruise_speed_mps)):
+            if v > cfg.max_speed_mps + 1e-9:  # the scenario loader refuses this in a file, too
+                problems.append(f"the episode's {what} {v:.3f} m/s is above the cart's top speed "
+                                f"(CartConfig.max_speed_mps = {cfg.max_speed_mps:g} m/s): the cart cannot drive it; "
+                                f"give cart={{'max_speed_mps': >= {v:.3f}}}")
         if problems:
             raise LayoutError(problems, "episode")
 

@@ -15,7 +15,8 @@ from typing import Any
 
 import gymnasium as gym
 
-from greenspray_env.env import EpisodeTimeLimit, GreenhouseEnv
+from greenspray_env.cart import CartConfig
+from greenspray_env.env import EpisodeTimeLimit, GreenhouseEnv, _config
 from greenspray_env.vector import GreenhouseVectorEnv
 from scenarios.loader import Scenario, load
 
@@ -30,7 +31,9 @@ def make_env(scenario: str | Path | Scenario | None = None, time_limit: bool = F
     for key in ("episodes", "layout", "route", "start_pose", "actors"):
         if key in env_kwargs:
             raise TypeError(f"{key!r} comes from the scenario file; edit the file (or a copy) instead")
-    sc = load(scenario)
+    cart = env_kwargs.get("cart")
+    # the file is checked against the cart the env drives (its top speed, its size), as the loader checks it
+    sc = load(scenario, cart_config=None if cart is None else _config(CartConfig, cart, "cart"))
     env: gym.Env = GreenhouseEnv(episodes=sc, **env_kwargs)
     if time_limit:
         env = EpisodeTimeLimit(env)

@@ -95,9 +95,14 @@ def test_env_on_a_turned_house_drives_the_aisle_and_sees_the_mirrored_world():
 
 
 def test_env_on_a_turned_house_reports_a_contact_with_its_beds():
-    env = GreenhouseEnv(layout=turned_by_hand(), route=[(0.8, 2.0), (2.9, 10.0)], start_jitter=(0.0, 0.0, 0.0))
-    info, _ = _drive_route(env)
-    assert info["contact"] is not None and info["contact"]["kind"] == "bed"
+    """Along aisle 0 (a route into a bed is refused, as a scenario file's is), steering right into bed0."""
+    env = GreenhouseEnv(layout=turned_by_hand(), route=[(0.8, 2.0), (0.8, 27.5)], start_jitter=(0.0, 0.0, 0.0))
+    env.reset(seed=0)
+    for _ in range(200):
+        _, _, term, _, info = env.step(np.array([0.5, -0.3], dtype=np.float32))
+        if term:
+            break
+    assert info["contact"] is not None and (info["contact"]["kind"], info["contact"]["name"]) == ("bed", "bed0")
 
 
 def test_coverage_criteria_count_aisles_along_y():

@@ -81,14 +81,14 @@ def test_lookahead_points_lie_ahead_on_a_straight_route():
 def test_objects_block_nearest_first_relative_velocity_and_padding():
     actors = (
         ActorSpec("agv", ((9.5, 0.8), (26.0, 0.8)), 0.5, name="far"),
-        ActorSpec("person", ((8.0, 1.4), (8.0, 3.0)), 0.8, name="near"),
+        ActorSpec("person", ((8.0, 1.2), (8.0, 0.4)), 0.8, name="near"),
     )
     env = gym.make("GreenSpray/Greenhouse-v0", actors=actors, observation=["objects"], **STILL)
     obs, info = env.reset(seed=0)
     ob = obs[74:].reshape(4, OBJECT_FEATURES)
     x, y = info["cart"]["x_m"], info["cart"]["y_m"]
     assert ob[0, 0] == 1 and ob[0, 7] == 1  # the person, nearer
-    assert ob[0, 1] == pytest.approx((8.0 - x) / 8.0, abs=1e-5) and ob[0, 2] == pytest.approx((1.4 - y) / 8.0, abs=1e-5)
+    assert ob[0, 1] == pytest.approx((8.0 - x) / 8.0, abs=1e-5) and ob[0, 2] == pytest.approx((1.2 - y) / 8.0, abs=1e-5)
     assert ob[1, 0] == 1 and ob[1, 8] == 1  # then the AGV
     assert ob[1, 1] == pytest.approx((9.5 - x) / 8.0, abs=1e-5)
     assert np.all(ob[2:] == 0)  # padding
@@ -236,7 +236,7 @@ def test_options_are_deterministic_and_pickle():
             out.append(np.r_[obs, r])
         return np.concatenate(out)
 
-    person = (ActorSpec("person", ((6.0, 0.4), (6.0, 2.0)), 0.8, name="walker"),)
+    person = (ActorSpec("person", ((6.0, 0.4), (6.0, 1.25)), 0.8, name="walker"),)
     env = gym.make("GreenSpray/Greenhouse-v0", actors=person, **ALL, info_level="minimal")
     a = run(env)
     b = run(pickle.loads(pickle.dumps(env)))

@@ -12,7 +12,9 @@ import greenspray_env  # noqa: F401
 from greenspray_env import ActorEvent, ActorSpec, Box, CartConfig, GreenhouseEnv, LayoutError, build_layout
 from greenspray_env.actors import Actor
 from greenspray_env.cart import Cart, action_to_controls, controls_to_action
+from greenspray_env.env import EpisodeSpec
 from greenspray_env.geometry import rect_corners
+from greenspray_env.route import route_from
 from greenspray_env.world import World
 
 
@@ -103,11 +105,10 @@ def test_contact_at_top_speed_is_not_missed():
     """No tunnelling: full speed head-on into a pillar, and into a standing person."""
     lay = build_layout()
     pillar = next(p for p in lay.pillars if p.name == "pillar_e1")
-    env = GreenhouseEnv(
-        route=[(pillar.x_m - 2.5, pillar.y_m), (pillar.x_m + 0.3, pillar.y_m)],
-        start_jitter=(0, 0, 0),
-        cart={"max_speed_mps": 2.0},
-    )
+    # an episode source: a task given to the constructor may not route the cart into a pillar
+    into = EpisodeSpec(lay, route_from([(pillar.x_m - 2.5, pillar.y_m), (pillar.x_m + 0.3, pillar.y_m)], 0.0),
+                       (pillar.x_m - 2.5, pillar.y_m, 0.0))
+    env = GreenhouseEnv(episodes=lambda rng, seed=None: into, cart={"max_speed_mps": 2.0})
     env.reset(seed=0)
     env._cart.speed = 2.0
     for _ in range(40):
@@ -168,7 +169,7 @@ def test_footprint_gap_to_a_person_is_free_space_distance():
 
 def test_crossing_person_counts_once_predicted_to_enter_the_corridor():
     # walks toward the corridor from the side at 1 m/s, 1.5 m out: enters in ~0.8 s
-    person = ActorSpec("person", ((12.0, 2.3 + 0.8), (12.0, -5.0)), 1.0)
+    person = ActorSpec("person", ((12.0, 2.3 + 0.8), (12.0, 0.35)), 1.0)
     lay = build_layout(n_beds=1, aisle_width_m=6.0, bed_length_m=4.0, headland_width_m=10.0)
     env = GreenhouseEnv(layout=lay, route=[(6.0, 3.0), (20.0, 3.0)], actors=[person], start_jitter=(0, 0, 0))
     env.reset(seed=0)
