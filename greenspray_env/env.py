@@ -114,6 +114,9 @@ class EpisodeSource:
         raise NotImplementedError
 
 
+#: ``route_start``: the cart's rear axle starts more than this far from every actor's start (ours)
+ROUTE_START_ACTOR_GAP_M = 2.5
+
 #: The keys ``reset(options=...)`` takes (an :class:`EpisodeSource` may add its own in ``reset_options``).
 RESET_OPTIONS = {
     "scenario_seed": "a whole number >= 0: draws the scenario's variant from its own generator",
@@ -372,6 +375,8 @@ class GreenhouseEnv(gym.Env):
             raise ValueError(f"info_level must be one of {list(INFO_LEVELS)}, got {info_level!r}")
         self.action_mode = check_action_mode(action_mode)
         self.reward_mode, self.info_level = reward_mode, info_level
+        if isinstance(observation, Mapping) and isinstance(observation.get("blocks"), str):  # not one per letter
+            raise TypeError(f"observation blocks must be a list of names, got the string {observation['blocks']!r}")
         self.obs_config = observation_config(observation)
         self.reward_config = (
             criteria_config(reward) if reward_mode == "criteria" else _config(RewardConfig, reward, "reward")
@@ -539,6 +544,7 @@ class GreenhouseEnv(gym.Env):
             tries = 1
         else:
             raise ValueError(f"reset option route_start must be a fraction in [0, 1) or 'random', got {where!r}")
+        why = ""
         for _ in range(tries):
             frac = float(self.np_random.uniform(0.0, 0.9)) if where == "random" else float(where)
             px, py, ph, _ = ep.route.sample(frac * ep.route.length_m)
@@ -546,12 +552,19 @@ class GreenhouseEnv(gym.Env):
             pose = self._jittered(on_route, *self.np_random.uniform(-1.0, 1.0, 3))
             try:
                 self._check_episode(ep, pose)
-            except LayoutError:
+            except LayoutError as e:
+                why = f"the cart does not fit on the route there ({'; '.join(e.problems)})"
                 continue
-            if all(math.hypot(a.route[0][0] - pose[0], a.route[0][1] - pose[1]) > 2.5 for a in ep.actors):
+            near = [(math.hypot(a.route[0][0] - pose[0], a.route[0][1] - pose[1]), a) for a in ep.actors]
+            near = [(d, a) for d, a in near if d <= ROUTE_START_ACTOR_GAP_M]
+            if not near:
                 return pose
+            d, a = min(near, key=lambda t: t[0])
+            why = (f"the start ({pose[0]:.2f}, {pose[1]:.2f}) is {d:.2f} m from where {a.kind} '{a.name}' starts "
+                   f"({a.route[0][0]:.2f}, {a.route[0][1]:.2f}); route_start keeps {ROUTE_START_ACTOR_GAP_M:g} m from "
+                   "every actor's start: pick another fraction")
         if tries == 1:
-            raise ValueError(f"reset option route_start={where}: the cart does not fit on the route there")
+            raise ValueError(f"reset option route_start={where}: {why}")
         x, y, h = ep.start_pose
         return x, y, h
 

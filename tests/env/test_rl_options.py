@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import greenspray_env  # noqa: F401  (registers the ids)
-from greenspray_env import ActorSpec
+from greenspray_env import ActorSpec, GreenhouseEnv
 from greenspray_env.actions import speed_setpoint, speed_to_accel_action
 from greenspray_env.cart import CartConfig
 from greenspray_env.env import MINIMAL_INFO_KEYS
@@ -207,6 +207,21 @@ def test_route_start_fraction_and_random():
     for bad in (1.0, -0.1, "middle", True):
         with pytest.raises(ValueError, match="route_start"):
             env.reset(seed=0, options={"route_start": bad})
+
+
+@pytest.mark.parametrize("observation", [{"blocks": "cruise"}, "cruise"])
+def test_observation_blocks_as_one_string_are_refused_not_read_letter_by_letter(observation):
+    with pytest.raises(TypeError, match="observation blocks must be a list of names, got the string 'cruise'"):
+        GreenhouseEnv(observation=observation)
+
+
+def test_route_start_says_why_it_cannot_start_there():
+    """Oncoming at 0.5 of the route: the cart would fit, but stands 0.71 m from the AGV's start."""
+    env = gym.make("GreenSpray/Oncoming-v0")
+    with pytest.raises(ValueError, match=r"route_start=0.5: the start \(.*\) is 0.71 m from where agv 'agv' starts "
+                                         r"\(.*\); route_start keeps 2.5 m from every actor's start") as e:
+        env.reset(seed=1, options={"route_start": 0.5})
+    assert "does not fit" not in str(e.value)
 
 
 @pytest.mark.parametrize(
