@@ -58,7 +58,10 @@ class LayoutSpecError(ValueError):
 class LayoutSpec:
     """Ranges ``(low, high)`` (drawn uniformly) and probabilities of :func:`generate_layout` (all ours).
 
-    "Along" is the beds' direction, "across" the other; lengths in metres.
+    "Along" is the beds' direction, "across" the other; lengths in metres. Every range is a pair,
+    also for one value (``n_beds=(5, 5)``). ``n_beds`` counts the beds drawn: where a partition wall
+    is drawn (``partition_probability``, houses of 3 beds or more) it takes the place of one interior
+    bed, so that house has ``n - 1`` beds (``n_beds=(12, 14)`` gives 11 to 14).
     """
 
     hall_length_m: Range = (26.0, 60.0)  # along the beds, wall to wall
@@ -107,17 +110,22 @@ class LayoutSpec:
                 if not (isinstance(v, int | float) and 0.0 <= v <= 1.0):
                     problems.append(f"{f.name} = {v!r} must be a probability in [0, 1]")
                     bad.append(f.name)
-            elif isinstance(v, tuple):
+            elif isinstance(f.default, tuple):  # a range field (whatever was given for it)
                 ints = f.name in ("n_beds", "wide_aisles", "headland_clutter")
                 ok = (
-                    len(v) == 2
-                    and all(isinstance(x, int) if ints else isinstance(x, int | float) for x in v)
+                    isinstance(v, tuple)
+                    and len(v) == 2
+                    and all(not isinstance(x, bool) and (isinstance(x, int) if ints else isinstance(x, int | float))
+                            for x in v)
                     and all(math.isfinite(x) and x >= 0 for x in v)
                     and v[0] <= v[1]
                 )
                 if not ok:
                     kind = "whole numbers" if ints else "finite numbers"
-                    problems.append(f"{f.name} = {v!r} must be a range (low, high) of {kind} >= 0 with low <= high")
+                    hint = (f"; for exactly {v!r} give ({v!r}, {v!r}) ([{v!r}, {v!r}] in a scenario file)"
+                            if isinstance(v, int | float) and not isinstance(v, bool) else "")
+                    problems.append(
+                        f"{f.name} = {v!r} must be a range (low, high) of {kind} >= 0 with low <= high{hint}")
                     bad.append(f.name)
         for name in ("min_bed_length_m", "partition_thickness_m"):
             v = getattr(self, name)
@@ -428,9 +436,15 @@ def spec_from_mapping(values: dict, cart: CartConfig | None = None) -> LayoutSpe
     lists become ranges; unknown keys raise :class:`LayoutSpecError` naming them."""
     valid = {f.name for f in fields(LayoutSpec)} - {"cart"}
     unknown = sorted(set(values) - valid)
-    if unknown:
-        raise LayoutSpecError([f"unknown LayoutSpec field(s) {unknown}; valid: {', '.join(sorted(valid))}"], unknown)
-    kw = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
+    kw = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items() if k in valid}
     if cart is not None:
         kw["cart"] = cart
-    return LayoutSpec(**kw)
+    if not unknown:
+        return LayoutSpec(**kw)
+    problems = [f"unknown LayoutSpec field(s) {unknown}; valid: {', '.join(sorted(valid))}"]
+    try:  # and what is wrong with the known fields, all in one answer
+        LayoutSpec(**kw)
+    except LayoutSpecError as e:
+        problems += e.problems
+        unknown += e.fields
+    raise LayoutSpecError(problems, unknown)

@@ -1155,10 +1155,13 @@ def _generated_layout(data: Mapping[str, Any], source: str, cfg: CartConfig) -> 
     seed = g.get("seed")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         problems.append(f"layout.generator.seed: must be a whole number >= 0, got {seed!r}")
+    try:  # every problem of the table in one answer: the seed's, the other tables', the spec's fields
+        spec = spec_from_mapping({k: v for k, v in g.items() if k != "seed"}, cart=cfg)
+    except (LayoutSpecError, TypeError) as e:
+        problems += [f"layout.generator: {p}" for p in getattr(e, "problems", [str(e)])]
     if problems:
         raise ScenarioError(source, problems)
     try:
-        spec = spec_from_mapping({k: v for k, v in g.items() if k != "seed"}, cart=cfg)
         return generate_layout(seed, spec)
     except (LayoutSpecError, TypeError) as e:
         raise ScenarioError(source, [f"layout.generator: {p}" for p in getattr(e, "problems", [str(e)])]) from e

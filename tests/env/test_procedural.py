@@ -141,3 +141,27 @@ def test_places_lie_where_they_say():
             elif p.name.startswith("aisle"):
                 assert lay.point_problem(*p.points[0]) is None or p.kind == "dead_end"
         assert np.isfinite(lay.depot_pose()).all()
+
+
+@pytest.mark.parametrize("value", [4, 4.0])
+def test_a_single_number_for_a_range_says_a_range_is_needed(value):
+    with pytest.raises(LayoutSpecError, match=r"n_beds = 4(\.0)? must be a range \(low, high\).*give \(4") as e:
+        LayoutSpec(n_beds=value)
+    assert e.value.fields == ["n_beds"]
+    with pytest.raises(LayoutSpecError, match=r"hall_width_m = 20 must be a range"):
+        spec_from_mapping({"hall_width_m": 20})
+
+
+def test_an_unknown_field_and_a_bad_one_are_reported_together():
+    with pytest.raises(LayoutSpecError) as e:
+        spec_from_mapping({"n_bed": 5, "hall_width_m": [30, 10]})
+    assert len(e.value.problems) == 2 and "unknown LayoutSpec field(s) ['n_bed']" in e.value.problems[0]
+    assert e.value.problems[1].startswith("hall_width_m = (30, 10) must be a range")
+    assert e.value.fields == ["n_bed", "hall_width_m"]
+
+
+def test_n_beds_counts_the_beds_drawn_a_partition_takes_one():
+    spec = LayoutSpec(n_beds=(12, 14))
+    got = [generate_layout(s, spec) for s in (0, 3)]
+    assert [(len(lay.beds), bool(lay.walls)) for lay in got] == [(11, True), (12, False)]
+    assert all(12 <= len(lay.beds) + bool(lay.walls) <= 14 for lay in got)

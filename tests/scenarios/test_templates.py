@@ -148,3 +148,11 @@ def test_a_scenario_file_can_ask_for_a_generated_layout(tmp_path):
     f.write_text(text.replace("[cart]", "[layout]\nn_beds = 4\ngenerator = { seed = -1 }\n\n[cart]", 1))
     with pytest.raises(scenarios.ScenarioError, match="not allowed beside layout.generator"):
         scenarios.load(f)
+    # every problem of the table at once: the seed, an unknown field, a bad range (an int is not one)
+    f.write_text(text.replace("[cart]", "[layout]\ngenerator = { seed = -1, n_bed = 5, n_beds = 5 }\n\n[cart]", 1))
+    with pytest.raises(scenarios.ScenarioError) as e:
+        scenarios.load(f)
+    assert [p.split(":")[0] for p in e.value.problems] == ["layout.generator.seed", "layout.generator",
+                                                           "layout.generator"]
+    assert "['n_bed']" in e.value.problems[1] and "n_beds = 5 must be a range" in e.value.problems[2]
+    assert "[5, 5] in a scenario file" in e.value.problems[2]
