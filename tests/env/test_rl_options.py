@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import greenspray_env  # noqa: F401  (registers the ids)
-from greenspray_env import ActorSpec
+from greenspray_env import ActorSpec, GreenhouseEnv
 from greenspray_env.actions import speed_setpoint, speed_to_accel_action
 from greenspray_env.cart import CartConfig
 from greenspray_env.env import MINIMAL_INFO_KEYS
@@ -81,14 +81,14 @@ def test_lookahead_points_lie_ahead_on_a_straight_route():
 def test_objects_block_nearest_first_relative_velocity_and_padding():
     actors = (
         ActorSpec("agv", ((9.5, 0.8), (26.0, 0.8)), 0.5, name="far"),
-        ActorSpec("person", ((8.0, 1.4), (8.0, 3.0)), 0.8, name="near"),
+        ActorSpec("person", ((8.0, 1.2), (8.0, 0.4)), 0.8, name="near"),
     )
     env = gym.make("GreenSpray/Greenhouse-v0", actors=actors, observation=["objects"], **STILL)
     obs, info = env.reset(seed=0)
     ob = obs[74:].reshape(4, OBJECT_FEATURES)
     x, y = info["cart"]["x_m"], info["cart"]["y_m"]
     assert ob[0, 0] == 1 and ob[0, 7] == 1  # the person, nearer
-    assert ob[0, 1] == pytest.approx((8.0 - x) / 8.0, abs=1e-5) and ob[0, 2] == pytest.approx((1.4 - y) / 8.0, abs=1e-5)
+    assert ob[0, 1] == pytest.approx((8.0 - x) / 8.0, abs=1e-5) and ob[0, 2] == pytest.approx((1.2 - y) / 8.0, abs=1e-5)
     assert ob[1, 0] == 1 and ob[1, 8] == 1  # then the AGV
     assert ob[1, 1] == pytest.approx((9.5 - x) / 8.0, abs=1e-5)
     assert np.all(ob[2:] == 0)  # padding
@@ -209,6 +209,21 @@ def test_route_start_fraction_and_random():
             env.reset(seed=0, options={"route_start": bad})
 
 
+@pytest.mark.parametrize("observation", [{"blocks": "cruise"}, "cruise"])
+def test_observation_blocks_as_one_string_are_refused_not_read_letter_by_letter(observation):
+    with pytest.raises(TypeError, match="observation blocks must be a list of names, got the string 'cruise'"):
+        GreenhouseEnv(observation=observation)
+
+
+def test_route_start_says_why_it_cannot_start_there():
+    """Oncoming at 0.5 of the route: the cart would fit, but stands 0.71 m from the AGV's start."""
+    env = gym.make("GreenSpray/Oncoming-v0")
+    with pytest.raises(ValueError, match=r"route_start=0.5: the start \(.*\) is 0.71 m from where agv 'agv' starts "
+                                         r"\(.*\); route_start keeps 2.5 m from every actor's start") as e:
+        env.reset(seed=1, options={"route_start": 0.5})
+    assert "does not fit" not in str(e.value)
+
+
 @pytest.mark.parametrize(
     "kw, match",
     [
@@ -236,7 +251,7 @@ def test_options_are_deterministic_and_pickle():
             out.append(np.r_[obs, r])
         return np.concatenate(out)
 
-    person = (ActorSpec("person", ((6.0, 0.4), (6.0, 2.0)), 0.8, name="walker"),)
+    person = (ActorSpec("person", ((6.0, 0.4), (6.0, 1.25)), 0.8, name="walker"),)
     env = gym.make("GreenSpray/Greenhouse-v0", actors=person, **ALL, info_level="minimal")
     a = run(env)
     b = run(pickle.loads(pickle.dumps(env)))
