@@ -57,6 +57,9 @@ class ObservationConfig:
     object_size_scale_m: float = 4.0  # lengths and widths / this
 
     def __post_init__(self) -> None:
+        if isinstance(self.blocks, str):  # tuple("cruise") would be its letters
+            raise TypeError(f"observation blocks must be a list of names, got the string {self.blocks!r}; "
+                            f"valid: {list(OBS_BLOCKS)}")
         object.__setattr__(self, "blocks", tuple(self.blocks))
         object.__setattr__(self, "lookahead_m", tuple(float(d) for d in self.lookahead_m))
         bad = [b for b in self.blocks if b not in OBS_BLOCKS]

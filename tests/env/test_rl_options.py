@@ -213,6 +213,10 @@ def test_route_start_fraction_and_random():
 def test_observation_blocks_as_one_string_are_refused_not_read_letter_by_letter(observation):
     with pytest.raises(TypeError, match="observation blocks must be a list of names, got the string 'cruise'"):
         GreenhouseEnv(observation=observation)
+    from greenspray_env.observation import ObservationConfig
+
+    with pytest.raises(TypeError, match="observation blocks must be a list of names, got the string 'cruise'"):
+        ObservationConfig(blocks="cruise")
 
 
 def test_route_start_says_why_it_cannot_start_there():
