@@ -203,7 +203,8 @@ def test_a_run_folders_config_says_whether_the_model_normalised(tmp_path):
 @pytest.mark.parametrize(
     ("env_kwargs", "says"),
     [
-        ({"cart": {"max_speed_mps": 0.8}}, ['cart={"max_speed_mps": 0.8}']),
+        # (a cart at 0.8 m/s: below the scenario's cruise speed, refused by the env itself)
+        ({"cart": {"max_speed_mps": 1.3}}, ['cart={"max_speed_mps": 1.3}']),
         ({"sensors": {"n_beams": 32}, "reward": {"time": 0.01}},
          ['sensors={"n_beams": 32}', "the model observes 42 values, the evaluation env gives 74"]),
     ],
