@@ -188,7 +188,11 @@ def main(argv: list[str] | None = None) -> int:
             backend.close()
     wall = time.perf_counter() - t0
     rows = write_tables(records, args.out)
-    if not args.no_figures:
+    no_traces = not any(r.get("trace") for r in records)
+    if not args.no_figures and no_traces:
+        print(f"no figures: no episode in {args.out} kept a trace (--trace {args.trace}); "
+              "--trace first draws them", file=sys.stderr)
+    elif not args.no_figures:
         write_figures(records, args.out)
     errors = [r for r in records if "error" in r]
     print(open(f"{args.out}/summary.md").read())

@@ -90,3 +90,12 @@ def test_help_shows_the_defaults(capsys):
     assert "(default: 20000)" in helps["train"] and "(default: ppo)" in helps["train"]
     assert all("(default: None)" not in h and "(default: )" not in h for h in helps.values())
     assert "(default: the hyperparameter file)" in helps["train"]  # (its own words, not repeated as None)
+
+
+def test_trace_none_says_there_are_no_figures_instead_of_an_empty_folder(tmp_path, capsys):
+    """A new user's trial: ``--trace none`` without ``--no-figures`` left an empty figures/, silently."""
+    out = tmp_path / "out"
+    assert evaluate.main(["--policy", "blind", "--scenario", "oncoming", "--seeds", "0:1", "--trace", "none",
+                          "--out", str(out), "--quiet"]) == 0  # fmt: skip
+    assert "no figures: no episode" in capsys.readouterr().err
+    assert not (out / "figures").exists() and (out / "summary.md").exists()
