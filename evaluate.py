@@ -20,6 +20,8 @@ import sys
 import time
 from dataclasses import dataclass
 
+from harness.cli import HelpFormatter
+
 #: the paper's stack, the blind baseline and the shipped RL policies, on the same scenarios and seeds
 DEFAULT_POLICIES = "stack,blind,ppo:shipped,sac:shipped"
 
@@ -37,16 +39,6 @@ class Args:
     quiet: bool = False
     backend: str = "local"
     address: str | None = None
-
-
-class HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
-    """The module docstring as written, and each option's default (where it has one its help does not give)."""
-
-    def _get_help_string(self, action: argparse.Action) -> str:
-        d = action.default
-        if d is None or d is False or d in ("", [], argparse.SUPPRESS) or "default" in (action.help or ""):
-            return action.help or ""
-        return super()._get_help_string(action)
 
 
 def parse_args(argv: list[str] | None = None) -> Args:

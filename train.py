@@ -35,16 +35,7 @@ from baselines.ray_training import ClusterArgs
 from baselines.sessions import read_record
 from baselines.training import TRAINABLE_ALGOS, VEC_ENV_KINDS, TrainArgs, train
 from baselines.wrappers import MIX_NAME
-
-
-class HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
-    """The module docstring as written, and each option's default (where it has one its help does not give)."""
-
-    def _get_help_string(self, action: argparse.Action) -> str:
-        d = action.default
-        if d is None or d is False or d in ("", [], argparse.SUPPRESS) or "default" in (action.help or ""):
-            return action.help or ""
-        return super()._get_help_string(action)
+from harness.cli import HelpFormatter
 
 
 def parse_args(argv: list[str] | None = None) -> TrainArgs:
