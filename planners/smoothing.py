@@ -1466,19 +1466,8 @@ def _option_lengths_of(mid, nm, pts, a_of, b_of, base):  # pragma: no cover - co
     length = np.empty(n)
     ok = np.empty(n, dtype=np.bool_)
     for k in range(n):
-        p_in = pts[a_of[k] - 1]
-        p_out = pts[b_of[k] + 1]
-        last = nm[k] - 1
-        l0 = _py_hypot(mid[k, 0, 0] - p_in[0], mid[k, 0, 1] - p_in[1])
-        l1 = _py_hypot(p_out[0] - mid[k, last, 0], p_out[1] - mid[k, last, 1])
-        legs = l0 + l1
-        shortest = min(l0, l1)
-        if nm[k] == 2:
-            l2 = _py_hypot(mid[k, 1, 0] - mid[k, 0, 0], mid[k, 1, 1] - mid[k, 0, 1])
-            legs += l2
-            shortest = min(shortest, l2)
+        legs, ok[k] = _option_legs(mid, nm, k, pts[a_of[k] - 1], pts[b_of[k] + 1])
         length[k] = base[k] + legs
-        ok[k] = not shortest < 1e-6
     return length, ok
 
 
@@ -1491,18 +1480,25 @@ def _option_lengths(mid, nm, p_in, p_out, base):  # pragma: no cover - compiled
     length = np.empty(n)
     ok = np.empty(n, dtype=np.bool_)
     for k in range(n):
-        last = nm[k] - 1
-        l0 = _py_hypot(mid[k, 0, 0] - p_in[0], mid[k, 0, 1] - p_in[1])
-        l1 = _py_hypot(p_out[0] - mid[k, last, 0], p_out[1] - mid[k, last, 1])
-        legs = l0 + l1
-        shortest = min(l0, l1)
-        if nm[k] == 2:
-            l2 = _py_hypot(mid[k, 1, 0] - mid[k, 0, 0], mid[k, 1, 1] - mid[k, 0, 1])
-            legs += l2
-            shortest = min(shortest, l2)
+        legs, ok[k] = _option_legs(mid, nm, k, p_in, p_out)
         length[k] = base + legs
-        ok[k] = not shortest < 1e-6
     return length, ok
+
+
+@njit(cache=True)
+def _option_legs(mid, nm, k, p_in, p_out):  # pragma: no cover - compiled
+    """Option ``k``'s legs from ``p_in`` through its ``nm[k]`` vertices to ``p_out``: their length
+    (added in order) and whether none is degenerate."""
+    last = nm[k] - 1
+    l0 = _py_hypot(mid[k, 0, 0] - p_in[0], mid[k, 0, 1] - p_in[1])
+    l1 = _py_hypot(p_out[0] - mid[k, last, 0], p_out[1] - mid[k, last, 1])
+    legs = l0 + l1
+    shortest = min(l0, l1)
+    if nm[k] == 2:
+        l2 = _py_hypot(mid[k, 1, 0] - mid[k, 0, 0], mid[k, 1, 1] - mid[k, 0, 1])
+        legs += l2
+        shortest = min(shortest, l2)
+    return legs, not shortest < 1e-6
 
 
 def _window_options(pts: np.ndarray, u: np.ndarray, seg_len: np.ndarray, a: int, b: int, swept: float,
