@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 
 import numpy as np
 import shapely
@@ -58,6 +59,10 @@ class Box:
     name: str = ""
 
     def polygon(self) -> Polygon:
+        return self._polygon
+
+    @cached_property
+    def _polygon(self) -> Polygon:  # made once: a box is frozen, a shapely geometry immutable
         return Polygon(self.corners())
 
     def corners(self) -> list[tuple[float, float]]:
@@ -68,12 +73,18 @@ class Box:
         pts = [(-hl, -hw), (hl, -hw), (hl, hw), (-hl, hw)]
         return [(self.x_m + c * px - s * py, self.y_m + s * px + c * py) for px, py in pts]
 
+    @cached_property
+    def bbox(self) -> tuple[float, float, float, float]:
+        """(minx, miny, maxx, maxy) of :meth:`corners` (computed once: a box is frozen)."""
+        xs, ys = zip(*self.corners(), strict=True)
+        return (min(xs), min(ys), max(xs), max(ys))
+
     def may_touch(self, bounds: Sequence[float]) -> bool:
         """Whether the box's bounding box meets ``bounds`` (minx, miny, maxx, maxy), edges included:
         where it does not, the box and any geometry within ``bounds`` do not intersect (a test
         without shapely, before the exact one)."""
-        xs, ys = zip(*self.corners(), strict=True)
-        return min(xs) <= bounds[2] and bounds[0] <= max(xs) and min(ys) <= bounds[3] and bounds[1] <= max(ys)
+        x0, y0, x1, y1 = self.bbox
+        return x0 <= bounds[2] and bounds[0] <= x1 and y0 <= bounds[3] and bounds[1] <= y1
 
 
 @dataclass(frozen=True)
@@ -191,9 +202,19 @@ class Layout:
         return _box(0.0, 0.0, self.hall_length_m, self.hall_width_m)
 
     def in_hall(self, geom) -> bool:
-        """Whether a shapely geometry lies inside the hall, forgiving :data:`TOLERANCE_M` of noise."""
+        """Whether a shapely geometry lies inside the hall, forgiving :data:`TOLERANCE_M` of noise.
+
+        Decided from the geometry's bounds where they settle it (a geometry within the open box is
+        contained; one reaching beyond the closed box is not), else by shapely's ``contains`` (a
+        geometry touching the box's edge, an empty one): the same answer, without a polygon per call."""
         e = TOLERANCE_M
-        return _box(-e, -e, self.hall_length_m + e, self.hall_width_m + e).contains(geom)
+        lo_x, lo_y, hi_x, hi_y = -e, -e, self.hall_length_m + e, self.hall_width_m + e
+        x0, y0, x1, y1 = geom.bounds
+        if lo_x < x0 and lo_y < y0 and x1 < hi_x and y1 < hi_y:
+            return True
+        if x0 < lo_x or y0 < lo_y or x1 > hi_x or y1 > hi_y:
+            return False
+        return _box(lo_x, lo_y, hi_x, hi_y).contains(geom)
 
     def depot_pose(self) -> tuple[float, float, float]:
         """Where a cart parks at the depot: its rear axle at the depot's centre, facing along the

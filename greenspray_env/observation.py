@@ -27,6 +27,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -89,8 +90,8 @@ class ObservationConfig:
             "cruise": 1,
         }[block]
 
-    @property
-    def size(self) -> int:
+    @cached_property
+    def size(self) -> int:  # computed once: the config is frozen
         return sum(self.block_size(b) for b in self.blocks)
 
 
@@ -156,6 +157,14 @@ class ObservationBlocks:
         head = np.arctan2(d[:, 1], d[:, 0])
         self._rh = np.unwrap(np.r_[head, head[-1]])
         self._cruise = float(cruise_speed_mps)
+        self._increasing: bool | None = None
+
+    @property
+    def route_increasing(self) -> bool:
+        """Whether the route's arc lengths strictly increase (no repeated point), this episode."""
+        if self._increasing is None:
+            self._increasing = bool(np.all(np.diff(self._rs) > 0))
+        return self._increasing
 
     def fill(
         self,

@@ -250,7 +250,7 @@ class GreenhouseVectorEnv(VectorEnv):
                 segs.append(g.segments)
                 groups.append(core._monitor._groups)
                 boxes.append(g.boxes)
-                walls.append(np.array([[*p0, *p1] for p0, p1 in g.walls], dtype=float).reshape(-1, 4))
+                walls.append(g.wall_rows)
                 acts.append(core.world.actor_table)
                 ro.append(ro[-1] + len(r.s_m)), so.append(so[-1] + len(g.segments)), bo.append(bo[-1] + len(g.boxes))
                 wo.append(wo[-1] + len(walls[-1])), ao.append(ao[-1] + len(acts[-1]))
@@ -287,7 +287,7 @@ class GreenhouseVectorEnv(VectorEnv):
         for i in range(n):
             core = self._cores[i]
             b = core._blocks if self._fast[i] else None
-            if b is not None and b.size and (cfg is None or b.config == cfg) and bool(np.all(np.diff(b._rs) > 0)):
+            if b is not None and b.size and (cfg is None or b.config == cfg) and b.route_increasing:
                 cfg = b.config
                 self._batched[i] = True
                 rs.append(b._rs), rx.append(b._rx), ry.append(b._ry), rh.append(b._rh)

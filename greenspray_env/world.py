@@ -17,6 +17,7 @@ from __future__ import annotations
 import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import pymunk
@@ -46,6 +47,13 @@ class StaticGeometry:
     segments: np.ndarray  # (S, 4) every obstacle edge then every wall, rows x0, y0, x1, y1
     kinds: tuple[str, ...]  # the class of each row of ``segments``
     boxes: np.ndarray  # (B, 4, 2) the obstacles' corners, counter-clockwise
+
+    @cached_property
+    def wall_rows(self) -> np.ndarray:
+        """The walls as rows x0, y0, x1, y1 (W, 4), read-only."""
+        rows = np.array([[*p0, *p1] for p0, p1 in self.walls], dtype=float).reshape(-1, 4)
+        rows.setflags(write=False)
+        return rows
 
 
 _GEOMETRY: dict[int, tuple[weakref.ref, StaticGeometry]] = {}
