@@ -85,3 +85,41 @@ def test_the_bounding_box_test_never_skips_a_box_that_intersects():
         hits += inter
         assert b.may_touch(g.bounds) or not inter
     assert hits > 300  # the case that matters was tried
+
+
+def test_in_hall_from_bounds_agrees_with_shapely():
+    """``Layout.in_hall`` decides from a geometry's bounds where they settle it and asks shapely
+    otherwise: the answer is shapely's ``contains`` of the tolerant hall box for points, footprints,
+    discs and lines inside, outside, across the wall and lying on it (exactly at the tolerance)."""
+    import shapely
+    from shapely.geometry import box
+
+    lay = build_layout(n_beds=3)
+    L, W, e = lay.hall_length_m, lay.hall_width_m, 1e-6
+    hall = box(-e, -e, L + e, W + e)
+    rng = np.random.default_rng(11)
+    edge_xs, edge_ys = (-e, 0.0, L, L + e), (-e, 0.0, W, W + e)
+    seen = {True: 0, False: 0}
+    for _ in range(3000):
+        kind = int(rng.integers(5))
+        x, y = rng.uniform(-1, L + 1), rng.uniform(-1, W + 1)
+        if rng.random() < 0.4:  # on an edge of the tolerant box (or of the hall itself)
+            if rng.random() < 0.5:
+                x = float(rng.choice(edge_xs))
+            else:
+                y = float(rng.choice(edge_ys))
+        if kind == 0:
+            g = shapely.Point(x, y)
+        elif kind == 1:
+            g = Box(x, y, *rng.uniform(0.05, 2, 2), heading_rad=float(rng.choice([0.0, rng.uniform(-3, 3)]))).polygon()
+        elif kind == 2:
+            g = shapely.Point(x, y).buffer(float(rng.uniform(0.01, 1)))
+        elif kind == 3:
+            g = shapely.LineString([(x, y), (x + rng.uniform(-2, 2), y + rng.uniform(-2, 2))])
+        else:
+            g = shapely.LineString([(x, y), (x, y + 1.0)] if rng.random() < 0.5 else [(x, y), (x + 1.0, y)])
+        want = hall.contains(g)
+        assert lay.in_hall(g) == want, g.wkt
+        seen[want] += 1
+    assert lay.in_hall(shapely.Point()) == hall.contains(shapely.Point())  # empty geometry: shapely decides
+    assert min(seen.values()) > 300
