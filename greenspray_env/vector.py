@@ -48,7 +48,6 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from greenspray_env import vector_kernels as K
-from greenspray_env.actions import speed_to_accel_action
 from greenspray_env.actors import update_actor_table
 from greenspray_env.env import GreenhouseEnv, RewardConfig, sum_terms
 from greenspray_env.sensors import perceive
@@ -284,12 +283,14 @@ class GreenhouseVectorEnv(VectorEnv):
         self._batched = np.zeros(n, dtype=bool)
         cfg = None
         rs, rx, ry, rh, off = [], [], [], [], [0]
+        self._bk_cruise = np.zeros(n)
         for i in range(n):
             core = self._cores[i]
             b = core._blocks if self._fast[i] else None
             if b is not None and b.size and (cfg is None or b.config == cfg) and b.route_increasing:
                 cfg = b.config
                 self._batched[i] = True
+                self._bk_cruise[i] = min(max(b._cruise / b.max_speed_mps, 0.0), 1.0)
                 rs.append(b._rs), rx.append(b._rx), ry.append(b._ry), rh.append(b._rh)
                 off.append(off[-1] + len(b._rs))
             else:
@@ -414,7 +415,7 @@ class GreenhouseVectorEnv(VectorEnv):
         m = len(idx)
         state = np.array([(c.x, c.y, c.heading, c.speed, c.steer, c.odometer_m) for c in carts])
         prev = np.array([(e._route_idx, e._s, e._prev_accel, e._cart.steer) for e in cores])
-        cmds = self._commands(cores, a[idx], sim.dt_control_s)
+        cmds, u = self._commands(cores, a[idx], sim.dt_control_s, state[:, 3])
         starts = [w.advance_scripts(span) for w in worlds]
         moving = [(ac.x, ac.y, ac.heading, ac.vx, ac.vy) for w in worlds for ac in w.actors]
         if moving and len(moving) == len(self._acts):  # every actor table at once (world.actor_table are views)
@@ -475,7 +476,7 @@ class GreenhouseVectorEnv(VectorEnv):
                 trunc[e] = True
             if render:
                 core._last_scan = self._obs[e, : len(self._angles)].astype(float) * self._params[0]
-        self._fill_blocks(idx[batched[idx]])
+        self._fill_blocks(idx, np.flatnonzero(batched[idx]), after, out, u)
         self._criteria_rewards(idx, np.flatnonzero(crit[idx]), out, s_l, s_before, rewards, term, trunc, success,
                                new_contact, cores, stop)
         if infos is not None:
@@ -525,32 +526,30 @@ class GreenhouseVectorEnv(VectorEnv):
             trunc[envs[stalled]] = True
             self._stalled[envs[stalled]] = True
 
-    def _fill_blocks(self, envs: np.ndarray) -> None:
-        """The observation blocks of sub-envs ``envs`` (``_batched``), written by the kernels as
-        ``ObservationBlocks.fill`` writes them from the same info: the cart's pose and speed, its arc
-        length on the route, the perception list (nearest objects first) and the previous action."""
-        if not len(envs):
+    def _fill_blocks(self, idx: np.ndarray, sel: np.ndarray, after: np.ndarray, out: np.ndarray, u: np.ndarray) -> None:
+        """The observation blocks of the sub-envs ``envs = idx[sel]`` (``_batched``), written by the kernels
+        as ``ObservationBlocks.fill`` writes them from the same info: the cart's pose and speed
+        (``after``'s rows ``sel``), its arc length on the route (``out``'s), the perception list
+        (nearest objects first) and the previous action (the clipped actions ``u``)."""
+        if not len(sel):
             return
+        envs = idx[sel]
         cfg = self._bk_cfg
         m, n_obj = len(envs), cfg.n_objects
-        pose = np.empty((m, 3))
-        speed = np.empty(m)
-        s_m = np.empty(m)
-        prev = np.empty((m, 2))
-        cruise = np.empty(m)
+        pose = after[sel, :3].copy()
+        pose[:, 2] = (pose[:, 2] + math.pi) % (2 * math.pi) - math.pi  # Python's float % (numpy's remainder)
+        speed = after[sel, 3]
+        s_m = out[sel, K.OUT_S]
+        prev = u[sel]
+        cruise = self._bk_cruise[envs]
         objects = np.zeros((m, n_obj, 8))
         n_seen = np.zeros(m, dtype=np.int64)
         sub = self._bk_off
         for j, e in enumerate(envs.tolist()):
             core = self._cores[e]
-            c = core._cart
-            x, y = c.x, c.y
-            pose[j] = (x, y, (c.heading + math.pi) % (2 * math.pi) - math.pi)
-            speed[j], s_m[j], prev[j] = c.speed, core._s, core._prev_action
-            b = core._blocks
-            cruise[j] = min(max(b._cruise / b.max_speed_mps, 0.0), 1.0)
             if core._actors:
-                rows = _perceived_rows(core, x, y)
+                c = core._cart
+                rows = _perceived_rows(core, c.x, c.y)
                 n_seen[j] = min(len(rows), n_obj)
                 for i, r in enumerate(rows[:n_obj]):
                     objects[j, i] = r[1:]
@@ -568,22 +567,26 @@ class GreenhouseVectorEnv(VectorEnv):
         c = core._cart
         return math.hypot(c.x - gx, c.y - gy) <= goal_max
 
-    def _commands(self, cores, actions, dtc) -> np.ndarray:
+    def _commands(self, cores, actions, dtc, speeds) -> tuple[np.ndarray, np.ndarray]:
         """(m, 2) acceleration commands and steering targets from the actions, as ``step`` maps them:
         clipped to [-1, 1], a speed setpoint turned into its acceleration action (actions.py) where
-        the env's action_mode is ``speed``, then ``cart.action_to_controls``."""
-        _, steer_max, _, accel_max, brake_max, _, _ = self._cart_consts
-        u = np.clip(actions, -1.0, 1.0)
-        ua, us = u[:, 0].tolist(), u[:, 1].tolist()
-        for j, core in enumerate(cores):
-            core._prev_action = (ua[j], us[j])
-            if core.action_mode == "speed":
-                ua[j] = speed_to_accel_action(ua[j], core._cart.speed, core.cart_config, dtc)
-        u[:, 0] = ua
+        the env's action_mode is ``speed`` (``speeds``: the carts' before the step), then
+        ``cart.action_to_controls``; and the clipped actions (the previous action of the next step)."""
+        _, steer_max, _, accel_max, brake_max, speed_max, _ = self._cart_consts
+        clipped = np.clip(actions, -1.0, 1.0)
+        for core, pair in zip(cores, clipped.tolist(), strict=True):
+            core._prev_action = tuple(pair)
+        u = clipped.copy()
+        speed_mode = np.array([core.action_mode == "speed" for core in cores])
+        if speed_mode.any():  # actions.speed_to_accel_action, element by element (the same float operations)
+            speed = speeds[speed_mode]
+            accel = (0.5 * (u[speed_mode, 0] + 1.0) * speed_max - speed) / dtc
+            u[speed_mode, 0] = np.where(accel >= 0.0, np.minimum(accel / accel_max, 1.0),
+                                        np.maximum(accel / brake_max, -1.0))
         cmds = np.empty(u.shape)
         cmds[:, 0] = u[:, 0] * np.where(u[:, 0] >= 0.0, accel_max, brake_max)
         cmds[:, 1] = u[:, 1] * steer_max
-        return cmds
+        return cmds, clipped
 
     def _own_extras(self, core, e, o, s_before, rewards, term, trunc, success, contact, blocks, criteria) -> None:
         """What the env's own modules add to a step, called as its step calls them, where the kernels

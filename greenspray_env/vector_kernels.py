@@ -191,16 +191,24 @@ def _with_agv_edges(segments, actors):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _beam_span(px, py, qx, qy, base, step, nb):  # pragma: no cover - compiled
+def _beam_span(px, py, qx, qy, a0, a1, base, step, nb):  # pragma: no cover - compiled
     """Beams ``k0..k1`` (indices modulo ``nb``; beam k points at ``base + k * step``) that can hit
-    the segment from P to Q (relative to the mount): those in the angle it spans, plus one beam
-    either side for rounding; every beam when its line passes (nearly) through the mount."""
+    the segment from P to Q (relative to the mount; ``a0``, ``a1`` their bearings, ``atan2``): those
+    in the angle it spans, plus one beam either side for rounding; every beam when its line passes
+    (nearly) through the mount. Any superset of the beams that hit gives the same ranges, so the
+    tests here may err towards more beams: the near-line test measures with 1-norms (no smaller
+    than the lengths) and the span is the bearings' difference, turned the way the cross product
+    says (a wrong turn by rounding, at an angle near 0, yields every beam)."""
     cross = px * qy - py * qx
-    ll = math.hypot(qx - px, qy - py)
-    if abs(cross) <= 1e-9 * (ll + 1.0) * (math.hypot(px, py) + math.hypot(qx, qy) + 1.0):
+    ll = abs(qx - px) + abs(qy - py)
+    if abs(cross) <= 1e-9 * (ll + 1.0) * (abs(px) + abs(py) + abs(qx) + abs(qy) + 1.0):
         return 0, nb - 1
-    a0 = math.atan2(py, px)
-    d = math.atan2(cross, px * qx + py * qy)  # signed angle from P to Q seen from the mount
+    d = a1 - a0  # the signed angle from P to Q seen from the mount, up to a turn
+    if cross > 0.0:
+        if d < 0.0:
+            d += 2.0 * math.pi
+    elif d > 0.0:
+        d -= 2.0 * math.pi
     lo = a0 + min(d, 0.0)
     k0 = int(math.floor((lo - base) / step)) - 1
     k1 = int(math.ceil((lo + abs(d) - base) / step)) + 1
@@ -249,14 +257,19 @@ def lidar_360(ox, oy, heading, angles, max_range, segments, actors):  # pragma: 
     segs = _with_agv_edges(segments, actors)
     step = 2.0 * math.pi / nb
     base = -math.pi + heading  # beam i points at base + i * step (up to rounding)
+    last_x = last_y = last_a = INF  # the previous edge's end and its bearing (a box's edges join)
     for s in range(segs.shape[0]):
         x0, y0, x1, y1 = segs[s, 0], segs[s, 1], segs[s, 2], segs[s, 3]
         if (min(x0, x1) > ox + max_range or max(x0, x1) < ox - max_range
                 or min(y0, y1) > oy + max_range or max(y0, y1) < oy - max_range):
             continue  # ray_cast's own range filter
         px, py = x0 - ox, y0 - oy
+        qx, qy = x1 - ox, y1 - oy
         ex, ey = x1 - x0, y1 - y0
-        k0, k1 = _beam_span(px, py, x1 - ox, y1 - oy, base, step, nb)
+        a0 = last_a if (x0 == last_x and y0 == last_y) else math.atan2(py, px)
+        a1 = math.atan2(qy, qx)
+        last_x, last_y, last_a = x1, y1, a1
+        k0, k1 = _beam_span(px, py, qx, qy, a0, a1, base, step, nb)
         for kk in range(k0, k1 + 1):
             i = kk % nb
             dx, dy = dxs[i], dys[i]

@@ -23,7 +23,17 @@ import numpy as np
 import pymunk
 
 from greenspray_env.actors import Actor, actor_table, update_actor_table
-from greenspray_env.cart import CART_COLLISION_TYPE, SUB_OMEGA, SUB_VX, SUB_VY, Cart
+from greenspray_env.cart import (
+    CART_COLLISION_TYPE,
+    SUB_ACCEL,
+    SUB_ODOMETER,
+    SUB_OMEGA,
+    SUB_SPEED,
+    SUB_STEER,
+    SUB_VX,
+    SUB_VY,
+    Cart,
+)
 from greenspray_env.geometry import polygon_segments
 from greenspray_env.layout import Layout
 
@@ -117,6 +127,7 @@ class World:
         self.time_s = 0.0
         self._substeps = 0
         self.contacts: list[Contact] = []
+        self._pending_pose: tuple[float, float, float] | None = None  # the cart's pose not yet given to pymunk
         self.geometry = geom = static_geometry(layout)
         if previous is not None and previous.layout is layout and previous.space is not None:
             self.space = previous.space
@@ -224,6 +235,11 @@ class World:
         """Second half of :meth:`step`: pymunk through the cart's substep ``rows`` (``Cart.substeps``)."""
         n_contacts = len(self.contacts)
         cart, space, body = self.cart, self.space, self.cart.body
+        if self._pending_pose is not None:  # the pose of the coasted steps before this one
+            x, y, heading = self._pending_pose
+            _set_angle(body, heading)
+            _set_position(body, (x, y))
+            self._pending_pose = None
         row = rows[0]
         for row in rows:
             _set_velocity(body, (row[SUB_VX], row[SUB_VY]))
@@ -247,12 +263,16 @@ class World:
         integration of the substeps gives (computed exactly by ``vector_kernels.substeps_batch``),
         with the state of the last substep ``row``; ``n`` substeps of ``dt`` pass. The actors'
         bodies are not moved (pymunk places them again before its next step) and the actor table
-        is left to the caller, which refreshes every sub-env's at once."""
-        body = self.cart.body
-        _set_angle(body, heading)
-        _set_position(body, (x, y))
+        is left to the caller, which refreshes every sub-env's at once. Neither is the cart's body:
+        its pose is handed to pymunk at the next :meth:`run_substeps` (pymunk stores the pose it is
+        given and reads it back unchanged, the body's centre of gravity being its origin, so the
+        cart's pose is the one :meth:`Cart.sync` would read)."""
+        self._pending_pose = (x, y, heading)
         self._substeps += n
-        self.cart.commit(row)
+        cart = self.cart
+        cart.speed, cart.steer, cart.accel, cart.odometer_m = (row[SUB_SPEED], row[SUB_STEER], row[SUB_ACCEL],
+                                                               row[SUB_ODOMETER])
+        cart.x, cart.y, cart.heading = x, y, heading
         self.time_s = self._substeps * dt
 
     # ------------------------------------------------------------------ static data

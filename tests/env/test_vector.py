@@ -274,3 +274,50 @@ def test_rewards_add_their_terms_in_order_on_every_python():
     terms = {"a": 1e16, "b": 1.0, "c": -1e16}
     assert sum_terms(terms) == 0.0  # (1e16 + 1) rounds to 1e16; a compensated sum gives 1.0
     assert sum_terms({"progress": -0.0}) == 0.0 and math.copysign(1.0, sum_terms({"progress": -0.0})) == 1.0
+
+
+def test_lidar_360_is_scene_cast_bit_for_bit_on_random_scenes():
+    """The native env's 360-degree lidar tests each edge only against the beams in the angle it spans
+    (the bearings of its ends, shared along a box's edges): every range is still ``scene_cast``'s, on
+    scenes of rotated boxes, walls, people and AGVs, with the mount on an edge, on a corner, on an
+    edge's line, inside a box, and edges across the beams' seam behind the cart."""
+    from greenspray_env.actors import actor_table
+    from greenspray_env.geometry import polygon_segments, rect_corners, scene_cast
+    from greenspray_env.sensors import SensorConfig
+    from greenspray_env.vector_kernels import lidar_360
+
+    rng = np.random.default_rng(7)
+    angles = SensorConfig().beam_angles()
+    assert len(angles) >= 32 and SensorConfig().fov_deg >= 360.0
+    people = [ActorSpec("person", route=((1.0, 1.0), (2.0, 1.0)), speed_mps=1.0)] * 2
+    agvs = [ActorSpec("agv", route=((1.0, 1.0), (2.0, 1.0)), speed_mps=1.0)] * 2
+    from greenspray_env.actors import make_actors
+
+    for trial in range(600):
+        segs = []
+        for _ in range(int(rng.integers(1, 12))):
+            c = rect_corners(*rng.uniform(-6, 6, 2), rng.uniform(-4, 4), *rng.uniform(0.05, 3, 3))
+            segs.append(polygon_segments(np.asarray(c)))
+        segs.append(rng.uniform(-8, 8, (int(rng.integers(0, 5)), 4)))  # loose walls
+        segs = np.ascontiguousarray(np.vstack(segs))
+        ox, oy = rng.uniform(-3, 3, 2)
+        kind = trial % 5
+        if kind == 1:  # the mount on an edge
+            x0, y0, x1, y1 = segs[int(rng.integers(len(segs)))]
+            t = rng.uniform()
+            ox, oy = x0 + t * (x1 - x0), y0 + t * (y1 - y0)
+        elif kind == 2:  # on a corner
+            ox, oy = segs[int(rng.integers(len(segs))), :2]
+        elif kind == 3:  # on an edge's line, beyond it
+            x0, y0, x1, y1 = segs[int(rng.integers(len(segs)))]
+            t = rng.uniform(1.5, 3)
+            ox, oy = x0 + t * (x1 - x0), y0 + t * (y1 - y0)
+        actors = make_actors(people[: int(rng.integers(0, 3))] + agvs[: int(rng.integers(0, 3))])
+        for a in actors:
+            a.x, a.y, a.heading = *rng.uniform(-5, 5, 2), rng.uniform(-4, 4)
+        table = actor_table(actors) if actors else np.zeros((0, 9))
+        heading = float(rng.choice([0.0, math.pi, -math.pi / 2, rng.uniform(-7, 7)]))
+        max_range = float(rng.choice([3.0, 12.0]))
+        want = scene_cast(ox, oy, angles + heading, max_range, segs, table)
+        got = lidar_360(ox, oy, heading, angles, max_range, segs, table)
+        assert np.array_equal(got, want), (trial, np.flatnonzero(got != want))
