@@ -150,13 +150,17 @@ class ObservationBlocks:
         return self.config.size
 
     def reset(self, route_xy: np.ndarray, cruise_speed_mps: float) -> None:
+        self._cruise = float(cruise_speed_mps)
+        if route_xy is getattr(self, "_src", None):  # the last episode's route (read-only): its tables stand
+            return
+        frozen = isinstance(route_xy, np.ndarray) and not route_xy.flags.writeable
+        self._src = route_xy if frozen else None
         xy = np.asarray(route_xy, float)
         d = np.diff(xy, axis=0)
         self._rx, self._ry = xy[:, 0].copy(), xy[:, 1].copy()
         self._rs = np.r_[0.0, np.cumsum(np.hypot(d[:, 0], d[:, 1]))]
         head = np.arctan2(d[:, 1], d[:, 0])
         self._rh = np.unwrap(np.r_[head, head[-1]])
-        self._cruise = float(cruise_speed_mps)
         self._increasing: bool | None = None
 
     @property
