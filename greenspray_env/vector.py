@@ -229,6 +229,7 @@ class GreenhouseVectorEnv(VectorEnv):
             math.hypot(cfg.front_from_rear_axle_m, 0.5 * cfg.width_m) + 1e-9,
         )
         self._noisy = sen.range_noise_std_m > 0
+        self._perception_m = float(sen.perception_range_m)
         self._noise_std = sen.range_noise_std_m
 
     def _rebuild(self) -> None:
@@ -237,7 +238,7 @@ class GreenhouseVectorEnv(VectorEnv):
         land where the kernels read them."""
         n = self.num_envs
         xy, hd, ss, kk, ds = [], [], [], [], np.ones(n)
-        segs, groups, boxes, walls, acts = [], [], [], [], []
+        segs, groups, boxes, walls, acts, bound = [], [], [], [], [], []
         ro, so, bo, wo, ao = ([0] for _ in range(5))
         for i in range(n):
             core = self._cores[i]
@@ -251,6 +252,7 @@ class GreenhouseVectorEnv(VectorEnv):
                 boxes.append(g.boxes)
                 walls.append(g.wall_rows)
                 acts.append(core.world.actor_table)
+                bound += [a.spec.bounding_radius_m for a in core.world.actors]
                 ro.append(ro[-1] + len(r.s_m)), so.append(so[-1] + len(g.segments)), bo.append(bo[-1] + len(g.boxes))
                 wo.append(wo[-1] + len(walls[-1])), ao.append(ao[-1] + len(acts[-1]))
             else:
@@ -267,6 +269,7 @@ class GreenhouseVectorEnv(VectorEnv):
         self._boxes, self._b_off = cat(boxes, (0, 4, 2)), np.array(bo, dtype=np.int64)
         self._walls, self._w_off = cat(walls, (0, 4)), np.array(wo, dtype=np.int64)
         self._acts, self._a_off = cat(acts, (0, 9)), np.array(ao, dtype=np.int64)
+        self._a_bound = np.array(bound, dtype=float)
         for i in range(n):
             if self._fast[i]:
                 self._cores[i].world.actor_table = self._acts[ao[i]:ao[i + 1]]
@@ -535,24 +538,24 @@ class GreenhouseVectorEnv(VectorEnv):
             return
         envs = idx[sel]
         cfg = self._bk_cfg
-        m, n_obj = len(envs), cfg.n_objects
+        n_obj = cfg.n_objects
         pose = after[sel, :3].copy()
         pose[:, 2] = (pose[:, 2] + math.pi) % (2 * math.pi) - math.pi  # Python's float % (numpy's remainder)
         speed = after[sel, 3]
         s_m = out[sel, K.OUT_S]
         prev = u[sel]
         cruise = self._bk_cruise[envs]
-        objects = np.zeros((m, n_obj, 8))
-        n_seen = np.zeros(m, dtype=np.int64)
         sub = self._bk_off
-        for j, e in enumerate(envs.tolist()):
-            core = self._cores[e]
-            if core._actors:
-                c = core._cart
-                rows = _perceived_rows(core, c.x, c.y)
-                n_seen[j] = min(len(rows), n_obj)
-                for i, r in enumerate(rows[:n_obj]):
-                    objects[j, i] = r[1:]
+        objects, n_seen, unsure = K.perceived_batch(envs, after[sel, :2], after[sel, 2], self._params[1], self._acts,
+                                                    self._a_off, self._a_bound, self._perception_m, n_obj)
+        for j in np.flatnonzero(unsure).tolist():  # an actor at the reach, two at one distance: Python's hypot decides
+            core = self._cores[int(envs[j])]
+            c = core._cart
+            rows = _perceived_rows(core, c.x, c.y)
+            n_seen[j] = min(len(rows), n_obj)
+            objects[j] = 0.0
+            for i, r in enumerate(rows[:n_obj]):
+                objects[j, i] = r[1:]
         look, head = K.lookahead_batch(pose, s_m, self._bk_d, self._bk_rs, self._bk_rx, self._bk_ry, self._bk_rh,
                                  sub[envs], sub[envs + 1], cfg.lookahead_scale_m)
         K.blocks_batch(self._obs, envs, self._cores[int(envs[0])]._n_base, self._bk_codes, pose, speed, look,

@@ -640,3 +640,57 @@ def criteria_batch(ds_m, speed, cruise, lateral, gap, cost, jerk, rate, success,
                 stood[j] = 0.0
             stalled[j] = stood[j] >= stall_s - 1e-9
     return reward, term, stalled
+
+
+#: Slack (m) of :func:`perceived_batch`'s tests: far beyond the last-bit difference between libm's
+#: ``hypot`` and Python's ``math.hypot`` (its own algorithm), far below anything physical.
+PERCEPTION_SLACK_M = 1e-9
+
+
+@njit(cache=True)
+def perceived_batch(envs, cart_xy, heading, mount_x, actors, act_off, bound_r, reach, n_obj):  # pragma: no cover
+    """The ``objects`` block's rows of sub-envs ``envs`` (``vector._perceived_rows``): the actors whose
+    footprint (bounding disc ``bound_r``) is within ``reach`` of the mount (``mount_x`` ahead of the
+    rear axle at ``cart_xy``, ``heading``: ``Lidar.mount``), nearest to the cart first,
+    as (dx, dy, vx, vy, length, width, is person, is AGV) in ``objects`` (m, n_obj, 8), their count
+    (at most ``n_obj``) in ``n_seen``. Distances are libm's ``hypot``, not Python's: a sub-env where an
+    actor is within :data:`PERCEPTION_SLACK_M` of the reach, or two perceived ones as near each other's
+    distance, is marked in ``unsure`` (its rows are left to Python, which decides as the env does)."""
+    m = envs.shape[0]
+    objects = np.zeros((m, n_obj, 8))
+    n_seen = np.zeros(m, dtype=np.int64)
+    unsure = np.zeros(m, dtype=np.bool_)
+    for j in range(m):
+        e = envs[j]
+        a0, a1 = act_off[e], act_off[e + 1]
+        x, y = cart_xy[j, 0], cart_xy[j, 1]
+        ox, oy = x + mount_x * math.cos(heading[j]), y + mount_x * math.sin(heading[j])
+        idx = np.empty(a1 - a0, dtype=np.int64)
+        dist = np.empty(a1 - a0)
+        n = 0
+        for k in range(a0, a1):
+            v = math.hypot(actors[k, 1] - ox, actors[k, 2] - oy) - bound_r[k]
+            if abs(v - reach) <= PERCEPTION_SLACK_M:
+                unsure[j] = True
+            if v <= reach:
+                idx[n] = k
+                dist[n] = math.hypot(actors[k, 1] - x, actors[k, 2] - y)
+                n += 1
+        order = np.argsort(dist[:n], kind="mergesort")  # stable, as Python's sort
+        for q in range(1, n):
+            if dist[order[q]] - dist[order[q - 1]] <= PERCEPTION_SLACK_M:
+                unsure[j] = True
+        if unsure[j]:
+            continue
+        n_seen[j] = min(n, n_obj)
+        for q in range(n_seen[j]):
+            k = idx[order[q]]
+            o = objects[j, q]
+            person = actors[k, 0] == 0.0
+            o[0], o[1] = actors[k, 1] - x, actors[k, 2] - y
+            o[2], o[3] = actors[k, 4], actors[k, 5]
+            o[4] = 2 * actors[k, 6] if person else actors[k, 7]
+            o[5] = 2 * actors[k, 6] if person else actors[k, 8]
+            o[6] = 1.0 if person else 0.0
+            o[7] = 0.0 if person else 1.0
+    return objects, n_seen, unsure

@@ -321,3 +321,51 @@ def test_lidar_360_is_scene_cast_bit_for_bit_on_random_scenes():
         want = scene_cast(ox, oy, angles + heading, max_range, segs, table)
         got = lidar_360(ox, oy, heading, angles, max_range, segs, table)
         assert np.array_equal(got, want), (trial, np.flatnonzero(got != want))
+
+
+def test_perceived_batch_is_the_envs_perception_or_says_it_is_unsure():
+    """The objects block's rows by the kernel (libm's hypot) are ``_perceived_rows``' (Python's
+    ``math.hypot``) wherever the kernel is sure; it is unsure exactly where the two could differ: an
+    actor at the perception reach, two perceived at one distance (then Python decides)."""
+    from greenspray_env.actors import actor_table
+    from greenspray_env.env import GreenhouseEnv
+    from greenspray_env.vector import _perceived_rows
+    from greenspray_env.vector_kernels import perceived_batch
+
+    env = GreenhouseEnv(actors=CROWD)
+    env.reset(seed=0)
+    reach = env.sensor_config.perception_range_m
+    mount_x = env.sensor_config.mount_x_m
+    rng = np.random.default_rng(5)
+    unsure_seen = sure_seen = 0
+    for trial in range(800):
+        c = env._cart
+        c.x, c.y, c.heading = *rng.uniform(2, 20, 2), float(rng.uniform(-7, 7))
+        ox, oy = env._lidar.mount(c.x, c.y, c.heading)
+        for k, a in enumerate(env._actors):
+            r = float(rng.uniform(0, reach + 3))
+            ang = float(rng.choice([0.0, 0.5 * math.pi, rng.uniform(-4, 4)]))
+            a.x, a.y = ox + r * math.cos(ang), oy + r * math.sin(ang)
+            a.vx, a.vy = rng.uniform(-1, 1, 2)
+            if trial % 4 == 1 and k == 0:  # exactly at the reach, along an axis (hypot exact)
+                a.x, a.y = ox + reach + a.spec.bounding_radius_m, oy
+            if trial % 4 == 2 and k == 1:  # at the same distance from the cart as actor 0
+                b = env._actors[0]
+                a.x, a.y = c.x - (b.x - c.x), c.y - (b.y - c.y)
+        table = actor_table(env._actors)
+        bound = np.array([a.spec.bounding_radius_m for a in env._actors])
+        n_obj = 2
+        objects, n_seen, unsure = perceived_batch(
+            np.zeros(1, dtype=np.int64), np.array([[c.x, c.y]]), np.array([c.heading]), mount_x, table,
+            np.array([0, len(env._actors)]), bound, reach, n_obj)
+        rows = _perceived_rows(env, c.x, c.y)
+        if unsure[0]:
+            unsure_seen += 1
+            continue
+        sure_seen += 1
+        want = np.zeros((n_obj, 8))
+        for i, r in enumerate(rows[:n_obj]):
+            want[i] = r[1:]
+        assert n_seen[0] == min(len(rows), n_obj)
+        assert np.array_equal(objects[0], want), trial
+    assert unsure_seen >= 300 and sure_seen >= 300  # both the constructed edge cases and the plain ones ran
