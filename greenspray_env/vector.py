@@ -13,8 +13,12 @@ step of all N is
    the sub-env's space as the single env does (``World.run_substeps``), so contacts are exact;
 3. one compiled call for the lidar, the route projection, the gaps, the observation and the
    reward of every sub-env (``vector_kernels.observe_batch``), and, where the env has observation
-   blocks (observation.py), two for the blocks of every sub-env (``vector_kernels.lookahead_batch``,
-   ``blocks_batch``), and one for the criteria reward (reward.py; ``vector_kernels.criteria_batch``).
+   blocks (observation.py), three for the blocks of every sub-env (``vector_kernels.perceived_batch``,
+   ``lookahead_batch``, ``blocks_batch``), and one for the criteria reward (reward.py;
+   ``vector_kernels.criteria_batch``).
+
+A coasted step (no pymunk) leaves the cart's pymunk body where it was: the cart's pose is its
+``x``, ``y``, ``heading``, and ``World.coast`` hands it to pymunk at the sub-env's next pymunk step.
 
 Every sub-env's trajectory (observations, rewards, terminations, truncations) is the single env's
 with the same seed, bit for bit; ``tests/env/test_vector.py`` checks it on every registered id.
