@@ -35,7 +35,8 @@ episode and puts the last observation in ``info["final_obs"]`` and ``is_success`
 adapter ``baselines.native_vec_env.NativeVecEnv`` uses it).
 
 ``info``: ``info_level="minimal"`` (default) gives batched arrays ``is_success``, ``cost`` and
-``contact`` (bool); ``"full"`` adds the single env's per-step fields as batched arrays:
+``contact`` (bool: the episode has had a contact, as the single env's ``info["contact"]`` is not
+None); ``"full"`` adds the single env's per-step fields as batched arrays:
 ``time_s``, ``cart``, ``route``, ``safety`` and ``reward_terms`` as dicts of arrays, ``perception``
 and ``contact_detail`` as object arrays (each key with Gymnasium's ``_key`` mask).
 """
@@ -121,6 +122,49 @@ def _perceived_rows(core: GreenhouseEnv, x: float, y: float) -> list[tuple]:
     return rows
 
 
+def check_render_mode(render_mode: str | None) -> None:
+    """The vector env renders ``rgb_array`` frames (``render()`` returns one per sub-env); a window
+    per sub-env (``human``) is refused."""
+    if render_mode == "human":
+        raise ValueError("the vector env renders 'rgb_array' frames only; render_mode='human' is not supported "
+                         "(render_mode='rgb_array' gives a frame per sub-env from render())")
+
+
+def _seeds(seed: Any, n: int) -> list[int | None]:
+    """The sub-envs' seeds of ``reset(seed=...)``: None, an int (``seed + i`` for sub-env i) or one
+    int (or None) per sub-env."""
+    if seed is None:
+        return [None] * n
+    if isinstance(seed, int | np.integer) and not isinstance(seed, bool | np.bool_):
+        return [int(seed) + i for i in range(n)]
+    if isinstance(seed, str | bytes) or not isinstance(seed, Sequence | np.ndarray):
+        raise TypeError(f"reset(seed=...) takes None, an int or a list of {n} ints (or None), got {seed!r:.80}")
+    seeds = list(seed)
+    bad = [v for v in seeds
+           if v is not None and (isinstance(v, bool | np.bool_) or not isinstance(v, int | np.integer))]
+    if bad:
+        raise TypeError(f"reset(seed=[...]) holds {bad[0]!r:.40}: each sub-env's seed is an int or None")
+    if len(seeds) != n:
+        raise ValueError(f"reset(seed=...) got {len(seeds)} seeds for {n} sub-envs")
+    return [None if v is None else int(v) for v in seeds]
+
+
+def _reset_mask(mask: Any, n: int) -> np.ndarray:
+    """``options["reset_mask"]``: which sub-envs to reset, booleans (or 0/1) of shape (n,); all when None."""
+    if mask is None:
+        return np.ones(n, dtype=bool)
+    m = np.asarray(mask)
+    if m.shape != (n,):
+        raise ValueError(f"options['reset_mask'] must have shape ({n},), got {m.shape}")
+    if m.dtype != bool and not (m.dtype.kind in "iu" and np.isin(m, (0, 1)).all()):
+        raise ValueError(f"options['reset_mask'] must be booleans (or 0/1), one per sub-env, got {m.tolist()!r:.80}")
+    return m.astype(bool)
+
+
+#: info keys whose values are a dict or None (``contact``, ``contact_detail``): batched as object arrays
+_OBJECT_INFO_KEYS = frozenset({"contact", "contact_detail"})
+
+
 class GreenhouseVectorEnv(VectorEnv):
     """``num_envs`` greenhouse carts stepped together (see the module docstring).
 
@@ -149,8 +193,7 @@ class GreenhouseVectorEnv(VectorEnv):
         if info_level not in ("minimal", "full"):
             raise ValueError(f"info_level must be 'minimal' or 'full', got {info_level!r}")
         if env_fn is None:
-            if env_kwargs.get("render_mode") == "human":
-                raise ValueError("the vector env renders 'rgb_array' frames only; render_mode='human' is not supported")
+            check_render_mode(env_kwargs.get("render_mode"))
 
             def env_fn() -> gym.Env:
                 return GreenhouseEnv(**env_kwargs)
@@ -165,6 +208,9 @@ class GreenhouseVectorEnv(VectorEnv):
         self.autoreset_mode = mode
         self.info_level = info_level
         self.render_mode = getattr(self.envs[0], "render_mode", None)
+        if self.render_mode == "human":  # a factory's envs (the scenario and procedural ids)
+            self.close_extras()
+            check_render_mode(self.render_mode)
         self.single_observation_space = self.envs[0].observation_space
         self.single_action_space = self.envs[0].action_space
         for i, e in enumerate(self.envs):
@@ -318,21 +364,14 @@ class GreenhouseVectorEnv(VectorEnv):
 
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None):
-        super().reset(seed=int(seed) if isinstance(seed, int | np.integer) else None)
         n = self.num_envs
-        if seed is None:
-            seeds: list[int | None] = [None] * n
-        elif isinstance(seed, int | np.integer):
-            seeds = [int(seed) + i for i in range(n)]
-        else:
-            seeds = list(seed)
-            if len(seeds) != n:
-                raise ValueError(f"reset(seed=...) got {len(seeds)} seeds for {n} sub-envs")
+        seeds = _seeds(seed, n)
+        super().reset(seed=int(seed) if isinstance(seed, int | np.integer) else None)
+        if options is not None and not isinstance(options, dict):
+            raise TypeError(f"reset(options=...) must be a dict (or None), got {type(options).__name__}: "
+                            f"{options!r:.80}")
         options = dict(options or {})
-        mask = options.pop("reset_mask", None)
-        mask = np.ones(n, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
-        if mask.shape != (n,):
-            raise ValueError(f"options['reset_mask'] must have shape ({n},), got {mask.shape}")
+        mask = _reset_mask(options.pop("reset_mask", None), n)
         infos: dict[str, Any] = {}
         for i in np.flatnonzero(mask):
             obs, info = self.envs[i].reset(seed=seeds[i], options=options or None)
@@ -348,7 +387,10 @@ class GreenhouseVectorEnv(VectorEnv):
         if not self._has_reset:
             raise RuntimeError("call reset() before step()")
         n = self.num_envs
-        a = np.asarray(actions, dtype=np.float64)
+        raw = np.asarray(actions)
+        if raw.dtype.kind not in "iuf":  # as the single env (env._action_values): booleans, complex, text refused
+            raise ValueError(f"actions must hold real numbers, got dtype {raw.dtype}: {raw!r:.80}")
+        a = raw.astype(np.float64)
         if a.shape != (n, 2):
             raise ValueError(f"actions must have shape ({n}, 2), got {np.shape(actions)}")
         bad = ~np.isfinite(a).all(axis=1)
@@ -385,6 +427,7 @@ class GreenhouseVectorEnv(VectorEnv):
             self._stalled[i] = bool(info.get("stalled", False))
             if full:
                 infos = self._add_info(infos, info, i)
+        contact[fast] = self._contact_code[fast] >= 0  # the episode has had a contact (the single env's info)
         ended = step_mask & (term | trunc)
         self._ended = ended
         if self.autoreset_mode == AutoresetMode.SAME_STEP and ended.any():
@@ -487,7 +530,7 @@ class GreenhouseVectorEnv(VectorEnv):
         self._criteria_rewards(idx, np.flatnonzero(crit[idx]), out, s_l, s_before, rewards, term, trunc, success,
                                new_contact, cores, stop)
         if infos is not None:
-            self._full_info(idx, out, terms, infos)
+            self._full_info(idx, out, terms, infos, s_before, success, new_contact)
 
     def _rebuild_criteria(self) -> None:
         """The fast sub-envs whose criteria reward the kernel computes (``_crit``): those with the
@@ -647,13 +690,21 @@ class GreenhouseVectorEnv(VectorEnv):
                     self._contact_code[idx[j]] = contacts[j, 1] = code
         return contacts
 
-    def _full_info(self, idx, out, terms, infos) -> None:
-        """The single env's per-step info of the fast sub-envs, as batched arrays."""
+    def _full_info(self, idx, out, terms, infos, s_before, success, new_contact) -> None:
+        """The single env's per-step info of the fast sub-envs, as batched arrays (the reward terms of
+        a criteria reward as ``CriteriaReward.terms`` names them, from the step's figures)."""
         for j, i in enumerate(idx):
             core = self._cores[i]
             c = core._cart
             o = out[j].tolist()
             route = core._route
+            if core._criteria is not None:
+                reward_terms = core._criteria.terms(
+                    o[K.OUT_S] - s_before[j], c.speed, core.episode.cruise_speed_mps, o[K.OUT_LATERAL], o[K.OUT_LONG],
+                    o[K.OUT_COST], o[K.OUT_JERK], o[K.OUT_STEER_RATE], bool(success[i]), bool(new_contact[j]),
+                )  # fmt: skip
+            else:
+                reward_terms = dict(zip(K.TERM_NAMES, terms[j].tolist(), strict=True))
             info = {
                 "time_s": core.world.time_s,
                 "cart": {
@@ -674,9 +725,32 @@ class GreenhouseVectorEnv(VectorEnv):
                     "long_gap_agv_m": o[K.OUT_LONG_AGV], "nearest_track_id": int(o[K.OUT_NEAREST]),
                 },
                 "contact_detail": core._contact,
-                "reward_terms": dict(zip(K.TERM_NAMES, terms[j].tolist(), strict=True)),
+                "reward_terms": reward_terms,
             }
             self._add_info(infos, info, i)
+
+    def _add_info(self, vector_infos: dict[str, Any], env_info: dict[str, Any], env_num: int) -> dict[str, Any]:
+        """Gymnasium's batching of a sub-env's info (``VectorEnv._add_info``), made total: values that
+        are a dict or None (a contact) and arrays whose shape differs between sub-envs (a route, a
+        map) go into object arrays (one entry per sub-env), where Gymnasium's own batching raises."""
+        odd = {k: v for k, v in env_info.items() if k in _OBJECT_INFO_KEYS or (
+            isinstance(v, np.ndarray) and isinstance(vector_infos.get(k), np.ndarray)
+            and (vector_infos[k].dtype == object or vector_infos[k].shape[1:] != v.shape))}
+        plain = {k: v for k, v in env_info.items() if k not in odd}
+        vector_infos = super()._add_info(vector_infos, plain, env_num) if plain else vector_infos
+        for key, value in odd.items():
+            arr = vector_infos.get(key)
+            if not (isinstance(arr, np.ndarray) and arr.dtype == object and arr.shape == (self.num_envs,)):
+                old = arr
+                arr = np.full(self.num_envs, None, dtype=object)
+                if isinstance(old, np.ndarray):  # the sub-envs before, stacked: one entry each
+                    for i in np.flatnonzero(vector_infos.get(f"_{key}", np.zeros(self.num_envs, bool))):
+                        arr[i] = old[i]
+                vector_infos[key] = arr
+                vector_infos.setdefault(f"_{key}", np.zeros(self.num_envs, dtype=bool))
+            arr[env_num] = value
+            vector_infos[f"_{key}"][env_num] = True
+        return vector_infos
 
     # ------------------------------------------------------------------ the rest of the API
     def render(self):
@@ -695,6 +769,7 @@ class GreenhouseVectorEnv(VectorEnv):
         for e in self.envs:
             f = e.get_wrapper_attr(name) if isinstance(e, gym.Wrapper) else getattr(e, name)
             out.append(f(*args, **kwargs) if callable(f) else f)
+        self._refresh()
         return tuple(out)
 
     def get_attr(self, name: str) -> tuple[Any, ...]:
@@ -703,11 +778,25 @@ class GreenhouseVectorEnv(VectorEnv):
     def set_attr(self, name: str, values: Any) -> None:
         if not isinstance(values, list | tuple):
             values = [values] * self.num_envs
+        if len(values) != self.num_envs:
+            raise ValueError(f"set_attr({name!r}, ...) got {len(values)} values for {self.num_envs} sub-envs "
+                             "(give one value for all, or a list or tuple of one per sub-env)")
         for e, v in zip(self.envs, values, strict=True):
             if isinstance(e, gym.Wrapper):
                 e.set_wrapper_attr(name, v)
             else:
                 setattr(e, name, v)
+        self._refresh()
+
+    def _refresh(self) -> None:
+        """After ``call`` or ``set_attr`` (which may change a sub-env's configs mid-episode): the kernels'
+        constants taken again from the first sub-env the kernels may step, which sub-envs they step
+        decided again, the tables rebuilt at the next step; the episodes' own state is left alone."""
+        self._consts.clear()
+        for i in range(self.num_envs):
+            core = self._cores[i]
+            self._fast[i] = core is not None and _fast_ok(core) and self._same_config(core)
+        self._dirty = True
 
 
 def make_vec(num_envs: int = 1, **kwargs: Any) -> GreenhouseVectorEnv:

@@ -17,7 +17,7 @@ import gymnasium as gym
 
 from greenspray_env.cart import CartConfig
 from greenspray_env.env import EpisodeTimeLimit, GreenhouseEnv, _config
-from greenspray_env.vector import GreenhouseVectorEnv
+from greenspray_env.vector import GreenhouseVectorEnv, check_render_mode
 from scenarios.loader import Scenario, load
 
 
@@ -54,6 +54,7 @@ def make_vec_env(
     vectorization_mode="vector_entry_point")``."""
     if scenario is None:
         raise TypeError("make_vec_env needs scenario=<bundled name or path to a .toml file>")
+    check_render_mode(env_kwargs.get("render_mode"))
     sc = load(scenario) if not isinstance(scenario, Scenario) else scenario
     make_env(sc, time_limit=time_limit, **env_kwargs).close()  # bad keyword arguments fail here, once
     return GreenhouseVectorEnv(
@@ -105,6 +106,7 @@ def make_procedural_vec_env(
 ) -> GreenhouseVectorEnv:
     """The native vector env over ``num_envs`` copies of :func:`make_procedural_env`'s env (the
     procedural ids' ``vector_entry_point``; ``kwargs`` as :func:`make_procedural_env` takes them)."""
+    check_render_mode(kwargs.get("render_mode"))
     make_procedural_env(**kwargs).close()  # bad keyword arguments fail here, once
     return GreenhouseVectorEnv(
         num_envs,
