@@ -796,6 +796,7 @@ class GreenhouseVectorEnv(VectorEnv):
         for i in range(self.num_envs):
             core = self._cores[i]
             self._fast[i] = core is not None and _fast_ok(core) and self._same_config(core)
+        self._clear[:] = -1.0  # a new cart or geometry: the next step goes through pymunk
         self._dirty = True
 
 
