@@ -31,8 +31,10 @@ the step after a sub-env's episode ends resets it, returns its first observation
 and ignores its action. ``autoreset_mode="same_step"`` resets it in the step that ends the
 episode and puts the last observation in ``info["final_obs"]`` and ``is_success``, ``cost``,
 ``contact`` (and, on the training mix, ``scenario_id``) of the last step in ``info["final_info"]``
-(what SB3's ``VecEnv`` expects; the
-adapter ``baselines.native_vec_env.NativeVecEnv`` uses it).
+(an object array of one dict per sub-env; with ``info_level="full"`` the dict is the last step's
+whole info, and the new episode's reset info is in ``info``, as Gymnasium's same-step autoreset
+gives them); what SB3's ``VecEnv`` expects (the adapter ``baselines.native_vec_env.NativeVecEnv``
+uses it).
 
 ``info``: ``info_level="minimal"`` (default) gives batched arrays ``is_success``, ``cost`` and
 ``contact`` (bool: the episode has had a contact, as the single env's ``info["contact"]`` is not
@@ -405,6 +407,7 @@ class GreenhouseVectorEnv(VectorEnv):
         contact = np.zeros(n, dtype=bool)
         full = self.info_level == "full"
         infos: dict[str, Any] = {}
+        self._step_infos: dict[int, dict[str, Any]] = {}  # full info: each stepped sub-env's own, for final_info
         self._stalled = np.zeros(n, dtype=bool)
         reset_now = self._ended.copy() if self.autoreset_mode == AutoresetMode.NEXT_STEP else np.zeros(n, dtype=bool)
         for i in np.flatnonzero(reset_now):
@@ -427,6 +430,7 @@ class GreenhouseVectorEnv(VectorEnv):
             self._stalled[i] = bool(info.get("stalled", False))
             if full:
                 infos = self._add_info(infos, info, i)
+                self._step_infos[i] = info
         contact[fast] = self._contact_code[fast] >= 0  # the episode has had a contact (the single env's info)
         ended = step_mask & (term | trunc)
         self._ended = ended
@@ -435,15 +439,18 @@ class GreenhouseVectorEnv(VectorEnv):
             final_info = np.full(n, None, dtype=object)
             for i in np.flatnonzero(ended):
                 final_obs[i] = self._obs[i].copy()
-                final_info[i] = {"is_success": bool(success[i]), "cost": float(cost[i]), "contact": bool(contact[i])}
+                final_info[i] = dict(self._step_infos.get(i, {}))  # full info: the last step's whole info
+                final_info[i].update(is_success=bool(success[i]), cost=float(cost[i]), contact=bool(contact[i]))
                 if self._stalled[i]:  # the criteria reward's stall truncation (reward.py)
                     final_info[i]["stalled"] = True
                 mix = _mix_of(self.envs[i])
                 if mix is not None:  # the training mix: which scenario ended
                     final_info[i]["scenario_id"] = mix.env_ids[mix.current]
-                obs, _ = self.envs[i].reset()
+                obs, reset_info = self.envs[i].reset()
                 self._obs[i] = obs
                 self._adopt(i)
+                if full:  # as Gymnasium's same-step autoreset: the new episode's reset info in info
+                    infos = self._add_info(infos, reset_info, i)
             infos["final_obs"], infos["_final_obs"] = final_obs, ended.copy()
             infos["final_info"], infos["_final_info"] = final_info, ended.copy()
             self._ended = np.zeros(n, dtype=bool)
@@ -728,6 +735,7 @@ class GreenhouseVectorEnv(VectorEnv):
                 "reward_terms": reward_terms,
             }
             self._add_info(infos, info, i)
+            self._step_infos[int(i)] = info
 
     def _add_info(self, vector_infos: dict[str, Any], env_info: dict[str, Any], env_num: int) -> dict[str, Any]:
         """Gymnasium's batching of a sub-env's info (``VectorEnv._add_info``), made total: values that

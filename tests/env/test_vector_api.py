@@ -148,3 +148,24 @@ def test_human_rendering_is_refused_for_every_id():
     for env_id in ("GreenSpray/Greenhouse-v0", "GreenSpray/Oncoming-v0", "GreenSpray/ProceduralRoute-v0"):
         with pytest.raises(ValueError, match="rgb_array"):
             gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point", render_mode="human")
+
+
+def test_same_step_autoreset_with_full_info_gives_the_last_steps_whole_info():
+    """Same-step autoreset put only is_success, cost and contact in ``final_info`` and dropped the
+    reset info; with full info the last step's whole info is there and the reset info in ``info``,
+    as Gymnasium's same-step autoreset gives them."""
+    venv = GreenhouseVectorEnv(2, max_episode_steps=6, autoreset_mode="same_step", info_level="full")
+    env = gym.wrappers.TimeLimit(greenspray_env.GreenhouseEnv(), 6)
+    venv.reset(seed=5)
+    env.reset(seed=5)
+    a = np.tile(np.array([0.6, 0.1], np.float32), (2, 1))
+    for _ in range(6):
+        _, _, _, tr, info = venv.step(a)
+        _, _, _, tr0, last = env.step(a[0])
+    assert tr.all() and tr0
+    final = info["final_info"][0]
+    assert final["cart"] == last["cart"] and final["route"] == last["route"] and final["time_s"] == last["time_s"]
+    assert final["is_success"] == last["is_success"] and final["contact"] is False
+    _, first = env.reset()
+    assert info["_route_xy"][0] and np.array_equal(info["route_xy"][0], first["route_xy"])
+    assert info["episode_name"][0] == first["episode_name"]
