@@ -491,11 +491,13 @@ class GreenhouseVectorEnv(VectorEnv):
             noise = np.array([core.np_random.normal(0.0, self._noise_std, len(self._angles)) for core in cores])
         else:
             noise = np.zeros((m, 0))
+        scan = np.empty((m if self.render_mode is not None else 0, len(self._angles)))  # the ranges to render
         out, terms = K.observe_batch(
             idx, after, prev, contacts, self._obs,
             self._r_xy, self._r_h, self._r_s, self._r_k, self._r_off, self._r_ds,
             self._segs, self._groups, self._s_off, self._boxes, self._b_off, self._walls, self._w_off,
             self._acts, self._a_off, self._angles, noise, self._params, self._reward_w, 2.0,
+            scan,
         )
         rewards[idx] = out[:, K.OUT_REWARD_NO_GOAL]
         cost[idx] = out[:, K.OUT_COST]
@@ -532,7 +534,7 @@ class GreenhouseVectorEnv(VectorEnv):
             if limit is not None and core._steps >= limit:
                 trunc[e] = True
             if render:
-                core._last_scan = self._obs[e, : len(self._angles)].astype(float) * self._params[0]
+                core._last_scan = scan[j]
         self._fill_blocks(idx, np.flatnonzero(batched[idx]), after, out, u)
         self._criteria_rewards(idx, np.flatnonzero(crit[idx]), out, s_l, s_before, rewards, term, trunc, success,
                                new_contact, cores, stop)

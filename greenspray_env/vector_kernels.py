@@ -379,7 +379,7 @@ def observe_batch(
     envs, cart, prev, contact, obs,
     route_xy, route_h, route_s, route_k, route_off, route_ds,
     segs, groups, seg_off, boxes, box_off, walls, wall_off, actors, act_off,
-    angles, noise, params, reward_w, two,
+    angles, noise, params, reward_w, two, scan,
 ):  # pragma: no cover - compiled
     """Observation, safety figures and reward of every sub-env of ``envs`` after a step: what
     ``GreenhouseEnv._observe`` and ``GreenhouseEnv.step`` compute, operation for operation.
@@ -391,7 +391,8 @@ def observe_batch(
     step (0/1), the episode's first contact class (:data:`CONTACT_CODES`, -1 none). Routes, static
     edges (with their gap group), obstacle boxes, walls and actor tables of all sub-envs are
     concatenated, sub-env ``e`` owning rows ``off[e]:off[e + 1]``. ``noise`` (m, n_beams) is
-    added to the ranges when ``params[17] > 0``. Returns the figures (m, :data:`N_OUT`) and the
+    added to the ranges when ``params[17] > 0``; ``scan`` (m, n_beams) receives the ranges in metres
+    (what the env renders) unless it has no rows. Returns the figures (m, :data:`N_OUT`) and the
     reward terms (m, 9).
     """
     (max_range, mount_x, back, front, half_w, max_speed, max_steer, brake, cross_scale, r_min, search,
@@ -426,6 +427,8 @@ def observe_batch(
                 ranges[b] = min(max(ranges[b] + noise[j, b], 0.0), max_range)
         for b in range(nb):
             obs[e, b] = ranges[b] / max_range
+        if scan.shape[0] > 0:
+            scan[j] = ranges
         obs[e, nb] = speed / max_speed
         obs[e, nb + 1] = steer / max_steer
         obs[e, nb + 2] = min(max(accel / brake, -1.0), 1.0)

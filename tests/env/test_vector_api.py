@@ -169,3 +169,18 @@ def test_same_step_autoreset_with_full_info_gives_the_last_steps_whole_info():
     _, first = env.reset()
     assert info["_route_xy"][0] and np.array_equal(info["route_xy"][0], first["route_xy"])
     assert info["episode_name"][0] == first["episode_name"]
+
+
+def test_rendered_frames_are_the_single_envs():
+    """The frames' lidar rays were drawn from the float32 observation (2e-7 m off): 231 pixels differed."""
+    venv = gym.make_vec("GreenSpray/LateralCrossing-v0", num_envs=2, vectorization_mode="vector_entry_point",
+                        render_mode="rgb_array")
+    env = gym.make("GreenSpray/LateralCrossing-v0", render_mode="rgb_array")
+    venv.reset(seed=0)
+    env.reset(seed=0)
+    a = np.tile(np.array([0.7, 0.05], np.float32), (2, 1))
+    for _ in range(10):
+        venv.step(a)
+        env.step(a[0])
+    frames = venv.render()
+    assert np.array_equal(frames[0], env.render())
