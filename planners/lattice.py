@@ -69,10 +69,19 @@ Paper section 3.2 as SPEC.md ("Local planning") reads it. Each control cycle
    (``reference_fallback``), the reference itself from the cart's pose is checked the same way and
    driven at that creep if clear: in a sharp turn the horizons are 1 m, and their spirals leave the
    reference by the few centimetres that an aisle mouth of 1.2 m does not have. Either way the plan
-   says ``tight``. Approaching a narrow place on the reference (free width under the body's plus
-   ``narrow_slack_m`` each side, within ``narrow_lookahead_m``), the cart keeps to the reference's
-   own lane while a candidate there is free: an offset chosen in the headland leaves it off line
-   and at an angle in the mouth.
+   says ``tight``. Against standing objects the same (``exact_object_check``): where no
+   candidate is free by the circles and some collide with an object, every candidate is checked
+   against the standing objects' circles with the body's rectangle, the moving ones with the
+   circles as before (the margins are footprint gaps; on the circles they are 4.5 cm wider beside
+   the cart, and a cart stopped 1.3 m short of a person standing 1.1 m beside its line had no
+   candidate within the 1/8 m^-1 bound that kept her 0.5 m by its circles, though one kept 0.49 m
+   by its body, and waited for good; a moving object's conflict passes, and its predicted footprint
+   keeps the circles' cushion). Where that frees a candidate it decides, and the speed limit is the
+   one the candidate gets, the margin being kept by the body; where it frees none, the circles'
+   answer (and their fallback) stands. Approaching a narrow place on the reference (free width
+   under the body's plus ``narrow_slack_m`` each side, within ``narrow_lookahead_m``), the cart
+   keeps to the reference's own lane while a candidate there is free: an offset chosen in the
+   headland leaves it off line and at an angle in the mouth.
 
 Frames: world frame; candidates start at the cart's rear-axle centre.
 """
@@ -136,6 +145,11 @@ class LatticeConfig:
     # cart's own circles are inside the static margin, every candidate is checked against static
     # geometry with the body's rectangle on the grid's named geometry instead (the circles overhang
     # the body's sides by their radius less its half-width, and the 0.1 m map rounds)
+    exact_object_check: bool = True  # (ours) where no candidate is free by the circles and some collide
+    # with perceived objects, every candidate is checked against the standing ones (<= 0.05 m/s) with
+    # the body's rectangle instead, by the circles' margin rule, and that check decides where it frees
+    # a candidate (a margin is a footprint gap; on the circles, which overhang the body's sides by
+    # their radius less its half-width, it is that much wider beside the cart)
     tight_speed_mps: float = 0.3  # (ours) the speed limit on a candidate only the rectangle clears
     narrow_lookahead_m: float | None = 6.0  # (ours) where the reference passes a narrow place (free
     # width, twice its clearance, under the body's width plus narrow_slack_m each side) within this
@@ -575,6 +589,9 @@ class LatticePlanner:
                 circles_static = col_static.copy()
                 idx = np.flatnonzero(valid)
                 col_static[idx], first_static[idx] = self._exact_static(grid, X[idx], Y[idx], Hd[idx], S[idx])
+        # the same against standing objects (ours), where it frees a candidate
+        col_obj, first_obj, first_standing = self._objects_on_the_body(
+            X, Y, Hd, S, valid, v, objects, state, col_static, (col_obj, first_obj, first_standing))
         collides = col_static | col_obj
         feasible = valid & ~collides
         first_contact = np.minimum(first_static, first_obj)
@@ -865,6 +882,69 @@ class LatticePlanner:
         contact = (clear <= 0.0) & (start_depth < cfg.static_margin_m)
         hit = contact | (depth > allowed)
         return hit.any(axis=1), np.where(hit, S, np.inf).min(axis=1)
+
+    def _objects_on_the_body(self, X, Y, Hd, S, valid, v, objects, state: CartState, col_static, circles):
+        """The object half of the collision check (``circles``: ``(col_obj, first_obj, first_standing)``
+        by the footprint circles): where no valid candidate is free and some collide with an object,
+        the standing objects (as the collision check reads them, <= 0.05 m/s) checked with the body's
+        rectangle (:meth:`_exact_objects`) and the moving ones with the circles as before, for every
+        valid candidate, if that frees one; else ``circles`` (the fallback of a blocked cycle stays
+        the circles'). Only a standing object keeps a cart waiting for good; a moving one's predicted
+        footprint keeps the circles' cushion."""
+        col_obj = circles[0]
+        if (not self.config.exact_object_check or not objects or not col_obj[valid].any()
+                or (valid & ~col_static & ~col_obj).any()):
+            return circles
+        standing = [i for i, o in enumerate(objects) if not math.hypot(o.vx_mps, o.vy_mps) > 0.05]
+        if not standing:
+            return circles
+        col, first, (first_k, owner) = self._exact_objects(X, Y, Hd, S, valid, v, [objects[i] for i in standing],
+                                                           state)
+        moving = [o for i, o in enumerate(objects) if i not in standing]
+        if moving:
+            _cs, _fs, col_m, first_m, _k = self._collisions(X, Y, Hd, S, valid, v, moving, None,
+                                                            (state.x_m, state.y_m))
+            col, first = col | col_m, np.minimum(first, first_m)
+        if not (valid & ~col_static & ~col).any():
+            return circles
+        return col, first, (first_k, np.asarray(standing, dtype=np.intp)[owner])
+
+    def _exact_objects(self, X, Y, Hd, S, rows, v, objects, state: CartState):
+        """:meth:`_collisions`' object half for the candidates in ``rows`` with the body's rectangle at
+        every sample instead of the footprint circles: ``(col_obj, first_obj, first_standing)`` in its
+        form. The same objects' circles, predictions and rules: contact always counts, a margin (now
+        the footprint gap it stands for) only deeper than where the cart already is, plus the
+        tolerance; a moving object's prediction ends at the horizon (ours)."""
+        cfg, geo = self.config, self.config.geometry
+        n = X.shape[0]
+        centres, vel, radii, owner, margin = self._near_circles(objects, _rows_max(S, rows),
+                                                                (state.x_m, state.y_m))
+        moving = np.hypot(vel[:, 0], vel[:, 1]) > 0.05
+        col_obj = np.zeros(n, dtype=bool)
+        first_obj = np.full(n, np.inf)
+        first_k = np.full((n, len(radii)), np.inf)
+        idx = np.flatnonzero(rows)
+        if len(radii) and len(idx):
+            x, y, h, s = X[idx], Y[idx], Hd[idx], S[idx]  # (M, P)
+            t_raw = s / max(v, cfg.min_prediction_speed_mps)
+            t = np.minimum(t_raw, cfg.speed.prediction_horizon_s)[:, :, None]
+            dx = centres[:, 0] + vel[:, 0] * t - x[:, :, None]  # (M, P, K), the circles in the body's frame
+            dy = centres[:, 1] + vel[:, 1] * t - y[:, :, None]
+            c, s_ = np.cos(h)[:, :, None], np.sin(h)[:, :, None]
+            along = dx * c + dy * s_
+            lat = -dx * s_ + dy * c
+            out_x = np.maximum(np.maximum(-geo.rear_overhang_m - along, along - geo.front_from_rear_axle_m), 0.0)
+            out_y = np.maximum(np.abs(lat) - geo.half_width_m, 0.0)
+            gap = np.hypot(out_x, out_y) - radii  # footprint gap to each circle (< 0: overlapping)
+            depth = margin - gap
+            allowed = np.maximum(depth[:, :1], 0.0) + cfg.margin_tolerance_m
+            known = ~moving | (t_raw < cfg.speed.prediction_horizon_s)[:, :, None]
+            hit_k = ((gap < 0.0) | (depth > allowed)) & known  # (M, P, K)
+            hit = hit_k.any(axis=2)
+            col_obj[idx] = hit.any(axis=1)
+            first_obj[idx] = np.where(hit, s, np.inf).min(axis=1)
+            first_k[idx] = np.where(hit_k, s[:, :, None], np.inf).min(axis=1)
+        return col_obj, first_obj, (first_k[:, ~moving], owner[~moving])
 
     def _collisions_reference(self, X, Y, Hd, S, conv, v, objects, grid, start_xy):
         cfg = self.config

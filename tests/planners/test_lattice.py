@@ -669,3 +669,147 @@ def test_no_candidate_far_off_or_facing_away_stops_instead_of_cruising():
         assert "off the reference" in plan.speed.detail
     on_line = LatticePlanner().plan(CartState(10.0, 0.8, 0.0, 1.1), ref)
     assert on_line.feasible and on_line.speed.limit_mps > 1.0
+
+
+def test_a_standing_person_beside_the_line_the_circles_refuse_is_passed_on_the_bodys_rectangle():
+    """Test layout 5's lateral crossing, seed 1: the worker ends her crossing standing 1.1 m beside
+    the stopped cart's axis, 2.48 m ahead of its rear axle (the wheels 0.006 rad toward her). Within
+    the 1/8 m^-1 bound no candidate's footprint circles keep the 0.5 m a standing person is given
+    (the circles overhang the body's sides by 4.5 cm): every candidate "collides" and the cart
+    waited for good. The body's rectangle decides against the objects there, by the same margin
+    rule, and the cart passes her with the 0.5 m (less the 0.03 m tolerance) of footprint gap."""
+    walls, bounds = headland()
+    grid = OccupancyGrid.from_polygons(walls, bounds, 0.1)
+    ref = straight_ref(2.0, 0.0, 30.0)
+    who = PerceivedObject(x_m=12.48, y_m=3.1, length_m=0.6, width_m=0.6, radius_m=0.3, kind="person")
+    state = CartState(10.0, 2.0, 0.0, 0.0, 0.006)
+    circles_only = LatticePlanner(LatticeConfig(exact_object_check=False)).plan(state, ref, [who], grid)
+    assert not circles_only.feasible and circles_only.infeasible_reason.startswith("every candidate collides")
+    plan = LatticePlanner().plan(state, ref, [who], grid)
+    assert plan.feasible, plan.infeasible_reason
+    assert circles_only.candidates.collides_objects[plan.chosen_index]  # the rectangle decided
+    assert plan.speed.limit_mps > 0.0 and plan.speed.reason is SpeedReason.AVOIDING
+    disc = Point(who.x_m, who.y_m).buffer(0.3, 64)
+    traj = plan.trajectory
+    assert min(footprint(x, y, h).distance(disc) for x, y, h in zip(traj.x_m, traj.y_m, traj.heading_rad,
+                                                                     strict=True)) >= 0.5 - 0.03 - 1e-3
+    # in the loop it gets past her, the footprint gap kept all the way
+    rec = drive(LatticePlanner(), ref, grid, lambda t: [who], state, 20.0)
+    states = [r["state"] for r in rec]
+    assert states[-1].x_m > who.x_m + 3.0
+    assert min(footprint(s.x_m, s.y_m, s.heading_rad).distance(disc) for s in states) >= 0.5 - 0.03 - 1e-3
+    # nearer the line she is not passed by her footprint gap either: the cart holds
+    near = PerceivedObject(x_m=12.48, y_m=3.02, length_m=0.6, width_m=0.6, radius_m=0.3, kind="person")
+    assert not LatticePlanner().plan(state, ref, [near], grid).feasible
+
+
+def _exact_objects_by_shapely(planner, X, Y, H, S, v, objects, start_xy):
+    """The rectangle check of the objects by shapely footprints, sample by sample (the definition)."""
+    cfg = planner.config
+    centres, vel, radii, owner, margin = planner._near_circles(objects, float(S.max()), start_xy)
+    moving = np.hypot(vel[:, 0], vel[:, 1]) > 0.05
+    n, p = X.shape
+    col, first = np.zeros(n, dtype=bool), np.full(n, np.inf)
+    first_k = np.full((n, len(radii)), np.inf)
+    v_pred = max(v, cfg.min_prediction_speed_mps)
+    for i in range(n):
+        allowed = None
+        for j in range(p):
+            t_raw = S[i, j] / v_pred
+            t = min(t_raw, cfg.speed.prediction_horizon_s)
+            fp = footprint(X[i, j], Y[i, j], H[i, j])
+            gaps = np.array([fp.distance(Point(*(centres[k] + vel[k] * t))) - radii[k] for k in range(len(radii))])
+            if allowed is None:
+                allowed = np.maximum(margin - gaps, 0.0) + cfg.margin_tolerance_m
+            hit = ((gaps < 0.0) | (margin - gaps > allowed)) & (~moving | (t_raw < cfg.speed.prediction_horizon_s))
+            if hit.any():
+                col[i] = True
+                first[i] = min(first[i], S[i, j])
+                first_k[i, hit] = np.minimum(first_k[i, hit], S[i, j])
+    return col, first, first_k[:, ~moving], owner[~moving]
+
+
+def test_the_rectangle_check_of_objects_keeps_the_circles_margin_rule():
+    """LatticePlanner._exact_objects against shapely footprints on random arcs among a standing
+    person (0.5 m margin), a walking one and a box (0.25 m): contact always counts, a margin only
+    deeper than at the first pose (plus the tolerance), a moving object's prediction ends at the
+    horizon; and the cases one by one."""
+    planner = LatticePlanner()
+    rng = np.random.default_rng(3)
+    objects = [
+        PerceivedObject(x_m=6.0, y_m=1.3, length_m=0.6, width_m=0.6, radius_m=0.3, kind="person"),
+        PerceivedObject(x_m=4.0, y_m=-2.0, vx_mps=0.0, vy_mps=1.0, length_m=0.6, width_m=0.6, radius_m=0.3,
+                        kind="person"),
+        PerceivedObject(x_m=9.0, y_m=-1.2, heading_rad=0.3, length_m=1.2, width_m=0.7, kind="agv"),
+    ]
+    n, p = 40, 30
+    s = np.linspace(0.0, 10.0, p)
+    k = rng.uniform(-0.15, 0.15, (n, 1))
+    h0 = rng.uniform(-0.2, 0.2, (n, 1))
+    y0 = rng.uniform(-1.0, 1.0, (n, 1))
+    H = h0 + k * s
+    X = np.where(np.abs(k) > 1e-9, (np.sin(H) - np.sin(h0)) / k, s * np.cos(h0))
+    Y = y0 + np.where(np.abs(k) > 1e-9, -(np.cos(H) - np.cos(h0)) / k, s * np.sin(h0))
+    S = np.broadcast_to(s, (n, p)).copy()
+    rows = np.ones(n, dtype=bool)
+    for v in (0.0, 1.1):
+        col, first, (first_k, owner) = planner._exact_objects(X, Y, H, S, rows, v, objects, CartState(0.0, 0.0, 0.0, v))
+        want = _exact_objects_by_shapely(planner, X, Y, H, S, v, objects, (0.0, 0.0))
+        assert 0 < col.sum() < n
+        np.testing.assert_array_equal(col, want[0])
+        np.testing.assert_array_equal(first, want[1])
+        np.testing.assert_array_equal(first_k, want[2])
+        np.testing.assert_array_equal(owner, want[3])
+    # the cases: a straight run along y = 0 past the standing person, her near edge g beside the body
+    person = lambda g: PerceivedObject(x_m=5.0, y_m=GEO.half_width_m + 0.3 + g, radius_m=0.3,  # noqa: E731
+                                       length_m=0.6, width_m=0.6, kind="person")
+    Xs = np.linspace(0.0, 8.0, 81)[None, :]
+    Zs, Ss = np.zeros_like(Xs), Xs.copy()
+    st = CartState(0.0, 0.0, 0.0, 0.0)
+    assert not planner._exact_objects(Xs, Zs, Zs, Ss, np.ones(1, bool), 0.0, [person(0.48)], st)[0][0]  # 0.5 - 0.03
+    hit, first, _ = planner._exact_objects(Xs, Zs, Zs, Ss, np.ones(1, bool), 0.0, [person(0.46)], st)
+    assert hit[0] and 2.0 < first[0] < 5.0 - GEO.front_from_rear_axle_m
+    # a cart already 0.3 m from her (inside the margin) may stay as near, not nearer; contact always counts
+    beside = CartState(4.0, 0.0, 0.0, 0.0)
+    assert not planner._exact_objects(Xs + 4.0, Zs, Zs, Ss, np.ones(1, bool), 0.0, [person(0.3)], beside)[0][0]
+    nearer = np.where(Ss > 0.5, 0.05, 0.0)
+    assert planner._exact_objects(Xs + 4.0, nearer, Zs, Ss, np.ones(1, bool), 0.0, [person(0.3)], beside)[0][0]
+    touching = PerceivedObject(x_m=5.0, y_m=GEO.half_width_m + 0.29, radius_m=0.3, length_m=0.6, width_m=0.6)
+    assert planner._exact_objects(Xs + 4.0, Zs, Zs, Ss, np.ones(1, bool), 0.0, [touching], beside)[0][0]
+
+
+def test_only_standing_objects_are_judged_on_the_body_and_only_where_that_frees_a_candidate():
+    """A straight run past a trolley whose near edge is 0.24 m beside the body: its 0.25 m margin
+    (less the 0.03 m tolerance) is kept by the body, not by the circles, which overhang the side by
+    4.5 cm. Standing, the body's answer frees the candidate; moving (a moving object's predicted
+    footprint keeps the circles' cushion, and never keeps the cart waiting for good), or where the
+    body frees nothing, the circles' answer stands."""
+    planner = LatticePlanner()
+    X = np.linspace(0.0, 8.0, 81)[None, :]
+    Z, S = np.zeros_like(X), X.copy()
+    rows, clear = np.ones(1, dtype=bool), np.zeros(1, dtype=bool)
+    st = CartState(0.0, 0.0, 0.0, 1.0)
+    y = GEO.half_width_m + 0.3 + 0.24
+    for vx, body_decides in ((0.0, True), (0.1, False)):
+        trolley = PerceivedObject(x_m=3.0, y_m=y, vx_mps=vx, length_m=0.6, width_m=0.6, radius_m=0.3, kind="trolley")
+        _cs, _fs, col, first, standing = planner._collisions(X, Z, Z, S, rows, 1.0, [trolley], None, (0.0, 0.0))
+        assert col[0]  # the circles refuse it
+        assert not planner._exact_objects(X, Z, Z, S, rows, 1.0, [trolley], st)[0][0]  # the body keeps the margin
+        circles = (col, first, standing)
+        got = planner._objects_on_the_body(X, Z, Z, S, rows, 1.0, [trolley], st, clear, circles)
+        assert (got is not circles) == body_decides
+        assert got[0][0] == (not body_decides)
+        if body_decides:  # the standing object's contact per circle, owners indexing the perception list
+            far = PerceivedObject(x_m=30.0, y_m=5.0, vx_mps=1.0, length_m=0.6, width_m=0.6, radius_m=0.3)
+            _cs, _fs, col2, first2, standing2 = planner._collisions(X, Z, Z, S, rows, 1.0, [far, trolley], None,
+                                                                    (0.0, 0.0))
+            both = planner._objects_on_the_body(X, Z, Z, S, rows, 1.0, [far, trolley], st, clear,
+                                                (col2, first2, standing2))
+            assert not both[0][0] and both[2][1].tolist() == [1] and np.isinf(both[2][0]).all()
+    # the body frees nothing (a static block on the only candidate): the circles' answer stands
+    trolley = PerceivedObject(x_m=3.0, y_m=y, length_m=0.6, width_m=0.6, radius_m=0.3, kind="trolley")
+    circles = planner._collisions(X, Z, Z, S, rows, 1.0, [trolley], None, (0.0, 0.0))[2:]
+    assert planner._objects_on_the_body(X, Z, Z, S, rows, 1.0, [trolley], st, ~clear, circles) is circles
+    assert planner._objects_on_the_body(X, Z, Z, S, rows, 1.0, [trolley], st, clear, circles) is not circles
+    off = LatticePlanner(LatticeConfig(exact_object_check=False))
+    assert off._objects_on_the_body(X, Z, Z, S, rows, 1.0, [trolley], st, clear, circles) is circles

@@ -172,3 +172,17 @@ def test_where_every_short_spiral_leaves_the_reference_the_lattice_drives_the_re
     blocked = LatticePlanner(replace(stack.lattice.config, reference_fallback=True)).plan(
         state, stack.reference, (person,), stack.grid)
     assert not blocked.feasible
+
+
+def test_a_worker_standing_where_her_crossing_ends_is_passed_with_half_a_metre():
+    """lateral-crossing@test:5, seed 1: the worker ends her crossing standing 1.1 m beside the cart's
+    line, 1.33 m ahead of its front bumper, the cart stopped for her crossing. No lattice candidate's
+    footprint circles kept the 0.5 m a standing person is given, and the cart waited for good
+    (cruise not resumed); the body's rectangle, which the circles overhang by 4.5 cm a side, keeps it
+    (LatticeConfig.exact_object_check): the cart passes her and resumes cruise."""
+    rec, trace = run_episode(Job("stack", "lateral-crossing@test:5", 1))
+    assert rec["passed"], rec["reasons"]
+    assert not rec["collision"]
+    assert rec["min_gap_person_m"] >= 0.5 - 0.03
+    after = [r for r in trace if r["time_s"] > 4.0]
+    assert max(r["speed_mps"] for r in after) >= 0.9 * rec["cruise_speed_mps"]
