@@ -6,7 +6,8 @@ that reset the sub-env in the same step, ``terminal_observation`` and ``TimeLimi
 the ended sub-env's info (with ``is_success``, and ``scenario_id`` on the mix), seeds ``seed + i``
 at the next reset after :meth:`seed`. Each sub-env's trajectory is the one ``DummyVecEnv`` gives
 (``tests/baselines/test_native_vec_env.py``). Episode statistics and the monitor file come from
-SB3's ``VecMonitor`` around it (:func:`baselines.training.make_vec_env` adds it).
+:class:`EnvIndexVecMonitor` around it (:func:`baselines.training.make_vec_env` adds it): SB3's
+``VecMonitor``, whose one file holds the episodes of all the envs, saying so.
 """
 
 from __future__ import annotations
@@ -16,7 +17,9 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
+from stable_baselines3.common.monitor import ResultsWriter
+from stable_baselines3.common.vec_env import VecMonitor
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
 from greenspray_env.vector import GreenhouseVectorEnv
 
@@ -99,3 +102,38 @@ class NativeVecEnv(VecEnv):
 
     def get_images(self) -> Sequence[np.ndarray | None]:
         return [e.render() for e in self.venv.envs]
+
+
+class EnvIndexVecMonitor(VecMonitor):
+    """SB3's ``VecMonitor`` whose file says what it holds: one file for the episodes of all
+    ``num_envs`` envs, in the order they ended (interleaved), so its header carries ``n_envs`` and
+    every row an ``env`` column (the index of the env whose episode it is).
+
+    With both, the run step an episode ended at is exact: env ``i``'s episodes follow each other from
+    the session's start, so the running sum ``L`` of ``l`` over env ``i``'s rows is the number of
+    vector steps taken when it ended, the run's step ``start + num_envs * L``
+    (:func:`baselines.sessions.episode_end_steps`). A plain ``VecMonitor`` file tells neither: the
+    sum of ``l`` over its rows counts the steps of finished episodes only, not the ones in progress.
+    Everything else (the ``episode`` info, the columns ``r, l, t`` and ``info_keywords``) is SB3's.
+    """
+
+    def __init__(self, venv: VecEnv, filename: str | None = None, info_keywords: tuple[str, ...] = ()) -> None:
+        super().__init__(venv, None, info_keywords)  # (the file is ours: SB3's writer has no room for these)
+        self._writer: ResultsWriter | None = None
+        if filename:
+            spec = getattr(venv, "spec", None)
+            header = {"t_start": self.t_start, "env_id": str(spec.id if spec is not None else None),
+                      "n_envs": int(self.num_envs)}  # fmt: skip
+            self._writer = ResultsWriter(filename, header=header, extra_keys=(*info_keywords, "env"))
+
+    def step_wait(self) -> VecEnvStepReturn:
+        obs, rewards, dones, infos = super().step_wait()
+        if self._writer is not None:
+            for i in np.flatnonzero(dones):  # (the order VecMonitor's rows take: by step, then env)
+                self._writer.write_row({**infos[i]["episode"], "env": int(i)})
+        return obs, rewards, dones, infos
+
+    def close(self) -> None:
+        if self._writer is not None:
+            self._writer.close()
+        super().close()

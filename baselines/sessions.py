@@ -14,11 +14,15 @@ Monitor files of a session that was killed after its last checkpoint.
   is marked ``failed``, with its ``error``.
 * **Monitor files.** A session resumed from checkpoint C writes ``monitor/from_C/``. The episodes
   earlier sessions logged past C are moved out of ``monitor/from_*`` (into ``*.monitor.csv.lost``
-  beside them, or a whole ``lost_from_*`` folder), so the monitor files of a run never overlap.
+  beside them, or a whole ``lost_from_*`` folder), so the monitor files of a run never overlap. The
+  step an episode ended at is counted with the envs of the session that logged it, per file kind:
+  one env's ``{rank}.monitor.csv``, or the native vector env's one ``native.monitor.csv`` of all its
+  envs (:func:`episode_end_steps`).
 """
 
 from __future__ import annotations
 
+import csv
 import inspect
 import json
 import math
@@ -221,13 +225,86 @@ def early_checkpoint_callback(save, at_steps: int):
 
 
 # ---------------------------------------------------------------------------------------- monitor files
+NATIVE_MONITOR = "native.monitor.csv"  # the VecMonitor file of the native vector env (all its envs')
+
+
+def _monitor_file(f: Path) -> tuple[dict[str, Any], list[str], list[str], list[list[str]]]:
+    """A Monitor CSV as (its JSON header, the two header lines, the row lines, the rows' fields)."""
+    lines = f.read_text().splitlines()
+    head, rows = lines[:2], [r for r in lines[2:] if r.strip()]
+    try:
+        meta = json.loads(head[0][1:]) if head and head[0].startswith("#") else {}
+    except json.JSONDecodeError:
+        meta = {}
+    return meta if isinstance(meta, dict) else {}, head, rows, list(csv.reader(rows))
+
+
+def _session_n_envs(record: dict[str, Any], start: int, folder: Path, default: int) -> int:
+    """The envs of the session that wrote ``monitor/from_{start}``: the journal's (the last session
+    that started at ``start``: one restarted in place rewrote the folder), else one per per-env file."""
+    for s in reversed(record.get("sessions") or []):
+        if s.get("start_timesteps") == start and isinstance(s.get("n_envs"), int) and s["n_envs"] >= 1:
+            return s["n_envs"]
+    ranks = [int(p.name.split(".")[0]) for p in folder.glob("*.monitor.csv") if p.name.split(".")[0].isdigit()]
+    return max(ranks) + 1 if ranks else default
+
+
+def episode_end_steps(f: Path, start: int, n_envs: int) -> list[int]:
+    """The run step at which each episode of the Monitor file ``f`` (of a session that started at
+    run step ``start`` with ``n_envs`` envs, stepped together) ended.
+
+    * A per-env ``Monitor`` file (``{rank}.monitor.csv``: one env's episodes, one after the other):
+      after ``L`` steps of its env (the running sum of ``l``) the run is at ``start + n_envs * L``.
+      Exact.
+    * A ``VecMonitor`` file naming its ``n_envs`` in its header and each row's ``env``
+      (:class:`baselines.native_vec_env.EnvIndexVecMonitor`): the same, with ``L`` the running sum
+      over the rows of that row's env. Exact; ``n_envs`` is the file's.
+    * A ``VecMonitor`` file without them (``native.monitor.csv`` written before they were recorded):
+      the rows of all envs, in the order they ended. After ``k`` vector steps the run is at
+      ``start + n_envs * k``, and the row's episode took ``l`` of those steps, the rows before it at
+      most ``n_envs * k`` together (the episodes still running then are in no row): so ``k`` is at
+      least the largest ``l`` so far and the running sum of ``l`` over ``n_envs``. A lower bound:
+      an episode it puts past a step ended past it; one it puts before may have ended a little after.
+    """
+    meta, head, _, rows = _monitor_file(f)
+    if len(head) < 2:
+        return []
+    cols = next(csv.reader([head[1]]))
+    lengths = [int(float(r[cols.index("l")])) for r in rows]
+    file_envs = meta.get("n_envs")
+    if isinstance(file_envs, int) and not isinstance(file_envs, bool) and file_envs >= 1:
+        n_envs = file_envs  # (a VecMonitor file that says how many envs' episodes it holds)
+        if "env" in cols:
+            done = [0] * file_envs
+            ends = []
+            for r, n in zip(rows, lengths, strict=True):
+                i = int(r[cols.index("env")])
+                done[i] += n
+                ends.append(start + file_envs * done[i])
+            return ends
+    if f.name == NATIVE_MONITOR or file_envs is not None:
+        ends, total, longest = [], 0, 0
+        for n in lengths:
+            total, longest = total + n, max(longest, n)
+            ends.append(start + n_envs * max(longest, -(-total // n_envs)))
+        return ends
+    ends, done = [], 0
+    for n in lengths:
+        done += n
+        ends.append(start + n_envs * done)
+    return ends
+
+
 def trim_monitors(run_dir: Path, resume_steps: int, n_envs: int) -> int:
     """Move out of ``monitor/from_*`` every episode logged past ``resume_steps``; returns how many.
 
-    In a vectorised env all envs step together, so an episode that ended after ``L`` steps of its
-    env (the running sum of Monitor's ``l``) ended at run step ``start + n_envs * L``."""
+    The episodes that ended at or before ``resume_steps`` (the checkpoint's step count) stay; the
+    step each ended at is :func:`episode_end_steps`'s, for per-env Monitor files and the native vector
+    env's one VecMonitor file alike, with the envs of the session that wrote the folder (the journal
+    says; ``n_envs`` only where nothing does)."""
     moved = 0
     mon = run_dir / "monitor"
+    record = read_record(run_dir)
     for session in sorted(mon.glob("from_*")) if mon.is_dir() else []:
         try:
             start = int(session.name.split("_", 1)[1])
@@ -235,19 +312,17 @@ def trim_monitors(run_dir: Path, resume_steps: int, n_envs: int) -> int:
             continue
         if start >= resume_steps:
             target = mon / f"lost_{session.name}_{int(time.time())}"
-            moved += sum(max(0, len(f.read_text().splitlines()) - 2) for f in session.glob("*.monitor.csv"))
+            moved += sum(len(_monitor_file(f)[2]) for f in session.glob("*.monitor.csv"))
             session.rename(target)
             continue
+        n_session = _session_n_envs(record, start, session, n_envs)
         for f in session.glob("*.monitor.csv"):
-            lines = f.read_text().splitlines()
-            if len(lines) < 2:
+            _, head, rows, _ = _monitor_file(f)
+            if len(head) < 2:
                 continue
-            head, rows = lines[:2], lines[2:]
-            col = head[1].split(",").index("l")
-            keep, lost, done = [], [], 0
-            for row in rows:
-                done += int(float(row.split(",")[col]))
-                (keep if start + n_envs * done <= resume_steps else lost).append(row)
+            ends = episode_end_steps(f, start, n_session)
+            keep = [r for r, end in zip(rows, ends, strict=True) if end <= resume_steps]
+            lost = [r for r, end in zip(rows, ends, strict=True) if end > resume_steps]
             if lost:
                 f.write_text("\n".join(head + keep) + "\n")
                 with open(f.with_name(f.name + ".lost"), "a") as out:

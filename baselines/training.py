@@ -4,7 +4,9 @@ One run lives in ``runs/{env}__{algo}__{seed}__{time}/``:
 
 - ``tb/``: TensorBoard logs (``tensorboard --logdir runs``);
 - ``monitor/``: the training episodes (reward, length, ``is_success``; on the mix also
-  ``scenario_id``), one CSV per env;
+  ``scenario_id``), one CSV per env (``{rank}.monitor.csv``), or on the native vector env one for all
+  its envs (``native.monitor.csv``, its header naming ``n_envs`` and each row its ``env``);
+  ``monitor/from_{steps}/`` per session;
 - ``checkpoints/``: ``{algo}_{steps}_steps.zip`` every ``checkpoint_every`` steps and on Ctrl-C,
   with the VecNormalize statistics (and, off-policy, the replay buffer) of the same step;
 - ``best_model.zip`` (+ ``best_model.obs_norm.json``): the best policy by the periodic evaluation
@@ -159,7 +161,8 @@ def make_vec_env(
 ):
     """``n_envs`` Monitor-wrapped envs, in subprocesses (``subproc``) or in this one (``dummy``), or
     the native vector env (``native``: every env in this process, stepped together by the compiled
-    kernels of ``greenspray_env.vector``, behind one ``VecMonitor`` writing ``native.monitor.csv``).
+    kernels of ``greenspray_env.vector``, behind one ``VecMonitor`` writing ``native.monitor.csv``: the
+    episodes of all envs, its header naming ``n_envs`` and each row its ``env``).
 
     ``auto``: subprocesses only where the machine has a core for every env and one for the learner
     (``os.cpu_count() > n_envs``); else the native vector env. On 2 cores 8 envs in one process ran
@@ -178,9 +181,7 @@ def make_vec_env(
         monitor_dir.mkdir(parents=True, exist_ok=True)
     kind = vec_env_kind(kind, n_envs)
     if kind == "native":
-        from stable_baselines3.common.vec_env import VecMonitor
-
-        from baselines.native_vec_env import NativeVecEnv
+        from baselines.native_vec_env import EnvIndexVecMonitor, NativeVecEnv
 
         def one() -> gym.Env:
             env = make_env(env_id, **dict(env_kwargs or {}))
@@ -188,7 +189,7 @@ def make_vec_env(
 
         keys = ("is_success", "scenario_id") if env_id == MIX_NAME else ("is_success",)
         filename = str(monitor_dir / "native") if monitor_dir else None
-        return VecMonitor(NativeVecEnv(one, n_envs), filename=filename, info_keywords=keys)
+        return EnvIndexVecMonitor(NativeVecEnv(one, n_envs), filename=filename, info_keywords=keys)
     fns = [
         _env_fn(env_id, str(monitor_dir / str(i)) if monitor_dir else None, episodes, env_kwargs) for i in range(n_envs)
     ]

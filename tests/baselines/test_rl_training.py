@@ -5,6 +5,7 @@ import json
 import gymnasium as gym
 import numpy as np
 import pytest
+from stable_baselines3.common.vec_env import VecMonitor
 
 from baselines.sb3_policy import SB3Policy
 from baselines.training import load_hyperparams, make_vec_env, save_with_stats, vec_env_kind
@@ -63,7 +64,7 @@ def test_vec_env_default_is_one_process_on_small_machines():
     assert vec_env_kind("subproc", 8, cores=2) == "subproc"
     assert vec_env_kind("dummy", 8, cores=16) == "dummy"
     venv = make_vec_env(LATERAL, 2, "auto" if vec_env_kind("auto", 2) == "native" else "native")
-    assert type(venv).__name__ == "VecMonitor" and type(venv.venv).__name__ == "NativeVecEnv"
+    assert isinstance(venv, VecMonitor) and type(venv.venv).__name__ == "NativeVecEnv"  # (EnvIndexVecMonitor)
     venv.close()
     venv = make_vec_env(LATERAL, 2, "dummy")
     assert type(venv).__name__ == "DummyVecEnv"

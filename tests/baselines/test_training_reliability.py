@@ -10,11 +10,12 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import train
 from baselines.export import training_episodes
-from baselines.sessions import input_problems
+from baselines.sessions import input_problems, trim_monitors
 from baselines.training import algo_class, latest_checkpoint, load_hyperparams
 
 ENV = "GreenSpray/LateralCrossing-v0"  # episodes of at most 160 steps: several in a tiny run
@@ -192,3 +193,105 @@ def test_a_folder_killed_before_its_first_checkpoint_restarts_in_place(tmp_path,
     other.mkdir()
     assert train.main([*_cli(runs, "--n-timesteps", "128", "--resume", str(other))]) == 0
     assert latest_checkpoint(other)[1] == 128
+
+
+# ---------------------------------------------------------------------------------------- trim_monitors
+def _monitor(path, header, cols, rows):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    body = [",".join(str(v) for v in row) for row in rows]
+    path.write_text("\n".join([f"#{json.dumps(header)}", ",".join(cols), *body]) + "\n")
+
+
+def _rows(path):
+    import csv
+
+    return list(csv.DictReader(path.read_text().splitlines()[1:])) if path.is_file() else []
+
+
+def _journal(run_dir, *sessions):
+    (run_dir / "train_record.json").write_text(json.dumps({"sessions": list(sessions)}))
+
+
+def test_trim_keeps_each_per_env_monitor_files_episodes_up_to_the_checkpoint(tmp_path):
+    # 2 envs stepped together: env 0's episodes end at run steps 2*100, 2*200, 2*300, env 1's at 2*150, 2*300
+    run = tmp_path / "run"
+    cols = ["r", "l", "t", "is_success"]
+    mon = run / "monitor" / "from_0"
+    _monitor(mon / "0.monitor.csv", {"t_start": 0, "env_id": ENV}, cols, [[1, 100, 1, False]] * 3)
+    _monitor(mon / "1.monitor.csv", {"t_start": 0, "env_id": ENV}, cols, [[2, 150, 1, False]] * 2)
+    _journal(run, {"status": "running", "start_timesteps": 0, "timesteps": 700, "n_envs": 2})
+    # resumed from the checkpoint at 400 with 4 envs: the old session's steps are counted with its own 2
+    assert trim_monitors(run, 400, n_envs=4) == 2
+    assert len(_rows(mon / "0.monitor.csv")) == 2  # ended at 200 and at 400 (at the checkpoint: kept)
+    assert len(_rows(mon / "1.monitor.csv")) == 1  # 300; 600 is past it
+    assert len(_rows(mon / "0.monitor.csv.lost")) == 1 and len(_rows(mon / "1.monitor.csv.lost")) == 1
+    assert trim_monitors(run, 400, n_envs=4) == 0  # nothing more to move
+
+
+def test_trim_keeps_the_vecmonitor_files_episodes_that_ended_before_the_checkpoint(tmp_path):
+    # the native vector env's one VecMonitor file, episodes of 4 envs interleaved; the checkpoint at a
+    # step some episode ended at. The truth: the rows the file had at that step.
+    from baselines.training import make_vec_env
+
+    n, start = 4, 1000
+    mon = tmp_path / "run" / "monitor" / f"from_{start}"
+    venv = make_vec_env(ENV, n, "native", monitor_dir=mon)
+    venv.seed(0)
+    venv.reset()
+    rng = np.random.default_rng(0)
+    k, at_ckpt = 0, None
+    while k < 400:
+        _, _, dones, _ = venv.step(rng.uniform(-0.2, 1.0, (n, 2)).astype(np.float32))
+        k += 1
+        if at_ckpt is None and k >= 150 and dones.any():
+            ckpt_steps, at_ckpt = start + n * k, len(_rows(mon / "native.monitor.csv"))
+    venv.close()
+    total = len(_rows(mon / "native.monitor.csv"))
+    assert 0 < at_ckpt < total
+    _journal(tmp_path / "run", {"status": "killed", "start_timesteps": start, "timesteps": start + n * k, "n_envs": n})
+    assert trim_monitors(tmp_path / "run", ckpt_steps, n) == total - at_ckpt
+    assert len(_rows(mon / "native.monitor.csv")) == at_ckpt  # every episode up to the checkpoint's step, no more
+    assert len(_rows(mon / "native.monitor.csv.lost")) == total - at_ckpt
+    assert {r.get("env") for r in _rows(mon / "native.monitor.csv")} == {str(i) for i in range(n)}  # interleaved
+
+
+def test_trim_of_a_vecmonitor_file_without_env_column_keeps_every_episode_before_the_checkpoint(tmp_path):
+    # a native.monitor.csv written before the file named its n_envs and each row's env: 2 envs (the
+    # journal says), env A's episodes ending at vector steps 100 and 150, env B's at 120 and 220
+    run = tmp_path / "run"
+    mon = run / "monitor" / "from_0"
+    rows = [[1, 100, 0.1, False], [1, 120, 0.2, False], [1, 50, 0.3, False], [1, 100, 0.4, False]]
+    _monitor(mon / "native.monitor.csv", {"t_start": 0, "env_id": "None"}, ["r", "l", "t", "is_success"], rows)
+    _journal(run, {"status": "running", "start_timesteps": 0, "timesteps": 500, "n_envs": 2})
+    assert trim_monitors(run, 2 * 150, n_envs=2) == 1  # (the checkpoint at vector step 150)
+    assert [r["l"] for r in _rows(mon / "native.monitor.csv")] == ["100", "120", "50"]
+    assert [r["l"] for r in _rows(mon / "native.monitor.csv.lost")] == ["100"]
+
+
+def test_a_resumed_native_run_keeps_every_episode_before_its_checkpoint(tmp_path):
+    # the native vector env's run killed after its checkpoint at 512 (the later checkpoint gone) and resumed
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    runs = tmp_path / "runs"
+    cli = _cli(runs, "--n-timesteps", "1024", "--run-name", "native", "--checkpoint-every", "512")
+    cli[cli.index("--n-envs") + 1], cli[cli.index("--vec-env") + 1] = "2", "native"
+    run_dir = runs / "native"
+    seen = {}
+
+    class AtCheckpoint(BaseCallback):
+        def _on_step(self) -> bool:
+            if self.num_timesteps == 512:
+                seen["rows"] = len(_rows(run_dir / "monitor" / "from_0" / "native.monitor.csv"))
+            return True
+
+    train.train(train.parse_args(cli), extra_callbacks=[AtCheckpoint()])
+    total = len(_rows(run_dir / "monitor" / "from_0" / "native.monitor.csv"))
+    assert 0 < seen["rows"] < total
+    for f in (run_dir / "checkpoints").glob("*_1024_steps.*"):
+        f.unlink()
+    assert latest_checkpoint(run_dir)[1] == 512
+    resumed = [*cli[: cli.index("--run-name")], *cli[cli.index("--run-name") + 2 :], "--resume", str(run_dir)]
+    assert train.main(resumed) == 0
+    assert len(_rows(run_dir / "monitor" / "from_0" / "native.monitor.csv")) == seen["rows"]
+    assert len(_rows(run_dir / "monitor" / "from_0" / "native.monitor.csv.lost")) == total - seen["rows"]
+    assert (run_dir / "monitor" / "from_512" / "native.monitor.csv").is_file()
