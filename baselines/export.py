@@ -10,6 +10,10 @@ observes and how it acts, and whether it normalised; :mod:`baselines.sb3_policy`
 record ``NAME.json`` (the exact command, steps, wall time, seed, hyperparameters, every
 evaluation), so ``evaluate.py --policy ppo:NAME.zip`` needs no training.
 
+``--curves`` labels each run ``{algo} seed {seed}`` as its ``config.json`` records them (``--labels``
+to choose); a run stopped before its first evaluation is drawn with its training episodes only, and
+stderr says so; with no run that has an evaluation it draws nothing and exits 1.
+
 ``--harness RECORDS`` adds the per-scenario results of the records of models in ``--dest`` (the
 ``ppo:shipped`` / ``sac:shipped`` records count for the model that name stands for) to their
 ``NAME.json``; it names on stderr every policy it skipped and why, and exits 1 if it changed nothing.
@@ -29,9 +33,22 @@ import numpy as np
 MODELS_DIR = Path(__file__).resolve().parent / "models"
 
 
+class NoEvaluationError(FileNotFoundError):
+    """A run folder without ``eval/evaluations.npz``: stopped before its first evaluation (or not a run)."""
+
+
 def evaluations(run_dir: Path) -> dict[str, np.ndarray]:
-    """The run's held-out evaluations: timesteps, mean reward, success rate (per evaluation)."""
-    d = np.load(Path(run_dir) / "eval" / "evaluations.npz")
+    """The run's held-out evaluations: timesteps, mean reward, success rate (per evaluation).
+
+    :class:`NoEvaluationError` (a ``FileNotFoundError``) names the run if it has none yet."""
+    run_dir = Path(run_dir)
+    npz = run_dir / "eval" / "evaluations.npz"
+    if not run_dir.is_dir():
+        raise FileNotFoundError(f"run {run_dir}: no such folder")
+    if not npz.is_file():
+        raise NoEvaluationError(f"run {run_dir} has no evaluation yet (no eval/evaluations.npz: it stopped "
+                                "before its first, which comes after --eval-every steps)")  # fmt: skip
+    d = np.load(npz)
     out = {"timesteps": d["timesteps"], "mean_reward": d["results"].mean(axis=1)}
     out["std_reward"] = d["results"].std(axis=1)
     if "successes" in d:
@@ -78,6 +95,7 @@ def export_run(run_dir: str | Path, name: str, dest: str | Path = MODELS_DIR, wh
     run_dir, dest = Path(run_dir), Path(dest)
     dest.mkdir(parents=True, exist_ok=True)
     config = json.loads((run_dir / "config.json").read_text())
+    ev = evaluations(run_dir)  # (a run with none yet is refused before anything is copied)
     if which.isdigit():
         algo = config.get("algo") or json.loads((run_dir / "train_record.json").read_text())["algo"]
         src = run_dir / "checkpoints" / f"{algo}_{int(which)}_steps.zip"
@@ -106,7 +124,6 @@ def export_run(run_dir: str | Path, name: str, dest: str | Path = MODELS_DIR, wh
             if src.with_suffix(side).is_file():
                 shutil.copyfile(src.with_suffix(side), out.with_suffix(side))
     record: dict[str, Any] = json.loads((run_dir / "train_record.json").read_text())
-    ev = evaluations(run_dir)
     record.update(
         {
             "shipped": f"{label} of run {run_dir.name}",
@@ -205,29 +222,85 @@ def _rolling(x: np.ndarray, n: int) -> np.ndarray:
     return (c[1:] - c[np.arange(1, len(x) + 1) - k]) / k
 
 
+def _read_json(p: Path) -> dict[str, Any]:
+    try:
+        d = json.loads(p.read_text())
+    except (OSError, json.JSONDecodeError):
+        return {}
+    return d if isinstance(d, dict) else {}
+
+
+def run_label(run_dir: str | Path) -> str:
+    """``{algo} seed {seed}`` as the run recorded them (``config.json``'s arguments, else
+    ``train_record.json``), else read off a default folder name ``{env}__{algo}__{seed}__{time}``,
+    else the folder's name (``train.py --run-name NAME``, a run that recorded nothing yet)."""
+    run_dir = Path(run_dir)
+    for rec in (_read_json(run_dir / "config.json").get("args"), _read_json(run_dir / "train_record.json")):
+        if isinstance(rec, dict) and rec.get("algo") and rec.get("seed") is not None:
+            return f"{rec['algo']} seed {rec['seed']}"
+    parts = run_dir.name.split("__")
+    return f"{parts[1]} seed {parts[2]}" if len(parts) == 4 and parts[1] and parts[2].isdigit() else run_dir.name
+
+
+def curve_labels(run_dirs: list[Path]) -> list[str]:
+    """:func:`run_label` of each run, with its folder's name where runs share one, its path where
+    those are the same too (folders of one name in other places)."""
+    names = [run_label(rd) for rd in run_dirs]
+    labels = [f"{n} ({rd.name})" if names.count(n) > 1 else n for n, rd in zip(names, run_dirs, strict=True)]
+    return [f"{n} ({rd})" if labels.count(lab) > 1 else lab for n, lab, rd in zip(names, labels, run_dirs, strict=True)]
+
+
 def plot_curves(
-    run_dirs: list[str | Path], out_png: str | Path, labels: list[str] | None = None, title: str | None = None
+    run_dirs: list[str | Path],
+    out_png: str | Path,
+    labels: list[str] | None = None,
+    title: str | None = None,
+    skipped: dict[str, str] | None = None,
 ) -> Path:
     """Held-out mean reward and success rate over training steps, one line per run; and the training
-    episodes' success rate (rolling mean over 200 episodes, every scenario of the mix)."""
+    episodes' success rate (rolling mean over 200 episodes, every scenario of the mix).
+
+    Labels: ``labels``, else :func:`curve_labels`. A run
+    with no evaluation yet (stopped before its first) has no held-out lines, only its training
+    episodes; ``skipped`` is given it, with a line that says so. :class:`NoEvaluationError` if no run
+    has an evaluation (nothing is drawn), ``FileNotFoundError`` for a folder that does not exist."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    run_dirs = [Path(rd) for rd in run_dirs]
+    for rd in run_dirs:
+        if not rd.is_dir():
+            raise FileNotFoundError(f"run {rd}: no such folder")
+    if labels is None:
+        labels = curve_labels(run_dirs)
+    evs: list[dict[str, np.ndarray] | None] = []
+    why: dict[str, str] = {}
+    for rd in run_dirs:
+        try:
+            evs.append(evaluations(rd))
+        except NoEvaluationError as e:
+            evs.append(None)
+            why[str(rd)] = str(e)
+    if all(ev is None for ev in evs):
+        raise NoEvaluationError("; ".join(why.values()) + ": no learning curve to draw")
     fig, (ax_r, ax_s, ax_t) = plt.subplots(1, 3, figsize=(16, 4.3))
-    for k, rd in enumerate(run_dirs):
-        ev = evaluations(Path(rd))
-        label = labels[k] if labels else Path(rd).name.split("__")[1] + f" seed {Path(rd).name.split('__')[2]}"
-        t = ev["timesteps"] / 1e3
-        (line,) = ax_r.plot(t, ev["mean_reward"], marker="o", ms=3, label=label)
-        ax_r.fill_between(t, ev["mean_reward"] - ev["std_reward"], ev["mean_reward"] + ev["std_reward"],
-                          color=line.get_color(), alpha=0.1)  # fmt: skip
-        if "success_rate" in ev:
-            ax_s.plot(t, ev["success_rate"], marker="o", ms=3, color=line.get_color(), label=label)
-        tr = training_episodes(Path(rd))
+    for k, (rd, ev, label) in enumerate(zip(run_dirs, evs, labels, strict=True)):
+        color = f"C{k % 10}"  # (one colour per run in every panel, with or without its evaluations)
+        if ev is not None:
+            t = ev["timesteps"] / 1e3
+            ax_r.plot(t, ev["mean_reward"], marker="o", ms=3, color=color, label=label)
+            ax_r.fill_between(t, ev["mean_reward"] - ev["std_reward"], ev["mean_reward"] + ev["std_reward"],
+                              color=color, alpha=0.1)  # fmt: skip
+            if "success_rate" in ev:
+                ax_s.plot(t, ev["success_rate"], marker="o", ms=3, color=color, label=label)
+        tr = training_episodes(rd)
         if len(tr["steps"]):
-            ax_t.plot(tr["steps"] / 1e3, _rolling(tr["success"], 200), color=line.get_color(), label=label)
+            ax_t.plot(tr["steps"] / 1e3, _rolling(tr["success"], 200), color=color, label=label)
+        if ev is None and skipped is not None:
+            drawn = "its training episodes are drawn" if len(tr["steps"]) else "it has no training episode either"
+            skipped[str(rd)] = f"{why[str(rd)]}: its held-out curves are left out, {drawn}"
     ax_r.set(xlabel="training steps (thousands)", ylabel="episode reward (held-out, mean +/- sd)")
     ax_s.set(xlabel="training steps (thousands)", ylabel="success rate (16 held-out episodes)", ylim=(-0.05, 1.05))
     ax_t.set(xlabel="training steps (thousands)", ylabel="success rate (training episodes, last 200)",
@@ -235,6 +308,8 @@ def plot_curves(
     for ax in (ax_r, ax_s, ax_t):
         ax.grid(alpha=0.3)
     ax_s.legend(fontsize=8)
+    if why:  # (a run without evaluations is in this panel only)
+        ax_t.legend(fontsize=8)
     fig.suptitle(title or "Scenario mix: held-out evaluation (EvalCallback, deterministic) and training episodes")
     fig.tight_layout()
     fig.savefig(out_png, dpi=100)
@@ -269,13 +344,25 @@ def main(argv: list[str] | None = None) -> int:
         labels = args.labels.split(",") if args.labels else None
         if labels is not None and len(labels) != len(args.runs):
             ap.error(f"--labels names {len(labels)} runs, {len(args.runs)} given")
-        print(plot_curves(args.runs, args.out, labels))
+        no_eval: dict[str, str] = {}
+        try:
+            png = plot_curves(args.runs, args.out, labels, skipped=no_eval)
+        except FileNotFoundError as e:  # (a folder that is not there; no run with an evaluation)
+            print(f"baselines.export: error: {e}", file=sys.stderr)
+            return 1
+        for msg in no_eval.values():
+            print(f"baselines.export: {msg}", file=sys.stderr)
+        print(png)
         return 0
     if len(args.runs) != 1 or not args.name:
         ap.error("export takes one run folder and --name")
     if args.which not in ("best", "final") and not args.which.isdigit():
         ap.error(f"--which takes best, final or a number of steps, got {args.which!r}")
-    print(export_run(args.runs[0], args.name, args.dest, args.which))
+    try:
+        print(export_run(args.runs[0], args.name, args.dest, args.which))
+    except FileNotFoundError as e:  # (no such model or checkpoint; a run with no evaluation yet)
+        print(f"baselines.export: error: {e}", file=sys.stderr)
+        return 1
     return 0
 
 
