@@ -15,13 +15,15 @@ depend on what else runs on the cores; the script prints the load average beside
 
 Then (issue 17) PPO on the native vector env (``train.py --vec-env native``: every env in this
 process, stepped together by ``greenspray_env.vector``) against 8 DummyVecEnv envs, the same
-hyperparameters but ``n_envs``; target >= 2x the training steps/s. Each is timed, after one untimed
-rollout and update (the sub-envs' first resets build their worlds), over whole rollouts (a multiple of ``n_steps x n_envs``), wall clock and this process's CPU time. The last rows run
-the same PPO on a zero-cost vector env of as many envs: the ceiling no env speed-up can pass.
+hyperparameters but ``n_envs``; target >= 2x the training steps/s. Each row is warmed by one untimed
+rollout and update (the sub-envs' first resets build their worlds), then the rows are timed in turn,
+``--repeats`` times, over whole rollouts (a multiple of ``n_steps x n_envs``), wall clock and this
+process's CPU time; the ratios are of the medians. The last rows run the same PPO on a zero-cost vector
+env of as many envs: the ceiling no env speed-up can pass.
 
     .venv/bin/python benchmarks/training_throughput.py [--env mix] [--steps 6000] [--learn-steps 8192]
     .venv/bin/python benchmarks/training_throughput.py --compare-only --learn-steps 8192 --repeats 3
-    .venv/bin/python benchmarks/training_throughput.py --native-only [--native-envs 8,16]
+    .venv/bin/python benchmarks/training_throughput.py --native-only [--native-envs 8,16] [--repeats 3]
 """
 
 from __future__ import annotations
@@ -58,12 +60,66 @@ def learn_rate(env_id: str, algo: str, learn_steps: int, kind: str = "auto") -> 
 
 
 def learn_rates(
-    env_id: str, algo: str, learn_steps: int, kind: str = "auto", n_envs: int | None = None, warm: bool = False
+    env_id: str, algo: str, learn_steps: int, kind: str = "auto", n_envs: int | None = None
 ) -> tuple[float, float, int]:
-    """Training steps/s by the wall clock and by this process's CPU time, and the envs used. ``warm``
-    (PPO): one rollout and update first, untimed (the first reset of each sub-env's scenario envs
-    builds their worlds: 5-45 ms each, paid once per env in a training run, but a large share of a
-    short timed one, and more of it the more envs)."""
+    """Training steps/s by the wall clock and by this process's CPU time, and the envs used."""
+    model = build_model(env_id, algo, kind, n_envs, learn_steps)
+    wall, cpu = timed_rates(model, learn_steps)
+    model.get_env().close()
+    return wall, cpu, model.n_envs
+
+
+def ppo_native_vs_dummy(env_id: str, learn_steps: int, native_envs: list[int], repeats: int = 3) -> None:
+    """PPO training steps/s: DummyVecEnv with 8 envs against the native vector env, and the ceiling:
+    PPO with the same hyperparameters on a vector env that costs nothing (``zero-cost``: the same
+    spaces, zeros for observations and rewards, an episode end every 500 steps), with as many envs as
+    each native row. No env of n sub-envs, however fast, trains faster than the zero-cost row of n:
+    its ratio to DummyVecEnv is the most any env speed-up can give there (PPO's own per-step work, the
+    policy's forward pass per vector step and the updates, stays).
+
+    Every row is built and warmed first (one untimed rollout and update), then the rows are timed in
+    turn, ``repeats`` times over, each time over whole rollouts (a multiple of ``n_steps x n_envs``):
+    a change of load on the machine falls on all of them, and the ratios are of the medians."""
+    from baselines.training import load_hyperparams
+
+    n_steps = int(load_hyperparams("ppo", env_id).get("n_steps", 2048))
+    _warm_native(env_id)
+    rows = [("dummy", 8)] + [("native", k) for k in native_envs] + [("zero-cost", k) for k in sorted({8, *native_envs})]
+    sessions = [learn_session(env_id, "ppo", kind, n) for kind, n in rows]
+    wall: list[list[float]] = [[] for _ in rows]
+    cpu: list[list[float]] = [[] for _ in rows]
+    for _ in range(repeats):
+        for j, ((_, n), model) in enumerate(zip(rows, sessions, strict=True)):
+            rollout = n_steps * n
+            w, c = timed_rates(model, max(1, -(-learn_steps // rollout)) * rollout)
+            wall[j].append(w)
+            cpu[j].append(c)
+    for model in sessions:
+        model.get_env().close()
+    med_w = [float(np.median(v)) for v in wall]
+    med_c = [float(np.median(v)) for v in cpu]
+    print(f"\n| PPO ({env_id}), {repeats} runs in turn | n envs | training steps/s (median; each run) | "
+          "CPU-time steps/s (median) | vs DummyVecEnv 8 (medians) |")
+    print("| --- | --- | --- | --- | --- |")
+    for j, (kind, n) in enumerate(rows):
+        each = ", ".join(f"{r:,.0f}" for r in wall[j])
+        print(f"| {kind} | {n} | {med_w[j]:,.0f} ({each}) | {med_c[j]:,.0f} | "
+              f"{med_w[j] / med_w[0]:.2f}x (CPU time {med_c[j] / med_c[0]:.2f}x) |", flush=True)
+
+
+def learn_session(env_id: str, algo: str, kind: str, n_envs: int):
+    """:func:`build_model`, warmed up by one rollout and update (the first reset of each sub-env's
+    scenario envs builds their worlds: paid once per env in a training run, but a large share of a
+    short timed one)."""
+    model = build_model(env_id, algo, kind, n_envs)
+    model.learn(model.n_steps * n_envs)
+    return model
+
+
+def build_model(env_id: str, algo: str, kind: str, n_envs: int | None = None, learn_steps: int | None = None):
+    """A model of ``algo`` with the recipe of ``env_id`` (``n_envs`` None: the recipe's) on envs of
+    ``kind`` or the zero-cost vector env; off-policy learning starts within the first quarter of
+    ``learn_steps`` where given."""
     from baselines.training import _META_KEYS, _normalize, _policy_kwargs, algo_class, load_hyperparams, make_vec_env
 
     hp = load_hyperparams(algo, env_id)
@@ -77,42 +133,18 @@ def learn_rates(
     venv = _normalize(venv, hp.get("normalize"), hp.get("gamma", 0.99), True)
     kw = {k: v for k, v in hp.items() if k not in _META_KEYS}
     kw["policy_kwargs"] = _policy_kwargs(kw.get("policy_kwargs"))
-    if algo != "ppo":
+    if algo != "ppo" and learn_steps is not None:
         kw["learning_starts"] = min(int(kw.get("learning_starts", 100)), learn_steps // 4)
-    model = algo_class(algo)(hp.get("policy", "MlpPolicy"), venv, device="cpu", verbose=0, seed=0, **kw)
-    n0 = 0
-    if warm:
-        model.learn(model.n_steps * n_envs)
-        n0 = model.num_timesteps
+    return algo_class(algo)(hp.get("policy", "MlpPolicy"), venv, device="cpu", verbose=0, seed=0, **kw)
+
+
+def timed_rates(model, steps: int) -> tuple[float, float]:
+    """Training steps/s of ``steps`` more steps of ``model``, by the wall clock and by CPU time."""
+    n0 = model.num_timesteps
     t0, c0 = time.perf_counter(), time.process_time()
-    model.learn(learn_steps, reset_num_timesteps=not warm)
+    model.learn(steps, reset_num_timesteps=False)
     dt, cpu = time.perf_counter() - t0, time.process_time() - c0
-    venv.close()
-    return (model.num_timesteps - n0) / dt, (model.num_timesteps - n0) / cpu, n_envs
-
-
-def ppo_native_vs_dummy(env_id: str, learn_steps: int, native_envs: list[int]) -> None:
-    """PPO training steps/s: DummyVecEnv with 8 envs against the native vector env, and the ceiling:
-    PPO with the same hyperparameters on a vector env that costs nothing (``zero-cost``: the same
-    spaces, zeros for observations and rewards, an episode end every 500 steps), with as many envs as
-    each native row. No env of n sub-envs, however fast, trains faster than the zero-cost row of n:
-    its ratio to DummyVecEnv is the most any env speed-up can give there (PPO's own per-step work, the
-    policy's forward pass per vector step and the updates, stays)."""
-    from baselines.training import load_hyperparams
-
-    n_steps = int(load_hyperparams("ppo", env_id).get("n_steps", 2048))
-    _warm_native(env_id)
-    print(f"\n| PPO ({env_id}) | n envs | training steps/s | CPU-time steps/s | vs DummyVecEnv 8 |")
-    print("| --- | --- | --- | --- | --- |")
-    base = None
-    ceilings = [("zero-cost", k) for k in sorted({8, *native_envs})]
-    for kind, n in [("dummy", 8)] + [("native", k) for k in native_envs] + ceilings:
-        rollout = n_steps * n
-        steps = max(1, -(-learn_steps // rollout)) * rollout  # whole rollouts
-        wall, cpu, _ = learn_rates(env_id, "ppo", steps, kind, n, warm=True)
-        base = base or (wall, cpu)
-        print(f"| {kind} | {n} | {wall:,.0f} | {cpu:,.0f} | {wall / base[0]:.2f}x (CPU time {cpu / base[1]:.2f}x) |",
-              flush=True)
+    return (model.num_timesteps - n0) / dt, (model.num_timesteps - n0) / cpu
 
 
 def _warm_native(env_id: str) -> None:
@@ -250,7 +282,7 @@ def main() -> None:
     ap.add_argument("--learn-steps", type=int, default=8192, help="training steps to time per algorithm")
     ap.add_argument("--algos", default="ppo,sac", help="comma-separated algorithms to time learning ('' for none)")
     ap.add_argument("--torch-threads", type=int, default=1, help="torch intra-op threads (train.py's default: 1)")
-    ap.add_argument("--repeats", type=int, default=3, help="timed runs per setting in the new-against-old comparison")
+    ap.add_argument("--repeats", type=int, default=3, help="timed runs per setting, in turn (the new-against-old and native-vs-DummyVecEnv tables)")
     ap.add_argument("--compare-only", action="store_true", help="only the new-against-old comparison")
     ap.add_argument("--native-envs", default="8,16", help="n envs of the native vector env runs ('' for none)")
     ap.add_argument("--native-only", action="store_true", help="only the PPO native-vs-DummyVecEnv table")
@@ -262,7 +294,7 @@ def main() -> None:
     print(f"env {args.env}; {os.cpu_count()} cores; load average before: {os.getloadavg()[0]:.2f}")
     native_envs = [int(k) for k in args.native_envs.split(",") if k]
     if args.native_only:
-        ppo_native_vs_dummy(args.env, args.learn_steps, native_envs)
+        ppo_native_vs_dummy(args.env, args.learn_steps, native_envs, args.repeats)
         print(f"\nload average after: {os.getloadavg()[0]:.2f}")
         return
     compare_defaults(args.learn_steps, args.repeats)
@@ -282,7 +314,7 @@ def main() -> None:
                 rate, n = learn_rate(args.env, algo, args.learn_steps, kind)
                 print(f"| {algo} | {n} | {kind} | {rate:,.0f} |", flush=True)
     if native_envs:
-        ppo_native_vs_dummy(args.env, args.learn_steps, native_envs)
+        ppo_native_vs_dummy(args.env, args.learn_steps, native_envs, args.repeats)
     print(f"\nload average after: {os.getloadavg()[0]:.2f}")
 
 

@@ -23,6 +23,10 @@
 #   route half of the time (their headland turns come late otherwise);
 # - 8 envs in one process (the native vector env; `auto` picks subprocesses only where the cores allow),
 #   minimal step info: 3.5x the env steps per second of 2 subprocesses on 2 cores.
+# - Adam with fused=True (every entry; eps 1e-5 as SB3 sets for PPO when no optimizer_kwargs are
+#   given): one kernel per step over all the parameters instead of about ten tensor operations per
+#   parameter, the same update up to rounding (4e-8 on a test net); 3-5 % more training steps/s on
+#   the mix (benchmarks/training_throughput.py --native-only, README).
 
 mix:  # every registered scenario (baselines.wrappers.ScenarioMixEnv)
   n_timesteps: 2000000
@@ -47,7 +51,11 @@ mix:  # every registered scenario (baselines.wrappers.ScenarioMixEnv)
   clip_range: 0.2
   ent_coef: 0.0
   max_grad_norm: 0.5
-  policy_kwargs: {net_arch: {pi: [128, 128], vf: [128, 128]}, activation_fn: Tanh, log_std_init: -1.0}
+  policy_kwargs:
+    net_arch: {pi: [128, 128], vf: [128, 128]}
+    activation_fn: Tanh
+    log_std_init: -1.0
+    optimizer_kwargs: {eps: 1.0e-5, fused: true}  # SB3's eps for PPO; fused: see the top
 
 GreenSpray/Greenhouse-v0:  # the plain task: the default route, no actors
   n_timesteps: 200000
@@ -65,7 +73,8 @@ GreenSpray/Greenhouse-v0:  # the plain task: the default route, no actors
   max_grad_norm: 0.5
   use_sde: true          # state-dependent exploration: smooth, so the jerk and steer-rate terms do
   sde_sample_freq: 16    # not punish the noise itself (1.6 s per noise draw)
-  policy_kwargs: {net_arch: {pi: [64, 64], vf: [64, 64]}, activation_fn: Tanh, log_std_init: -2.0, ortho_init: false}
+  policy_kwargs: {net_arch: {pi: [64, 64], vf: [64, 64]}, activation_fn: Tanh, log_std_init: -2.0, ortho_init: false,
+                  optimizer_kwargs: {eps: 1.0e-5, fused: true}}
 
 default:  # any single scenario id
   n_timesteps: 200000
@@ -83,4 +92,5 @@ default:  # any single scenario id
   max_grad_norm: 0.5
   use_sde: true          # state-dependent exploration: smooth, so the jerk and steer-rate terms do
   sde_sample_freq: 16    # not punish the noise itself (1.6 s per noise draw)
-  policy_kwargs: {net_arch: {pi: [64, 64], vf: [64, 64]}, activation_fn: Tanh, log_std_init: -2.0, ortho_init: false}
+  policy_kwargs: {net_arch: {pi: [64, 64], vf: [64, 64]}, activation_fn: Tanh, log_std_init: -2.0, ortho_init: false,
+                  optimizer_kwargs: {eps: 1.0e-5, fused: true}}

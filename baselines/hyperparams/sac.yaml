@@ -33,7 +33,7 @@ mix:
   train_freq: 2
   gradient_steps: 4
   ent_coef: auto
-  policy_kwargs: {net_arch: [128, 128]}
+  policy_kwargs: {net_arch: [128, 128], optimizer_kwargs: {fused: true}}  # fused Adam: see ppo.yaml
 
 GreenSpray/Greenhouse-v0:
   n_timesteps: 50000
@@ -50,7 +50,7 @@ GreenSpray/Greenhouse-v0:
   gradient_steps: 16
   ent_coef: auto
   use_sde: true          # smooth state-dependent exploration (see ppo.yaml on the jerk terms)
-  policy_kwargs: {net_arch: [64, 64], log_std_init: -3.0}
+  policy_kwargs: {net_arch: [64, 64], log_std_init: -3.0, optimizer_kwargs: {fused: true}}
 
 default:
   n_timesteps: 100000
@@ -67,4 +67,4 @@ default:
   gradient_steps: 16
   ent_coef: auto
   use_sde: true          # smooth state-dependent exploration (see ppo.yaml on the jerk terms)
-  policy_kwargs: {net_arch: [64, 64], log_std_init: -3.0}
+  policy_kwargs: {net_arch: [64, 64], log_std_init: -3.0, optimizer_kwargs: {fused: true}}

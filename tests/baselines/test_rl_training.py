@@ -83,6 +83,49 @@ def test_new_recipes_use_the_issue_16_settings():
     assert old["n_envs"] == 2 and "action_mode" not in old["env_kwargs"]  # the shipped models' recipe
 
 
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_every_current_recipe_trains_with_fused_adam_and_the_same_eps_as_sb3s_default(algo):
+    """Fused Adam is a faster kernel, not another optimiser: PPO keeps SB3's eps of 1e-5 (which SB3
+    sets only when no optimizer_kwargs are given), SAC torch's 1e-8."""
+    import yaml
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from baselines.training import HYPERPARAMS_DIR, _policy_kwargs, algo_class
+
+    table = yaml.safe_load((HYPERPARAMS_DIR / f"{algo}.yaml").read_text())
+    venv = DummyVecEnv([lambda: gym.make(ROUTE)])
+    for key in table:
+        hp = load_hyperparams(algo, key)
+        pk = _policy_kwargs(hp["policy_kwargs"])
+        kw = {"n_steps": 64, "batch_size": 64} if algo == "ppo" else {"buffer_size": 100}
+        model = algo_class(algo)("MlpPolicy", venv, policy_kwargs=pk, device="cpu", seed=0, **kw)
+        opts = [model.policy.optimizer] if algo == "ppo" else [model.actor.optimizer, model.critic.optimizer]
+        for opt in opts:
+            assert type(opt).__name__ == "Adam" and opt.defaults["fused"] is True, key
+            assert opt.defaults["eps"] == (1e-5 if algo == "ppo" else 1e-8), key
+    venv.close()
+
+
+def test_fused_adam_training_is_deterministic_and_close_to_the_unfused_update():
+    """Two PPO runs of the mix's policy settings with one seed end with the same parameters bit for bit;
+    without fused=True the parameters differ only by rounding."""
+    import torch
+    from stable_baselines3 import PPO
+
+    from baselines.training import _policy_kwargs
+
+    def trained(fused: bool) -> list[torch.Tensor]:
+        pk = _policy_kwargs(load_hyperparams("ppo", "mix")["policy_kwargs"])
+        pk["optimizer_kwargs"] = {"eps": 1e-5, "fused": fused}
+        model = PPO("MlpPolicy", ROUTE, n_steps=64, batch_size=32, n_epochs=2, policy_kwargs=pk, device="cpu", seed=3)
+        model.learn(128)
+        return [p.detach().clone() for p in model.policy.parameters()]
+
+    a, b, plain = trained(True), trained(True), trained(False)
+    assert all(torch.equal(x, y) for x, y in zip(a, b, strict=True))
+    assert max(float((x - y).abs().max()) for x, y in zip(a, plain, strict=True)) < 1e-4
+
+
 def test_a_model_with_env_options_acts_on_the_default_env_as_in_training(tmp_path):
     """The harness drives every policy on the default env: the saved options make SB3Policy rebuild
     the observation and turn the speed setpoint into the default env's action."""
