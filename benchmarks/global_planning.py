@@ -219,6 +219,25 @@ def eq2_variants(vehicle: VehicleGeometry) -> None:
           "traditional; infeas: corners left infeasible; vs T+sm: length vs traditional + the same smoothing)")
 
 
+def _print_pyastar2d_ratios(py_ratios: list[tuple[float, str, int, bool]]) -> None:
+    """The whole pipeline over pyastar2d's search: over every route, then apart where the completeness
+    fallback ran (its check search alone is a full eight-direction search, about pyastar2d's work)."""
+    if py_ratios:
+        worst = max(py_ratios)
+        within = sum(r[0] <= 2.0 for r in py_ratios)
+        print(f"  whole pipeline (improved A* + smoothing) over pyastar2d's search on the same grid: median "
+              f"{statistics.median(r[0] for r in py_ratios):.2f}x, max {worst[0]:.2f}x ({worst[1]} route "
+              f"{worst[2]}); within 2x on {within}/{len(py_ratios)} routes (issue 17: every route)")
+        for ran, label in ((False, "without the completeness fallback"), (True, "where the fallback ran")):
+            part = sorted((r for r in py_ratios if r[3] == ran), reverse=True)
+            if part:
+                over = ", ".join(f"{n} {k} {r:.2f}x" for r, n, k, _ in part if r > 2.0) or "none"
+                print(f"    {label} ({len(part)} routes): median {statistics.median(r[0] for r in part):.2f}x, "
+                      f"within 2x on {sum(r[0] <= 2.0 for r in part)}; over 2x: {over}")
+    else:
+        print("  pyastar2d not installed (pip install -e '.[bench]'): no pipeline / pyastar2d ratios")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--repeat", type=int, default=15, help="timing repeats per route (median)")
@@ -234,7 +253,7 @@ def main() -> None:
           f"| {'raw I/T':>7s} {'pipe T':>6s} {'pipe I':>6s} {'pyA*':>5s} {'I/pyA*':>6s}")
     default_timings = []
     default_split = []
-    py_ratios: list[tuple[float, str, int]] = []  # the whole pipeline over pyastar2d's search, per route
+    py_ratios: list[tuple[float, str, int, bool]] = []  # the pipeline over pyastar2d's search, per route; fallback ran
     grid_times = {}
     for name, kw in LAYOUTS.items():
         layout = make_layout(**kw)
@@ -264,7 +283,7 @@ def main() -> None:
             tt, ti = statistics.median(t_ms), statistics.median(i_ms)
             t_py = _pyastar2d_s(grid, start, goal, vehicle.half_width_m, args.repeat)
             if t_py:
-                py_ratios.append((ti / t_py, name, k))
+                py_ratios.append((ti / t_py, name, k, imp.fallback_expansions > 0))
             raw_ratio = imp.raw_metrics.length_m / trad.raw_metrics.length_m
             if name == "default house":
                 default_timings.extend(i_ms)
@@ -314,14 +333,7 @@ def main() -> None:
     print(f"  raw path length improved / traditional: max {worst['raw_ratio']:.3f} ({worst['layout']}); "
           f"where the completeness fallback ran ({len(fb)} routes): max "
           f"{max((r['raw_ratio'] for r in fb), default=float('nan')):.3f} (bound 1.10)")
-    if py_ratios:
-        worst = max(py_ratios)
-        within = sum(r <= 2.0 for r, _, _ in py_ratios)
-        print(f"  whole pipeline (improved A* + smoothing) over pyastar2d's search on the same grid: median "
-              f"{statistics.median(r for r, _, _ in py_ratios):.2f}x, max {worst[0]:.2f}x ({worst[1]} route "
-              f"{worst[2]}); within 2x on {within}/{len(py_ratios)} routes (issue 17: every route)")
-    else:
-        print("  pyastar2d not installed (pip install -e '.[bench]'): no pipeline / pyastar2d ratios")
+    _print_pyastar2d_ratios(py_ratios)
     print("  (columns raw I/T: improved raw length over traditional's; pipe T / pipe I: the whole pipeline,"
           " search + smoothing, in ms, the time the stack pays)")
     print()
