@@ -12,6 +12,7 @@ at the next reset after :meth:`seed`. Each sub-env's trajectory is the one ``Dum
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -19,7 +20,7 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.monitor import ResultsWriter
 from stable_baselines3.common.vec_env import VecMonitor
-from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
 from greenspray_env.vector import GreenhouseVectorEnv
 
@@ -68,6 +69,7 @@ class NativeVecEnv(VecEnv):
             d["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
             d["terminal_observation"] = info["final_obs"][i]
             d.update(info["final_info"][i])
+        self.rewards_f64 = rewards  # the env's own rewards, for EnvIndexVecMonitor's sums (SB3 gets float32)
         return obs, rewards.astype(np.float32), dones, infos
 
     def close(self) -> None:
@@ -114,7 +116,10 @@ class EnvIndexVecMonitor(VecMonitor):
     vector steps taken when it ended, the run's step ``start + num_envs * L``
     (:func:`baselines.sessions.episode_end_steps`). A plain ``VecMonitor`` file tells neither: the
     sum of ``l`` over its rows counts the steps of finished episodes only, not the ones in progress.
-    Everything else (the ``episode`` info, the columns ``r, l, t`` and ``info_keywords``) is SB3's.
+    An episode's return ``r`` is ``Monitor``'s (what a DummyVecEnv run writes): the env's float64
+    rewards summed in step order and rounded to 6 decimals (SB3's ``VecMonitor`` sums the float32
+    rewards it is handed in float32: 1e-6-size differences). The rest (the ``episode`` info, the
+    columns ``r, l, t`` and ``info_keywords``) is SB3's.
     """
 
     def __init__(self, venv: VecEnv, filename: str | None = None, info_keywords: tuple[str, ...] = ()) -> None:
@@ -125,13 +130,33 @@ class EnvIndexVecMonitor(VecMonitor):
             header = {"t_start": self.t_start, "env_id": str(spec.id if spec is not None else None),
                       "n_envs": int(self.num_envs)}  # fmt: skip
             self._writer = ResultsWriter(filename, header=header, extra_keys=(*info_keywords, "env"))
+        self.episode_returns = np.zeros(self.num_envs)  # float64: Monitor's sums
+
+    def reset(self) -> VecEnvObs:
+        obs = super().reset()
+        self.episode_returns = np.zeros(self.num_envs)
+        return obs
 
     def step_wait(self) -> VecEnvStepReturn:
-        obs, rewards, dones, infos = super().step_wait()
-        if self._writer is not None:
-            for i in np.flatnonzero(dones):  # (the order VecMonitor's rows take: by step, then env)
-                self._writer.write_row({**infos[i]["episode"], "env": int(i)})
-        return obs, rewards, dones, infos
+        """SB3's ``VecMonitor.step_wait`` but for the sums (Monitor's) and the ``env`` column."""
+        obs, rewards, dones, infos = self.venv.step_wait()
+        self.episode_returns += getattr(self.venv, "rewards_f64", rewards)
+        self.episode_lengths += 1
+        new_infos = list(infos)
+        for i in np.flatnonzero(dones):  # (the order VecMonitor's rows take: by step, then env)
+            info = dict(infos[i])
+            episode = {"r": round(float(self.episode_returns[i]), 6), "l": int(self.episode_lengths[i]),
+                       "t": round(time.time() - self.t_start, 6)}
+            for key in self.info_keywords:
+                episode[key] = info[key]
+            info["episode"] = episode
+            self.episode_count += 1
+            self.episode_returns[i] = 0.0
+            self.episode_lengths[i] = 0
+            if self._writer is not None:
+                self._writer.write_row({**episode, "env": int(i)})
+            new_infos[i] = info
+        return obs, rewards, dones, new_infos
 
     def close(self) -> None:
         if self._writer is not None:

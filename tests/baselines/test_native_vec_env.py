@@ -36,7 +36,7 @@ def test_native_vec_env_steps_like_dummy_vec_env(env_id, kwargs):
             if "terminal_observation" in x:
                 ends += 1
                 assert np.array_equal(x["terminal_observation"], y["terminal_observation"])
-                assert x["episode"]["r"] == pytest.approx(y["episode"]["r"]) and x["episode"]["l"] == y["episode"]["l"]
+                assert x["episode"]["r"] == y["episode"]["r"] and x["episode"]["l"] == y["episode"]["l"]
                 for k in ("is_success", "scenario_id", "stalled"):
                     assert x.get(k) == y.get(k)
     assert ends > 0  # episodes ended and the next ones matched too
