@@ -50,21 +50,6 @@ def make_env():
     return gym.make("GreenSpray/Greenhouse-v0", **env_kwargs())
 
 
-def make_sync_env():
-    """One env as SyncVectorEnv can batch it: its ``info["contact"]`` is None until a contact and a
-    dict after, which gymnasium's info batching cannot take (it crashes), so None becomes {}."""
-    import gymnasium as gym
-
-    class ContactInfoAsDict(gym.Wrapper):
-        def step(self, action):
-            obs, r, term, trunc, info = self.env.step(action)
-            if info["contact"] is None:
-                info["contact"] = {}
-            return obs, r, term, trunc, info
-
-    return ContactInfoAsDict(make_env())
-
-
 def vector_rate(venv, n_envs: int, steps: int) -> tuple[float, float]:
     """Aggregate control steps/s over ``steps`` vector steps (wall clock, CPU time)."""
     venv.reset(seed=0)
@@ -203,7 +188,7 @@ def main() -> None:
     from greenspray_env.vector import GreenhouseVectorEnv
 
     n = args.num_envs
-    sync = gym.vector.SyncVectorEnv([make_sync_env for _ in range(n)])
+    sync = gym.vector.SyncVectorEnv([make_env for _ in range(n)])
     native = GreenhouseVectorEnv(n, max_episode_steps=1000, **env_kwargs())
     # the SyncVectorEnv is timed over fewer vector steps (it is the slow one); both see the same actions
     sync_wall, sync_cpu = vector_rate(sync, n, max(50, args.vec_steps // 5))

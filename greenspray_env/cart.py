@@ -125,6 +125,14 @@ class Cart:
         self.shape.filter = pymunk.ShapeFilter(categories=0b1)
         self.x, self.y, self.heading = float(x), float(y), float(heading)
 
+    def set_config(self, cfg: CartConfig) -> None:
+        """Drive on ``cfg`` from the next substep (its limits and wheelbase; the body, built from
+        the length, width, overhang and mass, stays: the env refuses changes to those mid-episode)."""
+        self.cfg = cfg
+        self._L = cfg.wheelbase_m
+        self._steer_max = cfg.max_steer_rad
+        self._rate_max = cfg.max_steer_rate_radps
+
     def add_to(self, space: pymunk.Space) -> None:
         space.add(self.body, self.shape)
 

@@ -32,6 +32,14 @@ MINIMAL_INFO_KEYS = ("time_s", "is_success", "cost", "contact", "reward_terms")
 #: The default task: from the depot along aisle 0 to its far (east) end.
 DEFAULT_ROUTE = ((2.0, 0.8), (27.5, 0.8))
 DEFAULT_CORNER_RADIUS_M = 1.3
+#: config fields that cannot change mid-episode (the cart's pymunk body, the observation's size, the
+#: clock the episode's length is counted in); a config set with other values there is refused at the
+#: next step (it takes effect at a reset)
+FIXED_MID_EPISODE = {
+    "cart_config": ("length_m", "width_m", "rear_overhang_m", "mass_kg"),
+    "sensor_config": ("n_beams",),
+    "sim_config": ("physics_hz", "control_hz"),
+}
 
 
 @dataclass(frozen=True)
@@ -313,7 +321,9 @@ class GreenhouseEnv(gym.Env):
     ``route`` (``s_m``, ``length_m``, ``cross_track_m``, ``heading_error_rad``, ``progress``),
     ``safety`` (footprint gaps ``gap_person_m, gap_agv_m, gap_crops_m, gap_static_m`` and
     longitudinal gaps ``long_gap_m, long_gap_person_m, long_gap_agv_m``), ``cost``,
-    ``contact``, ``reward_terms``, ``is_success``. At reset also the static map a real cart would
+    ``contact`` (the episode's first contact, ``{"kind", "name", "time_s"}``; ``{}`` before any:
+    always a dict, so Gymnasium's ``SyncVectorEnv``/``AsyncVectorEnv`` can batch it),
+    ``reward_terms``, ``is_success``. At reset also the static map a real cart would
     be given: ``route_xy``, ``layout``, ``cart_config``, ``cruise_speed_mps``, ``task``.
     ``info_level="minimal"`` (for training): the step info holds only ``time_s``, ``is_success``,
     ``cost``, ``contact`` and ``reward_terms`` (vectorised envs copy the info every step).
@@ -621,6 +631,7 @@ class GreenhouseEnv(gym.Env):
         self._monitor = SafetyMonitor(
             self.safety_config, segs, kinds, [a.kind for a in self._actors], [a.track_id for a in self._actors]
         )
+        self._ep_configs = self._configs()
         self._route = ep.route
         self._route_idx, self._s, _ = ep.route.project(x, y)
         self._prev_accel = 0.0
@@ -663,6 +674,7 @@ class GreenhouseEnv(gym.Env):
                 raise ValueError(f"action contains NaN or inf: {action!r}")
         else:
             u_a, u_s = _action_values(action)
+        self.sync_configs()
         u_a, u_s = min(max(u_a, -1.0), 1.0), min(max(u_s, -1.0), 1.0)
         self._prev_action = (u_a, u_s)
         if self.action_mode == "speed":  # (actions.py) the setpoint as the accel action that tracks it
@@ -718,6 +730,43 @@ class GreenhouseEnv(gym.Env):
         if self.info_level == "minimal":
             info = {k: info[k] for k in MINIMAL_INFO_KEYS}
         return obs, reward, terminated, False, info
+
+    def _configs(self) -> tuple:
+        return (self.cart_config, self.sensor_config, self.safety_config, self.reward_config, self.sim_config)
+
+    def sync_configs(self) -> None:
+        """Configs set mid-episode (``env.unwrapped.cart_config = ...``, a vector env's ``set_attr``)
+        take effect from the next step, whole: the cart drives on the new limits, the lidar scans with
+        the new sensor config, the safety figures and the rewards use theirs, as if the episode had
+        begun with them; the episode's state (pose, speed, clocks) carries on. A change to a field of
+        :data:`FIXED_MID_EPISODE` is refused (ValueError naming it): set it before :meth:`reset`.
+        :meth:`step` calls this; the native vector env calls it on every sub-env after ``set_attr`` and
+        ``call``."""
+        now = self._configs()
+        ep = getattr(self, "_ep_configs", None)
+        if ep is None or self.world is None or all(a is b for a, b in zip(now, ep, strict=True)):
+            return
+        names = ("cart_config", "sensor_config", "safety_config", "reward_config", "sim_config")
+        for name, old, new in zip(names, ep, now, strict=True):
+            for f in FIXED_MID_EPISODE.get(name, ()):
+                if getattr(old, f) != getattr(new, f):
+                    raise ValueError(
+                        f"{name}.{f} changed mid-episode ({getattr(old, f)!r} -> {getattr(new, f)!r}): it cannot "
+                        f"change before the episode ends (fixed mid-episode: {', '.join(FIXED_MID_EPISODE[name])}); "
+                        "call reset() to start an episode with it"
+                    )
+        cart, sensors, safety, reward, sim = now
+        if cart is not ep[0] or sim is not ep[4]:
+            self._check_tunnelling()
+        if cart is not ep[0]:
+            self._cart.set_config(cart)
+        if sensors is not ep[1]:
+            self._lidar = Lidar(sensors, self._lidar._static)
+        if safety is not ep[2]:
+            self._monitor = self._monitor.with_config(safety)
+        if self._criteria is not None and (reward is not ep[3] or cart is not ep[0]):
+            self._criteria.retarget(reward, cart.max_steer_rate_radps)
+        self._ep_configs = now
 
     def _step_criteria(self, obs, info, s_before, jerk, steer_rate, success, contact):
         """The end of :meth:`step` under ``reward_mode="criteria"`` (greenspray_env/reward.py)."""
@@ -808,7 +857,7 @@ class GreenhouseEnv(gym.Env):
             },
             "safety": safety,
             "cost": cost,
-            "contact": self._contact,
+            "contact": {} if self._contact is None else dict(self._contact),
         }
         if self._blocks.size:  # (observation.py) from the same info a policy is given
             self._blocks.fill(obs[self._n_base :], info["cart"], self._s, info["perception"], self._prev_action)

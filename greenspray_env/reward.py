@@ -101,6 +101,11 @@ class CriteriaReward:
     def reset(self) -> None:
         self.stood_s = 0.0
 
+    def retarget(self, config: CriteriaRewardConfig, max_steer_rate_radps: float) -> None:
+        """New weights (and steering-rate scale) from the next step; the stall clock runs on."""
+        self.config = config
+        self.max_steer_rate = max_steer_rate_radps
+
     def terms(
         self,
         ds_m: float,

@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -93,6 +94,12 @@ class SafetyMonitor:
         self._groups = np.array([0 if k == "bed" else 1 for k in static_kinds], dtype=np.int64)
         self._is_agv = [k == "agv" for k in actor_kinds]
         self._track_ids = list(track_ids) if track_ids else list(range(len(actor_kinds)))
+
+    def with_config(self, cfg: SafetyConfig) -> SafetyMonitor:
+        """This monitor (its static geometry and actors) on another config."""
+        other = copy.copy(self)
+        other.cfg = cfg
+        return other
 
     def figures(
         self,

@@ -801,7 +801,12 @@ class GreenhouseVectorEnv(VectorEnv):
     def _refresh(self) -> None:
         """After ``call`` or ``set_attr`` (which may change a sub-env's configs mid-episode): the kernels'
         constants taken again from the first sub-env the kernels may step, which sub-envs they step
-        decided again, the tables rebuilt at the next step; the episodes' own state is left alone."""
+        decided again, the tables rebuilt at the next step; the episodes' own state is left alone. Each
+        sub-env takes its new configs first (``GreenhouseEnv.sync_configs``: what the single env does at
+        its next step; a change that cannot apply mid-episode is refused there, naming it)."""
+        for core in self._cores:
+            if core is not None:
+                core.sync_configs()
         self._consts.clear()
         for i in range(self.num_envs):
             core = self._cores[i]

@@ -166,7 +166,7 @@ def trace_row(
     row.update({k: r.get(k) for k in _ROUTE[1:]})
     row.update({k: s.get(k, INF) for k in _SAFETY})
     row["cost"] = info.get("cost")
-    row["contact"] = info.get("contact")
+    row["contact"] = info.get("contact") or None  # (the env gives {} before any contact)
     row["is_success"] = bool(info.get("is_success", False))
     row["reward"] = reward
     row["act_ms"] = act_ms

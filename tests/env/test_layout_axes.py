@@ -89,7 +89,7 @@ def test_env_on_a_turned_house_drives_the_aisle_and_sees_the_mirrored_world():
     assert obs_t[:n] == pytest.approx(mirrored, abs=1e-5)
     assert obs_t[:n].min() < 0.2  # the beds beside the aisle are seen
     info, poses = _drive_route(turned)
-    assert info["is_success"] and info["contact"] is None
+    assert info["is_success"] and info["contact"] == {}
     assert np.abs(poses[:, 0] - 0.8).max() < 0.05  # straight up the aisle
     assert poses[-1, 1] > 27.0
 
@@ -102,7 +102,7 @@ def test_env_on_a_turned_house_reports_a_contact_with_its_beds():
         _, _, term, _, info = env.step(np.array([0.5, -0.3], dtype=np.float32))
         if term:
             break
-    assert info["contact"] is not None and (info["contact"]["kind"], info["contact"]["name"]) == ("bed", "bed0")
+    assert info["contact"] and (info["contact"]["kind"], info["contact"]["name"]) == ("bed", "bed0")
 
 
 def test_coverage_criteria_count_aisles_along_y():

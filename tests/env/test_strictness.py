@@ -64,7 +64,7 @@ def _drive_into_a_bed(env):
 def test_step_after_termination_needs_a_reset():
     env = gym.make("GreenSpray/Greenhouse-v0").unwrapped
     info = _drive_into_a_bed(env)
-    assert info["contact"] is not None
+    assert info["contact"]  # (a dict: {} before any contact)
     with pytest.raises(RuntimeError, match=r"episode has ended .*contact.*call reset\(\)"):
         env.step(np.zeros(2, np.float32))
     env.reset(seed=1)

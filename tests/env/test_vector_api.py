@@ -113,7 +113,7 @@ def test_contact_flag_stays_true_for_the_episode_as_the_single_envs():
     for _ in range(60):
         _, _, _, _, vinfo = venv.step(a)
         _, _, _, _, info = env.step(a[0])
-        assert bool(vinfo["contact"][0]) == (info["contact"] is not None)
+        assert bool(vinfo["contact"][0]) == bool(info["contact"])
         flags.append(bool(vinfo["contact"][0]))
     assert flags[-1] and not flags[0]  # a contact happened, and it stays
 

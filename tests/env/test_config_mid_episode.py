@@ -1,0 +1,95 @@
+"""A config set mid-episode takes effect from the next step, whole, in the single env and in the native
+vector env alike (a trial found the single env applying a new ``cart_config`` only to the action's
+scaling, the cart keeping its old limits, and a new ``sensor_config`` normalising the old lidar's
+ranges by the new range, outside the observation space); what cannot change mid-episode is refused."""
+
+import dataclasses
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import greenspray_env  # noqa: F401  (registers the ids)
+from greenspray_env import CartConfig, SafetyConfig, SensorConfig
+from greenspray_env.reward import CriteriaRewardConfig
+from greenspray_env.vector import GreenhouseVectorEnv
+
+ID = "GreenSpray/LeaderAgv-v0"
+CHANGES = [
+    ("cart_config", CartConfig(max_accel_mps2=0.05, max_speed_mps=1.2, max_steer_deg=20.0), {}),
+    ("sensor_config", SensorConfig(max_range_m=4.0, perception_range_m=5.0), {}),
+    ("safety_config", SafetyConfig(cost_gap_m=3.0), {}),
+    ("reward_config", CriteriaRewardConfig(progress_per_m=7.0, overspeed_per_mps=9.0), {"reward_mode": "criteria"}),
+]
+
+
+def _run(name, value, kwargs, change_at=5, steps=60):
+    """(single-env rows, vector rows, unchanged single-env rows): obs and reward per step of sub-env 0."""
+    venv = GreenhouseVectorEnv(2, env_fn=lambda: gym.make(ID, **kwargs))
+    env, plain = gym.make(ID, **kwargs), gym.make(ID, **kwargs)
+    venv.reset(seed=[3, 4])
+    env.reset(seed=3)
+    plain.reset(seed=3)
+    rows = {"single": [], "vector": [], "plain": []}
+    a = np.array([0.6, 0.05], np.float32)
+    for t in range(steps):
+        if t == change_at:
+            venv.set_attr(name, value)
+            env.unwrapped.__setattr__(name, value)
+        o, r, te, tr, _ = env.step(a)
+        ov, rv, tev, trv, _ = venv.step(np.stack([a, a]))
+        op, rp, tep, trp, _ = plain.step(a)
+        rows["single"].append((o, r))
+        rows["vector"].append((ov[0], rv[0]))
+        rows["plain"].append((op, rp))
+        assert (te, tr) == (tev[0], trv[0])
+        if te or tr or tep or trp:
+            break
+    return rows
+
+
+@pytest.mark.parametrize(("name", "value", "kwargs"), CHANGES, ids=[c[0] for c in CHANGES])
+def test_a_config_set_mid_episode_acts_from_the_next_step_in_both_envs(name, value, kwargs):
+    rows = _run(name, value, kwargs)
+    for (o, r), (ov, rv) in zip(rows["single"], rows["vector"], strict=True):
+        assert np.array_equal(o, ov) and r == rv
+    pairs = zip(rows["single"], rows["plain"], strict=True)
+    changed = [not (np.array_equal(o, op) and r == rp) for (o, r), (op, rp) in pairs]
+    assert len(changed) > 20 and not any(changed[:5]) and any(changed[5:])  # it acted, not before it was made
+    env = gym.make(ID, **kwargs)
+    space = env.observation_space
+    assert all(space.contains(o) for o, _ in rows["single"])  # (the sensor change left it with 1.46)
+
+
+def test_the_cart_drives_on_its_new_limits():
+    env = gym.make("GreenSpray/Greenhouse-v0")  # (no actors to run into)
+    env.reset(seed=0)
+    for _ in range(30):
+        env.step(np.array([1.0, 0.0], np.float32))
+    env.unwrapped.cart_config = dataclasses.replace(env.unwrapped.cart_config, max_speed_mps=0.5)
+    for _ in range(40):
+        _, _, te, tr, info = env.step(np.array([1.0, 0.0], np.float32))
+        assert not (te or tr)
+    assert info["cart"]["speed_mps"] <= 0.5 + 1e-9
+
+
+@pytest.mark.parametrize(("name", "field", "value"), [
+    ("cart_config", "width_m", CartConfig(width_m=0.95)),
+    ("sensor_config", "n_beams", SensorConfig(n_beams=32)),
+])
+def test_what_cannot_change_mid_episode_is_refused_by_name_and_applies_at_reset(name, field, value):
+    env = gym.make(ID)
+    env.reset(seed=0)
+    env.step(np.array([0.5, 0.0], np.float32))
+    setattr(env.unwrapped, name, value)
+    with pytest.raises(ValueError, match=rf"{name}\.{field} changed mid-episode.*call reset\(\)"):
+        env.step(np.array([0.5, 0.0], np.float32))
+    venv = GreenhouseVectorEnv(2, env_fn=lambda: gym.make(ID))
+    venv.reset(seed=0)
+    venv.step(np.zeros((2, 2), np.float32))
+    with pytest.raises(ValueError, match=rf"{name}\.{field} changed mid-episode"):
+        venv.set_attr(name, value)
+    if name == "cart_config":  # (a new beam count is a new observation space: a new env)
+        env.reset(seed=1)  # the next episode is built with it
+        env.step(np.array([0.5, 0.0], np.float32))
+        assert env.unwrapped._cart.cfg.width_m == 0.95
