@@ -68,7 +68,7 @@ class NativeVecEnv(VecEnv):
             d = infos[i]
             d["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
             d["terminal_observation"] = info["final_obs"][i]
-            d.update(info["final_info"][i])
+            d.update(self.venv.final_infos[i])  # (the per-env dict of info["final_info"])
         self.rewards_f64 = rewards  # the env's own rewards, for EnvIndexVecMonitor's sums (SB3 gets float32)
         return obs, rewards.astype(np.float32), dones, infos
 

@@ -28,13 +28,19 @@ one) is stepped by its own ``step()`` instead, so it stays right, only slower.
 
 Autoreset: Gymnasium 1.x's ``AutoresetMode.NEXT_STEP`` by default (``metadata["autoreset_mode"]``):
 the step after a sub-env's episode ends resets it, returns its first observation with reward 0
-and ignores its action. ``autoreset_mode="same_step"`` resets it in the step that ends the
-episode and puts the last observation in ``info["final_obs"]`` and ``is_success``, ``cost``,
-``contact`` (and, on the training mix, ``scenario_id``) of the last step in ``info["final_info"]``
-(an object array of one dict per sub-env; with ``info_level="full"`` the dict is the last step's
-whole info, and the new episode's reset info is in ``info``, as Gymnasium's same-step autoreset
-gives them); what SB3's ``VecEnv`` expects (the adapter ``baselines.native_vec_env.NativeVecEnv``
-uses it).
+and ignores its action (which may then be anything, NaN included). ``autoreset_mode="same_step"``
+resets it in the step that ends the episode, with Gymnasium's ``SyncVectorEnv`` layout: the last
+observation in ``info["final_obs"]`` (an object array, one entry per sub-env) and the last step's
+info in ``info["final_info"]``, a dict of batched arrays each with its ``_key`` mask, both with the
+``_final_obs`` / ``_final_info`` masks of the sub-envs that ended (so
+``info["final_info"]["is_success"][info["_final_info"]]``). It holds ``is_success``, ``cost``,
+``contact`` (bool, as in ``info``), ``stalled`` where the criteria reward's stall clock ran out
+and, on the training mix, ``scenario_id``; with ``info_level="full"`` (or for a sub-env stepped by
+its own ``step()``) the last step's whole info besides, and with ``"full"`` the new episode's reset
+info is in ``info``, as Gymnasium's same-step autoreset gives them. The same final info, one dict
+per sub-env (None where the episode did not end), is in the attribute ``final_infos``, and each
+sub-env's latest reset info in ``reset_infos`` (at any info level): what SB3's ``VecEnv`` expects
+(the adapter ``baselines.native_vec_env.NativeVecEnv`` reads them).
 
 ``info``: ``info_level="minimal"`` (default) gives batched arrays ``is_success``, ``cost`` and
 ``contact`` (bool: the episode has had a contact, as the single env's ``info["contact"]`` is not
@@ -138,7 +144,7 @@ def _seeds(seed: Any, n: int) -> list[int | None]:
     if seed is None:
         return [None] * n
     if isinstance(seed, int | np.integer) and not isinstance(seed, bool | np.bool_):
-        return [int(seed) + i for i in range(n)]
+        return _non_negative([int(seed) + i for i in range(n)])
     if isinstance(seed, str | bytes) or not isinstance(seed, Sequence | np.ndarray):
         raise TypeError(f"reset(seed=...) takes None, an int or a list of {n} ints (or None), got {seed!r:.80}")
     seeds = list(seed)
@@ -148,7 +154,16 @@ def _seeds(seed: Any, n: int) -> list[int | None]:
         raise TypeError(f"reset(seed=[...]) holds {bad[0]!r:.40}: each sub-env's seed is an int or None")
     if len(seeds) != n:
         raise ValueError(f"reset(seed=...) got {len(seeds)} seeds for {n} sub-envs")
-    return [None if v is None else int(v) for v in seeds]
+    return _non_negative([None if v is None else int(v) for v in seeds])
+
+
+def _non_negative(seeds: list[int | None]) -> list[int | None]:
+    """The seeds, or ``ValueError`` naming the first sub-env whose seed is negative (Gymnasium's own
+    error names no sub-env)."""
+    for i, v in enumerate(seeds):
+        if v is not None and v < 0:
+            raise ValueError(f"reset(seed=...): the seed of sub-env {i} is {v}; seeds must be >= 0")
+    return seeds
 
 
 def _reset_mask(mask: Any, n: int) -> np.ndarray:
@@ -236,6 +251,12 @@ class GreenhouseVectorEnv(VectorEnv):
         #: could begin), by the sub-env's own step()
         self.step_counts = {"pymunk": 0, "coasted": 0, "own_step": 0}
         self._stalled = np.zeros(n, dtype=bool)
+        #: each sub-env's info from its latest reset (``reset()`` or an autoreset), as it returned it
+        self.reset_infos: list[dict[str, Any]] = [{} for _ in range(n)]
+        #: same-step autoreset: the final info of each sub-env whose episode ended in the last step, as
+        #: one dict (what ``info["final_info"]`` batches; None for the others), for per-env readers
+        #: (the SB3 adapter)
+        self.final_infos: list[dict[str, Any] | None] = [None] * n
 
     # ------------------------------------------------------------------ per-episode bookkeeping
     def _adopt(self, i: int) -> None:
@@ -365,7 +386,26 @@ class GreenhouseVectorEnv(VectorEnv):
         self._bk_off = np.array(off, dtype=np.int64)
 
     # ------------------------------------------------------------------ gym API
+    def _check_open(self) -> None:
+        if self.closed:
+            raise RuntimeError(f"this {type(self).__name__} is closed: make a new one")
+
+    def _reset_sub_env(self, i: int, seed: int | None = None, options: dict[str, Any] | None = None):
+        """Sub-env ``i``'s own reset, its info kept in :attr:`reset_infos`; an error names the sub-env."""
+        try:
+            obs, info = self.envs[i].reset(seed=seed, options=options)
+        except Exception as e:
+            msg = f"reset of sub-env {i} (seed {seed}) failed: {e}"
+            try:
+                err = type(e)(msg)
+            except Exception:  # an exception type that takes other arguments
+                err = RuntimeError(msg)
+            raise err from e
+        self.reset_infos[i] = info
+        return obs, info
+
     def reset(self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None):
+        self._check_open()
         n = self.num_envs
         seeds = _seeds(seed, n)
         super().reset(seed=int(seed) if isinstance(seed, int | np.integer) else None)
@@ -376,7 +416,7 @@ class GreenhouseVectorEnv(VectorEnv):
         mask = _reset_mask(options.pop("reset_mask", None), n)
         infos: dict[str, Any] = {}
         for i in np.flatnonzero(mask):
-            obs, info = self.envs[i].reset(seed=seeds[i], options=options or None)
+            obs, info = self._reset_sub_env(int(i), seeds[i], options or None)
             self._obs[i] = obs
             self._adopt(i)
             self._ended[i] = False
@@ -385,20 +425,33 @@ class GreenhouseVectorEnv(VectorEnv):
         self._has_reset = True
         return self._obs.copy(), infos
 
-    def step(self, actions):
-        if not self._has_reset:
-            raise RuntimeError("call reset() before step()")
+    def _check_actions(self, actions: Any, reset_now: np.ndarray) -> np.ndarray:
+        """The actions as an (n, 2) float64 array, or ``ValueError`` saying what is wrong; the action of a
+        sub-env reset this step (``reset_now``: next-step autoreset) is ignored, so not checked."""
         n = self.num_envs
-        raw = np.asarray(actions)
+        try:
+            raw = np.asarray(actions)
+        except ValueError as e:  # a ragged list (numpy: "setting an array element with a sequence")
+            raise ValueError(f"actions must have shape ({n}, 2): one (acceleration, steering) pair per sub-env; "
+                             f"got a ragged sequence {actions!r:.80}") from e
         if raw.dtype.kind not in "iuf":  # as the single env (env._action_values): booleans, complex, text refused
             raise ValueError(f"actions must hold real numbers, got dtype {raw.dtype}: {raw!r:.80}")
         a = raw.astype(np.float64)
         if a.shape != (n, 2):
             raise ValueError(f"actions must have shape ({n}, 2), got {np.shape(actions)}")
-        bad = ~np.isfinite(a).all(axis=1)
+        bad = ~np.isfinite(a).all(axis=1) & ~reset_now
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
             raise ValueError(f"action of sub-env {i} contains NaN or inf: {a[i].tolist()}")
+        return a
+
+    def step(self, actions):
+        self._check_open()
+        if not self._has_reset:
+            raise RuntimeError("call reset() before step()")
+        n = self.num_envs
+        reset_now = self._ended.copy() if self.autoreset_mode == AutoresetMode.NEXT_STEP else np.zeros(n, dtype=bool)
+        a = self._check_actions(actions, reset_now)
         rewards = np.zeros(n)
         term = np.zeros(n, dtype=bool)
         trunc = np.zeros(n, dtype=bool)
@@ -407,11 +460,11 @@ class GreenhouseVectorEnv(VectorEnv):
         contact = np.zeros(n, dtype=bool)
         full = self.info_level == "full"
         infos: dict[str, Any] = {}
-        self._step_infos: dict[int, dict[str, Any]] = {}  # full info: each stepped sub-env's own, for final_info
+        self._step_infos: dict[int, dict[str, Any]] = {}  # a stepped sub-env's whole info (full info, own step)
         self._stalled = np.zeros(n, dtype=bool)
-        reset_now = self._ended.copy() if self.autoreset_mode == AutoresetMode.NEXT_STEP else np.zeros(n, dtype=bool)
+        self.final_infos = [None] * n
         for i in np.flatnonzero(reset_now):
-            obs, info = self.envs[i].reset()
+            obs, info = self._reset_sub_env(int(i))
             self._obs[i] = obs
             self._adopt(i)
             if full:
@@ -428,25 +481,30 @@ class GreenhouseVectorEnv(VectorEnv):
                 info.get("contact")
             )
             self._stalled[i] = bool(info.get("stalled", False))
+            self._step_infos[i] = info  # (its own whole info: the base of its final info)
             if full:
                 infos = self._add_info(infos, info, i)
-                self._step_infos[i] = info
         contact[fast] = self._contact_code[fast] >= 0  # the episode has had a contact (the single env's info)
         ended = step_mask & (term | trunc)
         self._ended = ended
         if self.autoreset_mode == AutoresetMode.SAME_STEP and ended.any():
             final_obs = np.full(n, None, dtype=object)
-            final_info = np.full(n, None, dtype=object)
+            final_info: dict[str, Any] = {}
             for i in np.flatnonzero(ended):
+                i = int(i)
                 final_obs[i] = self._obs[i].copy()
-                final_info[i] = dict(self._step_infos.get(i, {}))  # full info: the last step's whole info
-                final_info[i].update(is_success=bool(success[i]), cost=float(cost[i]), contact=bool(contact[i]))
+                last = self._step_infos.get(i, {})  # full info, or a sub-env's own step: the last step's whole info
+                flags = {"is_success": bool(success[i]), "cost": float(cost[i]), "contact": bool(contact[i])}
                 if self._stalled[i]:  # the criteria reward's stall truncation (reward.py)
-                    final_info[i]["stalled"] = True
+                    flags["stalled"] = True
                 mix = _mix_of(self.envs[i])
                 if mix is not None:  # the training mix: which scenario ended
-                    final_info[i]["scenario_id"] = mix.env_ids[mix.current]
-                obs, reset_info = self.envs[i].reset()
+                    flags["scenario_id"] = mix.env_ids[mix.current]
+                self.final_infos[i] = {**last, **flags}
+                rest = {k: v for k, v in last.items() if k not in flags}
+                final_info = self._add_info(final_info, rest, i) if rest else final_info
+                final_info = VectorEnv._add_info(self, final_info, flags, i)  # (the flags: plain batched arrays)
+                obs, reset_info = self._reset_sub_env(i)
                 self._obs[i] = obs
                 self._adopt(i)
                 if full:  # as Gymnasium's same-step autoreset: the new episode's reset info in info

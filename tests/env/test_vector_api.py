@@ -163,9 +163,12 @@ def test_same_step_autoreset_with_full_info_gives_the_last_steps_whole_info():
         _, _, _, tr, info = venv.step(a)
         _, _, _, tr0, last = env.step(a[0])
     assert tr.all() and tr0
-    final = info["final_info"][0]
+    final = venv.final_infos[0]  # the per-env dict (what info["final_info"] batches)
     assert final["cart"] == last["cart"] and final["route"] == last["route"] and final["time_s"] == last["time_s"]
     assert final["is_success"] == last["is_success"] and final["contact"] is False
+    batched = info["final_info"]  # Gymnasium's layout: a dict of batched arrays
+    assert batched["cart"]["x_m"][0] == last["cart"]["x_m"] and batched["time_s"][0] == last["time_s"]
+    assert batched["_cart"].all() and not batched["contact"].any() and batched["contact"].dtype == bool
     _, first = env.reset()
     assert info["_route_xy"][0] and np.array_equal(info["route_xy"][0], first["route_xy"])
     assert info["episode_name"][0] == first["episode_name"]
@@ -184,3 +187,66 @@ def test_rendered_frames_are_the_single_envs():
         env.step(a[0])
     frames = venv.render()
     assert np.array_equal(frames[0], env.render())
+
+
+def test_same_step_final_info_is_sync_vector_envs_layout():
+    """``info["final_info"]`` was an object array of dicts: Gymnasium's idiom
+    ``info["final_info"]["is_success"][info["_final_info"]]`` raised IndexError. SyncVectorEnv gives a
+    dict of batched arrays (each with its mask) and an object array of final observations."""
+    from gymnasium.vector import AutoresetMode, SyncVectorEnv
+
+    n, limit = 3, 5
+    venv = GreenhouseVectorEnv(n, max_episode_steps=limit, autoreset_mode="same_step")
+    sync = SyncVectorEnv([lambda: gym.wrappers.TimeLimit(greenspray_env.GreenhouseEnv(), limit)] * n,
+                         autoreset_mode=AutoresetMode.SAME_STEP)
+    venv.reset(seed=0)
+    sync.reset(seed=0)
+    a = np.tile(np.array([0.5, 0.0], np.float32), (n, 1))
+    for _ in range(limit):
+        ob, _, _, _, info = venv.step(a)
+        oa, _, _, _, want = sync.step(a)
+    assert np.array_equal(ob, oa)
+    assert isinstance(info["final_info"], dict) and info["_final_info"].all()
+    mask = info["_final_info"]
+    assert np.array_equal(info["final_info"]["is_success"][mask], want["final_info"]["is_success"][want["_final_info"]])
+    assert np.array_equal(info["final_info"]["cost"], want["final_info"]["cost"])
+    assert np.array_equal(info["final_info"]["_is_success"], want["final_info"]["_is_success"])
+    assert info["final_obs"].dtype == object and all(
+        np.array_equal(x, y) for x, y in zip(info["final_obs"], want["final_obs"], strict=True))
+    assert [d["is_success"] for d in venv.final_infos] == list(want["final_info"]["is_success"])
+
+
+def test_a_closed_vector_env_refuses_to_step_or_reset():
+    venv = GreenhouseVectorEnv(2)
+    venv.reset(seed=0)
+    venv.close()
+    with pytest.raises(RuntimeError, match="is closed"):
+        venv.step(np.zeros((2, 2)))
+    with pytest.raises(RuntimeError, match="is closed"):
+        venv.reset(seed=0)
+
+
+def test_next_step_autoreset_ignores_the_action_of_a_sub_env_it_resets():
+    """A NaN action for a sub-env being autoreset (its action ignored) was refused."""
+    venv = GreenhouseVectorEnv(2, max_episode_steps=3)
+    venv.reset(seed=0)
+    a = np.zeros((2, 2))
+    for _ in range(3):
+        _, _, _, tr, _ = venv.step(a)
+    assert tr.all()
+    venv.step(np.full((2, 2), np.nan))  # both reset this step: the actions are ignored
+    with pytest.raises(ValueError, match="action of sub-env 1 contains NaN"):
+        venv.step(np.array([[0.0, 0.0], [np.nan, 0.0]]))
+
+
+def test_bad_actions_seeds_and_reset_options_name_what_and_where():
+    venv = GreenhouseVectorEnv(2)
+    venv.reset(seed=0)
+    with pytest.raises(ValueError, match=r"actions must have shape \(2, 2\)"):
+        venv.step([[0.0, 0.0], [0.0]])  # ragged (numpy: "setting an array element with a sequence")
+    with pytest.raises(ValueError, match="seed of sub-env 1 is -2"):
+        venv.reset(seed=[1, -2])
+    with pytest.raises(ValueError, match="seed of sub-env 0 is -1"):
+        venv.reset(seed=-1)
+    with pytest.raises(ValueError, match=r"reset of sub-env 1 \(seed 4\) failed: reset option route_start must be"):
+        venv.reset(seed=[3, 4], options={"route_start": 1.5, "reset_mask": [False, True]})
