@@ -4,10 +4,14 @@
 by the compiled kernels, with what ``DummyVecEnv`` of ``Monitor``-wrapped envs gives SB3: ``dones``
 that reset the sub-env in the same step, ``terminal_observation`` and ``TimeLimit.truncated`` in
 the ended sub-env's info (with ``is_success``, and ``scenario_id`` on the mix), seeds ``seed + i``
-at the next reset after :meth:`seed`. Each sub-env's trajectory is the one ``DummyVecEnv`` gives
-(``tests/baselines/test_native_vec_env.py``). Episode statistics and the monitor file come from
-:class:`EnvIndexVecMonitor` around it (:func:`baselines.training.make_vec_env` adds it): SB3's
-``VecMonitor``, whose one file holds the episodes of all the envs, saying so.
+at the next reset after :meth:`seed`, per-env reset options, each env's own ``reset_infos``. Each
+sub-env's trajectory is the one ``DummyVecEnv`` gives (``tests/baselines/test_native_vec_env.py``).
+The ended sub-env's info is the vector env's per-env final info (``GreenhouseVectorEnv.final_infos``:
+the dicts its ``info["final_info"]``, Gymnasium's batched layout, is made of). ``set_attr`` and
+``env_method`` reach the kernels (the vector env takes the configs again). Episode statistics and the
+monitor file come from :class:`EnvIndexVecMonitor` around it (:func:`baselines.training.make_vec_env`
+adds it): SB3's ``VecMonitor``, whose one file holds the episodes of all the envs, saying so, its
+header's ``env_id`` the sub-envs' (what each ``Monitor`` file of a DummyVecEnv run says).
 """
 
 from __future__ import annotations
@@ -27,10 +31,38 @@ from greenspray_env.vector import GreenhouseVectorEnv
 
 class NativeVecEnv(VecEnv):
     """``n_envs`` sub-envs made by ``env_fn`` (e.g. ``lambda: baselines.wrappers.make_env("mix")``),
-    stepped by one :class:`GreenhouseVectorEnv` in same-step autoreset mode."""
+    stepped by one :class:`GreenhouseVectorEnv` in same-step autoreset mode.
 
-    def __init__(self, env_fn: Callable[[], gym.Env], n_envs: int) -> None:
-        self.venv = GreenhouseVectorEnv(n_envs, env_fn=env_fn, autoreset_mode="same_step")
+    ``env_fn`` may also be a list of env factories, one per sub-env (then ``n_envs`` is its length),
+    as ``stable_baselines3.common.env_util.make_vec_env(..., vec_env_cls=NativeVecEnv)`` passes them;
+    they must make the same kind of env (the same spaces). SB3's ``make_vec_env`` puts each env in a
+    ``Monitor``, whose ``step()`` the kernels cannot see through: every sub-env then runs its own
+    ``step()`` (the same trajectories and infos as DummyVecEnv, ``episode`` included, but none of the
+    kernels' speed); ``baselines.training.make_vec_env(..., "native")`` is the fast way.
+
+    ``info_level``: the vector env's (``"minimal"``, or ``"full"``: the info of an env whose episode
+    ended holds the last step's whole info, as DummyVecEnv's does). ``reset_infos`` are the sub-envs'
+    own reset infos, at any level. :meth:`set_options` takes one dict for all or one per env: a
+    reset resets each run of consecutive envs with equal options together.
+    """
+
+    def __init__(self, env_fn: Callable[[], gym.Env] | Sequence[Callable[[], gym.Env]], n_envs: int | None = None,
+                 info_level: str = "minimal") -> None:
+        if not callable(env_fn):
+            fns = list(env_fn)
+            if not fns or not all(callable(f) for f in fns):
+                raise TypeError("NativeVecEnv takes an env factory and n_envs, or a non-empty list of env factories")
+            if n_envs is not None and n_envs != len(fns):
+                raise ValueError(f"NativeVecEnv got {len(fns)} env factories and n_envs={n_envs}")
+            n_envs = len(fns)
+            made = iter(fns)
+
+            def env_fn() -> gym.Env:  # the vector env calls it once per sub-env, in order
+                return next(made)()
+
+        elif n_envs is None:
+            raise TypeError("NativeVecEnv(env_fn, n_envs): give the number of envs (or a list of env factories)")
+        self.venv = GreenhouseVectorEnv(n_envs, env_fn=env_fn, autoreset_mode="same_step", info_level=info_level)
         space = self.venv.single_action_space
         if not (isinstance(space, gym.spaces.Box) and space.shape == (2,)):  # (else it fails at the first step)
             made = self.venv.envs[0]
@@ -42,25 +74,66 @@ class NativeVecEnv(VecEnv):
             )
         super().__init__(n_envs, self.venv.single_observation_space, self.venv.single_action_space)
         self._actions: np.ndarray | None = None
+        self._closed = False
+
+    @property
+    def spec(self):
+        """The sub-envs' spec (sub-env 0's), as ``Monitor`` reads it for its file's ``env_id``."""
+        return self.venv.envs[0].spec
 
     @property
     def envs(self) -> list[gym.Env]:
         return self.venv.envs
 
+    def _check_open(self) -> None:
+        if self._closed:
+            raise RuntimeError("this NativeVecEnv is closed: make a new one")
+
+    def set_options(self, options: list[dict] | dict | None = None) -> None:
+        """SB3's: one dict of options for every env, or a list of one per env (None or {} for none);
+        refused here, the options before kept, where a reset could not take them."""
+        before = self._options
+        super().set_options(options)
+        opts = self._options
+        why = None
+        if len(opts) != self.num_envs:
+            why = f"got {len(opts)} options for {self.num_envs} envs"
+        elif any(o is not None and not isinstance(o, dict) for o in opts):
+            why = "each env's options are a dict (or None)"
+        elif any(o and "reset_mask" in o for o in opts):
+            why = "options['reset_mask'] is the vector env's; NativeVecEnv.reset resets every env"
+        if why is not None:
+            self._options = before
+            raise ValueError(f"set_options: {why}")
+
     def reset(self):
+        self._check_open()
+        n = self.num_envs
         opts = [dict(o) if o else None for o in self._options]
-        if any(o != opts[0] for o in opts):
-            raise ValueError("NativeVecEnv resets every sub-env with the same options; got different ones per env")
-        obs, _ = self.venv.reset(seed=list(self._seeds), options=opts[0])
+        seeds = list(self._seeds)
+        start = 0
+        while start < n:  # each run of consecutive envs with equal options together (one run: all at once)
+            stop = start + 1
+            while stop < n and _same(opts[stop], opts[start]):
+                stop += 1
+            if start == 0 and stop == n:
+                obs, _ = self.venv.reset(seed=seeds, options=opts[0])
+            else:
+                mask = np.zeros(n, dtype=bool)
+                mask[start:stop] = True
+                obs, _ = self.venv.reset(seed=seeds, options={**(opts[start] or {}), "reset_mask": mask})
+            start = stop
         self._reset_seeds()
         self._reset_options()
-        self.reset_infos = [{} for _ in range(self.num_envs)]
+        self.reset_infos = list(self.venv.reset_infos)
         return obs
 
     def step_async(self, actions: np.ndarray) -> None:
+        self._check_open()
         self._actions = np.asarray(actions)
 
     def step_wait(self):
+        self._check_open()
         obs, rewards, term, trunc, info = self.venv.step(self._actions)
         dones = term | trunc
         infos: list[dict[str, Any]] = [{"TimeLimit.truncated": False} for _ in range(self.num_envs)]
@@ -69,10 +142,12 @@ class NativeVecEnv(VecEnv):
             d["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
             d["terminal_observation"] = info["final_obs"][i]
             d.update(self.venv.final_infos[i])  # (the per-env dict of info["final_info"])
+            self.reset_infos[i] = self.venv.reset_infos[i]  # the next episode's, as DummyVecEnv's
         self.rewards_f64 = rewards  # the env's own rewards, for EnvIndexVecMonitor's sums (SB3 gets float32)
         return obs, rewards.astype(np.float32), dones, infos
 
     def close(self) -> None:
+        self._closed = True
         self.venv.close()
 
     # ------------------------------------------------------------------ per-env access
@@ -84,17 +159,24 @@ class NativeVecEnv(VecEnv):
                 for e in self._targets(indices)]
 
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        """Set on the envs ``indices``; then the vector env's kernels take their configs again (as
+        ``GreenhouseVectorEnv.set_attr`` does), so e.g. a new ``cart_config`` applies from the next step."""
         for e in self._targets(indices):
             if isinstance(e, gym.Wrapper):
                 e.set_wrapper_attr(attr_name, value)
             else:
                 setattr(e, attr_name, value)
+        self.venv._refresh()
 
     def env_method(self, method_name: str, *method_args, indices: VecEnvIndices = None, **method_kwargs) -> list[Any]:
+        """Call on the envs ``indices``; then, as :meth:`set_attr`, the kernels take the configs again."""
         out = []
-        for e in self._targets(indices):
-            f = e.get_wrapper_attr(method_name) if isinstance(e, gym.Wrapper) else getattr(e, method_name)
-            out.append(f(*method_args, **method_kwargs))
+        try:
+            for e in self._targets(indices):
+                f = e.get_wrapper_attr(method_name) if isinstance(e, gym.Wrapper) else getattr(e, method_name)
+                out.append(f(*method_args, **method_kwargs))
+        finally:
+            self.venv._refresh()
         return out
 
     def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None) -> list[bool]:
@@ -104,6 +186,14 @@ class NativeVecEnv(VecEnv):
 
     def get_images(self) -> Sequence[np.ndarray | None]:
         return [e.render() for e in self.venv.envs]
+
+
+def _same(a: dict | None, b: dict | None) -> bool:
+    """Whether two envs' reset options are equal (options that cannot be compared count as different)."""
+    try:
+        return bool(a == b)
+    except (ValueError, TypeError):  # e.g. numpy arrays among them
+        return a is b
 
 
 class EnvIndexVecMonitor(VecMonitor):

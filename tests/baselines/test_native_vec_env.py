@@ -56,11 +56,174 @@ def test_ppo_learns_on_the_native_vec_env(tmp_path):
     venv.close()
 
 
-def test_native_vec_env_is_refused_with_different_reset_options():
+def _dummy(env_id, n, **kw):
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    return DummyVecEnv([lambda: make_env(env_id, **kw)] * n)
+
+
+def _same_info(a, b):
+    """Two info values equal (numpy arrays by value, dicts and lists item by item)."""
+    if isinstance(a, dict):
+        return isinstance(b, dict) and set(a) == set(b) and all(_same_info(a[k], b[k]) for k in a)
+    if isinstance(a, list | tuple):
+        return len(a) == len(b) and all(_same_info(x, y) for x, y in zip(a, b, strict=True))
+    if isinstance(a, np.ndarray):
+        return np.array_equal(a, b)
+    return a == b
+
+
+def test_per_env_reset_options_are_dummy_vec_envs():
+    """Per-env options (SB3 documents a list) were refused at reset ("same options"), and the refusal
+    stuck: every later reset raised until set_options(None)."""
+    env_id, n = "GreenSpray/LateralCrossing-v0", 3
+    native, dummy = NativeVecEnv(lambda: make_env(env_id), n), _dummy(env_id, n)
+    for v in (native, dummy):
+        v.seed(7)
+        v.set_options([{"scenario_seed": 1}, {"scenario_seed": 2}, {"scenario_seed": 2}])
+    assert np.array_equal(native.reset(), dummy.reset())
+    for v in (native, dummy):
+        v.set_options([None, {"scenario_seed": 4}, None])
+    assert np.array_equal(native.reset(), dummy.reset())
+    assert np.array_equal(native.reset(), dummy.reset())  # (options are used once)
+    with pytest.raises(ValueError, match="2 options for 3 envs"):
+        native.set_options([{"scenario_seed": 1}] * 2)
+    native.reset()  # the refusal does not stick
+    with pytest.raises(ValueError, match="reset_mask"):
+        native.set_options({"reset_mask": [1, 0, 1]})
+
+
+def test_set_attr_and_env_method_reach_the_kernels():
+    """NativeVecEnv.set_attr / env_method wrote to the sub-envs and never told the vector env: its
+    kernels kept the old cart and sensor configs (GreenhouseVectorEnv.set_attr / call refresh them)."""
+    from greenspray_env import CartConfig, SensorConfig
+    from greenspray_env.vector import GreenhouseVectorEnv
+
+    def fn():
+        return make_env("GreenSpray/LeaderAgv-v0")
+
+    native = NativeVecEnv(fn, 2)
+    ref = GreenhouseVectorEnv(2, env_fn=fn, autoreset_mode="same_step")
+    control = GreenhouseVectorEnv(2, env_fn=fn, autoreset_mode="same_step")  # no change: the change shows
+    native.seed(3)
+    assert np.array_equal(native.reset(), ref.reset(seed=3)[0])
+    control.reset(seed=3)
+    a = np.tile(np.array([0.9, 0.05], np.float32), (2, 1))
+
+    def steps(k):
+        differs = False
+        for _ in range(k):
+            ob, rb, _, _ = native.step(a)
+            oa, ra, _, _, _ = ref.step(a)
+            oc, _, _, _, _ = control.step(a)
+            assert np.array_equal(oa, ob) and np.array_equal(ra.astype(np.float32), rb)
+            differs |= not np.array_equal(ob, oc)
+        return differs
+
+    steps(3)
+    cart = CartConfig(max_accel_mps2=0.05, max_speed_mps=1.2)
+    native.set_attr("cart_config", cart)
+    ref.set_attr("cart_config", cart)
+    assert steps(8)
+    sensors = SensorConfig(max_range_m=4)
+    native.env_method("set_wrapper_attr", "sensor_config", sensors)
+    ref.call("set_wrapper_attr", "sensor_config", sensors)
+    control.set_attr("cart_config", cart)
+    assert steps(5)
+    assert native.venv.step_counts["own_step"] == 0
+
+
+def test_reset_infos_are_each_envs_as_dummy_vec_envs():
+    """reset_infos was always [{}]; DummyVecEnv gives each env's reset info (and the next episode's
+    at an autoreset)."""
+    env_id, n = "GreenSpray/LateralCrossing-v0", 2
+    native, dummy = NativeVecEnv(lambda: make_env(env_id), n), _dummy(env_id, n)
+    for v in (native, dummy):
+        v.seed(5)
+        v.reset()
+    assert all(native.reset_infos[i] for i in range(n))
+    assert _same_info(native.reset_infos, dummy.reset_infos)
+    a = np.tile(np.array([1.0, 0.3], np.float32), (n, 1))
+    ended = 0
+    for _ in range(400):
+        _, _, da, _ = dummy.step(a)
+        _, _, db, _ = native.step(a)
+        assert np.array_equal(da, db)
+        ended += int(da.sum())
+        assert _same_info(native.reset_infos, dummy.reset_infos)
+        if ended >= 2:
+            break
+    assert ended >= 2
+
+
+def test_full_info_level_gives_the_last_steps_whole_info():
+    env_id, n = "GreenSpray/LateralCrossing-v0", 2
+    native, dummy = NativeVecEnv(lambda: make_env(env_id), n, info_level="full"), _dummy(env_id, n)
+    for v in (native, dummy):
+        v.seed(5)
+        v.reset()
+    a = np.tile(np.array([1.0, 0.3], np.float32), (n, 1))
+    for _ in range(400):
+        _, _, da, ia = dummy.step(a)
+        _, _, db, ib = native.step(a)
+        if da.any():
+            break
+    i = int(np.flatnonzero(da)[0])
+    assert db[i]
+    for k in ("cart", "route", "safety", "time_s", "reward_terms", "is_success"):
+        assert _same_info(ia[i][k], ib[i][k]), k
+
+
+def test_closed_native_vec_env_refuses_to_step():
     venv = NativeVecEnv(lambda: make_env("GreenSpray/LateralCrossing-v0"), 2)
-    venv.set_options([{"scenario_seed": 1}, {"scenario_seed": 2}])
-    with pytest.raises(ValueError, match="same options"):
+    venv.reset()
+    venv.close()
+    with pytest.raises(RuntimeError, match="is closed"):
         venv.reset()
+    with pytest.raises(RuntimeError, match="is closed"):
+        venv.step(np.zeros((2, 2), np.float32))
+
+
+def test_monitor_file_names_the_env_as_dummy_vec_envs_monitor(tmp_path):
+    """The native monitor file's header said "env_id": "None" (VecMonitor read the VecEnv's spec)."""
+    import json
+
+    for env_id in ("GreenSpray/LateralCrossing-v0", MIX_NAME):
+        d = tmp_path / env_id.replace("/", "_")
+        for kind in ("dummy", "native"):
+            make_vec_env(env_id, 2, kind, monitor_dir=d).close()
+        header = [json.loads((d / f).read_text().splitlines()[0][1:]) for f in ("0.monitor.csv", "native.monitor.csv")]
+        assert header[1]["env_id"] == header[0]["env_id"]
+        if env_id != MIX_NAME:
+            assert header[1]["env_id"] == env_id
+
+
+def test_sb3_make_vec_env_with_vec_env_cls_native_is_dummy_vec_envs():
+    """``make_vec_env(ID, vec_env_cls=NativeVecEnv)`` failed: TypeError, missing n_envs (SB3 passes a
+    list of env factories)."""
+    from stable_baselines3.common.env_util import make_vec_env as sb3_make_vec_env
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    env_id, n = "GreenSpray/LateralCrossing-v0", 2
+    kw = {"max_episode_steps": 40}
+    native = sb3_make_vec_env(env_id, n, seed=2, vec_env_cls=NativeVecEnv, env_kwargs=kw)
+    dummy = sb3_make_vec_env(env_id, n, seed=2, vec_env_cls=DummyVecEnv, env_kwargs=kw)
+    assert isinstance(native, NativeVecEnv) and native.num_envs == n
+    assert np.array_equal(native.reset(), dummy.reset())
+    rng = np.random.default_rng(1)
+    episodes = 0
+    for _ in range(90):
+        act = rng.uniform(-0.2, 1.0, (n, 2)).astype(np.float32)
+        oa, ra, da, ia = dummy.step(act)
+        ob, rb, db, ib = native.step(act)
+        assert np.array_equal(oa, ob) and np.array_equal(ra, rb) and np.array_equal(da, db)
+        for x, y in zip(ia, ib, strict=True):
+            if "episode" in x:
+                episodes += 1
+                assert x["episode"]["r"] == y["episode"]["r"] and x["episode"]["l"] == y["episode"]["l"]
+    assert episodes >= 2
+    with pytest.raises(ValueError, match="2 env factories and n_envs=3"):
+        NativeVecEnv([lambda: make_env(env_id)] * 2, 3)
 
 
 def test_an_env_it_cannot_step_is_refused_at_construction():
