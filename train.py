@@ -20,7 +20,12 @@ The run folder is runs/{env}__{algo}__{seed}__{time}/ (TensorBoard logs, checkpo
 model by evaluation on held-out seeds, the final model, train_record.json); see
 baselines/training.py. Ctrl-C or SIGTERM saves a checkpoint and the model, journals the session
 `interrupted` and exits with 128 + the signal's number (130 for Ctrl-C, 143 for SIGTERM), so a
-scheduler sees the run did not finish: continue it with --resume.
+scheduler sees the run did not finish: continue it with --resume RUN_DIR, which takes the run's own
+settings from its folder (config.json: algo, env, seed, hyperparameters, n_envs, --vec-env, the
+target and the cadences); an option given with --resume overrides the run's and says so in one line,
+one that cannot apply to the checkpoint (another --algo, --env, --seed, --n-eval-episodes or
+hyperparameter) is refused before anything is written. config.json stays the run's; each session's
+own settings go into train_record.json's sessions.
 """
 
 from __future__ import annotations
@@ -64,8 +69,11 @@ def parse_cli(argv: list[str] | None = None) -> tuple[TrainArgs, ClusterArgs]:
         const="latest",
         default=None,
         metavar="RUN_DIR",
-        help="continue a run from its last checkpoint, step counter carried on (no value: the newest run of "
-        "this env, algo and seed); --n-timesteps is then the total to reach",
+        help="continue a run from its last checkpoint, step counter carried on, with the run's own settings "
+        "(its config.json: algo, env, seed, hyperparameters, n_envs, --vec-env, target, cadences); an option "
+        "given with it overrides the run's (--n-timesteps: the total to reach; --n-envs, --vec-env, "
+        "--eval-every, --checkpoint-every) and is noted, one that cannot apply (another --algo, --env, --seed, "
+        "--n-eval-episodes or hyperparameter) is refused. No value: the newest run of this env, algo and seed",
     )
     ap.add_argument("--hyperparams", default=None, help="a YAML file keyed by env id (default: baselines/hyperparams)")
     ap.add_argument("--eval-every", type=int, default=d.eval_every, help="env steps between held-out evaluations")
@@ -101,6 +109,7 @@ def parse_cli(argv: list[str] | None = None) -> tuple[TrainArgs, ClusterArgs]:
     ap.add_argument("--workers", type=int, default=None, help="CPUs of a local Ray instance (default: every core)")
     ap.add_argument("--cpus-per-run", type=int, default=None, help="CPUs per Ray run or trial (default: n_envs)")
     ns = ap.parse_args(argv)
+    given = _given_options(ap, argv)
     cluster = ClusterArgs(**{k: vars(ns).pop(k) for k in list(vars(ClusterArgs())) if k in vars(ns)})
     if cluster.backend != "ray" and (cluster.address or cluster.tune):
         ap.error("--address and --tune need --backend ray")
@@ -114,7 +123,16 @@ def parse_cli(argv: list[str] | None = None) -> tuple[TrainArgs, ClusterArgs]:
         except json.JSONDecodeError:
             extra[key] = value
     ns.extra = extra
-    return TrainArgs(**vars(ns)), cluster
+    fields = set(vars(TrainArgs()))
+    return TrainArgs(**vars(ns), given=tuple(sorted(given & fields - {"given"}))), cluster
+
+
+def _given_options(ap: argparse.ArgumentParser, argv: list[str] | None) -> set[str]:
+    """The destinations of the options ``argv`` names (not those left at their defaults): what a
+    resumed run takes from the command line rather than from its folder. The parser is used up."""
+    for action in ap._actions:
+        action.default = argparse.SUPPRESS
+    return set(vars(ap.parse_args(argv)))
 
 
 def exit_status(run_dir) -> int:

@@ -11,7 +11,10 @@ Monitor files of a session that was killed after its last checkpoint.
   finds an earlier one still ``running`` knows it was killed (SIGKILL, a lost machine): it marks it
   ``killed`` with ``reached_timesteps`` (its last heartbeat) and ``steps_lost`` (those past the
   checkpoint this session resumes from, at least). A session that raises after its folder is made
-  is marked ``failed``, with its ``error``.
+  is marked ``failed``, with its ``error``. Each entry also holds the session's own settings
+  (``args``: those it ran with, the run's unless its command line overrode them; ``target_timesteps``;
+  ``env_seed``; ``overrides``: ``{name: {"run": ..., "session": ...}}`` where it changed the run's):
+  the run's ``config.json`` stays as its first session wrote it.
 * **Monitor files.** A session resumed from checkpoint C writes ``monitor/from_C/``. The episodes
   earlier sessions logged past C are moved out of ``monitor/from_*`` (into ``*.monitor.csv.lost``
   beside them, or a whole ``lost_from_*`` folder), so the monitor files of a run never overlap. The
@@ -153,8 +156,10 @@ def write_record(run_dir: Path, record: dict[str, Any]) -> None:
     tmp.replace(run_dir / "train_record.json")
 
 
-def open_session(run_dir: Path, command: str | None, start_timesteps: int, n_envs: int) -> dict[str, Any]:
-    """The record with the earlier sessions (a ``running`` one marked ``killed``) and this one appended."""
+def open_session(run_dir: Path, command: str | None, start_timesteps: int, n_envs: int,
+                 settings: dict[str, Any] | None = None) -> dict[str, Any]:  # fmt: skip
+    """The record with the earlier sessions (a ``running`` one marked ``killed``) and this one appended
+    (with ``settings``: the session's own arguments, target, env seed and overrides of the run's)."""
     record = read_record(run_dir)
     sessions = list(record.get("sessions") or ([] if not record else [_legacy_session(record)]))
     for s in sessions:
@@ -173,6 +178,7 @@ def open_session(run_dir: Path, command: str | None, start_timesteps: int, n_env
             "started_unix": round(time.time(), 1),
             "wall_s_this_session": 0.0,
         }
+        | dict(settings or {})
     )
     record["sessions"] = sessions
     record["status"] = "running"

@@ -24,7 +24,25 @@ than ``n_timesteps``, ``n_envs``, ``policy``, ``normalize`` and ``env_kwargs`` g
 
 Seeds: training envs start from ``TRAIN_SEED_BASE + 1000 * seed + rank`` and evaluation episodes
 use ``EVAL_SEED_BASE + k``; both lie far from the small seeds ``evaluate.py`` sweeps, so no
-evaluation or comparison episode was seen in training.
+evaluation or comparison episode was seen in training. A session resumed from the checkpoint at
+step S > 0 seeds its envs (``+ rank``), python, numpy, torch and the action space from
+:func:`session_seed` ``(seed, S)``: a hash of the run's seed and S into ``[RESUME_SEED_LOW, 2**31)``,
+above every first session's and evaluation seed, so it does not replay the first session's episodes,
+and the same checkpoint resumed twice gives the same session (the seed is in the journal's
+``env_seed``).
+
+Resume (``--resume RUN_DIR``, or ``latest``): the run's settings come from its folder
+(:data:`RUN_SETTINGS`: algo, env, seed, hyperparameter file and ``--set`` overrides, hence the
+hyperparameters and ``env_kwargs``, n_envs, vec env kind, target steps, the evaluation and checkpoint
+cadences): as its last session ran with them (``train_record.json``'s journal: ``config.json``'s,
+with the overrides of the sessions since; ``config.json`` alone for a run journalled before
+sessions kept their settings). A setting the command line gives
+(:attr:`TrainArgs.given`) overrides the run's where it can (:data:`RESUME_OVERRIDES`, each said in one
+``note:`` line) and is refused where it cannot (another algo, env, seed, number of evaluation
+episodes, or hyperparameter: the checkpoint's model was built with them), before anything is
+written. ``config.json`` is written by the session that starts the run (step 0) and stays; each
+session's own settings (``args``, with its ``overrides`` of the run's and its ``env_seed``) go to its
+entry of ``train_record.json``'s ``sessions``.
 """
 
 from __future__ import annotations
@@ -35,7 +53,7 @@ import random
 import re
 import sys
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -59,6 +77,7 @@ HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
 TRAINABLE_ALGOS = tuple(a for a in ALGOS if (HYPERPARAMS_DIR / f"{a}.yaml").is_file())
 TRAIN_SEED_BASE = 100_000
 EVAL_SEED_BASE = 900_000
+RESUME_SEED_LOW = 2**20  # a resumed session's seeds lie above every first session's (and EVAL_SEED_BASE's)
 EARLY_CHECKPOINT_STEPS = 10_000  # the first checkpoint: at 10% of the session's steps or this, whichever first
 _META_KEYS = ("n_timesteps", "n_envs", "policy", "normalize", "env_kwargs")
 #: env_kwargs that shape the training episodes only; the held-out evaluation runs without them
@@ -89,6 +108,34 @@ class TrainArgs:
     progress_bar: bool = True
     verbose: int = 1
     extra: dict[str, Any] = field(default_factory=dict)  # hyperparameter overrides (tests, sweeps)
+    #: the fields given on the command line (train.py's parse_cli sets it): on --resume those override
+    #: the run's settings, the rest come from its folder; None (a library call): the fields that
+    #: differ from these defaults
+    given: tuple[str, ...] | None = None
+
+    def given_fields(self) -> set[str]:
+        if self.given is not None:
+            return set(self.given)
+        d = TrainArgs()
+        return {k for k in vars(d) if k != "given" and getattr(self, k) != getattr(d, k)}
+
+    def settings(self) -> dict[str, Any]:
+        """The fields as ``config.json`` and the journal store them (without ``given``)."""
+        return {k: v for k, v in asdict(self).items() if k != "given"}
+
+
+#: what a resumed run takes from its folder (config.json's ``args``) unless the command line gives it
+RUN_SETTINGS = ("algo", "env", "seed", "hyperparams", "extra", "n_timesteps", "n_envs", "vec_env",
+                "eval_every", "n_eval_episodes", "checkpoint_every")  # fmt: skip
+#: run settings a resumed session may change (noted): the rest cannot apply to the checkpoint (refused)
+RESUME_OVERRIDES = ("n_timesteps", "n_envs", "vec_env", "eval_every", "checkpoint_every")
+#: why a resumed run keeps each of the other settings
+_KEPT_ON_RESUME = {
+    "algo": "its checkpoint is a {} model",
+    "env": "its model was trained on it",
+    "seed": "it names the run and every session's seeds derive from it",
+    "n_eval_episodes": "every evaluation of a run is on the same held-out episodes",
+}
 
 
 # ---------------------------------------------------------------------------------------- hyperparameters
@@ -136,6 +183,18 @@ def seed_everything(seed: int, torch_threads: int = 1) -> None:
     np.random.seed(seed)
     torch.manual_seed(seed)
     torch.set_num_threads(max(1, torch_threads))
+
+
+def session_seed(seed: int, start_timesteps: int) -> int:
+    """The seed of a session's training envs (``+ rank``; and python's, numpy's, torch's and the
+    action space's when resumed): ``TRAIN_SEED_BASE + 1000 * seed`` for the session that starts the
+    run; for one resumed from the checkpoint at ``start_timesteps`` a hash of (seed, start_timesteps)
+    in ``[RESUME_SEED_LOW, 2**31 - 2048)``: not the first session's episodes again, the same for the
+    same checkpoint."""
+    if start_timesteps <= 0:
+        return TRAIN_SEED_BASE + 1000 * seed
+    h = int(np.random.SeedSequence([int(seed) & 0xFFFFFFFF, int(start_timesteps)]).generate_state(1)[0])
+    return RESUME_SEED_LOW + h % (2**31 - 2048 - RESUME_SEED_LOW)
 
 
 def _env_fn(env_id: str, monitor_file: str | None, episodes=None, env_kwargs: dict[str, Any] | None = None):
@@ -509,31 +568,155 @@ def session_notices(algo: str, model, target: int, env_kwargs: dict[str, Any],
     return notes, warns
 
 
+def _read_json(p: Path) -> dict[str, Any]:
+    try:
+        d = json.loads(p.read_text())
+    except (OSError, json.JSONDecodeError):
+        return {}
+    return d if isinstance(d, dict) else {}
+
+
+def _flag(name: str) -> str:
+    return "--set" if name == "extra" else "--" + name.replace("_", "-")
+
+
+def _stored_settings(run_dir: Path) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The run's settings (:data:`RUN_SETTINGS`, its resolved ``n_timesteps`` and ``n_envs``) as its
+    last session (not ``failed``) ran with them (its journal entry's ``args``: the run's, with the
+    overrides of that session and those before it), else its ``config.json``'s, else what its
+    ``train_record.json`` holds; and the config itself."""
+    config = _read_json(run_dir / "config.json")
+    stored = {k: v for k, v in (config.get("args") or {}).items() if k in RUN_SETTINGS} \
+        if isinstance(config.get("args"), dict) else {}  # fmt: skip
+    record = _read_json(run_dir / "train_record.json")
+    for k, rk in (("algo", "algo"), ("env", "env"), ("seed", "seed"), ("n_envs", "n_envs"),
+                  ("n_timesteps", "target_timesteps")):  # fmt: skip
+        if stored.get(k) is None and record.get(rk) is not None:
+            stored[k] = record[rk]  # (a run without config.json: what its record says)
+    for k in ("n_timesteps", "n_envs"):  # the run's resolved values (its command line's or its file's)
+        if isinstance(config.get(k), int):
+            stored[k] = config[k]
+    for s in reversed(record.get("sessions") or []):  # (a session --n-timesteps extended: resumed as it ran)
+        if isinstance(s, dict) and isinstance(s.get("args"), dict) and s.get("status") != "failed":
+            stored |= {k: v for k, v in s["args"].items() if k in RUN_SETTINGS}
+            stored |= {k: s[sk] for k, sk in (("n_timesteps", "target_timesteps"), ("n_envs", "n_envs"))
+                       if isinstance(s.get(sk), int)}  # fmt: skip
+            break
+    return stored, config
+
+
+def _resumed_hyperparams(args: TrainArgs, given: set[str], stored: dict[str, Any], config: dict[str, Any],
+                         out: dict[str, Any]) -> tuple[dict[str, Any], list[str], dict[str, Any]]:  # fmt: skip
+    """The resumed session's hyperparameters (the run's), the line refusing a ``--set`` or
+    ``--hyperparams`` that changes them (if one does), and the ``n_timesteps`` / ``n_envs`` a
+    ``--set`` gives (taken as ``--n-timesteps`` / ``--n-envs``). ``out``: the settings so far
+    (its ``hyperparams`` and ``extra`` filled in where the run recorded no hyperparameters)."""
+    hp_stored = config.get("hyperparams") if isinstance(config.get("hyperparams"), dict) else None
+    algo, env = out.get("algo", args.algo), out.get("env", args.env)
+    extra_given = "extra" in given and bool(args.extra)
+    file_given = "hyperparams" in given and args.hyperparams != stored.get("hyperparams")
+    if hp_stored is None:  # none recorded: from the file and --set the run recorded, else the command line's
+        file = args.hyperparams if "hyperparams" in given or "hyperparams" not in stored else stored["hyperparams"]
+        extra = dict(args.extra if extra_given or "extra" not in stored else stored["extra"])
+        out["hyperparams"], out["extra"] = file, extra
+        return load_hyperparams(algo, env, file) | extra, [], {}
+    if not (extra_given or file_given):
+        return dict(hp_stored), [], {}
+    base = load_hyperparams(algo, env, args.hyperparams) | dict(stored.get("extra") or {}) \
+        if file_given else dict(hp_stored)  # fmt: skip
+    new = json.loads(json.dumps(base | dict(args.extra if extra_given else {})))
+    changed = [k for k in sorted(set(new) | set(hp_stored)) if k not in ("n_timesteps", "n_envs")
+               and new.get(k, "(unset)") != hp_stored.get(k, "(unset)")]  # fmt: skip
+    problems = []
+    if changed:
+        what = " and ".join(w for w, on in (("--hyperparams", file_given), ("--set", extra_given)) if on)
+        diffs = "; ".join(f"{k} {hp_stored.get(k, '(unset)')!r:.40} -> {new.get(k, '(unset)')!r:.40}" for k in changed)
+        problems.append(f"{what}: a resumed run keeps the hyperparameters its checkpoint's model was "
+                        f"built with ({diffs}); leave {what} out, or start a new run")  # fmt: skip
+    counts = {k: new[k] for k in ("n_timesteps", "n_envs")
+              if k not in given and k in new and new[k] != hp_stored.get(k)}  # fmt: skip
+    return dict(hp_stored), problems, counts
+
+
+def resumed_args(args: TrainArgs, run_dir: Path) -> tuple[TrainArgs, dict[str, Any], dict[str, tuple[Any, Any]]]:
+    """The arguments, hyperparameters and overrides (``{name: (the run's, this session's)}``, each said
+    in one ``note:`` line on stderr by :func:`train`) of a session that resumes ``run_dir``: the run's
+    settings (:data:`RUN_SETTINGS`, as :func:`_stored_settings` finds them: its last session's, else its
+    ``config.json``'s, else the command line's), with those ``args`` gives (:meth:`TrainArgs.given_fields`)
+    in their place where a resumed run can change them (:data:`RESUME_OVERRIDES`). ``ValueError`` with
+    one line per given setting it cannot change (another algo, env, seed, n_eval_episodes, or
+    hyperparameter: its checkpoint's model was built with them; another n_envs off-policy: its replay
+    buffer holds the run's envs' transitions), before anything is written.
+    The session-only options (``torch_threads``, ``progress_bar``, ``verbose``) are ``args``'."""
+    stored, config = _stored_settings(run_dir)
+    given = args.given_fields()
+    problems: list[str] = []
+    for k, why in _KEPT_ON_RESUME.items():
+        if k in given and k in stored and getattr(args, k) != stored[k]:
+            reason = why.format(str(stored.get("algo", "")).upper())
+            problems.append(f"{_flag(k)} {getattr(args, k)}: {run_dir} was trained with {k} {stored[k]} and a "
+                            f"resumed run keeps it ({reason}); leave {_flag(k)} out, or start a new run")  # fmt: skip
+    out = {k: stored[k] for k in RUN_SETTINGS if k in stored}
+    if problems:  # (another algo or env: its hyperparameters are not comparable)
+        raise ValueError("\n".join(problems))
+    hp, problems, counts = _resumed_hyperparams(args, given, stored, config, out)
+    if problems:
+        raise ValueError("\n".join(problems))
+    args, given = replace(args, **counts), given | set(counts)  # (--set n_timesteps=N: as --n-timesteps N)
+    overrides: dict[str, tuple[Any, Any]] = {}
+    for k in RESUME_OVERRIDES:
+        if k in given and getattr(args, k) is not None:
+            if k in out and getattr(args, k) != out[k]:
+                overrides[k] = (out[k], getattr(args, k))
+            out[k] = getattr(args, k)
+    if "n_envs" in overrides and out.get("algo", args.algo) in OFF_POLICY:
+        was, now = overrides["n_envs"]
+        raise ValueError(f"--n-envs {now}: {run_dir} is a {str(out.get('algo', args.algo)).upper()} run of {was} "
+                         f"envs and its replay buffer holds {was} envs' transitions a step; leave --n-envs out, or "
+                         "start a new run")  # fmt: skip
+    return replace(args, **out, given=tuple(sorted(given))), hp, overrides
+
+
 def train(args: TrainArgs, extra_callbacks: list | None = None) -> Path:
     """Run (or resume) one training; returns the run folder. Ctrl-C saves a checkpoint and the final model;
-    a session that fails after its folder is made is journalled ``failed`` (with its error)."""
-    if args.algo not in ALGOS:
-        raise ValueError(f"unknown algo {args.algo!r}; valid: {', '.join(ALGOS)}")
-    hp = load_hyperparams(args.algo, args.env, args.hyperparams) | dict(args.extra)
-    _check_inputs(args, hp)  # every bad value in one line each, before anything is written
-    n_timesteps = int(args.n_timesteps or hp["n_timesteps"])
-    n_envs = int(args.n_envs or hp["n_envs"])
+    a session that fails after its folder is made is journalled ``failed`` (with its error).
+
+    A resume (``args.resume``) continues with the run's own settings, those ``args`` gives in their
+    place where they can apply (:func:`resumed_args`); config.json stays as the run's first session
+    wrote it."""
     runs_dir = Path(args.runs_dir)
+    overrides: dict[str, tuple[Any, Any]] = {}
     if args.resume:
         run_dir = find_run(runs_dir, args.env, args.algo, args.seed) if args.resume == "latest" else Path(args.resume)
         if not run_dir.is_dir():
             raise FileNotFoundError(f"no checkpoint in {run_dir}: the run folder does not exist")
         found = latest_checkpoint(run_dir)  # None: killed before its first checkpoint, restarted in place
+        args, hp, overrides = resumed_args(args, run_dir)  # (refuses what cannot apply, before any write)
+        if args.algo not in ALGOS:
+            raise ValueError(f"unknown algo {args.algo!r}; valid: {', '.join(ALGOS)}")
+        _check_inputs(args, hp)
     else:
+        if args.algo not in ALGOS:
+            raise ValueError(f"unknown algo {args.algo!r}; valid: {', '.join(ALGOS)}")
+        hp = load_hyperparams(args.algo, args.env, args.hyperparams) | dict(args.extra)
+        _check_inputs(args, hp)  # every bad value in one line each, before anything is written
         name = args.run_name or f"{env_slug(args.env)}__{args.algo}__{args.seed}__{int(time.time())}"
         run_dir = runs_dir / name
         if run_dir.exists() and latest_checkpoint(run_dir) is not None:
             raise FileExistsError(f"{run_dir} exists; pass --resume {run_dir} to continue it")
         found = None  # a new folder, or one with no checkpoint to lose: started (again) in place
+    n_timesteps = int(args.n_timesteps or hp["n_timesteps"])
+    n_envs = int(args.n_envs or hp["n_envs"])
+    for k, (was, now) in overrides.items():  # (said whatever --verbose: the run's own settings change)
+        print(f"note: {_flag(k)} {now} overrides the run's {was}", file=sys.stderr)
     run_dir.mkdir(parents=True, exist_ok=True)
     command = " ".join(["python", "train.py", *sys.argv[1:]]) if sys.argv[0].endswith("train.py") else None
-    trim_monitors(run_dir, found[1] if found else 0, n_envs)  # no episode past the checkpoint stays logged
-    journal = open_session(run_dir, command, found[1] if found else 0, n_envs)
+    start = found[1] if found else 0
+    trim_monitors(run_dir, start, n_envs)  # no episode past the checkpoint stays logged
+    own = {"args": args.settings(), "target_timesteps": n_timesteps, "env_seed": session_seed(args.seed, start)}
+    if overrides:
+        own["overrides"] = {k: {"run": was, "session": now} for k, (was, now) in overrides.items()}
+    journal = open_session(run_dir, command, start, n_envs, own)
     try:
         return _run_session(args, hp, run_dir, found, journal, command, n_timesteps, n_envs, extra_callbacks)
     except BaseException as e:  # the journal must not say "running" of a session that ended here
@@ -551,14 +734,16 @@ def _run_session(args: TrainArgs, hp: dict[str, Any], run_dir: Path, found: tupl
     """The session :func:`train` opened in ``journal``: the envs, the model, learning, saving, the record."""
     from stable_baselines3.common.vec_env import VecNormalize
 
-    seed_everything(args.seed, args.torch_threads)
+    start = found[1] if found else 0
+    seed = session_seed(args.seed, start)  # (resumed: not the first session's episodes again; see its doc)
+    seed_everything(args.seed if not start else seed, args.torch_threads)
     gamma = float(hp.get("gamma", 0.99))
     env_kwargs = dict(hp.get("env_kwargs") or {})
     venv = make_vec_env(
         args.env, n_envs, args.vec_env, run_dir / "monitor" / f"from_{found[1] if found else 0}", env_kwargs=env_kwargs
     )
-    venv.seed(TRAIN_SEED_BASE + 1000 * args.seed)
-    venv.action_space.seed(args.seed)
+    venv.seed(seed)
+    venv.action_space.seed(args.seed if not start else seed)
     episodes = eval_episodes(args.env, args.n_eval_episodes, EVAL_SEED_BASE)
     # the evaluation uses the training env_kwargs too: the best model is picked by the reward it trained on
     eval_kwargs = {k: v for k, v in env_kwargs.items() if k not in TRAIN_ONLY_ENV_KWARGS}
@@ -579,7 +764,9 @@ def _run_session(args: TrainArgs, hp: dict[str, Any], run_dir: Path, found: tupl
         if args.algo in OFF_POLICY and buf.exists():
             model.load_replay_buffer(buf)
         if args.verbose:
-            print(f"resuming {run_dir} from {ckpt.name} ({model.num_timesteps} steps)")
+            print(f"resuming {run_dir} from {ckpt.name} ({model.num_timesteps} steps) with its settings: "
+                  f"{args.algo} on {args.env}, seed {args.seed}, {n_envs} envs ({vec_env_kind(args.vec_env, n_envs)}), "
+                  f"target {n_timesteps} steps")
     else:
         venv = _normalize(venv, hp.get("normalize"), gamma, True)
         kwargs = {k: v for k, v in hp.items() if k not in _META_KEYS}
@@ -592,10 +779,12 @@ def _run_session(args: TrainArgs, hp: dict[str, Any], run_dir: Path, found: tupl
             verbose=max(0, args.verbose - 1),
             **kwargs,
         )
-    (run_dir / "config.json").write_text(
-        json.dumps({"args": asdict(args), "hyperparams": hp, "n_timesteps": n_timesteps, "n_envs": n_envs}, indent=2)
-    )
-    # (the checkpoints read config.json)
+    if not found or not (run_dir / "config.json").is_file():  # the run's settings, from the session that starts
+        # it (a resumed session's own are in its journal entry); the checkpoints read config.json
+        (run_dir / "config.json").write_text(
+            json.dumps({"args": args.settings(), "hyperparams": hp, "n_timesteps": n_timesteps, "n_envs": n_envs},
+                       indent=2)  # fmt: skip
+        )
     save_policy_env(env_kwargs, run_dir / "best_model.env.json", norm_obs_of(hp.get("normalize")))
     callbacks, ev = _callbacks(args, run_dir, eval_env, n_envs, resuming=found is not None)
     start_steps = model.num_timesteps
