@@ -44,7 +44,7 @@ sub-env's latest reset info in ``reset_infos`` (at any info level): what SB3's `
 
 ``info``: ``info_level="minimal"`` (default) gives batched arrays ``is_success``, ``cost`` and
 ``contact`` (bool: the episode has had a contact, as the single env's ``info["contact"]`` is not
-None); ``"full"`` adds the single env's per-step fields as batched arrays:
+empty); ``"full"`` adds the single env's per-step fields as batched arrays:
 ``time_s``, ``cart``, ``route``, ``safety`` and ``reward_terms`` as dicts of arrays, ``perception``
 and ``contact_detail`` as object arrays (each key with Gymnasium's ``_key`` mask).
 """
@@ -178,7 +178,7 @@ def _reset_mask(mask: Any, n: int) -> np.ndarray:
     return m.astype(bool)
 
 
-#: info keys whose values are a dict or None (``contact``, ``contact_detail``): batched as object arrays
+#: info keys whose values are a dict, empty or None (``contact``, ``contact_detail``): batched as object arrays
 _OBJECT_INFO_KEYS = frozenset({"contact", "contact_detail"})
 
 

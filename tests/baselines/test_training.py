@@ -64,8 +64,9 @@ def test_train_writes_the_run_folder(ppo_run):
 
 def test_resume_carries_the_step_counter_on(ppo_run):
     run_dir = train.train(
-        TrainArgs(**{**vars(train.parse_args(_cli(ppo_run.parent, "--n-timesteps", "3072", "--n-envs", "2"))),
-                     "resume": str(ppo_run), "vec_env": "dummy"})
+        TrainArgs(**{**vars(train.parse_args(_cli(ppo_run.parent, "--n-timesteps", "3072", "--n-envs", "2",
+                                                  "--vec-env", "dummy"))),
+                     "resume": str(ppo_run)})
     )  # fmt: skip
     assert run_dir == ppo_run
     assert latest_checkpoint(ppo_run)[1] == 3072
