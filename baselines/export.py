@@ -30,6 +30,8 @@ from typing import Any
 
 import numpy as np
 
+from baselines.sessions import read_json_object
+
 MODELS_DIR = Path(__file__).resolve().parent / "models"
 
 
@@ -222,20 +224,12 @@ def _rolling(x: np.ndarray, n: int) -> np.ndarray:
     return (c[1:] - c[np.arange(1, len(x) + 1) - k]) / k
 
 
-def _read_json(p: Path) -> dict[str, Any]:
-    try:
-        d = json.loads(p.read_text())
-    except (OSError, json.JSONDecodeError):
-        return {}
-    return d if isinstance(d, dict) else {}
-
-
 def run_label(run_dir: str | Path) -> str:
     """``{algo} seed {seed}`` as the run recorded them (``config.json``'s arguments, else
     ``train_record.json``), else read off a default folder name ``{env}__{algo}__{seed}__{time}``,
     else the folder's name (``train.py --run-name NAME``, a run that recorded nothing yet)."""
     run_dir = Path(run_dir)
-    for rec in (_read_json(run_dir / "config.json").get("args"), _read_json(run_dir / "train_record.json")):
+    for rec in (read_json_object(run_dir / "config.json").get("args"), read_json_object(run_dir / "train_record.json")):
         if isinstance(rec, dict) and rec.get("algo") and rec.get("seed") is not None:
             return f"{rec['algo']} seed {rec['seed']}"
     parts = run_dir.name.split("__")

@@ -59,6 +59,15 @@ _RANGES: dict[str, tuple[float | None, float | None, bool]] = {
 _META = {"n_timesteps": 1, "n_envs": 1, "policy": "MlpPolicy", "normalize": False, "env_kwargs": {}}
 
 
+def read_json_object(path: Path) -> dict[str, Any]:
+    """The JSON object in ``path``, or {} where the file is missing, unreadable or not an object."""
+    try:
+        d = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        return {}
+    return d if isinstance(d, dict) else {}
+
+
 def _number_problem(key: str, v: Any, integer: bool) -> str | None:
     if isinstance(v, bool) or not isinstance(v, int | float):
         return f"{key}: must be a {'whole number' if integer else 'number'}, got {type(v).__name__} {v!r:.60}"

@@ -65,6 +65,7 @@ from baselines.sessions import (
     heartbeat_callback,
     input_problems,
     open_session,
+    read_json_object,
     trim_monitors,
     write_record,
 )
@@ -568,14 +569,6 @@ def session_notices(algo: str, model, target: int, env_kwargs: dict[str, Any],
     return notes, warns
 
 
-def _read_json(p: Path) -> dict[str, Any]:
-    try:
-        d = json.loads(p.read_text())
-    except (OSError, json.JSONDecodeError):
-        return {}
-    return d if isinstance(d, dict) else {}
-
-
 def _flag(name: str) -> str:
     return "--set" if name == "extra" else "--" + name.replace("_", "-")
 
@@ -585,10 +578,10 @@ def _stored_settings(run_dir: Path) -> tuple[dict[str, Any], dict[str, Any]]:
     last session (not ``failed``) ran with them (its journal entry's ``args``: the run's, with the
     overrides of that session and those before it), else its ``config.json``'s, else what its
     ``train_record.json`` holds; and the config itself."""
-    config = _read_json(run_dir / "config.json")
+    config = read_json_object(run_dir / "config.json")
     stored = {k: v for k, v in (config.get("args") or {}).items() if k in RUN_SETTINGS} \
         if isinstance(config.get("args"), dict) else {}  # fmt: skip
-    record = _read_json(run_dir / "train_record.json")
+    record = read_json_object(run_dir / "train_record.json")
     for k, rk in (("algo", "algo"), ("env", "env"), ("seed", "seed"), ("n_envs", "n_envs"),
                   ("n_timesteps", "target_timesteps")):  # fmt: skip
         if stored.get(k) is None and record.get(rk) is not None:
