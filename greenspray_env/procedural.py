@@ -32,6 +32,7 @@ import numpy as np
 
 from greenspray_env.cart import CartConfig
 from greenspray_env.layout import Aisle, Box, Layout, LayoutError, Place
+from greenspray_env.limits import LIMITS
 from greenspray_env.reachability import check_reachability
 
 Range = tuple[float, float]
@@ -40,6 +41,7 @@ IntRange = tuple[int, int]
 MIN_AISLE_MARGIN_M = 0.15
 #: the reachability search's budget per draw (a draw it cannot settle within it is redrawn)
 MAX_EXPANSIONS = 30_000
+MAX_ATTEMPTS = 1_000  # ours: layouts drawn before a spec is called infeasible (60 by default)
 
 
 class LayoutSpecError(ValueError):
@@ -132,9 +134,19 @@ class LayoutSpec:
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 problems.append(f"{name} = {v!r} must be > 0")
                 bad.append(name)
-        if not (isinstance(self.max_attempts, int) and self.max_attempts >= 1):
-            problems.append(f"max_attempts = {self.max_attempts!r} must be a whole number >= 1")
+        if not (isinstance(self.max_attempts, int) and 1 <= self.max_attempts <= MAX_ATTEMPTS):
+            problems.append(f"max_attempts = {self.max_attempts!r} must be a whole number in 1..{MAX_ATTEMPTS}")
             bad.append("max_attempts")
+        # the bounds every layout keeps (greenspray_env/limits.py): a file cannot ask for a hall that
+        # takes minutes and gigabytes to build
+        for name, cap, what in (("hall_length_m", LIMITS.max_hall_side_m, "m (the hall's side)"),
+                                ("hall_width_m", LIMITS.max_hall_side_m, "m (the hall's side)"),
+                                ("n_beds", LIMITS.max_beds, "beds"),
+                                ("headland_clutter", LIMITS.max_clutter, "boxes")):  # fmt: skip
+            v = getattr(self, name)
+            if name not in bad and v[1] > cap:
+                problems.append(f"{name} = {v!r} goes above the limit of {cap:g} {what} (greenspray_env/limits.py)")
+                bad.append(name)
         return problems, bad
 
     def _feasibility_problems(self) -> tuple[list[str], list[str]]:

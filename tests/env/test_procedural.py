@@ -76,6 +76,22 @@ def test_same_seed_same_layout_bit_for_bit_and_it_pickles():
     assert generate_layout(11, spec) == generate_layout(11, spec) != a
 
 
+@pytest.mark.parametrize(("kw", "field"), [
+    ({"hall_length_m": (200000.0, 200000.0)}, "hall_length_m"),  # loaded in 37 s and 4.6 GB
+    ({"hall_width_m": (10.0, 301.0)}, "hall_width_m"),
+    ({"n_beds": (3, 101)}, "n_beds"),
+    ({"headland_clutter": (0, 201)}, "headland_clutter"),
+    ({"max_attempts": 10**9}, "max_attempts"),
+])
+def test_a_spec_beyond_the_layout_limits_is_refused_by_name(kw, field):
+    """A trial's scenario file asked for a 200 km hall: it was built, in 37 s and 4.6 GB."""
+    with pytest.raises(LayoutSpecError, match=field) as e:
+        spec_from_mapping({k: list(v) if isinstance(v, tuple) else v for k, v in kw.items()})
+    assert field in e.value.fields
+    lay = generate_layout(7, LayoutSpec(hall_length_m=(300.0, 300.0)))  # at the limit: built
+    assert max(lay.hall_length_m, lay.hall_width_m) == 300.0
+
+
 def test_impossible_specs_name_the_range_at_fault():
     with pytest.raises(LayoutSpecError, match="hall_width_m") as e:
         LayoutSpec(hall_width_m=(5.0, 6.0), n_beds=(8, 10))
