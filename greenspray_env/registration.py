@@ -138,7 +138,7 @@ def register_envs() -> None:
         if env_id not in gym.registry:  # each generated episode's own length (scaled to its house)
             gym.register(
                 id=env_id, entry_point=PROCEDURAL_ENTRY_POINT, vector_entry_point=PROCEDURAL_VECTOR_ENTRY_POINT,
-                kwargs={"template": name, "time_limit": True},
+                kwargs={"template": name, "id_template": name, "time_limit": True},
             )
     if "GreenSpray/Procedural-v0" not in gym.registry:
         # gymnasium.make("GreenSpray/Procedural-v0", template="oncoming", split="train"): each

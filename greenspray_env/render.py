@@ -43,8 +43,7 @@ class Renderer:
         self.window = None
         self.clock = None
         if mode == "human":
-            pygame.init()
-            pygame.display.init()
+            pygame.display.init()  # (not pygame.init(), which opens the audio too: noise on a headless machine)
         elif "SDL_VIDEODRIVER" not in os.environ:
             os.environ["SDL_VIDEODRIVER"] = "dummy"
 

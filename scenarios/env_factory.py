@@ -71,18 +71,25 @@ def make_procedural_env(
     split: str = "train",
     spec: Any = None,
     time_limit: bool = False,
+    id_template: str | None = None,
     **env_kwargs: Any,
 ) -> gym.Env:
     """A :class:`GreenhouseEnv` on generated layouts: ``template`` (a bundled scenario's name) placed on
     a layout of ``split`` ("train" or "test", see :mod:`scenarios.procedural`) drawn at each reset;
     ``options={"layout_seed": k}`` fixes the layout to index k of the split. ``spec``: a
     :class:`~greenspray_env.procedural.LayoutSpec` (or a mapping of its fields). With ``time_limit``
-    each episode is truncated at its own length (``EpisodeTimeLimit``)."""
+    each episode is truncated at its own length (``EpisodeTimeLimit``). ``id_template``: the template a
+    per-template id (``GreenSpray/Procedural<Template>-v0``) stands for; another ``template`` is refused."""
     from scenarios.procedural import ProceduralSource
     from scenarios.templates import TEMPLATES
 
     if template is None:
         raise TypeError(f"GreenSpray/Procedural-v0 needs template=<one of {', '.join(TEMPLATES)}>")
+    if id_template is not None and template != id_template:
+        raise TypeError(
+            f"this id is the {id_template!r} template's; template={template!r} asks for another: use its own id "
+            f"or GreenSpray/Procedural-v0 with template={template!r}"
+        )
     for key in ("episodes", "layout", "route", "start_pose", "actors"):
         if key in env_kwargs:
             raise TypeError(f"{key!r} comes from the template and the generated layout")

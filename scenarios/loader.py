@@ -23,6 +23,7 @@ start jitter is switched off: the scenario draws the start itself.
 from __future__ import annotations
 
 import math
+import os
 import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -1180,6 +1181,9 @@ def load(name_or_path: str | Path, cart_config: CartConfig | None = None, limits
     """A bundled scenario by name (``"oncoming"``) or a scenario file by path."""
     if isinstance(name_or_path, Scenario):
         return name_or_path
+    if not isinstance(name_or_path, str | os.PathLike):
+        raise TypeError(f"a scenario is a bundled name ({', '.join(available())}) or the path of a .toml file, "
+                        f"got {type(name_or_path).__name__} {name_or_path!r:.60}")
     text_name = str(name_or_path)
     if "@" in text_name and not text_name.endswith(".toml"):  # "oncoming@test:12": a template on a generated layout
         from scenarios.procedural import load_placed
@@ -1190,6 +1194,8 @@ def load(name_or_path: str | Path, cart_config: CartConfig | None = None, limits
         source, raw = f"{text_name}.toml (bundled)", bundled.read_bytes()
     else:
         path = Path(name_or_path)
+        if path.is_dir():
+            raise IsADirectoryError(f"{text_name} is a folder, not a scenario file: give a .toml file's path")
         if not path.is_file():
             raise FileNotFoundError(
                 f"no scenario named {text_name!r} and no such file; bundled: {', '.join(available())}"

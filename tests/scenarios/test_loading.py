@@ -101,6 +101,11 @@ def test_make_env_refuses_what_the_file_owns():
         scenarios.make_env("oncoming", actors=())
     with pytest.raises(FileNotFoundError, match="bundled: codirectional"):
         scenarios.load("no-such-scenario")
+    # a trial: a folder read "no such file", a number gave pathlib's TypeError
+    with pytest.raises(IsADirectoryError, match="is a folder, not a scenario file"):
+        scenarios.load("scenarios")
+    with pytest.raises(TypeError, match="a scenario is a bundled name .* got int 3"):
+        scenarios.load(3)
 
 
 def _rollout(env, seed, n=40, options=None):

@@ -27,7 +27,7 @@ def test_one_id_per_template_with_each_episodes_own_time_limit():
     assert sorted(name for name, _ in PROCEDURAL_IDS.values()) == sorted(TEMPLATES)
     for env_id, (name, steps) in PROCEDURAL_IDS.items():
         assert env_id.startswith("GreenSpray/Procedural") and gym.spec(env_id).max_episode_steps is None
-        assert gym.spec(env_id).kwargs == {"template": name, "time_limit": True}
+        assert gym.spec(env_id).kwargs == {"template": name, "id_template": name, "time_limit": True}
         assert [steps] == [s for n, s in SCENARIO_IDS.values() if n == name]
     env = gym.make("GreenSpray/Procedural-v0", template="leader-agv", split="test")
     assert env.spec.id == "GreenSpray/Procedural-v0"
@@ -126,6 +126,12 @@ def test_bad_arguments_are_refused_with_what_is_valid():
         gym.make("GreenSpray/Procedural-v0", template="parade")
     with pytest.raises(TypeError, match="needs template="):
         gym.make("GreenSpray/Procedural-v0")
+    # a per-template id ran another template when given one (a trial: ProceduralRoute-v0 ran oncoming)
+    with pytest.raises(TypeError, match="this id is the 'route' template's; template='oncoming'"):
+        gym.make("GreenSpray/ProceduralRoute-v0", template="oncoming")
+    with pytest.raises(TypeError, match="this id is the 'route' template's"):
+        gym.make_vec("GreenSpray/ProceduralRoute-v0", num_envs=2, template="oncoming")
+    assert gym.make("GreenSpray/ProceduralRoute-v0", template="route").unwrapped._episodes.template == "route"
     env = gym.make("GreenSpray/ProceduralOncoming-v0")
     with pytest.raises(ValueError, match="layout index must be a whole number in 0 .. 999999"):
         env.reset(seed=0, options={"layout_seed": -1})
