@@ -535,6 +535,7 @@ def place(template: str | Mapping[str, Any], layout: Layout, choice: int = 0, so
     src = source or f"{name} (template on a generated layout)"
     cands = candidates(data, layout)
     last = None
+    faults: list[tuple[str, ...]] = []  # each placement's problems, where the loader refused it
     for k in range(len(cands)):
         d = cands[(choice + k) % len(cands)]
         extra = d.pop("layout_extra", [])
@@ -551,6 +552,12 @@ def place(template: str | Mapping[str, Any], layout: Layout, choice: int = 0, so
             return parse(d, source=src, cart_config=cart_config, layout=lay)
         except ScenarioError as e:
             last = e
+            faults.append(tuple(e.problems))
+    if len(faults) >= 2 and len(faults) == len(cands) and len(set(faults)) == 1:
+        # the same problems at every placement: the file's own (a wrong type, an unknown key, a speed
+        # over its limit), not the layout's; said as the loader says them (a trial found them
+        # reported as "no valid placement")
+        raise ScenarioError(src, list(faults[0]))
     why = f"; the last placement tried failed: {last}" if last is not None else ""
     raise TemplateError(f"template {name!r} found no valid placement on this layout: it needs "
                         f"{_NEEDS.get(data.get('criteria'), 'its situation')}{why}")

@@ -191,3 +191,21 @@ def test_a_byte_order_mark_is_read_past(tmp_path):
     p = tmp_path / "bom.toml"
     p.write_bytes(b"\xef\xbb\xbf" + GOOD.encode("utf-8"))
     assert scenarios.load(p).name == "operator-following"
+
+
+LATERAL = (Path(scenarios.loader.__file__).parent / "data" / "lateral-crossing.toml").read_text()
+GENERATED = LATERAL.replace("# [layout] absent: the default house", "[layout]\ngenerator = { seed = 7 }\n# the house")
+
+
+@pytest.mark.parametrize(("old", "new", "says"), [
+    ("speed_mps = 1.0", 'speed_mps = "fast"', "actors[0].speed_mps: must be a number, got str 'fast'"),
+    ('name = "lateral-crossing"', 'name = "lateral-crossing"\nbogus_key = 1', "bogus_key: unknown key"),
+])
+def test_a_generated_layouts_file_names_its_own_fault_not_the_placement(tmp_path, old, new, says):
+    """With ``[layout] generator``, a wrong type or an unknown key anywhere in the file was reported
+    as "template ... found no valid placement on this layout" (a trial's finding)."""
+    assert GENERATED != LATERAL and old in GENERATED
+    assert scenarios.load(_write(tmp_path, GENERATED, "ok.toml")).name == "lateral-crossing"
+    e = _refused(tmp_path, GENERATED.replace(old, new, 1))
+    assert e.problems == [says] or (len(e.problems) == 1 and e.problems[0].startswith(says))
+    assert "placement" not in str(e)
