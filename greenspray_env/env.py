@@ -323,7 +323,7 @@ class GreenhouseEnv(gym.Env):
     longitudinal gaps ``long_gap_m, long_gap_person_m, long_gap_agv_m``), ``cost``,
     ``contact`` (the episode's first contact, ``{"kind", "name", "time_s"}``; ``{}`` before any:
     always a dict, so Gymnasium's ``SyncVectorEnv``/``AsyncVectorEnv`` can batch it),
-    ``reward_terms``, ``is_success``. At reset also the static map a real cart would
+    ``reward_terms``, ``is_success`` (at reset too: False and ``{}``). At reset also the static map a real cart would
     be given: ``route_xy``, ``layout``, ``cart_config``, ``cruise_speed_mps``, ``task``.
     ``info_level="minimal"`` (for training): the step info holds only ``time_s``, ``is_success``,
     ``cost``, ``contact`` and ``reward_terms`` (vectorised envs copy the info every step).
@@ -649,6 +649,8 @@ class GreenhouseEnv(gym.Env):
         self._last_scan = None
         self.overlay = {}
         obs, info = self._observe()
+        info["is_success"] = False  # (the step's keys: code that reads them right after reset finds them)
+        info["reward_terms"] = {}  # no reward at reset
         # the static map a real cart would be given (read-only data; policies plan on it)
         info["route_xy"] = ep.route.xy.copy()
         info["route_waypoints"] = ep.route.waypoints.copy()

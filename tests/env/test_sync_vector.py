@@ -53,3 +53,14 @@ def test_the_single_envs_contact_is_an_empty_dict_until_a_contact():
         if term or trunc:
             break
     env.close()
+
+
+@pytest.mark.parametrize("env_id", ["GreenSpray/Greenhouse-v0", "GreenSpray/ProceduralOncoming-v0"])
+def test_the_reset_info_has_the_step_infos_keys(env_id):
+    """A trial's code read ``info["is_success"]`` right after reset: a KeyError."""
+    env = gym.make(env_id)
+    _, info0 = env.reset(seed=0)
+    _, _, _, _, info1 = env.step(np.zeros(2, np.float32))
+    assert set(info1) <= set(info0)
+    assert info0["is_success"] is False and info0["reward_terms"] == {} and info0["contact"] == {}
+    env.close()
