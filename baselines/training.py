@@ -670,6 +670,11 @@ def resumed_args(args: TrainArgs, run_dir: Path) -> tuple[TrainArgs, dict[str, A
     return replace(args, **out, given=tuple(sorted(given))), hp, overrides
 
 
+def _known_algo(algo: str) -> None:
+    if algo not in ALGOS:
+        raise ValueError(f"unknown algo {algo!r}; valid: {', '.join(ALGOS)}")
+
+
 def train(args: TrainArgs, extra_callbacks: list | None = None) -> Path:
     """Run (or resume) one training; returns the run folder. Ctrl-C saves a checkpoint and the final model;
     a session that fails after its folder is made is journalled ``failed`` (with its error).
@@ -685,12 +690,10 @@ def train(args: TrainArgs, extra_callbacks: list | None = None) -> Path:
             raise FileNotFoundError(f"no checkpoint in {run_dir}: the run folder does not exist")
         found = latest_checkpoint(run_dir)  # None: killed before its first checkpoint, restarted in place
         args, hp, overrides = resumed_args(args, run_dir)  # (refuses what cannot apply, before any write)
-        if args.algo not in ALGOS:
-            raise ValueError(f"unknown algo {args.algo!r}; valid: {', '.join(ALGOS)}")
+        _known_algo(args.algo)
         _check_inputs(args, hp)
     else:
-        if args.algo not in ALGOS:
-            raise ValueError(f"unknown algo {args.algo!r}; valid: {', '.join(ALGOS)}")
+        _known_algo(args.algo)
         hp = load_hyperparams(args.algo, args.env, args.hyperparams) | dict(args.extra)
         _check_inputs(args, hp)  # every bad value in one line each, before anything is written
         name = args.run_name or f"{env_slug(args.env)}__{args.algo}__{args.seed}__{int(time.time())}"

@@ -40,6 +40,8 @@ FIXED_MID_EPISODE = {
     "sensor_config": ("n_beams",),
     "sim_config": ("physics_hz", "control_hz"),
 }
+#: the configs an episode runs on, in the order of ``GreenhouseEnv._configs``
+CONFIG_NAMES = ("cart_config", "sensor_config", "safety_config", "reward_config", "sim_config")
 
 
 @dataclass(frozen=True)
@@ -734,6 +736,7 @@ class GreenhouseEnv(gym.Env):
         return obs, reward, terminated, False, info
 
     def _configs(self) -> tuple:
+        """The configs of :data:`CONFIG_NAMES` (spelt out: :meth:`step` asks for them every step)."""
         return (self.cart_config, self.sensor_config, self.safety_config, self.reward_config, self.sim_config)
 
     def sync_configs(self) -> None:
@@ -748,8 +751,7 @@ class GreenhouseEnv(gym.Env):
         ep = getattr(self, "_ep_configs", None)
         if ep is None or self.world is None or all(a is b for a, b in zip(now, ep, strict=True)):
             return
-        names = ("cart_config", "sensor_config", "safety_config", "reward_config", "sim_config")
-        for name, old, new in zip(names, ep, now, strict=True):
+        for name, old, new in zip(CONFIG_NAMES, ep, now, strict=True):
             for f in FIXED_MID_EPISODE.get(name, ()):
                 if getattr(old, f) != getattr(new, f):
                     raise ValueError(
@@ -763,7 +765,7 @@ class GreenhouseEnv(gym.Env):
         if cart is not ep[0]:
             self._cart.set_config(cart)
         if sensors is not ep[1]:
-            self._lidar = Lidar(sensors, self._lidar._static)
+            self._lidar = self._lidar.with_config(sensors)
         if safety is not ep[2]:
             self._monitor = self._monitor.with_config(safety)
         if self._criteria is not None and (reward is not ep[3] or cart is not ep[0]):

@@ -58,6 +58,10 @@ class Lidar:
         self._angles = cfg.beam_angles()
         self._static = np.ascontiguousarray(static_segments, dtype=float)
 
+    def with_config(self, cfg: SensorConfig) -> Lidar:
+        """A lidar on the same static segments with another config."""
+        return Lidar(cfg, self._static)
+
     def mount(self, x: float, y: float, heading: float) -> tuple[float, float]:
         m = self.cfg.mount_x_m
         return x + m * math.cos(heading), y + m * math.sin(heading)

@@ -271,7 +271,7 @@ class GreenhouseVectorEnv(VectorEnv):
     def _same_config(self, core: GreenhouseEnv) -> bool:
         """Every fast sub-env must share the kernels' constants (the configs); a sub-env with other
         configs than the first fast one is stepped by its own ``step()``."""
-        key = (core.cart_config, core.sensor_config, core.safety_config, core.reward_config, core.sim_config)
+        key = core._configs()
         if not self._consts:
             self._consts[0] = key
             self._set_constants(core)
