@@ -144,8 +144,9 @@ def _ratio(new: float, old: float) -> float:
     return 100.0 * (new - old) / old if old else (0.0 if new == old else float("inf"))
 
 
-def _pyastar2d_s(grid: OccupancyGrid, start, goal, inflation: float, repeat: int) -> float | None:
-    """pyastar2d's median time (s) on the same inflated grid, or None where it is not installed."""
+def _pyastar2d_call(grid: OccupancyGrid, start, goal, inflation: float):
+    """A function running pyastar2d once on the same inflated grid (its arrays made beforehand), or
+    None where pyastar2d is not installed."""
     try:
         import pyastar2d
     except ImportError:
@@ -154,12 +155,20 @@ def _pyastar2d_s(grid: OccupancyGrid, start, goal, inflation: float, repeat: int
     s = tuple(int(v) for v in grid.world_to_cell(np.array(start))[::-1])
     g = tuple(int(v) for v in grid.world_to_cell(np.array(goal))[::-1])
     w = np.where(free, 1.0, np.inf).astype(np.float32)
-    ts = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        pyastar2d.astar_path(w, s, g, allow_diagonal=True)
-        ts.append(time.perf_counter() - t0)
-    return statistics.median(ts)
+    return lambda: pyastar2d.astar_path(w, s, g, allow_diagonal=True)
+
+
+def _timed(f) -> float:
+    t0 = time.perf_counter()
+    f()
+    return time.perf_counter() - t0
+
+
+def _pyastar2d_s(grid: OccupancyGrid, start, goal, inflation: float, repeat: int) -> float | None:
+    """pyastar2d's median time (s) on the same inflated grid, run ``repeat`` times in a row, or None
+    where it is not installed."""
+    call = _pyastar2d_call(grid, start, goal, inflation)
+    return None if call is None else statistics.median(_timed(call) for _ in range(repeat))
 
 
 def _reference_solvers(grid: OccupancyGrid, start, goal, inflation: float, repeat: int) -> dict[str, str]:
@@ -273,6 +282,8 @@ def main() -> None:
             t_pipe = [trad.total_time_s]
             i_ms = [imp.total_time_s]
             i_search = [imp.search_time_s]
+            py_call = _pyastar2d_call(grid, start, goal, vehicle.half_width_m)
+            py_ms = [] if py_call is None else [_timed(py_call)]
             for _ in range(args.repeat - 1):
                 r_t = plan(grid, start, goal, "traditional", cfg, vehicle, space)
                 t_ms.append(r_t.search_time_s)
@@ -280,8 +291,12 @@ def main() -> None:
                 r = plan(grid, start, goal, "improved", cfg, vehicle, space)
                 i_ms.append(r.total_time_s)
                 i_search.append(r.search_time_s)
+                if py_call is not None:
+                    # in the same loop, after the same work (plan()'s checks and metrics run after
+                    # its timed part): both searches start from the same state of the caches
+                    py_ms.append(_timed(py_call))
             tt, ti = statistics.median(t_ms), statistics.median(i_ms)
-            t_py = _pyastar2d_s(grid, start, goal, vehicle.half_width_m, args.repeat)
+            t_py = statistics.median(py_ms) if py_ms else None
             if t_py:
                 py_ratios.append((ti / t_py, name, k, imp.fallback_expansions > 0))
             raw_ratio = imp.raw_metrics.length_m / trad.raw_metrics.length_m

@@ -346,7 +346,8 @@ def plan(
             for leg in legs:
                 anchors.append(remove_redundant_turning_points(grid, leg.xy_m, vehicle, config.smoothing)[1:])
             anchors_xy = np.vstack(anchors)
-            keep = np.r_[True, np.hypot(*np.diff(anchors_xy, axis=0).T) > 1e-6]
+            d = np.diff(anchors_xy, axis=0)
+            keep = np.concatenate(([True], np.hypot(d[:, 0], d[:, 1]) > 1e-6))
             path_s, n_c, n_bad, peak = smooth_corners(grid, anchors_xy[keep], vehicle, config.smoothing,
                                                       keep_start_heading=keep_heading)
             sm = SmoothingResult(path_s, anchors_xy[keep], len(turning_point_indices(raw_xy)), n_c, n_bad, peak,

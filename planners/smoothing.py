@@ -268,6 +268,22 @@ def _link_min(c, nx, ny, ox, oy, inv, ax, ay, bx, by, step):  # pragma: no cover
 
 
 @njit(cache=True)
+def _link_clear(c, nx, ny, ox, oy, inv, ax, ay, bx, by, step, need):  # pragma: no cover - compiled
+    """Whether :func:`_link_min` of the link would be at least ``need``: the same samples, looked at
+    every eighth first and given up at the first below ``need`` (ours: a link that fails usually
+    fails in its middle, and the answer is the same whichever sample shows it)."""
+    dx = bx - ax
+    dy = by - ay
+    n = max(2, int(math.ceil(math.hypot(dx, dy) / step)) + 1)
+    for first in range(8):
+        for j in range(first, n, 8):
+            t = j / (n - 1)
+            if _bilinear(c, nx, ny, ox, oy, inv, ax + dx * t, ay + dy * t) < need:
+                return False
+    return True
+
+
+@njit(cache=True)
 def _links_min(c, nx, ny, ox, oy, inv, a, b, step):  # pragma: no cover - compiled
     out = np.empty(a.shape[0])
     for k in range(a.shape[0]):
@@ -291,8 +307,8 @@ def _reduce_anchors(xy, cand, levels, target, c, nx, ny, ox, oy, inv, step):  # 
         best = i  # if nothing links, the raw path is straight up to the next turning point
         for level in levels:
             j = i
-            while j < cand.shape[0] and _link_min(c, nx, ny, ox, oy, inv, ax, ay, xy[cand[j], 0], xy[cand[j], 1],
-                                                  step) >= level:
+            while j < cand.shape[0] and _link_clear(c, nx, ny, ox, oy, inv, ax, ay, xy[cand[j], 0], xy[cand[j], 1],
+                                                    step, level):
                 j += 1
             if j > i:
                 best = j - 1
@@ -314,8 +330,10 @@ def _reduce_anchors(xy, cand, levels, target, c, nx, ny, ox, oy, inv, step):  # 
         k = 1
         while k < n - 1:
             need = min(target, min(link[k - 1], link[k]))
-            skip = _link_min(c, nx, ny, ox, oy, inv, pts[k - 1, 0], pts[k - 1, 1], pts[k + 1, 0], pts[k + 1, 1], step)
-            if skip >= need:
+            if _link_clear(c, nx, ny, ox, oy, inv, pts[k - 1, 0], pts[k - 1, 1], pts[k + 1, 0], pts[k + 1, 1], step,
+                           need):
+                skip = _link_min(c, nx, ny, ox, oy, inv, pts[k - 1, 0], pts[k - 1, 1], pts[k + 1, 0], pts[k + 1, 1],
+                                 step)
                 for q in range(k, n - 1):  # drop anchor k: the link k-1 -> k+1 replaces two
                     pts[q] = pts[q + 1]
                 for q in range(k, n - 2):
@@ -430,7 +448,7 @@ def _turning_setup(grid: OccupancyGrid, xy: np.ndarray, vehicle: VehicleGeometry
     extra = config.safety_margin_m + config.corner_allowance_m
     _, r_fp = vehicle.footprint_circles(config.footprint_circles)
     levels = [max(vehicle.half_width_m + f * extra, r_fp) for f in config.relax_fractions]
-    return clear, step, levels, np.r_[turning_point_indices(xy), len(xy) - 1]
+    return clear, step, levels, np.concatenate((turning_point_indices(xy), np.array([len(xy) - 1], dtype=np.intp)))
 
 
 def _remove_redundant_turning_points_reference(
@@ -790,7 +808,8 @@ def smooth_corners(
     corners, peak curvature).
     """
     pts = np.asarray(anchors, dtype=float)
-    keep = np.r_[True, np.hypot(*np.diff(pts, axis=0).T) > 1e-9]
+    d = np.diff(pts, axis=0)
+    keep = np.concatenate(([True], np.hypot(d[:, 0], d[:, 1]) > 1e-9))
     pts = pts[keep]
     caps = np.full(len(pts), np.inf) if max_spread_m is None else np.asarray(max_spread_m, dtype=float)[keep]
     if len(pts) < 2:
@@ -963,8 +982,8 @@ def _quick_pass_into(pts, caps, cand_a, cand_b, cand_mid, cand_nm, j, checks, ma
                 need_clear = r_fp
             ok = True
             for k in range(lo - k0, hi - k0):
-                if _link_min(c, nx, ny, ox, oy, inv, local[k, 0], local[k, 1], local[k + 1, 0], local[k + 1, 1],
-                             step) < need_clear:
+                if not _link_clear(c, nx, ny, ox, oy, inv, local[k, 0], local[k, 1], local[k + 1, 0], local[k + 1, 1],
+                                   step, need_clear):
                     ok = False
                     break
             if ok:
@@ -1425,7 +1444,20 @@ class _Candidates:
 
 def _repair_candidates(ctx: _Ctx, pts: np.ndarray, caps: np.ndarray, i: int) -> _Candidates:
     """Each repair of vertex ``i`` that replaces the vertices ``a .. b`` (:class:`_Candidates`),
-    shortest polyline first (stable: options of equal length in the order generated)."""
+    shortest polyline first (stable: options of equal length in the order generated). Compiled
+    (:func:`_candidates_kernel`, ours: the windows' options in one call); the same in Python is
+    :func:`_repair_candidates_reference`."""
+    cfg = ctx.config
+    pts = np.ascontiguousarray(pts, dtype=float)
+    length, a, b, mid, nm = _candidates_kernel(pts, np.isfinite(caps), int(i), int(cfg.repair_max_window),
+                                               bool(ctx.keep_start_heading), float(cfg.uturn_step_m),
+                                               float(cfg.uturn_reach_m))
+    return _Candidates(length, a, b, mid, nm)
+
+
+def _repair_candidates_reference(ctx: _Ctx, pts: np.ndarray, caps: np.ndarray, i: int) -> _Candidates:
+    """:func:`_repair_candidates` in Python over the option makers (:func:`_window_options`): its
+    readable statement (the tests check that both give the same candidates, bit for bit)."""
     cfg = ctx.config
     n_v = len(pts)
     seg = np.diff(pts, axis=0)
@@ -1456,6 +1488,284 @@ def _repair_candidates(ctx: _Ctx, pts: np.ndarray, caps: np.ndarray, i: int) -> 
     length, ok = _option_lengths_of(mid, nm, pts, a_of, b_of, base)
     order = np.flatnonzero(ok)[np.argsort(length[ok], kind="stable")]
     return _Candidates(length[order], a_of[order], b_of[order], np.ascontiguousarray(mid[order]), nm[order])
+
+
+@njit(cache=True)
+def _np_block_sum(x, lo, hi):  # pragma: no cover - compiled
+    """numpy's pairwise sum of a run of at most 128: sequential below 8, else eight partial sums
+    combined as a tree, the rest added in turn."""
+    n = hi - lo
+    if n < 8:
+        s = 0.0
+        for k in range(lo, hi):
+            s += x[k]
+        return s
+    r = np.empty(8)
+    for q in range(8):
+        r[q] = x[lo + q]
+    i = 8
+    while i < n - n % 8:
+        for q in range(8):
+            r[q] += x[lo + i + q]
+        i += 8
+    s = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+    while i < n:
+        s += x[lo + i]
+        i += 1
+    return s
+
+
+@njit(cache=True)
+def _np_sum(x, lo, hi):  # pragma: no cover - compiled
+    """``x[lo:hi].sum()`` as numpy adds a contiguous float64 run, bit for bit (ours; the tests compare
+    the two): runs of up to 128 by :func:`_np_block_sum`, longer ones split in two (the first part
+    a multiple of 8 long) and the halves added, numpy's recursion on a stack of our own (a recursive
+    function in numba's cache can crash on loading)."""
+    if hi - lo <= 128:
+        return _np_block_sum(x, lo, hi)
+    s_lo = np.empty(64, dtype=np.int64)
+    s_hi = np.empty(64, dtype=np.int64)
+    stage = np.empty(64, dtype=np.int64)  # 0 new, 1 waits for its first half, 2 has it, 3 waits for its second
+    left = np.empty(64)
+    s_lo[0], s_hi[0], stage[0] = lo, hi, 0
+    sp = 1
+    while True:
+        t = sp - 1
+        l, h = s_lo[t], s_hi[t]
+        if h - l <= 128:
+            v = _np_block_sum(x, l, h)
+            sp -= 1
+            while True:  # hand the value up
+                if sp == 0:
+                    return v
+                p = sp - 1
+                if stage[p] == 1:
+                    left[p] = v
+                    stage[p] = 2
+                    break
+                v = left[p] + v
+                sp -= 1
+            continue
+        n2 = (h - l) // 2
+        n2 -= n2 % 8
+        if stage[t] == 0:
+            stage[t] = 1
+            s_lo[sp], s_hi[sp], stage[sp] = l, l + n2, 0
+        else:  # stage 2
+            stage[t] = 3
+            s_lo[sp], s_hi[sp], stage[sp] = l + n2, h, 0
+        sp += 1
+
+
+@njit(cache=True)
+def _np_arange(start, stop, step):  # pragma: no cover - compiled
+    """``np.arange(start, stop, step)`` for floats, bit for bit: numpy sets the first two values and
+    fills the rest as ``start + i * (second - start)`` (ours; the tests compare the two)."""
+    n = math.ceil((stop - start) / step)
+    if not n > 0:
+        return np.empty(0)
+    out = np.empty(int(n))
+    out[0] = start
+    if out.shape[0] > 1:
+        out[1] = start + step
+        delta = out[1] - start
+        for k in range(2, out.shape[0]):
+            out[k] = start + k * delta
+    return out
+
+
+@njit(cache=True, inline="always")
+def _dot2(px, py, ax, ay):  # pragma: no cover - compiled
+    return px * ax + py * ay
+
+
+@njit(cache=True)
+def _push_option(buf, n, x0, y0, x1, y1):  # pragma: no cover - compiled
+    """Row ``n`` of the (C, 2, 2) option buffer, grown (doubled) where it is full; returns the buffer."""
+    if n >= buf.shape[0]:
+        grown = np.zeros((2 * buf.shape[0], 2, 2))
+        grown[:n] = buf[:n]
+        buf = grown
+    buf[n, 0, 0] = x0
+    buf[n, 0, 1] = y0
+    buf[n, 1, 0] = x1
+    buf[n, 1, 1] = y1
+    return buf
+
+
+@njit(cache=True)
+def _push_pairs(buf, n, pts, ax, ay, a, b, p_in, p_out, c_lo, c_hi, step):  # pragma: no cover - compiled
+    """:func:`_pairs_at` at the depths ``np.arange(c_lo, c_hi + 1e-9, step)`` along (ax, ay), pushed
+    as two-vertex options; returns (buffer, count)."""
+    in_ax = _dot2(p_in[0], p_in[1], ax, ay)
+    out_ax = _dot2(p_out[0], p_out[1], ax, ay)
+    depths = _np_arange(c_lo, c_hi + 1e-9, step)
+    for k in range(depths.shape[0]):
+        di = depths[k] - in_ax
+        do = depths[k] - out_ax
+        buf = _push_option(buf, n, p_in[0] + di * ax, p_in[1] + di * ay, p_out[0] + do * ax, p_out[1] + do * ay)
+        n += 1
+    return buf, n
+
+
+@njit(cache=True)
+def _push_depths(buf, n, pts, ax, ay, a, b, p_in, p_out, step, reach):  # pragma: no cover - compiled
+    """:func:`_depths`: pairs within ``reach`` of the window's farthest anchor along (ax, ay)."""
+    far = -np.inf
+    for k in range(a, b + 1):
+        v = _dot2(pts[k, 0], pts[k, 1], ax, ay)
+        if v > far:
+            far = v
+    in_ax = _dot2(p_in[0], p_in[1], ax, ay)
+    out_ax = _dot2(p_out[0], p_out[1], ax, ay)
+    c_lo = max(in_ax + step, out_ax + step, far - reach)
+    return _push_pairs(buf, n, pts, ax, ay, a, b, p_in, p_out, c_lo, far + reach, step)
+
+
+@njit(cache=True)
+def _window_options_into(buf, n, pts, u, seg_len, a, b, swept, entry, step, reach):  # pragma: no cover - compiled
+    """:func:`_window_options` of the window ``a .. b`` pushed onto the buffer from row ``n``: the
+    single vertices (nm 1, second row zero), then the U-turn pairs, then the jogs, each in the
+    order :func:`_vertex_options`, :func:`_uturn_options` and :func:`_jog_options` make them.
+    Returns (buffer, rows, of which single)."""
+    p_in = pts[a - 1]
+    p_out = pts[b + 1]
+    ux_in, uy_in = u[a - 1, 0], u[a - 1, 1]
+    ux_out, uy_out = u[b, 0], u[b, 1]
+    n0 = n
+    if abs(swept) < math.radians(150.0) or entry:  # (a) vertices
+        den = ux_in * uy_out - uy_in * ux_out
+        if abs(den) > 1e-9 and a < b:
+            wx = p_out[0] - p_in[0]
+            wy = p_out[1] - p_in[1]
+            t = (wx * uy_out - wy * ux_out) / den
+            s_ = (wx * uy_in - wy * ux_in) / den
+            if t > 1e-3 and s_ > 1e-3:
+                buf = _push_option(buf, n, p_in[0] + t * ux_in, p_in[1] + t * uy_in, 0.0, 0.0)
+                n += 1
+        if not entry:
+            d = _np_arange(max(step, seg_len[b] - reach), seg_len[b] + reach + 1e-9, step)
+            for k in range(d.shape[0]):
+                buf = _push_option(buf, n, p_out[0] - d[k] * ux_out, p_out[1] - d[k] * uy_out, 0.0, 0.0)
+                n += 1
+        lo = step if entry else max(step, seg_len[a - 1] - reach)
+        d = _np_arange(lo, seg_len[a - 1] + reach + 1e-9, step)
+        for k in range(d.shape[0]):
+            buf = _push_option(buf, n, p_in[0] + d[k] * ux_in, p_in[1] + d[k] * uy_in, 0.0, 0.0)
+            n += 1
+    singles = n - n0
+    if abs(swept) > math.radians(100.0):  # (b) U-turns
+        if entry:
+            buf, n = _push_depths(buf, n, pts, ux_in, uy_in, a, b, p_in, p_out, step, reach)
+        else:
+            axes = np.empty((4, 2))
+            given = np.empty(4)  # the axis' component along u_in where known, else NaN
+            n_ax = 0
+            vx = p_out[0] - p_in[0]
+            vy = p_out[1] - p_in[1]
+            v_len = np.hypot(vx, vy)
+            if v_len > 1e-9:
+                ax, ay = vy / v_len, -vx / v_len
+                along_in = _dot2(ax, ay, ux_in, uy_in)
+                if not along_in > 0:
+                    ax, ay = -ax, -ay
+                    along_in = _dot2(ax, ay, ux_in, uy_in)
+                if along_in > 0.7:
+                    axes[n_ax, 0], axes[n_ax, 1], given[n_ax] = ax, ay, along_in
+                    n_ax += 1
+            bx = ux_in - ux_out
+            by = uy_in - uy_out
+            bis_len = np.hypot(bx, by)
+            if bis_len > 1e-9:
+                axes[n_ax, 0], axes[n_ax, 1], given[n_ax] = bx / bis_len, by / bis_len, np.nan
+                n_ax += 1
+            if a >= 2:
+                axes[n_ax, 0], axes[n_ax, 1], given[n_ax] = u[a - 2, 0], u[a - 2, 1], np.nan
+                n_ax += 1
+            if b + 1 < u.shape[0]:
+                axes[n_ax, 0], axes[n_ax, 1], given[n_ax] = -u[b + 1, 0], -u[b + 1, 1], np.nan
+                n_ax += 1
+            for q in range(n_ax):
+                ax, ay = axes[q, 0], axes[q, 1]
+                along = _dot2(ax, ay, ux_in, uy_in) if np.isnan(given[q]) else given[q]
+                if along <= 0.0 or _dot2(ax, ay, ux_out, uy_out) >= 0.0:
+                    continue
+                buf, n = _push_depths(buf, n, pts, ax, ay, a, b, p_in, p_out, step, reach)
+    if abs(swept) < math.radians(30.0) and a < b:  # (c) jogs
+        for q in range(1 if entry else 2):
+            ax, ay = (ux_in, uy_in) if q == 0 else (ux_out, uy_out)
+            in_ax = _dot2(p_in[0], p_in[1], ax, ay)
+            out_ax = _dot2(p_out[0], p_out[1], ax, ay)
+            if out_ax - in_ax < 2 * step:
+                continue
+            lo_v, hi_v = np.inf, -np.inf
+            for k in range(a, b + 1):
+                v = _dot2(pts[k, 0], pts[k, 1], ax, ay)
+                lo_v = min(lo_v, v)
+                hi_v = max(hi_v, v)
+            c_lo = max(in_ax + step, lo_v - reach)
+            c_hi = min(out_ax - step, hi_v + reach)
+            buf, n = _push_pairs(buf, n, pts, ax, ay, a, b, p_in, p_out, c_lo, c_hi, step)
+    return buf, n, singles
+
+
+@njit(cache=True)
+def _candidates_kernel(pts, capped, i, max_window, keep_start_heading, step, reach):  # pragma: no cover - compiled
+    """:func:`_repair_candidates_reference` compiled: every window's options in the same order, their
+    lengths as :func:`_option_lengths_of` measures them, the usable ones sorted (stable) by length.
+    Returns (length, a, b, mid, nm)."""
+    n_v = pts.shape[0]
+    seg_len = np.empty(n_v - 1)
+    u = np.empty((n_v - 1, 2))
+    for k in range(n_v - 1):
+        dx = pts[k + 1, 0] - pts[k, 0]
+        dy = pts[k + 1, 1] - pts[k, 1]
+        seg_len[k] = np.hypot(dx, dy)
+        u[k, 0] = dx / seg_len[k]
+        u[k, 1] = dy / seg_len[k]
+    turn = np.empty(max(n_v - 2, 0))
+    for k in range(n_v - 2):
+        turn[k] = math.atan2(u[k, 0] * u[k + 1, 1] - u[k, 1] * u[k + 1, 0],
+                             _np_sum2(u[k, 0] * u[k + 1, 0], u[k, 1] * u[k + 1, 1]))
+    total = _np_sum(seg_len, 0, n_v - 1)
+    buf = np.zeros((256, 2, 2))
+    nm_l = np.empty(0, dtype=np.int64)
+    a_l = np.empty(0, dtype=np.int64)
+    b_l = np.empty(0, dtype=np.int64)
+    base_l = np.empty(0)
+    n = 0
+    for a in range(max(1, i - max_window + 1), i + 1):
+        for b in range(i, min(n_v - 2, a + max_window - 1) + 1):
+            skip = False
+            for k in range(a, b + 1):
+                if capped[k]:
+                    skip = True
+            if skip:
+                continue  # a capped vertex (a coverage run's end) stays where it is
+            swept = _np_sum(turn, a - 1, b)
+            n0 = n
+            buf, n, singles = _window_options_into(buf, n, pts, u, seg_len, a, b, swept,
+                                                   keep_start_heading and a == 1, step, reach)
+            if n == n0:
+                continue
+            m = n - n0
+            nm_w = np.full(m, 2, dtype=np.int64)
+            nm_w[:singles] = 1
+            nm_l = np.concatenate((nm_l, nm_w))
+            a_l = np.concatenate((a_l, np.full(m, a, dtype=np.int64)))
+            b_l = np.concatenate((b_l, np.full(m, b, dtype=np.int64)))
+            base_l = np.concatenate((base_l, np.full(m, total - _np_sum(seg_len, a - 1, b + 1))))
+    mid = buf[:n]
+    length, ok = _option_lengths_of(mid, nm_l, pts, a_l, b_l, base_l)
+    keep = np.flatnonzero(ok)
+    order = keep[np.argsort(length[keep], kind="mergesort")]
+    return length[order], a_l[order], b_l[order], np.ascontiguousarray(mid[order]), nm_l[order]
+
+
+@njit(cache=True, inline="always")
+def _np_sum2(x, y):  # pragma: no cover - compiled
+    """``np.sum`` of a row of two products (``np.sum(u[:-1] * u[1:], axis=1)``): ``x + y``."""
+    return x + y
 
 
 @njit(cache=True)
@@ -1524,6 +1834,12 @@ def _window_options(pts: np.ndarray, u: np.ndarray, seg_len: np.ndarray, a: int,
     return mid, nm
 
 
+def _along(pts: np.ndarray, ax: np.ndarray) -> np.ndarray:
+    """Each point's component along ``ax`` as ``x * ax_x + y * ax_y`` (ours: not ``pts @ ax``, whose
+    BLAS kernel may fuse the multiply-adds differently from machine to machine)."""
+    return pts[:, 0] * ax[0] + pts[:, 1] * ax[1]
+
+
 def _pairs_at(p_in: np.ndarray, p_out: np.ndarray, ax: np.ndarray, depths: np.ndarray, in_ax=None,
               out_ax=None) -> np.ndarray:
     """Vertex pairs at each depth along ``ax``, one on the line through ``p_in``, one on the line
@@ -1548,7 +1864,7 @@ def _jog_options(pts: np.ndarray, u: np.ndarray, a: int, b: int, cfg: SmoothingC
         in_ax, out_ax = p_in @ ax, p_out @ ax
         if out_ax - in_ax < 2 * step:
             continue
-        along = pts[a : b + 1] @ ax
+        along = _along(pts[a : b + 1], ax)
         lo, hi = float(along.min()), float(along.max())
         c_lo, c_hi = max(in_ax + step, lo - reach), min(out_ax - step, hi + reach)
         options.append(_pairs_at(p_in, p_out, ax, np.arange(c_lo, c_hi + 1e-9, step), in_ax, out_ax))
@@ -1618,7 +1934,7 @@ def _uturn_options(pts: np.ndarray, u: np.ndarray, a: int, b: int, cfg: Smoothin
 def _depths(pts: np.ndarray, ax: np.ndarray, a: int, b: int, p_in: np.ndarray, p_out: np.ndarray, step: float,
             reach: float) -> np.ndarray:
     """Vertex pairs at each depth along ``ax`` within ``reach`` of the window's farthest anchor."""
-    far = float((pts[a : b + 1] @ ax).max())
+    far = float(_along(pts[a : b + 1], ax).max())
     in_ax, out_ax = p_in @ ax, p_out @ ax
     c_lo = max(in_ax + step, out_ax + step, far - reach)
     return _pairs_at(p_in, p_out, ax, np.arange(c_lo, far + reach + 1e-9, step), in_ax, out_ax)

@@ -551,3 +551,92 @@ def test_the_corner_kernel_chooses_as_its_reference():
         assert np.array_equal(p_new[seen], p_ref[seen])  # the peaks it computed are the reference's
         outcomes.add("none" if want < 0 else "first" if want == int(np.argmin(p_ref)) else "later")
     assert outcomes == {"none", "first", "later"}, outcomes
+
+
+def test_compiled_repair_candidates_equal_the_reference():
+    """(ours) _repair_candidates (one compiled call over every window) gives the reference's
+    candidates bit for bit: the same options in the same order, lengths, windows and vertex counts,
+    on random polylines (U-turns, jogs, near-straight runs, capped vertices, a kept start heading)
+    with the default and other window, step and reach settings; every kind of option occurs."""
+    from dataclasses import replace
+
+    from planners.smoothing import _Ctx, _repair_candidates, _repair_candidates_reference
+
+    g = OccupancyGrid.from_polygons([box(4.0, 3.0, 6.0, 5.0)], (0, 0, 12, 8), 0.1)
+    rng = np.random.default_rng(5)
+    base = SmoothingConfig()
+    configs = [base, replace(base, repair_max_window=2), replace(base, repair_max_window=6),
+               replace(base, uturn_step_m=0.15, uturn_reach_m=1.3)]
+    kinds: set = set()
+    n_cases = 0
+    for trial in range(300):
+        n = int(rng.integers(3, 12))
+        shape = trial % 3
+        if shape == 0:  # a random walk on a 0.1 m lattice
+            xy = np.round(np.cumsum(rng.normal(size=(n, 2)) * rng.uniform(0.3, 3.0), axis=0), 1)
+        elif shape == 1:  # serpentine-like: long runs joined by short turns
+            ys = np.repeat(np.arange(n // 2 + 1) * rng.uniform(1.0, 3.0), 2)[:n]
+            xs = np.where((np.arange(n) // 2 + np.arange(n)) % 2 == 0, 0.0, rng.uniform(3, 12))
+            xy = np.column_stack([xs, ys]) + rng.normal(size=(n, 2)) * 0.05
+        else:  # nearly straight with small jogs
+            xy = np.column_stack([np.arange(n) * rng.uniform(0.5, 2.0), rng.normal(size=n) * 0.2])
+        if np.any(np.hypot(*np.diff(xy, axis=0).T) < 1e-6):
+            continue
+        caps = np.where(rng.random(n) < 0.15, rng.uniform(0.1, 3.0, n), np.inf)
+        cfg = configs[trial % len(configs)]
+        ctx = _Ctx(g, V, cfg)
+        ctx.keep_start_heading = bool(rng.random() < 0.3)
+        for i in range(1, n - 1):
+            got = _repair_candidates(ctx, xy, caps, i)
+            want = _repair_candidates_reference(ctx, xy, caps, i)
+            for f in ("length", "a", "b", "mid", "nm"):
+                x, y = getattr(got, f), getattr(want, f)
+                assert x.dtype == y.dtype and x.shape == y.shape and np.array_equal(x, y), (trial, i, f)
+            n_cases += 1
+            kinds |= {(shape, int(k)) for k in got.nm} if len(got.a) else {"none"}
+    # single vertices everywhere; pairs: U-turns on the serpentines, jogs on the near-straight runs
+    assert n_cases > 500 and {(0, 1), (1, 1), (1, 2), (2, 1), (2, 2), "none"} <= kinds
+    # the house's U-turn: the case the smoothing repairs
+    g2, ctx2, pts, caps2, bad = _serpentine_case()
+    for i in bad:
+        got, want = _repair_candidates(ctx2, pts, caps2, i), _repair_candidates_reference(ctx2, pts, caps2, i)
+        assert all(np.array_equal(getattr(got, f), getattr(want, f)) for f in ("length", "a", "b", "mid", "nm"))
+
+
+def test_compiled_sum_and_arange_are_numpys():
+    """(ours) the candidates kernel's sums and ranges are numpy's bit for bit: ``x[lo:hi].sum()``
+    (pairwise: short runs, blocks of 8, halves above 128) and ``np.arange`` of floats."""
+    from planners.smoothing import _np_arange, _np_sum
+
+    rng = np.random.default_rng(2)
+    for _ in range(3000):
+        n = int(rng.choice([rng.integers(0, 20), rng.integers(0, 2000)]))
+        x = rng.normal(size=n + 4) * rng.choice([1.0, 1e3, 1e-3])
+        lo = int(rng.integers(0, 4))
+        assert _np_sum(x, lo, lo + n) == x[lo : lo + n].sum()
+        start = rng.uniform(-5, 5)
+        stop = start + rng.uniform(-1, 6)
+        step = float(rng.choice([0.2, 0.1, rng.uniform(0.05, 1.0)]))
+        want = np.arange(start, stop, step)
+        got = _np_arange(start, stop, step)
+        assert got.shape == want.shape and np.array_equal(got, want)
+
+
+def test_link_clear_answers_as_link_min():
+    """(ours) _link_clear (every eighth sample first, given up at the first below) says whether
+    _link_min's least clearance reaches the threshold, on links near and through obstacles."""
+    from planners.smoothing import _Clearance, _link_clear, _link_min
+
+    g = OccupancyGrid.from_polygons([box(4.0, 3.0, 6.0, 5.0), box(8.0, 1.0, 8.6, 6.0)], (0, 0, 12, 8), 0.1)
+    cl = _Clearance(g)
+    rng = np.random.default_rng(4)
+    both = set()
+    for _ in range(2000):
+        a, b = rng.uniform((0, 0), (12, 8)), rng.uniform((0, 0), (12, 8))
+        step = float(rng.choice([0.05, 0.1, 0.37]))
+        m = _link_min(cl.flat, cl.nx, cl.ny, cl.ox, cl.oy, cl.inv, a[0], a[1], b[0], b[1], step)
+        for need in (m, np.nextafter(m, np.inf), rng.uniform(0.0, 1.5)):
+            got = _link_clear(cl.flat, cl.nx, cl.ny, cl.ox, cl.oy, cl.inv, a[0], a[1], b[0], b[1], step, need)
+            assert got == (m >= need)
+            both.add(got)
+    assert both == {True, False}
