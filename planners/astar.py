@@ -487,8 +487,8 @@ def _run_kernel(space: SearchSpace, s_idx: int, g_idx: int, res: float, kept: np
     if "state" not in b:
         n = len(space.free_u8)
         b.update(state=np.array(space.free_u8, dtype=np.uint8), g=np.full(n, np.inf),
-                 parent=np.full(n, -1, dtype=np.int64), order=np.empty(n, dtype=np.int64),
-                 touched=np.empty(n, dtype=np.int64),
+                 parent=np.full(n, -1, dtype=np.int32), order=np.empty(n, dtype=np.int32),
+                 touched=np.empty(n, dtype=np.int32),
                  heap=(np.empty(4096), np.empty(4096), np.empty(4096, dtype=np.int64)))
     hypot_table(space)
     hf, hh, hi = b["heap"]

@@ -271,6 +271,11 @@ def _lead_in(grid: OccupancyGrid, p0: np.ndarray, heading: float, lead_m: float,
                       f"along heading {math.degrees(heading):.1f} deg{why}")
 
 
+def _coincide(a: np.ndarray, b: np.ndarray) -> bool:
+    """``np.allclose(a, b, atol=1e-9)`` for two finite points (ours: a tenth of its time)."""
+    return abs(a[0] - b[0]) <= 1e-9 + 1e-5 * abs(b[0]) and abs(a[1] - b[1]) <= 1e-9 + 1e-5 * abs(b[1])
+
+
 def plan(
     grid: OccupancyGrid,
     start: np.ndarray | tuple[float, float],
@@ -301,7 +306,7 @@ def plan(
     names = ["start"] + [f"via point {k}" for k in range(len(via))] + ["goal"]
     if start_heading_rad is not None and not math.isfinite(float(start_heading_rad)):
         raise PlanningError(f"start_heading_rad must be a finite angle in radians (or None), got {start_heading_rad!r}")
-    if np.allclose(p0, targets[-1], atol=1e-9) and len(targets) == 1:
+    if len(targets) == 1 and _coincide(p0, targets[-1]):
         raise PlanningError(f"start and goal coincide at {tuple(p0.tolist())}")
     inflation = vehicle.half_width_m if a_cfg.inflation_m is None else a_cfg.inflation_m
     if space is None or space.grid is not grid or space.inflation_m != inflation:

@@ -692,6 +692,7 @@ def _corner_kernel(c, nx, ny, ox, oy, inv, ctrl, tau, t_in, t_out, u1, u2, offse
     nxt = 0
     h_in = math.atan2(u1[1], u1[0])
     h_out = math.atan2(u2[1], u2[0])
+    first = 0  # the part of a candidate looked at first (:func:`_candidate_blocked`)
     while True:
         while nxt < n_c and (n_h == 0 or not lb[by_bound[nxt]] > hp[0]):
             k = by_bound[nxt]
@@ -730,43 +731,55 @@ def _corner_kernel(c, nx, ny, ox, oy, inv, ctrl, tau, t_in, t_out, u1, u2, offse
                 break
         hp[pos] = f
         hk[pos] = i
-        if _candidate_clear(c, nx, ny, ox, oy, inv, ctrl, k, tau, middle_out, t_in, t_out, u1, u2, h_in, h_out,
-                            offsets, radius, ref):
+        blocked = _candidate_blocked(c, nx, ny, ox, oy, inv, ctrl, k, tau, middle_out, t_in, t_out, u1, u2, h_in,
+                                     h_out, offsets, radius, ref, first)
+        if blocked < 0:
             return k
+        first = blocked  # the next candidate is looked at there first
 
 
 @njit(cache=True)
 def _candidate_clear(c, nx, ny, ox, oy, inv, ctrl, k, tau, middle_out, t_in, t_out, u1, u2, h_in, h_out, offsets,
                      radius, ref):  # pragma: no cover - compiled
     """Whether candidate ``k`` is collision-free (:func:`_corner_kernel`'s test, as the reference's)."""
-    ok = True
-    for q in middle_out:
-        t = tau[q]
-        u = 1.0 - t
-        x = u**3 * ctrl[k, 0, 0] + 3 * t * u**2 * ctrl[k, 1, 0] + 3 * t**2 * u * ctrl[k, 2, 0] \
-            + t**3 * ctrl[k, 3, 0]
-        y = u**3 * ctrl[k, 0, 1] + 3 * t * u**2 * ctrl[k, 1, 1] + 3 * t**2 * u * ctrl[k, 2, 1] \
-            + t**3 * ctrl[k, 3, 1]
-        d1x = 3 * u**2 * (ctrl[k, 1, 0] - ctrl[k, 0, 0]) + 6 * u * t * (ctrl[k, 2, 0] - ctrl[k, 1, 0]) \
-            + 3 * t**2 * (ctrl[k, 3, 0] - ctrl[k, 2, 0])
-        d1y = 3 * u**2 * (ctrl[k, 1, 1] - ctrl[k, 0, 1]) + 6 * u * t * (ctrl[k, 2, 1] - ctrl[k, 1, 1]) \
-            + 3 * t**2 * (ctrl[k, 3, 1] - ctrl[k, 2, 1])
-        if not _pose_clear(c, nx, ny, ox, oy, inv, x, y, math.atan2(d1y, d1x), offsets, radius, ref):
-            ok = False
-            break
-    if ok:
-        for t in t_in:
-            if not _pose_clear(c, nx, ny, ox, oy, inv, ctrl[k, 0, 0] - t * u1[0], ctrl[k, 0, 1] - t * u1[1],
-                               h_in, offsets, radius, ref):
-                ok = False
-                break
-    if ok:
-        for t in t_out:
-            if not _pose_clear(c, nx, ny, ox, oy, inv, ctrl[k, 3, 0] + t * u2[0], ctrl[k, 3, 1] + t * u2[1],
-                               h_out, offsets, radius, ref):
-                ok = False
-                break
-    return ok
+    return _candidate_blocked(c, nx, ny, ox, oy, inv, ctrl, k, tau, middle_out, t_in, t_out, u1, u2, h_in, h_out,
+                              offsets, radius, ref, 0) < 0
+
+
+@njit(cache=True)
+def _candidate_blocked(c, nx, ny, ox, oy, inv, ctrl, k, tau, middle_out, t_in, t_out, u1, u2, h_in, h_out, offsets,
+                       radius, ref, first):  # pragma: no cover - compiled
+    """Which part of candidate ``k`` is blocked (0 the curve, checked from its middle outwards; 1 the
+    approach; 2 the departure), -1 where none is: the parts looked at from ``first`` on, in turn
+    (ours: the candidates of one corner tend to be blocked in the same part, and whether all three
+    are clear does not depend on the order)."""
+    for r in range(3):
+        part = (first + r) % 3
+        if part == 0:
+            for q in middle_out:
+                t = tau[q]
+                u = 1.0 - t
+                x = u**3 * ctrl[k, 0, 0] + 3 * t * u**2 * ctrl[k, 1, 0] + 3 * t**2 * u * ctrl[k, 2, 0] \
+                    + t**3 * ctrl[k, 3, 0]
+                y = u**3 * ctrl[k, 0, 1] + 3 * t * u**2 * ctrl[k, 1, 1] + 3 * t**2 * u * ctrl[k, 2, 1] \
+                    + t**3 * ctrl[k, 3, 1]
+                d1x = 3 * u**2 * (ctrl[k, 1, 0] - ctrl[k, 0, 0]) + 6 * u * t * (ctrl[k, 2, 0] - ctrl[k, 1, 0]) \
+                    + 3 * t**2 * (ctrl[k, 3, 0] - ctrl[k, 2, 0])
+                d1y = 3 * u**2 * (ctrl[k, 1, 1] - ctrl[k, 0, 1]) + 6 * u * t * (ctrl[k, 2, 1] - ctrl[k, 1, 1]) \
+                    + 3 * t**2 * (ctrl[k, 3, 1] - ctrl[k, 2, 1])
+                if not _pose_clear(c, nx, ny, ox, oy, inv, x, y, math.atan2(d1y, d1x), offsets, radius, ref):
+                    return 0
+        elif part == 1:
+            for t in t_in:
+                if not _pose_clear(c, nx, ny, ox, oy, inv, ctrl[k, 0, 0] - t * u1[0], ctrl[k, 0, 1] - t * u1[1],
+                                   h_in, offsets, radius, ref):
+                    return 1
+        else:
+            for t in t_out:
+                if not _pose_clear(c, nx, ny, ox, oy, inv, ctrl[k, 3, 0] + t * u2[0], ctrl[k, 3, 1] + t * u2[1],
+                                   h_out, offsets, radius, ref):
+                    return 2
+    return -1
 
 
 @njit(cache=True)
