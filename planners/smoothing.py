@@ -446,7 +446,7 @@ def _turning_setup(grid: OccupancyGrid, xy: np.ndarray, vehicle: VehicleGeometry
     clear = _Clearance(grid)
     step = config.check_step_m or 0.5 * grid.resolution_m
     extra = config.safety_margin_m + config.corner_allowance_m
-    _, r_fp = vehicle.footprint_circles(config.footprint_circles)
+    _, r_fp = _footprint(vehicle, config.footprint_circles)
     levels = [max(vehicle.half_width_m + f * extra, r_fp) for f in config.relax_fractions]
     return clear, step, levels, np.concatenate((turning_point_indices(xy), np.array([len(xy) - 1], dtype=np.intp)))
 
@@ -602,6 +602,19 @@ def _choose_corner(
 
 
 _SAMPLES: dict[tuple[VehicleGeometry, int, int], tuple] = {}
+
+
+_FOOTPRINTS: dict[tuple[VehicleGeometry, int], tuple[np.ndarray, float]] = {}
+
+
+def _footprint(vehicle: VehicleGeometry, n: int) -> tuple[np.ndarray, float]:
+    """``vehicle.footprint_circles(n)``, made once per (vehicle, n) (read-only offsets)."""
+    got = _FOOTPRINTS.get((vehicle, n))
+    if got is None:
+        offsets, radius = vehicle.footprint_circles(n)
+        offsets.flags.writeable = False
+        got = _FOOTPRINTS[(vehicle, n)] = (offsets, radius)
+    return got
 
 
 def _corner_samples(vehicle: VehicleGeometry, config: SmoothingConfig) -> tuple:
@@ -1015,7 +1028,7 @@ class _Ctx:
         self.k_max = config.max_curvature_per_m or vehicle.max_curvature_per_m
         self.step = config.check_step_m or 0.5 * grid.resolution_m
         self.target = vehicle.half_width_m + config.safety_margin_m
-        self.r_fp = vehicle.footprint_circles(config.footprint_circles)[1]
+        self.r_fp = _footprint(vehicle, config.footprint_circles)[1]
         self.keep_start_heading = False
         self._lam = np.asarray(config.handle_ratios)
         # the corners chosen so far, by their inputs (ours: a repair asks for the same corners

@@ -164,7 +164,7 @@ class Path:
         n = len(self.x_m)
         if n < 2 or any(len(a) != n for a in arrays):
             raise ValueError(f"Path needs >= 2 samples in arrays of equal length, got {[len(a) for a in arrays]}")
-        if not all(np.isfinite(a).all() for a in arrays):
+        if not _all_finite(*(np.ascontiguousarray(a, dtype=float).reshape(-1) for a in arrays)):
             raise ValueError("Path contains non-finite values")
 
     @classmethod
@@ -209,6 +209,16 @@ class Path:
     def total_turning_deg(self) -> float:
         """Sum of absolute heading changes along the path, in degrees (Table 2's turning angle)."""
         return float(np.degrees(np.sum(np.abs(_wrap(np.diff(self.heading_rad))))))
+
+
+@njit(cache=True)
+def _all_finite(a, b, c, d, e):  # pragma: no cover - compiled
+    """Whether the five arrays hold finite numbers only (ours: one pass, no temporaries)."""
+    for arr in (a, b, c, d, e):
+        for v in arr:
+            if not math.isfinite(v):
+                return False
+    return True
 
 
 @njit(cache=True)
