@@ -228,7 +228,7 @@ def eq2_variants(vehicle: VehicleGeometry) -> None:
           "traditional; infeas: corners left infeasible; vs T+sm: length vs traditional + the same smoothing)")
 
 
-def _print_pyastar2d_ratios(py_ratios: list[tuple[float, str, int, bool]]) -> None:
+def _print_pyastar2d_ratios(py_ratios: list[tuple[float, str, int, bool, float, float]]) -> None:
     """The whole pipeline over pyastar2d's search: over every route, then apart where the completeness
     fallback ran (its check search alone is a full eight-direction search, about pyastar2d's work)."""
     if py_ratios:
@@ -240,9 +240,14 @@ def _print_pyastar2d_ratios(py_ratios: list[tuple[float, str, int, bool]]) -> No
         for ran, label in ((False, "without the completeness fallback"), (True, "where the fallback ran")):
             part = sorted((r for r in py_ratios if r[3] == ran), reverse=True)
             if part:
-                over = ", ".join(f"{n} {k} {r:.2f}x" for r, n, k, _ in part if r > 2.0) or "none"
+                over = ", ".join(f"{n} {k} {r:.2f}x" for r, n, k, *_ in part if r > 2.0) or "none"
                 print(f"    {label} ({len(part)} routes): median {statistics.median(r[0] for r in part):.2f}x, "
                       f"within 2x on {sum(r[0] <= 2.0 for r in part)}; over 2x: {over}")
+                search, smooth_, trad = ([r[4] for r in part], [r[0] - r[4] for r in part], [r[5] for r in part])
+                print(f"      of which the search {statistics.median(search):.2f}x ({min(search):.2f}-{max(search):.2f}), "
+                      f"the smoothing {statistics.median(smooth_):.2f}x ({min(smooth_):.2f}-{max(smooth_):.2f}); "
+                      f"traditional A* alone {statistics.median(trad):.2f}x ({min(trad):.2f}-{max(trad):.2f}) "
+                      "(medians and ranges over these routes, in pyastar2d's search time)")
     else:
         print("  pyastar2d not installed (pip install -e '.[bench]'): no pipeline / pyastar2d ratios")
 
@@ -262,7 +267,9 @@ def main() -> None:
           f"| {'raw I/T':>7s} {'pipe T':>6s} {'pipe I':>6s} {'pyA*':>5s} {'I/pyA*':>6s}")
     default_timings = []
     default_split = []
-    py_ratios: list[tuple[float, str, int, bool]] = []  # the pipeline over pyastar2d's search, per route; fallback ran
+    # per route: the pipeline over pyastar2d's search, layout, route, whether the fallback ran, the
+    # improved search alone and traditional A*'s search over pyastar2d's
+    py_ratios: list[tuple[float, str, int, bool, float, float]] = []
     grid_times = {}
     for name, kw in LAYOUTS.items():
         layout = make_layout(**kw)
@@ -298,7 +305,8 @@ def main() -> None:
             tt, ti = statistics.median(t_ms), statistics.median(i_ms)
             t_py = statistics.median(py_ms) if py_ms else None
             if t_py:
-                py_ratios.append((ti / t_py, name, k, imp.fallback_expansions > 0))
+                py_ratios.append((ti / t_py, name, k, imp.fallback_expansions > 0,
+                                  statistics.median(i_search) / t_py, tt / t_py))
             raw_ratio = imp.raw_metrics.length_m / trad.raw_metrics.length_m
             if name == "default house":
                 default_timings.extend(i_ms)
