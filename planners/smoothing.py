@@ -686,7 +686,9 @@ def _corner_kernel(c, nx, ny, ox, oy, inv, ctrl, tau, t_in, t_out, u1, u2, offse
     their peaks computed as they come, and the least ``(peak, index)`` so far is checked once no
     candidate left can come before it (its bound above that peak). That is the sorted order, so
     the first collision-free one is the reference's; the peaks of the candidates after it are
-    never needed."""
+    never needed. Once one candidate has come out blocked, the next ones are checked as they come,
+    before their peaks, and the blocked ones dropped (a corner that cuts into an obstacle tends to
+    have every candidate blocked: their peaks are not needed either)."""
     n_c = ctrl.shape[0]
     n_t = tau.shape[0]
     middle_out = np.argsort(np.abs(tau - 0.5), kind="mergesort")
@@ -706,10 +708,23 @@ def _corner_kernel(c, nx, ny, ox, oy, inv, ctrl, tau, t_in, t_out, u1, u2, offse
     h_in = math.atan2(u1[1], u1[0])
     h_out = math.atan2(u2[1], u2[0])
     first = 0  # the part of a candidate looked at first (:func:`_candidate_blocked`)
+    # once a candidate has come out blocked, each next one is checked before its peak is computed,
+    # and only the clear ones go on the heap (ours: where one is blocked, most are, and a blocked
+    # one is never chosen, so its peak is not needed; the least (peak, index) among the clear ones
+    # is the same)
+    precheck = False
+    clear = np.zeros(n_c, dtype=np.bool_)
     while True:
         while nxt < n_c and (n_h == 0 or not lb[by_bound[nxt]] > hp[0]):
             k = by_bound[nxt]
             nxt += 1
+            if precheck:
+                blocked = _candidate_blocked(c, nx, ny, ox, oy, inv, ctrl, k, tau, middle_out, t_in, t_out, u1, u2,
+                                             h_in, h_out, offsets, radius, ref, first)
+                if blocked >= 0:
+                    first = blocked
+                    continue
+                clear[k] = True
             pk = _peak_of(ctrl, k, tau)
             peak[k] = pk
             pos = n_h  # push (pk, k)
@@ -744,11 +759,14 @@ def _corner_kernel(c, nx, ny, ox, oy, inv, ctrl, tau, t_in, t_out, u1, u2, offse
                 break
         hp[pos] = f
         hk[pos] = i
+        if clear[k]:
+            return k
         blocked = _candidate_blocked(c, nx, ny, ox, oy, inv, ctrl, k, tau, middle_out, t_in, t_out, u1, u2, h_in,
                                      h_out, offsets, radius, ref, first)
         if blocked < 0:
             return k
         first = blocked  # the next candidate is looked at there first
+        precheck = True
 
 
 @njit(cache=True)

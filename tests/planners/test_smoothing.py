@@ -513,10 +513,11 @@ def test_compiled_repair_tries_answer_as_the_python_loop():
 
 
 def test_the_corner_kernel_chooses_as_its_reference():
-    """(ours) _corner_kernel (peaks computed as the candidates' lower bounds call for them) chooses
-    the candidate _corner_kernel_reference (all peaks, sorted, checked in order) chooses, with the
-    same peak, on random corners near obstacles: clear, blocked and partly blocked ones, ties of
-    peak among them (the same candidate twice)."""
+    """(ours) _corner_kernel (peaks computed as the candidates' lower bounds call for them; after a
+    blocked one, the next checked before their peaks) chooses the candidate _corner_kernel_reference
+    (all peaks, sorted, checked in order) chooses, with the same peak, on random corners near
+    obstacles: clear, blocked and partly blocked ones, ties of peak among them (the same candidate
+    twice)."""
     from planners.smoothing import (
         _Clearance,
         _corner_candidates,
@@ -530,7 +531,7 @@ def test_the_corner_kernel_chooses_as_its_reference():
     cl, cfg = _Clearance(g), SmoothingConfig()
     tau, t_in, t_out, offsets, radius = _corner_samples(V, cfg)
     rng = np.random.default_rng(5)
-    outcomes = set()
+    outcomes: dict[str, int] = {}
     for trial in range(400):
         b = rng.uniform((0.5, 0.5), (11.5, 7.5))
         a1, a2 = rng.uniform(0, 2 * np.pi, 2)
@@ -549,8 +550,9 @@ def test_the_corner_kernel_chooses_as_its_reference():
             assert p_new[got] == p_ref[want]
         seen = p_new >= 0
         assert np.array_equal(p_new[seen], p_ref[seen])  # the peaks it computed are the reference's
-        outcomes.add("none" if want < 0 else "first" if want == int(np.argmin(p_ref)) else "later")
-    assert outcomes == {"none", "first", "later"}, outcomes
+        outcome = "none" if want < 0 else "first" if want == int(np.argmin(p_ref)) else "later"
+        outcomes[outcome] = outcomes.get(outcome, 0) + 1
+    assert set(outcomes) == {"none", "first", "later"} and min(outcomes.values()) >= 10, outcomes
 
 
 def test_compiled_repair_candidates_equal_the_reference():
