@@ -102,9 +102,13 @@ class ObsNorm:
 
 
 def _env_candidates(model_path: Path) -> list[Path]:
+    """Where a model's env options and recipe are read: ``X.env.json``, then files with its
+    ``hyperparams``: its card ``X.json`` (a shipped model's, :mod:`baselines.export`), its run's
+    ``config.json`` (the run folder, or above its checkpoints/)."""
     p = Path(model_path)
-    side = p.with_suffix("").with_name(p.with_suffix("").name + ".env.json")
-    return [side, p.parent / "config.json", p.parent.parent / "config.json"]  # run folder, or its checkpoints/
+    stem = p.with_suffix("")
+    side = stem.with_name(stem.name + ".env.json")
+    return [side, stem.with_name(stem.name + ".json"), p.parent / "config.json", p.parent.parent / "config.json"]
 
 
 #: the key of ``X.env.json`` that holds the rest of the training recipe (see :func:`find_recipe`)
@@ -123,7 +127,10 @@ def find_policy_env(model_path: Path) -> dict[str, Any]:
         return {k: v for k, v in json.loads(side.read_text()).items() if k != RECIPE_KEY}
     for cfg in configs:
         if cfg.is_file():
-            kw = json.loads(cfg.read_text()).get("hyperparams", {}).get("env_kwargs") or {}
+            hp = json.loads(cfg.read_text()).get("hyperparams")
+            if hp is None:
+                continue
+            kw = hp.get("env_kwargs") or {}
             return {k: kw[k] for k in ("observation", "action_mode") if k in kw}
     return {}
 
@@ -170,7 +177,9 @@ def model_files(model_path: str | Path) -> list[str]:
     p = Path(model_path)
     if not p.is_file() and p.with_suffix(".zip").is_file():
         return model_files(p.with_suffix(".zip"))
-    sides = [next((c for c in cands if c.is_file()), None) for cands in (_obs_norm_candidates(p), _env_candidates(p))]
+    side, card, *configs = _env_candidates(p)
+    found = [c for c in (side, card) if c.is_file()] or [next((c for c in configs if c.is_file()), None)]
+    sides = [next((c for c in _obs_norm_candidates(p) if c.is_file()), None), *found]
     return [str(model_path)] + [str(c) for c in sides if c is not None]
 
 

@@ -224,3 +224,34 @@ def test_env_options_the_harness_cannot_apply_are_one_line_before_the_sweep(tmp_
     ok = _saved_model(tmp_path / "ok", {"reward": {"time": 0.01}, "observation": {"blocks": ["cruise"]},
                                         "cart": {}, "sensors": {"n_beams": 64}}, False)  # (the defaults)
     assert make_policy(f"ppo:{ok}").harness_problems() == []
+
+
+@pytest.mark.parametrize("side", ["env.json", "card"])
+def test_a_shipped_model_copied_without_its_statistics_is_refused(tmp_path, side):
+    """A new user's trial: a shipped model copied with its env.json (or only its card NAME.json) but
+    not its obs_norm.json ran un-normalised, silently (oncoming: contact, completion 0.33 against
+    0.98); the shipped env.json files had no ``trained_with``. Now every shipped model says it was
+    trained on normalised observations, in its env.json and through its card."""
+    import shutil
+
+    from baselines.sb3_policy import SB3Policy, find_recipe, model_files
+
+    for f in sorted(MODELS.glob("*_mix_seed*.env.json")):
+        recipe = json.loads(f.read_text()).get("trained_with")
+        card = json.loads(f.with_name(f.name.replace(".env.json", ".json")).read_text())["hyperparams"]
+        assert recipe is not None and recipe["norm_obs"] is True and card["normalize"]["norm_obs"] is True, f
+    src = MODELS / "ppo_mix_seed1.zip"
+    shutil.copy(src, tmp_path / "mine.zip")
+    if side == "env.json":
+        shutil.copy(MODELS / "ppo_mix_seed1.env.json", tmp_path / "mine.env.json")
+    else:
+        shutil.copy(MODELS / "ppo_mix_seed1.json", tmp_path / "mine.json")
+    found = find_recipe(tmp_path / "mine.zip")
+    assert found is not None and found[0]["norm_obs"] and found[1].name == ("mine.env.json" if side == "env.json"
+                                                                            else "mine.json")
+    with pytest.raises(FileNotFoundError, match=r"trained on normalised observations .*mine\.obs_norm\.json"):
+        SB3Policy.load("ppo", tmp_path / "mine.zip")
+    # with the statistics it loads, and the files that travel with it to a worker include the recipe's
+    shutil.copy(MODELS / "ppo_mix_seed1.obs_norm.json", tmp_path / "mine.obs_norm.json")
+    assert SB3Policy.load("ppo", tmp_path / "mine.zip").obs_norm is not None
+    assert str(found[1]) in model_files(tmp_path / "mine.zip")
