@@ -46,8 +46,8 @@ def parse_args(argv: list[str] | None = None) -> Args:
     ap.add_argument(
         "--policy",
         default=Args.policy,
-        help="comma-separated policies: stack[:pure_pursuit|stanley|lqr|mpc], blind, ppo:MODEL.zip, sac:MODEL.zip "
-        "(ppo:shipped, sac:shipped: the models shipped in baselines/models)",
+        help="comma-separated policies: stack[:pure_pursuit|stanley|lqr|mpc], blind, ppo:MODEL.zip, sac:MODEL.zip, "
+        "td3:MODEL.zip (ppo:shipped, sac:shipped: the models shipped in baselines/models)",
     )
     ap.add_argument(
         "--scenario",
@@ -141,6 +141,15 @@ def placed_scenarios(scenario: str, layouts: str, notice=None) -> list[str]:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
+    try:
+        return _main(args)
+    except KeyboardInterrupt:  # outside the episodes (set-up, placement, tables, figures): nothing half-written
+        print(f"evaluate.py: interrupted; the episodes recorded in {args.out}/records.jsonl are kept: run the "
+              "same command again to resume", file=sys.stderr)
+        return 130
+
+
+def _main(args: Args) -> int:
     if args.workers < 0:
         print(f"evaluate.py: error: --workers must be >= 0 (0: one per core), got {args.workers}", file=sys.stderr)
         return 2
@@ -174,7 +183,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except SweepInterrupted as e:
         print(f"evaluate.py: {e}", file=sys.stderr)
-        return 130
+        return 143 if e.signame == "SIGTERM" else 130  # 128 + the signal's number, as the shell reports it
     finally:
         if backend is not None:
             backend.close()
@@ -182,8 +191,10 @@ def main(argv: list[str] | None = None) -> int:
     rows = write_tables(records, args.out)
     no_traces = not any(r.get("trace") for r in records)
     if not args.no_figures and no_traces:
-        print(f"no figures: no episode in {args.out} kept a trace (--trace {args.trace}); "
-              "--trace first draws them", file=sys.stderr)
+        how = ("--trace first draws them" if args.trace == "none" else
+               f"they were recorded without one, and a resumed sweep does not run them again: --trace {args.trace} "
+               "into a new --out folder draws them")
+        print(f"no figures: no episode in {args.out} kept a trace; {how}", file=sys.stderr)
     elif not args.no_figures:
         write_figures(records, args.out)
     errors = [r for r in records if "error" in r]

@@ -197,6 +197,28 @@ def runtime_env() -> dict[str, Any]:
     }
 
 
+#: seconds :func:`_unreachable` waits for a cluster's address to answer
+CONNECT_TIMEOUT_S = 5.0
+
+
+def _unreachable(address: str, timeout_s: float = CONNECT_TIMEOUT_S) -> str | None:
+    """Why nothing answers at a cluster's ``host:port`` (``ray://host:port`` alike), or None where
+    something listens there or the address names no port (``auto``: Ray looks it up). Ours: Ray's own
+    connection attempts retry for minutes, printing only its C++ log lines (a trial waited 120 s)."""
+    import socket
+
+    hostport = address.split("://", 1)[-1].rstrip("/")
+    host, sep, port = hostport.rpartition(":")
+    if not sep or not port.isdigit():
+        return None
+    host = host.strip("[]") or "127.0.0.1"
+    try:
+        with socket.create_connection((host, int(port)), timeout=timeout_s):
+            return None
+    except OSError as e:
+        return f"nothing answers at {host}:{port} within {timeout_s:g} s ({e.strerror or e})"
+
+
 def init_ray(address: str | None = None, workers: int | None = None):
     """Connect to the cluster at ``address``, or start a local instance with ``workers`` CPUs on 127.0.0.1."""
     import logging
@@ -211,6 +233,9 @@ def init_ray(address: str | None = None, workers: int | None = None):
         "configure_logging": True,
     }
     if address:
+        why = _unreachable(address)
+        if why:
+            raise ValueError(f"no Ray cluster at {address!r}: {why}; start one with `ray start --head`")
         try:
             ray.init(address=address, **common)
         except ConnectionError as e:

@@ -103,10 +103,18 @@ def _valid_specs() -> list[str]:
     return out
 
 
+#: policies that take nothing after a colon (``blind:mpc`` once ran, and was recorded, as a policy of its own)
+NO_ARGUMENT = ("blind",)
+
+
 def parse_policy(spec: str) -> tuple[str, str | None]:
-    name, _, arg = spec.partition(":")
+    name, sep, arg = spec.partition(":")
     if name not in POLICIES:
         raise ValueError(f"unknown policy {spec!r}; valid: {', '.join(_valid_specs())}")
+    if sep and not arg.strip():
+        raise ValueError(f"policy {spec!r}: nothing after the ':' (valid: {', '.join(_valid_specs())})")
+    if arg and name in NO_ARGUMENT:
+        raise ValueError(f"policy {spec!r}: {name} takes no argument (write {name!r})")
     return name, (arg or None)
 
 

@@ -81,20 +81,43 @@ def resolve_scenarios(spec: str | Sequence[str]) -> list[str]:
     return items
 
 
+#: the most seeds one sweep takes (ours: a typo such as 0:100000000 once built its job list for
+#: minutes, past 12 GB, before anything ran); and the most episodes
+MAX_SEEDS = 100_000
+MAX_EPISODES = 1_000_000
+
+
+def _too_many(n: int, spec: Any) -> ValueError:
+    return ValueError(f"seeds {spec!r} select {n:,} seeds; a sweep takes at most {MAX_SEEDS:,} "
+                      "(split it into several --out folders)")
+
+
 def parse_seeds(spec: str | int | Sequence[int]) -> list[int]:
-    """``"0:20"`` (range), ``"1,5,9"``, an int n (0..n-1) or a list."""
+    """``"0:20"`` (range), ``"1,5,9"``, an int n (0..n-1) or a list; at most :data:`MAX_SEEDS`."""
     if isinstance(spec, int):
+        if spec > MAX_SEEDS:
+            raise _too_many(spec, spec)
         return list(range(spec))
     if not isinstance(spec, str):
-        return [int(s) for s in spec]
+        seeds = [int(s) for s in spec]
+        if len(seeds) > MAX_SEEDS:
+            raise _too_many(len(seeds), spec)
+        return seeds
     try:
         if ":" in spec:
             a, b = spec.split(":")
-            seeds = list(range(int(a), int(b)))
+            span = range(int(a), int(b))
+            if len(span) > MAX_SEEDS:
+                raise _too_many(len(span), spec)
+            seeds = list(span)
         else:
             seeds = [int(s) for s in spec.split(",") if s.strip()]
-    except ValueError:
+    except ValueError as e:
+        if str(e).startswith("seeds "):
+            raise
         raise ValueError(f"seeds {spec!r}: expected a range 'a:b' (b excluded) or a list '1,2,3'") from None
+    if len(seeds) > MAX_SEEDS:
+        raise _too_many(len(seeds), spec)
     if not seeds:
         raise ValueError(f"seeds {spec!r} select no seed")
     if min(seeds) < 0:
@@ -281,18 +304,33 @@ def _shipped_files(policies: Sequence[str], names: Sequence[str]) -> list[str]:
     return files
 
 
+#: what every line of records.jsonl has (a line without them is not a harness record)
+RECORD_KEYS = ("policy", "scenario", "seed")
+
+
 def _read_records(out: str | os.PathLike) -> tuple[list[dict[str, Any]], int]:
     """The records of ``out/records.jsonl`` and the number of lines cut by a kill (skipped)."""
     p = Path(out) / "records.jsonl"
     if not p.exists():
         return [], 0
+    try:
+        text = p.read_text()
+    except (OSError, UnicodeDecodeError) as e:
+        why = "it is a folder" if p.is_dir() else (getattr(e, "strerror", None) or str(e))
+        raise ValueError(f"cannot read the records {str(p)!r}: {why}") from None
     rows, cut = [], 0
-    for line in p.read_text().splitlines():
+    for n, line in enumerate(text.splitlines(), 1):
         if line.strip():
             try:
-                rows.append(json.loads(line))
+                row = json.loads(line)
             except json.JSONDecodeError:  # a line cut by a kill: that episode is simply redone
                 cut += 1
+                continue
+            if not (isinstance(row, dict) and all(k in row for k in RECORD_KEYS)):
+                missing = [k for k in RECORD_KEYS if not isinstance(row, dict) or k not in row]
+                raise ValueError(f"{p} line {n} is not a harness record (no {', '.join(missing)}): {line[:80]!r}; "
+                                 "use another --out folder for this sweep")
+            rows.append(row)
     return rows, cut
 
 
@@ -350,12 +388,22 @@ def run_sweep(
     if workers is not None and (not isinstance(workers, int) or workers < 0):
         raise ValueError(f"workers must be a whole number >= 0 (0: one per core), got {workers!r}")
     policies = _dedupe(list(policies), "policies", say)
+    if not policies:
+        raise ValueError("no policy given (e.g. --policy stack,blind)")
     for p in policies:
         make_policy(p)  # fail fast: an unknown name, tracker or model file is refused before any episode
     names = _dedupe(resolve_scenarios(scenarios), "scenarios", say)
+    if not names:
+        raise ValueError("no scenario given (e.g. --scenario all, or names or files separated by commas)")
     seed_list = _dedupe(parse_seeds(seeds), "seeds", say)
     if trace not in ("none", "first", "all"):
         raise ValueError(f"trace must be 'none', 'first' or 'all', got {trace!r}")
+    n_episodes = len(policies) * len(names) * len(seed_list)
+    if n_episodes > MAX_EPISODES:
+        raise ValueError(f"{len(policies)} policies x {len(names)} scenarios x {len(seed_list):,} seeds = "
+                         f"{n_episodes:,} episodes; a sweep runs at most {MAX_EPISODES:,} (split it)")
+    if not str(out).strip():
+        raise ValueError("the output folder is an empty name: give --out a folder (an empty $OUT?)")
     out_dir = Path(out)
     _check_out(out_dir)
     previous, cut = _read_records(out_dir)

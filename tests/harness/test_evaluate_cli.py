@@ -99,3 +99,70 @@ def test_trace_none_says_there_are_no_figures_instead_of_an_empty_folder(tmp_pat
                           "--out", str(out), "--quiet"]) == 0  # fmt: skip
     assert "no figures: no episode" in capsys.readouterr().err
     assert not (out / "figures").exists() and (out / "summary.md").exists()
+    # resumed with --trace first: the recorded episodes are not run again, and the hint says so
+    assert evaluate.main(["--policy", "blind", "--scenario", "oncoming", "--seeds", "0:1", "--trace", "first",
+                          "--out", str(out), "--quiet"]) == 0  # fmt: skip
+    err = capsys.readouterr().err
+    assert "no figures" in err and "new --out folder" in err and "--trace first draws them" not in err, err
+
+
+def _refused(capsys, argv: list[str]) -> str:
+    assert evaluate.main(argv + ["--quiet", "--no-figures"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("evaluate.py: error: "), err
+    return err[0]
+
+
+def test_sweep_inputs_a_trial_broke_are_refused_in_one_line(tmp_path, capsys, monkeypatch):
+    """A new user's trial: ``--out ""`` wrote records into the working folder and then crashed
+    ('/summary.md'); ``--seeds 0:100000000`` built a job list past 12 GB; ``--policy ""`` and
+    ``--scenario ""`` printed empty tables; ``blind:mpc`` and ``stack:`` ran as policies of their own;
+    a records.jsonl of other JSON, or a folder of that name, gave KeyError / IsADirectoryError."""
+    monkeypatch.chdir(tmp_path)
+    base = ["--scenario", "oncoming", "--seeds", "0:1"]
+    out = ["--out", str(tmp_path / "o")]
+    assert "empty name" in _refused(capsys, ["--policy", "blind", *base, "--out", ""])
+    assert list(tmp_path.iterdir()) == []  # nothing written where it ran
+    assert "100,000,000 seeds" in _refused(capsys, ["--policy", "blind", "--scenario", "oncoming", "--seeds",
+                                                    "0:100000000", *out])
+    assert "episodes; a sweep runs at most" in _refused(capsys, ["--policy", "blind,stack", "--scenario", "all",
+                                                                 "--seeds", "0:90000", *out])
+    for spec in ("", ","):
+        assert "no policy given" in _refused(capsys, ["--policy", spec, *base, *out])
+    assert "no scenario given" in _refused(capsys, ["--policy", "blind", "--scenario", "", "--seeds", "0:1", *out])
+    assert "blind takes no argument" in _refused(capsys, ["--policy", "blind:mpc", *base, *out])
+    assert "nothing after the ':'" in _refused(capsys, ["--policy", "stack:", *base, *out])
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    (foreign / "records.jsonl").write_text('{"a": 1}\n')
+    msg = _refused(capsys, ["--policy", "blind", *base, "--out", str(foreign)])
+    assert "line 1 is not a harness record" in msg
+    (tmp_path / "d" / "records.jsonl").mkdir(parents=True)
+    assert "it is a folder" in _refused(capsys, ["--policy", "blind", *base, "--out", str(tmp_path / "d")])
+
+
+def test_an_interrupt_outside_the_episodes_ends_in_one_line(tmp_path, capsys, monkeypatch):
+    """A trial: Ctrl-C while the tables or figures were written (or layouts placed) printed a
+    30-line traceback; SIGTERM's exit status was Ctrl-C's (130, not 143)."""
+    import harness.report
+    import harness.runner
+
+    out = tmp_path / "o"
+    argv = ["--policy", "blind", "--scenario", "oncoming", "--seeds", "0:1", "--out", str(out), "--quiet"]
+
+    def interrupted(*a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(harness.report, "write_tables", interrupted)
+    assert evaluate.main(argv) == 130
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"evaluate.py: interrupted; the episodes recorded in {out}/records.jsonl are kept: run the same "
+                   "command again to resume"], err
+    assert len((out / "records.jsonl").read_text().splitlines()) == 1  # the episode ran and is kept
+
+    def terminated(*a, **k):
+        raise harness.runner.SweepInterrupted("SIGTERM", 0, 1, out)
+
+    monkeypatch.setattr(harness.runner, "run_sweep", terminated)
+    assert evaluate.main(argv) == 143
+    assert "interrupted by SIGTERM" in capsys.readouterr().err

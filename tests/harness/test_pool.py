@@ -116,7 +116,7 @@ def test_sigterm_ends_a_sweep_cleanly(tmp_path):
     finally:
         if parent.poll() is None:
             parent.kill()
-    assert parent.returncode == 130, err
+    assert parent.returncode == 143, err  # 128 + SIGTERM, as train.py exits (130: Ctrl-C)
     assert "interrupted by SIGTERM" in err and "run the same command again to resume" in err
     assert "Traceback" not in err, err
     assert not [w for w in workers if _alive(w)]

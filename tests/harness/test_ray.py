@@ -485,3 +485,26 @@ def test_a_killed_parent_takes_its_ray_start_head_with_it():
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     assert len(tree) >= 6, tree  # ray start, gcs_server, raylet, agents, the watchdog
+
+
+def test_an_address_where_nothing_listens_is_refused_within_seconds(tmp_path):
+    """A trial: ``--backend ray --address 127.0.0.1:1`` hung past 120 s, printing only Ray's C++ log
+    lines. Now the address is tried first (a TCP connect, 5 s at most) and refused in one line."""
+    import evaluate
+
+    with socket.socket() as s:  # a port nothing listens on: bound, then closed
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    assert "nothing answers at 127.0.0.1:" in backends._unreachable(f"127.0.0.1:{port}")
+    assert "nothing answers" in backends._unreachable(f"ray://127.0.0.1:{port}")
+    assert backends._unreachable("auto") is None
+    with socket.socket() as srv:  # something listening: not refused here (Ray says what it is)
+        srv.bind(("127.0.0.1", 0))
+        srv.listen()
+        assert backends._unreachable(f"127.0.0.1:{srv.getsockname()[1]}") is None
+    t0 = time.monotonic()
+    with pytest.raises(ValueError, match=r"no Ray cluster at '127\.0\.0\.1:\d+': nothing answers"):
+        backends.init_ray(f"127.0.0.1:{port}")
+    assert evaluate.main(["--backend", "ray", "--address", f"127.0.0.1:{port}", "--policy", "blind", "--scenario",
+                          "oncoming", "--seeds", "0:1", "--out", str(tmp_path / "o"), "--quiet"]) == 2  # fmt: skip
+    assert time.monotonic() - t0 < 30
