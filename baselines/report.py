@@ -10,24 +10,95 @@ records of several policies (``evaluate.py --policy stack,blind``), the label pi
 a label naming none of them is an error. The table gives, per
 scenario, the pass rate pooled over every seed's episodes with its Wilson 95% interval, each seed's
 passes, contacts, and for ``route`` and ``coverage`` the goals reached; then the issue's three
-checks (goals in route and coverage >= 80 %, passes of the six actor scenarios >= 60 %, fewer
-contacts than the blind baseline in every scenario, when a method is labelled ``blind``).
+checks (goals in route and coverage >= 80 %, passes of the six actor scenarios >= 60 %, a contact
+rate no higher than the blind baseline's in any scenario and below it wherever the method has
+contacts, when a method is labelled ``blind``), each saying which of its scenarios were not run.
 ``--budget`` prints the pooled pass rate of each method at each training budget.
+
+One record counts per episode (policy, scenario, seed): the one a sweep reports
+(:func:`harness.runner._latest`: the last completed). A sweep re-run after a change appends the
+redone episodes and keeps the old lines, and two sweeps into one folder write an episode twice;
+how many older records were set aside is said on stderr, and so is a scenario whose counted
+records were made with different inputs (code, scenario file or model: some seeds redone, others
+not). The records are not filtered by today's code: a report reads folders measured on older commits.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 from harness.report import wilson
-from harness.runner import load_records
+from harness.runner import _latest, load_records
 
 GOAL_SCENARIOS = ("route", "coverage")
 ACTOR_SCENARIOS = ("codirectional", "forward-braking", "lateral-crossing", "leader-agv", "oncoming",
                    "operator-following")
+#: what every line of records.jsonl has (``passed`` where it has no ``error``)
+RECORD_KEYS = ("policy", "scenario", "seed", "passed")
+BUDGET_FORM = "LABEL=BUDGET:FOLDER[,FOLDER...][;BUDGET:FOLDER...]"
+
+
+def _say(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def _line_of(folder: str | Path, index: int) -> int:
+    """The line of ``folder/records.jsonl`` that gave its ``index``-th record (as
+    :func:`harness.runner.load_records` reads it: blank and cut lines give none), counted from 1."""
+    k = -1
+    for n, line in enumerate((Path(folder) / "records.jsonl").read_text().splitlines(), 1):
+        if line.strip():
+            try:
+                json.loads(line)
+            except json.JSONDecodeError:
+                continue
+            k += 1
+            if k == index:
+                return n
+    return index + 1  # pragma: no cover  (the file changed since it was read)
+
+
+def _check_records(recs: Sequence[Any], folder: str | Path) -> None:
+    """``ValueError`` naming the first line that is not a harness record (a JSON object with
+    :data:`RECORD_KEYS`, or an error record in place of ``passed``): a folder of something else."""
+    for i, r in enumerate(recs):
+        missing = [k for k in RECORD_KEYS if not isinstance(r, dict) or k not in r]
+        if missing and not (missing == ["passed"] and "error" in r):
+            raise ValueError(
+                f"{folder}: line {_line_of(folder, i)} of records.jsonl is not a harness record (a record has "
+                f"{', '.join(RECORD_KEYS)}; this line has no {', '.join(missing)}): is {folder} an "
+                "evaluate.py --out folder?"
+            )
+
+
+def _latest_only(recs: list[dict[str, Any]], where: str) -> list[dict[str, Any]]:
+    """One record per episode (policy, scenario, seed), the one a sweep reports (:func:`_latest`),
+    saying how many older records of the same episodes ``where`` (the folder) were set aside."""
+    kept = _latest(recs, list(dict.fromkeys((r["policy"], r["scenario"], r["seed"]) for r in recs)))
+    n = len(recs) - len(kept)
+    if n:
+        _say(f"{where}: {n} older record{'s' if n > 1 else ''} of the same episodes set aside "
+             "(the last record of each episode counts)")
+    return kept
+
+
+def _say_mixed_inputs(recs: Sequence[Mapping[str, Any]], folder: str | Path) -> None:
+    """One line per (policy, scenario) whose counted records carry several ``inputs`` (some seeds
+    redone after a code, scenario file or model change, others not): said, not refused."""
+    versions: dict[tuple[str, str], dict[Any, int]] = {}
+    for r in recs:
+        per = versions.setdefault((str(r["policy"]), str(r["scenario"])), {})
+        per[r.get("inputs")] = per.get(r.get("inputs"), 0) + 1
+    for (policy, scenario), per in versions.items():
+        if len(per) > 1:
+            seeds = " + ".join(str(n) for n in per.values())
+            _say(f"{folder}: {scenario} ({policy}) counts records of {len(per)} input versions ({seeds} seeds): "
+                 "some seeds were redone after a code, scenario file or model change and others not")
 
 
 def _of_policy(recs: list[dict[str, Any]], label: str | None, folder: str | Path) -> list[dict[str, Any]]:
@@ -48,14 +119,19 @@ def _of_policy(recs: list[dict[str, Any]], label: str | None, folder: str | Path
 
 
 def load_seeds(folders: Sequence[str | Path], label: str | None = None) -> list[list[dict[str, Any]]]:
-    """The records of each training seed's harness folder (errors are refused: they are not verdicts);
-    a folder with several policies' records gives those of the policy ``label`` names (:func:`_of_policy`)."""
+    """The records of each training seed's harness folder, one per episode (:func:`_latest_only`;
+    errors are refused: they are not verdicts); a folder with several policies' records gives those
+    of the policy ``label`` names (:func:`_of_policy`)."""
     out = []
     for f in folders:
         recs = load_records(f)
         if not recs:
             raise ValueError(f"{f}: no records (run evaluate.py --out {f} first)")
+        _check_records(recs, f)
+        several = len({str(r["policy"]) for r in recs}) > 1
         recs = _of_policy(recs, label, f)
+        recs = _latest_only(recs, f"{f} ({recs[0]['policy']})" if several else str(f))
+        _say_mixed_inputs(recs, f)
         bad = [r for r in recs if "error" in r]
         if bad:
             raise ValueError(f"{f}: {len(bad)} episode(s) ended in an error, e.g. {bad[0]['error']!r}")
@@ -96,26 +172,47 @@ def _cell(row: Mapping[str, Any] | None, goals: bool) -> str:
 
 
 def checks(rows: Mapping[str, Mapping[str, Any]], blind: Mapping[str, Mapping[str, Any]] | None) -> list[str]:
-    """The issue's three checks for one method, each with its figure and 'met' or 'not met'."""
-    def share(what: str, k: int, n: int, need: float) -> str:
-        if not n:  # (no such episode was run: nothing to judge, not 0%)
-            return f"{what} n/a (no episodes)"
-        return f"{what} {k}/{n} = {100 * k / n:.0f}% (>= {100 * need:.0f}%: {'met' if k >= need * n else 'not met'})"
-
-    out = []
-    n = sum(rows[s]["n"] for s in GOAL_SCENARIOS if s in rows)
-    g = sum(rows[s]["goal"] for s in GOAL_SCENARIOS if s in rows)
-    out.append(share("goal in route and coverage", g, n, 0.8))
-    n = sum(rows[s]["n"] for s in ACTOR_SCENARIOS if s in rows)
-    p = sum(rows[s]["passed"] for s in ACTOR_SCENARIOS if s in rows)
-    out.append(share("passes of the six actor scenarios", p, n, 0.6))
+    """The issue's three checks for one method, each with its figure and 'met' or 'not met'; a check
+    of which some scenarios were not run says which, and that it judges the others only."""
+    out = [_share(rows, GOAL_SCENARIOS, "goal", "goal in route and coverage", "goal in route and coverage present",
+                  0.8),
+           _share(rows, ACTOR_SCENARIOS, "passed", "passes of the six actor scenarios",
+                  "passes of the actor scenarios present", 0.6)]
     if blind is not None:
-        worse = [s for s in rows if s in blind
-                 and rows[s]["contact"] / rows[s]["n"] >= blind[s]["contact"] / blind[s]["n"]
-                 and rows[s]["contact"] > 0]
-        out.append("contact rate below the blind baseline's in every scenario: "
-                   + ("met" if not worse else f"not met ({', '.join(worse)})"))
+        out.append(_contacts(rows, blind))
     return out
+
+
+def _share(rows: Mapping[str, Mapping[str, Any]], scenarios: Sequence[str], key: str, whole: str, part: str,
+           need: float) -> str:
+    """``key`` pooled over ``scenarios`` against the share ``need``, worded as the whole check where
+    every one of them was run, else as one over those present, naming the missing ones."""
+    present = [s for s in scenarios if s in rows]
+    if not present:  # (no such episode was run: nothing to judge, not 0%)
+        return f"{whole} n/a (no episodes)"
+    k, n = sum(rows[s][key] for s in present), sum(rows[s]["n"] for s in present)
+    verdict = "met" if k >= need * n else "not met"
+    what = whole
+    if len(present) < len(scenarios):
+        missing = ", ".join(s for s in scenarios if s not in rows)
+        what, verdict = f"{part} ({len(present)} of {len(scenarios)}; missing: {missing})", f"{verdict} on these"
+    return f"{what} {k}/{n} = {100 * k / n:.0f}% (>= {100 * need:.0f}%: {verdict})"
+
+
+def _contacts(rows: Mapping[str, Mapping[str, Any]], blind: Mapping[str, Mapping[str, Any]]) -> str:
+    """Against the blind baseline, per scenario both ran: a contact rate no higher than the baseline's, and
+    below it wherever the method has contacts (both at 0: met, and said as such); the scenarios
+    the blind baseline has no records of are named, not judged."""
+    what = "contact rate no higher than the blind baseline's in any scenario, and below it wherever it has contacts"
+    common = [s for s in rows if s in blind]
+    if not common:
+        return f"{what}: n/a (no blind records of its scenarios)"
+    worse = [s for s in common if rows[s]["contact"] > 0
+             and rows[s]["contact"] / rows[s]["n"] >= blind[s]["contact"] / blind[s]["n"]]
+    unjudged = [s for s in rows if s not in blind]
+    notes = [", ".join(worse)] if worse else []
+    notes += [f"no blind records to compare: {', '.join(unjudged)}"] if unjudged else []
+    return f"{what}: {'not met' if worse else 'met'}" + (f" ({'; '.join(notes)})" if notes else "")
 
 
 def method_table(methods: Mapping[str, Sequence[Sequence[Mapping[str, Any]]]]) -> str:
@@ -159,11 +256,40 @@ def budget_table(budgets: Mapping[str, Mapping[str, Sequence[Sequence[Mapping[st
     return "\n".join(lines) + "\n"
 
 
+def _folders(text: str) -> list[str]:
+    return [f.strip() for f in text.split(",") if f.strip()]
+
+
 def _parse_method(spec: str) -> tuple[str, list[str]]:
     label, sep, folders = spec.partition("=")
-    if not sep or not label.strip() or not folders.strip():
+    if not sep or not label.strip() or not _folders(folders):
         raise ValueError(f"--method takes LABEL=FOLDER[,FOLDER...], got {spec!r}")
-    return label.strip(), [f.strip() for f in folders.split(",") if f.strip()]
+    return label.strip(), _folders(folders)
+
+
+def _parse_budget(spec: str) -> tuple[str, dict[str, list[str]]]:
+    """``LABEL=BUDGET:FOLDER[,FOLDER...][;BUDGET:FOLDER...]``: the method's label and its folders at
+    each budget; ``ValueError`` giving the form and what was given where a part is missing or empty
+    or a budget comes twice."""
+    def refuse(why: str) -> ValueError:
+        return ValueError(f"--budget takes {BUDGET_FORM} ({why}), got {spec!r}")
+
+    label, sep, rest = spec.partition("=")
+    if not sep:
+        raise refuse("no '='")
+    if not label.strip():
+        raise refuse("no method label before '='")
+    per: dict[str, list[str]] = {}
+    for part in rest.split(";"):
+        budget, sep, folders = part.partition(":")
+        if not sep or not budget.strip():
+            raise refuse(f"{part.strip()!r} is not BUDGET:FOLDER" if part.strip() else "an empty budget")
+        if not _folders(folders):
+            raise refuse(f"budget {budget.strip()!r} has no folder")
+        if budget.strip() in per:
+            raise refuse(f"budget {budget.strip()!r} comes twice")
+        per[budget.strip()] = _folders(folders)
+    return label.strip(), per
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -173,21 +299,14 @@ def main(argv: list[str] | None = None) -> int:
                     help="LABEL=BUDGET:FOLDER,FOLDER;BUDGET:FOLDER,...: the method's seeds at each budget")
     args = ap.parse_args(argv)
     try:
-        if args.method:
-            methods = {}
-            for spec in args.method:
-                label, folders = _parse_method(spec)
-                methods[label] = load_seeds(folders, label)
-            print(method_table(methods))
-        for spec in args.budget:
-            label, _, rest = spec.partition("=")
-            per = {}
-            for part in rest.split(";"):
-                b, _, folders = part.partition(":")
-                per[b.strip()] = load_seeds([f for f in folders.split(",") if f.strip()], label.strip())
-            print(budget_table({label.strip(): per}))
-    except (ValueError, FileNotFoundError, KeyError) as e:
-        print(f"baselines.report: error: {e}")
+        specs = [_parse_method(spec) for spec in args.method]  # every spec checked before any folder is read
+        budgets = [_parse_budget(spec) for spec in args.budget]
+        if specs:
+            print(method_table({label: load_seeds(folders, label) for label, folders in specs}))
+        for label, per in budgets:
+            print(budget_table({label: {b: load_seeds(f, label) for b, f in per.items()}}))
+    except (ValueError, OSError, KeyError) as e:
+        print(f"baselines.report: error: {e}", file=sys.stderr)
         return 2
     if not (args.method or args.budget):
         ap.error("give --method or --budget")
