@@ -251,7 +251,8 @@ def budget_table(budgets: Mapping[str, Mapping[str, Sequence[Sequence[Mapping[st
             goals = sum(r["goal"] for s, r in summarise(per[b]).items() if s in GOAL_SCENARIOS)
             ng = sum(r["n"] for s, r in summarise(per[b]).items() if s in GOAL_SCENARIOS)
             seeds = " / ".join(str(sum(r["per_seed"][i][0] for r in rows)) for i in range(len(per[b])))
-            cells.append(f"{100 * k / n:.0f}% ({k}/{n}; seeds {seeds}); goals {goals}/{ng}")
+            cells.append(f"{100 * k / n:.0f}% ({k}/{n}; seeds {seeds}); "
+                         + (f"goals {goals}/{ng}" if ng else "goals n/a (no route or coverage episodes)"))
         lines.append(f"| {m} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
@@ -301,6 +302,11 @@ def main(argv: list[str] | None = None) -> int:
     try:
         specs = [_parse_method(spec) for spec in args.method]  # every spec checked before any folder is read
         budgets = [_parse_budget(spec) for spec in args.budget]
+        for what, labels in (("--method", [lb for lb, _ in specs]), ("--budget", [lb for lb, _ in budgets])):
+            twice = sorted({lb for lb in labels if labels.count(lb) > 1})
+            if twice:
+                raise ValueError(f"{what} label {twice[0]!r} is given twice: give each method one {what} "
+                                 "(its folders separated by commas)")
         if specs:
             print(method_table({label: load_seeds(folders, label) for label, folders in specs}))
         for label, per in budgets:

@@ -329,7 +329,7 @@ def _read_records(out: str | os.PathLike) -> tuple[list[dict[str, Any]], int]:
             if not (isinstance(row, dict) and all(k in row for k in RECORD_KEYS)):
                 missing = [k for k in RECORD_KEYS if not isinstance(row, dict) or k not in row]
                 raise ValueError(f"{p} line {n} is not a harness record (no {', '.join(missing)}): {line[:80]!r}; "
-                                 "use another --out folder for this sweep")
+                                 f"is {str(out)!r} an evaluate.py --out folder?")
             rows.append(row)
     return rows, cut
 

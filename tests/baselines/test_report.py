@@ -136,12 +136,19 @@ def test_a_line_that_is_not_a_harness_record_names_its_folder_and_line(tmp_path,
     assert report.main(["--method", f"PPO={out}"]) == 2
     text, err = capsys.readouterr()
     assert text == ""
-    assert err.startswith(f"baselines.report: error: {out}: line 2 of records.jsonl is not a harness record")
-    assert "policy, scenario, seed, passed" in err
+    # (the harness's reader names it: the same words as evaluate.py's)
+    assert err.startswith(f"baselines.report: error: {out / 'records.jsonl'} line 2 is not a harness record")
+    assert "(no policy, scenario, seed)" in err and "an evaluate.py --out folder?" in err
     # a cut line (a kill) is skipped, and blank lines count: the line number is the file's
     (out / "records.jsonl").write_text(json.dumps(_rec("route", True)) + "\n\n{\"poli\n" + "[1, 2]\n")
     assert report.main(["--method", f"PPO={out}"]) == 2
-    assert "line 4 of records.jsonl is not a harness record" in capsys.readouterr().err
+    assert "records.jsonl line 4 is not a harness record" in capsys.readouterr().err
+    # a record with policy, scenario and seed but no verdict (nor an error): the report's own check
+    (out / "records.jsonl").write_text(json.dumps(_rec("route", True)) + "\n"
+                                       + json.dumps({"policy": "ppo", "scenario": "route", "seed": 5}) + "\n")
+    assert report.main(["--method", f"PPO={out}"]) == 2
+    err = capsys.readouterr().err
+    assert f"{out}: line 2 of records.jsonl is not a harness record" in err and "no passed" in err, err
 
 
 def test_the_checks_say_which_scenarios_they_cover(tmp_path, capsys):
@@ -165,3 +172,14 @@ def test_the_checks_say_which_scenarios_they_cover(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "goal in route and coverage 2/2 = 100% (>= 80%: met)" in out
     assert "passes of the six actor scenarios 6/6 = 100% (>= 60%: met)" in out
+
+
+def test_a_label_given_twice_is_refused_and_a_budget_without_goal_scenarios_says_so(tmp_path, capsys):
+    """Left by the fix of the report: a second --method with the same label silently replaced the
+    first; the budget table printed 'goals 0/0' where no route or coverage episode was run."""
+    a = _write(tmp_path / "a", [_rec("oncoming", True, seed=0)])
+    b = _write(tmp_path / "b", [_rec("oncoming", False, seed=0)])
+    assert report.main(["--method", f"PPO={a}", "--method", f"PPO={b}"]) == 2
+    assert "--method label 'PPO' is given twice" in capsys.readouterr().err
+    assert report.main(["--budget", f"PPO=1M:{a}"]) == 0
+    assert "goals n/a (no route or coverage episodes)" in capsys.readouterr().out
