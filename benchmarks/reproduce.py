@@ -22,7 +22,7 @@ Verdicts (computed here, never written by hand):
   (for example the improved search's time alone instead of the whole pipeline's);
 * ``not reproduced``: under none of the readings tried.
 
-Run: ``PYTHONPATH=. .venv/bin/python benchmarks/reproduce.py`` (about 10 minutes on 2 cores);
+Run: ``PYTHONPATH=. .venv/bin/python benchmarks/reproduce.py`` (under a minute on 2 cores);
 ``--quick`` runs a few cases of each part (for the tests; its figures are not the report's);
 ``--out DIR`` writes ``DIR/REPRODUCTION.md`` and ``DIR/figures/repro/`` (default: ``docs``);
 ``--commit REV`` names the commit for a run from ``git archive`` (no ``.git`` there).
