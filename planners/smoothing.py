@@ -1216,19 +1216,28 @@ def _interp(x, xp, fp):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy")
-def _geometry_kernel(pts, caps, grid_a, peak_tab, k_max):  # pragma: no cover - compiled
-    """:meth:`_Ctx.geometry`, compiled: unit directions, largest spreads and needs, with numpy's
-    arithmetic element by element (``u1 @ u2`` and ``np.sum(u1 * u2)`` are both the two products'
-    sum, ``np.interp`` as :func:`_interp`; numpy's error model, as with the arrays)."""
-    n_v = pts.shape[0]
-    seg_len = np.empty(n_v - 1)
-    u = np.empty((n_v - 1, 2))
-    for k in range(n_v - 1):
+def _unit_steps(pts):  # pragma: no cover - compiled
+    """The lengths and unit directions of a polyline's segments, as numpy computes ``np.hypot`` of
+    ``np.diff`` and the division (numpy's error model: a repeated point gives NaN, no exception)."""
+    n = pts.shape[0]
+    seg_len = np.empty(n - 1)
+    u = np.empty((n - 1, 2))
+    for k in range(n - 1):
         dx = pts[k + 1, 0] - pts[k, 0]
         dy = pts[k + 1, 1] - pts[k, 1]
         seg_len[k] = math.hypot(dx, dy)
         u[k, 0] = dx / seg_len[k]
         u[k, 1] = dy / seg_len[k]
+    return seg_len, u
+
+
+@njit(cache=True, error_model="numpy")
+def _geometry_kernel(pts, caps, grid_a, peak_tab, k_max):  # pragma: no cover - compiled
+    """:meth:`_Ctx.geometry`, compiled: unit directions, largest spreads and needs, with numpy's
+    arithmetic element by element (``u1 @ u2`` and ``np.sum(u1 * u2)`` are both the two products'
+    sum, ``np.interp`` as :func:`_interp`; numpy's error model, as with the arrays)."""
+    n_v = pts.shape[0]
+    seg_len, u = _unit_steps(pts)
     need = np.zeros(n_v)
     for i in range(1, n_v - 1):
         cross = u[i - 1, 0] * u[i, 1] - u[i - 1, 1] * u[i, 0]
@@ -1759,14 +1768,7 @@ def _candidates_kernel(pts, capped, i, max_window, keep_start_heading, step, rea
     lengths as :func:`_option_lengths_of` measures them, the usable ones sorted (stable) by length.
     Returns (length, a, b, mid, nm)."""
     n_v = pts.shape[0]
-    seg_len = np.empty(n_v - 1)
-    u = np.empty((n_v - 1, 2))
-    for k in range(n_v - 1):
-        dx = pts[k + 1, 0] - pts[k, 0]
-        dy = pts[k + 1, 1] - pts[k, 1]
-        seg_len[k] = np.hypot(dx, dy)
-        u[k, 0] = dx / seg_len[k]
-        u[k, 1] = dy / seg_len[k]
+    seg_len, u = _unit_steps(pts)
     turn = np.empty(max(n_v - 2, 0))
     for k in range(n_v - 2):
         turn[k] = math.atan2(u[k, 0] * u[k + 1, 1] - u[k, 1] * u[k + 1, 0],
