@@ -127,7 +127,7 @@ def placed_scenarios(scenario: str, layouts: str, notice=None) -> list[str]:
     progress = None
     if notice is not None and b - a > 25:
         notice(f"placing {len(names)} template(s) on {b - a} layouts (about {0.05 + 0.04 * len(names):.2f} s each)")
-        progress = lambda done, total: notice(f"placed on {done} of {total} layouts")  # noqa: E731
+        progress = lambda done, total: notice(f"placement: {done} of {total} layouts tried")  # noqa: E731
     fits = placeable(names, parts[0], a, b, progress=progress)
     out = []
     for t in names:

@@ -86,6 +86,26 @@ class ActorSpec:
     def bounding_radius_m(self) -> float:
         return self.radius_m if self.kind == "person" else 0.5 * math.hypot(self.length_m, self.width_m)
 
+    @property
+    def start_heading_rad(self) -> float:
+        """The heading the actor starts with (:class:`Actor`): along its first leg, else 0."""
+        r = self.route
+        return math.atan2(r[1][1] - r[0][1], r[1][0] - r[0][0]) if len(r) > 1 else 0.0
+
+
+def body_polygon(kind: str, x: float, y: float, heading_rad: float, radius_m: float, length_m: float,
+                 width_m: float):
+    """The shapely outline of an actor's body centred at (x, y): a person's disc, an AGV's box along
+    its heading (what the pymunk shape covers)."""
+    import shapely
+
+    if kind == "person":
+        return shapely.Point(x, y).buffer(radius_m)
+    c, s = math.cos(heading_rad), math.sin(heading_rad)
+    hl, hw = 0.5 * length_m, 0.5 * width_m
+    return shapely.Polygon([(x + c * a - s * b, y + s * a + c * b) for a, b in ((-hl, -hw), (hl, -hw), (hl, hw),
+                                                                               (-hl, hw))])
+
 
 @dataclass
 class Actor:

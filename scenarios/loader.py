@@ -706,6 +706,23 @@ class _Scene:
         hit = self.hits(disc)
         return f"({x:.2f}, {y:.2f}) is inside {hit[0][0]} '{hit[0][1].name}'" if hit else None
 
+    def body_problem(self, a: ActorTemplate, x: float, y: float, heading_rad: float) -> str | None:
+        """What is wrong with the actor's body at (x, y) at its start: a person's disc, an AGV's box along
+        its first leg (what the simulation places there; ours: the half-diagonal disc once refused an
+        AGV 0.2 m clear of a bed as "inside" it). Touching an edge is fine."""
+        from greenspray_env.actors import body_polygon
+
+        p = self.disc_problem(x, y, 0.0)
+        if p:
+            return p
+        body = body_polygon(a.kind, x, y, heading_rad, a.radius_m, a.length_m, a.width_m)
+        what = ("its body" if a.kind == "person" else
+                f"its body ({a.length_m:g} x {a.width_m:g} m, heading {math.degrees(heading_rad):.0f} deg)")
+        if not self.layout.in_hall(body):
+            return f"({x:.2f}, {y:.2f}): {what} reaches outside the hall"
+        hit = self.hits(body.buffer(-1e-6))
+        return f"({x:.2f}, {y:.2f}): {what} overlaps {hit[0][0]} '{hit[0][1].name}'" if hit else None
+
     def free(self, r: float):
         """Free space shrunk by ``r`` (where the centre of a disc of radius ``r`` may be), prepared."""
         if r not in self._free:
@@ -869,10 +886,10 @@ def _check_start_overlaps(
 
 def _check_actor(rd: _Reader, scene: _Scene, a: ActorTemplate, w: str, episode_s: float) -> None:
     offsets = [(dx, dy) for dx in _corners(a.offset_x_range_m) for dy in _corners(a.offset_y_range_m)]
-    start_r = a.radius_m if a.kind == "person" else 0.5 * math.hypot(a.length_m, a.width_m)
+    heading = math.atan2(a.route[1][1] - a.route[0][1], a.route[1][0] - a.route[0][0]) if len(a.route) > 1 else 0.0
     for dx, dy in offsets:
         x, y = a.route[0][0] + dx, a.route[0][1] + dy
-        p = scene.disc_problem(x, y, start_r)
+        p = scene.body_problem(a, x, y, heading)
         if p:
             rd.bad(f"{w}.route[0]", f"the actor starts at an invalid place (offset {dx:+.2f}, {dy:+.2f} m): {p}")
             break
@@ -996,6 +1013,22 @@ def _read_route(
         return None
 
 
+#: the criteria that pass only where the goal is reached (the route's end, every aisle of a coverage)
+GOAL_CRITERIA = ("route", "coverage")
+
+
+def _check_time_to_goal(rd: _Reader, route: Route, cart: CartStart, episode_s: float) -> None:
+    """A task judged on reaching its goal must leave the time to drive its route at the cruise speed
+    it asks for (ours; a trial's 2,706 m coverage ran into the 1,800 s limit, and a 35 m route was given
+    20 s: every policy failed, on the file's account)."""
+    v = cart.cruise_speed_kmh / 3.6
+    need = float(route.s_m[-1]) / v
+    if need > episode_s:
+        rd.bad("episode_length_s", f"{episode_s:g} s is too short to reach the goal: the route is "
+               f"{float(route.s_m[-1]):.1f} m, {need:.0f} s at the cruise speed of {cart.cruise_speed_kmh:g} km/h "
+               "(no policy driving the task as asked can pass)")
+
+
 def _check_geometry(
     rd: _Reader,
     layout: Layout,
@@ -1108,6 +1141,8 @@ def parse(
         rd.bad("actors", f"the name {_short(n)} is used more than once")
     if layout is not None:
         _check_geometry(rd, layout, cart, route, actors, episode_s, cfg, lim)
+    if criteria in GOAL_CRITERIA and route is not None and cart is not None and episode_s is not None:
+        _check_time_to_goal(rd, route, cart, episode_s)
     # every missing part has been named above; this only guards the invariant (an assert would vanish
     # under python -O and let a half-read file through)
     for field_name, value in (

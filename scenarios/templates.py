@@ -37,7 +37,7 @@ import copy
 import functools
 import math
 import tomllib
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -558,6 +558,24 @@ def place(template: str | Mapping[str, Any], layout: Layout, choice: int = 0, so
         # over its limit), not the layout's; said as the loader says them (a trial found them
         # reported as "no valid placement")
         raise ScenarioError(src, list(faults[0]))
-    why = f"; the last placement tried failed: {last}" if last is not None else ""
-    raise TemplateError(f"template {name!r} found no valid placement on this layout: it needs "
-                        f"{_NEEDS.get(data.get('criteria'), 'its situation')}{why}")
+    needs = _NEEDS.get(data.get("criteria"), "its situation")
+    if not faults:
+        why = f"; the last placement tried failed: {last}" if last is not None else ""
+        raise TemplateError(f"template {name!r} found no valid placement on this layout: it needs {needs}{why}")
+    raise TemplateError(f"template {name!r} found no valid placement on this layout ({len(cands)} tried): "
+                        f"{_fault_summary(faults)} (the template needs {needs})")
+
+
+def _fault_summary(faults: Sequence[tuple[str, ...]]) -> str:
+    """What the loader refused the placements for, by field: how many placements each field's
+    problem refused and the first such problem in full (ours: a trial found the template's need
+    given as the reason where the placements failed on something else, e.g. the episode's time)."""
+    by_field: dict[str, list[str]] = {}  # field -> its first problem in each placement it refused
+    for problems in faults:
+        first: dict[str, str] = {}
+        for p in problems:
+            first.setdefault(p.split(":", 1)[0], p)
+        for field_name, p in first.items():
+            by_field.setdefault(field_name, []).append(p)
+    parts = sorted(by_field.items(), key=lambda kv: -len(kv[1]))
+    return "; ".join(f"{len(ps)} of {len(faults)} refused on {ps[0]}" for _, ps in parts[:3])

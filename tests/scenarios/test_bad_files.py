@@ -80,7 +80,8 @@ def test_actor_starting_inside_a_bed_at_the_end_of_its_offset_range(tmp_path):
     text = GOOD.replace("route = [[2.2, 5.405], [2.2, 13.5]]", "route = [[6.0, 6.0], [2.2, 6.0]]")
     text = text.replace("offset_y_range_m = [-0.1, 0.1]", "offset_y_range_m = [-0.6, 0.6]")
     err = _refused(tmp_path, text)
-    assert any(p.startswith("actors[0].route[0]") and "inside bed" in p for p in err.problems), err.problems
+    assert any(p.startswith("actors[0].route[0]") and ("inside bed" in p or "its body overlaps bed" in p)
+               for p in err.problems), err.problems
 
 
 def test_actor_route_through_a_bed(tmp_path):
@@ -209,3 +210,45 @@ def test_a_generated_layouts_file_names_its_own_fault_not_the_placement(tmp_path
     e = _refused(tmp_path, GENERATED.replace(old, new, 1))
     assert e.problems == [says] or (len(e.problems) == 1 and e.problems[0].startswith(says))
     assert "placement" not in str(e)
+
+
+ROUTE = (Path(scenarios.loader.__file__).parent / "data" / "route.toml").read_text()
+COVERAGE = (Path(scenarios.loader.__file__).parent / "data" / "coverage.toml").read_text()
+
+
+def test_a_goal_task_without_the_time_to_drive_its_route_is_refused(tmp_path):
+    """A trial: a 35 m route given 20 s, and a 2,706 m coverage on a 300 m generated house capped at
+    the 1,800 s limit, were accepted: every policy failed on the file's account. A route or coverage
+    task must leave the time to drive its route at its own cruise speed."""
+    assert "episode_length_s = 60.0" in ROUTE
+    assert scenarios.load(_write(tmp_path, ROUTE.replace("episode_length_s = 60.0", "episode_length_s = 33.0"),
+                                 "ok.toml")).name == "route"  # 35.3 m at 4 km/h: 31.8 s
+    e = _refused(tmp_path, ROUTE.replace("episode_length_s = 60.0", "episode_length_s = 20.0"))
+    assert e.problems == ["episode_length_s: 20 s is too short to reach the goal: the route is 35.3 m, 32 s at the "
+                          "cruise speed of 4 km/h (no policy driving the task as asked can pass)"], e.problems
+    # an actor scenario is judged on its situation, not on reaching the route's end: no such check
+    assert scenarios.load(_write(tmp_path, GOOD.replace("episode_length_s = ", "episode_length_s = 5.0 #"),
+                                 "short.toml")).name == "operator-following"
+    # on a generated house the template's placements are refused for it, and the refusal says so
+    assert COVERAGE.count("\n[cart]\n") == 1
+    gen = COVERAGE.replace("\n[cart]\n", "\n[layout]\ngenerator = { seed = 11, hall_length_m = [300.0, 300.0], "
+                           "n_beds = [8, 8], hall_width_m = [20.0, 24.0], dead_end_probability = 0.0 }\n\n[cart]\n", 1)
+    e = _refused(tmp_path, gen)
+    assert "refused on episode_length_s: 1800 s is too short to reach the goal" in str(e), str(e)
+    assert "(the template needs headlands at both ends)" in str(e)
+
+
+def test_an_agv_parked_clear_of_a_bed_is_accepted_and_one_in_it_is_refused_by_its_body(tmp_path):
+    """A trial: an AGV parked nose to a bed end, its body 0.2 m clear, was refused as "inside bed
+    'bed3'": the start check used the disc of its half-diagonal. The check is its box along its first
+    leg (what the simulation places), in the loader and in the env alike."""
+    from harness.runner import Job, run_episode
+
+    agv = ('\n[[actors]]\nname = "parked_agv"\nkind = "agv"\nlength_m = 1.0\nwidth_m = 0.7\n'
+           "route = [[{x}, 9.9], [{x2}, {y2}]]\nspeed_mps = 0.0\n")
+    ok = _write(tmp_path, ROUTE + agv.format(x=3.45, x2=3.45, y2=9.91), "ok.toml")  # heading north: x 3.10..3.80
+    assert scenarios.load(ok).actors[0].name == "parked_agv"
+    rec, _ = run_episode(Job("blind", str(ok), 0))  # the env takes it too
+    assert "error" not in rec, rec
+    e = _refused(tmp_path, ROUTE + agv.format(x=3.7, x2=3.71, y2=9.9))  # heading east: x 3.20..4.20, bed3 at 4.0
+    assert any("its body (1 x 0.7 m, heading 0 deg) overlaps bed 'bed3'" in p for p in e.problems), e.problems
