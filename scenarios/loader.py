@@ -1007,10 +1007,39 @@ def _read_route(
         rd.bad("route.waypoints", f"the route is {length:.0f} m long, at most {lim.max_route_length_m:g} m ({why})")
         return None
     try:
-        return Route(np.asarray(waypoints, float), corner_radius_m=corner)
+        route = Route(np.asarray(waypoints, float), corner_radius_m=corner)
     except ValueError as e:
         rd.bad("route.waypoints", str(e))
         return None
+    for (x, y), r, legs in _shrunk_corners(waypoints, corner, cfg.min_turn_radius_m):
+        rd.bad("route.waypoints", f"the corner at ({x:g}, {y:g}) gets a {r:.2f} m arc, tighter than the cart's "
+               f"turning radius ({cfg.min_turn_radius_m:.2f} m): its legs ({legs[0]:.2f} m, {legs[1]:.2f} m) leave "
+               f"room for only half of each to the {corner:g} m fillet (move the waypoints apart)")
+    return route
+
+
+def _shrunk_corners(waypoints, corner: float, min_radius: float) -> list[tuple[tuple[float, float], float, tuple]]:
+    """The corners whose fillet :class:`~greenspray_env.route.Route` shortens below ``min_radius``: a
+    fillet's tangent length is at most half of each leg, so corners close together get tighter arcs
+    than ``corner_radius_m`` (ours: a trial's route came out with 0.60 m arcs the cart cannot drive,
+    accepted, where ``corner_radius_m = 0.6`` itself is refused). (waypoint, arc radius, legs)."""
+    if not corner > 0:
+        return []
+    wp = np.asarray(waypoints, float)
+    out = []
+    for i in range(1, len(wp) - 1):
+        u1, u2 = wp[i] - wp[i - 1], wp[i + 1] - wp[i]
+        l1, l2 = float(np.hypot(*u1)), float(np.hypot(*u2))
+        if l1 <= 0 or l2 <= 0:
+            continue
+        turn = abs(math.atan2(u1[0] * u2[1] - u1[1] * u2[0], float(u1 @ u2)))
+        if turn < 1e-6:
+            continue
+        t = min(corner * math.tan(0.5 * turn), 0.5 * l1, 0.5 * l2)
+        r = t / math.tan(0.5 * turn)
+        if r < min_radius - 1e-9:
+            out.append(((float(wp[i][0]), float(wp[i][1])), r, (l1, l2)))
+    return out
 
 
 #: the criteria that pass only where the goal is reached (the route's end, every aisle of a coverage)

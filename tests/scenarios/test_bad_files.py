@@ -252,3 +252,16 @@ def test_an_agv_parked_clear_of_a_bed_is_accepted_and_one_in_it_is_refused_by_it
     assert "error" not in rec, rec
     e = _refused(tmp_path, ROUTE + agv.format(x=3.7, x2=3.71, y2=9.9))  # heading east: x 3.20..4.20, bed3 at 4.0
     assert any("its body (1 x 0.7 m, heading 0 deg) overlaps bed 'bed3'" in p for p in e.problems), e.problems
+
+
+def test_corners_whose_fillets_shrink_below_the_turning_radius_are_refused(tmp_path):
+    """A trial: the bundled route turned east into aisle 2 right after its swerve (1.2 m of leg) was
+    accepted, its fillet cut to a 0.60 m arc (the cart's turning radius is 1.13 m): the blind cart hit
+    bed2, the stack left the corridor, every policy failed. ``corner_radius_m = 0.6`` itself is refused;
+    now so is a corner whose legs leave that fillet only 0.6 m."""
+    old = "  [2.9, 7.2],\n  [2.2, 8.2],\n  [2.2, 11.2],   # turn east into aisle 4\n  [27.5, 11.2],  # its far end\n"
+    assert old in ROUTE
+    e = _refused(tmp_path, ROUTE.replace(old, "  [2.9, 6.0],\n  [27.5, 6.0],\n"))
+    assert e.problems == ["route.waypoints: the corner at (2.9, 6) gets a 0.60 m arc, tighter than the cart's turning "
+                          "radius (1.13 m): its legs (1.20 m, 24.60 m) leave room for only half of each to the 1.3 m "
+                          "fillet (move the waypoints apart)"], e.problems
