@@ -346,6 +346,29 @@ def _dedupe(items: Sequence[Any], what: str, notice: Callable[[str], None]) -> l
     return seen
 
 
+def _same_files_once(names: Sequence[str], notice: Callable[[str], None]) -> list[str]:
+    """``names`` without a second spelling of one scenario: a file named twice (``a.toml`` and
+    ``./x/../a.toml``), or a bundled scenario's own file beside its name, runs once, under its first
+    spelling, said through ``notice`` (ours: a trial's sweep ran and reported them as two scenarios)."""
+    from scenarios.loader import _data_dir
+
+    data = Path(str(_data_dir())).resolve()
+    bundled = set(scenario_names())
+    seen: dict[str, str] = {}
+    out = []
+    for n in names:
+        key = n
+        if n not in bundled and "@" not in n and os.path.isfile(n):
+            real = Path(n).resolve()
+            key = real.stem if real.parent == data and real.stem in bundled else str(real)
+        if key in seen:
+            notice(f"scenarios: {n!r} is the scenario {seen[key]!r} names; it runs once, as {seen[key]!r}")
+            continue
+        seen[key] = n
+        out.append(n)
+    return out
+
+
 def _check_out(out_dir: Path) -> None:
     """Refuse an output folder that cannot be written, before any episode runs."""
     try:
@@ -392,7 +415,7 @@ def run_sweep(
         raise ValueError("no policy given (e.g. --policy stack,blind)")
     for p in policies:
         make_policy(p)  # fail fast: an unknown name, tracker or model file is refused before any episode
-    names = _dedupe(resolve_scenarios(scenarios), "scenarios", say)
+    names = _same_files_once(_dedupe(resolve_scenarios(scenarios), "scenarios", say), say)
     if not names:
         raise ValueError("no scenario given (e.g. --scenario all, or names or files separated by commas)")
     seed_list = _dedupe(parse_seeds(seeds), "seeds", say)

@@ -166,3 +166,20 @@ def test_an_interrupt_outside_the_episodes_ends_in_one_line(tmp_path, capsys, mo
     monkeypatch.setattr(harness.runner, "run_sweep", terminated)
     assert evaluate.main(argv) == 143
     assert "interrupted by SIGTERM" in capsys.readouterr().err
+
+
+def test_one_scenario_under_two_spellings_runs_once(tmp_path, capsys):
+    """A trial: a file named twice (``a.toml`` and ``x/../a.toml``), or a bundled scenario's own file
+    beside its name, ran and was reported as two scenarios. They run once, under the first spelling."""
+    mine = tmp_path / "mine.toml"
+    shutil.copy(ROOT / "scenarios" / "data" / "oncoming.toml", mine)
+    twice = str(tmp_path / "x" / ".." / "mine.toml")
+    (tmp_path / "x").mkdir()
+    out = tmp_path / "out"
+    argv = ["--policy", "blind", "--scenario", f"oncoming,{ROOT / 'scenarios' / 'data' / 'oncoming.toml'},{mine},{twice}",
+            "--seeds", "0:1", "--out", str(out), "--quiet", "--no-figures"]
+    assert evaluate.main(argv) == 0
+    err = capsys.readouterr().err
+    assert "is the scenario 'oncoming' names; it runs once" in err and f"is the scenario '{mine}' names" in err, err
+    records = [json.loads(x) for x in (out / "records.jsonl").read_text().splitlines()]
+    assert sorted(r["scenario"] for r in records) == sorted(["oncoming", str(mine)])  # a copy elsewhere is its own
