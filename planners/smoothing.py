@@ -671,7 +671,7 @@ def _peak_of(ctrl, k, tau):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _corner_kernel(c, nx, ny, ox, oy, inv, ctrl, tau, t_in, t_out, u1, u2, offsets, radius, ref,
+def _corner_kernel(c, nx, ny, ox, oy, inv, ctrl, tau, t_in, t_out, u1, u2, offsets, radius, ref,  # noqa: C901 - one flat compiled loop (the heap inline), as _try_repairs
                    peak):  # pragma: no cover - compiled
     """The index of the least curved collision-free candidate (stable order: the least
     ``(peak, index)``), or -1; ``peak`` (sampled Eq. 6) filled for the candidates it looked at, the
@@ -1676,7 +1676,7 @@ def _push_depths(buf, n, pts, ax, ay, a, b, p_in, p_out, step, reach):  # pragma
 
 
 @njit(cache=True)
-def _window_options_into(buf, n, pts, u, seg_len, a, b, swept, entry, step, reach):  # pragma: no cover - compiled
+def _window_options_into(buf, n, pts, u, seg_len, a, b, swept, entry, step, reach):  # noqa: C901  # pragma: no cover - compiled (the three option makers in turn, as _window_options calls them)
     """:func:`_window_options` of the window ``a .. b`` pushed onto the buffer from row ``n``: the
     single vertices (nm 1, second row zero), then the U-turn pairs, then the jogs, each in the
     order :func:`_vertex_options`, :func:`_uturn_options` and :func:`_jog_options` make them.

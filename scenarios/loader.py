@@ -1046,10 +1046,14 @@ def _shrunk_corners(waypoints, corner: float, min_radius: float) -> list[tuple[t
 GOAL_CRITERIA = ("route", "coverage")
 
 
-def _check_time_to_goal(rd: _Reader, route: Route, cart: CartStart, episode_s: float) -> None:
-    """A task judged on reaching its goal must leave the time to drive its route at the cruise speed
-    it asks for (ours; a trial's 2,706 m coverage ran into the 1,800 s limit, and a 35 m route was given
-    20 s: every policy failed, on the file's account)."""
+def _check_time_to_goal(rd: _Reader, criteria: str | None, route: Route | None, cart: CartStart | None,
+                        episode_s: float | None) -> None:
+    """A task judged on reaching its goal (:data:`GOAL_CRITERIA`) must leave the time to drive its route
+    at the cruise speed it asks for (ours; a trial's 2,706 m coverage ran into the 1,800 s limit, and a
+    35 m route was given 20 s: every policy failed, on the file's account). Nothing to check where a
+    part could not be read (its own problem is named)."""
+    if criteria not in GOAL_CRITERIA or route is None or cart is None or episode_s is None:
+        return
     v = cart.cruise_speed_kmh / 3.6
     need = float(route.s_m[-1]) / v
     if need > episode_s:
@@ -1170,8 +1174,7 @@ def parse(
         rd.bad("actors", f"the name {_short(n)} is used more than once")
     if layout is not None:
         _check_geometry(rd, layout, cart, route, actors, episode_s, cfg, lim)
-    if criteria in GOAL_CRITERIA and route is not None and cart is not None and episode_s is not None:
-        _check_time_to_goal(rd, route, cart, episode_s)
+    _check_time_to_goal(rd, criteria, route, cart, episode_s)
     # every missing part has been named above; this only guards the invariant (an assert would vanish
     # under python -O and let a half-read file through)
     for field_name, value in (

@@ -176,7 +176,8 @@ def test_one_scenario_under_two_spellings_runs_once(tmp_path, capsys):
     twice = str(tmp_path / "x" / ".." / "mine.toml")
     (tmp_path / "x").mkdir()
     out = tmp_path / "out"
-    argv = ["--policy", "blind", "--scenario", f"oncoming,{ROOT / 'scenarios' / 'data' / 'oncoming.toml'},{mine},{twice}",
+    bundled_file = ROOT / "scenarios" / "data" / "oncoming.toml"
+    argv = ["--policy", "blind", "--scenario", f"oncoming,{bundled_file},{mine},{twice}",
             "--seeds", "0:1", "--out", str(out), "--quiet", "--no-figures"]
     assert evaluate.main(argv) == 0
     err = capsys.readouterr().err
