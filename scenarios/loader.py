@@ -805,10 +805,13 @@ def _check_cart_body_along(rd: _Reader, scene: _Scene, route: Route, cfg: CartCo
     out = np.flatnonzero(~shapely.covers(hall, bodies))
     if len(out):
         seen.setdefault("the hall's wall", int(out[0]))
+    k = np.abs(np.asarray(route.curvature_per_m, dtype=float))
     for what, i in sorted(seen.items(), key=lambda t: t[1]):
+        # (a trial: "swing out at a corner" was said on straight stretches too)
+        turning = k[max(0, i - 20):i + 21].max() > 1e-3 if len(k) == len(xy) else True
+        why = "its overhangs swing out at a corner" if turning else "on a straight stretch"
         rd.bad("route.waypoints", f"the cart's body following the route meets {what} at ({xy[i, 0]:.2f}, "
-               f"{xy[i, 1]:.2f}), {s_m[i]:.1f} m along it (its overhangs swing out at a corner): route "
-               "the cart farther from it")
+               f"{xy[i, 1]:.2f}), {s_m[i]:.1f} m along it ({why}): route the cart farther from it")
 
 
 def _check_cart_goal(rd: _Reader, scene: _Scene, route: Route, cfg: CartConfig) -> None:

@@ -265,3 +265,14 @@ def test_corners_whose_fillets_shrink_below_the_turning_radius_are_refused(tmp_p
     assert e.problems == ["route.waypoints: the corner at (2.9, 6) gets a 0.60 m arc, tighter than the cart's turning "
                           "radius (1.13 m): its legs (1.20 m, 24.60 m) leave room for only half of each to the 1.3 m "
                           "fillet (move the waypoints apart)"], e.problems
+
+
+def test_a_body_overlap_on_a_straight_stretch_does_not_blame_a_corner(tmp_path):
+    """A trial: every body-overlap refusal said "(its overhangs swing out at a corner)", also where
+    the route runs straight (a crate in the middle of aisle 4)."""
+    crate = '\n[[layout.clutter]]\nname = "crate"\nx_m = {x}\ny_m = {y}\nlength_m = 0.6\nwidth_m = 0.4\n'
+    assert ROUTE.count("\n[cart]\n") == 1
+    straight = ROUTE.replace("\n[cart]\n", crate.format(x=16.0, y=11.8) + "\n[cart]\n", 1)
+    e = _refused(tmp_path, straight)
+    body = [p for p in e.problems if "the cart's body following the route meets clutter 'crate'" in p]
+    assert body and "on a straight stretch" in body[0] and "corner" not in body[0], e.problems
