@@ -12,8 +12,9 @@ Actors are kinematic pymunk bodies, seen by the lidar, the perception list and t
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import pymunk
@@ -86,25 +87,37 @@ class ActorSpec:
     def bounding_radius_m(self) -> float:
         return self.radius_m if self.kind == "person" else 0.5 * math.hypot(self.length_m, self.width_m)
 
-    @property
-    def start_heading_rad(self) -> float:
-        """The heading the actor starts with (:class:`Actor`): along its first leg, else 0."""
-        r = self.route
-        return math.atan2(r[1][1] - r[0][1], r[1][0] - r[0][0]) if len(r) > 1 else 0.0
 
 
-def body_polygon(kind: str, x: float, y: float, heading_rad: float, radius_m: float, length_m: float,
-                 width_m: float):
-    """The shapely outline of an actor's body centred at (x, y): a person's disc, an AGV's box along
-    its heading (what the pymunk shape covers)."""
+def start_heading(route: Sequence[tuple[float, float]]) -> float:
+    """The heading an actor starts with (:class:`Actor`): along its first leg, else 0."""
+    return math.atan2(route[1][1] - route[0][1], route[1][0] - route[0][0]) if len(route) > 1 else 0.0
+
+
+def start_body_problem(layout: Any, hits: Callable[[Any], list], a: Any, x: float, y: float) -> str | None:
+    """What is wrong with actor ``a``'s body (an :class:`ActorSpec` or a scenario file's actor: its
+    ``kind``, ``route`` and sizes) at (x, y) at its start, or None: its centre in free space, then its
+    disc or its box along its first leg (what the simulation places there) in the hall and off every
+    obstacle, touching an edge allowed. ``hits(geom)``: the (kind, box) pairs ``geom`` meets. Ours: the
+    half-diagonal disc once refused an AGV 0.2 m clear of a bed as "inside" it."""
     import shapely
 
-    if kind == "person":
-        return shapely.Point(x, y).buffer(radius_m)
-    c, s = math.cos(heading_rad), math.sin(heading_rad)
-    hl, hw = 0.5 * length_m, 0.5 * width_m
-    return shapely.Polygon([(x + c * a - s * b, y + s * a + c * b) for a, b in ((-hl, -hw), (hl, -hw), (hl, hw),
-                                                                               (-hl, hw))])
+    p = layout.point_problem(x, y)
+    if p:
+        return p
+    h = start_heading(a.route)
+    if a.kind == "person":
+        body, what = shapely.Point(x, y).buffer(a.radius_m), "its body"
+    else:
+        c, s = math.cos(h), math.sin(h)
+        hl, hw = 0.5 * a.length_m, 0.5 * a.width_m
+        body = shapely.Polygon([(x + c * u - s * v, y + s * u + c * v)
+                                for u, v in ((-hl, -hw), (hl, -hw), (hl, hw), (-hl, hw))])  # the pymunk Poly
+        what = f"its body ({a.length_m:g} x {a.width_m:g} m, heading {math.degrees(h):.0f} deg)"
+    if not layout.in_hall(body):
+        return f"({x:.2f}, {y:.2f}): {what} reaches outside the hall"
+    hit = hits(body.buffer(-1e-6))
+    return f"({x:.2f}, {y:.2f}): {what} overlaps {hit[0][0]} '{hit[0][1].name}'" if hit else None
 
 
 @dataclass
@@ -125,10 +138,7 @@ class Actor:
         self.x, self.y = s.route[0]
         self._route: list[tuple[float, float]] = list(s.route)
         self._next = 1
-        if len(s.route) > 1:
-            self.heading = math.atan2(s.route[1][1] - s.route[0][1], s.route[1][0] - s.route[0][0])
-        else:
-            self.heading = 0.0
+        self.heading = start_heading(s.route)
         self._target = s.speed_mps
         self.speed = s.initial_speed_mps
         self._events = list(s.events)

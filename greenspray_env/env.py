@@ -13,7 +13,7 @@ import numpy as np
 from gymnasium import spaces
 
 from greenspray_env.actions import check_action_mode, speed_to_accel_action
-from greenspray_env.actors import ActorSpec, make_actors
+from greenspray_env.actors import ActorSpec, make_actors, start_body_problem
 from greenspray_env.cart import Cart, CartConfig, action_to_controls
 from greenspray_env.geometry import rect_corners
 from greenspray_env.layout import Layout, LayoutError, build_layout, default_house
@@ -204,24 +204,6 @@ def episode_steps(length_s: float, control_hz: float) -> int:
     return max(1, int(round(length_s * control_hz)))
 
 
-def _body_problem(lay: Any, hits: Callable[[Any], list], a: Any, x: float, y: float) -> str | None:
-    """What is wrong with actor ``a``'s body at (x, y) at its start (its disc, or its box along its
-    first leg: what the simulation places there), or None (ours: the half-diagonal disc once
-    refused an AGV 0.2 m clear of a bed as "inside" it)."""
-    from greenspray_env.actors import body_polygon
-
-    p = lay.point_problem(x, y, radius_m=0.0)
-    if p:
-        return p
-    body = body_polygon(a.kind, x, y, a.start_heading_rad, a.radius_m, a.length_m, a.width_m)
-    what = ("its body" if a.kind == "person" else
-            f"its body ({a.length_m:g} x {a.width_m:g} m, heading {math.degrees(a.start_heading_rad):.0f} deg)")
-    if not lay.in_hall(body):
-        return f"({x:.2f}, {y:.2f}): {what} reaches outside the hall"
-    hit = hits(body.buffer(-1e-6))  # touching an edge is fine
-    return f"({x:.2f}, {y:.2f}): {what} overlaps {hit[0][0]} '{hit[0][1].name}'" if hit else None
-
-
 def _actor_problems(ep: EpisodeSpec, hits: Callable[[Any], list], cart_region: Any) -> list[str]:
     """:meth:`GreenhouseEnv._check_task` for the actors: start, legs (touching an edge is allowed),
     speeds (``greenspray_env.limits``), nothing on the cart's start region or on each other."""
@@ -241,7 +223,7 @@ def _actor_problems(ep: EpisodeSpec, hits: Callable[[Any], list], cart_region: A
         problems += [f"{w}.{k}: {v:g} m/s is above {vmax:g} m/s, the fastest {who} moves here "
                      "(greenspray_env.limits)" for k, v in speeds if v > vmax + 1e-9]
         x0, y0 = a.route[0]
-        p = _body_problem(lay, hits, a, x0, y0)
+        p = start_body_problem(lay, hits, a, x0, y0)
         if p:
             problems.append(f"{w}.route[0]: the actor starts at an invalid place: {p}")
         r = a.radius_m if a.kind == "person" else 0.5 * a.width_m

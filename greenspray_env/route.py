@@ -135,21 +135,39 @@ class Route:
         return x, y, h, k
 
 
-def _fillet(wp: np.ndarray, radius: float, spacing: float) -> np.ndarray:
-    """Replace each interior corner by a tangent circular arc (tangent length clipped so that
-    neighbouring arcs never overlap)."""
+def corner_arcs(wp: np.ndarray, radius: float) -> list[tuple[int, float, float, float] | None]:
+    """Per interior waypoint ``i`` (1 .. n-2), its fillet as :class:`Route` rounds it: (i, turn,
+    tangent length, arc radius), or None where the route runs straight on. The tangent length is
+    ``radius * tan(turn / 2)`` clipped to half of each leg, so neighbouring arcs never overlap, and
+    corners close together get arcs tighter than ``radius`` (the scenario loader refuses those
+    below the cart's turning radius)."""
     seg = np.diff(wp, axis=0)
     seg_len = np.hypot(seg[:, 0], seg[:, 1])
     u = seg / seg_len[:, None]
-    out = [wp[0]]
+    out: list[tuple[int, float, float, float] | None] = []
     for i in range(1, len(wp) - 1):
         u1, u2 = u[i - 1], u[i]
         turn = math.atan2(u1[0] * u2[1] - u1[1] * u2[0], float(u1 @ u2))
         if abs(turn) < 1e-6:
-            out.append(wp[i])
+            out.append(None)
             continue
         t = min(radius * math.tan(0.5 * abs(turn)), 0.5 * seg_len[i - 1], 0.5 * seg_len[i])
-        r = t / math.tan(0.5 * abs(turn))
+        out.append((i, turn, t, t / math.tan(0.5 * abs(turn))))
+    return out
+
+
+def _fillet(wp: np.ndarray, radius: float, spacing: float) -> np.ndarray:
+    """Replace each interior corner by a tangent circular arc (:func:`corner_arcs`)."""
+    seg = np.diff(wp, axis=0)
+    u = seg / np.hypot(seg[:, 0], seg[:, 1])[:, None]
+    out = [wp[0]]
+    for k, arc in enumerate(corner_arcs(wp, radius)):
+        i = k + 1
+        if arc is None:
+            out.append(wp[i])
+            continue
+        _, turn, t, r = arc
+        u1 = u[i - 1]
         a = wp[i] - t * u1
         left = np.array([-u1[1], u1[0]]) * math.copysign(1.0, turn)
         centre = a + r * left

@@ -87,37 +87,30 @@ MAX_SEEDS = 100_000
 MAX_EPISODES = 1_000_000
 
 
-def _too_many(n: int, spec: Any) -> ValueError:
-    return ValueError(f"seeds {spec!r} select {n:,} seeds; a sweep takes at most {MAX_SEEDS:,} "
-                      "(split it into several --out folders)")
+def _at_most(seeds, spec: Any):
+    """``seeds`` (a range or a list), or ``ValueError`` where there are more than :data:`MAX_SEEDS`."""
+    if len(seeds) > MAX_SEEDS:
+        raise ValueError(f"seeds {spec!r} select {len(seeds):,} seeds; a sweep takes at most {MAX_SEEDS:,} "
+                         "(split it into several --out folders)")
+    return seeds
 
 
 def parse_seeds(spec: str | int | Sequence[int]) -> list[int]:
-    """``"0:20"`` (range), ``"1,5,9"``, an int n (0..n-1) or a list; at most :data:`MAX_SEEDS`."""
+    """``"0:20"`` (range), ``"1,5,9"``, an int n (0..n-1) or a list; at most :data:`MAX_SEEDS`
+    (a range is measured before its list is made)."""
     if isinstance(spec, int):
-        if spec > MAX_SEEDS:
-            raise _too_many(spec, spec)
-        return list(range(spec))
+        return list(_at_most(range(spec), spec))
     if not isinstance(spec, str):
-        seeds = [int(s) for s in spec]
-        if len(seeds) > MAX_SEEDS:
-            raise _too_many(len(seeds), spec)
-        return seeds
+        return _at_most([int(s) for s in spec], spec)
     try:
         if ":" in spec:
             a, b = spec.split(":")
-            span = range(int(a), int(b))
-            if len(span) > MAX_SEEDS:
-                raise _too_many(len(span), spec)
-            seeds = list(span)
+            given: range | list[int] = range(int(a), int(b))
         else:
-            seeds = [int(s) for s in spec.split(",") if s.strip()]
-    except ValueError as e:
-        if str(e).startswith("seeds "):
-            raise
+            given = [int(s) for s in spec.split(",") if s.strip()]
+    except ValueError:
         raise ValueError(f"seeds {spec!r}: expected a range 'a:b' (b excluded) or a list '1,2,3'") from None
-    if len(seeds) > MAX_SEEDS:
-        raise _too_many(len(seeds), spec)
+    seeds = list(_at_most(given, spec))
     if not seeds:
         raise ValueError(f"seeds {spec!r} select no seed")
     if min(seeds) < 0:

@@ -35,13 +35,13 @@ import numpy as np
 import shapely
 import shapely.affinity
 
-from greenspray_env.actors import ACTOR_KINDS, EVENT_ACTIONS, Actor, ActorEvent, ActorSpec
+from greenspray_env.actors import ACTOR_KINDS, EVENT_ACTIONS, Actor, ActorEvent, ActorSpec, start_body_problem
 from greenspray_env.cart import CartConfig
 from greenspray_env.env import EpisodeSource, EpisodeSpec
 from greenspray_env.geometry import rect_corners
 from greenspray_env.layout import TOLERANCE_M, Box, Layout, LayoutError, build_layout
 from greenspray_env.limits import LIMITS, Limits
-from greenspray_env.route import Route
+from greenspray_env.route import Route, corner_arcs
 
 TASKS = ("goal", "coverage")
 CONTROL_HZ = 10.0  # the env's default control rate: max_episode_steps = episode_length_s * 10
@@ -706,23 +706,6 @@ class _Scene:
         hit = self.hits(disc)
         return f"({x:.2f}, {y:.2f}) is inside {hit[0][0]} '{hit[0][1].name}'" if hit else None
 
-    def body_problem(self, a: ActorTemplate, x: float, y: float, heading_rad: float) -> str | None:
-        """What is wrong with the actor's body at (x, y) at its start: a person's disc, an AGV's box along
-        its first leg (what the simulation places there; ours: the half-diagonal disc once refused an
-        AGV 0.2 m clear of a bed as "inside" it). Touching an edge is fine."""
-        from greenspray_env.actors import body_polygon
-
-        p = self.disc_problem(x, y, 0.0)
-        if p:
-            return p
-        body = body_polygon(a.kind, x, y, heading_rad, a.radius_m, a.length_m, a.width_m)
-        what = ("its body" if a.kind == "person" else
-                f"its body ({a.length_m:g} x {a.width_m:g} m, heading {math.degrees(heading_rad):.0f} deg)")
-        if not self.layout.in_hall(body):
-            return f"({x:.2f}, {y:.2f}): {what} reaches outside the hall"
-        hit = self.hits(body.buffer(-1e-6))
-        return f"({x:.2f}, {y:.2f}): {what} overlaps {hit[0][0]} '{hit[0][1].name}'" if hit else None
-
     def free(self, r: float):
         """Free space shrunk by ``r`` (where the centre of a disc of radius ``r`` may be), prepared."""
         if r not in self._free:
@@ -889,10 +872,9 @@ def _check_start_overlaps(
 
 def _check_actor(rd: _Reader, scene: _Scene, a: ActorTemplate, w: str, episode_s: float) -> None:
     offsets = [(dx, dy) for dx in _corners(a.offset_x_range_m) for dy in _corners(a.offset_y_range_m)]
-    heading = math.atan2(a.route[1][1] - a.route[0][1], a.route[1][0] - a.route[0][0]) if len(a.route) > 1 else 0.0
     for dx, dy in offsets:
         x, y = a.route[0][0] + dx, a.route[0][1] + dy
-        p = scene.body_problem(a, x, y, heading)
+        p = start_body_problem(scene.layout, scene.hits, a, x, y)
         if p:
             rd.bad(f"{w}.route[0]", f"the actor starts at an invalid place (offset {dx:+.2f}, {dy:+.2f} m): {p}")
             break
@@ -1022,26 +1004,19 @@ def _read_route(
 
 
 def _shrunk_corners(waypoints, corner: float, min_radius: float) -> list[tuple[tuple[float, float], float, tuple]]:
-    """The corners whose fillet :class:`~greenspray_env.route.Route` shortens below ``min_radius``: a
-    fillet's tangent length is at most half of each leg, so corners close together get tighter arcs
-    than ``corner_radius_m`` (ours: a trial's route came out with 0.60 m arcs the cart cannot drive,
-    accepted, where ``corner_radius_m = 0.6`` itself is refused). (waypoint, arc radius, legs)."""
+    """The corners whose fillet (:func:`greenspray_env.route.corner_arcs`) comes out below
+    ``min_radius``: corners close together get tighter arcs than ``corner_radius_m`` (ours: a trial's
+    route came out with 0.60 m arcs the cart cannot drive, accepted, where ``corner_radius_m = 0.6``
+    itself is refused). (waypoint, arc radius, legs)."""
     if not corner > 0:
         return []
     wp = np.asarray(waypoints, float)
+    legs = np.hypot(*np.diff(wp, axis=0).T)
     out = []
-    for i in range(1, len(wp) - 1):
-        u1, u2 = wp[i] - wp[i - 1], wp[i + 1] - wp[i]
-        l1, l2 = float(np.hypot(*u1)), float(np.hypot(*u2))
-        if l1 <= 0 or l2 <= 0:
-            continue
-        turn = abs(math.atan2(u1[0] * u2[1] - u1[1] * u2[0], float(u1 @ u2)))
-        if turn < 1e-6:
-            continue
-        t = min(corner * math.tan(0.5 * turn), 0.5 * l1, 0.5 * l2)
-        r = t / math.tan(0.5 * turn)
-        if r < min_radius - 1e-9:
-            out.append(((float(wp[i][0]), float(wp[i][1])), r, (l1, l2)))
+    for arc in corner_arcs(wp, corner):
+        if arc is not None and arc[3] < min_radius - 1e-9:
+            i = arc[0]
+            out.append(((float(wp[i][0]), float(wp[i][1])), arc[3], (float(legs[i - 1]), float(legs[i]))))
     return out
 
 
