@@ -1647,7 +1647,7 @@ def _push_option(buf, n, x0, y0, x1, y1):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _push_pairs(buf, n, pts, ax, ay, a, b, p_in, p_out, c_lo, c_hi, step):  # pragma: no cover - compiled
+def _push_pairs(buf, n, ax, ay, p_in, p_out, c_lo, c_hi, step):  # pragma: no cover - compiled
     """:func:`_pairs_at` at the depths ``np.arange(c_lo, c_hi + 1e-9, step)`` along (ax, ay), pushed
     as two-vertex options; returns (buffer, count)."""
     in_ax = _dot2(p_in[0], p_in[1], ax, ay)
@@ -1672,7 +1672,7 @@ def _push_depths(buf, n, pts, ax, ay, a, b, p_in, p_out, step, reach):  # pragma
     in_ax = _dot2(p_in[0], p_in[1], ax, ay)
     out_ax = _dot2(p_out[0], p_out[1], ax, ay)
     c_lo = max(in_ax + step, out_ax + step, far - reach)
-    return _push_pairs(buf, n, pts, ax, ay, a, b, p_in, p_out, c_lo, far + reach, step)
+    return _push_pairs(buf, n, ax, ay, p_in, p_out, c_lo, far + reach, step)
 
 
 @njit(cache=True)
@@ -1758,7 +1758,7 @@ def _window_options_into(buf, n, pts, u, seg_len, a, b, swept, entry, step, reac
                 hi_v = max(hi_v, v)
             c_lo = max(in_ax + step, lo_v - reach)
             c_hi = min(out_ax - step, hi_v + reach)
-            buf, n = _push_pairs(buf, n, pts, ax, ay, a, b, p_in, p_out, c_lo, c_hi, step)
+            buf, n = _push_pairs(buf, n, ax, ay, p_in, p_out, c_lo, c_hi, step)
     return buf, n, singles
 
 
