@@ -19,6 +19,7 @@ of the reference the cart creeps to the goal along the global path.
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from dataclasses import dataclass, field, replace
@@ -26,6 +27,7 @@ from typing import Any
 
 import numpy as np
 from numba import njit
+from shapely.geometry import Point, Polygon
 
 from planners.astar import prepare
 from planners.control import PurePursuitConfig, TrackerConfig, make_tracker
@@ -112,13 +114,25 @@ class StackConfig:
     give_way_speed_mps: float = 2.0 / 3.6  # Table 4 v_max, the cautious speed the limiter holds it to in the shift
     give_way_heading_deg: float = 30.0
     give_way_range_m: float = 15.0
+    #: (ours) a parked vehicle: where the cart stands blocked by perceived objects (a candidate
+    #: collides with one) and a vehicle among them (any kind but "person") has stood still, at
+    #: the same place, for this long, the stack plans past it as map geometry: its footprint
+    #: drawn into a copy of the grid, so the lattice keeps the static margin to it (not the
+    #: object margin) and the speed limit no longer stops for it; taken only where the lattice
+    #: then finds a free candidate, else the cart waits as before. The vehicle is an object again
+    #: from the cycle it moves or leaves its place (parked_tolerance_m). A standing person is
+    #: never parked: the cart waits for them. None: no vehicle is ever parked (issue 14's
+    #: behaviour: waiting for good beside an AGV parked 0.4 m from the way)
+    parked_after_s: float | None = 5.0
+    parked_tolerance_m: float = 0.05
 
     def __post_init__(self) -> None:
         check_fields(
             self,
             positive=("grid_resolution_m", "reference_spacing_m", "control_period_s", "speed_gain_per_s",
                       "route_deviation_m", "goal_tolerance_m", "tight_lookahead_m", "give_way_gap_m",
-                      "give_way_shift_m", "give_way_speed_mps", "give_way_range_m"),
+                      "give_way_shift_m", "give_way_speed_mps", "give_way_range_m", "parked_after_s",
+                      "parked_tolerance_m"),
             ranges={"planned_curvature_fraction": (1e-6, 1.0), "give_way_heading_deg": (0.0, 90.0)},
         )
 
@@ -174,6 +188,16 @@ def _same_object(prev: PerceivedObject, objects: list[PerceivedObject]) -> Perce
         return next((o for o in objects if o.track_id == prev.track_id), None)
     near = min(objects, key=lambda o: math.hypot(o.x_m - prev.x_m, o.y_m - prev.y_m), default=None)
     return near if near is not None and math.hypot(near.x_m - prev.x_m, near.y_m - prev.y_m) < 1.0 else None
+
+
+def footprint_polygon(o: PerceivedObject) -> Polygon:
+    """An object's footprint as perception reports it: the disc of its radius, else its rectangle."""
+    if o.radius_m is not None:
+        return Point(o.x_m, o.y_m).buffer(o.radius_m, 16)
+    c, s = math.cos(o.heading_rad), math.sin(o.heading_rad)
+    hl, hw = 0.5 * o.length_m, 0.5 * o.width_m
+    return Polygon([(o.x_m + c * dx - s * dy, o.y_m + s * dx + c * dy)
+                    for dx, dy in ((hl, hw), (-hl, hw), (-hl, -hw), (hl, -hw))])
 
 
 def _arc_position(path: Path, state: CartState) -> float:
@@ -348,6 +372,14 @@ class PaperStack:
         self.give_way: GiveWay | None = None
         self.give_ways: list[str] = []  # each manoeuvre, in words
         self._body = BodyClearance(self.grid, self.vehicle) if self.grid.named_obstacles else None
+        # parked vehicles (StackConfig.parked_after_s): track -> (since, x, y) of each vehicle standing
+        # still at one place, those planned past as map geometry, the grids drawn with them
+        self._standing: dict[int, tuple[float, float, float]] = {}
+        self._parked: dict[int, tuple[float, float, float]] = {}
+        self._parked_now: list[PerceivedObject] = []
+        self._parked_grids: dict[frozenset, OccupancyGrid] = {}
+        self._park_tried: tuple[frozenset, float] | None = None
+        self.parked: list[str] = []  # each vehicle taken as parked, in words
 
     def _global_config(self) -> GlobalPlannerConfig:
         """The global pipeline's config, its drivability check with the lattice's footprint circles."""
@@ -355,25 +387,27 @@ class PaperStack:
         n_c = (self.config.lattice or LatticeConfig()).footprint_circles
         return replace(gp, drivability=replace(gp.drivability, footprint_circles=n_c))
 
-    def plan_global(self, start: CartState, via: np.ndarray) -> Path:
+    def plan_global(self, start: CartState, via: np.ndarray, grid: OccupancyGrid | None = None) -> Path:
         """Improved A* through the task's via points (the route's waypoints after its start) by
         :func:`planners.global_planner.plan` (one search per leg on one prepared grid, turning-point
         removal per leg and Bézier corners over the whole, section 2); the result, with its
         drivability check, is kept in ``global_result``. The first leg starts the config's
         ``lead_in_m`` ahead along the cart's heading (ours: grid A* knows no heading, and the cart
-        cannot turn on the spot); where there is no room for it, the plan starts at the cart."""
+        cannot turn on the spot); where there is no room for it, the plan starts at the cart. ``grid``:
+        the grid to plan on (None: the map's)."""
         cfg = self.config
+        grid = self.grid if grid is None else grid
         gp = self._global_config()
         a_cfg = replace(gp.astar, method=cfg.global_method)
         inflation = self.vehicle.half_width_m if a_cfg.inflation_m is None else a_cfg.inflation_m
-        space = prepare(self.grid, inflation)
+        space = prepare(grid, inflation)
         via = np.asarray(via, dtype=float).reshape(-1, 2)
         heading = start.heading_rad if gp.lead_in_m > 0 else None
         try:
-            res = plan(self.grid, start.xy, via[-1], cfg.global_method, gp, self.vehicle, space,
+            res = plan(grid, start.xy, via[-1], cfg.global_method, gp, self.vehicle, space,
                        start_heading_rad=heading, via=via[:-1])
         except LeadInError:
-            res = plan(self.grid, start.xy, via[-1], cfg.global_method, gp, self.vehicle, space, via=via[:-1])
+            res = plan(grid, start.xy, via[-1], cfg.global_method, gp, self.vehicle, space, via=via[:-1])
         self.global_result = res
         return res.path
 
@@ -394,30 +428,37 @@ class PaperStack:
             return to_action(-veh.emergency_brake_mps2 if state.speed_mps > 1e-3 else -veh.service_brake_mps2,
                              state.steer_rad, veh)
         objects = [PerceivedObject.from_dict(d) for d in info.get("perception", ())]
+        self._t = float(info.get("time_s", self._t + cfg.control_period_s))
+        # the map with the parked vehicles drawn in, and the objects less those (StackConfig.parked_after_s)
+        grid, seen = self._parked_view(objects)
         t0 = time.perf_counter()
-        local = self.lattice.plan(state, self.reference, objects, self.grid)
+        local = self.lattice.plan(state, self.reference, seen, grid)
         t1 = time.perf_counter()
         self.last_plan = local
-        self._t = float(info.get("time_s", self._t + cfg.control_period_s))
         give_way = (self._give_way(state, objects, local.reference_s_m) if cfg.give_way and self._body is not None
                     else None)
+        if give_way is None and abs(state.speed_mps) < 0.05 and cfg.parked_after_s is not None:
+            parked = self._park(state, local, seen)
+            if parked is not None:
+                local, grid, seen = parked
+                self.last_plan = local
         # stuck: blocked by the map at a standstill (a cart still rolling on its last trajectory
         # while the lattice finds no new one is not stuck: the next cycles usually free it; a cart
         # waiting aside for a vehicle to pass is not stuck either)
-        if give_way is None and abs(state.speed_mps) < 0.05 and self._blocked_by_geometry(state, local, objects):
+        if give_way is None and abs(state.speed_mps) < 0.05 and self._blocked_by_geometry(state, local, seen):
             if self._stuck_since is None:
                 self._stuck_since = self._t
             elif self._t - self._stuck_since > cfg.stuck_replan_s:
-                self._recover(state, local)
+                self._recover(state, local, grid)
                 if self.failure is not None:
                     return self.act(obs, info)
-                local = self.lattice.plan(state, self.reference, objects, self.grid)
+                local = self.lattice.plan(state, self.reference, seen, grid)
                 self.last_plan = local
         else:
             self._stuck_since = None
         if give_way is not None:
             path = give_way.path
-            lim = self.lattice.speed_limiter.limit(state, path, [o for o in objects if o is not give_way.target])
+            lim = self.lattice.speed_limiter.limit(state, path, [o for o in seen if o is not give_way.target])
             s_now = float(np.clip(_arc_position(path, state), 0.0, path.length_m))
             to_end = give_way.shift_end_s_m + 1.0 - s_now  # stop 1 m into the hold: aligned beside the lane
             v_lim = min(cfg.give_way_speed_mps, math.sqrt(2.0 * veh.service_brake_mps2 * max(to_end, 0.0)),
@@ -440,7 +481,7 @@ class PaperStack:
         # along the way the cart is moving now (its heading and steering), even where the chosen
         # candidate swerves round it: the limit the chosen trajectory gets would brake with the
         # service brake only, and the emergency brake would come a cycle or two later
-        emergency = self._emergency_limit(state, objects)
+        emergency = self._emergency_limit(state, seen)
         if emergency is not None and emergency.limit_mps < v_lim:
             v_lim, decel = emergency.limit_mps, emergency.decel_mps2
             local_reason = emergency.reason.value
@@ -542,6 +583,119 @@ class PaperStack:
                 break
         return best
 
+    # ------------------------------------------------------------------ parked vehicles (ours)
+    def _parked_view(self, objects: list[PerceivedObject]) -> tuple[OccupancyGrid, list[PerceivedObject]]:
+        """Keep count of the vehicles standing still (StackConfig.parked_after_s) and end the parking
+        of those that moved or left their place; the grid to plan on (the map, with the vehicles
+        still parked drawn in) and the objects to plan round (the others)."""
+        cfg = self.config
+        standing_v = self.lattice.config.standing_speed_mps
+        now: dict[int, tuple[float, float, float]] = {}
+        for o in objects:
+            if o.kind == "person" or o.track_id < 0 or math.hypot(o.vx_mps, o.vy_mps) >= standing_v:
+                continue
+            prev = self._standing.get(o.track_id)
+            same = prev is not None and math.hypot(o.x_m - prev[1], o.y_m - prev[2]) <= cfg.parked_tolerance_m
+            now[o.track_id] = prev if same else (self._t, o.x_m, o.y_m)
+        self._standing = now
+        self._parked = {k: v for k, v in self._parked.items() if now.get(k) == v}
+        self._parked_now = [o for o in objects if o.track_id in self._parked]
+        if not self._parked_now:
+            return self.grid, objects
+        return self._parked_grid(self._parked_now), [o for o in objects if o.track_id not in self._parked]
+
+    def _parked_grid(self, vehicles: list[PerceivedObject]) -> OccupancyGrid:
+        """The map with these vehicles' footprints drawn in as named obstacles (cached per set)."""
+        key = frozenset((o.track_id, self._standing[o.track_id]) for o in vehicles)
+        grid = self._parked_grids.get(key)
+        if grid is None:
+            named = list(self.grid.named_obstacles)
+            named += [(f"parked {o.kind} (track {o.track_id})", footprint_polygon(o)) for o in vehicles]
+            grid = OccupancyGrid.from_polygons([g for _, g in named], self.grid.bounds_m, self.grid.resolution_m,
+                                               [n for n, _ in named])
+            self._parked_grids[key] = grid
+        return grid
+
+    def _park(self, state: CartState, local: LocalPlan, seen: list[PerceivedObject]
+              ) -> tuple[LocalPlan, OccupancyGrid, list[PerceivedObject]] | None:
+        """At a standstill with no free candidate and a candidate colliding with an object: take the
+        vehicles among those objects that have stood still long enough (StackConfig.parked_after_s) as
+        parked where the lattice then finds a free candidate on the map with them drawn in. Returns
+        that plan, the grid and the objects still planned round, or None (nothing changes)."""
+        cfg = self.config
+        if local.feasible or local.infeasible_reason == "end of reference reached":
+            return None
+        c = local.candidates
+        if c is None or not (c.valid.any() and c.collides_objects[c.valid].any()):
+            return None
+        new = [o for o in seen if o.track_id in self._standing
+               and self._t - self._standing[o.track_id][0] >= cfg.parked_after_s]
+        if not new:
+            return None
+        key = frozenset(o.track_id for o in new)
+        if self._park_tried is not None and self._park_tried[0] == key and self._t - self._park_tried[1] < 1.0:
+            return None  # tried with these less than a second ago: the cart has not moved since
+        self._park_tried = (key, self._t)
+        grid = self._parked_grid(self._parked_now + new)
+        rest = [o for o in seen if o.track_id not in key]
+        trial = copy.copy(self.lattice)  # its warm start is kept only where the trial is taken
+        plan_ = trial.plan(state, self.reference, rest, grid)
+        how = "on its path"
+        replan = None
+        if not plan_.feasible and self._via is not None and self._replans < cfg.max_replans:
+            # the path itself runs into the vehicle: a replan round it from the pose, on the map with it
+            replan = self._replan_on(state, local, grid)
+            if replan is not None:
+                trial.reset()
+                plan_ = trial.plan(state, replan[0], rest, grid)
+                how = f"on a path replanned round it ({replan[1].length_m:.1f} m)"
+        if not plan_.feasible:
+            return None
+        self.lattice = trial
+        if replan is not None:
+            ref, path, via_left, check = replan
+            self._replans += 1
+            self.replans.append(f"t = {self._t:.1f} s: blocked by a parked vehicle at ({state.x_m:.2f}, "
+                                f"{state.y_m:.2f}); replanned round it from the pose ({path.length_m:.1f} m)")
+            self._take_path(path, ref, via_left, check, reset_lattice=False)
+        for o in new:
+            self._parked[o.track_id] = self._standing[o.track_id]
+            self.parked.append(f"t = {self._t:.1f} s: {o.kind} (track {o.track_id}) standing at ({o.x_m:.2f}, "
+                               f"{o.y_m:.2f}) since t = {self._standing[o.track_id][0]:.1f} s, planned past as "
+                               f"map geometry {how}")
+        self._parked_now = self._parked_now + new
+        return plan_, grid, rest
+
+    def _replan_on(self, state: CartState, local: LocalPlan, grid: OccupancyGrid):
+        """A global replan from the pose through the via points still ahead, on ``grid``, without
+        taking it: (its reference, the path, the via points, its check), or None where it fails or
+        is not drivable."""
+        via_left = via_ahead(self.reference, np.asarray(self._via, dtype=float).reshape(-1, 2), local.reference_s_m)
+        kept = self.global_result
+        try:
+            path = self.plan_global(state, via_left, grid)
+            check = self.global_result.check
+        except PlanningError:
+            self.global_result = kept
+            return None
+        if not check.drivable:
+            self.global_result = kept
+            return None
+        return path.resample(self.config.reference_spacing_m), path, via_left, check
+
+    def _take_path(self, path: Path, ref: Path, via_left: np.ndarray, check, reset_lattice: bool = True) -> None:
+        """Drive ``path`` (its reference ``ref``) from now on: a recovery replan's result."""
+        self.global_path = path
+        self._via = via_left  # the new reference passes these, in order
+        self.global_report = {"source": f"replanned at t = {self._t:.1f} s", **check.as_dict()}
+        self.reference = ref
+        if reset_lattice:
+            self.lattice.reset()
+        self.tracker.reset()
+        if self.tight_tracker is not None:
+            self.tight_tracker.reset()
+        self._stuck_since = None
+
     def _blocked_by_geometry(self, state: CartState, local: LocalPlan, objects: list[PerceivedObject]) -> bool:
         """No free candidate because of the map alone: every valid candidate collides with the map
         and none with an object (or none converged), and no object is near (ours)."""
@@ -555,8 +709,9 @@ class PaperStack:
         return not any(math.hypot(o.x_m - state.x_m, o.y_m - state.y_m) - o.bounding_radius_m < near
                        for o in objects)
 
-    def _recover(self, state: CartState, local: LocalPlan) -> None:
-        """Replan globally from the cart's pose through the via points still ahead, or give up."""
+    def _recover(self, state: CartState, local: LocalPlan, grid: OccupancyGrid | None = None) -> None:
+        """Replan globally from the cart's pose through the via points still ahead (on ``grid``: the
+        map with the parked vehicles drawn in; None: the map), or give up."""
         cfg = self.config
         since = self._stuck_since if self._stuck_since is not None else self._t
         why = (f"stuck: {local.infeasible_reason or 'no free candidate'} at ({state.x_m:.2f}, {state.y_m:.2f}) "
@@ -572,7 +727,7 @@ class PaperStack:
         via_left = via_ahead(self.reference, via, local.reference_s_m)
         self._replans += 1
         try:
-            path = self.plan_global(state, via_left)
+            path = self.plan_global(state, via_left, grid)
             check = self.global_result.check
         except PlanningError as e:
             self.failure = f"{why}; the replan from there failed: {e}"
@@ -581,15 +736,7 @@ class PaperStack:
             self.failure = f"{why}; the replan from there is not drivable: " + "; ".join(check.problems)
             return
         self.replans.append(f"t = {self._t:.1f} s: {why}; replanned from the pose ({path.length_m:.1f} m)")
-        self.global_path = path
-        self._via = via_left  # the new reference passes these, in order
-        self.global_report = {"source": f"replanned at t = {self._t:.1f} s", **check.as_dict()}
-        self.reference = path.resample(cfg.reference_spacing_m)
-        self.lattice.reset()
-        self.tracker.reset()
-        if self.tight_tracker is not None:
-            self.tight_tracker.reset()
-        self._stuck_since = None
+        self._take_path(path, path.resample(cfg.reference_spacing_m), via_left, check)
 
     def _emergency_limit(self, state: CartState, objects: list[PerceivedObject]) -> SpeedLimit | None:
         """The speed limit along the cart's present motion (an arc of its heading and steering, as
