@@ -32,16 +32,22 @@ MINIMAL_INFO_KEYS = ("time_s", "is_success", "cost", "contact", "reward_terms")
 #: The default task: from the depot along aisle 0 to its far (east) end.
 DEFAULT_ROUTE = ((2.0, 0.8), (27.5, 0.8))
 DEFAULT_CORNER_RADIUS_M = 1.3
-#: config fields that cannot change mid-episode (the cart's pymunk body, the observation's size, the
-#: clock the episode's length is counted in); a config set with other values there is refused at the
-#: next step (it takes effect at a reset)
+#: config fields that cannot change mid-episode (the cart's pymunk body, the clock the episode's
+#: length is counted in); a config set with other values there is refused at the next step (it takes
+#: effect at a reset)
 FIXED_MID_EPISODE = {
     "cart_config": ("length_m", "width_m", "rear_overhang_m", "mass_kg"),
-    "sensor_config": ("n_beams",),
     "sim_config": ("physics_hz", "control_hz"),
 }
+#: config fields fixed when the env is made: they set the observation space's shape, which Gymnasium
+#: (and vector envs, SB3) take as fixed after ``make``; a config set with another value there is
+#: refused, mid-episode and at reset (make a new env with it)
+FIXED_AT_CONSTRUCTION = {"sensor_config": ("n_beams",)}
 #: the configs an episode runs on, in the order of ``GreenhouseEnv._configs``
 CONFIG_NAMES = ("cart_config", "sensor_config", "safety_config", "reward_config", "sim_config")
+#: the constructor's argument of each config
+_ARGUMENT_OF = {"cart_config": "cart", "sensor_config": "sensors", "safety_config": "safety",
+                "reward_config": "reward", "sim_config": "sim"}
 
 
 @dataclass(frozen=True)
@@ -420,6 +426,9 @@ class GreenhouseEnv(gym.Env):
         else:
             self._fixed = None
         n = self.sensor_config.n_beams
+        #: the values of FIXED_AT_CONSTRUCTION's fields the observation space is built on
+        self._built = {(name, f): getattr(getattr(self, name), f) for name, fs in FIXED_AT_CONSTRUCTION.items()
+                       for f in fs}
         self._blocks = ObservationBlocks(self.obs_config, self.cart_config.max_speed_mps)  # (observation.py)
         self._n_base = n + 10
         self._n_obs = self._n_base + self._blocks.size
@@ -441,8 +450,9 @@ class GreenhouseEnv(gym.Env):
         step = self.cart_config.max_speed_mps * self.sim_config.dt_physics_s
         if step > 0.1:  # the thinnest solid thing is a 0.3 m pillar; a person is 0.6 m across
             raise ValueError(
-                f"the cart could move {step:.3f} m in one physics substep; raise physics_hz so it stays "
-                "below 0.1 m, or contacts could be missed"
+                f"the cart could move {step:.3f} m in one physics substep (cart_config.max_speed_mps "
+                f"{self.cart_config.max_speed_mps:g} m/s at sim_config.physics_hz {self.sim_config.physics_hz:g}); "
+                "raise physics_hz so it stays below 0.1 m, or contacts could be missed"
             )
 
     @staticmethod
@@ -606,6 +616,7 @@ class GreenhouseEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """Start an episode. ``options``: see :data:`RESET_OPTIONS` (anything else is refused, named)."""
         options = _check_reset_options(options, getattr(self._episodes, "reset_options", ()))
+        self.check_configs(mid_episode=False)  # configs set since the constructor checked them
         super().reset(seed=seed)
         if self._episodes is None:
             ep = self._fixed
@@ -744,24 +755,16 @@ class GreenhouseEnv(gym.Env):
         take effect from the next step, whole: the cart drives on the new limits, the lidar scans with
         the new sensor config, the safety figures and the rewards use theirs, as if the episode had
         begun with them; the episode's state (pose, speed, clocks) carries on. A change to a field of
-        :data:`FIXED_MID_EPISODE` is refused (ValueError naming it): set it before :meth:`reset`.
+        :data:`FIXED_MID_EPISODE` is refused (ValueError naming it): set it before :meth:`reset`; one
+        of :data:`FIXED_AT_CONSTRUCTION` is refused at reset too (:meth:`check_configs`).
         :meth:`step` calls this; the native vector env calls it on every sub-env after ``set_attr`` and
         ``call``."""
         now = self._configs()
         ep = getattr(self, "_ep_configs", None)
         if ep is None or self.world is None or all(a is b for a, b in zip(now, ep, strict=True)):
             return
-        for name, old, new in zip(CONFIG_NAMES, ep, now, strict=True):
-            for f in FIXED_MID_EPISODE.get(name, ()):
-                if getattr(old, f) != getattr(new, f):
-                    raise ValueError(
-                        f"{name}.{f} changed mid-episode ({getattr(old, f)!r} -> {getattr(new, f)!r}): it cannot "
-                        f"change before the episode ends (fixed mid-episode: {', '.join(FIXED_MID_EPISODE[name])}); "
-                        "call reset() to start an episode with it"
-                    )
+        self.check_configs()
         cart, sensors, safety, reward, sim = now
-        if cart is not ep[0] or sim is not ep[4]:
-            self._check_tunnelling()
         if cart is not ep[0]:
             self._cart.set_config(cart)
         if sensors is not ep[1]:
@@ -771,6 +774,34 @@ class GreenhouseEnv(gym.Env):
         if self._criteria is not None and (reward is not ep[3] or cart is not ep[0]):
             self._criteria.retarget(reward, cart.max_steer_rate_radps)
         self._ep_configs = now
+
+    def check_configs(self, mid_episode: bool = True) -> None:
+        """Refuse the env's configs as they are set now where it cannot run on them (``ValueError``, one
+        line naming the field), changing nothing: a field of :data:`FIXED_AT_CONSTRUCTION` other than
+        the env was made with (the observation space's shape: make a new env), one of
+        :data:`FIXED_MID_EPISODE` other than the episode's (with ``mid_episode``, after a reset), and a
+        cart and clock that could tunnel (the constructor's check). :meth:`sync_configs` and
+        :meth:`reset` (``mid_episode=False``) call it; the native vector env's ``set_attr`` calls it on
+        every sub-env before it keeps a value."""
+        for (name, f), built in self._built.items():
+            value = getattr(getattr(self, name), f)
+            if value != built:
+                raise ValueError(
+                    f"{name}.{f} changed ({built!r} -> {value!r}): it sets the observation space's shape, fixed "
+                    f"when the env is made; make a new env with it (e.g. gym.make(id, "
+                    f"{_ARGUMENT_OF[name]}={{{f!r}: {value!r}}}))"
+                )
+        ep = getattr(self, "_ep_configs", None) if mid_episode and self.world is not None else None
+        if ep is not None:
+            for name, old, new in zip(CONFIG_NAMES, ep, self._configs(), strict=True):
+                for f in FIXED_MID_EPISODE.get(name, ()):
+                    if getattr(old, f) != getattr(new, f):
+                        raise ValueError(
+                            f"{name}.{f} changed mid-episode ({getattr(old, f)!r} -> {getattr(new, f)!r}): it "
+                            f"cannot change before the episode ends (fixed mid-episode: "
+                            f"{', '.join(FIXED_MID_EPISODE[name])}); call reset() to start an episode with it"
+                        )
+        self._check_tunnelling()
 
     def _step_criteria(self, obs, info, s_before, jerk, steer_rate, success, contact):
         """The end of :meth:`step` under ``reward_mode="criteria"`` (greenspray_env/reward.py)."""

@@ -178,6 +178,16 @@ def _reset_mask(mask: Any, n: int) -> np.ndarray:
     return m.astype(bool)
 
 
+_MISSING = object()
+
+
+def _set(env: gym.Env, name: str, value: Any) -> None:
+    if isinstance(env, gym.Wrapper):
+        env.set_wrapper_attr(name, value)
+    else:
+        setattr(env, name, value)
+
+
 #: info keys whose values are a dict, empty or None (``contact``, ``contact_detail``): batched as object arrays
 _OBJECT_INFO_KEYS = frozenset({"contact", "contact_detail"})
 
@@ -849,11 +859,24 @@ class GreenhouseVectorEnv(VectorEnv):
         if len(values) != self.num_envs:
             raise ValueError(f"set_attr({name!r}, ...) got {len(values)} values for {self.num_envs} sub-envs "
                              "(give one value for all, or a list or tuple of one per sub-env)")
-        for e, v in zip(self.envs, values, strict=True):
-            if isinstance(e, gym.Wrapper):
-                e.set_wrapper_attr(name, v)
-            else:
-                setattr(e, name, v)
+        olds = []
+        for e in self.envs:
+            try:
+                olds.append(e.get_wrapper_attr(name) if isinstance(e, gym.Wrapper) else getattr(e, name))
+            except AttributeError:
+                olds.append(_MISSING)
+        try:  # all or none: a value a sub-env refuses (GreenhouseEnv.check_configs) is kept by no sub-env
+            for e, v in zip(self.envs, values, strict=True):
+                _set(e, name, v)
+            for i, e in enumerate(self.envs):
+                core = self._cores[i] if self._cores[i] is not None else e.unwrapped
+                if isinstance(core, GreenhouseEnv):
+                    core.check_configs()
+        except Exception:
+            for e, old in zip(self.envs, olds, strict=True):
+                if old is not _MISSING:
+                    _set(e, name, old)
+            raise
         self._refresh()
 
     def _refresh(self) -> None:

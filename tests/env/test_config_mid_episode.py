@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 import greenspray_env  # noqa: F401  (registers the ids)
-from greenspray_env import CartConfig, SafetyConfig, SensorConfig
+from greenspray_env import CartConfig, SafetyConfig, SensorConfig, SimConfig
+from greenspray_env.env import CONFIG_NAMES
 from greenspray_env.reward import CriteriaRewardConfig
 from greenspray_env.vector import GreenhouseVectorEnv
 
@@ -75,8 +76,8 @@ def test_the_cart_drives_on_its_new_limits():
 
 @pytest.mark.parametrize(("name", "field", "value"), [
     ("cart_config", "width_m", CartConfig(width_m=0.95)),
-    ("sensor_config", "n_beams", SensorConfig(n_beams=32)),
-])
+    ("sim_config", "control_hz", SimConfig(control_hz=25.0)),
+])  # (a new beam count is a new observation space: refused at reset too, tests/env/test_config_changes.py)
 def test_what_cannot_change_mid_episode_is_refused_by_name_and_applies_at_reset(name, field, value):
     env = gym.make(ID)
     env.reset(seed=0)
@@ -89,7 +90,6 @@ def test_what_cannot_change_mid_episode_is_refused_by_name_and_applies_at_reset(
     venv.step(np.zeros((2, 2), np.float32))
     with pytest.raises(ValueError, match=rf"{name}\.{field} changed mid-episode"):
         venv.set_attr(name, value)
-    if name == "cart_config":  # (a new beam count is a new observation space: a new env)
-        env.reset(seed=1)  # the next episode is built with it
-        env.step(np.array([0.5, 0.0], np.float32))
-        assert env.unwrapped._cart.cfg.width_m == 0.95
+    env.reset(seed=1)  # the next episode is built with it
+    env.step(np.array([0.5, 0.0], np.float32))
+    assert env.unwrapped._ep_configs[CONFIG_NAMES.index(name)] is value

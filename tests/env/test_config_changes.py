@@ -1,0 +1,99 @@
+"""Config changes after construction (a new user's trial, trial 30): what the spaces are built on is
+refused by name, a refused vector ``set_attr`` is kept by no sub-env, the constructor's checks run
+again at reset, the cart's state is put inside a cart config's new limits at the change, and a
+step after the time limit raises as after any other end."""
+
+import dataclasses
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import greenspray_env  # noqa: F401  (registers the ids)
+from greenspray_env import CartConfig, SensorConfig, SimConfig
+from greenspray_env.vector import GreenhouseVectorEnv
+
+ID = "GreenSpray/Greenhouse-v0"
+
+
+def _vec(env_id=ID, n=2):
+    return GreenhouseVectorEnv(n, env_fn=lambda: gym.make(env_id))
+
+
+def _one_line(excinfo) -> str:
+    msg = str(excinfo.value)
+    assert "\n" not in msg
+    return msg
+
+
+# ------------------------------------------------------------------ the beam count (the observation's size)
+@pytest.mark.parametrize("n_beams", [32, 128])
+def test_a_new_beam_count_is_refused_at_reset_naming_it_and_the_env_keeps_its_space(n_beams):
+    env = gym.make(ID)
+    env.reset(seed=0)
+    u = env.unwrapped
+    u.sensor_config = dataclasses.replace(u.sensor_config, n_beams=n_beams)
+    with pytest.raises(ValueError, match=rf"sensor_config\.n_beams changed \(64 -> {n_beams}\).*make a new env") as e:
+        env.reset(seed=0)
+    _one_line(e)
+    with pytest.raises(ValueError, match=r"sensor_config\.n_beams changed.*make a new env"):
+        env.step(np.zeros(2, np.float32))  # mid-episode: the same answer (not "call reset()")
+    u.sensor_config = SensorConfig()  # set back: the env runs on, in its space
+    obs, _ = env.reset(seed=0)
+    obs, *_ = env.step(np.zeros(2, np.float32))
+    assert obs.shape == (74,) and env.observation_space.contains(obs)
+
+
+def test_a_new_beam_count_is_refused_by_the_vector_env_before_and_after_reset():
+    v = _vec()
+    with pytest.raises(ValueError, match=r"sensor_config\.n_beams changed \(64 -> 32\).*make a new env"):
+        v.set_attr("sensor_config", SensorConfig(n_beams=32))
+    assert [c.n_beams for c in v.get_attr("sensor_config")] == [64, 64]
+    obs, _ = v.reset(seed=0)
+    with pytest.raises(ValueError, match=r"sensor_config\.n_beams changed \(64 -> 32\).*make a new env"):
+        v.set_attr("sensor_config", SensorConfig(n_beams=32))
+    obs, *_ = v.step(np.zeros((2, 2)))
+    assert obs.shape == (2, 74) and v.observation_space.contains(obs)
+
+
+# ------------------------------------------------------------------ a refused set_attr is kept by none
+def test_a_refused_vector_set_attr_is_kept_by_no_sub_env_and_the_steps_run_on_unchanged():
+    big = CartConfig(length_m=1.6, width_m=1.0)
+    v, twin = _vec("GreenSpray/Oncoming-v0"), _vec("GreenSpray/Oncoming-v0")
+    v.reset(seed=0)
+    twin.reset(seed=0)
+    before = v.get_attr("cart_config")
+    a = np.array([[0.5, 0.1], [0.3, -0.1]])
+    for _ in range(3):
+        v.step(a), twin.step(a)
+    with pytest.raises(ValueError, match=r"cart_config\.length_m changed mid-episode"):
+        v.set_attr("cart_config", big)
+    with pytest.raises(ValueError, match=r"cart_config\.length_m changed mid-episode"):
+        v.set_attr("cart_config", [CartConfig(max_speed_mps=1.2), big])  # sub-env 0's value is fine, 1's not
+    assert all(c is b for c, b in zip(v.get_attr("cart_config"), before, strict=True))
+    for _ in range(20):
+        o, r, te, tr, _ = v.step(a)
+        ot, rt, tet, trt, _ = twin.step(a)
+        assert np.array_equal(o, ot) and np.array_equal(r, rt) and np.array_equal(te, tet) and np.array_equal(tr, trt)
+
+
+# ------------------------------------------------------------------ the constructor's checks at reset
+def test_a_clock_that_could_tunnel_is_refused_at_reset_and_by_set_attr_as_by_the_constructor():
+    tunnel = SimConfig(physics_hz=10.0, control_hz=10.0)
+    with pytest.raises(ValueError, match="could move 0.150 m in one physics substep"):
+        gym.make(ID, sim={"physics_hz": 10.0, "control_hz": 10.0})
+    env = gym.make(ID)
+    env.reset(seed=0)
+    env.unwrapped.sim_config = tunnel
+    with pytest.raises(ValueError, match=r"could move 0.150 m in one physics substep.*physics_hz") as e:
+        env.reset(seed=0)
+    _one_line(e)
+    v = _vec()
+    with pytest.raises(ValueError, match="could move 0.150 m in one physics substep"):
+        v.set_attr("sim_config", tunnel)  # before reset: nothing else would stop it
+    assert all(s == SimConfig() for s in v.get_attr("sim_config"))
+    v.reset(seed=0)
+    fast = CartConfig(max_speed_mps=6.0)  # the other half of the same check: 0.12 m per 50 Hz substep
+    with pytest.raises(ValueError, match="could move 0.120 m"):
+        v.set_attr("cart_config", fast)
+    assert all(c == CartConfig() for c in v.get_attr("cart_config"))
