@@ -127,11 +127,16 @@ class Cart:
 
     def set_config(self, cfg: CartConfig) -> None:
         """Drive on ``cfg`` from the next substep (its limits and wheelbase; the body, built from
-        the length, width, overhang and mass, stays: the env refuses changes to those mid-episode)."""
+        the length, width, overhang and mass, stays: the env refuses changes to those mid-episode).
+        The state is put inside the new limits at once, as if the episode had run on them: a speed
+        above the new top speed becomes it, a steering angle beyond the new lock becomes the lock
+        (not driven there: no acceleration or steering rate is realised by the change)."""
         self.cfg = cfg
         self._L = cfg.wheelbase_m
         self._steer_max = cfg.max_steer_rad
         self._rate_max = cfg.max_steer_rate_radps
+        self.steer = min(max(self.steer, -self._steer_max), self._steer_max)
+        self.speed = min(self.speed, cfg.max_speed_mps)
 
     def add_to(self, space: pymunk.Space) -> None:
         space.add(self.body, self.shape)

@@ -756,8 +756,11 @@ class GreenhouseEnv(gym.Env):
         the new sensor config, the safety figures and the rewards use theirs, as if the episode had
         begun with them; the episode's state (pose, speed, clocks) carries on. A change to a field of
         :data:`FIXED_MID_EPISODE` is refused (ValueError naming it): set it before :meth:`reset`; one
-        of :data:`FIXED_AT_CONSTRUCTION` is refused at reset too (:meth:`check_configs`).
-        :meth:`step` calls this; the native vector env calls it on every sub-env after ``set_attr`` and
+        of :data:`FIXED_AT_CONSTRUCTION` is refused at reset too (:meth:`check_configs`). The cart's
+        state is put inside a new cart config's limits at the change, not driven there
+        (``Cart.set_config``): a speed above the new top speed becomes it, a steering angle beyond the
+        new lock becomes the lock; the next step's realised acceleration and steering rate count from
+        there. :meth:`step` calls this; the native vector env calls it on every sub-env after ``set_attr`` and
         ``call``."""
         now = self._configs()
         ep = getattr(self, "_ep_configs", None)

@@ -97,3 +97,46 @@ def test_a_clock_that_could_tunnel_is_refused_at_reset_and_by_set_attr_as_by_the
     with pytest.raises(ValueError, match="could move 0.120 m"):
         v.set_attr("cart_config", fast)
     assert all(c == CartConfig() for c in v.get_attr("cart_config"))
+
+
+# ------------------------------------------------------------------ the cart's state at a new cart config
+def _lowered(change, steps, action):
+    """Single env and vector sub-env 0 driven ``steps`` steps, then ``change(cart_config)`` set, then
+    two steps: (single env's infos and obs after the change, vector's obs)."""
+    env, v = gym.make(ID), _vec()
+    env.reset(seed=0)
+    v.reset(seed=[0, 1])
+    a = np.array(action, np.float32)
+    for _ in range(steps):
+        _, _, te, tr, info = env.step(a)
+        v.step(np.stack([a, a]))
+        assert not (te or tr)
+    new = change(env.unwrapped.cart_config)
+    env.unwrapped.cart_config = new
+    v.set_attr("cart_config", new)
+    rows = []
+    a2 = np.array([0.0, 1.0], np.float32)
+    for _ in range(2):
+        o, r, _, _, inf = env.step(a2)
+        ov, rv, *_ = v.step(np.stack([a2, a2]))
+        assert np.array_equal(o, ov[0]) and r == rv[0]  # the vector env does the same
+        rows.append((o, inf))
+    return info, rows, env.observation_space
+
+
+def test_a_lower_steering_lock_puts_the_wheels_at_it_at_once_and_the_feature_stays_in_its_space():
+    before, rows, space = _lowered(lambda c: dataclasses.replace(c, max_steer_deg=10.0), 20, [0.3, 1.0])
+    assert before["cart"]["steer_rad"] > np.radians(30.0)
+    for o, info in rows:
+        assert space.contains(o) and o[65] == 1.0  # (2.9 before the fix)
+        assert info["cart"]["steer_rad"] == np.radians(10.0)
+
+
+def test_a_lower_top_speed_puts_the_speed_at_it_at_the_change_not_within_the_step():
+    before, rows, space = _lowered(lambda c: dataclasses.replace(c, max_speed_mps=0.5), 32, [1.0, 0.0])
+    assert before["cart"]["speed_mps"] == 1.5
+    (o, info), _ = rows
+    assert info["cart"]["speed_mps"] == 0.5 and info["cart"]["accel_mps2"] == 0.0
+    # the whole step at the new top speed (0.05 m), not 1.5 -> 0.5 m/s within its first substep
+    assert info["cart"]["odometer_m"] - before["cart"]["odometer_m"] == pytest.approx(0.05, abs=1e-12)
+    assert space.contains(o)
