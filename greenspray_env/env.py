@@ -949,6 +949,14 @@ class EpisodeTimeLimit(gym.wrappers.TimeLimit):
         self._max_episode_steps = min(limits) if limits else sys.maxsize
         return out
 
+    def step(self, action):
+        """The wrapped env's step, truncated at the limit; a step after the truncation raises
+        ``RuntimeError`` until :meth:`reset`, as the env's own step does after its episode ended."""
+        if self._elapsed_steps is not None and self._elapsed_steps >= self._max_episode_steps:
+            raise RuntimeError(f"the episode has ended (at step {self._elapsed_steps}: the time limit, "
+                               f"{self._max_episode_steps} steps); call reset() before step()")
+        return super().step(action)
+
     @property
     def spec(self):
         """The wrapped env's spec as it is (the limit is per episode, not one number)."""

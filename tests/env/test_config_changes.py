@@ -11,6 +11,7 @@ import pytest
 
 import greenspray_env  # noqa: F401  (registers the ids)
 from greenspray_env import CartConfig, SensorConfig, SimConfig
+from greenspray_env.env import EpisodeTimeLimit, GreenhouseEnv
 from greenspray_env.vector import GreenhouseVectorEnv
 
 ID = "GreenSpray/Greenhouse-v0"
@@ -140,3 +141,27 @@ def test_a_lower_top_speed_puts_the_speed_at_it_at_the_change_not_within_the_ste
     # the whole step at the new top speed (0.05 m), not 1.5 -> 0.5 m/s within its first substep
     assert info["cart"]["odometer_m"] - before["cart"]["odometer_m"] == pytest.approx(0.05, abs=1e-12)
     assert space.contains(o)
+
+
+# ------------------------------------------------------------------ a step after the time limit
+def test_a_step_after_the_time_limit_raises_as_after_any_other_end():
+    env = EpisodeTimeLimit(GreenhouseEnv(), max_episode_steps=3)
+    env.reset(seed=0)
+    for _ in range(3):
+        *_, tr, _ = env.step(np.zeros(2, np.float32))
+    assert tr
+    with pytest.raises(RuntimeError, match=r"the episode has ended \(at step 3: the time limit.*call reset\(\)"):
+        env.step(np.zeros(2, np.float32))
+    env.reset(seed=1)
+    env.step(np.zeros(2, np.float32))  # a new episode steps again
+
+
+def test_a_scenario_id_raises_after_its_own_episode_length():
+    env = gym.make("GreenSpray/Oncoming-v0")
+    env.reset(seed=0)
+    steps = env.unwrapped.episode_steps
+    for t in range(steps):
+        _, _, te, tr, _ = env.step(np.array([-1.0, 0.0], np.float32))
+        assert not te and tr == (t == steps - 1)
+    with pytest.raises(RuntimeError, match="the time limit"):
+        env.step(np.array([-1.0, 0.0], np.float32))
