@@ -179,6 +179,20 @@ def _action_values(action: Any) -> tuple[float, float]:
     return u_a, u_s
 
 
+def _three_numbers(value: Any, name: str, what: str) -> tuple[float, float, float]:
+    """``value`` as three finite floats, or ``ValueError`` naming the argument ``name``."""
+    try:
+        items = list(value)
+    except TypeError:
+        items = None
+    ok = items is not None and len(items) == 3 and all(
+        isinstance(v, int | float | np.integer | np.floating) and not isinstance(v, bool | np.bool_)
+        and math.isfinite(v) for v in items)
+    if not ok:
+        raise ValueError(f"{name} must be three finite numbers {what}, got {value!r:.80}")
+    return (float(items[0]), float(items[1]), float(items[2]))
+
+
 def _config(cls, value, name: str):
     """A config object from an instance, a mapping of overrides, or None (defaults)."""
     if value is None:
@@ -417,10 +431,10 @@ class GreenhouseEnv(gym.Env):
             self._fixed = EpisodeSpec(
                 lay,
                 rt,
-                tuple(float(v) for v in start_pose),
+                _three_numbers(start_pose, "start_pose", "(x m, y m, heading rad) of the rear axle"),
                 0.0,
                 tuple(actors),
-                start_jitter=tuple(float(v) for v in start_jitter),
+                start_jitter=_three_numbers(start_jitter, "start_jitter", "(along m, across m, heading rad)"),
             )
             self._check_task(self._fixed, default_route=route is None)  # wherever the jitter puts the start
         else:

@@ -165,3 +165,18 @@ def test_a_scenario_id_raises_after_its_own_episode_length():
         assert not te and tr == (t == steps - 1)
     with pytest.raises(RuntimeError, match="the time limit"):
         env.step(np.array([-1.0, 0.0], np.float32))
+
+
+# ------------------------------------------------------------------ the start arguments
+@pytest.mark.parametrize(("kwargs", "name"), [
+    ({"start_pose": (2.0, 0.8, float("nan"))}, "start_pose"),
+    ({"start_pose": (2.0, 0.8)}, "start_pose"),
+    ({"start_pose": 2.0}, "start_pose"),
+    ({"start_jitter": (float("nan"), 0, 0)}, "start_jitter"),
+    ({"start_jitter": (0.1, float("inf"), 0)}, "start_jitter"),
+    ({"start_jitter": (0.1, "0", 0)}, "start_jitter"),
+])
+def test_a_bad_start_pose_or_jitter_is_refused_naming_the_argument(kwargs, name):
+    with pytest.raises(ValueError, match=rf"^{name} must be three finite numbers") as e:
+        gym.make(ID, **kwargs)
+    _one_line(e)
