@@ -415,6 +415,7 @@ class GreenhouseEnv(gym.Env):
         )
         self.sim_config: SimConfig = _config(SimConfig, sim, "sim")
         self._check_tunnelling()
+        self._set_render_fps()
         self._episodes = episodes
         if episodes is None:
             if isinstance(layout, Mapping):
@@ -460,6 +461,13 @@ class GreenhouseEnv(gym.Env):
         self.world: World | None = None
 
     # ------------------------------------------------------------------ checks
+    def _set_render_fps(self) -> None:
+        """``metadata["render_fps"]``: the control rate (a frame per step; the class's 10 at the default)."""
+        hz = self.sim_config.control_hz
+        self.metadata = dict(type(self).metadata, render_fps=int(hz) if float(hz).is_integer() else hz)
+        if getattr(self, "_renderer", None) is not None:  # a rate set since the window opened
+            self._renderer.fps = self.metadata["render_fps"]
+
     def _check_tunnelling(self) -> None:
         step = self.cart_config.max_speed_mps * self.sim_config.dt_physics_s
         if step > 0.1:  # the thinnest solid thing is a 0.3 m pillar; a person is 0.6 m across
@@ -631,6 +639,7 @@ class GreenhouseEnv(gym.Env):
         """Start an episode. ``options``: see :data:`RESET_OPTIONS` (anything else is refused, named)."""
         options = _check_reset_options(options, getattr(self._episodes, "reset_options", ()))
         self.check_configs(mid_episode=False)  # configs set since the constructor checked them
+        self._set_render_fps()
         super().reset(seed=seed)
         if self._episodes is None:
             ep = self._fixed

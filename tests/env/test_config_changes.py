@@ -180,3 +180,9 @@ def test_a_bad_start_pose_or_jitter_is_refused_naming_the_argument(kwargs, name)
     with pytest.raises(ValueError, match=rf"^{name} must be three finite numbers") as e:
         gym.make(ID, **kwargs)
     _one_line(e)
+
+
+# ------------------------------------------------------------------ render_fps
+def test_render_fps_is_the_control_rate():
+    assert gym.make(ID, sim={"physics_hz": 50.0, "control_hz": 25.0}).unwrapped.metadata["render_fps"] == 25
+    assert gym.make(ID).unwrapped.metadata["render_fps"] == 10 == GreenhouseEnv.metadata["render_fps"]
