@@ -186,3 +186,16 @@ def test_a_bad_start_pose_or_jitter_is_refused_naming_the_argument(kwargs, name)
 def test_render_fps_is_the_control_rate():
     assert gym.make(ID, sim={"physics_hz": 50.0, "control_hz": 25.0}).unwrapped.metadata["render_fps"] == 25
     assert gym.make(ID).unwrapped.metadata["render_fps"] == 10 == GreenhouseEnv.metadata["render_fps"]
+
+
+# ------------------------------------------------------------------ the native vector env's scenario checks
+@pytest.mark.xfail(strict=True, reason="scenarios/env_factory.make_vec_env loads the scenario with the default cart "
+                   "(load(scenario)) and load() returns a Scenario unchecked: a fix for the scenarios' owner")
+def test_the_native_vector_env_checks_the_scenario_against_its_cart_as_the_single_env():
+    from scenarios.loader import ScenarioError
+
+    cart = {"width_m": 1.3, "length_m": 1.9, "wheelbase_m": 1.2}  # turning radius 1.71 m > the route's 1.3 m
+    with pytest.raises(ScenarioError, match="tighter than the cart's turning radius"):
+        gym.make("GreenSpray/Route-v0", cart=cart)
+    with pytest.raises(ScenarioError, match="tighter than the cart's turning radius"):
+        gym.make_vec("GreenSpray/Route-v0", num_envs=2, vectorization_mode="vector_entry_point", cart=cart)
