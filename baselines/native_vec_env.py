@@ -3,15 +3,26 @@
 ``train.py --vec-env native`` trains on it: all ``n_envs`` carts in this process, stepped together
 by the compiled kernels, with what ``DummyVecEnv`` of ``Monitor``-wrapped envs gives SB3: ``dones``
 that reset the sub-env in the same step, ``terminal_observation`` and ``TimeLimit.truncated`` in
-the ended sub-env's info (with ``is_success``, and ``scenario_id`` on the mix), seeds ``seed + i``
-at the next reset after :meth:`seed`, per-env reset options, each env's own ``reset_infos``. Each
-sub-env's trajectory is the one ``DummyVecEnv`` gives (``tests/baselines/test_native_vec_env.py``).
-The ended sub-env's info is the vector env's per-env final info (``GreenhouseVectorEnv.final_infos``:
-the dicts its ``info["final_info"]``, Gymnasium's batched layout, is made of). ``set_attr`` and
-``env_method`` reach the kernels (the vector env takes the configs again). Episode statistics and the
-monitor file come from :class:`EnvIndexVecMonitor` around it (:func:`baselines.training.make_vec_env`
-adds it): SB3's ``VecMonitor``, whose one file holds the episodes of all the envs, saying so, its
-header's ``env_id`` the sub-envs' (what each ``Monitor`` file of a DummyVecEnv run says).
+the ended sub-env's info, seeds ``seed + i`` at the next reset after :meth:`seed`, per-env reset
+options, each env's own ``reset_infos``. Each sub-env's trajectory is the one ``DummyVecEnv`` gives
+(``tests/baselines/test_native_vec_env.py``).
+
+Infos: every step's info of every env is the single env's (its ``info_level``, which should be the
+adapter's: see :class:`NativeVecEnv`), key for key and value for value, with DummyVecEnv's
+``TimeLimit.truncated`` (and ``terminal_observation`` at an episode's end): ``time_s``,
+``is_success``, ``cost`` (for safe-RL code), ``contact`` (the episode's first contact as
+``{"kind", "name", "time_s"}``, ``{}`` before one), on the mix ``scenario_id``, ``stalled`` where
+the criteria reward's stall clock ended the episode; with ``info_level="full"`` also ``cart``,
+``perception``, ``route``, ``safety`` and ``reward_terms``. One exception, for speed: at
+``info_level="minimal"`` the kernels do not build the step's ``reward_terms`` (that is the full
+info's work: about twice the env's step time at 32 envs), so the adapter's minimal infos lack the
+single env's ``reward_terms``; pass ``info_level="full"`` for them
+(``tests/baselines/test_native_vec_env.py::test_infos_are_dummy_vec_envs_at_each_info_level``).
+``set_attr`` and ``env_method`` reach the kernels (the vector env takes the configs again). Episode
+statistics and the monitor file come from :class:`EnvIndexVecMonitor` around it
+(:func:`baselines.training.make_vec_env` adds it): SB3's ``VecMonitor``, whose one file holds the
+episodes of all the envs, saying so, its header's ``env_id`` the sub-envs' (what each ``Monitor``
+file of a DummyVecEnv run says).
 """
 
 from __future__ import annotations
@@ -26,7 +37,22 @@ from stable_baselines3.common.monitor import ResultsWriter
 from stable_baselines3.common.vec_env import VecMonitor
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
-from greenspray_env.vector import GreenhouseVectorEnv
+from greenspray_env.vector import GreenhouseVectorEnv, _mix_of
+
+
+class _VectorEnv(GreenhouseVectorEnv):
+    """The vector env, keeping what a same-step autoreset would lose of an ended episode that the
+    single env's last info holds: its ``contact`` and ``time_s`` (read just before the reset)."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        self.ended_contact: dict[int, tuple[dict | None, float | None]] = {}
+        super().__init__(*args, **kwargs)
+
+    def _reset_sub_env(self, i: int, seed: int | None = None, options: dict[str, Any] | None = None):
+        core = self._cores[i] if i < len(getattr(self, "_cores", ())) else None
+        if core is not None and getattr(core, "world", None) is not None:
+            self.ended_contact[i] = (core._contact, core.world.time_s)
+        return super()._reset_sub_env(i, seed, options)
 
 
 class NativeVecEnv(VecEnv):
@@ -40,9 +66,11 @@ class NativeVecEnv(VecEnv):
     ``step()`` (the same trajectories and infos as DummyVecEnv, ``episode`` included, but none of the
     kernels' speed); ``baselines.training.make_vec_env(..., "native")`` is the fast way.
 
-    ``info_level``: the vector env's (``"minimal"``, or ``"full"``: the info of an env whose episode
-    ended holds the last step's whole info, as DummyVecEnv's does). ``reset_infos`` are the sub-envs'
-    own reset infos, at any level. :meth:`set_options` takes one dict for all or one per env: a
+    ``info_level``: the vector env's, ``"minimal"`` or ``"full"``; each step's infos are then what
+    DummyVecEnv gives of envs made with that ``info_level`` (the module's doc; at ``"minimal"`` without
+    ``reward_terms``). The infos hold the keys of the adapter's level whatever the sub-envs' own
+    ``info_level`` (a sub-env stepped by its own ``step()`` gives its own info). ``reset_infos`` are
+    the sub-envs' own reset infos, at any level. :meth:`set_options` takes one dict for all or one per env: a
     reset resets each run of consecutive envs with equal options together.
     """
 
@@ -62,7 +90,7 @@ class NativeVecEnv(VecEnv):
 
         elif n_envs is None:
             raise TypeError("NativeVecEnv(env_fn, n_envs): give the number of envs (or a list of env factories)")
-        self.venv = GreenhouseVectorEnv(n_envs, env_fn=env_fn, autoreset_mode="same_step", info_level=info_level)
+        self.venv = _VectorEnv(n_envs, env_fn=env_fn, autoreset_mode="same_step", info_level=info_level)
         space = self.venv.single_action_space
         if not (isinstance(space, gym.spaces.Box) and space.shape == (2,)):  # (else it fails at the first step)
             made = self.venv.envs[0]
@@ -75,6 +103,7 @@ class NativeVecEnv(VecEnv):
         super().__init__(n_envs, self.venv.single_observation_space, self.venv.single_action_space)
         self._actions: np.ndarray | None = None
         self._closed = False
+        self._mixes = [_mix_of(e) for e in self.venv.envs]  # the training mix of each sub-env (or None)
 
     @property
     def spec(self):
@@ -134,15 +163,38 @@ class NativeVecEnv(VecEnv):
 
     def step_wait(self):
         self._check_open()
-        obs, rewards, term, trunc, info = self.venv.step(self._actions)
+        venv = self.venv
+        venv.ended_contact.clear()
+        obs, rewards, term, trunc, info = venv.step(self._actions)
         dones = term | trunc
-        infos: list[dict[str, Any]] = [{"TimeLimit.truncated": False} for _ in range(self.num_envs)]
-        for i in np.flatnonzero(dones):
-            d = infos[i]
+        success, cost = info["is_success"].tolist(), info["cost"].tolist()
+        own = venv._step_infos  # a sub-env's whole step info: full info, or one stepped by its own step()
+        cores, mixes = venv._cores, self._mixes
+        infos: list[dict[str, Any]] = []
+        for i in range(self.num_envs):  # (the single env's info: GreenhouseEnv.step, the mix's scenario_id)
+            if dones[i]:
+                d = dict(venv.final_infos[i])  # (the per-env dict of info["final_info"]): the flags, the full info
+                if isinstance(own.get(i, {}).get("contact"), dict):  # (its own step(): the flag replaced its dict)
+                    d["contact"] = own[i]["contact"]
+                contact, time_s = venv.ended_contact.get(i, (None, None))
+                self.reset_infos[i] = venv.reset_infos[i]  # the next episode's, as DummyVecEnv's
+            else:
+                d = dict(own[i]) if i in own else {}
+                d.setdefault("is_success", success[i])
+                d.setdefault("cost", cost[i])
+                core = cores[i]
+                contact, time_s = (core._contact, core.world.time_s) if core is not None else (None, None)
+                if mixes[i] is not None:
+                    d["scenario_id"] = mixes[i].env_ids[mixes[i].current]
+            detail = d.pop("contact_detail", contact)  # (the vector env's full info: the contact's dict)
+            if not isinstance(d.get("contact"), dict):  # (the vector env's flag: whether there was one)
+                d["contact"] = {} if detail is None else dict(detail)
+            if "time_s" not in d and time_s is not None:
+                d["time_s"] = time_s
             d["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
-            d["terminal_observation"] = info["final_obs"][i]
-            d.update(self.venv.final_infos[i])  # (the per-env dict of info["final_info"])
-            self.reset_infos[i] = self.venv.reset_infos[i]  # the next episode's, as DummyVecEnv's
+            if dones[i]:
+                d["terminal_observation"] = info["final_obs"][i]
+            infos.append(d)
         self.rewards_f64 = rewards  # the env's own rewards, for EnvIndexVecMonitor's sums (SB3 gets float32)
         return obs, rewards.astype(np.float32), dones, infos
 

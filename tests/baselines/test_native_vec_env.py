@@ -5,7 +5,7 @@ import pytest
 from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import VecMonitor
 
-from baselines.native_vec_env import NativeVecEnv
+from baselines.native_vec_env import EnvIndexVecMonitor, NativeVecEnv
 from baselines.training import load_hyperparams, make_vec_env
 from baselines.wrappers import MIX_NAME, make_env
 
@@ -233,3 +233,63 @@ def test_an_env_it_cannot_step_is_refused_at_construction():
 
     with pytest.raises(ValueError, match=r"env_fn made CartPole-v1 with action space Discrete\(2\): use .*DummyVecEnv"):
         NativeVecEnv(lambda: gym.make("CartPole-v1"), 2)
+
+
+def _info_diffs(a, b, path=""):
+    """Where two infos differ (keys or values; numpy arrays and scalars by value)."""
+    if isinstance(a, dict) or isinstance(b, dict):
+        if not (isinstance(a, dict) and isinstance(b, dict)):
+            return [f"{path}: {a!r:.60} vs {b!r:.60}"]
+        out = [f"{path}: keys only dummy's {sorted(set(a) - set(b))}, only native's {sorted(set(b) - set(a))}"] \
+            if set(a) != set(b) else []  # fmt: skip
+        for k in set(a) & set(b):
+            out += _info_diffs(a[k], b[k], f"{path}.{k}")
+        return out
+    if isinstance(a, list | tuple) and isinstance(b, list | tuple) and len(a) == len(b):
+        return [d for j, (x, y) in enumerate(zip(a, b, strict=True)) for d in _info_diffs(x, y, f"{path}[{j}]")]
+    same = np.array_equal(np.asarray(a), np.asarray(b)) if isinstance(a, np.ndarray) else a == b
+    same = same and isinstance(a, bool) == isinstance(b, bool)  # (a flag where the env gives a dict, a number)
+    return [] if same else [f"{path}: {a!r:.60} vs {b!r:.60}"]
+
+
+@pytest.mark.parametrize(
+    ("env_id", "kwargs", "level"),
+    [("GreenSpray/Oncoming-v0", {}, "minimal"), ("GreenSpray/Oncoming-v0", {}, "full"),
+     (MIX_NAME, RECIPE, "minimal"), (MIX_NAME, RECIPE, "full")],  # fmt: skip
+)
+def test_infos_are_dummy_vec_envs_at_each_info_level(env_id, kwargs, level):
+    """Every step's infos, key for key and value for value, as DummyVecEnv(Monitor(env)) at the same
+    info_level: a step that ended no episode carried only ``TimeLimit.truncated`` (no ``cost``), and an
+    ended one's ``contact`` was a bool with the dict in ``contact_detail``, even at ``"full"``. At
+    ``"minimal"`` the adapter leaves out ``reward_terms`` (the kernels build them for the full info only)."""
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    n, steps = 3, 300
+    kw = {**kwargs, "info_level": level}
+    keys = ("is_success", "scenario_id") if env_id == MIX_NAME else ("is_success",)
+    dummy = DummyVecEnv([lambda: Monitor(make_env(env_id, **kw), info_keywords=keys) for _ in range(n)])
+    native = EnvIndexVecMonitor(NativeVecEnv(lambda: make_env(env_id, **kw), n, info_level=level), info_keywords=keys)
+    for v in (dummy, native):
+        v.seed(4)
+    assert np.array_equal(dummy.reset(), native.reset())
+    rng = np.random.default_rng(0)
+    ends = contacts = 0
+    for t in range(steps):
+        act = rng.uniform(-1.0, 1.0, (n, 2)).astype(np.float32)
+        oa, _, da, ia = dummy.step(act)
+        ob, _, db, ib = native.step(act)
+        assert np.array_equal(oa, ob) and np.array_equal(da, db)
+        for j, (x, y) in enumerate(zip(ia, ib, strict=True)):
+            x = dict(x)
+            if level == "minimal":
+                assert "reward_terms" not in y
+                x.pop("reward_terms")
+            for e in (x, y):
+                e.get("episode", {}).pop("t", None)  # (the wall time)
+            assert not _info_diffs(x, y), (t, j, _info_diffs(x, y)[:5])
+            ends += bool(da[j])
+            contacts += bool(da[j] and x["contact"])
+    assert ends >= 3 and contacts >= 1  # episodes ended (some in a contact) and the next ones matched too
+    dummy.close()
+    native.close()
