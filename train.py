@@ -75,7 +75,11 @@ def parse_cli(argv: list[str] | None = None) -> tuple[TrainArgs, ClusterArgs]:
         "--eval-every, --checkpoint-every) and is noted, one that cannot apply (another --algo, --env, --seed, "
         "--n-eval-episodes or hyperparameter) is refused. No value: the newest run of this env, algo and seed",
     )
-    ap.add_argument("--hyperparams", default=None, help="a YAML file keyed by env id (default: baselines/hyperparams)")
+    ap.add_argument(
+        "--hyperparams",
+        default=None,
+        help="a YAML file keyed by env id, or a folder of {algo}.yaml files (default: baselines/hyperparams)",
+    )
     ap.add_argument("--eval-every", type=int, default=d.eval_every, help="env steps between held-out evaluations")
     ap.add_argument("--n-eval-episodes", type=int, default=d.n_eval_episodes, help="episodes per evaluation")
     ap.add_argument("--checkpoint-every", type=int, default=d.checkpoint_every, help="env steps between checkpoints")
@@ -98,7 +102,11 @@ def parse_cli(argv: list[str] | None = None) -> tuple[TrainArgs, ClusterArgs]:
         action="append",
         default=[],
         metavar="KEY=JSON",
-        help="override one hyperparameter, e.g. --set n_steps=256 --set learning_rate=1e-4 (not seed: that is --seed)",
+        help="override one hyperparameter, e.g. --set n_steps=256 --set learning_rate=1e-4 (not seed: that is --seed). "
+        "A table merges into the file's table, key by key and nested tables too: --set 'env_kwargs={\"reward\": "
+        "{\"harsh_accel\": 0.005}}' keeps the recipe's other env_kwargs and reward weights; a null removes its key "
+        "(--set 'env_kwargs={\"reward\": null}': the env's default reward weights; --set policy_kwargs=null: SB3's "
+        "defaults), so null what you would replace outright; any other value replaces. A note says what changed",
     )
     c = ClusterArgs()
     ap.add_argument("--backend", choices=("local", "ray"), default=c.backend, help="where the runs go: here, or Ray")

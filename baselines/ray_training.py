@@ -31,6 +31,7 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from baselines.hyperparameters import merge_overrides
 from baselines.training import HYPERPARAMS_DIR, TrainArgs, load_hyperparams, train
 from baselines.wrappers import env_slug
 
@@ -268,7 +269,7 @@ def tune_search(args: TrainArgs, n_trials: int, cluster: ClusterArgs) -> Path:
         w.writerows(sorted(rows, key=lambda r: -r["mean_reward"]))
     best_cfg = {k: _plain(v) for k, v in best.config.items()}
     # what the search ran with besides the sample (n_steps is per env: the rollout depends on n_envs)
-    entry = dict(hp) | ({"n_envs": args.n_envs} if args.n_envs else {}) | dict(args.extra) | best_cfg
+    entry = merge_overrides(dict(hp) | ({"n_envs": args.n_envs} if args.n_envs else {}), dict(args.extra))[0] | best_cfg
     out = tune_dir / "best_hyperparams.yaml"
     m = best.metrics
     header = (

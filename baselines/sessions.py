@@ -130,7 +130,7 @@ def input_problems(algo_cls, hp: dict[str, Any], counts: dict[str, Any]) -> list
             else:
                 p = None if isinstance(v, dict) else f"env_kwargs: must be a table of env options, got {v!r:.60}"
         elif key not in params:
-            valid = ", ".join(sorted([*params, *_META]))
+            valid = ", ".join(sorted(k for k in [*params, *_META] if k != "seed"))  # (seed: --seed, refused here)
             p = f"{key}: unknown hyperparameter for {algo_cls.__name__} (valid: {valid})"
         else:
             default = params[key]

@@ -60,6 +60,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from baselines.hyperparameters import HYPERPARAMS_DIR, load_hyperparams, merge_overrides, model_problems, override_note
+from baselines.hyperparameters import policy_kwargs as _policy_kwargs
 from baselines.sessions import (
     early_checkpoint_callback,
     heartbeat_callback,
@@ -73,7 +75,6 @@ from baselines.wrappers import MIX_NAME, EpisodeList, env_slug, eval_episodes, m
 
 ALGOS = ("ppo", "sac", "td3")
 OFF_POLICY = ("sac", "td3")
-HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
 #: what ``train.py --algo`` offers: the algorithms with a hyperparameter file (``ALGOS`` all load)
 TRAINABLE_ALGOS = tuple(a for a in ALGOS if (HYPERPARAMS_DIR / f"{a}.yaml").is_file())
 TRAIN_SEED_BASE = 100_000
@@ -140,33 +141,6 @@ _KEPT_ON_RESUME = {
 
 
 # ---------------------------------------------------------------------------------------- hyperparameters
-def load_hyperparams(algo: str, env_id: str, path: str | Path | None = None) -> dict[str, Any]:
-    """The entry for ``env_id`` (or ``default``) of ``{algo}.yaml``, as a plain dict."""
-    import yaml
-
-    p = Path(path) if path else HYPERPARAMS_DIR / f"{algo}.yaml"
-    if not p.is_file():
-        raise FileNotFoundError(f"no hyperparameter file {p}; add one keyed by env id (see ppo.yaml)")
-    table = yaml.safe_load(p.read_text()) or {}
-    key = env_id if env_id in table else "default"
-    if key not in table:
-        raise KeyError(f"{p} has no entry for {env_id!r} and no 'default'; keys: {sorted(table)}")
-    hp = dict(table[key])
-    for k in ("n_timesteps", "n_envs"):
-        if k not in hp:
-            raise KeyError(f"{p}[{key}] lacks {k!r}")
-    return hp
-
-
-def _policy_kwargs(pk: dict[str, Any] | None) -> dict[str, Any]:
-    import torch.nn
-
-    pk = dict(pk or {})
-    if isinstance(pk.get("activation_fn"), str):
-        pk["activation_fn"] = getattr(torch.nn, pk["activation_fn"])
-    return pk
-
-
 def algo_class(algo: str):
     import stable_baselines3 as sb3
 
@@ -514,16 +488,21 @@ def _check_inputs(args: TrainArgs, hp: dict[str, Any]) -> None:
         problems.append(f"{where}: the run's seed is --seed (it names the run folder and seeds python, numpy, "
                         f"torch, the envs and SB3 together): pass --seed instead")
     env_kwargs = hp.get("env_kwargs")
+    spaces = None
     if args.env != MIX_NAME and not (args.env.startswith("GreenSpray/") and args.env in gym.registry):
         valid = sorted(i for i in gym.registry if i.startswith("GreenSpray/"))
         what = "is not a GreenSpray env" if args.env in gym.registry else "is not a registered env"
         problems.append(f"--env {args.env} {what}; valid: {MIX_NAME}, {', '.join(valid)}")
     elif env_kwargs is None or isinstance(env_kwargs, dict):
         try:  # a wrong env id or option fails here, in this process, not in a subprocess after the folder is made
-            make_env(args.env, **(env_kwargs or {})).close()
+            env = make_env(args.env, **(env_kwargs or {}))
+            spaces = (env.observation_space, env.action_space)
+            env.close()
         except (TypeError, ValueError) as e:  # (gymnasium appends "was raised from the environment creator ...")
             msg = " ".join(str(e).split()).split(" was raised from the environment creator")[0]
             problems.append(f"env_kwargs: {msg}" if env_kwargs else f"--env {args.env}: {msg}")
+    if not problems and spaces is not None:  # the policy and the model SB3 builds (baselines/hyperparameters.py)
+        problems += model_problems(algo_class(args.algo), hp, int(args.n_envs or hp["n_envs"]), *spaces)
     if problems:
         raise ValueError("\n".join(problems))
 
@@ -612,12 +591,12 @@ def _resumed_hyperparams(args: TrainArgs, given: set[str], stored: dict[str, Any
         file = args.hyperparams if "hyperparams" in given or "hyperparams" not in stored else stored["hyperparams"]
         extra = dict(args.extra if extra_given or "extra" not in stored else stored["extra"])
         out["hyperparams"], out["extra"] = file, extra
-        return load_hyperparams(algo, env, file) | extra, [], {}
+        return merge_overrides(load_hyperparams(algo, env, file), extra)[0], [], {}
     if not (extra_given or file_given):
         return dict(hp_stored), [], {}
-    base = load_hyperparams(algo, env, args.hyperparams) | dict(stored.get("extra") or {}) \
+    base = merge_overrides(load_hyperparams(algo, env, args.hyperparams), dict(stored.get("extra") or {}))[0] \
         if file_given else dict(hp_stored)  # fmt: skip
-    new = json.loads(json.dumps(base | dict(args.extra if extra_given else {})))
+    new = json.loads(json.dumps(merge_overrides(base, dict(args.extra if extra_given else {}))[0]))
     changed = [k for k in sorted(set(new) | set(hp_stored)) if k not in ("n_timesteps", "n_envs")
                and new.get(k, "(unset)") != hp_stored.get(k, "(unset)")]  # fmt: skip
     problems = []
@@ -694,8 +673,10 @@ def train(args: TrainArgs, extra_callbacks: list | None = None) -> Path:
         _check_inputs(args, hp)
     else:
         _known_algo(args.algo)
-        hp = load_hyperparams(args.algo, args.env, args.hyperparams) | dict(args.extra)
+        hp, changed = merge_overrides(load_hyperparams(args.algo, args.env, args.hyperparams), dict(args.extra))
         _check_inputs(args, hp)  # every bad value in one line each, before anything is written
+        if changed:  # (--set merges into the entry's tables: what it changed, in one line)
+            print(f"note: {override_note(changed)}", file=sys.stderr)
         name = args.run_name or f"{env_slug(args.env)}__{args.algo}__{args.seed}__{int(time.time())}"
         run_dir = runs_dir / name
         if run_dir.exists() and latest_checkpoint(run_dir) is not None:

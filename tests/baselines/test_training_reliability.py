@@ -81,10 +81,16 @@ def test_a_bad_env_id_is_one_line_before_any_folder(tmp_path, capsys, env, says)
     assert not runs.exists()
 
 
-def test_a_session_that_fails_after_its_folder_is_made_is_journalled_failed(tmp_path):
-    runs = tmp_path / "runs"  # an option the checks let through and the policy refuses
+def test_a_session_that_fails_after_its_folder_is_made_is_journalled_failed(tmp_path, monkeypatch):
+    import baselines.training as training
+
+    def fail(*a, **kw):  # (a bad policy option no longer gets this far: refused before the folder)
+        raise TypeError("bogus: a failure after the run folder is made")
+
+    monkeypatch.setattr(training, "save_policy_env", fail)
+    runs = tmp_path / "runs"
     with pytest.raises(TypeError, match="bogus"):
-        train.main(_cli(runs, "--n-timesteps", "256", "--run-name", "bad", "--set", 'policy_kwargs={"bogus": 1}'))
+        train.main(_cli(runs, "--n-timesteps", "256", "--run-name", "bad"))
     rec = json.loads((runs / "bad" / "train_record.json").read_text())
     assert rec["status"] == "failed" and [s["status"] for s in rec["sessions"]] == ["failed"]
     assert rec["sessions"][0]["error"].startswith("TypeError: ") and "bogus" in rec["sessions"][0]["error"]
