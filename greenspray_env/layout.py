@@ -27,6 +27,7 @@ from shapely.geometry import LineString, Polygon
 from shapely.geometry import box as _box
 
 from greenspray_env.limits import LIMITS
+from greenspray_env.validation import _plain
 
 #: Narrowest aisle we accept, as a margin beyond the cart's width (ours).
 DEFAULT_MIN_AISLE_MARGIN_M = 0.3
@@ -381,6 +382,10 @@ def build_layout(
     """
     if beds_along not in AXES:
         raise LayoutError([f"beds_along must be 'x' or 'y', got {beds_along!r}"], "layout parameters")
+    # numpy scalars (np.int64(5), np.float32(1.2)) as the Python numbers they equal
+    n_beds, bed_length_m, bed_width_m, aisle_width_m, headland_width_m, pillar_size_m, pillar_offset_m, \
+        min_aisle_width_m = map(_plain, (n_beds, bed_length_m, bed_width_m, aisle_width_m, headland_width_m,
+                                         pillar_size_m, pillar_offset_m, min_aisle_width_m))
     if beds_along == "y":
         turned = tuple(clutter)  # given in the turned house's frame
         plain = build_layout(

@@ -34,6 +34,7 @@ from greenspray_env.cart import CartConfig
 from greenspray_env.layout import Aisle, Box, Layout, LayoutError, Place
 from greenspray_env.limits import LIMITS
 from greenspray_env.reachability import check_reachability
+from greenspray_env.validation import _plain
 
 Range = tuple[float, float]
 IntRange = tuple[int, int]
@@ -96,6 +97,12 @@ class LayoutSpec:
     max_attempts: int = 60
 
     def __post_init__(self) -> None:
+        for f in fields(self):  # numpy scalars (np.int64(4), np.float32(1.2)) as the Python numbers they equal
+            v = getattr(self, f.name)
+            if isinstance(v, tuple) and any(isinstance(x, np.integer | np.floating) for x in v):
+                object.__setattr__(self, f.name, tuple(_plain(x) for x in v))
+            elif isinstance(v, np.integer | np.floating):
+                object.__setattr__(self, f.name, _plain(v))
         problems, bad = self._range_problems()
         if not problems:
             problems2, bad2 = self._feasibility_problems()

@@ -27,6 +27,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from typing import Any
 
+from greenspray_env.validation import _is_real
+
 REWARD_MODES: tuple[str, ...] = ("shaped", "criteria")
 
 
@@ -53,8 +55,10 @@ class CriteriaRewardConfig:
         bad = []
         for f in fields(self):
             v = getattr(self, f.name)
-            if not (isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) and v >= 0):
+            if not (_is_real(v) and math.isfinite(v) and v >= 0):
                 bad.append(f"{f.name}={v!r} must be a finite number >= 0")
+            elif hasattr(v, "item"):  # a numpy scalar: kept as the Python number
+                object.__setattr__(self, f.name, v.item())
         if not bad and not (self.slow_gap_m > self.stop_gap_m):
             bad.append(f"slow_gap_m ({self.slow_gap_m}) must be above stop_gap_m ({self.stop_gap_m})")
         if not bad and self.tracking_scale_m <= 0:

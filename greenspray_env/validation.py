@@ -19,9 +19,22 @@ from collections.abc import Iterable, Mapping
 from dataclasses import fields
 from typing import Any
 
+import numpy as np
+
 
 def _is_real(v: Any) -> bool:
-    return isinstance(v, int | float) and not isinstance(v, bool)
+    """A Python or numpy real scalar (``np.int64(32)``, ``np.float32(1.4)``); bools (Python's and
+    numpy's) are not numbers here."""
+    return isinstance(v, int | float | np.integer | np.floating) and not isinstance(v, bool | np.bool_)
+
+
+def _is_whole(v: Any) -> bool:
+    return isinstance(v, int | np.integer) and not isinstance(v, bool | np.bool_)
+
+
+def _plain(v: Any) -> Any:
+    """A numpy scalar as the Python number it equals (configs hold plain numbers); anything else as is."""
+    return v.item() if isinstance(v, np.integer | np.floating) else v
 
 
 def check_fields(
@@ -34,7 +47,9 @@ def check_fields(
 ) -> None:
     """Raise ``ValueError("invalid Cls: field=value must be ...; ...")`` for every bad numeric field.
 
-    ``nonnegative=False``: a field named nowhere may be any finite number."""
+    ``nonnegative=False``: a field named nowhere may be any finite number. Numpy scalars are real
+    numbers too (``np.int64(32)`` where an int goes); a field that holds one is set to the Python
+    number it equals, so the config holds plain numbers."""
     positive, signed, counts, ranges = set(positive), set(signed), set(counts), dict(ranges or {})
     cls = type(obj).__name__
     problems = []
@@ -55,6 +70,9 @@ def check_fields(
             if p:
                 problems.append(f"{f.name}={x!r} {p}")
                 break
+        else:
+            if any(isinstance(x, np.integer | np.floating) for x in values):  # kept as the Python number
+                object.__setattr__(obj, f.name, tuple(map(_plain, v)) if isinstance(v, tuple) else _plain(v))
     if problems:
         raise ValueError(f"invalid {cls}: " + "; ".join(problems))
 
@@ -62,11 +80,11 @@ def check_fields(
 def _problem(name, x, positive, signed, counts, ranges, integer) -> str | None:
     if not _is_real(x):
         return f"must be a real number, got {type(x).__name__}"
-    if integer and not isinstance(x, int):
+    if integer and not _is_whole(x):
         return "must be a whole number"
     if not math.isfinite(x):
         return "must be finite"
-    if name in counts and not (isinstance(x, int) and x >= 1):
+    if name in counts and not (_is_whole(x) and x >= 1):
         return "must be a whole number >= 1"
     if name in ranges:
         lo, hi = ranges[name]

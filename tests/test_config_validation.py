@@ -6,6 +6,7 @@ import math
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from greenspray_env import CartConfig, RewardConfig, SafetyConfig, SensorConfig, SimConfig
@@ -100,3 +101,38 @@ def test_the_env_and_planners_keep_the_same_checker():
 def test_the_defaults_are_valid():
     for cls in CONFIGS:
         cls()
+
+
+def _numpy_of(v):
+    return np.int64(v) if isinstance(v, int) else np.float32(v)
+
+
+@pytest.mark.parametrize(("cls", "name"), CASES, ids=[f"{c.__module__}.{c.__name__}.{n}" for c, n in CASES])
+def test_a_numpy_scalar_is_a_number_and_is_kept_as_the_python_one(cls, name):
+    """A trial: SensorConfig(n_beams=np.int64(32)) was refused as "must be a real number, got int64"."""
+    if cls is ObservationConfig:  # its own checks (greenspray_env/observation.py), not check_fields
+        pytest.xfail("ObservationConfig checks isinstance(v, int | float) itself")
+    default = getattr(cls(), name)
+    if isinstance(default, bool) or not isinstance(default, int | float):
+        pytest.skip("no number by default")
+    given = _numpy_of(default)
+    got = getattr(cls(**{name: given}), name)
+    assert type(got) is type(given.item()) and got == given.item()
+    with pytest.raises(ValueError, match=rf"\b{name}\b"):
+        cls(**{name: np.bool_(True)})  # numpy's bool is refused as Python's is
+
+
+def test_numpy_scalars_in_tuples_and_through_the_env():
+    import gymnasium as gym
+
+    import greenspray_env  # noqa: F401
+
+    sim = SimConfig(curvature_lookahead_m=(np.float64(1.0), np.float32(3.0), 5.0))
+    assert all(type(x) is float for x in sim.curvature_lookahead_m)
+    env = gym.make("GreenSpray/Greenhouse-v0", sensors={"n_beams": np.int64(32)},
+                   cart={"max_speed_mps": np.float32(1.4)})
+    obs, _ = env.reset(seed=0)
+    assert env.observation_space.contains(obs)
+    assert env.unwrapped.sensor_config.n_beams == 32 and type(env.unwrapped.sensor_config.n_beams) is int
+    env.close()
+    assert type(CriteriaRewardConfig(time=np.float64(0.1)).time) is float

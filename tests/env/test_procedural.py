@@ -181,3 +181,14 @@ def test_n_beds_counts_the_beds_drawn_a_partition_takes_one():
     got = [generate_layout(s, spec) for s in (0, 3)]
     assert [(len(lay.beds), bool(lay.walls)) for lay in got] == [(11, True), (12, False)]
     assert all(12 <= len(lay.beds) + bool(lay.walls) <= 14 for lay in got)
+
+
+def test_numpy_scalars_are_numbers_in_a_spec_and_in_build_layout():
+    """A trial: LayoutSpec(n_beds=(np.int64(4), np.int64(6))) was refused as not whole numbers."""
+    spec = LayoutSpec(n_beds=(np.int64(4), np.int64(6)), bed_width_m=(np.float32(1.0), 1.25),
+                      dead_end_probability=np.float64(0.5), max_attempts=np.int64(60))
+    assert spec == LayoutSpec(n_beds=(4, 6), bed_width_m=(1.0, 1.25), dead_end_probability=0.5)
+    assert all(type(x) is int for x in spec.n_beds) and type(spec.max_attempts) is int
+    with pytest.raises(LayoutSpecError, match="n_beds"):
+        LayoutSpec(n_beds=(np.bool_(True), 3))  # a bool is no count, numpy's neither
+    assert build_layout(n_beds=np.int64(4), bed_width_m=np.float32(1.0)) == build_layout(n_beds=4, bed_width_m=1.0)
