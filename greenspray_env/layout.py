@@ -292,9 +292,12 @@ class Layout:
     def problems(self) -> list[str]:
         """Every reason this layout is invalid (empty when it is valid)."""
         out: list[str] = []
-        if not (self.hall_length_m > 0 and self.hall_width_m > 0):
-            return [f"hall size must be positive, got {self.hall_length_m} x {self.hall_width_m} m"]
-        named = self.obstacles()
+        if not (self.hall_length_m > 0 and self.hall_width_m > 0
+                and math.isfinite(self.hall_length_m) and math.isfinite(self.hall_width_m)):
+            return [f"hall size must be positive and finite, got {self.hall_length_m} x {self.hall_width_m} m"]
+        named = self._finite_obstacles(out)
+        if any(p.startswith("depot ") for p in out):
+            return out
         for kind, b in named:
             if not (b.length_m > 0 and b.width_m > 0):
                 out.append(f"{kind} '{b.name}' has a non-positive size {b.length_m} x {b.width_m} m")
@@ -303,7 +306,8 @@ class Layout:
                 out.append(f"{kind} '{b.name}' at ({b.x_m}, {b.y_m}) is not inside the hall")
         polys = [(k, b, b.polygon()) for k, b in named if b.length_m > 0 and b.width_m > 0]
         tree = shapely.STRtree([p for _, _, p in polys])
-        for i, j in zip(*tree.query([p for _, _, p in polys], predicate="intersects"), strict=True):
+        hits = tree.query([p for _, _, p in polys], predicate="intersects") if polys else ((), ())  # a hall, no boxes
+        for i, j in zip(*hits, strict=True):
             if i < j and polys[i][2].intersection(polys[j][2]).area > TOLERANCE_M * 1e-3:
                 out.append(f"{polys[i][0]} '{polys[i][1].name}' overlaps {polys[j][0]} '{polys[j][1].name}'")
         depot = self.depot.polygon()
@@ -313,7 +317,7 @@ class Layout:
             if p.intersection(depot).area > TOLERANCE_M * 1e-3:
                 out.append(f"depot at ({self.depot.x_m}, {self.depot.y_m}) is inside {k} '{b.name}'")
         across = "y" if self.beds_along == "x" else "x"
-        for a in self.aisles:
+        for a in self._finite_aisles(out):
             if a.axis != self.beds_along:
                 out.append(f"aisles run along both x and y (aisle at {across}={a.centre_m:.2f} m runs along {a.axis})")
             elif a.width_m < self.min_aisle_width_m - TOLERANCE_M:
@@ -325,6 +329,28 @@ class Layout:
         for n in sorted({n for n in names if names.count(n) > 1}):
             out.append(f"place name {n!r} is used more than once")
         return out
+
+    def _finite_obstacles(self, out: list[str]) -> list[tuple[str, Box]]:
+        """The obstacles whose numbers are all finite (NaN corners make no polygon: shapely's GEOS
+        error); a problem in ``out`` for each other one, and for a depot with a non-finite number."""
+        named = []
+        for kind, b in [*self.obstacles(), ("depot", self.depot)]:
+            bad = _non_finite(b, ("x_m", "y_m", "length_m", "width_m", "heading_rad"))
+            if bad:
+                out.append(f"{kind} '{b.name}' has a non-finite {bad}")
+            elif kind != "depot":
+                named.append((kind, b))
+        return named
+
+    def _finite_aisles(self, out: list[str]) -> list[Aisle]:
+        good = []
+        for a in self.aisles:
+            bad = _non_finite(a, ("centre_m", "start_m", "end_m", "width_m"))
+            if bad:
+                out.append(f"aisle at {a.centre_m} has a non-finite {bad}")
+            else:
+                good.append(a)
+        return good
 
     def transposed(self) -> Layout:
         """The same house with x and y swapped (beds along x become beds along y): a house turned
@@ -345,6 +371,19 @@ class Layout:
                 for p in self.places
             ),
         )
+
+
+def _non_finite(obj, names: Sequence[str]) -> str:
+    """``"x_m = nan"`` for the first of ``names`` that is not a finite number, else ``""``."""
+    for n in names:
+        v = getattr(obj, n)
+        try:
+            if math.isfinite(v):
+                continue
+        except TypeError:
+            pass
+        return f"{n} = {v!r}"
+    return ""
 
 
 def _transpose_heading(h: float) -> float:

@@ -136,6 +136,12 @@ class LayoutSpec:
                     problems.append(
                         f"{f.name} = {v!r} must be a range (low, high) of {kind} >= 0 with low <= high{hint}")
                     bad.append(f.name)
+        for name in ("bed_width_m", "pillar_size_m", "clutter_size_m"):  # boxes: a box of no size is none
+            v = getattr(self, name)
+            if name not in bad and v[0] < LIMITS.min_size_m:
+                problems.append(f"{name} = {v!r} must be at least {LIMITS.min_size_m:g} m (a box of no size is none; "
+                                "greenspray_env/limits.py)")
+                bad.append(name)
         for name in ("min_bed_length_m", "partition_thickness_m"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):

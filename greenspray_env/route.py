@@ -36,6 +36,11 @@ class Route:
     curvature_per_m: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
+        r = self.corner_radius_m
+        if isinstance(r, bool | np.bool_) or not isinstance(r, int | float | np.integer | np.floating) \
+                or not (math.isfinite(r) and r >= 0):  # a trial: -1 and NaN were taken as 0 (no fillets)
+            raise ValueError(f"route corner_radius_m must be a finite number of metres >= 0 (0: sharp corners), "
+                             f"got {r!r}")
         wp = np.asarray(self.waypoints, dtype=float)
         if wp.ndim != 2 or wp.shape[1] != 2 or len(wp) < 2:
             raise ValueError(f"a route needs at least two (x, y) waypoints, got shape {wp.shape}")
