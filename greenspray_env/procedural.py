@@ -20,7 +20,13 @@ houses, ours); :func:`generate_layout` draws one house from ``numpy.random.defau
    (the cart's footprint fits at the depot; a collision-free route at the turning radius from the
    depot to every aisle's far end). A draw that fails is drawn again from the same generator, so
    the result stays a pure function of (seed, spec); after ``max_attempts`` failures, or when the
-   spec's ranges cannot be met at all, :class:`LayoutSpecError` names the range at fault.
+   spec's ranges cannot be met at all, :class:`LayoutSpecError` names the range at fault (for failed
+   draws: the cause most of them failed on, with its first problem).
+
+Drawn widths rarely sum into a narrow ``hall_width_m`` (a single value, ``(20.0, 20.0)``, never): where
+``max_attempts`` draws found no house and some failed on the width, a second pass of ``max_attempts``
+draws from ``default_rng([seed, 1])`` draws the house's width in the range and moves the aisles'
+widths within their ranges until they sum to it. A house the first pass draws is never affected.
 """
 
 from __future__ import annotations
@@ -43,6 +49,12 @@ MIN_AISLE_MARGIN_M = 0.15
 #: the reachability search's budget per draw (a draw it cannot settle within it is redrawn)
 MAX_EXPANSIONS = 30_000
 MAX_ATTEMPTS = 1_000  # ours: layouts drawn before a spec is called infeasible (60 by default)
+#: the gap the generator keeps between a pillar or clutter box and the boxes it must keep clear of; a
+#: pillar row's spacing must exceed the largest pillar by at least this (pillars in a row are not
+#: otherwise kept apart: closer, they overlap and every draw fails)
+CLEAR_PAD_M = 0.05
+#: at most this many pillars in a row (as many as aligned pillars can be: one per bed, LIMITS.max_beds)
+MAX_PILLARS_PER_ROW = 700
 
 
 class LayoutSpecError(ValueError):
@@ -187,6 +199,20 @@ class LayoutSpec:
                 f"{self.wide_aisles} of {self.wide_aisle_width_m}): those span {lo:.2f}..{hi:.2f} m"
             )
             bad += ["hall_width_m", "n_beds", "bed_width_m", "aisle_width_m"]
+        if self.pillar_row_probability > 0 and self.pillars_aligned_probability < 1:  # the spacing is drawn
+            least = self.pillar_size_m[1] + CLEAR_PAD_M
+            most = int(self.hall_width_m[1] / self.pillar_spacing_m[0]) + 1 if self.pillar_spacing_m[0] > 0 else None
+            if self.pillar_spacing_m[0] < least - 1e-9:
+                problems.append(
+                    f"pillar_spacing_m = {self.pillar_spacing_m} must be at least the largest pillar_size_m "
+                    f"({self.pillar_size_m[1]:g} m) + {CLEAR_PAD_M:g} m = {least:g} m: closer pillars overlap")
+                bad += ["pillar_spacing_m", "pillar_size_m"]
+            elif most is None or most > MAX_PILLARS_PER_ROW:
+                problems.append(
+                    f"pillar_spacing_m = {self.pillar_spacing_m} puts up to {most} pillars in a row across "
+                    f"hall_width_m up to {self.hall_width_m[1]:g} m; at most {MAX_PILLARS_PER_ROW} (a spacing of "
+                    f"{self.hall_width_m[1] / (MAX_PILLARS_PER_ROW - 1):.2f} m or more)")
+                bad.append("pillar_spacing_m")
         longest_bed = self.hall_length_m[1] - self.headland_width_m[0] * (1 if self.dead_end_probability > 0 else 2)
         if longest_bed < self.min_bed_length_m:
             problems.append(
@@ -235,7 +261,11 @@ class _Draft:
     depot: Box | None = None
 
 
-def _draw_across(rng: np.random.Generator, spec: LayoutSpec) -> tuple[list, float] | None:
+def _draw_across(rng: np.random.Generator, spec: LayoutSpec, fit: bool = False) -> tuple[list, float] | None:
+    """The beds, aisles and partition across the house, drawn until their widths sum into
+    ``hall_width_m``. ``fit``: the house's width is drawn too and the aisles' widths are moved toward
+    their ranges' ends until they sum to it (the second pass of :func:`generate_layout`, for a narrow
+    or single-value ``hall_width_m`` that drawn widths almost never sum into)."""
     feasible = [n for n in range(spec.n_beds[0], spec.n_beds[1] + 1)
                 if spec._width_span(n)[0] <= spec.hall_width_m[1] and spec._width_span(n)[1] >= spec.hall_width_m[0]]
     for _ in range(50):
@@ -243,11 +273,9 @@ def _draw_across(rng: np.random.Generator, spec: LayoutSpec) -> tuple[list, floa
         bed_w = _mm(_u(rng, spec.bed_width_m))
         n_wide = int(rng.integers(min(spec.wide_aisles[0], n + 1), min(spec.wide_aisles[1], n + 1) + 1))
         wide = set(rng.choice(n + 1, size=n_wide, replace=False).tolist()) if n_wide else set()
-        widths = [
-            _mm(_u(rng, spec.wide_aisle_width_m if i in wide else spec.side_aisle_width_m if i in (0, n)
-                   else spec.aisle_width_m))
-            for i in range(n + 1)
-        ]
+        ranges = [spec.wide_aisle_width_m if i in wide else spec.side_aisle_width_m if i in (0, n)
+                  else spec.aisle_width_m for i in range(n + 1)]
+        widths = [_mm(_u(rng, r)) for r in ranges]
         across: list = []
         for i in range(n + 1):
             across.append(["aisle", widths[i]])
@@ -256,22 +284,56 @@ def _draw_across(rng: np.random.Generator, spec: LayoutSpec) -> tuple[list, floa
         if n >= 3 and rng.random() < spec.partition_probability:
             k = 2 * int(rng.integers(1, n - 1)) + 1  # an interior bed becomes a partition wall
             across[k] = ["wall", spec.partition_thickness_m]
+        if fit and not _fit_aisles(across, ranges, _mm(_u(rng, spec.hall_width_m))):
+            continue
         total = _mm(sum(w for _, w in across))
         if spec.hall_width_m[0] <= total <= spec.hall_width_m[1]:
             return across, total
     return None
 
 
-def _draw_draft(rng: np.random.Generator, spec: LayoutSpec) -> _Draft | None:
-    got = _draw_across(rng, spec)
+def _fit_aisles(across: list, ranges: list[Range], target: float) -> bool:
+    """Move the aisles' widths (in ``across``, in place) each toward the same end of its own range,
+    by the same fraction of the way, until the house is ``target`` wide (to the millimetre); False
+    where the ranges cannot reach it."""
+    fixed = sum(w for kind, w in across if kind != "aisle")
+    drawn = [w for kind, w in across if kind == "aisle"]
+    need = target - fixed
+    ends = [r[1] if need > sum(drawn) else r[0] for r in ranges]
+    room = sum(e - d for e, d in zip(ends, drawn, strict=True))
+    if abs(room) < 1e-12:
+        return abs(need - sum(drawn)) < 5e-4
+    t = (need - sum(drawn)) / room
+    if not 0.0 <= t <= 1.0:
+        return False
+    widths = [_mm(d + t * (e - d)) for d, e in zip(drawn, ends, strict=True)]
+    rest = _mm(need - sum(widths))  # the millimetres rounding left over, on the first aisle with room for them
+    for i, r in enumerate(ranges):
+        if r[0] <= widths[i] + rest <= r[1]:
+            widths[i] = _mm(widths[i] + rest)
+            break
+    else:
+        return False
+    if not all(r[0] <= w <= r[1] for w, r in zip(widths, ranges, strict=True)):
+        return False
+    it = iter(widths)
+    for item in across:
+        if item[0] == "aisle":
+            item[1] = next(it)
+    return True
+
+
+def _draw_draft(rng: np.random.Generator, spec: LayoutSpec, fit: bool = False) -> _Draft | str:
+    """One draw of the house, or the cause (a key of :data:`_CAUSES`) it failed on."""
+    got = _draw_across(rng, spec, fit)
     if got is None:
-        return None
+        return "width"
     across, width = got
     near = _mm(_u(rng, spec.headland_width_m))
     far = 0.0 if rng.random() < spec.dead_end_probability else _mm(_u(rng, spec.headland_width_m))
     lo = max(spec.hall_length_m[0], spec.min_bed_length_m + near + far)
     if lo > spec.hall_length_m[1]:
-        return None
+        return "length"
     length = _mm(float(rng.uniform(lo, spec.hall_length_m[1])) if spec.hall_length_m[1] > lo else lo)
     d = _Draft(length, width, near, far, across)
     x0, x1 = near, length - far
@@ -305,7 +367,7 @@ def _partition(rng: np.random.Generator, spec: LayoutSpec, d: _Draft, yc: float,
         d.walls.append(Box(0.5 * (a + b), yc, b - a, w, name=f"partition{k}"))
 
 
-def _overlaps(box: Box, others: list[Box], pad: float = 0.05) -> bool:
+def _overlaps(box: Box, others: list[Box], pad: float = CLEAR_PAD_M) -> bool:
     p = box.polygon().buffer(pad)
     return any(p.intersects(o.polygon()) for o in others)
 
@@ -410,11 +472,25 @@ def _places(layout_x: Layout, d: _Draft, cfg: CartConfig) -> tuple[Place, ...]:
 
 
 # ---------------------------------------------------------------------- the generator
-def _draw(rng: np.random.Generator, spec: LayoutSpec) -> tuple[Layout | None, str]:
+#: why a draw failed -> (what to say, the spec fields at fault)
+_CAUSES: dict[str, tuple[str, list[str]]] = {
+    "width": ("no bed count and widths in the ranges summed into hall_width_m",
+              ["hall_width_m", "n_beds", "bed_width_m", "aisle_width_m"]),
+    "length": ("the headlands drawn left less than min_bed_length_m of bed in hall_length_m",
+               ["hall_length_m", "headland_width_m", "min_bed_length_m"]),
+    "pillar": ("pillars overlapped", ["pillar_spacing_m", "pillar_size_m"]),
+    "layout": ("the house was not a valid layout", ["headland_width_m", "aisle_width_m"]),
+    "reach": ("the cart could not drive the house (narrow headlands (headland_width_m), aisles (aisle_width_m) or "
+              "clutter)", ["headland_width_m", "aisle_width_m"]),
+}
+
+
+def _draw(rng: np.random.Generator, spec: LayoutSpec, fit: bool = False) -> tuple[Layout | None, str, str]:
+    """(layout, "", "") or (None, cause, why): cause a key of :data:`_CAUSES`, why the first problem."""
     turn = bool(rng.random() < spec.beds_along_y_probability)
-    d = _draw_draft(rng, spec)
-    if d is None:
-        return None, "no bed count and widths in the ranges fit hall_width_m"
+    d = _draw_draft(rng, spec, fit)
+    if isinstance(d, str):
+        return None, d, _CAUSES[d][0]
     _place_extras(rng, spec, d)
     try:
         lay = Layout(
@@ -425,11 +501,14 @@ def _draw(rng: np.random.Generator, spec: LayoutSpec) -> tuple[Layout | None, st
         lay = replace(lay, places=_places(lay, d, spec.cart))
         lay = lay.transposed() if turn else lay
     except LayoutError as e:
-        return None, str(e)
+        more = f" (and {len(e.problems) - 1} more)" if len(e.problems) > 1 else ""
+        return None, "pillar" if "pillar" in e.problems[0] else "layout", e.problems[0] + more
     reach = check_reachability(lay, spec.cart, max_expansions=MAX_EXPANSIONS)  # the house as returned
     if not reach.ok:
-        return None, "; ".join(reach.problems())
-    return lay, ""
+        problems = reach.problems()
+        more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
+        return None, "reach", (problems[0] if problems else "unreachable") + more
+    return lay, "", ""
 
 
 def generate_layout(seed: int, spec: LayoutSpec | None = None) -> Layout:
@@ -443,16 +522,25 @@ def generate_layout(seed: int, spec: LayoutSpec | None = None) -> Layout:
     spec = spec if spec is not None else LayoutSpec()
     if not isinstance(spec, LayoutSpec):
         raise TypeError(f"spec must be a LayoutSpec, got {type(spec).__name__}")
-    rng = np.random.default_rng(int(seed))
-    why = ""
-    for _ in range(spec.max_attempts):
-        lay, why = _draw(rng, spec)
-        if lay is not None:
-            return lay
+    failed: dict[str, list[str]] = {}  # cause -> why each draw failed on it
+    passes = [(np.random.default_rng(int(seed)), False)]
+    for rng, fit in passes:
+        for _ in range(spec.max_attempts):
+            lay, cause, why = _draw(rng, spec, fit)
+            if lay is not None:
+                return lay
+            failed.setdefault(cause, []).append(why)
+        if not fit and "width" in failed:
+            # drawn widths rarely sum into a narrow hall_width_m ((20, 20) never): a second pass from its
+            # own generator fits the aisles to a drawn width. Only where the first pass found nothing, so
+            # every house the first pass draws stays as it was
+            passes.append((np.random.default_rng([int(seed), 1]), True))
+    draws = sum(len(v) for v in failed.values())
+    cause, whys = max(failed.items(), key=lambda kv: len(kv[1]))
     raise LayoutSpecError(
-        [f"no valid layout in {spec.max_attempts} draws from seed {seed}; the last failed: {why} (narrow headlands "
-         "(headland_width_m), aisles (aisle_width_m) or clutter make houses the cart cannot drive)"],
-        ["headland_width_m", "aisle_width_m", "max_attempts"],
+        [f"no valid layout in {draws} draws from seed {seed}: {len(whys)} failed because {_CAUSES[cause][0]}; "
+         f"the last of them: {whys[-1]}"],
+        [*_CAUSES[cause][1], "max_attempts"],
     )
 
 

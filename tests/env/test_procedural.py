@@ -4,6 +4,7 @@ promises, and the reachability check it validates with."""
 import math
 import pickle
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -192,3 +193,72 @@ def test_numpy_scalars_are_numbers_in_a_spec_and_in_build_layout():
     with pytest.raises(LayoutSpecError, match="n_beds"):
         LayoutSpec(n_beds=(np.bool_(True), 3))  # a bool is no count, numpy's neither
     assert build_layout(n_beds=np.int64(4), bed_width_m=np.float32(1.0)) == build_layout(n_beds=4, bed_width_m=1.0)
+
+
+PILLARS_DRAWN = dict(pillar_row_probability=1.0, pillars_aligned_probability=0.0)
+
+
+@pytest.mark.parametrize("spacing", [0.0, 0.001, 0.1, 0.44])
+def test_a_pillar_spacing_the_pillars_overlap_at_is_refused_up_front(spacing):
+    """A trial: (0, 0) raised ZeroDivisionError in generate_layout, (0.001, 0.001) hung, (0.1, 0.1)
+    failed every draw with a 230-line message naming headland_width_m and aisle_width_m."""
+    with pytest.raises(LayoutSpecError, match=r"pillar_spacing_m = .* must be at least .* = 0.45 m") as e:
+        LayoutSpec(pillar_spacing_m=(spacing, spacing), **PILLARS_DRAWN)
+    assert e.value.fields == ["pillar_spacing_m", "pillar_size_m"]
+    assert len(str(e.value).splitlines()) == 2
+    # a spacing no pillar row draws stays as free as it was
+    LayoutSpec(pillar_spacing_m=(spacing, spacing), pillars_aligned_probability=1.0)
+    LayoutSpec(pillar_spacing_m=(spacing, spacing), pillar_row_probability=0.0)
+
+
+def test_the_least_pillar_spacing_draws_and_a_row_is_bounded():
+    import time
+
+    t = time.perf_counter()
+    lay = generate_layout(3, LayoutSpec(pillar_spacing_m=(0.45, 0.45), **PILLARS_DRAWN))
+    assert time.perf_counter() - t < 5.0
+    assert_valid(lay)
+    assert len(lay.pillars) > 30
+    with pytest.raises(LayoutSpecError, match=r"puts up to 3001 pillars in a row .* at most 700") as e:
+        LayoutSpec(pillar_size_m=(0.01, 0.01), pillar_spacing_m=(0.1, 0.1), hall_width_m=(10.0, 300.0), **PILLARS_DRAWN)
+    assert e.value.fields == ["pillar_spacing_m"]
+
+
+def test_a_scenario_file_with_a_zero_pillar_spacing_is_a_scenario_error(tmp_path):
+    from scenarios.loader import ScenarioError, load
+
+    text = (Path(__file__).resolve().parents[2] / "scenarios" / "data" / "oncoming.toml").read_text()
+    assert "[layout]" not in text
+    f = tmp_path / "zero.toml"
+    f.write_text(text + "\n[layout]\ngenerator = { seed = 3, pillar_spacing_m = [0.0, 0.0], "
+                 "pillar_row_probability = 1.0, pillars_aligned_probability = 0.0 }\n")
+    with pytest.raises(ScenarioError, match="pillar_spacing_m"):
+        load(f)
+
+
+def test_a_failed_spec_says_why_in_one_line_naming_the_cause():
+    with pytest.raises(LayoutSpecError, match=r"no valid layout in 3 draws from seed 0: 3 failed because the house "
+                                              r"was not a valid layout; the last of them: depot .* not inside") as e:
+        generate_layout(0, LayoutSpec(headland_width_m=(1.0, 1.2), max_attempts=3))
+    assert len(str(e.value).splitlines()) == 2
+    assert e.value.fields == ["headland_width_m", "aisle_width_m", "max_attempts"]
+
+
+@pytest.mark.parametrize("width", [20.0, 12.0, 17.25])
+def test_a_fixed_hall_width_draws(width):
+    """A trial: hall_width_m=(20.0, 20.0) drew on 0 of 5 seeds (drawn widths never summed to it)."""
+    spec = LayoutSpec(hall_width_m=(width, width), max_attempts=20)
+    for seed in range(3):
+        lay = generate_layout(seed, spec)
+        assert_valid(lay)
+        across = lay.hall_width_m if lay.beds_along == "x" else lay.hall_length_m
+        assert across == width
+        assert lay == generate_layout(seed, spec)
+
+
+def test_a_house_the_generator_drew_before_a_fixed_width_fit_existed_is_unchanged():
+    lay = generate_layout(3, LayoutSpec(hall_width_m=(12.0, 12.0)))  # drawn by the first pass, as before
+    assert (lay.hall_length_m, lay.hall_width_m, len(lay.beds)) == (12.0, 38.512, 3)
+    assert [a.width_m for a in lay.aisles] == [1.948, 1.072, 3.361, 2.421]
+    lay = generate_layout(7)
+    assert (lay.hall_length_m, lay.hall_width_m, len(lay.beds)) == (30.771, 15.342, 4)
