@@ -51,8 +51,10 @@ def placed(template: str, split: str, index: int, spec: LayoutSpec | None = None
     """(scenario, index used): the template on the first placeable layout of ``split`` at or after ``index``."""
     from scenarios.templates import TemplateError, place
 
+    split_seed(split, index)  # the split and the index, checked before any work
+    stop = min(index + MAX_SKIP, SPLIT_SIZE)  # near the split's end there are fewer to look at
     last = None
-    for k in range(index, index + MAX_SKIP):
+    for k in range(index, stop):
         seed = split_seed(split, k)
         try:
             sc = place(template, generate_layout(seed, spec))
@@ -61,7 +63,7 @@ def placed(template: str, split: str, index: int, spec: LayoutSpec | None = None
             continue
         name = f"{template}@{split}:{k}"
         return replace(sc, name=name, source=f"{template} template on {split} layout {k} (seed {seed})"), k
-    raise ValueError(f"template {template!r} places on none of {split} layouts {index}..{index + MAX_SKIP - 1}: {last}")
+    raise ValueError(f"template {template!r} places on none of {split} layouts {index}..{stop - 1}: {last}")
 
 
 def places(template: str, split: str, index: int, spec: LayoutSpec | None = None) -> bool:

@@ -190,3 +190,15 @@ def test_placeable_generates_each_layout_once_for_all_templates(monkeypatch):
     assert told == [(25, 30)]
     with pytest.raises(ValueError, match="stop <= 1000000"):
         sp.placeable(["route"], "test", 5, 1_000_001)
+
+
+def test_a_template_that_places_nowhere_near_the_splits_end_says_so():
+    """A trial: layout_seed=999_990 said "layout index must be ... got 1000000" (the skip ahead ran
+    off the split's end) where index 5 said the template places on none of the layouts."""
+    env = gym.make("GreenSpray/ProceduralCoverage-v0", spec={"dead_end_probability": 1.0})
+    with pytest.raises(ValueError, match=r"places on none of train layouts 999996\.\.999999: .*dead-end") as e:
+        env.reset(seed=0, options={"layout_seed": SPLIT_SIZE - 4})
+    assert "layout index must be" not in str(e.value)
+    with pytest.raises(ValueError, match="layout index must be a whole number in 0 .. 999999, got 1000000"):
+        env.reset(seed=0, options={"layout_seed": SPLIT_SIZE})
+    env.close()
