@@ -11,7 +11,8 @@ file's length at the default 10 Hz, for reference. The folder is found without i
 ``scenarios`` (the env never imports it), and each file is read for that one number only; the
 scenario itself is loaded, and checked, when the id is made, through the lazy entry point
 ``scenarios.env_factory:make_env``.
-:func:`register_scenario_dir` registers the files of another folder the same way.
+:func:`register_scenario_dir` registers the files of another folder the same way (an id already
+registered for another file is an error naming both, never the other file under the folder's name).
 """
 
 from __future__ import annotations
@@ -105,12 +106,53 @@ def _register(env_id: str, scenario: str) -> None:
     gym.register(id=env_id, **points, kwargs={"scenario": scenario, "time_limit": True})
 
 
+def _registered_as(env_id: str) -> str:
+    """What an id in the registry stands for, in words: a scenario file, or another env."""
+    spec = gym.registry[env_id]
+    scenario = spec.kwargs.get("scenario")
+    if spec.entry_point == SCENARIO_ENTRY_POINT and isinstance(scenario, str):
+        if Path(scenario).suffix == ".toml":
+            return str(Path(scenario))
+        d = bundled_scenario_dir()
+        return f"{d / scenario}.toml (bundled)" if d is not None else f"{scenario}.toml (bundled)"
+    what = spec.kwargs.get("template")
+    return f"the {what!r} template on generated layouts" if what else f"{spec.entry_point}"
+
+
 def register_scenario_dir(folder: str | Path) -> list[str]:
-    """Register every ``*.toml`` of ``folder`` (by path) as ``GreenSpray/<CamelName>-v0``; returns the ids."""
-    ids = scenario_ids(folder)
+    """Register every ``*.toml`` of ``folder`` (by path) as ``GreenSpray/<CamelName>-v0``; returns the ids.
+
+    An id is a file's own or none: where a file's id is already registered for another file (a
+    bundled ``oncoming.toml`` for the folder's ``oncoming.toml``) or another env, or two files of
+    the folder make one id (``my-cart.toml``, ``my_cart.toml``), nothing of the folder is registered
+    and a ``ValueError`` names both (rename the file, or make it with
+    ``gymnasium.make("GreenSpray/Scenario-v0", scenario=path)``). Registering a folder again is a no-op."""
+    d = Path(folder)
+    ids = scenario_ids(d)
+    by_id: dict[str, list[Path]] = {}
+    for f in sorted(d.glob("*.toml")) if d.is_dir() else ():
+        by_id.setdefault(scenario_id(f.stem), []).append(f)
+    clashes = [f"{fs[0]} and {fs[1]} both make {env_id}" for env_id, fs in by_id.items()
+               if env_id in ids and len(fs) > 1]
+    for env_id, (path, _steps) in ids.items():
+        if env_id in gym.registry and not _same_file(gym.registry[env_id], path):
+            clashes.append(f"{path} would be {env_id}, which is {_registered_as(env_id)}")
+    if clashes:
+        raise ValueError(f"register_scenario_dir({str(folder)!r}) registered nothing: {'; '.join(clashes)} "
+                         "(rename the file, or make it with gymnasium.make('GreenSpray/Scenario-v0', scenario=PATH))")
     for env_id, (path, _steps) in ids.items():
         _register(env_id, path)
     return list(ids)
+
+
+def _same_file(spec, path: str) -> bool:
+    scenario = spec.kwargs.get("scenario")
+    if spec.entry_point != SCENARIO_ENTRY_POINT or not isinstance(scenario, str):
+        return False
+    try:
+        return Path(scenario).resolve() == Path(path).resolve()
+    except OSError:  # pragma: no cover
+        return False
 
 
 #: id -> (bundled scenario name, max_episode_steps), from the files at import time

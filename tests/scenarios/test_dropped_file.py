@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import gymnasium as gym
+import pytest
 
 from greenspray_env.registration import register_scenario_dir, scenario_id
 from greenspray_env.vector import _core
@@ -17,6 +18,7 @@ DATA = ROOT / "scenarios" / "data"
 
 CHECK = """
 import gymnasium as gym
+import pytest
 import greenspray_env, scenarios
 from baselines.wrappers import SCENARIO_IDS
 from harness.runner import Job, run_episode, scenario_names
@@ -58,3 +60,36 @@ def test_an_explicit_folder_registers_its_files(tmp_path):
     env.reset(seed=0)
     assert _core(env)[1] == 20  # the file's 2.0 s
     assert env.unwrapped.episode.name == "lateral-crossing"
+
+
+def test_a_folder_file_whose_id_is_taken_is_an_error_naming_both_files(tmp_path):
+    """A trial: a folder's own oncoming.toml was reported registered as GreenSpray/Oncoming-v0, and
+    gymnasium.make of that id loaded the bundled file."""
+    text = (DATA / "oncoming.toml").read_text().replace("episode_length_s = 18.0", "episode_length_s = 12.0")
+    (tmp_path / "oncoming.toml").write_text(text)
+    (tmp_path / "my-oncoming-clash.toml").write_text(text)
+    try:
+        with pytest.raises(ValueError, match="registered nothing") as e:
+            register_scenario_dir(tmp_path)
+        msg = str(e.value)
+        assert len(msg.splitlines()) == 1
+        assert str(tmp_path / "oncoming.toml") in msg and str(DATA / "oncoming.toml") in msg
+        assert "GreenSpray/MyOncomingClash-v0" not in gym.registry  # nothing of the folder
+        assert gym.spec("GreenSpray/Oncoming-v0").kwargs["scenario"] == "oncoming"
+        (tmp_path / "oncoming.toml").unlink()
+        (tmp_path / "my_oncoming_clash.toml").write_text(text)  # two files of one id
+        with pytest.raises(ValueError, match=r"my-oncoming-clash.toml and .*my_oncoming_clash.toml both make"):
+            register_scenario_dir(tmp_path)
+        (tmp_path / "my_oncoming_clash.toml").unlink()
+        (tmp_path / "procedural-route.toml").write_text(text)  # another env's id
+        with pytest.raises(ValueError, match="which is the 'route' template on generated layouts"):
+            register_scenario_dir(tmp_path)
+        (tmp_path / "procedural-route.toml").unlink()
+        ids = register_scenario_dir(tmp_path)
+        assert ids == ["GreenSpray/MyOncomingClash-v0"] == register_scenario_dir(tmp_path)  # again: a no-op
+        env = gym.make(ids[0])
+        env.reset(seed=0)
+        assert env.unwrapped.episode_steps == 120
+        env.close()
+    finally:
+        gym.registry.pop("GreenSpray/MyOncomingClash-v0", None)
