@@ -10,6 +10,7 @@ the env's control rate, in the single env and in the native vector env alike.
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 from typing import Any
 
@@ -77,7 +78,9 @@ def make_procedural_env(
     """A :class:`GreenhouseEnv` on generated layouts: ``template`` (a bundled scenario's name) placed on
     a layout of ``split`` ("train" or "test", see :mod:`scenarios.procedural`) drawn at each reset;
     ``options={"layout_seed": k}`` fixes the layout to index k of the split. ``spec``: a
-    :class:`~greenspray_env.procedural.LayoutSpec` (or a mapping of its fields). With ``time_limit``
+    :class:`~greenspray_env.procedural.LayoutSpec` (or a mapping of its fields). With a ``cart`` other
+    than the default, the layouts are drawn for it (``LayoutSpec.cart``) and the template placed for
+    it; where the spec's ranges cannot hold it, a one-line ``ValueError`` says which. With ``time_limit``
     each episode is truncated at its own length (``EpisodeTimeLimit``). ``id_template``: the template a
     per-template id (``GreenSpray/Procedural<Template>-v0``) stands for; another ``template`` is refused."""
     from scenarios.procedural import ProceduralSource
@@ -93,15 +96,62 @@ def make_procedural_env(
     for key in ("episodes", "layout", "route", "start_pose", "actors"):
         if key in env_kwargs:
             raise TypeError(f"{key!r} comes from the template and the generated layout")
-    if isinstance(spec, dict):
-        from greenspray_env.procedural import spec_from_mapping
-
-        spec = spec_from_mapping(spec)
-    source = ProceduralSource(template, split, spec)
+    cart = env_kwargs.get("cart")
+    cart = None if cart is None else _config(CartConfig, cart, "cart")
+    cart = None if cart == CartConfig() else cart  # the default cart: the layouts and placements as ever
+    spec = _spec_for_cart(spec, cart)
+    if cart is not None:
+        _probe(spec, split)
+    source = ProceduralSource(template, split, spec, cart=cart)
     env: gym.Env = GreenhouseEnv(episodes=source, **env_kwargs)
     if time_limit:  # each generated episode's own length (scaled to its house), not the template file's
         env = EpisodeTimeLimit(env)
     return env
+
+
+def _spec_for_cart(spec: Any, cart: CartConfig | None):
+    """The LayoutSpec of a procedural env that drives ``cart`` (None: the default cart): ``spec``
+    (a LayoutSpec, a mapping of its fields, or None for the defaults) with ``cart`` as the cart its
+    houses are drawn for (aisles wide enough, reachable at its turning radius). A spec that cannot
+    hold the cart, or that names another cart, is refused in one line."""
+    from dataclasses import replace
+
+    from greenspray_env.procedural import LayoutSpec, LayoutSpecError, spec_from_mapping
+
+    if cart is None:
+        return spec_from_mapping(spec) if isinstance(spec, dict) else spec
+    try:
+        if isinstance(spec, dict):
+            return spec_from_mapping(spec, cart=cart)
+        if spec is None:
+            return LayoutSpec(cart=cart)
+        if isinstance(spec, LayoutSpec) and spec.cart not in (CartConfig(), cart):
+            raise TypeError("spec.cart differs from the env's cart: the layouts are drawn for the cart the env drives; "
+                            "leave spec.cart out (or give the same cart)")
+        return replace(spec, cart=cart) if isinstance(spec, LayoutSpec) else spec
+    except LayoutSpecError as e:
+        floor = cart.width_m + 0.15
+        wider = {f: [round(max(lo, floor), 2), round(max(hi, floor), 2)] for f in
+                 ("aisle_width_m", "side_aisle_width_m", "wide_aisle_width_m") if f in e.fields
+                 for lo, hi in [getattr(LayoutSpec(), f)]}
+        hint = f" (e.g. spec={wider})" if wider else ""
+        raise ValueError(f"no generated layout can hold this cart ({cart.width_m:g} m wide): " + "; ".join(e.problems)
+                         + f"; give spec= ranges that fit it{hint}") from None
+
+
+@functools.lru_cache(maxsize=32)
+def _probe(spec: Any, split: str) -> None:
+    """The first layout of the split, drawn once per spec: a spec that draws no house for its cart is
+    refused when the env is made, in one line, not at each reset."""
+    from greenspray_env.procedural import LayoutSpecError, generate_layout
+    from scenarios.procedural import split_seed
+
+    try:
+        generate_layout(split_seed(split, 0), spec)
+    except LayoutSpecError as e:
+        raise ValueError(f"no generated layout fits this cart ({spec.cart.width_m:g} m wide, turning radius "
+                         f"{spec.cart.min_turn_radius_m:.2f} m): {'; '.join(e.problems)}; give spec= ranges that fit "
+                         f"it (fields: {', '.join(e.fields)})") from None
 
 
 def make_procedural_vec_env(

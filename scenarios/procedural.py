@@ -29,6 +29,7 @@ from types import MappingProxyType
 
 import numpy as np
 
+from greenspray_env.cart import CartConfig
 from greenspray_env.env import EpisodeSource, EpisodeSpec
 from greenspray_env.procedural import LayoutSpec, generate_layout
 
@@ -47,8 +48,11 @@ def split_seed(split: str, index: int) -> int:
     return SPLITS[split] + int(index)
 
 
-def placed(template: str, split: str, index: int, spec: LayoutSpec | None = None):
-    """(scenario, index used): the template on the first placeable layout of ``split`` at or after ``index``."""
+def placed(template: str, split: str, index: int, spec: LayoutSpec | None = None, cart: CartConfig | None = None):
+    """(scenario, index used): the template on the first placeable layout of ``split`` at or after ``index``.
+
+    ``cart``: the cart the scenario is checked for (the default cart where None); the layouts are
+    ``spec``'s, so give a spec drawn for the same cart (``LayoutSpec(cart=cart)``)."""
     from scenarios.templates import TemplateError, place
 
     split_seed(split, index)  # the split and the index, checked before any work
@@ -57,7 +61,7 @@ def placed(template: str, split: str, index: int, spec: LayoutSpec | None = None
     for k in range(index, stop):
         seed = split_seed(split, k)
         try:
-            sc = place(template, generate_layout(seed, spec))
+            sc = place(template, generate_layout(seed, spec), cart_config=cart)
         except TemplateError as e:
             last = e
             continue
@@ -66,19 +70,20 @@ def placed(template: str, split: str, index: int, spec: LayoutSpec | None = None
     raise ValueError(f"template {template!r} places on none of {split} layouts {index}..{stop - 1}: {last}")
 
 
-def places(template: str, split: str, index: int, spec: LayoutSpec | None = None) -> bool:
+def places(template: str, split: str, index: int, spec: LayoutSpec | None = None,
+           cart: CartConfig | None = None) -> bool:
     """Whether the template places on layout ``index`` of ``split`` itself (no skipping ahead)."""
     from scenarios.templates import TemplateError, place
 
     try:
-        place(template, generate_layout(split_seed(split, index), spec))
+        place(template, generate_layout(split_seed(split, index), spec), cart_config=cart)
     except TemplateError:
         return False
     return True
 
 
 def placeable(templates, split: str, start: int, stop: int, spec: LayoutSpec | None = None,
-              progress=None) -> dict[str, list[int]]:
+              progress=None, cart: CartConfig | None = None) -> dict[str, list[int]]:
     """Per template, the layouts ``start .. stop - 1`` of ``split`` it places on (each layout
     generated once for all the templates). ``progress(done, total)`` is told every 25 layouts."""
     from scenarios.templates import TemplateError, place
@@ -91,7 +96,7 @@ def placeable(templates, split: str, start: int, stop: int, spec: LayoutSpec | N
         layout = generate_layout(split_seed(split, k), spec)
         for t in out:
             try:
-                place(t, layout)
+                place(t, layout, cart_config=cart)
             except TemplateError:
                 continue
             out[t].append(k)
@@ -126,21 +131,22 @@ class ProceduralSource(EpisodeSource):
     accepts_layout_seed = True
     reset_options = ("layout_seed",)  # the env's reset(options=...) check accepts it (greenspray_env.env)
 
-    def __init__(self, template: str, split: str = "train", spec: LayoutSpec | None = None, cache: int = 16) -> None:
+    def __init__(self, template: str, split: str = "train", spec: LayoutSpec | None = None, cache: int = 16,
+                 cart: CartConfig | None = None) -> None:
         from scenarios.templates import TEMPLATES
 
         if template not in TEMPLATES:
             raise ValueError(f"template must be one of {', '.join(TEMPLATES)}, got {template!r}")
         if split not in SPLITS:
             raise ValueError(f"split must be one of {', '.join(SPLITS)}, got {split!r}")
-        self.template, self.split, self.spec = template, split, spec
+        self.template, self.split, self.spec, self.cart = template, split, spec, cart
         self._cache: OrderedDict[int, tuple] = OrderedDict()
         self._cache_size = cache
 
     def scenario(self, index: int):
         """(scenario, index used) for layout ``index`` of the split (cached)."""
         if index not in self._cache:
-            self._cache[index] = placed(self.template, self.split, index, self.spec)
+            self._cache[index] = placed(self.template, self.split, index, self.spec, self.cart)
             while len(self._cache) > self._cache_size:
                 self._cache.popitem(last=False)
         return self._cache[index]

@@ -202,3 +202,31 @@ def test_a_template_that_places_nowhere_near_the_splits_end_says_so():
     with pytest.raises(ValueError, match="layout index must be a whole number in 0 .. 999999, got 1000000"):
         env.reset(seed=0, options={"layout_seed": SPLIT_SIZE})
     env.close()
+
+
+def test_a_procedural_id_draws_and_places_for_the_envs_cart():
+    """A trial: cart={"width_m": 1.3, ...} on GreenSpray/ProceduralRoute-v0 drove layouts drawn for
+    the default 0.85 m cart: a route through beds, aisles narrower than the cart."""
+    import shapely
+
+    from greenspray_env.cart import CartConfig
+
+    cart = {"width_m": 1.0}
+    env = gym.make("GreenSpray/ProceduralRoute-v0", cart=cart, spec={"aisle_width_m": [1.15, 1.9]})
+    src = env.unwrapped._episodes
+    assert src.spec.cart == src.cart == CartConfig(width_m=1.0)
+    _, info = env.reset(seed=5)
+    lay = info["layout"]
+    assert min(a.width_m for a in lay.aisles) >= 1.15
+    corridor = shapely.LineString(info["route_xy"]).buffer(0.5 - 1e-6)
+    assert not [b.name for kind, b in lay.obstacles() if kind == "bed" and b.polygon().intersects(corridor)]
+    env.close()
+    # the default cart, given or not: the layouts and placements as ever
+    assert gym.make("GreenSpray/ProceduralRoute-v0", cart={}).unwrapped._episodes.spec is None
+    with pytest.raises(ValueError, match=r"^no generated layout can hold this cart \(1.3 m wide\): aisle_width_m") as e:
+        gym.make("GreenSpray/ProceduralRoute-v0", cart={"width_m": 1.3, "length_m": 1.9, "wheelbase_m": 1.2})
+    assert len(str(e.value).splitlines()) == 1
+    with pytest.raises(ValueError, match=r"^no generated layout fits this cart .*turning radius 1.71 m") as e:
+        gym.make("GreenSpray/ProceduralRoute-v0", cart={"width_m": 1.3, "length_m": 1.9, "wheelbase_m": 1.2},
+                 spec={"aisle_width_m": [1.45, 1.9], "max_attempts": 5})
+    assert len(str(e.value).splitlines()) == 1
