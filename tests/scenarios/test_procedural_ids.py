@@ -190,3 +190,43 @@ def test_placeable_generates_each_layout_once_for_all_templates(monkeypatch):
     assert told == [(25, 30)]
     with pytest.raises(ValueError, match="stop <= 1000000"):
         sp.placeable(["route"], "test", 5, 1_000_001)
+
+
+def test_a_template_that_places_nowhere_near_the_splits_end_says_so():
+    """A trial: layout_seed=999_990 said "layout index must be ... got 1000000" (the skip ahead ran
+    off the split's end) where index 5 said the template places on none of the layouts."""
+    env = gym.make("GreenSpray/ProceduralCoverage-v0", spec={"dead_end_probability": 1.0})
+    with pytest.raises(ValueError, match=r"places on none of train layouts 999996\.\.999999: .*dead-end") as e:
+        env.reset(seed=0, options={"layout_seed": SPLIT_SIZE - 4})
+    assert "layout index must be" not in str(e.value)
+    with pytest.raises(ValueError, match="layout index must be a whole number in 0 .. 999999, got 1000000"):
+        env.reset(seed=0, options={"layout_seed": SPLIT_SIZE})
+    env.close()
+
+
+def test_a_procedural_id_draws_and_places_for_the_envs_cart():
+    """A trial: cart={"width_m": 1.3, ...} on GreenSpray/ProceduralRoute-v0 drove layouts drawn for
+    the default 0.85 m cart: a route through beds, aisles narrower than the cart."""
+    import shapely
+
+    from greenspray_env.cart import CartConfig
+
+    cart = {"width_m": 1.0}
+    env = gym.make("GreenSpray/ProceduralRoute-v0", cart=cart, spec={"aisle_width_m": [1.15, 1.9]})
+    src = env.unwrapped._episodes
+    assert src.spec.cart == src.cart == CartConfig(width_m=1.0)
+    _, info = env.reset(seed=5)
+    lay = info["layout"]
+    assert min(a.width_m for a in lay.aisles) >= 1.15
+    corridor = shapely.LineString(info["route_xy"]).buffer(0.5 - 1e-6)
+    assert not [b.name for kind, b in lay.obstacles() if kind == "bed" and b.polygon().intersects(corridor)]
+    env.close()
+    # the default cart, given or not: the layouts and placements as ever
+    assert gym.make("GreenSpray/ProceduralRoute-v0", cart={}).unwrapped._episodes.spec is None
+    with pytest.raises(ValueError, match=r"^no generated layout can hold this cart \(1.3 m wide\): aisle_width_m") as e:
+        gym.make("GreenSpray/ProceduralRoute-v0", cart={"width_m": 1.3, "length_m": 1.9, "wheelbase_m": 1.2})
+    assert len(str(e.value).splitlines()) == 1
+    with pytest.raises(ValueError, match=r"^no generated layout fits this cart .*turning radius 1.71 m") as e:
+        gym.make("GreenSpray/ProceduralRoute-v0", cart={"width_m": 1.3, "length_m": 1.9, "wheelbase_m": 1.2},
+                 spec={"aisle_width_m": [1.45, 1.9], "max_attempts": 5})
+    assert len(str(e.value).splitlines()) == 1
