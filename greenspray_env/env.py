@@ -584,7 +584,8 @@ class GreenhouseEnv(gym.Env):
         tasks without timed encounters (``route``, ``coverage``)."""
         if where == "random":
             tries = 20
-        elif isinstance(where, int | float) and not isinstance(where, bool) and 0.0 <= where < 1.0:
+        elif (isinstance(where, int | float | np.integer | np.floating) and not isinstance(where, bool | np.bool_)
+              and 0.0 <= where < 1.0):
             tries = 1
         else:
             raise ValueError(f"reset option route_start must be a fraction in [0, 1) or 'random', got {where!r}")

@@ -32,6 +32,8 @@ from typing import Any
 
 import numpy as np
 
+from greenspray_env.validation import _plain
+
 #: The blocks a caller can select, in the order they are documented.
 OBS_BLOCKS: tuple[str, ...] = ("lookahead", "objects", "prev_action", "cruise")
 
@@ -63,6 +65,10 @@ class ObservationConfig:
                             f"valid: {list(OBS_BLOCKS)}")
         object.__setattr__(self, "blocks", tuple(self.blocks))
         object.__setattr__(self, "lookahead_m", tuple(float(d) for d in self.lookahead_m))
+        for name in ("lookahead_scale_m", "n_objects", "object_scale_m", "object_speed_scale_mps",
+                     "object_size_scale_m"):  # numpy scalars as the Python numbers they equal (bools stay bools)
+            if not isinstance(getattr(self, name), np.bool_):
+                object.__setattr__(self, name, _plain(getattr(self, name)))
         bad = [b for b in self.blocks if b not in OBS_BLOCKS]
         problems = []
         if bad:

@@ -56,7 +56,10 @@ def make_vec_env(
     if scenario is None:
         raise TypeError("make_vec_env needs scenario=<bundled name or path to a .toml file>")
     check_render_mode(env_kwargs.get("render_mode"))
-    sc = load(scenario) if not isinstance(scenario, Scenario) else scenario
+    cart = env_kwargs.get("cart")
+    # the file is checked against the cart the sub-envs drive, as make_env checks it (a new user's trial:
+    # the native vector env took a route too tight for a longer cart that gym.make refused)
+    sc = load(scenario, cart_config=None if cart is None else _config(CartConfig, cart, "cart"))
     make_env(sc, time_limit=time_limit, **env_kwargs).close()  # bad keyword arguments fail here, once
     return GreenhouseVectorEnv(
         num_envs,

@@ -110,8 +110,6 @@ def _numpy_of(v):
 @pytest.mark.parametrize(("cls", "name"), CASES, ids=[f"{c.__module__}.{c.__name__}.{n}" for c, n in CASES])
 def test_a_numpy_scalar_is_a_number_and_is_kept_as_the_python_one(cls, name):
     """A trial: SensorConfig(n_beams=np.int64(32)) was refused as "must be a real number, got int64"."""
-    if cls is ObservationConfig:  # its own checks (greenspray_env/observation.py), not check_fields
-        pytest.xfail("ObservationConfig checks isinstance(v, int | float) itself")
     default = getattr(cls(), name)
     if isinstance(default, bool) or not isinstance(default, int | float):
         pytest.skip("no number by default")

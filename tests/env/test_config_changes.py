@@ -189,8 +189,6 @@ def test_render_fps_is_the_control_rate():
 
 
 # ------------------------------------------------------------------ the native vector env's scenario checks
-@pytest.mark.xfail(strict=True, reason="scenarios/env_factory.make_vec_env loads the scenario with the default cart "
-                   "(load(scenario)) and load() returns a Scenario unchecked: a fix for the scenarios' owner")
 def test_the_native_vector_env_checks_the_scenario_against_its_cart_as_the_single_env():
     from scenarios.loader import ScenarioError
 
@@ -199,3 +197,19 @@ def test_the_native_vector_env_checks_the_scenario_against_its_cart_as_the_singl
         gym.make("GreenSpray/Route-v0", cart=cart)
     with pytest.raises(ScenarioError, match="tighter than the cart's turning radius"):
         gym.make_vec("GreenSpray/Route-v0", num_envs=2, vectorization_mode="vector_entry_point", cart=cart)
+
+
+def test_a_numpy_route_start_is_a_fraction_like_a_float():
+    """A new user's trial: reset(options={"route_start": np.float32(0.5)}) was refused."""
+    import gymnasium as gym
+    import numpy as np
+
+    import greenspray_env  # noqa: F401
+
+    env = gym.make("GreenSpray/Route-v0")
+    a, _ = env.reset(seed=0, options={"route_start": 0.5})
+    b, _ = env.reset(seed=0, options={"route_start": np.float32(0.5)})
+    assert np.array_equal(a, b)
+    with pytest.raises(ValueError, match="route_start"):
+        env.reset(seed=0, options={"route_start": np.bool_(True)})
+    env.close()
