@@ -38,7 +38,7 @@ from dataclasses import replace
 
 from baselines.ray_training import ClusterArgs
 from baselines.sessions import read_record
-from baselines.training import TRAINABLE_ALGOS, VEC_ENV_KINDS, TrainArgs, train
+from baselines.training import TRAINABLE_ALGOS, VEC_ENV_KINDS, TrainArgs, seed_problem, train
 from baselines.wrappers import MIX_NAME
 from harness.cli import HelpFormatter
 
@@ -163,6 +163,9 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError("--run-name names one run; with several --seeds leave it out")
         if args.resume and cluster.backend == "ray":
             raise ValueError("--resume continues a run here: leave out --backend ray")
+        bad = [p for s in seeds if (p := seed_problem(s, args.n_envs or 1))] if not args.resume else []
+        if bad:  # (every seed's run checks its own again with its envs; these before the first starts)
+            raise ValueError("\n".join(bad[:5] + ([f"... and {len(bad) - 5} more"] if len(bad) > 5 else [])))
         if cluster.backend == "ray":
             from baselines.ray_training import train_seeds
 

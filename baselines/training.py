@@ -24,7 +24,9 @@ than ``n_timesteps``, ``n_envs``, ``policy``, ``normalize`` and ``env_kwargs`` g
 
 Seeds: training envs start from ``TRAIN_SEED_BASE + 1000 * seed + rank`` and evaluation episodes
 use ``EVAL_SEED_BASE + k``; both lie far from the small seeds ``evaluate.py`` sweeps, so no
-evaluation or comparison episode was seen in training. A session resumed from the checkpoint at
+evaluation or comparison episode was seen in training. The two ranges stay apart because a run's
+seed is refused before its folder is made where they would meet (:func:`seed_problem`: ``--seed``
+0..799 with up to 1000 envs; a negative one, which numpy refuses, too). A session resumed from the checkpoint at
 step S > 0 seeds its envs (``+ rank``), python, numpy, torch and the action space from
 :func:`session_seed` ``(seed, S)``: a hash of the run's seed and S into ``[RESUME_SEED_LOW, 2**31)``,
 above every first session's and evaluation seed, so it does not replay the first session's episodes,
@@ -196,6 +198,24 @@ def session_seed(seed: int, start_timesteps: int) -> int:
         return TRAIN_SEED_BASE + 1000 * seed
     h = int(np.random.SeedSequence([int(seed) & 0xFFFFFFFF, int(start_timesteps)]).generate_state(1)[0])
     return RESUME_SEED_LOW + h % (2**31 - 2048 - RESUME_SEED_LOW)
+
+
+def seed_problem(seed: int, n_envs: int) -> str | None:
+    """Why ``seed`` cannot start a run of ``n_envs`` envs (None if it can): it must be >= 0 (numpy
+    takes no negative seed), and its first session's env seeds, ``TRAIN_SEED_BASE + 1000 * seed +
+    rank``, must stay below the held-out evaluation seeds (``EVAL_SEED_BASE + k``): from seed 800 they
+    were the evaluation episodes themselves."""
+    if isinstance(seed, bool) or not isinstance(seed, int):
+        return f"--seed: must be a whole number, got {seed!r}"
+    if seed < 0:
+        return f"--seed {seed}: must be >= 0 (numpy, torch and the envs are seeded from it)"
+    top = TRAIN_SEED_BASE + 1000 * seed + max(1, int(n_envs)) - 1
+    if top >= EVAL_SEED_BASE:
+        most = (EVAL_SEED_BASE - TRAIN_SEED_BASE - max(1, int(n_envs))) // 1000
+        return (f"--seed {seed}: its training envs would start at seeds {TRAIN_SEED_BASE + 1000 * seed}..{top}, "
+                f"which reach the held-out evaluation seeds ({EVAL_SEED_BASE}..); with {n_envs} envs --seed "
+                f"must be 0..{most}")  # fmt: skip
+    return None
 
 
 def _env_fn(env_id: str, monitor_file: str | None, episodes=None, env_kwargs: dict[str, Any] | None = None):
@@ -503,12 +523,18 @@ def _interrupt_signals(caught: dict[str, str] | None = None):
     return restore
 
 
-def _check_inputs(args: TrainArgs, hp: dict[str, Any]) -> None:
+def _check_inputs(args: TrainArgs, hp: dict[str, Any], first_session: bool = True) -> None:
     """``ValueError`` with one line per bad hyperparameter, count, env id or env option (nothing written yet):
-    the env is built once, so an id that needs options (``GreenSpray/Procedural-v0``) says so here."""
+    the env is built once, so an id that needs options (``GreenSpray/Procedural-v0``) says so here.
+    ``first_session``: the session starts the run (step 0), so its seed seeds the envs (:func:`seed_problem`)."""
     counts = {k: getattr(args, k) for k in ("n_timesteps", "n_envs", "eval_every", "n_eval_episodes",
                                             "checkpoint_every", "torch_threads")}  # fmt: skip
     problems = input_problems(algo_class(args.algo), hp, counts)
+    n_envs = args.n_envs or hp.get("n_envs")
+    if first_session and isinstance(n_envs, int) and not isinstance(n_envs, bool) and 1 <= n_envs:
+        problem = seed_problem(args.seed, n_envs)
+        if problem:
+            problems.insert(0, problem)
     if "seed" in hp:  # SB3 would take it while the run folder, the record and the envs used --seed
         where = f"--set seed={args.extra['seed']}" if "seed" in args.extra else "the hyperparameter file's seed"
         problems.append(f"{where}: the run's seed is --seed (it names the run folder and seeds python, numpy, "
@@ -691,7 +717,7 @@ def train(args: TrainArgs, extra_callbacks: list | None = None) -> Path:
         found = latest_checkpoint(run_dir)  # None: killed before its first checkpoint, restarted in place
         args, hp, overrides = resumed_args(args, run_dir)  # (refuses what cannot apply, before any write)
         _known_algo(args.algo)
-        _check_inputs(args, hp)
+        _check_inputs(args, hp, first_session=found is None)
     else:
         _known_algo(args.algo)
         hp = load_hyperparams(args.algo, args.env, args.hyperparams) | dict(args.extra)

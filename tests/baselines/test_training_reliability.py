@@ -16,7 +16,15 @@ import pytest
 import train
 from baselines.export import training_episodes
 from baselines.sessions import input_problems, trim_monitors
-from baselines.training import algo_class, latest_checkpoint, load_hyperparams
+from baselines.training import (
+    EVAL_SEED_BASE,
+    RESUME_SEED_LOW,
+    algo_class,
+    latest_checkpoint,
+    load_hyperparams,
+    seed_problem,
+    session_seed,
+)
 
 ENV = "GreenSpray/LateralCrossing-v0"  # episodes of at most 160 steps: several in a tiny run
 ROOT = Path(__file__).resolve().parents[2]
@@ -88,6 +96,36 @@ def test_a_session_that_fails_after_its_folder_is_made_is_journalled_failed(tmp_
     rec = json.loads((runs / "bad" / "train_record.json").read_text())
     assert rec["status"] == "failed" and [s["status"] for s in rec["sessions"]] == ["failed"]
     assert rec["sessions"][0]["error"].startswith("TypeError: ") and "bogus" in rec["sessions"][0]["error"]
+
+
+@pytest.mark.parametrize(
+    ("seeds", "says"),
+    [
+        (["--seed", "-100"], "--seed -100: must be >= 0"),  # (the folder was made, then numpy refused the seed)
+        # from seed 800 the training envs' first episodes were the held-out evaluation episodes themselves
+        (["--seed", "800"], "--seed 800: its training envs would start at seeds 900000..900000, which reach the "
+                            "held-out evaluation seeds (900000..); with 1 envs --seed must be 0..799"),
+        (["--seeds", "799:801"], "--seed 800: its training envs"),  # refused before seed 799's run starts
+    ],
+)
+def test_a_seed_that_cannot_start_a_run_is_refused_before_any_folder(tmp_path, capsys, seeds, says):
+    cli = _cli(tmp_path / "runs", "--n-timesteps", "128")
+    i = cli.index("--seed")
+    assert train.main([*cli[:i], *cli[i + 2 :], *seeds]) == 2
+    assert not (tmp_path / "runs").exists()
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and says in err[0]
+
+
+def test_every_allowed_seed_keeps_the_training_seeds_apart_from_the_evaluation_seeds():
+    for n_envs in (1, 2, 8, 999, 1000, 1024):
+        allowed = [s for s in range(-5, 2000) if seed_problem(s, n_envs) is None]
+        assert allowed == list(range(0, (EVAL_SEED_BASE - 100_000 - n_envs) // 1000 + 1))
+        for s in allowed:  # the first session's env seeds (+ rank) end below the first evaluation seed
+            assert session_seed(s, 0) + n_envs - 1 < EVAL_SEED_BASE
+        assert seed_problem(allowed[-1] + 1, n_envs) is not None
+    # a resumed session's seeds lie above every evaluation seed (16 episodes by default; 100k leaves room)
+    assert all(session_seed(s, 1000) >= RESUME_SEED_LOW > EVAL_SEED_BASE + 100_000 for s in (0, 5, 799))
 
 
 @pytest.mark.parametrize("algo", ["ppo", "sac"])
