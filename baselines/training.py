@@ -382,6 +382,18 @@ def prune_replay_buffers(checkpoints: Path) -> list[Path]:
     return gone
 
 
+def not_a_run(folder: Path) -> None:
+    """``FileNotFoundError`` in one line where ``folder`` is not a run folder: it has neither
+    ``config.json`` nor ``train_record.json`` (a run's first session journals itself before anything
+    else, so a run killed before its first checkpoint has one, and restarts in place)."""
+    if (folder / "config.json").is_file() or (folder / "train_record.json").is_file():
+        return
+    runs = sorted(p.name for p in folder.iterdir() if p.is_dir() and (p / "train_record.json").is_file())
+    inside = f"; it holds the runs {', '.join(runs[:3])}{', ...' if len(runs) > 3 else ''}: pass one" if runs else ""
+    raise FileNotFoundError(f"not a run folder: {folder} has no config.json or train_record.json, so --resume has "
+                            f"nothing to continue{inside}")  # fmt: skip
+
+
 def find_run(runs_dir: Path, env_id: str, algo: str, seed: int) -> Path:
     """The newest run folder of this env, algo and seed."""
     prefix = f"{env_slug(env_id)}__{algo}__{seed}__"
@@ -714,6 +726,7 @@ def train(args: TrainArgs, extra_callbacks: list | None = None) -> Path:
         run_dir = find_run(runs_dir, args.env, args.algo, args.seed) if args.resume == "latest" else Path(args.resume)
         if not run_dir.is_dir():
             raise FileNotFoundError(f"no checkpoint in {run_dir}: the run folder does not exist")
+        not_a_run(run_dir)  # (a folder this would have started a new run in: an evaluate.py output, a runs root)
         found = latest_checkpoint(run_dir)  # None: killed before its first checkpoint, restarted in place
         args, hp, overrides = resumed_args(args, run_dir)  # (refuses what cannot apply, before any write)
         _known_algo(args.algo)

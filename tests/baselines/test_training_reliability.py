@@ -226,11 +226,29 @@ def test_a_folder_killed_before_its_first_checkpoint_restarts_in_place(tmp_path,
     # with a checkpoint now, the same name without --resume is refused (it would lose work) ...
     assert train.main([*_cli(runs, "--n-timesteps", "256", "--run-name", "early")]) == 2
     assert "pass --resume" in capsys.readouterr().err
-    # ... and a --resume of a folder with no checkpoint starts it in place too
+    # ... and a --resume of a run folder with no checkpoint starts it in place too
     other = runs / "other"
     other.mkdir()
+    (other / "train_record.json").write_text(json.dumps({"sessions": [{"status": "running", "timesteps": 90}]}))
     assert train.main([*_cli(runs, "--n-timesteps", "128", "--resume", str(other))]) == 0
     assert latest_checkpoint(other)[1] == 128
+
+
+@pytest.mark.parametrize("what", ["evaluate_out", "runs_root", "empty"])
+def test_a_resume_of_a_folder_that_is_not_a_run_is_refused(tmp_path, capsys, what):
+    # an evaluate.py output folder (or a runs root) once got a new run of the YAML's 2M steps inside it
+    folder = tmp_path / what
+    folder.mkdir()
+    if what == "evaluate_out":
+        (folder / "records.jsonl").write_text("{}\n")
+    elif what == "runs_root":
+        (folder / "a_run").mkdir()
+        (folder / "a_run" / "train_record.json").write_text(json.dumps({"sessions": []}))
+    before = sorted(folder.rglob("*"))
+    assert train.main(["--resume", str(folder), "--no-progress-bar", "--verbose", "0"]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and err[0].startswith(f"train.py: error: not a run folder: {folder} has no config.json")
+    assert ("pass one" in err[0]) == (what == "runs_root") and sorted(folder.rglob("*")) == before
 
 
 # ---------------------------------------------------------------------------------------- trim_monitors
