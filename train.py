@@ -19,13 +19,14 @@ baselines/hyperparams/{algo}_search.yaml and writes the best trial's best_hyperp
 The run folder is runs/{env}__{algo}__{seed}__{time}/ (TensorBoard logs, checkpoints, the best
 model by evaluation on held-out seeds, the final model, train_record.json); see
 baselines/training.py. Ctrl-C or SIGTERM saves a checkpoint and the model, journals the session
-`interrupted` and exits with 128 + the signal's number (130 for Ctrl-C, 143 for SIGTERM), so a
-scheduler sees the run did not finish: continue it with --resume RUN_DIR, which takes the run's own
-settings from its folder (config.json: algo, env, seed, hyperparameters, n_envs, --vec-env, the
-target and the cadences); an option given with --resume overrides the run's and says so in one line,
-one that cannot apply to the checkpoint (another --algo, --env, --seed, --n-eval-episodes or
-hyperparameter) is refused before anything is written. config.json stays the run's; each session's
-own settings go into train_record.json's sessions.
+`interrupted` and exits with 128 + the signal's number (130 for Ctrl-C, 143 for SIGTERM; a second
+signal stops at once, without saving), so a scheduler sees the run did not finish: continue it
+with --resume RUN_DIR, which takes the run's own settings from its folder (config.json: algo, env,
+seed, hyperparameters, n_envs, --vec-env, the target and the cadences); an option given with
+--resume overrides the run's and says so in one line, one that cannot apply to the checkpoint
+(another --algo, --env, --seed, --n-eval-episodes or hyperparameter) is refused before anything is
+written. config.json stays the run's; each session's own settings go into train_record.json's
+sessions.
 """
 
 from __future__ import annotations
@@ -36,11 +37,17 @@ import signal
 import sys
 from dataclasses import replace
 
-from baselines.ray_training import ClusterArgs
-from baselines.sessions import read_record
-from baselines.training import TRAINABLE_ALGOS, VEC_ENV_KINDS, TrainArgs, seed_problem, train
-from baselines.wrappers import MIX_NAME
-from harness.cli import HelpFormatter
+try:
+    from baselines.ray_training import ClusterArgs
+    from baselines.sessions import is_interrupt, read_record
+    from baselines.training import TRAINABLE_ALGOS, VEC_ENV_KINDS, TrainArgs, seed_problem, train
+    from baselines.wrappers import MIX_NAME
+    from harness.cli import HelpFormatter
+except (KeyboardInterrupt, SystemError) as e:  # Ctrl-C in the first second (the imports): one line, as later
+    if __name__ != "__main__" or not (isinstance(e, KeyboardInterrupt) or "exception set" in str(e)):
+        raise
+    print("train.py: interrupted (SIGINT) in start-up, before it learned: nothing to save", file=sys.stderr)
+    sys.exit(130)
 
 
 def parse_args(argv: list[str] | None = None) -> TrainArgs:
@@ -182,6 +189,13 @@ def main(argv: list[str] | None = None) -> int:
         for line in str(e.args[0] if isinstance(e, KeyError) and e.args else e).splitlines():
             print(f"train.py: error: {line}", file=sys.stderr)
         return 2
+    except (KeyboardInterrupt, SystemError) as e:  # Ctrl-C in start-up, or a second signal: one line, 130 / 143
+        if not is_interrupt(e):
+            raise
+        name = getattr(e, "signal", "SIGINT")
+        print(f"train.py: {getattr(e, 'message', '') or f'interrupted ({name}) in start-up, before it learned'}",
+              file=sys.stderr)  # fmt: skip
+        return 128 + signal.Signals[name].value
     return 0
 
 

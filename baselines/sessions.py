@@ -59,6 +59,20 @@ _RANGES: dict[str, tuple[float | None, float | None, bool]] = {
 _META = {"n_timesteps": 1, "n_envs": 1, "policy": "MlpPolicy", "normalize": False, "env_kwargs": {}}
 
 
+def is_interrupt(e: BaseException | None) -> bool:
+    """Whether ``e`` is a KeyboardInterrupt, or the SystemError a numba dispatcher (or another C
+    function) turns one raised inside it into ("... returned a result with an exception set")."""
+    seen: set[int] = set()
+    while e is not None and id(e) not in seen:
+        if isinstance(e, KeyboardInterrupt):
+            return True
+        if not isinstance(e, SystemError):
+            return False
+        seen.add(id(e))
+        e = e.__cause__ or e.__context__
+    return False
+
+
 def read_json_object(path: Path) -> dict[str, Any]:
     """The JSON object in ``path``, or {} where the file is missing, unreadable or not an object."""
     try:

@@ -66,6 +66,7 @@ from baselines.sessions import (
     early_checkpoint_callback,
     heartbeat_callback,
     input_problems,
+    is_interrupt,
     open_session,
     read_json_object,
     trim_monitors,
@@ -273,7 +274,21 @@ def make_vec_env(
     fns = [
         _env_fn(env_id, str(monitor_dir / str(i)) if monitor_dir else None, episodes, env_kwargs) for i in range(n_envs)
     ]
-    return SubprocVecEnv(fns) if kind == "subproc" else DummyVecEnv(fns)
+    return SubprocVecEnv([_ignoring_sigint(f) for f in fns]) if kind == "subproc" else DummyVecEnv(fns)
+
+
+def _ignoring_sigint(env_fn):
+    """``env_fn`` for a SubprocVecEnv worker, which then ignores SIGINT: Ctrl-C reaches the terminal's
+    whole process group, and a worker that ended at it left the learner's next step a broken pipe; the
+    learner stops at its next step and closes its workers (:func:`_interrupt_signals`)."""
+
+    def init():
+        import signal
+
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        return env_fn()
+
+    return init
 
 
 def vec_env_kind(kind: str, n_envs: int, cores: int | None = None) -> str:
@@ -404,8 +419,15 @@ def find_run(runs_dir: Path, env_id: str, algo: str, seed: int) -> Path:
 
 
 # ---------------------------------------------------------------------------------------- callbacks
-def _callbacks(args: TrainArgs, run_dir: Path, eval_env, n_envs: int, resuming: bool):
+class _EvalStopped(Exception):
+    """A signal came during an evaluation: it stops there (not recorded) and learning with it."""
+
+
+def _callbacks(args: TrainArgs, run_dir: Path, eval_env, n_envs: int, resuming: bool, caught: dict[str, str]):
+    """The checkpoint and evaluation callbacks; ``caught``: :func:`_interrupt_signals`' (an evaluation
+    a signal comes in stops at its next step, unrecorded)."""
     from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback
+
 
     class SaveObsNorm(BaseCallback):
         """On a new best evaluation: the observation statistics beside ``best_model.zip``."""
@@ -434,7 +456,15 @@ def _callbacks(args: TrainArgs, run_dir: Path, eval_env, n_envs: int, resuming: 
         def _on_step(self) -> bool:
             if self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
                 self.eval_env.env_method("rewind")
-            return super()._on_step()
+            try:
+                return super()._on_step()
+            except _EvalStopped:
+                return False
+
+        def _log_success_callback(self, locals_: dict[str, Any], globals_: dict[str, Any]) -> None:
+            if "signal" in caught:  # (called at every step of an evaluation's episodes)
+                raise _EvalStopped
+            super()._log_success_callback(locals_, globals_)
 
         def evaluate_final(self) -> None:
             """An evaluation of the model as training left it, unless the last one was at its step."""
@@ -508,9 +538,37 @@ def _eval_summary(ev, timesteps: int) -> dict[str, Any]:
     return {"final" if last["timesteps"] == timesteps else "last": last, "best": one(best), "n_evaluations": n}
 
 
-def _interrupt_signals(caught: dict[str, str] | None = None):
-    """Ctrl-C (SIGINT) and SIGTERM both raise KeyboardInterrupt during learning, so either saves the run;
-    ``caught["signal"]`` names the signal (``SIGTERM``), for the record and train.py's exit status.
+class Interrupted(KeyboardInterrupt):
+    """A session a signal ended without an interrupt checkpoint: during its start-up (before it
+    learned), or by a second signal (out at once); ``signal`` names it, ``message`` says so in one line."""
+
+    def __init__(self, signal_name: str = "SIGINT", message: str = "") -> None:
+        super().__init__(message)
+        self.signal, self.message = signal_name, message
+
+
+def _stop_on_signal(callbacks: list, caught: dict[str, str]):
+    """The session's callbacks in one, which stops learning (``_on_step`` False: ``model.learn``
+    returns) at the first step after a signal of :func:`_interrupt_signals`."""
+    from stable_baselines3.common.callbacks import CallbackList
+
+    class StopOnSignal(CallbackList):
+        def _on_step(self) -> bool:
+            if "signal" in caught:
+                return False
+            return super()._on_step() and "signal" not in caught
+
+    return StopOnSignal(callbacks)
+
+
+def _interrupt_signals(caught: dict[str, str]):
+    """Ctrl-C (SIGINT) and SIGTERM during learning: the first sets ``caught["signal"]`` (its name, for the
+    record and train.py's exit status), and learning stops at its next step (:func:`_stop_on_signal`;
+    an evaluation at its next step, unrecorded), so the run saves its checkpoint. A second raises
+    KeyboardInterrupt (``caught["forced"]``): out at once, without saving.
+
+    The first signal raised KeyboardInterrupt once: inside a numba kernel of the native vector env it
+    came out as a SystemError (about 1 in 4 signals), inside pymunk's cffi callbacks it was lost.
 
     A shell starts background jobs with SIGINT ignored (``python train.py ... &``), which would make
     ``kill -INT`` do nothing; this re-enables it. Returns the function that restores the old handlers.
@@ -522,9 +580,16 @@ def _interrupt_signals(caught: dict[str, str] | None = None):
         return lambda: None
 
     def stop(signum, frame):
-        if caught is not None:
-            caught["signal"] = signal.Signals(signum).name
-        raise KeyboardInterrupt
+        name = signal.Signals(signum).name
+        if "signal" in caught:
+            caught["forced"] = name
+            raise KeyboardInterrupt
+        caught["signal"] = name
+        try:  # (os.write: print() may be inside a write of its own stream here)
+            os.write(2, f"\n{name}: stopping at this step to save a checkpoint ({name} again: stop at once, "
+                        "without it)\n".encode())  # fmt: skip
+        except OSError:
+            pass
 
     old = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
 
@@ -756,10 +821,20 @@ def train(args: TrainArgs, extra_callbacks: list | None = None) -> Path:
         return _run_session(args, hp, run_dir, found, journal, command, n_timesteps, n_envs, extra_callbacks)
     except BaseException as e:  # the journal must not say "running" of a session that ended here
         session = journal["sessions"][-1]
+        interrupt = is_interrupt(e)  # (Ctrl-C in start-up; a KeyboardInterrupt out of a numba kernel: SystemError)
+        if interrupt and not isinstance(e, Interrupted):
+            e = Interrupted("SIGINT", f"interrupted (SIGINT) in start-up, before it learned: nothing to save; "
+                                      f"--resume {run_dir} starts the session again")  # fmt: skip
         if session.get("status") == "running":
-            session["status"] = journal["status"] = "failed"
-            session["error"] = f"{type(e).__name__}: {' '.join(str(e).split())}"[:500]
+            if interrupt:
+                session["status"] = journal["status"] = "interrupted"
+                session["signal"] = journal["signal"] = e.signal
+            else:
+                session["status"] = journal["status"] = "failed"
+                session["error"] = f"{type(e).__name__}: {' '.join(str(e).split())}"[:500]
             write_record(run_dir, journal)
+        if interrupt:
+            raise e from None
         raise
 
 
@@ -821,7 +896,8 @@ def _run_session(args: TrainArgs, hp: dict[str, Any], run_dir: Path, found: tupl
                        indent=2)  # fmt: skip
         )
     save_policy_env(env_kwargs, run_dir / "best_model.env.json", norm_obs_of(hp.get("normalize")))
-    callbacks, ev = _callbacks(args, run_dir, eval_env, n_envs, resuming=found is not None)
+    caught: dict[str, str] = {}  # (_interrupt_signals': the signal that stops learning)
+    callbacks, ev = _callbacks(args, run_dir, eval_env, n_envs, resuming=found is not None, caught=caught)
     start_steps = model.num_timesteps
     remaining = max(0, n_timesteps - model.num_timesteps)
     notes, warns = session_notices(args.algo, model, n_timesteps, env_kwargs, resuming=found is not None)
@@ -835,24 +911,47 @@ def _run_session(args: TrainArgs, hp: dict[str, Any], run_dir: Path, found: tupl
     if early < start_steps + args.checkpoint_every:
         callbacks.append(early_checkpoint_callback(lambda m: save_checkpoint(m, run_dir, args.algo), early))
     callbacks.append(heartbeat_callback(run_dir, journal, t0))
-    interrupted = False
-    caught: dict[str, str] = {}
     restore = _interrupt_signals(caught)
+    try:
+        return _learn_and_save(args, model, ev, run_dir, venv, eval_env, caught, journal, command,
+                               callbacks + list(extra_callbacks or []), n_timesteps, n_envs, start_steps,
+                               remaining, env_kwargs, warns, t0)  # fmt: skip
+    except BaseException as e:
+        if caught.get("forced") and is_interrupt(e):  # a second signal: out at once
+            raise Interrupted(caught["forced"], f"{caught['forced']} again at {model.num_timesteps} steps: stopped at "
+                              f"once, without saving; --resume {run_dir} continues from its last checkpoint") from None
+        raise
+    finally:
+        restore()
+
+
+def _learn_and_save(args: TrainArgs, model, ev, run_dir: Path, venv, eval_env, caught: dict[str, str],
+                    journal: dict[str, Any], command: str | None, callbacks: list, n_timesteps: int, n_envs: int,
+                    start_steps: int, remaining: int, env_kwargs: dict[str, Any], warns: list[str],
+                    t0: float) -> Path:  # fmt: skip
+    """Learning (until its target or a signal: :func:`_interrupt_signals`), the checkpoint, the final
+    model and the record, of :func:`_run_session`."""
     try:
         model.learn(
             total_timesteps=remaining,
-            callback=callbacks + list(extra_callbacks or []),
+            callback=_stop_on_signal(callbacks, caught),
             tb_log_name=args.algo,
             reset_num_timesteps=False,
             progress_bar=args.progress_bar,
         )
-        ev.evaluate_final()  # the final model's own evaluation (the periodic ones need not fall on the last step)
-    except KeyboardInterrupt:
-        interrupted = True
+        if "signal" not in caught:  # the final model's own evaluation (the periodic ones need not be at the end)
+            ev.evaluate_final()
+    except (KeyboardInterrupt, SystemError, EOFError, BrokenPipeError, ConnectionResetError) as e:
+        broken_pipe = "signal" in caught and isinstance(e, EOFError | BrokenPipeError | ConnectionResetError)
+        if caught.get("forced") or not (is_interrupt(e) or broken_pipe):
+            raise  # (a second signal; an error of no signal's)
+        # a KeyboardInterrupt of no signal of ours (raised by code) saves as a signal does; subprocess workers
+        # a signal to the whole process group ended leave a broken pipe: the model is whole, it saves
+        caught.setdefault("signal", "SIGINT")
+    interrupted = "signal" in caught
+    if interrupted:
         p = save_checkpoint(model, run_dir, args.algo)
         print(f"\ninterrupted at {model.num_timesteps} steps: saved {p}; continue with --resume {run_dir}")
-    finally:
-        restore()
     wall_s = time.perf_counter() - t0
     if not interrupted:  # (Ctrl-C saved one already) so that --resume with more steps continues a finished run
         save_checkpoint(model, run_dir, args.algo)
