@@ -365,19 +365,102 @@ def _checkpoint_side(ckpt: Path, what: str, ext: str) -> Path:
     return ckpt.with_name(f"{m['algo']}_{what}_{m['steps']}_steps.{ext}")
 
 
+def write_atomically(path: Path, write) -> None:
+    """``write(tmp)`` into ``path``'s name + ``.tmp`` beside it, then renamed over ``path``: a kill or a
+    full disk mid-write leaves the file as it was (or none), never cut off."""
+    tmp = path.with_name(path.name + ".tmp")
+    try:
+        write(tmp)
+        with open(tmp, "rb") as f:
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
 def save_checkpoint(model, run_dir: Path, algo: str) -> Path:
-    """A checkpoint in CheckpointCallback's naming (so ``--resume`` finds it), e.g. on Ctrl-C."""
+    """A checkpoint in CheckpointCallback's naming (so ``--resume`` finds it), at every checkpoint step
+    and on Ctrl-C: each file written whole or not at all (:func:`write_atomically`), the VecNormalize
+    statistics and the replay buffer before the model, so a model file's companions are there (a
+    checkpoint cut off mid-write once made its run unresumable: EOFError)."""
     d = run_dir / "checkpoints"
     d.mkdir(parents=True, exist_ok=True)
     p = d / f"{algo}_{model.num_timesteps}_steps.zip"
-    model.save(p)
     vn = model.get_vec_normalize_env()
     if vn is not None:
-        vn.save(_checkpoint_side(p, "vecnormalize", "pkl"))
+        write_atomically(_checkpoint_side(p, "vecnormalize", "pkl"), lambda tmp: vn.save(str(tmp)))
     if algo in OFF_POLICY:
-        model.save_replay_buffer(_checkpoint_side(p, "replay_buffer", "pkl"))
+        write_atomically(_checkpoint_side(p, "replay_buffer", "pkl"), model.save_replay_buffer)
+    write_atomically(p, model.save)
+    if algo in OFF_POLICY:
         prune_replay_buffers(d)
     return p
+
+
+def _one_line(e: BaseException) -> str:
+    return f"{type(e).__name__}: {' '.join(str(e).split())}"[:160]
+
+
+def _checkpoint_problem(ckpt: Path, needs_stats: bool, off_policy: bool) -> tuple[str | None, bool]:
+    """Why ``ckpt`` cannot be resumed from (None if it can), and whether that is only its replay
+    buffer's absence: its model, its VecNormalize statistics (where the run normalises) and, off-policy,
+    its replay buffer must each load."""
+    import pickle
+
+    from stable_baselines3.common.save_util import load_from_pkl, load_from_zip_file
+
+    try:
+        data, params, _ = load_from_zip_file(ckpt, device="cpu")
+        if data is None or not params:  # (cut off, the zip module may find the zip of policy.pth inside it)
+            raise ValueError("no model data or parameters in it")
+    except Exception as e:  # (a zip cut off mid-write: "wasn't a zip-file")
+        return f"{ckpt.name} does not load ({_one_line(e)})", False
+    stats = _checkpoint_side(ckpt, "vecnormalize", "pkl")
+    if needs_stats:
+        if not stats.is_file():
+            return f"{stats.name} is missing and the run normalises its observations", False
+        try:
+            with open(stats, "rb") as f:
+                pickle.load(f)
+        except Exception as e:
+            return f"{stats.name} does not load ({_one_line(e)})", False
+    if off_policy:
+        buf = _checkpoint_side(ckpt, "replay_buffer", "pkl")
+        if not buf.is_file():
+            return f"{buf.name} is missing", True
+        try:
+            load_from_pkl(buf)
+        except Exception as e:
+            return f"{buf.name} does not load ({_one_line(e)})", False
+    return None, False
+
+
+def resumable_checkpoint(run_dir: Path, algo: str, needs_stats: bool) -> tuple[tuple[Path, int] | None, list[str]]:
+    """The newest checkpoint of ``run_dir`` that loads whole (:func:`_checkpoint_problem`) and one line
+    for each newer one passed over, naming its broken or missing file; None where the run has no
+    checkpoint (killed before its first: it restarts in place). Off-policy, where no checkpoint has its
+    replay buffer, the newest that is whole but for it, with a line saying its buffer starts empty.
+    ``ValueError`` (one line) where checkpoints exist and none loads."""
+    ckpts = sorted(((p, int(m["steps"])) for p in (run_dir / "checkpoints").glob("*_steps.zip")
+                    if (m := _CKPT.match(p.name))), key=lambda c: -c[1])  # fmt: skip
+    skipped: list[str] = []
+    no_buffer: tuple[tuple[Path, int], int, str] | None = None
+    for p, steps in ckpts:
+        problem, buffer_only = _checkpoint_problem(p, needs_stats, algo in OFF_POLICY)
+        if problem is None:
+            return (p, steps), [f"{s}: resuming from {p.name} instead" for s in skipped]
+        if buffer_only and no_buffer is None:
+            no_buffer = ((p, steps), len(skipped), problem)
+        skipped.append(f"checkpoints/{problem}")
+    if no_buffer is not None:
+        (p, steps), k, problem = no_buffer
+        empty = f"checkpoints/{problem} (no checkpoint has one): {p.name} resumes with an empty replay buffer"
+        return (p, steps), [f"{s}: resuming from {p.name} instead" for s in skipped[:k]] + [empty]
+    if ckpts:
+        raise ValueError(f"{run_dir}: no checkpoint loads whole (the newest: checkpoints/{skipped[0]}; "
+                         f"{len(ckpts)} checked); restore its files, or start a new run")  # fmt: skip
+    return None, []
 
 
 def prune_replay_buffers(checkpoints: Path) -> list[Path]:
@@ -419,6 +502,20 @@ def find_run(runs_dir: Path, env_id: str, algo: str, seed: int) -> Path:
 
 
 # ---------------------------------------------------------------------------------------- callbacks
+def _checkpoint_callback(run_dir: Path, algo: str, save_freq: int):
+    """Every ``save_freq`` calls, :func:`save_checkpoint` (CheckpointCallback's files, each written whole
+    or not at all, the model last; only the newest replay buffer kept: :func:`prune_replay_buffers`)."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class Checkpoint(BaseCallback):
+        def _on_step(self) -> bool:
+            if self.n_calls % save_freq == 0:
+                save_checkpoint(self.model, run_dir, algo)
+            return True
+
+    return Checkpoint()
+
+
 class _EvalStopped(Exception):
     """A signal came during an evaluation: it stops there (not recorded) and learning with it."""
 
@@ -426,7 +523,7 @@ class _EvalStopped(Exception):
 def _callbacks(args: TrainArgs, run_dir: Path, eval_env, n_envs: int, resuming: bool, caught: dict[str, str]):
     """The checkpoint and evaluation callbacks; ``caught``: :func:`_interrupt_signals`' (an evaluation
     a signal comes in stops at its next step, unrecorded)."""
-    from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback
+    from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
 
 
     class SaveObsNorm(BaseCallback):
@@ -477,23 +574,8 @@ def _callbacks(args: TrainArgs, run_dir: Path, eval_env, n_envs: int, resuming: 
             finally:
                 self.eval_freq = freq
 
-    class Checkpoint(CheckpointCallback):
-        """CheckpointCallback that keeps only the newest replay buffer (:func:`prune_replay_buffers`)."""
-
-        def _on_step(self) -> bool:
-            ok = super()._on_step()
-            if self.save_replay_buffer and self.n_calls % self.save_freq == 0:
-                prune_replay_buffers(Path(self.save_path))
-            return ok
-
     every = lambda steps: max(1, steps // n_envs)  # noqa: E731  (callbacks count vectorised steps)
-    ckpt = Checkpoint(
-        save_freq=every(args.checkpoint_every),
-        save_path=str(run_dir / "checkpoints"),
-        name_prefix=args.algo,
-        save_replay_buffer=args.algo in OFF_POLICY,
-        save_vecnormalize=True,
-    )
+    ckpt = _checkpoint_callback(run_dir, args.algo, every(args.checkpoint_every))
     ev = HeldOutEval(
         eval_env,
         callback_on_new_best=SaveObsNorm(),
@@ -792,9 +874,10 @@ def train(args: TrainArgs, extra_callbacks: list | None = None) -> Path:
         if not run_dir.is_dir():
             raise FileNotFoundError(f"no checkpoint in {run_dir}: the run folder does not exist")
         not_a_run(run_dir)  # (a folder this would have started a new run in: an evaluate.py output, a runs root)
-        found = latest_checkpoint(run_dir)  # None: killed before its first checkpoint, restarted in place
         args, hp, overrides = resumed_args(args, run_dir)  # (refuses what cannot apply, before any write)
         _known_algo(args.algo)
+        # the newest checkpoint that loads whole (None: killed before its first checkpoint, restarted in place)
+        found, skipped = resumable_checkpoint(run_dir, args.algo, needs_stats=bool(hp.get("normalize")))
         _check_inputs(args, hp, first_session=found is None)
     else:
         _known_algo(args.algo)
@@ -804,12 +887,16 @@ def train(args: TrainArgs, extra_callbacks: list | None = None) -> Path:
         run_dir = runs_dir / name
         if run_dir.exists() and latest_checkpoint(run_dir) is not None:
             raise FileExistsError(f"{run_dir} exists; pass --resume {run_dir} to continue it")
-        found = None  # a new folder, or one with no checkpoint to lose: started (again) in place
+        found, skipped = None, []  # a new folder, or one with no checkpoint to lose: started (again) in place
     n_timesteps = int(args.n_timesteps or hp["n_timesteps"])
     n_envs = int(args.n_envs or hp["n_envs"])
     for k, (was, now) in overrides.items():  # (said whatever --verbose: the run's own settings change)
         print(f"note: {_flag(k)} {now} overrides the run's {was}", file=sys.stderr)
+    for line in skipped:  # (a checkpoint cut off mid-write by an older version, or damaged since)
+        print(f"note: {line}", file=sys.stderr)
     run_dir.mkdir(parents=True, exist_ok=True)
+    for tmp in (run_dir / "checkpoints").glob("*_steps.*.tmp"):  # (a checkpoint file a kill cut off: never used)
+        tmp.unlink(missing_ok=True)
     command = " ".join(["python", "train.py", *sys.argv[1:]]) if sys.argv[0].endswith("train.py") else None
     start = found[1] if found else 0
     trim_monitors(run_dir, start, n_envs)  # no episode past the checkpoint stays logged

@@ -1,0 +1,119 @@
+"""A run stays resumable whatever a kill cut off (a new user's trial): checkpoint files are written whole
+or not at all, --resume falls back past a checkpoint that does not load, and the evaluations and the
+best model of the steps a kill threw away go with them. Tiny PPO and SAC runs."""
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+import train
+from baselines.training import latest_checkpoint, resumable_checkpoint, save_checkpoint
+
+ENV = "GreenSpray/LateralCrossing-v0"
+
+
+def _cli(runs_dir, *extra):
+    return [
+        "--algo", "ppo", "--env", ENV, "--seed", "2", "--runs-dir", str(runs_dir), "--no-progress-bar",
+        "--eval-every", "128", "--n-eval-episodes", "1", "--checkpoint-every", "512", "--verbose", "0",
+        "--n-envs", "1", "--vec-env", "dummy",
+        "--set", "n_steps=128", "--set", "batch_size=64", "--set", "n_epochs=1", *extra,
+    ]  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def ppo_run(tmp_path_factory):
+    """Checkpoints at 102 (the early one), 512 and 1024; an evaluation every 128 steps."""
+    runs = tmp_path_factory.mktemp("runs")
+    assert train.main(_cli(runs, "--n-timesteps", "1024", "--run-name", "r")) == 0
+    return runs / "r"
+
+
+def _copy(run_dir, tmp_path):
+    dst = tmp_path / "runs" / run_dir.name
+    shutil.copytree(run_dir, dst)
+    return dst
+
+
+def _resume(run_dir, *extra):
+    return train.main(["--resume", str(run_dir), "--no-progress-bar", "--verbose", "0", *extra])
+
+
+class _CutOff(Exception):
+    pass
+
+
+class _Model:
+    """What save_checkpoint asks of a model, with a model file a kill cuts off mid-write."""
+
+    num_timesteps = 300
+
+    def save(self, path):
+        Path(path).write_bytes(b"PK\x03\x04 the first bytes of a zip")
+        raise _CutOff
+
+    def get_vec_normalize_env(self):
+        class Stats:
+            def save(self, path):
+                Path(path).write_bytes(b"stats")
+
+        return Stats()
+
+
+def test_a_checkpoint_cut_off_mid_write_leaves_no_file_that_looks_whole(tmp_path):
+    with pytest.raises(_CutOff):
+        save_checkpoint(_Model(), tmp_path, "ppo")
+    assert latest_checkpoint(tmp_path) is None  # (the cut-off zip was once ppo_300_steps.zip itself)
+    assert sorted(p.name for p in (tmp_path / "checkpoints").iterdir()) == ["ppo_vecnormalize_300_steps.pkl"]
+
+
+@pytest.mark.parametrize("damage", ["cut_zip", "cut_stats", "no_stats"])
+def test_resume_falls_back_past_a_checkpoint_that_does_not_load(ppo_run, tmp_path, capsys, damage):
+    run_dir = _copy(ppo_run, tmp_path)
+    ck = run_dir / "checkpoints"
+    broken = {"cut_zip": ck / "ppo_1024_steps.zip", "cut_stats": ck / "ppo_vecnormalize_1024_steps.pkl",
+              "no_stats": ck / "ppo_vecnormalize_1024_steps.pkl"}[damage]  # fmt: skip
+    if damage == "no_stats":
+        broken.unlink()
+    else:
+        broken.write_bytes(broken.read_bytes()[: broken.stat().st_size // 2])
+    assert _resume(run_dir, "--n-timesteps", "640") == 0
+    notes = [line for line in capsys.readouterr().err.splitlines() if broken.name in line]
+    assert len(notes) == 1 and notes[0].endswith("resuming from ppo_512_steps.zip instead"), notes
+    assert ("is missing and the run normalises" in notes[0]) == (damage == "no_stats")
+    rec = json.loads((run_dir / "train_record.json").read_text())
+    assert rec["sessions"][-1]["start_timesteps"] == 512 and rec["timesteps"] == 640
+
+
+def test_resume_refuses_in_one_line_where_no_checkpoint_has_its_statistics(ppo_run, tmp_path, capsys):
+    # it went on without VecNormalize: the policy, trained on normalised observations, then saw raw ones
+    run_dir = _copy(ppo_run, tmp_path)
+    for f in (run_dir / "checkpoints").glob("ppo_vecnormalize_*"):
+        f.unlink()
+    record = (run_dir / "train_record.json").read_text()
+    assert _resume(run_dir, "--n-timesteps", "1152") == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and "no checkpoint loads whole" in err[0] and "ppo_vecnormalize_1024_steps.pkl is missing" \
+        in err[0]  # fmt: skip
+    assert (run_dir / "train_record.json").read_text() == record
+
+
+def test_a_sac_checkpoint_whose_replay_buffer_was_cut_off_is_passed_over(tmp_path):
+    runs = tmp_path / "runs"
+    cli = ["--algo", "sac", "--env", ENV, "--seed", "2", "--runs-dir", str(runs), "--no-progress-bar", "--verbose",
+           "0", "--eval-every", "10000", "--n-eval-episodes", "1", "--checkpoint-every", "200", "--n-envs", "1",
+           "--n-timesteps", "400", "--run-name", "s", "--set", "learning_starts=50",
+           "--set", "batch_size=32"]  # fmt: skip
+    assert train.main(cli) == 0
+    ck = runs / "s" / "checkpoints"
+    assert {p.name for p in ck.glob("sac_replay_buffer_*")} == {"sac_replay_buffer_400_steps.pkl"}
+    # as the old save order left it, killed while it wrote the newest buffer: the one before still there
+    shutil.copyfile(ck / "sac_replay_buffer_400_steps.pkl", ck / "sac_replay_buffer_200_steps.pkl")
+    buf = ck / "sac_replay_buffer_400_steps.pkl"
+    buf.write_bytes(buf.read_bytes()[:1000])
+    found, notes = resumable_checkpoint(runs / "s", "sac", needs_stats=True)
+    assert found == (ck / "sac_200_steps.zip", 200)
+    assert notes == [f"checkpoints/{buf.name} does not load (UnpicklingError: pickle data was truncated): "
+                     "resuming from sac_200_steps.zip instead"]  # fmt: skip
