@@ -10,7 +10,9 @@ One run lives in ``runs/{env}__{algo}__{seed}__{time}/``:
 - ``checkpoints/``: ``{algo}_{steps}_steps.zip`` every ``checkpoint_every`` steps and on Ctrl-C,
   with the VecNormalize statistics (and, off-policy, the replay buffer) of the same step;
 - ``best_model.zip`` (+ ``best_model.obs_norm.json``): the best policy by the periodic evaluation
-  on held-out episodes; ``eval/evaluations.npz``: every evaluation (SB3's format, with successes);
+  on held-out episodes; ``eval/evaluations.npz``: every evaluation (SB3's format, with successes;
+  a session resumed from a checkpoint sets aside those past it, and a best model of theirs:
+  :func:`trim_evaluations`);
 - ``final_model.zip`` (+ ``.obs_norm.json``; and, beside each model, ``.env.json``: its env options
   and recipe, see :func:`save_policy_env`), ``config.json`` (arguments and hyperparameters) and
   ``train_record.json`` (command, steps, wall time, the best evaluation and the final model's: a run
@@ -53,6 +55,7 @@ import json
 import os
 import random
 import re
+import shutil
 import sys
 import time
 from dataclasses import asdict, dataclass, field, replace
@@ -492,6 +495,60 @@ def not_a_run(folder: Path) -> None:
                             f"nothing to continue{inside}")  # fmt: skip
 
 
+def trim_evaluations(run_dir: Path, resume_steps: int, algo: str, needs_stats: bool) -> list[str]:
+    """Set aside the evaluations of ``eval/evaluations.npz`` past ``resume_steps`` (the checkpoint a
+    session resumes from, 0 for a run restarted in place), as :func:`trim_monitors` does the episodes:
+    into ``eval/evaluations_lost_from_{steps}_{time}.npz``. Where ``best_model.zip`` is the model of a
+    set-aside evaluation (the first best of them all: EvalCallback saves a strictly better one), it is
+    replaced by the checkpoint of the best evaluation kept, with that checkpoint's statistics as
+    ``best_model.obs_norm.json``, where there is one at its step; else removed: the run has no best
+    model until an evaluation beats the kept ones. Returns one line for each change of the best model."""
+    import pickle
+
+    npz = run_dir / "eval" / "evaluations.npz"
+    if not npz.is_file():
+        return []
+    with np.load(npz) as f:
+        d = {k: np.asarray(f[k]) for k in f.files}
+    ts = d["timesteps"]
+    keep = ts <= resume_steps
+    if keep.all():
+        return []
+    means = d["results"].mean(axis=1)
+    best_at = int(ts[int(np.argmax(means))])
+    lost = npz.with_name(f"evaluations_lost_from_{resume_steps}_{int(time.time())}.npz")
+    np.savez(lost, **{k: v[~keep] for k, v in d.items()})
+    if keep.any():
+
+        def write(tmp: Path) -> None:
+            with open(tmp, "wb") as f:  # (a file: np.savez would add .npz to the name)
+                np.savez(f, **{k: v[keep] for k, v in d.items()})
+
+        write_atomically(npz, write)
+    else:
+        npz.unlink()
+    best = run_dir / "best_model.zip"
+    if best_at <= resume_steps or not best.is_file():
+        return []
+    was = f"best_model.zip was the model evaluated at {best_at} steps, past the checkpoint at {resume_steps}"
+    if keep.any():
+        at = int(ts[keep][int(np.argmax(means[keep]))])
+        ckpt = run_dir / "checkpoints" / f"{algo}_{at}_steps.zip"
+        stats = _checkpoint_side(ckpt, "vecnormalize", "pkl")
+        if ckpt.is_file() and (stats.is_file() or not needs_stats):
+            write_atomically(best, lambda tmp: shutil.copyfile(ckpt, tmp))
+            if stats.is_file():
+                with open(stats, "rb") as f:
+                    save_obs_norm(pickle.load(f), run_dir / "best_model.obs_norm.json")
+            return [f"{was}: replaced by checkpoints/{ckpt.name}, of the best evaluation kept"]
+        why = f"the best evaluation kept ({at} steps) has no checkpoint of its step"
+    else:
+        why = "no evaluation is kept"
+    best.unlink()
+    (run_dir / "best_model.obs_norm.json").unlink(missing_ok=True)
+    return [f"{was}: removed ({why}); the run has no best model until an evaluation beats the kept ones"]
+
+
 def find_run(runs_dir: Path, env_id: str, algo: str, seed: int) -> Path:
     """The newest run folder of this env, algo and seed."""
     prefix = f"{env_slug(env_id)}__{algo}__{seed}__"
@@ -900,6 +957,8 @@ def train(args: TrainArgs, extra_callbacks: list | None = None) -> Path:
     command = " ".join(["python", "train.py", *sys.argv[1:]]) if sys.argv[0].endswith("train.py") else None
     start = found[1] if found else 0
     trim_monitors(run_dir, start, n_envs)  # no episode past the checkpoint stays logged
+    for line in trim_evaluations(run_dir, start, args.algo, needs_stats=bool(hp.get("normalize"))):  # nor evaluation
+        print(f"note: {line}", file=sys.stderr)
     own = {"args": args.settings(), "target_timesteps": n_timesteps, "env_seed": session_seed(args.seed, start)}
     if overrides:
         own["overrides"] = {k: {"run": was, "session": now} for k, (was, now) in overrides.items()}
@@ -1060,6 +1119,8 @@ def _learn_and_save(args: TrainArgs, model, ev, run_dir: Path, venv, eval_env, c
     }
     if warns:  # (what the console said before learning, kept with the run)
         record["warnings"] = warns
+    if record["eval"] and not (run_dir / "best_model.zip").is_file():  # (its model was past a kill's checkpoint)
+        record["eval"]["best_model"] = None
     session = journal["sessions"][-1]  # this session in the journal (earlier ones, killed ones marked, before it)
     session.update(
         status="interrupted" if interrupted else "finished",

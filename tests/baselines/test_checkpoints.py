@@ -6,6 +6,7 @@ import json
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import train
@@ -117,3 +118,48 @@ def test_a_sac_checkpoint_whose_replay_buffer_was_cut_off_is_passed_over(tmp_pat
     assert found == (ck / "sac_200_steps.zip", 200)
     assert notes == [f"checkpoints/{buf.name} does not load (UnpicklingError: pickle data was truncated): "
                      "resuming from sac_200_steps.zip instead"]  # fmt: skip
+
+
+def _killed_after_512(ppo_run, tmp_path, best_at):
+    """The run as a SIGKILL after its checkpoint at 512 leaves it (the checkpoint at 1024 never written),
+    its evaluations' mean rewards made so that the best of them all is at 768 and the best before the
+    checkpoint at ``best_at``."""
+    run_dir = _copy(ppo_run, tmp_path)
+    for f in (run_dir / "checkpoints").glob("*_1024_steps.*"):
+        f.unlink()
+    npz = run_dir / "eval" / "evaluations.npz"
+    d = dict(np.load(npz))
+    assert list(d["timesteps"]) == [128, 256, 384, 512, 640, 768, 896, 1024]
+    d["results"] = np.full_like(d["results"], -1e6)
+    d["results"][list(d["timesteps"]).index(best_at)] = 1e6
+    d["results"][5] = 2e6
+    np.savez(npz, **d)
+    return run_dir
+
+
+@pytest.mark.parametrize("best_at", [512, 384])
+def test_a_resumed_run_keeps_no_evaluation_or_best_model_of_the_steps_a_kill_threw_away(
+    ppo_run, tmp_path, capsys, best_at
+):
+    # eval/evaluations.npz, best_model.zip and the record's best once kept the killed session's steps past
+    # its checkpoint (the monitor files were trimmed, these were not): /work/trial31/repro_kill_evals.sh
+    run_dir = _killed_after_512(ppo_run, tmp_path, best_at)
+    assert _resume(run_dir, "--n-timesteps", "640") == 0
+    assert list(np.load(run_dir / "eval" / "evaluations.npz")["timesteps"]) == [128, 256, 384, 512, 640]
+    (lost,) = (run_dir / "eval").glob("evaluations_lost_from_512_*.npz")
+    assert list(np.load(lost)["timesteps"]) == [640, 768, 896, 1024]
+    rec = json.loads((run_dir / "train_record.json").read_text())
+    assert rec["eval"]["best"]["timesteps"] == best_at and rec["eval"]["best"]["mean_reward"] == 1e6
+    note = [line for line in capsys.readouterr().err.splitlines() if "best_model.zip" in line]
+    assert len(note) == 1 and "evaluated at 768 steps, past the checkpoint at 512" in note[0]
+    if best_at == 512:  # its checkpoint is the model it evaluated: the best model again
+        assert "replaced by checkpoints/ppo_512_steps.zip" in note[0] and "best_model" not in rec["eval"]
+        assert (run_dir / "best_model.zip").read_bytes() == (run_dir / "checkpoints" / "ppo_512_steps.zip").read_bytes()
+        import pickle
+
+        with open(run_dir / "checkpoints" / "ppo_vecnormalize_512_steps.pkl", "rb") as f:
+            mean = pickle.load(f).obs_rms.mean
+        assert np.allclose(json.loads((run_dir / "best_model.obs_norm.json").read_text())["mean"], mean)
+    else:  # no checkpoint at 384: no best model, and the record says so
+        assert "removed (the best evaluation kept (384 steps) has no checkpoint" in note[0]
+        assert not (run_dir / "best_model.zip").exists() and rec["eval"]["best_model"] is None
