@@ -725,8 +725,8 @@ def _interrupt_signals(caught: dict[str, str]):
             raise KeyboardInterrupt
         caught["signal"] = name
         try:  # (os.write: print() may be inside a write of its own stream here)
-            os.write(2, f"\n{name}: stopping at this step to save a checkpoint ({name} again: stop at once, "
-                        "without it)\n".encode())  # fmt: skip
+            os.write(2, f"\n{name}: stopping at the next env step to save a checkpoint ({name} again: stop at "
+                        "once, without it)\n".encode())  # fmt: skip
         except OSError:
             pass
 
