@@ -10,7 +10,9 @@ One run lives in ``runs/{env}__{algo}__{seed}__{time}/``:
 - ``checkpoints/``: ``{algo}_{steps}_steps.zip`` every ``checkpoint_every`` steps and on Ctrl-C,
   with the VecNormalize statistics (and, off-policy, the replay buffer) of the same step;
 - ``best_model.zip`` (+ ``best_model.obs_norm.json``): the best policy by the periodic evaluation
-  on held-out episodes; ``eval/evaluations.npz``: every evaluation (SB3's format, with successes);
+  on held-out episodes; ``eval/evaluations.npz``: every evaluation (SB3's format, with successes;
+  a session resumed from a checkpoint sets aside those past it, and a best model of theirs:
+  :func:`trim_evaluations`);
 - ``final_model.zip`` (+ ``.obs_norm.json``; and, beside each model, ``.env.json``: its env options
   and recipe, see :func:`save_policy_env`), ``config.json`` (arguments and hyperparameters) and
   ``train_record.json`` (command, steps, wall time, the best evaluation and the final model's: a run
@@ -24,7 +26,9 @@ than ``n_timesteps``, ``n_envs``, ``policy``, ``normalize`` and ``env_kwargs`` g
 
 Seeds: training envs start from ``TRAIN_SEED_BASE + 1000 * seed + rank`` and evaluation episodes
 use ``EVAL_SEED_BASE + k``; both lie far from the small seeds ``evaluate.py`` sweeps, so no
-evaluation or comparison episode was seen in training. A session resumed from the checkpoint at
+evaluation or comparison episode was seen in training. The two ranges stay apart because a run's
+seed is refused before its folder is made where they would meet (:func:`seed_problem`: ``--seed``
+0..799 with up to 1000 envs; a negative one, which numpy refuses, too). A session resumed from the checkpoint at
 step S > 0 seeds its envs (``+ rank``), python, numpy, torch and the action space from
 :func:`session_seed` ``(seed, S)``: a hash of the run's seed and S into ``[RESUME_SEED_LOW, 2**31)``,
 above every first session's and evaluation seed, so it does not replay the first session's episodes,
@@ -51,6 +55,7 @@ import json
 import os
 import random
 import re
+import shutil
 import sys
 import time
 from dataclasses import asdict, dataclass, field, replace
@@ -66,6 +71,7 @@ from baselines.sessions import (
     early_checkpoint_callback,
     heartbeat_callback,
     input_problems,
+    is_interrupt,
     open_session,
     read_json_object,
     trim_monitors,
@@ -172,6 +178,24 @@ def session_seed(seed: int, start_timesteps: int) -> int:
     return RESUME_SEED_LOW + h % (2**31 - 2048 - RESUME_SEED_LOW)
 
 
+def seed_problem(seed: int, n_envs: int) -> str | None:
+    """Why ``seed`` cannot start a run of ``n_envs`` envs (None if it can): it must be >= 0 (numpy
+    takes no negative seed), and its first session's env seeds, ``TRAIN_SEED_BASE + 1000 * seed +
+    rank``, must stay below the held-out evaluation seeds (``EVAL_SEED_BASE + k``): from seed 800 they
+    were the evaluation episodes themselves."""
+    if isinstance(seed, bool) or not isinstance(seed, int):
+        return f"--seed: must be a whole number, got {seed!r}"
+    if seed < 0:
+        return f"--seed {seed}: must be >= 0 (numpy, torch and the envs are seeded from it)"
+    top = TRAIN_SEED_BASE + 1000 * seed + max(1, int(n_envs)) - 1
+    if top >= EVAL_SEED_BASE:
+        most = (EVAL_SEED_BASE - TRAIN_SEED_BASE - max(1, int(n_envs))) // 1000
+        return (f"--seed {seed}: its training envs would start at seeds {TRAIN_SEED_BASE + 1000 * seed}..{top}, "
+                f"which reach the held-out evaluation seeds ({EVAL_SEED_BASE}..); with {n_envs} envs --seed "
+                f"must be 0..{most}")  # fmt: skip
+    return None
+
+
 def _env_fn(env_id: str, monitor_file: str | None, episodes=None, env_kwargs: dict[str, Any] | None = None):
     def init():
         from stable_baselines3.common.monitor import Monitor
@@ -227,7 +251,21 @@ def make_vec_env(
     fns = [
         _env_fn(env_id, str(monitor_dir / str(i)) if monitor_dir else None, episodes, env_kwargs) for i in range(n_envs)
     ]
-    return SubprocVecEnv(fns) if kind == "subproc" else DummyVecEnv(fns)
+    return SubprocVecEnv([_ignoring_sigint(f) for f in fns]) if kind == "subproc" else DummyVecEnv(fns)
+
+
+def _ignoring_sigint(env_fn):
+    """``env_fn`` for a SubprocVecEnv worker, which then ignores SIGINT: Ctrl-C reaches the terminal's
+    whole process group, and a worker that ended at it left the learner's next step a broken pipe; the
+    learner stops at its next step and closes its workers (:func:`_interrupt_signals`)."""
+
+    def init():
+        import signal
+
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        return env_fn()
+
+    return init
 
 
 def vec_env_kind(kind: str, n_envs: int, cores: int | None = None) -> str:
@@ -304,19 +342,102 @@ def _checkpoint_side(ckpt: Path, what: str, ext: str) -> Path:
     return ckpt.with_name(f"{m['algo']}_{what}_{m['steps']}_steps.{ext}")
 
 
+def write_atomically(path: Path, write) -> None:
+    """``write(tmp)`` into ``path``'s name + ``.tmp`` beside it, then renamed over ``path``: a kill or a
+    full disk mid-write leaves the file as it was (or none), never cut off."""
+    tmp = path.with_name(path.name + ".tmp")
+    try:
+        write(tmp)
+        with open(tmp, "rb") as f:
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
 def save_checkpoint(model, run_dir: Path, algo: str) -> Path:
-    """A checkpoint in CheckpointCallback's naming (so ``--resume`` finds it), e.g. on Ctrl-C."""
+    """A checkpoint in CheckpointCallback's naming (so ``--resume`` finds it), at every checkpoint step
+    and on Ctrl-C: each file written whole or not at all (:func:`write_atomically`), the VecNormalize
+    statistics and the replay buffer before the model, so a model file's companions are there (a
+    checkpoint cut off mid-write once made its run unresumable: EOFError)."""
     d = run_dir / "checkpoints"
     d.mkdir(parents=True, exist_ok=True)
     p = d / f"{algo}_{model.num_timesteps}_steps.zip"
-    model.save(p)
     vn = model.get_vec_normalize_env()
     if vn is not None:
-        vn.save(_checkpoint_side(p, "vecnormalize", "pkl"))
+        write_atomically(_checkpoint_side(p, "vecnormalize", "pkl"), lambda tmp: vn.save(str(tmp)))
     if algo in OFF_POLICY:
-        model.save_replay_buffer(_checkpoint_side(p, "replay_buffer", "pkl"))
+        write_atomically(_checkpoint_side(p, "replay_buffer", "pkl"), model.save_replay_buffer)
+    write_atomically(p, model.save)
+    if algo in OFF_POLICY:
         prune_replay_buffers(d)
     return p
+
+
+def _one_line(e: BaseException) -> str:
+    return f"{type(e).__name__}: {' '.join(str(e).split())}"[:160]
+
+
+def _checkpoint_problem(ckpt: Path, needs_stats: bool, off_policy: bool) -> tuple[str | None, bool]:
+    """Why ``ckpt`` cannot be resumed from (None if it can), and whether that is only its replay
+    buffer's absence: its model, its VecNormalize statistics (where the run normalises) and, off-policy,
+    its replay buffer must each load."""
+    import pickle
+
+    from stable_baselines3.common.save_util import load_from_pkl, load_from_zip_file
+
+    try:
+        data, params, _ = load_from_zip_file(ckpt, device="cpu")
+        if data is None or not params:  # (cut off, the zip module may find the zip of policy.pth inside it)
+            raise ValueError("no model data or parameters in it")
+    except Exception as e:  # (a zip cut off mid-write: "wasn't a zip-file")
+        return f"{ckpt.name} does not load ({_one_line(e)})", False
+    stats = _checkpoint_side(ckpt, "vecnormalize", "pkl")
+    if needs_stats:
+        if not stats.is_file():
+            return f"{stats.name} is missing and the run normalises its observations", False
+        try:
+            with open(stats, "rb") as f:
+                pickle.load(f)
+        except Exception as e:
+            return f"{stats.name} does not load ({_one_line(e)})", False
+    if off_policy:
+        buf = _checkpoint_side(ckpt, "replay_buffer", "pkl")
+        if not buf.is_file():
+            return f"{buf.name} is missing", True
+        try:
+            load_from_pkl(buf)
+        except Exception as e:
+            return f"{buf.name} does not load ({_one_line(e)})", False
+    return None, False
+
+
+def resumable_checkpoint(run_dir: Path, algo: str, needs_stats: bool) -> tuple[tuple[Path, int] | None, list[str]]:
+    """The newest checkpoint of ``run_dir`` that loads whole (:func:`_checkpoint_problem`) and one line
+    for each newer one passed over, naming its broken or missing file; None where the run has no
+    checkpoint (killed before its first: it restarts in place). Off-policy, where no checkpoint has its
+    replay buffer, the newest that is whole but for it, with a line saying its buffer starts empty.
+    ``ValueError`` (one line) where checkpoints exist and none loads."""
+    ckpts = sorted(((p, int(m["steps"])) for p in (run_dir / "checkpoints").glob("*_steps.zip")
+                    if (m := _CKPT.match(p.name))), key=lambda c: -c[1])  # fmt: skip
+    skipped: list[str] = []
+    no_buffer: tuple[tuple[Path, int], int, str] | None = None
+    for p, steps in ckpts:
+        problem, buffer_only = _checkpoint_problem(p, needs_stats, algo in OFF_POLICY)
+        if problem is None:
+            return (p, steps), [f"{s}: resuming from {p.name} instead" for s in skipped]
+        if buffer_only and no_buffer is None:
+            no_buffer = ((p, steps), len(skipped), problem)
+        skipped.append(f"checkpoints/{problem}")
+    if no_buffer is not None:
+        (p, steps), k, problem = no_buffer
+        empty = f"checkpoints/{problem} (no checkpoint has one): {p.name} resumes with an empty replay buffer"
+        return (p, steps), [f"{s}: resuming from {p.name} instead" for s in skipped[:k]] + [empty]
+    if ckpts:
+        raise ValueError(f"{run_dir}: no checkpoint loads whole (the newest: checkpoints/{skipped[0]}; "
+                         f"{len(ckpts)} checked); restore its files, or start a new run")  # fmt: skip
+    return None, []
 
 
 def prune_replay_buffers(checkpoints: Path) -> list[Path]:
@@ -336,6 +457,72 @@ def prune_replay_buffers(checkpoints: Path) -> list[Path]:
     return gone
 
 
+def not_a_run(folder: Path) -> None:
+    """``FileNotFoundError`` in one line where ``folder`` is not a run folder: it has neither
+    ``config.json`` nor ``train_record.json`` (a run's first session journals itself before anything
+    else, so a run killed before its first checkpoint has one, and restarts in place)."""
+    if (folder / "config.json").is_file() or (folder / "train_record.json").is_file():
+        return
+    runs = sorted(p.name for p in folder.iterdir() if p.is_dir() and (p / "train_record.json").is_file())
+    inside = f"; it holds the runs {', '.join(runs[:3])}{', ...' if len(runs) > 3 else ''}: pass one" if runs else ""
+    raise FileNotFoundError(f"not a run folder: {folder} has no config.json or train_record.json, so --resume has "
+                            f"nothing to continue{inside}")  # fmt: skip
+
+
+def trim_evaluations(run_dir: Path, resume_steps: int, algo: str, needs_stats: bool) -> list[str]:
+    """Set aside the evaluations of ``eval/evaluations.npz`` past ``resume_steps`` (the checkpoint a
+    session resumes from, 0 for a run restarted in place), as :func:`trim_monitors` does the episodes:
+    into ``eval/evaluations_lost_from_{steps}_{time}.npz``. Where ``best_model.zip`` is the model of a
+    set-aside evaluation (the first best of them all: EvalCallback saves a strictly better one), it is
+    replaced by the checkpoint of the best evaluation kept, with that checkpoint's statistics as
+    ``best_model.obs_norm.json``, where there is one at its step; else removed: the run has no best
+    model until an evaluation beats the kept ones. Returns one line for each change of the best model."""
+    import pickle
+
+    npz = run_dir / "eval" / "evaluations.npz"
+    if not npz.is_file():
+        return []
+    with np.load(npz) as f:
+        d = {k: np.asarray(f[k]) for k in f.files}
+    ts = d["timesteps"]
+    keep = ts <= resume_steps
+    if keep.all():
+        return []
+    means = d["results"].mean(axis=1)
+    best_at = int(ts[int(np.argmax(means))])
+    lost = npz.with_name(f"evaluations_lost_from_{resume_steps}_{int(time.time())}.npz")
+    np.savez(lost, **{k: v[~keep] for k, v in d.items()})
+    if keep.any():
+
+        def write(tmp: Path) -> None:
+            with open(tmp, "wb") as f:  # (a file: np.savez would add .npz to the name)
+                np.savez(f, **{k: v[keep] for k, v in d.items()})
+
+        write_atomically(npz, write)
+    else:
+        npz.unlink()
+    best = run_dir / "best_model.zip"
+    if best_at <= resume_steps or not best.is_file():
+        return []
+    was = f"best_model.zip was the model evaluated at {best_at} steps, past the checkpoint at {resume_steps}"
+    if keep.any():
+        at = int(ts[keep][int(np.argmax(means[keep]))])
+        ckpt = run_dir / "checkpoints" / f"{algo}_{at}_steps.zip"
+        stats = _checkpoint_side(ckpt, "vecnormalize", "pkl")
+        if ckpt.is_file() and (stats.is_file() or not needs_stats):
+            write_atomically(best, lambda tmp: shutil.copyfile(ckpt, tmp))
+            if stats.is_file():
+                with open(stats, "rb") as f:
+                    save_obs_norm(pickle.load(f), run_dir / "best_model.obs_norm.json")
+            return [f"{was}: replaced by checkpoints/{ckpt.name}, of the best evaluation kept"]
+        why = f"the best evaluation kept ({at} steps) has no checkpoint of its step"
+    else:
+        why = "no evaluation is kept"
+    best.unlink()
+    (run_dir / "best_model.obs_norm.json").unlink(missing_ok=True)
+    return [f"{was}: removed ({why}); the run has no best model until an evaluation beats the kept ones"]
+
+
 def find_run(runs_dir: Path, env_id: str, algo: str, seed: int) -> Path:
     """The newest run folder of this env, algo and seed."""
     prefix = f"{env_slug(env_id)}__{algo}__{seed}__"
@@ -346,8 +533,29 @@ def find_run(runs_dir: Path, env_id: str, algo: str, seed: int) -> Path:
 
 
 # ---------------------------------------------------------------------------------------- callbacks
-def _callbacks(args: TrainArgs, run_dir: Path, eval_env, n_envs: int, resuming: bool):
-    from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback
+def _checkpoint_callback(run_dir: Path, algo: str, save_freq: int):
+    """Every ``save_freq`` calls, :func:`save_checkpoint` (CheckpointCallback's files, each written whole
+    or not at all, the model last; only the newest replay buffer kept: :func:`prune_replay_buffers`)."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class Checkpoint(BaseCallback):
+        def _on_step(self) -> bool:
+            if self.n_calls % save_freq == 0:
+                save_checkpoint(self.model, run_dir, algo)
+            return True
+
+    return Checkpoint()
+
+
+class _EvalStopped(Exception):
+    """A signal came during an evaluation: it stops there (not recorded) and learning with it."""
+
+
+def _callbacks(args: TrainArgs, run_dir: Path, eval_env, n_envs: int, resuming: bool, caught: dict[str, str]):
+    """The checkpoint and evaluation callbacks; ``caught``: :func:`_interrupt_signals`' (an evaluation
+    a signal comes in stops at its next step, unrecorded)."""
+    from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
+
 
     class SaveObsNorm(BaseCallback):
         """On a new best evaluation: the observation statistics beside ``best_model.zip``."""
@@ -376,7 +584,15 @@ def _callbacks(args: TrainArgs, run_dir: Path, eval_env, n_envs: int, resuming: 
         def _on_step(self) -> bool:
             if self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
                 self.eval_env.env_method("rewind")
-            return super()._on_step()
+            try:
+                return super()._on_step()
+            except _EvalStopped:
+                return False
+
+        def _log_success_callback(self, locals_: dict[str, Any], globals_: dict[str, Any]) -> None:
+            if "signal" in caught:  # (called at every step of an evaluation's episodes)
+                raise _EvalStopped
+            super()._log_success_callback(locals_, globals_)
 
         def evaluate_final(self) -> None:
             """An evaluation of the model as training left it, unless the last one was at its step."""
@@ -389,23 +605,8 @@ def _callbacks(args: TrainArgs, run_dir: Path, eval_env, n_envs: int, resuming: 
             finally:
                 self.eval_freq = freq
 
-    class Checkpoint(CheckpointCallback):
-        """CheckpointCallback that keeps only the newest replay buffer (:func:`prune_replay_buffers`)."""
-
-        def _on_step(self) -> bool:
-            ok = super()._on_step()
-            if self.save_replay_buffer and self.n_calls % self.save_freq == 0:
-                prune_replay_buffers(Path(self.save_path))
-            return ok
-
     every = lambda steps: max(1, steps // n_envs)  # noqa: E731  (callbacks count vectorised steps)
-    ckpt = Checkpoint(
-        save_freq=every(args.checkpoint_every),
-        save_path=str(run_dir / "checkpoints"),
-        name_prefix=args.algo,
-        save_replay_buffer=args.algo in OFF_POLICY,
-        save_vecnormalize=True,
-    )
+    ckpt = _checkpoint_callback(run_dir, args.algo, every(args.checkpoint_every))
     ev = HeldOutEval(
         eval_env,
         callback_on_new_best=SaveObsNorm(),
@@ -450,9 +651,37 @@ def _eval_summary(ev, timesteps: int) -> dict[str, Any]:
     return {"final" if last["timesteps"] == timesteps else "last": last, "best": one(best), "n_evaluations": n}
 
 
-def _interrupt_signals(caught: dict[str, str] | None = None):
-    """Ctrl-C (SIGINT) and SIGTERM both raise KeyboardInterrupt during learning, so either saves the run;
-    ``caught["signal"]`` names the signal (``SIGTERM``), for the record and train.py's exit status.
+class Interrupted(KeyboardInterrupt):
+    """A session a signal ended without an interrupt checkpoint: during its start-up (before it
+    learned), or by a second signal (out at once); ``signal`` names it, ``message`` says so in one line."""
+
+    def __init__(self, signal_name: str = "SIGINT", message: str = "") -> None:
+        super().__init__(message)
+        self.signal, self.message = signal_name, message
+
+
+def _stop_on_signal(callbacks: list, caught: dict[str, str]):
+    """The session's callbacks in one, which stops learning (``_on_step`` False: ``model.learn``
+    returns) at the first step after a signal of :func:`_interrupt_signals`."""
+    from stable_baselines3.common.callbacks import CallbackList
+
+    class StopOnSignal(CallbackList):
+        def _on_step(self) -> bool:
+            if "signal" in caught:
+                return False
+            return super()._on_step() and "signal" not in caught
+
+    return StopOnSignal(callbacks)
+
+
+def _interrupt_signals(caught: dict[str, str]):
+    """Ctrl-C (SIGINT) and SIGTERM during learning: the first sets ``caught["signal"]`` (its name, for the
+    record and train.py's exit status), and learning stops at its next step (:func:`_stop_on_signal`;
+    an evaluation at its next step, unrecorded), so the run saves its checkpoint. A second raises
+    KeyboardInterrupt (``caught["forced"]``): out at once, without saving.
+
+    The first signal raised KeyboardInterrupt once: inside a numba kernel of the native vector env it
+    came out as a SystemError (about 1 in 4 signals), inside pymunk's cffi callbacks it was lost.
 
     A shell starts background jobs with SIGINT ignored (``python train.py ... &``), which would make
     ``kill -INT`` do nothing; this re-enables it. Returns the function that restores the old handlers.
@@ -464,9 +693,16 @@ def _interrupt_signals(caught: dict[str, str] | None = None):
         return lambda: None
 
     def stop(signum, frame):
-        if caught is not None:
-            caught["signal"] = signal.Signals(signum).name
-        raise KeyboardInterrupt
+        name = signal.Signals(signum).name
+        if "signal" in caught:
+            caught["forced"] = name
+            raise KeyboardInterrupt
+        caught["signal"] = name
+        try:  # (os.write: print() may be inside a write of its own stream here)
+            os.write(2, f"\n{name}: stopping at the next env step to save a checkpoint ({name} again: stop at "
+                        "once, without it)\n".encode())  # fmt: skip
+        except OSError:
+            pass
 
     old = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
 
@@ -477,12 +713,18 @@ def _interrupt_signals(caught: dict[str, str] | None = None):
     return restore
 
 
-def _check_inputs(args: TrainArgs, hp: dict[str, Any]) -> None:
+def _check_inputs(args: TrainArgs, hp: dict[str, Any], first_session: bool = True) -> None:
     """``ValueError`` with one line per bad hyperparameter, count, env id or env option (nothing written yet):
-    the env is built once, so an id that needs options (``GreenSpray/Procedural-v0``) says so here."""
+    the env is built once, so an id that needs options (``GreenSpray/Procedural-v0``) says so here.
+    ``first_session``: the session starts the run (step 0), so its seed seeds the envs (:func:`seed_problem`)."""
     counts = {k: getattr(args, k) for k in ("n_timesteps", "n_envs", "eval_every", "n_eval_episodes",
                                             "checkpoint_every", "torch_threads")}  # fmt: skip
     problems = input_problems(algo_class(args.algo), hp, counts)
+    n_envs = args.n_envs or hp.get("n_envs")
+    if first_session and isinstance(n_envs, int) and not isinstance(n_envs, bool) and 1 <= n_envs:
+        problem = seed_problem(args.seed, n_envs)
+        if problem:
+            problems.insert(0, problem)
     if "seed" in hp:  # SB3 would take it while the run folder, the record and the envs used --seed
         where = f"--set seed={args.extra['seed']}" if "seed" in args.extra else "the hyperparameter file's seed"
         problems.append(f"{where}: the run's seed is --seed (it names the run folder and seeds python, numpy, "
@@ -667,10 +909,12 @@ def train(args: TrainArgs, extra_callbacks: list | None = None) -> Path:
         run_dir = find_run(runs_dir, args.env, args.algo, args.seed) if args.resume == "latest" else Path(args.resume)
         if not run_dir.is_dir():
             raise FileNotFoundError(f"no checkpoint in {run_dir}: the run folder does not exist")
-        found = latest_checkpoint(run_dir)  # None: killed before its first checkpoint, restarted in place
+        not_a_run(run_dir)  # (a folder this would have started a new run in: an evaluate.py output, a runs root)
         args, hp, overrides = resumed_args(args, run_dir)  # (refuses what cannot apply, before any write)
         _known_algo(args.algo)
-        _check_inputs(args, hp)
+        # the newest checkpoint that loads whole (None: killed before its first checkpoint, restarted in place)
+        found, skipped = resumable_checkpoint(run_dir, args.algo, needs_stats=bool(hp.get("normalize")))
+        _check_inputs(args, hp, first_session=found is None)
     else:
         _known_algo(args.algo)
         hp, changed = merge_overrides(load_hyperparams(args.algo, args.env, args.hyperparams), dict(args.extra))
@@ -681,15 +925,21 @@ def train(args: TrainArgs, extra_callbacks: list | None = None) -> Path:
         run_dir = runs_dir / name
         if run_dir.exists() and latest_checkpoint(run_dir) is not None:
             raise FileExistsError(f"{run_dir} exists; pass --resume {run_dir} to continue it")
-        found = None  # a new folder, or one with no checkpoint to lose: started (again) in place
+        found, skipped = None, []  # a new folder, or one with no checkpoint to lose: started (again) in place
     n_timesteps = int(args.n_timesteps or hp["n_timesteps"])
     n_envs = int(args.n_envs or hp["n_envs"])
     for k, (was, now) in overrides.items():  # (said whatever --verbose: the run's own settings change)
         print(f"note: {_flag(k)} {now} overrides the run's {was}", file=sys.stderr)
+    for line in skipped:  # (a checkpoint cut off mid-write by an older version, or damaged since)
+        print(f"note: {line}", file=sys.stderr)
     run_dir.mkdir(parents=True, exist_ok=True)
+    for tmp in (run_dir / "checkpoints").glob("*_steps.*.tmp"):  # (a checkpoint file a kill cut off: never used)
+        tmp.unlink(missing_ok=True)
     command = " ".join(["python", "train.py", *sys.argv[1:]]) if sys.argv[0].endswith("train.py") else None
     start = found[1] if found else 0
     trim_monitors(run_dir, start, n_envs)  # no episode past the checkpoint stays logged
+    for line in trim_evaluations(run_dir, start, args.algo, needs_stats=bool(hp.get("normalize"))):  # nor evaluation
+        print(f"note: {line}", file=sys.stderr)
     own = {"args": args.settings(), "target_timesteps": n_timesteps, "env_seed": session_seed(args.seed, start)}
     if overrides:
         own["overrides"] = {k: {"run": was, "session": now} for k, (was, now) in overrides.items()}
@@ -698,10 +948,20 @@ def train(args: TrainArgs, extra_callbacks: list | None = None) -> Path:
         return _run_session(args, hp, run_dir, found, journal, command, n_timesteps, n_envs, extra_callbacks)
     except BaseException as e:  # the journal must not say "running" of a session that ended here
         session = journal["sessions"][-1]
+        interrupt = is_interrupt(e)  # (Ctrl-C in start-up; a KeyboardInterrupt out of a numba kernel: SystemError)
+        if interrupt and not isinstance(e, Interrupted):
+            e = Interrupted("SIGINT", f"interrupted (SIGINT) in start-up, before it learned: nothing to save; "
+                                      f"--resume {run_dir} starts the session again")  # fmt: skip
         if session.get("status") == "running":
-            session["status"] = journal["status"] = "failed"
-            session["error"] = f"{type(e).__name__}: {' '.join(str(e).split())}"[:500]
+            if interrupt:
+                session["status"] = journal["status"] = "interrupted"
+                session["signal"] = journal["signal"] = e.signal
+            else:
+                session["status"] = journal["status"] = "failed"
+                session["error"] = f"{type(e).__name__}: {' '.join(str(e).split())}"[:500]
             write_record(run_dir, journal)
+        if interrupt:
+            raise e from None
         raise
 
 
@@ -763,7 +1023,8 @@ def _run_session(args: TrainArgs, hp: dict[str, Any], run_dir: Path, found: tupl
                        indent=2)  # fmt: skip
         )
     save_policy_env(env_kwargs, run_dir / "best_model.env.json", norm_obs_of(hp.get("normalize")))
-    callbacks, ev = _callbacks(args, run_dir, eval_env, n_envs, resuming=found is not None)
+    caught: dict[str, str] = {}  # (_interrupt_signals': the signal that stops learning)
+    callbacks, ev = _callbacks(args, run_dir, eval_env, n_envs, resuming=found is not None, caught=caught)
     start_steps = model.num_timesteps
     remaining = max(0, n_timesteps - model.num_timesteps)
     notes, warns = session_notices(args.algo, model, n_timesteps, env_kwargs, resuming=found is not None)
@@ -777,24 +1038,47 @@ def _run_session(args: TrainArgs, hp: dict[str, Any], run_dir: Path, found: tupl
     if early < start_steps + args.checkpoint_every:
         callbacks.append(early_checkpoint_callback(lambda m: save_checkpoint(m, run_dir, args.algo), early))
     callbacks.append(heartbeat_callback(run_dir, journal, t0))
-    interrupted = False
-    caught: dict[str, str] = {}
     restore = _interrupt_signals(caught)
+    try:
+        return _learn_and_save(args, model, ev, run_dir, venv, eval_env, caught, journal, command,
+                               callbacks + list(extra_callbacks or []), n_timesteps, n_envs, start_steps,
+                               remaining, env_kwargs, warns, t0)  # fmt: skip
+    except BaseException as e:
+        if caught.get("forced") and is_interrupt(e):  # a second signal: out at once
+            raise Interrupted(caught["forced"], f"{caught['forced']} again at {model.num_timesteps} steps: stopped at "
+                              f"once, without saving; --resume {run_dir} continues from its last checkpoint") from None
+        raise
+    finally:
+        restore()
+
+
+def _learn_and_save(args: TrainArgs, model, ev, run_dir: Path, venv, eval_env, caught: dict[str, str],
+                    journal: dict[str, Any], command: str | None, callbacks: list, n_timesteps: int, n_envs: int,
+                    start_steps: int, remaining: int, env_kwargs: dict[str, Any], warns: list[str],
+                    t0: float) -> Path:  # fmt: skip
+    """Learning (until its target or a signal: :func:`_interrupt_signals`), the checkpoint, the final
+    model and the record, of :func:`_run_session`."""
     try:
         model.learn(
             total_timesteps=remaining,
-            callback=callbacks + list(extra_callbacks or []),
+            callback=_stop_on_signal(callbacks, caught),
             tb_log_name=args.algo,
             reset_num_timesteps=False,
             progress_bar=args.progress_bar,
         )
-        ev.evaluate_final()  # the final model's own evaluation (the periodic ones need not fall on the last step)
-    except KeyboardInterrupt:
-        interrupted = True
+        if "signal" not in caught:  # the final model's own evaluation (the periodic ones need not be at the end)
+            ev.evaluate_final()
+    except (KeyboardInterrupt, SystemError, EOFError, BrokenPipeError, ConnectionResetError) as e:
+        broken_pipe = "signal" in caught and isinstance(e, EOFError | BrokenPipeError | ConnectionResetError)
+        if caught.get("forced") or not (is_interrupt(e) or broken_pipe):
+            raise  # (a second signal; an error of no signal's)
+        # a KeyboardInterrupt of no signal of ours (raised by code) saves as a signal does; subprocess workers
+        # a signal to the whole process group ended leave a broken pipe: the model is whole, it saves
+        caught.setdefault("signal", "SIGINT")
+    interrupted = "signal" in caught
+    if interrupted:
         p = save_checkpoint(model, run_dir, args.algo)
         print(f"\ninterrupted at {model.num_timesteps} steps: saved {p}; continue with --resume {run_dir}")
-    finally:
-        restore()
     wall_s = time.perf_counter() - t0
     if not interrupted:  # (Ctrl-C saved one already) so that --resume with more steps continues a finished run
         save_checkpoint(model, run_dir, args.algo)
@@ -816,6 +1100,8 @@ def _run_session(args: TrainArgs, hp: dict[str, Any], run_dir: Path, found: tupl
     }
     if warns:  # (what the console said before learning, kept with the run)
         record["warnings"] = warns
+    if record["eval"] and not (run_dir / "best_model.zip").is_file():  # (its model was past a kill's checkpoint)
+        record["eval"]["best_model"] = None
     session = journal["sessions"][-1]  # this session in the journal (earlier ones, killed ones marked, before it)
     session.update(
         status="interrupted" if interrupted else "finished",

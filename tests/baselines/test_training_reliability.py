@@ -16,7 +16,15 @@ import pytest
 import train
 from baselines.export import training_episodes
 from baselines.sessions import input_problems, trim_monitors
-from baselines.training import algo_class, latest_checkpoint, load_hyperparams
+from baselines.training import (
+    EVAL_SEED_BASE,
+    RESUME_SEED_LOW,
+    algo_class,
+    latest_checkpoint,
+    load_hyperparams,
+    seed_problem,
+    session_seed,
+)
 
 ENV = "GreenSpray/LateralCrossing-v0"  # episodes of at most 160 steps: several in a tiny run
 ROOT = Path(__file__).resolve().parents[2]
@@ -94,6 +102,36 @@ def test_a_session_that_fails_after_its_folder_is_made_is_journalled_failed(tmp_
     rec = json.loads((runs / "bad" / "train_record.json").read_text())
     assert rec["status"] == "failed" and [s["status"] for s in rec["sessions"]] == ["failed"]
     assert rec["sessions"][0]["error"].startswith("TypeError: ") and "bogus" in rec["sessions"][0]["error"]
+
+
+@pytest.mark.parametrize(
+    ("seeds", "says"),
+    [
+        (["--seed", "-100"], "--seed -100: must be >= 0"),  # (the folder was made, then numpy refused the seed)
+        # from seed 800 the training envs' first episodes were the held-out evaluation episodes themselves
+        (["--seed", "800"], "--seed 800: its training envs would start at seeds 900000..900000, which reach the "
+                            "held-out evaluation seeds (900000..); with 1 envs --seed must be 0..799"),
+        (["--seeds", "799:801"], "--seed 800: its training envs"),  # refused before seed 799's run starts
+    ],
+)
+def test_a_seed_that_cannot_start_a_run_is_refused_before_any_folder(tmp_path, capsys, seeds, says):
+    cli = _cli(tmp_path / "runs", "--n-timesteps", "128")
+    i = cli.index("--seed")
+    assert train.main([*cli[:i], *cli[i + 2 :], *seeds]) == 2
+    assert not (tmp_path / "runs").exists()
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and says in err[0]
+
+
+def test_every_allowed_seed_keeps_the_training_seeds_apart_from_the_evaluation_seeds():
+    for n_envs in (1, 2, 8, 999, 1000, 1024):
+        allowed = [s for s in range(-5, 2000) if seed_problem(s, n_envs) is None]
+        assert allowed == list(range(0, (EVAL_SEED_BASE - 100_000 - n_envs) // 1000 + 1))
+        for s in allowed:  # the first session's env seeds (+ rank) end below the first evaluation seed
+            assert session_seed(s, 0) + n_envs - 1 < EVAL_SEED_BASE
+        assert seed_problem(allowed[-1] + 1, n_envs) is not None
+    # a resumed session's seeds lie above every evaluation seed (16 episodes by default; 100k leaves room)
+    assert all(session_seed(s, 1000) >= RESUME_SEED_LOW > EVAL_SEED_BASE + 100_000 for s in (0, 5, 799))
 
 
 @pytest.mark.parametrize("algo", ["ppo", "sac"])
@@ -194,11 +232,29 @@ def test_a_folder_killed_before_its_first_checkpoint_restarts_in_place(tmp_path,
     # with a checkpoint now, the same name without --resume is refused (it would lose work) ...
     assert train.main([*_cli(runs, "--n-timesteps", "256", "--run-name", "early")]) == 2
     assert "pass --resume" in capsys.readouterr().err
-    # ... and a --resume of a folder with no checkpoint starts it in place too
+    # ... and a --resume of a run folder with no checkpoint starts it in place too
     other = runs / "other"
     other.mkdir()
+    (other / "train_record.json").write_text(json.dumps({"sessions": [{"status": "running", "timesteps": 90}]}))
     assert train.main([*_cli(runs, "--n-timesteps", "128", "--resume", str(other))]) == 0
     assert latest_checkpoint(other)[1] == 128
+
+
+@pytest.mark.parametrize("what", ["evaluate_out", "runs_root", "empty"])
+def test_a_resume_of_a_folder_that_is_not_a_run_is_refused(tmp_path, capsys, what):
+    # an evaluate.py output folder (or a runs root) once got a new run of the YAML's 2M steps inside it
+    folder = tmp_path / what
+    folder.mkdir()
+    if what == "evaluate_out":
+        (folder / "records.jsonl").write_text("{}\n")
+    elif what == "runs_root":
+        (folder / "a_run").mkdir()
+        (folder / "a_run" / "train_record.json").write_text(json.dumps({"sessions": []}))
+    before = sorted(folder.rglob("*"))
+    assert train.main(["--resume", str(folder), "--no-progress-bar", "--verbose", "0"]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and err[0].startswith(f"train.py: error: not a run folder: {folder} has no config.json")
+    assert ("pass one" in err[0]) == (what == "runs_root") and sorted(folder.rglob("*")) == before
 
 
 # ---------------------------------------------------------------------------------------- trim_monitors
