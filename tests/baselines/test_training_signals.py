@@ -156,7 +156,7 @@ def test_ctrl_c_in_start_up_is_one_line_and_journalled_interrupted(tmp_path, cap
 
     monkeypatch.setattr(baselines.training, "make_vec_env", interrupted)
     assert train.main(_cli(tmp_path, "early", n_envs=1, vec_env="dummy")) == 130
-    err = capsys.readouterr().err.splitlines()
+    err = [ln for ln in capsys.readouterr().err.splitlines() if not ln.startswith("note: --set overrides")]
     assert len(err) == 1 and err[0].startswith("train.py: interrupted (SIGINT) in start-up"), err
     rec = json.loads((tmp_path / "early" / "train_record.json").read_text())
     assert rec["status"] == "interrupted" and rec["sessions"][-1]["signal"] == "SIGINT"

@@ -204,7 +204,6 @@ def test_a_numpy_route_start_is_a_fraction_like_a_float():
     import gymnasium as gym
     import numpy as np
 
-    import greenspray_env  # noqa: F401
 
     env = gym.make("GreenSpray/Route-v0")
     a, _ = env.reset(seed=0, options={"route_start": 0.5})
