@@ -211,14 +211,11 @@ class NativeVecEnv(VecEnv):
                 for e in self._targets(indices)]
 
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
-        """Set on the envs ``indices``; then the vector env's kernels take their configs again (as
-        ``GreenhouseVectorEnv.set_attr`` does), so e.g. a new ``cart_config`` applies from the next step."""
-        for e in self._targets(indices):
-            if isinstance(e, gym.Wrapper):
-                e.set_wrapper_attr(attr_name, value)
-            else:
-                setattr(e, attr_name, value)
-        self.venv._refresh()
+        """Set on the envs ``indices``, all or none (``GreenhouseVectorEnv.set_attr``'s check): a value a
+        sub-env refuses (``GreenhouseEnv.check_configs``: e.g. a cart's length mid-episode) is kept by
+        none of them, the error raised; then the vector env's kernels take their configs again, so e.g.
+        a new ``cart_config`` applies from the next step."""
+        self.venv._set_all_or_none(attr_name, {i: value for i in self._get_indices(indices)})
 
     def env_method(self, method_name: str, *method_args, indices: VecEnvIndices = None, **method_kwargs) -> list[Any]:
         """Call on the envs ``indices``; then, as :meth:`set_attr`, the kernels take the configs again."""

@@ -859,23 +859,31 @@ class GreenhouseVectorEnv(VectorEnv):
         if len(values) != self.num_envs:
             raise ValueError(f"set_attr({name!r}, ...) got {len(values)} values for {self.num_envs} sub-envs "
                              "(give one value for all, or a list or tuple of one per sub-env)")
-        olds = []
-        for e in self.envs:
+        self._set_all_or_none(name, dict(enumerate(values)))
+
+    def _set_all_or_none(self, name: str, values: dict[int, Any]) -> None:
+        """``values[i]`` set as ``name`` on sub-env ``i``, all or none: a value a sub-env refuses
+        (:meth:`GreenhouseEnv.check_configs`, on every sub-env) is kept by no sub-env, the error raised;
+        then the kernels take the configs again (:meth:`_refresh`). :meth:`set_attr`'s, and the SB3
+        adapter's (``baselines.native_vec_env.NativeVecEnv.set_attr``, on some of the sub-envs)."""
+        olds = {}
+        for i in values:
+            e = self.envs[i]
             try:
-                olds.append(e.get_wrapper_attr(name) if isinstance(e, gym.Wrapper) else getattr(e, name))
+                olds[i] = e.get_wrapper_attr(name) if isinstance(e, gym.Wrapper) else getattr(e, name)
             except AttributeError:
-                olds.append(_MISSING)
+                olds[i] = _MISSING
         try:  # all or none: a value a sub-env refuses (GreenhouseEnv.check_configs) is kept by no sub-env
-            for e, v in zip(self.envs, values, strict=True):
-                _set(e, name, v)
+            for i, v in values.items():
+                _set(self.envs[i], name, v)
             for i, e in enumerate(self.envs):
                 core = self._cores[i] if self._cores[i] is not None else e.unwrapped
                 if isinstance(core, GreenhouseEnv):
                     core.check_configs()
         except Exception:
-            for e, old in zip(self.envs, olds, strict=True):
+            for i, old in olds.items():
                 if old is not _MISSING:
-                    _set(e, name, old)
+                    _set(self.envs[i], name, old)
             raise
         self._refresh()
 

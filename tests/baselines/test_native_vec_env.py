@@ -133,6 +133,35 @@ def test_set_attr_and_env_method_reach_the_kernels():
     assert native.venv.step_counts["own_step"] == 0
 
 
+def test_a_refused_set_attr_is_kept_by_no_sub_env_and_the_steps_run_on_as_an_untouched_twin():
+    """NativeVecEnv.set_attr set the value on every sub-env, then the kernels' refresh refused it on the
+    first (cart_config.length_m mid-episode): every sub-env kept the value it refused, or took one its
+    neighbour refused, and the next step raised. Now all or none, as GreenhouseVectorEnv.set_attr."""
+    from greenspray_env import CartConfig
+
+    env_id = "GreenSpray/LeaderAgv-v0"
+    fns = [lambda: make_env(env_id, cart={"length_m": 1.6}), lambda: make_env(env_id)]  # 0 refuses, 1 would not
+    native, twin = NativeVecEnv(fns), NativeVecEnv(fns)
+    for v in (native, twin):
+        v.seed(3)
+        v.reset()
+    a = np.array([[0.6, 0.05], [0.4, -0.05]], np.float32)
+    for _ in range(3):
+        native.step(a), twin.step(a)
+    before = native.get_attr("cart_config")
+    for value, indices in ((CartConfig(max_speed_mps=1.2), None), (CartConfig(max_speed_mps=1.2), [1, 0])):
+        with pytest.raises(ValueError, match=r"cart_config\.length_m changed mid-episode"):
+            native.set_attr("cart_config", value, indices)
+    assert all(c is b for c, b in zip(native.get_attr("cart_config"), before, strict=True))
+    assert [c._ep_configs for c in native.venv._cores] == [c._ep_configs for c in twin.venv._cores]
+    native.set_attr("cart_config", CartConfig(max_speed_mps=1.2), [1])  # what sub-env 1 alone takes, it takes
+    twin.set_attr("cart_config", CartConfig(max_speed_mps=1.2), 1)
+    for _ in range(30):
+        o, r, d, _ = native.step(a)
+        ot, rt, dt, _ = twin.step(a)
+        assert np.array_equal(o, ot) and np.array_equal(r, rt) and np.array_equal(d, dt)
+
+
 def test_reset_infos_are_each_envs_as_dummy_vec_envs():
     """reset_infos was always [{}]; DummyVecEnv gives each env's reset info (and the next episode's
     at an autoreset)."""
