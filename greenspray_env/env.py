@@ -641,6 +641,7 @@ class GreenhouseEnv(gym.Env):
         options = _check_reset_options(options, getattr(self._episodes, "reset_options", ()))
         self.check_configs(mid_episode=False)  # configs set since the constructor checked them
         self._set_render_fps()
+        self._take_feature_configs(self.cart_config, self.sim_config)
         super().reset(seed=seed)
         if self._episodes is None:
             ep = self._fixed
@@ -775,17 +776,17 @@ class GreenhouseEnv(gym.Env):
         return (self.cart_config, self.sensor_config, self.safety_config, self.reward_config, self.sim_config)
 
     def sync_configs(self) -> None:
-        """Configs set mid-episode (``env.unwrapped.cart_config = ...``, a vector env's ``set_attr``)
-        take effect from the next step, whole: the cart drives on the new limits, the lidar scans with
-        the new sensor config, the safety figures and the rewards use theirs, as if the episode had
-        begun with them; the episode's state (pose, speed, clocks) carries on. A change to a field of
-        :data:`FIXED_MID_EPISODE` is refused (ValueError naming it): set it before :meth:`reset`; one
-        of :data:`FIXED_AT_CONSTRUCTION` is refused at reset too (:meth:`check_configs`). The cart's
-        state is put inside a new cart config's limits at the change, not driven there
-        (``Cart.set_config``): a speed above the new top speed becomes it, a steering angle beyond the
-        new lock becomes the lock; the next step's realised acceleration and steering rate count from
-        there. :meth:`step` calls this; the native vector env calls it on every sub-env after ``set_attr`` and
-        ``call``."""
+        """Configs set mid-episode (``env.unwrapped.cart_config = ...``, a vector env's ``set_attr``) take effect
+        from the next step, whole: the cart drives on the new limits, the lidar scans with the new sensor
+        config, the safety figures and the rewards use theirs, the observation its curvature distances
+        (``sim_config.curvature_lookahead_m``: exactly three, else refused) and the ``cruise`` block its top
+        speed, as if the episode had begun with them; the episode's state (pose, speed, clocks) carries on. A
+        change to a field of :data:`FIXED_MID_EPISODE` is refused (ValueError naming it): set it before
+        :meth:`reset`; one of :data:`FIXED_AT_CONSTRUCTION` is refused at reset too (:meth:`check_configs`). The
+        cart's state is put inside a new cart config's limits at the change, not driven there
+        (``Cart.set_config``): a speed above the new top speed becomes it, a steering angle beyond the new lock
+        becomes the lock; the next step's realised acceleration and steering rate count from there. :meth:`step`
+        calls this; the native vector env calls it on every sub-env after ``set_attr`` and ``call``."""
         now = self._configs()
         ep = getattr(self, "_ep_configs", None)
         if ep is None or self.world is None or all(a is b for a, b in zip(now, ep, strict=True)):
@@ -794,6 +795,8 @@ class GreenhouseEnv(gym.Env):
         cart, sensors, safety, reward, sim = now
         if cart is not ep[0]:
             self._cart.set_config(cart)
+        if cart is not ep[0] or sim is not ep[4]:
+            self._take_feature_configs(cart, sim)
         if sensors is not ep[1]:
             self._lidar = self._lidar.with_config(sensors)
         if safety is not ep[2]:
@@ -801,6 +804,13 @@ class GreenhouseEnv(gym.Env):
         if self._criteria is not None and (reward is not ep[3] or cart is not ep[0]):
             self._criteria.retarget(reward, cart.max_steer_rate_radps)
         self._ep_configs = now
+
+    def _take_feature_configs(self, cart: CartConfig, sim: SimConfig) -> None:
+        """What the observation reads of the configs outside :meth:`_observe`: the curvature features'
+        distances (``sim.curvature_lookahead_m``) and the ``cruise`` block's scale (``cart.max_speed_mps``);
+        the native vector env's kernels take them from here."""
+        self._k_lookahead = [float(d) for d in sim.curvature_lookahead_m]
+        self._blocks.max_speed_mps = cart.max_speed_mps
 
     def check_configs(self, mid_episode: bool = True) -> None:
         """Refuse the env's configs as they are set now where it cannot run on them (``ValueError``, one
@@ -818,6 +828,9 @@ class GreenhouseEnv(gym.Env):
                     f"when the env is made; make a new env with it (e.g. gym.make(id, "
                     f"{_ARGUMENT_OF[name]}={{{f!r}: {value!r}}}))"
                 )
+        la = self.sim_config.curvature_lookahead_m
+        if len(la) != 3:  # (the constructor's check: three features of the observation)
+            raise ValueError(f"sim_config.curvature_lookahead_m must hold exactly three distances, got {la!r}")
         ep = getattr(self, "_ep_configs", None) if mid_episode and self.world is not None else None
         if ep is not None:
             for name, old, new in zip(CONFIG_NAMES, ep, self._configs(), strict=True):
