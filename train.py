@@ -20,10 +20,11 @@ The run folder is runs/{env}__{algo}__{seed}__{time}/ (TensorBoard logs, checkpo
 model by evaluation on held-out seeds, the final model, train_record.json); see
 baselines/training.py. Ctrl-C or SIGTERM saves a checkpoint and the model, journals the session
 `interrupted` and exits with 128 + the signal's number (130 for Ctrl-C, 143 for SIGTERM; a second
-signal stops at once, without saving), so a scheduler sees the run did not finish: continue it
-with --resume RUN_DIR, which takes the run's own settings from its folder (config.json: algo, env,
-seed, hyperparameters, n_envs, --vec-env, the target and the cadences); an option given with
---resume overrides the run's and says so in one line, one that cannot apply to the checkpoint
+signal stops at once, without saving; either in start-up, before it learns, ends in one line with
+nothing to save, the session journalled `interrupted`), so a scheduler sees the run did not finish:
+continue it with --resume RUN_DIR, which takes the run's own settings from its folder (config.json:
+algo, env, seed, hyperparameters, n_envs, --vec-env, the target and the cadences); an option given
+with --resume overrides the run's and says so in one line, one that cannot apply to the checkpoint
 (another --algo, --env, --seed, --n-eval-episodes or hyperparameter) is refused before anything is
 written. config.json stays the run's; each session's own settings go into train_record.json's
 sessions.
@@ -38,16 +39,20 @@ import sys
 from dataclasses import replace
 
 try:
+    from baselines.sessions import interrupt_signal, is_interrupt, read_record, sigterm_as_interrupt
+
+    if __name__ == "__main__":  # SIGTERM in start-up as Ctrl-C: one line, 143, the journal "interrupted"
+        sigterm_as_interrupt()
     from baselines.ray_training import ClusterArgs
-    from baselines.sessions import is_interrupt, read_record
     from baselines.training import TRAINABLE_ALGOS, VEC_ENV_KINDS, TrainArgs, seed_problem, train
     from baselines.wrappers import MIX_NAME
     from harness.cli import HelpFormatter
-except (KeyboardInterrupt, SystemError) as e:  # Ctrl-C in the first second (the imports): one line, as later
+except (KeyboardInterrupt, SystemError) as e:  # Ctrl-C (SIGTERM) in the imports: one line, as later
     if __name__ != "__main__" or not (isinstance(e, KeyboardInterrupt) or "exception set" in str(e)):
         raise
-    print("train.py: interrupted (SIGINT) in start-up, before it learned: nothing to save", file=sys.stderr)
-    sys.exit(130)
+    name = interrupt_signal(e) if "interrupt_signal" in globals() else "SIGINT"
+    print(f"train.py: interrupted ({name}) in start-up, before it learned: nothing to save", file=sys.stderr)
+    sys.exit(128 + signal.Signals[name].value)
 
 
 def parse_args(argv: list[str] | None = None) -> TrainArgs:
@@ -200,7 +205,7 @@ def main(argv: list[str] | None = None) -> int:
     except (KeyboardInterrupt, SystemError) as e:  # Ctrl-C in start-up, or a second signal: one line, 130 / 143
         if not is_interrupt(e):
             raise
-        name = getattr(e, "signal", "SIGINT")
+        name = interrupt_signal(e)
         print(f"train.py: {getattr(e, 'message', '') or f'interrupted ({name}) in start-up, before it learned'}",
               file=sys.stderr)  # fmt: skip
         return 128 + signal.Signals[name].value

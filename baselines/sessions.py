@@ -73,6 +73,32 @@ def is_interrupt(e: BaseException | None) -> bool:
     return False
 
 
+#: the signal :func:`sigterm_as_interrupt`'s handler turned into a KeyboardInterrupt (its name)
+_START_UP_SIGNAL: dict[str, str] = {}
+
+
+def sigterm_as_interrupt() -> None:
+    """SIGTERM in a training's start-up (the imports, building the envs and the model) as Ctrl-C there: a
+    KeyboardInterrupt, so the run ends in one line, exit 143, its journal ``interrupted`` (the default
+    action ended the process at once and left the journal ``running``, marked ``killed`` by the next
+    session). train.py installs it before its imports; while learning, ``training._interrupt_signals``'
+    handlers stand in for it (and put it back after). :func:`interrupt_signal` names the signal."""
+    import signal
+
+    def handler(signum, frame):
+        _START_UP_SIGNAL["signal"] = signal.Signals(signum).name
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, handler)
+
+
+def interrupt_signal(e: BaseException) -> str:
+    """The name of the signal an interrupt ``e`` (:func:`is_interrupt`) came from: its own (a
+    ``training.Interrupted``'s ``signal``), SIGTERM where :func:`sigterm_as_interrupt`'s handler raised
+    it, else SIGINT (Ctrl-C)."""
+    return getattr(e, "signal", None) or _START_UP_SIGNAL.get("signal", "SIGINT")
+
+
 def read_json_object(path: Path) -> dict[str, Any]:
     """The JSON object in ``path``, or {} where the file is missing, unreadable or not an object."""
     try:

@@ -71,6 +71,7 @@ from baselines.sessions import (
     early_checkpoint_callback,
     heartbeat_callback,
     input_problems,
+    interrupt_signal,
     is_interrupt,
     open_session,
     read_json_object,
@@ -949,9 +950,10 @@ def train(args: TrainArgs, extra_callbacks: list | None = None) -> Path:
     except BaseException as e:  # the journal must not say "running" of a session that ended here
         session = journal["sessions"][-1]
         interrupt = is_interrupt(e)  # (Ctrl-C in start-up; a KeyboardInterrupt out of a numba kernel: SystemError)
-        if interrupt and not isinstance(e, Interrupted):
-            e = Interrupted("SIGINT", f"interrupted (SIGINT) in start-up, before it learned: nothing to save; "
-                                      f"--resume {run_dir} starts the session again")  # fmt: skip
+        if interrupt and not isinstance(e, Interrupted):  # (SIGTERM: train.py's sigterm_as_interrupt)
+            name = interrupt_signal(e)
+            e = Interrupted(name, f"interrupted ({name}) in start-up, before it learned: nothing to save; "
+                                  f"--resume {run_dir} starts the session again")  # fmt: skip
         if session.get("status") == "running":
             if interrupt:
                 session["status"] = journal["status"] = "interrupted"

@@ -172,3 +172,34 @@ def test_ctrl_c_while_train_py_imports_is_one_line(tmp_path):
     out, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     assert len(err.decode().splitlines()) == 1 and b"interrupted (SIGINT) in start-up" in err, err
+
+
+@pytest.mark.parametrize("when", ["imports", "envs"])
+def test_a_sigterm_in_start_up_is_one_line_exit_143_and_journalled_interrupted(tmp_path, when):
+    # SIGTERM's default action ended the process at once: no line, exit -15, and a journal left "running"
+    # (the next session marked it "killed"); now as Ctrl-C there. "envs": once the run's journal is open,
+    # while the SubprocVecEnv's workers start (seconds), before learning's own handlers
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.Popen([sys.executable, "train.py", *_cli(tmp_path, "t", "ppo", 2, "subproc")], cwd=ROOT,
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)  # fmt: skip
+    record = tmp_path / "t" / "train_record.json"
+    try:
+        if when == "imports":
+            time.sleep(0.4)  # (python is up; the imports take a second or more)
+        else:
+            t0 = time.monotonic()
+            while not record.is_file() and proc.poll() is None and time.monotonic() - t0 < 120:
+                time.sleep(0.01)
+            assert json.loads(record.read_text())["status"] == "running"
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=120)
+    lines = [ln for ln in err.decode().splitlines() if not ln.startswith("note: --set overrides")]
+    assert proc.returncode == 143, err
+    assert len(lines) == 1 and lines[0].startswith("train.py: interrupted (SIGTERM) in start-up"), lines
+    if when == "imports":
+        assert not (tmp_path / "t").exists()
+    else:
+        rec = json.loads(record.read_text())
+        assert rec["status"] == rec["sessions"][-1]["status"] == "interrupted" and rec["signal"] == "SIGTERM"
+        assert "error" not in rec["sessions"][-1] and latest_checkpoint(tmp_path / "t") is None
