@@ -11,6 +11,7 @@ One run lives in ``runs/{env}__{algo}__{seed}__{time}/``:
   with the VecNormalize statistics (and, off-policy, the replay buffer) of the same step;
 - ``best_model.zip`` (+ ``best_model.obs_norm.json``): the best policy by the periodic evaluation
   on held-out episodes; ``eval/evaluations.npz``: every evaluation (SB3's format, with successes;
+  both, as the checkpoints, written whole or not at all: a temporary file renamed into place;
   a session resumed from a checkpoint sets aside those past it, and a best model of theirs:
   :func:`trim_evaluations`);
 - ``final_model.zip`` (+ ``.obs_norm.json``; and, beside each model, ``.env.json``: its env options
@@ -280,9 +281,10 @@ def vec_env_kind(kind: str, n_envs: int, cores: int | None = None) -> str:
 
 # ---------------------------------------------------------------------------------------- saving
 def save_obs_norm(vec_normalize, path: str | Path) -> None:
-    """The observation statistics of a VecNormalize as JSON (what :class:`SB3Policy` reads)."""
+    """The observation statistics of a VecNormalize as JSON (what :class:`SB3Policy` reads), written whole
+    or not at all (:func:`write_atomically`)."""
     rms = vec_normalize.obs_rms
-    Path(path).write_text(
+    text = (
         json.dumps(
             {
                 "mean": np.asarray(rms.mean, float).tolist(),
@@ -294,6 +296,7 @@ def save_obs_norm(vec_normalize, path: str | Path) -> None:
             }
         )
     )
+    write_atomically(Path(path), lambda tmp: tmp.write_text(text))
 
 
 def save_with_stats(model, path_zip: Path, env_kwargs: dict[str, Any] | None = None) -> None:
@@ -341,6 +344,18 @@ def _checkpoint_side(ckpt: Path, what: str, ext: str) -> Path:
     m = _CKPT.match(ckpt.name)
     assert m is not None
     return ckpt.with_name(f"{m['algo']}_{what}_{m['steps']}_steps.{ext}")
+
+
+#: the name in ``eval/`` SB3's EvalCallback writes the evaluations to, moved over ``evaluations.npz`` whole
+EVALUATIONS_TMP = "evaluations.npz.tmp.npz"
+
+
+def _place_evaluations(tmp: Path, npz: Path) -> None:
+    """The evaluations SB3's EvalCallback has just written whole into ``tmp``, renamed over ``npz``."""
+    if tmp.is_file():
+        with open(tmp, "rb") as f:
+            os.fsync(f.fileno())
+        os.replace(tmp, npz)
 
 
 def write_atomically(path: Path, write) -> None:
@@ -558,10 +573,18 @@ def _callbacks(args: TrainArgs, run_dir: Path, eval_env, n_envs: int, resuming: 
     from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
 
 
+    npz = run_dir / "eval" / "evaluations.npz"
+    npz_tmp = npz.with_name(EVALUATIONS_TMP)  # (SB3's np.savez writes here; ends in .npz: the name np.savez keeps)
+
     class SaveObsNorm(BaseCallback):
-        """On a new best evaluation: the observation statistics beside ``best_model.zip``."""
+        """On a new best evaluation (where SB3 would save ``best_model.zip`` itself, in place): the
+        evaluations first, then the model and the observation statistics beside it, each file whole or
+        not at all (:func:`write_atomically`; SB3's own writes, cut off by a kill, left a broken best model
+        or evaluations file in place of the last good one)."""
 
         def _on_step(self) -> bool:
+            _place_evaluations(npz_tmp, npz)
+            write_atomically(run_dir / "best_model.zip", self.model.save)
             vn = self.model.get_vec_normalize_env()
             if vn is not None:
                 save_obs_norm(vn, run_dir / "best_model.obs_norm.json")
@@ -572,7 +595,7 @@ def _callbacks(args: TrainArgs, run_dir: Path, eval_env, n_envs: int, resuming: 
 
         def __init__(self, *a, **kw):
             super().__init__(*a, **kw)
-            npz = run_dir / "eval" / "evaluations.npz"
+            self.log_path = str(npz_tmp)  # (_place_evaluations moves it over npz; SaveObsNorm saves the best model)
             if resuming and npz.exists():
                 old = np.load(npz)
                 self.evaluations_timesteps = list(old["timesteps"])
@@ -583,12 +606,16 @@ def _callbacks(args: TrainArgs, run_dir: Path, eval_env, n_envs: int, resuming: 
                 self.best_mean_reward = float(max(np.mean(r) for r in self.evaluations_results))
 
         def _on_step(self) -> bool:
-            if self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
+            due = self.eval_freq > 0 and self.n_calls % self.eval_freq == 0
+            if due:
                 self.eval_env.env_method("rewind")
             try:
-                return super()._on_step()
+                go_on = super()._on_step()
             except _EvalStopped:
                 return False
+            if due:  # (not after an error: a file an interrupt cut off stays aside, never used)
+                _place_evaluations(npz_tmp, npz)
+            return go_on
 
         def _log_success_callback(self, locals_: dict[str, Any], globals_: dict[str, Any]) -> None:
             if "signal" in caught:  # (called at every step of an evaluation's episodes)
@@ -614,7 +641,7 @@ def _callbacks(args: TrainArgs, run_dir: Path, eval_env, n_envs: int, resuming: 
         n_eval_episodes=args.n_eval_episodes,
         eval_freq=every(args.eval_every),
         log_path=str(run_dir / "eval"),
-        best_model_save_path=str(run_dir),
+        best_model_save_path=None,  # (SaveObsNorm writes it, atomically)
         deterministic=True,
         verbose=args.verbose,
     )
@@ -897,6 +924,14 @@ def _known_algo(algo: str) -> None:
         raise ValueError(f"unknown algo {algo!r}; valid: {', '.join(ALGOS)}")
 
 
+def _remove_cut_off_files(run_dir: Path) -> None:
+    """The temporary files of :func:`write_atomically` (checkpoints, the best model and its statistics)
+    and of the evaluations (:data:`EVALUATIONS_TMP`) a kill left: cut off, never used."""
+    for tmp in (*(run_dir / "checkpoints").glob("*_steps.*.tmp"), *run_dir.glob("best_model.*.tmp"),
+                run_dir / "eval" / EVALUATIONS_TMP):  # fmt: skip
+        tmp.unlink(missing_ok=True)
+
+
 def train(args: TrainArgs, extra_callbacks: list | None = None) -> Path:
     """Run (or resume) one training; returns the run folder. Ctrl-C saves a checkpoint and the final model;
     a session that fails after its folder is made is journalled ``failed`` (with its error).
@@ -934,8 +969,7 @@ def train(args: TrainArgs, extra_callbacks: list | None = None) -> Path:
     for line in skipped:  # (a checkpoint cut off mid-write by an older version, or damaged since)
         print(f"note: {line}", file=sys.stderr)
     run_dir.mkdir(parents=True, exist_ok=True)
-    for tmp in (run_dir / "checkpoints").glob("*_steps.*.tmp"):  # (a checkpoint file a kill cut off: never used)
-        tmp.unlink(missing_ok=True)
+    _remove_cut_off_files(run_dir)
     command = " ".join(["python", "train.py", *sys.argv[1:]]) if sys.argv[0].endswith("train.py") else None
     start = found[1] if found else 0
     trim_monitors(run_dir, start, n_envs)  # no episode past the checkpoint stays logged

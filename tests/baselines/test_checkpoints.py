@@ -163,3 +163,65 @@ def test_a_resumed_run_keeps_no_evaluation_or_best_model_of_the_steps_a_kill_thr
     else:  # no checkpoint at 384: no best model, and the record says so
         assert "removed (the best evaluation kept (384 steps) has no checkpoint" in note[0]
         assert not (run_dir / "best_model.zip").exists() and rec["eval"]["best_model"] is None
+
+
+@pytest.mark.parametrize("cut", ["evaluations", "best_model"])
+def test_an_evaluation_or_best_model_cut_off_mid_write_leaves_the_one_before_whole(tmp_path, monkeypatch, cut):
+    # SB3's EvalCallback wrote eval/evaluations.npz and best_model.zip in place: a kill mid-write left a
+    # broken file where the last good one was. The second evaluation's write is cut off here; every
+    # evaluation is a new best (rising mean rewards)
+    import stable_baselines3
+    import stable_baselines3.common.callbacks as sb3_callbacks
+
+    rewards = iter(range(100))
+    monkeypatch.setattr(sb3_callbacks, "evaluate_policy", lambda *a, **k: ([float(next(rewards))], [10]))
+    writes = {"evaluations": 0, "best_model": 0}
+
+    def cut_off(path, suffix):
+        path = Path(path)
+        if path.suffix != suffix:  # (np.savez and SB3's save add it to a name without it)
+            path = path.with_name(path.name + suffix)
+        path.write_bytes(b"PK\x03\x04 the first bytes of a zip")
+        raise _CutOff
+
+    savez, save = np.savez, stable_baselines3.PPO.save
+
+    def fake_savez(file, *a, **k):
+        writes["evaluations"] += 1
+        return cut_off(file, ".npz") if cut == "evaluations" and writes["evaluations"] == 2 else savez(file, *a, **k)
+
+    def fake_save(self, path, *a, **k):
+        if "best_model" in str(path):
+            writes["best_model"] += 1
+            if cut == "best_model" and writes["best_model"] == 2:
+                return cut_off(path, ".zip")
+        return save(self, path, *a, **k)
+
+    monkeypatch.setattr(sb3_callbacks.np, "savez", fake_savez)
+    monkeypatch.setattr(stable_baselines3.PPO, "save", fake_save)
+    run_dir = tmp_path / "runs" / "c"
+    first = {}
+
+    def keep_the_first(name):
+        if name not in first and (run_dir / name).is_file():
+            first[name] = (run_dir / name).read_bytes()
+
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class Watch(BaseCallback):  # the files as the first evaluation left them
+        def _on_step(self) -> bool:
+            keep_the_first("eval/evaluations.npz")
+            keep_the_first("best_model.zip")
+            return True
+
+    args = train.parse_args(_cli(tmp_path / "runs", "--n-timesteps", "1024", "--run-name", "c"))
+    with pytest.raises(_CutOff):
+        train.train(args, extra_callbacks=[Watch()])
+    assert writes[cut] == 2
+    with np.load(run_dir / "eval" / "evaluations.npz") as f:  # whole: the first evaluation, or both
+        assert list(f["timesteps"]) == ([128] if cut == "evaluations" else [128, 256])
+    if cut == "evaluations":
+        assert (run_dir / "eval" / "evaluations.npz").read_bytes() == first["eval/evaluations.npz"]
+    assert (run_dir / "best_model.zip").read_bytes() == first["best_model.zip"]  # the first evaluation's model
+    assert stable_baselines3.PPO.load(run_dir / "best_model.zip", device="cpu").num_timesteps == 128
+    assert not list(run_dir.glob("best_model.zip.tmp"))
