@@ -58,6 +58,14 @@ def evaluations(run_dir: Path) -> dict[str, np.ndarray]:
     return out
 
 
+def eval_episode_count(run_dir: Path) -> int:
+    """The episodes of each of the run's held-out evaluations (its ``--n-eval-episodes``), from its
+    ``eval/evaluations.npz`` (:func:`evaluations`' errors where it has none)."""
+    evaluations(run_dir)
+    with np.load(Path(run_dir) / "eval" / "evaluations.npz") as d:
+        return int(d["results"].shape[1])
+
+
 def training_episodes(run_dir: Path) -> dict[str, np.ndarray]:
     """The run's training episodes (Monitor CSVs, every env and session) in the order they ended.
 
@@ -296,7 +304,11 @@ def plot_curves(
             drawn = "its training episodes are drawn" if len(tr["steps"]) else "it has no training episode either"
             skipped[str(rd)] = f"{why[str(rd)]}: its held-out curves are left out, {drawn}"
     ax_r.set(xlabel="training steps (thousands)", ylabel="episode reward (held-out, mean +/- sd)")
-    ax_s.set(xlabel="training steps (thousands)", ylabel="success rate (16 held-out episodes)", ylim=(-0.05, 1.05))
+    counts = sorted({eval_episode_count(rd) for rd, ev in zip(run_dirs, evs, strict=True)
+                     if ev is not None and "success_rate" in ev})  # fmt: skip
+    episodes = f"{' or '.join(map(str, counts))} held-out episode{'s' if counts != [1] else ''}" if counts \
+        else "held-out"  # (the runs' --n-eval-episodes, from their evaluations)
+    ax_s.set(xlabel="training steps (thousands)", ylabel=f"success rate ({episodes})", ylim=(-0.05, 1.05))
     ax_t.set(xlabel="training steps (thousands)", ylabel="success rate (training episodes, last 200)",
              ylim=(-0.05, 1.05))  # fmt: skip
     for ax in (ax_r, ax_s, ax_t):

@@ -78,3 +78,24 @@ def test_export_of_a_run_with_no_evaluation_is_one_line(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no evaluation yet" in err[0], err
     assert not (tmp_path / "models" / "x.zip").exists()  # refused before anything was copied
+
+
+def _success_label(monkeypatch, runs, tmp_path):
+    import matplotlib.pyplot as plt
+
+    figs = []
+    close = plt.close
+    monkeypatch.setattr(plt, "close", lambda fig=None: (figs.append(fig), close(fig)))
+    export.plot_curves(runs, tmp_path / "c.png")
+    return figs[-1].axes[1].get_ylabel()
+
+
+def test_the_success_panel_says_how_many_episodes_each_evaluation_had(tmp_path, monkeypatch):
+    # it said "16 held-out episodes" whatever the runs' --n-eval-episodes (here 2, in _run's evaluations)
+    a, b = _run(tmp_path, "a"), _run(tmp_path, "b")
+    assert _success_label(monkeypatch, [a, b], tmp_path) == "success rate (2 held-out episodes)"
+    res = np.zeros((1, 5))
+    np.savez(b / "eval" / "evaluations.npz", timesteps=np.array([600]), results=res,
+             ep_lengths=np.full((1, 5), 100), successes=np.ones((1, 5)))  # fmt: skip
+    assert export.eval_episode_count(b) == 5
+    assert _success_label(monkeypatch, [a, b], tmp_path) == "success rate (2 or 5 held-out episodes)"
