@@ -458,9 +458,13 @@ def resumable_checkpoint(run_dir: Path, algo: str, needs_stats: bool) -> tuple[t
 
 def prune_replay_buffers(checkpoints: Path) -> list[Path]:
     """Delete every replay buffer of a checkpoint folder but the newest (a resume reads only that
-    one; each is the whole buffer: 590 MB for SAC's 500k transitions of the mix, so a 500k run
-    checkpointed every 50k kept 6 GB). The models and statistics of every checkpoint stay (a budget
-    sweep evaluates them). Returns the deleted files."""
+    one). Each is the whole preallocated buffer, however few transitions it holds: SB3 allocates all
+    ``buffer_size`` transitions up front and pickles them all, ``buffer_size * (2 * obs_dim +
+    action_dim + 3) * 4`` bytes (float32: observations and next observations, actions, rewards, dones,
+    timeouts), so every replay buffer of the SAC mix recipe (500k transitions of 145 observation
+    values) is 590 MB, the first checkpoint's as the last's: a 500k run checkpointed every 50k kept
+    6 GB. The models and statistics of every checkpoint stay (a budget sweep evaluates them).
+    Returns the deleted files."""
     bufs = []
     for f in Path(checkpoints).glob("*_replay_buffer_*_steps.pkl"):
         m = re.match(r"^(?P<algo>[a-z0-9]+)_replay_buffer_(?P<steps>\d+)_steps\.pkl$", f.name)

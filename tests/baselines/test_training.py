@@ -382,8 +382,9 @@ def test_a_checkpoint_ships_and_acts_as_it_did_in_its_run(ppo_run, tmp_path):
 
 
 def test_an_off_policy_run_keeps_only_its_newest_replay_buffer_and_resumes(tmp_path):
-    # each checkpoint's replay buffer is the whole buffer (590 MB for SAC's 500k on the mix): a
-    # 500k run checkpointed every 50k once kept 6 GB; only the newest is needed to resume
+    # each checkpoint's replay buffer is the whole preallocated buffer whatever its fill (590 MB for
+    # every checkpoint of SAC's 500k-transition mix recipe): a 500k run checkpointed every 50k once kept
+    # 6 GB; only the newest is needed to resume
     args = TrainArgs(algo="sac", env=ENV, seed=2, n_timesteps=400, n_envs=1, runs_dir=str(tmp_path),
                      eval_every=10_000, n_eval_episodes=1, checkpoint_every=100, progress_bar=False, verbose=0,
                      extra={"learning_starts": 50, "batch_size": 32, "train_freq": 1, "gradient_steps": 1})  # fmt: skip
