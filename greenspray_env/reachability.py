@@ -277,9 +277,9 @@ def dubins_free(x0, y0, h0, x1, y1, h1, radius, offsets, r, grid, res, boxes, ha
 
 @njit(cache=True)
 def _search(start, goals, goal_aisle, n_aisles, radius, offsets, r, grid, res, boxes, hall_l, hall_w, turns,
-            max_expansions, back, front, half_w, cell, n_headings):  # pragma: no cover - compiled
+            max_expansions, back, front, half_w, cell, n_headings, step, goal_near):  # pragma: no cover - compiled
     """Breadth-first hybrid-state search; returns (the goal index that reached each aisle or -1,
-    expansions)."""
+    expansions). ``step``, ``goal_near``: STEP_M and GOAL_NEAR_M scaled to the cart (:func:`search_scale`)."""
     nx, ny = int(math.ceil(hall_l / cell)), int(math.ceil(hall_w / cell))
     seen = np.zeros((nx, ny, n_headings), dtype=np.bool_)
     cap = min(max_expansions, nx * ny * n_headings)
@@ -311,7 +311,7 @@ def _search(start, goals, goal_aisle, n_aisles, radius, offsets, r, grid, res, b
             if reached[a] >= 0 or not usable[g]:
                 continue
             gx, gy = goals[g, 0] - x, goals[g, 1] - y
-            far = gx * gx + gy * gy > GOAL_NEAR_M * GOAL_NEAR_M
+            far = gx * gx + gy * gy > goal_near * goal_near
             if far or c * gx + s * gy < -1.0 or tries[g] >= MAX_TRIES_PER_GOAL:
                 continue
             if math.cos(goals[g, 2]) * gx + math.sin(goals[g, 2]) * gy < 0.0:
@@ -323,9 +323,9 @@ def _search(start, goals, goal_aisle, n_aisles, radius, offsets, r, grid, res, b
                 n_left -= 1
         for steer in (-1.0, 0.0, 1.0):
             kappa = steer / radius
-            if not _segment_free(x, y, h, kappa, STEP_M, offsets, r, grid, res, boxes, hall_l, hall_w):
+            if not _segment_free(x, y, h, kappa, step, offsets, r, grid, res, boxes, hall_l, hall_w):
                 continue
-            x1, y1, h1 = _advance(x, y, h, kappa, STEP_M)
+            x1, y1, h1 = _advance(x, y, h, kappa, step)
             i, j = int(x1 / cell), int(y1 / cell)
             k = int(_mod2pi(h1 + 0.5 * dh) / dh) % n_headings
             if i < 0 or j < 0 or i >= nx or j >= ny or seen[i, j, k]:
@@ -352,6 +352,17 @@ def _motion_margin(cfg: CartConfig) -> float:
     inflation that makes the sampled check hold between samples)."""
     reach = math.hypot(cfg.front_from_rear_axle_m, 0.5 * cfg.width_m)
     return 0.5 * SAMPLE_M * (1.0 + reach / cfg.min_turn_radius_m)
+
+
+def search_scale(cfg: CartConfig) -> float:
+    """How much the search's step (STEP_M) and its reach toward an aisle's goal poses (GOAL_NEAR_M)
+    grow for ``cfg``: 1 for the default cart and any cart turning as tight, else the ratio of its
+    turning radius to the default's. STEP_M was chosen for the default's 1.13 m radius, where a
+    full-lock step turns 25 degrees, more than a heading bin (22.5 degrees); at a wider radius a step
+    turns less, two steps of a turn fall in one cell and bin and the second is dropped, so a turn
+    dies after a step or two (a 1.71 m radius: 16.7 degrees a step, the search boxed in at the depot
+    in every house). Scaled, every cart's step turns the default's 25 degrees."""
+    return max(1.0, cfg.min_turn_radius_m / _REF_RADIUS_M)
 
 
 def _aisle_goals(layout: Layout, cfg: CartConfig) -> tuple[np.ndarray, np.ndarray, list[tuple[int, str]]]:
@@ -383,6 +394,9 @@ def _aisle_goals(layout: Layout, cfg: CartConfig) -> tuple[np.ndarray, np.ndarra
     return np.array(goals, dtype=np.float64).reshape(-1, 4), np.array(owner, dtype=np.int64), which
 
 
+_REF_RADIUS_M = CartConfig().min_turn_radius_m
+
+
 def check_reachability(layout: Layout, cart: CartConfig | None = None, max_expansions: int = 400_000,
                        cell_m: float = CELL_M, n_headings: int = N_HEADINGS) -> Reachability:
     """Whether the cart fits at the depot and can drive to every aisle's far end (module docstring)."""
@@ -398,10 +412,11 @@ def check_reachability(layout: Layout, cart: CartConfig | None = None, max_expan
     if not depot_ok or n == 0:
         return Reachability(depot_ok, (False,) * n, ("",) * n, 0)
     goals, owner, which = _aisle_goals(layout, cfg)
+    scale = search_scale(cfg)
     reached, expansions, tries = _search(
         np.array([x0, y0, h0]), goals, owner, n, cfg.min_turn_radius_m, offsets, r, grid, GRID_RES_M,
         boxes, L, W, _WORD_TURNS, max_expansions, cfg.rear_overhang_m, cfg.front_from_rear_axle_m, 0.5 * cfg.width_m,
-        cell_m, n_headings,
+        cell_m, n_headings, STEP_M * scale, GOAL_NEAR_M * scale,
     )
     return Reachability(
         True,
