@@ -367,6 +367,28 @@ def _partition(rng: np.random.Generator, spec: LayoutSpec, d: _Draft, yc: float,
         d.walls.append(Box(0.5 * (a + b), yc, b - a, w, name=f"partition{k}"))
 
 
+_REF_CART = CartConfig()
+
+
+def depot_setback_m(cfg: CartConfig) -> float:
+    """How far the depot (the parked cart's rear axle) stands back from the bed ends: 2.0 m for the
+    default cart (its front bumper 1.0 m short of them, room to turn out toward the other aisles),
+    scaled by the cart's front overhang or turning radius where either is larger than the default's.
+    A fixed 2.0 m put a longer cart's bumper at the bed ends (0.3 m short for a 1.9 m cart), boxed in
+    at the depot whatever the headland's width."""
+    return 2.0 * max(1.0, cfg.front_from_rear_axle_m / _REF_CART.front_from_rear_axle_m,
+                     cfg.min_turn_radius_m / _REF_CART.min_turn_radius_m)
+
+
+def _depot_x(cfg: CartConfig, near: float) -> float:
+    """The depot's x (the parked cart's rear axle) in a near headland ``near`` deep."""
+    back = depot_setback_m(cfg)
+    wall = cfg.rear_overhang_m + 0.35
+    if back > 2.0:  # a longer setback a shallow headland clamps: the 1.6 m depot box still inside the hall
+        wall = max(wall, 0.81)
+    return _mm(min(max(near - back, wall), near - cfg.front_from_rear_axle_m + 0.4))
+
+
 def _overlaps(box: Box, others: list[Box], pad: float = CLEAR_PAD_M) -> bool:
     p = box.polygon().buffer(pad)
     return any(p.intersects(o.polygon()) for o in others)
@@ -376,7 +398,7 @@ def _place_extras(rng: np.random.Generator, spec: LayoutSpec, d: _Draft) -> None
     """Depot, pillar rows, a blocked headland stretch, clutter (in that order of the draw)."""
     cfg = spec.cart
     a0 = d.aisles[0]
-    x_dep = _mm(min(max(d.near - 2.0, cfg.rear_overhang_m + 0.35), d.near - cfg.front_from_rear_axle_m + 0.4))
+    x_dep = _depot_x(cfg, d.near)
     d.depot = Box(x_dep, a0.y_m, 1.6, _mm(min(1.2, a0.width_m)), name="depot")
     keep_clear = [d.depot, *d.beds, *d.walls]
     ends = [("near", 0.0, d.near, 1.0)] + ([("far", d.length, d.far, -1.0)] if d.far > 0 else [])
