@@ -5,7 +5,8 @@ Used by :mod:`greenspray_env.procedural` to validate every generated layout, and
 planners, so this is a small search of its own. How it works:
 
 * **Footprint test.** The cart's rectangle (SPEC.md: 1.20 m x 0.85 m about the rear axle) is
-  covered by five discs along its axis. A pose is free when every disc is, i.e. when the exact
+  covered by five discs along its axis (more for a cart whose five would bulge past its sides
+  further than the default's: :func:`n_discs`). A pose is free when every disc is, i.e. when the exact
   distance from its centre to every box (bed, pillar, clutter, partition) and to the hall walls is
   at least its radius plus a sampling margin. Distances are looked up in a clearance grid (0.1 m
   cells, exact distances at the cell centres); since distance is 1-Lipschitz, a lookup decides
@@ -45,6 +46,7 @@ N_HEADINGS = 16
 STEP_M = 0.5
 SAMPLE_M = 0.05
 N_DISCS = 5
+MAX_DISCS = 16
 #: how far short of the mouth (negative) or into the aisle the search aims, for the rear axle
 #: (in addition to the front bumper's distance): see the module docstring
 ENTRY_OFFSETS_M = (-0.1, 0.5)
@@ -342,9 +344,26 @@ def footprint_discs(cfg: CartConfig, margin_m: float) -> tuple[np.ndarray, float
     """Disc centres (offsets from the rear axle along the heading) and the radius covering the
     cart's rectangle, inflated by ``margin_m``."""
     back, front = cfg.rear_overhang_m, cfg.front_from_rear_axle_m
-    seg = (back + front) / N_DISCS
-    offsets = -back + seg * (np.arange(N_DISCS) + 0.5)
+    n = n_discs(cfg)
+    seg = (back + front) / n
+    offsets = -back + seg * (np.arange(n) + 0.5)
     return offsets, math.hypot(0.5 * seg, 0.5 * cfg.width_m) + margin_m
+
+
+def _side_bulge(cfg: CartConfig, n: int) -> float:
+    """How far n discs covering the cart reach past its sides."""
+    seg = (cfg.rear_overhang_m + cfg.front_from_rear_axle_m) / n
+    return math.hypot(0.5 * seg, 0.5 * cfg.width_m) - 0.5 * cfg.width_m
+
+
+def n_discs(cfg: CartConfig) -> int:
+    """N_DISCS, or more where the cart's discs would reach further past its sides than the default
+    cart's do (1.7 cm): a 1.3 m x 1.9 m cart's five discs reach 2.7 cm past its sides and, with the
+    motion margin, span more than an aisle of its width + 0.15 m (the narrowest a spec may draw)."""
+    n = N_DISCS
+    while n < MAX_DISCS and _side_bulge(cfg, n) > _REF_BULGE_M + 1e-12:
+        n += 1
+    return n
 
 
 def _motion_margin(cfg: CartConfig) -> float:
@@ -395,6 +414,7 @@ def _aisle_goals(layout: Layout, cfg: CartConfig) -> tuple[np.ndarray, np.ndarra
 
 
 _REF_RADIUS_M = CartConfig().min_turn_radius_m
+_REF_BULGE_M = _side_bulge(CartConfig(), N_DISCS)
 
 
 def check_reachability(layout: Layout, cart: CartConfig | None = None, max_expansions: int = 400_000,
