@@ -559,11 +559,30 @@ def generate_layout(seed: int, spec: LayoutSpec | None = None) -> Layout:
             passes.append((np.random.default_rng([int(seed), 1]), True))
     draws = sum(len(v) for v in failed.values())
     cause, whys = max(failed.items(), key=lambda kv: len(kv[1]))
+    hint = _headland_hint(spec) if cause == "reach" else ""
     raise LayoutSpecError(
         [f"no valid layout in {draws} draws from seed {seed}: {len(whys)} failed because {_CAUSES[cause][0]}; "
-         f"the last of them: {whys[-1]}"],
+         f"the last of them: {whys[-1]}{hint}"],
         [*_CAUSES[cause][1], "max_attempts"],
     )
+
+
+def headland_for_cart_m(cfg: CartConfig) -> float:
+    """About the shallowest headland in which ``cfg`` turns, forward only, from the depot into the
+    aisles beside it: three turning radii (measured: a 1.71 m radius finds houses in most seeds from
+    5.0 m, none below 4.5 m), and never below the default range's 3.4 m."""
+    return max(3.4, math.ceil(30.0 * cfg.min_turn_radius_m) / 10.0)
+
+
+def _headland_hint(spec: LayoutSpec) -> str:
+    """For a cart other than the default whose headland range is shallow for its turning radius:
+    what to widen it to."""
+    need = headland_for_cart_m(spec.cart)
+    if spec.cart == CartConfig() or spec.headland_width_m[0] >= need:
+        return ""
+    hi = max(spec.headland_width_m[1], need + 1.5)
+    return (f"; this cart (turning radius {spec.cart.min_turn_radius_m:.2f} m) needs headlands of about {need:g} m "
+            f"or more: widen headland_width_m to ({need:g}, {hi:g})")
 
 
 def spec_from_mapping(values: dict, cart: CartConfig | None = None) -> LayoutSpec:

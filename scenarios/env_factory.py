@@ -119,7 +119,7 @@ def _spec_for_cart(spec: Any, cart: CartConfig | None):
     hold the cart, or that names another cart, is refused in one line."""
     from dataclasses import replace
 
-    from greenspray_env.procedural import LayoutSpec, LayoutSpecError, spec_from_mapping
+    from greenspray_env.procedural import LayoutSpec, LayoutSpecError, headland_for_cart_m, spec_from_mapping
 
     if cart is None:
         return spec_from_mapping(spec) if isinstance(spec, dict) else spec
@@ -137,6 +137,9 @@ def _spec_for_cart(spec: Any, cart: CartConfig | None):
         wider = {f: [round(max(lo, floor), 2), round(max(hi, floor), 2)] for f in
                  ("aisle_width_m", "side_aisle_width_m", "wide_aisle_width_m") if f in e.fields
                  for lo, hi in [getattr(LayoutSpec(), f)]}
+        need = headland_for_cart_m(cart)  # and headlands it can turn in, where the default range is shallow for it
+        if wider and LayoutSpec().headland_width_m[0] < need:
+            wider["headland_width_m"] = [need, max(LayoutSpec().headland_width_m[1], need + 1.5)]
         hint = f" (e.g. spec={wider})" if wider else ""
         raise ValueError(f"no generated layout can hold this cart ({cart.width_m:g} m wide): " + "; ".join(e.problems)
                          + f"; give spec= ranges that fit it{hint}") from None
