@@ -262,3 +262,49 @@ def test_a_house_the_generator_drew_before_a_fixed_width_fit_existed_is_unchange
     assert [a.width_m for a in lay.aisles] == [1.948, 1.072, 3.361, 2.421]
     lay = generate_layout(7)
     assert (lay.hall_length_m, lay.hall_width_m, len(lay.beds)) == (30.771, 15.342, 4)
+
+
+#: sha256 of repr(generate_layout(seed)) (first 16 hex digits), recorded before the search and the
+#: depot were scaled to the cart (h_cart): the default cart's houses stay bit for bit as they were
+_DEFAULT_CART_LAYOUTS = {0: "07f5bdfb6dd08ea7", 1: "27c704430e2c6b6f", 2: "f06f3f189dcde5c0", 7: "8834890e6980c11f",
+                         42: "35edb8d6da975448"}
+
+
+@pytest.mark.parametrize("seed", sorted(_DEFAULT_CART_LAYOUTS))
+def test_the_default_carts_houses_are_unchanged_bit_for_bit(seed):
+    import hashlib
+
+    assert hashlib.sha256(repr(generate_layout(seed)).encode()).hexdigest()[:16] == _DEFAULT_CART_LAYOUTS[seed]
+    assert hashlib.sha256(repr(generate_layout(seed, LayoutSpec(cart=CartConfig()))).encode()).hexdigest()[:16] \
+        == _DEFAULT_CART_LAYOUTS[seed]
+
+
+LONG_CART = CartConfig(width_m=1.3, length_m=1.9, wheelbase_m=1.2)  # a 1.71 m turning radius
+
+
+def test_a_longer_cart_gets_houses_where_the_spec_has_room_for_it():
+    """A trial: a 1.3 m x 1.9 m cart drew no house, whatever the widths: the depot stood 2.0 m back
+    from the beds (its bumper 0.3 m short of them) and the search's 0.5 m steps turned less than a
+    heading bin at its radius, so it never left the depot's aisle."""
+    from greenspray_env.procedural import headland_for_cart_m
+
+    need = headland_for_cart_m(LONG_CART)
+    assert need == 5.2
+    spec = LayoutSpec(cart=LONG_CART, aisle_width_m=(1.45, 1.9), headland_width_m=(need, need + 1.5))
+    for seed in (0, 1):
+        lay = generate_layout(seed, spec)
+        assert min(a.width_m for a in lay.aisles) >= 1.45
+        assert check_reachability(lay, LONG_CART).ok
+        x, _, _ = lay.depot_pose() if lay.beds_along == "x" else lay.transposed().depot_pose()
+        assert lay.headland_width_m - x - LONG_CART.front_from_rear_axle_m > 1.0  # the bumper clear of the beds
+    # a 1.0 m x 1.4 m cart on the default headlands
+    cart = CartConfig(width_m=1.0, length_m=1.4)
+    assert check_reachability(generate_layout(0, LayoutSpec(cart=cart, aisle_width_m=(1.15, 1.9))), cart).ok
+
+
+def test_a_headland_too_shallow_for_the_cart_says_what_to_widen_it_to():
+    spec = LayoutSpec(cart=LONG_CART, aisle_width_m=(1.8, 2.2), headland_width_m=(4.0, 4.0), max_attempts=5)
+    with pytest.raises(LayoutSpecError, match=r"needs headlands of about 5.2 m or more: widen headland_width_m to "
+                                              r"\(5.2, 6.7\)") as e:
+        generate_layout(0, spec)
+    assert "headland_width_m" in e.value.fields

@@ -230,3 +230,34 @@ def test_a_procedural_id_draws_and_places_for_the_envs_cart():
         gym.make("GreenSpray/ProceduralRoute-v0", cart={"width_m": 1.3, "length_m": 1.9, "wheelbase_m": 1.2},
                  spec={"aisle_width_m": [1.45, 1.9], "max_attempts": 5})
     assert len(str(e.value).splitlines()) == 1
+
+
+def test_a_longer_cart_drives_generated_houses_with_room_for_it():
+    """A trial: cart={"width_m": 1.3, "length_m": 1.9, "wheelbase_m": 1.2} was refused whatever the
+    spec (no house drew for it); with the headlands and aisles the refusal names, a procedural env
+    resets on a house drawn for it, every aisle reachable, and its route clears the cart's body."""
+    import shapely
+
+    from greenspray_env.cart import CartConfig
+    from greenspray_env.reachability import check_reachability
+    from greenspray_env.route import Route
+    from scenarios.loader import route_bodies
+
+    cart = {"width_m": 1.3, "length_m": 1.9, "wheelbase_m": 1.2}
+    with pytest.raises(ValueError, match=r"'headland_width_m': \[5.2, 6.7\]") as e:
+        gym.make("GreenSpray/ProceduralRoute-v0", cart=cart)
+    spec = {"aisle_width_m": [1.45, 1.9], "headland_width_m": [5.2, 6.7]}
+    assert "spec={'aisle_width_m': [1.45, 1.9], 'headland_width_m': [5.2, 6.7]}" in str(e.value)
+    # (the route template itself still rounds its corners at 1.3 m, tighter than this cart turns: an
+    # aisle template here)
+    env = gym.make("GreenSpray/Procedural-v0", template="forward-braking", cart=cart, spec=spec)
+    cfg = CartConfig(**cart)
+    assert env.unwrapped._episodes.spec.cart == cfg
+    _, info = env.reset(seed=0)
+    lay = info["layout"]
+    assert check_reachability(lay, cfg).ok
+    bodies = route_bodies(Route(np.asarray(info["route_xy"], float)), cfg)
+    obstacles = shapely.union_all([b.polygon() for _, b in lay.obstacles()])
+    assert not shapely.intersects(bodies, obstacles).any()
+    env.step(env.action_space.sample())
+    env.close()
