@@ -40,21 +40,6 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices,
 from greenspray_env.vector import GreenhouseVectorEnv, _mix_of
 
 
-class _VectorEnv(GreenhouseVectorEnv):
-    """The vector env, keeping what a same-step autoreset would lose of an ended episode that the
-    single env's last info holds: its ``contact`` and ``time_s`` (read just before the reset)."""
-
-    def __init__(self, *args: Any, **kwargs: Any) -> None:
-        self.ended_contact: dict[int, tuple[dict | None, float | None]] = {}
-        super().__init__(*args, **kwargs)
-
-    def _reset_sub_env(self, i: int, seed: int | None = None, options: dict[str, Any] | None = None):
-        core = self._cores[i] if i < len(getattr(self, "_cores", ())) else None
-        if core is not None and getattr(core, "world", None) is not None:
-            self.ended_contact[i] = (core._contact, core.world.time_s)
-        return super()._reset_sub_env(i, seed, options)
-
-
 class NativeVecEnv(VecEnv):
     """``n_envs`` sub-envs made by ``env_fn`` (e.g. ``lambda: baselines.wrappers.make_env("mix")``),
     stepped by one :class:`GreenhouseVectorEnv` in same-step autoreset mode.
@@ -90,7 +75,7 @@ class NativeVecEnv(VecEnv):
 
         elif n_envs is None:
             raise TypeError("NativeVecEnv(env_fn, n_envs): give the number of envs (or a list of env factories)")
-        self.venv = _VectorEnv(n_envs, env_fn=env_fn, autoreset_mode="same_step", info_level=info_level)
+        self.venv = GreenhouseVectorEnv(n_envs, env_fn=env_fn, autoreset_mode="same_step", info_level=info_level)
         space = self.venv.single_action_space
         if not (isinstance(space, gym.spaces.Box) and space.shape == (2,)):  # (else it fails at the first step)
             made = self.venv.envs[0]
@@ -164,7 +149,6 @@ class NativeVecEnv(VecEnv):
     def step_wait(self):
         self._check_open()
         venv = self.venv
-        venv.ended_contact.clear()
         obs, rewards, term, trunc, info = venv.step(self._actions)
         dones = term | trunc
         success, cost = info["is_success"].tolist(), info["cost"].tolist()
@@ -176,7 +160,7 @@ class NativeVecEnv(VecEnv):
                 d = dict(venv.final_infos[i])  # (the per-env dict of info["final_info"]): the flags, the full info
                 if isinstance(own.get(i, {}).get("contact"), dict):  # (its own step(): the flag replaced its dict)
                     d["contact"] = own[i]["contact"]
-                contact, time_s = venv.ended_contact.get(i, (None, None))
+                contact, time_s = venv.final_contacts[i] or (None, None)
                 self.reset_infos[i] = venv.reset_infos[i]  # the next episode's, as DummyVecEnv's
             else:
                 d = dict(own[i]) if i in own else {}

@@ -267,6 +267,10 @@ class GreenhouseVectorEnv(VectorEnv):
         #: one dict (what ``info["final_info"]`` batches; None for the others), for per-env readers
         #: (the SB3 adapter)
         self.final_infos: list[dict[str, Any] | None] = [None] * n
+        #: same-step autoreset: each ended episode's first contact (``{"kind", "name", "time_s"}`` or None)
+        #: and its clock at the end, read before the sub-env's reset (the single env's last ``contact`` and
+        #: ``time_s``, which the minimal final info holds only as a flag), None for the others
+        self.final_contacts: list[tuple[dict | None, float] | None] = [None] * n
 
     # ------------------------------------------------------------------ per-episode bookkeeping
     def _adopt(self, i: int) -> None:
@@ -473,6 +477,7 @@ class GreenhouseVectorEnv(VectorEnv):
         self._step_infos: dict[int, dict[str, Any]] = {}  # a stepped sub-env's whole info (full info, own step)
         self._stalled = np.zeros(n, dtype=bool)
         self.final_infos = [None] * n
+        self.final_contacts = [None] * n
         for i in np.flatnonzero(reset_now):
             obs, info = self._reset_sub_env(int(i))
             self._obs[i] = obs
@@ -514,6 +519,9 @@ class GreenhouseVectorEnv(VectorEnv):
                 rest = {k: v for k, v in last.items() if k not in flags}
                 final_info = self._add_info(final_info, rest, i) if rest else final_info
                 final_info = VectorEnv._add_info(self, final_info, flags, i)  # (the flags: plain batched arrays)
+                core = self._cores[i]
+                if core is not None and core.world is not None:
+                    self.final_contacts[i] = (core._contact, core.world.time_s)
                 obs, reset_info = self._reset_sub_env(i)
                 self._obs[i] = obs
                 self._adopt(i)
