@@ -21,25 +21,25 @@ redone episodes and keeps the old lines, and two sweeps into one folder write an
 how many older records were set aside is said on stderr, and so is a scenario whose counted
 records were made with different inputs (code, scenario file or model: some seeds redone, others
 not). The records are not filtered by today's code: a report reads folders measured on older commits.
+They are read as evaluate.py reads them (:func:`harness.runner.read_records`): a line cut by a kill
+is skipped and said; a damaged record (a field the tables read of the wrong kind, or no verdict) is
+refused, naming its line and fields: neither counts it.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 from harness.report import wilson
-from harness.runner import _latest, load_records
+from harness.runner import _latest, read_records
 
 GOAL_SCENARIOS = ("route", "coverage")
 ACTOR_SCENARIOS = ("codirectional", "forward-braking", "lateral-crossing", "leader-agv", "oncoming",
                    "operator-following")
-#: what every line of records.jsonl has (``passed`` where it has no ``error``)
-RECORD_KEYS = ("policy", "scenario", "seed", "passed")
 BUDGET_FORM = "LABEL=BUDGET:FOLDER[,FOLDER...][;BUDGET:FOLDER...]"
 
 
@@ -47,33 +47,25 @@ def _say(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
-def _line_of(folder: str | Path, index: int) -> int:
-    """The line of ``folder/records.jsonl`` that gave its ``index``-th record (as
-    :func:`harness.runner.load_records` reads it: blank and cut lines give none), counted from 1."""
-    k = -1
-    for n, line in enumerate((Path(folder) / "records.jsonl").read_text().splitlines(), 1):
-        if line.strip():
-            try:
-                json.loads(line)
-            except json.JSONDecodeError:
-                continue
-            k += 1
-            if k == index:
-                return n
-    return index + 1  # pragma: no cover  (the file changed since it was read)
-
-
-def _check_records(recs: Sequence[Any], folder: str | Path) -> None:
-    """``ValueError`` naming the first line that is not a harness record (a JSON object with
-    :data:`RECORD_KEYS`, or an error record in place of ``passed``): a folder of something else."""
-    for i, r in enumerate(recs):
-        missing = [k for k in RECORD_KEYS if not isinstance(r, dict) or k not in r]
-        if missing and not (missing == ["passed"] and "error" in r):
-            raise ValueError(
-                f"{folder}: line {_line_of(folder, i)} of records.jsonl is not a harness record (a record has "
-                f"{', '.join(RECORD_KEYS)}; this line has no {', '.join(missing)}): is {folder} an "
-                "evaluate.py --out folder?"
-            )
+def _read(folder: str | Path) -> list[dict[str, Any]]:
+    """The records of ``folder`` as :func:`harness.runner.read_records` reads them for evaluate.py:
+    a cut line (a kill) is skipped and said, as the sweep skips it; a damaged record (a field the
+    tables read of the wrong kind, no verdict: :func:`harness.runner.record_problems`) is counted
+    by neither, and refused here naming its line and fields (a trial: ``"passed": "maybe"`` counted
+    as a pass)."""
+    recs, cut, damaged = read_records(folder)
+    if damaged:
+        n, _, problems = damaged[0]
+        more = f" (and {len(damaged) - 1} more such line(s))" if len(damaged) > 1 else ""
+        raise ValueError(
+            f"{folder}: line {n} of records.jsonl is not a harness record ({'; '.join(problems)}){more}: fix or "
+            f"delete the line (evaluate.py --out {folder} skips it too, and redoes an episode it leaves unrecorded)"
+        )
+    if cut:
+        lines = ", ".join(map(str, cut[:5])) + (", ..." if len(cut) > 5 else "")
+        _say(f"{folder}: {len(cut)} cut line(s) of records.jsonl skipped (line{'s' if len(cut) > 1 else ''} {lines}): "
+             f"not counted; evaluate.py --out {folder} runs their episodes again")
+    return recs
 
 
 def _latest_only(recs: list[dict[str, Any]], where: str) -> list[dict[str, Any]]:
@@ -124,10 +116,9 @@ def load_seeds(folders: Sequence[str | Path], label: str | None = None) -> list[
     of the policy ``label`` names (:func:`_of_policy`)."""
     out = []
     for f in folders:
-        recs = load_records(f)
+        recs = _read(f)
         if not recs:
             raise ValueError(f"{f}: no records (run evaluate.py --out {f} first)")
-        _check_records(recs, f)
         several = len({str(r["policy"]) for r in recs}) > 1
         recs = _of_policy(recs, label, f)
         recs = _latest_only(recs, f"{f} ({recs[0]['policy']})" if several else str(f))

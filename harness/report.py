@@ -107,9 +107,10 @@ def aggregate(records: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
             "pass_rate": passes / len(rs),
             "pass_ci95_low": lo,
             "pass_ci95_high": hi,
-            "success_rate": float(np.mean([bool(r["success"]) for r in rs])),
-            "collision_rate": float(np.mean([bool(r["collision"]) for r in rs])),
-            "contacts": sum(bool(r["collision"]) for r in rs),
+            # (read where a record has them, as baselines.report reads them: harness.runner.record_problems)
+            "success_rate": float(np.mean([bool(r.get("success")) for r in rs])),
+            "collision_rate": float(np.mean([bool(r.get("collision")) for r in rs])),
+            "contacts": sum(bool(r.get("collision")) for r in rs),
             "failures": failure_counts(rs),
         }
         for key in [k for k, *_ in TABLE_COLUMNS] + list(EXTRA_COLUMNS) + [k for k, _ in TIMING_FIGURES]:
@@ -122,7 +123,7 @@ def aggregate(records: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
         row["safety"] = rs[0].get("safety")
         row["failed_seeds"] = [r["seed"] if "layout_index" not in r else f"{r['split']}:{r['layout_index']}/{r['seed']}"
                                for r in rs if not r["passed"]]
-        row["first_failure"] = next((r["reasons"][0] for r in rs if not r["passed"] and r["reasons"]), "")
+        row["first_failure"] = next((r["reasons"][0] for r in rs if not r["passed"] and r.get("reasons")), "")
         rows.append(row)
     return rows
 

@@ -8,6 +8,7 @@ sweep loses nothing and resumes.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import math
@@ -301,34 +302,120 @@ def _shipped_files(policies: Sequence[str], names: Sequence[str]) -> list[str]:
 RECORD_KEYS = ("policy", "scenario", "seed")
 
 
-def _read_records(out: str | os.PathLike) -> tuple[list[dict[str, Any]], int]:
-    """The records of ``out/records.jsonl`` and the number of lines cut by a kill (skipped)."""
+def _whole(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _is_safety(v: dict[str, Any]) -> bool:
+    """Whether a record's ``safety`` gives a ``SafetyConfig`` (the thresholds its tables and figures use)."""
+    from scenarios.record import safety_config
+
+    try:
+        safety_config(v)
+    except (TypeError, ValueError):
+        return False
+    return True
+
+
+#: what each kind of field holds: the test of a value, and its words in a problem
+_KINDS: dict[str, tuple[Callable[[Any], bool], str]] = {
+    "name": (lambda v: isinstance(v, str) and bool(v.strip()), "a name"),
+    "seed": (lambda v: _whole(v) and v >= 0, "a whole number >= 0"),
+    "whole": (_whole, "a whole number"),
+    "bool": (lambda v: isinstance(v, bool), "true or false"),
+    "text": (lambda v: isinstance(v, str), "a string"),
+    "texts": (lambda v: isinstance(v, list) and all(isinstance(x, str) for x in v), "a list of strings"),
+    "object": (lambda v: v is None or isinstance(v, dict), "an object or null"),
+    "safety": (lambda v: v is None or (isinstance(v, dict) and _is_safety(v)), "null or a SafetyConfig's fields"),
+    "number": (lambda v: v is None or (isinstance(v, int | float) and not isinstance(v, bool)), "a number or null"),
+}
+#: the kinds of a record's RECORD_KEYS
+_KEY_FIELDS = (("policy", "name"), ("scenario", "name"), ("seed", "seed"))
+#: the fields of a completed record its readers use (the tables, figures and baselines.report), by
+#: kind, where a record has them; ``passed`` it must have; the figures the tables average are
+#: numbers or null (:func:`_figure_fields`)
+_RECORD_FIELDS = (("passed", "bool"), ("success", "bool"), ("collision", "bool"), ("failure_types", "texts"),
+                  ("reasons", "texts"), ("contact", "object"), ("safety", "safety"), ("criteria", "text"),
+                  ("template", "text"), ("split", "text"), ("layout_index", "whole"), ("trace", "text"),
+                  ("inputs", "text"))
+
+
+@functools.cache
+def _figure_fields() -> tuple[tuple[str, str], ...]:
+    from harness.report import EXTRA_COLUMNS, TABLE_COLUMNS
+    from scenarios.record import TIMING_FIGURES
+
+    keys = (*(k for k, *_ in TABLE_COLUMNS), *EXTRA_COLUMNS, *(k for k, _ in TIMING_FIGURES))
+    return tuple((k, "number") for k in dict.fromkeys(keys))
+
+
+def _shown(v: Any) -> str:
+    text = json.dumps(v)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def record_problems(row: dict[str, Any]) -> list[str]:
+    """What is wrong with a harness record (a JSON object with :data:`RECORD_KEYS`), one phrase per
+    field: a key of the wrong kind, no verdict (``passed``, or ``error`` in its place), or a field the
+    tables and reports read holding the wrong kind of value; empty for a usable record. The one check
+    of :func:`read_records`, so evaluate.py and baselines.report judge a line alike (a trial: a
+    hand-edited ``"passed": "maybe"`` counted as a pass in the report)."""
+    fields = list(_KEY_FIELDS)
+    if "error" in row:  # an error record has no verdict
+        fields.append(("error", "text"))
+    else:
+        fields += [*_RECORD_FIELDS, *_figure_fields()]
+    out = ["no passed, nor an error"] if "error" not in row and "passed" not in row else []
+    for k, kind in fields:
+        test, words = _KINDS[kind]
+        if k in row and not test(row[k]):
+            out.append(f"{k} is {_shown(row[k])}, not {words}")
+    return out
+
+
+#: a damaged record: its line in records.jsonl (from 1), the record, what is wrong (record_problems)
+Damaged = tuple[int, dict[str, Any], list[str]]
+
+
+def read_records(out: str | os.PathLike) -> tuple[list[dict[str, Any]], list[int], list[Damaged]]:
+    """The usable records of ``out/records.jsonl``, the lines cut by a kill (not JSON: their episodes
+    are redone) and the damaged records (:func:`record_problems`: not usable, counted by no one);
+    ``ValueError`` for a file that cannot be read, or for a line that is not a JSON object with
+    :data:`RECORD_KEYS` (a folder of something else). evaluate.py and baselines.report both read
+    records through it."""
     p = Path(out) / "records.jsonl"
     if not p.exists():
-        return [], 0
+        return [], [], []
     try:
         text = p.read_text()
     except (OSError, UnicodeDecodeError) as e:
         why = "it is a folder" if p.is_dir() else (getattr(e, "strerror", None) or str(e))
         raise ValueError(f"cannot read the records {str(p)!r}: {why}") from None
-    rows, cut = [], 0
+    rows: list[dict[str, Any]] = []
+    cut: list[int] = []
+    damaged: list[Damaged] = []
     for n, line in enumerate(text.splitlines(), 1):
         if line.strip():
             try:
                 row = json.loads(line)
             except json.JSONDecodeError:  # a line cut by a kill: that episode is simply redone
-                cut += 1
+                cut.append(n)
                 continue
             if not (isinstance(row, dict) and all(k in row for k in RECORD_KEYS)):
                 missing = [k for k in RECORD_KEYS if not isinstance(row, dict) or k not in row]
                 raise ValueError(f"{p} line {n} is not a harness record (no {', '.join(missing)}): {line[:80]!r}; "
                                  f"is {str(out)!r} an evaluate.py --out folder?")
-            rows.append(row)
-    return rows, cut
+            problems = record_problems(row)
+            if problems:
+                damaged.append((n, row, problems))
+            else:
+                rows.append(row)
+    return rows, cut, damaged
 
 
 def load_records(out: str | os.PathLike) -> list[dict[str, Any]]:
-    return _read_records(out)[0]
+    """The usable records of ``out/records.jsonl`` (:func:`read_records`)."""
+    return read_records(out)[0]
 
 
 def _dedupe(items: Sequence[Any], what: str, notice: Callable[[str], None]) -> list[Any]:
@@ -422,7 +509,7 @@ def run_sweep(
         raise ValueError("the output folder is an empty name: give --out a folder (an empty $OUT?)")
     out_dir = Path(out)
     _check_out(out_dir)
-    previous, cut = _read_records(out_dir)
+    previous, cut, damaged = read_records(out_dir)
     inputs = inputs_fingerprints(policies, names)
     current = [r for r in previous if r.get("inputs") == inputs.get((r["policy"], r["scenario"]))]
     done = {(r["policy"], r["scenario"], r["seed"]) for r in current if "error" not in r}
@@ -438,7 +525,9 @@ def run_sweep(
     outside = len({(r["policy"], r["scenario"], r["seed"]) for r in previous} - keys)
     stale = len(({(r["policy"], r["scenario"], r["seed"]) for r in previous}
                  - {(r["policy"], r["scenario"], r["seed"]) for r in current}) & keys)
-    _resume_notice(out_dir, tdir, previous, cut, done, len(jobs), len(todo), say, outside, stale, current)
+    _resume_notice(out_dir, tdir, previous, len(cut), done, len(jobs), len(todo), say, outside, stale, current,
+                   len(damaged))
+    _damaged_notice(out_dir / "records.jsonl", damaged, keys, {j.key for j in todo}, say)
     workers = max(1, min(workers or os.cpu_count() or 1, len(todo) or 1))
     bar = _progress(len(jobs), len(jobs) - len(todo), progress)
     rec_path = out_dir / "records.jsonl"
@@ -536,12 +625,13 @@ def _end_line(rec_path: Path) -> None:
 
 def _resume_notice(out_dir: Path, tdir: Path, previous: list[dict], cut: int, done: set, n_jobs: int, n_todo: int,
                    say: Callable[[str], None], outside: int = 0, redone: int = 0,
-                   current: list[dict] | None = None) -> None:
+                   current: list[dict] | None = None, damaged: int = 0) -> None:
     """Finish the traces whose record a kill left written (it came between the record and the
     trace's rename), remove those without one, and say what a resumed sweep found (``outside``:
     recorded episodes this sweep does not select; they stay in the file, not in its tables;
     ``redone``: selected episodes recorded only with other inputs, redone; ``current``: the records
-    with today's inputs)."""
+    with today's inputs; ``damaged``: lines that are no usable record, each named by
+    :func:`_damaged_notice`)."""
     named = {r["trace"] for r in previous if r.get("trace")}
     stale, finished = [], 0
     for p in sorted(tdir.glob("*.tmp")) if tdir.is_dir() else []:
@@ -552,7 +642,7 @@ def _resume_notice(out_dir: Path, tdir: Path, previous: list[dict], cut: int, do
         else:
             p.unlink()
             stale.append(p)
-    if not (previous or cut or stale or redone):
+    if not (previous or cut or stale or redone or damaged):
         return
     errs = len({(r["policy"], r["scenario"], r["seed"]) for r in (previous if current is None else current)
                 if "error" in r} - done)
@@ -560,6 +650,7 @@ def _resume_notice(out_dir: Path, tdir: Path, previous: list[dict], cut: int, do
              "inputs): redone"] if redone else []
     extra += [f"{errs} errored episode(s) to redo"] if errs else []
     extra += [f"{cut} cut line(s) skipped"] if cut else []
+    extra += [f"{damaged} damaged record line(s) skipped"] if damaged else []
     extra += [f"{len(stale)} unrecorded trace(s) removed"] if stale else []
     extra += [f"{finished} recorded trace(s) put in place"] if finished else []
     extra += [f"{outside} recorded episode(s) outside this selection kept in the file but not in this sweep's "
@@ -568,6 +659,31 @@ def _resume_notice(out_dir: Path, tdir: Path, previous: list[dict], cut: int, do
         f"resuming {out_dir / 'records.jsonl'}: {n_jobs - n_todo} of {n_jobs} episodes already recorded, "
         f"{n_todo} to run" + ("; " + ", ".join(extra) if extra else "")
     )
+
+
+#: the most damaged lines a resumed sweep names one by one
+_DAMAGED_NAMED = 5
+
+
+def _damaged_notice(rec_path: Path, damaged: Sequence[Damaged], keys: set, todo: set,
+                    say: Callable[[str], None]) -> None:
+    """One line per damaged record (:func:`read_records`; the first :data:`_DAMAGED_NAMED`): the
+    file, the line, what is wrong, and that it is skipped, with what becomes of its episode: run
+    again where this sweep selects it and no usable line records it (as a cut line's is)."""
+    for n, row, problems in damaged[:_DAMAGED_NAMED]:
+        key = (row["policy"], row["scenario"], row["seed"])
+        if all(_KINDS[kind][0](row[k]) for k, kind in _KEY_FIELDS):  # (else it names no episode)
+            episode = f"{key[0]} on {key[1]} seed {key[2]}"
+            fate = (f"{episode} is run again" if key in todo else f"{episode} has a usable record" if key in keys
+                    else f"{episode} is not in this sweep")
+        else:
+            fate = "the episode it held is run again if this sweep selects it"
+        say(f"{rec_path} line {n}: {'; '.join(problems)}: not a usable record, skipped; {fate}")
+    if len(damaged) > _DAMAGED_NAMED:
+        rest = [str(n) for n, *_ in damaged[_DAMAGED_NAMED:]]
+        lines = ", ".join(rest[:10]) + (", ..." if len(rest) > 10 else "")
+        say(f"{rec_path}: {len(rest)} more damaged record line(s) skipped (line{'s' if len(rest) > 1 else ''} "
+            f"{lines})")
 
 
 def _end_pool(pool: ProcessPoolExecutor) -> None:
