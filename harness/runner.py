@@ -70,6 +70,10 @@ def resolve_scenarios(spec: str | Sequence[str]) -> list[str]:
             parse_placed_name(s)  # a malformed name is refused now
         items = [s for s in items if s not in placed]
         return [*resolve_scenarios(items), *placed] if items else placed
+    folders = [s for s in items if s not in names and os.path.isdir(s)]
+    if folders:  # (the words of scenarios.load's refusal; "not found" once said it of a folder that is there)
+        what = "is a folder, not a scenario file" if len(folders) == 1 else "are folders, not scenario files"
+        raise ValueError(f"{', '.join(folders)} {what}: give a .toml file's path")
     missing = [s for s in items if s not in names and (s.endswith(".toml") or os.sep in s) and not os.path.isfile(s)]
     if missing:
         raise ValueError(f"scenario file(s) not found: {', '.join(missing)}")

@@ -1,0 +1,28 @@
+"""evaluate.py's messages say what is true (a new user's trial): a folder given as a scenario is
+called a folder, an interrupt before anything was recorded says nothing was, and one scenario
+spelled three ways is named in one notice with all its spellings."""
+
+import evaluate
+
+
+def _one_error(capsys, argv):
+    assert evaluate.main(argv + ["--quiet", "--no-figures"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("evaluate.py: error: "), err
+    return err[0]
+
+
+def test_a_folder_given_as_a_scenario_is_called_a_folder(tmp_path, capsys):
+    # it said "scenario file(s) not found" of a folder that is there; scenarios.load says what it is
+    folder = tmp_path / "some" / "folder"
+    folder.mkdir(parents=True)
+    base = ["--policy", "blind", "--seeds", "0:1", "--out", str(tmp_path / "o")]
+    msg = _one_error(capsys, ["--scenario", str(folder), *base])
+    assert msg == f"evaluate.py: error: {folder} is a folder, not a scenario file: give a .toml file's path"
+    msg = _one_error(capsys, ["--scenario", f"oncoming,{folder},{tmp_path}/", *base])
+    assert msg == (f"evaluate.py: error: {folder}, {tmp_path}/ are folders, not scenario files: give a .toml "
+                   "file's path")
+    # a file that is not there is still "not found"
+    assert "scenario file(s) not found" in _one_error(capsys, ["--scenario", str(folder / "x.toml"), *base])
+    assert not (tmp_path / "o").exists()
+
