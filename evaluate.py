@@ -144,9 +144,23 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return _main(args)
     except KeyboardInterrupt:  # outside the episodes (set-up, placement, tables, figures): nothing half-written
-        print(f"evaluate.py: interrupted; the episodes recorded in {args.out}/records.jsonl are kept: run the "
-              "same command again to resume", file=sys.stderr)
+        if _has_records(args.out):
+            print(f"evaluate.py: interrupted; the episodes recorded in {args.out}/records.jsonl are kept: run the "
+                  "same command again to resume", file=sys.stderr)
+        else:  # (a trial: Ctrl-C during set-up said records were kept in a folder never made)
+            print(f"evaluate.py: interrupted before any episode was recorded: nothing recorded in {args.out}; run "
+                  "the same command again to start", file=sys.stderr)
         return 130
+
+
+def _has_records(out: str) -> bool:
+    """Whether ``out/records.jsonl`` holds a usable record (a file that cannot be read holds none)."""
+    from harness.runner import load_records
+
+    try:
+        return bool(load_records(out))
+    except (ValueError, OSError):
+        return False
 
 
 def _main(args: Args) -> int:

@@ -26,3 +26,25 @@ def test_a_folder_given_as_a_scenario_is_called_a_folder(tmp_path, capsys):
     assert "scenario file(s) not found" in _one_error(capsys, ["--scenario", str(folder / "x.toml"), *base])
     assert not (tmp_path / "o").exists()
 
+
+def test_an_interrupt_before_any_episode_says_nothing_was_recorded(tmp_path, capsys, monkeypatch):
+    # a SIGINT during set-up said "the episodes recorded in D/records.jsonl are kept" of a folder never made
+    import harness.backends
+
+    def interrupted(*a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(harness.backends, "make_backend", interrupted)
+    out = tmp_path / "D"
+    argv = ["--policy", "blind", "--scenario", "oncoming", "--seeds", "0:1", "--out", str(out), "--quiet"]
+    assert evaluate.main(argv) == 130
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"evaluate.py: interrupted before any episode was recorded: nothing recorded in {out}; run the "
+                   "same command again to start"], err
+    assert not out.exists()
+    # a folder made, holding no record yet: the same
+    out.mkdir()
+    (out / "records.jsonl").write_text("")
+    assert evaluate.main(argv) == 130
+    assert "nothing recorded in" in capsys.readouterr().err
+
