@@ -433,24 +433,25 @@ def _dedupe(items: Sequence[Any], what: str, notice: Callable[[str], None]) -> l
 def _same_files_once(names: Sequence[str], notice: Callable[[str], None]) -> list[str]:
     """``names`` without a second spelling of one scenario: a file named twice (``a.toml`` and
     ``./x/../a.toml``), or a bundled scenario's own file beside its name, runs once, under its first
-    spelling, said through ``notice`` (ours: a trial's sweep ran and reported them as two scenarios)."""
+    spelling, said through ``notice``, one line per scenario naming every other spelling (ours: a
+    trial's sweep ran and reported them as two scenarios; a later one named only one of two)."""
     from scenarios.loader import _data_dir
 
     data = Path(str(_data_dir())).resolve()
     bundled = set(scenario_names())
-    seen: dict[str, str] = {}
-    out = []
+    seen: dict[str, list[str]] = {}
     for n in names:
         key = n
         if n not in bundled and "@" not in n and os.path.isfile(n):
             real = Path(n).resolve()
             key = real.stem if real.parent == data and real.stem in bundled else str(real)
-        if key in seen:
-            notice(f"scenarios: {n!r} is the scenario {seen[key]!r} names; it runs once, as {seen[key]!r}")
-            continue
-        seen[key] = n
-        out.append(n)
-    return out
+        seen.setdefault(key, []).append(n)
+    for first, *others in seen.values():
+        if others:
+            listed = ", ".join(repr(n) for n in others[:-1]) + (" and " if len(others) > 1 else "") + repr(others[-1])
+            notice(f"scenarios: {listed} {'is' if len(others) == 1 else 'are'} the scenario {first!r} names; "
+                   f"it runs once, as {first!r}")
+    return [first for first, *_ in seen.values()]
 
 
 def _check_out(out_dir: Path) -> None:

@@ -2,7 +2,12 @@
 called a folder, an interrupt before anything was recorded says nothing was, and one scenario
 spelled three ways is named in one notice with all its spellings."""
 
+from pathlib import Path
+
 import evaluate
+from harness.runner import _same_files_once
+
+ROOT = Path(__file__).parents[2]
 
 
 def _one_error(capsys, argv):
@@ -48,3 +53,15 @@ def test_an_interrupt_before_any_episode_says_nothing_was_recorded(tmp_path, cap
     assert evaluate.main(argv) == 130
     assert "nothing recorded in" in capsys.readouterr().err
 
+
+def test_one_scenario_spelled_three_ways_is_named_in_one_notice(monkeypatch):
+    # "scenarios/data/route.toml,route,./scenarios/data/route.toml": the notice named one duplicate at a time
+    monkeypatch.chdir(ROOT)
+    said = []
+    names = ["scenarios/data/route.toml", "route", "./scenarios/data/route.toml", "oncoming"]
+    assert _same_files_once(names, said.append) == ["scenarios/data/route.toml", "oncoming"]
+    assert said == ["scenarios: 'route' and './scenarios/data/route.toml' are the scenario "
+                    "'scenarios/data/route.toml' names; it runs once, as 'scenarios/data/route.toml'"]
+    said.clear()
+    assert _same_files_once(["route", "scenarios/data/route.toml"], said.append) == ["route"]
+    assert said == ["scenarios: 'scenarios/data/route.toml' is the scenario 'route' names; it runs once, as 'route'"]
