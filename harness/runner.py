@@ -682,7 +682,7 @@ def _damaged_notice(rec_path: Path, damaged: Sequence[Damaged], keys: set, todo:
             fate = (f"{episode} is run again" if key in todo else f"{episode} has a usable record" if key in keys
                     else f"{episode} is not in this sweep")
         else:
-            fate = "the episode it held is run again if this sweep selects it"
+            fate = "it names no episode (an episode of this sweep without a usable record is run again)"
         say(f"{rec_path} line {n}: {'; '.join(problems)}: not a usable record, skipped; {fate}")
     if len(damaged) > _DAMAGED_NAMED:
         rest = [str(n) for n, *_ in damaged[_DAMAGED_NAMED:]]

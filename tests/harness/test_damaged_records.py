@@ -156,7 +156,8 @@ def test_evaluate_names_a_damaged_line_and_redoes_its_episode(tmp_path, swept, c
     out, err, text = _resumed(tmp_path, swept, capsys, damage)
     rec_path = out / "records.jsonl"
     assert (f'evaluate.py: {rec_path} line 2: seed is "zero", not a whole number >= 0; passed is "maybe", not true '
-            "or false: not a usable record, skipped; the episode it held is run again if this sweep selects it") in err
+            "or false: not a usable record, skipped; it names no episode (an episode of this sweep without a usable "
+            "record is run again)") in err, err
     resume = [x for x in err if "resuming" in x]
     assert resume == [f"evaluate.py: resuming {rec_path}: 1 of 2 episodes already recorded, 1 to run; 1 damaged "
                       "record line(s) skipped"], err
