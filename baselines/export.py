@@ -191,12 +191,19 @@ def add_harness_eval(
     """Per-scenario harness results of every shipped model in ``records_jsonl`` into its ``NAME.json``
     (``ppo:shipped`` records count for the model ``ppo:shipped`` stands for now); ``skipped`` is
     given each other policy of the records, with the reason (a planner, a model elsewhere, ...)."""
+    from harness.runner import read_records
+
     dest = Path(dest).resolve()
+    if not Path(records_jsonl).is_file():
+        raise ValueError(f"no records file at {records_jsonl}")
+    rows, cut, damaged = read_records(records_jsonl)  # (the harness's one reader, its checks)
+    if cut or damaged:
+        n, _, problems = damaged[0] if damaged else (cut[0], None, ["not JSON (cut by a kill?)"])
+        raise ValueError(f"{records_jsonl}: line {n} is not a usable record ({'; '.join(problems)}); "
+                         f"{len(cut) + len(damaged)} such line(s): rerun the sweep with the same --out to redo "
+                         "their episodes, then delete the lines")
     by_model: dict[Path, list[dict[str, Any]]] = {}
-    for line in Path(records_jsonl).read_text().splitlines():
-        if not line.strip():
-            continue
-        r = json.loads(line)
+    for r in rows:
         if "error" in r:  # (an episode that ended in an error has no verdict to add)
             if skipped is not None:
                 skipped.setdefault(f"{r['policy']} (error records)", "they are no verdicts")
@@ -336,7 +343,11 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.harness:
         skipped: dict[str, str] = {}
-        done = add_harness_eval(args.harness, args.dest, skipped)
+        try:
+            done = add_harness_eval(args.harness, args.dest, skipped)
+        except ValueError as e:  # (no such file; a cut or damaged line: the harness reader's words)
+            print(f"baselines.export: error: {e}", file=sys.stderr)
+            return 1
         for p in done:
             print(p)
         for policy, why in skipped.items():

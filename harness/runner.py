@@ -385,9 +385,9 @@ def read_records(out: str | os.PathLike) -> tuple[list[dict[str, Any]], list[int
     """The usable records of ``out/records.jsonl``, the lines cut by a kill (not JSON: their episodes
     are redone) and the damaged records (:func:`record_problems`: not usable, counted by no one);
     ``ValueError`` for a file that cannot be read, or for a line that is not a JSON object with
-    :data:`RECORD_KEYS` (a folder of something else). evaluate.py and baselines.report both read
-    records through it."""
-    p = Path(out) / "records.jsonl"
+    :data:`RECORD_KEYS` (a folder of something else). evaluate.py, baselines.report and
+    baselines.export read records through it; ``out`` may also name a records file itself."""
+    p = Path(out) if Path(out).is_file() else Path(out) / "records.jsonl"
     if not p.exists():
         return [], [], []
     try:

@@ -312,6 +312,25 @@ def test_harness_results_of_the_shipped_models_go_into_their_notes(tmp_path, mon
     assert "nothing was changed" in capsys.readouterr().err
 
 
+def test_harness_export_refuses_a_damaged_record(tmp_path, capsys):
+    # export read records.jsonl itself: a hand-edited "passed": "maybe" counted as a pass and a line
+    # cut by a kill was a JSONDecodeError traceback; it now reads through the harness's reader
+    from baselines import export
+
+    (tmp_path / "ppo_mix_seed7.json").write_text(json.dumps({"command": "python train.py"}))
+    rec = {"policy": f"ppo:{tmp_path}/ppo_mix_seed7.zip", "scenario": "route", "seed": 0, "passed": True,
+           "success": True, "collision": False, "route_completion": 1.0}
+    records = tmp_path / "records.jsonl"
+    for bad in (json.dumps({**rec, "seed": 1, "passed": "maybe"}), '{"policy": "ppo:x", "scen'):
+        records.write_text(json.dumps(rec) + "\n" + bad + "\n")
+        assert export.main(["--harness", str(records), "--dest", str(tmp_path)]) == 1
+        err = capsys.readouterr().err
+        assert "line 2 is not a usable record" in err and "Traceback" not in err
+        assert "harness_eval" not in json.loads((tmp_path / "ppo_mix_seed7.json").read_text())
+    assert export.main(["--harness", str(tmp_path / "none.jsonl"), "--dest", str(tmp_path)]) == 1
+    assert "no records file" in capsys.readouterr().err
+
+
 def test_a_finished_run_resumes_and_bad_input_is_one_line(tmp_path, capsys):
     """A run shorter than --checkpoint-every still ends with a checkpoint, so --resume with more steps
     continues it; a resume of a folder with nothing to resume from is a one-line error (exit 2)."""
