@@ -25,7 +25,11 @@ Readings of the criteria themselves (ours):
 * route: the goal reached and the rear axle within ``route_corridor_m`` of the task's route, the
   same reference for every policy (the error to the policy's own plan is reported, not judged).
 * coverage, "every aisle traversed": the cart's reference point covers >= ``aisle_coverage_fraction``
-  of each aisle's length (``aisle_bin_m`` bins) while inside the aisle's band.
+  of each aisle's length (``aisle_bin_m`` bins) while inside the aisle's band. The aisles judged
+  are those the task's own route traverses by the same measure (:func:`route_aisles`; a task may
+  spray only some aisles): an aisle the route does not cover is not required, and the verdict's
+  figures say which were judged (``judged_aisle{i}``, 1 or 0). Without the task's route (a
+  criteria name and a bare record) every aisle is judged.
 """
 
 from __future__ import annotations
@@ -406,8 +410,34 @@ def route(ep: Episode) -> Verdict:
     return j.verdict()
 
 
-def coverage(ep: Episode) -> Verdict:
-    """Section 1 (ours): every aisle traversed in the one pass, no contact."""
+def aisle_fraction(aisle: Any, x: np.ndarray, y: np.ndarray, config: CriteriaConfig | None = None) -> float:
+    """The fraction of ``aisle``'s length the points (x, y) cover: its ``aisle_bin_m`` bins holding
+    at least one point inside the aisle's band (the coverage criterion's one measure)."""
+    cfg = config or CriteriaConfig()
+    inside = aisle.contains(x, y)
+    along, _ = aisle.local(x, y)
+    lo = min(aisle.start_m, aisle.end_m)
+    n_bins = max(1, int(math.ceil(aisle.length_m / cfg.aisle_bin_m)))
+    bins = np.unique(np.clip(((along[inside] - lo) / cfg.aisle_bin_m).astype(int), 0, n_bins - 1))
+    return len(bins) / n_bins
+
+
+def route_aisles(aisles: Sequence[Any], route: Any, config: CriteriaConfig | None = None) -> tuple[int, ...]:
+    """The aisles (indices) a task's route traverses: those its samples (``route.xy``) cover by
+    :func:`aisle_fraction` to at least ``aisle_coverage_fraction``; the aisles a coverage task asks for."""
+    cfg = config or CriteriaConfig()
+    xy = np.asarray(route.xy, dtype=float)
+    x, y = xy[:, 0], xy[:, 1]
+    return tuple(i for i, a in enumerate(aisles) if aisle_fraction(a, x, y, cfg) >= cfg.aisle_coverage_fraction)
+
+
+def _aisle_name(i: int, a: Any) -> str:
+    return f"aisle {i} ({'y' if a.axis == 'x' else 'x'} = {a.centre_m:.1f} m)"
+
+
+def coverage(ep: Episode, route: Any = None) -> Verdict:
+    """Section 1 (ours): every aisle the task's ``route`` traverses (every aisle without one)
+    traversed in the one pass, no contact."""
     j = _Judge("coverage", ep)
     _no_contact(j)
     if not (ep.has("x_m") and ep.has("y_m")):
@@ -420,22 +450,28 @@ def coverage(ep: Episode) -> Verdict:
     else:
         aisles = ep.layout.aisles
     cfg = ep.config
+    judged = set(range(len(aisles))) if route is None else set(route_aisles(aisles, route, cfg))
     x, y = ep.col("x_m"), ep.col("y_m")
-    missed = []
+    missed, skipped = [], []
     for i, a in enumerate(aisles):  # along x or along y (a turned house)
-        inside = a.contains(x, y)
-        along, _ = a.local(x, y)
-        lo = min(a.start_m, a.end_m)
-        n_bins = max(1, int(math.ceil(a.length_m / cfg.aisle_bin_m)))
-        bins = np.unique(np.clip(((along[inside] - lo) / cfg.aisle_bin_m).astype(int), 0, n_bins - 1))
-        frac = len(bins) / n_bins
+        frac = aisle_fraction(a, x, y, cfg)
         j.figures[f"aisle{i}_covered"] = frac
-        if frac < cfg.aisle_coverage_fraction:
-            across = "y" if a.axis == "x" else "x"
-            missed.append(f"aisle {i} ({across} = {a.centre_m:.1f} m) {100 * frac:.0f} % covered")
-    if missed:
+        j.figures[f"judged_aisle{i}"] = float(i in judged)
+        if i not in judged:
+            skipped.append(_aisle_name(i, a))
+        elif frac < cfg.aisle_coverage_fraction:
+            missed.append(f"{_aisle_name(i, a)} {100 * frac:.0f} % covered")
+    pct = f"{100 * cfg.aisle_coverage_fraction:.0f} %"
+    if skipped:
+        j.note(f"not judged, the task's route does not traverse them (>= {pct} of their length): {'; '.join(skipped)}")
+    if not judged:
+        j.fail(AISLE_MISSED, f"the task's route traverses no aisle (>= {pct} of its length): nothing to cover")
+    elif missed:
         kind = STUCK if ep.stuck() else (TIME_LIMIT if ep.ended_by_time_limit() else AISLE_MISSED)
-        j.fail(kind, f"not every aisle traversed: {'; '.join(missed)} (< {100 * cfg.aisle_coverage_fraction:.0f} %)")
+        which = "aisle" if not skipped else "aisle of the task's route"
+        j.fail(kind, f"not every {which} traversed: {'; '.join(missed)} (< {pct})")
+    elif skipped:
+        j.note(f"all {len(judged)} aisles of the task's route traversed")
     else:
         j.note(f"all {len(aisles)} aisles traversed")
     return j.verdict()
@@ -470,7 +506,8 @@ def judge(
     (a loaded :class:`~scenarios.loader.Scenario`; load a file first with ``scenarios.load``).
     ``record``: an :class:`Episode`, or a list of steps, judged in the context given by
     ``context`` (the ``EpisodeSpec`` that ran: its cruise speed and layout), ``cruise_speed_mps``,
-    ``safety`` (the env's ``SafetyConfig``) and ``config``.
+    ``safety`` (the env's ``SafetyConfig``) and ``config``. Coverage judges the aisles the task's
+    route traverses: ``context``'s route, else the scenario's (every aisle where there is neither).
     """
     name = scenario if isinstance(scenario, str) else getattr(scenario, "criteria", None)
     if name not in CRITERIA:
@@ -486,4 +523,7 @@ def judge(
             cruise_speed_mps = scenario.cruise_speed_mps
         layout = spec.layout if spec is not None else getattr(scenario, "layout", None)
         ep = Episode(record, safety=safety, cruise_speed_mps=cruise_speed_mps, layout=layout, config=config)
+    if CRITERIA[name] is coverage:  # the aisles asked for are those the task's own route traverses
+        spec = context if hasattr(context, "route") else None
+        return coverage(ep, route=getattr(spec if spec is not None else scenario, "route", None))
     return CRITERIA[name](ep)

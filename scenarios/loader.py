@@ -1040,6 +1040,20 @@ def _check_time_to_goal(rd: _Reader, criteria: str | None, route: Route | None, 
                "(no policy driving the task as asked can pass)")
 
 
+def _check_coverage_route(rd: _Reader, criteria: str | None, layout: Layout | None, route: Route | None) -> None:
+    """A coverage task asks for the aisles its own route traverses (:func:`scenarios.criteria.route_aisles`,
+    the criterion's measure); a route that traverses none leaves nothing to judge."""
+    if criteria != "coverage" or layout is None or route is None:
+        return
+    from scenarios.criteria import route_aisles
+    from scenarios.record import CriteriaConfig
+
+    if not route_aisles(layout.aisles, route):
+        pct = 100 * CriteriaConfig().aisle_coverage_fraction
+        rd.bad("route.waypoints", f"the coverage task's route traverses no aisle (>= {pct:.0f} % of an aisle's "
+               "length, inside it): it leaves nothing to cover")
+
+
 def _check_geometry(
     rd: _Reader,
     layout: Layout,
@@ -1153,6 +1167,7 @@ def parse(
     if layout is not None:
         _check_geometry(rd, layout, cart, route, actors, episode_s, cfg, lim)
     _check_time_to_goal(rd, criteria, route, cart, episode_s)
+    _check_coverage_route(rd, criteria, layout, route)
     # every missing part has been named above; this only guards the invariant (an assert would vanish
     # under python -O and let a half-read file through)
     for field_name, value in (

@@ -1,0 +1,88 @@
+"""A new user's trial, writing their own scenario files: a coverage task that sprays only some
+aisles, a nominal speed beside its range, a route with sharp corners, a narrow headland, clutter
+moved onto a bed. Each is judged or refused consistently, naming the field at fault."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import scenarios
+from scenarios import ScenarioError, criteria
+from scenarios.criteria import judge
+from scenarios.record import Episode
+
+DATA = Path(scenarios.loader.__file__).parent / "data"
+OURS = Path(__file__).parent / "data"
+THREE = OURS / "coverage-three-aisles.toml"  # the trial's file: aisles 0..3, its route sprays 0, 1, 2
+OPERATOR = (DATA / "operator-following.toml").read_text()
+ROUTE = (DATA / "route.toml").read_text()
+BRAKING = (DATA / "forward-braking.toml").read_text()
+
+
+def _refused(tmp_path, text, name="mine.toml"):
+    p = tmp_path / name
+    p.write_text(text)
+    with pytest.raises(ScenarioError) as e:
+        scenarios.load(p)
+    assert str(p) in str(e.value)
+    return e.value.problems
+
+
+def _driven(route, stop_at_y=None):
+    """A record of a cart driving ``route`` (its samples, one a step), up to where it first reaches
+    ``stop_at_y`` (the whole route without it)."""
+    steps = []
+    for k, (x, y) in enumerate(np.asarray(route.xy)):
+        if stop_at_y is not None and abs(y - stop_at_y) < 1e-6 and x > 16.0:
+            break
+        steps.append({"time_s": 0.1 * (k + 1), "x_m": float(x), "y_m": float(y), "speed_mps": 1.1, "contact": None,
+                      "long_gap_m": float("inf"), "is_success": False})
+    return steps
+
+
+# ---------------------------------------------------------------------- 1. coverage of some aisles
+def test_coverage_judges_the_aisles_its_own_route_traverses():
+    """The trial: a 3-bed house (aisles 0..3) whose task's route sprays aisles 0, 1 and 2 was accepted,
+    then every policy failed "aisle 3 (y = 8.6 m) 0 % covered". The criterion now judges the aisles
+    the route traverses (by its own measure) and the record says which."""
+    sc = scenarios.load(THREE)
+    assert len(sc.layout.aisles) == 4
+    steps = _driven(sc.route)
+    for v in (judge(sc, steps), judge("coverage", steps, sc.nominal()),  # the scenario's route, the episode's
+              judge(sc, Episode(steps, layout=sc.layout))):  # the harness's call: judge(scenario, episode)
+        assert v.passed, v.failures
+        assert [v.figures[f"judged_aisle{i}"] for i in range(4)] == [1.0, 1.0, 1.0, 0.0]
+        assert v.figures["aisle3_covered"] == 0.0
+        assert any("not judged" in n and "aisle 3 (y = 8.6 m)" in n for n in v.notes), v.notes
+    assert criteria.route_aisles(sc.layout.aisles, sc.route) == (0, 1, 2)
+
+
+def test_coverage_still_fails_an_aisle_of_its_route_missed():
+    sc = scenarios.load(THREE)
+    v = judge(sc, _driven(sc.route, stop_at_y=6.0))  # stops halfway along aisle 2
+    assert not v.passed
+    assert [t for t, _ in v.failures] == ["aisle missed"], v.failures
+    (reason,) = v.reasons
+    assert "aisle 2 (y = 6.0 m)" in reason and "aisle 3" not in reason, reason
+
+
+def test_bundled_coverage_judges_every_aisle_as_before():
+    sc = scenarios.load("coverage")
+    v = judge(sc, _driven(sc.route))
+    assert v.passed and v.notes[-1] == "all 6 aisles traversed"
+    assert all(v.figures[f"judged_aisle{i}"] == 1.0 for i in range(6))
+    half = _driven(sc.route, stop_at_y=8.6)  # the old wording, every aisle being judged
+    assert any(r.startswith("not every aisle traversed: aisle 3 (y = 8.6 m)") for r in judge(sc, half).reasons)
+    # a criteria name and a bare record (no route to read): every aisle, as before
+    assert judge("coverage", _driven(scenarios.load(THREE).route)).figures["judged_aisle3"] == 1.0
+    assert criteria.route_aisles(sc.layout.aisles, sc.route) == tuple(range(6))
+
+
+def test_a_coverage_route_that_traverses_no_aisle_is_refused(tmp_path):
+    text = THREE.read_text().replace(
+        "waypoints = [[2.0, 0.8], [30.3, 0.8], [30.3, 3.4], [1.7, 3.4], [1.7, 6.0], [29.0, 6.0]]",
+        "waypoints = [[2.0, 0.8], [14.0, 0.8]]",  # half of aisle 0
+    )
+    problems = _refused(tmp_path, text)
+    assert any(p.startswith("route.waypoints: the coverage task's route traverses no aisle") for p in problems)
