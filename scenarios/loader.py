@@ -367,7 +367,10 @@ class _Reader:
         minimum: float | None = None,
         maximum: float | None = None,
         why: str = "",
+        of: str = "",
     ) -> Range | None:
+        """A range ``[low, high]`` that contains the nominal value ``contains`` (``of`` names the
+        field that gives it, for the message)."""
         v = data.get(key, _MISSING)
         if v is _MISSING:
             return None
@@ -388,7 +391,8 @@ class _Reader:
             self.bad(name, f"must be <= {maximum:g}{' (' + why + ')' if why else ''}, got high = {hi:g}")
             return None
         if contains is not None and not lo - 1e-12 <= contains <= hi + 1e-12:
-            self.bad(name, f"[{lo:g}, {hi:g}] does not contain the nominal value {contains:g}")
+            whose = f" of {of}" if of else ""
+            self.bad(name, f"[{lo:g}, {hi:g}] does not contain the nominal value {contains:g}{whose}")
             return None
         return (lo, hi)
 
@@ -612,8 +616,8 @@ def _read_event(rd: _Reader, e: Any, w: str, vmax: float, lim: Limits) -> EventT
     dist = rd.number(e, "distance_m", w, default=10.0, positive=True, maximum=2 * lim.max_hall_side_m, why=side_why)
     v_why = "the fastest such an actor moves; greenspray_env.limits"
     speed = rd.number(e, "speed_mps", w, default=None, minimum=0.0, maximum=vmax, why=v_why)
-    tr = rd.range_(e, "time_range_s", w, t, 0.0, lim.max_episode_s, ep_why)
-    vr = rd.range_(e, "value_range", w, value, lo, hi, why)
+    tr = rd.range_(e, "time_range_s", w, t, 0.0, lim.max_episode_s, ep_why, of=f"{w}.time_s")
+    vr = rd.range_(e, "value_range", w, value, lo, hi, why, of=f"{w}.value")
     if None in (t, action, value, dist):
         return None
     return EventTemplate(t, action, value, dist, speed, tr, vr)
@@ -643,8 +647,10 @@ def _read_actor(rd: _Reader, a: Any, w: str, lim: Limits) -> ActorTemplate | Non
     length = rd.number(a, "length_m", w, default=1.0, minimum=l_lo, maximum=l_hi, why=size_why)
     width = rd.number(a, "width_m", w, default=0.7, minimum=w_lo, maximum=w_hi, why=size_why)
     accel = rd.number(a, "accel_mps2", w, default=1.0, positive=True, maximum=lim.max_actor_accel_mps2, why=size_why)
-    sr = rd.range_(a, "speed_range_mps", w, speed, 0.0, vmax, v_why)
-    tr = rd.range_(a, "start_time_range_s", w, t0, 0.0, lim.max_episode_s, ep_why)
+    who = f" ({_short(name)})" if name is not None else ""
+    # the range draws every episode's speed; the nominal must lie in it (it is Scenario.nominal()'s)
+    sr = rd.range_(a, "speed_range_mps", w, speed, 0.0, vmax, v_why, of=f"{w}.speed_mps{who}")
+    tr = rd.range_(a, "start_time_range_s", w, t0, 0.0, lim.max_episode_s, ep_why, of=f"{w}.start_time_s{who}")
     side = lim.max_hall_side_m
     ox = rd.range_(a, "offset_x_range_m", w, 0.0, -side, side, _HALL_WHY)
     oy = rd.range_(a, "offset_y_range_m", w, 0.0, -side, side, _HALL_WHY)

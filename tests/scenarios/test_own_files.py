@@ -86,3 +86,21 @@ def test_a_coverage_route_that_traverses_no_aisle_is_refused(tmp_path):
     )
     problems = _refused(tmp_path, text)
     assert any(p.startswith("route.waypoints: the coverage task's route traverses no aisle") for p in problems)
+
+
+# ---------------------------------------------------------------------- 2. nominal speed and its range
+def test_a_nominal_speed_outside_its_range_names_the_actor_and_both_fields(tmp_path):
+    problems = _refused(tmp_path, OPERATOR.replace("speed_mps = 0.6\n", "speed_mps = 0.9\n", 1))
+    assert ("actors[0].speed_range_mps: [0.55, 0.65] does not contain the nominal value 0.9 of actors[0].speed_mps "
+            "('operator')") in problems, problems
+
+
+def test_with_a_range_the_nominal_speed_changes_no_drawn_episode(tmp_path):
+    """What README says: drawn episodes take the speed from the range; the nominal is nominal()'s."""
+    p = tmp_path / "mine.toml"
+    p.write_text(OPERATOR.replace("speed_mps = 0.6\n", "speed_mps = 0.65\n", 1))
+    mine, bundled = scenarios.load(p), scenarios.load("operator-following")
+    for seed in range(5):
+        a, b = mine.sample(None, scenario_seed=seed), bundled.sample(None, scenario_seed=seed)
+        assert a.actors[0].speed_mps == b.actors[0].speed_mps
+    assert mine.nominal().actors[0].speed_mps == 0.65 and bundled.nominal().actors[0].speed_mps == 0.6
