@@ -1002,11 +1002,38 @@ def _read_route(
     except ValueError as e:
         rd.bad("route.waypoints", str(e))
         return None
+    sharp = _sharp_corners(waypoints) if corner == 0.0 else []
+    if sharp:
+        (x, y), turn = max(sharp, key=lambda c: c[1])
+        more = f" (and {len(sharp) - 1} more corner{'s' if len(sharp) > 2 else ''})" if len(sharp) > 1 else ""
+        given = "corner_radius_m = 0" if "corner_radius_m" in rt else "corner_radius_m not given (0)"
+        rd.bad("route.corner_radius_m", f"{given} leaves the route's corners sharp, but it turns {turn:.0f} deg at "
+               f"({x:g}, {y:g}){more}, more than the {SHARP_TURN_DEG:g} deg a sharp corner may turn (the cart turns no "
+               f"tighter than its {cfg.min_turn_radius_m:.2f} m turning radius): give corner_radius_m >= "
+               f"{cfg.min_turn_radius_m:.2f} to round them")
     for (x, y), r, legs in _shrunk_corners(waypoints, corner, cfg.min_turn_radius_m):
         rd.bad("route.waypoints", f"the corner at ({x:g}, {y:g}) gets a {r:.2f} m arc, tighter than the cart's "
                f"turning radius ({cfg.min_turn_radius_m:.2f} m): its legs ({legs[0]:.2f} m, {legs[1]:.2f} m) leave "
                f"room for only half of each to the {corner:g} m fillet (move the waypoints apart)")
     return route
+
+
+#: the largest turn (degrees) a route may make at a sharp corner (``corner_radius_m = 0``, ours): the
+#: cart's tightest arc (1.13 m radius) through a 5 deg corner stays within 1 mm of it and takes 5 cm
+#: of each leg; a sharper corner is a real one, which the cart overshoots (a trial: a 90 deg corner
+#: at 0 was accepted where 0.5 m is refused, and the blind policy ran into a bed)
+SHARP_TURN_DEG = 5.0
+
+
+def _sharp_corners(waypoints) -> list[tuple[tuple[float, float], float]]:
+    """The interior waypoints where the route turns by more than :data:`SHARP_TURN_DEG`: (waypoint, turn deg)."""
+    wp = np.asarray(waypoints, float)
+    out = []
+    for arc in corner_arcs(wp, 1.0):  # its turn angles (the radius does not change them)
+        if arc is not None and math.degrees(abs(arc[1])) > SHARP_TURN_DEG + 1e-9:
+            i = arc[0]
+            out.append(((float(wp[i][0]), float(wp[i][1])), math.degrees(abs(arc[1]))))
+    return out
 
 
 def _shrunk_corners(waypoints, corner: float, min_radius: float) -> list[tuple[tuple[float, float], float, tuple]]:

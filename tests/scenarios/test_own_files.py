@@ -104,3 +104,24 @@ def test_with_a_range_the_nominal_speed_changes_no_drawn_episode(tmp_path):
         a, b = mine.sample(None, scenario_seed=seed), bundled.sample(None, scenario_seed=seed)
         assert a.actors[0].speed_mps == b.actors[0].speed_mps
     assert mine.nominal().actors[0].speed_mps == 0.65 and bundled.nominal().actors[0].speed_mps == 0.6
+
+
+# ---------------------------------------------------------------------- 3. sharp corners
+@pytest.mark.parametrize("corner", ["corner_radius_m = 0.0", "corner_radius_m = 0", ""])
+def test_a_route_with_real_corners_and_radius_zero_is_refused_like_a_small_radius(tmp_path, corner):
+    problems = _refused(tmp_path, ROUTE.replace("corner_radius_m = 1.3", corner))
+    (p,) = [p for p in problems if p.startswith("route.corner_radius_m:")]
+    assert "turns 90 deg at (2.2, 11.2)" in p and "more than the 5 deg" in p and "1.13 m turning radius" in p, p
+    # the rule for a small radius, which 0 now follows
+    assert any(p.startswith("route.corner_radius_m: 0.5 m is tighter than the cart's turning radius")
+               for p in _refused(tmp_path, ROUTE.replace("corner_radius_m = 1.3", "corner_radius_m = 0.5")))
+
+
+def test_radius_zero_still_takes_a_straight_route_or_a_slight_nudge(tmp_path):
+    for name in ("lateral-crossing", "forward-braking", "codirectional", "oncoming", "operator-following",
+                 "leader-agv"):
+        assert scenarios.load(name).route.corner_radius_m == 0.0
+    p = tmp_path / "nudged.toml"  # a 3 degree nudge at (2.2, 6.0): 6.5 m on, 0.34 m aside
+    p.write_text(OPERATOR.replace("waypoints = [[2.2, 1.0], [2.2, 12.5]]",
+                                  "waypoints = [[2.2, 1.0], [2.2, 6.0], [2.54, 12.5]]"))
+    assert scenarios.load(p).route.corner_radius_m == 0.0
