@@ -22,6 +22,7 @@ start jitter is switched off: the scenario draws the start itself.
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import tomllib
@@ -562,9 +563,36 @@ def _read_layout(rd: _Reader, data: Mapping[str, Any], lim: Limits) -> tuple[Lay
     try:
         return build_layout(**overrides), overrides
     except LayoutError as e:
-        for p in e.problems:
-            rd.bad("layout", p)
-        return None, overrides
+        problems = e.problems
+    headland = kwargs.get("headland_width_m")
+    depot_m = _depot_length_m()
+    if headland is not None and headland < depot_m - TOLERANCE_M and any(p.startswith("depot ") for p in problems):
+        # the depot is no key of the file: build_layout centres it in the headland (a trial was told
+        # "depot at (0.75, 0.8) is not inside the hall" for headland_width_m = 1.5)
+        rd.bad("layout.headland_width_m", f"{headland:g} m is too narrow for the depot, which sits in the headland "
+               f"(centred {0.5 * headland:g} m from the end wall, {depot_m:g} m long along the beds: it would reach "
+               f"into the wall and the beds); at least {depot_m:g} m")
+        problems = [p for p in problems if not p.startswith("depot ")]
+    for p in problems:
+        where = " (the depot, where the cart parks, is the layout's, not a key of the file: centred in the " \
+                "headland on aisle 0)" if p.startswith("depot ") else ""
+        rd.bad(_layout_field(p, clutter), p + where)
+    return None, overrides
+
+
+@functools.cache
+def _depot_length_m() -> float:
+    """How long the depot :func:`~greenspray_env.layout.build_layout` places is along the beds (the
+    same for every house it builds: the default house's)."""
+    return build_layout().depot.length_m
+
+
+def _layout_field(problem: str, clutter: Sequence[Box]) -> str:
+    """The field a :class:`LayoutError` problem belongs to: the clutter entries it names
+    (``layout.clutter[2]``, a trial was told ``layout: bed 'bed3' overlaps clutter 'tray_stack_north'``),
+    else ``layout``."""
+    hit = [i for i, c in enumerate(clutter) if f"clutter '{c.name}'" in problem]
+    return "layout." + "/".join(f"clutter[{i}]" for i in hit) if hit else "layout"
 
 
 def _read_cart(rd: _Reader, data: Mapping[str, Any], cfg: CartConfig, lim: Limits) -> CartStart | None:

@@ -125,3 +125,27 @@ def test_radius_zero_still_takes_a_straight_route_or_a_slight_nudge(tmp_path):
     p.write_text(OPERATOR.replace("waypoints = [[2.2, 1.0], [2.2, 12.5]]",
                                   "waypoints = [[2.2, 1.0], [2.2, 6.0], [2.54, 12.5]]"))
     assert scenarios.load(p).route.corner_radius_m == 0.0
+
+
+# ---------------------------------------------------------------------- 4. the depot's headland
+def test_a_headland_too_narrow_for_the_depot_names_headland_width_and_its_least_value(tmp_path):
+    """The trial: headland_width_m = 1.5 was told "layout: depot at (0.75, 0.8) is not inside the
+    hall", a key the file cannot set."""
+    text = BRAKING.replace("[cart]", "[layout]\nheadland_width_m = 1.5\n\n[cart]", 1)
+    text = text.replace("27.5, 3.4]", "20.0, 3.4]")  # the route and the trolley end at x = 20
+    problems = _refused(tmp_path, text)
+    assert problems == ["layout.headland_width_m: 1.5 m is too narrow for the depot, which sits in the headland "
+                        "(centred 0.75 m from the end wall, 1.6 m long along the beds: it would reach into the wall "
+                        "and the beds); at least 1.6 m"], problems
+    p = tmp_path / "wide.toml"
+    p.write_text(text.replace("headland_width_m = 1.5", "headland_width_m = 1.6"))
+    assert scenarios.load(p).layout.headland_width_m == 1.6
+
+
+# ---------------------------------------------------------------------- 5. clutter named by its entry
+def test_clutter_moved_onto_a_bed_is_named_by_its_entry(tmp_path):
+    text = ROUTE.replace("x_m = 1.2\ny_m = 13.6", "x_m = 10.0\ny_m = 12.5")  # tray_stack_north, on bed 4
+    assert _refused(tmp_path, text) == ["layout.clutter[2]: bed 'bed4' overlaps clutter 'tray_stack_north'"]
+    on_depot = ROUTE.replace("x_m = 0.6\ny_m = 3.0", "x_m = 2.0\ny_m = 1.5")  # tray_stack_south, on the depot
+    (p,) = [p for p in _refused(tmp_path, on_depot) if "depot" in p]
+    assert p.startswith("layout.clutter[1]: depot at (2.0, 0.8) is inside clutter 'tray_stack_south'"), p
