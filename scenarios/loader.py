@@ -22,6 +22,7 @@ start jitter is switched off: the scenario draws the start itself.
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import tomllib
@@ -367,7 +368,10 @@ class _Reader:
         minimum: float | None = None,
         maximum: float | None = None,
         why: str = "",
+        of: str = "",
     ) -> Range | None:
+        """A range ``[low, high]`` that contains the nominal value ``contains`` (``of`` names the
+        field that gives it, for the message)."""
         v = data.get(key, _MISSING)
         if v is _MISSING:
             return None
@@ -388,7 +392,8 @@ class _Reader:
             self.bad(name, f"must be <= {maximum:g}{' (' + why + ')' if why else ''}, got high = {hi:g}")
             return None
         if contains is not None and not lo - 1e-12 <= contains <= hi + 1e-12:
-            self.bad(name, f"[{lo:g}, {hi:g}] does not contain the nominal value {contains:g}")
+            whose = f" of {of}" if of else ""
+            self.bad(name, f"[{lo:g}, {hi:g}] does not contain the nominal value {contains:g}{whose}")
             return None
         return (lo, hi)
 
@@ -558,9 +563,36 @@ def _read_layout(rd: _Reader, data: Mapping[str, Any], lim: Limits) -> tuple[Lay
     try:
         return build_layout(**overrides), overrides
     except LayoutError as e:
-        for p in e.problems:
-            rd.bad("layout", p)
-        return None, overrides
+        problems = e.problems
+    headland = kwargs.get("headland_width_m")
+    depot_m = _depot_length_m()
+    if headland is not None and headland < depot_m - TOLERANCE_M and any(p.startswith("depot ") for p in problems):
+        # the depot is no key of the file: build_layout centres it in the headland (a trial was told
+        # "depot at (0.75, 0.8) is not inside the hall" for headland_width_m = 1.5)
+        rd.bad("layout.headland_width_m", f"{headland:g} m is too narrow for the depot, which sits in the headland "
+               f"(centred {0.5 * headland:g} m from the end wall, {depot_m:g} m long along the beds: it would reach "
+               f"into the wall and the beds); at least {depot_m:g} m")
+        problems = [p for p in problems if not p.startswith("depot ")]
+    for p in problems:
+        where = " (the depot, where the cart parks, is the layout's, not a key of the file: centred in the " \
+                "headland on aisle 0)" if p.startswith("depot ") else ""
+        rd.bad(_layout_field(p, clutter), p + where)
+    return None, overrides
+
+
+@functools.cache
+def _depot_length_m() -> float:
+    """How long the depot :func:`~greenspray_env.layout.build_layout` places is along the beds (the
+    same for every house it builds: the default house's)."""
+    return build_layout().depot.length_m
+
+
+def _layout_field(problem: str, clutter: Sequence[Box]) -> str:
+    """The field a :class:`LayoutError` problem belongs to: the clutter entries it names
+    (``layout.clutter[2]``, a trial was told ``layout: bed 'bed3' overlaps clutter 'tray_stack_north'``),
+    else ``layout``."""
+    hit = [i for i, c in enumerate(clutter) if f"clutter '{c.name}'" in problem]
+    return "layout." + "/".join(f"clutter[{i}]" for i in hit) if hit else "layout"
 
 
 def _read_cart(rd: _Reader, data: Mapping[str, Any], cfg: CartConfig, lim: Limits) -> CartStart | None:
@@ -612,8 +644,8 @@ def _read_event(rd: _Reader, e: Any, w: str, vmax: float, lim: Limits) -> EventT
     dist = rd.number(e, "distance_m", w, default=10.0, positive=True, maximum=2 * lim.max_hall_side_m, why=side_why)
     v_why = "the fastest such an actor moves; greenspray_env.limits"
     speed = rd.number(e, "speed_mps", w, default=None, minimum=0.0, maximum=vmax, why=v_why)
-    tr = rd.range_(e, "time_range_s", w, t, 0.0, lim.max_episode_s, ep_why)
-    vr = rd.range_(e, "value_range", w, value, lo, hi, why)
+    tr = rd.range_(e, "time_range_s", w, t, 0.0, lim.max_episode_s, ep_why, of=f"{w}.time_s")
+    vr = rd.range_(e, "value_range", w, value, lo, hi, why, of=f"{w}.value")
     if None in (t, action, value, dist):
         return None
     return EventTemplate(t, action, value, dist, speed, tr, vr)
@@ -643,8 +675,10 @@ def _read_actor(rd: _Reader, a: Any, w: str, lim: Limits) -> ActorTemplate | Non
     length = rd.number(a, "length_m", w, default=1.0, minimum=l_lo, maximum=l_hi, why=size_why)
     width = rd.number(a, "width_m", w, default=0.7, minimum=w_lo, maximum=w_hi, why=size_why)
     accel = rd.number(a, "accel_mps2", w, default=1.0, positive=True, maximum=lim.max_actor_accel_mps2, why=size_why)
-    sr = rd.range_(a, "speed_range_mps", w, speed, 0.0, vmax, v_why)
-    tr = rd.range_(a, "start_time_range_s", w, t0, 0.0, lim.max_episode_s, ep_why)
+    who = f" ({_short(name)})" if name is not None else ""
+    # the range draws every episode's speed; the nominal must lie in it (it is Scenario.nominal()'s)
+    sr = rd.range_(a, "speed_range_mps", w, speed, 0.0, vmax, v_why, of=f"{w}.speed_mps{who}")
+    tr = rd.range_(a, "start_time_range_s", w, t0, 0.0, lim.max_episode_s, ep_why, of=f"{w}.start_time_s{who}")
     side = lim.max_hall_side_m
     ox = rd.range_(a, "offset_x_range_m", w, 0.0, -side, side, _HALL_WHY)
     oy = rd.range_(a, "offset_y_range_m", w, 0.0, -side, side, _HALL_WHY)
@@ -996,11 +1030,38 @@ def _read_route(
     except ValueError as e:
         rd.bad("route.waypoints", str(e))
         return None
+    sharp = _sharp_corners(waypoints) if corner == 0.0 else []
+    if sharp:
+        (x, y), turn = max(sharp, key=lambda c: c[1])
+        more = f" (and {len(sharp) - 1} more corner{'s' if len(sharp) > 2 else ''})" if len(sharp) > 1 else ""
+        given = "corner_radius_m = 0" if "corner_radius_m" in rt else "corner_radius_m not given (0)"
+        rd.bad("route.corner_radius_m", f"{given} leaves the route's corners sharp, but it turns {turn:.0f} deg at "
+               f"({x:g}, {y:g}){more}, more than the {SHARP_TURN_DEG:g} deg a sharp corner may turn (the cart turns no "
+               f"tighter than its {cfg.min_turn_radius_m:.2f} m turning radius): give corner_radius_m >= "
+               f"{cfg.min_turn_radius_m:.2f} to round them")
     for (x, y), r, legs in _shrunk_corners(waypoints, corner, cfg.min_turn_radius_m):
         rd.bad("route.waypoints", f"the corner at ({x:g}, {y:g}) gets a {r:.2f} m arc, tighter than the cart's "
                f"turning radius ({cfg.min_turn_radius_m:.2f} m): its legs ({legs[0]:.2f} m, {legs[1]:.2f} m) leave "
                f"room for only half of each to the {corner:g} m fillet (move the waypoints apart)")
     return route
+
+
+#: the largest turn (degrees) a route may make at a sharp corner (``corner_radius_m = 0``, ours): the
+#: cart's tightest arc (1.13 m radius) through a 5 deg corner stays within 1 mm of it and takes 5 cm
+#: of each leg; a sharper corner is a real one, which the cart overshoots (a trial: a 90 deg corner
+#: at 0 was accepted where 0.5 m is refused, and the blind policy ran into a bed)
+SHARP_TURN_DEG = 5.0
+
+
+def _sharp_corners(waypoints) -> list[tuple[tuple[float, float], float]]:
+    """The interior waypoints where the route turns by more than :data:`SHARP_TURN_DEG`: (waypoint, turn deg)."""
+    wp = np.asarray(waypoints, float)
+    out = []
+    for arc in corner_arcs(wp, 1.0):  # its turn angles (the radius does not change them)
+        if arc is not None and math.degrees(abs(arc[1])) > SHARP_TURN_DEG + 1e-9:
+            i = arc[0]
+            out.append(((float(wp[i][0]), float(wp[i][1])), math.degrees(abs(arc[1]))))
+    return out
 
 
 def _shrunk_corners(waypoints, corner: float, min_radius: float) -> list[tuple[tuple[float, float], float, tuple]]:
@@ -1038,6 +1099,20 @@ def _check_time_to_goal(rd: _Reader, criteria: str | None, route: Route | None, 
         rd.bad("episode_length_s", f"{episode_s:g} s is too short to reach the goal: the route is "
                f"{float(route.s_m[-1]):.1f} m, {need:.0f} s at the cruise speed of {cart.cruise_speed_kmh:g} km/h "
                "(no policy driving the task as asked can pass)")
+
+
+def _check_coverage_route(rd: _Reader, criteria: str | None, layout: Layout | None, route: Route | None) -> None:
+    """A coverage task asks for the aisles its own route traverses (:func:`scenarios.criteria.route_aisles`,
+    the criterion's measure); a route that traverses none leaves nothing to judge."""
+    if criteria != "coverage" or layout is None or route is None:
+        return
+    from scenarios.criteria import route_aisles
+    from scenarios.record import CriteriaConfig
+
+    if not route_aisles(layout.aisles, route):
+        pct = 100 * CriteriaConfig().aisle_coverage_fraction
+        rd.bad("route.waypoints", f"the coverage task's route traverses no aisle (>= {pct:.0f} % of an aisle's "
+               "length, inside it): it leaves nothing to cover")
 
 
 def _check_geometry(
@@ -1153,6 +1228,7 @@ def parse(
     if layout is not None:
         _check_geometry(rd, layout, cart, route, actors, episode_s, cfg, lim)
     _check_time_to_goal(rd, criteria, route, cart, episode_s)
+    _check_coverage_route(rd, criteria, layout, route)
     # every missing part has been named above; this only guards the invariant (an assert would vanish
     # under python -O and let a half-read file through)
     for field_name, value in (
