@@ -48,7 +48,7 @@ from enum import Enum
 import numpy as np
 from numba import njit
 
-from planners.types import CartState, Path, PerceivedObject, VehicleGeometry
+from planners.types import MIN_OBJECT_EXTENT_M, CartState, Path, PerceivedObject, VehicleGeometry
 from planners.validation import check_fields
 
 
@@ -101,7 +101,8 @@ class SpeedConfig:
             if not getattr(self, name) >= 0:
                 raise ValueError(f"SpeedConfig.{name} must be >= 0, got {getattr(self, name)}")
         if self.cautious_speed_mps > self.cruise_speed_mps:
-            raise ValueError("SpeedConfig: cautious_speed_mps must not exceed cruise_speed_mps")
+            raise ValueError(f"invalid SpeedConfig: cautious_speed_mps={self.cautious_speed_mps!r} must not exceed "
+                             f"cruise_speed_mps={self.cruise_speed_mps!r}")
 
 
 _Term = tuple  # (limit m/s, SpeedReason, detail, gap m, object index or None)
@@ -147,7 +148,8 @@ def object_circles(objects: Sequence[PerceivedObject]) -> tuple[np.ndarray, np.n
     """Cover each object with circles: centres (K, 2), velocities (K, 2), radii (K,), owner (K,).
 
     A person (``radius_m`` set) is one circle; a box of length l >= width w is a row of
-    ``ceil(l / w) + 1`` circles of radius w/2 whose ends reach +/- l/2 (ours).
+    ``ceil(l / w) + 1`` circles of radius w/2 whose ends reach +/- l/2 (ours). A size below
+    :data:`planners.types.MIN_OBJECT_EXTENT_M` counts as that (a point: one circle of half of it).
 
     The arrays are read-only: a control cycle asks for the circles of the same perception list
     several times (the lattice's collision check, the corridor gaps of its trajectory, the stack's
@@ -186,10 +188,13 @@ def _object_circles(objects: Sequence[PerceivedObject]) -> tuple[np.ndarray, np.
         vals = (o.x_m, o.y_m, o.vx_mps, o.vy_mps, o.heading_rad, o.length_m, o.width_m)
         if not all(math.isfinite(v) for v in vals):
             raise ValueError(f"perceived object {i} has non-finite fields: {o}")
+        # (ours) a point or thin object: its extent below MIN_OBJECT_EXTENT_M taken as that much, so a
+        # circle of radius 0 (which meets no corridor and no footprint) is never made
         if o.radius_m is not None:
-            offs, r, ang = [0.0], float(o.radius_m), 0.0
+            offs, r, ang = [0.0], max(float(o.radius_m), 0.5 * MIN_OBJECT_EXTENT_M), 0.0
         else:
-            long_side, short_side = max(o.length_m, o.width_m), min(o.length_m, o.width_m)
+            long_side = max(o.length_m, o.width_m, MIN_OBJECT_EXTENT_M)
+            short_side = max(min(o.length_m, o.width_m), MIN_OBJECT_EXTENT_M)
             ang = o.heading_rad if o.length_m >= o.width_m else o.heading_rad + 0.5 * math.pi
             r = 0.5 * short_side
             n = 1 if long_side <= short_side + 1e-9 else int(math.ceil(long_side / short_side)) + 1

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planners.control import PathTracker
-from planners.types import CartState, Path, VehicleGeometry
+from planners.types import CartState, Path, VehicleGeometry, is_real_number
 from planners.validation import check_fields
 
 __all__ = [
@@ -49,12 +49,13 @@ class SimConfig:
     control_period_s: float = 0.1  # 10 Hz control, as in the env
     substeps: int = 5  # 50 Hz integration, as the env's physics
     max_time_s: float | None = None  # default: twice the path's length at the start speed + 10 s
-    end_tolerance_m: float = 0.02  # stop when the projection is this close to the path's end
+    end_tolerance_m: float = 0.02  # stop when the projection is this close to the path's end (< 0: drive past it)
 
     def __post_init__(self) -> None:
-        check_fields(self, nonnegative=False)  # real, finite numbers; signs and ranges below
-        if self.control_period_s <= 0 or self.substeps < 1:
-            raise ValueError("SimConfig needs control_period_s > 0 and substeps >= 1")
+        # real, finite numbers; a period, a time limit > 0 (a trial: max_time_s=-5 was taken), whole
+        # substeps >= 1; the end tolerance of any sign
+        check_fields(self, positive=("control_period_s", "max_time_s"), counts=("substeps",),
+                     signed=("end_tolerance_m",))
 
 
 @dataclass(frozen=True)
@@ -128,12 +129,22 @@ def simulate(
 ) -> TrackingResult:
     """Drive ``controller`` along ``path`` from ``start`` until the path's end or the time limit.
 
-    ``speed_mps`` is a constant or a function of the reference arc length at the cart.
+    ``speed_mps`` is a constant (m/s, finite and > 0) or a function of the reference arc length at
+    the cart (finite and >= 0 everywhere, > 0 at the start: the default time limit is set by it).
     ``path_for_step(step, state)``, if given, supplies the path handed to the controller each step
     (for example a fresh local window, as the stack does); errors are still measured on ``path``.
+    Bad arguments are a ``ValueError`` naming them (ours: a speed of 0 used to run the 200,000
+    steps of its time limit, NaN failed with "cannot convert float NaN to integer").
     """
     g = geometry or VehicleGeometry()
     c = config or SimConfig()
+    if not callable(speed_mps) and not _as_speed(speed_mps) > 0:
+        raise ValueError(f"simulate: speed_mps={speed_mps!r} must be a finite speed > 0 (m/s) or a function "
+                         "of the arc length")
+    bad = [f"start.{k}={getattr(start, k)!r}" for k in ("x_m", "y_m", "heading_rad", "steer_rad")
+           if not (is_real_number(getattr(start, k)) and math.isfinite(getattr(start, k)))]
+    if bad:
+        raise ValueError(f"simulate: the start state must hold finite numbers: {', '.join(bad)}")
     speed_fn: Callable[[float], float] = (
         speed_mps if callable(speed_mps) else (lambda _s, v=float(speed_mps): v)
     )
@@ -141,7 +152,10 @@ def simulate(
     length = path.length_m
     x, y, h, d = start.x_m, start.y_m, start.heading_rad, start.steer_rad
     _, s_now = lateral_error_m(xy, x, y)
-    v0 = max(abs(speed_fn(s_now)), 1e-3)
+    v_start = _speed_at(speed_fn, s_now)
+    if not v_start > 0:
+        raise ValueError(f"simulate: speed_mps at the start (s = {s_now:.2f} m) is {v_start!r}; it must be > 0")
+    v0 = max(abs(v_start), 1e-3)
     max_time = c.max_time_s if c.max_time_s is not None else 2.0 * length / v0 + 10.0
     n_max = int(math.ceil(max_time / c.control_period_s))
     dt = c.control_period_s / c.substeps
@@ -153,7 +167,7 @@ def simulate(
     controller.reset()
     for step in range(n_max + 1):
         e, s_now = lateral_error_m(xy, x, y)
-        v = float(speed_fn(s_now))
+        v = _speed_at(speed_fn, s_now)
         state = CartState(x, y, h, v, d)
         ref = path if path_for_step is None else path_for_step(step, state)
         t0 = time.perf_counter_ns()
@@ -181,6 +195,28 @@ def simulate(
     a = {k: np.asarray(v_, dtype=float) for k, v_ in rec.items()}
     return TrackingResult(a["t"], a["x"], a["y"], a["h"], a["v"], a["d"], a["cmd"], a["e"],
                           a["ct"], reached)
+
+
+def _speed_at(speed_fn: Callable[[float], float], s_m: float) -> float:
+    """The speed profile at arc length ``s_m``: a finite number >= 0, else a ``ValueError`` naming it."""
+    v = speed_fn(s_m)
+    if type(v) is float and 0.0 <= v < math.inf:  # the common case, at each step
+        return v
+    f = _as_speed(v)
+    if not f >= 0:
+        raise ValueError(f"simulate: speed_mps({s_m:.2f}) gave {v!r}; the speed must be a finite number >= 0 (m/s)")
+    return f
+
+
+def _as_speed(v) -> float:
+    """``float(v)`` for a finite real number (a numpy scalar or 0-d array too), else NaN (no bools or strings)."""
+    if isinstance(v, bool | np.bool_ | str | bytes):
+        return math.nan
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        return math.nan
+    return f if math.isfinite(f) else math.nan
 
 
 # --------------------------------------------------------------------------- test paths

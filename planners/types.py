@@ -7,6 +7,7 @@ The cart's reference point is the rear-axle centre (paper section 3.1). SI units
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -34,11 +35,18 @@ class VehicleGeometry:
     emergency_brake_mps2: float = 2.5  # assumption
 
     def __post_init__(self) -> None:
-        check_fields(self, nonnegative=False)  # real, finite numbers; signs and ranges below
-        for name in ("length_m", "width_m", "wheelbase_m", "max_steer_rad"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"VehicleGeometry.{name} must be > 0, got {getattr(self, name)}")
-        if self.rear_overhang_m < 0 or self.rear_overhang_m + self.wheelbase_m > self.length_m:
+        # real, finite numbers (numpy scalars kept as the Python number, bools refused); every size,
+        # rate and acceleration > 0 (a trial: a negative emergency brake and a zero acceleration were
+        # taken), the overhang >= 0
+        check_fields(self, positive=("length_m", "width_m", "wheelbase_m", "max_steer_rad", "max_steer_rate_radps",
+                                     "max_accel_mps2", "service_brake_mps2", "emergency_brake_mps2"))
+        if not self.max_steer_rad < 0.5 * math.pi:
+            # tan() of a lock at or past 90 deg: a turning radius of 0 or below (a trial: 100 deg gave
+            # "turning radius -0.14 m", 90 deg a curvature limit of 2e16 /m)
+            raise ValueError(f"invalid VehicleGeometry: max_steer_rad={self.max_steer_rad!r} "
+                             f"({math.degrees(self.max_steer_rad):g} deg) must be in (0, pi/2) rad, a steering "
+                             "lock between 0 and 90 deg exclusive")
+        if self.rear_overhang_m + self.wheelbase_m > self.length_m:
             raise ValueError(
                 "VehicleGeometry: rear_overhang_m + wheelbase_m must fit inside length_m "
                 f"({self.rear_overhang_m} + {self.wheelbase_m} > {self.length_m})"
@@ -100,12 +108,32 @@ class CartState:
         return np.array([self.x_m, self.y_m])
 
 
+#: (ours) a perceived object's extent below this (m) is taken as this much in the planners' geometry
+#: (its circles, :func:`planners.speed.object_circles`, and its footprint in the stack): a point
+#: (0 x 0, or ``radius_m=0``) is a disc of half this radius, a thin object (L x 0) a row of such
+#: discs, so the corridor test and the collision check see it and the margins are kept from it
+#: (a trial: a 0 x 0 object met no corridor, and the cart stopped 0.5 m short of it, not 1.2 m)
+MIN_OBJECT_EXTENT_M = 0.01
+
+#: PerceivedObject's number fields (each a finite real number)
+_OBJECT_NUMBERS = ("x_m", "y_m", "vx_mps", "vy_mps", "heading_rad", "length_m", "width_m")
+_REAL = (int, float, np.integer, np.floating)
+_BOOL = (bool, np.bool_)
+
+
+def is_real_number(v) -> bool:
+    """A Python or numpy real scalar; bools are not numbers here (as planners.validation reads them)."""
+    return isinstance(v, _REAL) and not isinstance(v, _BOOL)
+
+
 @dataclass(frozen=True)
 class PerceivedObject:
     """One tracked object as perception reports it (world frame); never an actor's script.
 
     ``length_m`` is the extent along ``heading_rad``, ``width_m`` across it; a person is reported
-    as a square of side 2 * radius with ``radius_m`` set.
+    as a square of side 2 * radius with ``radius_m`` set. Sizes are >= 0: 0 is a point (or, with
+    the other size > 0, a thin object), which the planners take as :data:`MIN_OBJECT_EXTENT_M`
+    across (ours); a negative or non-finite number is refused at construction, naming the field.
     """
 
     x_m: float
@@ -119,6 +147,35 @@ class PerceivedObject:
     track_id: int = -1
     radius_m: float | None = None
 
+    def __post_init__(self) -> None:
+        # (ours) a trial: sizes of -1 x -1 and 1 x -1 were taken, and the stack drove into the object.
+        # Built each control cycle for each object: the common case (Python floats, finite, sizes >= 0,
+        # a str kind, an int track) is one test; anything else is looked at field by field
+        x, y, vx, vy, h, le, w, r = (self.x_m, self.y_m, self.vx_mps, self.vy_mps, self.heading_rad, self.length_m,
+                                     self.width_m, self.radius_m)
+        if (type(x) is float and type(y) is float and type(vx) is float and type(vy) is float and type(h) is float
+                and type(le) is float and type(w) is float and math.isfinite(x + y + vx + vy + h + le + w)
+                and le >= 0.0 and w >= 0.0 and type(self.kind) is str and type(self.track_id) is int
+                and (r is None or (type(r) is float and math.isfinite(r) and r >= 0.0))):
+            return
+        problems = []
+        for name in _OBJECT_NUMBERS:
+            v = getattr(self, name)
+            if not is_real_number(v):
+                problems.append(f"{name}={v!r} must be a real number, got {type(v).__name__}")
+            elif not math.isfinite(v):
+                problems.append(f"{name}={v!r} must be finite")
+            elif name in ("length_m", "width_m") and v < 0:
+                problems.append(f"{name}={v!r} must be >= 0 (0: a point or a thin object)")
+        if r is not None and not (is_real_number(r) and math.isfinite(r) and r >= 0):
+            problems.append(f"radius_m={r!r} must be None or a finite number >= 0 (0: a point)")
+        if not isinstance(self.kind, str):
+            problems.append(f"kind={self.kind!r} must be a string (person, agv, clutter, unknown)")
+        if not (isinstance(self.track_id, int | np.integer) and not isinstance(self.track_id, _BOOL)):
+            problems.append(f"track_id={self.track_id!r} must be a whole number (-1: untracked)")
+        if problems:
+            raise ValueError("invalid PerceivedObject: " + "; ".join(problems))
+
     @property
     def bounding_radius_m(self) -> float:
         if self.radius_m is not None:
@@ -127,19 +184,48 @@ class PerceivedObject:
 
     @classmethod
     def from_dict(cls, d: dict) -> PerceivedObject:
-        """Build from one entry of the env's ``info["perception"]`` list (plain data)."""
-        return cls(
-            x_m=float(d["x_m"]),
-            y_m=float(d["y_m"]),
-            vx_mps=float(d.get("vx_mps", 0.0)),
-            vy_mps=float(d.get("vy_mps", 0.0)),
-            heading_rad=float(d.get("heading_rad", 0.0)),
-            length_m=float(d.get("length_m", 0.6)),
-            width_m=float(d.get("width_m", 0.6)),
-            kind=str(d.get("kind", "unknown")),
-            track_id=int(d.get("track_id", -1)),
-            radius_m=None if d.get("radius_m") is None else float(d["radius_m"]),
-        )
+        """Build from one entry of the env's ``info["perception"]`` list (plain data): ``x_m`` and
+        ``y_m`` are required, the rest default. A missing key, a value that is not a number or a
+        field :class:`PerceivedObject` refuses is an error naming the key and the entry."""
+        try:
+            g = d.get
+            r = g("radius_m")
+            return cls(
+                x_m=float(d["x_m"]),
+                y_m=float(d["y_m"]),
+                vx_mps=float(g("vx_mps", 0.0)),
+                vy_mps=float(g("vy_mps", 0.0)),
+                heading_rad=float(g("heading_rad", 0.0)),
+                length_m=float(g("length_m", 0.6)),
+                width_m=float(g("width_m", 0.6)),
+                kind=str(g("kind", "unknown")),
+                track_id=int(g("track_id", -1)),
+                radius_m=None if r is None else float(r),
+            )
+        except Exception as e:  # what went wrong, named (ours: a missing x_m was a bare KeyError: 'x_m')
+            raise _entry_error(d, e) from None
+
+
+def _entry_error(d, e: Exception) -> Exception:
+    """The error for a perception entry :meth:`PerceivedObject.from_dict` could not build from: the
+    entry is no dict, lacks x_m or y_m, holds a value that is not a number (its key named), or
+    holds one PerceivedObject refuses (its message); each names the entry."""
+    if not isinstance(d, Mapping):
+        return TypeError(f"a perception entry must be a dict of PerceivedObject fields, got {type(d).__name__}: {d!r}")
+    missing = [k for k in ("x_m", "y_m") if k not in d]
+    if missing:
+        return KeyError(f"perception entry {d!r} has no {' or '.join(map(repr, missing))}: a perceived object "
+                        "needs its position x_m and y_m (m, world frame)")
+    for key, convert in (*((k, float) for k in _OBJECT_NUMBERS), ("radius_m", float), ("track_id", int)):
+        v = d.get(key)
+        if v is None:
+            continue
+        try:
+            convert(v)
+        except (TypeError, ValueError):
+            what = "a whole number" if convert is int else "a number"
+            return ValueError(f"{key}={v!r} is not {what} (perception entry {d!r})")
+    return type(e)(f"{e} (perception entry {d!r})")
 
 
 def _wrap(a: np.ndarray) -> np.ndarray:

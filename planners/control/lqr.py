@@ -37,15 +37,9 @@ class LQRConfig:
     search_window: int = 50  # (ours)
 
     def __post_init__(self) -> None:
-        check_fields(self, nonnegative=False)  # real, finite numbers; signs and ranges below
-        for name in ("lateral_weight_per_m2", "curvature_weight_m2", "control_period_s",
-                     "speed_bin_mps", "min_speed_mps"):
-            if not getattr(self, name) > 0.0:
-                raise ValueError(f"LQRConfig.{name} must be > 0, got {getattr(self, name)}")
-        if self.heading_weight_per_rad2 < 0.0:
-            raise ValueError("LQRConfig.heading_weight_per_rad2 must be >= 0")
-        if self.search_window < 1:
-            raise ValueError(f"search_window must be >= 1, got {self.search_window}")
+        # real, finite numbers, each problem named with its value (heading_weight_per_rad2 >= 0)
+        check_fields(self, positive=("lateral_weight_per_m2", "curvature_weight_m2", "control_period_s",
+                                     "speed_bin_mps", "min_speed_mps"), counts=("search_window",))
 
 
 def lqr_gain(speed_mps: float, config: LQRConfig) -> tuple[float, float]:

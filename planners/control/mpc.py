@@ -52,20 +52,12 @@ class MPCConfig:
     search_window: int = 50  # (ours)
 
     def __post_init__(self) -> None:
-        check_fields(self, nonnegative=False)  # real, finite numbers; signs and ranges below
+        # real, finite numbers, each problem named with its value (the other weights >= 0)
+        check_fields(self, positive=("stage_length_m", "lateral_weight_per_m2", "control_period_s",
+                                     "min_speed_mps", "eps_abs", "eps_rel", "curvature_weight_m2"),
+                     counts=("horizon_steps", "max_iter", "search_window", "check_termination_iters"))
         if self.horizon_steps < 2:
-            raise ValueError(f"MPCConfig.horizon_steps must be >= 2, got {self.horizon_steps}")
-        for name in ("stage_length_m", "lateral_weight_per_m2", "control_period_s",
-                     "min_speed_mps", "eps_abs", "eps_rel", "curvature_weight_m2"):
-            if not getattr(self, name) > 0.0:
-                raise ValueError(f"MPCConfig.{name} must be > 0, got {getattr(self, name)}")
-        if min(self.heading_weight_per_rad2, self.terminal_weight_factor,
-               self.curvature_change_weight_m2) < 0.0:
-            raise ValueError("MPCConfig weights must be >= 0")
-        if min(self.max_iter, self.search_window, self.check_termination_iters) < 1:
-            raise ValueError(
-                "MPCConfig.max_iter, search_window and check_termination_iters must be >= 1"
-            )
+            raise ValueError(f"invalid MPCConfig: horizon_steps={self.horizon_steps!r} must be a whole number >= 2")
 
 
 @dataclass

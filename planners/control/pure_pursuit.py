@@ -32,6 +32,8 @@ import math
 from bisect import bisect_left
 from dataclasses import dataclass
 
+import numpy as np
+
 from planners.control.base import check_state
 from planners.control.cursor import PathCursor
 from planners.types import CartState, Path, VehicleGeometry
@@ -73,6 +75,9 @@ class PurePursuitConfig:
             raise ValueError(f"lookahead_gain_s must be >= 0, got {self.lookahead_gain_s}")
         if self.search_window < 1:
             raise ValueError(f"search_window must be >= 1, got {self.search_window}")
+        if not isinstance(self.curvature_feedforward, bool | np.bool_):
+            raise ValueError(f"invalid PurePursuitConfig: curvature_feedforward={self.curvature_feedforward!r} "
+                             "must be True or False")
 
     @classmethod
     def continuous(

@@ -30,11 +30,8 @@ class StanleyConfig:
     search_window: int = 50  # (ours)
 
     def __post_init__(self) -> None:
-        check_fields(self, nonnegative=False)  # real, finite numbers; signs and ranges below
-        if self.cross_track_gain_per_s <= 0.0 or self.softening_mps <= 0.0:
-            raise ValueError("StanleyConfig gains must be > 0")
-        if self.search_window < 1:
-            raise ValueError(f"search_window must be >= 1, got {self.search_window}")
+        # real, finite numbers, each problem named with its value
+        check_fields(self, positive=("cross_track_gain_per_s", "softening_mps"), counts=("search_window",))
 
 
 class Stanley:
