@@ -15,6 +15,14 @@ Speed tracking (ours): the commanded acceleration reaches the planner's speed li
 control period where the actuator allows, ``a = clip((v_lim - v) / dt, -b, a_max)`` with ``b`` the
 deceleration the speed limiter asks for (service or emergency); when the lattice reports the end
 of the reference the cart creeps to the goal along the global path.
+
+Arrival and refusals (ours): once the cart has arrived as the env defines it (within
+``StackConfig.arrival_to_go_m`` of the route's end along it and ``arrival_offset_m`` of that end)
+the stack holds it there, ``arrived`` set and the speed reason "arrived" (the env ends the episode
+there; a caller's own loop need not). A cart whose body already overlaps an obstacle at reset is
+never driven ("not drivable: the cart's body at its pose ..."), whichever path would be followed.
+A route of fewer than two distinct points, a perceived object of negative or non-finite size and
+a cart state that is not finite numbers are refused with errors naming them.
 """
 
 from __future__ import annotations
@@ -30,21 +38,33 @@ from numba import njit
 from shapely.geometry import Point, Polygon
 
 from planners.astar import prepare
-from planners.control import PurePursuitConfig, TrackerConfig, make_tracker
+from planners.control import TRACKERS, PurePursuitConfig, TrackerConfig, make_tracker
 from planners.coverage import coverage_route
 from planners.fillets import BodyClearance, fit_fillets
 from planners.global_planner import (
     GlobalPlannerConfig,
     LeadInError,
     PlanResult,
+    body_overlaps,
     drivability,
     plan,
 )
 from planners.grid import OccupancyGrid
 from planners.lattice import LatticeConfig, LatticePlanner, LocalPlan
 from planners.speed import SpeedLimit, SpeedReason, corridor_gaps
-from planners.types import CartState, Path, PerceivedObject, PlanningError, VehicleGeometry
+from planners.types import (
+    MIN_OBJECT_EXTENT_M,
+    CartState,
+    Path,
+    PerceivedObject,
+    PlanningError,
+    VehicleGeometry,
+    is_real_number,
+)
 from planners.validation import check_fields
+
+#: the global search's methods (planners.astar.AStarConfig.method)
+GLOBAL_METHODS = ("improved", "traditional")
 
 
 @dataclass(frozen=True)
@@ -57,6 +77,15 @@ class StackConfig:
     control_period_s: float = 0.1  # the env's control step (10 Hz)
     speed_gain_per_s: float = 1.0 / 0.1  # (ours) reach the limit in one period where possible
     creep_speed_mps: float = 0.25  # (ours) approach to the goal past the lattice's end of reference
+    #: (ours) arrival, as the env defines it (its SimConfig's goal_tolerance_m and goal_max_offset_m):
+    #: the rear axle at most arrival_to_go_m short of the task route's end along it and at most
+    #: arrival_offset_m from that end. From then on the stack holds the cart (a stop, speed reason
+    #: "arrived", PaperStack.arrived). Inside the env the episode ends there; in a caller's own loop
+    #: the creep past the end of reference used to go on past the goal (its limit sqrt(2 b d) grows
+    #: again with the distance d once the goal is behind). Keep them the env's where its SimConfig
+    #: sets others: a tighter env tolerance would never see the held cart arrive. None: never holds
+    arrival_to_go_m: float | None = 0.3
+    arrival_offset_m: float = 0.5
     check_drivable: bool = True  # (ours) fall back to the task's route where the plan is not drivable
     #: (ours) the planned path is driven when it is drivable with its peak curvature within this
     #: fraction of the steering limit; else the task's route where that is drivable. A drivable
@@ -130,11 +159,34 @@ class StackConfig:
         check_fields(
             self,
             positive=("grid_resolution_m", "reference_spacing_m", "control_period_s", "speed_gain_per_s",
+                      "creep_speed_mps", "arrival_to_go_m", "arrival_offset_m",
                       "route_deviation_m", "goal_tolerance_m", "tight_lookahead_m", "give_way_gap_m",
                       "give_way_shift_m", "give_way_speed_mps", "give_way_range_m", "parked_after_s",
                       "parked_tolerance_m"),
             ranges={"planned_curvature_fraction": (1e-6, 1.0), "give_way_heading_deg": (0.0, 90.0)},
         )
+        # (ours) the choices, flags and configs are checked here too, not first at reset() (a trial:
+        # tracker='foo' and global_method='dijkstra' were taken, a string for a config failed deep inside)
+        problems = []
+        for name, choices in (("tracker", tuple(sorted(TRACKERS))), ("global_method", GLOBAL_METHODS)):
+            v = getattr(self, name)
+            if not (isinstance(v, str) and v in choices):
+                problems.append(f"{name}={v!r} must be one of {', '.join(map(repr, choices))}")
+        for name in ("check_drivable", "emergency_on_motion", "fit_route_fillets", "give_way"):
+            v = getattr(self, name)
+            if not isinstance(v, bool | np.bool_):
+                problems.append(f"{name}={v!r} must be True or False")
+        tracker_cfg = TRACKERS[self.tracker][1] if self.tracker in TRACKERS else TrackerConfig
+        for name, cls, optional in (("tracker_config", tracker_cfg, True),
+                                    ("global_planner", GlobalPlannerConfig, False), ("lattice", LatticeConfig, True)):
+            v = getattr(self, name)
+            if not (isinstance(v, cls) or (optional and v is None)):
+                what = cls.__name__ if isinstance(cls, type) else "a tracker's config"
+                extra = f" (the config of tracker {self.tracker!r})" if name == "tracker_config" else ""
+                problems.append(f"{name}={v!r} must be {'None or ' if optional else ''}a {what}{extra}, "
+                                f"got {type(v).__name__}")
+        if problems:
+            raise ValueError("invalid StackConfig: " + "; ".join(problems))
 
 
 def vehicle_from_config(cfg: Any) -> VehicleGeometry:
@@ -191,11 +243,13 @@ def _same_object(prev: PerceivedObject, objects: list[PerceivedObject]) -> Perce
 
 
 def footprint_polygon(o: PerceivedObject) -> Polygon:
-    """An object's footprint as perception reports it: the disc of its radius, else its rectangle."""
+    """An object's footprint as perception reports it: the disc of its radius, else its rectangle
+    (a size below MIN_OBJECT_EXTENT_M taken as that, as its circles are: a point is a small disc,
+    never an empty polygon)."""
     if o.radius_m is not None:
-        return Point(o.x_m, o.y_m).buffer(o.radius_m, 16)
+        return Point(o.x_m, o.y_m).buffer(max(o.radius_m, 0.5 * MIN_OBJECT_EXTENT_M), 16)
     c, s = math.cos(o.heading_rad), math.sin(o.heading_rad)
-    hl, hw = 0.5 * o.length_m, 0.5 * o.width_m
+    hl, hw = 0.5 * max(o.length_m, MIN_OBJECT_EXTENT_M), 0.5 * max(o.width_m, MIN_OBJECT_EXTENT_M)
     return Polygon([(o.x_m + c * dx - s * dy, o.y_m + s * dx + c * dy)
                     for dx, dy in ((hl, hw), (-hl, hw), (-hl, -hw), (hl, -hw))])
 
@@ -239,7 +293,19 @@ def cart_state(info: dict[str, Any]) -> CartState:
         keys = sorted(info) if isinstance(info, dict) else info
         raise KeyError(f"the env's info has no 'cart' entry (keys: {keys!r}): the stack and the scripted policies "
                        "read the full info; make the env with info_level='full' (the default), not 'minimal'")
-    return CartState(c["x_m"], c["y_m"], c["heading_rad"], c["speed_mps"], c["steer_rad"], c["accel_mps2"])
+    x, y, h, v, d, a = c["x_m"], c["y_m"], c["heading_rad"], c["speed_mps"], c["steer_rad"], c["accel_mps2"]
+    # (ours) a string heading failed deep inside with "could not convert string to float". Each
+    # cycle: the common case (Python floats, their sum finite) is one test, else field by field
+    if not (type(x) is float and type(y) is float and type(h) is float and type(v) is float and type(d) is float
+            and type(a) is float and math.isfinite(x + y + h + v + d + a)):
+        bad = [f"{k}={c[k]!r}" for k in _CART_FIELDS if not (is_real_number(c[k]) and math.isfinite(c[k]))]
+        if bad:
+            raise ValueError(f"info['cart'] must hold finite numbers: {', '.join(bad)}")
+    return CartState(x, y, h, v, d, a)
+
+
+#: the cart's state in the env's info["cart"], each a finite number
+_CART_FIELDS = ("x_m", "y_m", "heading_rad", "speed_mps", "steer_rad", "accel_mps2")
 
 
 def via_ahead(ref: Path, via: np.ndarray, s_m: float, min_ahead_m: float = 0.5) -> np.ndarray:
@@ -254,14 +320,69 @@ def via_ahead(ref: Path, via: np.ndarray, s_m: float, min_ahead_m: float = 0.5) 
     ahead = [v for v, i in zip(via[:-1], idx, strict=True) if ref.s_m[i] > s_m + min_ahead_m]
     return np.vstack(ahead + [via[-1]]) if ahead else via[-1:]
 
+
+def route_points(value: Any, name: str = "route_xy") -> np.ndarray:
+    """``info[name]`` as an (N, 2) float array of finite points with at least two distinct ones (a
+    start and a goal); else a ``ValueError`` naming it (ours: a one-point route failed with numpy's
+    "zero-size array to reduction operation minimum")."""
+    try:
+        xy = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"info[{name!r}] must be an (N, 2) array of (x, y) points in metres, got {value!r}") from None
+    if xy.ndim != 2 or xy.shape[1] != 2:
+        raise ValueError(f"info[{name!r}] must be an (N, 2) array of (x, y) points in metres, got shape {xy.shape}")
+    if not np.isfinite(xy).all():
+        i = int(np.flatnonzero(~np.isfinite(xy).all(axis=1))[0])
+        raise ValueError(f"info[{name!r}] must hold finite numbers, got point {i} = {xy[i].tolist()!r}")
+    if len(xy) < 2 or not (np.hypot(*np.diff(xy, axis=0).T) > 1e-9).any():
+        what = f", all at {xy[0].tolist()!r}" if len(xy) else ""
+        raise ValueError(f"info[{name!r}] needs at least two distinct points (a start and a goal), got "
+                         f"{len(xy)} point(s){what}")
+    return xy
+
+
+class _RouteEnd:
+    """Distance to go along the task's route near its end, as the env measures arrival on it (ours):
+    the route sample nearest the rear axle, the arc length from it to the end less the axle's offset
+    along that sample's heading (the direction to the next sample; the last one's, the last
+    segment's), at least 0. Only the route's last ``tail_m`` are searched (the env's window of 60
+    samples of 0.1 m round its running projection there), so a route that passes its goal earlier
+    does not read as ended."""
+
+    def __init__(self, xy: np.ndarray, tail_m: float = 6.0) -> None:
+        keep = np.r_[True, np.hypot(*np.diff(xy, axis=0).T) > 1e-9]  # repeated points dropped
+        xy = xy[keep]
+        d = np.diff(xy, axis=0)
+        s = np.r_[0.0, np.cumsum(np.hypot(d[:, 0], d[:, 1]))]
+        head = np.arctan2(d[:, 1], d[:, 0])
+        head = np.r_[head, head[-1]]
+        tail = s >= s[-1] - tail_m
+        self.xy = xy[tail]
+        self.to_end_m = s[-1] - s[tail]
+        self.cos, self.sin = np.cos(head[tail]), np.sin(head[tail])
+
+    def to_go_m(self, x: float, y: float) -> float:
+        dx, dy = x - self.xy[:, 0], y - self.xy[:, 1]
+        i = int(np.argmin(dx * dx + dy * dy))
+        return max(float(self.to_end_m[i] - (self.cos[i] * dx[i] + self.sin[i] * dy[i])), 0.0)
+
+
 class PaperStack:
-    """Hierarchical planner-in-the-loop policy (global plan, local lattice, speed limit, tracker)."""
+    """Hierarchical planner-in-the-loop policy (global plan, local lattice, speed limit, tracker).
+
+    After each :meth:`act`: ``failure`` (None, or why it has given up and holds the cart),
+    ``arrived`` (whether it has arrived at the goal and holds the cart there, StackConfig's
+    arrival_to_go_m and arrival_offset_m) and ``last_timing`` (the cycle's times, its speed limit and
+    speed reason: "stop" once given up, "arrived" once arrived).
+    """
 
     def __init__(self, config: StackConfig | None = None) -> None:
         self.config = config or StackConfig()
         #: why this policy has given up, in words (None while it drives): the harness ends the
         #: episode on it and keeps it in the record
         self.failure: str | None = None
+        #: whether it has arrived at the goal (StackConfig.arrival_to_go_m): from then on it holds the cart
+        self.arrived = False
         self.global_path: Path | None = None
         self.last_plan: LocalPlan | None = None
         self.last_timing: dict[str, Any] = {}
@@ -273,7 +394,12 @@ class PaperStack:
         self.vehicle = vehicle_from_config(info["cart_config"])
         self.grid = OccupancyGrid.from_layout(info["layout"], cfg.grid_resolution_m)
         start = cart_state(info)
-        goal = np.asarray(info["route_xy"][-1], dtype=float)
+        route_xy = route_points(info.get("route_xy"), "route_xy")
+        waypoints = None if info.get("route_waypoints") is None else route_points(info["route_waypoints"],
+                                                                                  "route_waypoints")
+        goal = route_xy[-1].copy()
+        self._route = _RouteEnd(route_xy)
+        self.arrived = False
         self.failure: str | None = None
         self.global_result: PlanResult | None = None
         self._t = 0.0
@@ -298,7 +424,7 @@ class PaperStack:
                     *self.global_report["problems"], f"the coverage plan ends at ({end[0]:.2f}, {end[1]:.2f}), "
                     f"{miss:.2f} m from the task's goal ({goal[0]:.2f}, {goal[1]:.2f})"]}
         else:
-            via = np.asarray(info.get("route_waypoints", info["route_xy"][[0, -1]]), dtype=float)[1:]
+            via = (route_xy[[0, -1]] if waypoints is None else waypoints)[1:]
             self._via = via
             try:
                 self.global_path = self.plan_global(start, via)
@@ -307,13 +433,12 @@ class PaperStack:
                 self.global_path = None
                 self.global_report = {"source": "none", "drivable": False, "problems": [str(e)],
                                       "peak_curvature_per_m": math.nan}
-        if cfg.check_drivable and info.get("route_xy") is not None:
+        if cfg.check_drivable:
             # (ours) the drivability check is a necessary condition only: a path that passes it
             # may still have a corner the lattice cannot follow, so a planned path turning close to
             # the steering limit gives way to the task's route where that is drivable
             planned = self.global_report
             k_ok = cfg.planned_curvature_fraction * self.vehicle.max_curvature_per_m
-            route_xy = np.asarray(info["route_xy"], dtype=float)
             # (a coverage task is judged on its aisles, not on a corridor: its own order may differ)
             keep_near = cfg.route_deviation_m is not None and info.get("task") != "coverage"
             stray = _max_distance_to(self.global_path, route_xy) if keep_near and planned["drivable"] else 0.0
@@ -344,8 +469,20 @@ class PaperStack:
                         self._via = np.asarray(info["route_waypoints"], dtype=float)[1:]
                 elif not planned["drivable"]:
                     self.global_report = {**planned, "task_route": alt_report}
-        if cfg.check_drivable and not self.global_report["drivable"]:
-            # never drive a path that failed its own check: stand still and say why (ours)
+        # (ours) the cart's body where it stands, whichever path it is to drive: a path's check sees the
+        # body at the path's start only, and the task's route may start elsewhere (a trial: a cart standing
+        # in a bed, its planned path refused for that, drove out through the bed on the task's route)
+        n_c = self._global_config().drivability.footprint_circles
+        overlaps = body_overlaps(self.grid, start.xy, start.heading_rad, self.vehicle, n_c)
+        stuck_in = [f"the cart's body at its pose ({start.x_m:.2f}, {start.y_m:.2f}), heading "
+                    f"{math.degrees(start.heading_rad):.0f} deg, comes {depth:.2f} m into {name}: it cannot drive "
+                    "out of it" for name, depth in overlaps]
+        if stuck_in:
+            self.global_report = {**self.global_report, "drivable": False,
+                                  "problems": [*stuck_in, *self.global_report["problems"]]}
+        if (cfg.check_drivable or stuck_in) and not self.global_report["drivable"]:
+            # never drive a path that failed its own check, nor a cart already in an obstacle: stand
+            # still and say why (ours)
             self.failure = "not drivable: " + "; ".join(self.global_report["problems"])
         if self.global_path is None:
             self.global_path = Path.from_xy(np.array([start.xy, start.xy + 0.2 * np.array(
@@ -413,7 +550,12 @@ class PaperStack:
 
     def drivability(self, path: Path, start_heading_rad: float | None = None) -> dict[str, Any]:
         """Can the cart drive ``path`` (:func:`planners.global_planner.drivability` with the lattice's
-        footprint circles): the figures, the problems and the verdict."""
+        footprint circles): the figures, the problems and the verdict. ``start_heading_rad``: the
+        cart's heading at the start (radians; None: the path's)."""
+        h0 = start_heading_rad
+        if h0 is not None and not (is_real_number(h0) and math.isfinite(h0)):
+            raise ValueError(f"PaperStack.drivability: start_heading_rad={start_heading_rad!r} must be a finite "
+                             "angle in radians or None (the path's own heading)")
         return drivability(self.grid, path, self.vehicle, self._global_config().drivability,
                            start_heading_rad=start_heading_rad).as_dict()
 
@@ -427,6 +569,11 @@ class PaperStack:
             self.last_timing = {"plan_ms": 0.0, "control_ms": 0.0, "speed_limit_mps": 0.0, "speed_reason": "stop"}
             return to_action(-veh.emergency_brake_mps2 if state.speed_mps > 1e-3 else -veh.service_brake_mps2,
                              state.steer_rad, veh)
+        if self.arrived or self._has_arrived(state):  # the task is done (ours): brake to a standstill and hold
+            self.arrived = True
+            self._t = float(info.get("time_s", self._t + cfg.control_period_s))
+            self.last_timing = {"plan_ms": 0.0, "control_ms": 0.0, "speed_limit_mps": 0.0, "speed_reason": "arrived"}
+            return to_action(-veh.service_brake_mps2, state.steer_rad, veh)
         objects = [PerceivedObject.from_dict(d) for d in info.get("perception", ())]
         self._t = float(info.get("time_s", self._t + cfg.control_period_s))
         # the map with the parked vehicles drawn in, and the objects less those (StackConfig.parked_after_s)
@@ -502,6 +649,17 @@ class PaperStack:
             "speed_reason": local_reason,
         }
         return to_action(accel, steer, veh)
+
+    def _has_arrived(self, state: CartState) -> bool:
+        """Whether the cart has arrived (StackConfig.arrival_to_go_m, arrival_offset_m): the env's rule,
+        on the task's route as ``info["route_xy"]`` gives it."""
+        cfg = self.config
+        if cfg.arrival_to_go_m is None:
+            return False
+        gx, gy = self.goal
+        if math.hypot(state.x_m - gx, state.y_m - gy) > cfg.arrival_offset_m:
+            return False
+        return self._route.to_go_m(state.x_m, state.y_m) <= cfg.arrival_to_go_m
 
     # ------------------------------------------------------------------ give way (ours)
     def _give_way(self, state: CartState, objects: list[PerceivedObject], s0: float) -> GiveWay | None:
