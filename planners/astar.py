@@ -127,19 +127,38 @@ class GoalEnclosedError(NoPathError):
 
 
 class NarrowPassageError(NoPathError):
-    """Every corridor from the start to the goal has a passage narrower than the cart needs.
+    """Every corridor from the start to the goal has a passage narrower than the grid search needs.
 
-    ``xy_m`` is the narrowest point of the widest corridor, ``width_m`` its width (to within a grid
-    cell), ``needed_m`` what the cart needs (twice the inflation radius)."""
+    ``xy_m`` is the narrowest point of the widest corridor (a cell centre); ``width_m`` the passage's
+    width there, the distance between the nearest points of its two sides, from the obstacles'
+    geometry (on a grid built from an array, from their cells); ``needed_m`` what the cart needs (its
+    width, twice the inflation radius); ``grid_needed_m`` what the grid search needs (ours): a cell
+    centre as far as the inflation radius from the obstacles' cells, which across a straight passage
+    takes ``2 m - 1`` whole free cells, ``m = ceil(inflation / resolution + 1/2)`` (9 cells, 0.90 m,
+    for the 0.85 m cart on 0.1 m cells). A partly covered cell is occupied, so a passage that wide
+    passes where its sides lie on cell edges and one up to two cells wider (1.10 m) may not: a
+    0.97 m door, wider than the cart, can have no free cell centre 0.425 m from both jambs' cells.
+    The message gives both figures."""
 
-    def __init__(self, message: str, xy_m: tuple[float, float], width_m: float, needed_m: float) -> None:
+    def __init__(self, message: str, xy_m: tuple[float, float], width_m: float, needed_m: float,
+                 grid_needed_m: float | None = None) -> None:
         super().__init__(message)
         self.xy_m = xy_m
         self.width_m = width_m
         self.needed_m = needed_m
+        self.grid_needed_m = grid_needed_m
 
     def __reduce__(self):  # picklable: a sweep's worker process hands it back
-        return (type(self), (str(self), self.xy_m, self.width_m, self.needed_m))
+        return (type(self), (str(self), self.xy_m, self.width_m, self.needed_m, self.grid_needed_m))
+
+
+def grid_passage_cells(resolution_m: float, inflation_m: float) -> int:
+    """The whole free cells a straight passage must hold for the grid search to pass it: ``2 m - 1``,
+    ``m`` the cells from the middle one's centre to the nearest occupied one's, where its clearance
+    ``m resolution - resolution / 2`` first reaches the inflation radius (ours; see
+    :class:`NarrowPassageError`)."""
+    m = max(1, math.ceil(inflation_m / resolution_m + 0.5 - 1e-9))
+    return 2 * m - 1
 
 
 # ---------------------------------------------------------------------------- config / result
@@ -342,8 +361,11 @@ def diagnose_no_path(space: SearchSpace, start, goal, detail: str = "") -> NoPat
 
     The widest corridor (ours): the largest clearance ``r`` at which the start and the goal are
     still connected in ``{clearance >= r}`` (bisection, 4-connected); its narrowest point is the
-    least-clearance cell of a shortest path at that level; the width is twice that clearance
-    (the clearance map errs low by up to half a cell, so the width by up to one cell).
+    least-clearance cell of a shortest path at that level. Its width is measured there from the
+    obstacles, not from the clearance map (whose cells would quantise it twice, up to two cells
+    low): the distance from the nearest obstacle point to the nearest one on the far side of the
+    cell centre (:meth:`~planners.grid.OccupancyGrid.nearest_obstacle_points`), which also names
+    the two sides.
     """
     grid = space.grid
     sx, sy = _cell_of(grid, start, "start")
@@ -406,14 +428,32 @@ def diagnose_no_path(space: SearchSpace, start, goal, detail: str = "") -> NoPat
     ib = int(in_b.min()) if len(in_b) else len(on) - 1
     k = ia + int(np.argmin(c[ia:ib + 1]))
     xy = grid.cell_to_world(cells[k, 0], cells[k, 1])
-    width = 2.0 * float(c[k])
-    sides = " and ".join(n for n, _ in grid.nearest_obstacles(xy, 2))
+    width, sides = _passage(grid, xy, 2.0 * float(c[k]))
+    n_cells = grid_passage_cells(grid.resolution_m, space.inflation_m)
+    res = grid.resolution_m
     return NarrowPassageError(
         f"no path: the widest corridor from ({p0[0]:.2f}, {p0[1]:.2f}) to ({p1[0]:.2f}, {p1[1]:.2f}) "
-        f"narrows to about {width:.2f} m at ({xy[0]:.2f}, {xy[1]:.2f}), between {sides}; the cart "
-        f"needs {need:.2f} m (its width){tail}",
-        (float(xy[0]), float(xy[1])), width, need,
+        f"narrows to about {width:.2f} m at ({xy[0]:.2f}, {xy[1]:.2f}), between {sides}; the cart is "
+        f"{need:.2f} m wide, and the grid search at {res:g} m needs {n_cells * res:.2f} m where a straight "
+        f"passage's sides lie on cell edges, up to {(n_cells + 2) * res:.2f} m where they fall mid-cell "
+        f"({n_cells} whole free cells across it, for a cell centre {space.inflation_m:.3f} m from the "
+        f"obstacles' cells; a finer resolution_m needs less){tail}",
+        (float(xy[0]), float(xy[1])), width, need, n_cells * res,
     )
+
+
+def _passage(grid: OccupancyGrid, xy: np.ndarray, fallback_m: float) -> tuple[float, str]:
+    """The width of a passage at a free cell centre ``xy`` and its two sides' names: the distance
+    from the nearest obstacle point to the nearest one beyond ``xy`` from it (ours); where nothing
+    lies beyond (an open side), ``fallback_m`` and the two nearest."""
+    near = grid.nearest_obstacle_points(xy, 1)
+    if near and near[0][1] > 0.0:
+        name, _, q = near[0]
+        far = grid.nearest_obstacle_points(xy, 1, away_from=(q[0] - xy[0], q[1] - xy[1]))
+        if far:
+            name2, _, q2 = far[0]
+            return float(math.hypot(q2[0] - q[0], q2[1] - q[1])), f"{name} and {name2}"
+    return fallback_m, " and ".join(n for n, _ in grid.nearest_obstacles(xy, 2))
 
 
 def _polyline_length(path, W: int, res: float) -> float:
