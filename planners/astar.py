@@ -191,6 +191,11 @@ class AStarConfig:
     clearance_penalty_ref_m: float = 0.8
 
     def __post_init__(self) -> None:
+        for name in ("completeness_fallback", "dynamic_weight"):
+            v = getattr(self, name)
+            if not isinstance(v, bool | np.bool_):
+                raise ValueError(f"AStarConfig.{name} must be True or False, got {v!r}")
+            object.__setattr__(self, name, bool(v))
         check_fields(self, nonnegative=False)  # real, finite numbers; signs and ranges below
         if self.method not in ("improved", "traditional"):
             raise ValueError(f"AStarConfig.method must be 'improved' or 'traditional', got {self.method!r}")

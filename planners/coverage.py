@@ -43,6 +43,10 @@ class CoverageConfig:
     lead_m: float = 1.3
 
     def __post_init__(self) -> None:
+        for name, kind in (("astar", AStarConfig), ("smoothing", SmoothingConfig)):
+            if not isinstance(getattr(self, name), kind):
+                raise ValueError(f"CoverageConfig.{name} must be {'an' if name == 'astar' else 'a'} {kind.__name__}, "
+                                 f"got {type(getattr(self, name)).__name__}")
         check_fields(self, nonnegative=False)  # real, finite numbers; signs and ranges below
         if self.lead_m < 0:
             raise ValueError(f"CoverageConfig.lead_m must be >= 0, got {self.lead_m}")

@@ -31,15 +31,17 @@ Paper section 3.2 as SPEC.md ("Local planning") reads it. Each control cycle
    does not head into something just beyond the candidate's end.
 5. Collision check (Fig 8): the footprint as ``footprint_circles`` circles along the axis, against the
    clearance map (one lookup per circle and sample; at <= 0.3 m between samples the clearance
-   between two samples can dip below theirs by about (ds/2)^2 / (2 (r + margin)) < 3 cm, which the
-   static margin covers) and against perceived objects predicted at
+   between two samples can dip below theirs by about (ds/2)^2 / (2 (r + margin)) < 3 cm, and the
+   map itself reads up to 0.48 cell, 0.048 m at 0.1 m, above the true distance between cell centres
+   (:mod:`planners.grid`): the 0.05 m static margin covers either, not both at their worst at once)
+   and against perceived objects predicted at
    constant velocity over the candidate's time ``t = s / max(v, v_min)`` (ours), with a margin to
    people and vehicles (ours); a moving object is checked only up to the prediction horizon
    (3 s, ours), a standing one along the whole candidate. Contact (a circle overlapping) always
    counts; inside a margin, a candidate counts as colliding only where it goes deeper into it
    than the cart's deepest circle already is (plus ``margin_tolerance_m``, ours): a cart that
    finds itself inside a margin may drive out of it instead of being blocked for good. Against
-   the map, whose clearance errs on the safe side by up to half a cell and whose circles
+   the map, whose clearance errs by a fraction of a cell either way and whose circles
    circumscribe the body, the same holds for a cart whose circles already overlap it (ours).
 6. Cost (Eq. 15-18): ``J = 0.3 Cs + 0.3 Cr + 0.4 Ce``; ``Cs(i) = sum_k fd_k g(i - k)``,
    ``g(j) = exp(-j^2 / (2 sigma^2)) / (sqrt(2 pi) sigma)`` with sigma = 2.5 *candidates* (SPEC.md's
@@ -182,7 +184,17 @@ class LatticeConfig:
     cost_normalisation: str = "scale"  # (ours) "scale" or "set_max", see the module docstring
 
     def __post_init__(self) -> None:
+        _check_parts(self, (("geometry", VehicleGeometry), ("spiral", SpiralConfig), ("speed", SpeedConfig)),
+                     ("exact_static_check", "exact_object_check", "reference_fallback"))
+        w = self.projection_window_m
+        if not (isinstance(w, tuple) and len(w) == 2):
+            raise ValueError(f"LatticeConfig.projection_window_m must be (behind, ahead) in metres, got {w!r}")
         check_fields(self, nonnegative=False)  # real, finite numbers; signs and ranges below
+        if not (w[0] >= 0 and w[1] >= 0):
+            raise ValueError(f"LatticeConfig.projection_window_m must be (behind, ahead), both >= 0 m, got {w!r}")
+        self._check_ranges()
+
+    def _check_ranges(self) -> None:  # noqa: C901 - one check per field, flat on purpose
         if self.n_offsets < 1:
             raise ValueError(f"LatticeConfig.n_offsets must be >= 1, got {self.n_offsets}")
         if not self.horizon_factors or any(not f > 0 for f in self.horizon_factors):
@@ -190,15 +202,21 @@ class LatticeConfig:
         if not 0 < self.min_horizon_m <= self.max_horizon_m:
             raise ValueError("LatticeConfig: need 0 < min_horizon_m <= max_horizon_m")
         for name in ("horizon_time_s", "max_lattice_curvature_per_m", "max_lane_width_m",
-                     "default_lane_width_m", "safety_sigma_candidates", "min_plan_length_m", "tight_speed_mps"):
+                     "default_lane_width_m", "safety_sigma_candidates", "min_plan_length_m", "tight_speed_mps",
+                     "min_prediction_speed_mps"):  # the candidate's time is s / max(v, it): > 0 at a standstill
             if not getattr(self, name) > 0:
                 raise ValueError(f"LatticeConfig.{name} must be > 0, got {getattr(self, name)}")
         for name in ("static_margin_m", "object_margin_m", "standing_speed_mps", "extension_m",
-                     "min_prediction_speed_mps", "weight_safety", "weight_smoothness", "weight_offset",
+                     "weight_safety", "weight_smoothness", "weight_offset",
                      "curvature_rate_weight", "narrow_slack_m", "reference_fallback_offset_m",
-                     "reference_fallback_heading_deg"):
+                     "reference_fallback_heading_deg", "margin_tolerance_m", "fallback_contact_slack_m"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"LatticeConfig.{name} must be >= 0, got {getattr(self, name)}")
+        for name in ("lane_width_m", "offset_vehicle_width_m"):
+            if getattr(self, name) is not None and not getattr(self, name) > 0:
+                raise ValueError(f"LatticeConfig.{name} must be > 0 m or None, got {getattr(self, name)}")
+        if self.return_clear_m is not None and not self.return_clear_m >= 0:
+            raise ValueError(f"LatticeConfig.return_clear_m must be >= 0 m or None, got {self.return_clear_m}")
         if self.cost_normalisation not in ("scale", "set_max"):
             raise ValueError(f"LatticeConfig.cost_normalisation must be 'scale' or 'set_max', "
                              f"got {self.cost_normalisation!r}")
@@ -213,6 +231,21 @@ class LatticeConfig:
             raise ValueError(f"LatticeConfig.person_margin_m must be >= 0 or None, got {self.person_margin_m}")
         if self.footprint_circles < 1 or self.extension_samples < 2:
             raise ValueError("LatticeConfig: footprint_circles >= 1 and extension_samples >= 2")
+
+
+def _check_parts(cfg, parts: tuple[tuple[str, type], ...], flags: tuple[str, ...]) -> None:
+    """A config's nested configs of their classes and its flags True or False (a numpy bool kept as
+    the Python one), or ``ValueError`` naming the field (ours: "no" or None is no flag)."""
+    cls = type(cfg).__name__
+    for name, kind in parts:
+        v = getattr(cfg, name)
+        if not isinstance(v, kind):
+            raise ValueError(f"{cls}.{name} must be a {kind.__name__}, got {type(v).__name__}")
+    for name in flags:
+        v = getattr(cfg, name)
+        if not isinstance(v, bool | np.bool_):
+            raise ValueError(f"{cls}.{name} must be True or False, got {v!r}")
+        object.__setattr__(cfg, name, bool(v))
 
 
 @dataclass(frozen=True, eq=False)

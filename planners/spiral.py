@@ -107,11 +107,21 @@ class SpiralConfig:
         if self.max_iterations < 1 or self.backtracking_steps < 0:
             raise ValueError("SpiralConfig: max_iterations >= 1 and backtracking_steps >= 0")
         for name in ("newton_position_tol_m", "newton_heading_tol_rad", "accept_position_tol_m",
-                     "accept_heading_tol_rad", "max_length_ratio"):
+                     "accept_heading_tol_rad"):
             if not getattr(self, name) > 0:
-                raise ValueError(f"SpiralConfig.{name} must be > 0")
+                raise ValueError(f"SpiralConfig.{name} must be > 0, got {getattr(self, name)}")
+        if not self.max_length_ratio >= 1.0:  # a spiral is never shorter than its chord
+            raise ValueError(f"SpiralConfig.max_length_ratio must be >= 1, got {self.max_length_ratio}")
+        if self.peak_samples < 2:
+            raise ValueError(f"SpiralConfig.peak_samples must be >= 2, got {self.peak_samples}")
         if self.table_bearings < 3 or self.table_headings < 3:
             raise ValueError("SpiralConfig: the warm-start table needs >= 3 bearings and headings")
+        for name in ("table_max_bearing_rad", "table_max_heading_rad"):  # the table spans +/- it
+            if not 0 < getattr(self, name) <= math.pi * (1.0 + 1e-6):  # pi as a float32 is a hair above
+                raise ValueError(f"SpiralConfig.{name} must be in (0, pi], got {getattr(self, name)}")
+        for name in ("warm_start_radius_m", "warm_start_heading_rad"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"SpiralConfig.{name} must be >= 0, got {getattr(self, name)}")
 
 
 @dataclass(frozen=True, eq=False)
