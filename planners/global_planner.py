@@ -271,9 +271,12 @@ def _lead_in(grid: OccupancyGrid, p0: np.ndarray, heading: float, lead_m: float,
                       f"along heading {math.degrees(heading):.1f} deg{why}")
 
 
-def _coincide(a: np.ndarray, b: np.ndarray) -> bool:
-    """``np.allclose(a, b, atol=1e-9)`` for two finite points (ours: a tenth of its time)."""
-    return abs(a[0] - b[0]) <= 1e-9 + 1e-5 * abs(b[0]) and abs(a[1] - b[1]) <= 1e-9 + 1e-5 * abs(b[1])
+def _coincide(a: np.ndarray, b: np.ndarray, resolution_m: float) -> bool:
+    """Whether two finite points are one: closer than a thousandth of the grid's cell (ours).
+    Not relative to the coordinates (``np.allclose``'s 1e-5 was 53 m at a UTM northing of
+    5.3e6 m, where points metres apart "coincided"); a thousandth of a cell is far below anything
+    the search or the smoother resolves, and far above the rounding of any coordinate."""
+    return math.hypot(a[0] - b[0], a[1] - b[1]) < 1e-3 * resolution_m
 
 
 def plan(
@@ -306,7 +309,7 @@ def plan(
     names = ["start"] + [f"via point {k}" for k in range(len(via))] + ["goal"]
     if start_heading_rad is not None and not math.isfinite(float(start_heading_rad)):
         raise PlanningError(f"start_heading_rad must be a finite angle in radians (or None), got {start_heading_rad!r}")
-    if len(targets) == 1 and _coincide(p0, targets[-1]):
+    if len(targets) == 1 and _coincide(p0, targets[-1], grid.resolution_m):
         raise PlanningError(f"start and goal coincide at {tuple(p0.tolist())}")
     inflation = vehicle.half_width_m if a_cfg.inflation_m is None else a_cfg.inflation_m
     if space is None or space.grid is not grid or space.inflation_m != inflation:

@@ -171,32 +171,59 @@ def path_footprint_margin(
 def turning_point_indices(xy: np.ndarray) -> np.ndarray:
     """Indices of the vertices where the discrete second difference is non-zero (Fig 2).
 
-    For a grid path the step vectors are compared exactly after rounding to 1e-9 m: a vertex
-    turns where the unit steps before and after it differ by more than that (summed over x and y;
-    a zero step counts as the zero vector). Compiled (:func:`_turning_mask`, ours).
+    For a grid path the step vectors are compared exactly up to rounding: a vertex turns where
+    the unit steps before and after it differ by more than :func:`_direction_noise` (summed over
+    x and y; a zero step counts as the zero vector). Compiled (:func:`_turning_mask`, ours).
     """
     xy = np.asarray(xy, dtype=float)
     if len(xy) < 3:
         return np.zeros(0, dtype=np.intp)
-    return np.flatnonzero(_turning_mask(np.ascontiguousarray(xy))) + 1
+    return np.flatnonzero(_turning_mask(np.ascontiguousarray(xy), _coordinate_ulp(xy))) + 1
+
+
+def _coordinate_ulp(xy: np.ndarray) -> float:
+    """The rounding of the largest coordinate of ``xy`` (m): ``eps * max |x|, |y|``. Ours: the
+    unit steps between points far from the world origin carry it (see :func:`_direction_noise`)."""
+    return float(np.finfo(float).eps * np.abs(xy).max()) if xy.size else 0.0
+
+
+@njit(cache=True, inline="always")
+def _direction_noise(ulp, h1, h2):  # pragma: no cover - compiled
+    """How far two unit steps of lengths ``h1`` and ``h2`` may differ by rounding alone (summed
+    over x and y, or as a cross product): 1e-9, plus ``8 ulp (1/h1 + 1/h2)`` (ours). A point
+    ``ulp`` from its intended place turns a 0.1 m step's direction by about ``ulp / 0.1``: at the
+    world origin that is 1e-15 and the 1e-9 alone decides, as before; 5300 km from it (UTM
+    northings) it is 1e-8, and without the second term every cell of a straight grid run came
+    out a turning point (a new user's trial: the same layout's path 21.07 m long there, 21.96 m
+    at the origin)."""
+    extra = 0.0
+    if h1 > 0:
+        extra += 1.0 / h1
+    if h2 > 0:
+        extra += 1.0 / h2
+    return 1e-9 + 8.0 * ulp * extra
 
 
 @njit(cache=True)
-def _turning_mask(xy):  # pragma: no cover - compiled
+def _turning_mask(xy, ulp):  # pragma: no cover - compiled
     """Per inner vertex of ``xy`` (N >= 3), whether it turns (see :func:`turning_point_indices`):
-    numpy's ``np.abs(np.diff(u, axis=0)).sum(axis=1) > 1e-9`` on the unit steps ``u``."""
+    numpy's ``np.abs(np.diff(u, axis=0)).sum(axis=1) > tol`` on the unit steps ``u``, ``tol``
+    :func:`_direction_noise` of the two steps (``ulp``: :func:`_coordinate_ulp` of ``xy``)."""
     n = xy.shape[0]
     u = np.zeros((n - 1, 2))
+    length = np.zeros(n - 1)
     for k in range(n - 1):
         dx = xy[k + 1, 0] - xy[k, 0]
         dy = xy[k + 1, 1] - xy[k, 1]
         h = math.hypot(dx, dy)
+        length[k] = h
         if h > 0:
             u[k, 0] = dx / h
             u[k, 1] = dy / h
     out = np.empty(n - 2, dtype=np.bool_)
     for k in range(n - 2):
-        out[k] = abs(u[k + 1, 0] - u[k, 0]) + abs(u[k + 1, 1] - u[k, 1]) > 1e-9
+        tol = _direction_noise(ulp, length[k], length[k + 1])
+        out[k] = abs(u[k + 1, 0] - u[k, 0]) + abs(u[k + 1, 1] - u[k, 1]) > tol
     return out
 
 
@@ -872,30 +899,33 @@ def smooth_corners(
 
 def _drop_collinear(pts: np.ndarray, caps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``pts`` and ``caps`` without the inner vertices where the path runs straight on (unit
-    steps before and after with a cross product under 1e-9 and a positive dot product)."""
+    steps before and after with a cross product under :func:`_direction_noise` and a positive
+    dot product)."""
     if len(pts) <= 2:
         return pts, caps
-    keep = _not_straight(np.ascontiguousarray(pts, dtype=float))
+    keep = _not_straight(np.ascontiguousarray(pts, dtype=float), _coordinate_ulp(pts))
     return pts[keep], caps[keep]
 
 
 @njit(cache=True, error_model="numpy")
-def _not_straight(pts):  # pragma: no cover - compiled
+def _not_straight(pts, ulp):  # pragma: no cover - compiled
     """:func:`_drop_collinear`'s mask: False at the inner vertices where the path runs straight on
     (numpy's error model: a repeated point gives NaN directions and is kept, as with numpy)."""
     n = pts.shape[0]
     u = np.empty((n - 1, 2))
+    length = np.empty(n - 1)
     for k in range(n - 1):
         dx = pts[k + 1, 0] - pts[k, 0]
         dy = pts[k + 1, 1] - pts[k, 1]
         h = math.hypot(dx, dy)
+        length[k] = h
         u[k, 0] = dx / h
         u[k, 1] = dy / h
     keep = np.ones(n, dtype=np.bool_)
     for k in range(n - 2):
         cross = u[k, 0] * u[k + 1, 1] - u[k, 1] * u[k + 1, 0]
         dot = u[k, 0] * u[k + 1, 0] + u[k, 1] * u[k + 1, 1]
-        keep[k + 1] = not (abs(cross) < 1e-9 and dot > 0)
+        keep[k + 1] = not (abs(cross) < _direction_noise(ulp, length[k], length[k + 1]) and dot > 0)
     return keep
 
 
