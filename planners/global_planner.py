@@ -15,7 +15,11 @@ width plus 0.1 m. Turning angle: the sum of absolute heading changes along the p
 Multi-leg form (ours, what :class:`planners.stack.PaperStack` drives): ``via`` points between the
 start and the goal are passed in order, one search per leg on one prepared grid; with
 ``keep_via_points`` the turning-point removal runs per leg, so the via points stay corners, and
-the Bézier corners run over the whole.
+the Bézier corners run over the whole. With ``via_tolerance_m`` each via point's corner is capped
+so that its curve passes within the tolerance of the point (a corner the cap leaves too sharp for
+the steering limit is reported as any such corner), and a via point the path to drive still
+misses by more is named in ``problems``. A via point where the path doubles back (a cusp: the
+cart cannot turn on the spot) is kept as the cusp and named in ``problems``, tolerance or not.
 
 Drivability (ours, SPEC.md's "never silently"): :func:`drivability` checks a path as the cart
 would drive it, and ``PlanResult.problems`` lists every reason it cannot: each corner whose
@@ -41,6 +45,7 @@ import numpy as np
 from planners.astar import AStarConfig, AStarResult, SearchSpace, as_point, astar, hypot_table, prepare
 from planners.grid import OccupancyGrid
 from planners.smoothing import (
+    _COS_REVERSAL,
     SmoothingConfig,
     SmoothingResult,
     footprint_margin,
@@ -48,6 +53,7 @@ from planners.smoothing import (
     remove_redundant_turning_points,
     smooth,
     smooth_corners,
+    spread_within,
     turning_point_indices,
 )
 from planners.types import Path, PlanningError, VehicleGeometry
@@ -114,9 +120,18 @@ class GlobalPlannerConfig:
     lead_in_m: float = 1.0
     #: with via points: turning-point removal per leg, so the via points stay corners (ours).
     keep_via_points: bool = True
+    #: with via points (ours): the path to drive passes each within this distance (m), or its
+    #: ``problems`` say by how much it misses; with ``keep_via_points`` each via point's corner is
+    #: capped so that its curve passes within it (a corner that then turns too sharply for the
+    #: steering limit is reported as such). 0.5 m: the default cart's tightest corner through a
+    #: right-angle via point (its Bézier at the steering limit, as a circular arc of its 1.13 m
+    #: turning radius) passes 0.47 m from the point, so a smaller default would call every
+    #: right-angle via point undrivable; 0.5 m is also the corridor the judge keeps the rear axle
+    #: in round a task's route. None: no bound (a via point is a corner the smoother may move or cut).
+    via_tolerance_m: float | None = 0.5
 
     def __post_init__(self) -> None:
-        check_fields(self)
+        check_fields(self, positive=("via_tolerance_m",))
         if not (math.isfinite(self.lead_in_m) and self.lead_in_m >= 0):
             raise ValueError(f"GlobalPlannerConfig.lead_in_m must be a finite number >= 0, got {self.lead_in_m}")
 
@@ -167,8 +182,8 @@ class PlanResult:
     search_time_s: float
     total_time_s: float
     #: what is wrong with the path to drive, in words (:func:`drivability`); empty when the cart
-    #: can drive it: every corner within the steering limit, the footprint clear along it and the
-    #: body clear at the start and at the goal (never silently)
+    #: can drive it: every corner within the steering limit, the footprint clear along it, the
+    #: body clear at the start and at the goal, and each via point passed (never silently)
     problems: tuple[str, ...] = ()
     #: the drivability figures of the path to drive
     check: Drivability | None = None
@@ -296,7 +311,9 @@ def plan(
     reuses a prepared grid across calls. ``start_heading_rad`` (ours; grid A* knows no heading
     and the cart cannot turn on the spot): the search starts ``config.lead_in_m`` ahead along
     the heading (half that if the first is blocked) and the smoothed path leaves the start along
-    it. ``via``: points the path passes in order, one search per leg (see the module doc).
+    it. ``via``: points the path passes in order, one search per leg; the path to drive passes
+    each within ``config.via_tolerance_m`` or its ``problems`` say by how much it misses, and a
+    via point where it doubles back is named there (see the module doc).
     Raises the :class:`~planners.types.PlanningError` subclasses of :mod:`planners.astar`
     when there is no path (they say why, in metres and names), and :class:`LeadInError` when there
     is no room ahead of the start along its heading. A path that is found but cannot be driven
@@ -319,6 +336,7 @@ def plan(
         origin = _lead_in(grid, p0, float(start_heading_rad), config.lead_in_m, a_cfg, vehicle)
     head = [p0] if origin is p0 else [p0, origin]
     legs: list[AStarResult] = []
+    ends: list[int] = []  # per leg, the target it ends at (an index into targets)
     prev = origin
     prev_name = names[0]
     for k, tgt in enumerate(targets):
@@ -338,6 +356,7 @@ def plan(
             except PlanningError:
                 leg = None
         legs.append(leg if leg is not None else astar(grid, prev, tgt, a_cfg, vehicle, space, leg_names))
+        ends.append(k)
         prev = tgt
     if not legs:
         raise PlanningError(f"start and goal coincide at {tuple(p0.tolist())}")
@@ -347,18 +366,15 @@ def plan(
     raw = Path.from_xy(raw_xy)
     sm: SmoothingResult | None = None
     keep_heading = origin is not p0
+    t1 = time.perf_counter()
+    n_via = len(targets) - 1
+    # the via points' anchors: turning-point removal per leg, so each via point is a vertex
+    pts, via_rows = _via_anchors(grid, head, legs, ends, n_via, vehicle, config) if n_via else (None, {})
+    reversed_at = _reversals(pts, via_rows, 1.5 * grid.resolution_m) if n_via else []
     if config.smooth:
         if len(legs) > 1 and config.keep_via_points:
-            t1 = time.perf_counter()
-            anchors = [np.asarray(head)]
-            for leg in legs:
-                anchors.append(remove_redundant_turning_points(grid, leg.xy_m, vehicle, config.smoothing)[1:])
-            anchors_xy = np.vstack(anchors)
-            d = np.diff(anchors_xy, axis=0)
-            keep = np.concatenate(([True], np.hypot(d[:, 0], d[:, 1]) > 1e-6))
-            path_s, n_c, n_bad, peak = smooth_corners(grid, anchors_xy[keep], vehicle, config.smoothing,
-                                                      keep_start_heading=keep_heading)
-            sm = SmoothingResult(path_s, anchors_xy[keep], len(turning_point_indices(raw_xy)), n_c, n_bad, peak,
+            path_s, n_c, n_bad, peak = _smooth_via(grid, pts, via_rows, reversed_at, vehicle, config, keep_heading)
+            sm = SmoothingResult(path_s, pts, len(turning_point_indices(raw_xy)), n_c, n_bad, peak,
                                  time.perf_counter() - t1)
         else:
             sm = smooth(grid, raw_xy, vehicle, config.smoothing, keep_start_heading=keep_heading)
@@ -366,6 +382,9 @@ def plan(
     path = raw if sm is None else sm.path
     check = drivability(grid, path, vehicle, config.drivability, start_heading_rad=start_heading_rad,
                         infeasible_corners=0 if sm is None else sm.infeasible_corners)
+    via_problems = _via_problems(path, targets[:n_via], reversed_at, config.via_tolerance_m)
+    if via_problems:
+        check = replace(check, problems=check.problems + tuple(via_problems))
     return PlanResult(
         method=method,
         raw=raw,
@@ -379,6 +398,112 @@ def plan(
         problems=check.problems,
         check=check,
     )
+
+
+#: (ours) a via point's corner is capped to pass within this share of the tolerance (the sampled
+#: path's chords, 0.05 m apart, lie a little farther out than the curve)
+_VIA_CAP_SHARE = 0.98
+
+
+def _via_anchors(grid: OccupancyGrid, head: list[np.ndarray], legs: list[AStarResult], ends: list[int], n_via: int,
+                 vehicle: VehicleGeometry, config: GlobalPlannerConfig) -> tuple[np.ndarray, dict[int, int]]:
+    """The anchors of a multi-leg path (turning-point removal per leg, repeated points dropped) and,
+    per via point that ends a leg, its row in them."""
+    anchors = [np.asarray(head)]
+    rows = []  # the row of each leg's end in the stacked anchors
+    n = len(head) - 1
+    for leg in legs:
+        a = remove_redundant_turning_points(grid, leg.xy_m, vehicle, config.smoothing)[1:]
+        anchors.append(a)
+        n += len(a)
+        rows.append(n)
+    anchors_xy = np.vstack(anchors)
+    d = np.diff(anchors_xy, axis=0)
+    keep = np.concatenate(([True], np.hypot(d[:, 0], d[:, 1]) > 1e-6))
+    row = np.cumsum(keep) - 1  # each row's place once the repeated ones are gone
+    return anchors_xy[keep], {k: int(row[r]) for k, r in zip(ends, rows, strict=True) if k < n_via}
+
+
+def _smooth_via(grid: OccupancyGrid, pts: np.ndarray, via_rows: dict[int, int], reversed_at: list[int],
+                vehicle: VehicleGeometry, config: GlobalPlannerConfig,
+                keep_heading: bool) -> tuple[Path, int, int, float]:
+    """:func:`~planners.smoothing.smooth_corners` on the anchors of a multi-leg path (ours): a via
+    point where the path doubles back keeps its cusp (a cap of 0: never repaired away; reported
+    by :func:`_via_problems`); with a tolerance, each other via point's corner is capped to pass
+    within it of the point (:func:`~planners.smoothing.spread_within`), and the point is kept as
+    a vertex where the path runs straight through it. Without either, the anchors as they are."""
+    caps = np.full(len(pts), np.inf)
+    pinned = np.zeros(len(pts), dtype=bool)
+    for k, i in via_rows.items():
+        if k in reversed_at:
+            caps[i], pinned[i] = 0.0, True
+        elif config.via_tolerance_m is not None and 0 < i < len(pts) - 1:
+            a, b = pts[i] - pts[i - 1], pts[i + 1] - pts[i]
+            turn = math.atan2(a[0] * b[1] - a[1] * b[0], a[0] * b[0] + a[1] * b[1])
+            caps[i] = spread_within(turn, _VIA_CAP_SHARE * config.via_tolerance_m, config.smoothing)
+            pinned[i] = True
+    if not pinned.any():
+        return smooth_corners(grid, pts, vehicle, config.smoothing, keep_start_heading=keep_heading)
+    return smooth_corners(grid, pts, vehicle, config.smoothing, max_spread_m=caps, keep_start_heading=keep_heading,
+                          keep_vertices=pinned)
+
+
+def _via_problems(path: Path, via: list[np.ndarray], reversed_at: list[int], tolerance_m: float | None) -> list[str]:
+    """What is wrong at the via points, in words: each where the path doubles back, and, with a
+    tolerance, each the path does not pass within it (:func:`_via_misses`)."""
+    out = [f"the path reverses at via point {k} ({via[k][0]:.2f}, {via[k][1]:.2f}): the cart cannot turn on the spot"
+           for k in reversed_at]
+    if tolerance_m is not None and via:
+        for k, miss in _via_misses(path.xy, via, tolerance_m):
+            out.append(f"the path passes {miss:.2f} m from via point {k} ({via[k][0]:.2f}, {via[k][1]:.2f}), beyond "
+                       f"the via tolerance {tolerance_m:.2f} m")
+    return out
+
+
+def _reversals(pts: np.ndarray, via_rows: dict[int, int], min_link_m: float) -> list[int]:
+    """The via points where the anchors double back (ours): the path in and the path out of the
+    vertex within 10 degrees of opposite (the smoother's reversal, ``_COS_REVERSAL``), each taken
+    to the first anchor at least ``min_link_m`` away (a sub-cell jog between the exact point and
+    its cell's centre says nothing of the way the path goes)."""
+    out = []
+    for k, i in sorted(via_rows.items()):
+        if not 0 < i < len(pts) - 1:
+            continue
+        back, ahead = _away(pts, i, -1, min_link_m), _away(pts, i, 1, min_link_m)
+        if -float(back @ ahead) < _COS_REVERSAL:
+            out.append(k)
+    return out
+
+
+def _away(pts: np.ndarray, i: int, step: int, min_link_m: float) -> np.ndarray:
+    """The unit vector from ``pts[i]`` to the first vertex ``step``-wise at least ``min_link_m``
+    from it (the last one there is, where none is that far)."""
+    j = i + step
+    while 0 <= j + step < len(pts) and math.hypot(*(pts[j] - pts[i])) < min_link_m:
+        j += step
+    v = pts[j] - pts[i]
+    return v / max(math.hypot(v[0], v[1]), 1e-300)
+
+
+def _via_misses(xy: np.ndarray, via: list[np.ndarray], tolerance_m: float) -> list[tuple[int, float]]:
+    """(via point, miss m) for each via point the polyline ``xy`` does not pass within
+    ``tolerance_m`` of, in order: each is looked for from where the one before was passed (its
+    first segment within the tolerance); a missed one leaves the search where it was."""
+    a, b = xy[:-1], xy[1:]
+    ab = b - a
+    len2 = np.maximum(ab[:, 0] ** 2 + ab[:, 1] ** 2, 1e-300)
+    out = []
+    first = 0
+    for k, v in enumerate(via):
+        t = np.clip(((v[0] - a[first:, 0]) * ab[first:, 0] + (v[1] - a[first:, 1]) * ab[first:, 1])
+                    / len2[first:], 0.0, 1.0)
+        dist = np.hypot(a[first:, 0] + t * ab[first:, 0] - v[0], a[first:, 1] + t * ab[first:, 1] - v[1])
+        within = np.flatnonzero(dist <= tolerance_m)
+        if len(within):
+            first += int(within[0])
+        else:
+            out.append((k, float(dist.min()) if len(dist) else math.inf))
+    return out
 
 
 def body_overlaps(grid: OccupancyGrid, xy, heading_rad: float, vehicle: VehicleGeometry = _VEHICLE,

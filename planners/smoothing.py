@@ -869,14 +869,18 @@ def smooth_corners(
     config: SmoothingConfig = SmoothingConfig(),
     max_spread_m: np.ndarray | None = None,
     keep_start_heading: bool = False,
+    keep_vertices: np.ndarray | None = None,
 ) -> tuple[Path, int, int, float]:
     """Bézier corners on a polyline of anchors (K, 2).
 
     ``max_spread_m`` (K,) optionally caps the spread at each vertex (the coverage route keeps
-    aisle runs straight this way). ``keep_start_heading``: a repair keeps the direction of the
-    first segment (the cart's heading at the start). Corners that come out infeasible are repaired where
-    ``config.repair_corners`` allows (:func:`_repair`). Returns (path, corners, infeasible
-    corners, peak curvature).
+    aisle runs straight this way; :func:`planners.global_planner.plan` keeps its corners near the
+    via points, see :func:`spread_within`); a capped vertex is never moved by a repair.
+    ``keep_start_heading``: a repair keeps the direction of the first segment (the cart's heading
+    at the start). ``keep_vertices`` (K,) bool (ours): vertices kept where the path runs straight
+    through them (a via point: dropped, the corners either side could spread across it). Corners
+    that come out infeasible are repaired where ``config.repair_corners`` allows (:func:`_repair`).
+    Returns (path, corners, infeasible corners, peak curvature).
     """
     pts = np.asarray(anchors, dtype=float)
     d = np.diff(pts, axis=0)
@@ -885,7 +889,10 @@ def smooth_corners(
     caps = np.full(len(pts), np.inf) if max_spread_m is None else np.asarray(max_spread_m, dtype=float)[keep]
     if len(pts) < 2:
         raise SmoothingError("smoothing needs at least two distinct points")
-    pts, caps = _drop_collinear(pts, caps)
+    if keep_vertices is None:
+        pts, caps = _drop_collinear(pts, caps)
+    else:
+        pts, caps = _drop_collinear(pts, caps, np.asarray(keep_vertices, dtype=bool)[keep])
     ctx = _Ctx(grid, vehicle, config)
     ctx.keep_start_heading = keep_start_heading
     corners = ctx.corners(pts, caps, range(1, len(pts) - 1))
@@ -897,14 +904,34 @@ def smooth_corners(
     return path, n_v - 2, sum(not c.feasible for c in corners.values()), peak
 
 
-def _drop_collinear(pts: np.ndarray, caps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _drop_collinear(pts: np.ndarray, caps: np.ndarray,
+                    kept: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """``pts`` and ``caps`` without the inner vertices where the path runs straight on (unit
     steps before and after with a cross product under :func:`_direction_noise` and a positive
-    dot product)."""
+    dot product), those ``kept`` (bool per vertex) apart. A vertex where the path doubles back
+    (a negative dot product) is a reversal, never straight."""
     if len(pts) <= 2:
         return pts, caps
     keep = _not_straight(np.ascontiguousarray(pts, dtype=float), _coordinate_ulp(pts))
+    if kept is not None:
+        keep |= kept
     return pts[keep], caps[keep]
+
+
+def spread_within(turn_rad: float, deviation_m: float, config: SmoothingConfig = SmoothingConfig()) -> float:
+    """The largest spread at which every candidate corner of a vertex turning by ``turn_rad``
+    passes within ``deviation_m`` of the vertex (ours: the cap of a via point's corner).
+
+    A candidate (Eq. 3 with the control points of the module doc) is its vertex B plus ``d``
+    times a curve of unit spread, so its distance to B grows in proportion to the spread ``d``.
+    It passes B closest at its middle (the curve is symmetric about the corner's bisector; the
+    tests check it against dense samples): ``q(1/2) - B = d (4 - 3 lam) (u2 - u1) / 8``, with
+    ``|u2 - u1| = 2 sin(theta / 2)``, i.e. ``d (4 - 3 lam) sin(theta / 2) / 4``, the most at the
+    least handle ratio ``lam`` tried. Infinite for a straight vertex.
+    """
+    lam = min(config.handle_ratios)
+    per_m = (4.0 - 3.0 * lam) * math.sin(0.5 * min(abs(turn_rad), math.pi)) / 4.0
+    return math.inf if per_m <= 1e-12 else deviation_m / per_m
 
 
 @njit(cache=True, error_model="numpy")
