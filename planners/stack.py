@@ -72,8 +72,9 @@ class StackConfig:
     route_deviation_m: float | None = 0.45
     #: the global pipeline (planners.global_planner.plan): its lead_in_m is the plan's lead-in ahead
     #: of the cart, keep_via_points keeps the route's waypoints as corners; the drivability check
-    #: uses the lattice's footprint circles (its footprint_circles is replaced by the lattice's)
-    global_planner: GlobalPlannerConfig = field(default_factory=GlobalPlannerConfig)
+    #: uses the lattice's footprint circles (its footprint_circles is replaced by the lattice's);
+    #: no via tolerance (the route's fallback and deviation checks judge the planned corners)
+    global_planner: GlobalPlannerConfig = field(default_factory=lambda: GlobalPlannerConfig(via_tolerance_m=None))
     #: (ours) emergency brake from the first cycle an object is inside the stopping distance along
     #: the cart's present motion, even where the chosen candidate swerves (issue 14)
     emergency_on_motion: bool = True
