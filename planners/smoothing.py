@@ -319,11 +319,12 @@ def _links_min(c, nx, ny, ox, oy, inv, a, b, step):  # pragma: no cover - compil
 
 
 @njit(cache=True)
-def _reduce_anchors(xy, cand, levels, target, c, nx, ny, ox, oy, inv, step):  # pragma: no cover - compiled
+def _reduce_anchors(xy, cand, levels, target, c, nx, ny, ox, oy, inv, step, jog):  # pragma: no cover - compiled
     """:func:`remove_redundant_turning_points`'s two passes over the raw polyline ``xy`` and its
     candidate indices ``cand`` (the turning points and the last point), compiled: the greedy
     links at the first of ``levels`` that reaches past the next candidate, then the second pass
-    at ``target``. Returns the anchors (K, 2)."""
+    at ``target``, then the end jogs (:func:`_slide_end_jogs`, ``jog`` a grid cell). Returns the
+    anchors (K, 2)."""
     anchors = np.empty(cand.shape[0] + 1, dtype=np.int64)
     anchors[0] = 0
     n_a = 1
@@ -370,7 +371,65 @@ def _reduce_anchors(xy, cand, levels, target, c, nx, ny, ox, oy, inv, step):  # 
                 changed = True
             else:
                 k += 1
+    n = _slide_end_jogs(pts, n, target, jog, c, nx, ny, ox, oy, inv, step)
     return pts[:n].copy()
+
+
+#: bisection steps of an end jog's slide (:func:`_slide_end_jogs`): 1/256 of the link
+_JOG_BISECTIONS = 8
+
+
+@njit(cache=True)
+def _end_jog(pts, e, k, m, jog):  # pragma: no cover - compiled
+    """Whether anchor ``k``, next to the end ``e`` (then ``m``), is a jog between the exact end and
+    the grid (:func:`_slide_end_jogs`): within ``3 jog`` of the end, the end within ``jog`` of the
+    line through ``k`` and ``m``, and a turn at ``k``."""
+    ex = pts[e, 0] - pts[k, 0]
+    ey = pts[e, 1] - pts[k, 1]
+    dx = pts[m, 0] - pts[k, 0]
+    dy = pts[m, 1] - pts[k, 1]
+    h = math.hypot(dx, dy)
+    if not (h > 0 and math.hypot(ex, ey) <= 3.0 * jog):
+        return False
+    off = abs(ex * dy - ey * dx) / h  # the end's distance from the line k -> m
+    return 1e-9 < off <= jog
+
+
+@njit(cache=True)
+def _slide_end_jogs(pts, n, target, jog, c, nx, ny, ox, oy, inv, step):  # pragma: no cover - compiled
+    """:func:`remove_redundant_turning_points`'s end jogs (ours), on the first ``n`` anchors, in
+    place; returns the number of anchors. At each end (the start first), an anchor that is a jog
+    (:func:`_end_jog`) is dropped where the link from the end to the next anchor keeps what the
+    second pass asks (the least of ``target`` and the two links it replaces), else slid along its
+    link to the next anchor as far as the link from the end keeps the clearance of its own link
+    (at most ``target``), bisected: the new corner then stands where the corner curve has room to
+    cut inside, before the tight spot, not in it."""
+    for side in range(2):
+        if n < 3:
+            return n
+        e, k, m = (0, 1, 2) if side == 0 else (n - 1, n - 2, n - 3)
+        if not _end_jog(pts, e, k, m, jog):
+            continue
+        own = min(target, _link_min(c, nx, ny, ox, oy, inv, pts[e, 0], pts[e, 1], pts[k, 0], pts[k, 1], step))
+        need = min(own, _link_min(c, nx, ny, ox, oy, inv, pts[k, 0], pts[k, 1], pts[m, 0], pts[m, 1], step))
+        if _link_clear(c, nx, ny, ox, oy, inv, pts[e, 0], pts[e, 1], pts[m, 0], pts[m, 1], step, need):
+            for q in range(k, n - 1):
+                pts[q] = pts[q + 1]
+            n -= 1
+            continue
+        lo = 0.0
+        hi = 1.0
+        for _ in range(_JOG_BISECTIONS):
+            t = 0.5 * (lo + hi)
+            if _link_clear(c, nx, ny, ox, oy, inv, pts[e, 0], pts[e, 1], pts[k, 0] + t * (pts[m, 0] - pts[k, 0]),
+                           pts[k, 1] + t * (pts[m, 1] - pts[k, 1]), step, own):
+                lo = t
+            else:
+                hi = t
+        if lo > 0.0:
+            pts[k, 0] = pts[k, 0] + lo * (pts[m, 0] - pts[k, 0])
+            pts[k, 1] = pts[k, 1] + lo * (pts[m, 1] - pts[k, 1])
+    return n
 
 
 @njit(cache=True)
@@ -454,7 +513,16 @@ def remove_redundant_turning_points(
     After the paper's greedy pass, a second pass (ours) drops any anchor whose two neighbours
     see each other with at least the clearance of the two links it replaces (or the middle
     relaxation level): it removes the short zig-zags a greedy pass leaves near corners.
-    Both passes run compiled (:func:`_reduce_anchors`, ours); the same in plain Python is
+    End jogs (ours): the raw path runs from the exact start to a cell centre, and from one to the
+    exact goal; where the line of cell centres passes a tight spot, the straight link from the
+    exact end reads less clearance on the map than the row it would replace (bilinear between
+    rows: 0.40 m against 0.45 m at a 1.03 m gap), the second pass keeps the first (last) cell
+    centre, and its kink, a few centimetres across and a cell from the end, has no room for the
+    turning radius. Such an anchor (the end within a cell of the line through it and the next
+    one) is slid along that line, away from the end, as far as the link from the end keeps the
+    clearance of its own (at most the middle level; bisected, :data:`_JOG_BISECTIONS` steps): the
+    jog is spread over the free run before the tight spot instead (:func:`_slide_end_jogs`).
+    All runs compiled (:func:`_reduce_anchors`, ours); the same in plain Python is
     :func:`_remove_redundant_turning_points_reference`, and the tests check both give the same anchors.
     """
     xy = np.asarray(xy, dtype=float)
@@ -463,7 +531,8 @@ def remove_redundant_turning_points(
     clear, step, levels, cand = _turning_setup(grid, xy, vehicle, config)
     target = levels[len(levels) // 2]
     pts = _reduce_anchors(np.ascontiguousarray(xy), cand.astype(np.int64), np.array(levels, dtype=float),
-                          float(target), clear.flat, clear.nx, clear.ny, clear.ox, clear.oy, clear.inv, float(step))
+                          float(target), clear.flat, clear.nx, clear.ny, clear.ox, clear.oy, clear.inv, float(step),
+                          float(grid.resolution_m))
     return pts
 
 
@@ -519,6 +588,25 @@ def _remove_redundant_turning_points_reference(
                 changed = True
             else:
                 k += 1
+    # end jogs (ours): the anchor next to an end, where it is a jog, slid away from the end
+    for side in range(2):
+        if len(pts) < 3:
+            break
+        e, k, m = (0, 1, 2) if side == 0 else (len(pts) - 1, len(pts) - 2, len(pts) - 3)
+        if not _end_jog(pts, e, k, m, grid.resolution_m):
+            continue
+        own = min(target, clear.links_min(pts[e], pts[k], step)[0])
+        need = min(own, clear.links_min(pts[k], pts[m], step)[0])
+        if clear.links_min(pts[e], pts[m], step)[0] >= need:
+            pts = np.delete(pts, k, axis=0)
+            continue
+        lo, hi = 0.0, 1.0
+        for _ in range(_JOG_BISECTIONS):
+            t = 0.5 * (lo + hi)
+            p = np.array([pts[k, 0] + t * (pts[m, 0] - pts[k, 0]), pts[k, 1] + t * (pts[m, 1] - pts[k, 1])])
+            lo, hi = (t, hi) if clear.links_min(pts[e], p, step)[0] >= own else (lo, t)
+        if lo > 0.0:
+            pts[k] = (pts[k, 0] + lo * (pts[m, 0] - pts[k, 0]), pts[k, 1] + lo * (pts[m, 1] - pts[k, 1]))
     return pts
 
 
