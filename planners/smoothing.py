@@ -171,32 +171,59 @@ def path_footprint_margin(
 def turning_point_indices(xy: np.ndarray) -> np.ndarray:
     """Indices of the vertices where the discrete second difference is non-zero (Fig 2).
 
-    For a grid path the step vectors are compared exactly after rounding to 1e-9 m: a vertex
-    turns where the unit steps before and after it differ by more than that (summed over x and y;
-    a zero step counts as the zero vector). Compiled (:func:`_turning_mask`, ours).
+    For a grid path the step vectors are compared exactly up to rounding: a vertex turns where
+    the unit steps before and after it differ by more than :func:`_direction_noise` (summed over
+    x and y; a zero step counts as the zero vector). Compiled (:func:`_turning_mask`, ours).
     """
     xy = np.asarray(xy, dtype=float)
     if len(xy) < 3:
         return np.zeros(0, dtype=np.intp)
-    return np.flatnonzero(_turning_mask(np.ascontiguousarray(xy))) + 1
+    return np.flatnonzero(_turning_mask(np.ascontiguousarray(xy), _coordinate_ulp(xy))) + 1
+
+
+def _coordinate_ulp(xy: np.ndarray) -> float:
+    """The rounding of the largest coordinate of ``xy`` (m): ``eps * max |x|, |y|``. Ours: the
+    unit steps between points far from the world origin carry it (see :func:`_direction_noise`)."""
+    return float(np.finfo(float).eps * np.abs(xy).max()) if xy.size else 0.0
+
+
+@njit(cache=True, inline="always")
+def _direction_noise(ulp, h1, h2):  # pragma: no cover - compiled
+    """How far two unit steps of lengths ``h1`` and ``h2`` may differ by rounding alone (summed
+    over x and y, or as a cross product): 1e-9, plus ``8 ulp (1/h1 + 1/h2)`` (ours). A point
+    ``ulp`` from its intended place turns a 0.1 m step's direction by about ``ulp / 0.1``: at the
+    world origin that is 1e-15 and the 1e-9 alone decides, as before; 5300 km from it (UTM
+    northings) it is 1e-8, and without the second term every cell of a straight grid run came
+    out a turning point (a new user's trial: the same layout's path 21.07 m long there, 21.96 m
+    at the origin)."""
+    extra = 0.0
+    if h1 > 0:
+        extra += 1.0 / h1
+    if h2 > 0:
+        extra += 1.0 / h2
+    return 1e-9 + 8.0 * ulp * extra
 
 
 @njit(cache=True)
-def _turning_mask(xy):  # pragma: no cover - compiled
+def _turning_mask(xy, ulp):  # pragma: no cover - compiled
     """Per inner vertex of ``xy`` (N >= 3), whether it turns (see :func:`turning_point_indices`):
-    numpy's ``np.abs(np.diff(u, axis=0)).sum(axis=1) > 1e-9`` on the unit steps ``u``."""
+    numpy's ``np.abs(np.diff(u, axis=0)).sum(axis=1) > tol`` on the unit steps ``u``, ``tol``
+    :func:`_direction_noise` of the two steps (``ulp``: :func:`_coordinate_ulp` of ``xy``)."""
     n = xy.shape[0]
     u = np.zeros((n - 1, 2))
+    length = np.zeros(n - 1)
     for k in range(n - 1):
         dx = xy[k + 1, 0] - xy[k, 0]
         dy = xy[k + 1, 1] - xy[k, 1]
         h = math.hypot(dx, dy)
+        length[k] = h
         if h > 0:
             u[k, 0] = dx / h
             u[k, 1] = dy / h
     out = np.empty(n - 2, dtype=np.bool_)
     for k in range(n - 2):
-        out[k] = abs(u[k + 1, 0] - u[k, 0]) + abs(u[k + 1, 1] - u[k, 1]) > 1e-9
+        tol = _direction_noise(ulp, length[k], length[k + 1])
+        out[k] = abs(u[k + 1, 0] - u[k, 0]) + abs(u[k + 1, 1] - u[k, 1]) > tol
     return out
 
 
@@ -292,11 +319,12 @@ def _links_min(c, nx, ny, ox, oy, inv, a, b, step):  # pragma: no cover - compil
 
 
 @njit(cache=True)
-def _reduce_anchors(xy, cand, levels, target, c, nx, ny, ox, oy, inv, step):  # pragma: no cover - compiled
+def _reduce_anchors(xy, cand, levels, target, c, nx, ny, ox, oy, inv, step, jog):  # pragma: no cover - compiled
     """:func:`remove_redundant_turning_points`'s two passes over the raw polyline ``xy`` and its
     candidate indices ``cand`` (the turning points and the last point), compiled: the greedy
     links at the first of ``levels`` that reaches past the next candidate, then the second pass
-    at ``target``. Returns the anchors (K, 2)."""
+    at ``target``, then the end jogs (:func:`_slide_end_jogs`, ``jog`` a grid cell). Returns the
+    anchors (K, 2)."""
     anchors = np.empty(cand.shape[0] + 1, dtype=np.int64)
     anchors[0] = 0
     n_a = 1
@@ -343,7 +371,65 @@ def _reduce_anchors(xy, cand, levels, target, c, nx, ny, ox, oy, inv, step):  # 
                 changed = True
             else:
                 k += 1
+    n = _slide_end_jogs(pts, n, target, jog, c, nx, ny, ox, oy, inv, step)
     return pts[:n].copy()
+
+
+#: bisection steps of an end jog's slide (:func:`_slide_end_jogs`): 1/256 of the link
+_JOG_BISECTIONS = 8
+
+
+@njit(cache=True)
+def _end_jog(pts, e, k, m, jog):  # pragma: no cover - compiled
+    """Whether anchor ``k``, next to the end ``e`` (then ``m``), is a jog between the exact end and
+    the grid (:func:`_slide_end_jogs`): within ``3 jog`` of the end, the end within ``jog`` of the
+    line through ``k`` and ``m``, and a turn at ``k``."""
+    ex = pts[e, 0] - pts[k, 0]
+    ey = pts[e, 1] - pts[k, 1]
+    dx = pts[m, 0] - pts[k, 0]
+    dy = pts[m, 1] - pts[k, 1]
+    h = math.hypot(dx, dy)
+    if not (h > 0 and math.hypot(ex, ey) <= 3.0 * jog):
+        return False
+    off = abs(ex * dy - ey * dx) / h  # the end's distance from the line k -> m
+    return 1e-9 < off <= jog
+
+
+@njit(cache=True)
+def _slide_end_jogs(pts, n, target, jog, c, nx, ny, ox, oy, inv, step):  # pragma: no cover - compiled
+    """:func:`remove_redundant_turning_points`'s end jogs (ours), on the first ``n`` anchors, in
+    place; returns the number of anchors. At each end (the start first), an anchor that is a jog
+    (:func:`_end_jog`) is dropped where the link from the end to the next anchor keeps what the
+    second pass asks (the least of ``target`` and the two links it replaces), else slid along its
+    link to the next anchor as far as the link from the end keeps the clearance of its own link
+    (at most ``target``), bisected: the new corner then stands where the corner curve has room to
+    cut inside, before the tight spot, not in it."""
+    for side in range(2):
+        if n < 3:
+            return n
+        e, k, m = (0, 1, 2) if side == 0 else (n - 1, n - 2, n - 3)
+        if not _end_jog(pts, e, k, m, jog):
+            continue
+        own = min(target, _link_min(c, nx, ny, ox, oy, inv, pts[e, 0], pts[e, 1], pts[k, 0], pts[k, 1], step))
+        need = min(own, _link_min(c, nx, ny, ox, oy, inv, pts[k, 0], pts[k, 1], pts[m, 0], pts[m, 1], step))
+        if _link_clear(c, nx, ny, ox, oy, inv, pts[e, 0], pts[e, 1], pts[m, 0], pts[m, 1], step, need):
+            for q in range(k, n - 1):
+                pts[q] = pts[q + 1]
+            n -= 1
+            continue
+        lo = 0.0
+        hi = 1.0
+        for _ in range(_JOG_BISECTIONS):
+            t = 0.5 * (lo + hi)
+            if _link_clear(c, nx, ny, ox, oy, inv, pts[e, 0], pts[e, 1], pts[k, 0] + t * (pts[m, 0] - pts[k, 0]),
+                           pts[k, 1] + t * (pts[m, 1] - pts[k, 1]), step, own):
+                lo = t
+            else:
+                hi = t
+        if lo > 0.0:
+            pts[k, 0] = pts[k, 0] + lo * (pts[m, 0] - pts[k, 0])
+            pts[k, 1] = pts[k, 1] + lo * (pts[m, 1] - pts[k, 1])
+    return n
 
 
 @njit(cache=True)
@@ -427,7 +513,16 @@ def remove_redundant_turning_points(
     After the paper's greedy pass, a second pass (ours) drops any anchor whose two neighbours
     see each other with at least the clearance of the two links it replaces (or the middle
     relaxation level): it removes the short zig-zags a greedy pass leaves near corners.
-    Both passes run compiled (:func:`_reduce_anchors`, ours); the same in plain Python is
+    End jogs (ours): the raw path runs from the exact start to a cell centre, and from one to the
+    exact goal; where the line of cell centres passes a tight spot, the straight link from the
+    exact end reads less clearance on the map than the row it would replace (bilinear between
+    rows: 0.40 m against 0.45 m at a 1.03 m gap), the second pass keeps the first (last) cell
+    centre, and its kink, a few centimetres across and a cell from the end, has no room for the
+    turning radius. Such an anchor (the end within a cell of the line through it and the next
+    one) is slid along that line, away from the end, as far as the link from the end keeps the
+    clearance of its own (at most the middle level; bisected, :data:`_JOG_BISECTIONS` steps): the
+    jog is spread over the free run before the tight spot instead (:func:`_slide_end_jogs`).
+    All runs compiled (:func:`_reduce_anchors`, ours); the same in plain Python is
     :func:`_remove_redundant_turning_points_reference`, and the tests check both give the same anchors.
     """
     xy = np.asarray(xy, dtype=float)
@@ -436,7 +531,8 @@ def remove_redundant_turning_points(
     clear, step, levels, cand = _turning_setup(grid, xy, vehicle, config)
     target = levels[len(levels) // 2]
     pts = _reduce_anchors(np.ascontiguousarray(xy), cand.astype(np.int64), np.array(levels, dtype=float),
-                          float(target), clear.flat, clear.nx, clear.ny, clear.ox, clear.oy, clear.inv, float(step))
+                          float(target), clear.flat, clear.nx, clear.ny, clear.ox, clear.oy, clear.inv, float(step),
+                          float(grid.resolution_m))
     return pts
 
 
@@ -492,6 +588,25 @@ def _remove_redundant_turning_points_reference(
                 changed = True
             else:
                 k += 1
+    # end jogs (ours): the anchor next to an end, where it is a jog, slid away from the end
+    for side in range(2):
+        if len(pts) < 3:
+            break
+        e, k, m = (0, 1, 2) if side == 0 else (len(pts) - 1, len(pts) - 2, len(pts) - 3)
+        if not _end_jog(pts, e, k, m, grid.resolution_m):
+            continue
+        own = min(target, clear.links_min(pts[e], pts[k], step)[0])
+        need = min(own, clear.links_min(pts[k], pts[m], step)[0])
+        if clear.links_min(pts[e], pts[m], step)[0] >= need:
+            pts = np.delete(pts, k, axis=0)
+            continue
+        lo, hi = 0.0, 1.0
+        for _ in range(_JOG_BISECTIONS):
+            t = 0.5 * (lo + hi)
+            p = np.array([pts[k, 0] + t * (pts[m, 0] - pts[k, 0]), pts[k, 1] + t * (pts[m, 1] - pts[k, 1])])
+            lo, hi = (t, hi) if clear.links_min(pts[e], p, step)[0] >= own else (lo, t)
+        if lo > 0.0:
+            pts[k] = (pts[k, 0] + lo * (pts[m, 0] - pts[k, 0]), pts[k, 1] + lo * (pts[m, 1] - pts[k, 1]))
     return pts
 
 
@@ -842,14 +957,18 @@ def smooth_corners(
     config: SmoothingConfig = SmoothingConfig(),
     max_spread_m: np.ndarray | None = None,
     keep_start_heading: bool = False,
+    keep_vertices: np.ndarray | None = None,
 ) -> tuple[Path, int, int, float]:
     """Bézier corners on a polyline of anchors (K, 2).
 
     ``max_spread_m`` (K,) optionally caps the spread at each vertex (the coverage route keeps
-    aisle runs straight this way). ``keep_start_heading``: a repair keeps the direction of the
-    first segment (the cart's heading at the start). Corners that come out infeasible are repaired where
-    ``config.repair_corners`` allows (:func:`_repair`). Returns (path, corners, infeasible
-    corners, peak curvature).
+    aisle runs straight this way; :func:`planners.global_planner.plan` keeps its corners near the
+    via points, see :func:`spread_within`); a capped vertex is never moved by a repair.
+    ``keep_start_heading``: a repair keeps the direction of the first segment (the cart's heading
+    at the start). ``keep_vertices`` (K,) bool (ours): vertices kept where the path runs straight
+    through them (a via point: dropped, the corners either side could spread across it). Corners
+    that come out infeasible are repaired where ``config.repair_corners`` allows (:func:`_repair`).
+    Returns (path, corners, infeasible corners, peak curvature).
     """
     pts = np.asarray(anchors, dtype=float)
     d = np.diff(pts, axis=0)
@@ -858,7 +977,10 @@ def smooth_corners(
     caps = np.full(len(pts), np.inf) if max_spread_m is None else np.asarray(max_spread_m, dtype=float)[keep]
     if len(pts) < 2:
         raise SmoothingError("smoothing needs at least two distinct points")
-    pts, caps = _drop_collinear(pts, caps)
+    if keep_vertices is None:
+        pts, caps = _drop_collinear(pts, caps)
+    else:
+        pts, caps = _drop_collinear(pts, caps, np.asarray(keep_vertices, dtype=bool)[keep])
     ctx = _Ctx(grid, vehicle, config)
     ctx.keep_start_heading = keep_start_heading
     corners = ctx.corners(pts, caps, range(1, len(pts) - 1))
@@ -870,32 +992,55 @@ def smooth_corners(
     return path, n_v - 2, sum(not c.feasible for c in corners.values()), peak
 
 
-def _drop_collinear(pts: np.ndarray, caps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _drop_collinear(pts: np.ndarray, caps: np.ndarray,
+                    kept: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """``pts`` and ``caps`` without the inner vertices where the path runs straight on (unit
-    steps before and after with a cross product under 1e-9 and a positive dot product)."""
+    steps before and after with a cross product under :func:`_direction_noise` and a positive
+    dot product), those ``kept`` (bool per vertex) apart. A vertex where the path doubles back
+    (a negative dot product) is a reversal, never straight."""
     if len(pts) <= 2:
         return pts, caps
-    keep = _not_straight(np.ascontiguousarray(pts, dtype=float))
+    keep = _not_straight(np.ascontiguousarray(pts, dtype=float), _coordinate_ulp(pts))
+    if kept is not None:
+        keep |= kept
     return pts[keep], caps[keep]
 
 
+def spread_within(turn_rad: float, deviation_m: float, config: SmoothingConfig = SmoothingConfig()) -> float:
+    """The largest spread at which every candidate corner of a vertex turning by ``turn_rad``
+    passes within ``deviation_m`` of the vertex (ours: the cap of a via point's corner).
+
+    A candidate (Eq. 3 with the control points of the module doc) is its vertex B plus ``d``
+    times a curve of unit spread, so its distance to B grows in proportion to the spread ``d``.
+    It passes B closest at its middle (the curve is symmetric about the corner's bisector; the
+    tests check it against dense samples): ``q(1/2) - B = d (4 - 3 lam) (u2 - u1) / 8``, with
+    ``|u2 - u1| = 2 sin(theta / 2)``, i.e. ``d (4 - 3 lam) sin(theta / 2) / 4``, the most at the
+    least handle ratio ``lam`` tried. Infinite for a straight vertex.
+    """
+    lam = min(config.handle_ratios)
+    per_m = (4.0 - 3.0 * lam) * math.sin(0.5 * min(abs(turn_rad), math.pi)) / 4.0
+    return math.inf if per_m <= 1e-12 else deviation_m / per_m
+
+
 @njit(cache=True, error_model="numpy")
-def _not_straight(pts):  # pragma: no cover - compiled
+def _not_straight(pts, ulp):  # pragma: no cover - compiled
     """:func:`_drop_collinear`'s mask: False at the inner vertices where the path runs straight on
     (numpy's error model: a repeated point gives NaN directions and is kept, as with numpy)."""
     n = pts.shape[0]
     u = np.empty((n - 1, 2))
+    length = np.empty(n - 1)
     for k in range(n - 1):
         dx = pts[k + 1, 0] - pts[k, 0]
         dy = pts[k + 1, 1] - pts[k, 1]
         h = math.hypot(dx, dy)
+        length[k] = h
         u[k, 0] = dx / h
         u[k, 1] = dy / h
     keep = np.ones(n, dtype=np.bool_)
     for k in range(n - 2):
         cross = u[k, 0] * u[k + 1, 1] - u[k, 1] * u[k + 1, 0]
         dot = u[k, 0] * u[k + 1, 0] + u[k, 1] * u[k + 1, 1]
-        keep[k + 1] = not (abs(cross) < 1e-9 and dot > 0)
+        keep[k + 1] = not (abs(cross) < _direction_noise(ulp, length[k], length[k + 1]) and dot > 0)
     return keep
 
 
