@@ -225,11 +225,17 @@ def test_multi_leg_plan_passes_the_via_points():
     h = default_house()
     g = OccupancyGrid.from_layout(h)
     via = [(2.2, 6.0), (10.0, 6.0)]
-    r = plan(g, (2.0, 0.8), (27.0, 6.0), via=via, start_heading_rad=0.0)
+    # no via tolerance (the stack's setting): the smoother may move the corner at (2.2, 6.0)
+    r = plan(g, (2.0, 0.8), (27.0, 6.0), via=via, start_heading_rad=0.0,
+             config=GlobalPlannerConfig(via_tolerance_m=None))
     for v in via:
         assert np.hypot(*(r.raw.xy - np.asarray(v)).T).min() < 1e-9  # the raw path passes them
     assert r.expanded_nodes > 0 and r.collision_free, r.problems
     assert r.smoothing.anchors_xy.shape[1] == 2
+    # with the default tolerance the path passes (2.2, 6.0) within 0.5 m, and the corner after the
+    # east lead-in then has no room: reported, not hidden (it passed the point 1.36 m off)
+    r = plan(g, (2.0, 0.8), (27.0, 6.0), via=via, start_heading_rad=0.0)
+    assert not r.drivable and any("above the cart's steering limit" in m for m in r.problems), r.problems
 
 
 def test_bad_points_and_headings_are_refused_in_words(default_grid):
