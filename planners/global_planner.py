@@ -132,6 +132,11 @@ class GlobalPlannerConfig:
 
     def __post_init__(self) -> None:
         check_fields(self, positive=("via_tolerance_m",))
+        kinds = {"astar": AStarConfig, "smoothing": SmoothingConfig, "metrics": MetricsConfig,
+                 "drivability": DrivabilityConfig, "smooth": bool, "keep_via_points": bool}
+        for name, kind in kinds.items():  # (a trial: astar="improved" failed deep in plan() instead)
+            if not isinstance(getattr(self, name), kind):
+                raise ValueError(f"GlobalPlannerConfig.{name} must be a {kind.__name__}, got {getattr(self, name)!r}")
         if not (math.isfinite(self.lead_in_m) and self.lead_in_m >= 0):
             raise ValueError(f"GlobalPlannerConfig.lead_in_m must be a finite number >= 0, got {self.lead_in_m}")
 

@@ -113,3 +113,11 @@ def test_spread_within_bounds_every_candidate_curve(deg):
         nearest.append(np.hypot(q[0, :, 0], q[0, :, 1]).min())
     assert max(nearest) == pytest.approx(0.3, abs=1e-6)
     assert spread_within(0.0, 0.3, cfg) == math.inf
+
+
+@pytest.mark.parametrize("field,value", [("astar", "improved"), ("smoothing", None), ("metrics", 1),
+                                         ("drivability", {}), ("smooth", 1), ("keep_via_points", "yes")])
+def test_the_config_refuses_a_wrong_kind_of_part(field, value):
+    # (a trial: GlobalPlannerConfig(astar="improved") was accepted and failed deep inside plan())
+    with pytest.raises(ValueError, match=f"GlobalPlannerConfig.{field} must be a"):
+        GlobalPlannerConfig(**{field: value})
