@@ -49,7 +49,7 @@ from planners.global_planner import (
     drivability,
     plan,
 )
-from planners.grid import OccupancyGrid
+from planners.grid import MAX_RESOLUTION_M, OccupancyGrid
 from planners.lattice import LatticeConfig, LatticePlanner, LocalPlan
 from planners.speed import SpeedLimit, SpeedReason, corridor_gaps
 from planners.types import (
@@ -169,6 +169,9 @@ class StackConfig:
         # (ours) the choices, flags and configs are checked here too, not first at reset() (a trial:
         # tracker='foo' and global_method='dijkstra' were taken, a string for a config failed deep inside)
         problems = []
+        if self.grid_resolution_m > MAX_RESOLUTION_M * (1.0 + 1e-9):  # (the grid's own refusal, said up front)
+            problems.append(f"grid_resolution_m={self.grid_resolution_m!r} is coarser than the {MAX_RESOLUTION_M} m "
+                            "the lattice's margin covers (planners.grid.MAX_RESOLUTION_M)")
         for name, choices in (("tracker", tuple(sorted(TRACKERS))), ("global_method", GLOBAL_METHODS)):
             v = getattr(self, name)
             if not (isinstance(v, str) and v in choices):

@@ -224,3 +224,12 @@ def test_the_stack_reads_a_cart_state_of_numpy_numbers():
     assert cart_state({"cart": c}).y_m == 2
     with pytest.raises(ValueError, match=r"info\['cart'\] must hold finite numbers: speed_mps=nan, steer_rad=True"):
         cart_state({"cart": {**c, "speed_mps": math.nan, "steer_rad": True}})
+
+
+def test_a_grid_coarser_than_the_lattice_margin_covers_is_refused_up_front():
+    # (the grid refuses it too, but only when the stack builds it at reset)
+    from planners.stack import StackConfig
+
+    with pytest.raises(ValueError, match="grid_resolution_m=0.2 is coarser"):
+        StackConfig(grid_resolution_m=0.2)
+    StackConfig(grid_resolution_m=0.05)
