@@ -113,19 +113,12 @@ def test_a_grid_coarser_than_the_planners_margins_cover_is_refused():
         assert body(p.x_m, p.y_m, p.heading_rad).min() > 0.0
 
 
-def _array_room():
-    """A 25 x 8 m room from an array: a wall at x = 10.5..10.8 m with a 0.7 m door at y = 2.8..3.5."""
-    occ = np.zeros((80, 250), dtype=bool)
-    occ[0:28, 105:108] = True
-    occ[35:80, 105:108] = True
-    return OccupancyGrid(occ, 0.1, (0.0, 0.0))
 
-
-def test_array_grid_names_its_obstacles_by_where_they_are():
+def test_array_grid_names_its_obstacles_by_where_they_are(array_room):
     """On a grid built from an array every obstacle was blamed on the nearest hall wall: the trial's
     plan reported its footprint "0.43 m into the hall's south wall", 3.5 m off, for a block 0.5 m
     ahead of the cart."""
-    g = _array_room()
+    g = array_room
     assert g.describe((10.0, 3.0)) == "(10.00, 3.00) is 0.54 m from an obstacle at (10.50, 2.80)"
     assert g.describe((10.6, 1.0)) == "(10.60, 1.00) is inside an obstacle at (10.60, 1.00)"
     assert g.describe((3.0, 0.3)) == "(3.00, 0.30) is 0.30 m from the hall's south wall"  # the map's border

@@ -4,7 +4,6 @@ the same as before."""
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 from shapely.geometry import box
 
@@ -59,19 +58,12 @@ def test_which_doors_pass_is_unchanged():
             assert ok == passes, (gap, yc, cfg.method)
 
 
-def _array_room():
-    """A 25 x 8 m room from an array: a wall at x = 10.5..10.8 m with a 0.7 m door at y = 2.8..3.5."""
-    occ = np.zeros((80, 250), dtype=bool)
-    occ[0:28, 105:108] = True
-    occ[35:80, 105:108] = True
-    return OccupancyGrid(occ, 0.1, (0.0, 0.0))
 
-
-def test_narrow_passage_on_an_array_grid_lies_between_its_obstacles():
+def test_narrow_passage_on_an_array_grid_lies_between_its_obstacles(array_room):
     """A door in the middle of an array-built room lay "between the hall's north wall and the hall's
     south wall", 0.20 m narrower than its 7 free cells."""
     with pytest.raises(NarrowPassageError) as e:
-        astar(_array_room(), (7.0, 3.5), (18.0, 5.0))
+        astar(array_room, (7.0, 3.5), (18.0, 5.0))
     assert "between an obstacle at (10.55, 3.50) and an obstacle at (10.55, 2.80)" in str(e.value)
     assert "hall" not in str(e.value).split("(no path on")[0]
     assert e.value.width_m == pytest.approx(0.7)
