@@ -100,7 +100,7 @@ def _resolution(v: Any, what: str) -> float:
     if not _is_real(v) or not math.isfinite(v) or not v > 0:
         raise ValueError(f"{what} must be a finite number of metres > 0, got {v!r}")
     v = float(v)
-    if v > MAX_RESOLUTION_M * (1.0 + 1e-9):
+    if v > MAX_RESOLUTION_M * (1.0 + 1e-6):  # (a float32 0.1 is 0.1)
         raise ValueError(
             f"{what}={v:g} is coarser than {MAX_RESOLUTION_M:g} m: its clearance map can read up to "
             f"{CLEARANCE_OVERREAD:g} x resolution = {CLEARANCE_OVERREAD * v:.3f} m above the true distance to "

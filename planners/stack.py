@@ -169,7 +169,7 @@ class StackConfig:
         # (ours) the choices, flags and configs are checked here too, not first at reset() (a trial:
         # tracker='foo' and global_method='dijkstra' were taken, a string for a config failed deep inside)
         problems = []
-        if self.grid_resolution_m > MAX_RESOLUTION_M * (1.0 + 1e-9):  # (the grid's own refusal, said up front)
+        if self.grid_resolution_m > MAX_RESOLUTION_M * (1.0 + 1e-6):  # (the grid's own refusal, said up front)
             problems.append(f"grid_resolution_m={self.grid_resolution_m!r} is coarser than the {MAX_RESOLUTION_M} m "
                             "the lattice's margin covers (planners.grid.MAX_RESOLUTION_M)")
         for name, choices in (("tracker", tuple(sorted(TRACKERS))), ("global_method", GLOBAL_METHODS)):

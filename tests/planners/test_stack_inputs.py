@@ -233,3 +233,13 @@ def test_a_grid_coarser_than_the_lattice_margin_covers_is_refused_up_front():
     with pytest.raises(ValueError, match="grid_resolution_m=0.2 is coarser"):
         StackConfig(grid_resolution_m=0.2)
     StackConfig(grid_resolution_m=0.05)
+
+
+def test_a_float32_resolution_of_0_1_is_0_1():
+    import numpy as np
+
+    from planners.grid import OccupancyGrid
+    from planners.stack import StackConfig
+
+    StackConfig(grid_resolution_m=np.float32(0.1))
+    OccupancyGrid.from_polygons([], (0, 0, 2, 2), np.float32(0.1))
