@@ -346,7 +346,9 @@ class GreenhouseEnv(gym.Env):
     ``contact`` (the episode's first contact, ``{"kind", "name", "time_s"}``; ``{}`` before any:
     always a dict, so Gymnasium's ``SyncVectorEnv``/``AsyncVectorEnv`` can batch it),
     ``reward_terms``, ``is_success`` (at reset too: False and ``{}``). At reset also the static map a real cart would
-    be given: ``route_xy``, ``layout``, ``cart_config``, ``cruise_speed_mps``, ``task``.
+    be given: ``route_xy``, ``layout``, ``cart_config``, ``cruise_speed_mps``, ``task``, and ``arrival``
+    (the task's arrival rule, ``{"to_go_m", "offset_m"}``: SimConfig's ``goal_tolerance_m`` and
+    ``goal_max_offset_m``).
     ``info_level="minimal"`` (for training): the step info holds only ``time_s``, ``is_success``,
     ``cost``, ``contact`` and ``reward_terms`` (vectorised envs copy the info every step).
 
@@ -695,6 +697,8 @@ class GreenhouseEnv(gym.Env):
         info["layout"] = ep.layout
         info["cart_config"] = self.cart_config
         info["cruise_speed_mps"] = ep.cruise_speed_mps
+        # the task's arrival rule (what ends it as arrived: SimConfig's tolerances), so a policy can hold there
+        info["arrival"] = {"to_go_m": self.sim_config.goal_tolerance_m, "offset_m": self.sim_config.goal_max_offset_m}
         info["episode_name"] = ep.name
         info["task"] = dict(ep.meta).get("task", "goal")
         if self.render_mode == "human":

@@ -82,8 +82,9 @@ class StackConfig:
     #: arrival_offset_m from that end. From then on the stack holds the cart (a stop, speed reason
     #: "arrived", PaperStack.arrived). Inside the env the episode ends there; in a caller's own loop
     #: the creep past the end of reference used to go on past the goal (its limit sqrt(2 b d) grows
-    #: again with the distance d once the goal is behind). Keep them the env's where its SimConfig
-    #: sets others: a tighter env tolerance would never see the held cart arrive. None: never holds
+    #: again with the distance d once the goal is behind). The env gives its own rule at reset
+    #: (info["arrival"]), which then stands in for these two; they serve callers without it.
+    #: None: never holds
     arrival_to_go_m: float | None = 0.3
     arrival_offset_m: float = 0.5
     check_drivable: bool = True  # (ours) fall back to the task's route where the plan is not drivable
@@ -345,6 +346,23 @@ def route_points(value: Any, name: str = "route_xy") -> np.ndarray:
     return xy
 
 
+def _arrival_rule(given: Any, cfg: StackConfig) -> tuple[float, float] | None:
+    """(to go, offset) in metres that count as arrived: the task's own rule where ``info["arrival"]``
+    gives it (the env's SimConfig tolerances: a tighter env tolerance would otherwise never see the
+    held cart arrive), else StackConfig's; None where ``arrival_to_go_m`` is None (never holds)."""
+    if cfg.arrival_to_go_m is None:
+        return None
+    if given is None:
+        return cfg.arrival_to_go_m, cfg.arrival_offset_m
+    try:
+        rule = float(given["to_go_m"]), float(given["offset_m"])
+    except (TypeError, KeyError, ValueError):
+        raise ValueError(f"info['arrival'] must be {{'to_go_m': m, 'offset_m': m}}, got {given!r}") from None
+    if not all(math.isfinite(v) and v > 0 for v in rule):
+        raise ValueError(f"info['arrival'] must hold finite distances > 0, got {given!r}")
+    return rule
+
+
 class _RouteEnd:
     """Distance to go along the task's route near its end, as the env measures arrival on it (ours):
     the route sample nearest the rear axle, the arc length from it to the end less the axle's offset
@@ -387,6 +405,7 @@ class PaperStack:
         self.failure: str | None = None
         #: whether it has arrived at the goal (StackConfig.arrival_to_go_m): from then on it holds the cart
         self.arrived = False
+        self._arrival: tuple[float, float] | None = None  # (to go, offset) that count as arrived (reset)
         self.global_path: Path | None = None
         self.last_plan: LocalPlan | None = None
         self.last_timing: dict[str, Any] = {}
@@ -404,6 +423,7 @@ class PaperStack:
         goal = route_xy[-1].copy()
         self._route = _RouteEnd(route_xy)
         self.arrived = False
+        self._arrival = _arrival_rule(info.get("arrival"), cfg)
         self.failure: str | None = None
         self.global_result: PlanResult | None = None
         self._t = 0.0
@@ -657,13 +677,13 @@ class PaperStack:
     def _has_arrived(self, state: CartState) -> bool:
         """Whether the cart has arrived (StackConfig.arrival_to_go_m, arrival_offset_m): the env's rule,
         on the task's route as ``info["route_xy"]`` gives it."""
-        cfg = self.config
-        if cfg.arrival_to_go_m is None:
+        if self._arrival is None:
             return False
+        to_go_m, offset_m = self._arrival
         gx, gy = self.goal
-        if math.hypot(state.x_m - gx, state.y_m - gy) > cfg.arrival_offset_m:
+        if math.hypot(state.x_m - gx, state.y_m - gy) > offset_m:
             return False
-        return self._route.to_go_m(state.x_m, state.y_m) <= cfg.arrival_to_go_m
+        return self._route.to_go_m(state.x_m, state.y_m) <= to_go_m
 
     # ------------------------------------------------------------------ give way (ours)
     def _give_way(self, state: CartState, objects: list[PerceivedObject], s0: float) -> GiveWay | None:

@@ -260,3 +260,16 @@ def test_options_are_deterministic_and_pickle():
     a = run(env)
     b = run(pickle.loads(pickle.dumps(env)))
     assert np.array_equal(a, b)
+
+
+def test_the_env_gives_its_arrival_rule_at_reset():
+    """The task's arrival rule (SimConfig's tolerances) is in the reset info, so a policy such as the
+    stack can hold where the episode would end (planners/stack.py reads it)."""
+    import gymnasium as gym
+
+    from greenspray_env.env import SimConfig
+
+    env = gym.make("GreenSpray/Route-v0", sim=SimConfig(goal_tolerance_m=0.1, goal_max_offset_m=0.4))
+    _, info = env.reset(seed=0)
+    assert info["arrival"] == {"to_go_m": 0.1, "offset_m": 0.4}
+    env.close()

@@ -243,3 +243,24 @@ def test_a_float32_resolution_of_0_1_is_0_1():
 
     StackConfig(grid_resolution_m=np.float32(0.1))
     OccupancyGrid.from_polygons([], (0, 0, 2, 2), np.float32(0.1))
+
+
+def test_the_task_s_own_arrival_rule_stands_in_for_the_config_s():
+    """An env with a tighter goal tolerance says so at reset (info["arrival"]); the stack holds only
+    where that rule calls it arrived (with its own 0.3 m it held where such an env would never end)."""
+    rule = {"to_go_m": 0.05, "offset_m": 0.2}
+
+    class Told(PaperStack):
+        def reset(self, obs, info):
+            super().reset(obs, {**info, "arrival": rule})
+
+    told, rows = _drive((2.0, 1.0, math.pi / 2, 0.0, 0.0), TOUR, 700, Told())
+    _, rows_own = _drive((2.0, 1.0, math.pi / 2, 0.0, 0.0), TOUR, 700)
+    first = next(k for k, r in enumerate(rows) if r[2]["speed_reason"] == "arrived")
+    first_own = next(k for k, r in enumerate(rows_own) if r[2]["speed_reason"] == "arrived")
+    assert told.arrived and first > first_own
+    x, y = rows[first][0][:2]
+    assert math.hypot(x - 6.0, y - 7.8) <= 0.2 and x <= 6.0 + 0.05
+    with pytest.raises(ValueError, match="info\\['arrival'\\]"):
+        PaperStack().reset(None, {**_info((2.0, 1.0, math.pi / 2, 0.0, 0.0), TOUR), "arrival": {"to_go_m": -1}})
+
