@@ -63,6 +63,8 @@ import shapely.ops
 from scipy import ndimage
 from shapely.geometry.base import BaseGeometry
 
+from planners.validation import _is_real
+
 #: how far (m) an obstacle must come into a cell's square to occupy it (ours; see the module doc)
 OCCUPANCY_TOLERANCE_M = 1e-6
 #: the most ``clearance_at`` reads above the true distance to the obstacles, as a fraction of the
@@ -88,11 +90,6 @@ class LayoutLike(Protocol):
     def bounds_m(self) -> tuple[float, float, float, float]: ...
 
     def obstacle_polygons(self) -> list[BaseGeometry]: ...
-
-
-def _is_real(v: Any) -> bool:
-    """A Python or numpy real number (``np.float32(0.1)``, ``np.int64(1)``), not a bool."""
-    return isinstance(v, int | float | np.integer | np.floating) and not isinstance(v, bool | np.bool_)
 
 
 def _resolution(v: Any, what: str) -> float:

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-from planners.validation import check_fields
+from planners.validation import _is_real, check_fields
 
 
 class PlanningError(RuntimeError):
@@ -117,13 +117,10 @@ MIN_OBJECT_EXTENT_M = 0.01
 
 #: PerceivedObject's number fields (each a finite real number)
 _OBJECT_NUMBERS = ("x_m", "y_m", "vx_mps", "vy_mps", "heading_rad", "length_m", "width_m")
-_REAL = (int, float, np.integer, np.floating)
 _BOOL = (bool, np.bool_)
 
-
-def is_real_number(v) -> bool:
-    """A Python or numpy real scalar; bools are not numbers here (as planners.validation reads them)."""
-    return isinstance(v, _REAL) and not isinstance(v, _BOOL)
+#: a Python or numpy real scalar, not a bool: planners.validation's own test (the planners' one)
+is_real_number = _is_real
 
 
 @dataclass(frozen=True)
